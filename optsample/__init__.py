@@ -1,0 +1,19 @@
+"""optsample: decide where mobile sensors should measure next.
+
+Symbolic CasADi plume models, nonlinear least-squares fits with exact sensitivities, Fisher
+information and D-optimal sampling, unicycle formations, source seeking in walled rooms, and C export.
+This module must not import matplotlib or yaml.
+"""
+
+from __future__ import annotations
+
+from optsample.errors import ConfigError, OptsampleError, SolverError
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "__version__",
+    "OptsampleError",
+    "ConfigError",
+    "SolverError",
+]

@@ -1,0 +1,5 @@
+import sys
+
+from optsample.cli import main
+
+sys.exit(main())

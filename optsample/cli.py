@@ -1,0 +1,126 @@
+"""The ``optsample`` command.
+
+Bad input prints one line and exits 2; a failure at run time prints one line and exits 1; a traceback
+is for bugs only. Subcommands import their machinery lazily so ``optsample --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from optsample.errors import ConfigError, OptsampleError
+
+__all__ = ["main", "build_parser"]
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("optsample")
+    except Exception:  # pragma: no cover - only when run from an uninstalled tree
+        from optsample import __version__
+
+        return __version__
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``optsample`` command (exposed for tests and docs)."""
+    parser = argparse.ArgumentParser(
+        prog="optsample",
+        description="Decide where mobile sensors should measure next (D-optimal sampling, "
+        "plume source seeking, C export).",
+    )
+    parser.add_argument("--version", action="version", version=f"optsample {_version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run a study (default: the Problem 1 Table 7.2 study)")
+    run.add_argument("study", nargs="?", default=None,
+                     help="a study YAML file or the name of a bundled study")
+    run.add_argument("--out", default=None, help="output folder (default: results/<study name>)")
+    run.add_argument("--seed", type=int, default=None, help="override the study's seed")
+    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a dotted key; the value is parsed as YAML")
+    run.add_argument("--quick", action="store_true", help="a small, fast version of the study")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--workers", type=int, default=None, help="worker processes (default: cores)")
+
+    check = sub.add_parser("check", help="validate a study without running it")
+    check.add_argument("study", help="a study YAML file or the name of a bundled study")
+    check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+
+    sub.add_parser("studies", help="list the bundled studies")
+
+    demo = sub.add_parser("demo", help="the small built-in fit demo")
+    demo.add_argument("--seed", type=int, default=0)
+
+    bench = sub.add_parser("bench", help="benchmarks (medians, and ratios against a baseline)")
+    bench.add_argument("--quick", action="store_true", help="fewer repetitions, smaller problems")
+    bench.add_argument("--json", default=None, metavar="FILE", help="also write the results as JSON")
+    bench.add_argument("--section", action="append", default=None,
+                       help="run only this section (repeatable)")
+
+    codegen = sub.add_parser("codegen", help="export the symbolic functions and solvers as C")
+    codegen.add_argument("--out", default="codegen_out", help="output folder")
+    codegen.add_argument("--compile", action="store_true", help="build liboptsample_gen.so with gcc")
+    codegen.add_argument("--model", default="advection-diffusion-2d", help="plume model name")
+    return parser
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    if args.command == "demo":
+        from optsample.demo import fit_demo
+
+        print(fit_demo(seed=args.seed))
+        return 0
+    if args.command == "run":
+        from optsample import study as study_mod
+
+        if args.study is None and not study_mod.has_default_study():
+            from optsample.demo import fit_demo
+
+            print(fit_demo(seed=0 if args.seed is None else args.seed))
+            return 0
+        return study_mod.cli_run(args)
+    if args.command == "check":
+        from optsample import study as study_mod
+
+        return study_mod.cli_check(args)
+    if args.command == "studies":
+        from optsample import study as study_mod
+
+        for name in study_mod.bundled_studies():
+            print(name)
+        return 0
+    if args.command == "bench":
+        from optsample.bench import cli_bench
+
+        return cli_bench(args)
+    if args.command == "codegen":
+        from optsample.codegen import cli_codegen
+
+        return cli_codegen(args)
+    build_parser().print_help()
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``optsample`` console script; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return _dispatch(args)
+    except ConfigError as exc:
+        print(f"optsample: error: {exc}", file=sys.stderr)
+        return 2
+    except OptsampleError as exc:
+        print(f"optsample: failed: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("optsample: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,82 @@
+"""Continuous-source isotropic diffusion models, eq. (6.7) and its dimensionally consistent forms.
+
+Three forms, named for what they are (THESIS_NOTES.md, note on (6.7)):
+
+* ``"thesis"``: ``q0 (t - t0) / (2 pi K d) erfc(d / (2 sqrt(K (t - t0))))``, as printed in (6.7).
+  Not dimensionally consistent; offered only to reproduce the thesis.
+* ``"point-3d"``: the classical 3-D continuous point source ``q0 / (4 pi K d) erfc(...)``, seen in
+  the plane of the source (Carslaw & Jaeger 10.4).
+* ``"line-2d"``: the 2-D continuous line source ``q0 / (4 pi K) E1(d^2 / (4 K (t - t0)))``
+  (Carslaw & Jaeger 10.4), the consistent form for a planar plume.
+
+Parameters ``(K, q0, x0, y0, t0)``: diffusivity m^2/s, source rate, source position m, m, release
+time s. Every form is singular at the source (``d = 0``); a core radius ``r_c`` (option
+``core_radius``, default 0.5 m, about a sensor's footprint) regularises the distance as
+``d = sqrt(|chi - chi'|^2 + r_c^2)`` so that no value or sensitivity is infinite.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from optsample.errors import ConfigError
+from optsample.models.base import PlumeModel, build_model
+from optsample.models.impulse import DT_MIN
+from optsample.models.special import erfc, exp1
+
+__all__ = ["CONTINUOUS_FORMS", "PARAMS_CONTINUOUS", "continuous_source"]
+
+CONTINUOUS_FORMS = ("thesis", "point-3d", "line-2d")
+PARAMS_CONTINUOUS = ("K", "q0", "x0", "y0", "t0")
+
+
+def _check(theta: np.ndarray, names) -> str | None:
+    k = float(theta[names.index("K")])
+    if k > 0:
+        return None
+    return f"diffusivity K must be > 0, got {k:g}"
+
+
+def _body(form: str, core_radius: float):
+    def body(q, theta, wind):
+        x, y, t = q[0], q[1], q[2]
+        k, q0, x0, y0, t0 = (theta[i] for i in range(5))
+        released = (t - t0) > DT_MIN
+        dt = ca.if_else(released, t - t0, 1.0)
+        d = ca.sqrt((x - x0) ** 2 + (y - y0) ** 2 + core_radius**2)
+        if form == "thesis":
+            c = q0 * dt / (2 * math.pi * k * d) * erfc(d / (2 * ca.sqrt(k * dt)))
+        elif form == "point-3d":
+            c = q0 / (4 * math.pi * k * d) * erfc(d / (2 * ca.sqrt(k * dt)))
+        else:
+            c = q0 / (4 * math.pi * k) * exp1(d**2 / (4 * k * dt))
+        return ca.if_else(released, c, 0)
+
+    return body
+
+
+def continuous_source(form: str = "line-2d", core_radius: float = 0.5) -> PlumeModel:
+    """A continuous point release from ``t0`` on, isotropic diffusivity ``K``: eq. (6.7).
+
+    Parameters
+    ----------
+    form : {"thesis", "point-3d", "line-2d"}
+        Which form (see the module docstring); ``"thesis"`` reproduces (6.7) as printed.
+    core_radius : float
+        Regularising radius ``r_c`` in m, > 0.
+    """
+    if form not in CONTINUOUS_FORMS:
+        raise ConfigError(f"form must be one of {list(CONTINUOUS_FORMS)}, got {form!r}")
+    if not (isinstance(core_radius, (int, float)) and math.isfinite(core_radius)
+            and core_radius > 0):
+        raise ConfigError(f"core_radius must be a finite number > 0 (m), got {core_radius!r}")
+    return build_model(
+        name="continuous-source", param_names=PARAMS_CONTINUOUS, q_names=("x", "y", "t"),
+        wind_names=("Vx", "Vy"), expression=_body(form, float(core_radius)),
+        equation="(6.7)" if form == "thesis" else f"(6.7), consistent {form} form",
+        typical_scale=(0.1, 1.0, 10.0, 10.0, 10.0),
+        options={"form": form, "core_radius": float(core_radius)}, check=_check,
+        description=f"continuous-source isotropic diffusion, {form} form")

@@ -1,0 +1,56 @@
+"""``plume_model(name, **options)``: the models by name."""
+
+from __future__ import annotations
+
+import difflib
+import inspect
+from collections.abc import Callable
+from functools import lru_cache
+
+from optsample.errors import ConfigError
+from optsample.models.base import PlumeModel
+from optsample.models.continuous import continuous_source
+from optsample.models.impulse import advection_diffusion_2d, advection_diffusion_3d, diffusion_2d
+
+__all__ = ["MODELS", "plume_model"]
+
+#: Registered model names -> factories.
+MODELS: dict[str, Callable[..., PlumeModel]] = {
+    "advection-diffusion-2d": advection_diffusion_2d,
+    "advection-diffusion-3d": advection_diffusion_3d,
+    "diffusion-2d": diffusion_2d,
+    "continuous-source": continuous_source,
+}
+
+
+@lru_cache(maxsize=64)
+def _cached(name: str, options: tuple) -> PlumeModel:
+    return MODELS[name](**dict(options))
+
+
+def plume_model(name: str, **options) -> PlumeModel:
+    """The plume model registered under ``name``, built once per set of options and reused.
+
+    Parameters
+    ----------
+    name : {"advection-diffusion-2d", "advection-diffusion-3d", "diffusion-2d", "continuous-source"}
+        ``"advection-diffusion-2d"`` is eq. (3.7) (``normalisation="thesis"`` by default, or
+        ``"physical"``); ``"advection-diffusion-3d"`` eq. (3.6); ``"diffusion-2d"`` (3.7) with no
+        wind; ``"continuous-source"`` eq. (6.7) (``form="thesis" | "point-3d" | "line-2d"``).
+    **options
+        Passed to the model's factory.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown name (the closest valid one is suggested) or option.
+    """
+    if name not in MODELS:
+        close = difflib.get_close_matches(str(name), list(MODELS), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ConfigError(f"model must be one of {list(MODELS)}, got {name!r}{hint}")
+    allowed = inspect.signature(MODELS[name]).parameters
+    for key in options:
+        if key not in allowed:
+            raise ConfigError(f"model {name!r} has no option {key!r}; options are {list(allowed)}")
+    return _cached(name, tuple(sorted(options.items())))
