@@ -29,7 +29,7 @@ def _positive(name: str, value: float) -> float:
     return value
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Formation:
     """A formation shape.
 

@@ -39,7 +39,7 @@ def _reachable_from(adjacency: np.ndarray, sources: np.ndarray) -> np.ndarray:
     return seen
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class CommunicationGraph:
     """Directed communication graph with leaders.
 
