@@ -1,0 +1,238 @@
+"""A* graph search on an 8-connected occupancy grid (thesis Sec. 6.2, heuristic (6.8)).
+
+The thesis's listing sorts OPEN by the heuristic alone and never re-parents a node (greedy
+best-first search, THESIS_NOTES.md). This is real A*: OPEN is ordered by ``f = g + h`` and a node
+is relaxed whenever a cheaper way to it appears. With the octile heuristic, which is admissible and
+consistent on this grid, the returned path is optimal.
+
+Grid convention (the same as :class:`~optsample.world.occupancy.OccupancyGrid`): ``occupancy[i, j]``
+is row ``i`` (y) and column ``j`` (x); True = blocked. Cells are ``(i, j)`` integer pairs.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from optsample.errors import ConfigError, SolverError
+
+__all__ = ["Path", "NoPathError", "astar", "astar_world", "octile", "grid_graph"]
+
+_SQRT2 = math.sqrt(2.0)
+# (di, dj, step length in grid steps)
+_MOVES = (
+    (-1, 0, 1.0), (1, 0, 1.0), (0, -1, 1.0), (0, 1, 1.0),
+    (-1, -1, _SQRT2), (-1, 1, _SQRT2), (1, -1, _SQRT2), (1, 1, _SQRT2),
+)
+
+
+class NoPathError(SolverError):
+    """No free path joins the start and the goal."""
+
+
+def octile(cell: tuple[int, int], goal: tuple[int, int], spacing: float = 1.0) -> float:
+    """Octile distance (6.8) in m, with delta_x, delta_y counted in grid steps (THESIS_NOTES.md):
+
+    h = spacing * (sqrt(2) * min(|di|, |dj|) + | |di| - |dj| |).
+    """
+    di, dj = abs(cell[0] - goal[0]), abs(cell[1] - goal[1])
+    return spacing * (_SQRT2 * min(di, dj) + abs(di - dj))
+
+
+@dataclass(frozen=True, eq=False)
+class Path:
+    """Result of :func:`astar`.
+
+    cells : (m, 2) int array of ``[i, j]`` from start to goal (empty when not found).
+    cost : float, path length in m (sum of steps times spacing; inf when not found).
+    found : bool.
+    n_expanded : int, nodes taken off OPEN.
+    start, goal : the (possibly snapped) start and goal cells.
+    """
+
+    cells: np.ndarray
+    cost: float
+    found: bool
+    n_expanded: int
+    start: tuple[int, int]
+    goal: tuple[int, int]
+
+    def to_world(self, origin=(0.0, 0.0), spacing: float = 1.0, *, grid=None) -> np.ndarray:
+        """Cell centres (m, 2) in m: x = origin_x + (j + 0.5) spacing, y = origin_y + (i + 0.5)
+        spacing; or through ``grid.cell_to_world`` when an OccupancyGrid is given."""
+        if grid is not None:
+            return grid.cell_to_world(self.cells) if len(self.cells) else np.zeros((0, 2))
+        c = self.cells
+        return np.column_stack(
+            [origin[0] + (c[:, 1] + 0.5) * spacing, origin[1] + (c[:, 0] + 0.5) * spacing]
+        ).astype(float)
+
+    def corners(self) -> np.ndarray:
+        """The cells where the path changes direction, with start and goal: (k, 2) int. Straight
+        runs between them are free, so these are waypoints for the reference filter."""
+        c = self.cells
+        if len(c) <= 2:
+            return c.copy()
+        d = np.diff(c, axis=0)
+        turn = np.any(d[1:] != d[:-1], axis=1)
+        keep = np.concatenate([[True], turn, [True]])
+        return c[keep]
+
+    def raise_if_not_found(self) -> Path:
+        """Return self, or raise NoPathError when no path was found."""
+        if not self.found:
+            raise NoPathError(f"no free path from cell {self.start} to cell {self.goal}")
+        return self
+
+
+def _check_cell(occ: np.ndarray, cell, name: str, snap: bool) -> tuple[int, int]:
+    c = np.asarray(cell)
+    if c.shape != (2,) or not np.issubdtype(c.dtype, np.integer):
+        if c.shape == (2,) and np.all(np.equal(np.mod(c, 1), 0)):
+            c = c.astype(int)
+        else:
+            raise ConfigError(f"{name} must be an integer cell (i, j), got {cell!r}")
+    i, j = int(c[0]), int(c[1])
+    ny, nx = occ.shape
+    inside = 0 <= i < ny and 0 <= j < nx
+    if inside and not occ[i, j]:
+        return (i, j)
+    if not snap:
+        where = "inside a wall or no-fly cell" if inside else f"outside the grid {occ.shape}"
+        raise ConfigError(f"{name} {(i, j)} is {where}; expected a free cell (or snap=True)")
+    if occ.all():
+        raise ConfigError("occupancy has no free cell to snap to")
+    _, idx = ndimage.distance_transform_edt(occ, return_indices=True)
+    i, j = min(max(i, 0), ny - 1), min(max(j, 0), nx - 1)
+    return (int(idx[0][i, j]), int(idx[1][i, j]))
+
+
+def astar(
+    occupancy: np.ndarray,
+    start,
+    goal,
+    *,
+    spacing: float = 1.0,
+    snap: bool = False,
+) -> Path:
+    """Shortest 8-connected path on an occupancy grid by A* with the octile heuristic (6.8).
+
+    Parameters
+    ----------
+    occupancy : (ny, nx) bool array, True = blocked, indexed ``[i, j] = [row (y), col (x)]``;
+        or an OccupancyGrid (its ``blocked`` and ``spacing`` are used).
+    start, goal : (i, j) integer cells.
+    spacing : float, cell size in m; step costs are 1 or sqrt(2) times spacing.
+    snap : if True a start or goal in a blocked cell (or off the grid) moves to the nearest free
+        cell; otherwise that is a ConfigError.
+
+    Returns
+    -------
+    Path
+        ``found=False`` (cost inf, no cells) when the goal cannot be reached; the search then ends
+        after exhausting the start's component (finite, never a hang).
+
+    Notes
+    -----
+    A diagonal move is allowed only when both orthogonal cells it passes are free (no cutting of
+    wall corners). Ties in ``f`` are broken towards larger ``g`` (deeper nodes), which does not
+    affect optimality.
+    """
+    if hasattr(occupancy, "blocked") and hasattr(occupancy, "spacing"):
+        spacing = occupancy.spacing
+        occupancy = occupancy.blocked
+    occ = np.asarray(occupancy)
+    if occ.ndim != 2 or occ.dtype != bool:
+        raise ConfigError(
+            f"occupancy must be a 2-D bool array, got dtype {occ.dtype} shape {occ.shape}"
+        )
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise ConfigError(f"spacing must be > 0, got {spacing}")
+    s = _check_cell(occ, start, "start", snap)
+    g = _check_cell(occ, goal, "goal", snap)
+    ny, nx = occ.shape
+    free = ~occ
+    gi, gj = g
+
+    def h(i: int, j: int) -> float:
+        di, dj = abs(i - gi), abs(j - gj)
+        return _SQRT2 * min(di, dj) + abs(di - dj)
+
+    n = ny * nx
+    gcost = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int64)
+    closed = np.zeros(n, dtype=bool)
+    s_idx, g_idx = s[0] * nx + s[1], gi * nx + gj
+    gcost[s_idx] = 0.0
+    heap = [(h(*s), 0.0, s_idx)]
+    n_expanded = 0
+    free_l = free.tolist()  # list-of-lists is faster than numpy scalar indexing in the loop
+    while heap:
+        f, neg_g, u = heapq.heappop(heap)
+        if closed[u]:
+            continue
+        closed[u] = True
+        n_expanded += 1
+        if u == g_idx:
+            break
+        gu = -neg_g
+        ui, uj = divmod(u, nx)
+        for di, dj, step in _MOVES:
+            vi, vj = ui + di, uj + dj
+            if vi < 0 or vi >= ny or vj < 0 or vj >= nx or not free_l[vi][vj]:
+                continue
+            if di != 0 and dj != 0 and not (free_l[ui][vj] and free_l[vi][uj]):
+                continue
+            v = vi * nx + vj
+            if closed[v]:
+                continue
+            gv = gu + step
+            if gv < gcost[v]:
+                gcost[v] = gv
+                parent[v] = u
+                heapq.heappush(heap, (gv + h(vi, vj), -gv, v))
+    if not closed[g_idx]:
+        return Path(np.zeros((0, 2), dtype=int), math.inf, False, n_expanded, s, g)
+    chain = [g_idx]
+    while chain[-1] != s_idx:
+        chain.append(int(parent[chain[-1]]))
+    chain.reverse()
+    idx = np.array(chain, dtype=np.int64)
+    cells = np.column_stack([idx // nx, idx % nx]).astype(int)
+    return Path(cells, float(gcost[g_idx]) * spacing, True, n_expanded, s, g)
+
+
+def astar_world(grid, start_xy, goal_xy, *, snap: bool = True) -> Path:
+    """A* between two world points (m) on an OccupancyGrid; by default both snap to free cells.
+
+    The path's world waypoints are ``path.to_world(grid=grid)``.
+    """
+    s = grid.world_to_cell(np.asarray(start_xy, dtype=float))[0]
+    g = grid.world_to_cell(np.asarray(goal_xy, dtype=float))[0]
+    return astar(grid.blocked, s, g, spacing=grid.spacing, snap=snap)
+
+
+def grid_graph(occupancy: np.ndarray, spacing: float = 1.0):
+    """The same 8-connected graph A* searches, as a scipy.sparse CSR matrix of step lengths (m),
+    nodes numbered ``i * nx + j``; for checking A* against ``scipy.sparse.csgraph.dijkstra``."""
+    from scipy import sparse
+
+    occ = np.asarray(occupancy, dtype=bool)
+    ny, nx = occ.shape
+    free = ~occ
+    pad = np.pad(free, 1, constant_values=False)
+    rows, cols, vals = [], [], []
+    I, J = np.nonzero(free)
+    for di, dj, step in _MOVES:
+        ok = pad[I + 1 + di, J + 1 + dj]
+        if di != 0 and dj != 0:
+            ok &= pad[I + 1, J + 1 + dj] & pad[I + 1 + di, J + 1]
+        rows.append((I * nx + J)[ok])
+        cols.append(((I + di) * nx + (J + dj))[ok])
+        vals.append(np.full(int(ok.sum()), step * spacing))
+    r, c, v = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    return sparse.csr_matrix((v, (r, c)), shape=(ny * nx, ny * nx))
