@@ -74,14 +74,13 @@ def _grid(kind: str, seed: int) -> np.ndarray:
 
 
 def _segment_touches_blocked(occ: np.ndarray, a: np.ndarray, b: np.ndarray, n: int = 64) -> bool:
-    """Does the straight segment between the centres of cells a and b pass through the interior
-    or an edge of a blocked cell?  Points are sampled along it, excluding the exact lattice corner
-    a diagonal step passes through (which every 8-connected path touches)."""
+    """Does the straight segment between the centres of cells a and b touch a blocked cell (its
+    interior, an edge or a corner)?  Points are sampled along it; a point on a cell edge or at a
+    lattice corner belongs to every cell it touches, so a diagonal step past a blocked corner
+    (a cut corner) counts as touching it."""
     p, q = a + 0.5, b + 0.5  # centres in cell units
     for s in np.linspace(0.0, 1.0, n + 1):
         x = p + s * (q - p)
-        if np.all(np.abs(x - np.round(x)) < 1e-9):
-            continue  # the shared corner of four cells
         # a point on a cell edge belongs to both cells: check every cell it touches
         lo = np.floor(x - 1e-9).astype(int)
         hi = np.floor(x + 1e-9).astype(int)
