@@ -1,0 +1,136 @@
+"""Greedy D-optimal gradient ascent of the formation's virtual centre, eqs. (6.4)-(6.6).
+
+``J(chi) = log det( S (F_past + F_next(chi)) S + ridge I )`` with
+
+* ``F_past`` the Fisher information (6.2) of the samples taken so far, at the current estimate;
+* ``F_next(chi)`` that of the next samples, one per agent at its formation position about ``chi``
+  (rotated by the centre's heading, (4.8)) at the next sampling time;
+* ``S = diag(s)`` the parameter scale (:func:`optsample.estimation.parameter_scale`): the FIM in
+  scaled parameters, since ``C0 ~ 1e6`` beside ``D ~ 0.07`` (THESIS_NOTES.md, note on (6.5));
+* ``log det`` instead of the thesis's ``det``: the same maximiser, and it neither overflows nor
+  vanishes (THESIS_NOTES.md). The ``ridge`` keeps ``J`` finite while the samples so far do not
+  identify every parameter (before the plume is seen); once the information is much larger than
+  ``ridge`` it changes nothing.
+
+The commanded velocity is ``v = epsilon dJ/dchi`` saturated at ``v_sat`` (6.6). The gradient is
+exact (CasADi AD of the unrolled Cholesky), and the graph is built once, when the planner is made,
+with the estimate, ``F_past``, the scale, the time, the heading and the wind as inputs, so one
+function serves every step of every mission.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from optsample.errors import ConfigError
+from optsample.estimation import fim_expression, logdet_expression, parameter_scale
+from optsample.mission import PlanContext, PlanDecision
+from optsample.robots import Formation
+
+__all__ = ["GreedyDOptimal", "saturate", "greedy_function"]
+
+
+def saturate(v: np.ndarray, v_sat: float) -> np.ndarray:
+    """Eq. (6.6): ``v`` if ``|v| < v_sat``, else ``v / |v| * v_sat``. (2,) m/s -> (2,) m/s."""
+    v = np.asarray(v, dtype=float)
+    speed = float(np.linalg.norm(v))
+    if speed >= v_sat and speed > 0:
+        return v / speed * v_sat
+    return v
+
+
+def greedy_function(model, formation: Formation, *, noise_std: float, ridge: float) -> ca.Function:
+    """The CasADi function ``greedy_dopt`` of the criterion and its exact gradient.
+
+    Inputs: ``chi`` (2,) m, ``heading`` rad, ``theta`` (p,), ``F_past`` (p, p) unscaled FIM of the
+    samples so far, ``scale`` (p,), ``t`` (s) time of the next samples, ``wind`` (2,) m/s.
+    Outputs: ``J`` (log det of the scaled FIM with the next samples, plus ridge) and ``dJ_dchi``
+    (2,), the gradient of (6.5) with log det.
+    """
+    p = model.n_params
+    n = formation.n_agents
+    chi = ca.SX.sym("chi", 2)
+    heading = ca.SX.sym("heading")
+    theta = ca.SX.sym("theta", p)
+    F_past = ca.SX.sym("F_past", p, p)
+    s = ca.SX.sym("scale", p)
+    t = ca.SX.sym("t")
+    wind = ca.SX.sym("wind", 2)
+    off = formation.offsets
+    c, sn = ca.cos(heading), ca.sin(heading)
+    xs = [chi[0] + c * off[i, 0] - sn * off[i, 1] for i in range(n)]
+    ys = [chi[1] + sn * off[i, 0] + c * off[i, 1] for i in range(n)]
+    q = ca.horzcat(ca.vertcat(*xs), ca.vertcat(*ys), ca.repmat(t, n, 1))
+    F_next = fim_expression(model, q, theta, wind, noise_std=noise_std, scale=s)
+    S = ca.diag(s)
+    F_total = ca.mtimes([S, F_past, S]) + F_next + ridge * ca.SX.eye(p)
+    J = logdet_expression(F_total, floor=ridge * 1e-6)
+    grad = ca.gradient(J, chi)
+    return ca.Function("greedy_dopt", [chi, heading, theta, F_past, s, t, wind], [J, grad],
+                       ["chi", "heading", "theta", "F_past", "scale", "t", "wind"],
+                       ["J", "dJ_dchi"])
+
+
+@dataclass(eq=False)
+class GreedyDOptimal:
+    """Greedy D-optimal planner of Section 6.1: ``v = epsilon dJ/dchi``, saturated at ``v_sat``.
+
+    Parameters
+    ----------
+    model : PlumeModel the leader fits.
+    formation : the formation whose sensor positions take the next samples.
+    noise_std : measurement noise standard deviation (concentration units), > 0 — (6.2).
+    epsilon : gain of (6.6), m^2/s per unit of J (J is dimensionless), > 0.
+    v_sat : saturation speed of the virtual centre (6.6), m/s, > 0.
+    Ts : sampling time in s: the next samples are taken at ``ctx.t + Ts``.
+    ridge : added to the scaled FIM before the log det (see the module doc), > 0.
+    """
+
+    model: object
+    formation: Formation
+    noise_std: float
+    epsilon: float
+    v_sat: float
+    Ts: float
+    ridge: float = 1e-6
+    name: str = "greedy"
+    _fn: ca.Function = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        for key in ("noise_std", "epsilon", "v_sat", "Ts", "ridge"):
+            value = float(getattr(self, key))
+            if not (np.isfinite(value) and value > 0):
+                raise ConfigError(f"greedy.{key} must be > 0, got {value}")
+            setattr(self, key, value)
+        self._fn = greedy_function(self.model, self.formation, noise_std=self.noise_std,
+                                   ridge=self.ridge)
+
+    @property
+    def function(self) -> ca.Function:
+        """The ``greedy_dopt`` CasADi function (built once)."""
+        return self._fn
+
+    def objective(self, chi, heading: float, theta, F_past, t: float, wind=None,
+                  scale=None) -> tuple[float, np.ndarray]:
+        """``(J, dJ/dchi)`` at centre ``chi`` (2,) m for next samples at time ``t`` (s)."""
+        theta = np.asarray(theta, dtype=float)
+        s = parameter_scale(self.model, theta) if scale is None else np.asarray(scale, float)
+        w = np.zeros(2) if wind is None else np.asarray(wind, dtype=float)
+        J, g = self._fn(np.asarray(chi, float), float(heading), theta, np.asarray(F_past, float),
+                        s, float(t), w)
+        return float(J), np.asarray(g, dtype=float).reshape(2)
+
+    def plan(self, ctx: PlanContext) -> PlanDecision:
+        """Eq. (6.6) at the context's centre, estimate and FIM."""
+        J, g = self.objective(ctx.centre, ctx.heading, ctx.theta_hat, ctx.fim, ctx.t + self.Ts,
+                              ctx.wind_model)
+        if not (np.isfinite(J) and np.all(np.isfinite(g))):
+            return PlanDecision(np.zeros(2), mode="hold", info={"J": J, "reason": "non-finite"})
+        v_raw = self.epsilon * g
+        v = saturate(v_raw, self.v_sat)
+        return PlanDecision(v, mode="greedy",
+                            info={"J": J, "grad_norm": float(np.linalg.norm(g)),
+                                  "saturated": bool(np.linalg.norm(v_raw) >= self.v_sat)})
