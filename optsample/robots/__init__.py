@@ -8,7 +8,10 @@ from __future__ import annotations
 from optsample.robots.consensus import (
     consensus_derivative,
     consensus_eigenvalues,
+    consensus_error_matrix,
+    consensus_linear_map,
     consensus_matrices,
+    consensus_step_matrices,
     extended_consensus_eigenvalues,
     extended_consensus_matrix,
 )
@@ -45,6 +48,9 @@ __all__ = [
     "consensus_matrices",
     "consensus_eigenvalues",
     "consensus_derivative",
+    "consensus_error_matrix",
+    "consensus_linear_map",
+    "consensus_step_matrices",
     "extended_consensus_matrix",
     "extended_consensus_eigenvalues",
     "FleetState",

@@ -15,6 +15,7 @@ Two facts worth knowing:
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg
 
 from optsample.errors import ConfigError
 from optsample.robots.graph import CommunicationGraph
@@ -23,6 +24,9 @@ __all__ = [
     "consensus_matrices",
     "consensus_eigenvalues",
     "consensus_derivative",
+    "consensus_error_matrix",
+    "consensus_linear_map",
+    "consensus_step_matrices",
     "extended_consensus_matrix",
     "extended_consensus_eigenvalues",
     "check_gamma",
@@ -33,7 +37,10 @@ __all__ = [
 
 def check_gamma(gamma: float) -> float:
     """gamma of (4.1) as a float; ConfigError unless finite and > 0."""
-    g = float(gamma)
+    try:
+        g = float(gamma)
+    except (TypeError, ValueError):
+        raise ConfigError(f"gamma must be a number > 0, got {gamma!r}") from None
     if not (np.isfinite(g) and g > 0):
         raise ConfigError(f"gamma must be > 0, got {g}")
     return g
@@ -43,19 +50,22 @@ def check_alpha(alpha, n: int) -> np.ndarray:
     """alpha_i of (4.8) as an (n,) array; scalar broadcast; ConfigError unless finite and > 0."""
     a = np.asarray(alpha, dtype=float)
     if a.ndim == 0:
+        if not (np.isfinite(a) and a > 0):
+            raise ConfigError(f"alpha must be > 0, got {float(a)}")
         a = np.full(n, float(a))
     if a.shape != (n,):
         raise ConfigError(f"alpha must be a float or have shape ({n},), got shape {a.shape}")
-    if not np.all(np.isfinite(a) & (a > 0)):
-        bad = a[~(np.isfinite(a) & (a > 0))][0]
-        raise ConfigError(f"alpha must be > 0, got {bad}")
+    bad = np.flatnonzero(~(np.isfinite(a) & (a > 0)))
+    if bad.size:
+        raise ConfigError(f"alpha[{bad[0]}] must be > 0, got {a[bad[0]]}")
     return a
 
 
-def check_k(k, n: int) -> np.ndarray:
-    """k_ij of (4.8) as an (n, n) array; scalar broadcast; ConfigError unless finite and > 0.
+def check_k(k, n: int, adjacency: np.ndarray | None = None) -> np.ndarray:
+    """k_ij of (4.8) as an (n, n) array; scalar broadcast.
 
-    Entries where there is no edge are not used, but must still be finite and >= 0.
+    ConfigError unless every entry is finite and >= 0, and > 0 wherever ``adjacency`` (if given)
+    has an edge: (4.8) asks ``k_ij > 0``, and a zero gain on an edge silently removes it.
     """
     kk = np.asarray(k, dtype=float)
     if kk.ndim == 0:
@@ -64,9 +74,13 @@ def check_k(k, n: int) -> np.ndarray:
         kk = np.full((n, n), float(kk))
     if kk.shape != (n, n):
         raise ConfigError(f"k must be a float or have shape ({n}, {n}), got shape {kk.shape}")
-    if not np.all(np.isfinite(kk) & (kk >= 0)):
-        bad = kk[~(np.isfinite(kk) & (kk >= 0))][0]
-        raise ConfigError(f"k must be > 0, got {bad}")
+    ok = np.isfinite(kk) & (kk >= 0)
+    if adjacency is not None:
+        ok &= (kk > 0) | (np.asarray(adjacency) == 0)
+    bad = np.argwhere(~ok)
+    if bad.size:
+        i, j = bad[0]
+        raise ConfigError(f"k[{i}, {j}] must be > 0, got {kk[i, j]}")
     return kk
 
 
@@ -103,9 +117,18 @@ def consensus_matrices(
     return B, A, F
 
 
+def consensus_error_matrix(graph: CommunicationGraph, gamma: float) -> np.ndarray:
+    """F = (I - B)^-1 A of (4.6), (n, n): ``d(q - q_d)/dt = F (q - q_d)`` per coordinate.
+
+    Raises ConfigError (naming them) if some agent is unreachable from every leader."""
+    return consensus_matrices(graph, gamma)[2]
+
+
 def consensus_eigenvalues(graph: CommunicationGraph, gamma: float) -> np.ndarray:
-    """Eigenvalues (n,) of F of (4.6); all equal ``-gamma`` for a valid design (see module doc)."""
-    return np.linalg.eigvals(consensus_matrices(graph, gamma)[2])
+    """Eigenvalues (n,) of F of (4.6); all equal ``-gamma`` for a valid design (see module doc).
+
+    The slowest error mode decays as ``exp(max(Re(eig)) t)``."""
+    return np.linalg.eigvals(consensus_error_matrix(graph, gamma))
 
 
 def extended_consensus_matrix(graph: CommunicationGraph, alpha, k) -> np.ndarray:
@@ -124,7 +147,7 @@ def extended_consensus_matrix(graph: CommunicationGraph, alpha, k) -> np.ndarray
     """
     n = graph.n_agents
     a = check_alpha(alpha, n)
-    gk = graph.adjacency * check_k(k, n)
+    gk = graph.adjacency * check_k(k, n, graph.adjacency)
     J = gk.copy()
     np.fill_diagonal(J, -a - gk.sum(axis=1))
     return J
@@ -176,3 +199,77 @@ def consensus_derivative(
         qdot[good] = np.linalg.solve(
             M[np.ix_(good, good)], rhs[good] + g[np.ix_(good, bad)] @ qdot[bad])
     return qdot
+
+
+def _solve_map(graph: CommunicationGraph) -> np.ndarray:
+    """S (n, n) with ``qdot = S rhs`` solving ``M qdot = rhs`` as :func:`consensus_derivative` does
+    (exact for reachable agents, least-squares minimum-norm for the closed unreachable block)."""
+    g = graph.adjacency
+    n = graph.n_agents
+    M = np.diag(graph.leaders.astype(float) + g.sum(axis=1)) - g
+    bad = graph.unreachable()
+    if bad.size == 0:
+        return np.linalg.inv(M)
+    good = np.setdiff1d(np.arange(n), bad)
+    S = np.zeros((n, n))
+    P = np.linalg.pinv(M[np.ix_(bad, bad)])
+    S[np.ix_(bad, bad)] = P
+    if good.size:
+        Mgg_inv = np.linalg.inv(M[np.ix_(good, good)])
+        S[np.ix_(good, good)] = Mgg_inv
+        S[np.ix_(good, bad)] = Mgg_inv @ g[np.ix_(good, bad)] @ P
+    return S
+
+
+def consensus_linear_map(graph: CommunicationGraph, gamma: float) -> tuple[np.ndarray, np.ndarray]:
+    """(4.1) as a linear system: ``qdot = K q + a (qdot_d + gamma q_d)^T``.
+
+    Multiplying (4.1) out gives ``M qdot = l (qdot_d + gamma q_d) - gamma M q`` with
+    ``M = diag(l + G) - G`` (``G`` the adjacency), so ``K = -gamma S M`` and ``a = S l`` where ``S``
+    solves with ``M`` as :func:`consensus_derivative` does. When every agent is reachable from a
+    leader, ``M 1 = l`` gives ``a = 1`` and ``K = -gamma I``: each estimate obeys
+    ``qdot_i = qdot_d - gamma (q_i - q_d)``.
+
+    Parameters
+    ----------
+    graph : communication graph with leaders (unreachable agents allowed).
+    gamma : gain of (4.1), 1/s, > 0.
+
+    Returns
+    -------
+    K : (n, n), 1/s.
+    a : (n,), dimensionless.
+    """
+    gamma = check_gamma(gamma)
+    g = graph.adjacency
+    M = np.diag(graph.leaders.astype(float) + g.sum(axis=1)) - g
+    S = _solve_map(graph)
+    return -gamma * S @ M, S @ graph.leaders.astype(float)
+
+
+def consensus_step_matrices(
+    graph: CommunicationGraph, gamma: float, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact discretisation of (4.1) over ``dt`` with the reference moving as ``q_d + s qdot_d``.
+
+    ``q(t + dt) = Phi q(t) + g0 (qdot_d + gamma q_d)^T + g1 (gamma qdot_d)^T``, from the matrix
+    exponential of the block matrix ``[[K, I, 0], [0, 0, I], [0, 0, 0]] dt`` (Van Loan) with ``K``,
+    ``a`` of :func:`consensus_linear_map`.
+
+    Returns
+    -------
+    Phi : (n, n) ``expm(K dt)``.
+    g0 : (n,) ``int_0^dt expm(K (dt - s)) ds a``, s.
+    g1 : (n,) ``int_0^dt expm(K (dt - s)) s ds a``, s^2.
+    """
+    dt = float(dt)
+    if not (np.isfinite(dt) and dt > 0):
+        raise ConfigError(f"dt must be > 0, got {dt}")
+    K, a = consensus_linear_map(graph, gamma)
+    n = graph.n_agents
+    big = np.zeros((3 * n, 3 * n))
+    big[:n, :n] = K
+    big[:n, n:2 * n] = np.eye(n)
+    big[n:2 * n, 2 * n:] = np.eye(n)
+    E = scipy.linalg.expm(big * dt)
+    return E[:n, :n], E[:n, n:2 * n] @ a, E[:n, 2 * n:] @ a

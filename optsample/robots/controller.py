@@ -3,15 +3,21 @@ linearisation (5.6), speed limits, and the exact unicycle step under a zero-orde
 
 One :meth:`FormationController.step` over ``dt`` does, for every agent i:
 
-1. ``qdot_i`` from (4.1) (a linear solve, see :func:`consensus_derivative`);
+1. ``qdot_i`` from (4.1), written once as the linear system ``qdot = K q + a (qdot_d + gamma q_d)``
+   (:func:`~optsample.robots.consensus.consensus_linear_map`);
 2. ``r_i^d`` from its own estimate ``q_i`` and its offset (4.8), and ``rdot_i^d`` from ``qdot_i``;
-3. the desired sensor velocity ``u_i`` of (4.8);
+3. the desired sensor velocity ``u_i = rdot_i^d + J (r - r^d)_i`` of (4.8)/(4.9);
 4. ``(v_i, omega_i)`` from (5.6), scaled down to respect ``v_max`` and ``omega_max``;
-5. the exact unicycle step with ``(v_i, omega_i)`` held over ``dt``, and an RK4 step of (4.1) with
-   the reference moving as ``q_d + s qdot_d``, ``0 <= s <= dt``.
+5. the exact unicycle step with ``(v_i, omega_i)`` held over ``dt`` (zero-order hold), and the exact
+   step of the linear system (4.1) with the reference moving as ``q_d + s qdot_d``, ``0 <= s <= dt``
+   (matrix exponential, computed once per ``dt`` and cached).
 
-Saturation is logged in :class:`StepInfo` (``saturated``, ``u_desired`` against ``u_achieved``) and
-its effect shows in ``tracking_error``; nothing hides it.
+A step is plain NumPy on (n, 2) and (n, 3) arrays (no CasADi call, no linear solve); all matrices
+are built when the controller is.
+
+Saturation is logged in :class:`StepInfo` (``saturated``, ``u_desired`` against ``u_achieved``, and
+``saturation_error``: how far the step's end lies from where the unsaturated controls would have
+put the sensor) and its effect shows in ``tracking_error``; nothing hides it.
 """
 
 from __future__ import annotations
@@ -26,18 +32,13 @@ from optsample.robots.consensus import (
     check_alpha,
     check_gamma,
     check_k,
-    consensus_derivative,
+    consensus_linear_map,
+    consensus_step_matrices,
     extended_consensus_matrix,
 )
 from optsample.robots.formation import Formation
 from optsample.robots.graph import CommunicationGraph
-from optsample.robots.unicycle import (
-    feedback_linearise,
-    saturate_controls,
-    sensor_point,
-    sensor_velocity,
-    unicycle_step_numpy,
-)
+from optsample.robots.unicycle import sensor_point, unicycle_step_numpy
 
 __all__ = ["FleetState", "StepInfo", "FormationController", "Rollout"]
 
@@ -76,6 +77,17 @@ class FleetState:
             self, "vc_estimates", _frozen_array(self.vc_estimates, poses.shape, "vc_estimates"))
         object.__setattr__(self, "t", float(self.t))
 
+    @classmethod
+    def _trusted(cls, poses: np.ndarray, vc_estimates: np.ndarray, t: float) -> FleetState:
+        """Construct without checks or copies (arrays made here, by the controller)."""
+        obj = object.__new__(cls)
+        poses.setflags(write=False)
+        vc_estimates.setflags(write=False)
+        object.__setattr__(obj, "poses", poses)
+        object.__setattr__(obj, "vc_estimates", vc_estimates)
+        object.__setattr__(obj, "t", float(t))
+        return obj
+
     @property
     def n_agents(self) -> int:
         return int(self.poses.shape[0])
@@ -103,6 +115,10 @@ class StepInfo:
         Equals ``u_desired`` where not saturated.
     tracking_error : (n,) ``|sensor_i - r_i^d|`` in m at the end of the step, with ``r_i^d`` from the
         agent's own updated estimate ``q_i``.
+    saturation_error : (n,) m, distance at the end of the step between the sensor and where the
+        unsaturated ``(v, omega)`` of (5.6) would have put it: the tracking error this step's
+        saturation caused. Exactly 0 where not saturated.
+    vc_error : (n, 3) ``q_i - q_d`` at the start of the step [m, m, rad] — the consensus error (4.6).
     """
 
     v: np.ndarray
@@ -111,6 +127,8 @@ class StepInfo:
     u_desired: np.ndarray
     u_achieved: np.ndarray
     tracking_error: np.ndarray
+    saturation_error: np.ndarray
+    vc_error: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,6 +137,48 @@ class Rollout:
 
     states: tuple[FleetState, ...]
     infos: tuple[StepInfo, ...]
+
+    @property
+    def times(self) -> np.ndarray:
+        """(m + 1,) times of the states, s."""
+        return np.array([s.t for s in self.states])
+
+    @property
+    def poses(self) -> np.ndarray:
+        """(m + 1, n, 3) wheel-axis poses [rx, ry, heading]."""
+        return np.stack([s.poses for s in self.states])
+
+    @property
+    def vc_estimates(self) -> np.ndarray:
+        """(m + 1, n, 3) estimates q_i of the virtual centre."""
+        return np.stack([s.vc_estimates for s in self.states])
+
+    @property
+    def tracking_error(self) -> np.ndarray:
+        """(m, n) :attr:`StepInfo.tracking_error` of every step, m (at times ``times[1:]``)."""
+        return np.stack([i.tracking_error for i in self.infos]) if self.infos else np.zeros((0, 0))
+
+    @property
+    def saturation_error(self) -> np.ndarray:
+        """(m, n) :attr:`StepInfo.saturation_error` of every step, m."""
+        return (np.stack([i.saturation_error for i in self.infos]) if self.infos
+                else np.zeros((0, 0)))
+
+    @property
+    def saturated(self) -> np.ndarray:
+        """(m, n) bool, where saturation acted."""
+        return (np.stack([i.saturated for i in self.infos]) if self.infos
+                else np.zeros((0, 0), dtype=bool))
+
+
+def _limit(name: str, value) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a number > 0, got {value!r}") from None
+    if not x > 0:  # NaN fails too
+        raise ConfigError(f"{name} must be > 0 (inf for no limit), got {x}")
+    return x
 
 
 @dataclass(frozen=True, eq=False)
@@ -131,8 +191,8 @@ class FormationController:
     graph : communication graph, used both as ``G^vc`` in (4.1) and as ``g_ij`` in (4.8).
     gamma : consensus gain of (4.1), 1/s, > 0.
     alpha : float or (n,), tracking gain of (4.8), 1/s, > 0.
-    k : float or (n, n), coupling gain of (4.8), 1/s, > 0.
-    d : sensor offset ahead of the wheel axis, m, > 0 — (5.2).
+    k : float or (n, n), coupling gain of (4.8), 1/s, > 0 on every edge of the graph.
+    d : float or (n,), sensor offset ahead of the wheel axis, m, > 0 — (5.2).
     v_max : limit on |v|, m/s, > 0 (inf for none).
     omega_max : limit on |omega|, rad/s, > 0 (inf for none).
 
@@ -146,12 +206,21 @@ class FormationController:
     gamma: float
     alpha: float | np.ndarray
     k: float | np.ndarray
-    d: float
+    d: float | np.ndarray
     v_max: float = np.inf
     omega_max: float = np.inf
     _J: np.ndarray = field(init=False, repr=False)
+    _K: np.ndarray = field(init=False, repr=False)
+    _a: np.ndarray = field(init=False, repr=False)
+    _d_vec: np.ndarray = field(init=False, repr=False)
+    _step_cache: dict = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.formation, Formation):
+            raise ConfigError(f"formation must be a Formation, got {type(self.formation).__name__}")
+        if not isinstance(self.graph, CommunicationGraph):
+            raise ConfigError(
+                f"graph must be a CommunicationGraph, got {type(self.graph).__name__}")
         n = self.formation.n_agents
         if self.graph.n_agents != n:
             raise ConfigError(
@@ -159,17 +228,39 @@ class FormationController:
                 f"), got {n}")
         object.__setattr__(self, "gamma", check_gamma(self.gamma))
         object.__setattr__(self, "alpha", check_alpha(self.alpha, n))
-        object.__setattr__(self, "k", check_k(self.k, n))
-        for name in ("d", "v_max", "omega_max"):
-            value = float(getattr(self, name))
-            if not value > 0 or np.isnan(value) or (name == "d" and not np.isfinite(value)):
-                raise ConfigError(f"{name} must be > 0, got {value}")
-            object.__setattr__(self, name, value)
+        object.__setattr__(self, "k", check_k(self.k, n, self.graph.adjacency))
+        d = np.asarray(self.d, dtype=float)
+        if d.ndim == 0:
+            d_vec = np.full(n, float(d))
+            object.__setattr__(self, "d", float(d))
+        elif d.shape == (n,):
+            d_vec = d.copy()
+            d_vec.setflags(write=False)
+            object.__setattr__(self, "d", d_vec)
+        else:
+            raise ConfigError(f"d must be a float or have shape ({n},), got shape {d.shape}")
+        bad = np.flatnonzero(~(np.isfinite(d_vec) & (d_vec > 0)))
+        if bad.size:
+            raise ConfigError(
+                f"d must be > 0 (the feedback linearisation (5.6) is singular at d = 0), got "
+                f"{d_vec[bad[0]]}")
+        object.__setattr__(self, "_d_vec", d_vec)
+        object.__setattr__(self, "v_max", _limit("v_max", self.v_max))
+        object.__setattr__(self, "omega_max", _limit("omega_max", self.omega_max))
         object.__setattr__(self, "_J", extended_consensus_matrix(self.graph, self.alpha, self.k))
+        K, a = consensus_linear_map(self.graph, self.gamma)
+        object.__setattr__(self, "_K", K)
+        object.__setattr__(self, "_a", a)
+        object.__setattr__(self, "_step_cache", {})
 
     @property
     def n_agents(self) -> int:
         return self.formation.n_agents
+
+    @property
+    def J(self) -> np.ndarray:
+        """(n, n) error matrix J of (4.9) (corrected diagonal), read-only copy."""
+        return self._J.copy()
 
     # ---- state helpers ------------------------------------------------------------------------
     def initial_state(self, centre, heading: float = 0.0, t: float = 0.0) -> FleetState:
@@ -177,14 +268,14 @@ class FormationController:
         agent facing ``heading`` rad, and every estimate ``q_i = [centre, heading]``."""
         c = np.asarray(centre, dtype=float)
         sensors = self.formation.positions(c, heading)
-        back = self.d * np.array([np.cos(heading), np.sin(heading)])
-        poses = np.column_stack([sensors - back[None, :], np.full(self.n_agents, float(heading))])
+        back = self._d_vec[:, None] * np.array([np.cos(heading), np.sin(heading)])[None, :]
+        poses = np.column_stack([sensors - back, np.full(self.n_agents, float(heading))])
         q = np.tile(np.array([c[0], c[1], float(heading)]), (self.n_agents, 1))
         return FleetState(poses, q, t)
 
     def sensor_positions(self, state: FleetState) -> np.ndarray:
         """(n, 2) sensor positions in m, (5.2)."""
-        return sensor_point(state.poses, self.d)
+        return sensor_point(state.poses, self._d_vec)
 
     def desired_positions(self, vc_estimates: np.ndarray) -> np.ndarray:
         """(n, 2) ``r_i^d`` of (4.8) from each agent's own estimate ``q_i``."""
@@ -200,21 +291,34 @@ class FormationController:
         Raises ConfigError naming the agents (original indices) that no leader would reach."""
         graph = self.graph.remove_agent(i)
         keep = np.delete(np.arange(self.n_agents), int(i))
+        d = self.d if np.ndim(self.d) == 0 else self._d_vec[keep]
         return FormationController(
             self.formation.remove_agent(i), graph, self.gamma, self.alpha[keep],
-            self.k[np.ix_(keep, keep)], self.d, self.v_max, self.omega_max)
+            self.k[np.ix_(keep, keep)], d, self.v_max, self.omega_max)
+
+    def drop_agent(self, state: FleetState, i: int) -> tuple[FormationController, FleetState]:
+        """Agent ``i`` drops out (its sensor stops, its edges go): the controller and the state of
+        the remaining agents, which keep their offsets, gains and estimates.
+
+        Raises ConfigError (naming the agents, in original indices) when the remaining graph no
+        longer connects every agent to a leader."""
+        return self.remove_agent(i), state.remove_agent(i)
 
     # ---- dynamics -----------------------------------------------------------------------------
-    def _vc_step(self, q: np.ndarray, q_d: np.ndarray, qdot_d: np.ndarray, dt: float):
-        """qdot at the start and one RK4 step of (4.1) with q_d(s) = q_d + s qdot_d."""
-        def f(s: float, x: np.ndarray) -> np.ndarray:
-            return consensus_derivative(self.graph, self.gamma, x, q_d + s * qdot_d, qdot_d)
+    def _step_matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        mats = self._step_cache.get(dt)
+        if mats is None:
+            mats = consensus_step_matrices(self.graph, self.gamma, dt)
+            if len(self._step_cache) < 64:
+                self._step_cache[dt] = mats
+        return mats
 
-        k1 = f(0.0, q)
-        k2 = f(dt / 2, q + dt / 2 * k1)
-        k3 = f(dt / 2, q + dt / 2 * k2)
-        k4 = f(dt, q + dt * k3)
-        return k1, q + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    def vc_derivative(self, vc_estimates: np.ndarray, q_d, qdot_d) -> np.ndarray:
+        """(n, 3) ``dq_i/dt`` of (4.1) at the given estimates and reference."""
+        q_d = np.asarray(q_d, dtype=float)
+        qdot_d = np.asarray(qdot_d, dtype=float)
+        return self._K @ np.asarray(vc_estimates, dtype=float) + np.outer(
+            self._a, qdot_d + self.gamma * q_d)
 
     def step(self, state: FleetState, q_d, qdot_d, dt: float) -> tuple[FleetState, StepInfo]:
         """Advance the fleet by ``dt`` s towards the reference.
@@ -234,30 +338,62 @@ class FormationController:
         if state.n_agents != n:
             raise ConfigError(f"state must have {n} agents, got {state.n_agents}")
         dt = float(dt)
-        if not (np.isfinite(dt) and dt > 0):
+        if not (dt > 0 and dt < np.inf):
             raise ConfigError(f"dt must be > 0, got {dt}")
-        q_d = _frozen_array(q_d, (3,), "q_d")
-        qdot_d = _frozen_array(qdot_d, (3,), "qdot_d")
+        q_d = np.asarray(q_d, dtype=float)
+        qdot_d = np.asarray(qdot_d, dtype=float)
+        if q_d.shape != (3,) or qdot_d.shape != (3,):
+            raise ConfigError(
+                f"q_d and qdot_d must have shape (3,), got {q_d.shape} and {qdot_d.shape}")
 
+        # (4.1): qdot = K q + a c0, and its exact step with q_d(s) = q_d + s qdot_d.
         q = state.vc_estimates
-        qdot, q_next = self._vc_step(q, q_d, qdot_d, dt)
+        c0 = qdot_d + self.gamma * q_d
+        qdot = self._K @ q + np.outer(self._a, c0)
+        Phi, g0, g1 = self._step_matrices(dt)
+        q_next = Phi @ q + np.outer(g0, c0) + np.outer(g1, self.gamma * qdot_d)
 
-        r_d = self.desired_positions(q)
-        # d/dt [R(theta) off] = theta_dot * R(theta + pi/2) off
-        rdot_d = qdot[:, :2] + qdot[:, 2:3] * self.desired_positions(
-            np.column_stack([np.zeros((n, 2)), q[:, 2] + np.pi / 2]))
-        r = self.sensor_positions(state)
+        # (4.8): r_i^d = q_i,xy + R(theta_i) off_i; d/dt R off = theta_dot R(theta + pi/2) off.
+        off = self.formation.offsets
+        cq, sq = np.cos(q[:, 2]), np.sin(q[:, 2])
+        rot_x = cq * off[:, 0] - sq * off[:, 1]
+        rot_y = sq * off[:, 0] + cq * off[:, 1]
+        r_d = q[:, :2] + np.column_stack([rot_x, rot_y])
+        rdot_d = qdot[:, :2] + qdot[:, 2:3] * np.column_stack([-rot_y, rot_x])
+
+        poses = state.poses
+        d = self._d_vec
+        ch, sh = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+        r = poses[:, :2] + np.column_stack([d * ch, d * sh])
         u = rdot_d + self._J @ (r - r_d)  # (4.8) written as (4.9)
 
-        v, omega = feedback_linearise(state.poses, u, self.d)
-        v, omega, saturated = saturate_controls(v, omega, self.v_max, self.omega_max)
-        u_achieved = sensor_velocity(state.poses, np.column_stack([v, omega]), self.d)
-        poses_next = unicycle_step_numpy(state.poses, np.column_stack([v, omega]), dt)
+        # (5.6), then one common scale factor per agent for the limits (keeps u's direction).
+        v = ch * u[:, 0] + sh * u[:, 1]
+        omega = (-sh * u[:, 0] + ch * u[:, 1]) / d
+        with np.errstate(divide="ignore", invalid="ignore"):
+            scale = np.minimum(
+                np.where(np.abs(v) > self.v_max, self.v_max / np.abs(v), 1.0),
+                np.where(np.abs(omega) > self.omega_max, self.omega_max / np.abs(omega), 1.0))
+        saturated = scale < 1.0
+        v_sat, omega_sat = v * scale, omega * scale
+        u_achieved = np.column_stack([v_sat * ch - d * sh * omega_sat,
+                                      v_sat * sh + d * ch * omega_sat])
+        poses_next = unicycle_step_numpy(poses, np.column_stack([v_sat, omega_sat]), dt)
+        sensor_next = poses_next[:, :2] + d[:, None] * np.column_stack(
+            [np.cos(poses_next[:, 2]), np.sin(poses_next[:, 2])])
 
-        new_state = FleetState(poses_next, q_next, state.t + dt)
-        err = np.linalg.norm(
-            sensor_point(poses_next, self.d) - self.desired_positions(q_next), axis=1)
-        return new_state, StepInfo(v, omega, saturated, u, u_achieved, err)
+        saturation_error = np.zeros(n)
+        if saturated.any():
+            free = unicycle_step_numpy(poses[saturated], np.column_stack(
+                [v[saturated], omega[saturated]]), dt)
+            ds = d[saturated, None]
+            free_sensor = free[:, :2] + ds * np.column_stack([np.cos(free[:, 2]), np.sin(free[:, 2])])
+            saturation_error[saturated] = np.linalg.norm(free_sensor - sensor_next[saturated], axis=1)
+
+        err = np.linalg.norm(sensor_next - self.desired_positions(q_next), axis=1)
+        new_state = FleetState._trusted(poses_next, q_next, state.t + dt)
+        return new_state, StepInfo(v_sat, omega_sat, saturated, u, u_achieved, err,
+                                   saturation_error, q - q_d[None, :])
 
     def simulate(
         self,
@@ -275,4 +411,3 @@ class FormationController:
             states.append(s)
             infos.append(info)
         return Rollout(tuple(states), tuple(infos))
-

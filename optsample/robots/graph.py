@@ -178,8 +178,14 @@ class CommunicationGraph:
         smaller = CommunicationGraph(self.adjacency[np.ix_(keep, keep)], self.leaders[keep])
         bad = smaller.unreachable()
         if bad.size:
+            roots = smaller.roots()
+            if roots.size:
+                tree = (f"the remaining graph has a spanning tree, rooted at agents "
+                        f"{keep[roots].tolist()}, none of them a leader")
+            else:
+                tree = "the remaining graph has no directed spanning tree"
             raise ConfigError(
                 f"remove_agent({i}): agents {keep[bad].tolist()} (original indices) would have no "
-                f"directed path from any leader; expected the remaining graph to keep a spanning "
-                f"tree rooted at a leader")
+                f"directed path from any leader ({tree}); expected every remaining agent reachable "
+                f"from a leader")
         return smaller

@@ -217,12 +217,21 @@ def saturate_controls(
     Scaling both by the same factor keeps the direction of the sensor-point velocity (5.5), which
     is linear in (v, omega); clipping each separately would turn it.
 
+    Parameters
+    ----------
+    v : (n,) forward velocity, m/s.
+    omega : (n,) angular velocity, rad/s.
+    v_max, omega_max : limits, > 0 (inf for none); ConfigError otherwise.
+
     Returns
     -------
     v_sat : (n,) m/s.
     omega_sat : (n,) rad/s.
     saturated : (n,) bool, True where the scale factor was < 1.
     """
+    for name, limit in (("v_max", v_max), ("omega_max", omega_max)):
+        if not float(limit) > 0:
+            raise ConfigError(f"{name} must be > 0 (inf for no limit), got {limit}")
     v = np.asarray(v, dtype=float)
     omega = np.asarray(omega, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
