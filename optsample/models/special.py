@@ -1,10 +1,12 @@
 """Special functions as plain CasADi expressions (so AD and the C export carry them).
 
 CasADi has ``erf`` but neither ``erfc`` nor the exponential integral ``E1``; these are written here
-from standard series and continued fractions (Abramowitz & Stegun 5.1.11 and 5.1.22).
+from standard series and continued fractions (Abramowitz & Stegun 5.1.11, 5.1.22 and 7.1.14).
 """
 
 from __future__ import annotations
+
+import math
 
 import casadi as ca
 
@@ -14,11 +16,28 @@ _EULER_GAMMA = 0.57721566490153286061
 _SWITCH = 4.0  # series below, continued fraction above: both are accurate to ~1e-13 there
 _N_SERIES = 40
 _N_CF = 60
+_ERFC_SWITCH = 2.0  # 1 - erf(z) below (relative error < 5e-15 there), continued fraction above
+_ERFC_N_CF = 60     # depth of the erfc continued fraction: relative error < 1e-15 for z >= 2
+_INV_SQRT_PI = 1 / math.sqrt(math.pi)
 
 
 def erfc(z):
-    """Complementary error function ``1 - erf(z)`` (absolute accuracy of ``erf``)."""
-    return 1 - ca.erf(z)
+    """Complementary error function ``1 - erf(z)``, to full relative accuracy in the tail.
+
+    ``1 - erf(z)`` for ``z <= 2`` and, above, the continued fraction (A&S 7.1.14)
+    ``erfc(z) = exp(-z^2) / sqrt(pi) / (z + (1/2) / (z + 1 / (z + (3/2) / (z + ...))))``
+    evaluated backward to a fixed depth. (``1 - erf(z)`` alone loses all relative accuracy for
+    ``z > 5`` and is exactly 0 from ``z ~ 6``, which made the far field of the continuous-source
+    models, and finite differences of it, meaningless.)
+    """
+    in_direct = z <= _ERFC_SWITCH
+    zd = ca.if_else(in_direct, z, _ERFC_SWITCH)
+    zc = ca.if_else(in_direct, _ERFC_SWITCH, z)
+    f = zc
+    for k in range(_ERFC_N_CF, 0, -1):
+        f = zc + (0.5 * k) / f
+    cf = _INV_SQRT_PI * ca.exp(-zc * zc) / f
+    return ca.if_else(in_direct, 1 - ca.erf(zd), cf)
 
 
 def exp1(x):
