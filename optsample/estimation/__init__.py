@@ -18,9 +18,16 @@ from optsample.estimation.fisher import (
     parameter_scale,
     scale_fim,
 )
+from optsample.estimation.fit import METHODS, Estimator, fit, t0_upper_bound
 from optsample.estimation.prior import Prior
+from optsample.estimation.result import Estimate
 
 __all__ = [
+    "METHODS",
+    "Estimate",
+    "Estimator",
+    "fit",
+    "t0_upper_bound",
     "CRITERIA",
     "MAXIMISE",
     "Prior",
