@@ -1,0 +1,177 @@
+"""Anemotaxis: move the formation against the wind, around walls (thesis Sec. 6.2, [14]).
+
+Also the wall-avoiding step shared by the Problem 2 planners (:func:`free_segment`,
+:func:`avoid_walls`): a commanded centre velocity is turned, in steps, towards the nearest direction
+whose straight step stays in free space of the no-fly grid (walls inflated by the formation's
+size, Sec. 6.2). A formation pushed into a wall therefore slides along it instead of entering it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from optsample.errors import ConfigError
+from optsample.mission import PlanContext, PlanDecision
+from optsample.world.occupancy import OccupancyGrid
+
+__all__ = ["AnemotaxisPlanner", "avoid_walls", "free_segment", "check_free_start"]
+
+
+def _positive(name: str, value: float) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
+    return v
+
+
+def free_segment(no_fly: OccupancyGrid, a: np.ndarray, b: np.ndarray) -> bool:
+    """True when the straight segment from ``a`` to ``b`` ((2,) m each) lies in free cells of
+    ``no_fly``: points along it no more than a quarter cell apart, both ends included, are free."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    n = max(int(math.ceil(float(np.hypot(*(b - a))) / (0.25 * no_fly.spacing))), 1)
+    s = np.linspace(0.0, 1.0, n + 1)[:, None]
+    return bool(no_fly.is_free(a[None, :] + s * (b - a)[None, :]).all())
+
+
+def check_free_start(no_fly: OccupancyGrid, walls: OccupancyGrid | None, start, name: str = "start"
+                     ) -> np.ndarray:
+    """Validate a mission start (2,) m: it must lie on the grid, outside the walls and outside the
+    no-fly zone. Raises ConfigError naming the point and which test it failed."""
+    s = np.asarray(start, dtype=float).reshape(-1)
+    if s.shape != (2,) or not np.isfinite(s).all():
+        raise ConfigError(f"{name} must be a finite (x, y) position in m, got {start!r}")
+    x0, x1, y0, y1 = no_fly.extent
+    if not (x0 <= s[0] < x1 and y0 <= s[1] < y1):
+        raise ConfigError(f"{name} {s.tolist()} is outside the region [{x0}, {x1}] x [{y0}, {y1}] m")
+    if walls is not None and not walls.is_free(s)[0]:
+        raise ConfigError(f"{name} {s.tolist()} is inside a wall; expected a point in free space")
+    if not no_fly.is_free(s)[0]:
+        raise ConfigError(
+            f"{name} {s.tolist()} is in the no-fly zone (within the formation's size of a wall);"
+            " expected a point farther from the walls")
+    return s
+
+
+def avoid_walls(no_fly: OccupancyGrid, centre, velocity, dt: float, *, lookahead_m: float = 0.0,
+                turn_step_deg: float = 15.0, prefer_sign: float = 1.0) -> tuple[np.ndarray, float]:
+    """The velocity closest in direction to ``velocity`` whose step keeps the centre in free space.
+
+    Parameters
+    ----------
+    no_fly : grid of blocked cells (walls grown by the formation's size).
+    centre : (2,) current virtual-centre position, m.
+    velocity : (2,) desired velocity, m/s.
+    dt : step over which the velocity is held, s.
+    lookahead_m : the checked segment is ``|v| dt + lookahead_m`` long in the candidate direction
+        (a margin so that the formation turns before it is flush against the no-fly edge).
+    turn_step_deg : candidate directions are the desired one turned by +-k * this, k = 1, 2, ...
+    prefer_sign : +1 or -1, which way to try first at each k (keeps a sliding formation from
+        dithering between the two sides of an obstacle).
+
+    Returns
+    -------
+    (velocity (2,) m/s, turn in degrees). The velocity has the desired speed; zero velocity (and
+    turn NaN) when no direction is free. A centre that is already in a blocked cell is sent
+    towards the nearest free cell centre.
+    """
+    c = np.asarray(centre, dtype=float)
+    v = np.asarray(velocity, dtype=float)
+    speed = float(np.hypot(*v))
+    if speed == 0.0:
+        return np.zeros(2), 0.0
+    if not no_fly.is_free(c)[0]:
+        target = no_fly.project_to_free(c)[0]
+        d = target - c
+        dist = float(np.hypot(*d))
+        if dist == 0.0:
+            return np.zeros(2), math.nan
+        return d / dist * min(speed, dist / dt), math.nan
+    base = math.atan2(v[1], v[0])
+    step = math.radians(turn_step_deg)
+    n_turn = int(math.floor(math.pi / step + 1e-9))
+    sign = 1.0 if prefer_sign >= 0 else -1.0
+    turns = [0.0]
+    for k in range(1, n_turn + 1):
+        turns += [sign * k * step, -sign * k * step]
+    for turn in turns:
+        ang = base + turn
+        u = np.array([math.cos(ang), math.sin(ang)])
+        reach = speed * dt + lookahead_m
+        if free_segment(no_fly, c, c + u * reach):
+            return u * speed, math.degrees(turn)
+    # nothing free with the look-ahead: accept the shortest free step without it
+    for turn in turns:
+        ang = base + turn
+        u = np.array([math.cos(ang), math.sin(ang)])
+        if free_segment(no_fly, c, c + u * speed * dt):
+            return u * speed, math.degrees(turn)
+    return np.zeros(2), math.nan
+
+
+@dataclass(eq=False)
+class AnemotaxisPlanner:
+    """Pure anemotaxis: the centre moves against the mean wind measured at the agents.
+
+    ``v = -speed * w / |w|`` with ``w`` the mean of ``ctx.wind_at_agents``, turned by
+    :func:`avoid_walls` where that would enter the no-fly zone. Below ``wind_floor`` (m/s) the
+    wind's direction is noise: the last direction is kept (none yet: hold).
+
+    Parameters
+    ----------
+    no_fly : OccupancyGrid, walls inflated by the formation's size (Sec. 6.2).
+    speed : float, m/s.
+    dt : float, sampling time Ts in s (the step the velocity is held for).
+    wind_floor : float, m/s.
+    lookahead_m : float, see :func:`avoid_walls`.
+    turn_step_deg : float, see :func:`avoid_walls`.
+    """
+
+    no_fly: OccupancyGrid
+    speed: float
+    dt: float
+    wind_floor: float = 1e-4
+    lookahead_m: float = 1.0
+    turn_step_deg: float = 15.0
+    name: str = "anemotaxis"
+    _last_dir: np.ndarray | None = field(default=None, init=False, repr=False)
+    _sign: float = field(default=1.0, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.speed = _positive("anemotaxis.speed", self.speed)
+        self.dt = _positive("dt", self.dt)
+        if not (math.isfinite(self.wind_floor) and self.wind_floor >= 0):
+            raise ConfigError(f"anemotaxis.wind_floor must be >= 0, got {self.wind_floor!r}")
+        if not (math.isfinite(self.lookahead_m) and self.lookahead_m >= 0):
+            raise ConfigError(f"lookahead_m must be >= 0, got {self.lookahead_m!r}")
+        self.turn_step_deg = _positive("turn_step_deg", self.turn_step_deg)
+
+    def reset(self) -> None:
+        """Forget the last direction (called by ``mission`` at the start of every mission)."""
+        self._last_dir = None
+        self._sign = 1.0
+
+    def upwind_velocity(self, centre, wind_at_agents) -> tuple[np.ndarray, dict]:
+        """(velocity (2,) m/s, info) of one anemotaxis step from ``centre`` with the measured
+        winds ``wind_at_agents`` (n, 2) m/s."""
+        w = np.asarray(wind_at_agents, dtype=float).reshape(-1, 2).mean(axis=0)
+        wn = float(np.hypot(*w))
+        if wn > self.wind_floor:
+            self._last_dir = -w / wn
+        if self._last_dir is None:
+            return np.zeros(2), {"wind_speed": wn, "turn_deg": 0.0, "blocked": False}
+        v, turn = avoid_walls(self.no_fly, centre, self.speed * self._last_dir, self.dt,
+                              lookahead_m=self.lookahead_m, turn_step_deg=self.turn_step_deg,
+                              prefer_sign=self._sign)
+        if math.isfinite(turn) and turn != 0.0:
+            self._sign = math.copysign(1.0, turn)
+        return v, {"wind_speed": wn, "turn_deg": turn, "blocked": not math.isfinite(turn)}
+
+    def plan(self, ctx: PlanContext) -> PlanDecision:
+        """One anemotaxis step (the :class:`~optsample.mission.Planner` protocol)."""
+        v, info = self.upwind_velocity(ctx.centre, ctx.wind_at_agents)
+        mode = "anemotaxis" if np.any(v != 0) else "hold"
+        return PlanDecision(velocity=v, mode=mode, target=None, info=info)
