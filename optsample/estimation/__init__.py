@@ -21,12 +21,14 @@ from optsample.estimation.fisher import (
 from optsample.estimation.fit import METHODS, Estimator, fit, t0_upper_bound
 from optsample.estimation.prior import Prior
 from optsample.estimation.result import Estimate
+from optsample.estimation.start import global_start
 
 __all__ = [
     "METHODS",
     "Estimate",
     "Estimator",
     "fit",
+    "global_start",
     "t0_upper_bound",
     "CRITERIA",
     "MAXIMISE",

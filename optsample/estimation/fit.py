@@ -425,6 +425,14 @@ class Estimator:
             A = np.vstack([J, R]) if R.size else J
             b = -np.concatenate([r, R @ (z - mz)]) if R.size else -r
             grad = A.T @ (-b)
+            # in noise stds: when the predicted concentration and its change per relative
+            # change of any parameter stay below 1e-6 of the noise at every sample, the
+            # predicted plume misses the samples and the cost is flat
+            c_w = data[2].ravel() * data[1].ravel() - r
+            if np.max(np.abs(c_w)) <= 1e-6 and np.max(np.abs(J)) <= 1e-6:
+                return z, it - 1, False, ("the model predicts nothing at the samples (zero "
+                                          "Jacobian): the start does not see the plume; try "
+                                          "global_start")
             if np.max(np.abs(grad)) <= 1e-14 * (1.0 + cost):
                 return z, it - 1, True, "converged: gradient zero"
             if not lm:
