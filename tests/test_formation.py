@@ -1,0 +1,271 @@
+"""Formations of feedback-linearised unicycles following a moving virtual centre: shapes, shape
+holding with a derived tolerance, agent dropout, saturation, and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optsample.errors import ConfigError
+from optsample.robots import (
+    CommunicationGraph,
+    FleetState,
+    Formation,
+    FormationController,
+    extended_consensus_matrix,
+    saturate_controls,
+    sensor_point,
+)
+
+# ---- references for the virtual centre: q_d(t) = [x, y, heading along the path] ---------------
+
+
+def circle(t: float) -> tuple[np.ndarray, np.ndarray]:
+    """Circle of radius 15 m at 1 m/s, counter-clockwise, heading tangent (omega_c = 1/15 rad/s)."""
+    w, R = 1.0 / 15.0, 15.0
+    q = np.array([R * np.sin(w * t), R * (1 - np.cos(w * t)), w * t])
+    qdot = np.array([R * w * np.cos(w * t), R * w * np.sin(w * t), w])
+    return q, qdot
+
+
+def sine(t: float) -> tuple[np.ndarray, np.ndarray]:
+    """x = t, y = 5 sin(0.2 t) (m, t in s), heading atan(cos(0.2 t)) in (-pi/4, pi/4)."""
+    c, s = np.cos(0.2 * t), np.sin(0.2 * t)
+    q = np.array([t, 5.0 * s, np.arctan(c)])
+    qdot = np.array([1.0, c, -0.2 * s / (1.0 + c * c)])
+    return q, qdot
+
+
+def _max_second_derivatives(reference, formation: Formation, t_end: float, h: float = 1e-3):
+    """Max over [0, t_end] of |q_d''| (xy, m/s^2), |theta_d''| (rad/s^2) and of every agent's
+    |d^2/dt^2 r_i^d(q_d(t))| (m/s^2), by central differences of the analytic q_d on a 0.05 s grid."""
+    ts = np.arange(h, t_end, 0.05)
+    qs = np.array([[reference(t + s)[0] for s in (-h, 0.0, h)] for t in ts])  # (m, 3, 3)
+    acc = (qs[:, 2] - 2 * qs[:, 1] + qs[:, 0]) / h**2
+    rd = np.array([[formation.positions(q[:2], q[2]) for q in trip] for trip in qs])
+    acc_r = (rd[:, 2] - 2 * rd[:, 1] + rd[:, 0]) / h**2
+    return (np.linalg.norm(acc[:, :2], axis=1).max(), np.abs(acc[:, 2]).max(),
+            np.linalg.norm(acc_r, axis=2).max())
+
+
+CASES = {
+    "3-triangle-circle": (Formation.triangle(3.0), CommunicationGraph.chain(3), circle),
+    "4-square-sine": (Formation.square(2.5), CommunicationGraph.ring(4), sine),
+    "6-hexagon-circle": (Formation.polygon(6, 2.0), CommunicationGraph.ring(6, leaders=(0, 3)),
+                         circle),
+    "6-hexagon-sine": (Formation.polygon(6, 2.0), CommunicationGraph.complete(6), sine),
+}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_formation_follows_moving_centre_within_derived_tolerance(name):
+    """Oracle: an error bound derived from (4.9) and the zero-order hold, checked step by step.
+
+    Sensor errors e_i = r_i - r_i^d(q_i). Over one held step the sensor's velocity R(theta(s)) [v,
+    d omega] turns by omega s, so it moves dt u_i up to |u_i||omega_i| dt^2 / 2, while r_i^d moves
+    dt rdot_i^d up to A dt^2 / 2 (A = max |r_i^d''| along the reference; the O(gamma^2 |q - q_d|)
+    term from the estimates is ~1e-4 of it here). Hence e_{k+1} = (I + dt J) e_k + delta_k with
+    |delta_k,i| <= (|u_i||omega_i| + A) dt^2 / 2, and with dt (alpha_i + sum_j g_ij k_ij) <= 1 the
+    agent-wise max norm of I + dt J is <= 1 - dt alpha_min, so
+        E_{k+1} = (1 - dt alpha_min) E_k + max_i delta_k,i   bounds   max_i |e_i(t_k)|.
+    The estimates obey |q_i - q_d| <= |q_d''| dt^2 / (2 (1 - exp(-gamma dt))) (exact (4.1) step
+    with the reference extrapolated linearly over a step), so the shape error against the ideal
+    formation about q_d, |r_i - r_i^d(q_d)|, is at most E + b_xy + rho b_theta (rho = largest
+    offset). Start: sensors 0.4 m off their slots, headings 0.3 rad off.
+
+    Stated tolerance (what "holds its shape" means): after 8 s, shape error below this bound
+    evaluated with steady values (U Omega ~ A, so E_ss = A dt / alpha_min):
+    tol = A dt / alpha + b_xy + rho b_theta. dt = 0.1 s, alpha = 1, k = 0.5, gamma = 1. It is a
+    worst case: circle tol 1.1 cm (0.6 % of rho), measured ~1e-14 m (a held (v, omega) moves the
+    sensor on an exact arc, and its lag behind r_i^d(q_i) cancels the estimates' lag); sine tol
+    4.1-4.2 cm (2.3 % of rho), measured 0.6-0.7 cm. Asserted: tol < 3 % of rho, so it means
+    something."""
+    formation, graph, reference = CASES[name]
+    n, dt, t_end, alpha, gamma = formation.n_agents, 0.1, 40.0, 1.0, 1.0
+    ctrl = FormationController(formation, graph, gamma=gamma, alpha=alpha, k=0.5, d=0.3)
+    J = extended_consensus_matrix(graph, alpha, 0.5)
+    assert np.all(dt * (-np.diag(J)) <= 1.0)  # precondition of the norm bound
+
+    q0, _ = reference(0.0)
+    s0 = ctrl.initial_state(q0[:2], q0[2])
+    rng = np.random.default_rng(n)
+    push = rng.normal(size=(n, 2))
+    push *= 0.4 / np.linalg.norm(push, axis=1, keepdims=True)
+    s0 = FleetState(s0.poses + np.column_stack([push, np.full(n, 0.3)]), s0.vc_estimates)
+    roll = ctrl.simulate(s0, reference, dt, int(round(t_end / dt)))
+
+    acc_xy, acc_theta, A = _max_second_derivatives(reference, formation, t_end)
+    rho = np.linalg.norm(formation.offsets, axis=1).max()
+    b_xy = acc_xy * dt**2 / (2 * (1 - np.exp(-gamma * dt)))
+    b_theta = acc_theta * dt**2 / (2 * (1 - np.exp(-gamma * dt)))
+
+    # step-by-step envelope of the sensor errors about each agent's own r_i^d(q_i)
+    E = np.max(np.linalg.norm(ctrl.sensor_positions(s0) - ctrl.desired_positions(s0.vc_estimates),
+                              axis=1))
+    for k, info in enumerate(roll.infos):
+        speed = np.linalg.norm(info.u_desired, axis=1)
+        delta = np.max((speed * np.abs(info.omega) + A) * dt**2 / 2)
+        E = (1 - dt * alpha) * E + delta
+        assert not info.saturated.any()
+        assert info.tracking_error.max() <= E * (1 + 1e-9), (k, info.tracking_error.max(), E)
+        assert np.all(np.linalg.norm(info.vc_error[:, :2], axis=1) <= b_xy * (1 + 1e-6) + 1e-12)
+        assert np.all(np.abs(info.vc_error[:, 2]) <= b_theta * (1 + 1e-6) + 1e-12)
+
+    tol = A * dt / alpha + b_xy + rho * b_theta
+    assert tol < 0.03 * rho, (tol, rho)
+    shape_err = []
+    for s in roll.states:
+        if s.t >= 8.0:
+            q_d = reference(s.t)[0]
+            ideal = formation.positions(q_d[:2], q_d[2])
+            shape_err.append(np.linalg.norm(ctrl.sensor_positions(s) - ideal, axis=1).max())
+    assert max(shape_err) <= tol, (max(shape_err), tol)
+
+
+@pytest.mark.parametrize("kind, n, expected_side", [
+    ("triangle", 3, 3.0), ("square", 4, 2.5), ("polygon", 6, 2.0),
+])
+def test_shapes_have_analytic_side_lengths_and_centroid_at_centre(kind, n, expected_side):
+    """Oracle: analytic geometry. Triangle of side 3 and square of side 2.5 have those sides;
+    a regular hexagon's side equals its circumradius 2; each centroid is the virtual centre; and
+    positions() rotates rigidly by the heading (pairwise distances kept, (4.8))."""
+    formation = {"triangle": lambda: Formation.triangle(3.0), "square": lambda: Formation.square(2.5),
+                 "polygon": lambda: Formation.polygon(6, 2.0)}[kind]()
+    off = formation.offsets
+    assert off.shape == (n, 2)
+    sides = np.linalg.norm(off - np.roll(off, -1, axis=0), axis=1)
+    np.testing.assert_allclose(sides, expected_side, rtol=1e-12)
+    np.testing.assert_allclose(off.mean(axis=0), 0.0, atol=1e-12)
+    p = formation.positions([3.0, -1.0], 0.7)
+    np.testing.assert_allclose(p.mean(axis=0), [3.0, -1.0], atol=1e-12)
+    dist = lambda x: np.linalg.norm(x[:, None] - x[None, :], axis=2)  # noqa: E731
+    np.testing.assert_allclose(dist(p), dist(off), atol=1e-12)
+    # heading pi/2 turns "ahead" (+x in the centre frame) into +y
+    np.testing.assert_allclose(Formation.from_offsets([[1.0, 0.0]]).positions([0, 0], np.pi / 2),
+                               [[0.0, 1.0]], atol=1e-15)
+
+
+def test_line_formation_is_abreast_and_centred():
+    """Oracle: analytic, 4 agents abreast with spacing 1.5: offsets y = -2.25, -0.75, 0.75, 2.25."""
+    np.testing.assert_allclose(Formation.line(4, 1.5).offsets,
+                               [[0, -2.25], [0, -0.75], [0, 0.75], [0, 2.25]], atol=1e-15)
+
+
+def test_dropout_with_spanning_tree_left_keeps_the_rest_in_formation():
+    """Oracle: property. A hexagon on the complete graph (leader 0) runs 10 s on the circle, then
+    agent 2 drops out (its edges removed, its sensor gone). The remaining 5 keep every agent
+    reachable, so after a 0.36 m jolt at the dropout the survivors' shape error about their slots,
+    from 8 s after the
+    dropout on, stays under the same tolerance as the full formation (test above:
+    A dt / alpha + consensus bound, 1.1 cm here); the dropped agent's row is gone."""
+    formation, graph, reference = Formation.polygon(6, 2.0), CommunicationGraph.complete(6), circle
+    dt, alpha, gamma = 0.1, 1.0, 1.0
+    ctrl = FormationController(formation, graph, gamma=gamma, alpha=alpha, k=0.3, d=0.3)
+    q0, _ = reference(0.0)
+    roll = ctrl.simulate(ctrl.initial_state(q0[:2], q0[2]), reference, dt, 100)
+    ctrl5, s5 = ctrl.drop_agent(roll.states[-1], 2)
+    assert ctrl5.n_agents == 5 and s5.n_agents == 5
+    np.testing.assert_allclose(ctrl5.formation.offsets, np.delete(formation.offsets, 2, axis=0))
+    np.testing.assert_allclose(s5.poses, np.delete(roll.states[-1].poses, 2, axis=0))
+    # the dropout jolts the survivors 0.3 m off their slots; they must recover on the smaller graph
+    s5 = FleetState(s5.poses + np.array([0.3, -0.2, 0.0]), s5.vc_estimates, s5.t)
+    roll5 = ctrl5.simulate(s5, reference, dt, 200)
+    acc_xy, acc_theta, A = _max_second_derivatives(reference, formation, 30.0)
+    c = 2 * (1 - np.exp(-gamma * dt))
+    tol = A * dt / alpha + acc_xy * dt**2 / c + 2.0 * acc_theta * dt**2 / c
+    worst = 0.0
+    for s in roll5.states:
+        if s.t >= 18.0:
+            q_d = reference(s.t)[0]
+            ideal = ctrl5.formation.positions(q_d[:2], q_d[2])
+            worst = max(worst, np.linalg.norm(ctrl5.sensor_positions(s) - ideal, axis=1).max())
+    assert worst <= tol < 0.02, (worst, tol)
+
+
+def test_dropout_that_cuts_the_graph_says_which_agents_are_lost():
+    """Oracle: analytic, on a directed ring 0 -> 1 -> ... -> 5 -> 0 led by 0, agent 2 dropping out
+    leaves 3, 4, 5 without a path from the leader; the error names them and says the remaining
+    spanning tree is rooted at a non-leader (3)."""
+    ctrl = FormationController(Formation.polygon(6, 2.0), CommunicationGraph.ring(6), gamma=1.0,
+                               alpha=1.0, k=0.5, d=0.3)
+    state = ctrl.initial_state([0.0, 0.0])
+    with pytest.raises(ConfigError, match=r"agents \[3, 4, 5\] \(original indices\) would have no"):
+        ctrl.drop_agent(state, 2)
+
+
+def test_saturation_is_applied_logged_and_its_error_reported():
+    """Oracle: property. A line of 3 told to follow a straight reference at 2 m/s with v_max =
+    1 m/s: every step is saturated, |v| <= v_max, and the sensor's speed sqrt(v^2 + d^2 omega^2)
+    is at most s_max = sqrt(v_max^2 + d^2 omega_max^2), so the tracking error after T s is at
+    least (2 - s_max) T - e0: it grows, is logged, and each step's saturation_error is > 0. The
+    same run without limits has saturation_error exactly 0 and tracking error < 1e-9 m."""
+    formation, graph = Formation.line(3, 2.0), CommunicationGraph.chain(3)
+    v_max, omega_max, d, dt, T = 1.0, 0.5, 0.3, 0.05, 10.0
+    qdot = np.array([2.0, 0.0, 0.0])
+
+    def reference(t):
+        return np.array([2.0 * t, 0.0, 0.0]), qdot
+
+    limited = FormationController(formation, graph, gamma=1.0, alpha=1.0, k=0.5, d=d,
+                                  v_max=v_max, omega_max=omega_max)
+    roll = limited.simulate(limited.initial_state([0.0, 0.0]), reference, dt, int(T / dt))
+    assert roll.saturated.all()
+    assert np.all(np.abs(np.stack([i.v for i in roll.infos])) <= v_max * (1 + 1e-12))
+    assert np.all(np.abs(np.stack([i.omega for i in roll.infos])) <= omega_max * (1 + 1e-12))
+    assert np.all(roll.saturation_error > 0)
+    s_max = np.hypot(v_max, d * omega_max)
+    assert np.all(roll.tracking_error[-1] >= (2.0 - s_max) * T - 1e-9)
+    # the logged achieved velocity is (5.5) applied to the saturated controls
+    info, state = roll.infos[5], roll.states[5]
+    from optsample.robots import sensor_velocity  # noqa: PLC0415
+    np.testing.assert_allclose(
+        info.u_achieved, sensor_velocity(state.poses, np.column_stack([info.v, info.omega]), d))
+    assert np.all(np.linalg.norm(info.u_achieved, axis=1)
+                  < np.linalg.norm(info.u_desired, axis=1))
+
+    free = FormationController(formation, graph, gamma=1.0, alpha=1.0, k=0.5, d=d)
+    roll_free = free.simulate(free.initial_state([0.0, 0.0]), reference, dt, int(T / dt))
+    assert not roll_free.saturated.any()
+    assert np.all(roll_free.saturation_error == 0.0)
+    assert roll_free.tracking_error.max() < 1e-9
+
+
+def _controller(**over):
+    args = dict(formation=Formation.polygon(4, 1.0), graph=CommunicationGraph.ring(4), gamma=1.0,
+                alpha=1.0, k=0.5, d=0.3)
+    args.update(over)
+    return FormationController(**args)
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda: _controller(gamma=-1.0), r"^gamma must be > 0, got -1.0$"),
+    (lambda: _controller(gamma=0.0), r"^gamma must be > 0, got 0.0$"),
+    (lambda: _controller(alpha=-0.5), r"^alpha must be > 0, got -0.5$"),
+    (lambda: _controller(alpha=[1.0, 1.0, -2.0, 1.0]), r"^alpha\[2\] must be > 0, got -2.0$"),
+    (lambda: _controller(k=-0.1), r"^k must be > 0, got -0.1$"),
+    (lambda: _controller(k=np.eye(4)), r"^k\[0, 3\] must be > 0, got 0.0$"),  # edge 3 -> 0
+    (lambda: _controller(d=0.0), r"^d must be > 0 .*got 0.0$"),
+    (lambda: _controller(d=-0.2), r"^d must be > 0 .*got -0.2$"),
+    (lambda: _controller(v_max=-1.0), r"^v_max must be > 0 .*got -1.0$"),
+    (lambda: _controller(omega_max=0.0), r"^omega_max must be > 0 .*got 0.0$"),
+    (lambda: _controller(formation=Formation.polygon(5, 1.0)),
+     r"^formation.offsets must have one row per agent of the graph \(4\), got 5$"),
+    (lambda: _controller(graph=CommunicationGraph(np.zeros((4, 3)), np.ones(4, bool))),
+     r"^adjacency must be a square"),
+    (lambda: Formation.from_offsets([[0.0, 1.0, 2.0]]), r"^offsets must have shape \(n, 2\)"),
+    (lambda: Formation.polygon(2, 1.0), r"^n must be >= 3 for a polygon, got 2$"),
+    (lambda: Formation.triangle(-1.0), r"^size must be > 0, got -1.0$"),
+    (lambda: sensor_point(np.zeros((2, 3)), 0.0), r"^d must be > 0"),
+    (lambda: saturate_controls(np.ones(2), np.ones(2), -1.0, 1.0), r"^v_max must be > 0"),
+    (lambda: _controller().step(_controller().initial_state([0, 0]), [0, 0], [0, 0, 0], 0.1),
+     r"^q_d and qdot_d must have shape \(3,\)"),
+    (lambda: _controller().step(_controller().initial_state([0, 0]), [0, 0, 0], [0, 0, 0], 0.0),
+     r"^dt must be > 0, got 0.0$"),
+])
+def test_bad_input_raises_one_line_config_error(make, match):
+    """Oracle: specification (issue 3, DESIGN.md), negative or zero gains, d <= 0, a non-square
+    adjacency, offsets not matching the agents, bad shapes: ConfigError, one line, naming the
+    field and the value that arrived."""
+    with pytest.raises(ConfigError, match=match) as info:
+        make()
+    assert "\n" not in str(info.value)
