@@ -15,7 +15,7 @@ from optsample.errors import ConfigError
 from optsample.robots.controller import FleetState, Rollout
 from optsample.robots.unicycle import sensor_point
 
-__all__ = ["plot_formation_trajectories"]
+__all__ = ["plot_formation_trajectories", "plot_tracking_errors"]
 
 
 def plot_formation_trajectories(
@@ -78,10 +78,48 @@ def plot_formation_trajectories(
     for m in marks:
         closed = np.vstack([points[m], points[m][:1]])
         ax.plot(closed[:, 0], closed[:, 1], ":", color="0.4", lw=0.8)
+        ax.plot(centre[m, 0], centre[m, 1], "k+", ms=6)
+        ax.annotate(f"t = {states[m].t:g} s", centre[m], textcoords="offset points",
+                    xytext=(4, 4), fontsize="x-small", color="0.3")
 
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend(loc="best", fontsize="small")
     ax.set_title(f"Formation of {n} agents, t = {states[0].t:g} to {states[-1].t:g} s")
+    return ax
+
+
+def plot_tracking_errors(rollout: Rollout, ax: Axes | None = None) -> Axes:
+    """Each agent's tracking error and the part of it saturation caused, against time.
+
+    Parameters
+    ----------
+    rollout : a :class:`Rollout` with at least one step.
+    ax : axes to draw on; a new figure's axes if None.
+
+    Returns
+    -------
+    The Axes: solid lines ``StepInfo.tracking_error`` (m), dotted ``StepInfo.saturation_error`` (m)
+    where saturation acted, log scale.
+    """
+    if not isinstance(rollout, Rollout) or not rollout.infos:
+        raise ConfigError("rollout must be a Rollout with at least one step")
+    if ax is None:
+        _, ax = plt.subplots()
+    t = rollout.times[1:]
+    err = rollout.tracking_error
+    sat = rollout.saturation_error
+    colours = plt.rcParams["axes.prop_cycle"].by_key().get("color", ["C0"])
+    floor = 1e-12
+    for i in range(err.shape[1]):
+        colour = colours[i % len(colours)]
+        ax.semilogy(t, np.maximum(err[:, i], floor), color=colour, lw=1.2,
+                    label=f"agent {i} tracking error")
+        if np.any(rollout.saturated[:, i]):
+            ax.semilogy(t, np.where(rollout.saturated[:, i], np.maximum(sat[:, i], floor), np.nan),
+                        ":", color=colour, lw=1.0, label=f"agent {i} from saturation")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("error [m]")
+    ax.legend(loc="best", fontsize="small")
     return ax
