@@ -12,6 +12,7 @@ them), and exported as C.
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -20,7 +21,13 @@ import numpy as np
 
 from optsample.errors import ConfigError
 
-__all__ = ["PlumeModel", "build_model"]
+__all__ = ["PlumeModel", "build_model", "did_you_mean"]
+
+def did_you_mean(value: object, choices: Sequence[str]) -> str:
+    """``"; did you mean 'x'?"`` for the closest of ``choices`` to ``value``, or ``""``."""
+    close = difflib.get_close_matches(str(value), list(choices), n=1, cutoff=0.5)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
 
 #: A model's symbolic body: (q, theta, wind) SX columns -> SX scalar.
 Expression = Callable[[ca.SX, ca.SX, ca.SX], ca.SX]

@@ -18,12 +18,13 @@ time s. Every form is singular at the source (``d = 0``); a core radius ``r_c`` 
 from __future__ import annotations
 
 import math
+import numbers
 
 import casadi as ca
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.models.base import PlumeModel, build_model
+from optsample.models.base import PlumeModel, build_model, did_you_mean
 from optsample.models.impulse import DT_MIN
 from optsample.models.special import erfc, exp1
 
@@ -69,9 +70,10 @@ def continuous_source(form: str = "line-2d", core_radius: float = 0.5) -> PlumeM
         Regularising radius ``r_c`` in m, > 0.
     """
     if form not in CONTINUOUS_FORMS:
-        raise ConfigError(f"form must be one of {list(CONTINUOUS_FORMS)}, got {form!r}")
-    if not (isinstance(core_radius, (int, float)) and math.isfinite(core_radius)
-            and core_radius > 0):
+        raise ConfigError(f"form must be one of {list(CONTINUOUS_FORMS)}, got {form!r}"
+                          f"{did_you_mean(form, CONTINUOUS_FORMS)}")
+    if not (isinstance(core_radius, numbers.Real) and not isinstance(core_radius, bool)
+            and math.isfinite(core_radius) and core_radius > 0):
         raise ConfigError(f"core_radius must be a finite number > 0 (m), got {core_radius!r}")
     return build_model(
         name="continuous-source", param_names=PARAMS_CONTINUOUS, q_names=("x", "y", "t"),

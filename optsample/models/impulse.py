@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.models.base import PlumeModel, build_model
+from optsample.models.base import PlumeModel, build_model, did_you_mean
 
 __all__ = [
     "DT_MIN",
@@ -89,7 +89,7 @@ def _impulse_2d_body(normalisation: str, use_wind: bool):
 def _check_normalisation(normalisation: str) -> str:
     if normalisation not in NORMALISATIONS:
         raise ConfigError(f"normalisation must be one of {list(NORMALISATIONS)}, "
-                          f"got {normalisation!r}")
+                          f"got {normalisation!r}{did_you_mean(normalisation, NORMALISATIONS)}")
     return normalisation
 
 

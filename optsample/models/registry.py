@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import difflib
 import inspect
 from collections.abc import Callable
 from functools import lru_cache
 
 from optsample.errors import ConfigError
-from optsample.models.base import PlumeModel
+from optsample.models.base import PlumeModel, did_you_mean
 from optsample.models.continuous import continuous_source
 from optsample.models.impulse import advection_diffusion_2d, advection_diffusion_3d, diffusion_2d
 
@@ -45,12 +44,27 @@ def plume_model(name: str, **options) -> PlumeModel:
     ConfigError
         For an unknown name (the closest valid one is suggested) or option.
     """
-    if name not in MODELS:
-        close = difflib.get_close_matches(str(name), list(MODELS), n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ConfigError(f"model must be one of {list(MODELS)}, got {name!r}{hint}")
-    allowed = inspect.signature(MODELS[name]).parameters
+    if not isinstance(name, str) or name not in MODELS:
+        raise ConfigError(f"model must be one of {list(MODELS)}, got {name!r}"
+                          f"{did_you_mean(name, list(MODELS))}")
+    allowed = list(inspect.signature(MODELS[name]).parameters)
     for key in options:
         if key not in allowed:
-            raise ConfigError(f"model {name!r} has no option {key!r}; options are {list(allowed)}")
-    return _cached(name, tuple(sorted(options.items())))
+            raise ConfigError(f"model {name!r} has no option {key!r}; options are {allowed}"
+                              f"{did_you_mean(key, allowed)}")
+    key = tuple(sorted(options.items()))
+    try:
+        hash(key)
+    except TypeError:
+        bad = next(k for k, v in options.items() if not _hashable(v))
+        raise ConfigError(f"model {name!r} option {bad!r} must be a plain value (a string or a "
+                          f"number), got {options[bad]!r}") from None
+    return _cached(name, key)
+
+
+def _hashable(value: object) -> bool:
+    try:
+        hash(value)
+    except TypeError:
+        return False
+    return True
