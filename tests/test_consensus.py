@@ -224,3 +224,24 @@ def test_formation_error_decays_at_rate_of_slowest_eigenvalue_of_J():
     window = t >= 3.0
     rate = -np.polyfit(t[window], np.log(err[window]), 1)[0]
     assert abs(rate - slowest) <= 0.10 * slowest, (rate, slowest)
+
+
+def test_design_report_of_a_ring_and_of_a_cut_off_graph():
+    """Oracle: analytic. A directed ring of 4 with alpha = 1, k = 0.5 has the circulant
+    J = -1.5 I + 0.5 P, eigenvalues -1.5 + 0.5 exp(2 pi i m / 4) = -1, -1.5 +- 0.5i, -2; F = -gamma
+    I; dt_max = 1 / (alpha + k). The cut-off graph is reported not ok, naming [3, 4, 5], with no
+    F eigenvalues and no possible root, and without raising."""
+    from optsample.robots import design_report  # noqa: PLC0415
+
+    ctrl = FormationController(Formation.polygon(4, 1.0), CommunicationGraph.ring(4), gamma=0.7,
+                               alpha=1.0, k=0.5, d=0.3)
+    rep = ctrl.design_report()
+    want = -1.5 + 0.5 * np.exp(2j * np.pi * np.arange(4) / 4)
+    np.testing.assert_allclose(np.sort_complex(rep.J_eigenvalues), np.sort_complex(want),
+                               atol=1e-12)
+    np.testing.assert_allclose(rep.F_eigenvalues, -0.7, atol=1e-12)
+    assert rep.ok and rep.consensus_rate == pytest.approx(0.7)
+    assert rep.formation_rate == pytest.approx(1.0) and rep.dt_max == pytest.approx(1 / 1.5)
+    bad = design_report(_cut_off_graph(), 1.0, 1.0, 0.5)
+    assert not bad.ok and bad.unreachable == (3, 4, 5) and bad.roots == ()
+    assert bad.F_eigenvalues is None and "agents [3, 4, 5]" in bad.message

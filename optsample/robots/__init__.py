@@ -6,12 +6,14 @@ Chapters 4 and 5 of the thesis. Independent of the estimation code.
 from __future__ import annotations
 
 from optsample.robots.consensus import (
+    DesignReport,
     consensus_derivative,
     consensus_eigenvalues,
     consensus_error_matrix,
     consensus_linear_map,
     consensus_matrices,
     consensus_step_matrices,
+    design_report,
     extended_consensus_eigenvalues,
     extended_consensus_matrix,
 )
@@ -51,6 +53,8 @@ __all__ = [
     "consensus_error_matrix",
     "consensus_linear_map",
     "consensus_step_matrices",
+    "DesignReport",
+    "design_report",
     "extended_consensus_matrix",
     "extended_consensus_eigenvalues",
     "FleetState",

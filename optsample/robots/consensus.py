@@ -14,6 +14,8 @@ Two facts worth knowing:
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.linalg
 
@@ -27,6 +29,8 @@ __all__ = [
     "consensus_error_matrix",
     "consensus_linear_map",
     "consensus_step_matrices",
+    "DesignReport",
+    "design_report",
     "extended_consensus_matrix",
     "extended_consensus_eigenvalues",
     "check_gamma",
@@ -273,3 +277,63 @@ def consensus_step_matrices(
     big[n:2 * n, 2 * n:] = np.eye(n)
     E = scipy.linalg.expm(big * dt)
     return E[:n, :n], E[:n, n:2 * n] @ a, E[:n, 2 * n:] @ a
+
+
+@dataclass(frozen=True)
+class DesignReport:
+    """What a formation design promises, before it runs (see :func:`design_report`).
+
+    Attributes
+    ----------
+    n_agents : number of agents.
+    unreachable : agents with no directed path from any leader (empty for a valid design).
+    roots : agents that could root a directed spanning tree (empty if the graph has none).
+    F_eigenvalues : (n,) eigenvalues of F of (4.6), or None when ``I - B`` is singular.
+    J_eigenvalues : (n,) eigenvalues of J of (4.9).
+    consensus_rate : ``-max Re eig(F)`` in 1/s (slowest decay of ``q_i - q_d``); 0 if unreachable.
+    formation_rate : ``-max Re eig(J)`` in 1/s (slowest decay of ``r_i - r_i^d``).
+    dt_max : s, ``1 / max_i (alpha_i + sum_j g_ij k_ij)``: for a zero-order-hold step up to this,
+        ``I + dt J`` contracts the agent-wise max norm by ``1 - dt min(alpha)``.
+    ok : every agent reachable and both rates > 0.
+    message : one line saying so, or what is wrong.
+    """
+
+    n_agents: int
+    unreachable: tuple[int, ...]
+    roots: tuple[int, ...]
+    F_eigenvalues: np.ndarray | None
+    J_eigenvalues: np.ndarray
+    consensus_rate: float
+    formation_rate: float
+    dt_max: float
+    ok: bool
+    message: str
+
+
+def design_report(graph: CommunicationGraph, gamma: float, alpha, k) -> DesignReport:
+    """Check a design (graph, gains of (4.1) and (4.8)) without running it.
+
+    Bad gains raise ConfigError; an unreachable agent does not (the report says so).
+    """
+    gamma = check_gamma(gamma)
+    J = extended_consensus_matrix(graph, alpha, k)
+    J_eig = np.linalg.eigvals(J)
+    unreachable = tuple(int(i) for i in graph.unreachable())
+    roots = tuple(int(i) for i in graph.roots())
+    if unreachable:
+        F_eig, rate_f = None, 0.0
+    else:
+        F_eig = np.linalg.eigvals(consensus_error_matrix(graph, gamma))
+        rate_f = float(-np.max(F_eig.real))
+    rate_j = float(-np.max(J_eig.real))
+    ok = not unreachable and rate_f > 0 and rate_j > 0
+    if ok:
+        message = (f"ok: estimates decay at {rate_f:.4g} 1/s, formation errors at {rate_j:.4g} 1/s")
+    elif unreachable:
+        message = (f"agents {list(unreachable)} have no directed path from any leader "
+                   f"(leaders {np.flatnonzero(graph.leaders).tolist()}, possible roots "
+                   f"{list(roots)})")
+    else:
+        message = f"not stable: consensus rate {rate_f:.4g} 1/s, formation rate {rate_j:.4g} 1/s"
+    return DesignReport(graph.n_agents, unreachable, roots, F_eig, J_eig, rate_f, rate_j,
+                        float(1.0 / np.max(-np.diag(J))), ok, message)

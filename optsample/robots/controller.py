@@ -29,11 +29,13 @@ import numpy as np
 
 from optsample.errors import ConfigError
 from optsample.robots.consensus import (
+    DesignReport,
     check_alpha,
     check_gamma,
     check_k,
     consensus_linear_map,
     consensus_step_matrices,
+    design_report,
     extended_consensus_matrix,
 )
 from optsample.robots.formation import Formation
@@ -261,6 +263,11 @@ class FormationController:
     def J(self) -> np.ndarray:
         """(n, n) error matrix J of (4.9) (corrected diagonal), read-only copy."""
         return self._J.copy()
+
+    def design_report(self) -> DesignReport:
+        """Eigenvalues of F and J, reachability and the largest sound step: see
+        :func:`~optsample.robots.consensus.design_report`."""
+        return design_report(self.graph, self.gamma, self.alpha, self.k)
 
     # ---- state helpers ------------------------------------------------------------------------
     def initial_state(self, centre, heading: float = 0.0, t: float = 0.0) -> FleetState:
