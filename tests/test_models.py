@@ -130,6 +130,22 @@ def test_zero_before_release_with_finite_jacobian(name, options):
 
 # ------------------------------------------------------------- no NaN / inf, anywhere admissible
 
+@pytest.mark.parametrize("name,options", ALL_MODELS, ids=IDS)
+def test_far_field_underflows_cleanly(name, options):
+    """Oracle: property. Far from the plume (1e4 m, and 1e3 m a second after the release) the
+    exponential underflows: the value is 0 or subnormal-small, never NaN, and the Jacobian is
+    finite. (The hypothesis test below covers the whole admissible box; this pins the case.)
+    """
+    model = plume_model(name, **options)
+    theta, wind = _nominal(model)
+    t0 = theta[-1]
+    src = theta[list(model.param_names).index("x0"):][: model.q_dim - 1]
+    q = np.array([[*(src + 1e4), t0 + 100.0], [*(src - 1e3), t0 + 1.0], [*(src + 1e3), t0 + 1e-5]])
+    c, jac = model.value_and_jacobian(q, theta, wind)
+    assert np.all(np.isfinite(c)) and np.all(np.isfinite(jac))
+    assert np.all(c <= 1e-300)
+    assert np.any(c == 0.0)  # the underflow really happens
+
 def _spd_from(lams, angles, dim):
     if dim == 2:
         c, s = math.cos(angles[0]), math.sin(angles[0])
