@@ -40,7 +40,7 @@ from optsample.robots.consensus import (
 )
 from optsample.robots.formation import Formation
 from optsample.robots.graph import CommunicationGraph
-from optsample.robots.unicycle import sensor_point, unicycle_step_numpy
+from optsample.robots.unicycle import sensor_point
 
 __all__ = ["FleetState", "StepInfo", "FormationController", "Rollout"]
 
@@ -173,6 +173,11 @@ class Rollout:
                 else np.zeros((0, 0), dtype=bool))
 
 
+def _as_xy(z: np.ndarray) -> np.ndarray:
+    """(n,) complex -> (n, 2) [x, y] float (a copy)."""
+    return np.ascontiguousarray(z).view(np.float64).reshape(-1, 2).copy()
+
+
 def _limit(name: str, value) -> float:
     try:
         x = float(value)
@@ -215,6 +220,7 @@ class FormationController:
     _K: np.ndarray = field(init=False, repr=False)
     _a: np.ndarray = field(init=False, repr=False)
     _d_vec: np.ndarray = field(init=False, repr=False)
+    _offsets_c: np.ndarray = field(init=False, repr=False)
     _step_cache: dict = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -254,6 +260,8 @@ class FormationController:
         object.__setattr__(self, "_K", K)
         object.__setattr__(self, "_a", a)
         object.__setattr__(self, "_step_cache", {})
+        off = self.formation.offsets
+        object.__setattr__(self, "_offsets_c", off[:, 0] + 1j * off[:, 1])
 
     @property
     def n_agents(self) -> int:
@@ -355,52 +363,65 @@ class FormationController:
 
         # (4.1): qdot = K q + a c0, and its exact step with q_d(s) = q_d + s qdot_d.
         q = state.vc_estimates
-        c0 = qdot_d + self.gamma * q_d
-        qdot = self._K @ q + np.outer(self._a, c0)
+        gamma = self.gamma
+        c0 = qdot_d + gamma * q_d
+        qdot = self._K @ q + self._a[:, None] * c0[None, :]
         Phi, g0, g1 = self._step_matrices(dt)
-        q_next = Phi @ q + np.outer(g0, c0) + np.outer(g1, self.gamma * qdot_d)
+        q_next = Phi @ q + g0[:, None] * c0[None, :] + g1[:, None] * (gamma * qdot_d)[None, :]
 
-        # (4.8): r_i^d = q_i,xy + R(theta_i) off_i; d/dt R off = theta_dot R(theta + pi/2) off.
-        off = self.formation.offsets
-        cq, sq = np.cos(q[:, 2]), np.sin(q[:, 2])
-        rot_x = cq * off[:, 0] - sq * off[:, 1]
-        rot_y = sq * off[:, 0] + cq * off[:, 1]
-        r_d = q[:, :2] + np.column_stack([rot_x, rot_y])
-        rdot_d = qdot[:, :2] + qdot[:, 2:3] * np.column_stack([-rot_y, rot_x])
+        # Plane vectors as complex numbers: a rotation by theta is a product with exp(i theta).
+        # (4.8): r_i^d = q_i,xy + R(theta_i) off_i, d/dt (R off) = i theta_dot R off.
+        off = self._offsets_c
+        rot_off = np.exp(1j * q[:, 2]) * off
+        r_d = q[:, 0] + 1j * q[:, 1] + rot_off
+        rdot_d = qdot[:, 0] + 1j * qdot[:, 1] + 1j * qdot[:, 2] * rot_off
 
         poses = state.poses
         d = self._d_vec
-        ch, sh = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-        r = poses[:, :2] + np.column_stack([d * ch, d * sh])
+        heading = poses[:, 2]
+        e_heading = np.exp(1j * heading)
+        r = poses[:, 0] + 1j * poses[:, 1] + d * e_heading
         u = rdot_d + self._J @ (r - r_d)  # (4.8) written as (4.9)
 
-        # (5.6), then one common scale factor per agent for the limits (keeps u's direction).
-        v = ch * u[:, 0] + sh * u[:, 1]
-        omega = (-sh * u[:, 0] + ch * u[:, 1]) / d
+        # (5.6): v + i d omega = exp(-i theta) u; then one common scale factor per agent for the
+        # limits (keeps the direction of u, since (5.5) is linear in (v, omega)).
+        body = u * np.conj(e_heading)
+        v = body.real
+        omega = body.imag / d
         with np.errstate(divide="ignore", invalid="ignore"):
             scale = np.minimum(
                 np.where(np.abs(v) > self.v_max, self.v_max / np.abs(v), 1.0),
                 np.where(np.abs(omega) > self.omega_max, self.omega_max / np.abs(omega), 1.0))
         saturated = scale < 1.0
         v_sat, omega_sat = v * scale, omega * scale
-        u_achieved = np.column_stack([v_sat * ch - d * sh * omega_sat,
-                                      v_sat * sh + d * ch * omega_sat])
-        poses_next = unicycle_step_numpy(poses, np.column_stack([v_sat, omega_sat]), dt)
-        sensor_next = poses_next[:, :2] + d[:, None] * np.column_stack(
-            [np.cos(poses_next[:, 2]), np.sin(poses_next[:, 2])])
+        u_achieved = e_heading * (v_sat + 1j * d * omega_sat)
+
+        # exact unicycle step (5.1) for held (v, omega): chord v dt sinc(omega dt / 2) at the
+        # mid-step heading; np.sinc(x) = sin(pi x) / (pi x).
+        half = omega_sat * (dt / 2.0)
+        axis_next = (poses[:, 0] + 1j * poses[:, 1]
+                     + v_sat * dt * np.sinc(half / np.pi) * np.exp(1j * (heading + half)))
+        heading_next = heading + omega_sat * dt
+        sensor_next = axis_next + d * np.exp(1j * heading_next)
+        poses_next = np.empty((n, 3))
+        poses_next[:, 0] = axis_next.real
+        poses_next[:, 1] = axis_next.imag
+        poses_next[:, 2] = heading_next
 
         saturation_error = np.zeros(n)
         if saturated.any():
-            free = unicycle_step_numpy(poses[saturated], np.column_stack(
-                [v[saturated], omega[saturated]]), dt)
-            ds = d[saturated, None]
-            free_sensor = free[:, :2] + ds * np.column_stack([np.cos(free[:, 2]), np.sin(free[:, 2])])
-            saturation_error[saturated] = np.linalg.norm(free_sensor - sensor_next[saturated], axis=1)
+            w = saturated
+            half_free = omega[w] * (dt / 2.0)
+            free_sensor = (poses[w, 0] + 1j * poses[w, 1]
+                           + v[w] * dt * np.sinc(half_free / np.pi) * np.exp(1j * (heading[w] + half_free))
+                           + d[w] * np.exp(1j * (heading[w] + omega[w] * dt)))
+            saturation_error[w] = np.abs(free_sensor - sensor_next[w])
 
-        err = np.linalg.norm(sensor_next - self.desired_positions(q_next), axis=1)
+        r_d_next = q_next[:, 0] + 1j * q_next[:, 1] + np.exp(1j * q_next[:, 2]) * off
+        err = np.abs(sensor_next - r_d_next)
         new_state = FleetState._trusted(poses_next, q_next, state.t + dt)
-        return new_state, StepInfo(v_sat, omega_sat, saturated, u, u_achieved, err,
-                                   saturation_error, q - q_d[None, :])
+        return new_state, StepInfo(v_sat, omega_sat, saturated, _as_xy(u), _as_xy(u_achieved),
+                                   err, saturation_error, q - q_d[None, :])
 
     def simulate(
         self,
