@@ -10,6 +10,11 @@ Two facts worth knowing:
 * The diagonal of J is ``-alpha_i - sum_j g_ij k_ij`` (THESIS_NOTES.md: the thesis prints ``+``).
   With it J is diagonally dominant with a negative diagonal, so by Gershgorin every eigenvalue has
   real part ``<= -min(alpha)``.
+
+(4.1) is implicit (``qdot_j`` on its right-hand side). :func:`consensus_derivative` solves it at
+each call; :func:`consensus_linear_map` writes it once as ``qdot = K q + a (qdot_d + gamma q_d)``
+and :func:`consensus_step_matrices` gives its exact step, which the controller uses.
+:func:`design_report` gathers the eigenvalues, reachability and a sound step size.
 """
 
 from __future__ import annotations
