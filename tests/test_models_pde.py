@@ -343,7 +343,7 @@ def _as_written(form, q, theta, rc):
 def test_continuous_forms_match_their_formulas(form):
     """Oracle: the formulas as written (thesis (6.7) as printed; C&J 10.4 for the others),
     evaluated with scipy.special, at 200 points reaching the far field (eta up to 6, where
-    1 - erf would have lost all accuracy): relative 1e-12. Also: the thesis's form is exactly
+    1 - erf would have lost all accuracy): relative 1e-13. Also: the thesis's form is exactly
     2 (t - t0) times the point-3d form, so it solves no diffusion equation (its 3-D residual is
     C / (t - t0)).
     """
@@ -356,7 +356,7 @@ def test_continuous_forms_match_their_formulas(form):
         c = model.value(q[None, :], theta)[0]
         ref = _as_written(form, q[None, :], theta, rc)[0]
         worst = max(worst, abs(c / ref - 1))
-    assert worst <= 1e-12, f"{form}: relative {worst:.3g}"
+    assert worst <= 1e-13, f"{form}: relative {worst:.3g}"
     if form == "thesis":
         point = plume_model("continuous-source", form="point-3d")
         fn = _radial_terms(model)
@@ -373,8 +373,8 @@ def test_continuous_forms_match_their_formulas(form):
 def test_special_functions_match_scipy():
     """Oracle: scipy.special.erfc / exp1 and their analytic derivatives -2 exp(-z^2)/sqrt(pi),
     -exp(-x)/x. erfc on [-5, 26] (relative 1e-14: 1 - erf alone would be off by 1e-4 at 5 and
-    wholly wrong beyond 6), E1 on [1e-10, 700] (relative 2e-13: the series' cancellation just
-    below the switch at x = 4 costs ~1e-13).
+    wholly wrong beyond 6), E1 on [1e-10, 700] (relative 5e-15; the series' cancellation just
+    below its switch to the continued fraction at x = 2 costs ~2e-15).
     """
     z = ca.SX.sym("z")
     fe = ca.Function("erfc", [z], [erfc(z), ca.gradient(erfc(z), z)])
@@ -386,5 +386,5 @@ def test_special_functions_match_scipy():
     assert np.max(np.abs(dv / d_ref - 1)) <= 1e-13
     xs = np.concatenate([np.geomspace(1e-10, 1, 500), np.linspace(1, 700, 3000)])
     v, dv = (np.asarray(a).ravel() for a in fx(xs[None, :]))
-    assert np.max(np.abs(v / special.exp1(xs) - 1)) <= 2e-13
-    assert np.max(np.abs(dv / (-np.exp(-xs) / xs) - 1)) <= 2e-13
+    assert np.max(np.abs(v / special.exp1(xs) - 1)) <= 5e-15
+    assert np.max(np.abs(dv / (-np.exp(-xs) / xs) - 1)) <= 5e-15

@@ -13,7 +13,10 @@ import casadi as ca
 __all__ = ["erfc", "exp1"]
 
 _EULER_GAMMA = 0.57721566490153286061
-_SWITCH = 4.0  # series below, continued fraction above: both are accurate to ~1e-13 there
+# E1: series below, continued fraction above. At 2 the series loses ~1 digit to cancellation
+# (relative error ~2e-15) and the 60-deep continued fraction has converged to ~1e-16; the old
+# switch at 4 cost ~1e-13 (series cancellation), which central differences amplified to 7e-7.
+_SWITCH = 2.0
 _N_SERIES = 40
 _N_CF = 60
 _ERFC_SWITCH = 2.0  # 1 - erf(z) below (relative error < 5e-15 there), continued fraction above
@@ -43,7 +46,7 @@ def erfc(z):
 def exp1(x):
     """Exponential integral ``E1(x) = int_1^inf exp(-x s) / s ds`` for ``x > 0``.
 
-    Power series (A&S 5.1.11) for ``x <= 4`` and the continued fraction (A&S 5.1.22, evaluated
+    Power series (A&S 5.1.11) for ``x <= 2`` and the continued fraction (A&S 5.1.22, evaluated
     backward to a fixed depth) above; each branch sees only its own range, so no branch produces
     NaN or inf for ``x > 0``.
     """
