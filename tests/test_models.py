@@ -11,6 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import optsample
 from optsample.errors import ConfigError
 from optsample.models import MODELS, plume_model
 from optsample.world.analytic import ImpulsePlumeField
@@ -44,8 +45,7 @@ def _nominal(model):
 
 def test_public_api_names_and_shapes():
     """Oracle: the API contract (issue 2, API.md): names, param_names of (3.9), q_dim, shapes."""
-    # optsample.plume_model (issue 2) is the lead's to export from optsample/__init__.py; the
-    # subpackage is the home of the name.
+    assert optsample.plume_model is plume_model
     assert set(MODELS) == {"advection-diffusion-2d", "advection-diffusion-3d", "diffusion-2d",
                            "continuous-source"}
     m = plume_model("advection-diffusion-2d")
