@@ -37,6 +37,11 @@ def free_segment(no_fly: OccupancyGrid, a: np.ndarray, b: np.ndarray) -> bool:
     return bool(no_fly.is_free(a[None, :] + s * (b - a)[None, :]).all())
 
 
+def no_fly_free(no_fly: OccupancyGrid, xy) -> bool:
+    """True when the point (2,) m lies in a free cell of ``no_fly``."""
+    return bool(no_fly.is_free(np.asarray(xy, dtype=float))[0])
+
+
 def check_free_start(no_fly: OccupancyGrid, walls: OccupancyGrid | None, start, name: str = "start"
                      ) -> np.ndarray:
     """Validate a mission start (2,) m: it must lie on the grid, outside the walls and outside the
@@ -128,6 +133,9 @@ class AnemotaxisPlanner:
     wind_floor : float, m/s.
     lookahead_m : float, see :func:`avoid_walls`.
     turn_step_deg : float, see :func:`avoid_walls`.
+    max_turn_deg : float. A wall may turn the step by at most this much away from upwind; a
+        formation that would have to turn more (upwind runs into a wall, as at an inlet) holds
+        (mode "blocked"): sliding along the wall would no longer take it upwind.
     """
 
     no_fly: OccupancyGrid
@@ -136,6 +144,7 @@ class AnemotaxisPlanner:
     wind_floor: float = 1e-4
     lookahead_m: float = 1.0
     turn_step_deg: float = 15.0
+    max_turn_deg: float = 75.0
     name: str = "anemotaxis"
     _last_dir: np.ndarray | None = field(default=None, init=False, repr=False)
     _sign: float = field(default=1.0, init=False, repr=False)
@@ -148,6 +157,7 @@ class AnemotaxisPlanner:
         if not (math.isfinite(self.lookahead_m) and self.lookahead_m >= 0):
             raise ConfigError(f"lookahead_m must be >= 0, got {self.lookahead_m!r}")
         self.turn_step_deg = _positive("turn_step_deg", self.turn_step_deg)
+        self.max_turn_deg = _positive("anemotaxis.max_turn_deg", self.max_turn_deg)
 
     def reset(self) -> None:
         """Forget the last direction (called by ``mission`` at the start of every mission)."""
@@ -166,12 +176,15 @@ class AnemotaxisPlanner:
         v, turn = avoid_walls(self.no_fly, centre, self.speed * self._last_dir, self.dt,
                               lookahead_m=self.lookahead_m, turn_step_deg=self.turn_step_deg,
                               prefer_sign=self._sign)
+        blocked = not math.isfinite(turn) or abs(turn) > self.max_turn_deg + 1e-9
         if math.isfinite(turn) and turn != 0.0:
             self._sign = math.copysign(1.0, turn)
-        return v, {"wind_speed": wn, "turn_deg": turn, "blocked": not math.isfinite(turn)}
+        if blocked and no_fly_free(self.no_fly, centre):
+            v = np.zeros(2)
+        return v, {"wind_speed": wn, "turn_deg": turn, "blocked": bool(blocked)}
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
         """One anemotaxis step (the :class:`~optsample.mission.Planner` protocol)."""
         v, info = self.upwind_velocity(ctx.centre, ctx.wind_at_agents)
-        mode = "anemotaxis" if np.any(v != 0) else "hold"
+        mode = "blocked" if info["blocked"] else ("anemotaxis" if np.any(v != 0) else "hold")
         return PlanDecision(velocity=v, mode=mode, target=None, info=info)

@@ -231,8 +231,8 @@ class SourceSeeker:
             self._ref = None
             v, a_info = self.anemotaxis.upwind_velocity(chi, ctx.wind_at_agents)
             info.update(a_info)
-            return PlanDecision(velocity=v, mode="anemotaxis" if np.any(v != 0) else "hold",
-                                target=None, info=info)
+            mode = "blocked" if a_info["blocked"] else ("anemotaxis" if np.any(v != 0) else "hold")
+            return PlanDecision(velocity=v, mode=mode, target=None, info=info)
         self._set_mode("seek")
         new_fit = ctx.estimate is not None and ctx.estimate is not self._estimate_seen
         target = self.target_of(ctx.theta_hat, chi)
