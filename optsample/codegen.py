@@ -231,14 +231,14 @@ def rhc_planner(model: PlumeModel, n_agents: int = DEFAULT_N_AGENTS,
     ConfigError
         On an unknown option.
     """
-    from optsample.planning.horizon import HorizonPlanner
-    from optsample.robots import Formation
-
     opts = dict(RHC_DEFAULTS)
     for key, value in dict(rhc_options or {}).items():
         if key not in RHC_DEFAULTS:
             raise ConfigError(f"rhc option {key!r} is unknown; options are {list(RHC_DEFAULTS)}")
         opts[key] = value
+    from optsample.planning.horizon import HorizonPlanner
+    from optsample.robots import Formation
+
     n_ag = _positive_int("n_agents", n_agents)
     radius = float(opts["formation_radius"])
     formation = (Formation.polygon(n_ag, radius) if n_ag >= 3

@@ -1,0 +1,405 @@
+"""The C export (optsample.codegen): generated C against the Python functions it came from.
+
+The library is generated once per module (batch size 64, no osm_rhc: that one has its own file,
+test_codegen_rhc.py) and compiled with ``gcc -std=c99 -O2 -Wall`` exactly as ``--compile`` does
+(about 1-3 s here). Skipped only where there is no C compiler.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import re
+import subprocess
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from optsample.bench.codegen import plume_jac_numpy
+from optsample.codegen import (
+    CFLAGS,
+    compile_example,
+    compile_library,
+    export_functions,
+    find_compiler,
+    generate,
+    write_sources,
+)
+from optsample.errors import ConfigError
+from optsample.estimation import fisher_information, fit, logdet_spd, parameter_scale, scale_fim
+from optsample.models import plume_model
+
+pytestmark = pytest.mark.skipif(find_compiler("gcc") is None,
+                                reason="no C compiler: gcc is not on PATH (shutil.which)")
+
+TRUTH = np.array([0.07, 0.07, -0.01, 5.0e6, 80.0, 80.0, 30.0])  # Table 7.1
+BATCH = 64
+N_RANDOM = 120
+D = ctypes.POINTER(ctypes.c_double)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return plume_model("advection-diffusion-2d")
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory, model):
+    out = tmp_path_factory.mktemp("codegen")
+    ex = export_functions(model, batch_size=BATCH, n_agents=4, include_rhc=False)
+    write_sources(ex, out)
+    lib_path, lib_msgs = compile_library(out)
+    exe_path, exe_msgs = compile_example(out)
+    lib = ctypes.CDLL(str(lib_path))
+    return {"out": out, "ex": ex, "lib": lib, "lib_path": str(lib_path), "exe": exe_path,
+            "messages": lib_msgs + exe_msgs}
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(D)
+
+
+def _random_theta(rng, n):
+    """Admissible parameters scattered around Table 7.1 (det D > 0 by construction)."""
+    dxx = rng.uniform(0.03, 0.15, n)
+    dyy = rng.uniform(0.03, 0.15, n)
+    dxy = rng.uniform(-0.6, 0.6, n) * np.sqrt(dxx * dyy)
+    return np.column_stack([dxx, dyy, dxy, rng.uniform(1e6, 1e7, n), rng.uniform(60, 100, n),
+                            rng.uniform(60, 100, n), rng.uniform(0, 60, n)])
+
+
+def _random_q(rng, n, theta):
+    """Points near the source, mostly after the release, some before it (c = 0 there)."""
+    t = theta[6] + rng.uniform(-20.0, 800.0, n)
+    return np.column_stack([theta[4] + rng.normal(0, 15, n), theta[5] + rng.normal(0, 15, n), t])
+
+
+def _informative_q(rng, n, theta):
+    """Samples spread over the plume and over time (they identify every parameter, so the FIM is
+    well conditioned: D and t0 trade off unless the times differ, THESIS_NOTES.md)."""
+    t = theta[6] + rng.uniform(60.0, 700.0, n)
+    spread = np.sqrt(4 * 0.1 * (t - theta[6]))  # about the plume's 1/e radius
+    return np.column_stack([theta[4] + rng.normal(0, 1, n) * spread,
+                            theta[5] + rng.normal(0, 1, n) * spread, t])
+
+
+def _rel(a, b) -> float:
+    """max |a - b| / max |b| over all entries (shapes flattened, never broadcast)."""
+    a, b = np.asarray(a, float).reshape(-1), np.asarray(b, float).reshape(-1)
+    assert a.shape == b.shape
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
+
+
+def test_compiles_without_warnings(built):
+    """Oracle: the compiler. ``gcc -std=c99 -O2 -Wall`` on the library and the example prints no
+    warning (and no error, or the fixture would have raised)."""
+    assert "-Wall" in CFLAGS and "-std=c99" in CFLAGS and "-O2" in CFLAGS
+    assert "warning" not in built["messages"], built["messages"]
+
+
+def test_header_documents_every_function(built, model):
+    """Oracle: the header's own promise. Each exported function has a documentation block naming
+    every input and output, the wrappers are declared, and the model's sizes are macros."""
+    header = (built["out"] / "optsample_gen.h").read_text()
+    for name, f in built["ex"].functions.items():
+        block = header.split(f"/* ---- {name} ", 1)[1].split("*/", 1)[0]
+        for i in range(f.n_in()):
+            assert re.search(rf"\n \*\s+{i}\s+{f.name_in(i)}\s", block), (name, f.name_in(i))
+        for i in range(f.n_out()):
+            assert re.search(rf"\n \*\s+{i}\s+{f.name_out(i)}\s", block), (name, f.name_out(i))
+        assert f"int {name}_eval(" in header
+    assert f"#define OSM_N_PARAMS {model.n_params}" in header
+    assert f"#define OSM_BATCH_SIZE {BATCH}" in header
+    assert "#define OSM_HAS_RHC 0" in header
+    assert "osm_rhc: not exported" in header
+
+
+def test_plume_and_jacobian_match_python(built, model):
+    """Oracle: the model's CasADi functions evaluated from Python (``value_and_jacobian``) and the
+    hand-written numpy derivatives, at 120 random admissible (theta, q) pairs x 16 points; the C
+    (``osm_plume_eval`` and ``osm_plume_jac_batch`` through ctypes) agrees to 1e-12 relative,
+    Jacobian columns scaled by the parameter scale so that C0's small column counts."""
+    lib = built["lib"]
+    rng = np.random.default_rng(7)
+    thetas = _random_theta(rng, N_RANDOM)
+    wind = np.zeros(2)
+    worst = 0.0
+    for k in range(N_RANDOM):
+        th = np.ascontiguousarray(thetas[k])
+        wind = rng.uniform(-0.2, 0.2, 2)
+        q = np.ascontiguousarray(_random_q(rng, 16, th))
+        c, J = np.empty(16), np.empty((16, model.n_params))
+        assert lib.osm_plume_jac_batch(16, _ptr(q), _ptr(th), _ptr(wind), _ptr(c), _ptr(J)) == 0
+        c_py, J_py = model.value_and_jacobian(q, th, wind)
+        s = parameter_scale(model, th)
+        c_np, J_np = plume_jac_numpy(q, th, wind)
+        one = np.empty(1)
+        assert lib.osm_plume_eval(_ptr(np.ascontiguousarray(q[0])), _ptr(th), _ptr(wind),
+                                  _ptr(one)) == 0
+        worst = max(worst, _rel(c, c_py), _rel(J * s, J_py * s), _rel(one, c_py[:1]))
+        assert _rel(c_np, c_py) <= 1e-10 and _rel(J_np * s, J_py * s) <= 1e-10
+        if np.any(q[:, 2] <= th[6]):
+            assert np.all(c[q[:, 2] <= th[6]] == 0.0)
+    assert worst <= 1e-12, worst
+
+
+def test_casadi_external_loads_the_library(built):
+    """Oracle: the same CasADi Function from Python. ``casadi.external`` of each ``osm_*`` symbol
+    (CasADi's calling convention) gives the values of the Function it was generated from, to
+    1e-12 relative, at admissible inputs."""
+    rng = np.random.default_rng(3)
+    th = _random_theta(rng, 1)[0]
+    q = _random_q(rng, BATCH, th)
+    w = (rng.uniform(size=BATCH) > 0.2).astype(float)
+    y = rng.uniform(0, 50, BATCH)
+    s = parameter_scale(plume_model("advection-diffusion-2d"), th)
+    inputs = {
+        "osm_plume": [q[0], th, np.zeros(2)],
+        "osm_plume_jac": [q[0], th, np.zeros(2)],
+        "osm_fim": [q.T, th, np.zeros(2), 0.7, s, w],
+        "osm_gn_step": [th, q.T, y, w, np.zeros(2), s, 1e-3],
+    }
+    for name, args in inputs.items():
+        ext = ca.external(name, built["lib_path"])
+        ref = built["ex"].functions[name].call(args)
+        got = ext.call(args)
+        for a, b in zip(got, ref):
+            assert _rel(a, b) <= 1e-12, name
+
+
+def test_fim_matches_fisher_information(built, model):
+    """Oracle: ``optsample.estimation.fisher_information`` (6.2) scaled by ``scale_fim``, on 120
+    random weighted batches (weights in {0, 0.5, 1, 2}; a weight w is noise_std / sqrt(w), a
+    weight 0 drops the row); ``osm_fim_eval`` agrees to 1e-12 relative (Frobenius)."""
+    lib = built["lib"]
+    rng = np.random.default_rng(11)
+    thetas = _random_theta(rng, N_RANDOM)
+    worst = 0.0
+    for k in range(N_RANDOM):
+        th = np.ascontiguousarray(thetas[k])
+        q = np.ascontiguousarray(_random_q(rng, BATCH, th))
+        wind = rng.uniform(-0.2, 0.2, 2)
+        weight = rng.choice([0.0, 0.5, 1.0, 2.0], BATCH)
+        sigma = np.array([rng.uniform(0.1, 3.0)])
+        s = np.ascontiguousarray(parameter_scale(model, th))
+        F = np.empty((model.n_params, model.n_params))
+        assert lib.osm_fim_eval(_ptr(q), _ptr(th), _ptr(wind), _ptr(sigma), _ptr(s),
+                                _ptr(weight), _ptr(F)) == 0
+        keep = weight > 0
+        ref = scale_fim(fisher_information(model, q[keep], th, wind=wind,
+                                           noise_std=sigma[0] / np.sqrt(weight[keep])), s)
+        worst = max(worst, np.linalg.norm(F - ref) / np.linalg.norm(ref))
+    assert worst <= 1e-12, worst
+
+
+def _agents_fim(model, centre, offsets, t, th, wind, sigma, s):
+    q = np.column_stack([centre[0] + offsets[:, 0], centre[1] + offsets[:, 1],
+                         np.full(len(offsets), t)])
+    return scale_fim(fisher_information(model, q, th, wind=wind, noise_std=sigma), s)
+
+
+def test_logdet_fim_grad_matches_python(built, model):
+    """Oracles, at 120 random centres, times, estimates and past FIMs (informative samples plus a
+    unit prior in scaled parameters):
+
+    * the exported CasADi Function evaluated from Python: value and gradient to 1e-12 relative
+      (they agree to the last bit: same operations);
+    * ``logdet_spd`` (numpy's Cholesky of the unit-diagonal matrix, a different algorithm) of the
+      past FIM plus ``fisher_information`` of the four new samples: two backward-stable log dets
+      differ by up to about ``p eps cond(F)`` (first-order perturbation of log det), so the
+      bound is ``10 p eps cond(F)``; with cond(F) up to 1e9 here a fixed 1e-12 relative is not a
+      property of either method;
+    * central differences of the numpy value (step 1e-4 m) for the gradient, 1e-5 relative."""
+    lib = built["lib"]
+    rng = np.random.default_rng(5)
+    fn = built["ex"].functions["osm_logdet_fim_grad"]
+    offsets = np.ascontiguousarray(np.array([[4.0, 0.0], [0.0, 4.0], [-4.0, 0.0], [0.0, -4.0]]))
+    worst_v = worst_g = worst_fd = 0.0
+    for _ in range(N_RANDOM):
+        th = np.ascontiguousarray(_random_theta(rng, 1)[0])
+        t = np.array([th[6] + rng.uniform(50, 600)])
+        wind = rng.uniform(-0.05, 0.05, 2)
+        radius = np.sqrt(4 * th[0] * (t[0] - th[6]))  # the plume's 1/e radius, m
+        # within about one radius of the advected source: the new samples see the plume
+        centre = th[4:6] + wind * (t[0] - th[6]) + rng.normal(0, 0.7 * radius, 2)
+        sigma = np.array([rng.uniform(0.5, 2.0)])
+        s = np.ascontiguousarray(parameter_scale(model, th))
+        q_past = _informative_q(rng, 30, th)
+        F_past = scale_fim(fisher_information(model, q_past, th, wind=wind, noise_std=sigma[0]), s)
+        # a unit prior in scaled parameters (prior std = s); exactly symmetric, since the C reads
+        # one triangle and numpy's scale_fim is symmetric only to rounding
+        F_past = F_past + np.eye(7)
+        F_past = np.ascontiguousarray(0.5 * (F_past + F_past.T))
+        val, grad, ok = np.empty(1), np.empty(2), np.empty(1)
+        assert lib.osm_logdet_fim_grad_eval(_ptr(centre), _ptr(offsets), _ptr(t), _ptr(th),
+                                            _ptr(wind), _ptr(sigma), _ptr(s), _ptr(F_past),
+                                            _ptr(val), _ptr(grad), _ptr(ok)) == 0
+        assert ok[0] == 1.0
+
+        def value(c, F_past=F_past, t=t[0], th=th, wind=wind, sigma=sigma[0], s=s):
+            return logdet_spd(F_past + _agents_fim(model, c, offsets, t, th, wind, sigma, s))[0]
+
+        ref = value(centre)
+        F_tot = F_past + _agents_fim(model, centre, offsets, t[0], th, wind, sigma[0], s)
+        bound = 10 * 7 * np.finfo(float).eps * np.linalg.cond(F_tot)
+        worst_v = max(worst_v, abs(val[0] - ref) / bound)
+        py = fn(centre, offsets.T, t, th, wind, sigma, s, F_past)
+        worst_g = max(worst_g, _rel(grad, py[1]), abs(val[0] - float(py[0])) / abs(float(py[0])))
+        h = 1e-4
+        fd = np.array([(value(centre + h * e) - value(centre - h * e)) / (2 * h) for e in np.eye(2)])
+        worst_fd = max(worst_fd, np.linalg.norm(grad - fd) / max(np.linalg.norm(fd), 1e-8))
+    assert worst_v <= 1.0, worst_v
+    assert worst_g <= 1e-12, worst_g
+    assert worst_fd <= 1e-5, worst_fd
+
+
+def test_logdet_fim_grad_singular_is_minus_inf(built, model):
+    """Oracle: ``logdet_spd``'s convention (-inf and ok False on a singular FIM). Samples taken
+    before the release (t < t0) carry no information (c = 0 with a zero Jacobian) and there is no
+    past information: the C gives -inf, ok = 0 and a zero (finite) gradient, never NaN."""
+    lib = built["lib"]
+    th = np.ascontiguousarray(TRUTH)
+    centre, t = np.array([82.0, 79.0]), np.array([10.0])
+    offsets = np.ascontiguousarray(np.array([[4.0, 0.0], [0.0, 4.0], [-4.0, 0.0], [0.0, -4.0]]))
+    s = np.ascontiguousarray(parameter_scale(model, th))
+    zeros = np.zeros((7, 7))
+    val, grad, ok = np.empty(1), np.empty(2), np.empty(1)
+    lib.osm_logdet_fim_grad_eval(_ptr(centre), _ptr(offsets), _ptr(t), _ptr(th), _ptr(np.zeros(2)),
+                                 _ptr(np.array([1.0])), _ptr(s), _ptr(zeros), _ptr(val),
+                                 _ptr(grad), _ptr(ok))
+    ref, ref_ok = logdet_spd(_agents_fim(model, centre, offsets, 10.0, th, np.zeros(2), 1.0, s))
+    assert not ref_ok and ref == -np.inf
+    assert val[0] == -np.inf and ok[0] == 0.0
+    assert np.all(grad == 0.0)
+
+
+def _gn_step_numpy(model, th, q, y, w, wind, s, mu):
+    c, J = model.value_and_jacobian(q, th, wind)
+    Js = J * s
+    r = c - y
+    A = Js.T @ (w[:, None] * Js)
+    g = Js.T @ (w * r)
+    dz = np.linalg.solve(A + mu * np.diag(np.diag(A)), -g)
+    return th + s * dz, 0.5 * np.sum(w * r**2), g
+
+
+def test_gn_step_matches_numpy(built, model):
+    """Oracles: the exported CasADi Function from Python (1e-12 relative) and an independent numpy
+    step (``value_and_jacobian``, ``np.linalg.solve``) for the damped Gauss-Newton step at 120
+    random batches; numpy's LU and the generated Cholesky differ by rounding amplified by the
+    condition number of the normal matrix, so that comparison is at 1e-8 relative."""
+    lib = built["lib"]
+    fn = built["ex"].functions["osm_gn_step"]
+    rng = np.random.default_rng(13)
+    worst_py = worst_np = 0.0
+    for _ in range(N_RANDOM):
+        truth = _random_theta(rng, 1)[0]
+        th = np.ascontiguousarray(truth * rng.uniform(0.9, 1.1, 7))
+        q = np.ascontiguousarray(_random_q(rng, BATCH, truth))
+        y = model.value(q, truth) + rng.normal(0, 1.0, BATCH)
+        w = np.ascontiguousarray((rng.uniform(size=BATCH) > 0.1).astype(float))
+        wind = np.zeros(2)
+        s = np.ascontiguousarray(parameter_scale(model, th))
+        mu = np.array([rng.choice([0.0, 1e-3, 1.0])])
+        nxt, cost, grad, ok = np.empty(7), np.empty(1), np.empty(7), np.empty(1)
+        assert lib.osm_gn_step_eval(_ptr(th), _ptr(q), _ptr(y), _ptr(w), _ptr(wind), _ptr(s),
+                                    _ptr(mu), _ptr(nxt), _ptr(cost), _ptr(grad), _ptr(ok)) == 0
+        assert ok[0] == 1.0
+        py = fn(th, q.T, y, w, wind, s, mu)
+        worst_py = max(worst_py, _rel(nxt, py[0]), _rel(cost, py[1]), _rel(grad, py[2]))
+        ref_next, ref_cost, ref_grad = _gn_step_numpy(model, th, q, y, w, wind, s, mu[0])
+        worst_np = max(worst_np, np.max(np.abs(nxt - ref_next) / s) / max(np.max(np.abs(th / s)), 1),
+                       _rel(cost, ref_cost), _rel(grad, ref_grad))
+    assert worst_py <= 1e-12, worst_py
+    assert worst_np <= 1e-8, worst_np
+
+
+def _write_csv(path, q, y, *, nan_rows=()):
+    rows = np.column_stack([q, y])
+    lines = ["x,y,t,c"]
+    for i, r in enumerate(rows):
+        lines.append("nan,1,2,3" if i in nan_rows else ",".join(repr(float(v)) for v in r))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _parse(stdout: str) -> dict:
+    out = {}
+    for line in stdout.splitlines():
+        key, _, val = line.partition(" = ")
+        out[key.strip()] = float(val)
+    return out
+
+
+def test_example_program_fits_like_optsample_fit(built, model, tmp_path):
+    """Oracle: ``optsample.fit`` (Gauss-Newton from Python) on the same CSV from the same start.
+    60 noisy samples (sigma 1) of the Table 7.1 plume around the source, start 20% off (source
+    2% off); the example program's estimate (``osm_gn_step`` iterated) agrees with it to 1e-6
+    relative per parameter (both stop at the minimiser to within their own tolerances), and its
+    cost to 1e-9. Two NaN rows are dropped and counted."""
+    rng = np.random.default_rng(1)
+    n = 62
+    q = np.column_stack([rng.uniform(60, 100, n), rng.uniform(60, 100, n), rng.uniform(100, 600, n)])
+    y = model.value(q, TRUTH) + rng.normal(0, 1.0, n)
+    csv = tmp_path / "samples.csv"
+    _write_csv(csv, q, y, nan_rows=(3, 40))
+    th0 = TRUTH * np.array([1.2, 1.2, 1.2, 1.2, 1.02, 0.98, 1.2])
+    proc = subprocess.run([str(built["exe"]), str(csv), ",".join(repr(float(v)) for v in th0)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    res = _parse(proc.stdout)
+    assert res["converged"] == 1 and res["n_samples"] == 60 and res["n_dropped"] == 2
+    keep = np.ones(n, bool)
+    keep[[3, 40]] = False
+    est = fit(model, q[keep], y[keep], th0, noise_std=1.0, method="gauss-newton")
+    assert est.success
+    got = np.array([res[k] for k in model.param_names])
+    rel = np.abs(got - est.theta) / np.maximum(np.abs(est.theta), model.typical_scale)
+    assert np.max(rel) <= 1e-6, rel
+    assert abs(res["cost"] - est.cost) <= 1e-9 * est.cost
+
+
+def test_example_program_rejects_bad_input(built, tmp_path):
+    """Oracle: the program's documented exit status 2 and one-line message for a wrong start
+    vector and for more samples than the batch size."""
+    exe = str(built["exe"])
+    csv = tmp_path / "s.csv"
+    csv.write_text("x,y,t,c\n" + "\n".join("80,80,100,1" for _ in range(BATCH + 1)) + "\n")
+    bad = subprocess.run([exe, str(csv), "1,2,3"], capture_output=True, text=True, timeout=30)
+    assert bad.returncode == 2 and "THETA0 needs 7" in bad.stderr
+    big = subprocess.run([exe, str(csv), ",".join(["1"] * 7)], capture_output=True, text=True,
+                         timeout=30)
+    assert big.returncode == 2 and "OSM_BATCH_SIZE" in big.stderr
+
+
+def test_cli_writes_the_library_and_degrades_without_planner(tmp_path, monkeypatch, capsys):
+    """Oracle: the CLI's contract. ``optsample codegen --out DIR`` writes the C, header and
+    Makefile; when the receding-horizon planner is missing, osm_rhc is reported as not exported
+    with the reason and every other function is still written."""
+    from optsample import codegen
+    from optsample.cli import main
+
+    def missing(*args, **kwargs):
+        raise ModuleNotFoundError("No module named 'optsample.planning.horizon'",
+                                  name="optsample.planning.horizon")
+
+    monkeypatch.setattr(codegen, "rhc_planner", missing)
+    out = tmp_path / "gen"
+    assert main(["codegen", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "not exported: osm_rhc" in text and "receding-horizon planner" in text
+    header = (out / "optsample_gen.h").read_text()
+    for name in ("osm_plume", "osm_plume_jac", "osm_fim", "osm_logdet_fim_grad", "osm_gn_step"):
+        assert f"int {name}(const casadi_real** arg" in header
+    assert "#define OSM_HAS_RHC 0" in header
+    assert (out / "Makefile").exists() and (out / "optsample_gen.c").exists()
+    assert not (out / "optsample_gen_rhc.c").exists()
+
+
+def test_bad_options_raise_config_error(tmp_path):
+    """Oracle: the input rules (ConfigError naming the field and value)."""
+    with pytest.raises(ConfigError, match="batch_size must be an integer >= 1, got 0"):
+        generate(tmp_path, batch_size=0, include_rhc=False)
+    with pytest.raises(ConfigError, match="model must be one of"):
+        generate(tmp_path, model="no-such-model", include_rhc=False)
+    with pytest.raises(ConfigError, match="rhc option 'horizn' is unknown"):
+        export_functions("advection-diffusion-2d", rhc_options={"horizn": 3})
