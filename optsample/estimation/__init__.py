@@ -18,7 +18,7 @@ from optsample.estimation.fisher import (
     parameter_scale,
     scale_fim,
 )
-from optsample.estimation.fit import METHODS, Estimator, fit, t0_upper_bound
+from optsample.estimation.nls import METHODS, Estimator, fit, t0_upper_bound
 from optsample.estimation.prior import Prior
 from optsample.estimation.result import Estimate
 from optsample.estimation.start import global_start

@@ -18,7 +18,7 @@ import numpy as np
 
 from optsample.errors import ConfigError
 from optsample.estimation.fisher import noise_weights
-from optsample.estimation.fit import t0_upper_bound
+from optsample.estimation.nls import t0_upper_bound
 
 __all__ = ["global_start"]
 

@@ -35,6 +35,8 @@ from __future__ import annotations
 
 import math
 import warnings
+import weakref
+from collections import OrderedDict
 from collections.abc import Mapping
 
 import casadi as ca
@@ -136,31 +138,78 @@ def _pd_constraints(names, th):
     return g, gscale
 
 
-def _tr_step(S, Vt, uTb, delta):
-    """Minimiser of ||A d - b|| subject to ||d|| <= delta, from the thin SVD of A.
+def _tr_step(lam, V, g, delta):
+    """Minimiser of the model ``g^T d + 0.5 d^T H d`` subject to ``||d|| <= delta``.
 
-    ``d(lam) = V diag(S / (S^2 + lam)) U^T b``; lam = 0 (the minimum-norm Gauss-Newton step) when
-    that fits, otherwise lam > 0 from ``||d(lam)|| = delta`` by bisection on log(lam).
+    ``H = V diag(lam) V^T`` (the Gauss–Newton ``J^T J``, prior included). ``d(mu) =
+    -V diag(1 / (lam + mu)) V^T g``; ``mu = 0`` (the minimum-norm Gauss–Newton step, directions
+    with ``lam <= 1e-13 lam_max`` left out) when that fits, otherwise ``mu > 0`` from
+    ``||d(mu)|| = delta`` by bisection on ``log(mu)`` (Moré's trust-region subproblem).
     """
-    tol_s = 1e-13 * (S[0] if S.size else 0.0)
-    inv = np.where(S > tol_s, 1.0 / np.where(S > tol_s, S, 1.0), 0.0)
-    d = Vt.T @ (inv * uTb)
+    vg = V.T @ g
+    lam_max = float(lam[-1]) if lam.size else 0.0
+    ok = lam > 1e-13 * max(lam_max, 0.0)
+    d = -V @ np.where(ok, vg / np.where(ok, lam, 1.0), 0.0)
     if not np.isfinite(delta) or np.linalg.norm(d) <= delta:
         return d
+    lam_c = np.maximum(lam, 0.0)
 
-    def step(lam):
-        return Vt.T @ (S / (S**2 + lam) * uTb)
+    def step(mu):
+        return -V @ (vg / (lam_c + mu))
 
-    lo_l, hi_l = 1e-30, max(float(S[0]) ** 2, 1e-300) * 1e12
+    lo_m, hi_m = 1e-30, max(lam_max, 1e-300) * 1e12 + float(np.linalg.norm(g)) / max(delta, 1e-300)
     for _ in range(200):
-        mid = math.sqrt(lo_l * hi_l)
+        mid = math.sqrt(lo_m * hi_m)
         if np.linalg.norm(step(mid)) > delta:
-            lo_l = mid
+            lo_m = mid
         else:
-            hi_l = mid
-        if hi_l / lo_l < 1 + 1e-10:
+            hi_m = mid
+        if hi_m / lo_m < 1 + 1e-10:
             break
-    return step(hi_l)
+    return step(hi_m)
+
+
+#: Per-model compiled evaluation functions, shared by every Estimator of the same model.
+_TERMS_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _jit_or_vm(name, args, outs, names_in, names_out, jit):
+    """The Function JIT-compiled to C (when ``jit`` is not False and a C compiler works), else
+    CasADi's SX virtual machine. Compiled evaluation is about 3x faster (optsample bench)."""
+    if jit is not False:
+        try:
+            return ca.Function(name, args, outs, names_in, names_out,
+                               {"jit": True, "compiler": "shell",
+                                "jit_options": {"flags": ["-O2"], "verbose": False}}), True
+        except Exception:  # noqa: BLE001 - no compiler / failed build: fall back to the VM
+            if jit:
+                raise
+    return ca.Function(name, args, outs, names_in, names_out), False
+
+
+def _sample_terms(model, jit):
+    """Per-sample least-squares terms, cached per model: ``(d, z, s, wind) -> (0.5 r^2,
+    (dr/dz)^T (dr/dz), (dr/dz)^T r, (C / sigma)^2)`` with ``d = [q; y; 1 / sigma]``."""
+    key = "jit" if jit is not False else "vm"
+    per_model = _TERMS_CACHE.setdefault(model, {})
+    if key in per_model:
+        return per_model[key]
+    p = model.n_params
+    d = ca.SX.sym("d", model.q_dim + 2)
+    z = ca.SX.sym("z", p)
+    s = ca.SX.sym("s", p)
+    wind = ca.SX.sym("wind", model.wind_dim)
+    c, dc = model.jacobian_function(d[:model.q_dim], z * s, wind)
+    y, sw = d[model.q_dim], d[model.q_dim + 1]
+    r = sw * (y - c)
+    g = -sw * dc.T * s  # dr/dz, (p, 1)
+    fn = _jit_or_vm("nls_sample_terms", [d, z, s, wind],
+                    [0.5 * r**2, ca.mtimes(g, g.T), g * r, (sw * c) ** 2],
+                    ["d", "z", "s", "wind"], ["half_r2", "jtj", "jtr", "signal"], jit)
+    per_model[key] = fn
+    if key == "jit" and not fn[1]:
+        per_model["vm"] = fn
+    return fn
 
 
 class Estimator:
@@ -189,12 +238,17 @@ class Estimator:
         Detection threshold (in noise stds) for the ``t0`` bound; ``None`` disables that bound.
     ipopt_options : dict, optional
         Extra IPOPT options (``{"tol": 1e-12}``); output is silenced regardless.
+    jit : bool, optional
+        Compile the per-sample residual/Jacobian terms to C (CasADi JIT with the system's C
+        compiler; about 3x faster than CasADi's virtual machine). ``None`` (default): try, and
+        fall back to the virtual machine when no compiler works; ``False``: never. Compiled once
+        per model and process, shared by all estimators. ``compiled`` says which one is used.
     """
 
     def __init__(self, model, *, wind=None, noise_std, method: str = "gauss-newton", bounds=None,
                  prior: Prior | None = None, max_iter: int = 100, tol: float = 1e-10, scale=None,
                  hessian: str = "gauss-newton", plume_threshold: float | None = 5.0,
-                 ipopt_options: Mapping | None = None) -> None:
+                 ipopt_options: Mapping | None = None, jit: bool | None = None) -> None:
         if method not in METHODS:
             raise ConfigError(f"method must be one of {list(METHODS)}, got {method!r}")
         if hessian not in _HESSIANS:
@@ -224,6 +278,7 @@ class Estimator:
         self._prior_mean = np.zeros(p) if prior is None else np.array(prior.mean)
         self.scale = None if scale is None else self._check_scale(scale)
         self.ipopt_options = dict(ipopt_options or {})
+        self.jit = jit
         self._build()
         self._ipopt_cache: dict[int, ca.Function] = {}
 
@@ -244,13 +299,23 @@ class Estimator:
         wind = ca.SX.sym("wind", m.wind_dim)
         y = ca.SX.sym("y")
         sw = ca.SX.sym("sw")  # 1 / sigma
-        c, dc = m.jacobian_function(q, z * s, wind)
-        r = sw * (y - c)
-        dr_dz = -sw * dc * s.T
-        args, names = [q, z, s, wind, y, sw], ["q", "z", "s", "wind", "y", "sw"]
-        # one sample each; CasADi maps them over horizontally stacked samples when called
-        self._res = ca.Function("nls_residual", args, [r], names, ["r"])
-        self._resjac = ca.Function("nls_residual_jacobian", args, [r, dr_dz], names, ["r", "dr_dz"])
+        c = m.function(q, z * s, wind)
+        self._res = ca.Function("nls_residual", [q, z, s, wind, y, sw], [sw * (y - c)],
+                                ["q", "z", "s", "wind", "y", "sw"], ["r"])
+        self._terms, self.compiled = _sample_terms(m, self.jit)
+        self._map_cache: OrderedDict[int, ca.Function] = OrderedDict()
+
+    def _mapped_terms(self, n: int) -> ca.Function:
+        """The per-sample terms mapped over ``n`` samples and summed (one call per iterate)."""
+        fn = self._map_cache.get(n)
+        if fn is None:
+            fn = self._terms.map(f"nls_terms_{n}", "serial", n, [1, 2, 3], [0, 1, 2, 3])
+            self._map_cache[n] = fn
+            if len(self._map_cache) > 8:
+                self._map_cache.popitem(last=False)
+        else:
+            self._map_cache.move_to_end(n)
+        return fn
 
     def _ipopt_solver(self, n: int) -> tuple[ca.Function, int]:
         cap = 1 << max(0, int(math.ceil(math.log2(max(n, 1)))))
@@ -294,26 +359,24 @@ class Estimator:
         return solver, cap
 
     # -------------------------------------------------------------- numerics
-    def _eval(self, z, s, data, jac: bool):
+    def _objective(self, z, s, ctx):
+        """Cost, Gauss–Newton Hessian ``H = J^T J + P_z``, gradient, data cost and signal at z."""
+        fn, dmat, Pz, mz = ctx
+        half_r2, jtj, jtr, signal = fn(dmat, z, s, self.wind)
+        dm = z - mz
+        Pdm = Pz @ dm
+        c_data = float(half_r2)
+        cost = c_data + 0.5 * float(dm @ Pdm)
+        H = np.asarray(jtj) + Pz
+        g = np.asarray(jtr).reshape(-1) + Pdm
+        return cost, 0.5 * (H + H.T), g, c_data, float(signal)
+
+    def _context(self, s, data):
         qT, y, sw = data
-        if jac:
-            r, J = self._resjac(qT, z, s, self.wind, y, sw)
-            n = qT.shape[1]
-            return (np.asarray(r).reshape(-1),
-                    np.asarray(J).reshape(self.model.n_params, n, order="F").T)
-        return np.asarray(self._res(qT, z, s, self.wind, y, sw)).reshape(-1), None
-
-    def _prior_terms(self, s):
-        """Square-root factor R of the scaled prior information and the scaled mean."""
-        P = s[:, None] * self._prior_info * s[None, :]
-        lam, V = np.linalg.eigh(P)
-        keep = lam > 1e-14 * max(lam.max(), 1.0) if lam.size else lam > 0
-        R = (np.sqrt(lam[keep])[:, None] * V[:, keep].T)
-        return R, self._prior_mean / s
-
-    def _cost(self, r, z, R, mz) -> float:
-        rp = R @ (z - mz)
-        return 0.5 * (float(r @ r) + float(rp @ rp))
+        n = y.size
+        dmat = ca.DM(np.vstack([qT, y.reshape(1, -1), sw.reshape(1, -1)]))
+        Pz = s[:, None] * self._prior_info * s[None, :]
+        return self._mapped_terms(n), dmat, Pz, self._prior_mean / s
 
     # -------------------------------------------------------------- the fit
     def fit(self, q, y, theta0) -> Estimate:
@@ -386,23 +449,19 @@ class Estimator:
         m = self.model
         p = m.n_params
         theta = z * s
-        R, mz = self._prior_terms(s)
-        r, J = self._eval(z, s, data, jac=True)
-        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
+        cost, H, _g, c_data, _sig = self._objective(z, s, self._context(s, data))
+        if not (np.isfinite(cost) and np.all(np.isfinite(H))):
             ok, msg = False, msg + "; non-finite residuals at the result"
-            r = np.nan_to_num(r)
-            J = np.nan_to_num(J)
-        cost = self._cost(r, z, R, mz)
+            H = np.nan_to_num(H)
         Pz = s[:, None] * self._prior_info * s[None, :]
-        Fz_data = J.T @ J
-        cov_z = crlb(Fz_data + Pz)
-        cov = s[:, None] * cov_z * s[None, :]
-        ratio = float(r @ r) / (n - p) if n > p else np.inf
+        Fz_data = H - Pz
+        cov = s[:, None] * crlb(H) * s[None, :]
+        ratio = 2.0 * c_data / (n - p) if n > p else np.inf
         if np.isfinite(ratio) and ratio > 0:
             cov_res = s[:, None] * crlb(Fz_data / ratio + Pz) * s[None, :]
         else:
             cov_res = np.full((p, p), np.inf)
-        fim = (Fz_data + Pz) / (s[:, None] * s[None, :])
+        fim = H / (s[:, None] * s[None, :])
         return Estimate(theta=theta, covariance=cov, covariance_residual=cov_res, success=bool(ok),
                         message=msg, n_iter=int(n_iter), cost=cost, method=self.method,
                         n_samples=int(n), n_dropped=int(n_dropped), param_names=m.param_names,
@@ -412,46 +471,61 @@ class Estimator:
         return bool(np.all(z >= lo) and np.all(z <= hi) and self.model.is_admissible(z * s))
 
     def _solve_gn(self, z, s, lo, hi, data, *, lm: bool):
-        """Gauss–Newton (line search) or Levenberg–Marquardt in scaled parameters."""
-        R, mz = self._prior_terms(s)
-        r, J = self._eval(z, s, data, jac=True)
-        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
+        """Trust-region Gauss–Newton or Levenberg–Marquardt in scaled parameters."""
+        ctx = self._context(s, data)
+        n = data[1].size
+        cost, H, g, _c, signal = self._objective(z, s, ctx)
+        if not (np.isfinite(cost) and np.all(np.isfinite(H)) and np.all(np.isfinite(g))):
             return z, 0, False, "non-finite residual or Jacobian at the start"
-        cost = self._cost(r, z, R, mz)
-        lam, nu = None, 2.0
-        delta = max(float(np.linalg.norm(z)), 1.0)
         tiny = np.finfo(float).tiny
+        delta = max(float(np.linalg.norm(z)), 1.0)
+        lam = 1e-3 * max(float(np.max(np.diag(H))), tiny)
+        nu = 2.0
         for it in range(1, self.max_iter + 1):
-            A = np.vstack([J, R]) if R.size else J
-            b = -np.concatenate([r, R @ (z - mz)]) if R.size else -r
-            grad = A.T @ (-b)
-            # in noise stds: when the predicted concentration and its change per relative
-            # change of any parameter stay below 1e-6 of the noise at every sample, the
-            # predicted plume misses the samples and the cost is flat
-            c_w = data[2].ravel() * data[1].ravel() - r
-            if np.max(np.abs(c_w)) <= 1e-6 and np.max(np.abs(J)) <= 1e-6:
+            # In noise stds: when the predicted concentration and its change per relative change
+            # of any parameter stay below 1e-6 of the noise at every sample (sums below n 1e-12),
+            # the predicted plume misses the samples and the cost is flat.
+            if signal <= n * 1e-12 and np.trace(H - ctx[2]) <= n * 1e-12:
                 return z, it - 1, False, ("the model predicts nothing at the samples (zero "
                                           "Jacobian): the start does not see the plume; try "
                                           "global_start")
-            if np.max(np.abs(grad)) <= 1e-14 * (1.0 + cost):
+            if np.max(np.abs(g)) <= 1e-14 * (1.0 + cost):
                 return z, it - 1, True, "converged: gradient zero"
             if not lm:
-                # Gauss-Newton step inside a trust region (scaled inf-norm-free 2-norm radius
-                # delta): the J^T J model is only trusted near z (Moré's recipe).
-                U, S, Vt = np.linalg.svd(A, full_matrices=False)
-                uTb = U.T @ b
-                accepted = False
-                for _ in range(60):
-                    dz = _tr_step(S, Vt, uTb, delta)
-                    zt = np.clip(z + dz, lo, hi)
-                    ct = np.inf
-                    if self._admissible(zt, s, lo, hi):
-                        rt, _ = self._eval(zt, s, data, jac=False)
-                        if np.all(np.isfinite(rt)):
-                            ct = self._cost(rt, zt, R, mz)
-                    dzt = zt - z
-                    pred = -(grad @ dzt) - 0.5 * float(np.sum((A @ dzt) ** 2))
-                    rho = (cost - ct) / pred if pred > 0 else -np.inf
+                # Gauss-Newton step inside a trust region of radius delta (scaled parameters):
+                # the J^T J model is only trusted near z.
+                eig, V = np.linalg.eigh(H)
+            accepted = False
+            for _ in range(60):
+                if lm:
+                    # Levenberg's damping lam * I in the scaled parameters (all of order one,
+                    # which is what the scaling is for); lam starts at 1e-3 max diag(H)
+                    # (Nielsen) and follows his gain-ratio rule.
+                    dz = np.linalg.solve(H + lam * np.eye(H.shape[0]), -g)
+                else:
+                    dz = _tr_step(eig, V, g, delta)
+                zt = np.clip(z + dz, lo, hi)
+                ct = np.inf
+                if self._admissible(zt, s, lo, hi):
+                    # the Jacobian comes with the trial (one fused call): most trials are
+                    # accepted and then need it anyway
+                    trial = self._objective(zt, s, ctx)
+                    if np.isfinite(trial[0]) and np.all(np.isfinite(trial[1])):
+                        ct = trial[0]
+                dzt = zt - z
+                pred = -(g @ dzt) - 0.5 * float(dzt @ H @ dzt)
+                rho = (cost - ct) / pred if pred > 0 else -np.inf
+                if lm:
+                    if ct < cost and pred > 0:
+                        lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                        nu = 2.0
+                        accepted = True
+                        break
+                    lam *= nu
+                    nu *= 2.0
+                    if lam > 1e16 * max(float(np.max(np.diag(H))), 1.0):
+                        break
+                else:
                     nrm = float(np.linalg.norm(dz))
                     if rho < 0.25:
                         delta = 0.25 * nrm
@@ -462,52 +536,19 @@ class Estimator:
                         break
                     if delta <= 1e-14 * (1.0 + np.linalg.norm(z)):
                         break
-                if not accepted:
-                    gn = _tr_step(S, Vt, uTb, np.inf)
-                    pred = 0.5 * float(np.sum((A @ gn) ** 2))
-                    if pred <= 10 * self.tol * max(cost, tiny):
-                        return z, it - 1, True, "converged: no further decrease possible"
-                    return z, it - 1, False, "trust region collapsed without decreasing the cost"
-            else:
-                JtJ = A.T @ A
-                # Levenberg's damping lam * I in the scaled parameters (they are all of order
-                # one, which is what the scaling is for); lam starts at 1e-3 max diag(J^T J)
-                # (Nielsen) and follows his gain-ratio rule.
-                dd = np.ones(JtJ.shape[0])
-                if lam is None:
-                    lam = 1e-3 * max(float(np.max(np.diag(JtJ))), tiny)
-                accepted = False
-                for _ in range(60):
-                    dz = np.linalg.solve(JtJ + lam * np.diag(dd), -grad)
-                    zt = np.clip(z + dz, lo, hi)
-                    ct = np.inf
-                    if self._admissible(zt, s, lo, hi):
-                        rt, _ = self._eval(zt, s, data, jac=False)
-                        if np.all(np.isfinite(rt)):
-                            ct = self._cost(rt, zt, R, mz)
-                    dzt = zt - z
-                    pred = -(grad @ dzt) - 0.5 * float(np.sum((A @ dzt) ** 2))
-                    if ct < cost and pred > 0:
-                        rho = (cost - ct) / pred
-                        lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-                        nu = 2.0
-                        accepted = True
-                        break
-                    lam *= nu
-                    nu *= 2.0
-                    if lam > 1e16:
-                        break
-                if not accepted:
-                    gn = np.linalg.lstsq(A, b, rcond=1e-13)[0]
-                    pred = 0.5 * float(np.sum((A @ gn) ** 2))
-                    if pred <= 10 * self.tol * max(cost, tiny):
-                        return z, it - 1, True, "converged: no further decrease possible"
-                    return z, it - 1, False, "Levenberg-Marquardt could not decrease the cost"
+            if not accepted:
+                ev, Vv = np.linalg.eigh(H)
+                gn = _tr_step(ev, Vv, g, np.inf)
+                pred = -(g @ gn) - 0.5 * float(gn @ H @ gn)
+                if pred <= 10 * self.tol * max(cost, tiny):
+                    return z, it - 1, True, "converged: no further decrease possible"
+                return z, it - 1, False, ("Levenberg-Marquardt could not decrease the cost" if lm
+                                          else "trust region collapsed without decreasing the cost")
             step = zt - z
             dcost = cost - ct
-            z, cost = zt, ct
-            r, J = self._eval(z, s, data, jac=True)
-            if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
+            z = zt
+            cost, H, g, _c, signal = trial
+            if not (np.all(np.isfinite(H)) and np.all(np.isfinite(g))):
                 return z, it, False, "non-finite residual or Jacobian"
             small_step = np.max(np.abs(step)) <= 1e-4 * (1.0 + np.max(np.abs(z)))
             if (dcost <= self.tol * max(cost, tiny) and small_step) or \
