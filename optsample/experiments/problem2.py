@@ -360,9 +360,13 @@ def _background(truth: RoomTruth, cfg: dict) -> dict:
 def run(cfg: dict, ctx) -> dict:
     """Run every strategy from every start for every seed; write one figure per start and seed
     (one panel per strategy) and one .npz log per run under ``ctx.out``."""
+    from optsample.planning.anemotaxis import check_free_start
     from optsample.study import map_runs
 
     truth = room_truth(cfg["room"])
+    no_fly = truth.walls.inflate(float(cfg["no_fly"]["margin_m"]))
+    for i, st in enumerate(cfg["starts"]):  # bad starts fail before any mission runs
+        check_free_start(no_fly, truth.walls, st, name=f"starts[{i}]")
     inline = truth if ctx.workers <= 1 else None  # worker processes rebuild it from the cache
     tasks = [{"cfg": cfg, "strategy": s, "start": st, "start_index": i, "seed": seed,
               "out": str(ctx.out), "truth": inline}
