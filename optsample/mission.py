@@ -203,7 +203,8 @@ class MissionLog:
         reference_heading (m+1,) rad.
     Controls (per step)
         velocity (m, 2) commanded centre velocity (planner), velocity_applied (m, 2) after the
-        region projection, v (m, n), omega (m, n), saturated (m, n) bool, modes (m,) str,
+        region projection, v (m, n), omega (m, n) (the last control period of the step),
+        saturated (m, n) bool (in any control period of the step), modes (m,) str,
         targets (m, 2) (NaN where none), tracking_error (m, n) m, projected (m,) bool.
     Samples
         q (N, 3) [x, y, t], y (N,), sample_step (N,), sample_agent (N,), wind (m, n, 2).
@@ -385,6 +386,7 @@ def mission(
     region: Any = None,
     heading: float = 0.0,
     t_start: float = 0.0,
+    substeps: int = 10,
 ) -> MissionLog:
     """Run the closed loop of Section 6.1 / Fig. 6.1 for ``n_steps`` sampling steps.
 
@@ -412,6 +414,9 @@ def mission(
     heading : virtual-centre heading in rad, held fixed: the formation keeps its orientation, so the
         agents do not have to re-arrange each time the gradient turns.
     t_start : time of the first sample in s.
+    substeps : controller steps per sampling step (control period ``Ts / substeps``). The
+        feedback (4.8)/(5.6) is held constant over a control period, so the period must be short
+        beside ``1 / alpha`` and the turning time, or the discrete loop oscillates.
 
     Returns
     -------
@@ -434,6 +439,10 @@ def mission(
     if int(n_steps) != n_steps or n_steps < 1:
         raise ConfigError(f"n_steps must be an integer >= 1, got {n_steps}")
     n_steps = int(n_steps)
+    if int(substeps) != substeps or substeps < 1:
+        raise ConfigError(f"substeps must be an integer >= 1, got {substeps}")
+    substeps = int(substeps)
+    dt_c = Ts / substeps
     chi = np.asarray(start, dtype=float).reshape(-1)
     if chi.shape != (2,) or not np.isfinite(chi).all():
         raise ConfigError(f"start must be a finite (2,) position, got {start!r}")
@@ -543,12 +552,15 @@ def mission(
         projected.append(was_projected)
 
         # 5. consensus + feedback linearisation move the unicycles
-        q_d = np.array([chi[0], chi[1], hd])
         qdot_d = np.array([v_applied[0], v_applied[1], 0.0])
-        fleet, info = controller.step(fleet, q_d, qdot_d, Ts)
+        sat = np.zeros(n, dtype=bool)
+        for j in range(substeps):
+            c_j = chi + (j * dt_c) * v_applied
+            fleet, info = controller.step(fleet, np.array([c_j[0], c_j[1], hd]), qdot_d, dt_c)
+            sat |= np.asarray(info.saturated, dtype=bool)
         vs.append(info.v)
         oms.append(info.omega)
-        sats.append(info.saturated)
+        sats.append(sat)
         terr.append(info.tracking_error)
         chi = chi_next
 
@@ -606,8 +618,12 @@ def _fit_step(est, model, estimator, policy: FitPolicy, q, y, theta_hat, trusted
         except Exception as exc:  # noqa: BLE001 - DESIGN.md: a failing solver does not end a mission
             messages.append(f"{label}: {type(exc).__name__}: {exc}")
             continue
-        ok = bool(e.success) and model.is_admissible(np.asarray(e.theta))
-        messages.append(f"{label}: {e.message}")
+        # An estimate whose covariance is infinite is one the data cannot identify (noise
+        # fitted while the plume is out of sight): keep the previous estimate instead.
+        ok = (bool(e.success) and model.is_admissible(np.asarray(e.theta))
+              and bool(np.all(np.isfinite(np.asarray(e.covariance)))))
+        messages.append(f"{label}: {e.message}" if ok or not e.success
+                        else f"{label}: {e.message} (rejected: not identifiable)")
         if ok:
             attempts.append((float(e.cost), label, e))
     p = model.n_params
