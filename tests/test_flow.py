@@ -1,0 +1,127 @@
+"""Steady Navier–Stokes solver (optsample.world.flow) against published and exact oracles."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optsample.errors import ConfigError
+from optsample.world.flow import FlowProblem, Inlet, MovingWall, Outlet, solve_flow
+from optsample.world.occupancy import OccupancyGrid
+
+# Ghia, U., Ghia, K. N. & Shin, C. T. (1982), "High-Re solutions for incompressible flow using the
+# Navier-Stokes equations and a multigrid method", J. Comput. Phys. 48, 387-411, Table I:
+# u-velocity along the vertical line through the geometric centre of the cavity, Re = 100
+# (129 x 129 grid), lid speed 1.
+GHIA_Y = np.array([1.0000, 0.9766, 0.9688, 0.9609, 0.9531, 0.8516, 0.7344, 0.6172, 0.5000,
+                   0.4531, 0.2813, 0.1719, 0.1016, 0.0703, 0.0625, 0.0547, 0.0000])
+GHIA_U_RE100 = np.array([1.00000, 0.84123, 0.78871, 0.73722, 0.68717, 0.23151, 0.00332,
+                         -0.13641, -0.20581, -0.21090, -0.15662, -0.10150, -0.06434, -0.04775,
+                         -0.04192, -0.03717, 0.00000])
+
+
+def _cavity(n: int, scheme: str = "central"):
+    grid = OccupancyGrid((0.0, 0.0), 1.0 / n, np.zeros((n, n), dtype=bool))
+    problem = FlowProblem(grid, viscosity=1.0 / 100.0, scheme=scheme,
+                          moving_walls=(MovingWall((0.0, 1.0), (1.0, 1.0), 1.0, name="lid"),))
+    return solve_flow(problem)
+
+
+def _centreline_u(sol, n: int) -> np.ndarray:
+    """u on x = 0.5 at Ghia's y, linear between cell centres and the walls (u = 0, lid u = 1)."""
+    uc = sol.u[:, n // 2]  # faces of column n/2 lie on x = 0.5 for even n
+    y = (np.arange(n) + 0.5) / n
+    return np.interp(GHIA_Y, np.r_[0.0, y, 1.0], np.r_[0.0, uc, 1.0])
+
+
+_CAVITY_ERR: dict[int, float] = {}
+
+
+@pytest.mark.parametrize("n", [16, 32])
+def test_lid_driven_cavity_matches_ghia_re100(n):
+    """Oracle: Ghia, Ghia & Shin (1982) Table I, Re = 100, u on the vertical centreline, within
+    0.02 at all 17 points. 16 x 16 is the coarsest even grid that passes (max error 0.0188; 14 x 14
+    gives 0.024); 32 x 32 gives 0.0020. Also the discrete divergence: < 1e-8 relative."""
+    sol = _cavity(n)
+    err = np.abs(_centreline_u(sol, n) - GHIA_U_RE100)
+    _CAVITY_ERR[n] = float(err.max())
+    assert err.max() <= 0.02, f"max |u - Ghia| = {err.max():.4f} on {n} x {n}"
+    assert sol.divergence < 1e-8
+    # the primary vortex turns the flow: negative u below the centre (a property of the cavity)
+    assert _centreline_u(sol, n)[9] < -0.15
+
+
+def test_cavity_error_shrinks_with_refinement():
+    """Oracle: convergence (property): the error against Ghia on 32 x 32 is below that on 16 x 16."""
+    e = {n: _CAVITY_ERR.get(n) for n in (16, 32)}
+    for n in e:
+        if e[n] is None:
+            e[n] = float(np.abs(_centreline_u(_cavity(n), n) - GHIA_U_RE100).max())
+    assert e[32] < 0.5 * e[16]
+
+
+def test_channel_flow_is_plane_poiseuille():
+    """Oracle: the exact plane Poiseuille profile u(y) = 6 U y (H - y) / H^2 far downstream of a
+    uniform inlet (speed U) into a channel with a pressure outlet, within 0.02 U at h = H / 10
+    (observed 0.014 U, the half-cell wall treatment's O(h^2) error); the discrete profile is a
+    parabola (constant second differences, the property of fully developed flow); mass
+    conservation (outflow = inflow) to round-off."""
+    ny, nx, h = 10, 80, 0.1
+    grid = OccupancyGrid((0.0, 0.0), h, np.zeros((ny, nx), dtype=bool))
+    H, L, U = ny * h, nx * h, 1.0
+    problem = FlowProblem(grid, viscosity=0.1, scheme="central",
+                          inlets=(Inlet((0.0, 0.0), (0.0, H), U),),
+                          outlets=(Outlet((L, 0.0), (L, H)),))
+    sol = solve_flow(problem)
+    y = (np.arange(ny) + 0.5) * h
+    exact = 6 * U * y * (H - y) / H**2
+    prof = sol.u[:, int(0.7 * nx)]
+    d2 = np.diff(prof, 2)
+    assert np.ptp(d2) < 1e-6 * U
+    assert np.max(np.abs(prof - exact)) < 0.02 * U
+    assert abs(sol.u[:, -1].sum() * h - U * H) < 1e-12
+    assert sol.divergence < 1e-8
+
+
+def test_flow_around_wall_is_divergence_free_and_symmetric():
+    """Oracle: mirror symmetry (property). A channel symmetric about y = H/2 with a centred baffle
+    gives u(y) = u(H - y) and v(y) = -v(H - y); the discrete divergence is < 1e-8 relative."""
+    ny, nx, h = 12, 30, 1.0
+    blocked = np.zeros((ny, nx), dtype=bool)
+    blocked[4:8, 10:12] = True
+    grid = OccupancyGrid((0.0, 0.0), h, blocked)
+    problem = FlowProblem(grid, viscosity=0.2, scheme="hybrid",
+                          inlets=(Inlet((0.0, 0.0), (0.0, ny * h), 0.5),),
+                          outlets=(Outlet((nx * h, 0.0), (nx * h, ny * h)),))
+    sol = solve_flow(problem)
+    assert sol.divergence < 1e-8
+    np.testing.assert_allclose(sol.u, sol.u[::-1, :], atol=1e-10)
+    np.testing.assert_allclose(sol.v, -sol.v[::-1, :], atol=1e-10)
+    c = sol.cell_velocity()
+    assert np.all(c[blocked] == 0)
+
+
+def test_inlet_not_on_boundary_is_config_error():
+    """Oracle: the contract (bad input): an inlet inside the domain is a ConfigError naming it."""
+    grid = OccupancyGrid((0.0, 0.0), 1.0, np.zeros((10, 10), dtype=bool))
+    problem = FlowProblem(grid, viscosity=0.1, inlets=(Inlet((5.0, 2.0), (5.0, 4.0), 1.0),),
+                          outlets=(Outlet((10.0, 0.0), (10.0, 10.0)),))
+    with pytest.raises(ConfigError, match=r"inlets\[0\] must lie on the outer boundary"):
+        solve_flow(problem)
+
+
+def test_opening_narrower_than_grid_is_config_error():
+    """Oracle: the contract (bad input): an inlet that covers no cell centre at this spacing."""
+    grid = OccupancyGrid((0.0, 0.0), 1.0, np.zeros((10, 10), dtype=bool))
+    problem = FlowProblem(grid, viscosity=0.1, inlets=(Inlet((0.0, 2.1), (0.0, 2.4), 1.0),),
+                          outlets=(Outlet((10.0, 0.0), (10.0, 10.0)),))
+    with pytest.raises(ConfigError, match="too coarse|refine the grid"):
+        solve_flow(problem)
+
+
+def test_closed_box_with_inlet_and_no_outlet_is_config_error():
+    """Oracle: mass conservation (contract): inflow into a closed box has no steady solution."""
+    grid = OccupancyGrid((0.0, 0.0), 1.0, np.zeros((8, 8), dtype=bool))
+    problem = FlowProblem(grid, viscosity=0.1, inlets=(Inlet((0.0, 2.0), (0.0, 5.0), 1.0),))
+    with pytest.raises(ConfigError, match="no outlet"):
+        solve_flow(problem)
