@@ -218,3 +218,14 @@ def test_bad_inputs(model, data):
         fit(model, q, y, dict(zip(model.param_names[:6], TRUTH)), noise_std=NOISE)
     with pytest.raises(ConfigError, match=r"q must be an \(n, 3\) array"):
         fit(model, q[:, :2], y, _start(), noise_std=NOISE)
+
+
+def test_compiled_and_virtual_machine_terms_agree(model, data, fits):
+    """Oracle: second method. The JIT-compiled per-sample terms and CasADi's virtual machine
+    (jit=False) evaluate the same expression: same estimate to 1e-10, same cost to 1e-12."""
+    q, y = data
+    vm = Estimator(model, noise_std=NOISE, jit=False)
+    assert not vm.compiled
+    est = vm.fit(q, y, _start())
+    np.testing.assert_allclose(est.theta, fits["gauss-newton"].theta, rtol=1e-10)
+    assert est.cost == pytest.approx(fits["gauss-newton"].cost, rel=1e-12)

@@ -5,7 +5,9 @@ in a 40 m square around the source, 100..1000 s, noise std 0.5), start 20% above
 (Table 7.1's "twenty percent away", applied to the source position too).
 
 * CasADi: :class:`optsample.estimation.Estimator` (trust-region Gauss–Newton, exact AD
-  Jacobian), built once, timed per fit.
+  Jacobian), built once, timed per fit; with its per-sample terms JIT-compiled to C (default when
+  a C compiler works) and on CasADi's virtual machine (``jit=False``). The one-off ``fit()``
+  call (graphs built each time; the JIT code is cached per model) is timed too.
 * Baseline: ``scipy.optimize.least_squares`` (trf) on the same residuals ``(y - C) / sigma``
   (evaluated by the same CasADi model function), its default 2-point finite-difference Jacobian,
   default tolerances, and ``x_scale = |theta0|`` (without a scale it stalls far from the minimum
@@ -49,8 +51,10 @@ def run(quick: bool = False) -> dict:
 
     est = Estimator(model, noise_std=NOISE, method="gauss-newton")
     gn = est.fit(q, y, theta0)
-    t_gn, _ = median_time(lambda: est.fit(q, y, theta0), repeat)
-    t_gn_build, _ = median_time(lambda: fit(model, q, y, theta0, noise_std=NOISE), max(3, repeat // 3))
+    est_vm = Estimator(model, noise_std=NOISE, method="gauss-newton", jit=False)
+    gn_vm = est_vm.fit(q, y, theta0)
+    est_lm = Estimator(model, noise_std=NOISE, method="levenberg-marquardt")
+    lm = est_lm.fit(q, y, theta0)
 
     n_res = [0]
 
@@ -65,9 +69,21 @@ def run(quick: bool = False) -> dict:
     n_res[0] = 0
     scipy_fit()
     nfev_total = n_res[0]
-    t_sp, _ = median_time(scipy_fit, repeat)
+    # interleaved, so that a change of load on a shared machine hits both sides alike; the
+    # ratio is the median of the per-round ratios
+    t_gn_all, t_vm_all, t_sp_all, t_lm_all = [], [], [], []
+    for _ in range(repeat):
+        t_gn_all.append(median_time(lambda: est.fit(q, y, theta0), 1, warmup=0)[0])
+        t_vm_all.append(median_time(lambda: est_vm.fit(q, y, theta0), 1, warmup=0)[0])
+        t_sp_all.append(median_time(scipy_fit, 1, warmup=0)[0])
+        t_lm_all.append(median_time(lambda: est_lm.fit(q, y, theta0), 1, warmup=0)[0])
+    t_gn, t_vm, t_sp = (float(np.median(v)) for v in (t_gn_all, t_vm_all, t_sp_all))
+    ratio = float(np.median(np.array(t_sp_all) / np.array(t_gn_all)))
+    ratio_vm = float(np.median(np.array(t_sp_all) / np.array(t_vm_all)))
+    ratio_lm = float(np.median(np.array(t_sp_all) / np.array(t_lm_all)))
+    t_gn_build, _ = median_time(lambda: fit(model, q, y, theta0, noise_std=NOISE), 3, warmup=0)
 
-    rel_cost = abs(gn.cost - sp.cost) / abs(sp.cost)
+    rel_cost = max(abs(e.cost - sp.cost) for e in (gn, gn_vm, lm)) / abs(sp.cost)
     rel_theta = float(np.max(np.abs(gn.theta - sp.x) / np.abs(sp.x)))
 
     n_eval = 20_000 if quick else 100_000
@@ -82,13 +98,20 @@ def run(quick: bool = False) -> dict:
         "start": "20% above every Table 7.1 parameter",
         "gn_success": bool(gn.success),
         "gn_iterations": int(gn.n_iter),
+        "gn_compiled_c": bool(est.compiled),
         "gn_fit_median_s": t_gn,
-        "gn_fit_incl_graph_build_median_s": t_gn_build,
+        "gn_fit_casadi_vm_no_jit_median_s": t_vm,
+        "gn_fit_oneoff_fit_call_median_s": t_gn_build,
         "scipy_lsq_fd_median_s": t_sp,
         "scipy_lsq_nfev_per_fit_incl_fd": int(nfev_total),
         "scipy_lsq_status": int(sp.status),
-        "speedup_scipy_over_gn": t_sp / t_gn,
+        "speedup_scipy_over_gn": ratio,
+        "speedup_scipy_over_gn_no_jit": ratio_vm,
+        "lm_iterations": int(lm.n_iter),
+        "lm_fit_median_s": float(np.median(t_lm_all)),
+        "speedup_scipy_over_lm": ratio_lm,
         "speedup_target": 10.0,
+        "speedup_target_met": bool(ratio >= 10.0),
         "gn_final_cost": float(gn.cost),
         "scipy_final_cost": float(sp.cost),
         "final_cost_rel_diff": float(rel_cost),

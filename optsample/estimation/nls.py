@@ -152,21 +152,23 @@ def _tr_step(lam, V, g, delta):
     d = -V @ np.where(ok, vg / np.where(ok, lam, 1.0), 0.0)
     if not np.isfinite(delta) or np.linalg.norm(d) <= delta:
         return d
+    # secular equation in the eigenbasis: phi(mu) = 1/||d(mu)|| - 1/delta is concave and
+    # increasing, so Newton from the left (||d|| > delta) converges monotonically
     lam_c = np.maximum(lam, 0.0)
-
-    def step(mu):
-        return -V @ (vg / (lam_c + mu))
-
-    lo_m, hi_m = 1e-30, max(lam_max, 1e-300) * 1e12 + float(np.linalg.norm(g)) / max(delta, 1e-300)
-    for _ in range(200):
-        mid = math.sqrt(lo_m * hi_m)
-        if np.linalg.norm(step(mid)) > delta:
-            lo_m = mid
-        else:
-            hi_m = mid
-        if hi_m / lo_m < 1 + 1e-10:
+    a2 = vg * vg
+    mu = max(1e-300, -float(lam.min()) if lam.size else 0.0)
+    for _ in range(100):
+        den = lam_c + mu
+        n2 = float(np.sum(a2 / den**2))
+        nrm = math.sqrt(n2)
+        if abs(nrm - delta) <= 1e-10 * delta:
             break
-    return step(hi_m)
+        dphi = float(np.sum(a2 / den**3)) / (nrm**3)
+        mu_new = mu - (1.0 / nrm - 1.0 / delta) / dphi
+        if not mu_new > mu:
+            break
+        mu = mu_new
+    return -V @ (vg / (lam_c + mu))
 
 
 #: Per-model compiled evaluation functions, shared by every Estimator of the same model.
