@@ -276,6 +276,7 @@ def _rhc_function(model: PlumeModel, n_agents: int, rhc_options
     info["layout"] = planner.parameter_layout()
     info["offsets"] = np.asarray(planner.formation.offsets).tolist()
     info["n_g"] = int(fn.sparsity_in("lbg").numel())
+    info["region_margin"] = float(planner.margin + planner.radius)
     return fn, "", info
 
 
@@ -466,9 +467,9 @@ def _doc_block(name: str, f: ca.Function, ex: ExportedFunctions) -> str:
         "p": "parameters, layout below (OSM_RHC_P_*)",
         "lbx": "lower bounds of the controls: [-v_max, -omega_max] repeated N times",
         "ubx": "upper bounds of the controls: [v_max, omega_max] repeated N times",
-        "lbg": "lower bounds of g: [X_min + m, Y_min + m] per step (region, m = formation radius"
-               " + margin)",
-        "ubg": "upper bounds of g: [X_max - m, Y_max - m] per step",
+        "lbg": "lower bounds of g: [x_min + M, y_min + M] per step, M = OSM_RHC_REGION_MARGIN"
+               " (the formation's radius: every agent stays inside the region)",
+        "ubg": "upper bounds of g: [x_max - M, y_max - M] per step",
         "lam_x0": "initial multipliers of the control bounds (zeros)",
         "lam_g0": "initial multipliers of the constraints (zeros)",
         "x": "the optimal controls, same layout as x0; apply the first [v_1, omega_1]",
@@ -689,7 +690,9 @@ def _rhc_macros(ex: ExportedFunctions) -> str:
     lines = [f"#define OSM_RHC_HORIZON {int(info['horizon'])}",
              f"#define OSM_RHC_TS {float(info['Ts'])!r}",
              f"#define OSM_RHC_N_X {2 * int(info['horizon'])}",
-             f"#define OSM_RHC_N_G {int(info['n_g'])}"]
+             f"#define OSM_RHC_N_G {int(info['n_g'])}",
+             "/* lbg/ubg of the region [x_min, x_max] x [y_min, y_max]: x_min + M ... x_max - M */",
+             f"#define OSM_RHC_REGION_MARGIN {float(info['region_margin'])!r}"]
     lay = info["layout"]
     lines.append(f"#define OSM_RHC_N_P {max(b for _, b in lay.values())}")
     for key, (a, _) in lay.items():
@@ -941,12 +944,22 @@ def generate(out: str | os.PathLike = "codegen_out", *,
 
 
 def cli_codegen(args) -> int:
-    """``optsample codegen [--out DIR] [--compile] [--model NAME]`` (optional ``--batch-size``,
-    ``--n-agents`` when the parser has them)."""
+    """``optsample codegen [--out DIR] [--compile] [--model NAME]``.
+
+    Also reads ``args.batch_size``, ``args.n_agents``, ``args.rhc_horizon`` and ``args.no_rhc``
+    when the parser defines them (defaults :data:`DEFAULT_BATCH_SIZE`, :data:`DEFAULT_N_AGENTS`,
+    ``RHC_DEFAULTS["horizon"]``, osm_rhc exported).
+    """
     batch = getattr(args, "batch_size", None) or DEFAULT_BATCH_SIZE
     agents = getattr(args, "n_agents", None) or DEFAULT_N_AGENTS
+    horizon = getattr(args, "rhc_horizon", None)
+    include_rhc = not getattr(args, "no_rhc", False)
+    rhc_options = {"horizon": horizon} if horizon else None
+    if args.compile and include_rhc:
+        print("optsample codegen: compiling; osm_rhc alone takes about a minute (-O1)",
+              flush=True)
     res = generate(args.out, model=args.model, batch_size=batch, n_agents=agents,
-                   compile=bool(args.compile))
+                   compile=bool(args.compile), include_rhc=include_rhc, rhc_options=rhc_options)
     print(f"wrote {', '.join(p.name for p in res.files)} to {res.out} "
           f"(model {res.model}, batch size N = {res.batch_size}, agents A = {res.n_agents})")
     print(f"functions: {', '.join(res.functions)}")

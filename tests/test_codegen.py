@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ctypes
 import re
+import shutil
 import subprocess
 
 import casadi as ca
@@ -403,3 +404,18 @@ def test_bad_options_raise_config_error(tmp_path):
         generate(tmp_path, model="no-such-model", include_rhc=False)
     with pytest.raises(ConfigError, match="rhc option 'horizn' is unknown"):
         export_functions("advection-diffusion-2d", rhc_options={"horizn": 3})
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="no make on PATH")
+def test_makefile_builds_library_and_example(tmp_path, model):
+    """Oracle: the Makefile's own targets. ``make`` in a freshly generated folder builds
+    liboptsample_gen.so and example_fit with the documented flags, without warnings, and the
+    example runs (usage message, exit status 2, when called without arguments)."""
+    generate(tmp_path, model=model, batch_size=16, include_rhc=False)
+    proc = subprocess.run(["make"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "warning" not in proc.stderr and "-std=c99 -O2 -Wall" in proc.stdout
+    assert (tmp_path / "liboptsample_gen.so").exists()
+    run = subprocess.run([str(tmp_path / "example_fit")], capture_output=True, text=True,
+                         timeout=30)
+    assert run.returncode == 2 and "usage" in run.stderr and "Dxx" in run.stderr
