@@ -307,17 +307,21 @@ class Estimator:
         self._terms, self.compiled = _sample_terms(m, self.jit)
         self._map_cache: OrderedDict[int, ca.Function] = OrderedDict()
 
-    def _mapped_terms(self, n: int) -> ca.Function:
-        """The per-sample terms mapped over ``n`` samples and summed (one call per iterate)."""
-        fn = self._map_cache.get(n)
+    def _mapped_terms(self, n: int) -> tuple[ca.Function, int]:
+        """The per-sample terms mapped over a capacity ``cap >= n`` and summed (one call per
+        iterate), with ``cap`` the next of ``round(2^(k/4))``: a mission whose sample count grows
+        builds a new map only every ~19% growth, and padding (zero weight) wastes at most that."""
+        k = max(0, math.ceil(4 * math.log2(max(n, 1)) - 1e-9))
+        cap = max(n, round(2 ** (k / 4)))
+        fn = self._map_cache.get(cap)
         if fn is None:
-            fn = self._terms.map(f"nls_terms_{n}", "serial", n, [1, 2, 3], [0, 1, 2, 3])
-            self._map_cache[n] = fn
-            if len(self._map_cache) > 8:
+            fn = self._terms.map(f"nls_terms_{cap}", "serial", cap, [1, 2, 3], [0, 1, 2, 3])
+            self._map_cache[cap] = fn
+            if len(self._map_cache) > 64:
                 self._map_cache.popitem(last=False)
         else:
-            self._map_cache.move_to_end(n)
-        return fn
+            self._map_cache.move_to_end(cap)
+        return fn, cap
 
     def _ipopt_solver(self, n: int) -> tuple[ca.Function, int]:
         cap = 1 << max(0, int(math.ceil(math.log2(max(n, 1)))))
@@ -376,9 +380,14 @@ class Estimator:
     def _context(self, s, data):
         qT, y, sw = data
         n = y.size
-        dmat = ca.DM(np.vstack([qT, y.reshape(1, -1), sw.reshape(1, -1)]))
+        fn, cap = self._mapped_terms(n)
+        dmat = np.vstack([qT, y.reshape(1, -1), sw.reshape(1, -1)])
+        if cap > n:  # padding: copies of the first sample with zero weight (contribute 0)
+            pad = np.repeat(dmat[:, :1], cap - n, axis=1)
+            pad[-2:, :] = 0.0
+            dmat = np.hstack([dmat, pad])
         Pz = s[:, None] * self._prior_info * s[None, :]
-        return self._mapped_terms(n), dmat, Pz, self._prior_mean / s
+        return fn, ca.DM(dmat), Pz, self._prior_mean / s
 
     # -------------------------------------------------------------- the fit
     def fit(self, q, y, theta0) -> Estimate:
