@@ -190,8 +190,8 @@ def _jit_or_vm(name, args, outs, names_in, names_out, jit):
 
 
 def _sample_terms(model, jit):
-    """Per-sample least-squares terms, cached per model: ``(d, z, s, wind) -> (0.5 r^2,
-    (dr/dz)^T (dr/dz), (dr/dz)^T r, (C / sigma)^2)`` with ``d = [q; y; 1 / sigma]``."""
+    """Per-sample least-squares terms, cached per model: ``(d, z, s, wind) -> [0.5 r^2;
+    vec((dr/dz)^T (dr/dz)); (dr/dz)^T r; (C / sigma)^2]`` with ``d = [q; y; 1 / sigma]``."""
     key = "jit" if jit is not False else "vm"
     per_model = _TERMS_CACHE.setdefault(model, {})
     if key in per_model:
@@ -205,9 +205,10 @@ def _sample_terms(model, jit):
     y, sw = d[model.q_dim], d[model.q_dim + 1]
     r = sw * (y - c)
     g = -sw * dc.T * s  # dr/dz, (p, 1)
-    fn = _jit_or_vm("nls_sample_terms", [d, z, s, wind],
-                    [0.5 * r**2, ca.mtimes(g, g.T), g * r, (sw * c) ** 2],
-                    ["d", "z", "s", "wind"], ["half_r2", "jtj", "jtr", "signal"], jit)
+    # one stacked output [0.5 r^2; vec(J^T J); J^T r; signal]: one conversion per call
+    terms = ca.vertcat(0.5 * r**2, ca.vec(ca.mtimes(g, g.T)), g * r, (sw * c) ** 2)
+    fn = _jit_or_vm("nls_sample_terms", [d, z, s, wind], [terms],
+                    ["d", "z", "s", "wind"], ["terms"], jit)
     per_model[key] = fn
     if key == "jit" and not fn[1]:
         per_model["vm"] = fn
@@ -305,6 +306,10 @@ class Estimator:
         self._res = ca.Function("nls_residual", [q, z, s, wind, y, sw], [sw * (y - c)],
                                 ["q", "z", "s", "wind", "y", "sw"], ["r"])
         self._terms, self.compiled = _sample_terms(m, self.jit)
+        names = m.param_names
+        d2 = ("Dxx", "Dyy", "Dxy")
+        self._d2 = (tuple(names.index(k) for k in d2)
+                    if set(d2) <= set(names) and "Dzz" not in names else None)
         self._map_cache: OrderedDict[int, ca.Function] = OrderedDict()
 
     def _mapped_terms(self, n: int) -> tuple[ca.Function, int]:
@@ -315,7 +320,7 @@ class Estimator:
         cap = max(n, round(2 ** (k / 4)))
         fn = self._map_cache.get(cap)
         if fn is None:
-            fn = self._terms.map(f"nls_terms_{cap}", "serial", cap, [1, 2, 3], [0, 1, 2, 3])
+            fn = self._terms.map(f"nls_terms_{cap}", "serial", cap, [1, 2, 3], [0])
             self._map_cache[cap] = fn
             if len(self._map_cache) > 64:
                 self._map_cache.popitem(last=False)
@@ -367,15 +372,16 @@ class Estimator:
     # -------------------------------------------------------------- numerics
     def _objective(self, z, s, ctx):
         """Cost, Gauss–Newton Hessian ``H = J^T J + P_z``, gradient, data cost and signal at z."""
-        fn, dmat, Pz, mz = ctx
-        half_r2, jtj, jtr, signal = fn(dmat, z, s, self.wind)
+        fn, dmat, Pz, mz, s_dm, w_dm = ctx
+        out = fn(dmat, ca.DM(z), s_dm, w_dm).full().ravel()
+        p = z.size
         dm = z - mz
         Pdm = Pz @ dm
-        c_data = float(half_r2)
+        c_data = float(out[0])
         cost = c_data + 0.5 * float(dm @ Pdm)
-        H = np.asarray(jtj) + Pz
-        g = np.asarray(jtr).reshape(-1) + Pdm
-        return cost, 0.5 * (H + H.T), g, c_data, float(signal)
+        H = out[1:1 + p * p].reshape(p, p) + Pz
+        g = out[1 + p * p:1 + p * p + p] + Pdm
+        return cost, 0.5 * (H + H.T), g, c_data, float(out[-1])
 
     def _context(self, s, data):
         qT, y, sw = data
@@ -387,7 +393,7 @@ class Estimator:
             pad[-2:, :] = 0.0
             dmat = np.hstack([dmat, pad])
         Pz = s[:, None] * self._prior_info * s[None, :]
-        return fn, ca.DM(dmat), Pz, self._prior_mean / s
+        return fn, ca.DM(dmat), Pz, self._prior_mean / s, ca.DM(s), ca.DM(self.wind)
 
     # -------------------------------------------------------------- the fit
     def fit(self, q, y, theta0) -> Estimate:
@@ -479,7 +485,13 @@ class Estimator:
                         fim=0.5 * (fim + fim.T))
 
     def _admissible(self, z, s, lo, hi) -> bool:
-        return bool(np.all(z >= lo) and np.all(z <= hi) and self.model.is_admissible(z * s))
+        if not (np.all(z >= lo) and np.all(z <= hi)):
+            return False
+        if self._d2 is not None:  # 2-D dispersion tensor: the model's check, inlined (hot loop)
+            i, j, k = self._d2
+            dxx, dyy, dxy = z[i] * s[i], z[j] * s[j], z[k] * s[k]
+            return bool(dxx > 0 and dyy > 0 and dxx * dyy - dxy * dxy > 0 and np.all(np.isfinite(z)))
+        return self.model.is_admissible(z * s)
 
     def _solve_gn(self, z, s, lo, hi, data, *, lm: bool):
         """Trust-region Gauss–Newton or Levenberg–Marquardt in scaled parameters."""
