@@ -1,0 +1,125 @@
+"""An on-disk cache of computed fields (``.npz``) keyed by a hash of their configuration.
+
+A study computes the flow and plume of a room once; every later run (and every worker process) with
+the same configuration loads it. The directory is ``$OPTSAMPLE_CACHE`` if set, else
+``.optsample_cache`` in the current working directory (ignored by git). Files are written to a
+temporary name and renamed, so concurrent workers never read a half-written file; a file that
+cannot be read, or whose stored configuration differs from the requested one, is recomputed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Callable, Mapping
+from pathlib import Path
+
+import numpy as np
+
+from optsample.errors import ConfigError
+
+__all__ = ["cache_dir", "config_key", "load_or_compute", "ENV_VAR"]
+
+ENV_VAR = "OPTSAMPLE_CACHE"
+
+
+def cache_dir(path: str | os.PathLike | None = None) -> Path:
+    """The cache directory: ``path`` if given, else ``$OPTSAMPLE_CACHE``, else ``./.optsample_cache``."""
+    if path is not None:
+        return Path(path)
+    env = os.environ.get(ENV_VAR)
+    return Path(env) if env else Path.cwd() / ".optsample_cache"
+
+
+def _canonical(cfg: Mapping) -> str:
+    def default(obj):
+        if isinstance(obj, np.ndarray):
+            return obj.tolist()
+        if isinstance(obj, np.generic):
+            return obj.item()
+        if isinstance(obj, tuple):
+            return list(obj)
+        raise ConfigError(f"cache key: value of type {type(obj).__name__} is not plain data")
+
+    # ints and floats of equal value hash alike (YAML may write 160 or 160.0)
+    def norm(x):
+        if isinstance(x, Mapping):
+            return {str(k): norm(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [norm(v) for v in x]
+        if isinstance(x, bool) or x is None or isinstance(x, str):
+            return x
+        if isinstance(x, (int, float, np.integer, np.floating)):
+            return float(x)
+        return x
+
+    return json.dumps(norm(cfg), sort_keys=True, default=default, separators=(",", ":"))
+
+
+def config_key(kind: str, cfg: Mapping, version: str) -> str:
+    """A 20-hex-digit key of ``(kind, version, cfg)``; equal configurations give equal keys."""
+    text = f"{kind}|{version}|{_canonical(cfg)}"
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:20]
+
+
+def load_or_compute(
+    kind: str,
+    cfg: Mapping,
+    compute: Callable[[], Mapping[str, np.ndarray]],
+    *,
+    version: str,
+    directory: str | os.PathLike | None = None,
+    use_cache: bool = True,
+) -> tuple[dict[str, np.ndarray], bool]:
+    """Arrays of a computed field, from the cache if present, else from ``compute()`` (then stored).
+
+    Parameters
+    ----------
+    kind : str
+        What is cached (part of the file name, e.g. ``"room"``).
+    cfg : mapping of plain data
+        The configuration the arrays depend on (hashed into the key).
+    compute : callable returning a mapping name -> array
+    version : str
+        The computing code's version; bump it when the numerics change so old files are ignored.
+    directory : path, optional
+        See :func:`cache_dir`.
+    use_cache : bool
+        False computes without reading or writing the cache.
+
+    Returns
+    -------
+    arrays : dict name -> array
+    hit : bool
+        True if the arrays came from the cache.
+    """
+    if not use_cache:
+        return dict(compute()), False
+    key = config_key(kind, cfg, version)
+    folder = cache_dir(directory)
+    path = folder / f"{kind}-{key}.npz"
+    text = _canonical(cfg)
+    if path.exists():
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                stored = str(data["__config__"])
+                if stored == text and str(data["__version__"]) == version:
+                    arrays = {k: data[k] for k in data.files if not k.startswith("__")}
+                    return arrays, True
+        except (OSError, ValueError, KeyError):
+            pass  # unreadable or stale: recompute below
+    arrays = dict(compute())
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{kind}-{key}-", suffix=".npz", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez_compressed(fh, __config__=np.array(text), __version__=np.array(version),
+                                **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return arrays, False

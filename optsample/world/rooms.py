@@ -1,0 +1,294 @@
+"""The two ventilated rooms of the thesis's Problem 2 (Sec. 6.2, Figs. 6.3/7.5 and 7.6).
+
+The thesis took both fields from Comsol and gives none of its set-up (THESIS_NOTES.md); the values
+here are this project's choices, each with its reason beside it. A room is plain data, a dict that
+a study's YAML sets (``room_defaults(n)`` is the full schema with its defaults):
+
+``name`` : str
+    A label.
+``width``, ``height`` : float, m
+    The room is the rectangle ``[0, width] x [0, height]``; its edge is a wall except at openings.
+``spacing`` : float, m
+    Cell size of the flow and transport grid (the same grid rasterises the walls).
+``walls`` : list of ``[x_min, y_min, x_max, y_max]``, m
+    Interior walls as axis-aligned rectangles (they may touch the outer edge).
+``inlets`` : list of dicts with keys
+    ``name`` (str; ``"contaminated"``, ``"A"``, ...), ``p0``, ``p1`` (``[x, y]`` end points, m, on
+    the outer edge), ``speed`` (inward normal speed, m/s, > 0), ``concentration`` (release
+    concentration carried in, >= 0; 0 for a clean inlet).
+``outlets`` : list of dicts with keys
+    ``name``, ``p0``, ``p1`` (on the outer edge), ``pressure`` (kinematic, m^2/s^2).
+``viscosity`` : float, m^2/s
+    Kinematic (eddy) viscosity of the laminar model.
+``diffusivity`` : float, m^2/s
+    Isotropic diffusivity of the contaminant.
+``scheme`` : str
+    Convection scheme of the flow: ``"central"``, ``"upwind"`` or ``"hybrid"``.
+``limiter`` : str
+    Advection scheme of the transport: ``"upwind"``, ``"minmod"`` or ``"van_leer"``.
+``t_end`` : float, s
+    The release starts at t = 0; snapshots are stored up to ``t_end`` (the field holds the last
+    snapshot after it).
+``snapshot_dt`` : float, s
+    Spacing of the stored snapshots (the field interpolates linearly between them).
+
+Room 1 (Figs. 6.3 / 7.5): a closed 160 m x 160 m area (the thesis's figures span about 0-160 m)
+split by two staggered walls into an S-shaped, non-convex passage; the contaminated inlet high on
+the left edge, the outlet low on the right edge. Air (and contaminant) runs from the inlet over the
+first wall, down the middle corridor, under the second wall and out, so moving upwind from
+anywhere leads back to the source.
+
+Room 2 (Fig. 7.6): room 1 plus a contaminant-free inlet ``A`` just below the contaminated one, twice
+as fast, and a second outlet ``B`` in the floor of the left bay. Most of the air in the left bay now
+comes from ``A``, so upwind no longer points at the contaminated inlet everywhere.
+
+Use :func:`room_field` to get the :class:`~optsample.world.room_field.RoomField` (computed once per
+configuration and cached on disk, see :mod:`optsample.world.cache`).
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Mapping
+
+import numpy as np
+
+from optsample.errors import ConfigError
+from optsample.world.cache import load_or_compute
+from optsample.world.flow import SCHEMES, FlowProblem, Inlet, Outlet, boundary_segment, solve_flow
+from optsample.world.region import Region, rectangle_polygon
+from optsample.world.room_field import RoomField
+from optsample.world.transport import LIMITERS, inlet_inflow, transport
+
+__all__ = ["room_defaults", "validate_room", "room_geometry", "flow_problem", "compute_room",
+           "room_field", "CACHE_VERSION"]
+
+#: Bump when the numerics change, so cached fields of older code are recomputed.
+CACHE_VERSION = "room-1"
+
+_ROOM1 = {
+    "name": "room1",
+    "width": 160.0,   # m; the thesis's figures span about 0-160 m
+    "height": 160.0,  # m
+    # 4 m cells: 40 x 40 grid; walls 2 cells thick, openings 4 cells wide; the flow solves in a
+    # few seconds (the coupled sparse solve grows fast with the grid, see bench problem2)
+    "spacing": 4.0,
+    "walls": [
+        [52.0, 0.0, 60.0, 104.0],    # first wall, from the floor; 56 m gap above it
+        [100.0, 56.0, 108.0, 160.0],  # second wall, from the ceiling; 56 m gap below it
+    ],
+    "inlets": [
+        # 16 m wide (4 cells) supply high on the left; 0.5 m/s is a typical supply-diffuser speed
+        {"name": "contaminated", "p0": [0.0, 120.0], "p1": [0.0, 136.0], "speed": 0.5,
+         "concentration": 1.0},  # release concentration: the unit of the field
+    ],
+    "outlets": [
+        # exhaust low on the far (right) edge, so the air crosses the whole S-shaped passage
+        {"name": "outlet", "p0": [160.0, 8.0], "p1": [160.0, 24.0], "pressure": 0.0},
+    ],
+    # eddy viscosity ~ 0.005 U L (mixing-length scale for a ventilated hall, U = 0.5 m/s,
+    # L = 160 m); inlet Reynolds number U w / nu = 16, cell Reynolds number U h / nu = 4, a
+    # steady laminar flow that the Picard iteration reaches
+    "viscosity": 0.5,
+    # turbulent Schmidt number ~ 1: the contaminant mixes like momentum
+    "diffusivity": 0.5,
+    "scheme": "hybrid",      # central where the cell Peclet number <= 2, upwind elsewhere
+    "limiter": "van_leer",   # second-order TVD transport, no over/undershoots
+    # mean residence time (free area / inflow) is about 2800 s; one hour lets the plume fill
+    # the room
+    "t_end": 3600.0,
+    "snapshot_dt": 30.0,     # s; the plume changes little in 30 s (transit of a cell: ~8 s)
+}
+
+
+def room_defaults(n: int) -> dict:
+    """The full configuration of room ``n`` (1 or 2) as plain data: a new dict each call."""
+    if n not in (1, 2):
+        raise ConfigError(f"room must be 1 or 2, got {n!r}")
+    cfg = copy.deepcopy(_ROOM1)
+    if n == 2:
+        cfg["name"] = "room2"
+        # clean inlet A right below the contaminated one, twice as fast: it dominates the
+        # left bay's air, so upwind leads to A rather than to the source
+        cfg["inlets"].append({"name": "A", "p0": [0.0, 96.0], "p1": [0.0, 112.0], "speed": 1.0,
+                              "concentration": 0.0})
+        # outlet B in the floor of the left bay: part of A's air leaves there without passing
+        # the contaminated inlet's plume
+        cfg["outlets"].append({"name": "B", "p0": [12.0, 0.0], "p1": [28.0, 0.0], "pressure": 0.0})
+    return cfg
+
+
+_KEYS = {
+    "name": str, "width": float, "height": float, "spacing": float, "walls": list, "inlets": list,
+    "outlets": list, "viscosity": float, "diffusivity": float, "scheme": str, "limiter": str,
+    "t_end": float, "snapshot_dt": float,
+}
+
+
+def _num(cfg, key, where, *, positive=True, allow_zero=False) -> float:
+    x = cfg[key]
+    if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
+        raise ConfigError(f"{where}.{key} must be a number, got {x!r}")
+    x = float(x)
+    if not np.isfinite(x) or (positive and (x < 0 or (x == 0 and not allow_zero))):
+        op = ">= 0" if allow_zero else "> 0"
+        raise ConfigError(f"{where}.{key} must be {op}, got {x:g}")
+    return x
+
+
+def _point(p, where) -> tuple[float, float]:
+    if not isinstance(p, (list, tuple, np.ndarray)) or len(p) != 2:
+        raise ConfigError(f"{where} must be an [x, y] pair in m, got {p!r}")
+    return float(p[0]), float(p[1])
+
+
+def validate_room(cfg: Mapping, where: str = "room") -> None:
+    """Check a room configuration; raise ConfigError naming the first bad field.
+
+    Geometry that only the grid can judge (an opening narrower than the grid resolves, an inlet
+    that does not lie on the outer edge) is checked when the room is built.
+    """
+    if not isinstance(cfg, Mapping):
+        raise ConfigError(f"{where} must be a mapping, got {type(cfg).__name__}")
+    for key in cfg:
+        if key not in _KEYS:
+            raise ConfigError(f"{where}.{key} is not a room key; expected one of {sorted(_KEYS)}")
+    for key in _KEYS:
+        if key not in cfg:
+            raise ConfigError(f"{where}.{key} is missing")
+    for key in ("width", "height", "spacing", "viscosity", "t_end", "snapshot_dt"):
+        _num(cfg, key, where)
+    _num(cfg, "diffusivity", where, allow_zero=True)
+    if cfg["scheme"] not in SCHEMES:
+        raise ConfigError(f"{where}.scheme must be one of {SCHEMES}, got {cfg['scheme']!r}")
+    if cfg["limiter"] not in LIMITERS:
+        raise ConfigError(f"{where}.limiter must be one of {LIMITERS}, got {cfg['limiter']!r}")
+    for k, w in enumerate(cfg["walls"]):
+        if not isinstance(w, (list, tuple)) or len(w) != 4:
+            raise ConfigError(f"{where}.walls[{k}] must be [x_min, y_min, x_max, y_max], got {w!r}")
+        if not (float(w[2]) > float(w[0]) and float(w[3]) > float(w[1])):
+            raise ConfigError(f"{where}.walls[{k}] must have x_max > x_min and y_max > y_min,"
+                              f" got {list(w)}")
+    if not cfg["inlets"]:
+        raise ConfigError(f"{where}.inlets must list at least one inlet")
+    if not cfg["outlets"]:
+        raise ConfigError(f"{where}.outlets must list at least one outlet (a closed room with an"
+                          " inlet has no steady flow)")
+    names = []
+    for group, keys in (("inlets", ("name", "p0", "p1", "speed", "concentration")),
+                        ("outlets", ("name", "p0", "p1", "pressure"))):
+        for k, item in enumerate(cfg[group]):
+            w = f"{where}.{group}[{k}]"
+            if not isinstance(item, Mapping):
+                raise ConfigError(f"{w} must be a mapping with keys {keys}, got {item!r}")
+            for key in item:
+                if key not in keys:
+                    raise ConfigError(f"{w}.{key} is not a valid key; expected one of {keys}")
+            for key in keys:
+                if key not in item:
+                    raise ConfigError(f"{w}.{key} is missing")
+            _point(item["p0"], f"{w}.p0")
+            _point(item["p1"], f"{w}.p1")
+            if group == "inlets":
+                _num(item, "speed", w)
+                _num(item, "concentration", w, allow_zero=True)
+            else:
+                _num(item, "pressure", w, positive=False)
+            names.append(str(item["name"]))
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{where}: inlet and outlet names must be distinct, got {names}")
+    if not any(float(i["concentration"]) > 0 for i in cfg["inlets"]):
+        raise ConfigError(f"{where}.inlets: expected one inlet with concentration > 0 (the source)")
+    if float(cfg["snapshot_dt"]) > float(cfg["t_end"]):
+        raise ConfigError(f"{where}.snapshot_dt must be <= t_end ({cfg['t_end']}), got"
+                          f" {cfg['snapshot_dt']}")
+
+
+def room_geometry(cfg: Mapping):
+    """The room's Region and its occupancy grid at ``cfg["spacing"]`` (ConfigError if the grid
+    is too coarse for a wall or an opening between walls)."""
+    region = Region.rectangle(float(cfg["width"]), float(cfg["height"]),
+                              walls=[rectangle_polygon(*map(float, w)) for w in cfg["walls"]])
+    grid = region.rasterise(float(cfg["spacing"]), check_openings=True)
+    return region, grid
+
+
+def flow_problem(cfg: Mapping, grid) -> FlowProblem:
+    """The :class:`FlowProblem` of a room. Each opening must span at least 2 free cells: a
+    one-cell opening has no interior velocity profile (a grid too coarse to resolve it)."""
+    inlets = tuple(Inlet(_point(i["p0"], "p0"), _point(i["p1"], "p1"), float(i["speed"]),
+                         str(i["name"])) for i in cfg["inlets"])
+    outlets = tuple(Outlet(_point(o["p0"], "p0"), _point(o["p1"], "p1"), float(o["pressure"]),
+                           str(o["name"])) for o in cfg["outlets"])
+    return FlowProblem(grid, float(cfg["viscosity"]), inlets, outlets, scheme=str(cfg["scheme"]),
+                       min_opening_cells=2)
+
+
+def _segment_centre(item) -> np.ndarray:
+    return 0.5 * (np.asarray(item["p0"], dtype=float) + np.asarray(item["p1"], dtype=float))
+
+
+def compute_room(cfg: Mapping) -> dict[str, np.ndarray]:
+    """Solve the room's flow and plume; returns the arrays the cache stores.
+
+    Keys: ``times`` (nt,), ``c`` (nt, ny, nx), ``u`` (ny, nx+1), ``v`` (ny+1, nx) face
+    velocities, ``velocity`` (ny, nx, 2), and timing / diagnostics scalars.
+    """
+    validate_room(cfg)
+    _, grid = room_geometry(cfg)
+    problem = flow_problem(cfg, grid)
+    t0 = time.perf_counter()
+    flow = solve_flow(problem)
+    t1 = time.perf_counter()
+    release = {str(i["name"]): float(i["concentration"]) for i in cfg["inlets"]}
+    iu, iv = inlet_inflow(problem, release)
+    t_end, dts = float(cfg["t_end"]), float(cfg["snapshot_dt"])
+    times = np.arange(0.0, t_end + 0.5 * dts, dts)
+    times = times[times <= t_end + 1e-9]
+    if times[-1] < t_end:
+        times = np.r_[times, t_end]
+    res = transport(grid, flow.u, flow.v, float(cfg["diffusivity"]), times, inflow_u=iu,
+                    inflow_v=iv, limiter=str(cfg["limiter"]))
+    t2 = time.perf_counter()
+    return {
+        "times": times, "c": res.c.astype(np.float32), "u": flow.u, "v": flow.v,
+        "velocity": flow.cell_velocity(), "flow_seconds": np.array(t1 - t0),
+        "transport_seconds": np.array(t2 - t1), "picard_iterations": np.array(flow.n_iter),
+        "divergence": np.array(flow.divergence), "dt": np.array(res.dt),
+        "n_steps": np.array(res.n_steps),
+    }
+
+
+def room_field(cfg: Mapping, *, cache_dir=None, use_cache: bool = True) -> RoomField:
+    """The :class:`RoomField` of a room configuration, computed once and cached on disk.
+
+    Parameters
+    ----------
+    cfg : mapping
+        A room configuration (see the module docstring and :func:`room_defaults`).
+    cache_dir : path, optional
+        Cache folder (default ``$OPTSAMPLE_CACHE`` or ``./.optsample_cache``).
+    use_cache : bool
+        False recomputes without touching the cache.
+    """
+    validate_room(cfg)
+    region, grid = room_geometry(cfg)
+    # check the openings against the grid before any (cached) computation
+    for group in ("inlets", "outlets"):
+        for k, item in enumerate(cfg[group]):
+            boundary_segment(grid, _point(item["p0"], "p0"), _point(item["p1"], "p1"),
+                             f"room.{group}[{k}]", min_cells=2)
+    arrays, hit = load_or_compute("room", dict(cfg), lambda: compute_room(cfg),
+                                  version=CACHE_VERSION, directory=cache_dir, use_cache=use_cache)
+    info = {k: float(arrays[k]) for k in ("flow_seconds", "transport_seconds", "picard_iterations",
+                                          "divergence", "dt", "n_steps")}
+    info["cache_hit"] = bool(hit)
+    return RoomField(
+        region=region, occupancy=grid, times=arrays["times"], c=arrays["c"].astype(float),
+        velocity=arrays["velocity"],
+        inlets={str(i["name"]): _segment_centre(i) for i in cfg["inlets"]},
+        outlets={str(o["name"]): _segment_centre(o) for o in cfg["outlets"]},
+        release={str(i["name"]): float(i["concentration"]) for i in cfg["inlets"]},
+        info=info,
+    )

@@ -1,0 +1,275 @@
+"""Transient advection–diffusion of a contaminant on the cells of a flow grid.
+
+Solves, in conservative finite-volume form on the fluid cells of an
+:class:`~optsample.world.occupancy.OccupancyGrid`,
+
+    dc/dt + div(u c) = K lap c,
+
+with the face velocities of a MAC flow (:mod:`optsample.world.flow`), so the advective fluxes are
+exactly the flow's mass fluxes and a divergence-free flow transports mass without a source term.
+
+* Advective face values: first-order upwind, or a TVD reconstruction (``"minmod"`` or
+  ``"van_leer"`` limiter; second order in smooth regions, no new extrema). The limiter falls back to
+  upwind where the far upwind cell is a wall.
+* Diffusion: central differences between fluid cells; no diffusive flux through walls or openings.
+* Boundary faces (a fluid cell beside a wall, an inlet, an outlet or the grid edge): the advective
+  flux is ``u_n c_in`` where the flow enters (``c_in`` per face, 0 by default; a constant release is
+  a positive ``c_in`` on the contaminated inlet) and ``u_n c_P`` where it leaves.
+* Time: explicit SSP Runge–Kutta 2 (Heun), step ``dt = cfl * min_cells h^2 / (h sum_f |u_f| + 4 K)``
+  (``cfl <= 0.5`` keeps the TVD schemes positive), shortened to hit every requested output time.
+
+Units: m, s, and any concentration unit (the release concentration sets it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from optsample.errors import ConfigError
+from optsample.world.flow import FlowProblem, boundary_segment
+from optsample.world.occupancy import OccupancyGrid
+
+__all__ = ["LIMITERS", "TransportResult", "transport", "inlet_inflow"]
+
+LIMITERS = ("upwind", "minmod", "van_leer")
+
+
+@dataclass(frozen=True, eq=False)
+class TransportResult:
+    """Concentration snapshots of a transport run.
+
+    Attributes
+    ----------
+    times : (nt,) array
+        Output times, s.
+    c : (nt, ny, nx) array
+        Cell-average concentration at ``times`` (0 in solid cells).
+    mass : (nt,) array
+        Total mass ``sum c h^2`` (per unit depth) at ``times``.
+    dt : float
+        The largest time step used, s.
+    n_steps : int
+        Number of Runge–Kutta steps taken.
+    limiter : str
+    """
+
+    times: np.ndarray
+    c: np.ndarray
+    mass: np.ndarray
+    dt: float
+    n_steps: int
+    limiter: str
+
+
+def _phi(r: np.ndarray, limiter: str) -> np.ndarray:
+    if limiter == "minmod":
+        return np.maximum(0.0, np.minimum(1.0, r))
+    ar = np.abs(r)
+    return (r + ar) / (1.0 + ar)
+
+
+class _Operator:
+    """The semi-discrete right-hand side dc/dt = R(c) on one grid and flow."""
+
+    def __init__(self, grid, u, v, K, inflow_u, inflow_v, limiter):
+        ny, nx = grid.shape
+        self.h = grid.spacing
+        self.K = K
+        self.limiter = limiter
+        fluid = ~grid.blocked
+        self.fluid = fluid
+        # fluid mask padded by two cells of non-fluid in the face direction
+        self.Fx = np.pad(fluid, ((0, 0), (2, 2)), constant_values=False)
+        self.Fy = np.pad(fluid, ((2, 2), (0, 0)), constant_values=False)
+        self.u, self.v = u, v
+        Lx, Rx = self.Fx[:, 1:nx + 2], self.Fx[:, 2:nx + 3]
+        Ly, Ry = self.Fy[1:ny + 2, :], self.Fy[2:ny + 3, :]
+        self.int_x, self.int_y = Lx & Rx, Ly & Ry
+        # boundary faces: exactly one side fluid
+        self.bx_L, self.bx_R = Lx & ~Rx, ~Lx & Rx   # fluid on the left / on the right
+        self.by_L, self.by_R = Ly & ~Ry, ~Ly & Ry
+        self.inflow_u, self.inflow_v = inflow_u, inflow_v
+        if limiter != "upwind":
+            LLx, RRx = self.Fx[:, 0:nx + 1], self.Fx[:, 3:nx + 4]
+            LLy, RRy = self.Fy[0:ny + 1, :], self.Fy[3:ny + 4, :]
+            self.tvd_x = (self.int_x & LLx, self.int_x & RRx)
+            self.tvd_y = (self.int_y & LLy, self.int_y & RRy)
+
+    def _face_values(self, Cp, vel, interior, tvd, axis):
+        """Advective face values on interior faces along one axis."""
+        n = Cp.shape[axis] - 4
+        sl = [slice(None), slice(None)]
+
+        def take(a, b):
+            sl[axis] = slice(a, b)
+            return Cp[tuple(sl)]
+
+        LL, L, R, RR = take(0, n + 1), take(1, n + 2), take(2, n + 3), take(3, n + 4)
+        pos = vel > 0
+        cf = np.where(pos, L, R)
+        if self.limiter == "upwind":
+            return cf
+        okL, okR = tvd
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dRL = R - L
+            r_pos = np.where(np.abs(dRL) > 0, (L - LL) / dRL, 0.0)
+            r_neg = np.where(np.abs(dRL) > 0, (RR - R) / dRL, 0.0)
+        corr_pos = np.where(okL, 0.5 * _phi(r_pos, self.limiter) * dRL, 0.0)
+        corr_neg = np.where(okR, -0.5 * _phi(r_neg, self.limiter) * dRL, 0.0)
+        return cf + np.where(pos, corr_pos, corr_neg)
+
+    def __call__(self, C: np.ndarray) -> np.ndarray:
+        h, K = self.h, self.K
+        Cx = np.pad(C, ((0, 0), (2, 2)))
+        Cy = np.pad(C, ((2, 2), (0, 0)))
+        ny, nx = C.shape
+        u, v = self.u, self.v
+        # x-faces (ny, nx + 1)
+        cf = self._face_values(Cx, u, self.int_x, getattr(self, "tvd_x", None), 1)
+        L, R = Cx[:, 1:nx + 2], Cx[:, 2:nx + 3]
+        fx = np.where(self.int_x, h * u * cf - K * (R - L), 0.0)
+        # boundary x-faces: outflow carries the fluid cell's value, inflow the inflow value
+        bL = self.bx_L
+        fx = np.where(bL, h * u * np.where(u > 0, L, self.inflow_u), fx)
+        bR = self.bx_R
+        fx = np.where(bR, h * u * np.where(u < 0, R, self.inflow_u), fx)
+        cf = self._face_values(Cy, v, self.int_y, getattr(self, "tvd_y", None), 0)
+        B, T = Cy[1:ny + 2, :], Cy[2:ny + 3, :]
+        fy = np.where(self.int_y, h * v * cf - K * (T - B), 0.0)
+        fy = np.where(self.by_L, h * v * np.where(v > 0, B, self.inflow_v), fy)
+        fy = np.where(self.by_R, h * v * np.where(v < 0, T, self.inflow_v), fy)
+        dC = -(fx[:, 1:] - fx[:, :-1] + fy[1:, :] - fy[:-1, :]) / (h * h)
+        return np.where(self.fluid, dC, 0.0)
+
+    def stable_dt(self, cfl: float) -> float:
+        h, K = self.h, self.K
+        u, v = np.abs(self.u), np.abs(self.v)
+        rate = h * (u[:, :-1] + u[:, 1:] + v[:-1, :] + v[1:, :]) + 4.0 * K
+        rate = rate[self.fluid]
+        top = float(rate.max()) if rate.size else 0.0
+        return np.inf if top <= 0 else cfl * h * h / top
+
+
+def transport(
+    grid: OccupancyGrid,
+    u: np.ndarray,
+    v: np.ndarray,
+    diffusivity: float,
+    times: Sequence[float],
+    *,
+    c0: np.ndarray | None = None,
+    inflow_u: np.ndarray | None = None,
+    inflow_v: np.ndarray | None = None,
+    limiter: str = "van_leer",
+    cfl: float = 0.45,
+) -> TransportResult:
+    """Integrate the advection–diffusion equation from ``t = 0`` to each of ``times``.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+        Cells; blocked cells are solid.
+    u : (ny, nx + 1) array
+        x-velocity on vertical faces, m/s (e.g. ``FlowSolution.u``).
+    v : (ny + 1, nx) array
+        y-velocity on horizontal faces, m/s.
+    diffusivity : float
+        Isotropic diffusivity ``K``, m^2/s (>= 0).
+    times : (nt,) increasing sequence of output times >= 0, s.
+    c0 : (ny, nx) array, optional
+        Initial concentration (0 by default).
+    inflow_u, inflow_v : arrays of the shapes of ``u`` and ``v``, optional
+        Concentration carried in where the flow enters through a boundary face (0 by default).
+    limiter : {"upwind", "minmod", "van_leer"}
+    cfl : float
+        Safety factor in (0, 1] of the explicit step (0.5 or less for positivity with TVD).
+
+    Returns
+    -------
+    TransportResult
+    """
+    ny, nx = grid.shape
+    u = np.asarray(u, dtype=float)
+    v = np.asarray(v, dtype=float)
+    if u.shape != (ny, nx + 1) or v.shape != (ny + 1, nx):
+        raise ConfigError(f"u, v must have shapes {(ny, nx + 1)} and {(ny + 1, nx)}, got {u.shape},"
+                          f" {v.shape}")
+    if not (np.isfinite(diffusivity) and diffusivity >= 0):
+        raise ConfigError(f"diffusivity must be >= 0 m^2/s, got {diffusivity}")
+    if limiter not in LIMITERS:
+        raise ConfigError(f"limiter must be one of {LIMITERS}, got {limiter!r}")
+    if not 0 < cfl <= 1:
+        raise ConfigError(f"cfl must be in (0, 1], got {cfl}")
+    times = np.asarray(times, dtype=float).reshape(-1)
+    if times.size == 0 or times[0] < 0 or np.any(np.diff(times) < 0):
+        raise ConfigError(f"times must be a non-empty increasing sequence >= 0, got {times[:5]}...")
+    iu = np.zeros_like(u) if inflow_u is None else np.asarray(inflow_u, dtype=float)
+    iv = np.zeros_like(v) if inflow_v is None else np.asarray(inflow_v, dtype=float)
+    if iu.shape != u.shape or iv.shape != v.shape:
+        raise ConfigError("inflow_u, inflow_v must have the shapes of u and v")
+    C = np.zeros((ny, nx)) if c0 is None else np.array(c0, dtype=float)
+    if C.shape != (ny, nx):
+        raise ConfigError(f"c0 must have shape {(ny, nx)}, got {C.shape}")
+    C[grid.blocked] = 0.0
+    op = _Operator(grid, u, v, float(diffusivity), iu, iv, limiter)
+    dt_max = op.stable_dt(cfl)
+    h2 = grid.spacing**2
+    out = np.empty((times.size, ny, nx))
+    mass = np.empty(times.size)
+    t = 0.0
+    n_steps = 0
+    for k, t_out in enumerate(times):
+        span = t_out - t
+        if span > 0:
+            m = 1 if not np.isfinite(dt_max) else int(np.ceil(span / dt_max - 1e-9))
+            dt = span / m
+            for _ in range(m):
+                C1 = C + dt * op(C)
+                C = 0.5 * (C + C1 + dt * op(C1))
+            n_steps += m
+            t = t_out
+        out[k] = C
+        mass[k] = float(C.sum() * h2)
+    return TransportResult(times, out, mass, float(dt_max), n_steps, limiter)
+
+
+def inlet_inflow(
+    problem: FlowProblem, concentration: Mapping[str, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Inflow concentration on the boundary faces of the named inlets of a flow problem.
+
+    Parameters
+    ----------
+    problem : FlowProblem
+    concentration : mapping inlet name -> release concentration (>= 0); unnamed inlets carry 0.
+
+    Returns
+    -------
+    inflow_u : (ny, nx + 1) array, inflow_v : (ny + 1, nx) array
+        For :func:`transport`.
+    """
+    grid = problem.grid
+    ny, nx = grid.shape
+    iu = np.zeros((ny, nx + 1))
+    iv = np.zeros((ny + 1, nx))
+    names = [inlet.name for inlet in problem.inlets]
+    for key, value in concentration.items():
+        if key not in names:
+            raise ConfigError(f"release inlet must be one of {names}, got {key!r}")
+        if not (np.isfinite(value) and value >= 0):
+            raise ConfigError(f"release concentration of inlet {key!r} must be >= 0, got {value}")
+    for k, inlet in enumerate(problem.inlets):
+        c_in = float(concentration.get(inlet.name, 0.0))
+        side, cells = boundary_segment(grid, inlet.p0, inlet.p1, f"inlets[{k}]")
+        if side == "left":
+            iu[cells, 0] = c_in
+        elif side == "right":
+            iu[cells, nx] = c_in
+        elif side == "bottom":
+            iv[0, cells] = c_in
+        else:
+            iv[ny, cells] = c_in
+    return iu, iv
