@@ -641,8 +641,7 @@ def _header_text(ex: ExportedFunctions, casadi_header: str) -> str:
  *   - Non-finite inputs are not checked here: drop NaN/inf samples before calling.
  *
  * Build: make (see the Makefile) or
- *   gcc {" ".join(CFLAGS)} -shared optsample_gen.c -o {LIB_NAME} -lm
- */
+{_build_lines(ex)} */
 #ifndef OPTSAMPLE_GEN_H
 #define OPTSAMPLE_GEN_H
 
@@ -681,6 +680,14 @@ int osm_plume_jac_batch(int n, const double* q, const double* theta, const doubl
 
 #endif /* OPTSAMPLE_GEN_H */
 """
+
+
+def _build_lines(ex: ExportedFunctions) -> str:
+    if "osm_rhc" not in ex.functions:
+        return f" *   gcc {' '.join(CFLAGS)} -shared optsample_gen.c -o {LIB_NAME} -lm\n"
+    return (f" *   gcc {' '.join(CFLAGS)} -c optsample_gen.c\n"
+            f" *   gcc {' '.join(RHC_CFLAGS)} -c {RHC_SOURCE}.c   (osm_rhc; -O1: see the Makefile)\n"
+            f" *   gcc -shared optsample_gen.o {RHC_SOURCE}.o -o {LIB_NAME} -lm\n")
 
 
 def _rhc_macros(ex: ExportedFunctions) -> str:
