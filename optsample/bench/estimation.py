@@ -16,12 +16,13 @@ in a 40 m square around the source, 100..1000 s, noise std 0.5), start 20% above
 Both must reach the same final cost (relative difference reported; the issue asks <= 1e-6).
 Also the median time to evaluate value and Jacobian at 100,000 points.
 
-Target not met (measured on the shared 2-core development machine under load, full run): the
-compiled Gauss–Newton is about 6.6x faster than the scipy baseline, Levenberg–Marquardt about
-8.9x, Gauss–Newton on CasADi's virtual machine about 3.3x; the issue's target is 10x. Both sides
-take a similar number of iterations from this start (GN 22, LM 16, scipy about 25: the path runs
-along the D–t0 valley); the structural gain is an exact Jacobian at about 1.5 value evaluations
-against 7 for two-point differences, plus compiled code. Costs agree to about 1e-14.
+Target not met for Gauss–Newton (measured on the shared 2-core development machine at load 5-6,
+so noisy): over three runs the compiled Gauss–Newton was 6.6x-8.7x faster than the scipy baseline,
+Levenberg–Marquardt 8.9x-11.3x, Gauss–Newton on CasADi's virtual machine 3.3x-5.1x; the issue's
+target is 10x. Both sides take a similar number of iterations from this start (GN 22, LM 16, scipy
+about 25: the path runs along the D–t0 valley); the structural gain is an exact Jacobian at about
+1.5 value evaluations against 7 for two-point differences, plus compiled code. Final costs agree to
+about 1e-14 (relative).
 """
 
 from __future__ import annotations
