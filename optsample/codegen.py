@@ -258,9 +258,10 @@ def _rhc_function(model: PlumeModel, n_agents: int, rhc_options
     try:
         planner, opts = rhc_planner(model, n_agents, rhc_options)
     except ModuleNotFoundError as exc:
-        if exc.name and exc.name.startswith("optsample.planning"):
-            return None, ("the receding-horizon planner (optsample.planning.horizon) is not part "
-                          "of this version"), {}
+        if exc.name and exc.name.startswith("optsample"):
+            missing = "" if exc.name == "optsample.planning.horizon" else f" (needs {exc.name})"
+            return None, ("the receding-horizon planner (optsample.planning.horizon) is not "
+                          f"available in this version{missing}"), {}
         raise
     except ConfigError:
         raise

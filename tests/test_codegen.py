@@ -141,6 +141,7 @@ def test_plume_and_jacobian_match_python(built, model):
         assert _rel(c_np, c_py) <= 1e-10 and _rel(J_np * s, J_py * s) <= 1e-10
         if np.any(q[:, 2] <= th[6]):
             assert np.all(c[q[:, 2] <= th[6]] == 0.0)
+    print(f"plume/plume_jac: worst relative error C vs Python {worst:.3g}")
     assert worst <= 1e-12, worst
 
 
@@ -190,6 +191,7 @@ def test_fim_matches_fisher_information(built, model):
         ref = scale_fim(fisher_information(model, q[keep], th, wind=wind,
                                            noise_std=sigma[0] / np.sqrt(weight[keep])), s)
         worst = max(worst, np.linalg.norm(F - ref) / np.linalg.norm(ref))
+    print(f"fim: worst relative error C vs fisher_information {worst:.3g}")
     assert worst <= 1e-12, worst
 
 
@@ -249,6 +251,8 @@ def test_logdet_fim_grad_matches_python(built, model):
         h = 1e-4
         fd = np.array([(value(centre + h * e) - value(centre - h * e)) / (2 * h) for e in np.eye(2)])
         worst_fd = max(worst_fd, np.linalg.norm(grad - fd) / max(np.linalg.norm(fd), 1e-8))
+    print(f"logdet_fim_grad: C vs CasADi {worst_g:.3g}, vs numpy (in units of the bound) "
+          f"{worst_v:.3g}, gradient vs central differences {worst_fd:.3g}")
     assert worst_v <= 1.0, worst_v
     assert worst_g <= 1e-12, worst_g
     assert worst_fd <= 1e-5, worst_fd
@@ -311,6 +315,7 @@ def test_gn_step_matches_numpy(built, model):
         ref_next, ref_cost, ref_grad = _gn_step_numpy(model, th, q, y, w, wind, s, mu[0])
         worst_np = max(worst_np, np.max(np.abs(nxt - ref_next) / s) / max(np.max(np.abs(th / s)), 1),
                        _rel(cost, ref_cost), _rel(grad, ref_grad))
+    print(f"gn_step: C vs CasADi {worst_py:.3g}, vs numpy {worst_np:.3g}")
     assert worst_py <= 1e-12, worst_py
     assert worst_np <= 1e-8, worst_np
 
@@ -355,6 +360,8 @@ def test_example_program_fits_like_optsample_fit(built, model, tmp_path):
     assert est.success
     got = np.array([res[k] for k in model.param_names])
     rel = np.abs(got - est.theta) / np.maximum(np.abs(est.theta), model.typical_scale)
+    print(f"example_fit vs optsample.fit: worst relative difference {np.max(rel):.3g}, "
+          f"cost {abs(res['cost'] - est.cost) / est.cost:.3g}")
     assert np.max(rel) <= 1e-6, rel
     assert abs(res["cost"] - est.cost) <= 1e-9 * est.cost
 

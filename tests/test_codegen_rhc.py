@@ -97,6 +97,7 @@ def test_rhc_matches_python_sqpmethod(built):
                                             / scale)))
         f_ref = float(ref["f"])
         worst_f = max(worst_f, abs(float(got["f"]) - f_ref) / max(abs(f_ref), 1.0))
+    print(f"osm_rhc vs Python sqpmethod: controls {worst_x:.3g}, objective {worst_f:.3g}")
     assert worst_x <= 1e-8, worst_x
     assert worst_f <= 1e-8, worst_f
 
