@@ -66,6 +66,13 @@ def build_parser() -> argparse.ArgumentParser:
     codegen.add_argument("--out", default="codegen_out", help="output folder")
     codegen.add_argument("--compile", action="store_true", help="build liboptsample_gen.so with gcc")
     codegen.add_argument("--model", default="advection-diffusion-2d", help="plume model name")
+    codegen.add_argument("--batch-size", type=int, default=None, metavar="N",
+                         help="samples per call of osm_fim / osm_gn_step (default 256)")
+    codegen.add_argument("--n-agents", type=int, default=None, metavar="A",
+                         help="agents in the formation of osm_logdet_fim_grad / osm_rhc (default 4)")
+    codegen.add_argument("--rhc-horizon", type=int, default=None, metavar="N",
+                         help="horizon of the exported receding-horizon solver osm_rhc")
+    codegen.add_argument("--no-rhc", action="store_true", help="do not export osm_rhc (faster build)")
     return parser
 
 
