@@ -426,3 +426,41 @@ def test_makefile_builds_library_and_example(tmp_path, model):
     run = subprocess.run([str(tmp_path / "example_fit")], capture_output=True, text=True,
                          timeout=30)
     assert run.returncode == 2 and "usage" in run.stderr and "Dxx" in run.stderr
+
+
+_REFERENCE = {  # an admissible reference theta per model, in its param_names order
+    "advection-diffusion-3d": [0.07, 0.06, 0.05, -0.01, 0.005, 0.004, 5e6, 80.0, 80.0, 2.0, 30.0],
+    "diffusion-2d": list(TRUTH),
+    "continuous-source": [0.1, 2.0, 80.0, 80.0, 30.0],
+}
+
+
+@pytest.mark.parametrize("name", sorted(_REFERENCE))
+def test_other_models_export_and_agree(name, tmp_path):
+    """Oracle: each model's CasADi ``value_and_jacobian`` from Python. The 3-D impulse response,
+    the diffusion-only response and the continuous source export and compile without warnings,
+    and ``osm_plume_jac_batch`` agrees with Python to 1e-12 relative (columns scaled) at 100
+    random points about a reference 10% perturbed; the 3-D model has no osm_logdet_fim_grad
+    (its samples are not planar) and says so."""
+    mdl = plume_model(name)
+    res = generate(tmp_path, model=mdl, batch_size=8, include_rhc=False, compile=True)
+    assert "warning" not in res.compiler_messages, res.compiler_messages
+    if mdl.q_dim != 3:
+        assert "osm_logdet_fim_grad" in res.skipped
+    lib = ctypes.CDLL(str(res.library))
+    rng = np.random.default_rng(17)
+    ref = np.array(_REFERENCE[name])
+    th = np.ascontiguousarray(ref * rng.uniform(0.9, 1.1, ref.size))
+    n = 100
+    i0 = mdl.param_names.index("x0")
+    it0 = mdl.param_names.index("t0")
+    q = np.empty((n, mdl.q_dim))
+    q[:, : mdl.q_dim - 1] = th[i0:i0 + mdl.q_dim - 1] + rng.normal(0, 8, (n, mdl.q_dim - 1))
+    q[:, -1] = th[it0] + rng.uniform(1.0, 600.0, n)
+    q = np.ascontiguousarray(q)
+    wind = np.ascontiguousarray(rng.uniform(-0.1, 0.1, mdl.wind_dim))
+    c, J = np.empty(n), np.empty((n, mdl.n_params))
+    assert lib.osm_plume_jac_batch(n, _ptr(q), _ptr(th), _ptr(wind), _ptr(c), _ptr(J)) == 0
+    c_py, J_py = mdl.value_and_jacobian(q, th, wind)
+    s = parameter_scale(mdl, th)
+    assert _rel(c, c_py) <= 1e-12 and _rel(J * s, J_py * s) <= 1e-12
