@@ -464,3 +464,49 @@ def test_other_models_export_and_agree(name, tmp_path):
     c_py, J_py = mdl.value_and_jacobian(q, th, wind)
     s = parameter_scale(mdl, th)
     assert _rel(c, c_py) <= 1e-12 and _rel(J * s, J_py * s) <= 1e-12
+
+
+def test_logdet_fim_grad_matches_the_greedy_planner(built, model):
+    """Oracle: the greedy planner's own CasADi function (``optsample.planning.greedy``,
+    ``greedy_dopt``: log det of ``S F_past S + F_next + ridge I`` and its gradient, built from
+    ``fim_expression`` and ``logdet_expression`` by another author). With the offsets rotated by
+    the heading and ``fim_past = S F_past S + ridge I``, the C gives the same value and gradient
+    at 100 random centres, to 1e-10 relative (two Cholesky variants, LL^T and LDL^T; the past
+    FIMs here are well conditioned, cond < 1e8)."""
+    greedy = pytest.importorskip("optsample.planning.greedy")
+    from optsample.robots import Formation
+
+    lib = built["lib"]
+    formation = Formation.polygon(4, 4.0)
+    ridge = 1e-6
+    rng = np.random.default_rng(8)
+    worst = 0.0
+    n_checked = 0
+    for _ in range(100):
+        th = np.ascontiguousarray(_random_theta(rng, 1)[0])
+        sigma = rng.uniform(0.5, 2.0)
+        fn = greedy.greedy_function(model, formation, noise_std=sigma, ridge=ridge)
+        t = th[6] + rng.uniform(50, 600)
+        radius = np.sqrt(4 * th[0] * (t - th[6]))
+        centre = th[4:6] + rng.normal(0, 0.7 * radius, 2)
+        heading = rng.uniform(-np.pi, np.pi)
+        s = np.ascontiguousarray(parameter_scale(model, th))
+        F_past = fisher_information(model, _informative_q(rng, 30, th), th, noise_std=sigma)
+        F_past = F_past + np.diag(1.0 / s**2)  # unit prior in scaled parameters
+        Fs = scale_fim(F_past, s) + ridge * np.eye(7)
+        Fs = np.ascontiguousarray(0.5 * (Fs + Fs.T))
+        if np.linalg.cond(Fs) > 1e8:
+            continue
+        n_checked += 1
+        c, sn = np.cos(heading), np.sin(heading)
+        offsets = np.ascontiguousarray(formation.offsets @ np.array([[c, sn], [-sn, c]]))
+        val, grad, ok = np.empty(1), np.empty(2), np.empty(1)
+        lib.osm_logdet_fim_grad_eval(_ptr(centre), _ptr(offsets), _ptr(np.array([t])), _ptr(th),
+                                     _ptr(np.zeros(2)), _ptr(np.array([sigma])), _ptr(s), _ptr(Fs),
+                                     _ptr(val), _ptr(grad), _ptr(ok))
+        J, dJ = fn(centre, heading, th, F_past, s, t, np.zeros(2))
+        worst = max(worst, abs(val[0] - float(J)) / abs(float(J)), _rel(grad, dJ))
+    print(f"logdet_fim_grad vs greedy_dopt: worst relative difference {worst:.3g} "
+          f"({n_checked} cases)")
+    assert n_checked >= 50
+    assert worst <= 1e-10, worst
