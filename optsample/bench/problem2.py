@@ -1,0 +1,88 @@
+"""Benchmark section ``problem2``: the truth of the ventilated rooms, and (later) A*.
+
+Flow and transport (world engineer):
+
+* ``room{n}_flow_s``: median wall time of the steady Navier–Stokes solve (Picard iterations, each a
+  coupled sparse direct solve) of room ``n`` on its default grid, with the grid size, the number of
+  unknowns and of Picard iterations, and the discrete divergence reached.
+* ``room{n}_transport_s``: median wall time of the transient plume (van Leer TVD, explicit SSP-RK2)
+  from t = 0 to the room's ``t_end`` (``--quick``: to 600 s), with the step count and time step.
+* ``cavity_flow_s_n{n}``: the lid-driven cavity (Re = 100) at ``n x n`` cells, to show how the
+  coupled direct solve scales with the grid.
+
+Timings are medians on a shared machine; never pass/fail. Nothing is cached here (the cache would
+time a file read).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from optsample.bench import median_time
+from optsample.world.flow import FlowProblem, MovingWall, solve_flow
+from optsample.world.occupancy import OccupancyGrid
+from optsample.world.rooms import flow_problem, room_defaults, room_geometry
+from optsample.world.transport import inlet_inflow, transport
+
+__all__ = ["run", "run_flow_transport"]
+
+
+def _room(n: int, quick: bool, repeat: int) -> dict:
+    cfg = room_defaults(n)
+    _, grid = room_geometry(cfg)
+    problem = flow_problem(cfg, grid)
+    holder = {}
+
+    def flow():
+        holder["flow"] = solve_flow(problem)
+
+    t_flow, _ = median_time(flow, repeat=repeat, warmup=0)
+    sol = holder["flow"]
+    release = {str(i["name"]): float(i["concentration"]) for i in cfg["inlets"]}
+    iu, iv = inlet_inflow(problem, release)
+    t_end = 600.0 if quick else float(cfg["t_end"])
+    times = np.arange(0.0, t_end + 1e-9, float(cfg["snapshot_dt"]))
+
+    def plume():
+        holder["plume"] = transport(grid, sol.u, sol.v, float(cfg["diffusivity"]), times,
+                                    inflow_u=iu, inflow_v=iv, limiter=str(cfg["limiter"]))
+
+    t_tr, _ = median_time(plume, repeat=repeat, warmup=0)
+    res = holder["plume"]
+    ny, nx = grid.shape
+    n_unknowns = int(np.count_nonzero(grid.free)) * 3  # about: two velocities and p per cell
+    return {
+        f"room{n}_grid": f"{ny}x{nx} cells of {grid.spacing:g} m",
+        f"room{n}_flow_s": t_flow,
+        f"room{n}_flow_unknowns_approx": n_unknowns,
+        f"room{n}_picard_iterations": int(sol.n_iter),
+        f"room{n}_divergence_rel": float(sol.divergence),
+        f"room{n}_transport_s": t_tr,
+        f"room{n}_transport_t_end_s": t_end,
+        f"room{n}_transport_steps": int(res.n_steps),
+        f"room{n}_transport_dt_s": float(res.dt),
+    }
+
+
+def _cavity(n: int, repeat: int) -> dict:
+    grid = OccupancyGrid((0.0, 0.0), 1.0 / n, np.zeros((n, n), dtype=bool))
+    problem = FlowProblem(grid, viscosity=0.01,
+                          moving_walls=(MovingWall((0.0, 1.0), (1.0, 1.0), 1.0),))
+    t, _ = median_time(lambda: solve_flow(problem), repeat=repeat, warmup=0)
+    return {f"cavity_flow_s_n{n}": t}
+
+
+def run_flow_transport(quick: bool = False) -> dict:
+    """The flow and transport part of the section (see the module docstring)."""
+    repeat = 1 if quick else 3
+    out: dict = {}
+    for n in (1, 2):
+        out.update(_room(n, quick, repeat))
+    for n in ((16, 32) if quick else (16, 32, 48)):
+        out.update(_cavity(n, repeat))
+    return out
+
+
+def run(quick: bool = False) -> dict:
+    """``optsample bench --section problem2``: a dict of plain numbers and strings."""
+    return run_flow_transport(quick)
