@@ -21,7 +21,11 @@ positive definite, so every iterate is admissible.
 ``"ipopt"``
     CasADi ``nlpsol`` with IPOPT, box bounds and the positive-definiteness of D as constraints,
     with the Gauss–Newton Hessian (``hessian="gauss-newton"``, default) or the exact Hessian of
-    the Lagrangian (``hessian="exact"``). Silent.
+    the Lagrangian (``hessian="exact"``). Silent. Positive diagonal entries of D are bounds
+    (IPOPT keeps bounds, not general constraints, feasible at every iterate), the leading minors
+    constraints; only ``Solve_Succeeded`` counts as success. Less robust than the trust-region
+    methods from a poor start: on the 3-D model with the Gauss–Newton Hessian it was seen to
+    wander off (it then reports failure).
 
 All work in scaled parameters ``z = theta / s`` (:func:`parameter_scale` of the start, or the
 ``scale`` given), so ``C0 ~ 1e6`` beside ``D ~ 0.07`` does not ruin the conditioning.
@@ -118,23 +122,26 @@ def _parse_bounds(model, bounds) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
+#: Parameters that must be positive; IPOPT keeps them strictly inside their bounds at every
+#: iterate (it does not do that for general constraints g), so they are bounds, not constraints.
+_POSITIVE = ("Dxx", "Dyy", "Dzz", "K")
+
+
 def _pd_constraints(names, th):
-    """Symbolic constraints g(theta) >= 0 that keep the model admissible, with their scales."""
+    """Symbolic constraints g(theta) >= 0 that keep D positive definite (with the diagonal
+    entries > 0 as bounds, see _POSITIVE), and their degree in D (for the margin's scale)."""
     g, gscale = [], []
     idx = {k: i for i, k in enumerate(names)}
     if {"Dxx", "Dyy", "Dzz", "Dxy", "Dxz", "Dyz"} <= idx.keys():
         D = ca.vertcat(ca.horzcat(th[idx["Dxx"]], th[idx["Dxy"]], th[idx["Dxz"]]),
                        ca.horzcat(th[idx["Dxy"]], th[idx["Dyy"]], th[idx["Dyz"]]),
                        ca.horzcat(th[idx["Dxz"]], th[idx["Dyz"]], th[idx["Dzz"]]))
-        g += [D[0, 0], D[0, 0] * D[1, 1] - D[0, 1] ** 2, ca.det(D)]  # 3x3 leading minors
-        gscale += [1, 2, 3]
+        g += [D[0, 0] * D[1, 1] - D[0, 1] ** 2, ca.det(D)]  # leading minors 2 and 3
+        gscale += [2, 3]
     elif {"Dxx", "Dyy", "Dxy"} <= idx.keys():
         dxx, dyy, dxy = th[idx["Dxx"]], th[idx["Dyy"]], th[idx["Dxy"]]
-        g += [dxx, dyy, dxx * dyy - dxy**2]
-        gscale += [1, 1, 2]
-    if "K" in idx:
-        g.append(th[idx["K"]])
-        gscale.append(1)
+        g += [dxx * dyy - dxy**2]
+        gscale += [2]
     return g, gscale
 
 
@@ -351,7 +358,11 @@ class Estimator:
         g = ca.vertcat(*gl) if gl else ca.MX(0, 1)
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.tol": 1e-12, "ipopt.max_iter": self.max_iter * 10,
-                "ipopt.acceptable_tol": 1e-10, "error_on_fail": False}
+                "ipopt.mu_strategy": "adaptive",  # monotone mu wanders on the 3-D model
+                "error_on_fail": False,
+                # a trial point outside the positive-definite cone evaluates to NaN; IPOPT then
+                # cuts its step, which is the intended behaviour, so no warning for it
+                "show_eval_warnings": False}
         for key, val in self.ipopt_options.items():
             opts[key if "." in key or key in ("print_time",) else "ipopt." + key] = val
         if self.hessian == "gauss-newton":
@@ -594,11 +605,18 @@ class Estimator:
         names = self.model.param_names
         sD = max((s[names.index(k)] for k in ("Dxx", "Dyy", "K") if k in names), default=1.0)
         lbg = _PD_MARGIN * sD ** gscale if ng else np.zeros(0)
-        sol = solver(x0=z0, p=par, lbx=lo / s, ubx=hi / s, lbg=lbg, ubg=np.full(ng, np.inf))
+        lbx = lo / s
+        for k in _POSITIVE:
+            if k in names:
+                i = names.index(k)
+                lbx[i] = max(lbx[i], _PD_MARGIN)
+        sol = solver(x0=z0, p=par, lbx=lbx, ubx=hi / s, lbg=lbg, ubg=np.full(ng, np.inf))
         stats = solver.stats()
         z = np.asarray(sol["x"]).reshape(-1)
-        ok = bool(stats.get("success", False))
         msg = str(stats.get("return_status", ""))
+        # "Solved_To_Acceptable_Level" is IPOPT's lax fallback (dual infeasibility up to 1e10):
+        # on the 3-D model it was seen at a cost 1e4 times the minimum, so it counts as failure
+        ok = bool(stats.get("success", False)) and msg == "Solve_Succeeded"
         if not self.model.is_admissible(z * s):
             return z0, int(stats.get("iter_count", 0)), False, f"ipopt ended inadmissible ({msg})"
         return z, int(stats.get("iter_count", 0)), ok, msg
