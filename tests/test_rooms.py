@@ -82,6 +82,8 @@ def test_room_plume_maximum_is_at_the_contaminated_inlet(room):
         assert 0 < field.maximum_value(t) <= 1.0 + 1e-9
     assert field.c.min() >= -1e-9
     np.testing.assert_allclose(field.source_position, src)
+    # before the release has spread (t = 0: zero everywhere) the maximum is the inlet's cell
+    assert np.linalg.norm(field.maximum(0.0) - src) <= cfg["spacing"]
 
 
 def test_room_wind_enters_at_the_inlets(room):

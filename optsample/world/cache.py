@@ -117,6 +117,7 @@ def load_or_compute(
         with os.fdopen(fd, "wb") as fh:
             np.savez_compressed(fh, __config__=np.array(text), __version__=np.array(version),
                                 **arrays)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; other users of the folder may read it
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -149,8 +149,16 @@ class RoomField:
 
     # ------------------------------------------------------------------ summaries
     def maximum(self, t: float) -> np.ndarray:
-        """Centre (x, y) in m of the free cell with the largest concentration at time ``t``: (2,)."""
+        """Centre (x, y) in m of the free cell with the largest concentration at time ``t``: (2,).
+
+        Before any contaminant has arrived (the field is zero everywhere, e.g. at t = 0) the
+        maximum is taken at the free cell nearest the contaminated inlet, where it will appear.
+        """
         snap = np.where(self.occupancy.blocked, -np.inf, self.snapshot(t))
+        if not snap.max() > 0:
+            cell = self.occupancy.nearest_free_cell(self.occupancy.world_to_cell(
+                self.source_position[None, :]))
+            return self.occupancy.cell_to_world(cell)[0]
         i, j = np.unravel_index(int(np.argmax(snap)), snap.shape)
         return self.occupancy.cell_to_world(np.array([[i, j]]))[0]
 
