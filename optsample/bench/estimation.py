@@ -18,7 +18,7 @@ Also the median time to evaluate value and Jacobian at 100,000 points.
 
 Target not met for Gauss–Newton (measured on the shared 2-core development machine at load 5-6,
 so noisy): over three runs the compiled Gauss–Newton was 6.6x-8.7x faster than the scipy baseline,
-Levenberg–Marquardt 8.9x-11.3x, Gauss–Newton on CasADi's virtual machine 3.3x-5.1x; the issue's
+Levenberg–Marquardt 8.6x-11.3x, Gauss–Newton on CasADi's virtual machine 3.3x-5.1x; the issue's
 target is 10x. Both sides take a similar number of iterations from this start (GN 22, LM 16, scipy
 about 25: the path runs along the D–t0 valley); the structural gain is an exact Jacobian at about
 1.5 value evaluations against 7 for two-point differences, plus compiled code. Final costs agree to
