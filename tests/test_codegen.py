@@ -510,3 +510,24 @@ def test_logdet_fim_grad_matches_the_greedy_planner(built, model):
           f"({n_checked} cases)")
     assert n_checked >= 50
     assert worst <= 1e-10, worst
+
+
+def test_example_program_reports_failure_from_an_uninformative_start(built, model, tmp_path):
+    """Oracle: ``optsample.fit`` from the same start, which reports failure. From the thesis's
+    a-priori source position (1, 1), about 110 m from a plume that the samples see, the predicted
+    plume misses every sample and the data carry no gradient towards the source
+    (THESIS_NOTES.md): the example accepts no step, prints converged = 0 and exits with 1 instead
+    of wandering off to a meaningless estimate."""
+    rng = np.random.default_rng(1)
+    n = 40
+    q = np.column_stack([rng.uniform(60, 100, n), rng.uniform(60, 100, n), rng.uniform(100, 600, n)])
+    y = model.value(q, TRUTH) + rng.normal(0, 1.0, n)
+    csv = tmp_path / "samples.csv"
+    _write_csv(csv, q, y)
+    th0 = np.array([0.084, 0.084, -0.012, 6.0e6, 1.0, 1.0, 36.0])  # Table 7.1's a-priori values
+    proc = subprocess.run([str(built["exe"]), str(csv), ",".join(repr(float(v)) for v in th0)],
+                          capture_output=True, text=True, timeout=60)
+    res = _parse(proc.stdout)
+    assert proc.returncode == 1 and res["converged"] == 0
+    assert np.allclose([res[k] for k in model.param_names], th0, rtol=0, atol=0)
+    assert not fit(model, q, y, th0, noise_std=1.0, method="gauss-newton").success

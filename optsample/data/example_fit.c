@@ -10,10 +10,13 @@
  *   WIND         the known wind, OSM_WIND_DIM comma-separated values in m/s (default zeros).
  *
  * Method: Levenberg-Marquardt by iterating osm_gn_step. A step is accepted when the cost at the
- * new theta (osm_gn_step returns the cost at its input, so the next call gives it) is not larger;
- * otherwise the damping mu grows tenfold. Parameters are scaled by s_j = max(|theta0_j|,
- * typical_j) (OSM_TYPICAL_SCALE). Stops when an accepted scaled step is below 1e-10 (relative),
- * the cost stops decreasing, or after 200 iterations.
+ * new theta (osm_gn_step returns the cost at its input, so the next call gives it) is lower and
+ * no parameter moves by more than MAX_SCALED_STEP scales; otherwise the damping mu grows
+ * tenfold. Parameters are scaled by s_j = max(|theta0_j|, typical_j) (OSM_TYPICAL_SCALE). Stops
+ * when an accepted scaled step is below 1e-10 (relative), the cost stops decreasing, no descent
+ * is left (mu > 1e12), or after 200 iterations. converged = 0 when no step was ever accepted
+ * (e.g. a start whose plume misses every sample: the data carry no gradient towards the
+ * source; start closer, e.g. from optsample's global_start) or the iterations ran out.
  *
  * Output: one "name = value" line per parameter (%.17g), then cost, n_samples, n_dropped,
  * n_iter and converged (1 or 0). Exit status 0 on success, 2 on bad input, 1 on failure.
@@ -27,6 +30,9 @@
 
 #define MAX_LINE 4096
 #define MAX_ITER 200
+/* a step that moves a parameter by more than this many scales is rejected (damped further): it
+ * only happens where the samples carry (almost) no information about theta */
+#define MAX_SCALED_STEP 100.0
 
 static int parse_list(const char* text, double* out, int n, const char* what) {
   const char* s = text;
@@ -115,7 +121,7 @@ int main(int argc, char* argv[]) {
   double theta[OSM_N_PARAMS], trial[OSM_N_PARAMS], next[OSM_N_PARAMS], scale[OSM_N_PARAMS];
   double grad[OSM_N_PARAMS], wind[OSM_WIND_DIM];
   double cost, cost_trial, ok, ok_next, mu = 1e-3;
-  int n, n_dropped, i, j, it, n_iter = 0, converged = 0;
+  int n, n_dropped, i, j, it, n_iter = 0, n_accepted = 0, converged = 0;
 
   if (argc < 3 || argc > 4) {
     fprintf(stderr, "usage: %s SAMPLES.csv THETA0 [WIND]   (THETA0: %d values", argv[0],
@@ -148,6 +154,7 @@ int main(int argc, char* argv[]) {
   if (osm_gn_step_eval(theta, q, y, weight, wind, scale, &mu, trial, &cost, grad, &ok)) return 1;
   for (it = 0; it < MAX_ITER; ++it) {
     double step = 0.0;
+    int big = 0;
     n_iter = it + 1;
     if (ok == 0.0) { /* singular normal matrix: damp more */
       mu = mu > 0.0 ? 10.0 * mu : 1e-6;
@@ -159,8 +166,13 @@ int main(int argc, char* argv[]) {
     if (osm_gn_step_eval(trial, q, y, weight, wind, scale, &mu, next, &cost_trial, grad,
                          &ok_next))
       return 1;
-    if (isfinite(cost_trial) && cost_trial <= cost) {
+    for (j = 0; j < OSM_N_PARAMS; ++j) {
+      double dz = fabs(trial[j] - theta[j]) / scale[j];
+      if (!(dz <= MAX_SCALED_STEP)) big = 1;
+    }
+    if (isfinite(cost_trial) && cost_trial < cost && !big) {
       double decrease = cost - cost_trial;
+      ++n_accepted;
       for (j = 0; j < OSM_N_PARAMS; ++j) {
         double dz = fabs(trial[j] - theta[j]) / scale[j];
         double zj = fabs(theta[j]) / scale[j];
@@ -177,8 +189,8 @@ int main(int argc, char* argv[]) {
       mu = mu / 10.0 < 1e-12 ? 1e-12 : mu / 10.0;
     } else {
       mu *= 10.0;
-      if (mu > 1e12) { /* no descent left: at a minimum to rounding */
-        converged = 1;
+      if (mu > 1e12) { /* no descent left: at a minimum to rounding, or no information */
+        converged = n_accepted > 0;
         break;
       }
       if (osm_gn_step_eval(theta, q, y, weight, wind, scale, &mu, trial, &cost, grad, &ok))
