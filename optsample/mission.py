@@ -143,18 +143,29 @@ class FitPolicy:
         the estimate is then inside the basin of the local solver, and the global search would only
         cost time (and could jump to a noise-fitting local minimum). Trust is lost again when a fit
         fails or is no longer within the threshold.
+    detect_sigma : float. No fit runs until some sample exceeds ``detect_sigma * noise_std``
+        (0: fit from the first period on). Before the plume is seen the data are noise, and a fit
+        (above all the global search, which costs seconds) can only fit the noise.
+    global_every : int. While not trusted, the global search runs at the first fit after the
+        plume is seen and then at every ``global_every``-th fit (warm starts in between).
     """
 
     every: int = 10
     min_samples: int = 8
     global_start: Mapping[str, Any] | None = None
     trust_rel_std: float = 0.1
+    detect_sigma: float = 0.0
+    global_every: int = 1
 
     def __post_init__(self) -> None:
         if int(self.every) != self.every or self.every < 1:
             raise ConfigError(f"fit.every must be an integer >= 1, got {self.every}")
         if int(self.min_samples) != self.min_samples or self.min_samples < 1:
             raise ConfigError(f"fit.min_samples must be an integer >= 1, got {self.min_samples}")
+        if int(self.global_every) != self.global_every or self.global_every < 1:
+            raise ConfigError(f"fit.global_every must be an integer >= 1, got {self.global_every}")
+        if not (self.detect_sigma >= 0):
+            raise ConfigError(f"fit.detect_sigma must be >= 0, got {self.detect_sigma}")
         if not (self.trust_rel_std > 0):
             raise ConfigError(f"fit.trust_rel_std must be > 0, got {self.trust_rel_std}")
 
@@ -476,6 +487,8 @@ def mission(
 
     estimate = None
     trusted = False
+    detected = fit.detect_sigma == 0
+    n_untrusted_fits = 0
     scale = np.asarray(est.parameter_scale(model, theta_hat), dtype=float)
     F = np.zeros((p, p))  # FIM of the samples so far at theta_hat
     q_all = np.zeros((0, 3))
@@ -507,11 +520,14 @@ def mission(
 
         # 2. fit every p-th sample
         t_fit = 0.0
-        if (k + 1) % fit.every == 0 and len(y_all) >= fit.min_samples:
+        if not detected and np.any(c_meas > fit.detect_sigma * noise_std):
+            detected = True
+        if detected and (k + 1) % fit.every == 0 and len(y_all) >= fit.min_samples:
             tf0 = time.perf_counter()
+            use_global = (not trusted) and n_untrusted_fits % fit.global_every == 0
+            n_untrusted_fits = 0 if trusted else n_untrusted_fits + 1
             record, new_est = _fit_step(est, model, estimator, fit, q_all, y_all, theta_hat,
-                                        trusted, wind_model, noise_std, k, t, scale,
-                                        measured_wind)
+                                        use_global, wind_model, noise_std, k, t, measured_wind)
             t_fit = time.perf_counter() - tf0
             record = _replace_time(record, t_fit)
             fits.append(record)
@@ -595,14 +611,14 @@ def _replace_time(record: FitRecord, seconds: float) -> FitRecord:
     return replace(record, wall_time_s=float(seconds))
 
 
-def _fit_step(est, model, estimator, policy: FitPolicy, q, y, theta_hat, trusted, wind_model,
-              noise_std, k, t, scale, measured_wind):
+def _fit_step(est, model, estimator, policy: FitPolicy, q, y, theta_hat, use_global, wind_model,
+              noise_std, k, t, measured_wind):
     """One fit of (6.1): warm start, plus a global start while not trusted. Never raises for a
     solver failure; returns (FitRecord, accepted Estimate or None)."""
     attempts = []
     messages = []
     starts = [("warm", theta_hat)]
-    if policy.global_start is not None and not trusted:
+    if policy.global_start is not None and use_global:
         try:
             g = est.global_start(model, q, y, theta_ref=theta_hat, wind=wind_model,
                                  noise_std=noise_std, **dict(policy.global_start))

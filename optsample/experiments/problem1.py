@@ -1,0 +1,540 @@
+"""Problem 1 (Sections 6.1, 7.1): estimate the Table 7.1 plume with a formation of unicycles, and
+reproduce Table 7.2 from the starts (20, 20), (120, 20), (20, 120).
+
+The truth is :class:`~optsample.world.analytic.ImpulsePlumeField`, the same form (3.7) as the model
+the leader fits: this is the thesis's deliberate "inverse crime" (DESIGN.md). The field is a second,
+independent numpy implementation, so model and truth agree by test, not by construction; but a
+perfect model means the estimates here say nothing about model mismatch (Problem 2 does).
+
+Strategies, all with the same samples per mission (``mission.steps`` per agent):
+
+* ``greedy``: the plume is unseen from the starts (85 m away the samples are noise,
+  THESIS_NOTES.md), so the centre first sweeps the region (lawnmower) until the fit is trusted
+  (:class:`~optsample.mission.FitPolicy`), then ascends log det FIM, (6.5)-(6.6), for good;
+* ``static``: the formation stays at its start (baseline);
+* ``lawnmower``: the sweep for the whole mission (baseline).
+
+Every fit is the same: warm start (6.1), plus a global start over ``(x0, y0, t0)`` while the fit is
+not trusted. ``results.json``: ``runs`` (one record per strategy, start and seed), ``table72``
+(the first seed's greedy estimates per start, beside the thesis's), ``monte_carlo`` (RMSE beside
+the mean Cramér–Rao std per parameter, success rate) and ``baselines`` (their errors beside the
+greedy ones on the same seeds).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from optsample.errors import ConfigError
+
+__all__ = ["defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
+           "build", "run_one"]
+
+PARAMS = ("Dxx", "Dyy", "Dxy", "C0", "x0", "y0", "t0")
+
+#: Table 7.2 of the thesis: estimates per start.
+THESIS_TABLE72 = {
+    "20,20": {"Dxx": 0.0699, "Dyy": 0.0697, "Dxy": -0.0099, "C0": 5.0043e6, "x0": 79.93,
+              "y0": 79.89, "t0": 24.2717},
+    "120,20": {"Dxx": 0.0703, "Dyy": 0.0703, "Dxy": -0.0101, "C0": 5.0149e6, "x0": 79.93,
+               "y0": 80.08, "t0": 30.2394},
+    "20,120": {"Dxx": 0.0702, "Dyy": 0.0702, "Dxy": -0.0101, "C0": 5.0124e6, "x0": 80.03,
+               "y0": 79.95, "t0": 29.4507},
+}
+
+STRATEGIES = ("greedy", "static", "lawnmower")
+
+
+def defaults() -> dict:
+    """Every key of a problem1 study with its default (the values of problem1_table72.yaml)."""
+    return {
+        "kind": "problem1",
+        "name": "problem1_table72",
+        "seed": 0,
+        "plume": {
+            "model": "advection-diffusion-2d",
+            "normalisation": "thesis",
+            "truth": {"Dxx": 0.07, "Dyy": 0.07, "Dxy": -0.01, "C0": 5.0e6, "x0": 80.0,
+                      "y0": 80.0, "t0": 30.0},
+            "prior": {"Dxx": 0.084, "Dyy": 0.084, "Dxy": -0.012, "C0": 6.0e6, "x0": 1.0,
+                      "y0": 1.0, "t0": 36.0},
+            "wind": [0.0, 0.0],
+        },
+        "region": {"x_min": 0.0, "y_min": 0.0, "x_max": 160.0, "y_max": 160.0},
+        "starts": [[20.0, 20.0], [120.0, 20.0], [20.0, 120.0]],
+        "measurement": {"noise_std": 0.1},
+        "mission": {"steps": 1000, "Ts": 1.0, "t_start": 0.0, "substeps": 5, "heading": 0.0},
+        "formation": {"shape": "square", "size": 6.0, "n_agents": 4, "graph": "ring"},
+        "controller": {"gamma": 1.0, "alpha": 1.0, "k": 0.5, "d": 0.5, "v_max": 2.0,
+                       "omega_max": 3.0},
+        "fit": {"every": 10, "method": "gauss-newton", "min_samples": 8, "detect_sigma": 5.0,
+                "trust_rel_std": 0.1, "global_every": 5,
+                "global": {"n_xy": 11, "n_t0": 4, "refine": 3, "t0_min": 0.0, "t0_max": 60.0}},
+        "greedy": {"epsilon": 1.0, "v_sat": 1.0, "ridge": 1.0e-6},
+        "sweep": {"lane_spacing": 30.0, "speed": 1.0, "margin": 10.0},
+        "monte_carlo": {"seeds": 20},
+        "baselines": {"static": True, "lawnmower": True, "seeds": 10},
+        "targets": {"Dxx": 0.02, "Dyy": 0.02, "Dxy": 0.10, "C0": 0.02, "x0": 0.5, "y0": 0.5,
+                    "t0": 2.0},
+        "output": {"figures": True, "logs": True},
+    }
+
+
+#: Targets: relative for D and C0, absolute (m, s) for x0, y0, t0 (issue 4).
+_RELATIVE_TARGETS = ("Dxx", "Dyy", "Dxy", "C0")
+
+
+def _positive(cfg: dict, dotted: str) -> None:
+    node: Any = cfg
+    for part in dotted.split("."):
+        node = node[part]
+    if not (isinstance(node, int | float) and math.isfinite(node) and node > 0):
+        raise ConfigError(f"{dotted} must be > 0, got {node!r}")
+
+
+def _point(value, dotted: str) -> tuple[float, float]:
+    if not (isinstance(value, list | tuple) and len(value) == 2
+            and all(isinstance(v, int | float) and math.isfinite(v) for v in value)):
+        raise ConfigError(f"{dotted} must be a pair [x, y] of finite numbers, got {value!r}")
+    return float(value[0]), float(value[1])
+
+
+def validate(cfg: dict) -> None:
+    """Semantic checks; raises ConfigError naming the field, the value and what was expected."""
+    from optsample.models import MODELS
+
+    if cfg["plume"]["model"] not in ("advection-diffusion-2d", "diffusion-2d"):
+        raise ConfigError(f"plume.model must be 'advection-diffusion-2d' or 'diffusion-2d' (an "
+                          f"impulse response (3.7)), got {cfg['plume']['model']!r}"
+                          + ("" if cfg["plume"]["model"] in MODELS else " (unknown model)"))
+    if cfg["plume"]["normalisation"] not in ("thesis", "physical"):
+        raise ConfigError(f"plume.normalisation must be 'thesis' or 'physical', "
+                          f"got {cfg['plume']['normalisation']!r}")
+    for which in ("truth", "prior"):
+        th = cfg["plume"][which]
+        for name in PARAMS:
+            v = th[name]
+            if not (isinstance(v, int | float) and math.isfinite(v)):
+                raise ConfigError(f"plume.{which}.{name} must be a finite number, got {v!r}")
+        det = th["Dxx"] * th["Dyy"] - th["Dxy"] ** 2
+        if not th["Dxx"] > 0:
+            raise ConfigError(f"plume.{which}.Dxx must be > 0, got {th['Dxx']}")
+        if not th["Dyy"] > 0:
+            raise ConfigError(f"plume.{which}.Dyy must be > 0, got {th['Dyy']}")
+        if not det > 0:
+            raise ConfigError(f"plume.{which}: det D = Dxx*Dyy - Dxy^2 must be > 0, got {det:g} "
+                              f"(Dxx={th['Dxx']}, Dyy={th['Dyy']}, Dxy={th['Dxy']})")
+        if not th["C0"] > 0:
+            raise ConfigError(f"plume.{which}.C0 must be > 0, got {th['C0']}")
+    _point(cfg["plume"]["wind"], "plume.wind")
+    r = cfg["region"]
+    if not (r["x_max"] > r["x_min"] and r["y_max"] > r["y_min"]):
+        raise ConfigError(f"region must have x_max > x_min and y_max > y_min, got {r}")
+    noise = cfg["measurement"]["noise_std"]
+    if not (isinstance(noise, int | float) and math.isfinite(noise) and noise > 0):
+        raise ConfigError(f"measurement.noise_std must be > 0, got {noise!r}")
+    for key in ("mission.Ts", "formation.size", "controller.gamma", "controller.alpha",
+                "controller.k", "controller.d", "controller.v_max", "controller.omega_max",
+                "greedy.epsilon", "greedy.v_sat", "greedy.ridge", "sweep.lane_spacing",
+                "sweep.speed", "fit.trust_rel_std"):
+        _positive(cfg, key)
+    for key, low in (("mission.steps", 1), ("mission.substeps", 1), ("fit.every", 1),
+                     ("fit.min_samples", 1), ("fit.global_every", 1), ("monte_carlo.seeds", 1),
+                     ("baselines.seeds", 1), ("fit.global.n_xy", 2), ("fit.global.n_t0", 2),
+                     ("formation.n_agents", 1), ("fit.global.refine", 0)):
+        section, name = key.split(".", 1)
+        node = cfg[section]
+        for part in name.split("."):
+            node = node[part]
+        if not (isinstance(node, int) and not isinstance(node, bool) and node >= low):
+            raise ConfigError(f"{key} must be an integer >= {low}, got {node!r}")
+    if cfg["fit"]["detect_sigma"] < 0:
+        raise ConfigError(f"fit.detect_sigma must be >= 0, got {cfg['fit']['detect_sigma']}")
+    if cfg["fit"]["method"] not in ("gauss-newton", "levenberg-marquardt", "ipopt"):
+        raise ConfigError(f"fit.method must be 'gauss-newton', 'levenberg-marquardt' or 'ipopt', "
+                          f"got {cfg['fit']['method']!r}")
+    g = cfg["fit"]["global"]
+    if not g["t0_max"] > g["t0_min"]:
+        raise ConfigError(f"fit.global.t0_max must be > fit.global.t0_min, got "
+                          f"{g['t0_min']}..{g['t0_max']}")
+    if cfg["mission"]["t_start"] < 0:
+        raise ConfigError(f"mission.t_start must be >= 0 s, got {cfg['mission']['t_start']}")
+    if cfg["sweep"]["margin"] < 0:
+        raise ConfigError(f"sweep.margin must be >= 0 m, got {cfg['sweep']['margin']}")
+    if cfg["formation"]["shape"] not in ("square", "triangle", "polygon", "line"):
+        raise ConfigError(f"formation.shape must be one of square, triangle, polygon, line, "
+                          f"got {cfg['formation']['shape']!r}")
+    if cfg["formation"]["graph"] not in ("ring", "complete", "chain", "star"):
+        raise ConfigError(f"formation.graph must be one of ring, complete, chain, star, "
+                          f"got {cfg['formation']['graph']!r}")
+    starts = cfg["starts"]
+    if not isinstance(starts, list) or not starts:
+        raise ConfigError(f"starts must be a non-empty list of [x, y] pairs, got {starts!r}")
+    form = _formation(cfg)
+    region = _region(cfg)
+    for i, s in enumerate(starts):
+        xy = _point(s, f"starts[{i}]")
+        pos = form.positions(np.array(xy), float(cfg["mission"]["heading"]))
+        if not region.contains(pos).all():
+            raise ConfigError(f"starts[{i}] = {list(xy)} puts the formation outside the region "
+                              f"[{r['x_min']}, {r['x_max']}] x [{r['y_min']}, {r['y_max']}]")
+    for name in PARAMS:
+        v = cfg["targets"][name]
+        if not (isinstance(v, int | float) and v > 0):
+            raise ConfigError(f"targets.{name} must be > 0, got {v!r}")
+
+
+def quick(cfg: dict) -> dict:
+    """The --quick form: the first start only, 500 steps, one seed, one baseline seed."""
+    out = copy.deepcopy(cfg)
+    out["starts"] = [list(cfg["starts"][0])]
+    out["mission"]["steps"] = min(int(cfg["mission"]["steps"]), 500)
+    out["monte_carlo"]["seeds"] = 1
+    out["baselines"]["seeds"] = 1
+    return out
+
+
+# ------------------------------------------------------------------------------------ building
+def _formation(cfg: dict):
+    from optsample.robots import Formation
+
+    f = cfg["formation"]
+    if f["shape"] == "square":
+        return Formation.square(f["size"])
+    if f["shape"] == "triangle":
+        return Formation.triangle(f["size"])
+    if f["shape"] == "polygon":
+        return Formation.polygon(int(f["n_agents"]), f["size"])
+    return Formation.line(int(f["n_agents"]), f["size"])
+
+
+def _region(cfg: dict):
+    from optsample.world.region import Region
+
+    r = cfg["region"]
+    return Region.rectangle(r["x_max"] - r["x_min"], r["y_max"] - r["y_min"],
+                            origin=(r["x_min"], r["y_min"]))
+
+
+def _theta(cfg: dict, which: str) -> np.ndarray:
+    return np.array([float(cfg["plume"][which][k]) for k in PARAMS])
+
+
+def build(cfg: dict, strategy: str) -> dict:
+    """The objects of one mission: model, truth, controller, region, planner, estimator, policy."""
+    from optsample.estimation import Estimator
+    from optsample.mission import FitPolicy
+    from optsample.models import plume_model
+    from optsample.planning.base import ExploreThenExploit, Hold, Lawnmower
+    from optsample.planning.greedy import GreedyDOptimal
+    from optsample.robots import CommunicationGraph, FormationController
+    from optsample.world.analytic import ImpulsePlumeField
+
+    pl = cfg["plume"]
+    model = plume_model(pl["model"], normalisation=pl["normalisation"])
+    wind = np.array(pl["wind"], dtype=float)
+    tr = pl["truth"]
+    # The inverse crime, on purpose (the thesis's Sec. 7.1): the truth has the model's form.
+    truth = ImpulsePlumeField(tr["Dxx"], tr["Dyy"], tr["Dxy"], tr["C0"], tr["x0"], tr["y0"],
+                              tr["t0"], velocity=(0.0, 0.0) if pl["model"] == "diffusion-2d"
+                              else (float(wind[0]), float(wind[1])),
+                              normalisation=pl["normalisation"])
+    form = _formation(cfg)
+    graph = getattr(CommunicationGraph, cfg["formation"]["graph"])(form.n_agents)
+    c = cfg["controller"]
+    ctrl = FormationController(form, graph, gamma=c["gamma"], alpha=c["alpha"], k=c["k"],
+                               d=c["d"], v_max=c["v_max"], omega_max=c["omega_max"])
+    region = _region(cfg)
+    noise = float(cfg["measurement"]["noise_std"])
+    Ts = float(cfg["mission"]["Ts"])
+    r = cfg["region"]
+    m = float(cfg["sweep"]["margin"])
+    bounds = (r["x_min"] + m, r["y_min"] + m, r["x_max"] - m, r["y_max"] - m)
+    sweep = cfg["sweep"]
+
+    def lawnmower():
+        return Lawnmower(bounds, sweep["lane_spacing"], sweep["speed"], Ts)
+
+    if strategy == "greedy":
+        g = cfg["greedy"]
+        planner = ExploreThenExploit(
+            lawnmower(), GreedyDOptimal(model, form, noise_std=noise, epsilon=g["epsilon"],
+                                        v_sat=g["v_sat"], Ts=Ts, ridge=g["ridge"]),
+            name="greedy")
+    elif strategy == "static":
+        planner = Hold()
+    elif strategy == "lawnmower":
+        planner = lawnmower()
+    else:
+        raise ConfigError(f"strategy must be one of {list(STRATEGIES)}, got {strategy!r}")
+    f = cfg["fit"]
+    gl = f["global"]
+    policy = FitPolicy(
+        every=int(f["every"]), min_samples=int(f["min_samples"]),
+        global_start={"x_range": (r["x_min"], r["x_max"]), "y_range": (r["y_min"], r["y_max"]),
+                      "t0_range": (gl["t0_min"], gl["t0_max"]), "n_xy": int(gl["n_xy"]),
+                      "n_t0": int(gl["n_t0"]), "refine": int(gl["refine"])},
+        trust_rel_std=float(f["trust_rel_std"]), detect_sigma=float(f["detect_sigma"]),
+        global_every=int(f["global_every"]))
+    estimator = Estimator(model, wind=wind, noise_std=noise, method=f["method"])
+    return {"model": model, "truth": truth, "controller": ctrl, "region": region,
+            "planner": planner, "estimator": estimator, "policy": policy, "wind": wind,
+            "noise_std": noise, "Ts": Ts}
+
+
+def _start_key(start) -> str:
+    return f"{start[0]:g},{start[1]:g}"
+
+
+def _errors(theta: np.ndarray, truth: np.ndarray) -> dict[str, float]:
+    """Signed error per parameter: relative for D and C0, absolute (m, s) for x0, y0, t0."""
+    out = {}
+    for i, name in enumerate(PARAMS):
+        d = float(theta[i] - truth[i])
+        out[name] = d / abs(truth[i]) if name in _RELATIVE_TARGETS else d
+    return out
+
+
+def run_one(task: dict) -> dict:
+    """One mission (top-level so that the process pool can pickle it).
+
+    ``task``: cfg, strategy, start, seed, keep_log. Returns the run record (plain values) and,
+    with keep_log, the MissionLog under ``"log"``.
+    """
+    from optsample.estimation import crlb, fisher_information, logdet_spd, parameter_scale, scale_fim
+    from optsample.mission import mission
+
+    cfg, strategy, start, seed = task["cfg"], task["strategy"], task["start"], task["seed"]
+    t0 = time.perf_counter()
+    b = build(cfg, strategy)
+    model = b["model"]
+    prior = _theta(cfg, "prior")
+    truth = _theta(cfg, "truth")
+    # one stream per (seed, start): runs differ by seed, and strategies share the noise stream
+    rng = np.random.default_rng([int(seed), int(round(start[0] * 1000)),
+                                 int(round(start[1] * 1000))])
+    ms = cfg["mission"]
+    log = mission(field=b["truth"], model=model, planner=b["planner"], controller=b["controller"],
+                  start=np.array(start, dtype=float), theta0=prior, noise_std=b["noise_std"],
+                  Ts=b["Ts"], n_steps=int(ms["steps"]), rng=rng, estimator=b["estimator"],
+                  fit=b["policy"], wind=b["wind"], region=b["region"], heading=ms["heading"],
+                  t_start=ms["t_start"], substeps=int(ms["substeps"]))
+    theta = np.asarray(log.final_theta, dtype=float)
+    est = log.final_estimate
+    std = (np.sqrt(np.maximum(np.diag(np.asarray(est.covariance)), 0.0)) if est is not None
+           else np.full(len(PARAMS), np.inf))
+    # the design's information at the truth: what the samples could give at best (6.3)
+    F_true = fisher_information(model, log.q, truth, noise_std=b["noise_std"], wind=b["wind"])
+    std_truth = np.sqrt(np.maximum(np.diag(crlb(F_true)), 0.0))
+    logdet_true = logdet_spd(scale_fim(F_true, parameter_scale(model, truth)))[0]
+    err = _errors(theta, truth)
+    targets = cfg["targets"]
+    within = {k: bool(abs(err[k]) <= targets[k]) for k in PARAMS}
+    switched = getattr(b["planner"], "switched_at", None)
+    rec = {
+        "strategy": strategy,
+        "start": [float(start[0]), float(start[1])],
+        "seed": int(seed),
+        "estimate": dict(zip(PARAMS, theta.tolist())),
+        "truth": dict(zip(PARAMS, truth.tolist())),
+        "crlb_std": dict(zip(PARAMS, std.tolist())),
+        "crlb_std_at_truth": dict(zip(PARAMS, std_truth.tolist())),
+        "error": err,
+        "within_target": within,
+        "success": bool(all(within.values())),
+        "final_logdet_fim": float(log.logdet_fim[-1]),
+        "final_logdet_fim_at_truth": float(logdet_true),
+        "n_samples": log.n_samples,
+        "converged": bool(log.converged),
+        "n_fits": len(log.fits),
+        "n_fits_failed": log.n_fits_failed,
+        "first_trusted_step": (int(np.argmax(log.trusted)) if log.trusted.any() else None),
+        "switched_at_step": switched,
+        "saturation_share": float(np.mean(log.saturated)),
+        "projected_share": float(np.mean(log.projected)),
+        "fit_time_s": float(np.sum(log.fit_time_s)),
+        "plan_time_s": float(np.sum(log.plan_time_s)),
+        "wall_time_s": time.perf_counter() - t0,
+    }
+    if task.get("keep_log"):
+        rec["log"] = log
+    return rec
+
+
+# ------------------------------------------------------------------------------------ the study
+def _stats(records: list[dict], targets: dict) -> dict:
+    """RMSE per parameter beside the mean CRLB std (at the estimate and at the truth), the mean
+    error, and the success rate."""
+    if not records:
+        return {}
+    est = np.array([[r["estimate"][k] for k in PARAMS] for r in records])
+    tru = np.array([[r["truth"][k] for k in PARAMS] for r in records])
+    std = np.array([[r["crlb_std"][k] for k in PARAMS] for r in records])
+    std_t = np.array([[r["crlb_std_at_truth"][k] for k in PARAMS] for r in records])
+    rmse = np.sqrt(np.mean((est - tru) ** 2, axis=0))
+    with np.errstate(invalid="ignore"):
+        mean_std = np.sqrt(np.mean(std ** 2, axis=0))
+        mean_std_t = np.sqrt(np.mean(std_t ** 2, axis=0))
+    return {
+        "n_runs": len(records),
+        "rmse": dict(zip(PARAMS, rmse.tolist())),
+        "crlb_std_rms": dict(zip(PARAMS, mean_std.tolist())),
+        "crlb_std_at_truth_rms": dict(zip(PARAMS, mean_std_t.tolist())),
+        "bias": dict(zip(PARAMS, np.mean(est - tru, axis=0).tolist())),
+        "success_rate": float(np.mean([r["success"] for r in records])),
+        "converged_rate": float(np.mean([r["converged"] for r in records])),
+        "within_target_rate": {k: float(np.mean([r["within_target"][k] for r in records]))
+                               for k in PARAMS},
+        "median_wall_time_s": float(np.median([r["wall_time_s"] for r in records])),
+    }
+
+
+def run(cfg: dict, ctx) -> dict:
+    """Run the study; figures (PNG) and logs (.npz) go to ``ctx.out``."""
+    from optsample.study import map_runs
+
+    seed0 = int(cfg["seed"])
+    n_mc = int(cfg["monte_carlo"]["seeds"])
+    n_base = min(int(cfg["baselines"]["seeds"]), n_mc)
+    seeds = [seed0 + i for i in range(n_mc)]
+    strategies = ["greedy"] + [s for s in ("static", "lawnmower") if cfg["baselines"][s]]
+    keep = bool(cfg["output"]["figures"] or cfg["output"]["logs"])
+    tasks = []
+    for start in cfg["starts"]:
+        for strategy in strategies:
+            for i, seed in enumerate(seeds if strategy == "greedy" else seeds[:n_base]):
+                tasks.append({"cfg": cfg, "strategy": strategy, "start": list(start),
+                              "seed": seed, "keep_log": keep and i == 0})
+    t0 = time.perf_counter()
+    records = map_runs(run_one, tasks, workers=ctx.workers, progress=ctx.progress,
+                       desc="problem1 missions")
+    wall = time.perf_counter() - t0
+    logs = {}
+    for rec in records:
+        log = rec.pop("log", None)
+        if log is not None:
+            logs[(rec["strategy"], _start_key(rec["start"]))] = log
+
+    out = Path(ctx.out)
+    files = []
+    if cfg["output"]["logs"]:
+        for (strategy, key), log in logs.items():
+            name = f"log_{strategy}_{key.replace(',', '_')}.npz"
+            np.savez_compressed(out / name, **log.as_arrays())
+            files.append(name)
+    if cfg["output"]["figures"]:
+        files += _figures(cfg, records, logs, out)
+
+    targets = cfg["targets"]
+    table = {}
+    mc = {}
+    base = {}
+    for start in cfg["starts"]:
+        key = _start_key(start)
+        greedy = [r for r in records if r["strategy"] == "greedy" and _start_key(r["start"]) == key]
+        first = next(r for r in greedy if r["seed"] == seed0)
+        table[key] = {"estimate": first["estimate"], "error": first["error"],
+                      "within_target": first["within_target"], "crlb_std": first["crlb_std"],
+                      "thesis": THESIS_TABLE72.get(key)}
+        mc[key] = _stats(greedy, targets)
+        base[key] = {}
+        for strategy in strategies:
+            rs = [r for r in records if r["strategy"] == strategy
+                  and _start_key(r["start"]) == key and r["seed"] in seeds[:n_base]]
+            base[key][strategy] = _stats(rs, targets)
+    return {
+        "runs": records,
+        "table72": table,
+        "monte_carlo": mc,
+        "baselines": base,
+        "targets": targets,
+        "truth": cfg["plume"]["truth"],
+        "n_missions": len(records),
+        "missions_wall_time_s": wall,
+        "files": files,
+    }
+
+
+def _figures(cfg: dict, records: list[dict], logs: dict, out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from optsample.plotting import problem1 as p1
+
+    truth = _theta(cfg, "truth")
+    files = []
+    model = build(cfg, "static")["model"]
+    wind = np.array(cfg["plume"]["wind"], dtype=float)
+    r = cfg["region"]
+    extent = (r["x_min"], r["x_max"], r["y_min"], r["y_max"])
+    for (strategy, key), log in sorted(logs.items()):
+        tag = f"{strategy}_{key.replace(',', '_')}"
+        fig = p1.trajectory_figure(log, model, truth, wind, extent,
+                                   title=f"{strategy}, start ({key})")
+        fig.savefig(out / f"trajectories_{tag}.png", dpi=110)
+        plt.close(fig)
+        files.append(f"trajectories_{tag}.png")
+        if strategy == "greedy":
+            fig = p1.estimates_figure(log, truth, title=f"estimates, start ({key})")
+            fig.savefig(out / f"estimates_{tag}.png", dpi=110)
+            plt.close(fig)
+            files.append(f"estimates_{tag}.png")
+            fig = p1.plume_comparison_figure(model, truth, np.asarray(log.final_theta), wind,
+                                             extent, t=float(log.t[-1]),
+                                             title=f"true vs estimated plume, start ({key})")
+            fig.savefig(out / f"plume_{tag}.png", dpi=110)
+            plt.close(fig)
+            files.append(f"plume_{tag}.png")
+    for key in sorted({k for (_, k) in logs}):
+        these = {s: lg for (s, k), lg in logs.items() if k == key}
+        fig = p1.logdet_figure(these, title=f"log det FIM (scaled), start ({key})")
+        fig.savefig(out / f"logdet_{key.replace(',', '_')}.png", dpi=110)
+        plt.close(fig)
+        files.append(f"logdet_{key.replace(',', '_')}.png")
+    return files
+
+
+def summary(results: dict) -> str:
+    """A short table: the first seed's greedy estimates per start against the truth and thesis,
+    then the Monte-Carlo RMSE beside the CRLB std, and the baselines' RMSE."""
+    lines = []
+    truth = results["truth"]
+    table = results["table72"]
+    keys = list(table)
+    head = f"{'param':<6}{'truth':>12}" + "".join(f"{'(' + k + ')':>14}" for k in keys)
+    lines.append("Table 7.2, greedy D-optimal, first seed")
+    lines.append(head)
+    for p in PARAMS:
+        row = f"{p:<6}{truth[p]:>12.5g}" + "".join(
+            f"{table[k]['estimate'][p]:>14.6g}" for k in keys)
+        lines.append(row)
+    lines.append("within target: " + ", ".join(
+        f"({k}) {sum(table[k]['within_target'].values())}/{len(PARAMS)}" for k in keys))
+    lines.append("")
+    for k in keys:
+        mc = results["monte_carlo"][k]
+        lines.append(f"Monte-Carlo start ({k}): {mc['n_runs']} seeds, success "
+                     f"{100 * mc['success_rate']:.0f}%, converged {100 * mc['converged_rate']:.0f}%")
+        lines.append(f"  {'param':<6}{'RMSE':>12}{'CRLB std':>12}" + "".join(
+            f"{s + ' RMSE':>16}" for s in results["baselines"][k] if s != "greedy"))
+        for p in PARAMS:
+            row = f"  {p:<6}{_fmt(mc['rmse'][p]):>12}{_fmt(mc['crlb_std_rms'][p]):>12}"
+            for s, st in results["baselines"][k].items():
+                if s != "greedy":
+                    row += f"{_fmt(st['rmse'][p]) if st else '-':>16}"
+            lines.append(row)
+    return "\n".join(lines)
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "nan"
+    return f"{v:.4g}"
