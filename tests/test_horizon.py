@@ -65,7 +65,8 @@ def test_one_parameter_known_optimum():
     heading = 0.7
     start = peak - L * np.array([np.cos(heading), np.sin(heading)])
     hp = HorizonPlanner(bump, form, horizon=N, Ts=TS, noise_std=NOISE, v_max=v_max,
-                        omega_max=0.3, effort_weight=0.0)
+                        omega_max=0.3, effort_weight=0.0,
+                        solver_options={"ipopt": {"ipopt.tol": 1e-10}})  # tight: test the optimum
     sol = hp.solve(np.array([start[0], start[1], heading]), 0.0, np.array([2.0]), np.zeros((1, 1)))
     assert sol.success, sol.status
     k = np.arange(1, N + 1)

@@ -263,6 +263,10 @@ class HorizonPlanner:
         Planner name (Planner protocol).
     solver_options : dict, optional
         ``{"ipopt": {...}, "sqpmethod": {...}}`` extra nlpsol options per solver.
+    jit : bool
+        Compile the NLP's functions to C with the system compiler (``gcc``) when the solver is
+        built (seconds once; then each Hessian evaluation is several times faster than CasADi's
+        virtual machine). Needs a working C compiler.
     """
 
     def __init__(self, model, formation: Formation, *, horizon: int = 10, Ts: float, noise_std: float,
@@ -272,7 +276,8 @@ class HorizonPlanner:
                  regularisation: float = 1e-6, solver: str = "ipopt",
                  discretisation: str = "exact", max_iter: int = 100,
                  formation_rotation: str = "fixed", fallback=None, fallback_epsilon: float = 1.0,
-                 name: str = "horizon", solver_options: dict | None = None) -> None:
+                 name: str = "horizon", solver_options: dict | None = None,
+                 jit: bool = False) -> None:
         if not isinstance(formation, Formation):
             formation = Formation.from_offsets(formation)
         if int(horizon) != horizon or int(horizon) < 1:
@@ -326,6 +331,7 @@ class HorizonPlanner:
         self.max_iter = int(max_iter)
         self.name = str(name)
         self._solver_options = dict(solver_options or {})
+        self.jit = bool(jit)
         self.formation_rotation = formation_rotation
         self.fallback_epsilon = _positive("fallback_epsilon", fallback_epsilon)
         self._fallback = fallback
@@ -448,6 +454,9 @@ class HorizonPlanner:
             opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
                     "ipopt.max_iter": self.max_iter, "ipopt.tol": 1e-6,
                     "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
+                    # every solve starts near a solution (the shifted previous plan): a small
+                    # initial barrier parameter saves about a third of the iterations
+                    "ipopt.mu_init": 1e-3,
                     "error_on_fail": False}
         else:
             opts = {"qpsol": "qrqp", "print_time": False, "print_header": False,
@@ -457,6 +466,10 @@ class HorizonPlanner:
                     "convexify_strategy": "regularize", "convexify_margin": 1e-6,
                     "max_iter": self.max_iter, "tol_pr": 1e-6, "tol_du": 1e-6,
                     "error_on_fail": False}
+        if self.jit:
+            # compile the NLP's functions (the Hessian of the Lagrangian dominates a solve) to C
+            opts.update({"jit": True, "compiler": "shell",
+                         "jit_options": {"flags": ["-O1"], "verbose": False}})
         opts.update(self._solver_options.get(solver, {}))
         fn = ca.nlpsol(name or ("rhc_ipopt" if solver == "ipopt" else "rhc_sqp"), solver,
                        self._nlp, opts)
