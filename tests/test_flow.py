@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -20,6 +22,7 @@ GHIA_U_RE100 = np.array([1.00000, 0.84123, 0.78871, 0.73722, 0.68717, 0.23151, 0
                          -0.04192, -0.03717, 0.00000])
 
 
+@functools.cache
 def _cavity(n: int, scheme: str = "central"):
     grid = OccupancyGrid((0.0, 0.0), 1.0 / n, np.zeros((n, n), dtype=bool))
     problem = FlowProblem(grid, viscosity=1.0 / 100.0, scheme=scheme,
@@ -34,9 +37,6 @@ def _centreline_u(sol, n: int) -> np.ndarray:
     return np.interp(GHIA_Y, np.r_[0.0, y, 1.0], np.r_[0.0, uc, 1.0])
 
 
-_CAVITY_ERR: dict[int, float] = {}
-
-
 @pytest.mark.parametrize("n", [16, 32])
 def test_lid_driven_cavity_matches_ghia_re100(n):
     """Oracle: Ghia, Ghia & Shin (1982) Table I, Re = 100, u on the vertical centreline, within
@@ -44,20 +44,22 @@ def test_lid_driven_cavity_matches_ghia_re100(n):
     gives 0.024); 32 x 32 gives 0.0020. Also the discrete divergence: < 1e-8 relative."""
     sol = _cavity(n)
     err = np.abs(_centreline_u(sol, n) - GHIA_U_RE100)
-    _CAVITY_ERR[n] = float(err.max())
     assert err.max() <= 0.02, f"max |u - Ghia| = {err.max():.4f} on {n} x {n}"
     assert sol.divergence < 1e-8
     # the primary vortex turns the flow: negative u below the centre (a property of the cavity)
     assert _centreline_u(sol, n)[9] < -0.15
 
 
-def test_cavity_error_shrinks_with_refinement():
-    """Oracle: convergence (property): the error against Ghia on 32 x 32 is below that on 16 x 16."""
-    e = {n: _CAVITY_ERR.get(n) for n in (16, 32)}
-    for n in e:
-        if e[n] is None:
-            e[n] = float(np.abs(_centreline_u(_cavity(n), n) - GHIA_U_RE100).max())
-    assert e[32] < 0.5 * e[16]
+def test_cavity_converges_at_second_order():
+    """Oracle: self-convergence (property): the centreline u at Ghia's points on 16, 32 and 64
+    cells gives the observed order log2(|u16 - u32| / |u32 - u64|) >= 1.5 (observed 1.90; the
+    scheme is second order). Ghia's table cannot serve here: its own error is about 0.003 (its
+    u_min -0.2109 against about -0.214 from later spectral solutions), and the 64 x 64 and
+    128 x 128 solutions sit 0.004 and 0.005 from it, converging to those values instead."""
+    u = {n: _centreline_u(_cavity(n), n) for n in (16, 32, 64)}
+    d1 = np.abs(u[16] - u[32]).max()
+    d2 = np.abs(u[32] - u[64]).max()
+    assert np.log2(d1 / d2) >= 1.5, (d1, d2)
 
 
 def test_channel_flow_is_plane_poiseuille():

@@ -78,7 +78,7 @@ def run_flow_transport(quick: bool = False) -> dict:
     out: dict = {}
     for n in (1, 2):
         out.update(_room(n, quick, repeat))
-    for n in ((16, 32) if quick else (16, 32, 48)):
+    for n in ((16, 32) if quick else (16, 32, 64)):
         out.update(_cavity(n, repeat))
     return out
 

@@ -446,8 +446,11 @@ class _System:
         self.pidx = np.full(T.shape, -1)
         self.pidx[fluid] = nu_ + nv_ + np.arange(n_p)
         self.n_u, self.n_v, self.n_p = nu_, nv_, n_p
-        # Pressure is fixed by an outlet; a fluid component without one needs a gauge (mean p = 0),
-        # and the fixed faces must bring no net inflow into it.
+        # Pressure is fixed by an outlet; a fluid component without one needs a gauge, and the
+        # fixed faces must bring no net inflow into it. The gauge pins one cell's pressure through
+        # a multiplier that enters only that cell's continuity row (a mean-zero row would couple
+        # every pressure and ruin the sparse factorisation's fill); since the component's
+        # continuity rows sum to its net inflow, 0, the multiplier is 0 and continuity exact.
         labels, n_comp = ndimage.label(fluid)
         outlet_adj = ndimage.binary_dilation(T == _OUTLET, structure=ndimage.generate_binary_structure(2, 1))
         self.gauges = []
@@ -461,7 +464,7 @@ class _System:
                 raise ConfigError(
                     f"a closed part of the flow domain (no outlet) receives a net inflow of {net:g}"
                     " m^2/s; expected an outlet in every part that has an inlet")
-            self.gauges.append(self.pidx[comp])
+            self.gauges.append(self.pidx[comp])  # all members; the first is pinned
         self.n = nu_ + nv_ + n_p + len(self.gauges)
 
     def _net_inflow(self, comp: np.ndarray) -> float:
@@ -503,9 +506,10 @@ class _System:
             rv.append(-s * h * val[fi, fj][f])
         for g, members in enumerate(self.gauges):
             lam = self.n_u + self.n_v + self.n_p + g
-            rows += [members, np.full(members.size, lam)]
-            cols += [np.full(members.size, lam), members]
-            vals += [np.ones(members.size), np.ones(members.size)]
+            ref = members[:1]
+            rows += [ref, np.full(1, lam)]
+            cols += [np.full(1, lam), ref]
+            vals += [np.ones(1), np.ones(1)]
         return (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals),
                 np.concatenate(rr), np.concatenate(rv))
 
@@ -593,6 +597,9 @@ def solve_flow(
     u, v = U[1:-1, :], V[:, 1:-1]
     p = np.full(problem.grid.shape, np.nan)
     fl = s.pidx[1:-1, 1:-1] >= 0
+    p[fl] = x[s.pidx[1:-1, 1:-1][fl]]
+    for members in s.gauges:  # report closed components' pressure with mean zero
+        x[members] -= x[members].mean()
     p[fl] = x[s.pidx[1:-1, 1:-1][fl]]
     sol = FlowSolution(problem, u.copy(), v.copy(), p, it, change, 0.0)
     vmax = max(float(np.abs(u).max()), float(np.abs(v).max()), 1e-300)
