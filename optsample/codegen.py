@@ -19,13 +19,15 @@ The exported functions (``p`` parameters, ``d`` coordinates per sample, ``m`` wi
 ``osm_logdet_fim_grad``   log det of (past FIM + FIM of the formation's next samples) and its
                           gradient with respect to the formation's centre, eq. (6.5) in log form
 ``osm_gn_step``           one damped Gauss--Newton (Levenberg--Marquardt) step on a batch
+``osm_gn_normal``         that step's normal equations ``(A, g, cost)``, summable over batches
 ``osm_rhc``               the receding-horizon planner's solver (sqpmethod + qrqp), exported whole,
                           when ``optsample.planning.horizon`` provides it
 ========================  =====================================================================
 
 The batch size ``N`` is fixed when the code is generated (``batch_size``, default
 :data:`DEFAULT_BATCH_SIZE`): CasADi's generated functions have static shapes. Fewer samples are
-passed by padding with weight 0; the C example refuses a file with more than ``N`` samples.
+passed by padding with weight 0; more are handled by summing ``osm_gn_normal`` (or ``osm_fim``)
+over batches, as the C example does.
 
 Everything is built from the model's own CasADi functions, once, as MX graphs that ``map`` the
 single-point Jacobian over the batch (a loop in C, so the code stays small and compiles in about a
@@ -71,7 +73,7 @@ DEFAULT_BATCH_SIZE = 256
 DEFAULT_N_AGENTS = 4
 #: The exported functions, in the order they appear in the library.
 FUNCTION_NAMES = ("osm_plume", "osm_plume_jac", "osm_fim", "osm_logdet_fim_grad", "osm_gn_step",
-                  "osm_rhc")
+                  "osm_gn_normal", "osm_rhc")
 #: Flags of the library build; the tests use the same ones.
 CFLAGS = ("-std=c99", "-O2", "-Wall", "-fPIC")
 #: Flags of the separate ``osm_rhc`` translation unit: its code is megabytes of unrolled
@@ -389,6 +391,10 @@ def export_functions(model: str | PlumeModel = "advection-diffusion-2d", *,
         "osm_gn_step", [thg, qg, yg, wg, windg, scaleg, mu], [th_next, cost, g_vec, ok],
         ["theta", "q", "y", "weight", "wind", "scale", "damping"],
         ["theta_next", "cost", "gradient", "ok"])
+    # osm_gn_normal: the same step's normal equations, summable over batches (n > N samples)
+    funcs["osm_gn_normal"] = ca.Function(
+        "osm_gn_normal", [thg, qg, yg, wg, windg, scaleg], [a_mat, g_vec, cost],
+        ["theta", "q", "y", "weight", "wind", "scale"], ["normal", "gradient", "cost"])
 
     rhc_info: dict = {}
     if include_rhc:
@@ -464,6 +470,7 @@ def _doc_block(name: str, f: ca.Function, ex: ExportedFunctions) -> str:
         "theta_next": "theta + s .* dz (unchanged when ok = 0)",
         "cost": "0.5 sum_i w_i (c(q_i, theta) - y_i)^2 at the INPUT theta",
         "gradient": "g = J_s^T W r at the input theta, J_s = dC/dtheta diag(s) (scaled)",
+        "normal": "A = J_s^T W J_s, the scaled Gauss-Newton matrix (sum it over batches)",
         "x0": "initial guess of the controls [v_1, omega_1, ..., v_N, omega_N] (m/s, rad/s)",
         "p": "parameters, layout below (OSM_RHC_P_*)",
         "lbx": "lower bounds of the controls: [-v_max, -omega_max] repeated N times",
@@ -495,6 +502,10 @@ def _doc_block(name: str, f: ca.Function, ex: ExportedFunctions) -> str:
                         "samples, in scaled parameters: A = J_s^T W J_s, g = J_s^T W r, "
                         "(A + mu diag(A)) dz = -g. Iterate it, accepting a step only when the cost "
                         "returned at the new theta is lower (example_fit.c does this)."),
+        "osm_gn_normal": (f"The normal equations of osm_gn_step for one batch of N = "
+                          f"{ex.batch_size} weighted samples: A, g and the cost, each a sum over "
+                          "the samples, so they add up over batches; solve (A + mu diag(A)) dz "
+                          "= -g yourself for more than N samples (example_fit.c does)."),
         "osm_rhc": _rhc_head(ex),
     }[name]
     wrap = _wrapper_signature(name, f)

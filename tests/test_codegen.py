@@ -292,11 +292,13 @@ def test_gn_step_matches_numpy(built, model):
     """Oracles: the exported CasADi Function from Python (1e-12 relative) and an independent numpy
     step (``value_and_jacobian``, ``np.linalg.solve``) for the damped Gauss-Newton step at 120
     random batches; numpy's LU and the generated Cholesky differ by rounding amplified by the
-    condition number of the normal matrix, so that comparison is at 1e-8 relative."""
+    condition number of the normal matrix, so that comparison is at 1e-8 relative. The normal
+    equations ``osm_gn_normal`` (no solve) match numpy's ``J_s^T W J_s`` and the step's own
+    gradient and cost to 1e-12."""
     lib = built["lib"]
     fn = built["ex"].functions["osm_gn_step"]
     rng = np.random.default_rng(13)
-    worst_py = worst_np = 0.0
+    worst_py = worst_np = worst_normal = 0.0
     for _ in range(N_RANDOM):
         truth = _random_theta(rng, 1)[0]
         th = np.ascontiguousarray(truth * rng.uniform(0.9, 1.1, 7))
@@ -312,11 +314,20 @@ def test_gn_step_matches_numpy(built, model):
         assert ok[0] == 1.0
         py = fn(th, q.T, y, w, wind, s, mu)
         worst_py = max(worst_py, _rel(nxt, py[0]), _rel(cost, py[1]), _rel(grad, py[2]))
+        A, g2, c2 = np.empty((7, 7)), np.empty(7), np.empty(1)
+        assert lib.osm_gn_normal_eval(_ptr(th), _ptr(q), _ptr(y), _ptr(w), _ptr(wind), _ptr(s),
+                                      _ptr(A), _ptr(g2), _ptr(c2)) == 0
+        c_np, J_np = model.value_and_jacobian(q, th, wind)
+        Js = J_np * s
+        A_np = Js.T @ (w[:, None] * Js)
+        worst_normal = max(worst_normal, _rel(A, A_np), _rel(g2, grad), _rel(c2, cost))
         ref_next, ref_cost, ref_grad = _gn_step_numpy(model, th, q, y, w, wind, s, mu[0])
         worst_np = max(worst_np, np.max(np.abs(nxt - ref_next) / s) / max(np.max(np.abs(th / s)), 1),
                        _rel(cost, ref_cost), _rel(grad, ref_grad))
-    print(f"gn_step: C vs CasADi {worst_py:.3g}, vs numpy {worst_np:.3g}")
+    print(f"gn_step: C vs CasADi {worst_py:.3g}, vs numpy {worst_np:.3g}; gn_normal vs numpy "
+          f"and gn_step {worst_normal:.3g}")
     assert worst_py <= 1e-12, worst_py
+    assert worst_normal <= 1e-12, worst_normal
     assert worst_np <= 1e-8, worst_np
 
 
@@ -368,15 +379,48 @@ def test_example_program_fits_like_optsample_fit(built, model, tmp_path):
 
 def test_example_program_rejects_bad_input(built, tmp_path):
     """Oracle: the program's documented exit status 2 and one-line message for a wrong start
-    vector and for more samples than the batch size."""
+    vector, a malformed row and too few samples."""
     exe = str(built["exe"])
     csv = tmp_path / "s.csv"
-    csv.write_text("x,y,t,c\n" + "\n".join("80,80,100,1" for _ in range(BATCH + 1)) + "\n")
+    csv.write_text("x,y,t,c\n" + "\n".join("80,80,100,1" for _ in range(10)) + "\n")
     bad = subprocess.run([exe, str(csv), "1,2,3"], capture_output=True, text=True, timeout=30)
     assert bad.returncode == 2 and "THETA0 needs 7" in bad.stderr
-    big = subprocess.run([exe, str(csv), ",".join(["1"] * 7)], capture_output=True, text=True,
+    short = tmp_path / "short.csv"
+    short.write_text("x,y,t,c\n80,80,100,1\n80,81,100\n")
+    res = subprocess.run([exe, str(short), ",".join(["1"] * 7)], capture_output=True, text=True,
                          timeout=30)
-    assert big.returncode == 2 and "OSM_BATCH_SIZE" in big.stderr
+    assert res.returncode == 2 and "line 3: expected 4 numbers" in res.stderr
+    few = tmp_path / "few.csv"
+    few.write_text("x,y,t,c\n80,80,100,1\n")
+    res = subprocess.run([exe, str(few), ",".join(["1"] * 7)], capture_output=True, text=True,
+                         timeout=30)
+    assert res.returncode == 2 and "need at least 7" in res.stderr
+
+
+def test_example_program_fits_more_samples_than_a_batch(built, model, tmp_path):
+    """Oracle: ``optsample.fit`` on the same data and start. 150 samples, more than the batch
+    size N = 64: the example sums ``osm_gn_normal`` over three batches (the last padded with
+    weight 0) and lands on the same estimate to 1e-6 relative per parameter."""
+    rng = np.random.default_rng(2)
+    n = 150
+    q = np.column_stack([rng.uniform(60, 100, n), rng.uniform(60, 100, n), rng.uniform(100, 600, n)])
+    wind = np.array([0.02, -0.01])
+    y = model.value(q, TRUTH, wind) + rng.normal(0, 1.0, n)
+    csv = tmp_path / "samples.csv"
+    _write_csv(csv, q, y)
+    th0 = TRUTH * np.array([0.8, 1.2, 0.8, 0.8, 1.03, 0.97, 0.8])
+    proc = subprocess.run([str(built["exe"]), str(csv), ",".join(repr(float(v)) for v in th0),
+                           ",".join(repr(float(v)) for v in wind)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    res = _parse(proc.stdout)
+    assert res["n_batches"] == 3 and res["n_samples"] == n and res["converged"] == 1
+    est = fit(model, q, y, th0, wind=wind, noise_std=1.0, method="gauss-newton")
+    assert est.success
+    got = np.array([res[k] for k in model.param_names])
+    rel = np.abs(got - est.theta) / np.maximum(np.abs(est.theta), model.typical_scale)
+    print(f"example_fit (3 batches) vs optsample.fit: worst relative difference {np.max(rel):.3g}")
+    assert np.max(rel) <= 1e-6, rel
 
 
 def test_cli_writes_the_library_and_degrades_without_planner(tmp_path, monkeypatch, capsys):
