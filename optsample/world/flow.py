@@ -28,6 +28,13 @@ column ``j`` (x). ``u[i, j]`` (shape ``(ny, nx + 1)``) lives on the face between
 Convection schemes: ``"central"`` (second order; used for the Ghia et al. verification),
 ``"upwind"`` (first order) and ``"hybrid"`` (Spalding: central where the face Peclet number
 ``|F| / D <= 2``, upwind without diffusion elsewhere; robust at high cell Reynolds numbers).
+
+Verification (tests/test_flow.py): the lid-driven cavity at Re = 100 with ``"central"`` matches
+Ghia, Ghia & Shin (1982) on the vertical centreline to 0.0188 on 16 x 16 cells (the coarsest even
+grid within 0.02), 0.0020 on 32 x 32, 0.0038 on 64 x 64 and 0.0049 on 128 x 128 (Ghia's table
+itself is off by a few 1e-3); self-convergence order 1.9; discrete divergence ~1e-15 relative.
+Cost: the coupled direct solve dominates; the cavity takes about 0.1 s, 0.6 s, 4.5 s and 23 s on
+16, 32, 64 and 128 cells a side (16 Picard iterations), a 40 x 40 room about 0.5-1 s.
 """
 
 from __future__ import annotations
