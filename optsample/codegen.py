@@ -6,8 +6,12 @@
   the public functions are the ``osm_*`` names), followed by plain-array wrappers ``osm_*_eval``;
 * ``optsample_gen.h`` -- a documented header: every function's inputs and outputs (names, shapes,
   memory order, units), the model's sizes and parameter names as macros, then CasADi's declarations;
+* ``optsample_gen_rhc.c`` -- only when ``osm_rhc`` is exported: the solver in its own translation
+  unit (megabytes of unrolled derivatives), built with ``-O1`` (:data:`RHC_CFLAGS`) into the same
+  library;
 * ``Makefile`` -- builds ``liboptsample_gen.so`` and the example program ``example_fit``;
-* ``example_fit.c`` -- reads samples from a CSV file and fits them by iterating ``osm_gn_step``.
+* ``example_fit.c`` -- reads samples from a CSV file and fits them by iterating ``osm_gn_step``
+  (summing ``osm_gn_normal`` over batches when there are more than ``N`` samples).
 
 The exported functions (``p`` parameters, ``d`` coordinates per sample, ``m`` wind components,
 ``N`` the fixed batch size, ``A`` the number of agents):
