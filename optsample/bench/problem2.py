@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from optsample.bench import median_time
-from optsample.world.flow import FlowProblem, MovingWall, solve_flow
+from optsample.world.flow import FlowProblem, MovingWall, _System, solve_flow
 from optsample.world.occupancy import OccupancyGrid
 from optsample.world.rooms import flow_problem, room_defaults, room_geometry
 from optsample.world.transport import inlet_inflow, transport
@@ -50,11 +50,11 @@ def _room(n: int, quick: bool, repeat: int) -> dict:
     t_tr, _ = median_time(plume, repeat=repeat, warmup=0)
     res = holder["plume"]
     ny, nx = grid.shape
-    n_unknowns = int(np.count_nonzero(grid.free)) * 3  # about: two velocities and p per cell
+    n_unknowns = int(_System(problem).n)  # velocities, pressures and gauges of the coupled solve
     return {
         f"room{n}_grid": f"{ny}x{nx} cells of {grid.spacing:g} m",
         f"room{n}_flow_s": t_flow,
-        f"room{n}_flow_unknowns_approx": n_unknowns,
+        f"room{n}_flow_unknowns": n_unknowns,
         f"room{n}_picard_iterations": int(sol.n_iter),
         f"room{n}_divergence_rel": float(sol.divergence),
         f"room{n}_transport_s": t_tr,
