@@ -69,14 +69,24 @@ solution shifted by one step (last control repeated), or, when that is not bette
 of a few constant-control primitives (straight ahead, straight back, arcs left and right, stop);
 choosing between them costs only objective evaluations.
 
-Solvers: ``"ipopt"`` (default, exact Hessian, ``print_level 0``) or ``"sqpmethod"`` with the
-``qrqp`` QP solver and the Lagrangian Hessian convexified by regularisation (the log det of a FIM
-is not concave in the controls). :meth:`HorizonPlanner.solver_function` returns the CasADi
-Function of either (standard nlpsol signature), for the C export (``osm_rhc``).
+Solvers: ``"ipopt"`` (default, exact Hessian, ``print_level 0``, ``mu_init = 1e-3`` since every
+solve is warm-started) or ``"sqpmethod"`` with the ``qrqp`` QP solver and the Lagrangian Hessian
+convexified by regularisation (the log det of a FIM is not concave in the controls).
+:meth:`HorizonPlanner.solver_function` returns the CasADi Function of either (standard nlpsol
+signature), for the C export (``osm_rhc``).
 
-When a solve fails (no convergence and no feasible improvement, or an exception), the planner takes
-the ``fallback`` planner's step (the greedy ascent (6.5)-(6.6) by default) and says so in
-``PlanDecision.info`` (``fallback: True``, ``solver_status``).
+Measured (``optsample bench --section horizon``; numbers in the report of issue 6): Ipopt converges
+in ~10-30 iterations per warm-started step; the Hessian of the Lagrangian is ~90 % of a solve's
+time (CasADi's VM), and ``jit=True`` cuts a solve by ~2.5x but compiles for minutes. sqpmethod +
+qrqp with the "regularize" convexification converges only linearly here: it usually stops at its
+iteration limit (or "search direction too small"), a few tenths below Ipopt's log det and slower
+per step; such a feasible, improved point is still used (``status`` says "accepted"). The
+"eigen-clip"/"eigen-reflect" strategies were slower still and, in casadi 3.8.2, can leave the
+solver without a return status (``stats()`` raises); that is caught and counted as a failure.
+
+When a solve fails (no convergence and no strict feasible improvement over its start, or an
+exception), the planner takes the ``fallback`` planner's step (the greedy ascent (6.5)-(6.6) by
+default) and says so in ``PlanDecision.info`` (``fallback: True``, ``solver_status``).
 """
 
 from __future__ import annotations
