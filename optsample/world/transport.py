@@ -92,6 +92,9 @@ class _Operator:
         self.bx_L, self.bx_R = Lx & ~Rx, ~Lx & Rx   # fluid on the left / on the right
         self.by_L, self.by_R = Ly & ~Ry, ~Ly & Ry
         self.inflow_u, self.inflow_v = inflow_u, inflow_v
+        # padded work arrays (two ghost cells each side along the face direction, kept at 0)
+        self._Cx = np.zeros((ny, nx + 4))
+        self._Cy = np.zeros((ny + 4, nx))
         if limiter != "upwind":
             LLx, RRx = self.Fx[:, 0:nx + 1], self.Fx[:, 3:nx + 4]
             LLy, RRy = self.Fy[0:ny + 1, :], self.Fy[3:ny + 4, :]
@@ -113,19 +116,20 @@ class _Operator:
         if self.limiter == "upwind":
             return cf
         okL, okR = tvd
-        with np.errstate(divide="ignore", invalid="ignore"):
-            dRL = R - L
-            r_pos = np.where(np.abs(dRL) > 0, (L - LL) / dRL, 0.0)
-            r_neg = np.where(np.abs(dRL) > 0, (RR - R) / dRL, 0.0)
-        corr_pos = np.where(okL, 0.5 * _phi(r_pos, self.limiter) * dRL, 0.0)
-        corr_neg = np.where(okR, -0.5 * _phi(r_neg, self.limiter) * dRL, 0.0)
-        return cf + np.where(pos, corr_pos, corr_neg)
+        dRL = R - L
+        # gradient ratio on the upwind side: (L - LL) / (R - L) for vel > 0, (RR - R) / (R - L) else
+        num = np.where(pos, L - LL, RR - R)
+        safe = np.abs(dRL) > 0
+        r = np.divide(num, dRL, out=np.zeros_like(dRL), where=safe)
+        ok = np.where(pos, okL, okR)
+        return cf + np.where(ok, np.where(pos, 0.5, -0.5) * _phi(r, self.limiter) * dRL, 0.0)
 
     def __call__(self, C: np.ndarray) -> np.ndarray:
         h, K = self.h, self.K
-        Cx = np.pad(C, ((0, 0), (2, 2)))
-        Cy = np.pad(C, ((2, 2), (0, 0)))
         ny, nx = C.shape
+        Cx, Cy = self._Cx, self._Cy
+        Cx[:, 2:nx + 2] = C
+        Cy[2:ny + 2, :] = C
         u, v = self.u, self.v
         # x-faces (ny, nx + 1)
         cf = self._face_values(Cx, u, self.int_x, getattr(self, "tvd_x", None), 1)
