@@ -1,8 +1,8 @@
 # Problem 1 (thesis Sections 6.1 and 7.1): reproduce Table 7.2 from the three starts, with a
 # Monte-Carlo over noise seeds and two baselines taking the same number of samples.
 # optsample run problem1_table72 [--quick]   (issue 4; the default study of `optsample run`)
-kind: problem1
-name: problem1_table72
+kind: problem1                   # the experiment module optsample.experiments.problem1
+name: problem1_table72           # results go to results/problem1_table72 by default
 seed: 0                          # base of every run's noise seed (seed + i for the i-th MC seed)
 
 plume:
@@ -73,13 +73,13 @@ baselines:
   seeds: 10                      # baseline seeds per start (the first 10 Monte-Carlo seeds): bounds the run time
 
 targets:                         # issue 4's targets: relative for D and C0, absolute (m, s) for x0, y0, t0
-  Dxx: 0.02
-  Dyy: 0.02
-  Dxy: 0.10
-  C0: 0.02
-  x0: 0.5
-  y0: 0.5
-  t0: 2.0
+  Dxx: 0.02                      # 2 % relative
+  Dyy: 0.02                      # 2 % relative
+  Dxy: 0.10                      # 10 % relative (Dxy is small, -0.01)
+  C0: 0.02                       # 2 % relative
+  x0: 0.5                        # m
+  y0: 0.5                        # m
+  t0: 2.0                        # s (the thesis missed by 5.7 s from (20, 20))
 
 output:
   figures: true                  # trajectories, estimates with CRLB bands, true vs estimated plume, log det

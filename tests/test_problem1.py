@@ -1,0 +1,121 @@
+"""The Problem 1 study (studies/problem1_table72.yaml): validation, the --quick run end to end."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from optsample.cli import main
+from optsample.errors import ConfigError
+from optsample.experiments import problem1
+from optsample.study import load_study, run_study
+
+STUDY = str(Path(__file__).resolve().parents[1] / "studies" / "problem1_table72.yaml")
+
+
+def test_study_yaml_matches_the_schema_and_table_71():
+    """Oracle: the study file resolves against defaults() (strict keys), validates, and carries
+    Table 7.1's true and a-priori values and Table 7.2's three starts."""
+    st = load_study(STUDY)
+    cfg = st.config
+    assert st.kind == "problem1"
+    assert cfg["plume"]["truth"] == {"Dxx": 0.07, "Dyy": 0.07, "Dxy": -0.01, "C0": 5.0e6,
+                                     "x0": 80.0, "y0": 80.0, "t0": 30.0}
+    assert cfg["plume"]["prior"] == {"Dxx": 0.084, "Dyy": 0.084, "Dxy": -0.012, "C0": 6.0e6,
+                                     "x0": 1.0, "y0": 1.0, "t0": 36.0}
+    assert cfg["starts"] == [[20.0, 20.0], [120.0, 20.0], [20.0, 120.0]]
+    for key in ("measurement", "seed", "mission"):
+        assert key in cfg
+    assert cfg["monte_carlo"]["seeds"] >= 20
+
+
+def test_every_open_choice_has_a_reason():
+    """Property (THESIS_NOTES.md): every leaf value set in the study file carries a comment."""
+    lines = Path(STUDY).read_text().splitlines()
+    body = [ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
+    for ln in body:
+        key, _, value = ln.partition(":")
+        if value.strip() and not value.strip().startswith("#"):
+            assert "#" in value, f"no reason given for {ln.strip()!r}"
+
+
+@pytest.mark.parametrize("override, match", [
+    ("plume.truth.Dxy=0.08", r"plume.truth: det D"),
+    ("plume.prior.Dxx=-0.07", r"plume.prior.Dxx must be > 0"),
+    ("measurement.noise_std=-0.1", r"measurement.noise_std must be > 0"),
+    ("starts=[[20, 20], [170, 40]]", r"starts\[1\].*outside the region"),
+    ("mission.steps=0", r"mission.steps must be an integer >= 1"),
+    ("mission.Ts=0", r"mission.Ts must be > 0"),
+    ("fit.every=0", r"fit.every must be an integer >= 1"),
+    ("plume.normalisation=physics", r"plume.normalisation must be"),
+])
+def test_bad_values_raise_config_error(override, match):
+    """Bad input: one ConfigError naming the field, the value and what was expected."""
+    with pytest.raises(ConfigError, match=match):
+        load_study(STUDY, [override])
+
+
+@pytest.mark.parametrize("override", ["plume.truth.Dxy=0.08", "measurement.noise_std=-1",
+                                      "starts=[[500, 20]]", "mission.steps=0",
+                                      "mission.stpes=10", "mission.steps=many"])
+def test_cli_check_exits_2_with_one_line(override, capsys):
+    """The command line: bad input (semantic here, unknown key and wrong type by the lead's
+    config) prints one line on stderr and exits with status 2."""
+    assert main(["check", STUDY, "--set", override]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err and len(err.splitlines()) == 1
+
+
+def test_cli_check_accepts_the_study(capsys):
+    """The study as shipped validates (exit 0)."""
+    assert main(["check", STUDY]) == 0
+
+
+def test_quick_form_is_smaller():
+    """Property: --quick keeps one start, caps the steps at 500 and uses one seed."""
+    cfg = load_study(STUDY).config
+    q = problem1.quick(cfg)
+    assert q["starts"] == [cfg["starts"][0]] and q["mission"]["steps"] == 500
+    assert q["monte_carlo"]["seeds"] == 1 and cfg["monte_carlo"]["seeds"] == 20
+
+
+def test_quick_study_end_to_end(tmp_path):
+    """End to end: the --quick run writes results.json with one record per strategy, start and
+    seed carrying the fields issue 4 names; every strategy took the same number of samples; the
+    figures and logs exist; the logged samples reproduce the record's n_samples."""
+    st = load_study(STUDY, quick=True)
+    res = run_study(st, tmp_path, workers=1, quick=True)
+    on_disk = json.loads((tmp_path / "results.json").read_text())
+    assert on_disk["kind"] == "problem1"
+    runs = on_disk["runs"]
+    assert {r["strategy"] for r in runs} == {"greedy", "static", "lawnmower"}
+    for r in runs:
+        for key in ("start", "seed", "estimate", "truth", "crlb_std", "final_logdet_fim",
+                    "n_samples", "converged", "wall_time_s"):
+            assert key in r
+        assert set(r["estimate"]) == set(problem1.PARAMS) == set(r["crlb_std"])
+    n = {r["n_samples"] for r in runs}
+    assert n == {4 * 500}
+    assert (tmp_path / "config.yaml").exists()
+    for name in res["files"]:
+        assert (tmp_path / name).stat().st_size > 0
+    log = np.load(tmp_path / "log_greedy_20_20.npz")
+    assert log["y"].shape == (2000,) and log["q"].shape == (2000, 3)
+    assert "Table 7.2" in problem1.summary(on_disk)
+    # the static formation 85 m from the source never sees the plume: its estimate is the prior
+    static = next(r for r in runs if r["strategy"] == "static")
+    assert static["n_fits"] == 0 and static["estimate"]["x0"] == 1.0 and not static["success"]
+
+
+def test_same_seed_same_results(tmp_path):
+    """Property: the same seed gives the same estimates (timings aside)."""
+    over = ["mission.steps=120", "baselines.static=false", "baselines.lawnmower=false",
+            "output.figures=false", "output.logs=false", "monte_carlo.seeds=1",
+            "starts=[[70, 75]]"]
+    a = run_study(load_study(STUDY, over), tmp_path / "a", workers=1)
+    b = run_study(load_study(STUDY, over), tmp_path / "b", workers=1)
+    assert a["runs"][0]["estimate"] == b["runs"][0]["estimate"]
+    assert a["runs"][0]["final_logdet_fim"] == b["runs"][0]["final_logdet_fim"]
