@@ -21,6 +21,7 @@ from optsample.planning.anemotaxis import (
     avoid_walls,
     check_free_start,
     free_segment,
+    segment_cells,
 )
 from optsample.planning.astar import astar
 from optsample.planning.chemotaxis import ChemotaxisPlanner, local_gradient
@@ -101,6 +102,30 @@ def test_free_space_projection_is_nearest_cell_of_the_centres_piece():
         assert space.label_at(got) == lab
         assert np.hypot(*(grid.world_to_cell(got)[0] - c)) == pytest.approx(d.min())
     assert np.array_equal(space.project(np.array([10.2, 12.9]), centre), [10.2, 12.9])
+
+
+def test_segment_cells_cover_every_touched_cell():
+    """Oracle: second method. Dense sampling (20001 points) of each segment, every point counted
+    in every closed cell it touches (edges and corners included), finds no cell the exact
+    traversal misses; 400 random segments, a third of them with ends on the half-cell lattice
+    (edges and corners) and some along grid lines."""
+    grid = OccupancyGrid((-3.0, 2.0), 0.7, np.zeros((12, 12), dtype=bool))
+    rng = np.random.default_rng(5)
+    for k in range(400):
+        a, b = rng.uniform(0, 12, 2), rng.uniform(0, 12, 2)
+        if k % 3 == 0:
+            a, b = np.round(a * 2) / 2, np.round(b * 2) / 2
+        if k % 10 == 1:
+            b[0] = a[0] = np.round(a[0])
+        pa, pb = grid.origin + a * 0.7, grid.origin + b * 0.7
+        got = {tuple(c) for c in segment_cells(grid, pa, pb)}
+        pts = a + np.linspace(0.0, 1.0, 20001)[:, None] * (b - a)
+        lo, hi = np.floor(pts - 1e-9).astype(int), np.floor(pts + 1e-9).astype(int)
+        want = set()
+        for cx in (lo[:, 0], hi[:, 0]):
+            for cy in (lo[:, 1], hi[:, 1]):
+                want |= set(zip(cy.tolist(), cx.tolist()))
+        assert want <= got, (a, b, want - got)
 
 
 def test_densify_bounds_pieces_and_keeps_points():

@@ -17,7 +17,8 @@ from optsample.errors import ConfigError
 from optsample.mission import PlanContext, PlanDecision
 from optsample.world.occupancy import OccupancyGrid
 
-__all__ = ["AnemotaxisPlanner", "avoid_walls", "free_segment", "check_free_start"]
+__all__ = ["AnemotaxisPlanner", "avoid_walls", "free_segment", "segment_cells", "check_free_start",
+           "no_fly_free"]
 
 
 def _positive(name: str, value: float) -> float:
@@ -27,14 +28,63 @@ def _positive(name: str, value: float) -> float:
     return v
 
 
+def segment_cells(grid: OccupancyGrid, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Every cell ``[i, j]`` the closed segment from ``a`` to ``b`` ((2,) m each) touches, by an
+    exact grid traversal (Amanatides & Woo 1987) in which a crossing exactly through a cell
+    corner adds the cells on both sides. (k, 2) int; cells may lie off the grid."""
+    h = grid.spacing
+    p = (np.asarray(a, dtype=float) - grid.origin) / h  # (x, y) in cell units
+    q = (np.asarray(b, dtype=float) - grid.origin) / h
+    # within round-off of a grid line is on it (so edge and corner contacts are not lost)
+    p = np.where(np.abs(p - np.round(p)) < 1e-9, np.round(p), p)
+    q = np.where(np.abs(q - np.round(q)) < 1e-9, np.round(q), q)
+    cell = np.floor(p).astype(int)  # (col, row)
+    end = np.floor(q).astype(int)
+    d = q - p
+    step = np.where(d > 0, 1, -1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_delta = np.where(d != 0, 1.0 / np.abs(d), np.inf)
+        nxt = np.where(d > 0, cell + 1 - p, p - cell)
+        t_max = np.where(d != 0, nxt * t_delta, np.inf)
+    out = [cell.copy()]
+    eps = 1e-12
+    for _ in range(int(np.abs(end - cell).sum()) + 4):
+        if np.array_equal(cell, end) or min(t_max) > 1.0 + eps:
+            break
+        if abs(t_max[0] - t_max[1]) <= eps:  # through a corner: both side cells are touched
+            out.append(cell + np.array([step[0], 0]))
+            out.append(cell + np.array([0, step[1]]))
+            cell = cell + step
+            t_max = t_max + t_delta
+        else:
+            ax = int(np.argmin(t_max))
+            cell = cell.copy()
+            cell[ax] += step[ax]
+            t_max[ax] += t_delta[ax]
+        out.append(cell.copy())
+    for pt in (p, q):  # an end on a cell edge or corner touches every cell around it
+        lo = np.floor(pt).astype(int)
+        on = pt == np.floor(pt)
+        for dx in ((0, -1) if on[0] else (0,)):
+            for dy in ((0, -1) if on[1] else (0,)):
+                out.append(lo + np.array([dx, dy]))
+    for ax in (0, 1):  # a segment along a grid line touches the cells on both sides of it
+        if d[ax] == 0 and p[ax] == np.floor(p[ax]):
+            shift = np.zeros(2, dtype=int)
+            shift[ax] = -1
+            out += [c + shift for c in list(out)]
+    cells = np.unique(np.array(out), axis=0)
+    return cells[:, ::-1]  # (row i, col j)
+
+
 def free_segment(no_fly: OccupancyGrid, a: np.ndarray, b: np.ndarray) -> bool:
-    """True when the straight segment from ``a`` to ``b`` ((2,) m each) lies in free cells of
-    ``no_fly``: points along it no more than a quarter cell apart, both ends included, are free."""
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    n = max(int(math.ceil(float(np.hypot(*(b - a))) / (0.25 * no_fly.spacing))), 1)
-    s = np.linspace(0.0, 1.0, n + 1)[:, None]
-    return bool(no_fly.is_free(a[None, :] + s * (b - a)[None, :]).all())
+    """True when the straight segment from ``a`` to ``b`` ((2,) m each) touches only free cells of
+    ``no_fly`` (exact traversal, :func:`segment_cells`; off the grid counts as blocked)."""
+    cells = segment_cells(no_fly, a, b)
+    inside = no_fly.in_grid(cells)
+    if not inside.all():
+        return False
+    return bool(not no_fly.blocked[cells[:, 0], cells[:, 1]].any())
 
 
 def no_fly_free(no_fly: OccupancyGrid, xy) -> bool:
