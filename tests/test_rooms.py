@@ -8,7 +8,15 @@ import pytest
 from optsample.errors import ConfigError
 from optsample.world.cache import config_key, load_or_compute
 from optsample.world.field import Field
-from optsample.world.rooms import compute_room, room_defaults, room_field, validate_room
+from optsample.world.rooms import (
+    QUICK_T_END,
+    build_room,
+    compute_room,
+    resolve_room,
+    room_defaults,
+    room_field,
+    validate_room,
+)
 
 
 def _short(n: int) -> dict:
@@ -191,3 +199,39 @@ def test_bad_room_values_are_config_errors(key, value, match):
     cfg[key] = value
     with pytest.raises(ConfigError, match=match):
         validate_room(cfg)
+
+
+def test_resolve_room_preset_overrides_and_quick():
+    """Oracle: the contract of the short form: ``preset`` + overrides equals the defaults with
+    those keys replaced; ``quick`` caps t_end at QUICK_T_END; the result validates."""
+    full = resolve_room({"preset": 2, "diffusivity": 0.25})
+    expected = room_defaults(2)
+    expected["diffusivity"] = 0.25
+    assert full == expected
+    q = resolve_room({"preset": 1, "quick": True})
+    assert q["t_end"] == min(room_defaults(1)["t_end"], QUICK_T_END)
+    assert resolve_room(room_defaults(1)) == room_defaults(1)
+
+
+@pytest.mark.parametrize("cfg, match", [
+    ({}, r"room must set preset"),
+    ({"preset": 3}, r"room.preset must be 1 or 2, got 3"),
+    ({"preset": 1, "viscosty": 0.1}, r"room.viscosty is not a room key"),
+    ({"preset": 1, "quick": "yes"}, r"room.quick must be true or false"),
+])
+def test_resolve_room_bad_input_is_config_error(cfg, match):
+    """Oracle: the contract (bad input raises ConfigError naming the field and the value)."""
+    with pytest.raises(ConfigError, match=match):
+        resolve_room(cfg)
+
+
+def test_build_room_gives_field_and_walls(tmp_path):
+    """Oracle: the contract used by experiments.problem2: ``walls`` is the field's occupancy
+    grid, ``maximum()`` defaults to the last snapshot, and a preset hits the same cache entry as
+    the full configuration it stands for."""
+    cfg = {"preset": 1, "t_end": 60.0, "snapshot_dt": 30.0}
+    built = build_room(cfg, cache_dir=tmp_path)
+    assert built.walls is built.field.occupancy
+    np.testing.assert_array_equal(built.field.maximum(), built.field.maximum(built.field.times[-1]))
+    again = build_room(built.config, cache_dir=tmp_path)
+    assert again.field.info["cache_hit"]

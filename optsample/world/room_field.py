@@ -148,12 +148,14 @@ class RoomField:
         return _bilinear(self.velocity, _bilinear_setup(self.occupancy, pts))
 
     # ------------------------------------------------------------------ summaries
-    def maximum(self, t: float) -> np.ndarray:
+    def maximum(self, t: float | None = None) -> np.ndarray:
         """Centre (x, y) in m of the free cell with the largest concentration at time ``t``: (2,).
 
-        Before any contaminant has arrived (the field is zero everywhere, e.g. at t = 0) the
-        maximum is taken at the free cell nearest the contaminated inlet, where it will appear.
+        ``t = None`` takes the last snapshot (``times[-1]``). Before any contaminant has arrived
+        (the field is zero everywhere, e.g. at t = 0) the maximum is taken at the free cell
+        nearest the contaminated inlet, where it will appear.
         """
+        t = self.times[-1] if t is None else t
         snap = np.where(self.occupancy.blocked, -np.inf, self.snapshot(t))
         if not snap.max() > 0:
             cell = self.occupancy.nearest_free_cell(self.occupancy.world_to_cell(
@@ -162,8 +164,9 @@ class RoomField:
         i, j = np.unravel_index(int(np.argmax(snap)), snap.shape)
         return self.occupancy.cell_to_world(np.array([[i, j]]))[0]
 
-    def maximum_value(self, t: float) -> float:
-        """The largest cell concentration over the free area at time ``t``."""
+    def maximum_value(self, t: float | None = None) -> float:
+        """The largest cell concentration over the free area at time ``t`` (None: the last)."""
+        t = self.times[-1] if t is None else t
         snap = self.snapshot(t)
         return float(snap[self.occupancy.free].max())
 

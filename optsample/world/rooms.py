@@ -43,7 +43,15 @@ as fast, and a second outlet ``B`` in the floor of the left bay. Most of the air
 comes from ``A``, so upwind no longer points at the contaminated inlet everywhere.
 
 Use :func:`room_field` to get the :class:`~optsample.world.room_field.RoomField` (computed once per
-configuration and cached on disk, see :mod:`optsample.world.cache`).
+configuration and cached on disk, see :mod:`optsample.world.cache`), or :func:`build_room`, which
+also accepts a short form for study files:
+
+``preset`` : 1 or 2
+    Start from ``room_defaults(preset)``; every other key given overrides that default (lists are
+    replaced whole).
+``quick`` : bool
+    The ``--quick`` form: ``t_end`` capped at :data:`QUICK_T_END` s (quick missions are short);
+    the geometry and flow are unchanged.
 """
 
 from __future__ import annotations
@@ -51,18 +59,23 @@ from __future__ import annotations
 import copy
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
 from optsample.errors import ConfigError
 from optsample.world.cache import load_or_compute
 from optsample.world.flow import SCHEMES, FlowProblem, Inlet, Outlet, boundary_segment, solve_flow
+from optsample.world.occupancy import OccupancyGrid
 from optsample.world.region import Region, rectangle_polygon
 from optsample.world.room_field import RoomField
 from optsample.world.transport import LIMITERS, inlet_inflow, transport
 
 __all__ = ["room_defaults", "validate_room", "room_geometry", "flow_problem", "compute_room",
-           "room_field", "CACHE_VERSION"]
+           "room_field", "resolve_room", "build_room", "BuiltRoom", "CACHE_VERSION", "QUICK_T_END"]
+
+#: ``t_end`` (s) of a room in its ``quick`` form.
+QUICK_T_END = 900.0
 
 #: Bump when the numerics change, so cached fields of older code are recomputed.
 CACHE_VERSION = "room-1"
@@ -292,3 +305,63 @@ def room_field(cfg: Mapping, *, cache_dir=None, use_cache: bool = True) -> RoomF
         release={str(i["name"]): float(i["concentration"]) for i in cfg["inlets"]},
         info=info,
     )
+
+
+def resolve_room(cfg: Mapping, where: str = "room") -> dict:
+    """The full room configuration of a study's ``room`` section.
+
+    ``preset`` (1 or 2) starts from :func:`room_defaults`, the other keys override it; without
+    ``preset`` every room key must be given. ``quick: true`` caps ``t_end`` at
+    :data:`QUICK_T_END`. The result passes :func:`validate_room` (ConfigError otherwise).
+    """
+    if not isinstance(cfg, Mapping):
+        raise ConfigError(f"{where} must be a mapping, got {type(cfg).__name__}")
+    cfg = copy.deepcopy(dict(cfg))
+    quick = cfg.pop("quick", False)
+    if not isinstance(quick, bool):
+        raise ConfigError(f"{where}.quick must be true or false, got {quick!r}")
+    if "preset" in cfg:
+        preset = cfg.pop("preset")
+        if isinstance(preset, bool) or preset not in (1, 2):
+            raise ConfigError(f"{where}.preset must be 1 or 2, got {preset!r}")
+        full = room_defaults(int(preset))
+        for key, value in cfg.items():
+            if key not in _KEYS:
+                raise ConfigError(f"{where}.{key} is not a room key; expected one of"
+                                  f" {sorted(_KEYS) + ['preset', 'quick']}")
+            full[key] = value
+        cfg = full
+    elif not cfg:
+        raise ConfigError(f"{where} must set preset (1 or 2) or every room key"
+                          f" {sorted(_KEYS)}, got an empty section")
+    validate_room(cfg, where)
+    if quick:
+        cfg["t_end"] = min(float(cfg["t_end"]), QUICK_T_END)
+        cfg["snapshot_dt"] = min(float(cfg["snapshot_dt"]), cfg["t_end"])
+    return cfg
+
+
+@dataclass(frozen=True, eq=False)
+class BuiltRoom:
+    """A room ready for missions.
+
+    Attributes
+    ----------
+    field : RoomField
+        The truth the agents sample (Field protocol; ``maximum(t)``, ``inlets``, ``outlets``).
+    walls : OccupancyGrid
+        The walls on the flow grid (``field.occupancy``); inflate it for no-fly zones.
+    config : dict
+        The resolved full room configuration (what the cache key hashes).
+    """
+
+    field: RoomField
+    walls: OccupancyGrid
+    config: dict
+
+
+def build_room(cfg: Mapping, *, cache_dir=None, use_cache: bool = True) -> BuiltRoom:
+    """The room of a study's ``room`` section (see :func:`resolve_room`), flow and plume cached."""
+    full = resolve_room(cfg)
+    field = room_field(full, cache_dir=cache_dir, use_cache=use_cache)
+    return BuiltRoom(field=field, walls=field.occupancy, config=full)
