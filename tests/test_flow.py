@@ -127,3 +127,36 @@ def test_closed_box_with_inlet_and_no_outlet_is_config_error():
     problem = FlowProblem(grid, viscosity=0.1, inlets=(Inlet((0.0, 2.0), (0.0, 5.0), 1.0),))
     with pytest.raises(ConfigError, match="no outlet"):
         solve_flow(problem)
+
+
+def test_cavity_reflected_across_the_diagonal():
+    """Oracle: reflection symmetry (property) of the Navier–Stokes equations: the cavity whose right
+    wall moves in +y is the top-lid cavity reflected across y = x, so u' = v^T and v' = u^T to
+    round-off (this exercises the y-momentum assembly against the x-momentum one)."""
+    n = 16
+    top = _cavity(n)
+    grid = OccupancyGrid((0.0, 0.0), 1.0 / n, np.zeros((n, n), dtype=bool))
+    right = solve_flow(FlowProblem(grid, viscosity=1.0 / 100.0, scheme="central",
+                                   moving_walls=(MovingWall((1.0, 0.0), (1.0, 1.0), 1.0),)))
+    np.testing.assert_allclose(right.u, top.v.T, atol=1e-9)
+    np.testing.assert_allclose(right.v, top.u.T, atol=1e-9)
+
+
+def test_pressure_driven_channel_flow_rate():
+    """Oracle: plane Poiseuille flow driven by two pressure outlets (kinematic pressures dp and
+    0 at the ends of a channel of length L, height H): Q = dp H^3 / (12 nu L_p), within 1% on 20
+    cells across (the half-cell wall treatment's O(h^2) error; observed 0.5%). An outlet's pressure
+    sits at its ghost cell's centre, h/2 outside the opening, so L_p = L + h. The flow enters
+    through the high-pressure opening: both outflow and backflow through an outlet are used."""
+    ny, nx, h = 20, 20, 0.05
+    H, L, nu, dp = ny * h, nx * h, 0.1, 0.12
+    grid = OccupancyGrid((0.0, 0.0), h, np.zeros((ny, nx), dtype=bool))
+    problem = FlowProblem(grid, viscosity=nu, scheme="central",
+                          outlets=(Outlet((0.0, 0.0), (0.0, H), pressure=dp, name="high"),
+                                   Outlet((L, 0.0), (L, H), pressure=0.0, name="low")))
+    sol = solve_flow(problem)
+    q_exact = dp * H**3 / (12 * nu * (L + h))
+    q_in, q_out = sol.u[:, 0].sum() * h, sol.u[:, -1].sum() * h
+    assert q_in == pytest.approx(q_out, rel=1e-10)
+    assert q_in == pytest.approx(q_exact, rel=0.01)
+    assert sol.divergence < 1e-8

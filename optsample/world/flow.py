@@ -93,7 +93,11 @@ class Inlet:
 
 @dataclass(frozen=True)
 class Outlet:
-    """A pressure outlet (fixed kinematic pressure ``pressure`` in m^2/s^2) on the outer edge."""
+    """A pressure outlet (fixed kinematic pressure ``pressure`` in m^2/s^2) on the outer edge.
+
+    The pressure is imposed at the centre of the ghost cell beyond the opening, half a cell
+    outside the domain; the velocity has a zero normal gradient there. Flow may leave or enter.
+    """
 
     p0: tuple[float, float]
     p1: tuple[float, float]
