@@ -1,7 +1,7 @@
 """Tests of the greedy_vs_horizon study (optsample.experiments.greedy_vs_horizon, issue 6).
 
-A small configuration: one start 28 m from the source (the search phase ends after a few steps),
-30 steps, greedy against horizon-5. Each test names its oracle.
+A small configuration: the start (20, 20), 135 steps of 5 s (the shared sweep hands over to the
+planners at step ~117), greedy against horizon-5. Each test names its oracle.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from optsample.errors import ConfigError
 from optsample.experiments import greedy_vs_horizon as gvh
 
 STUDY = Path(__file__).resolve().parents[1] / "studies" / "greedy_vs_horizon.yaml"
-SMALL = ["starts=[[60.0, 60.0]]", "seeds=1", "mission.steps=30", "horizons=[5]"]
+SMALL = ["starts=[[20.0, 20.0]]", "seeds=1", "mission.steps=135", "horizons=[5]"]
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +48,8 @@ def test_results_agree_with_runs_and_logs(results):
         np.testing.assert_allclose([runs[0]["final_rel_error"][p] for p in gvh.PARAMS], rel)
         modes = list(log["modes"])
         own = "greedy" if s == "greedy" else "horizon"
-        assert modes.count(own) == runs[0]["planner_steps"] > 0
+        assert modes.count(own) == runs[0]["own_mode_steps"] > 0
+        assert modes.count("sweep") + runs[0]["planner_steps"] == len(modes)
         assert row["plan_time_s"]["n_steps"] == runs[0]["planner_steps"]
     for name in res["figures"]:
         assert (out / name).stat().st_size > 0
