@@ -42,6 +42,14 @@ Room 2 (Fig. 7.6): room 1 plus a contaminant-free inlet ``A`` just below the con
 as fast, and a second outlet ``B`` in the floor of the left bay. Most of the air in the left bay now
 comes from ``A``, so upwind no longer points at the contaminated inlet everywhere.
 
+Measured on the default grids (streamlines traced upstream from a 20 m lattice of starts): in room 1
+they end at the contaminated inlet from the main stream (the left bay's upper half, the middle
+corridor, the lower right bay), and stall in the slow recirculation of the lower left bay (below
+y ~ 90 m, x < 50 m) and of the upper right bay; in room 2 they end at ``A`` from most of the left
+bay and from along the floor of the right bay, at the contaminated inlet from the corridor. The
+plume takes ~600 s to fill the left bay and the corridor; at one hour much of the room is above
+half the release concentration (with one source the steady state is uniform).
+
 Use :func:`room_field` to get the :class:`~optsample.world.room_field.RoomField` (computed once per
 configuration and cached on disk, see :mod:`optsample.world.cache`), or :func:`build_room`, which
 also accepts a short form for study files:
