@@ -93,3 +93,16 @@ def test_quick_form_is_smaller():
     assert q["seeds"] == 1 and q["mission"]["steps"] <= st.config["mission"]["steps"]
     assert all(h <= 10 for h in q["horizons"]) and q["horizons"]
     gvh.validate(q)
+
+
+def test_time_to_tolerance_definitions():
+    """Oracle: hand-worked example. Errors per step (rows) for two parameters, tolerance 0.05:
+    every parameter is first within it at step 2 (t = 10 s), leaves at step 3, and stays within
+    from step 4 (t = 20 s); a run that ends outside never settles."""
+    t = np.arange(6) * 5.0
+    rel = np.array([[0.5, 0.5], [0.04, 0.2], [0.01, 0.04], [0.06, 0.01], [0.01, 0.01],
+                    [0.02, 0.03]])
+    assert gvh._first_time_within(rel, t, 0.05) == 10.0
+    assert gvh._settling_time(rel, t, 0.05) == 20.0
+    assert gvh._settling_time(rel[:4], t[:4], 0.05) is None
+    assert gvh._first_time_within(rel[:2], t[:2], 0.05) is None

@@ -17,7 +17,8 @@ the stream of a run depends on its seed and start only.
 Per run: the final relative error per parameter, log det of the FIM over time (of the samples so
 far, at the TRUE parameters, in the truth's parameter scale, so that curves compare designs rather
 than estimates; the mission's own log det at its estimate is kept in the log), the time until every
-parameter is within ``tolerance_rel`` of the truth (first time, from the mission's start), and the
+parameter is within ``tolerance_rel`` of the truth (the first time, and the time from which it stays
+so to the end, both from the mission's start), and the
 planning time per step of the strategy's own planner (sweep steps excluded). ``results.json``
 summarises them per strategy (median, interquartile range, 95th percentile).
 """
@@ -173,8 +174,19 @@ def _logdet_truth_curve(model, log, truth: np.ndarray, noise: float, wind) -> np
 
 
 def _first_time_within(rel_err: np.ndarray, t: np.ndarray, tol: float) -> float | None:
+    """First time (s, from the start) at which every parameter is within ``tol``; None: never."""
     idx = np.flatnonzero(np.all(rel_err <= tol, axis=1))
     return float(t[idx[0]] - t[0]) if len(idx) else None
+
+
+def _settling_time(rel_err: np.ndarray, t: np.ndarray, tol: float) -> float | None:
+    """First time (s) from which every parameter stays within ``tol`` to the end; None: never."""
+    ok = np.all(rel_err <= tol, axis=1)
+    if not ok[-1]:
+        return None
+    bad = np.flatnonzero(~ok)
+    k = 0 if len(bad) == 0 else int(bad[-1]) + 1
+    return float(t[k] - t[0])
 
 
 def run_one(task: dict) -> dict:
@@ -211,6 +223,7 @@ def run_one(task: dict) -> dict:
         "estimate": dict(zip(PARAMS, theta[-1].tolist())),
         "final_rel_error": dict(zip(PARAMS, rel[-1].tolist())),
         "time_within_tol_s": _first_time_within(rel, t, float(cfg["tolerance_rel"])),
+        "time_within_tol_stays_s": _settling_time(rel, t, float(cfg["tolerance_rel"])),
         "final_logdet_fim_at_truth": float(ld_truth[-1]),
         "final_logdet_fim": float(log.logdet_fim[-1]),
         "switched_at_step": switched,
@@ -298,6 +311,11 @@ def run(cfg: dict, ctx) -> dict:
             "final_logdet_fim_at_truth": _median_iqr([r["final_logdet_fim_at_truth"] for r in sel]),
             "time_within_tol_s": {**_median_iqr(reached), "n_reached": len(reached),
                                   "n_runs": len(sel)},
+            "time_within_tol_stays_s": {
+                **_median_iqr([r["time_within_tol_stays_s"] for r in sel
+                               if r["time_within_tol_stays_s"] is not None]),
+                "n_reached": sum(r["time_within_tol_stays_s"] is not None for r in sel),
+                "n_runs": len(sel)},
             "plan_time_s": {"median": float(np.median(plan_all)) if plan_all.size else None,
                             "p95": float(np.percentile(plan_all, 95)) if plan_all.size else None,
                             "n_steps": int(plan_all.size)},
@@ -361,7 +379,8 @@ def summary(results: dict) -> str:
     """A table per strategy: median final relative errors, time to 5 %, planning time."""
     tol = results.get("tolerance_rel", 0.05)
     head = (f"{'strategy':<12}" + "".join(f"{p:>9}" for p in PARAMS)
-            + f"{'logdet':>9}{f't<{tol:.0%} (s)':>14}{'plan med':>10}{'plan p95':>10}")
+            + f"{'logdet':>9}{f't<{tol:.0%} (s)':>14}{'stays (s)':>14}{'plan med':>10}"
+            f"{'plan p95':>10}")
     lines = ["greedy vs horizon: median final relative error per parameter", head]
 
     def fmt(v, spec):
@@ -371,8 +390,11 @@ def summary(results: dict) -> str:
         errs = "".join(f"{fmt(row['final_rel_error'][p]['median'], '.2e'):>9}" for p in PARAMS)
         tw = row["time_within_tol_s"]
         reach = f"{fmt(tw['median'], '.0f')} ({tw['n_reached']}/{tw['n_runs']})"
+        ts = row["time_within_tol_stays_s"]
+        stays = f"{fmt(ts['median'], '.0f')} ({ts['n_reached']}/{ts['n_runs']})"
         pt = row["plan_time_s"]
         lines.append(f"{s:<12}{errs}{fmt(row['final_logdet_fim_at_truth']['median'], '.1f'):>9}"
-                     f"{reach:>14}{fmt(pt['median'] and pt['median'] * 1e3, '.1f') + ' ms':>10}"
+                     f"{reach:>14}{stays:>14}"
+                     f"{fmt(pt['median'] and pt['median'] * 1e3, '.1f') + ' ms':>10}"
                      f"{fmt(pt['p95'] and pt['p95'] * 1e3, '.1f') + ' ms':>10}")
     return "\n".join(lines)
