@@ -106,3 +106,25 @@ def test_time_to_tolerance_definitions():
     assert gvh._settling_time(rel, t, 0.05) == 20.0
     assert gvh._settling_time(rel[:4], t[:4], 0.05) is None
     assert gvh._first_time_within(rel[:2], t[:2], 0.05) is None
+
+
+def test_plot_plan_draws_the_planned_states():
+    """Oracle: the figure's data — the centre line plot_plan draws is the solution's states."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from optsample.estimation import fisher_information
+    from optsample.models import plume_model
+    from optsample.planning.horizon import HorizonPlanner
+    from optsample.plotting.horizon import plot_plan
+    from optsample.robots import Formation
+
+    model = plume_model("advection-diffusion-2d")
+    theta = np.array([0.07, 0.07, -0.01, 5.0e6, 80.0, 80.0, 30.0])
+    form = Formation.square(6.0)
+    hp = HorizonPlanner(model, form, horizon=4, Ts=5.0, noise_std=0.1, v_max=1.0, omega_max=0.2)
+    q = np.column_stack([form.positions(np.array([70.0, 75.0]), 0.0), np.full(4, 600.0)])
+    sol = hp.solve([70.0, 75.0, 0.0], 600.0, theta, fisher_information(model, q, theta,
+                                                                        noise_std=0.1))
+    ax = plot_plan(sol)
+    np.testing.assert_allclose(np.column_stack(ax.lines[0].get_data()), sol.states[:, :2])
