@@ -1,0 +1,1 @@
+"""The bundled studies (YAML files), installed as the package data of ``optsample.studies``."""
