@@ -23,6 +23,7 @@ must not leak from one mission into the next).
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Mapping
@@ -625,12 +626,22 @@ def _fit_step(est, model, estimator, policy: FitPolicy, q, y, theta_hat, use_glo
             starts.append(("global", np.asarray(g, dtype=float)))
         except Exception as exc:  # noqa: BLE001 - a failed search is logged, the mission goes on
             messages.append(f"global start failed: {exc}")
+    fitter = estimator
+    if measured_wind:
+        # The wind is an input of the Estimator's graphs (it reads ``self.wind`` at each fit), so a
+        # shallow copy with the new wind reuses the graphs; a fitter without a ``wind`` attribute
+        # falls back to optsample.estimation.fit (which builds its graphs per call).
+        if hasattr(estimator, "wind"):
+            fitter = copy.copy(estimator)
+            fitter.wind = np.asarray(wind_model, dtype=float).copy()
+        else:
+            fitter = None
     for label, theta_start in starts:
         try:
-            if measured_wind:
+            if fitter is None:
                 e = est.fit(model, q, y, theta_start, wind=wind_model, noise_std=noise_std)
             else:
-                e = estimator.fit(q, y, theta_start)
+                e = fitter.fit(q, y, theta_start)
         except Exception as exc:  # noqa: BLE001 - DESIGN.md: a failing solver does not end a mission
             messages.append(f"{label}: {type(exc).__name__}: {exc}")
             continue

@@ -200,3 +200,33 @@ def test_real_estimator_converges_near_the_source():
     assert np.all(np.abs(final.theta - TRUTH) < 4 * sd)
     assert np.isfinite(log.logdet_fim[-1])
     assert log.logdet_fim[-1] > log.logdet_fim[20]  # information grows with samples
+
+
+class Recorder:
+    """Planner that holds still and records the contexts it sees."""
+
+    name = "recorder"
+
+    def __init__(self):
+        self.contexts = []
+
+    def plan(self, ctx):
+        self.contexts.append(ctx)
+        return PlanDecision(np.zeros(2), mode="hold")
+
+
+def test_measured_wind_reaches_the_fit_and_the_planner():
+    """Property: with wind="measured" the model's wind is the mean wind the agents read (a uniform
+    field here, so exactly its velocity), and the estimator is used with that wind."""
+    field = ImpulsePlumeField(*TRUTH, velocity=(0.1, -0.05))
+    stub = StubEstimator(TRUTH)
+    stub.wind = np.zeros(2)
+    rec = Recorder()
+    log = mission(field=field, model=MODEL, planner=rec, controller=CTRL, start=(80.0, 80.0),
+                  theta0=PRIOR, noise_std=0.1, Ts=1.0, n_steps=12, rng=np.random.default_rng(0),
+                  estimator=stub, fit=FitPolicy(every=5), wind="measured", region=REGION,
+                  t_start=200.0)
+    np.testing.assert_allclose(rec.contexts[-1].wind_model, [0.1, -0.05])
+    np.testing.assert_allclose(log.wind[-1], np.tile([0.1, -0.05], (4, 1)))
+    assert len(log.fits) == 2 and all(f.success for f in log.fits)
+    np.testing.assert_array_equal(stub.wind, [0.0, 0.0])  # the caller's estimator is untouched
