@@ -36,7 +36,7 @@ import numpy as np
 from optsample.errors import ConfigError
 
 __all__ = ["defaults", "validate", "quick", "run", "summary", "BASELINES", "VARIANTS",
-           "run_one", "room_truth", "RoomTruth"]
+           "run_one", "room_truth", "RoomTruth", "WindowedEstimator", "mission_metrics"]
 
 BASELINES = ("anemotaxis", "chemotaxis")
 VARIANTS = ("estimation", "switching")
@@ -57,23 +57,25 @@ def defaults() -> dict:
         "formation": {"shape": "square", "size": 3.0},
         "controller": {"gamma": 1.0, "alpha": 0.5, "k": 0.2, "d": 1.0, "v_max": 2.0,
                        "omega_max": 1.0},
-        "no_fly": {"margin_m": 3.7},
+        "no_fly": {"margin_m": 8.0, "grid_spacing_m": 2.0},
         "measurement": {"noise_std": 0.01},
         "mission": {"Ts": 1.0, "steps": 600, "t_start": 60.0},
         "fit": {"every": 10, "min_samples": 40, "trust_rel_std": 0.1, "method": "gauss-newton",
                 "max_iter": 50},
         "models": {
             "diffusion": {"name": "diffusion-2d", "options": {}, "wind": "zero", "j_min": 0.0,
-                          "prior": _impulse_prior()},
+                          "window_s": 0.0, "prior": _impulse_prior()},
             "advection": {"name": "advection-diffusion-2d", "options": {}, "wind": "measured",
-                          "j_min": 0.0, "prior": _impulse_prior()},
+                          "j_min": 0.0, "window_s": 0.0, "prior": _impulse_prior()},
             "continuous": {"name": "continuous-source", "options": {}, "wind": "zero",
-                           "j_min": 0.0,
+                           "j_min": 0.0, "window_s": 0.0,
                            "prior": {"K": 0.1, "q0": 1.0, "x0": 50.0, "y0": 50.0, "t0": 0.0}},
+            "local": {"name": "diffusion-2d", "options": {}, "wind": "zero", "j_min": 0.0,
+                      "window_s": 60.0, "prior": _impulse_prior()},
         },
         "strategies": ["estimation-diffusion", "switching-diffusion", "anemotaxis", "chemotaxis"],
         "seek": {"speed": 1.0, "tau": 4.0, "advance_radius": 0.5, "arrive_radius": 1.0},
-        "anemotaxis": {"speed": 1.0, "wind_floor": 1.0e-4, "lookahead_m": 1.0,
+        "anemotaxis": {"speed": 1.0, "wind_floor": 0.02, "lookahead_m": 1.0,
                        "turn_step_deg": 15.0, "max_turn_deg": 75.0},
         "chemotaxis": {"speed": 1.0, "window_s": 10.0, "min_t_stat": 3.0},
         "starts": [[20.0, 20.0]],
@@ -115,6 +117,9 @@ def validate(cfg: dict) -> None:
     if cfg["formation"]["shape"] not in ("square", "triangle", "line"):
         raise ConfigError(f"formation.shape must be 'square', 'triangle' or 'line', got "
                           f"{cfg['formation']['shape']!r}")
+    if cfg["no_fly"]["grid_spacing_m"] < 0:
+        raise ConfigError(f"no_fly.grid_spacing_m must be >= 0 (0: the field's grid), got "
+                          f"{cfg['no_fly']['grid_spacing_m']}")
     if cfg["mission"]["steps"] < 1:
         raise ConfigError(f"mission.steps must be >= 1, got {cfg['mission']['steps']}")
     if cfg["mission"]["t_start"] < 0:
@@ -139,6 +144,12 @@ def validate(cfg: dict) -> None:
         model.check_theta(m["prior"], name=f"models.{key}.prior")
         if not (isinstance(m.get("j_min"), (int, float)) and math.isfinite(m["j_min"])):
             raise ConfigError(f"models.{key}.j_min must be a finite number, got {m.get('j_min')!r}")
+        w = m.get("window_s")
+        if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
+            raise ConfigError(f"models.{key}.window_s must be >= 0 s (0: every sample), got {w!r}")
+        if w > 0 and m["wind"] == "measured":
+            raise ConfigError(f"models.{key}.window_s must be 0 with wind 'measured' (the mission"
+                              f" fits a measured-wind model itself, on every sample), got {w}")
     for s in cfg["strategies"]:
         _strategy_parts(s, models)
     starts = cfg["starts"]
@@ -156,8 +167,11 @@ def quick(cfg: dict) -> dict:
     out["starts"] = out["starts"][:1]
     out["seeds"] = 1
     out["mission"]["steps"] = min(int(out["mission"]["steps"]), 120)
-    if isinstance(out.get("room"), dict) and "quick" in out.get("room", {}):
-        out["room"]["quick"] = True
+    room = out.get("room")
+    if isinstance(room, dict) and room:
+        # the rooms' quick form stores the plume only up to rooms.QUICK_T_END (900 s)
+        room["quick"] = True
+        out["mission"]["t_start"] = min(float(out["mission"]["t_start"]), 600.0)
     return out
 
 
@@ -166,13 +180,32 @@ def quick(cfg: dict) -> dict:
 # ----------------------------------------------------------------------------------------------
 class RoomTruth:
     """What a run needs from the room: ``field`` (concentration, wind), ``walls``
-    (OccupancyGrid of the room), ``maximum`` (2,) m, ``name``."""
+    (OccupancyGrid of the room), ``maximum`` (2,) m, ``name``, and optionally ``region`` (the
+    room's polygons, rasterised at the planning grid's spacing when given)."""
 
-    def __init__(self, field, walls, maximum, name: str) -> None:
+    def __init__(self, field, walls, maximum, name: str, region=None) -> None:
         self.field = field
         self.walls = walls
         self.maximum = np.asarray(maximum, dtype=float).reshape(2)
         self.name = name
+        self.region = region
+
+    def planning_walls(self, spacing: float):
+        """The walls on the planning grid: the region rasterised at ``spacing`` m (0, or no
+        region: the field's own grid)."""
+        if spacing <= 0 or self.region is None:
+            return self.walls
+        return _raster_cached(self.region, float(spacing))
+
+
+_RASTERS: dict = {}
+
+
+def _raster_cached(region, spacing: float):
+    key = (id(region), spacing)
+    if key not in _RASTERS:
+        _RASTERS[key] = region.rasterise(spacing)
+    return _RASTERS[key]
 
 
 @lru_cache(maxsize=4)
@@ -181,7 +214,8 @@ def _room_cached(room_json: str) -> RoomTruth:
 
     room_cfg = json.loads(room_json)
     built = rooms.build_room(room_cfg)
-    return RoomTruth(built.field, built.walls, built.field.maximum(), str(room_cfg.get("name", "")))
+    return RoomTruth(built.field, built.walls, built.field.maximum(), str(built.config["name"]),
+                     region=built.field.region)
 
 
 def room_truth(room_cfg: dict) -> RoomTruth:
@@ -193,6 +227,25 @@ def room_truth(room_cfg: dict) -> RoomTruth:
 # ----------------------------------------------------------------------------------------------
 # one run
 # ----------------------------------------------------------------------------------------------
+class WindowedEstimator:
+    """An estimator that fits only the samples of the last ``window_s`` seconds (a *local* model
+    in time and hence in space, Chapter 3's locally averaged plume), delegating to ``base``
+    (an :class:`optsample.estimation.Estimator`). ``window_s = 0`` fits every sample, the
+    thesis's (6.1). The mission's Fisher information (and J) still covers every sample."""
+
+    def __init__(self, base, window_s: float) -> None:
+        self.base = base
+        self.window_s = float(window_s)
+
+    def fit(self, q, y, theta0):
+        q = np.asarray(q, dtype=float)
+        y = np.asarray(y, dtype=float)
+        if self.window_s > 0 and len(y):
+            keep = q[:, -1] >= q[:, -1].max() - self.window_s
+            q, y = q[keep], y[keep]
+        return self.base.fit(q, y, theta0)
+
+
 def _formation(cfg: dict):
     from optsample.robots import Formation
 
@@ -224,7 +277,7 @@ def _planner(cfg: dict, strategy: str, no_fly, model, rng):
     a = cfg["anemotaxis"]
     anemo = AnemotaxisPlanner(no_fly, a["speed"], Ts, wind_floor=a["wind_floor"],
                               lookahead_m=a["lookahead_m"], turn_step_deg=a["turn_step_deg"],
-                              max_turn_deg=a["max_turn_deg"])
+                              max_turn_deg=a["max_turn_deg"], rng=rng)
     if strategy == "anemotaxis":
         return anemo
     if strategy == "chemotaxis":
@@ -294,7 +347,7 @@ def run_one(task: dict) -> dict:
 
     cfg, strategy = task["cfg"], task["strategy"]
     truth = task.get("truth") or room_truth(cfg["room"])
-    walls = truth.walls
+    walls = truth.planning_walls(float(cfg["no_fly"]["grid_spacing_m"]))
     no_fly = walls.inflate(float(cfg["no_fly"]["margin_m"]))
     start = check_free_start(no_fly, walls, task["start"], name=f"starts[{task['start_index']}]")
     rng = np.random.default_rng([int(cfg["seed"]), int(task["seed"]), int(task["start_index"])])
@@ -309,8 +362,9 @@ def run_one(task: dict) -> dict:
         policy = FitPolicy(every=int(f["every"]), min_samples=int(f["min_samples"]),
                            trust_rel_std=float(f["trust_rel_std"]))
         wind = "measured" if mcfg["wind"] == "measured" else None
-        estimator = None if wind else Estimator(model, noise_std=noise, method=f["method"],
-                                                max_iter=int(f["max_iter"]))
+        estimator = None if wind else WindowedEstimator(
+            Estimator(model, noise_std=noise, method=f["method"], max_iter=int(f["max_iter"])),
+            float(mcfg["window_s"]))
     planner = _planner(cfg, strategy, no_fly, model, rng)
     m = cfg["mission"]
     t0 = time.perf_counter()
@@ -346,7 +400,7 @@ def run_one(task: dict) -> dict:
 # the study
 # ----------------------------------------------------------------------------------------------
 def _background(truth: RoomTruth, cfg: dict) -> dict:
-    walls = truth.walls
+    walls = truth.planning_walls(float(cfg["no_fly"]["grid_spacing_m"]))
     xc, yc = walls.cell_centres()
     X, Y = np.meshgrid(xc, yc)
     t_end = float(cfg["mission"]["t_start"]) + float(cfg["mission"]["Ts"]) * int(cfg["mission"]["steps"])
@@ -364,9 +418,10 @@ def run(cfg: dict, ctx) -> dict:
     from optsample.study import map_runs
 
     truth = room_truth(cfg["room"])
-    no_fly = truth.walls.inflate(float(cfg["no_fly"]["margin_m"]))
+    walls = truth.planning_walls(float(cfg["no_fly"]["grid_spacing_m"]))
+    no_fly = walls.inflate(float(cfg["no_fly"]["margin_m"]))
     for i, st in enumerate(cfg["starts"]):  # bad starts fail before any mission runs
-        check_free_start(no_fly, truth.walls, st, name=f"starts[{i}]")
+        check_free_start(no_fly, walls, st, name=f"starts[{i}]")
     inline = truth if ctx.workers <= 1 else None  # worker processes rebuild it from the cache
     tasks = [{"cfg": cfg, "strategy": s, "start": st, "start_index": i, "seed": seed,
               "out": str(ctx.out), "truth": inline}

@@ -18,7 +18,7 @@ from optsample.mission import PlanContext, PlanDecision
 from optsample.world.occupancy import OccupancyGrid
 
 __all__ = ["AnemotaxisPlanner", "avoid_walls", "free_segment", "segment_cells", "check_free_start",
-           "no_fly_free"]
+           "no_fly_free", "anemotaxis_mode"]
 
 
 def _positive(name: str, value: float) -> float:
@@ -85,6 +85,16 @@ def free_segment(no_fly: OccupancyGrid, a: np.ndarray, b: np.ndarray) -> bool:
     if not inside.all():
         return False
     return bool(not no_fly.blocked[cells[:, 0], cells[:, 1]].any())
+
+
+def anemotaxis_mode(velocity: np.ndarray, info: dict) -> str:
+    """The mode name of an anemotaxis step: "blocked" (upwind runs into a wall), "explore" (no
+    wind felt yet), "anemotaxis", or "hold"."""
+    if info.get("blocked"):
+        return "blocked"
+    if not np.any(np.asarray(velocity) != 0):
+        return "hold"
+    return "explore" if info.get("exploring") else "anemotaxis"
 
 
 def no_fly_free(no_fly: OccupancyGrid, xy) -> bool:
@@ -172,8 +182,10 @@ class AnemotaxisPlanner:
     """Pure anemotaxis: the centre moves against the mean wind measured at the agents.
 
     ``v = -speed * w / |w|`` with ``w`` the mean of ``ctx.wind_at_agents``, turned by
-    :func:`avoid_walls` where that would enter the no-fly zone. Below ``wind_floor`` (m/s) the
-    wind's direction is noise: the last direction is kept (none yet: hold).
+    :func:`avoid_walls` where that would enter the no-fly zone. Below ``wind_floor`` (m/s, an
+    anemometer's resolution) the wind's direction is not known: the last direction is kept; with
+    none yet the formation runs straight in a direction drawn from ``rng`` (turned at walls) until
+    it feels a wind, or holds when ``rng`` is None.
 
     Parameters
     ----------
@@ -183,6 +195,7 @@ class AnemotaxisPlanner:
     wind_floor : float, m/s.
     lookahead_m : float, see :func:`avoid_walls`.
     turn_step_deg : float, see :func:`avoid_walls`.
+    rng : numpy Generator or None, for the exploring run's direction.
     max_turn_deg : float. A wall may turn the step by at most this much away from upwind; a
         formation that would have to turn more (upwind runs into a wall, as at an inlet) holds
         (mode "blocked"): sliding along the wall would no longer take it upwind.
@@ -195,8 +208,10 @@ class AnemotaxisPlanner:
     lookahead_m: float = 1.0
     turn_step_deg: float = 15.0
     max_turn_deg: float = 75.0
+    rng: np.random.Generator | None = None
     name: str = "anemotaxis"
     _last_dir: np.ndarray | None = field(default=None, init=False, repr=False)
+    _run_dir: np.ndarray | None = field(default=None, init=False, repr=False)
     _sign: float = field(default=1.0, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -212,6 +227,7 @@ class AnemotaxisPlanner:
     def reset(self) -> None:
         """Forget the last direction (called by ``mission`` at the start of every mission)."""
         self._last_dir = None
+        self._run_dir = None
         self._sign = 1.0
 
     def upwind_velocity(self, centre, wind_at_agents) -> tuple[np.ndarray, dict]:
@@ -221,20 +237,32 @@ class AnemotaxisPlanner:
         wn = float(np.hypot(*w))
         if wn > self.wind_floor:
             self._last_dir = -w / wn
-        if self._last_dir is None:
-            return np.zeros(2), {"wind_speed": wn, "turn_deg": 0.0, "blocked": False}
-        v, turn = avoid_walls(self.no_fly, centre, self.speed * self._last_dir, self.dt,
+        exploring = self._last_dir is None
+        if exploring:
+            if self.rng is None:
+                return np.zeros(2), {"wind_speed": wn, "turn_deg": 0.0, "blocked": False,
+                                     "exploring": False}
+            if self._run_dir is None:
+                a = float(self.rng.uniform(0.0, 2.0 * math.pi))
+                self._run_dir = np.array([math.cos(a), math.sin(a)])
+        direction = self._run_dir if exploring else self._last_dir
+        v, turn = avoid_walls(self.no_fly, centre, self.speed * direction, self.dt,
                               lookahead_m=self.lookahead_m, turn_step_deg=self.turn_step_deg,
                               prefer_sign=self._sign)
-        blocked = not math.isfinite(turn) or abs(turn) > self.max_turn_deg + 1e-9
         if math.isfinite(turn) and turn != 0.0:
             self._sign = math.copysign(1.0, turn)
+        if exploring:  # an exploring run carries on along the wall-deflected direction
+            sp = float(np.hypot(*v))
+            if sp > 0:
+                self._run_dir = v / sp
+            return v, {"wind_speed": wn, "turn_deg": turn, "blocked": False, "exploring": True}
+        blocked = not math.isfinite(turn) or abs(turn) > self.max_turn_deg + 1e-9
         if blocked and no_fly_free(self.no_fly, centre):
             v = np.zeros(2)
-        return v, {"wind_speed": wn, "turn_deg": turn, "blocked": bool(blocked)}
+        return v, {"wind_speed": wn, "turn_deg": turn, "blocked": bool(blocked),
+                   "exploring": False}
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
         """One anemotaxis step (the :class:`~optsample.mission.Planner` protocol)."""
         v, info = self.upwind_velocity(ctx.centre, ctx.wind_at_agents)
-        mode = "blocked" if info["blocked"] else ("anemotaxis" if np.any(v != 0) else "hold")
-        return PlanDecision(velocity=v, mode=mode, target=None, info=info)
+        return PlanDecision(velocity=v, mode=anemotaxis_mode(v, info), target=None, info=info)

@@ -29,7 +29,12 @@ from scipy import ndimage
 
 from optsample.errors import ConfigError
 from optsample.mission import PlanContext, PlanDecision
-from optsample.planning.anemotaxis import AnemotaxisPlanner, _positive, avoid_walls
+from optsample.planning.anemotaxis import (
+    AnemotaxisPlanner,
+    _positive,
+    anemotaxis_mode,
+    avoid_walls,
+)
 from optsample.planning.astar import astar
 from optsample.planning.reference import LowPassReference
 from optsample.world.occupancy import OccupancyGrid
@@ -231,8 +236,8 @@ class SourceSeeker:
             self._ref = None
             v, a_info = self.anemotaxis.upwind_velocity(chi, ctx.wind_at_agents)
             info.update(a_info)
-            mode = "blocked" if a_info["blocked"] else ("anemotaxis" if np.any(v != 0) else "hold")
-            return PlanDecision(velocity=v, mode=mode, target=None, info=info)
+            return PlanDecision(velocity=v, mode=anemotaxis_mode(v, a_info), target=None,
+                                info=info)
         self._set_mode("seek")
         new_fit = ctx.estimate is not None and ctx.estimate is not self._estimate_seen
         target = self.target_of(ctx.theta_hat, chi)

@@ -21,6 +21,7 @@ __all__ = ["plot_room_field", "plot_room_run", "plot_room_runs", "MODE_COLOURS"]
 MODE_COLOURS = {
     "seek": "tab:red", "arrived": "tab:red", "anemotaxis": "deepskyblue", "chemotaxis": "lime",
     "run": "khaki", "hold": "white", "blocked": "navy",
+    "explore": "orchid",
 }
 
 
@@ -52,6 +53,8 @@ def plot_room_field(concentration: np.ndarray, extent: Sequence[float], walls: n
                 linestyle="none", label="field maximum")
         if radius is not None:
             ax.add_patch(plt.Circle(m, radius, fill=False, color="red", linestyle="--"))
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_aspect("equal")
