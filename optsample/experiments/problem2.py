@@ -362,9 +362,12 @@ def run_one(task: dict) -> dict:
         policy = FitPolicy(every=int(f["every"]), min_samples=int(f["min_samples"]),
                            trust_rel_std=float(f["trust_rel_std"]))
         wind = "measured" if mcfg["wind"] == "measured" else None
-        estimator = None if wind else WindowedEstimator(
-            Estimator(model, noise_std=noise, method=f["method"], max_iter=int(f["max_iter"])),
-            float(mcfg["window_s"]))
+        # with the measured wind the mission refits through a copy of this estimator carrying
+        # the new wind (window_s is 0 there, checked by validate)
+        estimator = Estimator(model, noise_std=noise, method=f["method"],
+                              max_iter=int(f["max_iter"]))
+        if float(mcfg["window_s"]) > 0:
+            estimator = WindowedEstimator(estimator, float(mcfg["window_s"]))
     planner = _planner(cfg, strategy, no_fly, model, rng)
     m = cfg["mission"]
     t0 = time.perf_counter()
