@@ -1,4 +1,4 @@
-"""Benchmark section ``problem2``: the truth of the ventilated rooms, and (later) A*.
+"""Benchmark section ``problem2``: the truth of the ventilated rooms, and A* (:func:`run_astar`).
 
 Flow and transport (world engineer):
 
@@ -24,7 +24,7 @@ from optsample.world.occupancy import OccupancyGrid
 from optsample.world.rooms import flow_problem, room_defaults, room_geometry
 from optsample.world.transport import inlet_inflow, transport
 
-__all__ = ["run", "run_flow_transport"]
+__all__ = ["run", "run_flow_transport", "run_astar"]
 
 
 def _room(n: int, quick: bool, repeat: int) -> dict:
@@ -85,4 +85,15 @@ def run_flow_transport(quick: bool = False) -> dict:
 
 def run(quick: bool = False) -> dict:
     """``optsample bench --section problem2``: a dict of plain numbers and strings."""
-    return run_flow_transport(quick)
+    out = run_flow_transport(quick)
+    out.update(run_astar(quick))
+    return out
+
+
+def run_astar(quick: bool = False) -> dict:
+    """A* (Problem 2 engineer): A* on a 500 x 500 room-like grid (200 x 200 with ``--quick``)
+    against ``scipy.sparse.csgraph.dijkstra`` on the same graph; see
+    :mod:`optsample.bench.problem2_astar`."""
+    from optsample.bench.problem2_astar import astar_vs_dijkstra
+
+    return astar_vs_dijkstra(quick)
