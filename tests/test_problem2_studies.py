@@ -1,0 +1,81 @@
+"""The bundled Problem 2 studies, in their --quick form, on the computed rooms (flow + plume from
+optsample.world.rooms, cached on disk under a temporary folder here)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from optsample.experiments import problem2
+from optsample.study import load_study, run_study
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("OPTSAMPLE_CACHE", str(tmp_path_factory.getbasetemp() / "room_cache"))
+
+
+@pytest.mark.parametrize("name", ["problem2_room1", "problem2_room2"])
+def test_bundled_study_quick_form_runs(name, tmp_path):
+    """Oracle: properties. The quick form of the bundled study validates and runs every strategy
+    it names; every run reports the issue's numbers with consistent values (success <=> final
+    distance <= R; a time to source only when reached, and then a path ratio; switches only for
+    switching variants; fits only for model-based strategies); no sensor sample lies in a wall
+    and no centre step in the no-fly zone; results.json is valid JSON; one figure per start."""
+    study = load_study(name, quick=True)
+    res = run_study(study, tmp_path, workers=1, quick=True)
+    json.loads((tmp_path / "results.json").read_text())
+    cfg = study.config
+    R = cfg["success"]["radius_m"]
+    assert [r["strategy"] for r in res["runs"]] == cfg["strategies"]
+    assert (tmp_path / "paths_start0_seed0.png").exists()
+    for r in res["runs"]:
+        for key in ("success", "time_to_source_s", "path_length_m", "path_ratio",
+                    "final_distance_m", "n_switches", "fits_failed"):
+            assert key in r
+        assert r["success"] == (r["final_distance_m"] <= R)
+        assert (r["time_to_source_s"] is None) == (r["path_ratio"] is None)
+        assert r["sensor_samples_in_walls"] == 0 and r["centre_steps_in_no_fly"] == 0
+        if not r["strategy"].startswith("switching"):
+            assert r["n_switches"] == 0
+        if r["strategy"] in problem2.BASELINES:
+            assert r["n_fits"] == 0 and r["fits_failed"] == 0
+        else:
+            assert r["n_fits"] == cfg["mission"]["steps"] // cfg["fit"]["every"]
+    assert np.allclose(res["field_maximum"][0], 2.0)  # the contaminated inlet's cell, x = 2 m
+    assert "estimation-diffusion" in problem2.summary(res)
+
+
+@pytest.mark.parametrize("room", [1, 2])
+def test_no_agent_enters_a_wall_from_random_starts_in_the_rooms(room):
+    """Oracle: property (issue 5). In the computed rooms, from 5 random free starts each, for
+    anemotaxis, chemotaxis and estimation-only seeking (toward random a-priori sources), the
+    centre never lies in a no-fly cell and no sensor position, nor any straight sensor move
+    between two samples, touches a wall cell of the room's own (flow) grid."""
+    from optsample.planning.anemotaxis import free_segment
+
+    study = load_study(f"problem2_room{room}", quick=True)
+    cfg = study.config
+    truth = problem2.room_truth(cfg["room"])
+    walls = truth.planning_walls(cfg["no_fly"]["grid_spacing_m"])
+    no_fly = walls.inflate(cfg["no_fly"]["margin_m"])
+    rng = np.random.default_rng(room)
+    free = np.argwhere(no_fly.free)
+    for k in range(5):
+        start = no_fly.cell_to_world(free[rng.integers(len(free))])[0]
+        src = no_fly.cell_to_world(free[rng.integers(len(free))])[0]
+        c = json.loads(json.dumps(cfg))
+        c["models"]["diffusion"]["prior"].update(x0=float(src[0]), y0=float(src[1]))
+        c["mission"]["steps"] = 100
+        for strategy in ("anemotaxis", "chemotaxis", "estimation-diffusion"):
+            out = problem2.run_one({"cfg": c, "strategy": strategy, "start": start.tolist(),
+                                    "start_index": k, "seed": 0, "out": None, "truth": truth})
+            path = out["_path"]
+            assert no_fly.is_free(np.asarray(path["centre"])).all()
+            s = np.asarray(path["sensors"])
+            assert truth.walls.is_free(s.reshape(-1, 2)).all()
+            for i in range(s.shape[1]):
+                for a, b in zip(s[:-1, i], s[1:, i]):
+                    assert free_segment(truth.walls, a, b)
