@@ -443,6 +443,7 @@ def mission(
     wall0 = time.perf_counter()
     fit = fit or FitPolicy()
     theta_hat = model.check_theta(theta0, name="theta0")
+    theta_prior = theta_hat.copy()
     p = model.n_params
     if not (np.isfinite(noise_std) and noise_std > 0):
         raise ConfigError(f"noise_std must be > 0, got {noise_std}")
@@ -528,7 +529,8 @@ def mission(
             use_global = (not trusted) and n_untrusted_fits % fit.global_every == 0
             n_untrusted_fits = 0 if trusted else n_untrusted_fits + 1
             record, new_est = _fit_step(est, model, estimator, fit, q_all, y_all, theta_hat,
-                                        use_global, wind_model, noise_std, k, t, measured_wind)
+                                        theta_prior, use_global, wind_model, noise_std, k, t,
+                                        measured_wind)
             t_fit = time.perf_counter() - tf0
             record = _replace_time(record, t_fit)
             fits.append(record)
@@ -612,8 +614,8 @@ def _replace_time(record: FitRecord, seconds: float) -> FitRecord:
     return replace(record, wall_time_s=float(seconds))
 
 
-def _fit_step(est, model, estimator, policy: FitPolicy, q, y, theta_hat, use_global, wind_model,
-              noise_std, k, t, measured_wind):
+def _fit_step(est, model, estimator, policy: FitPolicy, q, y, theta_hat, theta_prior, use_global,
+              wind_model, noise_std, k, t, measured_wind):
     """One fit of (6.1): warm start, plus a global start while not trusted. Never raises for a
     solver failure; returns (FitRecord, accepted Estimate or None)."""
     attempts = []
@@ -621,7 +623,10 @@ def _fit_step(est, model, estimator, policy: FitPolicy, q, y, theta_hat, use_glo
     starts = [("warm", theta_hat)]
     if policy.global_start is not None and use_global:
         try:
-            g = est.global_start(model, q, y, theta_ref=theta_hat, wind=wind_model,
+            # The search takes every parameter but (x0, y0, t0, C0) from its reference: the prior,
+            # not the current estimate, which may sit in a degenerate basin (e.g. Dyy -> 0 after
+            # a fit to the plume's edge) that the search is meant to escape.
+            g = est.global_start(model, q, y, theta_ref=theta_prior, wind=wind_model,
                                  noise_std=noise_std, **dict(policy.global_start))
             starts.append(("global", np.asarray(g, dtype=float)))
         except Exception as exc:  # noqa: BLE001 - a failed search is logged, the mission goes on

@@ -369,8 +369,9 @@ def run_one(task: dict) -> dict:
 
 # ------------------------------------------------------------------------------------ the study
 def _stats(records: list[dict], targets: dict) -> dict:
-    """RMSE per parameter beside the mean CRLB std (at the estimate and at the truth), the mean
-    error, and the success rate."""
+    """RMSE per parameter (over all runs, and over the converged ones) beside the RMS CRLB std
+    (at the estimate and at the truth), the median absolute error, the bias, and the success
+    rate (every parameter within its target)."""
     if not records:
         return {}
     est = np.array([[r["estimate"][k] for k in PARAMS] for r in records])
@@ -381,9 +382,14 @@ def _stats(records: list[dict], targets: dict) -> dict:
     with np.errstate(invalid="ignore"):
         mean_std = np.sqrt(np.mean(std ** 2, axis=0))
         mean_std_t = np.sqrt(np.mean(std_t ** 2, axis=0))
+    conv = np.array([bool(r["converged"]) for r in records])
+    rmse_conv = (np.sqrt(np.mean((est[conv] - tru[conv]) ** 2, axis=0)) if conv.any()
+                 else np.full(len(PARAMS), np.nan))
     return {
         "n_runs": len(records),
         "rmse": dict(zip(PARAMS, rmse.tolist())),
+        "rmse_converged": dict(zip(PARAMS, rmse_conv.tolist())),
+        "median_abs_error": dict(zip(PARAMS, np.median(np.abs(est - tru), axis=0).tolist())),
         "crlb_std_rms": dict(zip(PARAMS, mean_std.tolist())),
         "crlb_std_at_truth_rms": dict(zip(PARAMS, mean_std_t.tolist())),
         "bias": dict(zip(PARAMS, np.mean(est - tru, axis=0).tolist())),
@@ -523,14 +529,18 @@ def summary(results: dict) -> str:
         mc = results["monte_carlo"][k]
         lines.append(f"Monte-Carlo start ({k}): {mc['n_runs']} seeds, success "
                      f"{100 * mc['success_rate']:.0f}%, converged {100 * mc['converged_rate']:.0f}%")
-        lines.append(f"  {'param':<6}{'RMSE':>12}{'CRLB std':>12}" + "".join(
+        lines.append(f"  {'param':<6}{'RMSE':>12}{'RMSE conv.':>12}{'CRLB std':>12}" + "".join(
             f"{s + ' RMSE':>16}" for s in results["baselines"][k] if s != "greedy"))
         for p in PARAMS:
-            row = f"  {p:<6}{_fmt(mc['rmse'][p]):>12}{_fmt(mc['crlb_std_rms'][p]):>12}"
+            row = (f"  {p:<6}{_fmt(mc['rmse'][p]):>12}{_fmt(mc['rmse_converged'][p]):>12}"
+                   f"{_fmt(mc['crlb_std_rms'][p]):>12}")
             for s, st in results["baselines"][k].items():
                 if s != "greedy":
                     row += f"{_fmt(st['rmse'][p]) if st else '-':>16}"
             lines.append(row)
+        rates = ", ".join(f"{s} {100 * st['success_rate']:.0f}%"
+                          for s, st in results["baselines"][k].items() if st)
+        lines.append(f"  success rate on the baseline seeds: {rates}")
     return "\n".join(lines)
 
 
