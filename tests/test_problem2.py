@@ -84,7 +84,8 @@ def test_quick_study_runs_and_reports_consistent_numbers(truth, tmp_path, monkey
     assert len(cfg["starts"]) == 1 and cfg["mission"]["steps"] == 120
     res = problem2.run(cfg, RunContext(out=tmp_path, workers=1, quick=True))
     json.dumps(to_jsonable(res), allow_nan=False)
-    assert res["figures"] == ["paths_start0_seed0.png"] and (tmp_path / res["figures"][0]).exists()
+    assert res["figures"] == ["paths_start0_seed0.png", "logdet_start0_seed0.png"]
+    assert all((tmp_path / f).exists() for f in res["figures"])
     R = cfg["success"]["radius_m"]
     no_fly = truth.walls.inflate(cfg["no_fly"]["margin_m"])
     for run in res["runs"]:

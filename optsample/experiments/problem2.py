@@ -395,7 +395,8 @@ def run_one(task: dict) -> dict:
         path = Path(task["out"]) / f"log_{strategy}_start{task['start_index']}_seed{task['seed']}.npz"
         np.savez_compressed(path, **log.as_arrays())
     out["_path"] = {"centre": log.reference, "modes": list(log.modes), "targets": log.targets,
-                    "sensors": sensors[:: max(1, len(sensors) // 300)]}
+                    "sensors": sensors[:: max(1, len(sensors) // 300)], "t": log.t[:-1],
+                    "logdet": log.logdet_fim}
     return out
 
 
@@ -435,7 +436,7 @@ def run(cfg: dict, ctx) -> dict:
     if cfg["figures"]:
         import matplotlib.pyplot as plt
 
-        from optsample.plotting.problem2 import plot_room_runs
+        from optsample.plotting.problem2 import plot_logdet_runs, plot_room_runs
 
         bg = _background(truth, cfg)
         for seed in range(int(cfg["seeds"])):
@@ -448,6 +449,23 @@ def run(cfg: dict, ctx) -> dict:
                 fig.savefig(Path(ctx.out) / name, dpi=110)
                 plt.close(fig)
                 figures.append(name)
+                fitted = [r for r in sel if r["strategy"] not in BASELINES]
+                if fitted:
+                    fig, ax = plt.subplots(figsize=(7, 4))
+                    j = []
+                    for r in fitted:
+                        variant, key = _strategy_parts(r["strategy"], cfg["models"])
+                        j.append(float(cfg["models"][key]["j_min"]) if variant == "switching"
+                                 else None)
+                    plot_logdet_runs([r["_path"] for r in fitted],
+                                     [r["strategy"] for r in fitted], j, ax=ax)
+                    ax.set_title(f"start {i} {cfg['starts'][i]}: log det FIM, J_min dashed,"
+                                 " switches x")
+                    name = f"logdet_start{i}_seed{seed}.png"
+                    fig.tight_layout()
+                    fig.savefig(Path(ctx.out) / name, dpi=110)
+                    plt.close(fig)
+                    figures.append(name)
     for r in runs:
         r.pop("_path", None)
     by_strategy = {}

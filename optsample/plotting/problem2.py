@@ -15,7 +15,7 @@ from matplotlib.colors import ListedColormap
 
 from optsample.errors import ConfigError
 
-__all__ = ["plot_room_field", "plot_room_run", "plot_room_runs", "MODE_COLOURS"]
+__all__ = ["plot_room_field", "plot_room_run", "plot_room_runs", "plot_logdet_runs", "MODE_COLOURS"]
 
 #: Path colour per planner mode.
 MODE_COLOURS = {
@@ -136,3 +136,30 @@ def plot_room_runs(background: Mapping, runs: Sequence[Mapping], titles: Sequenc
                fontsize=8)
     fig.tight_layout(rect=(0, 0.06, 1, 1))
     return fig
+
+
+def plot_logdet_runs(runs: Sequence[Mapping], labels: Sequence[str],
+                     j_min: Sequence[float | None], ax: Axes | None = None) -> Axes:
+    """log det FIM (6.4, scaled parameters) over time for model-based runs, with each run's
+    switching threshold J_min (dashed, same colour) and its switching events (crosses).
+
+    Each run holds ``t`` (m,) s, ``logdet`` (m,) and ``modes`` (m,) str."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 4))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, (run, label, jm) in enumerate(zip(runs, labels, j_min)):
+        col = colours[k % len(colours)]
+        t = np.asarray(run["t"], dtype=float)
+        ld = np.asarray(run["logdet"], dtype=float)
+        ld = np.where(np.isfinite(ld), ld, np.nan)
+        ax.plot(t, ld, color=col, label=label)
+        if jm is not None:
+            ax.axhline(jm, color=col, linestyle="--", linewidth=0.8)
+        g = [_group(m) for m in run["modes"]]
+        sw = [i for i in range(1, len(g)) if g[i] != g[i - 1]]
+        if sw:
+            ax.plot(t[sw], ld[sw], "x", color=col, markersize=7, mew=2)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("log det FIM (scaled)")
+    ax.legend(fontsize=7)
+    return ax
