@@ -119,3 +119,24 @@ def test_same_seed_same_results(tmp_path):
     b = run_study(load_study(STUDY, over), tmp_path / "b", workers=1)
     assert a["runs"][0]["estimate"] == b["runs"][0]["estimate"]
     assert a["runs"][0]["final_logdet_fim"] == b["runs"][0]["final_logdet_fim"]
+
+
+def test_logdet_curve_matches_fisher_information():
+    """Second method: the per-step log det curve at the truth ends at log det of the scaled
+    fisher_information (6.2) of all the mission's samples, and never decreases (information
+    only accumulates)."""
+    from optsample.estimation import fisher_information, logdet_spd, parameter_scale, scale_fim
+
+    over = ["mission.steps=60", "starts=[[70, 75]]"]
+    cfg = load_study(STUDY, over).config
+    rec = problem1.run_one({"cfg": cfg, "strategy": "lawnmower", "start": [70.0, 75.0],
+                            "seed": 1, "keep_log": True})
+    log, curve = rec["log"], rec["logdet_truth_curve"]
+    b = problem1.build(cfg, "lawnmower")
+    truth = np.array([cfg["plume"]["truth"][k] for k in problem1.PARAMS])
+    F = fisher_information(b["model"], log.q, truth, noise_std=b["noise_std"])
+    expected = logdet_spd(scale_fim(F, parameter_scale(b["model"], truth)))[0]
+    assert curve.shape == (60,)
+    assert curve[-1] == pytest.approx(expected, rel=1e-9, abs=1e-8)
+    finite = curve[np.isfinite(curve)]
+    assert np.all(np.diff(finite) >= -1e-9)

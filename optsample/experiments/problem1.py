@@ -364,7 +364,24 @@ def run_one(task: dict) -> dict:
     }
     if task.get("keep_log"):
         rec["log"] = log
+        rec["logdet_truth_curve"] = logdet_curve(model, log, truth, b["noise_std"], b["wind"])
     return rec
+
+
+def logdet_curve(model, log, theta, noise_std: float, wind) -> np.ndarray:
+    """(m,) log det of the scaled FIM (6.2) of the samples up to each step, at ``theta`` (the
+    truth: a measure of the design alone, comparable between strategies). -inf where singular."""
+    from optsample.estimation import parameter_scale
+
+    s = parameter_scale(model, theta)
+    J = model.jacobian(np.asarray(log.q), theta, wind) * s[None, :] / noise_std
+    steps = np.asarray(log.sample_step)
+    m = log.n_steps
+    per_step = np.zeros((m, J.shape[1], J.shape[1]))
+    np.add.at(per_step, steps, J[:, :, None] * J[:, None, :])
+    F = np.cumsum(per_step, axis=0)
+    sign, val = np.linalg.slogdet(F)
+    return np.where(sign > 0, val, -np.inf)
 
 
 # ------------------------------------------------------------------------------------ the study
@@ -422,10 +439,13 @@ def run(cfg: dict, ctx) -> dict:
                        desc="problem1 missions")
     wall = time.perf_counter() - t0
     logs = {}
+    curves = {}
     for rec in records:
         log = rec.pop("log", None)
+        curve = rec.pop("logdet_truth_curve", None)
         if log is not None:
             logs[(rec["strategy"], _start_key(rec["start"]))] = log
+            curves[(rec["strategy"], _start_key(rec["start"]))] = curve
 
     out = Path(ctx.out)
     files = []
@@ -435,7 +455,7 @@ def run(cfg: dict, ctx) -> dict:
             np.savez_compressed(out / name, **log.as_arrays())
             files.append(name)
     if cfg["output"]["figures"]:
-        files += _figures(cfg, records, logs, out)
+        files += _figures(cfg, records, logs, curves, out)
 
     targets = cfg["targets"]
     table = {}
@@ -467,7 +487,7 @@ def run(cfg: dict, ctx) -> dict:
     }
 
 
-def _figures(cfg: dict, records: list[dict], logs: dict, out: Path) -> list[str]:
+def _figures(cfg: dict, records: list[dict], logs: dict, curves: dict, out: Path) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -501,7 +521,9 @@ def _figures(cfg: dict, records: list[dict], logs: dict, out: Path) -> list[str]
             files.append(f"plume_{tag}.png")
     for key in sorted({k for (_, k) in logs}):
         these = {s: lg for (s, k), lg in logs.items() if k == key}
-        fig = p1.logdet_figure(these, title=f"log det FIM (scaled), start ({key})")
+        at_truth = {s: (np.asarray(logs[(s, k)].t[:-1]), c) for (s, k), c in curves.items()
+                    if k == key}
+        fig = p1.logdet_figure(these, at_truth, title=f"log det FIM (scaled), start ({key})")
         fig.savefig(out / f"logdet_{key.replace(',', '_')}.png", dpi=110)
         plt.close(fig)
         files.append(f"logdet_{key.replace(',', '_')}.png")

@@ -11,7 +11,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 __all__ = ["plot_field", "plot_trajectories", "trajectory_figure", "plot_estimates",
-           "estimates_figure", "plume_comparison_figure", "plot_logdet", "logdet_figure"]
+           "estimates_figure", "plume_comparison_figure", "plot_logdet", "plot_logdet_curves",
+           "logdet_figure"]
 
 PARAMS = ("Dxx", "Dyy", "Dxy", "C0", "x0", "y0", "t0")
 
@@ -129,10 +130,38 @@ def plot_logdet(logs, ax=None):
     return ax
 
 
-def logdet_figure(logs, title=""):
-    """:func:`plot_logdet` on its own figure."""
-    fig, ax = plt.subplots(figsize=(6, 4))
-    plot_logdet(logs, ax=ax)
-    ax.set_title(title)
+def plot_logdet_curves(curves, ax=None):
+    """log det curves ``{name: (t (m,), logdet (m,))}`` (e.g. at the truth), the y axis cut to
+    the last 150 nats below the best final value so that the strategies can be told apart."""
+    ax = ax or plt.gca()
+    finals = []
+    for name, (t, ld) in curves.items():
+        ld = np.asarray(ld, dtype=float)
+        ax.plot(t, np.where(np.isfinite(ld), ld, np.nan), label=name)
+        if np.isfinite(ld[-1]):
+            finals.append(float(ld[-1]))
+    if finals:
+        top = max(finals)
+        ax.set_ylim(top - 150.0, top + 10.0)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("log det FIM at the truth (scaled)")
+    ax.legend(fontsize=7)
+    return ax
+
+
+def logdet_figure(logs, at_truth=None, title=""):
+    """:func:`plot_logdet` (at the current estimate) and, when given, :func:`plot_logdet_curves`
+    at the truth, side by side."""
+    if at_truth:
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+        plot_logdet(logs, ax=axes[0])
+        axes[0].set_title("at the current estimate")
+        plot_logdet_curves(at_truth, ax=axes[1])
+        axes[1].set_title("at the truth (the design alone)")
+        fig.suptitle(title)
+    else:
+        fig, ax = plt.subplots(figsize=(6, 4))
+        plot_logdet(logs, ax=ax)
+        ax.set_title(title)
     fig.tight_layout()
     return fig
