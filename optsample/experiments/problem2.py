@@ -61,7 +61,8 @@ def defaults() -> dict:
         "measurement": {"noise_std": 0.01},
         "mission": {"Ts": 1.0, "steps": 600, "t_start": 60.0},
         "fit": {"every": 10, "min_samples": 40, "trust_rel_std": 0.1, "method": "gauss-newton",
-                "max_iter": 50},
+                "max_iter": 50, "global_start": False, "global_every": 5,
+                "t0_range": [-1200.0, 1200.0]},
         "models": {
             "diffusion": {"name": "diffusion-2d", "options": {}, "wind": "zero", "j_min": 0.0,
                           "window_s": 0.0, "prior": _impulse_prior()},
@@ -128,6 +129,11 @@ def validate(cfg: dict) -> None:
         raise ConfigError(f"seeds must be >= 1, got {cfg['seeds']}")
     if cfg["fit"]["every"] < 1:
         raise ConfigError(f"fit.every must be >= 1, got {cfg['fit']['every']}")
+    if cfg["fit"]["global_every"] < 1:
+        raise ConfigError(f"fit.global_every must be >= 1, got {cfg['fit']['global_every']}")
+    tr = cfg["fit"]["t0_range"]
+    if not (len(tr) == 2 and all(isinstance(v, (int, float)) for v in tr) and tr[0] < tr[1]):
+        raise ConfigError(f"fit.t0_range must be [low, high] in s with low < high, got {tr!r}")
     if cfg["seek"]["speed"] * cfg["seek"]["tau"] <= 2 * cfg["seek"]["advance_radius"]:
         raise ConfigError(
             f"seek.speed * seek.tau must exceed 2 * seek.advance_radius, got "
@@ -359,8 +365,14 @@ def run_one(task: dict) -> dict:
     if key is None:  # baselines never fit
         policy, estimator, wind = FitPolicy(every=10**9), None, None
     else:
+        gs = None
+        if f["global_start"]:  # not in the thesis: a coarse search over the room and t0_range
+            x0r, x1r, y0r, y1r = walls.extent
+            gs = {"x_range": (x0r, x1r), "y_range": (y0r, y1r),
+                  "t0_range": tuple(float(v) for v in f["t0_range"])}
         policy = FitPolicy(every=int(f["every"]), min_samples=int(f["min_samples"]),
-                           trust_rel_std=float(f["trust_rel_std"]))
+                           trust_rel_std=float(f["trust_rel_std"]), global_start=gs,
+                           global_every=int(f["global_every"]))
         wind = "measured" if mcfg["wind"] == "measured" else None
         # with the measured wind the mission refits through a copy of this estimator carrying
         # the new wind (window_s is 0 there, checked by validate)
