@@ -424,7 +424,9 @@ def _background(truth: RoomTruth, cfg: dict) -> dict:
     x0, x1, y0, y1 = walls.extent
     return {"concentration": c.reshape(walls.shape), "extent": (x0, x1, y0, y1),
             "walls": walls.blocked, "no_fly": walls.inflate(float(cfg["no_fly"]["margin_m"])).blocked,
-            "maximum": truth.maximum, "radius": float(cfg["success"]["radius_m"])}
+            "maximum": truth.maximum, "radius": float(cfg["success"]["radius_m"]),
+            "openings": {**dict(getattr(truth.field, "inlets", {}) or {}),
+                         **dict(getattr(truth.field, "outlets", {}) or {})}}
 
 
 def run(cfg: dict, ctx) -> dict:

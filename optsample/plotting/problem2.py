@@ -28,10 +28,10 @@ MODE_COLOURS = {
 def plot_room_field(concentration: np.ndarray, extent: Sequence[float], walls: np.ndarray,
                     ax: Axes | None = None, *, no_fly: np.ndarray | None = None,
                     maximum: np.ndarray | None = None, radius: float | None = None,
-                    title: str = "") -> Axes:
+                    openings: Mapping | None = None, title: str = "") -> Axes:
     """The concentration (ny, nx) on cell centres over ``extent`` (x0, x1, y0, y1) m, walls
     (ny, nx) bool in black, the no-fly band shaded, the field's maximum (a star) with the success
-    radius (a circle)."""
+    radius (a circle), and the inlets and outlets (``openings``: name -> (x, y) m) labelled."""
     c = np.asarray(concentration, dtype=float)
     w = np.asarray(walls, dtype=bool)
     if c.shape != w.shape:
@@ -53,6 +53,9 @@ def plot_room_field(concentration: np.ndarray, extent: Sequence[float], walls: n
                 linestyle="none", label="field maximum")
         if radius is not None:
             ax.add_patch(plt.Circle(m, radius, fill=False, color="red", linestyle="--"))
+    for name, xy in (openings or {}).items():
+        ax.annotate(str(name), xy=tuple(np.asarray(xy, dtype=float)), fontsize=7, color="white",
+                    ha="left", va="center", xytext=(4, 0), textcoords="offset points")
     ax.set_xlim(extent[0], extent[1])
     ax.set_ylim(extent[2], extent[3])
     ax.set_xlabel("x (m)")
