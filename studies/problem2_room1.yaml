@@ -75,8 +75,10 @@ models:
     wind: zero
     window_s: 60.0    # 30 samples per agent: the formation's recent neighbourhood
     j_min: 63.0       # as diffusion (the FIM still covers every sample)
-    prior: {Dxx: 0.5, Dyy: 0.5, Dxy: 0.0, C0: 1.0e+6, x0: 80.0, y0: 80.0, t0: 0.0}
+    prior: {Dxx: 0.5, Dyy: 0.5, Dxy: 0.0, C0: 1.0e+6, x0: 80.0, y0: 80.0, t0: 0.0}  # as diffusion
 
+# the 'local' model is not run by default (its windowed fits failed as the others); add
+# estimation-local / switching-local here to run it
 strategies: [estimation-diffusion, switching-diffusion, estimation-advection, switching-advection,
              estimation-continuous, switching-continuous, anemotaxis, chemotaxis]
 
@@ -98,12 +100,17 @@ chemotaxis:
   window_s: 20.0      # s; 10 samples per agent enter the local gradient
   min_t_stat: 3.0     # follow the gradient only when it is 3 standard errors from zero
 
-starts:
+starts:             # eight starts spread over the three bays, in and out of the main stream (no choice of the lucky ones)
   - [140.0, 20.0]   # downstream, beside the outlet: the longest way, along the main stream
   - [80.0, 30.0]    # in the middle corridor, in the main stream
   - [30.0, 60.0]    # in the left bay under the inlet jet, in a recirculation
+  - [140.0, 140.0]  # top of the right bay, a dead end away from the main stream
+  - [20.0, 20.0]    # bottom of the left bay (room 2: beside outlet B)
+  - [80.0, 100.0]   # top of the middle corridor, in the main stream
+  - [125.0, 60.0]   # right bay just above the main stream's turn
+  - [30.0, 140.0]   # left bay above the inlet jet, near the source
 
-seeds: 1            # noise seeds per start
+seeds: 1            # noise seeds per start: the outcome is set by the fits' model mismatch, not by the noise (1% of the source)
 success:
   radius_m: 15.0    # m; the maximum is the inlet's cell (x = 2 m) and the centre can come no closer than the 8 m no-fly margin (~6 m); 15 m (about the 16 m inlet's width) counts a formation in front of the inlet and not one in a neighbouring bay
-figures: true
+figures: true       # one path figure and one log det FIM figure per start
