@@ -330,6 +330,22 @@ def mission_metrics(centre: np.ndarray, modes, t: np.ndarray, maximum: np.ndarra
     }
 
 
+def mission_end(cfg: dict) -> float:
+    """Time (s) of a mission's last sample step end: ``t_start + steps * Ts``."""
+    m = cfg["mission"]
+    return float(m["t_start"]) + float(m["Ts"]) * int(m["steps"])
+
+
+def field_maximum(truth: RoomTruth, cfg: dict) -> np.ndarray:
+    """Where the field peaks at the mission's end (the contaminated inlet's cell; it can shift by
+    a cell along the inlet while the plume develops), (2,) m; ``truth.maximum`` for a field whose
+    ``maximum`` takes no time."""
+    try:
+        return np.asarray(truth.field.maximum(mission_end(cfg)), dtype=float).reshape(2)
+    except TypeError:
+        return truth.maximum
+
+
 def optimal_length(no_fly, start, maximum) -> float:
     """A* length (m) from ``start`` to the field's maximum moved into the start's free piece of
     the no-fly grid (the closest a formation's centre can get to it)."""
@@ -388,9 +404,10 @@ def run_one(task: dict) -> dict:
                   n_steps=int(m["steps"]), rng=rng, estimator=estimator if key else object(),
                   fit=policy, wind=wind, region=walls, t_start=float(m["t_start"]))
     wall = time.perf_counter() - t0
-    metrics = mission_metrics(log.reference, log.modes, log.t, truth.maximum,
+    maximum = field_maximum(truth, cfg)
+    metrics = mission_metrics(log.reference, log.modes, log.t, maximum,
                               float(cfg["success"]["radius_m"]),
-                              optimal_length(no_fly, start, truth.maximum))
+                              optimal_length(no_fly, start, maximum))
     sensors = log.sensor_xy
     entered = int((~walls.is_free(sensors.reshape(-1, 2))).sum())
     no_fly_hits = int((~no_fly.is_free(log.reference)).sum())
@@ -419,12 +436,12 @@ def _background(truth: RoomTruth, cfg: dict) -> dict:
     walls = truth.planning_walls(float(cfg["no_fly"]["grid_spacing_m"]))
     xc, yc = walls.cell_centres()
     X, Y = np.meshgrid(xc, yc)
-    t_end = float(cfg["mission"]["t_start"]) + float(cfg["mission"]["Ts"]) * int(cfg["mission"]["steps"])
+    t_end = mission_end(cfg)
     c = np.asarray(truth.field.concentration(np.column_stack([X.ravel(), Y.ravel()]), t_end))
     x0, x1, y0, y1 = walls.extent
     return {"concentration": c.reshape(walls.shape), "extent": (x0, x1, y0, y1),
             "walls": walls.blocked, "no_fly": walls.inflate(float(cfg["no_fly"]["margin_m"])).blocked,
-            "maximum": truth.maximum, "radius": float(cfg["success"]["radius_m"]),
+            "maximum": field_maximum(truth, cfg), "radius": float(cfg["success"]["radius_m"]),
             "openings": {**dict(getattr(truth.field, "inlets", {}) or {}),
                          **dict(getattr(truth.field, "outlets", {}) or {})}}
 
@@ -494,7 +511,7 @@ def run(cfg: dict, ctx) -> dict:
             "total_switches": int(sum(r["n_switches"] for r in sel)),
             "total_fits_failed": int(sum(r["fits_failed"] for r in sel)),
         }
-    return {"room": truth.name, "field_maximum": truth.maximum.tolist(),
+    return {"room": truth.name, "field_maximum": field_maximum(truth, cfg).tolist(),
             "success_radius_m": float(cfg["success"]["radius_m"]), "runs": runs,
             "by_strategy": by_strategy, "figures": figures}
 
