@@ -160,26 +160,39 @@ def _tr_step(lam, V, g, delta):
     if not np.isfinite(delta) or np.linalg.norm(d) <= delta:
         return d
     # secular equation in the eigenbasis: phi(mu) = 1/||d(mu)|| - 1/delta is concave and
-    # increasing, so Newton from the left (||d|| > delta) converges monotonically
-    lam_c = np.maximum(lam, 0.0)
-    a2 = vg * vg
-    mu = max(1e-300, -float(lam.min()) if lam.size else 0.0)
+    # increasing, so Newton from the left (||d|| > delta) converges monotonically. Plain floats:
+    # for p ~ 7 a numpy call per operation costs more than the arithmetic.
+    lam_l = lam.tolist()
+    lam_c = [max(v, 0.0) for v in lam_l]
+    a2 = [v * v for v in vg.tolist()]
+    mu = max(1e-300, -min(lam_l) if lam_l else 0.0)
     for _ in range(100):
-        den = lam_c + mu
-        n2 = float(np.sum(a2 / den**2))
+        n2 = n3 = 0.0
+        for a, lc in zip(a2, lam_c):
+            den = lc + mu
+            t = a / (den * den)
+            n2 += t
+            n3 += t / den
         nrm = math.sqrt(n2)
         if abs(nrm - delta) <= 1e-10 * delta:
             break
-        dphi = float(np.sum(a2 / den**3)) / (nrm**3)
-        mu_new = mu - (1.0 / nrm - 1.0 / delta) / dphi
+        mu_new = mu - (1.0 / nrm - 1.0 / delta) / (n3 / (nrm**3))
         if not mu_new > mu:
             break
         mu = mu_new
-    return -V @ (vg / (lam_c + mu))
+    return -V @ (vg / (np.asarray(lam_c) + mu))
 
 
 #: Per-model compiled evaluation functions, shared by every Estimator of the same model.
 _TERMS_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+#: Samples per compiled block: the JIT-compiled function loops over this many samples in C
+#: (and sums their terms); CasADi's map then runs over the blocks. Compiling the loop, rather
+#: than mapping the one-sample function in CasADi's virtual machine, halves the evaluation time
+#: (measured on the 600-sample benchmark: 85 us against 195 us, optsample bench); padding wastes
+#: at most one block.
+_BLOCK = 32
 
 
 def _jit_or_vm(name, args, outs, names_in, names_out, jit):
@@ -197,8 +210,12 @@ def _jit_or_vm(name, args, outs, names_in, names_out, jit):
 
 
 def _sample_terms(model, jit):
-    """Per-sample least-squares terms, cached per model: ``(d, z, s, wind) -> [0.5 r^2;
-    vec((dr/dz)^T (dr/dz)); (dr/dz)^T r; (C / sigma)^2]`` with ``d = [q; y; 1 / sigma]``."""
+    """Least-squares terms summed over a block of samples, cached per model: ``(d, z, s,
+    wind) -> sum over the block's samples of [0.5 r^2; vec((dr/dz)^T (dr/dz)); (dr/dz)^T r;
+    (C / sigma)^2]`` with ``d = [q; y; 1 / sigma]`` of shape ``(q_dim + 2, block)``.
+
+    Returns ``(function, compiled, block)``: compiled, ``block = _BLOCK`` samples; on CasADi's
+    virtual machine (``jit=False`` or no working compiler), one sample per block."""
     key = "jit" if jit is not False else "vm"
     per_model = _TERMS_CACHE.setdefault(model, {})
     if key in per_model:
@@ -214,12 +231,61 @@ def _sample_terms(model, jit):
     g = -sw * dc.T * s  # dr/dz, (p, 1)
     # one stacked output [0.5 r^2; vec(J^T J); J^T r; signal]: one conversion per call
     terms = ca.vertcat(0.5 * r**2, ca.vec(ca.mtimes(g, g.T)), g * r, (sw * c) ** 2)
-    fn = _jit_or_vm("nls_sample_terms", [d, z, s, wind], [terms],
-                    ["d", "z", "s", "wind"], ["terms"], jit)
-    per_model[key] = fn
-    if key == "jit" and not fn[1]:
-        per_model["vm"] = fn
-    return fn
+    names_in, names_out = ["d", "z", "s", "wind"], ["terms"]
+    one = ca.Function("nls_sample_terms", [d, z, s, wind], [terms], names_in, names_out)
+    fn, compiled, block = one, False, 1
+    if jit is not False:
+        db = ca.MX.sym("d", model.q_dim + 2, _BLOCK)
+        zb, sb, wb = ca.MX.sym("z", p), ca.MX.sym("s", p), ca.MX.sym("wind", model.wind_dim)
+        summed = one.map("nls_block_map", "serial", _BLOCK, [1, 2, 3], [0])(db, zb, sb, wb)
+        fn, compiled = _jit_or_vm("nls_block_terms", [db, zb, sb, wb], [summed], names_in,
+                                  names_out, jit)
+        if compiled:
+            block = _BLOCK
+        else:
+            fn = one
+    out = (fn, compiled, block)
+    per_model[key] = out
+    if key == "jit" and not compiled:
+        per_model["vm"] = out
+    return out
+
+
+class _EvalContext:
+    """One fit's evaluation of the summed per-sample terms at ``z``, through a CasADi
+    ``FunctionBuffer``: the constant inputs (samples, scale, wind) and the output are bound to
+    numpy memory once, so an evaluation is one C call with no DM conversion (a ``Function`` call
+    with DM arguments costs about 0.1 ms of Python/SWIG overhead, as much as the 600-sample
+    evaluation itself)."""
+
+    __slots__ = ("Pz", "mz", "_arrays", "_buf", "_eval", "_z", "_out")
+
+    def __init__(self, fn, dmat, s, wind, Pz, mz):
+        p = s.size
+        # CasADi reads column-major dense memory of exactly nnz doubles per argument
+        arrays = [np.asfortranarray(dmat, dtype=float), np.zeros(p),
+                  np.ascontiguousarray(s, dtype=float), np.ascontiguousarray(wind, dtype=float)]
+        for i, a in enumerate(arrays):
+            if a.size != fn.nnz_in(i):
+                raise RuntimeError(f"input {fn.name_in(i)} has {a.size} entries, expected "
+                                   f"{fn.nnz_in(i)}")
+        self._out = np.zeros(fn.nnz_out(0))
+        self._buf, self._eval = fn.buffer()
+        for i, a in enumerate(arrays):
+            self._buf.set_arg(i, memoryview(a.reshape(-1, order="F")))
+        self._buf.set_res(0, memoryview(self._out))
+        self._arrays = arrays  # the buffer points into these: keep them alive
+        self._z = arrays[1]
+        self.Pz = Pz
+        self.mz = mz
+
+    def evaluate(self, z) -> np.ndarray:
+        """The stacked terms ``[cost; vec(J^T J); J^T r; signal]`` at ``z`` (a fresh array)."""
+        self._z[:] = z
+        self._eval()
+        if self._buf.ret():
+            raise RuntimeError("evaluation of the least-squares terms failed")
+        return self._out.copy()
 
 
 class Estimator:
@@ -312,7 +378,7 @@ class Estimator:
         c = m.function(q, z * s, wind)
         self._res = ca.Function("nls_residual", [q, z, s, wind, y, sw], [sw * (y - c)],
                                 ["q", "z", "s", "wind", "y", "sw"], ["r"])
-        self._terms, self.compiled = _sample_terms(m, self.jit)
+        self._terms, self.compiled, self._block = _sample_terms(m, self.jit)
         names = m.param_names
         d2 = ("Dxx", "Dyy", "Dxy")
         self._d2 = (tuple(names.index(k) for k in d2)
@@ -320,14 +386,19 @@ class Estimator:
         self._map_cache: OrderedDict[int, ca.Function] = OrderedDict()
 
     def _mapped_terms(self, n: int) -> tuple[ca.Function, int]:
-        """The per-sample terms mapped over a capacity ``cap >= n`` and summed (one call per
-        iterate), with ``cap`` the next of ``round(2^(k/4))``: a mission whose sample count grows
-        builds a new map only every ~19% growth, and padding (zero weight) wastes at most that."""
-        k = max(0, math.ceil(4 * math.log2(max(n, 1)) - 1e-9))
-        cap = max(n, round(2 ** (k / 4)))
+        """The block terms mapped over ``nb`` blocks of ``self._block`` samples and summed (one
+        call per iterate), capacity ``cap = nb * block >= n``, with ``nb`` the next of
+        ``round(2^(k/4))`` above the blocks needed: a mission whose sample count grows builds
+        a new map (no compilation) only every ~19% growth, and padding (zero weight) wastes at
+        most that, or one block."""
+        B = self._block
+        need = max(1, -(-n // B))
+        k = max(0, math.ceil(4 * math.log2(need) - 1e-9))
+        nb = max(need, round(2 ** (k / 4)))
+        cap = nb * B
         fn = self._map_cache.get(cap)
         if fn is None:
-            fn = self._terms.map(f"nls_terms_{cap}", "serial", cap, [1, 2, 3], [0])
+            fn = self._terms.map(f"nls_terms_{cap}", "serial", nb, [1, 2, 3], [0])
             self._map_cache[cap] = fn
             if len(self._map_cache) > 64:
                 self._map_cache.popitem(last=False)
@@ -383,10 +454,10 @@ class Estimator:
     # -------------------------------------------------------------- numerics
     def _objective(self, z, s, ctx):
         """Cost, Gauss–Newton Hessian ``H = J^T J + P_z``, gradient, data cost and signal at z."""
-        fn, dmat, Pz, mz, s_dm, w_dm = ctx
-        out = fn(dmat, ca.DM(z), s_dm, w_dm).full().ravel()
+        out = ctx.evaluate(z)
         p = z.size
-        dm = z - mz
+        dm = z - ctx.mz
+        Pz = ctx.Pz
         Pdm = Pz @ dm
         c_data = float(out[0])
         cost = c_data + 0.5 * float(dm @ Pdm)
@@ -404,7 +475,7 @@ class Estimator:
             pad[-2:, :] = 0.0
             dmat = np.hstack([dmat, pad])
         Pz = s[:, None] * self._prior_info * s[None, :]
-        return fn, ca.DM(dmat), Pz, self._prior_mean / s, ca.DM(s), ca.DM(self.wind)
+        return _EvalContext(fn, dmat, s, self.wind, Pz, self._prior_mean / s)
 
     # -------------------------------------------------------------- the fit
     def fit(self, q, y, theta0) -> Estimate:
@@ -466,18 +537,23 @@ class Estimator:
         try:
             if self.method == "ipopt":
                 z, n_iter, ok, msg = self._solve_ipopt(theta_start / s, s, lo, hi, data)
+                at_z = None
             else:
-                z, n_iter, ok, msg = self._solve_gn(theta_start / s, s, lo / s, hi / s, data,
-                                                    lm=self.method == "levenberg-marquardt")
+                z, n_iter, ok, msg, at_z = self._solve_gn(theta_start / s, s, lo / s, hi / s, data,
+                                                          lm=self.method == "levenberg-marquardt")
         except (RuntimeError, np.linalg.LinAlgError, FloatingPointError) as exc:
-            z, n_iter, ok, msg = theta_start / s, 0, False, f"solver failed: {exc}"
-        return self._result(z, s, data, n_iter, ok, msg, n, n_dropped)
+            z, n_iter, ok, msg, at_z = theta_start / s, 0, False, f"solver failed: {exc}", None
+        return self._result(z, s, data, n_iter, ok, msg, n, n_dropped, at_z)
 
-    def _result(self, z, s, data, n_iter, ok, msg, n, n_dropped) -> Estimate:
+    def _result(self, z, s, data, n_iter, ok, msg, n, n_dropped, at_z=None) -> Estimate:
+        """The Estimate at z; ``at_z`` is :meth:`_objective` at z when the solver has it (the
+        same numbers a new evaluation would give: the same function at the same point)."""
         m = self.model
         p = m.n_params
         theta = z * s
-        cost, H, _g, c_data, _sig = self._objective(z, s, self._context(s, data))
+        if at_z is None:
+            at_z = self._objective(z, s, self._context(s, data))
+        cost, H, _g, c_data, _sig = at_z
         if not (np.isfinite(cost) and np.all(np.isfinite(H))):
             ok, msg = False, msg + "; non-finite residuals at the result"
             H = np.nan_to_num(H)
@@ -505,12 +581,16 @@ class Estimator:
         return self.model.is_admissible(z * s)
 
     def _solve_gn(self, z, s, lo, hi, data, *, lm: bool):
-        """Trust-region Gauss–Newton or Levenberg–Marquardt in scaled parameters."""
+        """Trust-region Gauss–Newton or Levenberg–Marquardt in scaled parameters.
+
+        Returns ``(z, n_iter, success, message, objective at z)``; every iteration makes one
+        evaluation per trial point (cost, ``J^T J`` and ``J^T r`` in one call)."""
         ctx = self._context(s, data)
         n = data[1].size
-        cost, H, g, _c, signal = self._objective(z, s, ctx)
+        cur = self._objective(z, s, ctx)  # the objective at z, handed to _result at the end
+        cost, H, g, _c, signal = cur
         if not (np.isfinite(cost) and np.all(np.isfinite(H)) and np.all(np.isfinite(g))):
-            return z, 0, False, "non-finite residual or Jacobian at the start"
+            return z, 0, False, "non-finite residual or Jacobian at the start", cur
         tiny = np.finfo(float).tiny
         delta = max(float(np.linalg.norm(z)), 1.0)
         lam = 1e-3 * max(float(np.max(np.diag(H))), tiny)
@@ -519,12 +599,12 @@ class Estimator:
             # In noise stds: when the predicted concentration and its change per relative change
             # of any parameter stay below 1e-6 of the noise at every sample (sums below n 1e-12),
             # the predicted plume misses the samples and the cost is flat.
-            if signal <= n * 1e-12 and np.trace(H - ctx[2]) <= n * 1e-12:
+            if signal <= n * 1e-12 and np.trace(H - ctx.Pz) <= n * 1e-12:
                 return z, it - 1, False, ("the model predicts nothing at the samples (zero "
                                           "Jacobian): the start does not see the plume; try "
-                                          "global_start")
+                                          "global_start"), cur
             if np.max(np.abs(g)) <= 1e-14 * (1.0 + cost):
-                return z, it - 1, True, "converged: gradient zero"
+                return z, it - 1, True, "converged: gradient zero", cur
             if not lm:
                 # Gauss-Newton step inside a trust region of radius delta (scaled parameters):
                 # the J^T J model is only trusted near z.
@@ -575,20 +655,21 @@ class Estimator:
                 gn = _tr_step(ev, Vv, g, np.inf)
                 pred = -(g @ gn) - 0.5 * float(gn @ H @ gn)
                 if pred <= 10 * self.tol * max(cost, tiny):
-                    return z, it - 1, True, "converged: no further decrease possible"
+                    return z, it - 1, True, "converged: no further decrease possible", cur
                 return z, it - 1, False, ("Levenberg-Marquardt could not decrease the cost" if lm
-                                          else "trust region collapsed without decreasing the cost")
+                                          else "trust region collapsed without decreasing the cost"), cur
             step = zt - z
             dcost = cost - ct
             z = zt
-            cost, H, g, _c, signal = trial
+            cur = trial
+            cost, H, g, _c, signal = cur
             if not (np.all(np.isfinite(H)) and np.all(np.isfinite(g))):
-                return z, it, False, "non-finite residual or Jacobian"
+                return z, it, False, "non-finite residual or Jacobian", cur
             small_step = np.max(np.abs(step)) <= 1e-4 * (1.0 + np.max(np.abs(z)))
             if (dcost <= self.tol * max(cost, tiny) and small_step) or \
                     np.max(np.abs(step)) <= 1e-12 * (1.0 + np.max(np.abs(z))):
-                return z, it, True, "converged"
-        return z, self.max_iter, False, f"no convergence in max_iter={self.max_iter} iterations"
+                return z, it, True, "converged", cur
+        return z, self.max_iter, False, f"no convergence in max_iter={self.max_iter} iterations", cur
 
     def _solve_ipopt(self, z0, s, lo, hi, data):
         qT, y, sw = data
