@@ -75,14 +75,16 @@ convexified by regularisation (the log det of a FIM is not concave in the contro
 :meth:`HorizonPlanner.solver_function` returns the CasADi Function of either (standard nlpsol
 signature), for the C export (``osm_rhc``).
 
-Measured (``optsample bench --section horizon``; numbers in the report of issue 6): Ipopt converges
-in ~10-30 iterations per warm-started step; the Hessian of the Lagrangian is ~90 % of a solve's
-time (CasADi's VM), and ``jit=True`` cuts a solve by ~2.5x but compiles for minutes. sqpmethod +
-qrqp with the "regularize" convexification converges only linearly here: it usually stops at its
-iteration limit (or "search direction too small"), a few tenths below Ipopt's log det and slower
-per step; such a feasible, improved point is still used (``status`` says "accepted"). The
-"eigen-clip"/"eigen-reflect" strategies were slower still and, in casadi 3.8.2, can leave the
-solver without a return status (``stats()`` raises); that is caught and counted as a failure.
+Measured (``optsample bench --section horizon``, 4 agents, 25 warm-started steps, on the shared
+2-core development machine; medians per step): Ipopt 26 / 52 / 232 ms at N = 5 / 10 / 20 (12 / 16 /
+23 iterations; p95 44 / 72 / 382 ms), so the 100 ms target at N = 10 is met; sqpmethod + qrqp 86 /
+255 / 923 ms, 3.3-4.9x Ipopt's time, and it reached its 100-iteration limit on ~every step (the
+"regularize" convexification makes it converge only linearly here), ending 0.1-1.0 below Ipopt's
+log det; such a feasible, improved point is still used (``status`` says "accepted"). The Hessian of
+the Lagrangian is ~90 % of an Ipopt solve (CasADi's VM); ``jit=True`` cut a solve at N = 10 from
+97 to 38 ms but took 6 minutes to compile here. The "eigen-clip"/"eigen-reflect" strategies were
+slower still and, in casadi 3.8.2, can leave sqpmethod without a return status (``stats()``
+raises); that is caught and counted as a failure.
 
 When a solve fails (no convergence and no strict feasible improvement over its start, or an
 exception), the planner takes the ``fallback`` planner's step (the greedy ascent (6.5)-(6.6) by
