@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from optsample import estimation as est
 from optsample.errors import ConfigError
 from optsample.robots import FleetState, FormationController
 from optsample.world.field import Field, measure
@@ -438,8 +439,6 @@ def mission(
     ------
     ConfigError on bad arguments (a start outside the region, Ts <= 0, n_steps < 1, ...).
     """
-    from optsample import estimation as est  # imported here: the estimation package lands later
-
     wall0 = time.perf_counter()
     fit = fit or FitPolicy()
     theta_hat = model.check_theta(theta0, name="theta0")
