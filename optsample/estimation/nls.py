@@ -157,7 +157,7 @@ def _tr_step(lam, V, g, delta):
     lam_max = float(lam[-1]) if lam.size else 0.0
     ok = lam > 1e-13 * max(lam_max, 0.0)
     d = -V @ np.where(ok, vg / np.where(ok, lam, 1.0), 0.0)
-    if not np.isfinite(delta) or np.linalg.norm(d) <= delta:
+    if not math.isfinite(delta) or math.sqrt(d @ d) <= delta:
         return d
     # secular equation in the eigenbasis: phi(mu) = 1/||d(mu)|| - 1/delta is concave and
     # increasing, so Newton from the left (||d|| > delta) converges monotonically. Plain floats:
@@ -256,15 +256,17 @@ class _EvalContext:
     ``FunctionBuffer``: the constant inputs (samples, scale, wind) and the output are bound to
     numpy memory once, so an evaluation is one C call with no DM conversion (a ``Function`` call
     with DM arguments costs about 0.1 ms of Python/SWIG overhead, as much as the 600-sample
-    evaluation itself)."""
+    evaluation itself). ``Pz``: the prior's information in scaled parameters, ``mz``: its mean
+    in scaled parameters, ``None`` without a prior."""
 
     __slots__ = ("Pz", "mz", "_arrays", "_buf", "_eval", "_z", "_out")
 
     def __init__(self, fn, dmat, s, wind, Pz, mz):
         p = s.size
         # CasADi reads column-major dense memory of exactly nnz doubles per argument
-        arrays = [np.asfortranarray(dmat, dtype=float), np.zeros(p),
-                  np.ascontiguousarray(s, dtype=float), np.ascontiguousarray(wind, dtype=float)]
+        # (flattened column-major; the flat arrays themselves are bound and kept alive)
+        arrays = [np.array(a, dtype=float, order="F").ravel(order="F")
+                  for a in (dmat, np.zeros(p), s, wind)]
         for i, a in enumerate(arrays):
             if a.size != fn.nnz_in(i):
                 raise RuntimeError(f"input {fn.name_in(i)} has {a.size} entries, expected "
@@ -272,7 +274,7 @@ class _EvalContext:
         self._out = np.zeros(fn.nnz_out(0))
         self._buf, self._eval = fn.buffer()
         for i, a in enumerate(arrays):
-            self._buf.set_arg(i, memoryview(a.reshape(-1, order="F")))
+            self._buf.set_arg(i, memoryview(a))
         self._buf.set_res(0, memoryview(self._out))
         self._arrays = arrays  # the buffer points into these: keep them alive
         self._z = arrays[1]
@@ -456,6 +458,10 @@ class Estimator:
         """Cost, Gauss–Newton Hessian ``H = J^T J + P_z``, gradient, data cost and signal at z."""
         out = ctx.evaluate(z)
         p = z.size
+        if ctx.mz is None:  # no prior: the same numbers as with P = 0, fewer numpy calls
+            H = out[1:1 + p * p].reshape(p, p)
+            c_data = float(out[0])
+            return c_data, 0.5 * (H + H.T), out[1 + p * p:1 + p * p + p], c_data, float(out[-1])
         dm = z - ctx.mz
         Pz = ctx.Pz
         Pdm = Pz @ dm
@@ -475,7 +481,8 @@ class Estimator:
             pad[-2:, :] = 0.0
             dmat = np.hstack([dmat, pad])
         Pz = s[:, None] * self._prior_info * s[None, :]
-        return _EvalContext(fn, dmat, s, self.wind, Pz, self._prior_mean / s)
+        return _EvalContext(fn, dmat, s, self.wind, Pz,
+                            None if self.prior is None else self._prior_mean / s)
 
     # -------------------------------------------------------------- the fit
     def fit(self, q, y, theta0) -> Estimate:
@@ -572,12 +579,12 @@ class Estimator:
                         fim=0.5 * (fim + fim.T))
 
     def _admissible(self, z, s, lo, hi) -> bool:
-        if not (np.all(z >= lo) and np.all(z <= hi)):
+        if not ((z >= lo).all() and (z <= hi).all()):
             return False
         if self._d2 is not None:  # 2-D dispersion tensor: the model's check, inlined (hot loop)
             i, j, k = self._d2
             dxx, dyy, dxy = z[i] * s[i], z[j] * s[j], z[k] * s[k]
-            return bool(dxx > 0 and dyy > 0 and dxx * dyy - dxy * dxy > 0 and np.all(np.isfinite(z)))
+            return bool(dxx > 0 and dyy > 0 and dxx * dyy - dxy * dxy > 0 and np.isfinite(z).all())
         return self.model.is_admissible(z * s)
 
     def _solve_gn(self, z, s, lo, hi, data, *, lm: bool):
@@ -603,7 +610,7 @@ class Estimator:
                 return z, it - 1, False, ("the model predicts nothing at the samples (zero "
                                           "Jacobian): the start does not see the plume; try "
                                           "global_start"), cur
-            if np.max(np.abs(g)) <= 1e-14 * (1.0 + cost):
+            if np.abs(g).max() <= 1e-14 * (1.0 + cost):
                 return z, it - 1, True, "converged: gradient zero", cur
             if not lm:
                 # Gauss-Newton step inside a trust region of radius delta (scaled parameters):
@@ -624,7 +631,7 @@ class Estimator:
                     # the Jacobian comes with the trial (one fused call): most trials are
                     # accepted and then need it anyway
                     trial = self._objective(zt, s, ctx)
-                    if np.isfinite(trial[0]) and np.all(np.isfinite(trial[1])):
+                    if math.isfinite(trial[0]) and np.isfinite(trial[1]).all():
                         ct = trial[0]
                 dzt = zt - z
                 pred = -(g @ dzt) - 0.5 * float(dzt @ H @ dzt)
@@ -640,7 +647,7 @@ class Estimator:
                     if lam > 1e16 * max(float(np.max(np.diag(H))), 1.0):
                         break
                 else:
-                    nrm = float(np.linalg.norm(dz))
+                    nrm = math.sqrt(dz @ dz)  # = np.linalg.norm(dz), fewer calls
                     if rho < 0.25:
                         delta = 0.25 * nrm
                     elif rho > 0.75 and nrm >= 0.95 * delta:
@@ -663,11 +670,12 @@ class Estimator:
             z = zt
             cur = trial
             cost, H, g, _c, signal = cur
-            if not (np.all(np.isfinite(H)) and np.all(np.isfinite(g))):
+            if not (np.isfinite(H).all() and np.isfinite(g).all()):
                 return z, it, False, "non-finite residual or Jacobian", cur
-            small_step = np.max(np.abs(step)) <= 1e-4 * (1.0 + np.max(np.abs(z)))
+            step_max, z_max = np.abs(step).max(), np.abs(z).max()
+            small_step = step_max <= 1e-4 * (1.0 + z_max)
             if (dcost <= self.tol * max(cost, tiny) and small_step) or \
-                    np.max(np.abs(step)) <= 1e-12 * (1.0 + np.max(np.abs(z))):
+                    step_max <= 1e-12 * (1.0 + z_max):
                 return z, it, True, "converged", cur
         return z, self.max_iter, False, f"no convergence in max_iter={self.max_iter} iterations", cur
 
