@@ -30,8 +30,10 @@ positive definite, so every iterate is admissible.
 All work in scaled parameters ``z = theta / s`` (:func:`parameter_scale` of the start, or the
 ``scale`` given), so ``C0 ~ 1e6`` beside ``D ~ 0.07`` does not ruin the conditioning.
 
-Graphs are built once per :class:`Estimator`: the residual/Jacobian function when it is made, an
-IPOPT solver once per capacity (samples are padded with zero weight to the next power of two, so a
+Graphs are built once per :class:`Estimator`: the residual/Jacobian function when it is made (the
+summed per-sample terms JIT-compiled to C once per model and process, as a loop over blocks of
+32 samples, and evaluated through a ``FunctionBuffer`` bound to numpy memory), an IPOPT solver
+once per capacity (samples are padded with zero weight to the next power of two, so a
 mission that adds samples every few steps rebuilds it only ``log2(n)`` times).
 """
 
