@@ -392,7 +392,8 @@ def logdet_curve(model, log, theta, noise_std: float, wind) -> np.ndarray:
     per_step = np.zeros((m, J.shape[1], J.shape[1]))
     np.add.at(per_step, steps, J[:, :, None] * J[:, None, :])
     F = np.cumsum(per_step, axis=0)
-    sign, val = np.linalg.slogdet(F)
+    with np.errstate(divide="ignore", invalid="ignore"):  # singular before the plume is seen
+        sign, val = np.linalg.slogdet(F)
     return np.where(sign > 0, val, -np.inf)
 
 
