@@ -7,6 +7,7 @@ is for bugs only. Subcommands import their machinery lazily so ``optsample --hel
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -115,6 +116,9 @@ def _dispatch(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``optsample`` console script; returns the exit status."""
+    # The command only writes figures to files: no GUI backend, no display needed. Library users
+    # keep whatever backend they chose.
+    os.environ.setdefault("MPLBACKEND", "Agg")
     args = build_parser().parse_args(argv)
     try:
         return _dispatch(args)

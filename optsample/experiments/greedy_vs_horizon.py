@@ -337,12 +337,11 @@ def run(cfg: dict, ctx) -> dict:
 
 
 def _figures(cfg, runs, bands, t, out: Path, strats) -> list[str]:
-    import matplotlib.pyplot as plt
-
+    from optsample.plotting import close, subplots
     from optsample.plotting.horizon import plot_bands, plot_trajectories
 
     names = []
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    fig, axes = subplots(1, 2, figsize=(12, 4.5))
     plot_bands(t, {s: bands[s]["logdet"] for s in strats}, ax=axes[0],
                ylabel="log det FIM at the truth (scaled)")
     plot_bands(t, {s: bands[s]["error"] for s in strats}, ax=axes[1], log=True,
@@ -350,7 +349,7 @@ def _figures(cfg, runs, bands, t, out: Path, strats) -> list[str]:
     axes[1].axhline(float(cfg["tolerance_rel"]), color="0.5", lw=0.8, ls=":")
     fig.tight_layout()
     fig.savefig(out / "logdet_error_bands.png", dpi=110)
-    plt.close(fig)
+    close(fig)
     names.append("logdet_error_bands.png")
     field = build(cfg, "greedy")["truth"]
     r = cfg["region"]
@@ -370,7 +369,7 @@ def _figures(cfg, runs, bands, t, out: Path, strats) -> list[str]:
                                  for r in sel])
         name = f"trajectories_start{i}_seed{seed0}.png"
         fig.savefig(out / name, dpi=110)
-        plt.close(fig)
+        close(fig)
         names.append(name)
     return names
 

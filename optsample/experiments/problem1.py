@@ -501,11 +501,7 @@ def run(cfg: dict, ctx) -> dict:
 
 
 def _figures(cfg: dict, records: list[dict], logs: dict, curves: dict, out: Path) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    from optsample.plotting import close
     from optsample.plotting import problem1 as p1
 
     truth = _theta(cfg, "truth")
@@ -519,18 +515,18 @@ def _figures(cfg: dict, records: list[dict], logs: dict, curves: dict, out: Path
         fig = p1.trajectory_figure(log, model, truth, wind, extent,
                                    title=f"{strategy}, start ({key})")
         fig.savefig(out / f"trajectories_{tag}.png", dpi=110)
-        plt.close(fig)
+        close(fig)
         files.append(f"trajectories_{tag}.png")
         if strategy == "greedy":
             fig = p1.estimates_figure(log, truth, title=f"estimates, start ({key})")
             fig.savefig(out / f"estimates_{tag}.png", dpi=110)
-            plt.close(fig)
+            close(fig)
             files.append(f"estimates_{tag}.png")
             fig = p1.plume_comparison_figure(model, truth, np.asarray(log.final_theta), wind,
                                              extent, t=float(log.t[-1]),
                                              title=f"true vs estimated plume, start ({key})")
             fig.savefig(out / f"plume_{tag}.png", dpi=110)
-            plt.close(fig)
+            close(fig)
             files.append(f"plume_{tag}.png")
     for key in sorted({k for (_, k) in logs}):
         these = {s: lg for (s, k), lg in logs.items() if k == key}
@@ -538,7 +534,7 @@ def _figures(cfg: dict, records: list[dict], logs: dict, curves: dict, out: Path
                     if k == key}
         fig = p1.logdet_figure(these, at_truth, title=f"log det FIM (scaled), start ({key})")
         fig.savefig(out / f"logdet_{key.replace(',', '_')}.png", dpi=110)
-        plt.close(fig)
+        close(fig)
         files.append(f"logdet_{key.replace(',', '_')}.png")
     return files
 

@@ -465,8 +465,7 @@ def run(cfg: dict, ctx) -> dict:
     runs = map_runs(run_one, tasks, workers=ctx.workers, progress=ctx.progress, desc="problem2")
     figures = []
     if cfg["figures"]:
-        import matplotlib.pyplot as plt
-
+        from optsample.plotting import close, subplots
         from optsample.plotting.problem2 import plot_logdet_runs, plot_room_runs
 
         bg = _background(truth, cfg)
@@ -478,11 +477,11 @@ def run(cfg: dict, ctx) -> dict:
                 fig = plot_room_runs(bg, [r["_path"] for r in sel], titles)
                 name = f"paths_start{i}_seed{seed}.png"
                 fig.savefig(Path(ctx.out) / name, dpi=110)
-                plt.close(fig)
+                close(fig)
                 figures.append(name)
                 fitted = [r for r in sel if r["strategy"] not in BASELINES]
                 if fitted:
-                    fig, ax = plt.subplots(figsize=(7, 4))
+                    fig, ax = subplots(figsize=(7, 4))
                     j = []
                     for r in fitted:
                         variant, key = _strategy_parts(r["strategy"], cfg["models"])
@@ -495,7 +494,7 @@ def run(cfg: dict, ctx) -> dict:
                     name = f"logdet_start{i}_seed{seed}.png"
                     fig.tight_layout()
                     fig.savefig(Path(ctx.out) / name, dpi=110)
-                    plt.close(fig)
+                    close(fig)
                     figures.append(name)
     for r in runs:
         r.pop("_path", None)
