@@ -116,8 +116,13 @@ __all__ = ["HorizonPlanner", "HorizonSolution", "NoFlyZone", "rectangle_bounds"]
 SOLVERS = ("ipopt", "sqpmethod")
 DISCRETISATIONS = ("exact", "rk4")
 ROTATIONS = ("fixed", "heading")
+SQP_HESSIANS = ("eigen-reflect", "eigen-clip", "regularize", "gauss-newton", "limited-memory")
 #: Constraint violation (m, or m^2 for no-fly zones) accepted as feasible.
 _FEAS_TOL = 1e-6
+#: Relative (and absolute, m) slack on the reach k v_max Ts when dropping unreachable bounds.
+_REACH_SLACK = 1e-3
+#: sqpmethod's ``convexify_margin``: smallest eigenvalue of the convexified Hessian.
+_CONVEXIFY_MARGIN = 1e-6
 
 
 @dataclass(frozen=True)
@@ -219,6 +224,73 @@ def rectangle_bounds(region) -> tuple[float, float, float, float]:
     return (float(b[0]), float(b[1]), float(b[2]), float(b[3]))
 
 
+def gauss_newton_logdet_hessian(F, u):
+    """Gauss--Newton (Fisher-metric) Hessian of ``-log det F(u)``: PSD by construction.
+
+    The exact Hessian of ``-log det F`` is
+    ``tr(F^-1 dF_i F^-1 dF_j) - tr(F^-1 d2F_ij)``; the first term is the curvature of the convex
+    ``-log det`` along the linearisation of ``F(u)``, the Gram matrix of
+    ``B_i = M dF_i M^T`` with ``M F M^T = I`` (``M = D^-1/2 L^-1`` from ``F = L D L^T``):
+
+        H_ij = tr(B_i B_j) = C_i . C_j,   C_i = lower triangle of B_i, off-diagonals * sqrt(2),
+
+    so ``H = C^T C``. The second term (the curvature of ``F`` itself, third derivatives of the
+    model) is left out. Needs only ``dF/du`` (second derivatives of the model).
+
+    Parameters
+    ----------
+    F : casadi SX (p, p), symmetric positive definite for every ``u`` (only its lower triangle is
+        read).
+    u : casadi SX (n,) the decision variables.
+
+    Returns
+    -------
+    casadi SX (n, n), ``C^T C``.
+    """
+    p, n = int(F.shape[0]), int(u.numel())
+    low = [(i, j) for j in range(p) for i in range(j, p)]
+    J = ca.jacobian(ca.vertcat(*[F[i, j] for i, j in low]), u)  # (p(p+1)/2, n)
+    # unit lower-triangular L and pivots d of F = L diag(d) L^T (unrolled, as logdet_expression)
+    L = [[None] * p for _ in range(p)]
+    d = [None] * p
+    for j in range(p):
+        dj = F[j, j]
+        for k in range(j):
+            dj = dj - L[j][k] ** 2 * d[k]
+        d[j] = dj
+        for i in range(j + 1, p):
+            lij = F[i, j]
+            for k in range(j):
+                lij = lij - L[i][k] * L[j][k] * d[k]
+            L[i][j] = lij / dj
+    # Linv = L^-1 (unit lower-triangular), by forward substitution column by column
+    Linv = [[ca.SX(0)] * p for _ in range(p)]
+    for c in range(p):
+        Linv[c][c] = ca.SX(1)
+        for i in range(c + 1, p):
+            acc = ca.SX(0)
+            for k in range(c, i):
+                acc = acc - L[i][k] * Linv[k][c]
+            Linv[i][c] = acc
+    M = ca.SX(p, p)
+    for i in range(p):
+        inv_sd = 1 / ca.sqrt(d[i])
+        for c in range(i + 1):
+            M[i, c] = Linv[i][c] * inv_sd
+    root2 = float(np.sqrt(2.0))
+    cols = []
+    for col in range(n):
+        A = ca.SX(p, p)
+        for r, (i, j) in enumerate(low):
+            A[i, j] = J[r, col]
+            if i != j:
+                A[j, i] = J[r, col]
+        Bm = M @ A @ M.T
+        cols.append(ca.vertcat(*[Bm[i, j] * (1.0 if i == j else root2) for i, j in low]))
+    C = ca.horzcat(*cols)
+    return C.T @ C
+
+
 def _positive(name: str, value, *, allow_inf: bool = False) -> float:
     value = float(value)
     if not value > 0 or np.isnan(value) or (not allow_inf and not np.isfinite(value)):
@@ -289,7 +361,8 @@ class HorizonPlanner:
                  discretisation: str = "exact", max_iter: int = 100,
                  formation_rotation: str = "fixed", fallback=None, fallback_epsilon: float = 1.0,
                  name: str = "horizon", solver_options: dict | None = None,
-                 jit: bool = False) -> None:
+                 jit: bool = False, sqp_hessian: str = "eigen-reflect",
+                 sqp_retry: bool = True) -> None:
         if not isinstance(formation, Formation):
             formation = Formation.from_offsets(formation)
         if int(horizon) != horizon or int(horizon) < 1:
@@ -304,6 +377,9 @@ class HorizonPlanner:
                               f"{formation_rotation!r}")
         if int(max_iter) < 1:
             raise ConfigError(f"max_iter must be >= 1, got {max_iter}")
+        if sqp_hessian not in SQP_HESSIANS:
+            raise ConfigError(f"sqp_hessian must be one of {list(SQP_HESSIANS)}, got "
+                              f"{sqp_hessian!r}")
         self.model = model
         self.formation = formation
         self.horizon = int(horizon)
@@ -344,6 +420,8 @@ class HorizonPlanner:
         self.name = str(name)
         self._solver_options = dict(solver_options or {})
         self.jit = bool(jit)
+        self.sqp_hessian = sqp_hessian
+        self.sqp_retry = bool(sqp_retry)
         self.formation_rotation = formation_rotation
         self.fallback_epsilon = _positive("fallback_epsilon", fallback_epsilon)
         self._fallback = fallback
@@ -431,6 +509,7 @@ class HorizonPlanner:
             self._g_kinds.append(("accel", 2 * N))
         G = ca.vertcat(*g)
         self._nlp = {"x": U, "p": P, "f": -(logdet - effort), "g": G}
+        self._hess_parts = (U, P, F_tot, effort)
         self._n_g = int(G.shape[0])
         self._eval = ca.Function(
             "rhc_eval", [U, P], [logdet, effort, G, X, Q],
@@ -457,9 +536,12 @@ class HorizonPlanner:
             :meth:`parameter_layout` (fill it with :meth:`parameters`), ``f = -(log det - effort)``,
             bounds from :meth:`control_bounds` and :meth:`constraint_bounds`.
         """
+        return self._solver_function(solver, name, self.sqp_hessian)
+
+    def _solver_function(self, solver: str, name: str | None, hessian: str) -> ca.Function:
         if solver not in SOLVERS:
             raise ConfigError(f"solver must be one of {list(SOLVERS)}, got {solver!r}")
-        key = f"{solver}:{name}"
+        key = f"{solver}:{name}" + (f":{hessian}" if solver == "sqpmethod" else "")
         if key in self._solvers:
             return self._solvers[key]
         if solver == "ipopt":
@@ -475,9 +557,15 @@ class HorizonPlanner:
                     "print_iteration": False, "print_status": False,
                     "qpsol_options": {"print_iter": False, "print_header": False,
                                       "print_info": False, "error_on_fail": False},
-                    "convexify_strategy": "regularize", "convexify_margin": 1e-6,
                     "max_iter": self.max_iter, "tol_pr": 1e-6, "tol_du": 1e-6,
                     "error_on_fail": False}
+            if hessian == "gauss-newton":
+                opts["hess_lag"] = self._gauss_newton_function()
+            elif hessian == "limited-memory":
+                opts["hessian_approximation"] = "limited-memory"
+            else:
+                opts.update({"convexify_strategy": hessian,
+                             "convexify_margin": _CONVEXIFY_MARGIN})
         if self.jit:
             # compile the NLP's functions (the Hessian of the Lagrangian dominates a solve) to C
             opts.update({"jit": True, "compiler": "shell",
@@ -487,6 +575,18 @@ class HorizonPlanner:
                        self._nlp, opts)
         self._solvers[key] = fn
         return fn
+
+    def _gauss_newton_function(self) -> ca.Function:
+        """sqpmethod's ``hess_lag``: ``lam_f`` times the Gauss--Newton Hessian of ``-log det``
+        (:func:`gauss_newton_logdet_hessian`) plus the exact Hessian of the effort term; the
+        constraints' curvature is left out. Symmetric PSD (dense ``2N x 2N``)."""
+        U, P, F_tot, effort = self._hess_parts
+        lam_f = ca.SX.sym("lam_f")
+        lam_g = ca.SX.sym("lam_g", self._n_g)
+        H = gauss_newton_logdet_hessian(F_tot, U) + ca.hessian(effort, U)[0]
+        H = ca.densify(0.5 * (H + H.T))
+        return ca.Function("rhc_hess_gn", [U, P, lam_f, lam_g], [lam_f * H],
+                           ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
 
     # ------------------------------------------------------------------ numeric helpers
     def parameters(self, state, t: float, theta_hat, fim, *, wind=None, u_prev=None,
@@ -526,10 +626,15 @@ class HorizonPlanner:
         ub = np.tile([self.v_max, self.omega_max], self.horizon)
         return -ub, ub
 
-    def constraint_bounds(self, state) -> tuple[np.ndarray, np.ndarray]:
+    def constraint_bounds(self, state, *, drop_unreachable: bool = True
+                          ) -> tuple[np.ndarray, np.ndarray]:
         """``(lbg, ubg)`` of the region, no-fly and acceleration constraints for a start ``state``.
 
-        A bound the start itself violates is relaxed to the start's value (see module notes).
+        A bound the start itself violates is relaxed to the start's value (see module notes). A
+        region or no-fly bound of step ``k`` further from the start than ``k v_max Ts`` (the most
+        the centre can travel) is returned as ``-inf``/``+inf``: it cannot be active, and
+        ``qrqp`` cycles on such far rows (see module notes). ``drop_unreachable=False`` keeps
+        every bound finite (the bounds the ``regularize`` retry is given).
         """
         N = self.horizon
         m = self.margin + self.radius
@@ -537,11 +642,21 @@ class HorizonPlanner:
         cx, cy = float(state[0]), float(state[1])
         lo = np.array([min(x0 + m, cx), min(y0 + m, cy)])
         hi = np.array([max(x1 - m, cx), max(y1 - m, cy)])
-        lbg, ubg = [np.tile(lo, N)], [np.tile(hi, N)]
+        # |centre_k - centre_0| <= k v_max Ts (exact step and RK4 alike): a bound further away
+        # than that cannot be active, so it is dropped (+-inf: the same feasible set), which
+        # keeps qrqp from cycling on far, irrelevant rows (module notes)
+        reach = (np.arange(1, N + 1) * self.v_max * self.Ts * (1.0 + _REACH_SLACK)
+                 + _REACH_SLACK)[:, None]
+        c = np.array([cx, cy])
+        if not drop_unreachable:
+            reach = np.full_like(reach, np.inf)
+        lbg = [np.where(c - lo > reach, -np.inf, lo).reshape(-1)]
+        ubg = [np.where(hi - c > reach, np.inf, hi).reshape(-1)]
         for z in self.no_fly:
             need = (z.radius + m) ** 2
             have = (cx - z.x) ** 2 + (cy - z.y) ** 2
-            lbg.append(np.full(N, min(need, have)))
+            far = np.sqrt(have) - (z.radius + m) > reach[:, 0]
+            lbg.append(np.where(far, -np.inf, min(need, have)))
             ubg.append(np.full(N, np.inf))
         if self.accel_max is not None or self.omega_accel_max is not None:
             a = np.inf if self.accel_max is None else self.accel_max * self.Ts
@@ -596,6 +711,42 @@ class HorizonPlanner:
         return best, best_key
 
     # ------------------------------------------------------------------ solve and plan
+    def _run(self, fn, u0, params, lbx, ubx, lbg, ubg, f0: float, feasible0: bool) -> dict:
+        """One call of the solver Function ``fn`` from ``u0`` and the checks of its result."""
+        tic = time.perf_counter()
+        try:
+            sol = fn(x0=u0, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        except RuntimeError as exc:  # a solver that raises is a failed solve, not a crash
+            sol, status = None, f"exception: {exc}".splitlines()[-1]
+        raised = sol is None
+        if raised:
+            u, converged, n_iter = u0.copy(), False, -1
+        else:
+            u = np.asarray(sol["x"]).reshape(-1)
+            try:
+                stats = fn.stats()
+            except RuntimeError:  # casadi 3.8 sqpmethod: stats() can fail after an eigen-clip solve
+                stats = {"return_status": "unknown (no solver stats)", "success": False}
+            status = str(stats.get("return_status", ""))
+            # casadi 3.8.2 sqpmethod can end with return_status "Solve_Succeeded" (its KKT test
+            # passed) but success False (unified status unknown) after an eigen-* convexification
+            converged = bool(stats.get("success", False)) or status == "Solve_Succeeded"
+            n_iter = int(stats.get("iter_count", stats.get("n_iter", -1)))
+        elapsed = time.perf_counter() - tic
+        u = np.clip(u, lbx, ubx)  # solvers may overshoot bounds by their tolerance
+        ev = self.evaluate(u, params)
+        viol = self._violation(ev["g"], lbg, ubg)
+        val = ev["logdet"] - ev["effort"]
+        ok = bool(np.all(np.isfinite(u)) and np.isfinite(val) and viol <= 1e3 * _FEAS_TOL)
+        # an unconverged solve (iteration limit, a stalled line search) is still used when it
+        # ends feasible and strictly better than the feasible start it was given; one that did
+        # not move (a time limit, a failed first QP) is a failure
+        gain = 1e-9 * max(1.0, abs(f0))
+        unconverged_ok = (not converged) and (not raised) and ok and feasible0 and val > f0 + gain
+        return {"u": u, "ev": ev, "val": val, "viol": viol, "n_iter": n_iter, "elapsed": elapsed,
+                "success": (converged and ok) or unconverged_ok,
+                "status": status + (" (accepted: feasible improvement)" if unconverged_ok else "")}
+
     def solve(self, state, t: float, theta_hat, fim, *, wind=None, u_prev=None,
               formation_heading: float = 0.0, initial_guess=None,
               solver: str | None = None) -> HorizonSolution:
@@ -629,36 +780,22 @@ class HorizonPlanner:
         feasible0 = self._violation(ev0["g"], lbg, ubg) <= _FEAS_TOL
         name = solver or self.solver_name
         fn = self._solver if solver is None else self.solver_function(solver)
-        tic = time.perf_counter()
-        try:
-            sol = fn(x0=u0, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        except RuntimeError as exc:  # a solver that raises is a failed solve, not a crash
-            sol, status = None, f"exception: {exc}".splitlines()[-1]
-        raised = sol is None
-        if raised:
-            u, converged, n_iter = u0.copy(), False, -1
-        else:
-            u = np.asarray(sol["x"]).reshape(-1)
-            try:
-                stats = fn.stats()
-            except RuntimeError:  # casadi 3.8 sqpmethod: stats() can fail after an eigen-clip solve
-                stats = {"return_status": "unknown (no solver stats)", "success": False}
-            status = str(stats.get("return_status", ""))
-            converged = bool(stats.get("success", False))
-            n_iter = int(stats.get("iter_count", stats.get("n_iter", -1)))
-        elapsed = time.perf_counter() - tic
-        u = np.clip(u, lbx, ubx)  # solvers may overshoot bounds by their tolerance
-        ev = self.evaluate(u, params)
-        viol = self._violation(ev["g"], lbg, ubg)
-        val = ev["logdet"] - ev["effort"]
-        ok = bool(np.all(np.isfinite(u)) and np.isfinite(val) and viol <= 1e3 * _FEAS_TOL)
-        accepted = converged and ok
-        # an unconverged solve (iteration limit, a stalled line search) is still used when it
-        # ends feasible and strictly better than the feasible start it was given; one that did
-        # not move (a time limit, a failed first QP) is a failure
-        gain = 1e-9 * max(1.0, abs(f0))
-        unconverged_ok = (not converged) and (not raised) and ok and feasible0 and val > f0 + gain
-        success = accepted or unconverged_ok
+        run = self._run(fn, u0, params, lbx, ubx, lbg, ubg, f0, feasible0)
+        retried = ""
+        if (not run["success"] and name == "sqpmethod" and self.sqp_retry
+                and self.sqp_hessian != "regularize"):
+            # the eigen-reflect SQP failed (a qrqp QP that cycles, an infeasible iterate): retry
+            # from the same start with the slow but robust Gershgorin-regularised Hessian
+            first = run
+            lbg_all, ubg_all = self.constraint_bounds(state, drop_unreachable=False)
+            run = self._run(self._solver_function("sqpmethod", None, "regularize"), u0, params,
+                            lbx, ubx, lbg_all, ubg_all, f0, feasible0)
+            run["elapsed"] += first["elapsed"]
+            run["n_iter"] += max(first["n_iter"], 0)
+            retried = f" (after {self.sqp_hessian}: {first['status']}; retried with regularize)"
+        u, ev, val, viol = run["u"], run["ev"], run["val"], run["viol"]
+        success, status, n_iter, elapsed = (run["success"], run["status"], run["n_iter"],
+                                            run["elapsed"])
         p = self.n_params
         a, b = self.parameter_layout()["fim_past"]
         Fp = params[a:b].reshape(p, p, order="F")
@@ -669,8 +806,8 @@ class HorizonPlanner:
             controls=u.reshape(N, 2), states=ev["states"], sensor_xy=q[:, :, :2],
             sample_times=q[:, 0, 2].copy(), logdet=ev["logdet"], logdet_past=float(lp),
             effort=ev["effort"], objective=val, success=success,
-            status=status + (" (accepted: feasible improvement)" if unconverged_ok else ""),
-            n_iter=n_iter, solve_time_s=elapsed, solver=name, start=start, max_violation=viol,
+            status=status + retried, n_iter=n_iter, solve_time_s=elapsed, solver=name,
+            start=start, max_violation=viol,
             info={"objective_start": f0})
 
     def reset(self) -> None:
