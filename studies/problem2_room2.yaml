@@ -8,7 +8,33 @@ description: "Room 2 (clean inlet A beside the contaminated one): estimation-onl
 seed: 0
 
 room:
-  preset: 2   # room 1 plus a clean inlet A below the contaminated one and an outlet B (optsample.world.rooms)
+  # The whole room, as optsample.world.rooms documents it (the thesis took it from Comsol and gives
+  # none of its set-up); the flow and the plume are computed from these values and cached on disk.
+  name: room2
+  width: 160.0        # m; the thesis's figures span about 0-160 m
+  height: 160.0       # m
+  spacing: 4.0        # m; 40 x 40 cells: walls 2 cells thick, openings 4 cells wide, the flow solves in seconds
+  walls:              # [x_min, y_min, x_max, y_max], m: two staggered walls make the non-convex S-shaped passage
+    - [52.0, 0.0, 60.0, 104.0]     # first wall, from the floor; 56 m gap above it
+    - [100.0, 56.0, 108.0, 160.0]  # second wall, from the ceiling; 56 m gap below it
+  inlets:
+    # 16 m (4 cells) supply high on the left edge; 0.5 m/s is a typical supply-diffuser speed;
+    # concentration 1 is the release concentration, the unit of the field
+    - {name: contaminated, p0: [0.0, 120.0], p1: [0.0, 136.0], speed: 0.5, concentration: 1.0}
+    # clean inlet A right below the contaminated one, twice as fast: it dominates the left bay's
+    # air, so upwind leads to A rather than to the source (Fig. 7.6)
+    - {name: A, p0: [0.0, 96.0], p1: [0.0, 112.0], speed: 1.0, concentration: 0.0}
+  outlets:
+    # exhaust low on the far (right) edge, so the air crosses the whole passage
+    - {name: outlet, p0: [160.0, 8.0], p1: [160.0, 24.0], pressure: 0.0}
+    # outlet B in the floor of the left bay, beside inlet A (Fig. 7.6)
+    - {name: B, p0: [12.0, 0.0], p1: [28.0, 0.0], pressure: 0.0}
+  viscosity: 0.5      # m^2/s; eddy viscosity ~ 0.005 U L for a ventilated hall (U = 0.5 m/s, L = 160 m): steady laminar model
+  diffusivity: 0.5    # m^2/s; turbulent Schmidt number ~ 1: the contaminant mixes like momentum
+  scheme: hybrid      # flow convection: central where the cell Peclet number <= 2, upwind elsewhere
+  limiter: van_leer   # transport: second-order TVD, no over- or undershoots
+  t_end: 3600.0       # s; mean residence time is about 2800 s: one hour lets the plume fill the room
+  snapshot_dt: 30.0   # s; the plume changes little in 30 s (a cell's transit takes ~8 s)
 
 formation:
   shape: square   # four agents: enough to see a plane's gradient and a local plume's curvature
