@@ -127,7 +127,7 @@ def test_singular_past_information_stays_finite():
 
 @pytest.mark.parametrize("key", ["epsilon", "v_sat", "noise_std", "Ts", "ridge"])
 def test_bad_gains_raise(key):
-    """Bad input: a non-positive gain raises ConfigError naming it."""
+    """Oracle: specification (issue 4, house rules): a non-positive gain raises ConfigError naming it."""
     kwargs = {"noise_std": SIGMA, "epsilon": 1.0, "v_sat": 1.0, "Ts": 1.0, "ridge": 1e-6}
     kwargs[key] = 0.0
     with pytest.raises(ConfigError, match=key):

@@ -126,7 +126,8 @@ def test_fits_run_every_p_samples_and_are_logged():
 
 
 def test_failed_fit_keeps_previous_estimate_and_is_logged():
-    """DESIGN.md: a solver that fails (or raises) inside the loop does not end the mission; the
+    """Oracle: specification (issue 4, DESIGN.md), checked with a stub estimator that fails on
+    chosen calls: a solver that fails (or raises) inside the loop does not end the mission; the
     previous estimate is kept and the failure is logged."""
     est = StubEstimator(TRUTH, fail={2}, boom={3})
     log = _run(n_steps=45, estimator=est, fit=FitPolicy(every=10))
@@ -179,7 +180,7 @@ def test_detection_gate_skips_fits_on_noise():
     ({"noise_std": -1.0}, "noise_std must be > 0"),
 ])
 def test_bad_arguments_raise_config_error(kwargs, match):
-    """Bad input raises ConfigError with a message naming the field."""
+    """Oracle: specification (house rules): bad input raises ConfigError naming the field."""
     with pytest.raises(ConfigError, match=match):
         _run(**kwargs)
 

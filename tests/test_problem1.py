@@ -53,24 +53,31 @@ def test_every_open_choice_has_a_reason():
     ("plume.normalisation=physics", r"plume.normalisation must be"),
 ])
 def test_bad_values_raise_config_error(override, match):
-    """Bad input: one ConfigError naming the field, the value and what was expected."""
+    """Oracle: specification (issue 4): one ConfigError naming the field, the value and what was
+    expected."""
     with pytest.raises(ConfigError, match=match):
         load_study(STUDY, [override])
 
 
-@pytest.mark.parametrize("override", ["plume.truth.Dxy=0.08", "measurement.noise_std=-1",
-                                      "starts=[[500, 20]]", "mission.steps=0",
-                                      "mission.stpes=10", "mission.steps=many"])
-def test_cli_check_exits_2_with_one_line(override, capsys):
-    """The command line: bad input (semantic here, unknown key and wrong type by the lead's
-    config) prints one line on stderr and exits with status 2."""
+@pytest.mark.parametrize(("override", "text"), [
+    ("plume.truth.Dxy=0.08", "det D"),
+    ("measurement.noise_std=-1", "measurement.noise_std must be > 0"),
+    ("starts=[[500, 20]]", "outside the region"),
+    ("mission.steps=0", "mission.steps must be an integer >= 1"),
+    ("mission.stpes=10", "unknown key 'mission.stpes'; did you mean 'mission.steps'?"),
+    ("mission.steps=many", "mission.steps must be an integer, got 'many'"),
+])
+def test_cli_check_exits_2_with_one_line(override, text, capsys):
+    """Oracle: specification (issue 4): bad input (semantic, an unknown key with the closest valid
+    one suggested, a wrong type) prints one line on stderr naming it and exits with status 2."""
     assert main(["check", STUDY, "--set", override]) == 2
     err = capsys.readouterr().err.strip()
     assert err and len(err.splitlines()) == 1
+    assert text in err
 
 
 def test_cli_check_accepts_the_study(capsys):
-    """The study as shipped validates (exit 0)."""
+    """Oracle: specification (issue 4): the study as shipped validates (exit 0)."""
     assert main(["check", STUDY]) == 0
 
 
@@ -83,7 +90,8 @@ def test_quick_form_is_smaller():
 
 
 def test_quick_study_end_to_end(tmp_path):
-    """End to end: the --quick run writes results.json with one record per strategy, start and
+    """Oracle: specification (issue 4) and internal consistency: the --quick run writes
+    results.json with one record per strategy, start and
     seed carrying the fields issue 4 names; every strategy took the same number of samples; the
     figures and logs exist; the logged samples reproduce the record's n_samples."""
     st = load_study(STUDY, quick=True)
