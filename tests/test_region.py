@@ -159,6 +159,45 @@ def test_signed_distance_sign_and_lipschitz():
     assert np.all(np.abs(dp - dq) <= np.linalg.norm(p - q, axis=1) + 1e-12)
 
 
+def test_signed_distance_overlapping_walls_exact_outside_lower_bound_inside():
+    """Oracle: a cross of two overlapping walls A = [2,5]x[2,3], B = [3,4]x[1,4] in a 7 x 5 room.
+    In free space the distance to the union is min(dist to A, dist to B) (analytic, exact per the
+    docstring). Inside the walls the docstring promises only a lower bound of the depth: the
+    depth to the union's boundary is brute-forced on <= 2.5 mm samples of the union's edges (the
+    sampled depth exceeds the true one by <= 1.25 mm, slack of the check); at the
+    centre (3.5, 2.5) the bound is strict (0.5 vs the reflex corners at sqrt(0.5) ~ 0.707)."""
+    A, B = (2.0, 2.0, 5.0, 3.0), (3.0, 1.0, 4.0, 4.0)
+    region = Region.rectangle(7.0, 5.0, walls=[rectangle_polygon(*A), rectangle_polygon(*B)])
+    rng = np.random.default_rng(40)
+    pts = _random_points(rng, 2500, 0.0, 7.0)
+    pts = pts[pts[:, 1] < 5.0]
+    d_outer = _rect_boundary_dist(pts, 0, 0, 7, 5)
+    dA, dB = _rect_boundary_dist(pts, *A), _rect_boundary_dist(pts, *B)
+    in_wall = _rect_inside(pts, *A) | _rect_inside(pts, *B)
+    keep = (np.minimum.reduce([d_outer, dA, dB]) > EPS) & (d_outer > EPS)
+    pts, d_outer, dA, dB, in_wall = pts[keep], d_outer[keep], dA[keep], dB[keep], in_wall[keep]
+    sd = region.signed_distance(pts)
+    free = ~in_wall
+    np.testing.assert_allclose(sd[free], np.minimum.reduce([d_outer, dA, dB])[free], atol=1e-12)
+    # brute-force union boundary: sample every wall edge, keep samples not inside the other wall
+    t = np.linspace(0.0, 1.0, 1201)[:, None]
+    samples = []
+    for own, other in ((A, B), (B, A)):
+        poly = rectangle_polygon(*own)
+        for k in range(4):
+            seg = poly[k] + t * (poly[(k + 1) % 4] - poly[k])
+            samples.append(seg[~_rect_inside(seg, *other)])
+    boundary = np.vstack(samples)
+    inner = pts[in_wall]
+    depth = np.min(np.linalg.norm(inner[:, None, :] - boundary[None, :, :], axis=2), axis=1)
+    assert len(inner) > 100
+    assert np.all(sd[in_wall] < 0)
+    assert np.all(-sd[in_wall] <= depth + 1e-12)
+    centre = region.signed_distance(np.array([[3.5, 2.5]]))[0]
+    assert centre == pytest.approx(-0.5, abs=1e-12)
+    assert np.sqrt(0.5) - (-centre) > 0.2
+
+
 # ------------------------------------------------------------------ polygon builders
 
 
