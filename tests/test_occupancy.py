@@ -276,12 +276,6 @@ def test_bad_input_raises_config_error(make):
     assert msg and "\n" not in msg
 
 
-@pytest.mark.filterwarnings("ignore:invalid value encountered in cast:RuntimeWarning")
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: project_to_free/world_to_cell accept NaN coordinates (NaN casts to INT_MIN, "
-    "clamped to row/col 0) and silently return a free cell's centre instead of ConfigError",
-)
 def test_non_finite_point_raises_config_error():
     """Oracle: house rule -- a NaN coordinate is bad user input and should raise ConfigError."""
     with pytest.raises(ConfigError):

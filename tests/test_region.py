@@ -290,11 +290,6 @@ def test_bad_input_raises_config_error(make):
     assert msg and "\n" not in msg
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: contains/signed_distance accept non-finite points (NaN -> False / nan) "
-    "instead of raising ConfigError",
-)
 def test_non_finite_point_raises_config_error():
     """Oracle: house rule -- a NaN coordinate is bad user input and should raise ConfigError."""
     region = Region.rectangle(1.0, 1.0)

@@ -26,6 +26,9 @@ def _as_points(xy: np.ndarray, name: str = "xy") -> np.ndarray:
         pts = pts[None, :]
     if pts.ndim != 2 or pts.shape[1] != 2:
         raise ConfigError(f"{name} must have shape (n, 2), got {np.shape(xy)}")
+    if not np.all(np.isfinite(pts)):
+        bad = pts[~np.all(np.isfinite(pts), axis=1)][0]
+        raise ConfigError(f"{name} must hold finite coordinates in m, got {bad.tolist()}")
     return pts
 
 
