@@ -15,7 +15,12 @@ from optsample.mission import PlanContext
 from optsample.models import plume_model
 from optsample.models.base import build_model
 from optsample.planning.greedy import GreedyDOptimal, saturate
-from optsample.planning.horizon import HorizonPlanner, NoFlyZone, rectangle_bounds
+from optsample.planning.horizon import (
+    HorizonPlanner,
+    NoFlyZone,
+    gauss_newton_logdet_hessian,
+    rectangle_bounds,
+)
 from optsample.robots import FleetState, Formation
 from optsample.robots.unicycle import unicycle_step_numpy
 from optsample.world.region import Region
@@ -271,3 +276,79 @@ def test_bad_input_raises_config_error(model):
         HorizonPlanner(model, form, horizon=3, region=Region.rectangle(100, 100, walls), **kw)
     with pytest.raises(ConfigError, match="no_fly"):
         HorizonPlanner(model, form, horizon=3, no_fly=[(1.0, 2.0)], **kw)
+    with pytest.raises(ConfigError, match="sqp_hessian"):
+        HorizonPlanner(model, form, horizon=3, sqp_hessian="bfgs", **kw)
+
+
+def test_gauss_newton_hessian_exact_for_affine_fim():
+    """Oracle: CasADi's exact AD Hessian. For F(u) = A0 + sum_i u_i A_i (affine, d2F = 0) the
+    Hessian of -log det F is exactly tr(F^-1 A_i F^-1 A_j), the Gauss-Newton matrix; it is
+    also PSD (a Gram matrix) for any F."""
+    rng = np.random.default_rng(5)
+    p, n = 4, 3
+    u = ca.SX.sym("u", n)
+    B = rng.standard_normal((p, p))
+    A = [B @ B.T + p * np.eye(p)] + [(lambda M: M + M.T)(rng.standard_normal((p, p)))
+                                     for _ in range(n)]
+    F = ca.DM(A[0]) + sum(u[i] * ca.DM(A[i + 1]) for i in range(n))
+    H_gn = ca.Function("gn", [u], [gauss_newton_logdet_hessian(F, u)])
+    H_ex = ca.Function("ex", [u], [ca.hessian(-ca.log(ca.det(F)), u)[0]])
+    for _ in range(3):
+        u0 = 0.1 * rng.standard_normal(n)
+        assert np.all(np.linalg.eigvalsh(A[0] + sum(u0[i] * A[i + 1] for i in range(n))) > 0)
+        gn, ex = np.array(H_gn(u0)), np.array(H_ex(u0))
+        np.testing.assert_allclose(gn, ex, rtol=1e-9, atol=1e-12)
+        assert np.linalg.eigvalsh(gn).min() >= -1e-12
+
+
+def test_unreachable_bounds_dropped(model):
+    """Oracle: the reach bound |centre_k - centre_0| <= k v_max Ts of the unicycle (5.1). The
+    region / no-fly bounds constraint_bounds drops (+-inf) are exactly those further than that
+    from the start, and random admissible controls (NumPy rollout) never violate one of them."""
+    form = Formation.square(6.0)
+    hp = HorizonPlanner(model, form, horizon=4, Ts=TS, noise_std=NOISE, v_max=1.0,
+                        omega_max=0.4, region=(0.0, 0.0, 100.0, 100.0),
+                        no_fly=[(40.0, 30.0, 3.0), (80.0, 80.0, 3.0)])
+    state = np.array([20.0, 25.0, 0.3])
+    lo, hi = hp.constraint_bounds(state)
+    lo_all, hi_all = hp.constraint_bounds(state, drop_unreachable=False)
+    assert np.all(np.isfinite(lo_all[:16]))
+    m = hp.radius
+    reach = np.arange(1, 5) * 1.0 * TS
+    # x lower bound (m) within reach from step 4 on (20 - m = 15.76 > 15 at k=3, < 20 at k=4)
+    np.testing.assert_array_equal(np.isfinite(lo[0:8:2]), 20.0 - m <= reach * (1 + 1e-3))
+    assert np.all(np.isinf(hi[:8]))  # the far sides (100 - m) are out of reach
+    d1 = np.hypot(20.0 - 40.0, 25.0 - 30.0) - (3.0 + m)
+    np.testing.assert_array_equal(np.isfinite(lo[8:12]), d1 <= reach * (1 + 1e-3))
+    assert np.all(np.isinf(lo[12:16]))  # the zone at (80, 80) is out of reach
+    rng = np.random.default_rng(2)
+    lbx, ubx = hp.control_bounds()
+    for _ in range(200):
+        u = rng.uniform(lbx, ubx).reshape(4, 2)
+        X = hp.rollout(state, u)[1:]
+        g_reg = X[:, :2].reshape(-1)
+        dropped = np.isinf(lo[:8])
+        assert np.all(g_reg[dropped] >= lo_all[:8][dropped])
+        assert np.all(g_reg <= hi_all[:8])
+        g_z2 = (X[:, 0] - 80.0) ** 2 + (X[:, 1] - 80.0) ** 2
+        assert np.all(g_z2 >= lo_all[12:16])
+
+
+def test_sqpmethod_converges_like_ipopt(model):
+    """Oracle: a second method (Ipopt on the same NLP from the same start) and the solver's own
+    KKT test. On the bench problem (Problem 1 plume, 4 agents, past samples) sqpmethod with the
+    eigen-reflect Hessian converges on the first try (Solve_Succeeded, no regularize retry) and
+    ends within 1e-4 of Ipopt's objective, or above it."""
+    form = Formation.square(10.0)
+    hp = HorizonPlanner(model, form, horizon=5, Ts=TS, noise_std=1e-3, v_max=1.0,
+                        omega_max=0.2, region=(0.0, 0.0, 160.0, 160.0), solver="sqpmethod")
+    t = 1500.0
+    q = [[p[0], p[1], t - (20 - k) * TS] for k in range(20)
+         for p in form.positions(np.array([55.0 + k, 60.0]), 0.0)]
+    F = fisher_information(model, np.array(q), TRUTH, noise_std=1e-3)
+    for state in (np.array([75.0, 60.0, 0.0]), np.array([70.0, 66.0, 1.0])):
+        sqp = hp.solve(state, t, TRUTH, F)
+        ipo = hp.solve(state, t, TRUTH, F, solver="ipopt")
+        assert sqp.status == "Solve_Succeeded", sqp.status
+        assert ipo.success, ipo.status
+        assert sqp.objective >= ipo.objective - 1e-4, (sqp.objective, ipo.objective)

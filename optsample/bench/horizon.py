@@ -5,8 +5,12 @@ A receding-horizon loop on the Problem 1 plume (Table 7.1 truth as the estimate)
 solves (warm-started from its previous plan shifted by one step), the first step is applied and
 its samples' FIM is added. Reported per solver and N: the median and 95th percentile of the
 planning time per step (the whole :meth:`HorizonPlanner.plan`), solver iterations, the share of
-converged solves and steps that fell back to greedy, the log det the loop reached, and the
-one-off build time of the NLP. The target is a median of at most 100 ms at N = 10 with Ipopt.
+converged solves (first try, no "accepted"/"retried"), of sqpmethod solves retried with the
+regularised Hessian and of steps that fell back to greedy, the log det the loop reached, the
+one-off build time of the NLP, and for sqpmethod the gap of each step's objective (log det minus
+effort) to Ipopt's on the same NLP from the same start (median, min, max; positive: sqpmethod
+higher; a large gap either way is a different local optimum). The target is a median of at most
+100 ms at N = 10 with Ipopt.
 """
 
 from __future__ import annotations
@@ -52,9 +56,15 @@ def _loop(model, form, horizon: int, solver: str, steps: int) -> dict:
     F = fisher_information(model, np.array(q), _TRUTH, noise_std=_NOISE)
     centre = np.array([75.0, 60.0])
     hp.reset()
-    times, iters, conv, fb = [], [], 0, 0
+    times, iters, conv, fb, retry, gaps = [], [], 0, 0, 0, []
     for _ in range(steps):
         ctx = _context(form, centre, t, F)
+        ref = None
+        if solver != "ipopt":
+            # Ipopt on the same NLP from the same start (solve() leaves the warm start alone)
+            psi = 0.0 if hp._psi is None else hp._psi
+            ref = hp.solve(np.array([centre[0], centre[1], psi]), t, _TRUTH, F,
+                           formation_heading=0.0, solver="ipopt")
         tic = time.perf_counter()
         dec = hp.plan(ctx)
         times.append(time.perf_counter() - tic)
@@ -62,7 +72,11 @@ def _loop(model, form, horizon: int, solver: str, steps: int) -> dict:
             fb += 1
         else:
             iters.append(dec.info["n_iter"])
-            conv += "accepted" not in dec.info["solver_status"]
+            status = dec.info["solver_status"]
+            conv += "accepted" not in status and "retried" not in status
+            retry += "retried" in status
+            if ref is not None and ref.success:
+                gaps.append(dec.info["objective"] - ref.objective)
         centre = centre + _TS * np.asarray(dec.velocity)
         t += _TS
         pts = form.positions(centre, 0.0)
@@ -70,10 +84,18 @@ def _loop(model, form, horizon: int, solver: str, steps: int) -> dict:
                                    noise_std=_NOISE)
     ld = logdet_spd(scale_fim(F, parameter_scale(model, _TRUTH)))[0]
     ms = np.array(times) * 1e3
+    extra = {}
+    if solver != "ipopt":
+        nan = float("nan")
+        extra = {"retry_share": retry / steps,
+                 "objective_gap_vs_ipopt_median": float(np.median(gaps)) if gaps else nan,
+                 "objective_gap_vs_ipopt_min": float(np.min(gaps)) if gaps else nan,
+                 "objective_gap_vs_ipopt_max": float(np.max(gaps)) if gaps else nan}
     return {"median_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95)),
             "mean_iter": float(np.mean(iters)) if iters else float("nan"),
             "converged_share": conv / steps, "fallback_share": fb / steps,
-            "final_logdet": float(ld), "build_s": float(t_build)}
+
+            "final_logdet": float(ld), "build_s": float(t_build), **extra}
 
 
 def run(quick: bool = False) -> dict:

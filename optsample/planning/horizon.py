@@ -70,21 +70,65 @@ of a few constant-control primitives (straight ahead, straight back, arcs left a
 choosing between them costs only objective evaluations.
 
 Solvers: ``"ipopt"`` (default, exact Hessian, ``print_level 0``, ``mu_init = 1e-3`` since every
-solve is warm-started) or ``"sqpmethod"`` with the ``qrqp`` QP solver and the Lagrangian Hessian
-convexified by regularisation (the log det of a FIM is not concave in the controls).
+solve is warm-started) or ``"sqpmethod"`` with the ``qrqp`` QP solver.
 :meth:`HorizonPlanner.solver_function` returns the CasADi Function of either (standard nlpsol
-signature), for the C export (``osm_rhc``).
+signature), for the C export (``osm_rhc``). The maximised log det of a FIM is not concave in the
+controls, so the minimised Lagrangian's exact Hessian is indefinite and sqpmethod must convexify
+it (``sqp_hessian``):
 
-Measured (``optsample bench --section horizon``, 4 agents, 25 warm-started steps, on the shared
-2-core development machine; medians per step): Ipopt 26 / 52 / 232 ms at N = 5 / 10 / 20 (12 / 16 /
-23 iterations; p95 44 / 72 / 382 ms), so the 100 ms target at N = 10 is met; sqpmethod + qrqp 86 /
-255 / 923 ms, 3.3-4.9x Ipopt's time, and it reached its 100-iteration limit on ~every step (the
-"regularize" convexification makes it converge only linearly here), ending 0.1-1.0 below Ipopt's
-log det; such a feasible, improved point is still used (``status`` says "accepted"). The Hessian of
-the Lagrangian is ~90 % of an Ipopt solve (CasADi's VM); ``jit=True`` cut a solve at N = 10 from
-97 to 38 ms but took 6 minutes to compile here. The "eigen-clip"/"eigen-reflect" strategies were
-slower still and, in casadi 3.8.2, can leave sqpmethod without a return status (``stats()``
-raises); that is caught and counted as a failure.
+* ``"eigen-reflect"`` (``"auto"`` for N <= 10): exact Hessian, negative eigenvalues mirrored
+  (``convexify_strategy``, margin 1e-6): Newton-like steps, a handful of iterations.
+* ``"regularize"`` (``"auto"`` for N > 10, and the previous default): ``H + c I`` with ``c`` from
+  Gershgorin's bound, far too large for this dense Hessian, so the SQP creeps (linear
+  convergence) and hits its iteration limit; but its QPs are well conditioned and qrqp always
+  solves them.
+* ``"gauss-newton"``: a ``hess_lag`` of our own, ``tr(F^-1 dF_i F^-1 dF_j)`` (the Fisher-metric
+  Gauss--Newton matrix of ``-log det F(u)``, PSD by construction, :func:`gauss_newton_logdet_hessian`)
+  plus the effort term. Measured worse than both: the left-out ``tr(F^-1 d2F_ij)`` is not small
+  here (0 of 25 steps converged at N = 5, 100 iterations), and qrqp cycled on its
+  ill-conditioned QPs.
+* ``"limited-memory"``: sqpmethod's BFGS; stalled ("Search_Direction_Becomes_Too_Small") on most
+  steps, ending up to 2.2 below Ipopt's log det at N = 5.
+
+Two things make eigen-reflect usable. (1) ``qrqp`` (an active-set method) cycles, "enforcing" and
+"dropping" the same row until its 1000-iteration limit, on region rows that are nowhere near
+active; the QP failure then wrecks the SQP step. :meth:`HorizonPlanner.constraint_bounds` therefore
+returns ``-inf``/``+inf`` for every region / no-fly bound of step ``k`` further from the start than
+``k v_max Ts`` (the unicycle cannot get there: the same feasible set). (2) When an eigen-reflect
+solve still fails (qrqp cycles on a reachable row, an infeasible iterate, or casadi 3.8.2's
+sqpmethod aborting without a return status), :meth:`HorizonPlanner.solve` retries once from the
+same start with ``"regularize"`` and all bounds finite (``sqp_retry``; the status says
+"retried"). In casadi 3.8.2 the eigen-* strategies at N = 20 (a 40 x 40 Hessian) abort on nearly
+every solve (``stats()`` raises "construction from null"), hence ``"auto"``. The C export carries
+the one sqpmethod Function of ``sqp_hessian``, not the Python retry.
+
+Measured (``python -m optsample bench --section horizon``, 4 agents, 25 warm-started steps, on
+the shared 2-core development machine; medians per step; "gap": each step's objective minus
+Ipopt's on the same NLP from the same start):
+
+=====  ===============================  =====================================================
+N      Ipopt                            sqpmethod + qrqp
+=====  ===============================  =====================================================
+5      6.9 ms, 11 iterations,           eigen-reflect: 3.2 ms, 5.1 iterations, p95 4.4 ms,
+       p95 13 ms                        25/25 converged first try, gap median +9e-7
+                                        (min +7e-7, max +1.09: a better local optimum)
+10     24 ms, 18 iterations, p95 35 ms  eigen-reflect: 14 ms, 10 iterations, p95 27 ms,
+                                        25/25 converged first try, gap median +1.4e-6
+                                        (min -0.14: another local optimum; max +2e-6)
+20     84 ms, 24 iterations,            regularize ("auto"): 385 ms, 100 iterations (the limit)
+       p95 189 ms                       on every step, 0/25 converged, gap median -0.53
+                                        (min -4.7, max -0.31); eigen-reflect here: 1.5 s, 80 %
+                                        retried after casadi's abort
+=====  ===============================  =====================================================
+
+A second run gave the same iterations and gaps, with times up to 1.6x these (the machine is
+shared).
+
+Before this (``regularize`` at every N, all bounds finite): sqpmethod reached its 100-iteration
+limit on every step (``converged_share`` 0 in ``--quick``: 36 / 105 ms at N = 5 / 10 against Ipopt's
+7 / 19 ms), ending 0.1-1.0 below Ipopt's log det; such a feasible, improved point is still used
+(``status`` says "accepted"). The Hessian of the Lagrangian is ~90 % of an Ipopt solve (CasADi's
+VM); ``jit=True`` cut a solve at N = 10 from 97 to 38 ms but took 6 minutes to compile here.
 
 When a solve fails (no convergence and no strict feasible improvement over its start, or an
 exception), the planner takes the ``fallback`` planner's step (the greedy ascent (6.5)-(6.6) by
@@ -116,13 +160,15 @@ __all__ = ["HorizonPlanner", "HorizonSolution", "NoFlyZone", "rectangle_bounds"]
 SOLVERS = ("ipopt", "sqpmethod")
 DISCRETISATIONS = ("exact", "rk4")
 ROTATIONS = ("fixed", "heading")
-SQP_HESSIANS = ("eigen-reflect", "eigen-clip", "regularize", "gauss-newton", "limited-memory")
+SQP_HESSIANS = ("auto", "eigen-reflect", "eigen-clip", "regularize", "gauss-newton", "limited-memory")
 #: Constraint violation (m, or m^2 for no-fly zones) accepted as feasible.
 _FEAS_TOL = 1e-6
 #: Relative (and absolute, m) slack on the reach k v_max Ts when dropping unreachable bounds.
 _REACH_SLACK = 1e-3
 #: sqpmethod's ``convexify_margin``: smallest eigenvalue of the convexified Hessian.
 _CONVEXIFY_MARGIN = 1e-6
+#: Longest horizon for which ``sqp_hessian="auto"`` picks eigen-reflect (beyond: regularize).
+_REFLECT_MAX_HORIZON = 10
 
 
 @dataclass(frozen=True)
@@ -351,6 +397,11 @@ class HorizonPlanner:
         Compile the NLP's functions to C with the system compiler (``gcc``) when the solver is
         built (seconds once; then each Hessian evaluation is several times faster than CasADi's
         virtual machine). Needs a working C compiler.
+    sqp_hessian : {"auto", "eigen-reflect", "eigen-clip", "regularize", "gauss-newton",
+        "limited-memory"}
+        sqpmethod's Hessian (module notes); "auto": eigen-reflect for N <= 10, else regularize.
+    sqp_retry : bool
+        Retry a failed sqpmethod solve once with the "regularize" Hessian (module notes).
     """
 
     def __init__(self, model, formation: Formation, *, horizon: int = 10, Ts: float, noise_std: float,
@@ -361,7 +412,7 @@ class HorizonPlanner:
                  discretisation: str = "exact", max_iter: int = 100,
                  formation_rotation: str = "fixed", fallback=None, fallback_epsilon: float = 1.0,
                  name: str = "horizon", solver_options: dict | None = None,
-                 jit: bool = False, sqp_hessian: str = "eigen-reflect",
+                 jit: bool = False, sqp_hessian: str = "auto",
                  sqp_retry: bool = True) -> None:
         if not isinstance(formation, Formation):
             formation = Formation.from_offsets(formation)
@@ -420,6 +471,8 @@ class HorizonPlanner:
         self.name = str(name)
         self._solver_options = dict(solver_options or {})
         self.jit = bool(jit)
+        if sqp_hessian == "auto":  # measured, see the module notes
+            sqp_hessian = "eigen-reflect" if self.horizon <= _REFLECT_MAX_HORIZON else "regularize"
         self.sqp_hessian = sqp_hessian
         self.sqp_retry = bool(sqp_retry)
         self.formation_rotation = formation_rotation
