@@ -84,11 +84,12 @@ it (``sqp_hessian``):
   solves them.
 * ``"gauss-newton"``: a ``hess_lag`` of our own, ``tr(F^-1 dF_i F^-1 dF_j)`` (the Fisher-metric
   Gauss--Newton matrix of ``-log det F(u)``, PSD by construction, :func:`gauss_newton_logdet_hessian`)
-  plus the effort term. Measured worse than both: the left-out ``tr(F^-1 d2F_ij)`` is not small
-  here (0 of 25 steps converged at N = 5, 100 iterations), and qrqp cycled on its
-  ill-conditioned QPs.
-* ``"limited-memory"``: sqpmethod's BFGS; stalled ("Search_Direction_Becomes_Too_Small") on most
-  steps, ending up to 2.2 below Ipopt's log det at N = 5.
+  plus the effort term. Measured (N = 5, the 25 bench steps, no retry): 4/25 converged, median
+  100 iterations (the limit), objective median 0.07 below Ipopt's (min -1.06): the left-out
+  ``tr(F^-1 d2F_ij)`` is not small here, and qrqp cycled on some of its ill-conditioned QPs.
+* ``"limited-memory"``: sqpmethod's BFGS. Same measurement: 23/25 converged, median 50
+  iterations, 2.7 ms per solve, objective within 0.04 of Ipopt's; before the far bounds were
+  dropped it stalled ("Search_Direction_Becomes_Too_Small") on most steps.
 
 Two things make eigen-reflect usable. (1) ``qrqp`` (an active-set method) cycles, "enforcing" and
 "dropping" the same row until its 1000-iteration limit, on region rows that are nowhere near
@@ -126,8 +127,9 @@ shared).
 
 Before this (``regularize`` at every N, all bounds finite): sqpmethod reached its 100-iteration
 limit on every step (``converged_share`` 0 in ``--quick``: 36 / 105 ms at N = 5 / 10 against Ipopt's
-7 / 19 ms), ending 0.1-1.0 below Ipopt's log det; such a feasible, improved point is still used
-(``status`` says "accepted"). The Hessian of the Lagrangian is ~90 % of an Ipopt solve (CasADi's
+7 / 19 ms; gap median -8e-5 at N = 5, -0.59 at N = 10, min -2.95), on the quick bench with this
+module's previous version; such a feasible, improved point is still used (``status`` says
+"accepted"). The Hessian of the Lagrangian is ~90 % of an Ipopt solve (CasADi's
 VM); ``jit=True`` cut a solve at N = 10 from 97 to 38 ms but took 6 minutes to compile here.
 
 When a solve fails (no convergence and no strict feasible improvement over its start, or an
