@@ -157,7 +157,8 @@ from optsample.mission import PlanContext, PlanDecision
 from optsample.robots.formation import Formation
 from optsample.robots.unicycle import unicycle_step, unicycle_step_numpy, unicycle_step_rk4
 
-__all__ = ["HorizonPlanner", "HorizonSolution", "NoFlyZone", "rectangle_bounds"]
+__all__ = ["HorizonPlanner", "HorizonSolution", "NoFlyZone", "gauss_newton_logdet_hessian",
+           "rectangle_bounds"]
 
 SOLVERS = ("ipopt", "sqpmethod")
 DISCRETISATIONS = ("exact", "rk4")
