@@ -211,23 +211,12 @@ def _settling_time(rel_err: np.ndarray, t: np.ndarray, tol: float) -> float | No
 def run_one(task: dict) -> dict:
     """One mission: ``task`` holds ``cfg``, ``strategy``, ``start``, ``start_index``, ``seed``
     (the run's seed: ``cfg.seed + i``) and ``out`` (folder for the .npz log, or None)."""
-    from optsample.mission import mission
-
     cfg, strategy, start = task["cfg"], task["strategy"], task["start"]
     t_wall = time.perf_counter()
-    b = build(cfg, strategy)
+    # Problem 1's mission and noise stream (one per (seed, start), shared by the strategies)
+    b, log = problem1.simulate(cfg, strategy, start, int(task["seed"]), builder=build)
     model = b["model"]
     truth = np.array([float(cfg["plume"]["truth"][k]) for k in PARAMS])
-    prior = np.array([float(cfg["plume"]["prior"][k]) for k in PARAMS])
-    # Problem 1's noise stream: one per (seed, start), shared by the strategies
-    rng = np.random.default_rng([int(task["seed"]), int(round(start[0] * 1000)),
-                                 int(round(start[1] * 1000))])
-    ms = cfg["mission"]
-    log = mission(field=b["truth"], model=model, planner=b["planner"], controller=b["controller"],
-                  start=np.array(start, dtype=float), theta0=prior, noise_std=b["noise_std"],
-                  Ts=b["Ts"], n_steps=int(ms["steps"]), rng=rng, estimator=b["estimator"],
-                  fit=b["policy"], wind=b["wind"], region=b["region"], heading=ms["heading"],
-                  t_start=ms["t_start"], substeps=int(ms["substeps"]))
     theta = np.asarray(log.theta_hat, dtype=float)
     rel = np.abs(theta - truth[None, :]) / np.abs(truth)[None, :]
     t = np.asarray(log.t[:-1], dtype=float)

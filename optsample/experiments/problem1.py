@@ -46,7 +46,7 @@ import numpy as np
 from optsample.errors import ConfigError
 
 __all__ = ["defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
-           "build", "run_one"]
+           "build", "simulate", "run_one"]
 
 PARAMS = ("Dxx", "Dyy", "Dxy", "C0", "x0", "y0", "t0")
 
@@ -313,6 +313,29 @@ def _errors(theta: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     return out
 
 
+def simulate(cfg: dict, strategy: str, start, seed: int, builder=None):
+    """One mission of a study: the strategy built by ``builder`` (default :func:`build`), the loop
+    run from ``start`` with the a-priori values as the first estimate.
+
+    The noise stream is one per ``(seed, start)``: runs differ by seed, and strategies share the
+    stream, so they are compared on the same noise. Returns ``(built, log)``: the dict of
+    :func:`build` and the :class:`~optsample.mission.MissionLog`.
+    """
+    from optsample.mission import mission
+
+    b = (builder or build)(cfg, strategy)
+    rng = np.random.default_rng([int(seed), int(round(start[0] * 1000)),
+                                 int(round(start[1] * 1000))])
+    ms = cfg["mission"]
+    log = mission(field=b["truth"], model=b["model"], planner=b["planner"],
+                  controller=b["controller"], start=np.array(start, dtype=float),
+                  theta0=_theta(cfg, "prior"), noise_std=b["noise_std"], Ts=b["Ts"],
+                  n_steps=int(ms["steps"]), rng=rng, estimator=b["estimator"], fit=b["policy"],
+                  wind=b["wind"], region=b["region"], heading=ms["heading"],
+                  t_start=ms["t_start"], substeps=int(ms["substeps"]))
+    return b, log
+
+
 def run_one(task: dict) -> dict:
     """One mission (top-level so that the process pool can pickle it).
 
@@ -320,23 +343,12 @@ def run_one(task: dict) -> dict:
     with keep_log, the MissionLog under ``"log"``.
     """
     from optsample.estimation import crlb, fisher_information, logdet_spd, parameter_scale, scale_fim
-    from optsample.mission import mission
 
     cfg, strategy, start, seed = task["cfg"], task["strategy"], task["start"], task["seed"]
     t0 = time.perf_counter()
-    b = build(cfg, strategy)
+    b, log = simulate(cfg, strategy, start, seed)
     model = b["model"]
-    prior = _theta(cfg, "prior")
     truth = _theta(cfg, "truth")
-    # one stream per (seed, start): runs differ by seed, and strategies share the noise stream
-    rng = np.random.default_rng([int(seed), int(round(start[0] * 1000)),
-                                 int(round(start[1] * 1000))])
-    ms = cfg["mission"]
-    log = mission(field=b["truth"], model=model, planner=b["planner"], controller=b["controller"],
-                  start=np.array(start, dtype=float), theta0=prior, noise_std=b["noise_std"],
-                  Ts=b["Ts"], n_steps=int(ms["steps"]), rng=rng, estimator=b["estimator"],
-                  fit=b["policy"], wind=b["wind"], region=b["region"], heading=ms["heading"],
-                  t_start=ms["t_start"], substeps=int(ms["substeps"]))
     theta = np.asarray(log.final_theta, dtype=float)
     est = log.final_estimate
     std = (np.sqrt(np.maximum(np.diag(np.asarray(est.covariance)), 0.0)) if est is not None
