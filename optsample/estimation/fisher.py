@@ -181,7 +181,10 @@ def crlb(F) -> np.ndarray:
     null = lam <= _RCOND * max(lam_max, 1.0) * p if lam_max > 0 else np.ones_like(lam, bool)
     keep = ~null
     inv_s = (V[:, keep] / lam[keep]) @ V[:, keep].T
-    cov = d[:, None] * inv_s * d[None, :]
+    # A nearly unidentifiable parameter (tiny information) can overflow to inf here: that is the
+    # bound's value in floating point, not an error, so no warning.
+    with np.errstate(over="ignore"):
+        cov = d[:, None] * inv_s * d[None, :]
     bad = zero.copy()
     if null.any():
         # parameter i is unidentifiable when the null space has a component along e_i
