@@ -23,16 +23,18 @@ planning time per step of the strategy's own planner (sweep steps excluded). ``r
 summarises them per strategy (median, interquartile range, 95th percentile).
 
 Measured (``optsample run greedy_vs_horizon --workers 2``: 240 missions, 20 seeds x 3 starts, in
-1180 s on the shared 2-core machine; Ipopt; the sweep handed over at step 113 of 200, median):
+553 s on the idle 2-core machine, 1180 s under load; Ipopt; the sweep handed over at step 113 of
+200, median). Re-run on the final code; the first run, before unreachable region bounds were
+dropped from the NLP, agreed to within 0.05 percentage points in t0:
 
 ==========  ===================  =========  ====================  ==============  ==============
 strategy    t0 rel. error        Dxx error  final log det         within 5 %      planning time
             median [IQR]         median     median [IQR]          from (runs)     median / p95
 ==========  ===================  =========  ====================  ==============  ==============
-greedy      1.44 % [0.55, 2.92]  7.9e-4     117.0 [115.4, 118.7]  675 s (51/60)   0.2 / 0.6 ms
-horizon-5   0.88 % [0.43, 1.24]  4.5e-4     120.6 [120.0, 121.7]  625 s (52/60)   15 / 42 ms
-horizon-10  0.88 % [0.43, 1.26]  3.0e-4     120.9 [120.3, 122.1]  620 s (52/60)   33 / 129 ms
-horizon-20  0.81 % [0.36, 1.20]  3.2e-4     121.3 [120.8, 122.5]  675 s (52/60)   144 / 746 ms
+greedy      1.44 % [0.55, 2.92]  7.9e-4     117.0 [115.4, 118.7]  675 s (51/60)   0.2 / 0.3 ms
+horizon-5   0.87 % [0.43, 1.28]  4.4e-4     120.6 [120.0, 121.7]  625 s (52/60)   7 / 16 ms
+horizon-10  0.89 % [0.38, 1.33]  3.5e-4     120.9 [120.3, 122.1]  630 s (52/60)   15 / 52 ms
+horizon-20  0.86 % [0.44, 1.27]  3.1e-4     121.3 [120.7, 122.5]  655 s (52/60)   88 / 258 ms
 ==========  ===================  =========  ====================  ==============  ==============
 
 The horizon plans end with a log det about 4 higher (the determinant ~50x larger) and about half
