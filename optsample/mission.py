@@ -353,24 +353,6 @@ def _project_centre(controller: FormationController, region: Any, chi: np.ndarra
     return chi.copy(), True
 
 
-def _fim_rows(model: PlumeModel, q: np.ndarray, theta: np.ndarray, wind: np.ndarray,
-              noise_std: float) -> np.ndarray:
-    """Sum over rows of ``q`` of ``J^T J / sigma^2``, (p, p) — the FIM (6.2) of those samples."""
-    if q.shape[0] == 0:
-        return np.zeros((model.n_params, model.n_params))
-    jac = model.jacobian(q, theta, wind)
-    return jac.T @ jac / noise_std**2
-
-
-def _logdet_scaled(F: np.ndarray, s: np.ndarray) -> float:
-    Fs = F * np.outer(s, s)
-    try:
-        L = np.linalg.cholesky(0.5 * (Fs + Fs.T))
-    except np.linalg.LinAlgError:
-        return -math.inf
-    return float(2.0 * np.sum(np.log(np.diag(L))))
-
-
 def _rel_std_ok(cov: np.ndarray, s: np.ndarray, threshold: float) -> bool:
     d = np.diag(cov)
     if not np.all(np.isfinite(d)) or np.any(d < 0):
@@ -517,7 +499,8 @@ def mission(
         y_all = np.concatenate([y_all, c_meas])
         if measured_wind:
             wind_model = w_meas.mean(axis=0)
-        F = F + _fim_rows(model, q_new, theta_hat, wind_model, noise_std)
+        F = F + est.fisher_information(model, q_new, theta_hat, noise_std=noise_std,
+                                        wind=wind_model)
 
         # 2. fit every p-th sample
         t_fit = 0.0
@@ -537,11 +520,12 @@ def mission(
                 estimate = new_est
                 theta_hat = np.asarray(new_est.theta, dtype=float).copy()
                 scale = np.asarray(est.parameter_scale(model, theta_hat), dtype=float)
-                F = _fim_rows(model, q_all, theta_hat, wind_model, noise_std)
+                F = est.fisher_information(model, q_all, theta_hat, noise_std=noise_std,
+                                          wind=wind_model)
             trusted = record.trusted
         fit_times.append(t_fit)
         thetas.append(theta_hat.copy())
-        ld = _logdet_scaled(F, scale)
+        ld = est.logdet_spd(est.scale_fim(F, scale))[0]
         logdets.append(ld)
         trusted_log.append(trusted)
 
