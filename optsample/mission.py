@@ -461,8 +461,6 @@ def mission(
     # logs
     ts, poses, vcs, sensors, refs = [], [], [], [], []
     vel_cmd, vel_app, vs, oms, sats, modes, targets, terr, projected = ([] for _ in range(9))
-    q_rows: list[np.ndarray] = []
-    y_rows: list[np.ndarray] = []
     s_step: list[np.ndarray] = []
     s_agent: list[np.ndarray] = []
     winds, thetas, logdets, trusted_log, fit_times, plan_times = ([] for _ in range(6))
@@ -490,8 +488,6 @@ def mission(
         c_meas = measure(field, xy, t, noise_std, rng)
         w_meas = np.asarray(field.wind(xy, t), dtype=float).reshape(n, 2)
         q_new = np.column_stack([xy, np.full(n, t)])
-        q_rows.append(q_new)
-        y_rows.append(c_meas)
         s_step.append(np.full(n, k))
         s_agent.append(np.arange(n))
         winds.append(w_meas)
@@ -582,7 +578,7 @@ def mission(
         velocity=_frozen(vel_cmd), velocity_applied=_frozen(vel_app), v=_frozen(vs),
         omega=_frozen(oms), saturated=_frozen(sats, bool), modes=tuple(modes),
         targets=_frozen(targets), tracking_error=_frozen(terr), projected=_frozen(projected, bool),
-        q=_frozen(np.vstack(q_rows)), y=_frozen(np.concatenate(y_rows)),
+        q=_frozen(q_all), y=_frozen(y_all),
         sample_step=_frozen(np.concatenate(s_step), int),
         sample_agent=_frozen(np.concatenate(s_agent), int), wind=_frozen(winds),
         theta_hat=_frozen(thetas), logdet_fim=_frozen(logdets), trusted=_frozen(trusted_log, bool),
