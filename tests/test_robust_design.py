@@ -1,0 +1,186 @@
+"""Tests of the robust (ED / maximin) D-optimal criteria and the robust greedy planner
+(optsample.estimation.robust_design, optsample.planning.robust_greedy)."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from optsample import plume_model
+from optsample.errors import ConfigError
+from optsample.estimation import fisher_information, parameter_scale, scale_fim
+from optsample.estimation.robust_design import (
+    laplace_samples,
+    robust_expression,
+    robust_value,
+    softmin,
+    standard_draws,
+)
+from optsample.mission import PlanContext
+from optsample.planning.greedy import GreedyDOptimal
+from optsample.planning.robust_greedy import RobustGreedyDOptimal
+from optsample.robots import Formation
+
+THETA = np.array([0.07, 0.07, -0.01, 5.0e6, 80.0, 80.0, 30.0])  # Table 7.1
+
+
+@pytest.fixture(scope="module")
+def model():
+    return plume_model("advection-diffusion-2d")
+
+
+def _design(rng, n=60):
+    return np.column_stack([rng.uniform(60, 100, n), rng.uniform(60, 100, n),
+                            rng.uniform(200, 900, n)])
+
+
+def _random_spd(rng, S, p):
+    out = []
+    for _ in range(S):
+        A = rng.standard_normal((p, p + 3))
+        out.append(A @ A.T + 0.1 * np.eye(p))
+    return np.array(out)
+
+
+def test_robust_value_matches_numpy_mean_and_min():
+    """Oracle: second method, numpy's slogdet averaged / minimised over the same matrices; the
+    smoothed minimum lies in [min, min + log(S)/beta] and below the mean (its stated bounds)."""
+    rng = np.random.default_rng(1)
+    F = _random_spd(rng, 7, 5)
+    lds = np.array([np.linalg.slogdet(Fk)[1] for Fk in F])
+    assert robust_value(F, "ED") == pytest.approx(lds.mean(), rel=1e-12)
+    assert robust_value(F, "maximin") == pytest.approx(lds.min(), rel=1e-12)
+    assert robust_value(F, "local") == pytest.approx(lds[0], rel=1e-12)
+    for beta in (0.5, 5.0, 50.0):
+        sm = robust_value(F, "maximin", smoothing=beta)
+        assert lds.min() - 1e-12 <= sm <= lds.min() + np.log(7) / beta + 1e-12
+        assert sm <= lds.mean() + 1e-12
+    assert softmin([1.0, -np.inf], 3.0) == -np.inf
+
+
+def test_robust_expression_equals_numeric_value():
+    """Oracle: second method, the CasADi expression (unrolled Cholesky) evaluated on the same FIMs
+    as robust_value (numpy Cholesky), ED and smoothed maximin, to 1e-10 relative."""
+    rng = np.random.default_rng(2)
+    F = _random_spd(rng, 5, 4)
+    syms = [ca.SX.sym(f"F{k}", 4, 4) for k in range(5)]
+    for kind, beta in (("ED", 10.0), ("maximin", 3.0), ("local", 10.0)):
+        J, lds = robust_expression(syms, kind, smoothing=beta)
+        fn = ca.Function("J", syms, [J])
+        got = float(fn(*[ca.DM(Fk) for Fk in F]))
+        want = robust_value(F, kind, smoothing=beta if kind == "maximin" else None)
+        assert got == pytest.approx(want, rel=1e-10)
+
+
+def test_laplace_samples_are_antithetic_with_the_stated_covariance(model):
+    """Oracle: property (construction): the samples' mean is theta exactly (antithetic pairs) and
+    their scatter (1/(S-1)) sum d d^T equals s L (Z^T Z / (S-1)) L^T s for the fixed draws Z, with
+    L L^T the scaled covariance, to 1e-10 relative."""
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((7, 7))
+    s = parameter_scale(model, THETA)
+    cov_s = 1e-4 * (A @ A.T + np.eye(7))
+    cov = cov_s * np.outer(s, s)
+    Z = standard_draws(11, 7, seed=5)
+    thetas = laplace_samples(model, THETA, cov, Z)
+    assert thetas.shape == (11, 7)
+    np.testing.assert_allclose(thetas[0], THETA, rtol=0, atol=0)
+    np.testing.assert_allclose(thetas.mean(axis=0), THETA, rtol=1e-12)
+    d = (thetas - THETA) / s
+    scatter = d.T @ d / 10
+    lam, V = np.linalg.eigh(cov_s)
+    L = V * np.sqrt(lam)
+    want = L @ (Z.T @ Z / 10) @ L.T
+    np.testing.assert_allclose(scatter, want, rtol=1e-8, atol=1e-14)
+
+
+def test_laplace_samples_cap_an_unidentified_parameter(model):
+    """Oracle: specification: an infinite variance (an unidentified parameter) is sampled at the
+    cap max_rel_std times its scale; every sample is finite and admissible."""
+    cov = np.diag(np.full(7, np.inf))
+    Z = standard_draws(21, 7, seed=0)
+    thetas = laplace_samples(model, THETA, cov, Z, max_rel_std=0.2)
+    assert np.isfinite(thetas).all()
+    assert all(model.is_admissible(t) for t in thetas)
+    s = parameter_scale(model, THETA)
+    assert np.all(np.abs(thetas - THETA) <= 0.2 * s * np.abs(Z).max() + 1e-9)
+
+
+def test_even_sample_count_is_a_config_error():
+    """Oracle: specification (bad input names the field and the expectation)."""
+    with pytest.raises(ConfigError, match="n_samples must be an odd integer"):
+        standard_draws(4, 7)
+
+
+def _ctx(q, theta, cov, fim, centre, t):
+    from optsample.estimation import Estimate
+
+    est = Estimate(theta=theta, covariance=cov, covariance_residual=cov, success=True,
+                   message="", n_iter=1, cost=0.0, method="gauss-newton", n_samples=len(q),
+                   n_dropped=0, param_names=tuple("abcdefg"), fim=fim)
+    return PlanContext(t=t, step=0, centre=np.asarray(centre, float), heading=0.0, fleet=None,
+                       sensor_xy=np.zeros((4, 2)), q=q, y=np.zeros(len(q)), theta_hat=theta,
+                       estimate=est, fim=fim, wind_at_agents=np.zeros((4, 2)),
+                       concentration_at_agents=np.zeros(4), trusted=True,
+                       wind_model=np.zeros(2))
+
+
+def test_robust_greedy_gradient_matches_central_differences(model):
+    """Oracle: second method, central differences (h = 1e-4 m) of the robust criterion J(chi)
+    against the AD gradient, ED and smoothed maximin, to 1e-5 relative."""
+    rng = np.random.default_rng(4)
+    q = _design(rng)
+    F = fisher_information(model, q, THETA, noise_std=0.1, wind=[0, 0])
+    cov = np.linalg.inv(F)
+    form = Formation.square(6.0)
+    for kind in ("ED", "maximin"):
+        pl = RobustGreedyDOptimal(model, form, noise_std=0.1, epsilon=1.0, v_sat=1.0, Ts=1.0,
+                                  criterion=kind, n_samples=5, smoothing=2.0)
+        thetas = pl.samples(THETA, cov)
+        Fp = np.array([fisher_information(model, q, th, noise_std=0.1, wind=[0, 0])
+                       for th in thetas])
+        s = parameter_scale(model, THETA)
+        chi = np.array([88.0, 74.0])
+        J, g, _ = pl.objective(chi, 0.0, thetas, Fp, s, 950.0)
+        h = 1e-4
+        fd = np.array([(pl.objective(chi + h * e, 0.0, thetas, Fp, s, 950.0)[0]
+                        - pl.objective(chi - h * e, 0.0, thetas, Fp, s, 950.0)[0]) / (2 * h)
+                       for e in np.eye(2)])
+        np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-9 * max(1.0, abs(J)))
+
+
+def test_robust_greedy_local_equals_the_greedy_planner(model):
+    """Oracle: second method: with criterion "local" (one sample, the estimate) the robust planner's
+    J and velocity equal GreedyDOptimal's on the same context, to 1e-10 relative."""
+    rng = np.random.default_rng(5)
+    q = _design(rng)
+    F = fisher_information(model, q, THETA, noise_std=0.1, wind=[0, 0])
+    form = Formation.square(6.0)
+    ctx = _ctx(q, THETA, np.linalg.inv(F), F, [85.0, 70.0], 900.0)
+    local = GreedyDOptimal(model, form, noise_std=0.1, epsilon=1.0, v_sat=1.0, Ts=1.0)
+    robust = RobustGreedyDOptimal(model, form, noise_std=0.1, epsilon=1.0, v_sat=1.0, Ts=1.0,
+                                  criterion="local", n_samples=1)
+    a, b = local.plan(ctx), robust.plan(ctx)
+    assert b.info["J"] == pytest.approx(a.info["J"], rel=1e-10)
+    np.testing.assert_allclose(b.velocity, a.velocity, rtol=1e-9, atol=1e-12)
+
+
+def test_robust_greedy_incremental_past_fim_equals_recomputed(model):
+    """Oracle: second method: the past FIMs kept up to date row by row between fits equal the
+    FIMs recomputed from all samples at the same parameter samples (to 1e-10 relative)."""
+    rng = np.random.default_rng(6)
+    q = _design(rng, 80)
+    F = fisher_information(model, q[:60], THETA, noise_std=0.1, wind=[0, 0])
+    cov = np.linalg.inv(F)
+    form = Formation.square(6.0)
+    pl = RobustGreedyDOptimal(model, form, noise_std=0.1, epsilon=1.0, v_sat=1.0, Ts=1.0,
+                              criterion="ED", n_samples=3)
+    pl.plan(_ctx(q[:60], THETA, cov, F, [85.0, 70.0], 900.0))
+    pl.plan(_ctx(q, THETA, cov, F, [85.0, 70.0], 901.0))
+    want = np.array([fisher_information(model, q, th, noise_std=0.1, wind=[0, 0])
+                     for th in pl.samples(THETA, cov)])
+    np.testing.assert_allclose(pl._F_past, want, rtol=1e-10)
+    s = parameter_scale(model, THETA)
+    ld = [np.linalg.slogdet(scale_fim(Fk, s))[1] for Fk in want]
+    assert np.isfinite(ld).all()
