@@ -184,3 +184,83 @@ def test_robust_greedy_incremental_past_fim_equals_recomputed(model):
     s = parameter_scale(model, THETA)
     ld = [np.linalg.slogdet(scale_fim(Fk, s))[1] for Fk in want]
     assert np.isfinite(ld).all()
+
+
+# ------------------------------------------------------------------------------ hand-over rule
+from optsample.estimation.trust import TrustRule, chi2_upper  # noqa: E402
+
+NAMES = ("Dxx", "Dyy", "Dxy", "C0", "x0", "y0", "t0")
+
+
+def _cov(std_xy, other=0.01):
+    d = np.full(7, other) ** 2
+    d[4] = d[5] = std_xy ** 2
+    return np.diag(d)
+
+
+@pytest.mark.parametrize("std_xy,cost_factor,trusted,localised,consistent", [
+    (1.0, 1.0, True, True, True),       # localised, residuals at their expected size
+    (10.0, 1.0, False, False, True),    # source std above the formation's 6 m
+    (1.0, 3.0, False, True, False),     # residuals three times their expected chi-square
+    (10.0, 3.0, False, False, False),
+])
+def test_localised_rule_on_constructed_cases(std_xy, cost_factor, trusted, localised, consistent):
+    """Oracle: specification (docs/robust.md): trusted iff the x0, y0 CRLB stds are below the
+    formation size and 2 cost is below the chi-square 0.999 quantile with n - p dof. The expected
+    chi-square is n - p, so cost = 0.5 (n - p) passes and three times that fails at n = 400."""
+    n = 400
+    rule = TrustRule()
+    dec = rule.decide(param_names=NAMES, theta=THETA, covariance=_cov(std_xy), scale=np.ones(7),
+                      cost=0.5 * cost_factor * (n - 7), n_samples=n, formation_size=6.0)
+    assert (dec.trusted, dec.localised, dec.consistent) == (trusted, localised, consistent)
+    if not localised:
+        assert "source std" in dec.reason
+    if not consistent:
+        assert "chi-square" in dec.reason
+
+
+def test_localised_rule_unidentified_and_too_few_samples():
+    """Oracle: specification: an infinite variance or no residual degrees of freedom is never
+    trusted, whatever the rest."""
+    rule = TrustRule(length=6.0)
+    cov = _cov(1.0)
+    cov[6, 6] = np.inf
+    assert not rule.decide(param_names=NAMES, theta=THETA, covariance=cov, scale=np.ones(7),
+                           cost=1.0, n_samples=100).trusted
+    assert not rule.decide(param_names=NAMES, theta=THETA, covariance=_cov(1.0), scale=np.ones(7),
+                           cost=0.0, n_samples=7).trusted
+
+
+def test_chi2_upper_known_values():
+    """Oracle: tabulated chi-square quantiles (e.g. Abramowitz & Stegun table 26.8): 0.95 quantile
+    3.841 at 1 dof and 18.307 at 10 dof."""
+    assert chi2_upper(1, 0.05) == pytest.approx(3.8415, abs=1e-4)
+    assert chi2_upper(10, 0.05) == pytest.approx(18.307, abs=1e-3)
+
+
+def test_localised_rule_on_real_fits(model):
+    """Oracle: property of the chi-square test: a fit of the right model with the right noise level
+    passes; the same data fitted with a noise std claimed ten times too small (residuals ten times
+    their stated size) fail it. Data: the Table 7.1 plume sampled around the source with noise 0.1,
+    fitted from the truth (a constructed case, not a strategy setting)."""
+    from optsample.estimation import fit
+
+    rng = np.random.default_rng(11)
+    q = _design(rng, 300)
+    y = model.value(q, THETA, [0, 0]) + rng.normal(0.0, 0.1, 300)
+    rule = TrustRule()
+    for noise, want in ((0.1, True), (0.01, False)):
+        e = fit(model, q, y, THETA, wind=[0, 0], noise_std=noise)
+        assert e.success
+        dec = rule.decide(param_names=model.param_names, theta=e.theta, covariance=e.covariance,
+                          scale=parameter_scale(model, e.theta), cost=e.cost, n_samples=300,
+                          formation_size=6.0)
+        assert dec.consistent is want, dec.reason
+
+
+def test_trust_rule_bad_input_is_config_error():
+    """Oracle: specification: a bad setting is a one-line ConfigError naming the key."""
+    with pytest.raises(ConfigError, match="fit.trust.rule"):
+        TrustRule(kind="sometimes")
+    with pytest.raises(ConfigError, match="fit.trust.alpha"):
+        TrustRule(alpha=1.5)
