@@ -38,7 +38,68 @@ from optsample.mission import PlanContext, PlanDecision
 from optsample.planning.greedy import saturate
 from optsample.robots import Formation
 
-__all__ = ["RobustGreedyDOptimal", "robust_greedy_function"]
+__all__ = ["RobustGreedyDOptimal", "robust_greedy_function", "SampleSet"]
+
+
+class SampleSet:
+    """Parameter samples and the past samples' FIM at each, kept up to date along a mission.
+
+    The samples are redrawn (same standard-normal draws) when the estimate or its covariance
+    changes, and the past FIMs are then recomputed from all samples so far; between fits only the
+    new rows are added. Shared by the robust greedy and receding-horizon planners.
+
+    Parameters
+    ----------
+    model : PlumeModel; noise_std : float (6.2).
+    draws : (S, p) standard-normal draws (:func:`~optsample.estimation.robust_design.standard_draws`),
+        or None with ``prior_samples``.
+    prior_samples : (S, p) a user's prior as samples (used as they are), optional.
+    max_rel_std : cap of :func:`~optsample.estimation.robust_design.laplace_samples`.
+    """
+
+    def __init__(self, model, noise_std: float, *, draws=None, prior_samples=None,
+                 max_rel_std: float = 1.0) -> None:
+        self.model = model
+        self.noise_std = float(noise_std)
+        self.draws = draws
+        self.prior_samples = prior_samples
+        self.max_rel_std = float(max_rel_std)
+        self.thetas: np.ndarray | None = None
+        self.F_past: np.ndarray | None = None
+        self._key: tuple | None = None
+        self._n_rows = 0
+
+    def samples(self, theta_hat, covariance) -> np.ndarray:
+        """(S, p) samples for an estimate and its covariance (or the prior samples)."""
+        if self.prior_samples is not None:
+            return np.array(self.prior_samples, dtype=float)
+        return laplace_samples(self.model, theta_hat, covariance, self.draws,
+                               max_rel_std=self.max_rel_std)
+
+    def update(self, ctx: PlanContext) -> None:
+        """Bring the samples and past FIMs up to the context (its estimate and samples so far)."""
+        theta = np.asarray(ctx.theta_hat, dtype=float)
+        est = ctx.estimate
+        cov = (np.asarray(est.covariance, dtype=float) if est is not None
+               else np.full((theta.size, theta.size), np.inf))
+        # the wind is not part of the key: like the mission's own FIM, the past rows keep the wind
+        # they were added with, and only new rows see a new (measured) wind
+        key = (theta.tobytes(), cov.tobytes())
+        q = np.asarray(ctx.q, dtype=float)
+        wind = np.asarray(ctx.wind_model, dtype=float)
+        if key != self._key:
+            self._key = key
+            self.thetas = self.samples(theta, cov)
+            self.F_past = np.array([
+                fisher_information(self.model, q, th, noise_std=self.noise_std, wind=wind)
+                for th in self.thetas])
+            self._n_rows = len(q)
+        elif len(q) > self._n_rows:
+            new = q[self._n_rows:]
+            self.F_past = self.F_past + np.array([
+                fisher_information(self.model, new, th, noise_std=self.noise_std, wind=wind)
+                for th in self.thetas])
+            self._n_rows = len(q)
 
 
 def _formation_points(formation: Formation, chi, heading, t):
@@ -156,17 +217,20 @@ class RobustGreedyDOptimal:
 
     def reset(self) -> None:
         """Forget the cached samples and past FIMs (called at the start of every mission)."""
-        self._key: tuple | None = None
-        self._thetas: np.ndarray | None = None
-        self._F_past: np.ndarray | None = None
-        self._n_rows = 0
+        self._set = SampleSet(self.model, self.noise_std, draws=self._draws,
+                              prior_samples=self.prior_samples, max_rel_std=self.max_rel_std)
 
     def samples(self, theta_hat, covariance) -> np.ndarray:
         """(S, p) parameter samples for an estimate and its covariance (or the prior samples)."""
-        if self.prior_samples is not None:
-            return self.prior_samples.copy()
-        return laplace_samples(self.model, theta_hat, covariance, self._draws,
-                               max_rel_std=self.max_rel_std)
+        return self._set.samples(theta_hat, covariance)
+
+    @property
+    def _thetas(self) -> np.ndarray | None:
+        return self._set.thetas
+
+    @property
+    def _F_past(self) -> np.ndarray | None:
+        return self._set.F_past
 
     def objective(self, chi, heading: float, thetas, F_past, scale, t: float, wind=None
                   ) -> tuple[float, np.ndarray, np.ndarray]:
@@ -181,33 +245,9 @@ class RobustGreedyDOptimal:
                              float(t), w)
         return float(J), np.asarray(g, dtype=float).reshape(2), np.asarray(lds).reshape(-1)
 
-    def _update(self, ctx: PlanContext) -> None:
-        theta = np.asarray(ctx.theta_hat, dtype=float)
-        est = ctx.estimate
-        cov = (np.asarray(est.covariance, dtype=float) if est is not None
-               else np.full((theta.size, theta.size), np.inf))
-        # the wind is not part of the key: like the mission's own FIM, the past rows keep the wind
-        # they were added with, and only new rows see a new (measured) wind
-        key = (theta.tobytes(), cov.tobytes())
-        q = np.asarray(ctx.q, dtype=float)
-        wind = np.asarray(ctx.wind_model, dtype=float)
-        if key != self._key:
-            self._key = key
-            self._thetas = self.samples(theta, cov)
-            self._F_past = np.array([
-                fisher_information(self.model, q, th, noise_std=self.noise_std, wind=wind)
-                for th in self._thetas])
-            self._n_rows = len(q)
-        elif len(q) > self._n_rows:
-            new = q[self._n_rows:]
-            self._F_past = self._F_past + np.array([
-                fisher_information(self.model, new, th, noise_std=self.noise_std, wind=wind)
-                for th in self._thetas])
-            self._n_rows = len(q)
-
     def plan(self, ctx: PlanContext) -> PlanDecision:
         """Eq. (6.6) on the robust criterion at the context's centre."""
-        self._update(ctx)
+        self._set.update(ctx)
         s = parameter_scale(self.model, ctx.theta_hat)
         J, g, lds = self.objective(ctx.centre, ctx.heading, self._thetas, self._F_past, s,
                                    ctx.t + self.Ts, ctx.wind_model)
