@@ -62,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", default=None, metavar="FILE", help="also write the results as JSON")
     bench.add_argument("--section", action="append", default=None,
                        help="run only this section (repeatable)")
+    bench.add_argument("--markdown", nargs="?", const="docs/benchmarks.md", default=None,
+                       metavar="FILE", help="also write the results as Markdown with the date and "
+                       "the machine (default file: docs/benchmarks.md)")
 
     codegen = sub.add_parser("codegen", help="export the symbolic functions and solvers as C")
     codegen.add_argument("--out", default="codegen_out", help="output folder")
