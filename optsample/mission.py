@@ -1,24 +1,33 @@
-"""The closed loop of DESIGN.md: sample, fit, plan, move (Section 6.1, Fig. 6.1).
+"""The closed loop of Section 6.1, Fig. 6.1: sample, fit, plan, move, record.
 
 One function, :func:`mission`, runs it and returns a frozen :class:`MissionLog`; it does no file I/O
-and no plotting. Per step ``k`` (time ``t_k = t_start + k Ts``):
+and no plotting. Per step ``k`` (time ``t_k = t_start + k Ts``), each a small function of this
+module:
 
-1. every agent samples the truth field at its sensor point with noise
-   (:func:`optsample.world.field.measure`, explicit ``rng``) and reads the wind there;
-2. every ``p``-th sample (``fit.every``) the leader fits the model to all samples so far (6.1),
-   warm-started from the last estimate; until a fit is *trusted* (see :class:`FitPolicy`) it also
-   fits from a global start and keeps the better of the two. A failed fit keeps the previous
-   estimate and is logged;
-3. the planner maps a :class:`PlanContext` to a :class:`PlanDecision` (the virtual-centre velocity);
-4. the virtual centre moves ``chi <- chi + Ts v``, projected so that the formation stays inside the
-   region (the thesis keeps the previous position when the new one leaves the region [18]; here
-   each axis is tried separately first, so the formation slides along a wall instead of sticking);
-5. the consensus (4.1) + extended consensus (4.8) + feedback linearisation (5.6) controller moves the
-   unicycles over ``Ts`` towards the new reference.
+0. agents whose dropout time has come leave the fleet (:func:`drop_due`; checked in advance by
+   :func:`check_dropouts`);
+1. :func:`take_sample`: every agent samples the truth field at its sensor point with noise
+   (:func:`optsample.world.field.measure`, explicit ``rng``) and reads the wind there; the
+   :class:`Belief` adds them (and their Fisher information (6.2));
+2. :func:`fit_step`: every ``p``-th sample (``fit.every``, :func:`fit_due`) the leader fits the model
+   to all samples so far (6.1), warm-started from the last estimate; until a fit is *trusted* (see
+   :class:`FitPolicy`) it also fits from a global start and keeps the better of the two
+   (:func:`fit_once`). A solver's failure keeps the previous estimate and is logged; anything else
+   raises;
+3. :func:`plan_step`: the planner maps a :class:`PlanContext` to a :class:`PlanDecision` (the
+   virtual-centre velocity);
+4. :func:`move_centre`: the virtual centre moves ``chi <- chi + Ts v``, projected so that the
+   formation stays inside the region (the thesis keeps the previous position when the new one
+   leaves the region [18]; here each axis is tried separately first, so the formation slides along
+   a wall instead of sticking);
+5. :func:`move_fleet`: the consensus (4.1) + extended consensus (4.8) + feedback linearisation (5.6)
+   controller moves the unicycles over ``Ts`` towards the new reference;
+6. the :class:`~optsample.recorder.MissionRecorder` records the step (planner statuses included).
 
 Planners follow the :class:`Planner` protocol: an attribute ``name`` and ``plan(ctx)``. A planner
 with a ``reset()`` method has it called once at the start of every mission (for warm starts that
-must not leak from one mission into the next).
+must not leak from one mission into the next). A planner reports a solver in its decision's
+``info`` (keys ``solver_status``, ``n_iter``, ``fallback``, ``fallback_reason``); the log keeps them.
 """
 
 from __future__ import annotations
@@ -27,14 +36,15 @@ import copy
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from optsample import estimation as est
-from optsample.errors import ConfigError
-from optsample.robots import FleetState, FormationController
+from optsample.errors import ConfigError, SolverError
+from optsample.recorder import FitRecord, MissionLog, MissionRecorder
+from optsample.robots import CommunicationGraph, FleetState, FormationController
 from optsample.world.field import Field, measure
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -50,6 +60,17 @@ __all__ = [
     "MissionLog",
     "mission",
     "region_contains",
+    "Belief",
+    "Sample",
+    "take_sample",
+    "fit_due",
+    "fit_once",
+    "fit_step",
+    "plan_step",
+    "move_centre",
+    "move_fleet",
+    "check_dropouts",
+    "drop_due",
 ]
 
 
@@ -172,151 +193,6 @@ class FitPolicy:
             raise ConfigError(f"fit.trust_rel_std must be > 0, got {self.trust_rel_std}")
 
 
-@dataclass(frozen=True, eq=False)
-class FitRecord:
-    """One fit inside a mission.
-
-    Attributes
-    ----------
-    step, t : the step index and time (s) after whose sample the fit ran.
-    n_samples : samples used.
-    theta : (p,) the fitted parameters (NaN when every attempt failed).
-    covariance : (p, p) inverse FIM at ``theta`` (NaN when failed).
-    success : the fit converged (and gave an admissible theta).
-    accepted : the fit replaced the estimate.
-    trusted : the estimate after this fit is trusted.
-    message : solver status.
-    start : which start won: "warm", "global" or "" (none).
-    n_iter, cost : solver iterations and final cost.
-    wall_time_s : time spent in this fit, global start included.
-    """
-
-    step: int
-    t: float
-    n_samples: int
-    theta: np.ndarray
-    covariance: np.ndarray
-    success: bool
-    accepted: bool
-    trusted: bool
-    message: str
-    start: str
-    n_iter: int
-    cost: float
-    wall_time_s: float
-
-
-@dataclass(frozen=True, eq=False)
-class MissionLog:
-    """Everything a mission did. Arrays are read-only. ``m`` steps, ``n`` agents, ``p`` params.
-
-    States (index ``k`` = before step ``k``'s sample; ``k = m`` is the final state)
-        t (m+1,) s; poses (m+1, n, 3) [rx, ry, heading]; vc_estimates (m+1, n, 3);
-        sensor_xy (m+1, n, 2) m; reference (m+1, 2) the virtual-centre reference ``chi`` in m;
-        reference_heading (m+1,) rad.
-    Controls (per step)
-        velocity (m, 2) commanded centre velocity (planner), velocity_applied (m, 2) after the
-        region projection, v (m, n), omega (m, n) (the last control period of the step),
-        saturated (m, n) bool (in any control period of the step), modes (m,) str,
-        targets (m, 2) (NaN where none), tracking_error (m, n) m, projected (m,) bool.
-    Samples
-        q (N, 3) [x, y, t], y (N,), sample_step (N,), sample_agent (N,), wind (m, n, 2).
-    Belief (per step, after that step's fit)
-        theta_hat (m, p), logdet_fim (m,) log det of the scaled FIM of the samples so far at
-        theta_hat, trusted (m,) bool; fits: tuple of FitRecord.
-    Timings
-        fit_time_s (m,), plan_time_s (m,), wall_time_s total.
-    """
-
-    param_names: tuple[str, ...]
-    planner: str
-    t: np.ndarray
-    poses: np.ndarray
-    vc_estimates: np.ndarray
-    sensor_xy: np.ndarray
-    reference: np.ndarray
-    reference_heading: np.ndarray
-    velocity: np.ndarray
-    velocity_applied: np.ndarray
-    v: np.ndarray
-    omega: np.ndarray
-    saturated: np.ndarray
-    modes: tuple[str, ...]
-    targets: np.ndarray
-    tracking_error: np.ndarray
-    projected: np.ndarray
-    q: np.ndarray
-    y: np.ndarray
-    sample_step: np.ndarray
-    sample_agent: np.ndarray
-    wind: np.ndarray
-    theta_hat: np.ndarray
-    logdet_fim: np.ndarray
-    trusted: np.ndarray
-    fits: tuple[FitRecord, ...]
-    fit_time_s: np.ndarray
-    plan_time_s: np.ndarray
-    wall_time_s: float
-    theta0: np.ndarray
-    final_estimate: Any = None  # the last accepted Estimate (or None)
-
-    @property
-    def n_steps(self) -> int:
-        return int(self.velocity.shape[0])
-
-    @property
-    def n_agents(self) -> int:
-        return int(self.poses.shape[1])
-
-    @property
-    def n_samples(self) -> int:
-        return int(self.y.shape[0])
-
-    @property
-    def n_fits_failed(self) -> int:
-        return sum(1 for f in self.fits if not f.success)
-
-    @property
-    def final_theta(self) -> np.ndarray:
-        """(p,) estimate at the end (the a-priori value if no fit was ever accepted)."""
-        return self.theta_hat[-1] if len(self.theta_hat) else self.theta0
-
-    @property
-    def converged(self) -> bool:
-        """The last fit succeeded and the estimate is trusted."""
-        return bool(self.fits and self.fits[-1].success and self.trusted[-1])
-
-    def fit_arrays(self) -> dict[str, np.ndarray]:
-        """The fits as arrays: t (k,), step (k,), theta (k, p), covariance (k, p, p), success (k,),
-        accepted (k,), trusted (k,), wall_time_s (k,)."""
-        k = len(self.fits)
-        p = len(self.param_names)
-        return {
-            "t": np.array([f.t for f in self.fits], dtype=float),
-            "step": np.array([f.step for f in self.fits], dtype=int),
-            "theta": np.array([f.theta for f in self.fits], dtype=float).reshape(k, p),
-            "covariance": np.array([f.covariance for f in self.fits], dtype=float).reshape(k, p, p),
-            "success": np.array([f.success for f in self.fits], dtype=bool),
-            "accepted": np.array([f.accepted for f in self.fits], dtype=bool),
-            "trusted": np.array([f.trusted for f in self.fits], dtype=bool),
-            "wall_time_s": np.array([f.wall_time_s for f in self.fits], dtype=float),
-        }
-
-    def as_arrays(self) -> dict[str, np.ndarray]:
-        """Plain arrays for ``np.savez`` (the fits flattened with the prefix ``fit_``)."""
-        out: dict[str, np.ndarray] = {}
-        for name in ("t", "poses", "vc_estimates", "sensor_xy", "reference", "reference_heading",
-                     "velocity", "velocity_applied", "v", "omega", "saturated", "targets",
-                     "tracking_error", "projected", "q", "y", "sample_step", "sample_agent", "wind",
-                     "theta_hat", "logdet_fim", "trusted", "fit_time_s", "plan_time_s", "theta0"):
-            out[name] = np.asarray(getattr(self, name))
-        out["modes"] = np.array(self.modes, dtype=str)
-        out["param_names"] = np.array(self.param_names, dtype=str)
-        for key, value in self.fit_arrays().items():
-            out["fit_" + key] = value
-        return out
-
-
 # ----------------------------------------------------------------------------------------------
 # helpers
 # ----------------------------------------------------------------------------------------------
@@ -333,17 +209,202 @@ def region_contains(region: Any, xy: np.ndarray) -> np.ndarray:
     raise ConfigError(f"region must be a Region, an OccupancyGrid or None, got {type(region).__name__}")
 
 
-def _frozen(a, dtype=float) -> np.ndarray:
-    arr = np.array(a, dtype=dtype)
-    arr.setflags(write=False)
-    return arr
+
+# ----------------------------------------------------------------------------------------------
+# the steps of Fig. 6.1, each a small function
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Sample:
+    """One step's samples: ``q`` (n_a, 3) rows ``[x, y, t]``, ``y`` (n_a,) measured concentrations,
+    ``wind`` (n_a, 2) m/s measured at the sensors."""
+
+    q: np.ndarray
+    y: np.ndarray
+    wind: np.ndarray
 
 
-def _project_centre(controller: FormationController, region: Any, chi: np.ndarray,
-                    chi_new: np.ndarray, heading: float) -> tuple[np.ndarray, bool]:
-    """The projection of Sec. 6.1 on the virtual centre: accept ``chi_new`` when every agent's
-    formation position about it is inside the region; else try moving along x only, then y only;
-    else keep ``chi``. Returns (centre, projected)."""
+def take_sample(field: Field, xy: np.ndarray, t: float, noise_std: float,
+                rng: np.random.Generator) -> Sample:
+    """Step 1: every agent samples the truth at its sensor point ``xy`` (n_a, 2) m at time ``t``
+    s with Gaussian noise (the only use of ``rng``) and reads the wind there."""
+    n = len(xy)
+    c = measure(field, xy, t, noise_std, rng)
+    w = np.asarray(field.wind(xy, t), dtype=float).reshape(n, 2)
+    return Sample(q=np.column_stack([xy, np.full(n, t)]), y=c, wind=w)
+
+
+@dataclass
+class Belief:
+    """What the leader knows, updated in place by the loop: the samples so far ``q`` (N, 3) and
+    ``y`` (N,), the estimate ``theta_hat`` (p,) (the a-priori value until a fit is accepted), the
+    latest accepted ``estimate``, ``trusted``, the FIM ``F`` (p, p) (6.2) of the samples at
+    ``theta_hat``, the parameter ``scale`` (p,), the model's ``wind`` (2,) m/s, and the fit
+    schedule's state (``detected``, ``n_untrusted_fits``)."""
+
+    theta_hat: np.ndarray
+    theta_prior: np.ndarray
+    scale: np.ndarray
+    F: np.ndarray
+    wind: np.ndarray
+    q: np.ndarray
+    y: np.ndarray
+    estimate: Any = None
+    trusted: bool = False
+    detected: bool = False
+    n_untrusted_fits: int = 0
+
+    @classmethod
+    def prior(cls, model: PlumeModel, theta0: np.ndarray, wind: np.ndarray, detected: bool) -> Belief:
+        p = model.n_params
+        return cls(theta_hat=theta0.copy(), theta_prior=theta0.copy(),
+                   scale=np.asarray(est.parameter_scale(model, theta0), dtype=float),
+                   F=np.zeros((p, p)), wind=np.asarray(wind, dtype=float).copy(),
+                   q=np.zeros((0, 3)), y=np.zeros(0), detected=detected)
+
+    def add(self, sample: Sample, model: PlumeModel, noise_std: float, *, measured_wind: bool,
+            detect_level: float) -> None:
+        """Append a step's samples, take the measured wind (mean over the agents) when asked, add
+        their information to ``F`` and note whether the plume has been seen (a sample above
+        ``detect_level``)."""
+        self.q = np.vstack([self.q, sample.q])
+        self.y = np.concatenate([self.y, sample.y])
+        if measured_wind:
+            self.wind = sample.wind.mean(axis=0)
+        self.F = self.F + est.fisher_information(model, sample.q, self.theta_hat,
+                                                 noise_std=noise_std, wind=self.wind)
+        if not self.detected and np.any(sample.y > detect_level):
+            self.detected = True
+
+    def accept(self, estimate, model: PlumeModel, noise_std: float) -> None:
+        """The fit's estimate replaces ``theta_hat``; the FIM of every sample is re-evaluated at it."""
+        self.estimate = estimate
+        self.theta_hat = np.asarray(estimate.theta, dtype=float).copy()
+        self.scale = np.asarray(est.parameter_scale(model, self.theta_hat), dtype=float)
+        self.F = est.fisher_information(model, self.q, self.theta_hat, noise_std=noise_std,
+                                        wind=self.wind)
+
+    def logdet(self) -> float:
+        """log det of the scaled FIM (-inf if singular)."""
+        return est.logdet_spd(est.scale_fim(self.F, self.scale))[0]
+
+
+def fit_due(policy: FitPolicy, belief: Belief, step: int) -> bool:
+    """Step 2's schedule (6.1): after every ``policy.every``-th sample, once the plume has been
+    seen and there are ``policy.min_samples`` samples."""
+    return belief.detected and (step + 1) % policy.every == 0 and len(belief.y) >= policy.min_samples
+
+
+def _fitter_for(estimator: Any, wind: np.ndarray, measured_wind: bool) -> Any:
+    """The estimator to fit with: with the measured wind, a shallow copy carrying the new wind
+    (the wind is an input of the Estimator's graphs, so the copy reuses them)."""
+    if not measured_wind:
+        return estimator
+    fitter = copy.copy(estimator)
+    fitter.wind = np.asarray(wind, dtype=float).copy()
+    return fitter
+
+
+def fit_once(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belief, *, step: int,
+             t: float, noise_std: float, measured_wind: bool) -> tuple[FitRecord, Any]:
+    """Step 2: one fit of (6.1) from the warm start (the current estimate) and, while the fit is
+    not trusted, at the schedule of ``policy.global_every`` also from a global start; the
+    lower-cost admissible result wins.
+
+    Only solver failures are caught: an attempt that returns ``success=False`` or raises
+    :class:`~optsample.errors.SolverError` (also a global start that fails so) is logged in the
+    record's message and status. A ConfigError or any other exception propagates: it is bad input
+    or a bug, not a solver's failure. Does not change ``belief`` except for the schedule counter;
+    returns (FitRecord, the winning Estimate or None).
+    """
+    use_global = (not belief.trusted) and belief.n_untrusted_fits % policy.global_every == 0
+    belief.n_untrusted_fits = 0 if belief.trusted else belief.n_untrusted_fits + 1
+    q, y = belief.q, belief.y
+    messages: list[str] = []
+    errors = rejected = False
+    starts = [("warm", belief.theta_hat)]
+    if policy.global_start is not None and use_global:
+        try:
+            # The search takes every parameter but (x0, y0, t0, C0) from its reference: the prior,
+            # not the current estimate, which may sit in a degenerate basin (e.g. Dyy -> 0 after
+            # a fit to the plume's edge) that the search is meant to escape.
+            g = est.global_start(model, q, y, theta_ref=belief.theta_prior, wind=belief.wind,
+                                 noise_std=noise_std, **dict(policy.global_start))
+            starts.append(("global", np.asarray(g, dtype=float)))
+        except SolverError as exc:
+            errors = True
+            messages.append(f"global start failed: {exc}")
+    fitter = _fitter_for(estimator, belief.wind, measured_wind)
+    attempts = []
+    for label, theta_start in starts:
+        try:
+            e = fitter.fit(q, y, theta_start)
+        except SolverError as exc:
+            errors = True
+            messages.append(f"{label}: {type(exc).__name__}: {exc}")
+            continue
+        # An estimate whose covariance is infinite is one the data cannot identify (noise
+        # fitted while the plume is out of sight): keep the previous estimate instead.
+        ok = (bool(e.success) and model.is_admissible(np.asarray(e.theta))
+              and bool(np.all(np.isfinite(np.asarray(e.covariance)))))
+        if e.success and not ok:
+            rejected = True
+        messages.append(f"{label}: {e.message}" if ok or not e.success
+                        else f"{label}: {e.message} (rejected: not identifiable)")
+        if ok:
+            attempts.append((float(e.cost), label, e))
+    p = model.n_params
+    if not attempts:
+        status = "rejected" if rejected else ("error" if errors else "failed")
+        return FitRecord(step=step, t=t, n_samples=len(y), theta=_frozen(np.full(p, np.nan)),
+                         covariance=_frozen(np.full((p, p), np.nan)), success=False,
+                         accepted=False, trusted=False, message="; ".join(messages), start="",
+                         n_iter=0, cost=math.nan, wall_time_s=0.0, status=status), None
+    attempts.sort(key=lambda a: a[0])
+    cost, label, e = attempts[0]
+    cov = np.asarray(e.covariance, dtype=float)
+    new_scale = np.asarray(est.parameter_scale(model, np.asarray(e.theta)), dtype=float)
+    return FitRecord(step=step, t=t, n_samples=len(y), theta=_frozen(e.theta),
+                     covariance=_frozen(cov), success=True, accepted=True,
+                     trusted=_rel_std_ok(cov, new_scale, policy.trust_rel_std),
+                     message="; ".join(messages), start=label, n_iter=int(e.n_iter), cost=cost,
+                     wall_time_s=0.0, status="accepted"), e
+
+
+def fit_step(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belief, rec: MissionRecorder,
+             *, step: int, t: float, noise_std: float, measured_wind: bool) -> float:
+    """Step 2 on its schedule: when a fit is due, :func:`fit_once`, record it, and update the
+    belief (a failed fit keeps the previous estimate; trust follows the fit). Returns the seconds
+    spent (0 when no fit was due)."""
+    if not fit_due(policy, belief, step):
+        return 0.0
+    tic = time.perf_counter()
+    record, estimate = fit_once(model, estimator, policy, belief, step=step, t=t,
+                                noise_std=noise_std, measured_wind=measured_wind)
+    seconds = time.perf_counter() - tic
+    rec.fit(replace(record, wall_time_s=float(seconds)))
+    if record.accepted:
+        belief.accept(estimate, model, noise_std)
+    belief.trusted = record.trusted
+    return seconds
+
+
+def plan_step(planner: Planner, ctx: PlanContext) -> tuple[PlanDecision, np.ndarray, float]:
+    """Step 3: the planner's decision, its velocity (2,) m/s checked, and the seconds it took.
+    A non-finite or misshaped velocity is a planner bug: RuntimeError (nothing to fly)."""
+    tic = time.perf_counter()
+    decision = planner.plan(ctx)
+    seconds = time.perf_counter() - tic
+    v_cmd = np.asarray(decision.velocity, dtype=float).reshape(-1)
+    if v_cmd.shape != (2,) or not np.isfinite(v_cmd).all():
+        raise RuntimeError(f"planner {planner.name!r} returned velocity {decision.velocity!r}")
+    return decision, v_cmd, seconds
+
+
+def move_centre(controller: FormationController, region: Any, chi: np.ndarray,
+                chi_new: np.ndarray, heading: float) -> tuple[np.ndarray, bool]:
+    """Step 4, the projection of Sec. 6.1 on the virtual centre: accept ``chi_new`` when every
+    agent's formation position about it is inside the region; else try moving along x only, then
+    y only; else keep ``chi``. Returns (centre (2,) m, projected)."""
     if region is None:
         return chi_new, False
     form = controller.formation
@@ -351,6 +412,91 @@ def _project_centre(controller: FormationController, region: Any, chi: np.ndarra
         if region_contains(region, form.positions(cand, heading)).all():
             return cand, bool(cand is not chi_new)
     return chi.copy(), True
+
+
+def move_fleet(controller: FormationController, fleet: FleetState, chi: np.ndarray,
+               v_applied: np.ndarray, heading: float, Ts: float, substeps: int):
+    """Step 5: the consensus (4.1) + extended consensus (4.8) + feedback linearisation (5.6)
+    controller moves the unicycles over ``Ts`` s in ``substeps`` control periods while the
+    reference moves from ``chi`` at ``v_applied`` (2,) m/s. Returns (FleetState, last StepInfo,
+    saturated (n_a,) bool in any period)."""
+    dt_c = Ts / substeps
+    qdot_d = np.array([v_applied[0], v_applied[1], 0.0])
+    sat = np.zeros(controller.n_agents, dtype=bool)
+    for j in range(substeps):
+        c_j = chi + (j * dt_c) * v_applied
+        fleet, info = controller.step(fleet, np.array([c_j[0], c_j[1], heading]), qdot_d, dt_c)
+        sat |= np.asarray(info.saturated, dtype=bool)
+    return fleet, info, sat
+
+
+def check_dropouts(dropouts, controller: FormationController) -> list[tuple[int, float]]:
+    """The dropouts ``[(agent, t_s), ...]`` sorted by time, checked against the graph.
+
+    An agent drops out before the first sample at or after ``t_s``; indices are those of the fleet
+    at the start. Whether the formation can carry on is known in advance (the graph and the list
+    are given), so it is checked here: after every drop, every remaining agent must still have a
+    directed path from a leader (a spanning tree rooted at a leader, what (4.1) needs to converge
+    to the reference). Raises ConfigError otherwise, naming the agents cut off.
+    """
+    if dropouts is None:
+        return []
+    n = controller.n_agents
+    out: list[tuple[int, float]] = []
+    for i, d in enumerate(dropouts):
+        try:
+            agent, t_drop = d
+        except (TypeError, ValueError):
+            raise ConfigError(f"dropouts[{i}] must be a pair [agent, t_s], got {d!r}") from None
+        if isinstance(agent, bool) or int(agent) != agent or not 0 <= int(agent) < n:
+            raise ConfigError(f"dropouts[{i}]: agent must be an integer in [0, {n - 1}], got {agent!r}")
+        if isinstance(t_drop, bool) or not np.isfinite(float(t_drop)):
+            raise ConfigError(f"dropouts[{i}]: t_s must be a finite time in s, got {t_drop!r}")
+        out.append((int(agent), float(t_drop)))
+    agents = [a for a, _ in out]
+    if len(set(agents)) != len(agents):
+        raise ConfigError(f"dropouts: each agent may drop out once, got agents {agents}")
+    out.sort(key=lambda d: d[1])
+    adj, lead = controller.graph.adjacency, controller.graph.leaders
+    alive = np.arange(n)
+    for agent, t_drop in out:
+        alive = alive[alive != agent]
+        if alive.size == 0:
+            raise ConfigError(f"dropouts: agent {agent} at t = {t_drop:g} s would be the last to "
+                              f"drop out; expected at least one agent to remain")
+        left = CommunicationGraph(adj[np.ix_(alive, alive)], lead[alive])
+        bad = left.unreachable()
+        if bad.size:
+            leaders = alive[left.leaders].tolist()
+            raise ConfigError(
+                f"dropouts: after agent {agent} drops out at t = {t_drop:g} s, agents "
+                f"{alive[bad].tolist()} have no directed path from a leader (leaders left: "
+                f"{leaders}); expected the remaining graph to keep a spanning tree rooted at a "
+                f"leader, so that the formation can carry on")
+    return out
+
+
+def drop_due(dropouts: list[tuple[int, float]], t: float, agents: np.ndarray,
+             controller: FormationController, fleet: FleetState
+             ) -> tuple[list[int], FormationController, FleetState, np.ndarray]:
+    """The agents whose dropout time has come at ``t`` leave (``controller.drop_agent``); the
+    rest keep their offsets, gains and estimates. ``agents`` (n_a,) are the original indices of
+    the fleet's rows. Returns (dropped agents, controller, fleet, agents); ``dropouts`` loses the
+    applied entries."""
+    dropped = []
+    while dropouts and dropouts[0][1] <= t:
+        agent, _ = dropouts.pop(0)
+        row = int(np.flatnonzero(agents == agent)[0])
+        controller, fleet = controller.drop_agent(fleet, row)
+        agents = np.delete(agents, row)
+        dropped.append(agent)
+    return dropped, controller, fleet, agents
+
+
+def _frozen(a, dtype=float) -> np.ndarray:
+    arr = np.array(a, dtype=dtype)
+    arr.setflags(write=False)
+    return arr
 
 
 def _rel_std_ok(cov: np.ndarray, s: np.ndarray, threshold: float) -> bool:
@@ -382,6 +528,7 @@ def mission(
     heading: float = 0.0,
     t_start: float = 0.0,
     substeps: int = 10,
+    dropouts=None,
 ) -> MissionLog:
     """Run the closed loop of Section 6.1 / Fig. 6.1 for ``n_steps`` sampling steps.
 
@@ -400,7 +547,9 @@ def mission(
     n_steps : number of sampling steps (each agent takes one sample per step), >= 1.
     rng : numpy Generator for the measurement noise.
     estimator : an :class:`optsample.estimation.Estimator` built once by the caller (shared
-        by many missions), or None to build one for ``model`` and ``noise_std``.
+        by many missions), or None to build one for ``model`` and ``noise_std``. Anything with
+        ``fit(q, y, theta0) -> Estimate`` will do; with ``wind="measured"`` it must also have a
+        ``wind`` attribute (the loop fits through a copy carrying the measured wind).
     fit : :class:`FitPolicy` (defaults: p = 10, warm starts only).
     wind : (2,) known wind for the model in m/s; ``"measured"`` to use the mean wind measured at
         the agents over the latest step; None for zero wind.
@@ -412,6 +561,12 @@ def mission(
     substeps : controller steps per sampling step (control period ``Ts / substeps``). The
         feedback (4.8)/(5.6) is held constant over a control period, so the period must be short
         beside ``1 / alpha`` and the turning time, or the discrete loop oscillates.
+    dropouts : sequence of ``(agent, t_s)`` or None. Agent ``agent`` (index in the starting fleet)
+        drops out before the first sample at or after ``t_s`` s: it no longer samples and its
+        communication edges go; the others keep their offsets and carry on
+        (:meth:`~optsample.robots.FormationController.drop_agent`). Checked before the first step
+        (:func:`check_dropouts`): a drop that leaves an agent without a directed path from a leader
+        is a ConfigError. Planners keep planning with the formation they were built with.
 
     Returns
     -------
@@ -419,29 +574,29 @@ def mission(
 
     Raises
     ------
-    ConfigError on bad arguments (a start outside the region, Ts <= 0, n_steps < 1, ...).
+    ConfigError on bad arguments (a start outside the region, Ts <= 0, n_steps < 1, a dropout that
+    cuts the graph, ``wind="measured"`` with an estimator without ``wind``, ...), also when an
+    estimator or global start raises it. A solver's failure (``success=False`` or
+    :class:`~optsample.errors.SolverError`) does not raise: the fit is logged and the previous
+    estimate kept. Any other exception from the estimator or the planner propagates.
     """
     wall0 = time.perf_counter()
     fit = fit or FitPolicy()
-    theta_hat = model.check_theta(theta0, name="theta0")
-    theta_prior = theta_hat.copy()
-    p = model.n_params
+    theta0 = model.check_theta(theta0, name="theta0")
     if not (np.isfinite(noise_std) and noise_std > 0):
         raise ConfigError(f"noise_std must be > 0, got {noise_std}")
     if not (np.isfinite(Ts) and Ts > 0):
         raise ConfigError(f"Ts must be > 0, got {Ts}")
     if int(n_steps) != n_steps or n_steps < 1:
         raise ConfigError(f"n_steps must be an integer >= 1, got {n_steps}")
-    n_steps = int(n_steps)
     if int(substeps) != substeps or substeps < 1:
         raise ConfigError(f"substeps must be an integer >= 1, got {substeps}")
-    substeps = int(substeps)
-    dt_c = Ts / substeps
+    n_steps, substeps, hd = int(n_steps), int(substeps), float(heading)
     chi = np.asarray(start, dtype=float).reshape(-1)
     if chi.shape != (2,) or not np.isfinite(chi).all():
         raise ConfigError(f"start must be a finite (2,) position, got {start!r}")
     if region is not None and not region_contains(
-            region, controller.formation.positions(chi, heading)).all():
+            region, controller.formation.positions(chi, hd)).all():
         raise ConfigError(f"start {chi.tolist()} puts the formation outside the region")
     measured_wind = isinstance(wind, str)
     if measured_wind and wind != "measured":
@@ -451,204 +606,67 @@ def mission(
         raise ConfigError(f"wind must be a finite (2,) array, got {wind!r}")
     if estimator is None:
         estimator = est.Estimator(model, wind=wind_model, noise_std=noise_std)
+    if measured_wind and not hasattr(estimator, "wind"):
+        raise ConfigError(f"wind='measured' needs an estimator with a 'wind' attribute (such as "
+                          f"optsample.estimation.Estimator), got {type(estimator).__name__}")
+    pending = check_dropouts(dropouts, controller)
     if hasattr(planner, "reset"):
         planner.reset()
 
-    n = controller.n_agents
-    fleet = controller.initial_state(chi, heading, t_start)
-    hd = float(heading)
-
-    # logs
-    ts, poses, vcs, sensors, refs = [], [], [], [], []
-    vel_cmd, vel_app, vs, oms, sats, modes, targets, terr, projected = ([] for _ in range(9))
-    s_step: list[np.ndarray] = []
-    s_agent: list[np.ndarray] = []
-    winds, thetas, logdets, trusted_log, fit_times, plan_times = ([] for _ in range(6))
-    fits: list[FitRecord] = []
-
-    estimate = None
-    trusted = False
-    detected = fit.detect_sigma == 0
-    n_untrusted_fits = 0
-    scale = np.asarray(est.parameter_scale(model, theta_hat), dtype=float)
-    F = np.zeros((p, p))  # FIM of the samples so far at theta_hat
-    q_all = np.zeros((0, 3))
-    y_all = np.zeros(0)
+    fleet = controller.initial_state(chi, hd, t_start)
+    agents = np.arange(controller.n_agents)
+    belief = Belief.prior(model, theta0, wind_model, detected=fit.detect_sigma == 0)
+    rec = MissionRecorder(controller.n_agents)
+    steps, agent_ids = [], []
 
     for k in range(n_steps):
         t = t_start + k * Ts
+        if pending:
+            dropped, controller, fleet, agents = drop_due(pending, t, agents, controller, fleet)
+            for agent in dropped:
+                rec.dropout(agent, k)
         xy = controller.sensor_positions(fleet)
-        ts.append(t)
-        poses.append(fleet.poses)
-        vcs.append(fleet.vc_estimates)
-        sensors.append(xy)
-        refs.append(chi.copy())
+        rec.state(t, fleet.poses, fleet.vc_estimates, xy, chi, agents)
 
         # 1. sample
-        c_meas = measure(field, xy, t, noise_std, rng)
-        w_meas = np.asarray(field.wind(xy, t), dtype=float).reshape(n, 2)
-        q_new = np.column_stack([xy, np.full(n, t)])
-        s_step.append(np.full(n, k))
-        s_agent.append(np.arange(n))
-        winds.append(w_meas)
-        q_all = np.vstack([q_all, q_new])
-        y_all = np.concatenate([y_all, c_meas])
-        if measured_wind:
-            wind_model = w_meas.mean(axis=0)
-        F = F + est.fisher_information(model, q_new, theta_hat, noise_std=noise_std,
-                                        wind=wind_model)
+        sample = take_sample(field, xy, t, noise_std, rng)
+        belief.add(sample, model, noise_std, measured_wind=measured_wind,
+                   detect_level=fit.detect_sigma * noise_std)
+        steps.append(np.full(len(agents), k))
+        agent_ids.append(agents)
 
-        # 2. fit every p-th sample
-        t_fit = 0.0
-        if not detected and np.any(c_meas > fit.detect_sigma * noise_std):
-            detected = True
-        if detected and (k + 1) % fit.every == 0 and len(y_all) >= fit.min_samples:
-            tf0 = time.perf_counter()
-            use_global = (not trusted) and n_untrusted_fits % fit.global_every == 0
-            n_untrusted_fits = 0 if trusted else n_untrusted_fits + 1
-            record, new_est = _fit_step(est, model, estimator, fit, q_all, y_all, theta_hat,
-                                        theta_prior, use_global, wind_model, noise_std, k, t,
-                                        measured_wind)
-            t_fit = time.perf_counter() - tf0
-            record = _replace_time(record, t_fit)
-            fits.append(record)
-            if record.accepted:
-                estimate = new_est
-                theta_hat = np.asarray(new_est.theta, dtype=float).copy()
-                scale = np.asarray(est.parameter_scale(model, theta_hat), dtype=float)
-                F = est.fisher_information(model, q_all, theta_hat, noise_std=noise_std,
-                                          wind=wind_model)
-            trusted = record.trusted
-        fit_times.append(t_fit)
-        thetas.append(theta_hat.copy())
-        ld = est.logdet_spd(est.scale_fim(F, scale))[0]
-        logdets.append(ld)
-        trusted_log.append(trusted)
+        # 2. fit, every p-th sample
+        t_fit = fit_step(model, estimator, fit, belief, rec, step=k, t=t, noise_std=noise_std,
+                         measured_wind=measured_wind)
+        ld = belief.logdet()
 
         # 3. plan
         ctx = PlanContext(
             t=t, step=k, centre=chi.copy(), heading=hd, fleet=fleet, sensor_xy=xy,
-            q=q_all, y=y_all, theta_hat=theta_hat.copy(), estimate=estimate, fim=F.copy(),
-            wind_at_agents=w_meas, concentration_at_agents=c_meas, region=region,
-            trusted=trusted, logdet_fim=ld, wind_model=wind_model.copy())
-        tp0 = time.perf_counter()
-        decision = planner.plan(ctx)
-        plan_times.append(time.perf_counter() - tp0)
-        v_cmd = np.asarray(decision.velocity, dtype=float).reshape(-1)
-        if v_cmd.shape != (2,) or not np.isfinite(v_cmd).all():
-            # a planner bug, not user input: stop rather than fly somewhere undefined
-            raise RuntimeError(f"planner {planner.name!r} returned velocity {decision.velocity!r}")
-        modes.append(str(decision.mode))
-        targets.append(np.full(2, np.nan) if decision.target is None
-                       else np.asarray(decision.target, dtype=float).reshape(2))
+            q=belief.q, y=belief.y, theta_hat=belief.theta_hat.copy(), estimate=belief.estimate,
+            fim=belief.F.copy(), wind_at_agents=sample.wind, concentration_at_agents=sample.y,
+            region=region, trusted=belief.trusted, logdet_fim=ld, wind_model=belief.wind.copy())
+        decision, v_cmd, t_plan = plan_step(planner, ctx)
 
         # 4. move the centre, projected into the region
-        chi_next, was_projected = _project_centre(controller, region, chi, chi + Ts * v_cmd, hd)
+        chi_next, was_projected = move_centre(controller, region, chi, chi + Ts * v_cmd, hd)
         v_applied = (chi_next - chi) / Ts
-        vel_cmd.append(v_cmd)
-        vel_app.append(v_applied)
-        projected.append(was_projected)
 
-        # 5. consensus + feedback linearisation move the unicycles
-        qdot_d = np.array([v_applied[0], v_applied[1], 0.0])
-        sat = np.zeros(n, dtype=bool)
-        for j in range(substeps):
-            c_j = chi + (j * dt_c) * v_applied
-            fleet, info = controller.step(fleet, np.array([c_j[0], c_j[1], hd]), qdot_d, dt_c)
-            sat |= np.asarray(info.saturated, dtype=bool)
-        vs.append(info.v)
-        oms.append(info.omega)
-        sats.append(sat)
-        terr.append(info.tracking_error)
+        # 5. the formation follows
+        fleet, info, sat = move_fleet(controller, fleet, chi, v_applied, hd, Ts, substeps)
+
+        # 6. record
+        rec.step(agents=agents, wind=sample.wind, theta_hat=belief.theta_hat, logdet_fim=ld,
+                 trusted=belief.trusted, fit_time_s=t_fit, decision=decision, plan_time_s=t_plan,
+                 velocity=v_cmd, velocity_applied=v_applied, projected=was_projected, v=info.v,
+                 omega=info.omega, saturated=sat, tracking_error=info.tracking_error)
         chi = chi_next
 
-    # final state
-    ts.append(t_start + n_steps * Ts)
-    poses.append(fleet.poses)
-    vcs.append(fleet.vc_estimates)
-    sensors.append(controller.sensor_positions(fleet))
-    refs.append(chi.copy())
-
-    return MissionLog(
-        param_names=tuple(model.param_names),
-        planner=str(getattr(planner, "name", type(planner).__name__)),
-        t=_frozen(ts), poses=_frozen(poses), vc_estimates=_frozen(vcs),
-        sensor_xy=_frozen(sensors), reference=_frozen(refs),
-        reference_heading=_frozen(np.full(n_steps + 1, hd)),
-        velocity=_frozen(vel_cmd), velocity_applied=_frozen(vel_app), v=_frozen(vs),
-        omega=_frozen(oms), saturated=_frozen(sats, bool), modes=tuple(modes),
-        targets=_frozen(targets), tracking_error=_frozen(terr), projected=_frozen(projected, bool),
-        q=_frozen(q_all), y=_frozen(y_all),
-        sample_step=_frozen(np.concatenate(s_step), int),
-        sample_agent=_frozen(np.concatenate(s_agent), int), wind=_frozen(winds),
-        theta_hat=_frozen(thetas), logdet_fim=_frozen(logdets), trusted=_frozen(trusted_log, bool),
-        fits=tuple(fits), fit_time_s=_frozen(fit_times), plan_time_s=_frozen(plan_times),
-        wall_time_s=time.perf_counter() - wall0,
-        theta0=_frozen(model.check_theta(theta0, name="theta0")), final_estimate=estimate)
-
-
-def _replace_time(record: FitRecord, seconds: float) -> FitRecord:
-    from dataclasses import replace
-
-    return replace(record, wall_time_s=float(seconds))
-
-
-def _fit_step(est, model, estimator, policy: FitPolicy, q, y, theta_hat, theta_prior, use_global,
-              wind_model, noise_std, k, t, measured_wind):
-    """One fit of (6.1): warm start, plus a global start while not trusted. Never raises for a
-    solver failure; returns (FitRecord, accepted Estimate or None)."""
-    attempts = []
-    messages = []
-    starts = [("warm", theta_hat)]
-    if policy.global_start is not None and use_global:
-        try:
-            # The search takes every parameter but (x0, y0, t0, C0) from its reference: the prior,
-            # not the current estimate, which may sit in a degenerate basin (e.g. Dyy -> 0 after
-            # a fit to the plume's edge) that the search is meant to escape.
-            g = est.global_start(model, q, y, theta_ref=theta_prior, wind=wind_model,
-                                 noise_std=noise_std, **dict(policy.global_start))
-            starts.append(("global", np.asarray(g, dtype=float)))
-        except Exception as exc:  # noqa: BLE001 - a failed search is logged, the mission goes on
-            messages.append(f"global start failed: {exc}")
-    fitter = estimator
-    if measured_wind:
-        # The wind is an input of the Estimator's graphs (it reads ``self.wind`` at each fit), so a
-        # shallow copy with the new wind reuses the graphs; a fitter without a ``wind`` attribute
-        # falls back to optsample.estimation.fit (which builds its graphs per call).
-        if hasattr(estimator, "wind"):
-            fitter = copy.copy(estimator)
-            fitter.wind = np.asarray(wind_model, dtype=float).copy()
-        else:
-            fitter = None
-    for label, theta_start in starts:
-        try:
-            if fitter is None:
-                e = est.fit(model, q, y, theta_start, wind=wind_model, noise_std=noise_std)
-            else:
-                e = fitter.fit(q, y, theta_start)
-        except Exception as exc:  # noqa: BLE001 - DESIGN.md: a failing solver does not end a mission
-            messages.append(f"{label}: {type(exc).__name__}: {exc}")
-            continue
-        # An estimate whose covariance is infinite is one the data cannot identify (noise
-        # fitted while the plume is out of sight): keep the previous estimate instead.
-        ok = (bool(e.success) and model.is_admissible(np.asarray(e.theta))
-              and bool(np.all(np.isfinite(np.asarray(e.covariance)))))
-        messages.append(f"{label}: {e.message}" if ok or not e.success
-                        else f"{label}: {e.message} (rejected: not identifiable)")
-        if ok:
-            attempts.append((float(e.cost), label, e))
-    p = model.n_params
-    if not attempts:
-        return FitRecord(step=k, t=t, n_samples=len(y), theta=np.full(p, np.nan),
-                         covariance=np.full((p, p), np.nan), success=False, accepted=False,
-                         trusted=False, message="; ".join(messages), start="", n_iter=0,
-                         cost=math.nan, wall_time_s=0.0), None
-    attempts.sort(key=lambda a: a[0])
-    cost, label, e = attempts[0]
-    cov = np.asarray(e.covariance, dtype=float)
-    new_scale = np.asarray(est.parameter_scale(model, np.asarray(e.theta)), dtype=float)
-    is_trusted = _rel_std_ok(cov, new_scale, policy.trust_rel_std)
-    return FitRecord(step=k, t=t, n_samples=len(y), theta=_frozen(e.theta),
-                     covariance=_frozen(cov), success=True, accepted=True, trusted=is_trusted,
-                     message="; ".join(messages), start=label, n_iter=int(e.n_iter), cost=cost,
-                     wall_time_s=0.0), e
+    rec.state(t_start + n_steps * Ts, fleet.poses, fleet.vc_estimates,
+              controller.sensor_positions(fleet), chi, agents)
+    return rec.finish(
+        param_names=model.param_names,
+        planner=str(getattr(planner, "name", type(planner).__name__)), heading=hd,
+        q=belief.q, y=belief.y, sample_step=np.concatenate(steps),
+        sample_agent=np.concatenate(agent_ids), theta0=theta0,
+        wall_time_s=time.perf_counter() - wall0, final_estimate=belief.estimate)

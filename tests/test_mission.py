@@ -10,7 +10,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from optsample.errors import ConfigError
+from optsample.errors import ConfigError, SolverError
 from optsample.estimation import Estimate, Estimator
 from optsample.mission import FitPolicy, MissionLog, PlanDecision, mission, region_contains
 from optsample.models import plume_model
@@ -41,18 +41,21 @@ class Constant:
 
 
 class StubEstimator:
-    """Returns a fixed estimate; fails (success False) on the calls listed in ``fail``; raises on
-    the calls listed in ``boom``."""
+    """Returns a fixed estimate; fails (success False) on the calls listed in ``fail``; raises
+    SolverError on the calls listed in ``boom`` and ``bug`` (default RuntimeError, a bug) on those
+    in ``bugs``."""
 
-    def __init__(self, theta, fail=(), boom=()):
+    def __init__(self, theta, fail=(), boom=(), bugs=(), bug=RuntimeError):
         self.theta = np.asarray(theta, dtype=float)
-        self.fail, self.boom = set(fail), set(boom)
+        self.fail, self.boom, self.bugs, self.bug = set(fail), set(boom), set(bugs), bug
         self.calls = 0
 
     def fit(self, q, y, theta0):
         self.calls += 1
         if self.calls in self.boom:
-            raise RuntimeError("solver blew up")
+            raise SolverError("solver blew up")
+        if self.calls in self.bugs:
+            raise self.bug("a bug in the estimator")
         ok = self.calls not in self.fail
         theta = self.theta * (1 + 1e-3 * self.calls)  # each success gives a new value
         cov = np.eye(7) * 1e-6 * theta**2
@@ -127,14 +130,16 @@ def test_fits_run_every_p_samples_and_are_logged():
 
 def test_failed_fit_keeps_previous_estimate_and_is_logged():
     """Oracle: specification (issue 4, DESIGN.md), checked with a stub estimator that fails on
-    chosen calls: a solver that fails (or raises) inside the loop does not end the mission; the
-    previous estimate is kept and the failure is logged."""
+    chosen calls: a solver that fails (or raises SolverError) inside the loop does not end the
+    mission; the previous estimate is kept and the failure is logged with its status."""
     est = StubEstimator(TRUTH, fail={2}, boom={3})
     log = _run(n_steps=45, estimator=est, fit=FitPolicy(every=10))
     ok, failed, raised, ok2 = log.fits
     assert ok.success and ok.accepted
     assert not failed.success and not failed.accepted and "no convergence" in failed.message
     assert not raised.success and "solver blew up" in raised.message
+    assert [f.status for f in log.fits] == ["accepted", "failed", "error", "accepted"]
+    assert log.status_counts()["fit_status_counts"] == {"accepted": 2, "error": 1, "failed": 1}
     np.testing.assert_array_equal(log.theta_hat[29], ok.theta)  # kept over both failures
     assert ok2.success and not np.allclose(log.theta_hat[-1], ok.theta)
     assert log.n_fits_failed == 2
@@ -171,6 +176,15 @@ def test_detection_gate_skips_fits_on_noise():
                fit=FitPolicy(every=5, detect_sigma=5.0))
     assert log.fits == ()
     assert np.all(log.y < 5 * 0.1)
+
+
+@pytest.mark.parametrize("bug", [RuntimeError, ValueError, ConfigError, ZeroDivisionError])
+def test_estimator_errors_other_than_solver_failures_raise(bug):
+    """Oracle: specification (failures surface): only SolverError and success=False are solver
+    failures; a ConfigError (bad input) or any other exception (a bug) in the estimator ends the
+    mission instead of becoming a "failed fit"."""
+    with pytest.raises(bug, match="a bug in the estimator"):
+        _run(n_steps=25, estimator=StubEstimator(TRUTH, bugs={2}, bug=bug), fit=FitPolicy(every=10))
 
 
 @pytest.mark.parametrize("kwargs, match", [
