@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from optsample.errors import ConfigError
+from optsample.errors import ConfigError, DataError, SolverError
 from optsample.estimation import Estimate, Estimator, Prior, fisher_information, fit
 from optsample.models import plume_model
 from optsample.world.analytic import ImpulsePlumeField
@@ -121,7 +121,8 @@ def test_nonfinite_samples_are_dropped_counted_and_warned(model, data):
 
 
 def test_too_few_samples_is_a_config_error(model, data):
-    """Oracle: error path. 6 finite samples for 7 parameters: ConfigError naming the count."""
+    """Oracle: error path. 6 samples for 7 parameters: ConfigError naming the count (bad input);
+    9 samples of which 3 are NaN: DataError (a condition of the data, not a ConfigError)."""
     q, y = data
     with pytest.raises(ConfigError, match="at least 7 finite samples .* got 6"):
         fit(model, q[:6], y[:6], _start(), noise_std=NOISE)
@@ -129,8 +130,9 @@ def test_too_few_samples_is_a_config_error(model, data):
     y2[:3] = np.nan
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        with pytest.raises(ConfigError, match="got 6"):
+        with pytest.raises(DataError, match="got 6") as info:
             fit(model, q[:9], y2, _start(), noise_std=NOISE)
+    assert isinstance(info.value, SolverError) and not isinstance(info.value, ConfigError)
 
 
 @pytest.mark.parametrize("method", ["gauss-newton", "levenberg-marquardt"])

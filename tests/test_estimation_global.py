@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from optsample.errors import ConfigError
+from optsample.errors import ConfigError, DataError
 from optsample.estimation import fit, global_start
 from optsample.models import plume_model
 from optsample.world.analytic import ImpulsePlumeField
@@ -74,7 +74,8 @@ def test_global_start_bad_input(model, data):
     kw = dict(theta_ref=PRIOR, noise_std=NOISE, x_range=(0, 150), y_range=(0, 150))
     with pytest.raises(ConfigError, match="t0_range must be finite with low <= high"):
         global_start(model, q, y, t0_range=(100, 0), **kw)
-    with pytest.raises(ConfigError, match="lies after the first sample that sees the plume"):
+    # a range the data rule out is a run-time condition (DataError, exit 1), not bad input
+    with pytest.raises(DataError, match="lies after the first sample that sees the plume"):
         global_start(model, q, y, t0_range=(2000, 3000), **kw)
     with pytest.raises(ConfigError, match="n_xy must be an integer >= 2"):
         global_start(model, q, y, t0_range=(0, 100), n_xy=1, **kw)

@@ -23,7 +23,8 @@ positive definite, so every iterate is admissible.
     with the Gauss–Newton Hessian (``hessian="gauss-newton"``, default) or the exact Hessian of
     the Lagrangian (``hessian="exact"``). Silent. Positive diagonal entries of D are bounds
     (IPOPT keeps bounds, not general constraints, feasible at every iterate), the leading minors
-    constraints; only ``Solve_Succeeded`` counts as success. Less robust than the trust-region
+    constraints; only ``Solve_Succeeded`` counts as success (``Solved_To_Acceptable_Level`` is an
+    unconverged stop, the rule of :mod:`optsample.solver_status`). Less robust than the trust-region
     methods from a poor start: on the 3-D model with the Gauss–Newton Hessian it was seen to
     wander off (it then reports failure).
 
@@ -50,10 +51,11 @@ from collections.abc import Mapping
 import casadi as ca
 import numpy as np
 
-from optsample.errors import ConfigError
+from optsample.errors import ConfigError, DataError
 from optsample.estimation.fisher import crlb, noise_weights, parameter_scale
 from optsample.estimation.prior import Prior
 from optsample.estimation.result import Estimate
+from optsample.solver_status import converged as solve_converged
 
 __all__ = ["METHODS", "Estimator", "fit", "t0_upper_bound"]
 
@@ -523,7 +525,11 @@ class Estimator:
         Raises
         ------
         ConfigError
-            Bad shapes, an inadmissible ``theta0``, or fewer finite samples than parameters.
+            Bad shapes, an inadmissible ``theta0``, or fewer samples than parameters.
+        DataError
+            Fewer finite samples than parameters once the non-finite ones are dropped, or t0
+            bounds that end before the first sample that sees the plume (conditions of the data,
+            a :class:`~optsample.errors.SolverError`).
         """
         m = self.model
         p = m.n_params
@@ -543,8 +549,11 @@ class Estimator:
         sig = sig[keep] if sig.ndim else np.full(y.size, float(sig))
         n = y.size
         if n < p:
-            raise ConfigError(f"fit needs at least {p} finite samples (one per parameter "
-                              f"{list(m.param_names)}), got {n}")
+            # fewer rows than parameters is bad input; too few left after dropping non-finite
+            # samples is a condition of the data (optsample.errors)
+            err = ConfigError if keep.size < p else DataError
+            raise err(f"fit needs at least {p} finite samples (one per parameter "
+                      f"{list(m.param_names)}), got {n}")
         theta0 = m.check_theta(theta0, name="theta0")
         s = self.scale if self.scale is not None else parameter_scale(m, theta0)
         lo, hi = self.lower.copy(), self.upper.copy()
@@ -552,8 +561,8 @@ class Estimator:
             it0 = m.param_names.index("t0")
             hi[it0] = min(hi[it0], t0_upper_bound(q, y, sig, threshold=self.plume_threshold))
             if not lo[it0] < hi[it0]:
-                raise ConfigError(f"bounds for t0 ({lo[it0]}, {self.upper[it0]}) leave no release time "
-                                  f"before the first sample that sees the plume (t0 <= {hi[it0]:g})")
+                raise DataError(f"bounds for t0 ({lo[it0]}, {self.upper[it0]}) leave no release time "
+                                f"before the first sample that sees the plume (t0 <= {hi[it0]:g})")
         theta_start = np.clip(theta0, lo, hi)
         if not m.is_admissible(theta_start):
             raise ConfigError(f"theta0 clipped into the bounds is not admissible: {theta_start.tolist()}")
@@ -720,9 +729,9 @@ class Estimator:
         stats = solver.stats()
         z = np.asarray(sol["x"]).reshape(-1)
         msg = str(stats.get("return_status", ""))
-        # "Solved_To_Acceptable_Level" is IPOPT's lax fallback (dual infeasibility up to 1e10):
-        # on the 3-D model it was seen at a cost 1e4 times the minimum, so it counts as failure
-        ok = bool(stats.get("success", False)) and msg == "Solve_Succeeded"
+        # one rule for every solve (optsample.solver_status): "Solved_To_Acceptable_Level" is an
+        # unconverged stop, a failed fit with the status in the message
+        ok = solve_converged(stats)
         if not self.model.is_admissible(z * s):
             return z0, int(stats.get("iter_count", 0)), False, f"ipopt ended inadmissible ({msg})"
         return z, int(stats.get("iter_count", 0)), ok, msg

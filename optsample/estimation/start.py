@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from optsample.errors import ConfigError
+from optsample.errors import ConfigError, DataError
 from optsample.estimation.fisher import noise_weights
 from optsample.estimation.nls import t0_upper_bound
 
@@ -85,6 +85,14 @@ def global_start(model, q, y, *, theta_ref, wind=None, noise_std, x_range, y_ran
     -------
     (p,) array
         ``theta_ref`` with ``x0``, ``y0``, ``t0`` and the amount replaced by the best grid point.
+
+    Raises
+    ------
+    ConfigError
+        Bad arguments (ranges, grid sizes, a model without the parameters, no samples).
+    DataError
+        No finite sample, or a ``t0_range`` that starts after the first sample that sees the
+        plume (conditions of the data, a :class:`~optsample.errors.SolverError`).
     """
     names = model.param_names
     need = [k for k in ("x0", "y0", "t0") if k not in names]
@@ -101,7 +109,9 @@ def global_start(model, q, y, *, theta_ref, wind=None, noise_std, x_range, y_ran
     keep = np.isfinite(y) & np.all(np.isfinite(q), axis=1)
     q, y, w = q[keep], y[keep], w_all[keep]
     if y.size == 0:
-        raise ConfigError("global_start needs at least one finite sample, got none")
+        # no samples at all is bad input; none finite among them is a condition of the data
+        raise (ConfigError if keep.size == 0 else DataError)(
+            "global_start needs at least one finite sample, got none")
     for name, val in (("n_xy", n_xy), ("n_t0", n_t0)):
         if not (isinstance(val, int | np.integer) and val >= 2):
             raise ConfigError(f"{name} must be an integer >= 2, got {val!r}")
@@ -110,8 +120,8 @@ def global_start(model, q, y, *, theta_ref, wind=None, noise_std, x_range, y_ran
     xr, yr, tr = _range("x_range", x_range), _range("y_range", y_range), _range("t0_range", t0_range)
     t_hi = min(tr[1], t0_upper_bound(q, y, 1.0 / np.sqrt(w), threshold=plume_threshold))
     if t_hi < tr[0]:
-        raise ConfigError(f"t0_range {tr} lies after the first sample that sees the plume "
-                          f"(t0 must be <= {t_hi:g})")
+        raise DataError(f"t0_range {tr} lies after the first sample that sees the plume "
+                        f"(t0 must be <= {t_hi:g})")
     tr = (tr[0], t_hi)
     wind = model._wind_array(wind)
     ix, iy, it, il = (names.index(k) for k in ("x0", "y0", "t0", lin))

@@ -134,7 +134,11 @@ VM); ``jit=True`` cut a solve at N = 10 from 97 to 38 ms but took 6 minutes to c
 
 When a solve fails (no convergence and no strict feasible improvement over its start, or an
 exception), the planner takes the ``fallback`` planner's step (the greedy ascent (6.5)-(6.6) by
-default) and says so in ``PlanDecision.info`` (``fallback: True``, ``solver_status``).
+default) and says so in ``PlanDecision.info`` (``fallback: True``, ``solver_status`` and
+``fallback_reason``: the failed solve's status or the exception); the mission keeps them per step
+(``MissionLog.plan_status``, ``plan_fallback``, ``plan_fallback_reason``). Ipopt's
+``Solved_To_Acceptable_Level`` is not convergence (:mod:`optsample.solver_status`): such a plan is
+used only as a feasible improvement over its start.
 """
 
 from __future__ import annotations
@@ -156,6 +160,7 @@ from optsample.estimation import (
 from optsample.mission import PlanContext, PlanDecision
 from optsample.robots.formation import Formation
 from optsample.robots.unicycle import unicycle_step, unicycle_step_numpy, unicycle_step_rk4
+from optsample.solver_status import converged as solve_converged
 
 __all__ = ["HorizonPlanner", "HorizonSolution", "NoFlyZone", "gauss_newton_logdet_hessian",
            "rectangle_bounds"]
@@ -784,9 +789,11 @@ class HorizonPlanner:
             except RuntimeError:  # casadi 3.8 sqpmethod: stats() can fail after an eigen-clip solve
                 stats = {"return_status": "unknown (no solver stats)", "success": False}
             status = str(stats.get("return_status", ""))
-            # casadi 3.8.2 sqpmethod can end with return_status "Solve_Succeeded" (its KKT test
-            # passed) but success False (unified status unknown) after an eigen-* convexification
-            converged = bool(stats.get("success", False)) or status == "Solve_Succeeded"
+            # one rule for every solve (optsample.solver_status): Ipopt's
+            # "Solved_To_Acceptable_Level" is an unconverged stop, used below only as a feasible
+            # improvement like any other; sqpmethod's "Solve_Succeeded" with success False
+            # (casadi 3.8.2 after an eigen-* convexification) has converged
+            converged = solve_converged(stats)
             n_iter = int(stats.get("iter_count", stats.get("n_iter", -1)))
         elapsed = time.perf_counter() - tic
         u = np.clip(u, lbx, ubx)  # solvers may overshoot bounds by their tolerance
@@ -941,8 +948,8 @@ class HorizonPlanner:
         else:
             self._u_prev = np.zeros(2)
         info = dict(dec.info)
-        info.update({"fallback": True, "solver_status": status, "plan_time_s": plan_time,
-                     "fallback_mode": dec.mode})
+        info.update({"fallback": True, "solver_status": status, "fallback_reason": status,
+                     "plan_time_s": plan_time, "fallback_mode": dec.mode})
         return PlanDecision(velocity=velocity, mode=dec.mode, target=dec.target, info=info)
 
     def rollout(self, state, controls) -> np.ndarray:
