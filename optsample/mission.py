@@ -430,49 +430,54 @@ def move_fleet(controller: FormationController, fleet: FleetState, chi: np.ndarr
     return fleet, info, sat
 
 
-def check_dropouts(dropouts, controller: FormationController) -> list[tuple[int, float]]:
+def check_dropouts(dropouts, graph: CommunicationGraph, *, name: str = "dropouts"
+                   ) -> list[tuple[int, float]]:
     """The dropouts ``[(agent, t_s), ...]`` sorted by time, checked against the graph.
 
     An agent drops out before the first sample at or after ``t_s``; indices are those of the fleet
     at the start. Whether the formation can carry on is known in advance (the graph and the list
-    are given), so it is checked here: after every drop, every remaining agent must still have a
-    directed path from a leader (a spanning tree rooted at a leader, what (4.1) needs to converge
-    to the reference). Raises ConfigError otherwise, naming the agents cut off.
+    are given), so it is checked here, before the mission: after every drop, every remaining agent
+    must still have a directed path from a leader (a spanning tree rooted at a leader, which the
+    consensus (4.1) needs to converge to the reference). Raises ConfigError otherwise, naming the
+    agents cut off; ``name`` is the field named in the messages.
     """
     if dropouts is None:
         return []
-    n = controller.n_agents
+    n = graph.n_agents
+    if isinstance(dropouts, (str, bytes)) or not hasattr(dropouts, "__iter__"):
+        raise ConfigError(f"{name} must be a list of [agent, t_s] pairs, got {dropouts!r}")
     out: list[tuple[int, float]] = []
     for i, d in enumerate(dropouts):
         try:
             agent, t_drop = d
         except (TypeError, ValueError):
-            raise ConfigError(f"dropouts[{i}] must be a pair [agent, t_s], got {d!r}") from None
-        if isinstance(agent, bool) or int(agent) != agent or not 0 <= int(agent) < n:
-            raise ConfigError(f"dropouts[{i}]: agent must be an integer in [0, {n - 1}], got {agent!r}")
-        if isinstance(t_drop, bool) or not np.isfinite(float(t_drop)):
-            raise ConfigError(f"dropouts[{i}]: t_s must be a finite time in s, got {t_drop!r}")
+            raise ConfigError(f"{name}[{i}] must be a pair [agent, t_s], got {d!r}") from None
+        if not (isinstance(agent, int | np.integer) and not isinstance(agent, bool)
+                and 0 <= agent < n):
+            raise ConfigError(f"{name}[{i}]: agent must be an integer in [0, {n - 1}], got {agent!r}")
+        if not (isinstance(t_drop, int | float | np.number) and not isinstance(t_drop, bool)
+                and np.isfinite(t_drop)):
+            raise ConfigError(f"{name}[{i}]: t_s must be a finite time in s, got {t_drop!r}")
         out.append((int(agent), float(t_drop)))
     agents = [a for a, _ in out]
     if len(set(agents)) != len(agents):
-        raise ConfigError(f"dropouts: each agent may drop out once, got agents {agents}")
+        raise ConfigError(f"{name}: each agent may drop out once, got agents {agents}")
     out.sort(key=lambda d: d[1])
-    adj, lead = controller.graph.adjacency, controller.graph.leaders
+    adj, lead = graph.adjacency, graph.leaders
     alive = np.arange(n)
     for agent, t_drop in out:
         alive = alive[alive != agent]
         if alive.size == 0:
-            raise ConfigError(f"dropouts: agent {agent} at t = {t_drop:g} s would be the last to "
+            raise ConfigError(f"{name}: agent {agent} at t = {t_drop:g} s would be the last to "
                               f"drop out; expected at least one agent to remain")
         left = CommunicationGraph(adj[np.ix_(alive, alive)], lead[alive])
         bad = left.unreachable()
         if bad.size:
-            leaders = alive[left.leaders].tolist()
             raise ConfigError(
-                f"dropouts: after agent {agent} drops out at t = {t_drop:g} s, agents "
+                f"{name}: after agent {agent} drops out at t = {t_drop:g} s, agents "
                 f"{alive[bad].tolist()} have no directed path from a leader (leaders left: "
-                f"{leaders}); expected the remaining graph to keep a spanning tree rooted at a "
-                f"leader, so that the formation can carry on")
+                f"{alive[left.leaders].tolist()}); expected the remaining graph to keep a spanning "
+                f"tree rooted at a leader, so that the formation can carry on")
     return out
 
 
@@ -609,7 +614,7 @@ def mission(
     if measured_wind and not hasattr(estimator, "wind"):
         raise ConfigError(f"wind='measured' needs an estimator with a 'wind' attribute (such as "
                           f"optsample.estimation.Estimator), got {type(estimator).__name__}")
-    pending = check_dropouts(dropouts, controller)
+    pending = check_dropouts(dropouts, controller.graph)
     if hasattr(planner, "reset"):
         planner.reset()
 

@@ -176,17 +176,16 @@ class MissionLog:
     def status_counts(self) -> dict[str, Any]:
         """Counts of the planner's and the fits' statuses, plain values for ``results.json``.
 
-        Returns a dict with ``n_plan_fallbacks`` (int), ``plan_mode_counts`` ({mode: steps}),
-        ``plan_status_counts`` ({solver status: steps}, steps without a solver status left out),
-        ``plan_fallback_reasons`` ({reason: steps}) and ``fit_status_counts`` ({status: fits},
-        see :data:`FIT_STATUSES`); every dict sorted by key.
+        Returns a dict with ``n_plan_fallbacks`` (int), ``plan_status_counts`` ({solver status:
+        steps}, steps without a solver status left out), ``plan_fallback_reasons`` ({reason:
+        steps}) and ``fit_status_counts`` ({status: fits}, see :data:`FIT_STATUSES`); every dict
+        sorted by key. (The modes are counted by the studies that need them.)
         """
         def counts(values) -> dict[str, int]:
             return {k: int(v) for k, v in sorted(Counter(values).items())}
 
         return {
             "n_plan_fallbacks": self.n_plan_fallbacks,
-            "plan_mode_counts": counts(self.modes),
             "plan_status_counts": counts(s for s in self.plan_status if s),
             "plan_fallback_reasons": counts(r for r, f in zip(self.plan_fallback_reason,
                                                               self.plan_fallback) if f),

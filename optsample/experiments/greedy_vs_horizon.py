@@ -245,6 +245,7 @@ def run_one(task: dict) -> dict:
         "plan_time_p95_s": float(np.percentile(plan_t[own], 95)) if own.any() else None,
         "converged": bool(log.converged), "n_fits_failed": int(log.n_fits_failed),
         "n_samples": int(log.n_samples), "wall_time_s": time.perf_counter() - t_wall,
+        **log.status_counts(),  # the planner's and the fits' statuses, fallback reasons
         "_curves": {"t": t - t[0], "logdet_truth": ld_truth, "max_rel_error": rel.max(axis=1),
                     "plan_time": plan_t[own]},
         "_path": {"centre": np.asarray(log.reference), "sensors": np.asarray(log.sensor_xy),

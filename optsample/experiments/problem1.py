@@ -81,7 +81,8 @@ def defaults() -> dict:
         "region": {"x_min": 0.0, "y_min": 0.0, "x_max": 160.0, "y_max": 160.0},
         "starts": [[20.0, 20.0], [120.0, 20.0], [20.0, 120.0]],
         "measurement": {"noise_std": 0.1},
-        "mission": {"steps": 1000, "Ts": 1.0, "t_start": 0.0, "substeps": 5, "heading": 0.0},
+        "mission": {"steps": 1000, "Ts": 1.0, "t_start": 0.0, "substeps": 5, "heading": 0.0,
+                    "dropouts": []},
         "formation": {"shape": "square", "size": 6.0, "n_agents": 4, "graph": "ring"},
         "controller": {"gamma": 1.0, "alpha": 1.0, "k": 0.5, "d": 0.5, "v_max": 2.0,
                        "omega_max": 3.0},
@@ -196,10 +197,22 @@ def validate(cfg: dict) -> None:
         if not region.contains(pos).all():
             raise ConfigError(f"starts[{i}] = {list(xy)} puts the formation outside the region "
                               f"[{r['x_min']}, {r['x_max']}] x [{r['y_min']}, {r['y_max']}]")
+    _check_dropouts(cfg)
     for name in PARAMS:
         v = cfg["targets"][name]
         if not (isinstance(v, int | float) and v > 0):
             raise ConfigError(f"targets.{name} must be > 0, got {v!r}")
+
+
+def _check_dropouts(cfg: dict) -> None:
+    """``mission.dropouts``: a list of ``[agent, t_s]``; every drop must leave each remaining agent
+    a directed path from a leader (:func:`optsample.mission.check_dropouts`)."""
+    from optsample.mission import check_dropouts
+    from optsample.robots import CommunicationGraph
+
+    n = _formation(cfg).n_agents
+    graph = getattr(CommunicationGraph, cfg["formation"]["graph"])(n)
+    check_dropouts(cfg["mission"].get("dropouts") or [], graph, name="mission.dropouts")
 
 
 def quick(cfg: dict) -> dict:
@@ -332,7 +345,8 @@ def simulate(cfg: dict, strategy: str, start, seed: int, builder=None):
                   theta0=_theta(cfg, "prior"), noise_std=b["noise_std"], Ts=b["Ts"],
                   n_steps=int(ms["steps"]), rng=rng, estimator=b["estimator"], fit=b["policy"],
                   wind=b["wind"], region=b["region"], heading=ms["heading"],
-                  t_start=ms["t_start"], substeps=int(ms["substeps"]))
+                  t_start=ms["t_start"], substeps=int(ms["substeps"]),
+                  dropouts=ms.get("dropouts") or None)
     return b, log
 
 
@@ -385,6 +399,8 @@ def run_one(task: dict) -> dict:
         "fit_time_s": float(np.sum(log.fit_time_s)),
         "plan_time_s": float(np.sum(log.plan_time_s)),
         "wall_time_s": time.perf_counter() - t0,
+        # the planner's and the fits' statuses (MissionLog.status_counts)
+        **log.status_counts(),
     }
     if task.get("keep_log"):
         rec["log"] = log

@@ -419,6 +419,7 @@ def run_one(task: dict) -> dict:
         "sensor_samples_in_walls": entered, "centre_steps_in_no_fly": no_fly_hits,
         "mode_counts": {mo: int(sum(1 for x in log.modes if x == mo)) for mo in sorted(set(log.modes))},
         "wall_time_s": wall,
+        **log.status_counts(),  # the planner's and the fits' statuses
     }
     if task.get("out"):
         path = Path(task["out"]) / f"log_{strategy}_start{task['start_index']}_seed{task['seed']}.npz"
