@@ -1,7 +1,12 @@
-"""An on-disk cache of computed fields (``.npz``) keyed by a hash of their configuration.
+"""An on-disk cache of computed fields (``.npz``) keyed by a hash of their configuration and of the
+code that computes them.
 
 A study computes the flow and plume of a room once; every later run (and every worker process) with
-the same configuration loads it. The directory is ``$OPTSAMPLE_CACHE`` if set, else
+the same configuration and the same numerics loads it. The key is ``(kind, version, cfg)``: ``cfg``
+is everything the field depends on (the resolved room), ``version`` the numerics' version; use
+:func:`source_version` of the modules that compute the field, so that any change of their source
+(or of the numpy / scipy versions) gives a new key and a recomputation, with no version to bump by
+hand. The directory is ``$OPTSAMPLE_CACHE`` if set, else
 ``.optsample_cache`` in the current working directory (ignored by git). Files are written to a
 temporary name and renamed, so concurrent workers never read a half-written file; a file that
 cannot be read, or whose stored configuration differs from the requested one, is recomputed.
@@ -10,6 +15,7 @@ cannot be read, or whose stored configuration differs from the requested one, is
 from __future__ import annotations
 
 import hashlib
+import importlib
 import json
 import os
 import tempfile
@@ -20,7 +26,7 @@ import numpy as np
 
 from optsample.errors import ConfigError
 
-__all__ = ["cache_dir", "config_key", "load_or_compute", "ENV_VAR"]
+__all__ = ["cache_dir", "config_key", "load_or_compute", "source_version", "ENV_VAR"]
 
 ENV_VAR = "OPTSAMPLE_CACHE"
 
@@ -58,6 +64,33 @@ def _canonical(cfg: Mapping) -> str:
     return json.dumps(norm(cfg), sort_keys=True, default=default, separators=(",", ":"))
 
 
+def source_version(modules, *, libraries=("numpy", "scipy")) -> str:
+    """A 16-hex-digit version of the numerics: a hash of the source files of ``modules`` (names of
+    importable modules, in the given order, line endings normalised) and of the ``libraries``'
+    version strings.
+
+    Any edit of those files (a comment included: the key errs on the side of recomputing) or an
+    upgrade of the libraries changes it. Raises ConfigError when a module's source cannot be read
+    (e.g. an installation without ``.py`` files): a cache that cannot see its code must not be
+    trusted.
+    """
+    h = hashlib.sha256()
+    for name in modules:
+        mod = importlib.import_module(name)
+        path = getattr(mod, "__file__", None)
+        try:
+            text = Path(path).read_bytes() if path and str(path).endswith(".py") else None
+        except OSError:
+            text = None
+        if text is None:
+            raise ConfigError(f"cache version: cannot read the source of module {name!r} "
+                              f"(file {path!r}); expected a .py file")
+        h.update(name.encode() + b"\0" + text.replace(b"\r\n", b"\n") + b"\0")
+    for lib in libraries:
+        h.update(f"{lib}={importlib.import_module(lib).__version__}\0".encode())
+    return h.hexdigest()[:16]
+
+
 def config_key(kind: str, cfg: Mapping, version: str) -> str:
     """A 20-hex-digit key of ``(kind, version, cfg)``; equal configurations give equal keys."""
     text = f"{kind}|{version}|{_canonical(cfg)}"
@@ -83,7 +116,8 @@ def load_or_compute(
         The configuration the arrays depend on (hashed into the key).
     compute : callable returning a mapping name -> array
     version : str
-        The computing code's version; bump it when the numerics change so old files are ignored.
+        The computing code's version, e.g. :func:`source_version` of its modules; a file stored
+        under another version is ignored (and replaced).
     directory : path, optional
         See :func:`cache_dir`.
     use_cache : bool

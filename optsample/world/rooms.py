@@ -65,6 +65,7 @@ also accepts a short form for study files:
 from __future__ import annotations
 
 import copy
+import functools
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -72,7 +73,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.world.cache import load_or_compute
+from optsample.world.cache import load_or_compute, source_version
 from optsample.world.flow import SCHEMES, FlowProblem, Inlet, Outlet, boundary_segment, solve_flow
 from optsample.world.occupancy import OccupancyGrid
 from optsample.world.region import Region, rectangle_polygon
@@ -80,13 +81,25 @@ from optsample.world.room_field import RoomField
 from optsample.world.transport import LIMITERS, inlet_inflow, transport
 
 __all__ = ["room_defaults", "validate_room", "room_geometry", "flow_problem", "compute_room",
-           "room_field", "resolve_room", "build_room", "BuiltRoom", "CACHE_VERSION", "QUICK_T_END"]
+           "room_field", "resolve_room", "build_room", "BuiltRoom", "NUMERICS_MODULES", "cache_version",
+           "QUICK_T_END"]
 
 #: ``t_end`` (s) of a room in its ``quick`` form.
 QUICK_T_END = 900.0
 
-#: Bump when the numerics change, so cached fields of older code are recomputed.
-CACHE_VERSION = "room-1"
+#: The modules whose code determines a room's cached arrays (geometry, flow, transport): the cache
+#: key's numerics version is a hash of their source (:func:`cache_version`). A test checks that
+#: every optsample module they import is listed.
+NUMERICS_MODULES = ("optsample.world.rooms", "optsample.world.flow", "optsample.world.transport",
+                    "optsample.world.occupancy", "optsample.world.region")
+
+
+@functools.cache
+def cache_version() -> str:
+    """The numerics' version in a room's cache key: ``"room-"`` and a hash of the source of
+    :data:`NUMERICS_MODULES` and of the numpy and scipy versions
+    (:func:`optsample.world.cache.source_version`); computed once per process."""
+    return "room-" + source_version(NUMERICS_MODULES)
 
 _ROOM1 = {
     "name": "room1",
@@ -301,7 +314,7 @@ def room_field(cfg: Mapping, *, cache_dir=None, use_cache: bool = True) -> RoomF
             boundary_segment(grid, _point(item["p0"], "p0"), _point(item["p1"], "p1"),
                              f"room.{group}[{k}]", min_cells=2)
     arrays, hit = load_or_compute("room", dict(cfg), lambda: compute_room(cfg),
-                                  version=CACHE_VERSION, directory=cache_dir, use_cache=use_cache)
+                                  version=cache_version(), directory=cache_dir, use_cache=use_cache)
     info = {k: float(arrays[k]) for k in ("flow_seconds", "transport_seconds", "picard_iterations",
                                           "divergence", "dt", "n_steps")}
     info["cache_hit"] = bool(hit)
