@@ -8,7 +8,7 @@ Agents that drop out (``mission(..., dropouts=...)``) keep their column in every
 it holds NaN (poses, sensors, controls, errors) or False (saturation) from the step they drop, and
 ``MissionLog.active`` says who was there.
 
-Statuses (see ``docs/`` on failures): every fit has a :attr:`FitRecord.status` and every step the
+Statuses: every fit has a :attr:`FitRecord.status` and every step the
 planner's mode, solver status, iterations and, when it fell back, the reason;
 :meth:`MissionLog.status_counts` counts them for a study's ``results.json``.
 """
