@@ -622,7 +622,6 @@ def mission(
     agents = np.arange(controller.n_agents)
     belief = Belief.prior(model, theta0, wind_model, detected=fit.detect_sigma == 0)
     rec = MissionRecorder(controller.n_agents)
-    steps, agent_ids = [], []
 
     for k in range(n_steps):
         t = t_start + k * Ts
@@ -637,8 +636,6 @@ def mission(
         sample = take_sample(field, xy, t, noise_std, rng)
         belief.add(sample, model, noise_std, measured_wind=measured_wind,
                    detect_level=fit.detect_sigma * noise_std)
-        steps.append(np.full(len(agents), k))
-        agent_ids.append(agents)
 
         # 2. fit, every p-th sample
         t_fit = fit_step(model, estimator, fit, belief, rec, step=k, t=t, noise_std=noise_std,
@@ -672,6 +669,5 @@ def mission(
     return rec.finish(
         param_names=model.param_names,
         planner=str(getattr(planner, "name", type(planner).__name__)), heading=hd,
-        q=belief.q, y=belief.y, sample_step=np.concatenate(steps),
-        sample_agent=np.concatenate(agent_ids), theta0=theta0,
+        q=belief.q, y=belief.y, theta0=theta0,
         wall_time_s=time.perf_counter() - wall0, final_estimate=belief.estimate)

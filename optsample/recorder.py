@@ -272,7 +272,8 @@ class MissionRecorder:
     def step(self, *, agents, wind, theta_hat, logdet_fim: float, trusted: bool, fit_time_s: float,
              decision, plan_time_s: float, velocity, velocity_applied, projected: bool, v, omega,
              saturated, tracking_error) -> None:
-        """One step's sample wind (n_a, 2), belief, planner decision and motion."""
+        """One step: the ``agents`` (n_a,) that sampled (original indices), the wind (n_a, 2) they
+        read, the belief after the fit, the planner's decision and the motion."""
         info = decision.info or {}
         fallback = bool(info.get("fallback", False))
         status = str(info.get("solver_status", "") or "")
@@ -295,8 +296,11 @@ class MissionRecorder:
         })
 
     # ---- the log ------------------------------------------------------------------------------
-    def finish(self, *, param_names, planner: str, heading: float, q, y, sample_step, sample_agent,
-               theta0, wall_time_s: float, final_estimate) -> MissionLog:
+    def finish(self, *, param_names, planner: str, heading: float, q, y, theta0,
+               wall_time_s: float, final_estimate) -> MissionLog:
+        """The frozen log. ``q`` (N, 3) and ``y`` (N,) are the samples in step order, each step's
+        rows in the order of its ``agents`` (so the sample's step and agent follow from the
+        steps)."""
         n = self.n
         st, sp = self._states, self._steps
         m = len(sp)
@@ -310,6 +314,10 @@ class MissionRecorder:
         def col(key):
             return [s[key] for s in sp]
 
+        sample_step = np.concatenate([np.full(len(s["agents"]), k) for k, s in enumerate(sp)])
+        sample_agent = np.concatenate([s["agents"] for s in sp])
+        if len(sample_step) != len(y):
+            raise ValueError(f"{len(y)} samples recorded for {len(sample_step)} agent-steps")
         active = np.zeros((len(st), n), dtype=bool)
         for k, s in enumerate(st):
             active[k, s[5]] = True

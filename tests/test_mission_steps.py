@@ -262,9 +262,10 @@ def test_recorder_builds_the_log_and_counts_statuses():
                       n_iter=0, cost=np.nan, wall_time_s=0.0, status="failed"))
     rec.state(2.0, z, z, np.zeros((2, 2)), [0.0, 0.0], agents)
     log = rec.finish(param_names=MODEL.param_names, planner="p", heading=0.0, q=np.zeros((4, 3)),
-                     y=np.zeros(4), sample_step=[0, 0, 1, 1], sample_agent=[0, 1, 0, 1],
-                     theta0=PRIOR, wall_time_s=0.0, final_estimate=None)
+                     y=np.zeros(4), theta0=PRIOR, wall_time_s=0.0, final_estimate=None)
     assert log.poses.shape == (3, 2, 3) and log.velocity.shape == (2, 2)
+    np.testing.assert_array_equal(log.sample_step, [0, 0, 1, 1])
+    np.testing.assert_array_equal(log.sample_agent, [0, 1, 0, 1])
     assert log.plan_status == ("Solve_Succeeded", "Infeasible_Problem_Detected")
     np.testing.assert_array_equal(log.plan_iterations, [7, -1])
     np.testing.assert_array_equal(log.plan_fallback, [False, True])
