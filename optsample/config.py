@@ -1,26 +1,65 @@
-"""Study configuration: YAML in and out, strict keys, typed defaults, dotted overrides.
+"""Study configuration: one declared schema per experiment, YAML in and out, dotted overrides.
 
-This is the only module of optsample that imports ``yaml``. A study's configuration is a nested dict
-resolved against the experiment's defaults (:func:`resolve`): every key must exist in the defaults
-(an unknown key is an error that suggests the closest valid one), and every value must have the type
-of its default. The experiment then checks the meaning of the values (``validate``).
+This is the only module of optsample that imports ``yaml``.
 
-Type rules, by the type of the default value:
+Declaring an experiment's schema
+--------------------------------
+An experiment module (``optsample.experiments.<kind>``) declares its keys once, as a nested dict
+``SCHEMA`` whose sections are dicts and whose leaves are :class:`Field`\ s::
 
-* ``float``: an int or a float (a bool is refused); stored as float;
+    from optsample.config import Field, Renamed, defaults_of, validate_config
+
+    SCHEMA = {
+        "seed": Field(0, ge=0, doc="base of every run's noise seed"),
+        "mission": {
+            "steps": Field(1000, ge=1, doc="samples per agent"),
+            "Ts": Field(1.0, gt=0, unit="s", doc="sampling time"),
+            "dt": Renamed("mission.Ts"),          # an old name: refused, the new one suggested
+        },
+        "solver": Field("ipopt", choices=("ipopt", "sqpmethod"), doc="NLP solver"),
+        "starts": Field([[20.0, 20.0]], min_length=1, doc="virtual-centre starts, m",
+                        items=Field([0.0, 0.0], length=2, items=Field(0.0), expect="[x, y] in m")),
+        "room": Field({}, doc="free-form mapping, checked by the room builder"),
+    }
+
+    def _starts_inside(cfg): ...                  # cross-field rules only, one small function each
+
+    CHECKS = (_starts_inside,)
+
+    def defaults() -> dict:
+        return defaults_of(SCHEMA)
+
+    def validate(cfg: dict) -> None:
+        validate_config(SCHEMA, cfg, CHECKS)
+
+The default of each field is the single source of that value: a study file sets only what differs,
+each with its reason in a comment. Every field carries a one-line ``doc`` (what it is, or why the
+default). :func:`resolve` merges a study into the schema (strict keys: an unknown key is an error
+suggesting the closest valid one, or the new name of a :class:`Renamed` key; types coerced) and
+:func:`validate_config` checks every field's type, range, choices and list shape, then runs the
+experiment's cross-field ``checks``. Each error is one :class:`~optsample.errors.ConfigError` line
+naming the key, the value and what was expected.
+
+Type rules, by ``Field.type`` (inferred from the default when not given):
+
+* ``float``: an int or a float (a bool is refused); stored as float; finite unless ``finite=False``;
 * ``int``: an int (a bool, or a float, is refused);
 * ``bool``, ``str``: exactly that type;
-* ``list``: any list (the experiment checks its entries);
-* ``dict`` with keys: a nested section, resolved recursively;
-* an empty ``dict``: a free-form mapping, taken as given;
-* ``None``: anything.
+* ``list``: a list; ``length``/``min_length``/``unique`` and ``items`` (a Field each entry obeys);
+* ``dict``: a free-form mapping, taken as given (a section with keys is a nested dict instead);
+* a default of ``None`` with no type: anything; ``nullable=True``: ``None`` or the type.
+
+Ranges: ``gt``, ``ge``, ``lt``, ``le`` (numbers); ``choices`` (any type, the closest suggested).
+A plain value in place of a Field (``{"steps": 10}``) is ``Field(10)``: type only.
 """
 
 from __future__ import annotations
 
 import copy
 import difflib
-from collections.abc import Iterable, Mapping
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,10 +67,230 @@ import yaml
 
 from optsample.errors import ConfigError
 
-__all__ = ["load_yaml", "loads_yaml", "dump_yaml", "parse_override", "resolve", "get", "flat_keys"]
+__all__ = ["Field", "Renamed", "defaults_of", "validate_config", "describe", "load_yaml",
+           "loads_yaml", "dump_yaml", "parse_override", "resolve", "get", "flat_keys"]
 
-#: Keys every study may have on top of its experiment's defaults.
-COMMON_KEYS = {"kind": None, "name": None, "description": ""}
+
+@dataclass(frozen=True)
+class Field:
+    """One key of an experiment's schema: its default, type, allowed values and a one-line doc.
+
+    Parameters
+    ----------
+    default : any
+        The value when the study does not set it (copied, never shared).
+    doc : str
+        One line: what the key is, or why its default (shown by :func:`describe`).
+    type : type, optional
+        ``float``, ``int``, ``bool``, ``str``, ``list`` or ``dict``; inferred from ``default``.
+    gt, ge, lt, le : float, optional
+        Bounds on a number (strict ``gt``/``lt``, inclusive ``ge``/``le``).
+    choices : tuple, optional
+        The allowed values.
+    nullable : bool
+        ``None`` (YAML ``null``) is also allowed.
+    finite : bool
+        For numbers: refuse NaN and infinities (default).
+    unit : str
+        Unit named in messages (``"s"``, ``"m"``).
+    items : Field, optional
+        For lists: the field every entry must satisfy (named ``key[i]`` in messages).
+    length, min_length : int, optional
+        For lists: the exact or the least number of entries.
+    unique : bool
+        For lists: no entry repeated.
+    expect : str
+        What was expected, in words, replacing the generated text of range and list messages
+        (``"[x, y] in m"``).
+    """
+
+    default: Any
+    doc: str = ""
+    type: type | None = None
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+    choices: tuple | None = None
+    nullable: bool = False
+    finite: bool = True
+    unit: str = ""
+    items: Field | None = None
+    length: int | None = None
+    min_length: int | None = None
+    unique: bool = False
+    expect: str = ""
+
+    @property
+    def kind(self) -> type | None:
+        """The value type: ``type`` if given, else the default's (None: anything)."""
+        if self.type is not None:
+            return self.type
+        d = self.default
+        if d is None:
+            return None
+        for t in (bool, int, float, str, dict):
+            if isinstance(d, t):
+                return t
+        if isinstance(d, (list, tuple)):
+            return list
+        return None
+
+    def coerce(self, value: Any, dotted: str) -> Any:
+        """The value with this field's type (an int becomes a float for a float field)."""
+        if value is None and (self.nullable or self.default is None):
+            return None
+        return _coerce_type(self.kind, value, dotted)
+
+    def check(self, value: Any, dotted: str) -> None:
+        """Type, range, choices and list shape of ``value``; ConfigError naming ``dotted``."""
+        if value is None and (self.nullable or (self.default is None and self.type is None)):
+            return
+        kind = self.kind
+        _coerce_type(kind, value, dotted)
+        if self.choices is not None and value not in self.choices:
+            raise ConfigError(f"{dotted} must be {_one_of(self.choices)}, got {value!r}"
+                              + _closest(value, self.choices))
+        if kind in (int, float) and not isinstance(value, bool):
+            self._check_number(value, dotted)
+        if kind is list:
+            self._check_list(value, dotted)
+
+    def _bounds_text(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        parts = [f"{op} {_num(v)}{unit}" for op, v in
+                 ((">", self.gt), (">=", self.ge), ("<", self.lt), ("<=", self.le)) if v is not None]
+        return " and ".join(parts)
+
+    def _check_number(self, value, dotted: str) -> None:
+        bounds = self._bounds_text()
+        if self.finite and not math.isfinite(value):
+            what = self.expect or ("a finite number" + (f" {bounds}" if bounds else ""))
+            raise ConfigError(f"{dotted} must be {what}, got {value!r}")
+        ok = ((self.gt is None or value > self.gt) and (self.ge is None or value >= self.ge)
+              and (self.lt is None or value < self.lt) and (self.le is None or value <= self.le))
+        if not ok:
+            what = self.expect or (f"an integer {bounds}" if self.kind is int else bounds)
+            raise ConfigError(f"{dotted} must be {what}, got {value!r}")
+
+    def _check_list(self, value, dotted: str) -> None:
+        if self.length is not None and len(value) != self.length:
+            what = self.expect or f"a list of {self.length} entries"
+            raise ConfigError(f"{dotted} must be {what}, got {value!r}")
+        if self.min_length is not None and len(value) < self.min_length:
+            n = self.min_length
+            what = f"at least {n} entr{'y' if n == 1 else 'ies'}"
+            raise ConfigError(f"{dotted} must list {what}" + (f" ({self.expect})" if self.expect
+                                                                   else "") + f", got {value!r}")
+        if self.items is not None:
+            for i, item in enumerate(value):
+                try:
+                    self.items.check(item, f"{dotted}[{i}]")
+                except ConfigError:
+                    if self.expect and self.length is not None:
+                        raise ConfigError(f"{dotted} must be {self.expect}, got {value!r}") from None
+                    raise
+        if self.unique:
+            seen = [repr(v) for v in value]
+            if len(set(seen)) != len(seen):
+                raise ConfigError(f"{dotted} must not repeat an entry, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Renamed:
+    """A key that was renamed: refused as unknown, with ``new`` (a dotted key) suggested."""
+
+    new: str
+
+
+def _num(v: float) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _one_of(choices: tuple) -> str:
+    shown = [repr(c) for c in choices]
+    if len(shown) == 2:
+        return f"{shown[0]} or {shown[1]}"
+    return "one of " + ", ".join(shown)
+
+
+def _closest(value: Any, choices: tuple) -> str:
+    if not isinstance(value, str):
+        return ""
+    close = difflib.get_close_matches(value, [str(c) for c in choices], n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def _as_field(node: Any) -> Field:
+    return node if isinstance(node, Field) else Field(node)
+
+
+def _is_section(node: Any) -> bool:
+    return isinstance(node, dict) and bool(node)
+
+
+def defaults_of(schema: Mapping) -> dict:
+    """The nested dict of default values of a schema (fresh copies; renamed keys left out)."""
+    out = {}
+    for key, node in schema.items():
+        if isinstance(node, Renamed):
+            continue
+        if _is_section(node):
+            out[key] = defaults_of(node)
+        else:
+            out[key] = copy.deepcopy(_as_field(node).default)
+    return out
+
+
+def validate_config(schema: Mapping, cfg: Mapping, checks: Iterable[Callable[[dict], None]] = (),
+                    prefix: str = "") -> None:
+    """Check every field of ``schema`` in ``cfg``, then each cross-field check ``check(cfg)``.
+
+    Raises
+    ------
+    ConfigError
+        The first problem found: a missing key, or a value of the wrong type, out of range, not
+        among the choices or of the wrong list shape.
+    """
+    for key, node in schema.items():
+        if isinstance(node, Renamed):
+            continue
+        dotted = f"{prefix}{key}"
+        if key not in cfg:
+            raise ConfigError(f"configuration has no key {dotted!r}")
+        value = cfg[key]
+        if _is_section(node):
+            if not isinstance(value, Mapping):
+                raise ConfigError(f"{dotted} must be a mapping, got {value!r} ({_type_name(value)})")
+            validate_config(node, value, (), dotted + ".")
+        else:
+            _as_field(node).check(value, dotted)
+    for check in checks:
+        check(cfg)
+
+
+def describe(schema: Mapping, prefix: str = "") -> list[str]:
+    """One line per field, ``dotted.key: default  # doc``: the schema as a reader sees it."""
+    lines = []
+    for key, node in schema.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(node, Renamed):
+            lines.append(f"{dotted}: (renamed to {node.new})")
+        elif _is_section(node):
+            lines.extend(describe(node, dotted + "."))
+        else:
+            f = _as_field(node)
+            lines.append(f"{dotted}: {f.default!r}" + (f"  # {f.doc}" if f.doc else ""))
+    return lines
+
+
+#: Keys every study may have on top of its experiment's schema.
+COMMON_KEYS = {
+    "kind": Field(None, type=str, doc="the experiment: a key of optsample.study.KINDS"),
+    "name": Field(None, type=str, nullable=True,
+                  doc="the study's name (results/<name>); default: the file's name without .yaml"),
+    "description": Field("", doc="one line for the reader"),
+}
 
 
 def loads_yaml(text: str, source: str = "<string>") -> dict:
@@ -94,19 +353,25 @@ def parse_override(item: str) -> tuple[list[str], Any]:
     return key.split("."), value
 
 
-def flat_keys(defaults: Mapping, prefix: str = "") -> list[str]:
-    """All dotted keys of a defaults tree (sections and leaves)."""
+def flat_keys(schema: Mapping, prefix: str = "") -> list[str]:
+    """All dotted keys of a schema or a defaults tree (sections and leaves; renamed keys left out)."""
     out = []
-    for k, v in defaults.items():
+    for k, v in schema.items():
+        if isinstance(v, Renamed):
+            continue
         dotted = f"{prefix}{k}"
         out.append(dotted)
-        if isinstance(v, dict) and v:
+        if _is_section(v):
             out.extend(flat_keys(v, dotted + "."))
     return out
 
 
-def _suggest(key: str, dotted: str, candidates: Iterable[str], all_keys: list[str]) -> str:
-    close = difflib.get_close_matches(key, list(candidates), n=1, cutoff=0.5)
+def _suggest(key: str, dotted: str, section: Mapping, all_keys: list[str]) -> str:
+    node = section.get(key)
+    if isinstance(node, Renamed):
+        return f" (renamed); did you mean {node.new!r}?"
+    candidates = [k for k, v in section.items() if not isinstance(v, Renamed)]
+    close = difflib.get_close_matches(key, candidates, n=1, cutoff=0.5)
     if close:
         parent = dotted.rsplit(".", 1)[0] + "." if "." in dotted else ""
         return f"; did you mean {parent + close[0]!r}?"
@@ -121,50 +386,50 @@ def _type_name(value: Any) -> str:
             list: "a list", dict: "a mapping", type(None): "null"}.get(type(value), type(value).__name__)
 
 
-def _coerce(default: Any, value: Any, dotted: str) -> Any:
-    if default is None:
+def _coerce_type(kind: type | None, value: Any, dotted: str) -> Any:
+    if kind is None:
         return value
-    if isinstance(default, bool):
+    if kind is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{dotted} must be true or false, got {value!r}")
         return value
-    if isinstance(default, float):
+    if kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{dotted} must be a number, got {value!r} ({_type_name(value)})")
         return float(value)
-    if isinstance(default, int):
+    if kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{dotted} must be an integer, got {value!r} ({_type_name(value)})")
         return value
-    if isinstance(default, str):
+    if kind is str:
         if not isinstance(value, str):
             raise ConfigError(f"{dotted} must be a string, got {value!r} ({_type_name(value)})")
         return value
-    if isinstance(default, (list, tuple)):
-        if not isinstance(value, list):
+    if kind is list:
+        if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{dotted} must be a list, got {value!r} ({_type_name(value)})")
-        return value
-    if isinstance(default, dict):
-        if not isinstance(value, dict):
+        return list(value)
+    if kind is dict:
+        if not isinstance(value, Mapping):
             raise ConfigError(f"{dotted} must be a mapping, got {value!r} ({_type_name(value)})")
         return value
     return value
 
 
-def _merge(defaults: dict, user: Mapping, prefix: str, all_keys: list[str]) -> dict:
-    out = copy.deepcopy(defaults)
+def _merge(schema: Mapping, user: Mapping, prefix: str, all_keys: list[str]) -> dict:
+    out = defaults_of(schema)
     for key, value in user.items():
         key = str(key)
         dotted = f"{prefix}{key}"
-        if key not in defaults:
-            raise ConfigError(f"unknown key {dotted!r}" + _suggest(key, dotted, defaults, all_keys))
-        default = defaults[key]
-        if isinstance(default, dict) and default:
+        node = schema.get(key)
+        if key not in schema or isinstance(node, Renamed):
+            raise ConfigError(f"unknown key {dotted!r}" + _suggest(key, dotted, schema, all_keys))
+        if _is_section(node):
             if not isinstance(value, Mapping):
                 raise ConfigError(f"{dotted} must be a mapping, got {value!r} ({_type_name(value)})")
-            out[key] = _merge(default, value, dotted + ".", all_keys)
+            out[key] = _merge(node, value, dotted + ".", all_keys)
         else:
-            out[key] = _coerce(default, value, dotted)
+            out[key] = _as_field(node).coerce(value, dotted)
     return out
 
 
@@ -186,12 +451,13 @@ def _deep_update(base: dict, new: Mapping) -> dict:
 
 
 def resolve(defaults: Mapping, user: Mapping | None = None, overrides: Iterable[str] = ()) -> dict:
-    """The study's configuration: ``defaults`` updated by ``user`` and then by ``--set`` overrides.
+    """The study's configuration: the schema's defaults updated by ``user``, then by ``--set``.
 
     Parameters
     ----------
     defaults : mapping
-        The experiment's full schema with default values (see the module docstring for types).
+        The experiment's schema (nested sections of :class:`Field`), or a plain tree of default
+        values (each value ``v`` read as ``Field(v)``: its type only).
     user : mapping, optional
         The study file's content.
     overrides : iterable of str
@@ -205,9 +471,10 @@ def resolve(defaults: Mapping, user: Mapping | None = None, overrides: Iterable[
     Raises
     ------
     ConfigError
-        On an unknown key (with the closest valid key suggested) or a value of the wrong type.
+        On an unknown key (with the closest valid key, or a renamed key's new name, suggested) or
+        a value of the wrong type. Ranges and choices are :func:`validate_config`'s.
     """
-    schema = {**COMMON_KEYS, **copy.deepcopy(dict(defaults))}
+    schema = {**COMMON_KEYS, **dict(defaults)}
     all_keys = flat_keys(schema)
     merged_user: dict = dict(user or {})
     for item in overrides:
