@@ -5,7 +5,7 @@ This is the only module of optsample that imports ``yaml``.
 Declaring an experiment's schema
 --------------------------------
 An experiment module (``optsample.experiments.<kind>``) declares its keys once, as a nested dict
-``SCHEMA`` whose sections are dicts and whose leaves are :class:`Field`\ s::
+``SCHEMA`` whose sections are dicts and whose leaves are :class:`Field` objects::
 
     from optsample.config import Field, Renamed, defaults_of, validate_config
 

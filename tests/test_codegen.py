@@ -512,9 +512,9 @@ def test_other_models_export_and_agree(name, tmp_path):
 
 def test_logdet_fim_grad_matches_the_greedy_planner(built, model):
     """Oracle: the greedy planner's own CasADi function (``optsample.planning.greedy``,
-    ``greedy_dopt``: log det of ``S F_past S + F_next + ridge I`` and its gradient, built from
+    ``greedy_dopt``: log det of ``S F_past S + F_next + regularisation I`` and its gradient, built from
     ``fim_expression`` and ``logdet_expression`` by another author). With the offsets rotated by
-    the heading and ``fim_past = S F_past S + ridge I``, the C gives the same value and gradient
+    the heading and ``fim_past = S F_past S + regularisation I``, the C gives the same value and gradient
     at 100 random centres, to 1e-10 relative (two Cholesky variants, LL^T and LDL^T; the past
     FIMs here are well conditioned, cond < 1e8)."""
     greedy = pytest.importorskip("optsample.planning.greedy")
@@ -522,14 +522,14 @@ def test_logdet_fim_grad_matches_the_greedy_planner(built, model):
 
     lib = built["lib"]
     formation = Formation.polygon(4, 4.0)
-    ridge = 1e-6
+    regularisation = 1e-6
     rng = np.random.default_rng(8)
     worst = 0.0
     n_checked = 0
     for _ in range(100):
         th = np.ascontiguousarray(_random_theta(rng, 1)[0])
         sigma = rng.uniform(0.5, 2.0)
-        fn = greedy.greedy_function(model, formation, noise_std=sigma, ridge=ridge)
+        fn = greedy.greedy_function(model, formation, noise_std=sigma, regularisation=regularisation)
         t = th[6] + rng.uniform(50, 600)
         radius = np.sqrt(4 * th[0] * (t - th[6]))
         centre = th[4:6] + rng.normal(0, 0.7 * radius, 2)
@@ -537,7 +537,7 @@ def test_logdet_fim_grad_matches_the_greedy_planner(built, model):
         s = np.ascontiguousarray(parameter_scale(model, th))
         F_past = fisher_information(model, _informative_q(rng, 30, th), th, noise_std=sigma)
         F_past = F_past + np.diag(1.0 / s**2)  # unit prior in scaled parameters
-        Fs = scale_fim(F_past, s) + ridge * np.eye(7)
+        Fs = scale_fim(F_past, s) + regularisation * np.eye(7)
         Fs = np.ascontiguousarray(0.5 * (Fs + Fs.T))
         if np.linalg.cond(Fs) > 1e8:
             continue

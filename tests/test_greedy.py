@@ -17,7 +17,7 @@ from optsample.robots import CommunicationGraph, Formation, FormationController
 MODEL = plume_model("advection-diffusion-2d")
 THETA = np.array([0.07, 0.07, -0.01, 5.0e6, 80.0, 80.0, 30.0])
 SIGMA = 0.1
-RIDGE = 1e-6
+REGULARISATION = 1e-6
 
 
 def _past(rng, n=40):
@@ -28,11 +28,11 @@ def _past(rng, n=40):
 
 def _J_numpy(form, chi, heading, F_past, t):
     """Second implementation of the criterion: numpy FIM (6.2) of the formation's next samples,
-    scaled, plus the ridge, log det by Cholesky."""
+    scaled, plus the regularisation, log det by Cholesky."""
     q = np.column_stack([form.positions(np.asarray(chi, float), heading), np.full(form.n_agents, t)])
     F = F_past + fisher_information(MODEL, q, THETA, noise_std=SIGMA)
     s = parameter_scale(MODEL, THETA)
-    return logdet_spd(scale_fim(F, s) + RIDGE * np.eye(7))[0]
+    return logdet_spd(scale_fim(F, s) + REGULARISATION * np.eye(7))[0]
 
 
 @pytest.mark.parametrize("shape", ["square", "triangle", "line"])
@@ -44,7 +44,7 @@ def test_gradient_matches_central_differences(shape, point):
     form = {"square": Formation.square(6.0), "triangle": Formation.triangle(8.0),
             "line": Formation.line(3, 4.0)}[shape]
     planner = GreedyDOptimal(MODEL, form, noise_std=SIGMA, epsilon=1.0, v_sat=1.0, Ts=1.0,
-                             ridge=RIDGE)
+                             regularisation=REGULARISATION)
     F_past = _past(rng)
     chi = rng.uniform(60, 100, 2)
     heading = float(rng.uniform(-np.pi, np.pi))
@@ -86,7 +86,7 @@ def test_plan_is_saturated_gradient_and_ascends():
     form = Formation.square(6.0)
     for eps in (1e-4, 1e3):
         planner = GreedyDOptimal(MODEL, form, noise_std=SIGMA, epsilon=eps, v_sat=0.8, Ts=1.0,
-                                 ridge=RIDGE)
+                                 regularisation=REGULARISATION)
         chi = np.array([70.0, 85.0])
         d = planner.plan(_ctx(chi, F_past))
         _, g = planner.objective(chi, 0.0, THETA, F_past, 701.0)
@@ -117,7 +117,7 @@ def test_graph_is_built_once(monkeypatch):
 
 
 def test_singular_past_information_stays_finite():
-    """Property: with no information yet (F_past = 0, formation far from the plume) the ridge keeps
+    """Property: with no information yet (F_past = 0, formation far from the plume) the regularisation keeps
     J and its gradient finite, so the planner never returns NaN."""
     planner = GreedyDOptimal(MODEL, Formation.square(6.0), noise_std=SIGMA, epsilon=1.0,
                              v_sat=1.0, Ts=1.0)
@@ -125,10 +125,10 @@ def test_singular_past_information_stays_finite():
     assert np.all(np.isfinite(d.velocity))
 
 
-@pytest.mark.parametrize("key", ["epsilon", "v_sat", "noise_std", "Ts", "ridge"])
+@pytest.mark.parametrize("key", ["epsilon", "v_sat", "noise_std", "Ts", "regularisation"])
 def test_bad_gains_raise(key):
     """Oracle: specification (issue 4, house rules): a non-positive gain raises ConfigError naming it."""
-    kwargs = {"noise_std": SIGMA, "epsilon": 1.0, "v_sat": 1.0, "Ts": 1.0, "ridge": 1e-6}
+    kwargs = {"noise_std": SIGMA, "epsilon": 1.0, "v_sat": 1.0, "Ts": 1.0, "regularisation": 1e-6}
     kwargs[key] = 0.0
     with pytest.raises(ConfigError, match=key):
         GreedyDOptimal(MODEL, Formation.square(6.0), **kwargs)

@@ -161,7 +161,7 @@ def test_horizon_at_least_greedy(N):
     form = Formation.from_offsets([[3.0, 4.0], [3.0, -4.0], [-4.0, 0.0]])
     v_max = 1.0
     greedy = GreedyDOptimal(model=model, formation=form, noise_std=NOISE, epsilon=0.5,
-                            v_sat=v_max, Ts=TS, ridge=1e-6)
+                            v_sat=v_max, Ts=TS, regularisation=1e-6)
     hp = HorizonPlanner(model, form, horizon=N, Ts=TS, noise_std=NOISE, v_max=v_max,
                         omega_max=0.3, region=(0, 0, 160, 160), regularisation=1e-6)
     t = 800.0

@@ -10,8 +10,9 @@ horizon N (Problem 1's greedy planner is its fallback). The sweep is shared beca
 the source nothing but noise is measured and no D-optimal step at the a-priori estimate leads
 anywhere (THESIS_NOTES.md); the comparison is about what the planners do with an estimate.
 
-Every key of the problem1 study exists here with the same meaning (``--set`` works the same);
-the study file says which values differ from Problem 1's and why. Strategies share the noise:
+Every key of Problem 1's shared sections exists here with the same meaning and default (the
+same schema fields, ``--set`` works the same); the study file sets which values differ from
+Problem 1's and why. Strategies share the noise:
 the stream of a run depends on its seed and start only.
 
 Per run: the final relative error per parameter, log det of the FIM over time (of the samples so
@@ -47,16 +48,16 @@ horizon planner never fell back to the greedy step.
 from __future__ import annotations
 
 import copy
-import math
 import time
 from pathlib import Path
 
 import numpy as np
 
+from optsample.config import Field, defaults_of, validate_config
 from optsample.errors import ConfigError
 from optsample.experiments import problem1
 
-__all__ = ["defaults", "validate", "quick", "run", "summary", "run_one", "build", "strategies",
+__all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "run_one", "build", "strategies",
            "PARAMS"]
 
 PARAMS = problem1.PARAMS
@@ -68,23 +69,48 @@ SHARED = ("seed", "plume", "region", "starts", "measurement", "mission", "format
 # ----------------------------------------------------------------------------------------------
 # configuration
 # ----------------------------------------------------------------------------------------------
+#: This study's schema: Problem 1's sections in :data:`SHARED` (the same fields, defaults and
+#: reasons) plus its own keys. studies/greedy_vs_horizon.yaml sets what differs.
+SCHEMA = {
+    **{k: problem1.SCHEMA[k] for k in SHARED},
+    "seeds": Field(20, ge=1, doc="noise seeds per start (>= 20 seeds x 3 starts); run k uses "
+                                 "seed + k"),
+    "horizon": {  # optsample.planning.horizon.HorizonPlanner, after the same sweep
+        "v_max": Field(1.0, gt=0.0, unit="m/s", doc="centre speed limit: greedy's v_sat, so "
+                                                     "neither is faster"),
+        "omega_max": Field(0.2, gt=0.0, unit="rad/s", doc="centre turn rate: turning radius 5 m "
+                                                           "at 1 m/s"),
+        "effort_weight": Field(1.0e-3, ge=0.0, doc="rho of the effort term: only breaks ties "
+                                                   "where information is flat"),
+        "regularisation": Field(1.0e-6, gt=0.0, doc="delta added to the scaled FIM: greedy's "
+                                                    "regularisation, the same criterion"),
+        "solver": Field("ipopt", choices=("ipopt", "sqpmethod"),
+                        doc="sqpmethod+qrqp is the C-exportable option (slower here, see the "
+                            "bench)"),
+        "max_iter": Field(100, ge=1, doc="iteration limit per solve; warm-started solves need "
+                                         "~10-30"),
+        "margin_m": Field(1.0, ge=0.0, unit="m", doc="clearance of the formation from the "
+                                                      "region's edge"),
+        "accel_max": Field(None, type=float, nullable=True, gt=0.0, unit="m/s^2",
+                           doc="no acceleration limit (null): the formation controller has none "
+                               "either"),
+        "omega_accel_max": Field(None, type=float, nullable=True, gt=0.0, unit="rad/s^2",
+                                 doc="no turn-rate acceleration limit (null), as accel_max"),
+        "discretisation": Field("exact", choices=("exact", "rk4"),
+                                doc="exact constant-input unicycle step (5.1)"),
+    },
+    "horizons": Field([5, 10, 20], unique=True, items=Field(1, ge=1),
+                      doc="the horizons N compared with the greedy step"),
+    "tolerance_rel": Field(0.05, gt=0.0, doc="time until every parameter is within 5 % of the "
+                                             "truth"),
+    "figures": Field(True, doc="log det and error bands; the first seed's trajectories per start"),
+    "logs": Field(True, doc="the first seed's mission logs (.npz)"),
+}
+
+
 def defaults() -> dict:
-    """Problem 1's schema (the sections in :data:`SHARED`) plus this study's own keys."""
-    p1 = problem1.defaults()
-    out = {"kind": "greedy_vs_horizon", "name": "greedy_vs_horizon"}
-    out.update({k: copy.deepcopy(p1[k]) for k in SHARED})
-    out.update({
-        "seeds": 20,
-        "horizon": {"v_max": 1.0, "omega_max": 0.2, "effort_weight": 1.0e-3,
-                    "regularisation": 1.0e-6, "solver": "ipopt", "max_iter": 100,
-                    "margin_m": 1.0, "accel_max": None, "omega_accel_max": None,
-                    "discretisation": "exact"},
-        "horizons": [5, 10, 20],
-        "tolerance_rel": 0.05,
-        "figures": True,
-        "logs": True,
-    })
-    return out
+    """Every key of a greedy_vs_horizon study with its default (:data:`SCHEMA`'s)."""
+    return defaults_of(SCHEMA)
 
 
 def _problem1_cfg(cfg: dict) -> dict:
@@ -94,46 +120,21 @@ def _problem1_cfg(cfg: dict) -> dict:
     return p1
 
 
-def _positive(cfg: dict, dotted: str) -> None:
-    node = cfg
-    for k in dotted.split("."):
-        node = node[k]
-    if isinstance(node, bool) or not (isinstance(node, (int, float)) and math.isfinite(node)
-                                      and node > 0):
-        raise ConfigError(f"{dotted} must be a finite number > 0, got {node!r}")
+def _check_problem1(cfg: dict) -> None:
+    """Problem 1's cross-field rules on the shared sections (det D, region, starts inside)."""
+    p1 = _problem1_cfg(cfg)
+    for check in problem1.CHECKS:
+        check(p1)
+
+
+#: Cross-field rules, run after the schema's own checks.
+CHECKS = (_check_problem1,)
 
 
 def validate(cfg: dict) -> None:
-    """Problem 1's checks of the shared sections, then this study's; ConfigError names the field,
-    the value and what was expected."""
-    problem1.validate(_problem1_cfg(cfg))
-    for key in ("horizon.v_max", "horizon.omega_max", "horizon.regularisation", "tolerance_rel"):
-        _positive(cfg, key)
-    for key in ("seeds", "horizon.max_iter"):
-        node = cfg
-        for k in key.split("."):
-            node = node[k]
-        if isinstance(node, bool) or not isinstance(node, int) or node < 1:
-            raise ConfigError(f"{key} must be an integer >= 1, got {node!r}")
-    h = cfg["horizon"]
-    if not (isinstance(h["effort_weight"], (int, float)) and h["effort_weight"] >= 0):
-        raise ConfigError(f"horizon.effort_weight must be >= 0, got {h['effort_weight']!r}")
-    if not (isinstance(h["margin_m"], (int, float)) and h["margin_m"] >= 0):
-        raise ConfigError(f"horizon.margin_m must be >= 0, got {h['margin_m']!r}")
-    for key in ("accel_max", "omega_accel_max"):
-        if h[key] is not None:
-            _positive(cfg, f"horizon.{key}")
-    if h["solver"] not in ("ipopt", "sqpmethod"):
-        raise ConfigError(f"horizon.solver must be 'ipopt' or 'sqpmethod', got {h['solver']!r}")
-    if h["discretisation"] not in ("exact", "rk4"):
-        raise ConfigError(f"horizon.discretisation must be 'exact' or 'rk4', got "
-                          f"{h['discretisation']!r}")
-    hs = cfg["horizons"]
-    if not isinstance(hs, list) or not all(isinstance(n, int) and not isinstance(n, bool)
-                                           and n >= 1 for n in hs):
-        raise ConfigError(f"horizons must be a list of integers >= 1, got {hs!r}")
-    if len(set(hs)) != len(hs):
-        raise ConfigError(f"horizons must not repeat a value, got {hs!r}")
+    """The schema's checks, then :data:`CHECKS`; ConfigError names the field, the value and what
+    was expected."""
+    validate_config(SCHEMA, cfg, CHECKS)
 
 
 def quick(cfg: dict) -> dict:

@@ -36,16 +36,16 @@ there, so the greedy phase never starts (use fit.trust_rel_std 0.5 at that noise
 from __future__ import annotations
 
 import copy
-import math
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
 
-__all__ = ["defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
+__all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
            "build", "simulate", "run_one"]
 
 PARAMS = ("Dxx", "Dyy", "Dxy", "C0", "x0", "y0", "t0")
@@ -63,143 +63,204 @@ THESIS_TABLE72 = {
 STRATEGIES = ("greedy", "static", "lawnmower")
 
 
-def defaults() -> dict:
-    """Every key of a problem1 study with its default (the values of problem1_table72.yaml)."""
-    return {
-        "kind": "problem1",
-        "name": "problem1_table72",
-        "seed": 0,
-        "plume": {
-            "model": "advection-diffusion-2d",
-            "normalisation": "thesis",
-            "truth": {"Dxx": 0.07, "Dyy": 0.07, "Dxy": -0.01, "C0": 5.0e6, "x0": 80.0,
-                      "y0": 80.0, "t0": 30.0},
-            "prior": {"Dxx": 0.084, "Dyy": 0.084, "Dxy": -0.012, "C0": 6.0e6, "x0": 1.0,
-                      "y0": 1.0, "t0": 36.0},
-            "wind": [0.0, 0.0],
+def _theta_fields(values: dict, what: str) -> dict:
+    """The seven parameters of (3.7) as fields: D's diagonal and C0 > 0, the rest finite."""
+    units = {"Dxx": "m^2/s", "Dyy": "m^2/s", "Dxy": "m^2/s", "C0": "", "x0": "m", "y0": "m",
+             "t0": "s"}
+    out = {}
+    for name in PARAMS:
+        positive = {"gt": 0.0} if name in ("Dxx", "Dyy", "C0") else {}
+        out[name] = Field(float(values[name]), unit=units[name], doc=f"{what} {name}", **positive)
+    return out
+
+
+_PAIR = Field([0.0, 0.0], length=2, items=Field(0.0), expect="a pair [x, y] of finite numbers")
+
+#: The problem1 schema: every key, its default (the values of the Table 7.2 study, each with its
+#: reason), its type and range. studies/problem1_table72.yaml sets nothing else.
+SCHEMA = {
+    "seed": Field(0, ge=0, doc="base of every run's noise seed (seed + i for the i-th MC seed)"),
+    "plume": {
+        "model": Field("advection-diffusion-2d", choices=("advection-diffusion-2d", "diffusion-2d"),
+                       doc="the thesis's impulse-response model (3.7); the truth has the same form "
+                           "(inverse crime, Sec. 7.1)"),
+        "normalisation": Field("thesis", choices=("thesis", "physical"),
+                               doc="(3.7) as printed: Table 7.1's C0 = 5e6 only makes sense with it"),
+        "truth": _theta_fields({"Dxx": 0.07, "Dyy": 0.07, "Dxy": -0.01, "C0": 5.0e6, "x0": 80.0,
+                                "y0": 80.0, "t0": 30.0}, "Table 7.1 true value of"),
+        "prior": _theta_fields({"Dxx": 0.084, "Dyy": 0.084, "Dxy": -0.012, "C0": 6.0e6, "x0": 1.0,
+                                "y0": 1.0, "t0": 36.0}, "Table 7.1 a-priori value of"),
+        "wind": Field([0.0, 0.0], length=2, items=Field(0.0), unit="m/s",
+                      expect="a pair [x, y] of finite numbers",
+                      doc="m/s; the thesis gives no wind for Problem 1: pure diffusion, known zero"),
+    },
+    "region": {
+        "x_min": Field(0.0, unit="m", doc="the thesis's figures span about 0-160 m"),
+        "y_min": Field(0.0, unit="m", doc="as x_min"),
+        "x_max": Field(160.0, unit="m", doc="as x_min"),
+        "y_max": Field(160.0, unit="m", doc="as x_min"),
+    },
+    "starts": Field([[20.0, 20.0], [120.0, 20.0], [20.0, 120.0]], min_length=1, items=_PAIR,
+                    expect="[x, y] pairs", doc="Table 7.2's three starts (virtual centre, m)"),
+    "measurement": {
+        "noise_std": Field(0.1, gt=0.0, doc="not in the thesis; 0.1 kg/m^3 is 0.2-1 % of the "
+                                            "plume's peak over the mission"),
+    },
+    "mission": {
+        "steps": Field(1000, ge=1, doc="samples per agent (4000 in all): the sweep finds the plume "
+                                       "by ~500 s, then >= 400 greedy steps"),
+        "Ts": Field(1.0, gt=0.0, unit="s", doc="sampling time; not in the thesis; 1 m between "
+                                                "samples at 1 m/s"),
+        "dt": Renamed("mission.Ts"),
+        "t_start": Field(0.0, ge=0.0, unit="s", doc="sampling starts at t = 0, 30 s before the "
+                                                     "release (Table 7.1's t0 = 30 s)"),
+        "substeps": Field(5, ge=1, doc="control period Ts/5 = 0.2 s: short beside 1/alpha = 1 s, "
+                                       "so the held feedback does not oscillate"),
+        "heading": Field(0.0, unit="rad", doc="the formation keeps its orientation (no "
+                                              "re-arranging when the gradient turns)"),
+    },
+    "formation": {
+        "shape": Field("square", choices=("square", "triangle", "polygon", "line"),
+                       doc="4 agents on a square: the simplest 2-D control volume (Fig. 4.1)"),
+        "size": Field(6.0, gt=0.0, unit="m", doc="side: a fraction of the plume's 1/e radius "
+                                                  "(~10-17 m over the mission)"),
+        "n_agents": Field(4, ge=1, doc="used by the polygon and line shapes only; the square has 4"),
+        "graph": Field("ring", choices=("ring", "complete", "chain", "star"),
+                       doc="directed ring with agent 0 the leader: a spanning tree, each agent "
+                           "hears one other"),
+    },
+    "controller": {
+        "gamma": Field(1.0, gt=0.0, unit="1/s", doc="(4.1) consensus gain: estimates converge in "
+                                                     "~1 s"),
+        "alpha": Field(1.0, gt=0.0, unit="1/s", doc="(4.8) tracking gain"),
+        "k": Field(0.5, gt=0.0, unit="1/s", doc="(4.8) coupling gain: formation errors shared, "
+                                                 "half the tracking gain"),
+        "d": Field(0.5, gt=0.0, unit="m", doc="(5.2) sensor offset ahead of the axle: keeps "
+                                               "omega = u/d moderate"),
+        "v_max": Field(2.0, gt=0.0, unit="m/s", doc="unicycle speed limit: twice the centre's "
+                                                     "speed, headroom for corrections"),
+        "omega_max": Field(3.0, gt=0.0, unit="rad/s", doc="turn-rate limit"),
+    },
+    "fit": {
+        "every": Field(10, ge=1, doc="estimator period p (6.1): a fit every 10 samples per agent"),
+        "method": Field("gauss-newton", choices=("gauss-newton", "levenberg-marquardt", "ipopt"),
+                        doc="trust-region Gauss-Newton with the exact Jacobian (the thesis "
+                            "suggests LM; same family)"),
+        "min_samples": Field(8, ge=1, doc="more samples than the 7 parameters"),
+        "detect_sigma": Field(5.0, ge=0.0, doc="no fit until a sample exceeds 5 noise stds: "
+                                               "before that the data are noise"),
+        "trust_rel_std": Field(0.1, gt=0.0, doc="trusted once every CRLB std < 10 % of the "
+                                                "parameter's scale: then warm starts only"),
+        "global_every": Field(5, ge=1, doc="while untrusted, a global start at the first fit "
+                                           "after detection and every 5th fit"),
+        "global_start": {
+            "enabled": Field(True, doc="a global start over (x0, y0, t0) while the fit is not "
+                                       "trusted (the thesis's warm starts alone miss the plume)"),
+            "n_xy": Field(11, ge=2, doc="coarse grid over the region (16 m spacing), refined: "
+                                        "~2 s per search"),
+            "n_t0": Field(4, ge=2, doc="release-time grid points"),
+            "refine": Field(3, ge=0, doc="refinement rounds of the search"),
+            "t0_min": Field(0.0, unit="s", doc="the release happened after sampling started "
+                                                "(t_start) ..."),
+            "t0_max": Field(60.0, unit="s", doc="... and within 60 s of it (the search also cuts "
+                                                 "t0 at the first detection)"),
         },
-        "region": {"x_min": 0.0, "y_min": 0.0, "x_max": 160.0, "y_max": 160.0},
-        "starts": [[20.0, 20.0], [120.0, 20.0], [20.0, 120.0]],
-        "measurement": {"noise_std": 0.1},
-        "mission": {"steps": 1000, "Ts": 1.0, "t_start": 0.0, "substeps": 5, "heading": 0.0},
-        "formation": {"shape": "square", "size": 6.0, "n_agents": 4, "graph": "ring"},
-        "controller": {"gamma": 1.0, "alpha": 1.0, "k": 0.5, "d": 0.5, "v_max": 2.0,
-                       "omega_max": 3.0},
-        "fit": {"every": 10, "method": "gauss-newton", "min_samples": 8, "detect_sigma": 5.0,
-                "trust_rel_std": 0.1, "global_every": 5,
-                "global": {"n_xy": 11, "n_t0": 4, "refine": 3, "t0_min": 0.0, "t0_max": 60.0}},
-        "greedy": {"epsilon": 1.0, "v_sat": 1.0, "ridge": 1.0e-6},
-        "sweep": {"lane_spacing": 30.0, "speed": 1.0, "margin": 10.0},
-        "monte_carlo": {"seeds": 20},
-        "baselines": {"static": True, "lawnmower": True, "seeds": 10},
-        "targets": {"Dxx": 0.02, "Dyy": 0.02, "Dxy": 0.10, "C0": 0.02, "x0": 0.5, "y0": 0.5,
-                    "t0": 2.0},
-        "output": {"figures": True, "logs": True},
-    }
+        "global": Renamed("fit.global_start"),
+    },
+    "greedy": {
+        "epsilon": Field(1.0, gt=0.0, doc="gain of (6.6), m/s per unit of dJ/dchi (1/m); "
+                                          "|grad J| ~ 1/m near the plume, so ~ v_sat"),
+        "v_sat": Field(1.0, gt=0.0, unit="m/s", doc="(6.6) saturation speed of the centre: half "
+                                                     "the unicycles' v_max"),
+        "regularisation": Field(1.0e-6, gt=0.0, doc="delta added to the scaled FIM so log det "
+                                                    "stays finite before the plume is seen"),
+        "ridge": Renamed("greedy.regularisation"),
+    },
+    "sweep": {
+        "lane_spacing": Field(30.0, gt=0.0, unit="m", doc="lawnmower lanes: the plume is seen "
+                                                           "~15 m from its centre within ~400 s"),
+        "speed": Field(1.0, gt=0.0, unit="m/s", doc="the greedy's v_sat, so both cover ground "
+                                                     "equally fast"),
+        "margin": Field(10.0, ge=0.0, unit="m", doc="lanes stay inside the region (the "
+                                                     "formation's half-size plus room)"),
+    },
+    "monte_carlo": {"seeds": Field(20, ge=1, doc="noise seeds per start (>= 20 for the RMSE)")},
+    "baselines": {
+        "static": Field(True, doc="the formation stays at its start for the whole mission"),
+        "lawnmower": Field(True, doc="the sweep for the whole mission (same samples as greedy)"),
+        "seeds": Field(10, ge=1, doc="baseline seeds per start (the first Monte-Carlo seeds): "
+                                     "bounds the run time"),
+    },
+    "targets": {  # relative for D and C0, absolute (m, s) for x0, y0, t0
+        "Dxx": Field(0.02, gt=0.0, doc="relative error target (2 %)"),
+        "Dyy": Field(0.02, gt=0.0, doc="relative error target (2 %)"),
+        "Dxy": Field(0.10, gt=0.0, doc="relative error target (10 %: Dxy is small, -0.01)"),
+        "C0": Field(0.02, gt=0.0, doc="relative error target (2 %)"),
+        "x0": Field(0.5, gt=0.0, unit="m", doc="absolute error target"),
+        "y0": Field(0.5, gt=0.0, unit="m", doc="absolute error target"),
+        "t0": Field(2.0, gt=0.0, unit="s", doc="absolute error target (the thesis missed by "
+                                                "5.7 s from (20, 20))"),
+    },
+    "output": {
+        "figures": Field(True, doc="trajectories, estimates with CRLB bands, true vs estimated "
+                                   "plume, log det"),
+        "logs": Field(True, doc="the first seed's mission logs as .npz"),
+    },
+}
+
+
+def defaults() -> dict:
+    """Every key of a problem1 study with its default (:data:`SCHEMA`'s defaults)."""
+    return defaults_of(SCHEMA)
 
 
 #: Targets: relative for D and C0, absolute (m, s) for x0, y0, t0 (issue 4).
 _RELATIVE_TARGETS = ("Dxx", "Dyy", "Dxy", "C0")
 
 
-def _positive(cfg: dict, dotted: str) -> None:
-    node: Any = cfg
-    for part in dotted.split("."):
-        node = node[part]
-    if not (isinstance(node, int | float) and math.isfinite(node) and node > 0):
-        raise ConfigError(f"{dotted} must be > 0, got {node!r}")
-
-
-def _point(value, dotted: str) -> tuple[float, float]:
-    if not (isinstance(value, list | tuple) and len(value) == 2
-            and all(isinstance(v, int | float) and math.isfinite(v) for v in value)):
-        raise ConfigError(f"{dotted} must be a pair [x, y] of finite numbers, got {value!r}")
-    return float(value[0]), float(value[1])
-
-
-def validate(cfg: dict) -> None:
-    """Semantic checks; raises ConfigError naming the field, the value and what was expected."""
-    from optsample.models import MODELS
-
-    if cfg["plume"]["model"] not in ("advection-diffusion-2d", "diffusion-2d"):
-        raise ConfigError(f"plume.model must be 'advection-diffusion-2d' or 'diffusion-2d' (an "
-                          f"impulse response (3.7)), got {cfg['plume']['model']!r}"
-                          + ("" if cfg["plume"]["model"] in MODELS else " (unknown model)"))
-    if cfg["plume"]["normalisation"] not in ("thesis", "physical"):
-        raise ConfigError(f"plume.normalisation must be 'thesis' or 'physical', "
-                          f"got {cfg['plume']['normalisation']!r}")
+def _check_diffusion(cfg: dict) -> None:
+    """det D > 0 for the truth and the prior (D positive definite)."""
     for which in ("truth", "prior"):
         th = cfg["plume"][which]
-        for name in PARAMS:
-            v = th[name]
-            if not (isinstance(v, int | float) and math.isfinite(v)):
-                raise ConfigError(f"plume.{which}.{name} must be a finite number, got {v!r}")
         det = th["Dxx"] * th["Dyy"] - th["Dxy"] ** 2
-        if not th["Dxx"] > 0:
-            raise ConfigError(f"plume.{which}.Dxx must be > 0, got {th['Dxx']}")
-        if not th["Dyy"] > 0:
-            raise ConfigError(f"plume.{which}.Dyy must be > 0, got {th['Dyy']}")
         if not det > 0:
             raise ConfigError(f"plume.{which}: det D = Dxx*Dyy - Dxy^2 must be > 0, got {det:g} "
                               f"(Dxx={th['Dxx']}, Dyy={th['Dyy']}, Dxy={th['Dxy']})")
-        if not th["C0"] > 0:
-            raise ConfigError(f"plume.{which}.C0 must be > 0, got {th['C0']}")
-    _point(cfg["plume"]["wind"], "plume.wind")
+
+
+def _check_region(cfg: dict) -> None:
     r = cfg["region"]
     if not (r["x_max"] > r["x_min"] and r["y_max"] > r["y_min"]):
         raise ConfigError(f"region must have x_max > x_min and y_max > y_min, got {r}")
-    noise = cfg["measurement"]["noise_std"]
-    if not (isinstance(noise, int | float) and math.isfinite(noise) and noise > 0):
-        raise ConfigError(f"measurement.noise_std must be > 0, got {noise!r}")
-    for key in ("mission.Ts", "formation.size", "controller.gamma", "controller.alpha",
-                "controller.k", "controller.d", "controller.v_max", "controller.omega_max",
-                "greedy.epsilon", "greedy.v_sat", "greedy.ridge", "sweep.lane_spacing",
-                "sweep.speed", "fit.trust_rel_std"):
-        _positive(cfg, key)
-    for key, low in (("mission.steps", 1), ("mission.substeps", 1), ("fit.every", 1),
-                     ("fit.min_samples", 1), ("fit.global_every", 1), ("monte_carlo.seeds", 1),
-                     ("baselines.seeds", 1), ("fit.global.n_xy", 2), ("fit.global.n_t0", 2),
-                     ("formation.n_agents", 1), ("fit.global.refine", 0)):
-        section, name = key.split(".", 1)
-        node = cfg[section]
-        for part in name.split("."):
-            node = node[part]
-        if not (isinstance(node, int) and not isinstance(node, bool) and node >= low):
-            raise ConfigError(f"{key} must be an integer >= {low}, got {node!r}")
-    if cfg["fit"]["detect_sigma"] < 0:
-        raise ConfigError(f"fit.detect_sigma must be >= 0, got {cfg['fit']['detect_sigma']}")
-    if cfg["fit"]["method"] not in ("gauss-newton", "levenberg-marquardt", "ipopt"):
-        raise ConfigError(f"fit.method must be 'gauss-newton', 'levenberg-marquardt' or 'ipopt', "
-                          f"got {cfg['fit']['method']!r}")
-    g = cfg["fit"]["global"]
+
+
+def _check_t0_range(cfg: dict) -> None:
+    g = cfg["fit"]["global_start"]
     if not g["t0_max"] > g["t0_min"]:
-        raise ConfigError(f"fit.global.t0_max must be > fit.global.t0_min, got "
+        raise ConfigError(f"fit.global_start.t0_max must be > fit.global_start.t0_min, got "
                           f"{g['t0_min']}..{g['t0_max']}")
-    if cfg["mission"]["t_start"] < 0:
-        raise ConfigError(f"mission.t_start must be >= 0 s, got {cfg['mission']['t_start']}")
-    if cfg["sweep"]["margin"] < 0:
-        raise ConfigError(f"sweep.margin must be >= 0 m, got {cfg['sweep']['margin']}")
-    if cfg["formation"]["shape"] not in ("square", "triangle", "polygon", "line"):
-        raise ConfigError(f"formation.shape must be one of square, triangle, polygon, line, "
-                          f"got {cfg['formation']['shape']!r}")
-    if cfg["formation"]["graph"] not in ("ring", "complete", "chain", "star"):
-        raise ConfigError(f"formation.graph must be one of ring, complete, chain, star, "
-                          f"got {cfg['formation']['graph']!r}")
-    starts = cfg["starts"]
-    if not isinstance(starts, list) or not starts:
-        raise ConfigError(f"starts must be a non-empty list of [x, y] pairs, got {starts!r}")
+
+
+def _check_starts_inside(cfg: dict) -> None:
+    """The whole formation inside the region at every start."""
+    r = cfg["region"]
     form = _formation(cfg)
     region = _region(cfg)
-    for i, s in enumerate(starts):
-        xy = _point(s, f"starts[{i}]")
-        pos = form.positions(np.array(xy), float(cfg["mission"]["heading"]))
+    for i, s in enumerate(cfg["starts"]):
+        pos = form.positions(np.array(s, dtype=float), float(cfg["mission"]["heading"]))
         if not region.contains(pos).all():
-            raise ConfigError(f"starts[{i}] = {list(xy)} puts the formation outside the region "
+            raise ConfigError(f"starts[{i}] = {list(s)} puts the formation outside the region "
                               f"[{r['x_min']}, {r['x_max']}] x [{r['y_min']}, {r['y_max']}]")
-    for name in PARAMS:
-        v = cfg["targets"][name]
-        if not (isinstance(v, int | float) and v > 0):
-            raise ConfigError(f"targets.{name} must be > 0, got {v!r}")
+
+
+#: Cross-field rules, run after the schema's own checks.
+CHECKS = (_check_diffusion, _check_region, _check_t0_range, _check_starts_inside)
+
+
+def validate(cfg: dict) -> None:
+    """The schema's checks, then :data:`CHECKS`; ConfigError names the field, the value and what
+    was expected."""
+    validate_config(SCHEMA, cfg, CHECKS)
 
 
 def quick(cfg: dict) -> dict:
@@ -277,7 +338,7 @@ def build(cfg: dict, strategy: str) -> dict:
         g = cfg["greedy"]
         planner = ExploreThenExploit(
             lawnmower(), GreedyDOptimal(model, form, noise_std=noise, epsilon=g["epsilon"],
-                                        v_sat=g["v_sat"], Ts=Ts, ridge=g["ridge"]),
+                                        v_sat=g["v_sat"], Ts=Ts, regularisation=g["regularisation"]),
             name="greedy")
     elif strategy == "static":
         planner = Hold()
@@ -286,12 +347,13 @@ def build(cfg: dict, strategy: str) -> dict:
     else:
         raise ConfigError(f"strategy must be one of {list(STRATEGIES)}, got {strategy!r}")
     f = cfg["fit"]
-    gl = f["global"]
+    gl = f["global_start"]
     policy = FitPolicy(
         every=int(f["every"]), min_samples=int(f["min_samples"]),
         global_start={"x_range": (r["x_min"], r["x_max"]), "y_range": (r["y_min"], r["y_max"]),
                       "t0_range": (gl["t0_min"], gl["t0_max"]), "n_xy": int(gl["n_xy"]),
-                      "n_t0": int(gl["n_t0"]), "refine": int(gl["refine"])},
+                      "n_t0": int(gl["n_t0"]), "refine": int(gl["refine"])}
+        if gl["enabled"] else None,
         trust_rel_std=float(f["trust_rel_std"]), detect_sigma=float(f["detect_sigma"]),
         global_every=int(f["global_every"]))
     estimator = Estimator(model, wind=wind, noise_std=noise, method=f["method"])

@@ -1,6 +1,6 @@
 """Greedy D-optimal gradient ascent of the formation's virtual centre, eqs. (6.4)-(6.6).
 
-``J(chi) = log det( S (F_past + F_next(chi)) S + ridge I )`` with
+``J(chi) = log det( S (F_past + F_next(chi)) S + regularisation I )`` with
 
 * ``F_past`` the Fisher information (6.2) of the samples taken so far, at the current estimate;
 * ``F_next(chi)`` that of the next samples, one per agent at its formation position about ``chi``
@@ -8,9 +8,9 @@
 * ``S = diag(s)`` the parameter scale (:func:`optsample.estimation.parameter_scale`): the FIM in
   scaled parameters, since ``C0 ~ 1e6`` beside ``D ~ 0.07`` (THESIS_NOTES.md, note on (6.5));
 * ``log det`` instead of the thesis's ``det``: the same maximiser, and it neither overflows nor
-  vanishes (THESIS_NOTES.md). The ``ridge`` keeps ``J`` finite while the samples so far do not
+  vanishes (THESIS_NOTES.md). The ``regularisation`` keeps ``J`` finite while the samples so far do not
   identify every parameter (before the plume is seen); once the information is much larger than
-  ``ridge`` it changes nothing.
+  ``regularisation`` it changes nothing.
 
 The commanded velocity is ``v = epsilon dJ/dchi`` saturated at ``v_sat`` (6.6). The gradient is
 exact (CasADi AD of the unrolled Cholesky), and the graph is built once, when the planner is made,
@@ -42,12 +42,12 @@ def saturate(v: np.ndarray, v_sat: float) -> np.ndarray:
     return v
 
 
-def greedy_function(model, formation: Formation, *, noise_std: float, ridge: float) -> ca.Function:
+def greedy_function(model, formation: Formation, *, noise_std: float, regularisation: float) -> ca.Function:
     """The CasADi function ``greedy_dopt`` of the criterion and its exact gradient.
 
     Inputs: ``chi`` (2,) m, ``heading`` rad, ``theta`` (p,), ``F_past`` (p, p) unscaled FIM of the
     samples so far, ``scale`` (p,), ``t`` (s) time of the next samples, ``wind`` (2,) m/s.
-    Outputs: ``J`` (log det of the scaled FIM with the next samples, plus ridge) and ``dJ_dchi``
+    Outputs: ``J`` (log det of the scaled FIM with the next samples, plus regularisation) and ``dJ_dchi``
     (2,), the gradient of (6.5) with log det.
     """
     p = model.n_params
@@ -66,8 +66,8 @@ def greedy_function(model, formation: Formation, *, noise_std: float, ridge: flo
     q = ca.horzcat(ca.vertcat(*xs), ca.vertcat(*ys), ca.repmat(t, n, 1))
     F_next = fim_expression(model, q, theta, wind, noise_std=noise_std, scale=s)
     S = ca.diag(s)
-    F_total = ca.mtimes([S, F_past, S]) + F_next + ridge * ca.SX.eye(p)
-    J = logdet_expression(F_total, floor=ridge * 1e-6)
+    F_total = ca.mtimes([S, F_past, S]) + F_next + regularisation * ca.SX.eye(p)
+    J = logdet_expression(F_total, floor=regularisation * 1e-6)
     grad = ca.gradient(J, chi)
     return ca.Function("greedy_dopt", [chi, heading, theta, F_past, s, t, wind], [J, grad],
                        ["chi", "heading", "theta", "F_past", "scale", "t", "wind"],
@@ -86,7 +86,7 @@ class GreedyDOptimal:
     epsilon : gain of (6.6), m^2/s per unit of J (J is dimensionless), > 0.
     v_sat : saturation speed of the virtual centre (6.6), m/s, > 0.
     Ts : sampling time in s: the next samples are taken at ``ctx.t + Ts``.
-    ridge : added to the scaled FIM before the log det (see the module doc), > 0.
+    regularisation : added to the scaled FIM before the log det (see the module doc), > 0.
     """
 
     model: object
@@ -95,18 +95,18 @@ class GreedyDOptimal:
     epsilon: float
     v_sat: float
     Ts: float
-    ridge: float = 1e-6
+    regularisation: float = 1e-6
     name: str = "greedy"
     _fn: ca.Function = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        for key in ("noise_std", "epsilon", "v_sat", "Ts", "ridge"):
+        for key in ("noise_std", "epsilon", "v_sat", "Ts", "regularisation"):
             value = float(getattr(self, key))
             if not (np.isfinite(value) and value > 0):
                 raise ConfigError(f"greedy.{key} must be > 0, got {value}")
             setattr(self, key, value)
         self._fn = greedy_function(self.model, self.formation, noise_std=self.noise_std,
-                                   ridge=self.ridge)
+                                   regularisation=self.regularisation)
 
     @property
     def function(self) -> ca.Function:

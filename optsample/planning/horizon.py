@@ -389,7 +389,7 @@ class HorizonPlanner:
     fallback : Planner, optional
         Planner whose step is taken when a solve fails. Default: the greedy D-optimal ascent
         (:class:`optsample.planning.greedy.GreedyDOptimal`) with the same model, formation, noise
-        and ridge, ``v_sat = v_max`` and ``epsilon = fallback_epsilon``.
+        and regularisation, ``v_sat = v_max`` and ``epsilon = fallback_epsilon``.
     fallback_epsilon : float
         The default fallback's gain epsilon of (6.6), > 0.
     name : str
@@ -886,7 +886,7 @@ class HorizonPlanner:
             self._fallback = GreedyDOptimal(
                 model=self.model, formation=self.formation, noise_std=self.noise_std,
                 epsilon=self.fallback_epsilon, v_sat=self.v_max, Ts=self.Ts,
-                ridge=self.regularisation)
+                regularisation=self.regularisation)
         return self._fallback
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
