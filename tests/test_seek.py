@@ -153,7 +153,7 @@ def test_seek_path_is_free_and_reference_speed_bounded(grids, seed):
     free = np.argwhere(no_fly.free)
     a, b = no_fly.cell_to_world(free[rng.choice(len(free), 2, replace=False)])
     a = a + rng.uniform(-0.45, 0.45, 2)
-    seeker = SourceSeeker(no_fly, plume_model("diffusion-2d").param_names, speed=1.2, dt=1.0,
+    seeker = SourceSeeker(no_fly, plume_model("diffusion-2d").param_names, speed=1.2, Ts=1.0,
                           tau=4.0, advance_radius=0.5)
     target = seeker.target_of(np.array([0, 0, 0, 0, b[0], b[1], 0]), a)
     w = seeker.path_to(a, target)
@@ -185,7 +185,7 @@ def test_avoid_walls_slides_and_never_steps_into_blocked_cells(grids):
 def test_anemotaxis_moves_against_uniform_wind(grids):
     """Oracle: analytic. In free space v = -speed * w / |w|."""
     _, no_fly = grids
-    p = AnemotaxisPlanner(no_fly, speed=0.8, dt=1.0)
+    p = AnemotaxisPlanner(no_fly, speed=0.8, Ts=1.0)
     d = p.plan(_ctx([30.0, 10.0], wind=(0.3, -0.4)))
     assert d.mode == "anemotaxis" and np.allclose(d.velocity, [-0.48, 0.64])
     p.reset()
@@ -208,7 +208,7 @@ def test_seeker_switches_on_j_min(grids):
     """Oracle: property of Sec. 6.2's rule. With J < J_min the mode is anemotaxis (upwind
     velocity), with J >= J_min it seeks the estimate; each change counts one switch."""
     _, no_fly = grids
-    s = SourceSeeker(no_fly, plume_model("diffusion-2d").param_names, speed=1.0, dt=1.0, tau=4.0,
+    s = SourceSeeker(no_fly, plume_model("diffusion-2d").param_names, speed=1.0, Ts=1.0, tau=4.0,
                      advance_radius=0.5, j_min=10.0)
     theta = np.array([1, 1, 0, 1, 50.0, 10.0, 0])
     d1 = s.plan(_ctx([30.0, 10.0], theta=theta, logdet=5.0, wind=(1.0, 0.0)))
@@ -232,13 +232,13 @@ def test_bad_input_is_a_config_error(grids):
         check_free_start(no_fly, walls, [70.0, 10.0])
     names = plume_model("diffusion-2d").param_names
     with pytest.raises(ConfigError, match="seek.tau"):
-        SourceSeeker(no_fly, names, speed=1.0, dt=1.0, tau=-1.0, advance_radius=0.5)
+        SourceSeeker(no_fly, names, speed=1.0, Ts=1.0, tau=-1.0, advance_radius=0.5)
     with pytest.raises(ConfigError, match="advance_radius"):
-        SourceSeeker(no_fly, names, speed=1.0, dt=1.0, tau=1.0, advance_radius=0.5)
+        SourceSeeker(no_fly, names, speed=1.0, Ts=1.0, tau=1.0, advance_radius=0.5)
     with pytest.raises(ConfigError, match="x0"):
-        SourceSeeker(no_fly, ("a", "b"), speed=1.0, dt=1.0, tau=4.0, advance_radius=0.5)
+        SourceSeeker(no_fly, ("a", "b"), speed=1.0, Ts=1.0, tau=4.0, advance_radius=0.5)
     with pytest.raises(ConfigError, match="anemotaxis.speed"):
-        AnemotaxisPlanner(no_fly, speed=0.0, dt=1.0)
+        AnemotaxisPlanner(no_fly, speed=0.0, Ts=1.0)
 
 
 # ------------------------------------------------------------------------------------ missions
@@ -250,10 +250,10 @@ def _random_free_point(no_fly: OccupancyGrid, rng) -> np.ndarray:
 def _planner(kind: str, no_fly: OccupancyGrid, rng):
     names = plume_model("diffusion-2d").param_names
     if kind == "seek":
-        return SourceSeeker(no_fly, names, speed=1.5, dt=1.0, tau=3.0, advance_radius=0.5)
+        return SourceSeeker(no_fly, names, speed=1.5, Ts=1.0, tau=3.0, advance_radius=0.5)
     if kind == "anemotaxis":
-        return AnemotaxisPlanner(no_fly, speed=1.5, dt=1.0)
-    return ChemotaxisPlanner(no_fly, speed=1.5, dt=1.0, window_s=8.0, rng=rng)
+        return AnemotaxisPlanner(no_fly, speed=1.5, Ts=1.0)
+    return ChemotaxisPlanner(no_fly, speed=1.5, Ts=1.0, window_s=8.0, rng=rng)
 
 
 @pytest.mark.parametrize("kind", ["seek", "anemotaxis", "chemotaxis"])

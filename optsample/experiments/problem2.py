@@ -29,13 +29,13 @@ import math
 import time
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
 
-__all__ = ["defaults", "validate", "quick", "run", "summary", "BASELINES", "VARIANTS",
+__all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "BASELINES", "VARIANTS",
            "run_one", "room_truth", "RoomTruth", "WindowedEstimator", "mission_metrics"]
 
 BASELINES = ("anemotaxis", "chemotaxis")
@@ -45,53 +45,130 @@ VARIANTS = ("estimation", "switching")
 # ----------------------------------------------------------------------------------------------
 # configuration
 # ----------------------------------------------------------------------------------------------
-def _impulse_prior() -> dict:
-    return {"Dxx": 0.1, "Dyy": 0.1, "Dxy": 0.0, "C0": 1.0e4, "x0": 50.0, "y0": 50.0, "t0": 0.0}
+def _prior(values: dict) -> dict:
+    """A model's a-priori parameters as fields (the model checks their meaning: check_theta)."""
+    return {k: Field(float(v), doc=f"a-priori {k} (the first estimate)") for k, v in values.items()}
 
 
-def defaults() -> dict:
-    """The full schema with its defaults (the bundled studies set every value with a reason)."""
+_IMPULSE_PRIOR = {"Dxx": 0.1, "Dyy": 0.1, "Dxy": 0.0, "C0": 1.0e4, "x0": 50.0, "y0": 50.0, "t0": 0.0}
+
+
+def _model(name: str, wind: str, window_s: float, prior: dict, what: str) -> dict:
     return {
-        "seed": 0,
-        "room": {},  # free-form: optsample.world.rooms validates it
-        "formation": {"shape": "square", "size": 3.0},
-        "controller": {"gamma": 1.0, "alpha": 0.5, "k": 0.2, "d": 1.0, "v_max": 2.0,
-                       "omega_max": 1.0},
-        "no_fly": {"margin_m": 8.0, "grid_spacing_m": 2.0},
-        "measurement": {"noise_std": 0.01},
-        "mission": {"Ts": 1.0, "steps": 600, "t_start": 60.0},
-        "fit": {"every": 10, "min_samples": 40, "trust_rel_std": 0.1, "method": "gauss-newton",
-                "max_iter": 50, "global_start": False, "global_every": 5,
-                "t0_range": [-1200.0, 1200.0]},
-        "models": {
-            "diffusion": {"name": "diffusion-2d", "options": {}, "wind": "zero", "j_min": 0.0,
-                          "window_s": 0.0, "prior": _impulse_prior()},
-            "advection": {"name": "advection-diffusion-2d", "options": {}, "wind": "measured",
-                          "j_min": 0.0, "window_s": 0.0, "prior": _impulse_prior()},
-            "continuous": {"name": "continuous-source", "options": {}, "wind": "zero",
-                           "j_min": 0.0, "window_s": 0.0,
-                           "prior": {"K": 0.1, "q0": 1.0, "x0": 50.0, "y0": 50.0, "t0": 0.0}},
-            "local": {"name": "diffusion-2d", "options": {}, "wind": "zero", "j_min": 0.0,
-                      "window_s": 60.0, "prior": _impulse_prior()},
-        },
-        "strategies": ["estimation-diffusion", "switching-diffusion", "anemotaxis", "chemotaxis"],
-        "seek": {"speed": 1.0, "tau": 4.0, "advance_radius": 0.5, "arrive_radius": 1.0},
-        "anemotaxis": {"speed": 1.0, "wind_floor": 0.02, "lookahead_m": 1.0,
-                       "turn_step_deg": 15.0, "max_turn_deg": 75.0},
-        "chemotaxis": {"speed": 1.0, "window_s": 10.0, "min_t_stat": 3.0},
-        "starts": [[20.0, 20.0]],
-        "seeds": 1,
-        "success": {"radius_m": 8.0},
-        "figures": True,
+        "name": Field(name, doc=f"{what}: a key of optsample.models.MODELS"),
+        "options": Field({}, doc="keyword arguments of the model (free-form, checked by the model)"),
+        "wind": Field(wind, choices=("zero", "measured"),
+                      doc="the model's wind: zero, or measured at the agents (mean over the step)"),
+        "j_min": Field(0.0, doc="switching: seek while log det FIM >= j_min, anemotaxis below"),
+        "window_s": Field(window_s, ge=0.0, unit="s", expect=">= 0 s (0: every sample)",
+                          doc="fit only the samples of the last window_s seconds (0: every "
+                              "sample, as (6.1))"),
+        "prior": _prior(prior),
     }
 
 
-def _positive(cfg: dict, dotted: str) -> None:
-    node: Any = cfg
-    for k in dotted.split("."):
-        node = node[k]
-    if not (isinstance(node, (int, float)) and math.isfinite(node) and node > 0):
-        raise ConfigError(f"{dotted} must be a finite number > 0, got {node!r}")
+#: The problem2 schema. Its defaults are a small generic room's (the unit tests' stand-in); the
+#: bundled studies set every value with its reason.
+SCHEMA = {
+    "seed": Field(0, ge=0, doc="base of every run's noise seed"),
+    "room": Field({}, doc="the room, handed unchanged to optsample.world.rooms (which checks it)"),
+    "formation": {
+        "shape": Field("square", choices=("square", "triangle", "line"),
+                       doc="four agents on a square see a plane's gradient and a plume's curvature"),
+        "size": Field(3.0, gt=0.0, unit="m", doc="side of the formation"),
+    },
+    "controller": {
+        "gamma": Field(1.0, gt=0.0, unit="1/s", doc="(4.1) consensus gain"),
+        "alpha": Field(0.5, gt=0.0, unit="1/s", doc="(4.8) tracking gain"),
+        "k": Field(0.2, gt=0.0, unit="1/s", doc="(4.8) coupling gain"),
+        "d": Field(1.0, gt=0.0, unit="m", doc="(5.2) sensor offset ahead of the axle"),
+        "v_max": Field(2.0, gt=0.0, unit="m/s", doc="unicycle speed limit"),
+        "omega_max": Field(1.0, gt=0.0, unit="rad/s", doc="turn-rate limit"),
+    },
+    "no_fly": {
+        "margin_m": Field(8.0, gt=0.0, unit="m", doc="walls inflated by this for the centre's paths"),
+        "grid_spacing_m": Field(2.0, ge=0.0, unit="m", expect=">= 0 m (0: the field's grid)",
+                                doc="A* planning grid spacing (0: the field's own grid)"),
+    },
+    "measurement": {"noise_std": Field(0.01, gt=0.0, doc="measurement noise std, concentration "
+                                                         "units")},
+    "mission": {
+        "Ts": Field(1.0, gt=0.0, unit="s", doc="sampling time"),
+        "dt": Renamed("mission.Ts"),
+        "steps": Field(600, ge=1, doc="samples per agent"),
+        "t_start": Field(60.0, ge=0.0, unit="s", doc="first sample, after the release began"),
+    },
+    "fit": {
+        "every": Field(10, ge=1, doc="estimator period p: a fit every 10 samples per agent"),
+        "min_samples": Field(40, ge=1, doc="samples before the first fit"),
+        "trust_rel_std": Field(0.1, gt=0.0, doc="the mission's trust flag (every CRLB std below "
+                                                "this share of the parameter's scale)"),
+        "method": Field("gauss-newton", choices=("gauss-newton", "levenberg-marquardt", "ipopt"),
+                        doc="local NLS warm-started from the last estimate, as (6.1)"),
+        "max_iter": Field(50, ge=1, doc="iterations per fit; a fit not converged counts as failed"),
+        "global_every": Field(5, ge=1, doc="(with global_start.enabled) the search at every 5th "
+                                           "untrusted fit"),
+        "global_start": {
+            "enabled": Field(False, doc="not in the thesis: a coarse search over the room and "
+                                        "t0 while untrusted (off: the thesis's warm starts only)"),
+            "n_xy": Field(21, ge=2, doc="grid points per axis over the room"),
+            "n_t0": Field(7, ge=2, doc="release-time grid points"),
+            "refine": Field(2, ge=0, doc="refinement rounds of the search"),
+            "t0_min": Field(-1200.0, unit="s", doc="earliest release time searched"),
+            "t0_max": Field(1200.0, unit="s", doc="latest release time searched"),
+        },
+        "t0_range": Renamed("fit.global_start.t0_min"),
+    },
+    "models": {
+        "diffusion": _model("diffusion-2d", "zero", 0.0, _IMPULSE_PRIOR, "(3.7) with V = 0"),
+        "advection": _model("advection-diffusion-2d", "measured", 0.0, _IMPULSE_PRIOR,
+                            "(3.7) with the measured wind"),
+        "continuous": _model("continuous-source", "zero", 0.0,
+                             {"K": 0.1, "q0": 1.0, "x0": 50.0, "y0": 50.0, "t0": 0.0},
+                             "(6.7), a continuous source"),
+        "local": _model("diffusion-2d", "zero", 60.0, _IMPULSE_PRIOR,
+                        "(3.7), V = 0, fitted to the last window_s of samples"),
+    },
+    "strategies": Field(["estimation-diffusion", "switching-diffusion", "anemotaxis", "chemotaxis"],
+                        min_length=1, items=Field("", type=str),
+                        doc="'<variant>-<model>' (variant estimation or switching) or a baseline "
+                            "(anemotaxis, chemotaxis)"),
+    "seek": {
+        "speed": Field(1.0, gt=0.0, unit="m/s", doc="reference top speed"),
+        "tau": Field(4.0, gt=0.0, unit="s", doc="low-pass time constant of the reference (6.9)"),
+        "advance_radius": Field(0.5, gt=0.0, unit="m", doc="corner cut at each waypoint"),
+        "arrive_radius": Field(1.0, gt=0.0, unit="m", doc="hold at the target within this"),
+    },
+    "anemotaxis": {
+        "speed": Field(1.0, gt=0.0, unit="m/s", doc="upwind speed"),
+        "wind_floor": Field(0.02, ge=0.0, unit="m/s", doc="weaker wind gives no direction "
+                                                           "(explore instead)"),
+        "lookahead_m": Field(1.0, ge=0.0, unit="m", doc="turn before touching the no-fly edge"),
+        "turn_step_deg": Field(15.0, gt=0.0, unit="deg", doc="resolution of the wall-sliding "
+                                                              "search"),
+        "max_turn_deg": Field(75.0, gt=0.0, unit="deg", doc="a wall that turns upwind by more "
+                                                             "stops the formation"),
+    },
+    "chemotaxis": {
+        "speed": Field(1.0, gt=0.0, unit="m/s", doc="gradient-climbing speed"),
+        "window_s": Field(10.0, gt=0.0, unit="s", doc="samples of the last window_s enter the "
+                                                       "local gradient"),
+        "min_t_stat": Field(3.0, ge=0.0, doc="follow the gradient only this many standard errors "
+                                             "from zero"),
+    },
+    "starts": Field([[20.0, 20.0]], min_length=1, expect="[x, y] starts",
+                    items=Field([0.0, 0.0], length=2, items=Field(0.0), expect="[x, y] in m"),
+                    doc="virtual-centre starts, m (checked against the walls before any run)"),
+    "seeds": Field(1, ge=1, doc="noise seeds per start"),
+    "success": {"radius_m": Field(8.0, gt=0.0, unit="m", doc="success: the centre ends within "
+                                                              "this of the field's maximum")},
+    "figures": Field(True, doc="one path figure and one log det FIM figure per start and seed"),
+}
+
+
+def defaults() -> dict:
+    """Every key of a problem2 study with its default (:data:`SCHEMA`'s)."""
+    return defaults_of(SCHEMA)
 
 
 def _strategy_parts(name: str, models: dict) -> tuple[str, str | None]:
@@ -105,66 +182,49 @@ def _strategy_parts(name: str, models: dict) -> tuple[str, str | None]:
     return variant, model
 
 
-def validate(cfg: dict) -> None:
-    """Semantic checks; ConfigError names the field, the value and what was expected."""
-    from optsample.models import plume_model
-
-    for key in ("formation.size", "no_fly.margin_m", "measurement.noise_std", "mission.Ts",
-                "controller.d", "controller.v_max", "controller.omega_max", "seek.speed",
-                "seek.tau", "seek.advance_radius", "seek.arrive_radius", "anemotaxis.speed",
-                "anemotaxis.turn_step_deg", "anemotaxis.max_turn_deg", "chemotaxis.speed",
-                "chemotaxis.window_s", "success.radius_m"):
-        _positive(cfg, key)
-    if cfg["formation"]["shape"] not in ("square", "triangle", "line"):
-        raise ConfigError(f"formation.shape must be 'square', 'triangle' or 'line', got "
-                          f"{cfg['formation']['shape']!r}")
-    if cfg["no_fly"]["grid_spacing_m"] < 0:
-        raise ConfigError(f"no_fly.grid_spacing_m must be >= 0 (0: the field's grid), got "
-                          f"{cfg['no_fly']['grid_spacing_m']}")
-    if cfg["mission"]["steps"] < 1:
-        raise ConfigError(f"mission.steps must be >= 1, got {cfg['mission']['steps']}")
-    if cfg["mission"]["t_start"] < 0:
-        raise ConfigError(f"mission.t_start must be >= 0 s, got {cfg['mission']['t_start']}")
-    if cfg["seeds"] < 1:
-        raise ConfigError(f"seeds must be >= 1, got {cfg['seeds']}")
-    if cfg["fit"]["every"] < 1:
-        raise ConfigError(f"fit.every must be >= 1, got {cfg['fit']['every']}")
-    if cfg["fit"]["global_every"] < 1:
-        raise ConfigError(f"fit.global_every must be >= 1, got {cfg['fit']['global_every']}")
-    tr = cfg["fit"]["t0_range"]
-    if not (len(tr) == 2 and all(isinstance(v, (int, float)) for v in tr) and tr[0] < tr[1]):
-        raise ConfigError(f"fit.t0_range must be [low, high] in s with low < high, got {tr!r}")
-    if cfg["seek"]["speed"] * cfg["seek"]["tau"] <= 2 * cfg["seek"]["advance_radius"]:
+def _check_seek(cfg: dict) -> None:
+    """The reference's low-pass must outrun its corner cut: speed * tau > 2 advance_radius."""
+    sk = cfg["seek"]
+    if sk["speed"] * sk["tau"] <= 2 * sk["advance_radius"]:
         raise ConfigError(
             f"seek.speed * seek.tau must exceed 2 * seek.advance_radius, got "
-            f"{cfg['seek']['speed']} * {cfg['seek']['tau']} <= 2 * {cfg['seek']['advance_radius']}")
-    if not cfg["strategies"]:
-        raise ConfigError("strategies must name at least one strategy, got []")
-    models = cfg["models"]
-    for key, m in models.items():
-        if not isinstance(m, dict):
-            raise ConfigError(f"models.{key} must be a mapping, got {m!r}")
-        if m.get("wind") not in ("zero", "measured"):
-            raise ConfigError(f"models.{key}.wind must be 'zero' or 'measured', got {m.get('wind')!r}")
-        model = plume_model(m["name"], **dict(m.get("options") or {}))
+            f"{sk['speed']} * {sk['tau']} <= 2 * {sk['advance_radius']}")
+
+
+def _check_t0_range(cfg: dict) -> None:
+    g = cfg["fit"]["global_start"]
+    if not g["t0_max"] > g["t0_min"]:
+        raise ConfigError(f"fit.global_start.t0_max must be > fit.global_start.t0_min, got "
+                          f"{g['t0_min']}..{g['t0_max']}")
+
+
+def _check_models(cfg: dict) -> None:
+    """Each model exists with its options, its prior is valid for it, and a windowed fit does
+    not use the measured wind."""
+    from optsample.models import plume_model
+
+    for key, m in cfg["models"].items():
+        model = plume_model(m["name"], **dict(m["options"] or {}))
         model.check_theta(m["prior"], name=f"models.{key}.prior")
-        if not (isinstance(m.get("j_min"), (int, float)) and math.isfinite(m["j_min"])):
-            raise ConfigError(f"models.{key}.j_min must be a finite number, got {m.get('j_min')!r}")
-        w = m.get("window_s")
-        if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
-            raise ConfigError(f"models.{key}.window_s must be >= 0 s (0: every sample), got {w!r}")
-        if w > 0 and m["wind"] == "measured":
+        if m["window_s"] > 0 and m["wind"] == "measured":
             raise ConfigError(f"models.{key}.window_s must be 0 with wind 'measured' (the mission"
-                              f" fits a measured-wind model itself, on every sample), got {w}")
+                              f" fits a measured-wind model itself, on every sample), got "
+                              f"{m['window_s']}")
+
+
+def _check_strategies(cfg: dict) -> None:
     for s in cfg["strategies"]:
-        _strategy_parts(s, models)
-    starts = cfg["starts"]
-    if not starts:
-        raise ConfigError("starts must list at least one [x, y] start, got []")
-    for k, s in enumerate(starts):
-        if not (isinstance(s, (list, tuple)) and len(s) == 2
-                and all(isinstance(v, (int, float)) and math.isfinite(v) for v in s)):
-            raise ConfigError(f"starts[{k}] must be [x, y] in m, got {s!r}")
+        _strategy_parts(s, cfg["models"])
+
+
+#: Cross-field rules, run after the schema's own checks.
+CHECKS = (_check_seek, _check_t0_range, _check_models, _check_strategies)
+
+
+def validate(cfg: dict) -> None:
+    """The schema's checks, then :data:`CHECKS`; ConfigError names the field, the value and what
+    was expected."""
+    validate_config(SCHEMA, cfg, CHECKS)
 
 
 def quick(cfg: dict) -> dict:
@@ -294,7 +354,7 @@ def _planner(cfg: dict, strategy: str, no_fly, model, rng):
     variant, key = _strategy_parts(strategy, cfg["models"])
     s = cfg["seek"]
     j_min = float(cfg["models"][key]["j_min"]) if variant == "switching" else None
-    return SourceSeeker(no_fly, model.param_names, speed=s["speed"], dt=Ts, tau=s["tau"],
+    return SourceSeeker(no_fly, model.param_names, speed=s["speed"], Ts=Ts, tau=s["tau"],
                         advance_radius=s["advance_radius"], j_min=j_min, anemotaxis=anemo,
                         arrive_radius=s["arrive_radius"], name=strategy)
 
@@ -382,10 +442,12 @@ def run_one(task: dict) -> dict:
         policy, estimator, wind = FitPolicy(every=10**9), None, None
     else:
         gs = None
-        if f["global_start"]:  # not in the thesis: a coarse search over the room and t0_range
+        g = f["global_start"]
+        if g["enabled"]:  # not in the thesis: a coarse search over the room and t0
             x0r, x1r, y0r, y1r = walls.extent
             gs = {"x_range": (x0r, x1r), "y_range": (y0r, y1r),
-                  "t0_range": tuple(float(v) for v in f["t0_range"])}
+                  "t0_range": (float(g["t0_min"]), float(g["t0_max"])), "n_xy": int(g["n_xy"]),
+                  "n_t0": int(g["n_t0"]), "refine": int(g["refine"])}
         policy = FitPolicy(every=int(f["every"]), min_samples=int(f["min_samples"]),
                            trust_rel_std=float(f["trust_rel_std"]), global_start=gs,
                            global_every=int(f["global_every"]))

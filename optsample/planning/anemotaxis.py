@@ -121,7 +121,7 @@ def check_free_start(no_fly: OccupancyGrid, walls: OccupancyGrid | None, start, 
     return s
 
 
-def avoid_walls(no_fly: OccupancyGrid, centre, velocity, dt: float, *, lookahead_m: float = 0.0,
+def avoid_walls(no_fly: OccupancyGrid, centre, velocity, Ts: float, *, lookahead_m: float = 0.0,
                 turn_step_deg: float = 15.0, prefer_sign: float = 1.0) -> tuple[np.ndarray, float]:
     """The velocity closest in direction to ``velocity`` whose step keeps the centre in free space.
 
@@ -130,8 +130,8 @@ def avoid_walls(no_fly: OccupancyGrid, centre, velocity, dt: float, *, lookahead
     no_fly : grid of blocked cells (walls grown by the formation's size).
     centre : (2,) current virtual-centre position, m.
     velocity : (2,) desired velocity, m/s.
-    dt : step over which the velocity is held, s.
-    lookahead_m : the checked segment is ``|v| dt + lookahead_m`` long in the candidate direction
+    Ts : sampling time: the step over which the velocity is held, s.
+    lookahead_m : the checked segment is ``|v| Ts + lookahead_m`` long in the candidate direction
         (a margin so that the formation turns before it is flush against the no-fly edge).
     turn_step_deg : candidate directions are the desired one turned by +-k * this, k = 1, 2, ...
     prefer_sign : +1 or -1, which way to try first at each k (keeps a sliding formation from
@@ -154,7 +154,7 @@ def avoid_walls(no_fly: OccupancyGrid, centre, velocity, dt: float, *, lookahead
         dist = float(np.hypot(*d))
         if dist == 0.0:
             return np.zeros(2), math.nan
-        return d / dist * min(speed, dist / dt), math.nan
+        return d / dist * min(speed, dist / Ts), math.nan
     base = math.atan2(v[1], v[0])
     step = math.radians(turn_step_deg)
     n_turn = int(math.floor(math.pi / step + 1e-9))
@@ -165,14 +165,14 @@ def avoid_walls(no_fly: OccupancyGrid, centre, velocity, dt: float, *, lookahead
     for turn in turns:
         ang = base + turn
         u = np.array([math.cos(ang), math.sin(ang)])
-        reach = speed * dt + lookahead_m
+        reach = speed * Ts + lookahead_m
         if free_segment(no_fly, c, c + u * reach):
             return u * speed, math.degrees(turn)
     # nothing free with the look-ahead: accept the shortest free step without it
     for turn in turns:
         ang = base + turn
         u = np.array([math.cos(ang), math.sin(ang)])
-        if free_segment(no_fly, c, c + u * speed * dt):
+        if free_segment(no_fly, c, c + u * speed * Ts):
             return u * speed, math.degrees(turn)
     return np.zeros(2), math.nan
 
@@ -191,7 +191,7 @@ class AnemotaxisPlanner:
     ----------
     no_fly : OccupancyGrid, walls inflated by the formation's size (Sec. 6.2).
     speed : float, m/s.
-    dt : float, sampling time Ts in s (the step the velocity is held for).
+    Ts : float, sampling time in s (the step the velocity is held for).
     wind_floor : float, m/s.
     lookahead_m : float, see :func:`avoid_walls`.
     turn_step_deg : float, see :func:`avoid_walls`.
@@ -203,7 +203,7 @@ class AnemotaxisPlanner:
 
     no_fly: OccupancyGrid
     speed: float
-    dt: float
+    Ts: float
     wind_floor: float = 1e-4
     lookahead_m: float = 1.0
     turn_step_deg: float = 15.0
@@ -216,7 +216,7 @@ class AnemotaxisPlanner:
 
     def __post_init__(self) -> None:
         self.speed = _positive("anemotaxis.speed", self.speed)
-        self.dt = _positive("dt", self.dt)
+        self.Ts = _positive("Ts", self.Ts)
         if not (math.isfinite(self.wind_floor) and self.wind_floor >= 0):
             raise ConfigError(f"anemotaxis.wind_floor must be >= 0, got {self.wind_floor!r}")
         if not (math.isfinite(self.lookahead_m) and self.lookahead_m >= 0):
@@ -246,7 +246,7 @@ class AnemotaxisPlanner:
                 a = float(self.rng.uniform(0.0, 2.0 * math.pi))
                 self._run_dir = np.array([math.cos(a), math.sin(a)])
         direction = self._run_dir if exploring else self._last_dir
-        v, turn = avoid_walls(self.no_fly, centre, self.speed * direction, self.dt,
+        v, turn = avoid_walls(self.no_fly, centre, self.speed * direction, self.Ts,
                               lookahead_m=self.lookahead_m, turn_step_deg=self.turn_step_deg,
                               prefer_sign=self._sign)
         if math.isfinite(turn) and turn != 0.0:

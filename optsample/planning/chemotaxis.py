@@ -59,7 +59,7 @@ class ChemotaxisPlanner:
     ----------
     no_fly : OccupancyGrid, walls inflated by the formation's size.
     speed : float, m/s.
-    dt : float, sampling time Ts in s.
+    Ts : float, sampling time in s.
     window_s : float, s; samples newer than ``t - window_s`` enter the gradient.
     min_t_stat : float, |g| must exceed this many standard errors to be followed.
     rng : numpy Generator for the initial run direction.
@@ -68,7 +68,7 @@ class ChemotaxisPlanner:
 
     no_fly: OccupancyGrid
     speed: float
-    dt: float
+    Ts: float
     window_s: float
     rng: np.random.Generator
     min_t_stat: float = 3.0
@@ -80,7 +80,7 @@ class ChemotaxisPlanner:
 
     def __post_init__(self) -> None:
         self.speed = _positive("chemotaxis.speed", self.speed)
-        self.dt = _positive("dt", self.dt)
+        self.Ts = _positive("Ts", self.Ts)
         self.window_s = _positive("chemotaxis.window_s", self.window_s)
         if not (math.isfinite(self.min_t_stat) and self.min_t_stat >= 0):
             raise ConfigError(f"chemotaxis.min_t_stat must be >= 0, got {self.min_t_stat!r}")
@@ -105,7 +105,7 @@ class ChemotaxisPlanner:
         elif self._dir is None:
             a = float(self.rng.uniform(0.0, 2.0 * math.pi))
             self._dir = np.array([math.cos(a), math.sin(a)])
-        v, turn = avoid_walls(self.no_fly, ctx.centre, self.speed * self._dir, self.dt,
+        v, turn = avoid_walls(self.no_fly, ctx.centre, self.speed * self._dir, self.Ts,
                               lookahead_m=self.lookahead_m, turn_step_deg=self.turn_step_deg,
                               prefer_sign=self._sign)
         if math.isfinite(turn) and turn != 0.0:

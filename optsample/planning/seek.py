@@ -116,7 +116,7 @@ class SourceSeeker:
     no_fly : OccupancyGrid, walls inflated by the formation's size (the no-fly zones).
     param_names : the model's parameter names; ``x0`` and ``y0`` give the target.
     speed : float, the reference's top speed, m/s.
-    dt : float, sampling time Ts in s.
+    Ts : float, sampling time in s.
     tau : float, low-pass time constant (6.9), s.
     advance_radius : float, m, see :class:`~optsample.planning.reference.LowPassReference`.
     j_min : float or None. Switching threshold on log det FIM (scaled, as in ``ctx.logdet_fim``);
@@ -130,7 +130,7 @@ class SourceSeeker:
     no_fly: OccupancyGrid
     param_names: tuple[str, ...]
     speed: float
-    dt: float
+    Ts: float
     tau: float
     advance_radius: float
     j_min: float | None = None
@@ -154,7 +154,7 @@ class SourceSeeker:
         self.param_names = names
         self._ix, self._iy = names.index("x0"), names.index("y0")
         self.speed = _positive("seek.speed", self.speed)
-        self.dt = _positive("dt", self.dt)
+        self.Ts = _positive("Ts", self.Ts)
         self.tau = _positive("seek.tau", self.tau)
         self.advance_radius = _positive("seek.advance_radius", self.advance_radius)
         if self.speed * self.tau <= 2.0 * self.advance_radius:
@@ -165,7 +165,7 @@ class SourceSeeker:
             raise ConfigError(f"seek.j_min must be a finite number or None, got {self.j_min!r}")
         self.arrive_radius = _positive("seek.arrive_radius", self.arrive_radius)
         if self.anemotaxis is None:
-            self.anemotaxis = AnemotaxisPlanner(self.no_fly, self.speed, self.dt)
+            self.anemotaxis = AnemotaxisPlanner(self.no_fly, self.speed, self.Ts)
         self._space = FreeSpace(self.no_fly)
 
     @property
@@ -250,13 +250,13 @@ class SourceSeeker:
         if np.hypot(*(self._ref_target - chi)) <= self.arrive_radius:
             return PlanDecision(velocity=np.zeros(2), mode="arrived", target=self._ref_target,
                                 info=info)
-        q_next = self._ref.position(ctx.t + self.dt)
-        v = (q_next - chi) / self.dt
+        q_next = self._ref.position(ctx.t + self.Ts)
+        v = (q_next - chi) / self.Ts
         sp = float(np.hypot(*v))
         if sp > self.speed:
             v = v * (self.speed / sp)
         # a safety net only: the reference's straight pieces lie in free cells already
-        v_safe, turn = avoid_walls(self.no_fly, chi, v, self.dt, lookahead_m=0.0)
+        v_safe, turn = avoid_walls(self.no_fly, chi, v, self.Ts, lookahead_m=0.0)
         info["turn_deg"] = turn
         return PlanDecision(velocity=v_safe, mode="seek", target=self._ref_target.copy(),
                             info=info)
