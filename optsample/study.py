@@ -1,8 +1,9 @@
 """Studies: a YAML file -> an experiment run -> ``results.json``, ``config.yaml``, figures and logs.
 
 A study file names its experiment with ``kind:``; :data:`KINDS` maps each kind to the module
-``optsample.experiments.<kind>``, which provides ``defaults()``, ``validate(cfg)``, ``quick(cfg)``,
-``run(cfg, ctx)`` and ``summary(results)``. This module resolves the configuration (strict keys, typed
+``optsample.experiments.<kind>``, which provides ``SCHEMA`` (its keys declared once, see
+:mod:`optsample.config`), ``defaults()``, ``validate(cfg)``, ``quick(cfg)``, ``run(cfg, ctx)`` and
+``summary(results)``. A study is named by its ``name:`` key, else after its file. This module resolves the configuration (strict keys, typed
 values, ``--set`` overrides, ``--seed``), writes the resolved ``config.yaml`` before the run and
 ``results.json`` after it, and offers :func:`map_runs`, the process pool that independent runs share.
 """
@@ -163,12 +164,12 @@ def load_study(study: str | None = None, overrides: Sequence[str] = (), *, seed:
     if "kind" not in user:
         raise ConfigError(f"{source}: missing key 'kind' (one of {sorted(KINDS)})")
     module = _experiment(user["kind"])
-    cfg = config_mod.resolve(module.defaults(), user, overrides)
+    cfg = config_mod.resolve(getattr(module, "SCHEMA", None) or module.defaults(), user, overrides)
     if seed is not None:
         if "seed" not in cfg:
             raise ConfigError(f"study kind {user['kind']!r} has no seed to override")
         cfg["seed"] = int(seed)
-    if not cfg.get("name"):
+    if not cfg.get("name"):  # named after its file (or the bundled study), never a default
         cfg["name"] = name
     module.validate(cfg)
     if quick:

@@ -21,6 +21,8 @@ SOLVERS = {"gauss-newton": {"method": "gauss-newton"},
            "levenberg-marquardt": {"method": "levenberg-marquardt"},
            "ipopt-exact": {"method": "ipopt", "hessian": "exact"},
            "ipopt-gn": {"method": "ipopt", "hessian": "gauss-newton"}}
+#: (case, seed) where IPOPT with the Gauss-Newton Hessian is known to fail (and says so).
+IPOPT_GN_KNOWN_FAILURES = {("3d", 3)}
 
 
 def _data(case, seed):
@@ -46,7 +48,9 @@ def test_methods_recover_truth_and_agree(case, seed):
     ests = {k: fit(model, q, y, truth * 1.05, noise_std=noise, **kw) for k, kw in SOLVERS.items()}
     ref = ests["gauss-newton"]
     for key, est in ests.items():
-        if key == "ipopt-gn" and not est.success:
+        if key == "ipopt-gn" and (case, seed) in IPOPT_GN_KNOWN_FAILURES and not est.success:
+            # the known failure may report failure (and, if it succeeds, must agree below); on
+            # every other case and seed ipopt-gn must succeed like the others
             continue
         assert est.success, (key, est.message)
         assert np.all(np.abs(est.theta - truth) < 4 * est.std), key

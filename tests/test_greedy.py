@@ -137,7 +137,8 @@ def test_bad_gains_raise(key):
 @pytest.mark.parametrize("start", [(20.0, 20.0), (120.0, 20.0), (20.0, 120.0), (150.0, 150.0)])
 def test_lawnmower_covers_the_rectangle(start):
     """Property: the sweep's lanes lie inside the bounds, are at most ``spacing`` apart, span the
-    whole y range and each runs end to end in x; consecutive waypoints move along one axis."""
+    whole y range and each runs end to end in x (the first lane from the start's x to the farther
+    end: both ends checked separately); consecutive waypoints move along one axis."""
     bounds = (10.0, 10.0, 150.0, 150.0)
     wp = lawnmower_waypoints(bounds, 30.0, start)
     assert np.all(wp[:, 0] >= 10 - 1e-9) and np.all(wp[:, 0] <= 150 + 1e-9)
@@ -145,9 +146,12 @@ def test_lawnmower_covers_the_rectangle(start):
     lanes = np.unique(np.round(wp[:, 1], 9))
     assert lanes[0] == pytest.approx(10.0) and lanes[-1] == pytest.approx(150.0)
     assert np.diff(lanes).max() <= 30.0 + 1e-9
+    far = 150.0 if abs(start[0] - 150.0) > abs(start[0] - 10.0) else 10.0
     for y in lanes:
         xs = wp[np.isclose(wp[:, 1], y), 0]
-        assert xs.min() == pytest.approx(10.0) or xs.max() == pytest.approx(150.0)
+        lo, hi = (min(start[0], far), max(start[0], far)) if y == wp[0, 1] else (10.0, 150.0)
+        assert xs.min() == pytest.approx(lo), y
+        assert xs.max() == pytest.approx(hi), y
     steps = np.diff(wp, axis=0)
     assert np.all((np.abs(steps[:, 0]) < 1e-9) | (np.abs(steps[:, 1]) < 1e-9))
 
