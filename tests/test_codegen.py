@@ -517,7 +517,7 @@ def test_logdet_fim_grad_matches_the_greedy_planner(built, model):
     the heading and ``fim_past = S F_past S + regularisation I``, the C gives the same value and gradient
     at 100 random centres, to 1e-10 relative (two Cholesky variants, LL^T and LDL^T; the past
     FIMs here are well conditioned, cond < 1e8)."""
-    greedy = pytest.importorskip("optsample.planning.greedy")
+    from optsample.planning import greedy
     from optsample.robots import Formation
 
     lib = built["lib"]

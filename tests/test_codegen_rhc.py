@@ -3,7 +3,7 @@
 The C of the solver is large (horizon 2, 4 agents: about 1 MB), so this file generates it with
 horizon N = 2 and compiles it with ``-O1`` (``optsample.codegen.RHC_CFLAGS``, the Makefile's
 ``RHC_CFLAGS``): about 20 s here where ``-O2`` takes about twice that; the rest of the library
-still gets ``-std=c99 -O2 -Wall``. Skipped where there is no C compiler or no planner.
+still gets ``-std=c99 -O2 -Wall``. Skipped where there is no C compiler.
 """
 
 from __future__ import annotations
@@ -26,8 +26,6 @@ from optsample.models import plume_model
 
 pytestmark = pytest.mark.skipif(find_compiler("gcc") is None,
                                 reason="no C compiler: gcc is not on PATH (shutil.which)")
-pytest.importorskip("optsample.planning.horizon",
-                    reason="the receding-horizon planner (optsample.planning.horizon) is missing")
 
 TRUTH = np.array([0.07, 0.07, -0.01, 5.0e6, 80.0, 80.0, 30.0])  # Table 7.1
 HORIZON = 2

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import warnings
 
 import numpy as np
@@ -222,8 +223,12 @@ def test_bad_inputs(model, data):
 
 def test_compiled_and_virtual_machine_terms_agree(model, data, fits):
     """Oracle: second method. The JIT-compiled per-sample terms and CasADi's virtual machine
-    (jit=False) evaluate the same expression: same estimate to 1e-10, same cost to 1e-12."""
+    (jit=False) evaluate the same expression: same estimate to 1e-10, same cost to 1e-12. Where
+    gcc is on PATH (shutil.which) the default Estimator must really be the compiled one, else
+    this would compare the virtual machine with itself."""
     q, y = data
+    if shutil.which("gcc") is not None:
+        assert Estimator(model, noise_std=NOISE).compiled
     vm = Estimator(model, noise_std=NOISE, jit=False)
     assert not vm.compiled
     est = vm.fit(q, y, _start())

@@ -8,6 +8,8 @@ computation from the model's own value and AD Jacobian.
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 
@@ -43,6 +45,8 @@ def test_cost_and_fim_at_the_estimate_match_numpy_for_every_sample_count(jit):
     for n in (7, 31, 32, 33, 64, 65, 97, 600):
         q, y, sig = q_all[:n], y_all[:n], sig_all[:n]
         est = Estimator(model, noise_std=sig, method="gauss-newton", jit=jit)
+        # the default (jit=None) must compile where gcc is there, else both cases test the VM
+        assert est.compiled == (jit is None and shutil.which("gcc") is not None)
         e = est.fit(q, y, TRUTH * 1.05)
         r = (y - model.value(q, e.theta)) / sig
         np.testing.assert_allclose(e.cost, 0.5 * float(r @ r), rtol=1e-10, err_msg=str(n))

@@ -64,3 +64,43 @@ def test_cli_help_and_version():
     ver = subprocess.run([sys.executable, "-m", "optsample", "--version"], capture_output=True,
                          text=True, check=True).stdout
     assert ver.strip() == f"optsample {optsample.__version__}"
+
+
+
+def _imported(source: str, package: str) -> list[str]:
+    """Every module name an import statement of ``source`` (a module of ``package``) names, at any
+    depth, relative imports resolved; ``from a import b`` gives ``a`` and ``a.b``."""
+    import ast
+
+    names = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            parts = package.split(".")
+            base = parts[:len(parts) - node.level + 1] if node.level else []
+            mod = ".".join(base + ([node.module] if node.module else []))
+            names += [mod] + [f"{mod}.{a.name}" for a in node.names]
+    return names
+
+
+def test_world_never_imports_models():
+    """Oracle: property of the source tree (the layering rule: ``optsample.world`` is what is
+    true, ``optsample.models`` what the estimator believes, so the truth never borrows the
+    model). Every import statement under optsample/world/, at any depth (function-level imports
+    included), absolute or relative, is scanned for ``optsample.models``; the scanner itself is
+    checked on three lines that break the rule."""
+    from pathlib import Path
+
+    def bad(names):
+        return [n for n in names if n == "optsample.models" or n.startswith("optsample.models.")]
+
+    probe = "import optsample.models\nfrom .. import models\ndef f():\n    from ..models import base\n"
+    assert len(bad(_imported(probe, "optsample.world"))) == 4
+    root = Path(optsample.__file__).parent
+    offenders = []
+    for path in sorted((root / "world").rglob("*.py")):
+        package = ".".join(["optsample", *path.relative_to(root).parent.parts])
+        offenders += [f"{path.name}: {n}" for n in bad(_imported(path.read_text(encoding="utf-8"),
+                                                                package))]
+    assert offenders == []
