@@ -217,7 +217,7 @@ def _one_of(choices: tuple) -> str:
 def _closest(value: Any, choices: tuple) -> str:
     if not isinstance(value, str):
         return ""
-    close = difflib.get_close_matches(value, [str(c) for c in choices], n=1, cutoff=0.6)
+    close = difflib.get_close_matches(value, [str(c) for c in choices], n=1, cutoff=0.7)
     return f"; did you mean {close[0]!r}?" if close else ""
 
 

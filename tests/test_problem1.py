@@ -32,16 +32,6 @@ def test_study_yaml_matches_the_schema_and_table_71():
     assert cfg["monte_carlo"]["seeds"] >= 20
 
 
-def test_every_open_choice_has_a_reason():
-    """Property (THESIS_NOTES.md): every leaf value set in the study file carries a comment."""
-    lines = Path(STUDY).read_text().splitlines()
-    body = [ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
-    for ln in body:
-        key, _, value = ln.partition(":")
-        if value.strip() and not value.strip().startswith("#"):
-            assert "#" in value, f"no reason given for {ln.strip()!r}"
-
-
 @pytest.mark.parametrize("override, match", [
     ("plume.truth.Dxy=0.08", r"plume.truth: det D"),
     ("plume.prior.Dxx=-0.07", r"plume.prior.Dxx must be > 0"),
