@@ -3,7 +3,8 @@
 A study file names its experiment with ``kind:``; :data:`KINDS` maps each kind to the module
 ``optsample.experiments.<kind>``, which provides ``SCHEMA`` (its keys declared once, see
 :mod:`optsample.config`), ``defaults()``, ``validate(cfg)``, ``quick(cfg)``, ``run(cfg, ctx)`` and
-``summary(results)``. A study is named by its ``name:`` key, else after its file. This module resolves the configuration (strict keys, typed
+``summary(results)``. A study is named by its ``name:`` key, else after its file.
+This module resolves the configuration (strict keys, typed
 values, ``--set`` overrides, ``--seed``), writes the resolved ``config.yaml`` before the run and
 ``results.json`` after it, and offers :func:`map_runs`, the process pool that independent runs share.
 """

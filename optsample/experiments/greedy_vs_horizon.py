@@ -57,8 +57,8 @@ from optsample.config import Field, defaults_of, validate_config
 from optsample.errors import ConfigError
 from optsample.experiments import problem1
 
-__all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "run_one", "build", "strategies",
-           "PARAMS"]
+__all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "run_one", "build",
+           "strategies", "PARAMS"]
 
 PARAMS = problem1.PARAMS
 #: Problem 1's sections used unchanged by this study (their keys and meaning).
