@@ -1,7 +1,8 @@
-"""Tests of the greedy_vs_horizon study (optsample.experiments.greedy_vs_horizon, issue 6).
+"""Tests of the greedy_vs_horizon study (optsample.experiments.greedy_vs_horizon).
 
-A small configuration: the start (20, 20), 135 steps of 5 s (the shared sweep hands over to the
-planners at step ~117), greedy against horizon-5. Each test names its oracle.
+The study's --quick form: the starts (20, 20) and (120, 20), one seed, 150 steps of 5 s (the shared
+sweep hands over to the planners at step ~114), greedy against horizon-5 and horizon-10; about
+50 s, so the tests that use it are marked slow. Each test names its oracle.
 """
 
 from __future__ import annotations
@@ -17,56 +18,86 @@ from optsample.errors import ConfigError
 from optsample.experiments import greedy_vs_horizon as gvh
 
 STUDY = Path(__file__).resolve().parents[1] / "studies" / "greedy_vs_horizon.yaml"
-SMALL = ["starts=[[20.0, 20.0]]", "seeds=1", "mission.steps=135", "horizons=[5]"]
+
+#: Stated margin of the headline claim: each horizon plan's final log det FIM at the truth exceeds
+#: the greedy's on the same start and noise by at least this (a determinant e^3 ~ 20x larger).
+#: Measured on the quick form: +6.6 to +10.9 (seed 0); on the full study (20 seeds x 3 starts)
+#: the medians differ by 3.6 (N = 5) to 4.3 (N = 20).
+LOGDET_MARGIN = 3.0
 
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     out = tmp_path_factory.mktemp("gvh")
-    st = study_mod.load_study(str(STUDY), SMALL)
-    res = study_mod.run_study(st, out, workers=1)
-    return res, out
+    st = study_mod.load_study(str(STUDY), quick=True)
+    res = study_mod.run_study(st, out, workers=1, quick=True)
+    return res, out, st.config
 
 
+@pytest.mark.slow
 def test_results_agree_with_runs_and_logs(results):
     """Oracle: a second computation. The per-strategy summaries are recomputed from the per-run
     records (medians of the final relative errors) and the per-run records from the .npz logs
     (final estimate against the truth; planner modes)."""
-    res, out = results
-    assert res["strategies"] == ["greedy", "horizon-5"]
+    res, out, cfg = results
+    assert res["strategies"] == ["greedy", "horizon-5", "horizon-10"] == gvh.strategies(cfg)
     truth = np.array([0.07, 0.07, -0.01, 5.0e6, 80.0, 80.0, 30.0])
     for s in res["strategies"]:
         runs = [r for r in res["runs"] if r["strategy"] == s]
-        assert len(runs) == 1
+        assert len(runs) == len(cfg["starts"]) == 2
         row = res["by_strategy"][s]
         for p in gvh.PARAMS:
             assert row["final_rel_error"][p]["median"] == pytest.approx(
                 float(np.median([r["final_rel_error"][p] for r in runs])))
-        log = np.load(out / f"log_{s}_start0_seed0.npz")
-        theta = log["theta_hat"][-1]
-        rel = np.abs(theta - truth) / np.abs(truth)
-        np.testing.assert_allclose([runs[0]["final_rel_error"][p] for p in gvh.PARAMS], rel)
-        modes = list(log["modes"])
-        own = "greedy" if s == "greedy" else "horizon"
-        assert modes.count(own) == runs[0]["own_mode_steps"] > 0
-        assert modes.count("sweep") + runs[0]["planner_steps"] == len(modes)
-        assert row["plan_time_s"]["n_steps"] == runs[0]["planner_steps"]
+        for run in runs:
+            log = np.load(out / f"log_{s}_start{run['start_index']}_seed0.npz")
+            theta = log["theta_hat"][-1]
+            rel = np.abs(theta - truth) / np.abs(truth)
+            np.testing.assert_allclose([run["final_rel_error"][p] for p in gvh.PARAMS], rel)
+            modes = list(log["modes"])
+            own = "greedy" if s == "greedy" else "horizon"
+            assert modes.count(own) == run["own_mode_steps"] > 0
+            assert modes.count("sweep") + run["planner_steps"] == len(modes)
+        assert row["plan_time_s"]["n_steps"] == sum(r["planner_steps"] for r in runs)
     for name in res["figures"]:
         assert (out / name).stat().st_size > 0
     json.dumps(res)  # plain JSON
 
 
+@pytest.mark.slow
+def test_horizon_plans_beat_the_greedy_one(results):
+    """The headline claim on the quick study, each planner from its own start (the horizon
+    planner's warm start and motion primitives, not the greedy plan). Oracle: the log det of the
+    FIM at the TRUE parameters of each run's samples (a measure of the design alone, comparable
+    between strategies on the same start and noise stream): every horizon run beats the greedy
+    run of its start by LOGDET_MARGIN, and so do the medians. Each horizon plan planned itself
+    (its own mode on some steps), so a planner that always failed over to the greedy step would
+    not pass as a horizon plan."""
+    res, _, cfg = results
+    by = {(r["strategy"], r["start_index"]): r for r in res["runs"]}
+    greedy = {i: by[("greedy", i)]["final_logdet_fim_at_truth"] for i in range(len(cfg["starts"]))}
+    for s in res["strategies"][1:]:
+        for i, g in greedy.items():
+            r = by[(s, i)]
+            assert r["own_mode_steps"] > 0, (s, i)
+            assert r["final_logdet_fim_at_truth"] >= g + LOGDET_MARGIN, (s, i, r, g)
+        med = res["by_strategy"][s]["final_logdet_fim_at_truth"]["median"]
+        assert med >= res["by_strategy"]["greedy"]["final_logdet_fim_at_truth"]["median"] + LOGDET_MARGIN
+
+
+@pytest.mark.slow
 def test_formation_stays_in_region(results):
-    """Oracle: Region.contains on every logged sensor position and reference of both strategies
-    (the region is [0, 160]^2 in the study)."""
+    """Oracle: Region.contains on every logged sensor position and reference of every strategy
+    and start (the region is [0, 160]^2 in the study)."""
     from optsample.world.region import Region
 
-    _, out = results
+    res, out, cfg = results
     region = Region.rectangle(160.0, 160.0)
-    for s in ("greedy", "horizon-5"):
-        log = np.load(out / f"log_{s}_start0_seed0.npz")
-        assert region.contains(log["sensor_xy"].reshape(-1, 2)).all()
-        assert region.contains(log["reference"]).all()
+    for s in res["strategies"]:
+        for i in range(len(cfg["starts"])):
+            log = np.load(out / f"log_{s}_start{i}_seed0.npz")
+            assert region.contains(log["sensor_xy"].reshape(-1, 2)).all()
+            assert region.contains(log["reference"]).all()
 
 
 @pytest.mark.parametrize("override, field", [

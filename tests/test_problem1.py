@@ -79,6 +79,7 @@ def test_quick_form_is_smaller():
     assert q["monte_carlo"]["seeds"] == 1 and cfg["monte_carlo"]["seeds"] == 20
 
 
+@pytest.mark.slow  # the whole --quick study: three 500-step missions, about 30 s
 def test_quick_study_end_to_end(tmp_path):
     """Oracle: specification (issue 4) and internal consistency: the --quick run writes
     results.json with one record per strategy, start and
@@ -106,6 +107,29 @@ def test_quick_study_end_to_end(tmp_path):
     # the static formation 85 m from the source never sees the plume: its estimate is the prior
     static = next(r for r in runs if r["strategy"] == "static")
     assert static["n_fits"] == 0 and static["estimate"]["x0"] == 1.0 and not static["success"]
+    _assert_quick_estimates(next(r for r in runs if r["strategy"] == "greedy"))
+
+
+#: Parameters whose target of the full study the --quick form meets (see below).
+QUICK_TARGETS = ("Dxx", "Dyy", "Dxy", "x0", "y0")
+
+
+def _assert_quick_estimates(rec: dict) -> None:
+    """The headline claim in its quick form. Oracles: the truth (Table 7.1) and the Cramér–Rao
+    bound at the truth of the mission's own samples (the best any unbiased estimator can do with
+    them). The quick form's 500 steps end while the lawnmower sweep is still running (the fit is
+    not yet trusted, so the greedy phase has not begun); measured at seed 0 from (20, 20):
+    errors +1.0 % Dxx, -0.3 % Dyy, -3.1 % Dxy, -3.2 % C0, -0.02 m x0, -0.17 m y0, +3.5 s t0.
+    Stated tolerances: every parameter within 3 CRLB std of the truth, and D and the position
+    within the full study's targets (2 %, 10 %, 0.5 m); C0 (2 %) and t0 (2 s) need the greedy
+    phase of the full 1000 steps (the full study meets them in 60 of 60 runs), so the quick form
+    holds them to the 3-std bound only (C0: 4.6 % std, t0: 11 s std here)."""
+    truth, err, std = rec["truth"], rec["error"], rec["crlb_std_at_truth"]
+    for p in problem1.PARAMS:
+        scale = abs(truth[p]) if p in ("Dxx", "Dyy", "Dxy", "C0") else 1.0
+        assert abs(err[p]) * scale <= 3.0 * std[p], (p, err[p], std[p])
+    for p in QUICK_TARGETS:
+        assert rec["within_target"][p], (p, err[p])
 
 
 def test_same_seed_same_results(tmp_path):

@@ -17,6 +17,7 @@ def _cache(tmp_path_factory, monkeypatch):
     monkeypatch.setenv("OPTSAMPLE_CACHE", str(tmp_path_factory.getbasetemp() / "room_cache"))
 
 
+@pytest.mark.slow  # each quick study: 8 strategies x 120 steps, about 25 s
 @pytest.mark.parametrize("name", ["problem2_room1", "problem2_room2"])
 def test_bundled_study_quick_form_runs(name, tmp_path):
     """Oracle: properties. The quick form of the bundled study validates and runs every strategy
@@ -46,6 +47,39 @@ def test_bundled_study_quick_form_runs(name, tmp_path):
             assert r["n_fits"] == cfg["mission"]["steps"] // cfg["fit"]["every"]
     assert np.allclose(res["field_maximum"][0], 2.0)  # the contaminated inlet's cell, x = 2 m
     assert "estimation-diffusion" in problem2.summary(res)
+    _assert_readme_claims(res["runs"])
+
+
+def _assert_readme_claims(runs: list[dict]) -> None:
+    """The README's qualitative Problem 2 claims, as far as the quick form (one start, (140, 20)
+    downstream beside the outlet, 120 steps) can support them. Oracle: the success definition
+    (the centre ends within success.radius_m of the field's maximum) and the fit counts.
+
+    * estimation alone does not reach the source (README: 0-1 of 8 starts): no estimation-* run
+      succeeds here (measured: 0 of 3 in each room);
+    * switching reaches it more often than estimation alone (README: 2-4 of 8 against 0-1):
+      more switching-* runs succeed than estimation-* runs (measured: 2 of 3 in room 1, 3 of 3
+      in room 2);
+    * but no more often than pure anemotaxis (README: anemotaxis 4 of 8): no switching run
+      succeeds where anemotaxis from the same start fails;
+    * the impulse and continuous-source local models do not fit the ventilated plume, most fits
+      fail (README): over every model-based run, more than half the fits failed (measured: 50
+      of 72 in room 1, 57 of 72 in room 2).
+
+    Not supported by the quick form: the success counts over the 8 starts, and room 2's failure
+    from the starts in the bay fed by the clean inlet (the quick start is not in that bay);
+    those need the full studies."""
+    by = {r["strategy"]: r for r in runs}
+    est = [r for s, r in by.items() if s.startswith("estimation-")]
+    sw = [r for s, r in by.items() if s.startswith("switching-")]
+    assert est and sw and "anemotaxis" in by
+    assert not any(r["success"] for r in est)
+    assert sum(r["success"] for r in sw) > sum(r["success"] for r in est)
+    if not by["anemotaxis"]["success"]:
+        assert not any(r["success"] for r in sw)
+    fitted = [r for r in runs if r["strategy"] not in problem2.BASELINES]
+    n_fits = sum(r["n_fits"] for r in fitted)
+    assert n_fits > 0 and sum(r["fits_failed"] for r in fitted) > 0.5 * n_fits
 
 
 @pytest.mark.parametrize("room", [1, 2])
