@@ -32,6 +32,12 @@ An experiment module (``optsample.experiments.<kind>``) declares its keys once, 
     def validate(cfg: dict) -> None:
         validate_config(SCHEMA, cfg, CHECKS)
 
+Register the kind in ``optsample.study.KINDS``; ``load_study`` resolves a study against the
+module's ``SCHEMA`` and then calls its ``validate``. A cross-field check receives the whole
+configuration after every field passed, and raises ConfigError naming the keys involved. Sections
+shared with another experiment are taken by reference (``greedy_vs_horizon`` uses Problem 1's
+fields: ``{k: problem1.SCHEMA[k] for k in SHARED}``), so they stay declared once.
+
 The default of each field is the single source of that value: a study file sets only what differs,
 each with its reason in a comment. Every field carries a one-line ``doc`` (what it is, or why the
 default). :func:`resolve` merges a study into the schema (strict keys: an unknown key is an error
