@@ -227,6 +227,13 @@ def _closest(value: Any, choices: tuple) -> str:
     return f"; did you mean {close[0]!r}?" if close else ""
 
 
+def _not_a_section(section: Mapping, dotted: str, value: Any) -> ConfigError:
+    keys = [k for k, v in section.items() if not isinstance(v, Renamed)]
+    shown = ", ".join(keys[:4]) + (", ..." if len(keys) > 4 else "")
+    return ConfigError(f"{dotted} must be a mapping (keys {shown}), got {value!r} "
+                       f"({_type_name(value)})")
+
+
 def _as_field(node: Any) -> Field:
     return node if isinstance(node, Field) else Field(node)
 
@@ -267,7 +274,7 @@ def validate_config(schema: Mapping, cfg: Mapping, checks: Iterable[Callable[[di
         value = cfg[key]
         if _is_section(node):
             if not isinstance(value, Mapping):
-                raise ConfigError(f"{dotted} must be a mapping, got {value!r} ({_type_name(value)})")
+                raise _not_a_section(node, dotted, value)
             validate_config(node, value, (), dotted + ".")
         else:
             _as_field(node).check(value, dotted)
@@ -432,7 +439,7 @@ def _merge(schema: Mapping, user: Mapping, prefix: str, all_keys: list[str]) -> 
             raise ConfigError(f"unknown key {dotted!r}" + _suggest(key, dotted, schema, all_keys))
         if _is_section(node):
             if not isinstance(value, Mapping):
-                raise ConfigError(f"{dotted} must be a mapping, got {value!r} ({_type_name(value)})")
+                raise _not_a_section(node, dotted, value)
             out[key] = _merge(node, value, dotted + ".", all_keys)
         else:
             out[key] = _as_field(node).coerce(value, dotted)

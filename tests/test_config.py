@@ -84,7 +84,7 @@ def test_set_value_is_yaml_so_lists_work():
         ({}, ["plume.truth.Dxx=true"], "plume.truth.Dxx must be a number, got True"),
         ({}, ["mission.verbose=1"], "mission.verbose must be true or false, got 1"),
         ({}, ["plume.wind=3"], "plume.wind must be a list, got 3"),
-        ({"plume": 3}, [], "plume must be a mapping, got 3"),
+        ({"plume": 3}, [], "plume must be a mapping (keys truth, wind), got 3"),
         ({}, ["nokey"], "--set expects KEY=VALUE, got 'nokey'"),
         ({}, ["a..b=1"], "--set key must be a dotted name"),
     ],

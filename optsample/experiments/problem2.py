@@ -130,7 +130,7 @@ SCHEMA = {
                         "(3.7), V = 0, fitted to the last window_s of samples"),
     },
     "strategies": Field(["estimation-diffusion", "switching-diffusion", "anemotaxis", "chemotaxis"],
-                        min_length=1, items=Field("", type=str),
+                        min_length=1, items=Field("", type=str), expect="strategy names",
                         doc="'<variant>-<model>' (variant estimation or switching) or a baseline "
                             "(anemotaxis, chemotaxis)"),
     "seek": {
