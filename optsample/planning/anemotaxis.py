@@ -13,19 +13,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
 from optsample.mission import PlanContext, PlanDecision
 from optsample.world.occupancy import OccupancyGrid
 
 __all__ = ["AnemotaxisPlanner", "avoid_walls", "free_segment", "segment_cells", "check_free_start",
            "no_fly_free", "anemotaxis_mode"]
-
-
-def _positive(name: str, value: float) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and v > 0):
-        raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
-    return v
 
 
 def segment_cells(grid: OccupancyGrid, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -145,6 +145,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
 from optsample.estimation import (
     fim_expression,
@@ -338,13 +339,6 @@ def gauss_newton_logdet_hessian(F, u):
         cols.append(ca.vertcat(*[Bm[i, j] * (1.0 if i == j else root2) for i, j in low]))
     C = ca.horzcat(*cols)
     return C.T @ C
-
-
-def _positive(name: str, value, *, allow_inf: bool = False) -> float:
-    value = float(value)
-    if not value > 0 or np.isnan(value) or (not allow_inf and not np.isfinite(value)):
-        raise ConfigError(f"{name} must be > 0{'' if allow_inf else ' and finite'}, got {value}")
-    return value
 
 
 class HorizonPlanner:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
 
 __all__ = ["Formation", "rotation"]
@@ -20,13 +21,6 @@ def rotation(heading: float) -> np.ndarray:
     """(2, 2) rotation matrix of (4.8) for a heading in rad."""
     c, s = np.cos(heading), np.sin(heading)
     return np.array([[c, -s], [s, c]])
-
-
-def _positive(name: str, value: float) -> float:
-    value = float(value)
-    if not (np.isfinite(value) and value > 0):
-        raise ConfigError(f"{name} must be > 0, got {value}")
-    return value
 
 
 @dataclass(frozen=True, eq=False)
