@@ -149,6 +149,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
 from optsample.estimation import (
     fim_expression,
@@ -345,13 +346,6 @@ def gauss_newton_logdet_hessian(F, u):
     return C.T @ C
 
 
-def _positive(name: str, value, *, allow_inf: bool = False) -> float:
-    value = float(value)
-    if not value > 0 or np.isnan(value) or (not allow_inf and not np.isfinite(value)):
-        raise ConfigError(f"{name} must be > 0{'' if allow_inf else ' and finite'}, got {value}")
-    return value
-
-
 class HorizonPlanner:
     """Receding-horizon D-optimal planner of the virtual centre (Planner protocol).
 
@@ -394,7 +388,7 @@ class HorizonPlanner:
     fallback : Planner, optional
         Planner whose step is taken when a solve fails. Default: the greedy D-optimal ascent
         (:class:`optsample.planning.greedy.GreedyDOptimal`) with the same model, formation, noise
-        and ridge, ``v_sat = v_max`` and ``epsilon = fallback_epsilon``.
+        and regularisation, ``v_sat = v_max`` and ``epsilon = fallback_epsilon``.
     fallback_epsilon : float
         The default fallback's gain epsilon of (6.6), > 0.
     name : str
@@ -893,7 +887,7 @@ class HorizonPlanner:
             self._fallback = GreedyDOptimal(
                 model=self.model, formation=self.formation, noise_std=self.noise_std,
                 epsilon=self.fallback_epsilon, v_sat=self.v_max, Ts=self.Ts,
-                ridge=self.regularisation)
+                regularisation=self.regularisation)
         return self._fallback
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
