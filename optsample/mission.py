@@ -171,6 +171,11 @@ class FitPolicy:
         (above all the global search, which costs seconds) can only fit the noise.
     global_every : int. While not trusted, the global search runs at the first fit after the
         plume is seen and then at every ``global_every``-th fit (warm starts in between).
+    trust : :class:`~optsample.estimation.trust.TrustRule` or None. When given, it decides
+        whether an accepted fit is trusted (docs/robust.md: the default ``"localised"`` rule asks
+        for the source localised to the formation's size and a chi-square residual test), and
+        ``trust_rel_std`` is not used; a rule without a ``length`` gets the formation's size from
+        the mission. None: the relative-std rule with ``trust_rel_std``.
     """
 
     every: int = 10
@@ -179,6 +184,7 @@ class FitPolicy:
     trust_rel_std: float = 0.1
     detect_sigma: float = 0.0
     global_every: int = 1
+    trust: Any = None
 
     def __post_init__(self) -> None:
         if int(self.every) != self.every or self.every < 1:
@@ -363,9 +369,18 @@ def fit_once(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belie
     cost, label, e = attempts[0]
     cov = np.asarray(e.covariance, dtype=float)
     new_scale = np.asarray(est.parameter_scale(model, np.asarray(e.theta)), dtype=float)
+    if policy.trust is None:
+        trusted = _rel_std_ok(cov, new_scale, policy.trust_rel_std)
+    else:
+        decision = policy.trust.decide(param_names=model.param_names, theta=np.asarray(e.theta),
+                                       covariance=cov, scale=new_scale, cost=cost,
+                                       n_samples=int(e.n_samples))
+        trusted = decision.trusted
+        if not trusted:
+            messages.append(f"not trusted: {decision.reason}")
     return FitRecord(step=step, t=t, n_samples=len(y), theta=_frozen(e.theta),
                      covariance=_frozen(cov), success=True, accepted=True,
-                     trusted=_rel_std_ok(cov, new_scale, policy.trust_rel_std),
+                     trusted=trusted,
                      message="; ".join(messages), start=label, n_iter=int(e.n_iter), cost=cost,
                      wall_time_s=0.0, status="accepted"), e
 
@@ -587,6 +602,11 @@ def mission(
     """
     wall0 = time.perf_counter()
     fit = fit or FitPolicy()
+    if fit.trust is not None and getattr(fit.trust, "length", 0.0) is None:
+        # the rule's default length: the formation's size, the largest distance between agents
+        off = np.asarray(controller.formation.offsets, dtype=float)
+        size = float(np.max(np.linalg.norm(off[:, None, :] - off[None, :, :], axis=-1)))
+        fit = replace(fit, trust=replace(fit.trust, length=size))
     theta0 = model.check_theta(theta0, name="theta0")
     if not (np.isfinite(noise_std) and noise_std > 0):
         raise ConfigError(f"noise_std must be > 0, got {noise_std}")

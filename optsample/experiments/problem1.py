@@ -151,8 +151,18 @@ SCHEMA = {
         "min_samples": Field(8, ge=1, doc="more samples than the 7 parameters"),
         "detect_sigma": Field(5.0, ge=0.0, doc="no fit until a sample exceeds 5 noise stds: "
                                                "before that the data are noise"),
-        "trust_rel_std": Field(0.1, gt=0.0, doc="trusted once every CRLB std < 10 % of the "
-                                                "parameter's scale: then warm starts only"),
+        "trust_rel_std": Field(0.1, gt=0.0, doc="rule relative-std only: trusted once every CRLB "
+                                                "std < 10 % of the parameter's scale"),
+        "trust": {
+            "rule": Field("localised", choices=("localised", "relative-std"),
+                          doc="hand-over rule (docs/robust.md): source localised to the formation's "
+                              "size and a chi-square residual test; no plume numbers in it"),
+            "length_m": Field(None, type=float, nullable=True, gt=0.0, unit="m",
+                              doc="localised: bound on the x0, y0 CRLB std; null: the formation's "
+                                  "size (largest distance between two agents)"),
+            "alpha": Field(1.0e-3, gt=0.0, lt=1.0, doc="localised: level of the chi-square test "
+                                                       "(a good fit fails it 1 time in 1000)"),
+        },
         "global_every": Field(5, ge=1, doc="while untrusted, a global start at the first fit "
                                            "after detection and every 5th fit"),
         "global_start": {
@@ -162,10 +172,12 @@ SCHEMA = {
                                         "~2 s per search"),
             "n_t0": Field(4, ge=2, doc="release-time grid points"),
             "refine": Field(3, ge=0, doc="refinement rounds of the search"),
-            "t0_min": Field(0.0, unit="s", doc="the release happened after sampling started "
-                                                "(t_start) ..."),
-            "t0_max": Field(60.0, unit="s", doc="... and within 60 s of it (the search also cuts "
-                                                 "t0 at the first detection)"),
+            "t0_min": Field(None, type=float, nullable=True, unit="s",
+                            doc="earliest release searched; null: the start of sampling "
+                                "(mission.t_start)"),
+            "t0_max": Field(None, type=float, nullable=True, unit="s",
+                            doc="latest release searched; null: the end of the mission (the search "
+                                "also cuts t0 at the first detection)"),
         },
         "global": Renamed("fit.global_start"),
     },
@@ -236,11 +248,24 @@ def _check_region(cfg: dict) -> None:
         raise ConfigError(f"region must have x_max > x_min and y_max > y_min, got {r}")
 
 
+def t0_window(cfg: dict) -> tuple[float, float]:
+    """The release-time window of the global start: the study's ``fit.global_start.t0_min/max``
+    where set, else derived from the mission (sampling start to mission end; the search then cuts
+    it at the first detection). Never a constant that happens to bracket the truth."""
+    g = cfg["fit"]["global_start"]
+    ms = cfg["mission"]
+    lo = float(ms["t_start"]) if g["t0_min"] is None else float(g["t0_min"])
+    hi = (float(ms["t_start"]) + float(ms["Ts"]) * int(ms["steps"]) if g["t0_max"] is None
+          else float(g["t0_max"]))
+    return lo, hi
+
+
 def _check_t0_range(cfg: dict) -> None:
     g = cfg["fit"]["global_start"]
-    if not g["t0_max"] > g["t0_min"]:
+    lo, hi = t0_window(cfg)
+    if not hi > lo:
         raise ConfigError(f"fit.global_start.t0_max must be > fit.global_start.t0_min, got "
-                          f"{g['t0_min']}..{g['t0_max']}")
+                          f"{lo}..{hi}")
 
 
 def _check_starts_inside(cfg: dict) -> None:
@@ -364,15 +389,26 @@ def build(cfg: dict, strategy: str) -> dict:
     policy = FitPolicy(
         every=int(f["every"]), min_samples=int(f["min_samples"]),
         global_start={"x_range": (r["x_min"], r["x_max"]), "y_range": (r["y_min"], r["y_max"]),
-                      "t0_range": (gl["t0_min"], gl["t0_max"]), "n_xy": int(gl["n_xy"]),
+                      "t0_range": t0_window(cfg), "n_xy": int(gl["n_xy"]),
                       "n_t0": int(gl["n_t0"]), "refine": int(gl["refine"])}
         if gl["enabled"] else None,
         trust_rel_std=float(f["trust_rel_std"]), detect_sigma=float(f["detect_sigma"]),
-        global_every=int(f["global_every"]))
+        global_every=int(f["global_every"]), trust=trust_rule(cfg))
     estimator = Estimator(model, wind=wind, noise_std=noise, method=f["method"])
     return {"model": model, "truth": truth, "controller": ctrl, "region": region,
             "planner": planner, "estimator": estimator, "policy": policy, "wind": wind,
             "noise_std": noise, "Ts": Ts}
+
+
+def trust_rule(cfg: dict):
+    """The hand-over rule of ``fit.trust`` (None for the relative-std rule, which the mission
+    applies with ``fit.trust_rel_std``)."""
+    from optsample.estimation.trust import TrustRule
+
+    t = cfg["fit"]["trust"]
+    if t["rule"] == "relative-std":
+        return None
+    return TrustRule(kind="localised", length=t["length_m"], alpha=float(t["alpha"]))
 
 
 def _start_key(start) -> str:
