@@ -261,7 +261,6 @@ def t0_window(cfg: dict) -> tuple[float, float]:
 
 
 def _check_t0_range(cfg: dict) -> None:
-    g = cfg["fit"]["global_start"]
     lo, hi = t0_window(cfg)
     if not hi > lo:
         raise ConfigError(f"fit.global_start.t0_max must be > fit.global_start.t0_min, got "
