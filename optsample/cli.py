@@ -46,7 +46,16 @@ def build_parser() -> argparse.ArgumentParser:
                      help="override a dotted key; the value is parsed as YAML")
     run.add_argument("--quick", action="store_true", help="a small, fast version of the study")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
-    run.add_argument("--workers", type=int, default=None, help="worker processes (default: cores)")
+    run.add_argument("--workers", type=int, default=None,
+                     help="worker processes, of the pool or of the local Dask cluster (default: cores)")
+    run.add_argument("--executor", choices=("process", "dask"), default=None,
+                     help="where the runs execute: a process pool (default) or a dask.distributed "
+                     "cluster (needs the optional dask extra)")
+    run.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                     help="run on an existing Dask cluster (implies --executor dask; default: the "
+                     "environment variable OPTSAMPLE_DASK_SCHEDULER, else a local cluster)")
+    run.add_argument("--resume", action="store_true",
+                     help="keep the runs already in OUT/runs.jsonl (same configuration) and run the rest")
 
     check = sub.add_parser("check", help="validate a study without running it")
     check.add_argument("study", help="a study YAML file or the name of a bundled study")

@@ -4,7 +4,10 @@ A study file names its experiment with ``kind:``; :data:`KINDS` maps each kind t
 ``optsample.experiments.<kind>``, which provides ``defaults()``, ``validate(cfg)``, ``quick(cfg)``,
 ``run(cfg, ctx)`` and ``summary(results)``. This module resolves the configuration (strict keys, typed
 values, ``--set`` overrides, ``--seed``), writes the resolved ``config.yaml`` before the run and
-``results.json`` after it, and offers :func:`map_runs`, the process pool that independent runs share.
+``results.json`` after it, and offers :func:`map_runs` (from :mod:`optsample.runner`), which runs an
+experiment's independent tasks on the chosen executor (this process, a process pool, a Dask cluster)
+and records each finished run in ``DIR/runs.jsonl`` so that ``--resume`` can skip it; see
+``docs/runner.md``.
 """
 
 from __future__ import annotations
@@ -17,8 +20,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, is_dataclass
 from pathlib import Path
 from types import ModuleType
@@ -28,10 +30,12 @@ import numpy as np
 
 from optsample import config as config_mod
 from optsample.errors import ConfigError
+from optsample.runner import RunList, RunStore, config_hash, map_runs
 
 __all__ = [
     "KINDS", "DEFAULT_STUDY", "RunContext", "Study", "bundled_studies", "has_default_study",
-    "load_study", "run_study", "map_runs", "to_jsonable", "cli_run", "cli_check",
+    "load_study", "run_study", "map_runs", "RunList", "to_jsonable", "cli_run", "cli_check",
+    "study_hash",
 ]
 
 #: Study kind -> experiment module.
@@ -61,6 +65,13 @@ class RunContext:
         Whether to show a progress bar.
     seed : int
         The study's seed (also in the configuration).
+    executor : {"process", "dask"}
+        Where :func:`map_runs` runs the tasks (see :mod:`optsample.runner.executors`).
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``dask`` only; None: a local cluster).
+    store : RunStore, optional
+        The study folder's run record (``runs.jsonl``): finished runs are appended to it and, on
+        resume, reloaded from it. None: nothing is recorded.
     """
 
     out: Path
@@ -68,6 +79,15 @@ class RunContext:
     quick: bool = False
     progress: bool = False
     seed: int = 0
+    executor: str = "process"
+    scheduler: str | None = None
+    store: RunStore | None = None
+
+    @property
+    def in_process(self) -> bool:
+        """Whether :func:`map_runs` runs the tasks in this process (objects in a task need not
+        pickle cheaply)."""
+        return self.executor == "process" and self.workers <= 1
 
 
 @dataclass(frozen=True)
@@ -212,54 +232,56 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def map_runs(fn: Callable[[Any], Any], tasks: Iterable[Any], *, workers: int = 1, progress: bool = False,
-             desc: str = "runs") -> list:
-    """``[fn(t) for t in tasks]``, in a pool of ``workers`` processes, in the order of ``tasks``.
+def study_hash(study: Study, quick: bool = False) -> str:
+    """Hash of what makes a study's runs what they are: its kind, resolved configuration and
+    ``--quick``. A folder's runs are resumed only under the same hash."""
+    return config_hash({"kind": study.kind, "config": study.config, "quick": bool(quick)})
 
-    ``fn`` must be a module-level function and each task picklable. With ``workers <= 1`` (or a
-    single task) the runs happen in this process, which is what tests and debuggers want.
-    """
-    tasks = list(tasks)
-    bar = None
-    if progress:
-        from tqdm import tqdm
 
-        bar = tqdm(total=len(tasks), desc=desc, file=sys.stderr, leave=False)
+def _check_resume_config(study: Study, out: Path, quick: bool) -> None:
+    """Refuse (ConfigError, one line) to resume into a folder whose config.yaml differs."""
+    path = out / "config.yaml"
+    if not path.exists():
+        return
     try:
-        if workers <= 1 or len(tasks) <= 1:
-            out = []
-            for t in tasks:
-                out.append(fn(t))
-                if bar is not None:
-                    bar.update(1)
-            return out
-        results: list = [None] * len(tasks)
-        with ProcessPoolExecutor(max_workers=min(workers, len(tasks))) as pool:
-            futures = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
-            for fut in as_completed(futures):
-                results[futures[fut]] = fut.result()
-                if bar is not None:
-                    bar.update(1)
-        return results
-    finally:
-        if bar is not None:
-            bar.close()
+        theirs = config_mod.load_yaml(path)
+    except ConfigError:
+        theirs = None
+    if not isinstance(theirs, dict) or config_hash(theirs) != config_hash(study.config):
+        raise ConfigError(f"--resume: {str(out)!r} holds another study configuration "
+                          f"({path.name} differs from this one); use another --out or drop --resume")
 
 
 def run_study(study: Study, out: str | Path, *, workers: int | None = None, progress: bool = False,
-              quick: bool = False) -> dict:
-    """Run a loaded study, writing ``out/config.yaml`` first and ``out/results.json`` last.
+              quick: bool = False, executor: str = "process", scheduler: str | None = None,
+              resume: bool = False) -> dict:
+    """Run a loaded study, writing ``out/config.yaml`` first, every finished run to
+    ``out/runs.jsonl`` as it finishes, and ``out/results.json`` last.
 
-    Returns the results as written (plain JSON types).
+    Parameters
+    ----------
+    executor, scheduler
+        Where the runs execute (:class:`RunContext`).
+    resume : bool
+        Keep the runs ``out`` holds already (same configuration, or ConfigError) and run only the
+        others; the results equal an uninterrupted run's, timings aside.
+
+    Returns the results as written (plain JSON types). Runs that raised are listed under
+    ``failed_runs`` (with ``n_failed_runs``; both keys only when some run failed) and left out of
+    the experiment's records and summaries.
     """
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(f"--out {str(out)!r} cannot be created: {exc.strerror}") from None
+    if resume:
+        _check_resume_config(study, out, quick)
+    store = RunStore(out, study_hash(study, quick), resume=resume)
     config_mod.dump_yaml(study.config, out / "config.yaml")
     ctx = RunContext(out=out, workers=default_workers() if workers is None else max(1, int(workers)),
-                     quick=quick, progress=progress, seed=int(study.config.get("seed", 0) or 0))
+                     quick=quick, progress=progress, seed=int(study.config.get("seed", 0) or 0),
+                     executor=executor, scheduler=scheduler, store=store)
     t0 = time.perf_counter()
     body = study.module.run(study.config, ctx)
     from optsample import __version__
@@ -269,6 +291,9 @@ def run_study(study: Study, out: str | Path, *, workers: int | None = None, prog
         "seed": ctx.seed, "quick": quick, **to_jsonable(body),
         "wall_time_s": time.perf_counter() - t0,
     }
+    if store.failed:
+        results["n_failed_runs"] = len(store.failed)
+        results["failed_runs"] = list(store.failed)
     results = to_jsonable(results)
     with open(out / "results.json", "w", encoding="utf-8") as fh:
         json.dump(results, fh, indent=2, allow_nan=False)
@@ -276,18 +301,51 @@ def run_study(study: Study, out: str | Path, *, workers: int | None = None, prog
     return results
 
 
+def _finished_runs(out: Path) -> int:
+    """How many runs ``out/runs.jsonl`` records as finished ok (0 without the file)."""
+    from optsample.runner.store import RUNS_FILE, read_entries
+
+    try:
+        return sum(1 for e in read_entries(out / RUNS_FILE).values() if e.get("status") == "ok")
+    except OSError:
+        return 0
+
+
 def cli_run(args) -> int:
-    """``optsample run``: exit 0 on success (errors are raised and mapped by the CLI)."""
+    """``optsample run``: exit 0 on success, 1 when some run failed (everything else written);
+    errors are raised and mapped by the CLI."""
+    from optsample.runner.executors import check_executor, resolve_scheduler
+
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    executor = getattr(args, "executor", None)
+    scheduler = getattr(args, "scheduler", None)
+    if executor is None:
+        executor = "dask" if scheduler else "process"
+    check_executor(executor)
+    if executor == "dask":
+        scheduler = resolve_scheduler(scheduler)
+    elif scheduler:
+        raise ConfigError(f"--scheduler {scheduler!r} needs --executor dask, got --executor {executor}")
     study = load_study(args.study, args.overrides, seed=args.seed, quick=args.quick)
     out = Path(args.out) if args.out else Path("results") / study.name
     progress = (not args.quiet) and sys.stderr.isatty()
-    results = run_study(study, out, workers=args.workers, progress=progress, quick=args.quick)
+    resume = bool(getattr(args, "resume", False))
+    before = _finished_runs(out) if resume else 0
+    results = run_study(study, out, workers=args.workers, progress=progress, quick=args.quick,
+                        executor=executor, scheduler=scheduler,
+                        resume=resume)
     summary = getattr(study.module, "summary", None)
     if summary is not None and not args.quiet:
         print(summary(results))
-    print(f"wrote {out / 'results.json'} ({results['wall_time_s']:.1f} s)")
+    note = f", {before} finished runs reused from {out / 'runs.jsonl'}" if before else ""
+    print(f"wrote {out / 'results.json'} ({results['wall_time_s']:.1f} s{note})")
+    n_failed = int(results.get("n_failed_runs", 0))
+    if n_failed:
+        first = results["failed_runs"][0]
+        print(f"optsample: failed: {n_failed} runs raised (failed_runs in results.json); the first: "
+              f"{first['error']}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -298,8 +298,10 @@ def run(cfg: dict, ctx) -> dict:
               "out": str(ctx.out) if (cfg["logs"] and k == 0) else None}
              for k in range(int(cfg["seeds"])) for i, st in enumerate(cfg["starts"])
              for s in strats]
-    runs = map_runs(run_one, tasks, workers=ctx.workers, progress=ctx.progress,
+    # ok runs only, in task order; the runs that raised are in runs.failed (run_study lists them)
+    runs = map_runs(run_one, tasks, ctx=ctx, key=("strategy", "start_index", "seed"),
                     desc="greedy_vs_horizon")
+    failed = getattr(runs, "failed", [])
     curves_t = None
     by_strategy: dict[str, dict] = {}
     bands: dict[str, dict] = {}
@@ -333,8 +335,11 @@ def run(cfg: dict, ctx) -> dict:
                 [np.nan if r["switched_at_step"] is None else r["switched_at_step"] for r in sel]),
             "never_switched": int(sum(r["switched_at_step"] is None for r in sel)),
             "fallback_steps_total": int(sum(r["fallback_steps"] for r in sel)),
-            "converged_rate": float(np.mean([r["converged"] for r in sel])),
+            "converged_rate": float(np.mean([r["converged"] for r in sel])) if sel else None,
         }
+        n_failed = sum(1 for f in failed if f["key"]["strategy"] == s)
+        if n_failed:  # runs that raised enter no statistic
+            by_strategy[s]["n_failed"] = n_failed
     figures = []
     if cfg["figures"] and runs:
         figures = _figures(cfg, runs, bands, curves_t, Path(ctx.out), strats)
@@ -372,8 +377,10 @@ def _figures(cfg, runs, bands, t, out: Path, strats) -> list[str]:
     background = {"x": X, "y": Y, "c": C, "source": (float(tr["x0"]), float(tr["y0"]))}
     seed0 = int(cfg["seed"])
     for i in range(len(cfg["starts"])):
-        sel = [next(r for r in runs if r["strategy"] == s and r["seed"] == seed0
-                    and r["start_index"] == i) for s in strats]
+        sel = [r for s in strats for r in runs if r["strategy"] == s and r["seed"] == seed0
+               and r["start_index"] == i]  # a run that failed has no panel
+        if not sel:
+            continue
         fig = plot_trajectories(background, [r["_path"] for r in sel],
                                 [f"{r['strategy']}: max rel. err {max(r['final_rel_error'].values()):.3g}"
                                  for r in sel])

@@ -443,6 +443,14 @@ def _stats(records: list[dict], targets: dict) -> dict:
     }
 
 
+def _with_failed(stats: dict, failed: list[dict], strategy: str, key: str, seeds) -> dict:
+    """``stats`` (over the runs that finished) with ``n_failed``, the group's runs that raised,
+    when there are any (they enter no statistic)."""
+    n = sum(1 for f in failed if f["key"]["strategy"] == strategy
+            and _start_key(f["key"]["start"]) == key and f["key"]["seed"] in seeds)
+    return {**stats, "n_failed": n} if n else stats
+
+
 def run(cfg: dict, ctx) -> dict:
     """Run the study; figures (PNG) and logs (.npz) go to ``ctx.out``."""
     from optsample.study import map_runs
@@ -460,8 +468,10 @@ def run(cfg: dict, ctx) -> dict:
                 tasks.append({"cfg": cfg, "strategy": strategy, "start": list(start),
                               "seed": seed, "keep_log": keep and i == 0})
     t0 = time.perf_counter()
-    records = map_runs(run_one, tasks, workers=ctx.workers, progress=ctx.progress,
+    # ok runs only, in task order; the runs that raised are in records.failed (run_study lists them)
+    records = map_runs(run_one, tasks, ctx=ctx, key=("strategy", "start", "seed"),
                        desc="problem1 missions")
+    failed = getattr(records, "failed", [])
     wall = time.perf_counter() - t0
     logs = {}
     curves = {}
@@ -489,16 +499,18 @@ def run(cfg: dict, ctx) -> dict:
     for start in cfg["starts"]:
         key = _start_key(start)
         greedy = [r for r in records if r["strategy"] == "greedy" and _start_key(r["start"]) == key]
-        first = next(r for r in greedy if r["seed"] == seed0)
-        table[key] = {"estimate": first["estimate"], "error": first["error"],
-                      "within_target": first["within_target"], "crlb_std": first["crlb_std"],
-                      "thesis": THESIS_TABLE72.get(key)}
-        mc[key] = _stats(greedy, targets)
+        first = next((r for r in greedy if r["seed"] == seed0), None)
+        table[key] = None if first is None else {  # None: that run failed
+            "estimate": first["estimate"], "error": first["error"],
+            "within_target": first["within_target"], "crlb_std": first["crlb_std"],
+            "thesis": THESIS_TABLE72.get(key)}
+        mc[key] = _with_failed(_stats(greedy, targets), failed, "greedy", key, seeds)
         base[key] = {}
         for strategy in strategies:
             rs = [r for r in records if r["strategy"] == strategy
                   and _start_key(r["start"]) == key and r["seed"] in seeds[:n_base]]
-            base[key][strategy] = _stats(rs, targets)
+            base[key][strategy] = _with_failed(_stats(rs, targets), failed, strategy, key,
+                                               seeds[:n_base])
     return {
         "runs": records,
         "table72": table,
@@ -557,7 +569,7 @@ def summary(results: dict) -> str:
     lines = []
     truth = results["truth"]
     table = results["table72"]
-    keys = list(table)
+    keys = [k for k in table if table[k] is not None]  # None: the first seed's run failed
     head = f"{'param':<6}{'truth':>12}" + "".join(f"{'(' + k + ')':>14}" for k in keys)
     lines.append("Table 7.2, greedy D-optimal, first seed")
     lines.append(head)

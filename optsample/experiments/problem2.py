@@ -457,12 +457,15 @@ def run(cfg: dict, ctx) -> dict:
     no_fly = walls.inflate(float(cfg["no_fly"]["margin_m"]))
     for i, st in enumerate(cfg["starts"]):  # bad starts fail before any mission runs
         check_free_start(no_fly, walls, st, name=f"starts[{i}]")
-    inline = truth if ctx.workers <= 1 else None  # worker processes rebuild it from the cache
+    # worker processes rebuild it from the cache
+    inline = truth if getattr(ctx, "in_process", ctx.workers <= 1) else None
     tasks = [{"cfg": cfg, "strategy": s, "start": st, "start_index": i, "seed": seed,
               "out": str(ctx.out), "truth": inline}
              for seed in range(int(cfg["seeds"])) for i, st in enumerate(cfg["starts"])
              for s in cfg["strategies"]]
-    runs = map_runs(run_one, tasks, workers=ctx.workers, progress=ctx.progress, desc="problem2")
+    # ok runs only, in task order; the runs that raised are in runs.failed (run_study lists them)
+    runs = map_runs(run_one, tasks, ctx=ctx, key=("strategy", "start_index", "seed"), desc="problem2")
+    failed = getattr(runs, "failed", [])
     figures = []
     if cfg["figures"]:
         from optsample.plotting import close, subplots
@@ -501,6 +504,10 @@ def run(cfg: dict, ctx) -> dict:
     by_strategy = {}
     for s in cfg["strategies"]:
         sel = [r for r in runs if r["strategy"] == s]
+        n_failed = sum(1 for f in failed if f["key"]["strategy"] == s)
+        if not sel:
+            by_strategy[s] = {"n_runs": 0, "n_failed": n_failed}
+            continue
         ratios = [r["path_ratio"] for r in sel if r["path_ratio"] is not None]
         by_strategy[s] = {
             "n_runs": len(sel),
@@ -509,6 +516,7 @@ def run(cfg: dict, ctx) -> dict:
             "median_path_ratio": float(np.median(ratios)) if ratios else None,
             "total_switches": int(sum(r["n_switches"] for r in sel)),
             "total_fits_failed": int(sum(r["fits_failed"] for r in sel)),
+            **({"n_failed": n_failed} if n_failed else {}),
         }
     return {"room": truth.name, "field_maximum": field_maximum(truth, cfg).tolist(),
             "success_radius_m": float(cfg["success"]["radius_m"]), "runs": runs,
@@ -522,6 +530,9 @@ def summary(results: dict) -> str:
              f"{'strategy':<26}{'runs':>5}{'success':>9}{'final d (m)':>13}{'path ratio':>12}"
              f"{'switches':>10}{'fits failed':>13}"]
     for s, row in results.get("by_strategy", {}).items():
+        if not row.get("n_runs"):
+            lines.append(f"{s:<26}{0:>5}  every run failed ({row.get('n_failed', 0)})")
+            continue
         ratio = row.get("median_path_ratio")
         lines.append(f"{s:<26}{row['n_runs']:>5}{row['success_rate']:>9.2f}"
                      f"{row['median_final_distance_m']:>13.1f}"

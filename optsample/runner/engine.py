@@ -1,0 +1,184 @@
+"""``map_runs``: run a study's independent tasks, record each as it finishes, return the records.
+
+See the package notes (:mod:`optsample.runner`) and ``docs/runner.md``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import as_completed
+from typing import Any
+
+from optsample.errors import OptsampleError
+from optsample.runner import faults
+from optsample.runner.executors import open_executor
+from optsample.runner.store import RunStore, run_id
+
+__all__ = ["RunList", "RunFailed", "map_runs", "task_key"]
+
+#: Task fields that are never part of a run's identity (the configuration itself, where a run
+#: writes, objects handed over to save work).
+_NOT_IDENTITY = frozenset({"cfg", "out", "truth"})
+
+
+class RunFailed(OptsampleError, RuntimeError):
+    """A run raised, and the caller asked for failures to be raised (no run context)."""
+
+
+class RunList(list):
+    """The records of the runs that finished, in the order of the tasks; :attr:`failed` lists the
+    runs that raised, as ``{"id", "key", "error"}`` (their records are not in the list)."""
+
+    def __init__(self, records: Iterable[Any] = (), failed: Sequence[dict] = ()) -> None:
+        super().__init__(records)
+        self.failed: list[dict] = list(failed)
+
+
+def _plain(value: Any) -> bool:
+    if isinstance(value, (str, int, float, bool)) or value is None:
+        return True
+    if isinstance(value, (list, tuple)):
+        return all(isinstance(v, (str, int, float, bool)) or v is None for v in value)
+    try:
+        import numpy as np
+
+        return isinstance(value, np.generic)
+    except ImportError:  # pragma: no cover
+        return False
+
+
+def task_key(fn: Callable, task: Any, key: Sequence[str] | Callable[[Any], dict] | None,
+             index: int) -> dict:
+    """The identity of a run: the function's name and the task's identifying fields.
+
+    ``key`` names the fields (a sequence), or maps a task to its key dict (a callable); None takes
+    every plain field (scalars and flat lists) of a dict task but ``cfg``, ``out`` and ``truth``,
+    and the task itself (or its position, when it is not plain) otherwise.
+    """
+    from optsample.study import to_jsonable
+
+    head = {"fn": f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"}
+    if callable(key):
+        body = dict(key(task))
+    elif key is not None:
+        body = {k: task[k] for k in key}
+    elif isinstance(task, dict):
+        body = {k: v for k, v in task.items() if k not in _NOT_IDENTITY and _plain(v)}
+    else:
+        body = {"task": task} if _plain(task) else {"index": index}
+    return to_jsonable({**head, **body})
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
+def _execute(fn: Callable[[Any], Any], task: Any, key: dict, action: str | None) -> dict:
+    """Run one task where the executor put it; never raises (but for KeyboardInterrupt)."""
+    t0 = time.perf_counter()
+    try:
+        faults.apply_fault(action, key)
+        record = fn(task)
+    except Exception as exc:
+        return {"ok": False, "error": _one_line(exc), "traceback": traceback.format_exc(),
+                "wall_time_s": time.perf_counter() - t0}
+    return {"ok": True, "record": record, "wall_time_s": time.perf_counter() - t0}
+
+
+def map_runs(fn: Callable[[Any], Any], tasks: Iterable[Any], *, ctx: Any = None,
+             key: Sequence[str] | Callable[[Any], dict] | None = None, workers: int = 1,
+             progress: bool = False, desc: str = "runs", executor: str = "process",
+             scheduler: str | None = None, store: RunStore | None = None) -> RunList:
+    """``[fn(t) for t in tasks]`` on an executor, each run recorded as it finishes.
+
+    Parameters
+    ----------
+    fn : callable
+        A module-level function of one task (it must pickle); its return value is the run's record.
+    tasks : iterable
+        Picklable tasks (dicts in the experiments).
+    ctx : RunContext, optional
+        The study's context: its ``workers``, ``progress``, ``executor``, ``scheduler`` and
+        ``store`` replace the arguments of the same names. With a context, a run that raises is a
+        failed run (recorded, listed in :attr:`RunList.failed`, the others go on); without one it
+        raises :class:`RunFailed` at the end.
+    key : sequence of str or callable, optional
+        The task fields that identify a run in its study (see :func:`task_key`).
+    workers, progress, desc, executor, scheduler, store
+        As in :class:`~optsample.study.RunContext`; ``desc`` labels the progress bar.
+
+    Returns
+    -------
+    RunList
+        The records of the finished runs in task order (reloaded from ``store`` for the runs it
+        holds already), with ``.failed``.
+    """
+    if ctx is not None:
+        workers = ctx.workers
+        progress = ctx.progress
+        executor = getattr(ctx, "executor", executor)
+        scheduler = getattr(ctx, "scheduler", scheduler)
+        store = getattr(ctx, "store", store)
+    tasks = list(tasks)
+    keys = [task_key(fn, t, key, i) for i, t in enumerate(tasks)]
+    ids = [run_id(k) for k in keys]
+    if len(set(ids)) != len(ids):
+        dup = next(k for i, k in enumerate(keys) if ids.index(ids[i]) != i)
+        raise OptsampleError(f"two tasks of {desc!r} have the same key {dup}: name more fields in key=")
+    fault = faults.from_environment()
+    actions = [faults.fault_for(k, fault) for k in keys]
+
+    results: dict[int, Any] = {}
+    failed: list[dict] = []
+    pending = []
+    for i, rid in enumerate(ids):
+        if store is not None and store.finished(rid):
+            results[i] = store.load(rid)
+        else:
+            pending.append(i)
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), initial=len(tasks) - len(pending), desc=desc,
+                   file=sys.stderr, leave=False)
+
+    def finish(i: int, out: dict) -> None:
+        if out["ok"]:
+            results[i] = out["record"]
+            if store is not None:
+                store.add_ok(ids[i], keys[i], out["record"], out["wall_time_s"])
+        else:
+            failed.append({"id": ids[i], "key": keys[i], "error": out["error"]})
+            if store is not None:
+                store.add_failed(ids[i], keys[i], out["error"], out.get("traceback"),
+                                 out["wall_time_s"])
+        if bar is not None:
+            bar.update(1)
+
+    try:
+        with open_executor(executor, workers, scheduler=scheduler, n_tasks=len(pending)) as ex:
+            if ex is None:
+                for i in pending:
+                    finish(i, _execute(fn, tasks[i], keys[i], actions[i]))
+            elif pending:
+                futures = {ex.submit(_execute, fn, tasks[i], keys[i], actions[i]): i for i in pending}
+                for fut in as_completed(futures):
+                    try:
+                        out = fut.result()
+                    except Exception as exc:  # the executor lost the run (a worker died, ...)
+                        out = {"ok": False, "error": _one_line(exc), "traceback": None,
+                               "wall_time_s": 0.0}
+                    finish(futures[fut], out)
+    finally:
+        if bar is not None:
+            bar.close()
+    if ctx is None and store is None and failed:
+        raise RunFailed(f"{len(failed)} of {len(tasks)} runs failed; the first: {failed[0]['error']}")
+    failed.sort(key=lambda f: ids.index(f["id"]))
+    return RunList((results[i] for i in range(len(tasks)) if i in results), failed)

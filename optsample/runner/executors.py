@@ -1,0 +1,142 @@
+"""Where a study's runs execute: this process, a process pool, or a ``dask.distributed`` cluster.
+
+:func:`open_executor` is a context manager that yields ``None`` (run the tasks here, one after the
+other: what tests and debuggers want) or an object with the ``concurrent.futures.Executor``
+``submit`` method, and shuts it down afterwards (without waiting for the runs left when the study
+is interrupted: the finished ones are already on disk).
+
+* ``process``: :class:`concurrent.futures.ProcessPoolExecutor` of ``workers`` processes
+  (``workers <= 1``: this process).
+* ``dask``: ``Client.get_executor(pure=False)`` on a ``LocalCluster`` of ``workers`` worker
+  processes with one thread each, or on the existing cluster whose scheduler address is given
+  (``--scheduler tcp://HOST:8786`` or the environment variable :data:`SCHEDULER_ENV`). Every
+  worker must be able to import the same version of optsample. dask is an optional dependency
+  (``pip install 'optsample[dask]'``); without it, asking for this executor is a ConfigError.
+
+The executor never decides a run's randomness: every run draws from its own seed, so the records
+do not depend on which worker ran what, or in which order.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import logging
+import os
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+from optsample.errors import ConfigError, OptsampleError
+
+__all__ = ["EXECUTORS", "SCHEDULER_ENV", "dask_available", "resolve_scheduler", "open_executor"]
+
+#: The executors ``optsample run --executor`` accepts.
+EXECUTORS = ("process", "dask")
+#: Environment variable with the address of an existing Dask scheduler (``tcp://HOST:PORT``).
+SCHEDULER_ENV = "OPTSAMPLE_DASK_SCHEDULER"
+#: Seconds to wait for a remote scheduler to answer, and for its first worker.
+CONNECT_TIMEOUT_S = 30.0
+
+_DASK_HINT = "pip install 'optsample[dask]'"
+
+
+def dask_available() -> bool:
+    """Whether ``dask.distributed`` can be imported."""
+    try:
+        return importlib.util.find_spec("distributed") is not None
+    except (ImportError, ValueError):  # pragma: no cover
+        return False
+
+
+def resolve_scheduler(scheduler: str | None) -> str | None:
+    """The scheduler address to use: ``scheduler``, else :data:`SCHEDULER_ENV`, else None."""
+    value = scheduler if scheduler else os.environ.get(SCHEDULER_ENV) or None
+    if value is not None and "://" not in value and ":" not in value:
+        raise ConfigError(f"--scheduler must be an address like tcp://HOST:8786, got {value!r}")
+    return value
+
+
+def check_executor(kind: str) -> None:
+    """Raise ConfigError for an unknown executor, or for ``dask`` without dask installed."""
+    if kind not in EXECUTORS:
+        raise ConfigError(f"--executor must be one of {list(EXECUTORS)}, got {kind!r}")
+    if kind == "dask" and not dask_available():
+        raise ConfigError(f"--executor dask needs dask.distributed, which is not installed ({_DASK_HINT})")
+
+
+@contextlib.contextmanager
+def open_executor(kind: str = "process", workers: int = 1, *, scheduler: str | None = None,
+                  n_tasks: int | None = None) -> Iterator[Any]:
+    """Yield ``None`` (run here) or an executor with ``submit``; see the module notes.
+
+    Parameters
+    ----------
+    kind : {"process", "dask"}
+    workers : int
+        Worker processes (a local pool or LocalCluster); ignored with a remote ``scheduler``.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``dask`` only).
+    n_tasks : int, optional
+        How many tasks will be submitted: a local pool never starts more workers than tasks.
+    """
+    check_executor(kind)
+    workers = max(1, int(workers))
+    if n_tasks is not None:
+        workers = max(1, min(workers, int(n_tasks)))
+    if kind == "process":
+        if scheduler:
+            raise ConfigError("--scheduler needs --executor dask")
+        if workers <= 1:
+            yield None
+            return
+        pool = ProcessPoolExecutor(max_workers=workers)
+        try:
+            yield pool
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
+        return
+    with _dask_client(workers, scheduler) as client:
+        ex = client.get_executor(pure=False)
+        try:
+            yield ex
+        except BaseException:
+            ex.shutdown(wait=False)
+            raise
+        ex.shutdown(wait=True)
+
+
+@contextlib.contextmanager
+def _dask_client(workers: int, scheduler: str | None) -> Iterator[Any]:
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S:g}s")
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError(f"--scheduler {scheduler!r}: no Dask scheduler answered "
+                              f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+                              ) from None
+        try:
+            try:
+                client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+            except (TimeoutError, OSError):
+                raise OptsampleError(f"the Dask scheduler {scheduler} has no worker after "
+                                     f"{CONNECT_TIMEOUT_S:g} s (start one: dask worker {scheduler})"
+                                     ) from None
+            yield client
+        finally:
+            client.close()
+        return
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    try:
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        cluster.close()
