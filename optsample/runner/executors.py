@@ -20,7 +20,6 @@ do not depend on which worker ran what, or in which order.
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import logging
 import os
 from collections.abc import Iterator
@@ -44,9 +43,10 @@ _DASK_HINT = "pip install 'optsample[dask]'"
 def dask_available() -> bool:
     """Whether ``dask.distributed`` can be imported."""
     try:
-        return importlib.util.find_spec("distributed") is not None
-    except (ImportError, ValueError):  # pragma: no cover
+        import distributed  # noqa: F401
+    except ImportError:
         return False
+    return True
 
 
 def resolve_scheduler(scheduler: str | None) -> str | None:
