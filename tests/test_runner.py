@@ -3,7 +3,7 @@
 Every end-to-end test runs the same tiny Problem 1 study (four missions of 40 steps starting on the
 plume, so that every fit converges and the seeds give different estimates) through the command
 line, and compares ``results.json`` files with :func:`optsample.compare.diff_results` (timings
-aside, floats bit-equal). The reference is one uninterrupted run on the process pool.
+aside, floats bit-equal). The reference is one uninterrupted run in this process (``--workers 1``).
 """
 
 from __future__ import annotations
@@ -43,9 +43,9 @@ def _lines(out: Path) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory) -> Path:
-    """The tiny study, uninterrupted, on a process pool of 2 workers."""
+    """The tiny study, uninterrupted, in this process."""
     out = tmp_path_factory.mktemp("reference")
-    assert _run(out, "--workers", "2") == 0
+    assert _run(out, "--workers", "1") == 0
     return out
 
 
@@ -66,11 +66,14 @@ def test_reference_is_not_vacuous(reference):
 
 @pytest.mark.slow
 def test_dask_local_cluster_gives_the_process_pool_results(tmp_path, reference):
-    """Second method: the same study on a Dask LocalCluster of 2 workers gives the process
-    pool's results.json (timings aside, bit-equal floats)."""
+    """Second method: the same study on a Dask LocalCluster of 2 workers gives the results.json
+    of a process pool of 2 workers, and both that of this process (timings aside, bit-equal
+    floats)."""
     pytest.importorskip("distributed")
-    assert _run(tmp_path, "--executor", "dask", "--workers", "2") == 0
-    assert diff_results(load_results(reference), load_results(tmp_path)) == []
+    assert _run(tmp_path / "dask", "--executor", "dask", "--workers", "2") == 0
+    assert _run(tmp_path / "pool", "--executor", "process", "--workers", "2") == 0
+    assert diff_results(load_results(tmp_path / "pool"), load_results(tmp_path / "dask")) == []
+    assert diff_results(load_results(reference), load_results(tmp_path / "pool")) == []
 
 
 def test_killed_study_resumed_equals_uninterrupted(tmp_path, reference):
