@@ -25,6 +25,7 @@ SECTIONS: dict[str, str] = {
     "problem2": "optsample.bench.problem2",
     "horizon": "optsample.bench.horizon",
     "codegen": "optsample.bench.codegen",
+    "study": "optsample.bench.study",
 }
 
 
