@@ -223,3 +223,17 @@ def test_store_records_failures_and_drops_a_partial_line(tmp_path):
     finally:
         _BAD.add(2)
     assert list(out) == [1, 2, 3] and _CALLS == [2]  # only the failed run ran again
+
+
+def _unpicklable(x):
+    return {"x": x, "f": lambda: x}
+
+
+def test_store_keeps_a_record_that_does_not_pickle_in_memory_only(tmp_path):
+    """Oracle: specification (optsample.runner.store). A record that cannot be pickled is returned
+    and recorded without a blob, so a resume runs it again instead of failing."""
+    out = map_runs(_unpicklable, [1], store=RunStore(tmp_path, "h"))
+    assert out[0]["x"] == 1
+    (entry,) = read_entries(tmp_path / "runs.jsonl").values()
+    assert entry["status"] == "ok" and entry["blob"] is None and entry["record"] == {"x": 1}
+    assert not RunStore(tmp_path, "h", resume=True).finished(entry["id"])

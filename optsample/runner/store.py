@@ -65,18 +65,24 @@ def run_id(key: dict) -> str:
 
 
 def _plain_fields(record: Any) -> Any:
-    """The record's fields that read well as JSON: no ``_private`` keys, no arrays, no logs."""
+    """The record's fields that read well as JSON: no ``_private`` keys, no arrays, no logs, no
+    field that JSON cannot hold."""
     from optsample.study import to_jsonable
 
     if not isinstance(record, dict):
         return None
-    keep = {k: v for k, v in record.items()
-            if not str(k).startswith("_") and not isinstance(v, np.ndarray)
-            and not (is_dataclass(v) and not isinstance(v, type))}
-    try:
-        return to_jsonable(keep)
-    except Exception:  # pragma: no cover - an exotic value: the blob still has everything
-        return None
+    plain = {}
+    for k, v in record.items():
+        if str(k).startswith("_") or isinstance(v, np.ndarray) or (
+                is_dataclass(v) and not isinstance(v, type)):
+            continue
+        try:
+            value = to_jsonable(v)
+            json.dumps(value, allow_nan=False)
+        except (TypeError, ValueError):  # an exotic value: the blob still has everything
+            continue
+        plain[str(k)] = value
+    return plain
 
 
 def read_entries(path: str | Path, *, repair: bool = False) -> dict[str, dict]:
@@ -187,11 +193,16 @@ class RunStore:
         """Record a finished run: its blob first, then its line."""
         from optsample.study import to_jsonable
 
-        blob = f"{BLOB_DIR}/{rid}.pkl"
+        blob: str | None = f"{BLOB_DIR}/{rid}.pkl"
         tmp = self.out / f"{blob}.tmp"
-        with open(tmp, "wb") as fh:
-            pickle.dump(record, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, self.out / blob)
+        try:
+            with open(tmp, "wb") as fh:
+                pickle.dump(record, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            os.replace(tmp, self.out / blob)
+        except (pickle.PicklingError, TypeError, AttributeError):
+            # a record that does not pickle is kept in memory only: a resume runs it again
+            tmp.unlink(missing_ok=True)
+            blob = None
         self._append({"id": rid, "key": to_jsonable(key), "config_hash": self.config_hash,
                       "status": "ok", "error": None, "blob": blob,
                       "record": _plain_fields(record), "wall_time_s": float(wall_time_s),
