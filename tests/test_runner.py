@@ -237,3 +237,33 @@ def test_store_keeps_a_record_that_does_not_pickle_in_memory_only(tmp_path):
     (entry,) = read_entries(tmp_path / "runs.jsonl").values()
     assert entry["status"] == "ok" and entry["blob"] is None and entry["record"] == {"x": 1}
     assert not RunStore(tmp_path, "h", resume=True).finished(entry["id"])
+
+
+@pytest.mark.slow
+def test_existing_dask_cluster_by_environment_variable(tmp_path, reference, monkeypatch):
+    """Second method: a study sent to an existing cluster (its scheduler address in
+    OPTSAMPLE_DASK_SCHEDULER, the path used for clusters of several machines) gives the results of
+    this process."""
+    distributed = pytest.importorskip("distributed")
+    import logging
+
+    from optsample.runner.executors import SCHEDULER_ENV
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, silence_logs=logging.ERROR) as cluster:
+        monkeypatch.setenv(SCHEDULER_ENV, cluster.scheduler_address)
+        assert _run(tmp_path, "--executor", "dask") == 0
+    assert diff_results(load_results(reference), load_results(tmp_path)) == []
+
+
+def test_unreachable_scheduler_is_one_line_error(tmp_path, monkeypatch, capsys):
+    """Oracle: specification. A scheduler address where nothing answers exits 2 with one line
+    naming the address, before any run."""
+    pytest.importorskip("distributed")
+    from optsample.runner import executors
+
+    monkeypatch.setattr(executors, "CONNECT_TIMEOUT_S", 1.0)
+    assert _run(tmp_path, "--scheduler", "tcp://127.0.0.1:9") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "tcp://127.0.0.1:9" in err[0]
+    assert not (tmp_path / "results.json").exists()
