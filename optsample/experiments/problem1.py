@@ -580,8 +580,11 @@ def summary(results: dict) -> str:
     lines.append("within target: " + ", ".join(
         f"({k}) {sum(table[k]['within_target'].values())}/{len(PARAMS)}" for k in keys))
     lines.append("")
-    for k in keys:
+    for k in results["monte_carlo"]:
         mc = results["monte_carlo"][k]
+        if not mc.get("n_runs"):  # every greedy run of this start failed (or none ran)
+            lines.append(f"Monte-Carlo start ({k}): no finished run ({mc.get('n_failed', 0)} failed)")
+            continue
         lines.append(f"Monte-Carlo start ({k}): {mc['n_runs']} seeds, success "
                      f"{100 * mc['success_rate']:.0f}%, converged {100 * mc['converged_rate']:.0f}%")
         lines.append(f"  {'param':<6}{'RMSE':>12}{'RMSE conv.':>12}{'CRLB std':>12}" + "".join(
@@ -591,10 +594,10 @@ def summary(results: dict) -> str:
                    f"{_fmt(mc['crlb_std_rms'][p]):>12}")
             for s, st in results["baselines"][k].items():
                 if s != "greedy":
-                    row += f"{_fmt(st['rmse'][p]) if st else '-':>16}"
+                    row += f"{_fmt(st['rmse'][p]) if st.get('n_runs') else '-':>16}"
             lines.append(row)
         rates = ", ".join(f"{s} {100 * st['success_rate']:.0f}%"
-                          for s, st in results["baselines"][k].items() if st)
+                          for s, st in results["baselines"][k].items() if st.get("n_runs"))
         lines.append(f"  success rate on the baseline seeds: {rates}")
     return "\n".join(lines)
 
