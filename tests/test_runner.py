@@ -128,6 +128,9 @@ def test_failed_run_is_recorded_and_the_rest_completes(tmp_path, reference, monk
     ref_runs = [r for r in load_results(reference)["runs"] if r["strategy"] != "lawnmower"]
     assert diff_results(ref_runs, res["runs"]) == []
     assert res["baselines"]["80,80"]["lawnmower"] == {"n_failed": 1}
+    from optsample.experiments import problem1
+
+    assert "static" in problem1.summary(res)  # the summary reads results with a failed run
     status = sorted(e["status"] for e in _lines(tmp_path))
     assert status == ["failed", "ok", "ok", "ok"]
     monkeypatch.delenv(faults.ENV_VAR)
