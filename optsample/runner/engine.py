@@ -25,7 +25,14 @@ _NOT_IDENTITY = frozenset({"cfg", "out", "truth"})
 
 
 class RunFailed(OptsampleError, RuntimeError):
-    """A run raised, and the caller asked for failures to be raised (no run context)."""
+    """Some runs raised and there is no run store to record them. ``failures`` holds each failed
+    run's ``{"id", "key", "error", "traceback"}``; the first traceback is attached as a note."""
+
+    def __init__(self, message: str, failures: Sequence[dict] = ()) -> None:
+        super().__init__(message)
+        self.failures = list(failures)
+        if self.failures and self.failures[0].get("traceback") and hasattr(self, "add_note"):
+            self.add_note("first failed run's traceback:\n" + self.failures[0]["traceback"])
 
 
 class RunList(list):
@@ -103,13 +110,15 @@ def map_runs(fn: Callable[[Any], Any], tasks: Iterable[Any], *, ctx: Any = None,
         Picklable tasks (dicts in the experiments).
     ctx : RunContext, optional
         The study's context: its ``workers``, ``progress``, ``executor``, ``scheduler`` and
-        ``store`` replace the arguments of the same names. With a context, a run that raises is a
-        failed run (recorded, listed in :attr:`RunList.failed`, the others go on); without one it
-        raises :class:`RunFailed` at the end.
+        ``store`` replace the arguments of the same names.
     key : sequence of str or callable, optional
         The task fields that identify a run in its study (see :func:`task_key`).
     workers, progress, desc, executor, scheduler, store
-        As in :class:`~optsample.study.RunContext`; ``desc`` labels the progress bar.
+        As in :class:`~optsample.study.RunContext`; ``desc`` labels the progress bar. With a
+        ``store`` (every study run by :func:`~optsample.study.run_study` has one), a run that
+        raises is a failed run: recorded, listed in :attr:`RunList.failed`, and the others go on.
+        Without one (library use, tests), the other runs finish and then :class:`RunFailed` is
+        raised, so that no failure passes unseen.
 
     Returns
     -------
@@ -154,7 +163,8 @@ def map_runs(fn: Callable[[Any], Any], tasks: Iterable[Any], *, ctx: Any = None,
             if store is not None:
                 store.add_ok(ids[i], keys[i], out["record"], out["wall_time_s"])
         else:
-            failed.append({"id": ids[i], "key": keys[i], "error": out["error"]})
+            failed.append({"id": ids[i], "key": keys[i], "error": out["error"],
+                           "traceback": out.get("traceback")})
             if store is not None:
                 store.add_failed(ids[i], keys[i], out["error"], out.get("traceback"),
                                  out["wall_time_s"])
@@ -178,7 +188,9 @@ def map_runs(fn: Callable[[Any], Any], tasks: Iterable[Any], *, ctx: Any = None,
     finally:
         if bar is not None:
             bar.close()
-    if ctx is None and store is None and failed:
-        raise RunFailed(f"{len(failed)} of {len(tasks)} runs failed; the first: {failed[0]['error']}")
     failed.sort(key=lambda f: ids.index(f["id"]))
-    return RunList((results[i] for i in range(len(tasks)) if i in results), failed)
+    if store is None and failed:
+        raise RunFailed(f"{len(failed)} of {len(tasks)} runs failed; the first: {failed[0]['error']}",
+                        failed)
+    return RunList((results[i] for i in range(len(tasks)) if i in results),
+                   [{k: v for k, v in f.items() if k != "traceback"} for f in failed])
