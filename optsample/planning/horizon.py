@@ -134,7 +134,11 @@ VM); ``jit=True`` cut a solve at N = 10 from 97 to 38 ms but took 6 minutes to c
 
 When a solve fails (no convergence and no strict feasible improvement over its start, or an
 exception), the planner takes the ``fallback`` planner's step (the greedy ascent (6.5)-(6.6) by
-default) and says so in ``PlanDecision.info`` (``fallback: True``, ``solver_status``).
+default) and says so in ``PlanDecision.info`` (``fallback: True``, ``solver_status`` and
+``fallback_reason``: the failed solve's status or the exception); the mission keeps them per step
+(``MissionLog.plan_status``, ``plan_fallback``, ``plan_fallback_reason``). Ipopt's
+``Solved_To_Acceptable_Level`` is not convergence (:mod:`optsample.solver_status`): such a plan is
+used only as a feasible improvement over its start.
 """
 
 from __future__ import annotations
@@ -145,6 +149,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
 from optsample.estimation import (
     fim_expression,
@@ -156,6 +161,7 @@ from optsample.estimation import (
 from optsample.mission import PlanContext, PlanDecision
 from optsample.robots.formation import Formation
 from optsample.robots.unicycle import unicycle_step, unicycle_step_numpy, unicycle_step_rk4
+from optsample.solver_status import converged as solve_converged
 
 __all__ = ["HorizonPlanner", "HorizonSolution", "NoFlyZone", "gauss_newton_logdet_hessian",
            "rectangle_bounds"]
@@ -340,13 +346,6 @@ def gauss_newton_logdet_hessian(F, u):
     return C.T @ C
 
 
-def _positive(name: str, value, *, allow_inf: bool = False) -> float:
-    value = float(value)
-    if not value > 0 or np.isnan(value) or (not allow_inf and not np.isfinite(value)):
-        raise ConfigError(f"{name} must be > 0{'' if allow_inf else ' and finite'}, got {value}")
-    return value
-
-
 class HorizonPlanner:
     """Receding-horizon D-optimal planner of the virtual centre (Planner protocol).
 
@@ -389,7 +388,7 @@ class HorizonPlanner:
     fallback : Planner, optional
         Planner whose step is taken when a solve fails. Default: the greedy D-optimal ascent
         (:class:`optsample.planning.greedy.GreedyDOptimal`) with the same model, formation, noise
-        and ridge, ``v_sat = v_max`` and ``epsilon = fallback_epsilon``.
+        and regularisation, ``v_sat = v_max`` and ``epsilon = fallback_epsilon``.
     fallback_epsilon : float
         The default fallback's gain epsilon of (6.6), > 0.
     name : str
@@ -784,9 +783,11 @@ class HorizonPlanner:
             except RuntimeError:  # casadi 3.8 sqpmethod: stats() can fail after an eigen-clip solve
                 stats = {"return_status": "unknown (no solver stats)", "success": False}
             status = str(stats.get("return_status", ""))
-            # casadi 3.8.2 sqpmethod can end with return_status "Solve_Succeeded" (its KKT test
-            # passed) but success False (unified status unknown) after an eigen-* convexification
-            converged = bool(stats.get("success", False)) or status == "Solve_Succeeded"
+            # one rule for every solve (optsample.solver_status): Ipopt's
+            # "Solved_To_Acceptable_Level" is an unconverged stop, used below only as a feasible
+            # improvement like any other; sqpmethod's "Solve_Succeeded" with success False
+            # (casadi 3.8.2 after an eigen-* convexification) has converged
+            converged = solve_converged(stats)
             n_iter = int(stats.get("iter_count", stats.get("n_iter", -1)))
         elapsed = time.perf_counter() - tic
         u = np.clip(u, lbx, ubx)  # solvers may overshoot bounds by their tolerance
@@ -886,7 +887,7 @@ class HorizonPlanner:
             self._fallback = GreedyDOptimal(
                 model=self.model, formation=self.formation, noise_std=self.noise_std,
                 epsilon=self.fallback_epsilon, v_sat=self.v_max, Ts=self.Ts,
-                ridge=self.regularisation)
+                regularisation=self.regularisation)
         return self._fallback
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
@@ -941,8 +942,8 @@ class HorizonPlanner:
         else:
             self._u_prev = np.zeros(2)
         info = dict(dec.info)
-        info.update({"fallback": True, "solver_status": status, "plan_time_s": plan_time,
-                     "fallback_mode": dec.mode})
+        info.update({"fallback": True, "solver_status": status, "fallback_reason": status,
+                     "plan_time_s": plan_time, "fallback_mode": dec.mode})
         return PlanDecision(velocity=velocity, mode=dec.mode, target=dec.target, info=info)
 
     def rollout(self, state, controls) -> np.ndarray:
