@@ -9,6 +9,7 @@ from optsample.models.impulse import (
     diffusion_2d,
 )
 from optsample.models.registry import MODELS, plume_model
+from optsample.models.surrogate import surrogate_model
 
 __all__ = [
     "PlumeModel",
@@ -20,4 +21,5 @@ __all__ = [
     "advection_diffusion_3d",
     "diffusion_2d",
     "continuous_source",
+    "surrogate_model",
 ]

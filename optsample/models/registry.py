@@ -10,6 +10,7 @@ from optsample.errors import ConfigError
 from optsample.models.base import PlumeModel, did_you_mean
 from optsample.models.continuous import continuous_source
 from optsample.models.impulse import advection_diffusion_2d, advection_diffusion_3d, diffusion_2d
+from optsample.models.surrogate import surrogate
 
 __all__ = ["MODELS", "plume_model"]
 
@@ -19,6 +20,7 @@ MODELS: dict[str, Callable[..., PlumeModel]] = {
     "advection-diffusion-3d": advection_diffusion_3d,
     "diffusion-2d": diffusion_2d,
     "continuous-source": continuous_source,
+    "surrogate": surrogate,
 }
 
 
@@ -32,10 +34,13 @@ def plume_model(name: str, **options) -> PlumeModel:
 
     Parameters
     ----------
-    name : {"advection-diffusion-2d", "advection-diffusion-3d", "diffusion-2d", "continuous-source"}
+    name : {"advection-diffusion-2d", "advection-diffusion-3d", "diffusion-2d", "continuous-source",
+            "surrogate"}
         ``"advection-diffusion-2d"`` is eq. (3.7) (``normalisation="thesis"`` by default, or
         ``"physical"``); ``"advection-diffusion-3d"`` eq. (3.6); ``"diffusion-2d"`` (3.7) with no
-        wind; ``"continuous-source"`` eq. (6.7) (``form="thesis" | "point-3d" | "line-2d"``).
+        wind; ``"continuous-source"`` eq. (6.7) (``form="thesis" | "point-3d" | "line-2d"``);
+        ``"surrogate"`` the Chapter 8 RBF surrogate of an inlet jet, (8.8)-(8.15) (options
+        ``inlet_width``, ``inlet_speed``, ``viscosity``, ``diffusivity``, ``coefficients``).
     **options
         Passed to the model's factory.
 

@@ -1,0 +1,286 @@
+"""The Chapter 8 surrogate of an inlet plume: pi groups, Gaussian RBFs, similarity transform.
+
+Dimensional analysis, eqs. (8.1)-(8.8)
+--------------------------------------
+The concentration ``C`` of an inlet jet depends on ``(x, y, d, q0, D, V, nu)`` (8.1): position,
+inlet width, inlet rate, isotropic diffusivity, inlet speed and kinematic viscosity. Three base
+dimensions (m, s, kg) and eight variables leave five pi groups (8.2); with the repeating variables
+``d, q0, nu`` they are (8.3)-(8.7), and (8.8) is
+
+    Pi1 = C d nu / q0 = f(x / d, y / d, V d / nu, nu / D).
+
+:data:`DIMENSIONS` and :data:`PI_GROUPS` keep these in code as exponent vectors, so a test checks
+that every group is dimensionless. In a planar (2-D) field the inlet rate of a slot of width ``d``
+carrying the release concentration ``c_in`` is counted over a depth ``d`` as well,
+``q0 = c_in V d^2`` (kg/s when ``c_in`` is in kg/m^3), which keeps the thesis's units; then
+``Pi1 = (C / c_in) / (V d / nu)``.
+
+The RBF approximation, eqs. (8.9)-(8.12)
+----------------------------------------
+``f`` is a sum of Gaussians (:mod:`optsample.models.rbf`) on a uniform grid of centres in the 4-D
+space ``lambda = (x / d, y / d, ln(V d / nu), ln(nu / D))`` (the two flow groups on a log scale:
+the training runs are spread geometrically over them). The coefficients come from a small data
+file, written by :mod:`optsample.surrogate_training` from canonical jets computed with this
+project's own flow and transport solvers (``docs/surrogate.md`` says how, and the held-out error).
+The canonical field is the jet at the stated dimensionless time ``t V / d = tau`` (the file's
+``tau``); the model does not depend on ``t``.
+
+The similarity transform, eqs. (8.13)-(8.15)
+--------------------------------------------
+Room coordinates ``(X, Y)`` become the jet's local coordinates by a translation to the inlet
+centre ``(X0, Y0)`` and a rotation by the inlet's direction ``psi`` (the angle of the jet axis, the
+inward normal of the inlet, from the room's +x axis):
+
+    x = (X - X0) cos psi + (Y - Y0) sin psi,    y = -(X - X0) sin psi + (Y - Y0) cos psi.
+
+What is estimated and what is fixed
+-----------------------------------
+``theta = (X0, Y0, direction, q0)`` are estimated: the inlet's position is what the robots look
+for, its direction is unknown until it is found (the measured wind near a wall or a corner of a
+room need not point along the jet), and the release rate is unknown and enters linearly (cheap to
+estimate, and it absorbs the plume's overall level). ``d``, ``V``, ``nu`` and ``D`` are options
+(fixed): ``V d / nu`` and ``nu / D`` only change the jet's spread and decay length, which a few
+concentration samples cannot separate from ``q0`` and the position (four more nearly collinear
+sensitivities), and an estimate could leave the training range, where the RBF sum means nothing.
+Their defaults are the centre of the training grid; a study that uses the model must set them
+with its own reason (a room's supply diffusers are usually known from its drawings; the
+viscosity and diffusivity are the eddy values of the flow model). Their groups must lie inside the
+training range (ConfigError otherwise).
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import json
+import math
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from optsample.errors import ConfigError
+from optsample.models.base import PlumeModel, build_model
+from optsample.models.rbf import GaussianGrid
+
+__all__ = ["DIMENSIONS", "BASE_UNITS", "REPEATING", "PI_GROUPS", "PARAMS_SURROGATE",
+           "COEFFICIENT_FILE", "group_dimension", "pi_groups", "lambda_coordinates",
+           "to_local", "SurrogateCoefficients", "load_coefficients", "surrogate_model",
+           "surrogate"]
+
+#: The base dimensions the exponent vectors count: metres, seconds, kilograms.
+BASE_UNITS = ("m", "s", "kg")
+#: Step 2 of Sec. 8.1: the dimensions of every variable of (8.1) as exponents of (m, s, kg).
+DIMENSIONS: dict[str, tuple[int, int, int]] = {
+    "C": (-3, 0, 1),   # concentration, kg/m^3
+    "x": (1, 0, 0),    # position, m
+    "y": (1, 0, 0),
+    "d": (1, 0, 0),    # inlet width, m
+    "q0": (0, -1, 1),  # inlet rate, kg/s
+    "D": (2, -1, 0),   # diffusivity, m^2/s
+    "V": (1, -1, 0),   # inlet speed, m/s
+    "nu": (2, -1, 0),  # kinematic viscosity, m^2/s
+}
+#: Step 4: the repeating variables.
+REPEATING = ("d", "q0", "nu")
+#: Step 5, eqs. (8.3)-(8.7): each pi group as exponents of the variables.
+PI_GROUPS: dict[str, dict[str, int]] = {
+    "Pi1": {"C": 1, "d": 1, "nu": 1, "q0": -1},  # (8.3)
+    "Pi2": {"x": 1, "d": -1},                    # (8.4)
+    "Pi3": {"y": 1, "d": -1},                    # (8.5)
+    "Pi4": {"V": 1, "d": 1, "nu": -1},           # (8.6), the inlet Reynolds number
+    "Pi5": {"D": 1, "nu": -1},                   # (8.7), the inverse Schmidt number
+}
+PARAMS_SURROGATE = ("X0", "Y0", "direction", "q0")
+#: The bundled coefficient file (in ``optsample/data``).
+COEFFICIENT_FILE = "surrogate_jet.json"
+
+
+def group_dimension(group: Mapping[str, int]) -> np.ndarray:
+    """Exponents of (m, s, kg) of a product of powers of the variables of (8.1): ``(3,)`` ints."""
+    out = np.zeros(3, dtype=int)
+    for name, power in group.items():
+        out += int(power) * np.array(DIMENSIONS[name], dtype=int)
+    return out
+
+
+def pi_groups(*, C, x, y, d, q0, D, V, nu) -> dict[str, object]:
+    """The five pi groups (8.3)-(8.7) of the given variables (numbers, arrays or CasADi symbols)."""
+    values = {"C": C, "x": x, "y": y, "d": d, "q0": q0, "D": D, "V": V, "nu": nu}
+    out = {}
+    for name, powers in PI_GROUPS.items():
+        prod = 1
+        for var, p in powers.items():
+            prod = prod * values[var] ** p
+        out[name] = prod
+    return out
+
+
+def lambda_coordinates(x_over_d, y_over_d, reynolds, schmidt):
+    """The surrogate's input ``lambda = (x/d, y/d, ln Pi4, ln(1/Pi5))`` of (8.8), numpy ``(N, 4)``."""
+    x = np.asarray(x_over_d, dtype=float).reshape(-1)
+    y = np.asarray(y_over_d, dtype=float).reshape(-1)
+    n = max(x.size, y.size)
+    return np.column_stack([np.broadcast_to(x, n), np.broadcast_to(y, n),
+                            np.full(n, math.log(reynolds)), np.full(n, math.log(schmidt))])
+
+
+def to_local(X, Y, X0, Y0, direction):
+    """The similarity transform (8.13)-(8.15): room coordinates to the jet's local ``(x, y)``.
+
+    Works on numpy arrays and CasADi expressions alike. ``direction`` is the jet axis's angle
+    from the room's +x axis, rad.
+    """
+    cos, sin = (ca.cos, ca.sin) if isinstance(direction, (ca.SX, ca.MX)) else (np.cos, np.sin)
+    dx, dy = X - X0, Y - Y0
+    return dx * cos(direction) + dy * sin(direction), -dx * sin(direction) + dy * cos(direction)
+
+
+@dataclass(frozen=True, eq=False)
+class SurrogateCoefficients:
+    """The fitted RBF coefficients of ``Pi1`` and what they were fitted on.
+
+    Attributes
+    ----------
+    grid : GaussianGrid
+        Centres and width in ``lambda`` (see :func:`lambda_coordinates`).
+    theta : (m,) array
+        The coefficients (8.12).
+    tau : float
+        The stated dimensionless time ``t V / d`` of the training field.
+    reynolds_range, schmidt_range : (float, float)
+        The training set's range of ``V d / nu`` and ``nu / D``.
+    meta : dict
+        How the file was made, the held-out errors, the training grid (plain data).
+    """
+
+    grid: GaussianGrid
+    theta: np.ndarray
+    tau: float
+    reynolds_range: tuple[float, float]
+    schmidt_range: tuple[float, float]
+    meta: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """Plain data for JSON."""
+        return {"format": "optsample-surrogate-1",
+                "inputs": ["x/d", "y/d", "ln(V d / nu)", "ln(nu / D)"],
+                "output": "Pi1 = C d nu / q0 with q0 = c_in V d^2",
+                "grid": {"lo": list(self.grid.lo), "hi": list(self.grid.hi), "n": list(self.grid.n),
+                         "sigma": self.grid.sigma},
+                "tau": self.tau, "reynolds_range": list(self.reynolds_range),
+                "schmidt_range": list(self.schmidt_range), "meta": self.meta,
+                "theta": [float(f"{t:.10g}") for t in self.theta]}
+
+    @classmethod
+    def from_dict(cls, data: Mapping, where: str = "surrogate coefficients") -> SurrogateCoefficients:
+        """Read :meth:`to_dict`'s form (ConfigError naming the missing or bad field)."""
+        try:
+            g = data["grid"]
+            grid = GaussianGrid(tuple(g["lo"]), tuple(g["hi"]), tuple(g["n"]), float(g["sigma"]))
+            theta = np.asarray(data["theta"], dtype=float)
+            out = cls(grid=grid, theta=theta, tau=float(data["tau"]),
+                      reynolds_range=tuple(map(float, data["reynolds_range"])),
+                      schmidt_range=tuple(map(float, data["schmidt_range"])),
+                      meta=dict(data.get("meta", {})))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(f"{where}: missing or bad field ({exc})") from None
+        if theta.size != grid.size:
+            raise ConfigError(f"{where}: theta has {theta.size} entries, the grid {grid.size}")
+        return out
+
+
+@lru_cache(maxsize=8)
+def load_coefficients(name: str = COEFFICIENT_FILE) -> SurrogateCoefficients:
+    """Coefficients from a JSON file: a bundled name in ``optsample/data`` or a path."""
+    path = Path(name)
+    if path.is_file():
+        text = path.read_text()
+    else:
+        res = importlib.resources.files("optsample") / "data" / name
+        if not res.is_file():
+            raise ConfigError(f"coefficients must name a file in optsample/data or a path, got "
+                              f"{name!r}")
+        text = res.read_text()
+    return SurrogateCoefficients.from_dict(json.loads(text), where=str(name))
+
+
+def _positive(value, name: str) -> float:
+    if (isinstance(value, bool) or not isinstance(value, numbers.Real)
+            or not math.isfinite(value) or value <= 0):
+        raise ConfigError(f"{name} must be a number > 0, got {value!r}")
+    return float(value)
+
+
+def surrogate_model(coefficients: SurrogateCoefficients, *, inlet_width: float = 16.0,
+                    inlet_speed: float = 0.5, viscosity: float = 0.5, diffusivity: float = 0.5,
+                    name: str = "surrogate", options: Mapping | None = None) -> PlumeModel:
+    """The surrogate plume model of given coefficients (see the module docstring).
+
+    ``C(X, Y) = q0 / (d nu) f(x / d, y / d, V d / nu, nu / D)`` with ``(x, y)`` from the similarity
+    transform (8.15), parameters ``theta = (X0, Y0, direction, q0)`` in m, m, rad,
+    (concentration unit) m^3/s; sample points ``q = (X, Y, t)`` (``t`` unused: the canonical
+    field is the one at ``t V / d = tau``); the wind input is accepted and ignored.
+
+    Parameters
+    ----------
+    coefficients : SurrogateCoefficients
+    inlet_width, inlet_speed, viscosity, diffusivity : float
+        ``d`` m, ``V`` m/s, ``nu`` m^2/s, ``D`` m^2/s (fixed, see the module docstring).
+
+    Raises
+    ------
+    ConfigError
+        A value that is not > 0, or ``V d / nu`` or ``nu / D`` outside the training range.
+    """
+    d = _positive(inlet_width, "inlet_width")
+    v = _positive(inlet_speed, "inlet_speed")
+    nu = _positive(viscosity, "viscosity")
+    k = _positive(diffusivity, "diffusivity")
+    re, sc = v * d / nu, nu / k
+    for label, val, (lo, hi) in (("inlet Reynolds number V d / nu", re, coefficients.reynolds_range),
+                                 ("Schmidt number nu / D", sc, coefficients.schmidt_range)):
+        if not (lo * (1 - 1e-9) <= val <= hi * (1 + 1e-9)):
+            raise ConfigError(f"surrogate: {label} = {val:g} is outside the training range "
+                              f"[{lo:g}, {hi:g}]; change inlet_width, inlet_speed, viscosity or "
+                              "diffusivity, or train on a wider grid")
+    grid = coefficients.grid
+    # the flow groups are fixed: sum them out numerically once, leaving an (n_x, n_y) matrix
+    table = grid.contract(coefficients.theta, {2: math.log(re), 3: math.log(sc)})
+    table_dm = ca.DM(table)
+    scale = 1.0 / (d * nu)
+
+    def body(q, theta, wind):
+        x, y = to_local(q[0], q[1], theta[0], theta[1], theta[2])
+        gx = grid.factor(0, x / d)
+        gy = grid.factor(1, y / d)
+        return theta[3] * scale * ca.mtimes(gx.T, ca.mtimes(table_dm, gy))
+
+    opts = {"inlet_width": d, "inlet_speed": v, "viscosity": nu, "diffusivity": k}
+    opts.update(options or {})
+    return build_model(
+        name=name, param_names=PARAMS_SURROGATE, q_names=("x", "y", "t"), wind_names=("Vx", "Vy"),
+        expression=body, equation="(8.8)-(8.15), Chapter 8 surrogate",
+        typical_scale=(10.0, 10.0, 1.0, 100.0), options=opts,
+        description=f"Chapter 8 RBF surrogate of an inlet jet (d = {d:g} m, V = {v:g} m/s, "
+                    f"Re = {re:.3g}, Sc = {sc:.3g}, tau = {coefficients.tau:g})")
+
+
+def surrogate(inlet_width: float = 16.0, inlet_speed: float = 0.5, viscosity: float = 0.5,
+              diffusivity: float = 0.5, coefficients: str = COEFFICIENT_FILE) -> PlumeModel:
+    """The registered ``"surrogate"`` model: :func:`surrogate_model` with coefficients from a file.
+
+    Parameters
+    ----------
+    inlet_width, inlet_speed, viscosity, diffusivity : float
+        See :func:`surrogate_model`.
+    coefficients : str
+        A file name in ``optsample/data`` (default the bundled one) or a path.
+    """
+    coeffs = load_coefficients(str(coefficients))
+    return surrogate_model(coeffs, inlet_width=inlet_width, inlet_speed=inlet_speed,
+                           viscosity=viscosity, diffusivity=diffusivity,
+                           options={"coefficients": str(coefficients)})

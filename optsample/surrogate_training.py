@@ -1,0 +1,305 @@
+"""Training of the Chapter 8 surrogate: canonical inlet jets through the world's solvers, fitted by RBFs.
+
+This module sits above ``models`` and ``world`` (it needs both): it computes the training set with
+the project's own flow (:mod:`optsample.world.flow`) and transport (:mod:`optsample.world.transport`)
+solvers and fits the Gaussian RBF coefficients of :mod:`optsample.models.surrogate` by linear least
+squares, eqs. (8.11)-(8.12). The result is the small coefficient file the model reads
+(``optsample/data/surrogate_jet.json``); ``python -m optsample.surrogate_training`` rewrites it.
+See ``docs/surrogate.md`` for the set-up, its reasons and the measured errors.
+
+The canonical jet
+-----------------
+An inlet of width ``d`` and speed ``V`` (release concentration 1) in the middle of the left wall of
+a closed rectangular box ``BOX_LENGTH d`` long and ``2 BOX_HALF_WIDTH d`` wide, with an outlet
+``OUTLET_WIDTH d`` wide in the middle of the far wall; ``CELLS_PER_D`` flow cells across the inlet
+(the resolution the rooms have at their 16 m inlets on 4 m cells). The box is scaled with ``d``, so
+the computed field in units of ``d`` depends only on ``V d / nu``, ``nu / D`` and the dimensionless
+time ``t V / d`` (eq. (8.8) plus the time): every run is sampled at the same stated time
+``t = TAU d / V``. A closed box with a single contaminated supply has a uniform steady state (all
+its air came from the inlet), so "steady" would say nothing; a stated time while the plume is still
+growing is the meaningful canonical field. ``TAU`` is about the age of the rooms' plumes when their
+missions begin. The far walls stay outside the region the surrogate describes (``x / d`` in
+``REGION_X``, ``y / d`` in ``REGION_Y``) by at least three inlet widths.
+
+The rooms of the studies are never part of the training set: only this box is computed here.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from optsample.study import map_runs
+from optsample.world.cache import load_or_compute
+from optsample.world.flow import FlowProblem, Inlet, Outlet, solve_flow
+from optsample.world.region import Region
+from optsample.world.transport import inlet_inflow, transport
+
+__all__ = ["BOX_LENGTH", "BOX_HALF_WIDTH", "OUTLET_WIDTH", "CELLS_PER_D", "TAU", "REGION_X",
+           "REGION_Y", "JET_CACHE_VERSION", "jet_config", "compute_jet", "jet_field", "JetRun"]
+
+#: Box length along the jet, in inlet widths.
+BOX_LENGTH = 20.0
+#: Half the box's width across the jet, in inlet widths.
+BOX_HALF_WIDTH = 8.0
+#: Width of the outlet in the middle of the far wall, in inlet widths.
+OUTLET_WIDTH = 4.0
+#: Flow cells across the inlet (the rooms' 16 m inlets on 4 m cells have 4).
+CELLS_PER_D = 4
+#: Stated dimensionless time ``t V / d`` of the training field.
+TAU = 25.0
+#: The region the surrogate describes, in inlet widths: along the jet from the inlet's wall ...
+REGION_X = (0.0, 10.0)
+#: ... and across it, from the inlet's axis.
+REGION_Y = (-5.0, 5.0)
+#: Bump when the numerics change so cached jets of older code are recomputed.
+JET_CACHE_VERSION = "jet-1"
+
+
+def jet_config(speed: float, width: float, diffusivity: float, viscosity: float, *,
+               cells_per_d: int = CELLS_PER_D, tau: float = TAU) -> dict:
+    """The plain-data configuration of one canonical jet (what its cache key hashes).
+
+    Parameters
+    ----------
+    speed : float
+        Inlet speed ``V``, m/s.
+    width : float
+        Inlet width ``d``, m.
+    diffusivity : float
+        Isotropic diffusivity ``D``, m^2/s.
+    viscosity : float
+        Kinematic viscosity ``nu``, m^2/s.
+    cells_per_d : int
+        Flow cells across the inlet (>= 2).
+    tau : float
+        Stated dimensionless time ``t V / d`` of the field.
+    """
+    return {"speed": float(speed), "width": float(width), "diffusivity": float(diffusivity),
+            "viscosity": float(viscosity), "cells_per_d": int(cells_per_d), "tau": float(tau),
+            "box_length": BOX_LENGTH, "box_half_width": BOX_HALF_WIDTH,
+            "outlet_width": OUTLET_WIDTH, "scheme": "hybrid", "limiter": "van_leer"}
+
+
+def _problem(cfg) -> FlowProblem:
+    d = cfg["width"]
+    h = d / cfg["cells_per_d"]
+    length, half = cfg["box_length"] * d, cfg["box_half_width"] * d
+    grid = Region.rectangle(length, 2 * half, origin=(0.0, -half)).rasterise(h, check_openings=False)
+    inlet = Inlet((0.0, -0.5 * d), (0.0, 0.5 * d), cfg["speed"], "jet")
+    w = 0.5 * cfg["outlet_width"] * d
+    outlet = Outlet((length, -w), (length, w), 0.0, "outlet")
+    return FlowProblem(grid, cfg["viscosity"], (inlet,), (outlet,), scheme=cfg["scheme"],
+                       min_opening_cells=2)
+
+
+def compute_jet(cfg, *, cache_dir=None, use_cache: bool = True) -> dict[str, np.ndarray]:
+    """Solve one canonical jet's flow and plume; the arrays the cache stores.
+
+    Keys: ``c`` (ny, nx) the concentration (release concentration 1) at ``t = tau d / V``,
+    ``x``, ``y`` (nx,), (ny,) cell-centre coordinates in m (inlet centre at the origin, jet along +x),
+    ``velocity`` (ny, nx, 2) m/s, and timing scalars.
+    """
+    problem = _problem(cfg)
+    t0 = time.perf_counter()
+    # the flow does not depend on the diffusivity: the runs of one (V, d) share one cached flow
+    flow_cfg = {k: v for k, v in cfg.items() if k not in ("diffusivity", "tau", "limiter")}
+    arrays, _ = load_or_compute("jetflow", flow_cfg, lambda: _flow_arrays(problem),
+                                version=JET_CACHE_VERSION, directory=cache_dir,
+                                use_cache=use_cache)
+    t1 = time.perf_counter()
+    iu, iv = inlet_inflow(problem, {"jet": 1.0})
+    t_out = cfg["tau"] * cfg["width"] / cfg["speed"]
+    res = transport(problem.grid, arrays["u"], arrays["v"], cfg["diffusivity"], [t_out], inflow_u=iu,
+                    inflow_v=iv, limiter=cfg["limiter"])
+    t2 = time.perf_counter()
+    grid = problem.grid
+    x0, x1, y0, y1 = grid.extent
+    h = grid.spacing
+    ny, nx = grid.shape
+    return {"c": res.c[-1], "x": x0 + (np.arange(nx) + 0.5) * h, "y": y0 + (np.arange(ny) + 0.5) * h,
+            "velocity": arrays["velocity"], "flow_seconds": np.array(t1 - t0),
+            "transport_seconds": np.array(t2 - t1), "picard_iterations": arrays["picard_iterations"]}
+
+
+def _flow_arrays(problem: FlowProblem) -> dict[str, np.ndarray]:
+    flow = solve_flow(problem)
+    return {"u": flow.u, "v": flow.v, "velocity": flow.cell_velocity(),
+            "picard_iterations": np.array(flow.n_iter)}
+
+
+@dataclass(frozen=True, eq=False)
+class JetRun:
+    """One computed canonical jet.
+
+    Attributes
+    ----------
+    config : dict
+        :func:`jet_config`.
+    c : (ny, nx) array
+        Concentration (release concentration 1) at the stated time.
+    x, y : (nx,), (ny,) arrays
+        Cell centres, m, inlet centre at the origin, jet along +x.
+    velocity : (ny, nx, 2) array
+        Cell-centre velocity, m/s.
+    info : dict
+        ``flow_seconds``, ``transport_seconds``, ``picard_iterations``, ``cache_hit``.
+    """
+
+    config: dict
+    c: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    velocity: np.ndarray
+    info: dict
+
+
+def jet_field(cfg, *, cache_dir=None, use_cache: bool = True) -> JetRun:
+    """The canonical jet of ``cfg`` (:func:`jet_config`), computed once and cached on disk."""
+    arrays, hit = load_or_compute("jet", dict(cfg), lambda: compute_jet(cfg, cache_dir=cache_dir,
+                                                                  use_cache=use_cache),
+                                  version=JET_CACHE_VERSION, directory=cache_dir,
+                                  use_cache=use_cache)
+    info = {k: float(arrays[k]) for k in ("flow_seconds", "transport_seconds", "picard_iterations")}
+    info["cache_hit"] = bool(hit)
+    return JetRun(config=dict(cfg), c=np.asarray(arrays["c"], dtype=float), x=arrays["x"],
+                  y=arrays["y"], velocity=arrays["velocity"], info=info)
+
+
+def _jet_task(task) -> list[JetRun]:
+    """One (V, d) pair's runs over the diffusivities (module level: the process pool pickles it)."""
+    configs, cache_dir, use_cache = task
+    return [jet_field(cfg, cache_dir=cache_dir, use_cache=use_cache) for cfg in configs]
+
+
+def training_runs(speeds: Sequence[float], widths: Sequence[float], diffusivities: Sequence[float],
+                  viscosity: float, *, cells_per_d: int = CELLS_PER_D, tau: float = TAU,
+                  workers: int = 1, cache_dir=None, use_cache: bool = True,
+                  progress: bool = False) -> list[JetRun]:
+    """The canonical jets over the full grid ``speeds x widths x diffusivities`` at one viscosity.
+
+    Runs through :func:`optsample.study.map_runs` (``workers`` processes), one task per
+    ``(V, d)`` pair, whose flow is solved once and shared by its diffusivities. Returns the runs in
+    the order speed, width, diffusivity (the last fastest).
+    """
+    tasks = []
+    for v in speeds:
+        for d in widths:
+            configs = [jet_config(v, d, k, viscosity, cells_per_d=cells_per_d, tau=tau)
+                       for k in diffusivities]
+            tasks.append((configs, cache_dir, use_cache))
+    out = map_runs(_jet_task, tasks, workers=workers, progress=progress, desc="jets")
+    return [run for group in out for run in group]
+
+
+# ------------------------------------------------------------------------------- the fit
+
+#: The training grid of the bundled coefficients: inlet speeds (m/s), inlet widths (m), diffusivities
+#: (m^2/s) and the one viscosity (m^2/s). 3 x 3 x 3 (the thesis used 5 x 5 x 5; this computes in a
+#: few minutes on two cores). The widths are not a geometric progression, so the nine (V, d) pairs
+#: give nine distinct Reynolds numbers V d / nu from 5 to 44; nu / D spans 0.5 to 2.
+SPEEDS = (0.25, 0.5, 1.0)
+WIDTHS = (10.0, 16.0, 22.0)
+DIFFUSIVITIES = (0.25, 0.5, 1.0)
+VISCOSITY = 0.5
+#: Runs left out of the fit, (V, d, D): the grid's centre and two interior Reynolds numbers at the
+#: outer Schmidt numbers, chosen before any fit was made.
+HELD_OUT = ((0.5, 16.0, 0.5), (0.25, 16.0, 1.0), (1.0, 10.0, 0.25))
+#: Centres: one per inlet width in x / d and y / d, one inlet width beyond the region on each side;
+#: 4 in ln(V d / nu) and 3 in ln(nu / D) over the training range; sigma one centre spacing.
+CENTRES_XY = ((-1.0, 11.0, 13), (-6.0, 6.0, 13))
+N_RE, N_SC = 4, 3
+SIGMA = 1.0
+#: Tikhonov term relative to the mean diagonal of Phi^T Phi: Gaussians one spacing wide make the
+#: normal equations ill-conditioned (condition number ~1e12 and more); 1e-9 bounds it near 1e9.
+RIDGE = 1e-9
+
+
+def run_groups(run: JetRun) -> tuple[float, float]:
+    """``(V d / nu, nu / D)`` of a run."""
+    c = run.config
+    return c["speed"] * c["width"] / c["viscosity"], c["viscosity"] / c["diffusivity"]
+
+
+def region_samples(run: JetRun) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The run's ``Pi1`` on its cell centres inside the region: ``(x/d (nx,), y/d (ny,), Pi1 (nx, ny))``.
+
+    ``Pi1 = C d nu / q0`` with ``q0 = c_in V d^2`` and ``c_in = 1``: ``C / (V d / nu)`` (8.3).
+    """
+    d = run.config["width"]
+    xd, yd = run.x / d, run.y / d
+    ix = (xd >= REGION_X[0]) & (xd <= REGION_X[1])
+    iy = (yd >= REGION_Y[0]) & (yd <= REGION_Y[1])
+    re, _ = run_groups(run)
+    pi1 = run.c[np.ix_(iy, ix)].T / re
+    return xd[ix], yd[iy], pi1
+
+
+@dataclass(frozen=True, eq=False)
+class SurrogateTraining:
+    """A fitted surrogate and its errors.
+
+    Attributes
+    ----------
+    coefficients : SurrogateCoefficients
+    fit : RbfFit
+    train_errors, held_out_errors : dict
+        Relative L2 error of ``Pi1`` over the region, per run ``"V=..,d=..,D=.."``.
+    """
+
+    coefficients: object
+    fit: object
+    train_errors: dict
+    held_out_errors: dict
+
+
+def _label(run: JetRun) -> str:
+    c = run.config
+    return f"V={c['speed']:g},d={c['width']:g},D={c['diffusivity']:g}"
+
+
+def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
+                  centres_xy=CENTRES_XY, n_re: int = N_RE, n_sc: int = N_SC, sigma: float = SIGMA,
+                  ridge: float = RIDGE, meta: dict | None = None) -> SurrogateTraining:
+    """RBF coefficients of ``Pi1`` by least squares (8.11)-(8.12) on ``runs``; errors on both sets.
+
+    Every run is sampled on the same cell centres in units of ``d`` (the box scales with ``d``), so
+    the normal equations are assembled per run by :func:`optsample.models.rbf.fit_gridded`. The
+    ranges of the flow groups' centres are the training runs' ranges.
+    """
+    from optsample.models.rbf import GaussianGrid, fit_gridded
+    from optsample.models.surrogate import SurrogateCoefficients, lambda_coordinates
+
+    runs = list(runs)
+    groups = np.array([run_groups(r) for r in runs])
+    re_lo, re_hi = float(groups[:, 0].min()), float(groups[:, 0].max())
+    sc_lo, sc_hi = float(groups[:, 1].min()), float(groups[:, 1].max())
+    (xlo, xhi, nx), (ylo, yhi, ny) = centres_xy
+    grid = GaussianGrid((xlo, ylo, np.log(re_lo), np.log(sc_lo)),
+                        (xhi, yhi, np.log(re_hi), np.log(sc_hi)), (nx, ny, n_re, n_sc), sigma)
+    samples = [region_samples(r) for r in runs]
+    xd, yd = samples[0][0], samples[0][1]
+    for s in samples:
+        if s[0].shape != xd.shape or not np.allclose(s[0], xd) or not np.allclose(s[1], yd):
+            raise ValueError("training runs must share one grid in units of d (same cells_per_d)")
+    fit = fit_gridded(grid, [xd, yd], [s[2] for s in samples], np.log(groups), ridge=ridge)
+    coeffs = SurrogateCoefficients(grid=grid, theta=fit.theta, tau=float(runs[0].config["tau"]),
+                                   reynolds_range=(re_lo, re_hi), schmidt_range=(sc_lo, sc_hi),
+                                   meta=dict(meta or {}))
+
+    def errors(group):
+        out = {}
+        for r in group:
+            x, y, pi1 = region_samples(r)
+            re, sc = run_groups(r)
+            mx, my = np.meshgrid(x, y, indexing="ij")
+            lam = lambda_coordinates(mx.ravel(), my.ravel(), re, sc)
+            pred = grid.design_matrix(lam) @ fit.theta
+            out[_label(r)] = float(np.linalg.norm(pred - pi1.ravel()) / np.linalg.norm(pi1))
+        return out
+
+    return SurrogateTraining(coefficients=coeffs, fit=fit, train_errors=errors(runs),
+                             held_out_errors=errors(held_out))
