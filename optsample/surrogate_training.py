@@ -26,9 +26,13 @@ The rooms of the studies are never part of the training set: only this box is co
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
+import json
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -60,7 +64,8 @@ JET_CACHE_VERSION = "jet-1"
 
 
 def jet_config(speed: float, width: float, diffusivity: float, viscosity: float, *,
-               cells_per_d: int = CELLS_PER_D, tau: float = TAU) -> dict:
+               cells_per_d: int = CELLS_PER_D, tau: float = TAU, box_length: float = BOX_LENGTH,
+               box_half_width: float = BOX_HALF_WIDTH) -> dict:
     """The plain-data configuration of one canonical jet (what its cache key hashes).
 
     Parameters
@@ -77,10 +82,12 @@ def jet_config(speed: float, width: float, diffusivity: float, viscosity: float,
         Flow cells across the inlet (>= 2).
     tau : float
         Stated dimensionless time ``t V / d`` of the field.
+    box_length, box_half_width : float
+        The box in inlet widths (smaller boxes make the quick training sets of the tests).
     """
     return {"speed": float(speed), "width": float(width), "diffusivity": float(diffusivity),
             "viscosity": float(viscosity), "cells_per_d": int(cells_per_d), "tau": float(tau),
-            "box_length": BOX_LENGTH, "box_half_width": BOX_HALF_WIDTH,
+            "box_length": float(box_length), "box_half_width": float(box_half_width),
             "outlet_width": OUTLET_WIDTH, "scheme": "hybrid", "limiter": "van_leer"}
 
 
@@ -178,17 +185,18 @@ def _jet_task(task) -> list[JetRun]:
 def training_runs(speeds: Sequence[float], widths: Sequence[float], diffusivities: Sequence[float],
                   viscosity: float, *, cells_per_d: int = CELLS_PER_D, tau: float = TAU,
                   workers: int = 1, cache_dir=None, use_cache: bool = True,
-                  progress: bool = False) -> list[JetRun]:
+                  progress: bool = False, **box) -> list[JetRun]:
     """The canonical jets over the full grid ``speeds x widths x diffusivities`` at one viscosity.
 
     Runs through :func:`optsample.study.map_runs` (``workers`` processes), one task per
     ``(V, d)`` pair, whose flow is solved once and shared by its diffusivities. Returns the runs in
-    the order speed, width, diffusivity (the last fastest).
+    the order speed, width, diffusivity (the last fastest). ``box``: ``box_length``,
+    ``box_half_width`` for :func:`jet_config`.
     """
     tasks = []
     for v in speeds:
         for d in widths:
-            configs = [jet_config(v, d, k, viscosity, cells_per_d=cells_per_d, tau=tau)
+            configs = [jet_config(v, d, k, viscosity, cells_per_d=cells_per_d, tau=tau, **box)
                        for k in diffusivities]
             tasks.append((configs, cache_dir, use_cache))
     out = map_runs(_jet_task, tasks, workers=workers, progress=progress, desc="jets")
@@ -209,12 +217,18 @@ VISCOSITY = 0.5
 #: outer Schmidt numbers, chosen before any fit was made.
 HELD_OUT = ((0.5, 16.0, 0.5), (0.25, 16.0, 1.0), (1.0, 10.0, 0.25))
 #: Centres: one per inlet width in x / d and y / d, one inlet width beyond the region on each side;
-#: 4 in ln(V d / nu) and 3 in ln(nu / D) over the training range; sigma one centre spacing.
+#: 9 in ln(V d / nu) (as many as training Reynolds numbers) and 3 in ln(nu / D) over the training
+#: range; sigma one centre spacing; normalised Gaussians (a partition of unity). Of the settings
+#: tried (4 or 9 Reynolds centres, sigma 0.7 or 1, plain or normalised) this one has the smallest
+#: training error; docs/surrogate.md lists the held-out errors of all of them.
 CENTRES_XY = ((-1.0, 11.0, 13), (-6.0, 6.0, 13))
-N_RE, N_SC = 4, 3
+N_RE, N_SC = 9, 3
 SIGMA = 1.0
-#: Tikhonov term relative to the mean diagonal of Phi^T Phi: Gaussians one spacing wide make the
-#: normal equations ill-conditioned (condition number ~1e12 and more); 1e-9 bounds it near 1e9.
+NORMALISED = True
+#: Tikhonov term relative to the mean diagonal of Phi^T Phi. The normal equations of the bundled
+#: grid are singular to round-off (Gaussians one spacing wide overlap strongly, and the centres one
+#: width outside the region see few data), so the plain (8.12) has no unique solution; 1e-9 picks
+#: the small-coefficient one (condition number with it: 5e10, recorded in the file).
 RIDGE = 1e-9
 
 
@@ -224,15 +238,17 @@ def run_groups(run: JetRun) -> tuple[float, float]:
     return c["speed"] * c["width"] / c["viscosity"], c["viscosity"] / c["diffusivity"]
 
 
-def region_samples(run: JetRun) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def region_samples(run: JetRun, region=(REGION_X, REGION_Y)
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The run's ``Pi1`` on its cell centres inside the region: ``(x/d (nx,), y/d (ny,), Pi1 (nx, ny))``.
 
     ``Pi1 = C d nu / q0`` with ``q0 = c_in V d^2`` and ``c_in = 1``: ``C / (V d / nu)`` (8.3).
     """
     d = run.config["width"]
     xd, yd = run.x / d, run.y / d
-    ix = (xd >= REGION_X[0]) & (xd <= REGION_X[1])
-    iy = (yd >= REGION_Y[0]) & (yd <= REGION_Y[1])
+    (x_lo, x_hi), (y_lo, y_hi) = region
+    ix = (xd >= x_lo) & (xd <= x_hi)
+    iy = (yd >= y_lo) & (yd <= y_hi)
     re, _ = run_groups(run)
     pi1 = run.c[np.ix_(iy, ix)].T / re
     return xd[ix], yd[iy], pi1
@@ -263,12 +279,14 @@ def _label(run: JetRun) -> str:
 
 def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
                   centres_xy=CENTRES_XY, n_re: int = N_RE, n_sc: int = N_SC, sigma: float = SIGMA,
-                  ridge: float = RIDGE, meta: dict | None = None) -> SurrogateTraining:
+                  normalised: bool = NORMALISED, ridge: float = RIDGE,
+                  region=(REGION_X, REGION_Y), meta: dict | None = None) -> SurrogateTraining:
     """RBF coefficients of ``Pi1`` by least squares (8.11)-(8.12) on ``runs``; errors on both sets.
 
     Every run is sampled on the same cell centres in units of ``d`` (the box scales with ``d``), so
     the normal equations are assembled per run by :func:`optsample.models.rbf.fit_gridded`. The
-    ranges of the flow groups' centres are the training runs' ranges.
+    ranges of the flow groups' centres are the training runs' ranges; ``region`` (in inlet widths,
+    ``((x_lo, x_hi), (y_lo, y_hi))``) is where the data are taken and the errors measured.
     """
     from optsample.models.rbf import GaussianGrid, fit_gridded
     from optsample.models.surrogate import SurrogateCoefficients, lambda_coordinates
@@ -279,8 +297,9 @@ def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
     sc_lo, sc_hi = float(groups[:, 1].min()), float(groups[:, 1].max())
     (xlo, xhi, nx), (ylo, yhi, ny) = centres_xy
     grid = GaussianGrid((xlo, ylo, np.log(re_lo), np.log(sc_lo)),
-                        (xhi, yhi, np.log(re_hi), np.log(sc_hi)), (nx, ny, n_re, n_sc), sigma)
-    samples = [region_samples(r) for r in runs]
+                        (xhi, yhi, np.log(re_hi), np.log(sc_hi)), (nx, ny, n_re, n_sc), sigma,
+                        normalised)
+    samples = [region_samples(r, region) for r in runs]
     xd, yd = samples[0][0], samples[0][1]
     for s in samples:
         if s[0].shape != xd.shape or not np.allclose(s[0], xd) or not np.allclose(s[1], yd):
@@ -293,7 +312,7 @@ def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
     def errors(group):
         out = {}
         for r in group:
-            x, y, pi1 = region_samples(r)
+            x, y, pi1 = region_samples(r, region)
             re, sc = run_groups(r)
             mx, my = np.meshgrid(x, y, indexing="ij")
             lam = lambda_coordinates(mx.ravel(), my.ravel(), re, sc)
@@ -303,3 +322,67 @@ def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
 
     return SurrogateTraining(coefficients=coeffs, fit=fit, train_errors=errors(runs),
                              held_out_errors=errors(held_out))
+
+
+def _key(run: JetRun) -> tuple[float, float, float]:
+    c = run.config
+    return (c["speed"], c["width"], c["diffusivity"])
+
+
+def train_bundled(*, workers: int = 1, cache_dir=None, progress: bool = False) -> SurrogateTraining:
+    """Compute the bundled training grid and fit it, leaving :data:`HELD_OUT` out of the fit.
+
+    The returned coefficients carry in ``meta`` how they were made and every error measured.
+    """
+    runs = training_runs(SPEEDS, WIDTHS, DIFFUSIVITIES, VISCOSITY, workers=workers,
+                         cache_dir=cache_dir, progress=progress)
+    held_keys = {tuple(map(float, h)) for h in HELD_OUT}
+    train = [r for r in runs if _key(r) not in held_keys]
+    held = [r for r in runs if _key(r) in held_keys]
+    result = fit_surrogate(train, held)
+    held_err = list(result.held_out_errors.values())
+    meta = {
+        "made_by": "python -m optsample.surrogate_training (see docs/surrogate.md)",
+        "canonical_jet": {"box_length_d": BOX_LENGTH, "box_half_width_d": BOX_HALF_WIDTH,
+                          "outlet_width_d": OUTLET_WIDTH, "cells_per_d": CELLS_PER_D,
+                          "tau": TAU, "scheme": "hybrid", "limiter": "van_leer",
+                          "release_concentration": 1.0, "cache_version": JET_CACHE_VERSION},
+        "region_d": {"x": list(REGION_X), "y": list(REGION_Y)},
+        "training_grid": {"speeds": list(SPEEDS), "widths": list(WIDTHS),
+                          "diffusivities": list(DIFFUSIVITIES), "viscosity": VISCOSITY},
+        "held_out": [list(h) for h in HELD_OUT],
+        "ridge": RIDGE,
+        # JSON has no infinity: a singular Phi^T Phi is recorded as null
+        "condition_number": (result.fit.condition if np.isfinite(result.fit.condition) else None),
+        "condition_number_with_ridge": result.fit.condition_ridged, "n_data": result.fit.n_data,
+        "train_rel_l2": result.train_errors, "held_out_rel_l2": result.held_out_errors,
+        "held_out_rel_l2_max": max(held_err) if held_err else None,
+    }
+    coeffs = dataclasses.replace(result.coefficients, meta=meta)
+    return dataclasses.replace(result, coefficients=coeffs)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m optsample.surrogate_training``: recompute (or load from the cache) and refit."""
+    parser = argparse.ArgumentParser(
+        prog="python -m optsample.surrogate_training",
+        description="Compute the canonical jets and write the surrogate's coefficient file.")
+    default_out = Path(__file__).resolve().parent / "data" / "surrogate_jet.json"
+    parser.add_argument("--out", default=str(default_out), help="coefficient file to write")
+    parser.add_argument("--workers", type=int, default=1, help="processes for the jets")
+    parser.add_argument("--cache-dir", default=None, help="cache folder (default as the rooms')")
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    result = train_bundled(workers=args.workers, cache_dir=args.cache_dir, progress=True)
+    Path(args.out).write_text(json.dumps(result.coefficients.to_dict(), indent=1) + "\n")
+    print(f"wrote {args.out} ({result.coefficients.grid.size} coefficients) in "
+          f"{time.perf_counter() - t0:.0f} s; condition number {result.fit.condition:.3g}, "
+          f"{result.fit.condition_ridged:.3g} with the ridge")
+    for label, errs in (("train", result.train_errors), ("held-out", result.held_out_errors)):
+        for k, v in errs.items():
+            print(f"  {label:8s} {k:24s} relative L2 error {100 * v:5.2f} %")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -47,7 +47,7 @@ def test_public_api_names_and_shapes():
     """Oracle: the API contract (issue 2, API.md): names, param_names of (3.9), q_dim, shapes."""
     assert optsample.plume_model is plume_model
     assert set(MODELS) == {"advection-diffusion-2d", "advection-diffusion-3d", "diffusion-2d",
-                           "continuous-source"}
+                           "continuous-source", "surrogate"}
     m = plume_model("advection-diffusion-2d")
     assert m.param_names == ("Dxx", "Dyy", "Dxy", "C0", "x0", "y0", "t0")
     assert m.q_dim == 3 and m.options["normalisation"] == "thesis"

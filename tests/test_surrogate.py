@@ -68,14 +68,18 @@ def _brute_design(grid: GaussianGrid, lam: np.ndarray) -> np.ndarray:
     return np.exp(-r2 / grid.sigma**2)
 
 
-def test_rbf_fit_equals_direct_least_squares():
+@pytest.mark.parametrize("normalised", [False, True])
+def test_rbf_fit_equals_direct_least_squares(normalised):
     """Oracle: a second method. fit_lstsq (normal equations (8.12), no ridge) against
-    numpy.linalg.lstsq on the design matrix built from the definition (8.10), 4-D, scattered data."""
+    numpy.linalg.lstsq on the design matrix built from the definition (8.10) (for normalised bases
+    each row divided by its sum), 4-D, scattered data."""
     rng = np.random.default_rng(0)
-    grid = GaussianGrid((0.0, -1.0, 1.0, 0.0), (2.0, 1.0, 3.0, 1.0), (4, 3, 3, 2), 0.8)
+    grid = GaussianGrid((0.0, -1.0, 1.0, 0.0), (2.0, 1.0, 3.0, 1.0), (4, 3, 3, 2), 0.8, normalised)
     lam = rng.uniform(np.array(grid.lo) - 0.2, np.array(grid.hi) + 0.2, (400, 4))
     y = np.sin(lam[:, 0]) * np.cos(lam[:, 1]) + 0.1 * lam[:, 2] * lam[:, 3]
     phi = _brute_design(grid, lam)
+    if normalised:
+        phi = phi / phi.sum(axis=1, keepdims=True)
     np.testing.assert_allclose(grid.design_matrix(lam), phi, rtol=1e-12, atol=1e-15)
     fit = fit_lstsq(grid, lam, y)
     ref = np.linalg.lstsq(phi, y, rcond=None)[0]
@@ -120,11 +124,11 @@ def test_rbf_interpolation_equals_scipy_rbfinterpolator():
 
 # ------------------------------------------------------------------------ the CasADi model
 
-def _random_coefficients(seed: int = 3) -> SurrogateCoefficients:
+def _random_coefficients(seed: int = 3, normalised: bool = True) -> SurrogateCoefficients:
     """Random coefficients on a small grid: the model must reproduce its own sum, whatever it is."""
     rng = np.random.default_rng(seed)
     grid = GaussianGrid((-1.0, -3.0, math.log(5.0), math.log(0.5)),
-                        (6.0, 3.0, math.log(40.0), math.log(2.0)), (8, 7, 3, 2), 1.0)
+                        (6.0, 3.0, math.log(40.0), math.log(2.0)), (8, 7, 3, 2), 1.0, normalised)
     return SurrogateCoefficients(grid=grid, theta=rng.normal(0, 0.1, grid.size), tau=25.0,
                                  reynolds_range=(5.0, 40.0), schmidt_range=(0.5, 2.0))
 
@@ -138,11 +142,12 @@ def _points(n=40, seed=4):
     return np.column_stack([rng.uniform(0, 60, n), rng.uniform(40, 110, n), rng.uniform(0, 900, n)])
 
 
-def test_casadi_surrogate_equals_numpy_sum():
+@pytest.mark.parametrize("normalised", [False, True])
+def test_casadi_surrogate_equals_numpy_sum(normalised):
     """Oracle: a second method. The model's CasADi value (flow groups summed out first, then a
     matrix product) equals q0 / (d nu) times the plain 4-D sum (8.9)-(8.10) over every centre at
     the pi groups of the similarity transform (8.15) computed in numpy."""
-    co = _random_coefficients()
+    co = _random_coefficients(normalised=normalised)
     model = surrogate_model(co, **OPTS)
     q = _points()
     x, y = to_local(q[:, 0], q[:, 1], THETA[0], THETA[1], THETA[2])
@@ -195,7 +200,7 @@ def test_registered_model_reads_the_bundled_coefficients():
     built from optsample/data/surrogate_jet.json; the inlet-axis value near the inlet is about the
     release concentration (q0 = c_in V d^2 with c_in = 1), and it decays downstream."""
     model = optsample.plume_model("surrogate")
-    assert model.param_names == ("X0", "Y0", "direction", "q0")
+    assert model.param_names == ("x0", "y0", "direction", "q0")
     co = load_coefficients()
     assert co.theta.size == co.grid.size and co.tau > 0
     d, v = 16.0, 0.5
@@ -215,3 +220,50 @@ def test_bad_options_are_config_errors(opts, expected):
     """Oracle: the error contract (one ConfigError naming the field or group and the range)."""
     with pytest.raises(ConfigError, match=expected):
         optsample.plume_model("surrogate", **opts)
+
+
+# ------------------------------------------------------------------ training (slow, in CI)
+
+@pytest.mark.slow
+def test_small_training_set_held_out_error_and_similarity(tmp_path):
+    """Oracles: (1) the dimensional analysis (8.8): two canonical jets with different V and d but
+    the same V d / nu and nu / D, computed by the world's flow and transport solvers, give the same
+    Pi1 field in units of d (to round-off: measured 8e-15 relative); (2) held-out runs: a fit on a
+    small set (3 speeds x 2 diffusivities, coarse 12 d x 12 d box, 2 cells per d) predicts a run it
+    never saw (V d / nu = 12.8, nu / D = 1, inside the set's range) with a relative L2 error of Pi1
+    over the region x/d in [0, 6], |y/d| <= 3 below 8 % (measured 5.2 %), and better than the
+    mean of the training fields (measured 8.7 %)."""
+    from optsample.surrogate_training import (
+        fit_surrogate,
+        jet_config,
+        jet_field,
+        region_samples,
+        training_runs,
+    )
+
+    box = {"cells_per_d": 2, "box_length": 12.0, "box_half_width": 6.0}
+    region = ((0.0, 6.0), (-3.0, 3.0))
+    runs = training_runs([0.3, 0.5, 0.8], [16.0], [0.35, 0.7], 0.5, cache_dir=tmp_path, **box)
+    held = jet_field(jet_config(0.4, 16.0, 0.5, 0.5, **box), cache_dir=tmp_path)
+    twin_a = jet_field(jet_config(0.8, 10.0, 0.5, 0.5, **box), cache_dir=tmp_path)
+    twin_b = jet_field(jet_config(0.5, 16.0, 0.5, 0.5, **box), cache_dir=tmp_path)
+    a, b = region_samples(twin_a, region)[2], region_samples(twin_b, region)[2]
+    assert np.abs(a - b).max() <= 1e-10 * np.abs(a).max()
+
+    tr = fit_surrogate(runs, [held], n_re=3, n_sc=2, region=region,
+                       centres_xy=((-1.0, 7.0, 9), (-4.0, 4.0, 9)))
+    err = tr.held_out_errors["V=0.4,d=16,D=0.5"]
+    assert max(tr.train_errors.values()) < 0.02
+    c_train = [region_samples(r, region)[2] * r.config["speed"] * 16.0 / 0.5 for r in runs]
+    c_held = region_samples(held, region)[2] * 0.4 * 16.0 / 0.5
+    baseline = np.linalg.norm(np.mean(c_train, axis=0) - c_held) / np.linalg.norm(c_held)
+    assert err < 0.08 and err < baseline
+    # the model built from these coefficients gives the same held-out prediction as the fit
+    model = surrogate_model(tr.coefficients, inlet_width=16.0, inlet_speed=0.4, viscosity=0.5,
+                            diffusivity=0.5)
+    x, y, pi1 = region_samples(held, region)
+    mx, my = np.meshgrid(16.0 * x, 16.0 * y, indexing="ij")
+    q = np.column_stack([mx.ravel(), my.ravel(), np.zeros(mx.size)])
+    c_model = model.value(q, [0.0, 0.0, 0.0, 1.0 * 0.4 * 16.0**2])
+    rel = np.linalg.norm(c_model - c_held.ravel()) / np.linalg.norm(c_held)
+    assert rel == pytest.approx(err, rel=1e-6)

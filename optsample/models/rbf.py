@@ -43,12 +43,18 @@ class GaussianGrid:
         Centres per coordinate (``n_i >= 2``), ``m = prod(n)``.
     sigma : float
         Width of every Gaussian in units of the centre spacing (> 0).
+    normalised : bool
+        False: ``Gamma_j = 1``. True: ``Gamma = sum_k exp(-|u - kappa_k|^2 / sigma^2)``, the sum of
+        all the Gaussians at ``lambda`` (normalised Gaussian RBFs, a partition of unity: between
+        two centres the sum interpolates their coefficients instead of sagging). On a tensor grid
+        the sum is the product of one sum per coordinate, so each factor is normalised by its own.
     """
 
     lo: tuple[float, ...]
     hi: tuple[float, ...]
     n: tuple[int, ...]
     sigma: float
+    normalised: bool = False
 
     def __post_init__(self) -> None:
         lo, hi, n = tuple(map(float, self.lo)), tuple(map(float, self.hi)), tuple(map(int, self.n))
@@ -101,9 +107,11 @@ class GaussianGrid:
         s2 = self.sigma**2
         if isinstance(values, (ca.SX, ca.MX, ca.DM)):
             u = (values - self.lo[i]) / h
-            return ca.exp(-((u - ca.DM(k)) ** 2) / s2)
+            g = ca.exp(-((u - ca.DM(k)) ** 2) / s2)
+            return g / ca.sum1(g) if self.normalised else g
         u = (np.asarray(values, dtype=float).reshape(-1, 1) - self.lo[i]) / h
-        return np.exp(-((u - k) ** 2) / s2)
+        g = np.exp(-((u - k) ** 2) / s2)
+        return g / g.sum(axis=1, keepdims=True) if self.normalised else g
 
     def design_matrix(self, lam: np.ndarray) -> np.ndarray:
         """The regressors ``Phi`` of (8.12): ``(N, m)`` rows ``phi(lambda_k)^T``; ``lam`` ``(N, dim)``."""
@@ -126,7 +134,10 @@ class GaussianGrid:
         u = (lam - np.array(self.lo)) / self.spacing
         kappa = (self.centres() - np.array(self.lo)) / self.spacing
         r2 = ((u[:, None, :] - kappa[None, :, :]) ** 2).sum(axis=-1)
-        return np.exp(-r2 / self.sigma**2) @ np.asarray(theta, dtype=float).reshape(-1)
+        phi = np.exp(-r2 / self.sigma**2)
+        if self.normalised:
+            phi = phi / phi.sum(axis=1, keepdims=True)
+        return phi @ np.asarray(theta, dtype=float).reshape(-1)
 
     def contract(self, theta: np.ndarray, fixed: dict[int, float]) -> np.ndarray:
         """Sum the coordinates in ``fixed`` (index -> value) out of ``theta``, numerically.
@@ -153,7 +164,9 @@ class RbfFit:
     ridge : float
         ``alpha`` relative to the mean diagonal of ``Phi^T Phi`` (0: the plain (8.12)).
     condition : float
-        2-norm condition number of ``Phi^T Phi`` (before the ridge).
+        2-norm condition number of ``Phi^T Phi`` before the ridge (``inf`` when singular).
+    condition_ridged : float
+        The same of ``Phi^T Phi + alpha I``, the matrix actually solved.
     n_data : int
         Rows of ``Phi``.
     """
@@ -162,6 +175,7 @@ class RbfFit:
     theta: np.ndarray
     ridge: float
     condition: float
+    condition_ridged: float
     n_data: int
 
 
@@ -172,7 +186,10 @@ def _solve(grid: GaussianGrid, a: np.ndarray, b: np.ndarray, ridge: float, n_dat
     cond = float(ev[-1] / ev[0]) if ev[0] > 0 else math.inf
     alpha = ridge * float(np.trace(a)) / a.shape[0]
     theta = scipy.linalg.solve(a + alpha * np.eye(a.shape[0]), b, assume_a="pos")
-    return RbfFit(grid=grid, theta=theta, ridge=float(ridge), condition=cond, n_data=n_data)
+    lo = ev[0] + alpha
+    cond_r = float((ev[-1] + alpha) / lo) if lo > 0 else math.inf
+    return RbfFit(grid=grid, theta=theta, ridge=float(ridge), condition=cond,
+                  condition_ridged=cond_r, n_data=n_data)
 
 
 def fit_lstsq(grid: GaussianGrid, lam: np.ndarray, y: np.ndarray, *, ridge: float = 0.0,

@@ -35,17 +35,17 @@ inward normal of the inlet, from the room's +x axis):
 
 What is estimated and what is fixed
 -----------------------------------
-``theta = (X0, Y0, direction, q0)`` are estimated: the inlet's position is what the robots look
-for, its direction is unknown until it is found (the measured wind near a wall or a corner of a
-room need not point along the jet), and the release rate is unknown and enters linearly (cheap to
-estimate, and it absorbs the plume's overall level). ``d``, ``V``, ``nu`` and ``D`` are options
-(fixed): ``V d / nu`` and ``nu / D`` only change the jet's spread and decay length, which a few
-concentration samples cannot separate from ``q0`` and the position (four more nearly collinear
-sensitivities), and an estimate could leave the training range, where the RBF sum means nothing.
-Their defaults are the centre of the training grid; a study that uses the model must set them
-with its own reason (a room's supply diffusers are usually known from its drawings; the
-viscosity and diffusivity are the eddy values of the flow model). Their groups must lie inside the
-training range (ConfigError otherwise).
+``theta = (x0, y0, direction, q0)`` (``x0, y0`` the ``X0, Y0`` of (8.13)) are estimated: the
+inlet's position is what the robots look for; its direction is unknown until it is found (the
+measured wind near a wall or a corner of a room need not point along the jet); the release rate
+is unknown and enters linearly (cheap to estimate; it absorbs the plume's overall level).
+``d``, ``V``, ``nu`` and ``D`` are options (fixed): ``V d / nu`` and ``nu / D`` only change the
+jet's spread and decay length, which a few concentration samples cannot separate from ``q0`` and
+the position (more nearly collinear sensitivities), and an estimate could leave the training
+range, where the RBF sum means nothing. Their defaults are the centre of the training grid; a
+study that uses the model must set them with its own reason (a room's supply diffusers are
+usually known from its drawings; the viscosity and diffusivity are the eddy values of the flow
+model). Their groups must lie inside the training range (ConfigError otherwise).
 """
 
 from __future__ import annotations
@@ -94,7 +94,9 @@ PI_GROUPS: dict[str, dict[str, int]] = {
     "Pi4": {"V": 1, "d": 1, "nu": -1},           # (8.6), the inlet Reynolds number
     "Pi5": {"D": 1, "nu": -1},                   # (8.7), the inverse Schmidt number
 }
-PARAMS_SURROGATE = ("X0", "Y0", "direction", "q0")
+#: ``(X0, Y0)`` of (8.13) are named ``x0, y0`` as every model's source position (the source seeker
+#: and the studies look them up by these names).
+PARAMS_SURROGATE = ("x0", "y0", "direction", "q0")
 #: The bundled coefficient file (in ``optsample/data``).
 COEFFICIENT_FILE = "surrogate_jet.json"
 
@@ -170,7 +172,7 @@ class SurrogateCoefficients:
                 "inputs": ["x/d", "y/d", "ln(V d / nu)", "ln(nu / D)"],
                 "output": "Pi1 = C d nu / q0 with q0 = c_in V d^2",
                 "grid": {"lo": list(self.grid.lo), "hi": list(self.grid.hi), "n": list(self.grid.n),
-                         "sigma": self.grid.sigma},
+                         "sigma": self.grid.sigma, "normalised": self.grid.normalised},
                 "tau": self.tau, "reynolds_range": list(self.reynolds_range),
                 "schmidt_range": list(self.schmidt_range), "meta": self.meta,
                 "theta": [float(f"{t:.10g}") for t in self.theta]}
@@ -180,7 +182,8 @@ class SurrogateCoefficients:
         """Read :meth:`to_dict`'s form (ConfigError naming the missing or bad field)."""
         try:
             g = data["grid"]
-            grid = GaussianGrid(tuple(g["lo"]), tuple(g["hi"]), tuple(g["n"]), float(g["sigma"]))
+            grid = GaussianGrid(tuple(g["lo"]), tuple(g["hi"]), tuple(g["n"]), float(g["sigma"]),
+                                bool(g.get("normalised", False)))
             theta = np.asarray(data["theta"], dtype=float)
             out = cls(grid=grid, theta=theta, tau=float(data["tau"]),
                       reynolds_range=tuple(map(float, data["reynolds_range"])),
@@ -221,7 +224,7 @@ def surrogate_model(coefficients: SurrogateCoefficients, *, inlet_width: float =
     """The surrogate plume model of given coefficients (see the module docstring).
 
     ``C(X, Y) = q0 / (d nu) f(x / d, y / d, V d / nu, nu / D)`` with ``(x, y)`` from the similarity
-    transform (8.15), parameters ``theta = (X0, Y0, direction, q0)`` in m, m, rad,
+    transform (8.15), parameters ``theta = (x0, y0, direction, q0)`` in m, m, rad,
     (concentration unit) m^3/s; sample points ``q = (X, Y, t)`` (``t`` unused: the canonical
     field is the one at ``t V / d = tau``); the wind input is accepted and ignored.
 

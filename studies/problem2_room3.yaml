@@ -1,0 +1,144 @@
+# Problem 2, room 3 (not in the thesis): a room nobody calibrated on. Its geometry, inlets and
+# outlets differ from rooms 1 and 2 (each with its reason below); every other setting is room 2's,
+# unchanged (including the J_min values calibrated in room 1), so the room tests the strategies
+# as they are. Find the contaminated inlet; estimation only against switching to anemotaxis for
+# each local model, with pure anemotaxis and chemotaxis as baselines.
+kind: problem2
+name: problem2_room3
+description: "Room 3 (floor inlet, central block, partition, competing clean inlet; settings of rooms 1-2 unchanged): estimation-only vs switching, three local models, two baselines"
+seed: 0
+
+room:
+  # A room of this project's own design (optsample.world.rooms documents the keys); the flow and
+  # the plume are computed from these values and cached on disk.
+  name: room3
+  width: 200.0        # m; wider than tall (rooms 1-2 are 160 m squares): longer paths across, a shallower room
+  height: 120.0       # m
+  spacing: 4.0        # m; as rooms 1-2 (50 x 30 cells): walls 2+ cells thick, openings 4 cells wide
+  walls:              # [x_min, y_min, x_max, y_max], m
+    - [72.0, 40.0, 104.0, 80.0]    # a free-standing block (a machine, a rack) the air splits around: an obstacle off every wall, which rooms 1-2 lack
+    - [140.0, 0.0, 148.0, 64.0]    # a partition from the floor: the right bay behind it is reached only over its top (56 m gap)
+  inlets:
+    # contaminated supply in the floor, pointing up (+y): the jet's direction is not the +x of rooms 1-2
+    - {name: contaminated, p0: [24.0, 0.0], p1: [40.0, 0.0], speed: 0.5, concentration: 1.0}
+    # clean supply in the ceiling above the gap between the block and the partition, 1.5x faster:
+    # it feeds the right half, so upwind there leads to A, not to the source (a confuser, like room 2's A)
+    - {name: A, p0: [112.0, 120.0], p1: [128.0, 120.0], speed: 0.75, concentration: 0.0}
+  outlets:
+    # exhaust low on the right edge, behind the partition: A's air (and what the source's plume
+    # reaches the right half with) must cross over the partition
+    - {name: outlet, p0: [200.0, 8.0], p1: [200.0, 24.0], pressure: 0.0}
+    # exhaust high on the left edge above the source: the source's jet short-circuits to it along
+    # the left wall (measured: about 55 % of the air leaves here), so much of the room sees little plume
+    - {name: B, p0: [0.0, 96.0], p1: [0.0, 112.0], pressure: 0.0}
+  viscosity: 0.5      # m^2/s; as rooms 1-2 (eddy viscosity of a ventilated hall): the same medium
+  diffusivity: 0.5    # m^2/s; as rooms 1-2 (turbulent Schmidt number ~ 1)
+  scheme: hybrid      # as rooms 1-2
+  limiter: van_leer   # as rooms 1-2
+  t_end: 3600.0       # s; as rooms 1-2
+  snapshot_dt: 30.0   # s; as rooms 1-2
+
+formation:
+  shape: square   # four agents: enough to see a plane's gradient and a local plume's curvature
+  size: 8.0       # m; two flow cells (4 m) per side so the agents sample different cells, small beside the 56 m openings
+
+controller:
+  gamma: 1.0      # 1/s; consensus (4.1) settles within a few 2 s samples
+  alpha: 0.5      # 1/s; tracking gain of (4.8), slower than 1/Ts so the zero-order hold stays stable
+  k: 0.2          # 1/s; coupling of (4.8), keeps the shape while the centre turns
+  d: 1.0          # m; sensor ahead of the axis: omega = u/d stays moderate at 1 m/s
+  v_max: 2.0      # m/s; twice the reference speed, room to catch up after a turn
+  omega_max: 0.5  # rad/s; omega_max * Ts = 1 rad per step: larger makes the held controls chatter (measured)
+
+no_fly:
+  margin_m: 8.0        # m; formation circumradius 5.7 m + 2.3 m for tracking error (measured below 2 m)
+  grid_spacing_m: 2.0  # m; A* grid, half a flow cell; the walls lie on multiples of 4 m so it rasterises them exactly
+
+measurement:
+  noise_std: 0.01   # concentration units; 1% of the release concentration (the field's unit)
+
+mission:
+  Ts: 2.0         # s; a sample every 2 s, the plume changes little over a 4 m cell's transit (~8 s)
+  steps: 600      # 1200 s: at 1 m/s a few times the ~250 m A* path from the farthest start
+  t_start: 1200.0 # s after the release began: the plume fills the first bay and the corridor (flow solved to t_end = 3600 s)
+
+fit:
+  every: 10            # the estimator period p: a fit every 20 s (10 samples per agent)
+  min_samples: 40      # more than 5x the 7 parameters before the first fit
+  trust_rel_std: 0.1   # the mission's trust flag (logged only; the switch uses J_min below)
+  method: gauss-newton # local NLS warm-started from the last estimate, as (6.1)
+  max_iter: 50         # a fit that has not converged in 50 steps counts as failed and the last estimate is kept
+  global_start: false  # the thesis's warm starts only (a global search over the room was tried: 2 min per mission, and its fits failed too)
+  global_every: 5      # (used only with global_start) the search at every 5th untrusted fit
+  t0_range: [-1200.0, 1200.0]  # s; (used only with global_start) release times searched
+
+models:
+  diffusion:      # (3.7) with V = 0, the thesis's normalisation (the reproduction's default)
+    name: diffusion-2d
+    options: {normalisation: thesis}
+    wind: zero
+    window_s: 0.0     # every sample so far, as (6.1)
+    # J_min: calibrated in room 1 (the same strategy runs in both rooms): the largest J the fit reaches when the anemotaxis path of any of the three starts first
+    # comes within success.radius_m of the maximum (measured from switching runs with J_min = 1e9);
+    # Sec. 7.2: the estimator is "not utilized until the agents are almost at the maximum"
+    j_min: 63.0
+    prior: {Dxx: 0.5, Dyy: 0.5, Dxy: 0.0, C0: 1.0e+6, x0: 100.0, y0: 60.0, t0: 0.0}  # D = the room's diffusivity; C0 gives c ~ 1 at 1000 s; source: the room's centre (nothing known but the region; the same rule as rooms 1-2); t0: the release starts at 0
+  advection:      # (3.7) with the wind measured at the agents (mean over the latest step)
+    name: advection-diffusion-2d
+    options: {normalisation: thesis}
+    wind: measured
+    window_s: 0.0
+    j_min: 68.3       # same calibration rule as diffusion
+    prior: {Dxx: 0.5, Dyy: 0.5, Dxy: 0.0, C0: 1.0e+6, x0: 100.0, y0: 60.0, t0: 0.0}  # as diffusion
+  continuous:     # (6.7) as printed (the thesis's form, for the reproduction)
+    name: continuous-source
+    options: {form: thesis}
+    wind: zero
+    window_s: 0.0
+    j_min: 74.2       # same calibration rule as diffusion
+    prior: {K: 0.5, q0: 0.1, x0: 100.0, y0: 60.0, t0: 0.0}  # the room's centre, as above; K = the room's diffusivity; q0 gives c ~ 1 at 20 m after 1000 s
+  local:          # not in the thesis: (3.7), V = 0, fitted to the last 60 s of samples only (a local model in time and space)
+    name: diffusion-2d
+    options: {normalisation: thesis}
+    wind: zero
+    window_s: 60.0    # 30 samples per agent: the formation's recent neighbourhood
+    j_min: 63.0       # as diffusion (the FIM still covers every sample)
+    prior: {Dxx: 0.5, Dyy: 0.5, Dxy: 0.0, C0: 1.0e+6, x0: 100.0, y0: 60.0, t0: 0.0}  # as diffusion
+
+# the 'local' model is not run by default (its windowed fits failed as the others); add
+# estimation-local / switching-local here to run it
+strategies: [estimation-diffusion, switching-diffusion, estimation-advection, switching-advection,
+             estimation-continuous, switching-continuous, anemotaxis, chemotaxis]
+
+seek:
+  speed: 1.0          # m/s; reference top speed (a walking-pace ground robot)
+  tau: 8.0            # s; low-pass (6.9): path pieces of at most speed*tau - advance_radius = 7 m keep the reference below speed
+  advance_radius: 1.0 # m; corner cut at each waypoint, well inside the 2.3 m slack of the no-fly margin
+  arrive_radius: 2.0  # m; one planning cell: hold at the target
+
+anemotaxis:
+  speed: 1.0          # m/s; as seek, so the strategies compare at equal speed
+  wind_floor: 0.02    # m/s; an anemometer's resolution: weaker wind gives no direction (explore instead)
+  lookahead_m: 2.0    # m; one planning cell: turn before touching the no-fly edge
+  turn_step_deg: 15.0 # deg; resolution of the wall-sliding search
+  max_turn_deg: 75.0  # deg; a wall that turns upwind by more stops the formation (upwind runs into the wall, as at an inlet)
+
+chemotaxis:
+  speed: 1.0          # m/s; as seek
+  window_s: 20.0      # s; 10 samples per agent enter the local gradient
+  min_t_stat: 3.0     # follow the gradient only when it is 3 standard errors from zero
+
+starts:             # eight starts spread over the room, in and out of the source's air (chosen before any run)
+  - [180.0, 40.0]   # right bay behind the partition, beside the outlet: the farthest, in A's air
+  - [180.0, 100.0]  # top of the right bay
+  - [120.0, 20.0]   # under the gap between block and partition, in A's downdraft
+  - [88.0, 100.0]   # above the block, between the two supplies
+  - [24.0, 96.0]    # top left, beside outlet B, in the source's jet downstream
+  - [56.0, 60.0]    # left of the block, at the edge of the source's jet
+  - [120.0, 60.0]   # between the block and the partition
+  - [88.0, 20.0]    # under the block, beside the floor
+
+seeds: 1            # noise seeds per start: the outcome is set by the fits' model mismatch, not by the noise (1% of the source)
+success:
+  radius_m: 15.0    # m; the maximum is the inlet's cell (2 m from the floor here) and the centre can come no closer than the 8 m no-fly margin (~6 m); 15 m (about the 16 m inlet's width) counts a formation in front of the inlet and not one in a neighbouring bay; unchanged from rooms 1-2
+figures: true       # one path figure and one log det FIM figure per start

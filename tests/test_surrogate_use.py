@@ -1,0 +1,70 @@
+"""The surrogate as a plume model of the package: fit, Fisher information and the C export use it."""
+
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+import pytest
+
+import optsample
+from optsample.codegen import find_compiler, generate
+from optsample.estimation import fisher_information, fit
+
+THETA = np.array([0.0, 80.0, 0.15, 128.0])  # x0, y0 m, direction rad, q0 = c_in V d^2 (c_in = 1)
+
+
+def _samples(model, n=120, seed=0):
+    """Samples over the jet's near field: 0-96 m along x, 40-120 m across (a 16 m inlet)."""
+    rng = np.random.default_rng(seed)
+    q = np.column_stack([rng.uniform(4, 96, n), rng.uniform(40, 120, n), np.zeros(n)])
+    return q, model.value(q, THETA)
+
+
+def test_fit_recovers_the_parameters_within_their_crlb():
+    """Oracle: synthetic data from the model itself (the only case where the answer is known):
+    a Levenberg-Marquardt fit from a start 8 m, 0.2 rad and 30 % off recovers every parameter
+    within 4 of its Cramér–Rao standard deviations, and those are small (0.5 m, 0.02 rad)."""
+    model = optsample.plume_model("surrogate")
+    q, c = _samples(model)
+    sd = 0.01
+    y = c + np.random.default_rng(1).normal(0, sd, c.size)
+    start = THETA + np.array([6.0, -5.0, 0.2, 0.3 * THETA[3]])
+    est = fit(model, q, y, start, noise_std=sd, method="levenberg-marquardt")
+    assert est.success
+    assert np.all(np.abs(est.theta - THETA) <= 4 * est.std)
+    assert est.std[0] < 0.5 and est.std[1] < 0.5 and est.std[2] < 0.02
+
+
+def test_fisher_information_is_the_sensitivity_gram_matrix():
+    """Oracle: (6.2) written out, J^T J / sigma^2 from the model's AD Jacobian; and the FIM of
+    near-field samples is positive definite (all four parameters identifiable)."""
+    model = optsample.plume_model("surrogate")
+    q, _ = _samples(model, n=40)
+    fim = fisher_information(model, q, THETA, noise_std=0.01)
+    jac = model.jacobian(q, THETA)
+    np.testing.assert_allclose(fim, jac.T @ jac / 0.01**2, rtol=1e-12)
+    assert np.linalg.eigvalsh(fim).min() > 0
+
+
+@pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
+def test_surrogate_exports_as_c_and_agrees(tmp_path):
+    """Oracle: the model's CasADi value_and_jacobian from Python. The surrogate exports, compiles
+    without warnings, and osm_plume_jac_batch agrees with Python to 1e-12 relative."""
+    model = optsample.plume_model("surrogate")
+    res = generate(tmp_path, model=model, batch_size=8, include_rhc=False, compile=True)
+    assert "warning" not in res.compiler_messages, res.compiler_messages
+    lib = ctypes.CDLL(str(res.library))
+    q, _ = _samples(model, n=30, seed=3)
+    q = np.ascontiguousarray(q)
+    th = np.ascontiguousarray(THETA)
+    wind = np.zeros(2)
+    c, jac = np.empty(len(q)), np.empty((len(q), 4))
+
+    def ptr(a):
+        return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+    assert lib.osm_plume_jac_batch(len(q), ptr(q), ptr(th), ptr(wind), ptr(c), ptr(jac)) == 0
+    c_py, j_py = model.value_and_jacobian(q, THETA)
+    assert np.abs(c - c_py).max() <= 1e-12 * np.abs(c_py).max()
+    assert np.abs(jac - j_py).max(axis=0).max() <= 1e-12 * np.abs(j_py).max()
