@@ -371,7 +371,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", default=str(default_out), help="coefficient file to write")
     parser.add_argument("--workers", type=int, default=1, help="processes for the jets")
     parser.add_argument("--cache-dir", default=None, help="cache folder (default as the rooms')")
+    parser.add_argument("--figure", default=None, metavar="PNG",
+                        help="also draw the surrogate against the first held-out run")
+    parser.add_argument("--figure-only", action="store_true",
+                        help="no fit: draw --figure from the coefficient file --out")
     args = parser.parse_args(argv)
+    if args.figure_only:
+        if not args.figure:
+            parser.error("--figure-only needs --figure PNG")
+        from optsample.models.surrogate import load_coefficients
+
+        _figure(load_coefficients(args.out), args.figure, args.cache_dir)
+        print(f"wrote {args.figure}")
+        return 0
     t0 = time.perf_counter()
     result = train_bundled(workers=args.workers, cache_dir=args.cache_dir, progress=True)
     Path(args.out).write_text(json.dumps(result.coefficients.to_dict(), indent=1) + "\n")
@@ -381,7 +393,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     for label, errs in (("train", result.train_errors), ("held-out", result.held_out_errors)):
         for k, v in errs.items():
             print(f"  {label:8s} {k:24s} relative L2 error {100 * v:5.2f} %")
+    if args.figure:
+        _figure(result.coefficients, args.figure, args.cache_dir)
+        print(f"wrote {args.figure}")
     return 0
+
+
+def _figure(coefficients, path: str, cache_dir) -> None:
+    """The surrogate against the first held-out run, around the inlet (plotting imported here)."""
+    from optsample import plotting
+    from optsample.models.surrogate import lambda_coordinates
+    from optsample.plotting.surrogate import plot_surrogate_vs_computed
+
+    v, d, k = HELD_OUT[0]
+    run = jet_field(jet_config(v, d, k, VISCOSITY), cache_dir=cache_dir)
+    x, y, pi1 = region_samples(run)
+    re, sc = run_groups(run)
+    mx, my = np.meshgrid(x, y, indexing="ij")
+    grid = coefficients.grid
+    pred = grid.design_matrix(lambda_coordinates(mx.ravel(), my.ravel(), re, sc))
+    pred = (pred @ coefficients.theta).reshape(pi1.shape)
+    fig, axes = plotting.subplots(1, 3, figsize=(13, 4), sharey=True)
+    plot_surrogate_vs_computed(x, y, (pi1 * re).T, (pred * re).T, axes,
+                               title=f"held-out canonical jet V={v:g} m/s, d={d:g} m, D={k:g} m^2/s"
+                                     f" (Re {re:g}, Sc {sc:g}, t V/d = {TAU:g}); C / c_in")
+    fig.savefig(path, dpi=110)
+    plotting.close(fig)
 
 
 if __name__ == "__main__":

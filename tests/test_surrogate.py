@@ -267,3 +267,22 @@ def test_small_training_set_held_out_error_and_similarity(tmp_path):
     c_model = model.value(q, [0.0, 0.0, 0.0, 1.0 * 0.4 * 16.0**2])
     rel = np.linalg.norm(c_model - c_held.ravel()) / np.linalg.norm(c_held)
     assert rel == pytest.approx(err, rel=1e-6)
+
+
+def test_comparison_figure_reports_the_error_and_checks_shapes():
+    """Oracle: the figure's own contract. Three panels; the difference panel's title carries the
+    relative L2 error computed here by hand (10 % for a field scaled by 1.1); mismatched shapes
+    are a ConfigError."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from optsample import plotting
+    from optsample.plotting.surrogate import plot_surrogate_vs_computed
+
+    x, y = np.linspace(0, 10, 21), np.linspace(-5, 5, 11)
+    c = np.exp(-np.add.outer(y**2, 0.1 * x))
+    axes = plot_surrogate_vs_computed(x, y, c, 1.1 * c)
+    assert len(axes) == 3 and "10.0 %" in axes[2].get_title()
+    plotting.close(axes[0].figure)
+    with pytest.raises(ConfigError, match="must both be"):
+        plot_surrogate_vs_computed(x, y, c, c[:, :-1])
