@@ -68,3 +68,32 @@ def test_surrogate_exports_as_c_and_agrees(tmp_path):
     c_py, j_py = model.value_and_jacobian(q, THETA)
     assert np.abs(c - c_py).max() <= 1e-12 * np.abs(c_py).max()
     assert np.abs(jac - j_py).max(axis=0).max() <= 1e-12 * np.abs(j_py).max()
+
+
+def test_greedy_planner_gradient_with_the_surrogate():
+    """Oracle: a second method. The greedy D-optimal planner (6.5) built on the surrogate gives
+    the log det of the numpy FIM (6.2) of the formation's next samples (scaled, plus the ridge),
+    and its CasADi gradient equals central differences of that numpy criterion (h = 1e-4 m)."""
+    from optsample.estimation import logdet_spd, parameter_scale, scale_fim
+    from optsample.planning.greedy import GreedyDOptimal
+    from optsample.robots import Formation
+
+    model = optsample.plume_model("surrogate")
+    form = Formation.square(8.0)
+    ridge, sd = 1e-6, 0.01
+    planner = GreedyDOptimal(model, form, noise_std=sd, epsilon=1.0, v_sat=1.0, Ts=1.0, ridge=ridge)
+    q_past, _ = _samples(model, n=30, seed=5)
+    f_past = fisher_information(model, q_past, THETA, noise_std=sd)
+    s = parameter_scale(model, THETA)
+
+    def j_numpy(chi):
+        q = np.column_stack([form.positions(np.asarray(chi, float), 0.3), np.zeros(form.n_agents)])
+        f = f_past + fisher_information(model, q, THETA, noise_std=sd)
+        return logdet_spd(scale_fim(f, s) + ridge * np.eye(4))[0]
+
+    chi = np.array([40.0, 90.0])
+    J, grad = planner.objective(chi, 0.3, THETA, f_past, 0.0)
+    assert J == pytest.approx(j_numpy(chi), rel=1e-10)
+    h = 1e-4
+    fd = np.array([(j_numpy(chi + h * e) - j_numpy(chi - h * e)) / (2 * h) for e in np.eye(2)])
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-8 * np.abs(fd).max())
