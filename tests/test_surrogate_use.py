@@ -97,3 +97,33 @@ def test_greedy_planner_gradient_with_the_surrogate():
     h = 1e-4
     fd = np.array([(j_numpy(chi + h * e) - j_numpy(chi - h * e)) / (2 * h) for e in np.eye(2)])
     np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-8 * np.abs(fd).max())
+
+
+def test_horizon_planner_runs_on_the_surrogate():
+    """Oracles: the definitions. The receding-horizon D-optimal NLP (N = 4, Ipopt) built on the
+    surrogate solves; its reported log det equals log det of the numpy FIM (6.2) of the past and
+    the planned samples (scaled, plus the ridge); the planned samples add information
+    (logdet > logdet_past); the plan keeps inside the 160 m square. (The planner may scale the
+    parameters by its own reference; with theta_hat itself as the reference that is
+    parameter_scale(model, theta).)"""
+    from optsample.estimation import logdet_spd, parameter_scale, scale_fim
+    from optsample.planning.horizon import HorizonPlanner
+    from optsample.robots import Formation
+    from optsample.world.region import Region
+
+    model = optsample.plume_model("surrogate")
+    form = Formation.square(8.0)
+    region = Region.rectangle(160.0, 160.0)
+    sd = 0.01
+    hp = HorizonPlanner(model, form, horizon=4, Ts=2.0, noise_std=sd, v_max=1.0, omega_max=0.5,
+                        region=region, solver="ipopt", max_iter=80)
+    q_past, _ = _samples(model, n=30, seed=6)
+    f_past = fisher_information(model, q_past, THETA, noise_std=sd)
+    sol = hp.solve(np.array([50.0, 70.0, 0.0]), 0.0, THETA, f_past, u_prev=np.zeros(2))
+    assert sol.success, sol.status
+    assert sol.logdet > sol.logdet_past
+    q_new = np.column_stack([sol.sensor_xy.reshape(-1, 2), np.repeat(sol.sample_times, form.n_agents)])
+    f = f_past + fisher_information(model, q_new, THETA, noise_std=sd)
+    ref = logdet_spd(scale_fim(f, parameter_scale(model, THETA)) + hp.regularisation * np.eye(4))[0]
+    assert sol.logdet == pytest.approx(ref, rel=1e-6, abs=1e-6)
+    assert region.contains(sol.sensor_xy.reshape(-1, 2)).all()
