@@ -68,9 +68,11 @@ fit:
   trust_rel_std: 0.1   # the mission's trust flag (logged only; the switch uses J_min below)
   method: gauss-newton # local NLS warm-started from the last estimate, as (6.1)
   max_iter: 50         # a fit that has not converged in 50 steps counts as failed and the last estimate is kept
-  global_start: false  # the thesis's warm starts only (a global search over the room was tried: 2 min per mission, and its fits failed too)
-  global_every: 5      # (used only with global_start) the search at every 5th untrusted fit
-  t0_range: [-1200.0, 1200.0]  # s; (used only with global_start) release times searched
+  global_every: 5      # (used only with global_start.enabled) the search at every 5th untrusted fit
+  global_start:
+    enabled: false     # the thesis's warm starts only (a global search over the room was tried: 2 min per mission, and its fits failed too)
+    t0_min: -1200.0    # s; (used only when enabled) release times searched ...
+    t0_max: 1200.0     # s; ... up to here
 
 models:
   diffusion:      # (3.7) with V = 0, the thesis's normalisation (the reproduction's default)

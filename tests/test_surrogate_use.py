@@ -81,7 +81,8 @@ def test_greedy_planner_gradient_with_the_surrogate():
     model = optsample.plume_model("surrogate")
     form = Formation.square(8.0)
     ridge, sd = 1e-6, 0.01
-    planner = GreedyDOptimal(model, form, noise_std=sd, epsilon=1.0, v_sat=1.0, Ts=1.0, ridge=ridge)
+    planner = GreedyDOptimal(model, form, noise_std=sd, epsilon=1.0, v_sat=1.0, Ts=1.0,
+                             regularisation=ridge)
     q_past, _ = _samples(model, n=30, seed=5)
     f_past = fisher_information(model, q_past, THETA, noise_std=sd)
     s = parameter_scale(model, THETA)
