@@ -47,6 +47,7 @@ def test_fisher_information_is_the_sensitivity_gram_matrix():
     assert np.linalg.eigvalsh(fim).min() > 0
 
 
+@pytest.mark.slow  # ~25 s: the export compiles the model, its FIM and Gauss-Newton step
 @pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
 def test_surrogate_exports_as_c_and_agrees(tmp_path):
     """Oracle: the model's CasADi value_and_jacobian from Python. The surrogate exports, compiles
