@@ -45,6 +45,7 @@ KINDS: dict[str, str] = {
     "problem1": "optsample.experiments.problem1",
     "problem2": "optsample.experiments.problem2",
     "greedy_vs_horizon": "optsample.experiments.greedy_vs_horizon",
+    "problem1_family": "optsample.experiments.problem1_family",
 }
 
 #: The study ``optsample run`` runs without an argument.
