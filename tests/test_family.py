@@ -83,7 +83,8 @@ def test_unidentified_parameters_are_never_within():
 
 def test_group_stats_shares_and_medians():
     """Oracle: hand count on three constructed records: engaged 2 of 3, within 1 of 3, the median
-    of the localisation times that exist."""
+    of the localisation times that exist, and an infinite error kept in the median as the largest
+    (median of 1, 5, inf is 5)."""
     def rec(engaged, within, loc, err):
         return {"engaged": engaged, "within": within, "localised_after_s": loc,
                 "normalised_error": {k: err for k in fam.PARAMS}, "final_logdet_at_truth": 1.0}
@@ -92,4 +93,4 @@ def test_group_stats_shares_and_medians():
     assert g["n_runs"] == 3
     assert g["engaged_share"] == pytest.approx(2 / 3) and g["within_share"] == pytest.approx(1 / 3)
     assert g["median_localised_after_s"] == 200.0 and g["localised_share"] == pytest.approx(2 / 3)
-    assert g["median_normalised_error"]["t0"] == 3.0
+    assert g["median_normalised_error"]["t0"] == 5.0

@@ -301,7 +301,9 @@ def run_one(task: dict) -> dict:
 # the study
 # ----------------------------------------------------------------------------------------------
 def _median(values) -> float | None:
-    v = [x for x in values if x is not None and math.isfinite(x)]
+    """Median of the values that exist (None and NaN dropped); an infinite value (a parameter never
+    identified) stays in, as the largest."""
+    v = [x for x in values if x is not None and not math.isnan(x)]
     return float(np.median(v)) if v else None
 
 
