@@ -10,15 +10,27 @@ its best value is the closed-form weighted projection
 
 and the candidate's cost is ``0.5 sum_i w_i (y_i - C0* g_i)^2``. The best grid point is refined on
 finer grids around it. The other parameters are taken from ``theta_ref`` (e.g. the prior).
+
+Evaluation (``compiled=True``, the default): the two sums ``sum_i w_i g_i y_i`` and
+``sum_i w_i g_i^2`` of every grid point come from one CasADi function evaluated over the whole grid,
+its per-sample part JIT-compiled to C as a loop over blocks of samples and summed there (compiled
+once per model and process, like the fit's terms), so no ``(n, K)`` matrix of basis values is ever
+formed or converted. ``compiled=False`` is the former path (the model function mapped over the
+samples in CasADi's virtual machine, the sums in numpy); both give the same grid costs up to the
+order of summation, hence the same start (tests/test_estimation_global.py).
 """
 
 from __future__ import annotations
 
+import weakref
+
+import casadi as ca
 import numpy as np
 
 from optsample.errors import ConfigError
+from optsample.fastpath import resolve
 from optsample.estimation.fisher import noise_weights
-from optsample.estimation.nls import t0_upper_bound
+from optsample.estimation.nls import _BLOCK, _jit_or_vm, t0_upper_bound
 
 __all__ = ["global_start"]
 
@@ -33,14 +45,137 @@ def _range(name: str, value) -> tuple[float, float]:
     return lo, hi
 
 
-def _grid_costs(model, q, y, w, wind, thetas, i_lin):
-    """Closed-form amount and cost for each column of ``thetas`` (p, K)."""
-    n = q.shape[0]
+#: Grid points per compiled call: the compiled function evaluates one block of samples at this
+#: many grid points (the grid is padded with copies of its last point).
+_GRID_BLOCK = 8
+
+#: Per-model compiled grid function (or None when no C compiler works): see :func:`_grid_block`.
+_GRID_FN: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+#: Per-model cache of block sums (see :class:`_BlockSums`).
+_SUMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _grid_block(model):
+    """``(d, theta, wind) -> sums``: for a block of ``_BLOCK`` samples ``d = [q; y; w]``
+    ``(q_dim + 2, _BLOCK)`` and ``_GRID_BLOCK`` grid points ``theta`` ``(p, _GRID_BLOCK)``, the
+    ``(2, _GRID_BLOCK)`` sums ``[sum_i w_i g_i y_i; sum_i w_i g_i^2]``, ``g_i = C(q_i; theta)``.
+    JIT-compiled to C once per model and process; None when no C compiler works."""
+    if model in _GRID_FN:
+        return _GRID_FN[model]
+    qd = model.q_dim
+    d = ca.SX.sym("d", qd + 2)
+    th = ca.SX.sym("theta", model.n_params)
+    wind = ca.SX.sym("wind", model.wind_dim)
+    g = model.function(d[:qd], th, wind)
+    wg = d[qd + 1] * g
+    one = ca.Function("global_start_sample", [d, th, wind], [ca.vertcat(wg * d[qd], wg * g)])
+    db = ca.MX.sym("d", qd + 2, _BLOCK)
+    tb, wb = ca.MX.sym("theta", model.n_params), ca.MX.sym("wind", model.wind_dim)
+    block = ca.Function("global_start_samples", [db, tb, wb],
+                        [one.map("global_start_sample_map", "serial", _BLOCK, [1, 2], [0])(db, tb, wb)])
+    tg = ca.MX.sym("theta", model.n_params, _GRID_BLOCK)
+    sums = block.map("global_start_grid_map", "serial", _GRID_BLOCK, [0, 2], [])(db, tg, wb)
+    fn, compiled = _jit_or_vm("global_start_block", [db, tg, wb], [sums], ["d", "theta", "wind"],
+                              ["sums"], None)
+    _GRID_FN[model] = fn if compiled else None
+    return _GRID_FN[model]
+
+
+class _BlockSums:
+    """The per-block sums of grid points already evaluated, for samples that are a prefix of
+    the next call's (a mission appends samples, and its coarse grid is the same at every global
+    search). A sum is only reused for a full block of samples bit-for-bit equal to the one it
+    was computed on, at the same grid point and wind, so the totals are the same numbers a
+    fresh evaluation gives (the same compiled function on the same inputs, added in the same
+    order)."""
+
+    #: Grid points kept (about 16 bytes per point and block); beyond it the cache restarts.
+    MAX_POINTS = 20000
+
+    def __init__(self) -> None:
+        self.data = np.zeros((0, _BLOCK, 0))  # (full blocks, _BLOCK, q_dim + 2)
+        self.wind = b""
+        self.sums: dict[bytes, np.ndarray] = {}  # theta bytes -> (full blocks, 2, 1)
+
+    def common_prefix(self, data: np.ndarray, wind: np.ndarray) -> int:
+        """Full blocks shared with ``data`` (nb, _BLOCK, q_dim + 2); drops the rest."""
+        wb = wind.tobytes()
+        m = min(len(self.data), len(data))
+        if wb != self.wind or self.data.shape[2:] != data.shape[2:] or len(self.sums) > self.MAX_POINTS:
+            m = 0
+        else:
+            same = np.all(self.data[:m] == data[:m], axis=(1, 2))
+            m = int(np.argmin(same)) if not same.all() else m
+        if m < len(self.data) or wb != self.wind:
+            self.data = self.data[:m]
+            self.sums = {k: v[:m] for k, v in self.sums.items()} if m else {}
+            self.wind = wb
+        return m
+
+
+def _grid_sums_compiled(fn, model, q, y, w, wind, thetas):
+    """``(gy, gg)``, each (K,): the weighted sums at every grid column, block by block with the
+    compiled :func:`_grid_block`, reusing the block sums of earlier calls (:class:`_BlockSums`)."""
+    n = y.size
+    qd = model.q_dim
+    B, KB = _BLOCK, _GRID_BLOCK
+    nb = max(1, -(-n // B))
+    n_full = n // B
+    data = np.zeros((nb * B, qd + 2))  # row i: sample i, [q, y, w]; padding: weight 0
+    data[:n, :qd] = q
+    data[n:, :qd] = q[:1]
+    data[:n, qd] = y
+    data[:n, qd + 1] = w
+    data = data.reshape(nb, B, qd + 2)  # block j, C order = the (q_dim + 2, B) column-major block
+    cache = _SUMS.setdefault(model, _BlockSums())
+    shared = min(cache.common_prefix(data, wind), n_full)
     K = thetas.shape[1]
-    fn = model.function.map("global_start_grid", "serial", n, [1, 2], [])  # theta, wind shared
-    G = np.asarray(fn(q.T, thetas, wind)).reshape(n, K, order="F")  # basis with amount = 1
-    gy = (w * y) @ G
-    gg = w @ G**2
+    keys = [thetas[:, k].tobytes() for k in range(K)]
+    done = [min(len(cache.sums[key]), shared) if key in cache.sums else 0 for key in keys]
+    block_sums: list = [None] * K
+    for start in sorted(set(done)):
+        cols = [k for k in range(K) if done[k] == start]
+        m = len(cols)
+        pad = -(-m // KB) * KB
+        th = np.empty((pad, thetas.shape[0]))  # row k: grid point k (column-major (p, KB) blocks)
+        th[:m] = thetas[:, cols].T
+        th[m:] = th[m - 1]
+        out = np.zeros((nb - start, pad, 2))
+        buf, evaluate = fn.buffer()
+        wind_arg = np.ascontiguousarray(wind, dtype=float)
+        buf.set_arg(2, memoryview(wind_arg))
+        for g0 in range(0, pad, KB):
+            buf.set_arg(1, memoryview(th[g0:g0 + KB]))
+            for j in range(start, nb):
+                buf.set_arg(0, memoryview(data[j]))
+                buf.set_res(0, memoryview(out[j - start, g0:g0 + KB]))
+                evaluate()
+                if buf.ret():
+                    raise RuntimeError("evaluation of the global-start grid failed")
+        for i, k in enumerate(cols):
+            old = cache.sums[keys[k]][:start] if start else np.zeros((0, 2))
+            block_sums[k] = np.concatenate([old, out[:, i, :]])
+    for k in range(K):
+        cache.sums[keys[k]] = block_sums[k][:n_full]
+    if len(cache.data) < n_full:
+        cache.data = data[:n_full].copy()
+    totals = np.array([np.sum(bs, axis=0) for bs in block_sums])  # (K, 2), blocks in order
+    return totals[:, 0], totals[:, 1]
+
+
+def _grid_costs(model, q, y, w, wind, thetas, i_lin, compiled=True):
+    """Closed-form amount and cost for each column of ``thetas`` (p, K)."""
+    fn = _grid_block(model) if compiled else None
+    if fn is not None:
+        gy, gg = _grid_sums_compiled(fn, model, q, y, w, wind, thetas)
+    else:
+        n = q.shape[0]
+        K = thetas.shape[1]
+        fn = model.function.map("global_start_grid", "serial", n, [1, 2], [])  # theta, wind shared
+        G = np.asarray(fn(q.T, thetas, wind)).reshape(n, K, order="F")  # basis with amount = 1
+        gy = (w * y) @ G
+        gg = w @ G**2
     with np.errstate(divide="ignore", invalid="ignore"):
         amount = np.where(gg > 0, np.maximum(gy / np.where(gg > 0, gg, 1.0), 0.0), 0.0)
     cost = 0.5 * (float(w @ y**2) - amount * (2 * gy - amount * gg))
@@ -48,8 +183,8 @@ def _grid_costs(model, q, y, w, wind, thetas, i_lin):
 
 
 def global_start(model, q, y, *, theta_ref, wind=None, noise_std, x_range, y_range, t0_range,
-                 n_xy: int = 21, n_t0: int = 7, refine: int = 2, plume_threshold: float = 5.0
-                 ) -> np.ndarray:
+                 n_xy: int = 21, n_t0: int = 7, refine: int = 2, plume_threshold: float = 5.0,
+                 compiled: bool | None = None) -> np.ndarray:
     """A start for :func:`fit` from a coarse search over ``(x0, y0, t0)``, amount in closed form.
 
     Parameters
@@ -80,6 +215,10 @@ def global_start(model, q, y, *, theta_ref, wind=None, noise_std, x_range, y_ran
         either side of the best point so far.
     plume_threshold : float
         Detection threshold in noise stds for the ``t0`` cut.
+    compiled : bool, optional
+        True: evaluate the grid with the compiled function; False: the former evaluation (basis
+        matrix on CasADi's virtual machine, sums in numpy), kept for comparison; None (default):
+        :func:`optsample.fastpath.fast`.
 
     Returns
     -------
@@ -115,12 +254,13 @@ def global_start(model, q, y, *, theta_ref, wind=None, noise_std, x_range, y_ran
     tr = (tr[0], t_hi)
     wind = model._wind_array(wind)
     ix, iy, it, il = (names.index(k) for k in ("x0", "y0", "t0", lin))
+    use_compiled = resolve(compiled)
 
     def search(xs, ys, ts):
         X, Y, T = np.meshgrid(xs, ys, ts, indexing="ij")
         thetas = np.repeat(ref[:, None], X.size, axis=1)
         thetas[ix], thetas[iy], thetas[it], thetas[il] = X.ravel(), Y.ravel(), T.ravel(), 1.0
-        amount, cost = _grid_costs(model, q, y, w, wind, thetas, il)
+        amount, cost = _grid_costs(model, q, y, w, wind, thetas, il, use_compiled)
         k = int(np.argmin(cost))
         return thetas[ix, k], thetas[iy, k], thetas[it, k], amount[k]
 
