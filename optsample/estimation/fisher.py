@@ -21,8 +21,8 @@ import casadi as ca
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.fastpath import resolve
 from optsample.estimation.prior import prior_information
+from optsample.fastpath import resolve
 
 __all__ = [
     "CRITERIA",

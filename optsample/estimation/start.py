@@ -28,9 +28,9 @@ import casadi as ca
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.fastpath import resolve
 from optsample.estimation.fisher import noise_weights
 from optsample.estimation.nls import _BLOCK, _jit_or_vm, t0_upper_bound
+from optsample.fastpath import resolve
 
 __all__ = ["global_start"]
 
