@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from optsample import fastpath
 from optsample.errors import ConfigError
 from optsample.robots.consensus import (
     DesignReport,
@@ -40,9 +41,10 @@ from optsample.robots.consensus import (
 )
 from optsample.robots.formation import Formation
 from optsample.robots.graph import CommunicationGraph
+from optsample.robots.period import pack_params, period_function
 from optsample.robots.unicycle import sensor_point
 
-__all__ = ["FleetState", "StepInfo", "FormationController", "Rollout"]
+__all__ = ["FleetState", "StepInfo", "PeriodInfo", "FormationController", "Rollout"]
 
 
 def _frozen_array(a, shape: tuple[int, ...], name: str) -> np.ndarray:
@@ -131,6 +133,27 @@ class StepInfo:
     tracking_error: np.ndarray
     saturation_error: np.ndarray
     vc_error: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class PeriodInfo:
+    """What :meth:`FormationController.advance` did over its control periods.
+
+    Attributes
+    ----------
+    v, omega : (n,) the last period's applied controls, m/s and rad/s (after saturation).
+    saturated : (n,) bool, saturation acted in any period.
+    tracking_error : (n,) m, as :attr:`StepInfo.tracking_error` at the end of the last period.
+    """
+
+    v: np.ndarray
+    omega: np.ndarray
+    saturated: np.ndarray
+    tracking_error: np.ndarray
+
+
+#: np.sinc's stand-in for 0 (float64 eps), so that advance() computes sinc as numpy does.
+_EPS = float(np.finfo(float).eps)
 
 
 @dataclass(frozen=True, eq=False)
@@ -422,6 +445,132 @@ class FormationController:
         new_state = FleetState._trusted(poses_next, q_next, state.t + dt)
         return new_state, StepInfo(v_sat, omega_sat, saturated, _as_xy(u), _as_xy(u_achieved),
                                    err, saturation_error, q - q_d[None, :])
+
+    def advance(self, state: FleetState, centre, velocity, heading: float, dt: float,
+                substeps: int, *, compiled: bool | None = None) -> tuple[FleetState, PeriodInfo]:
+        """``substeps`` steps of :meth:`step` along a straight virtual-centre reference: step ``j``
+        has ``q_d = [centre + j dt velocity, heading]`` and ``qdot_d = [velocity, 0]`` (a
+        sampling period of a mission, its control period ``dt``).
+
+        ``compiled=False``: the same arithmetic as :meth:`step`, operation for operation (so the
+        same numbers), with the checks done once and only what a mission logs computed.
+        ``compiled=True``: one call of the C function of :mod:`optsample.robots.period` (the same
+        equations, equal up to rounding; about 50x faster with 4 agents), falling back to NumPy
+        without a C compiler. None (default): :func:`optsample.fastpath.fast`.
+
+        Parameters
+        ----------
+        state : fleet state at the start.
+        centre : (2,) m, reference position at the start; velocity : (2,) m/s, held.
+        heading : reference heading, rad, held. dt : control period, s, > 0. substeps : >= 1.
+
+        Returns
+        -------
+        (FleetState after ``substeps * dt``, PeriodInfo)
+        """
+        n = self.n_agents
+        if state.n_agents != n:
+            raise ConfigError(f"state must have {n} agents, got {state.n_agents}")
+        dt = float(dt)
+        if not (dt > 0 and dt < np.inf):
+            raise ConfigError(f"dt must be > 0, got {dt}")
+        if int(substeps) != substeps or substeps < 1:
+            raise ConfigError(f"substeps must be an integer >= 1, got {substeps}")
+        chi = np.asarray(centre, dtype=float).reshape(2)
+        vel = np.asarray(velocity, dtype=float).reshape(2)
+        hd = float(heading)
+        if fastpath.resolve(compiled):
+            out = self._advance_compiled(state, chi, vel, hd, dt, int(substeps))
+            if out is not None:
+                return out
+        gamma = self.gamma
+        K, a, Jm, off, d = self._K, self._a, self._J, self._offsets_c, self._d_vec
+        Phi, g0, g1 = self._step_matrices(dt)
+        qdot_d = np.array([vel[0], vel[1], 0.0])
+        g1_term = g1[:, None] * (gamma * qdot_d)[None, :]
+        a_col, g0_col = a[:, None], g0[:, None]
+        v_max, omega_max = self.v_max, self.omega_max
+        q = state.vc_estimates
+        poses = state.poses
+        t = state.t
+        sat_any = np.zeros(n, dtype=bool)
+        for j in range(int(substeps)):
+            c_j = chi + (j * dt) * vel
+            c0 = (qdot_d + gamma * np.array([c_j[0], c_j[1], hd]))[None, :]
+            qdot = K @ q + a_col * c0
+            q_next = Phi @ q + g0_col * c0 + g1_term
+            rot_off = np.exp(1j * q[:, 2]) * off
+            r_d = q[:, 0] + 1j * q[:, 1] + rot_off
+            rdot_d = qdot[:, 0] + 1j * qdot[:, 1] + 1j * qdot[:, 2] * rot_off
+            heading_ = poses[:, 2]
+            e_heading = np.exp(1j * heading_)
+            r = poses[:, 0] + 1j * poses[:, 1] + d * e_heading
+            body = (rdot_d + Jm @ (r - r_d)) * np.conj(e_heading)
+            v = body.real
+            omega = body.imag / d
+            scale = np.ones(n)
+            av, ao = np.abs(v), np.abs(omega)
+            over_v, over_o = av > v_max, ao > omega_max
+            if over_v.any() or over_o.any():
+                sv, so = np.ones(n), np.ones(n)
+                sv[over_v] = v_max / av[over_v]
+                so[over_o] = omega_max / ao[over_o]
+                scale = np.minimum(sv, so)
+                sat_any |= scale < 1.0
+                v, omega = v * scale, omega * scale
+            else:  # scale 1: v * 1.0 == v exactly
+                v, omega = v * scale, omega * scale
+            half = omega * (dt / 2.0)
+            x = np.pi * (half / np.pi)  # np.sinc(half / pi), as numpy computes it
+            y = np.where(x, x, _EPS)
+            axis_next = (poses[:, 0] + 1j * poses[:, 1]
+                         + v * dt * (np.sin(y) / y) * np.exp(1j * (heading_ + half)))
+            heading_next = heading_ + omega * dt
+            poses = np.empty((n, 3))
+            poses[:, 0] = axis_next.real
+            poses[:, 1] = axis_next.imag
+            poses[:, 2] = heading_next
+            q = q_next
+            t = t + dt
+        sensor_next = axis_next + d * np.exp(1j * heading_next)
+        r_d_next = q[:, 0] + 1j * q[:, 1] + np.exp(1j * q[:, 2]) * off
+        err = np.abs(sensor_next - r_d_next)
+        return FleetState._trusted(poses, q, t), PeriodInfo(v, omega, sat_any, err)
+
+    def _advance_compiled(self, state, chi, vel, hd, dt, substeps):
+        key = ("period", dt, substeps)
+        slot = self._step_cache.get(key)
+        if slot is None:
+            n = self.n_agents
+            fn = period_function(n, substeps)
+            if fn is None:
+                return None
+            Phi, g0, g1 = self._step_matrices(dt)
+            par = pack_params(self._K, self._a, Phi, g0, g1, self._J, self.formation.offsets,
+                              self._d_vec, self.gamma, self.v_max, self.omega_max, dt)
+            x, u, y = np.zeros(6 * n), np.zeros(5), np.zeros(10 * n)
+            buf, evaluate = fn.buffer()
+            for i, arr in enumerate((x, u, par)):
+                buf.set_arg(i, memoryview(arr))
+            buf.set_res(0, memoryview(y))
+            slot = (buf, evaluate, x, u, par, y)
+            self._step_cache[key] = slot
+        buf, evaluate, x, u, _par, y = slot
+        n = self.n_agents
+        x[:3 * n] = state.poses.ravel()
+        x[3 * n:] = state.vc_estimates.ravel()
+        u[0:2], u[2:4], u[4] = chi, vel, hd
+        evaluate()
+        if buf.ret():
+            raise RuntimeError("evaluation of the compiled controller period failed")
+        poses = y[:3 * n].reshape(n, 3).copy()
+        q = y[3 * n:6 * n].reshape(n, 3).copy()
+        t = state.t
+        for _ in range(substeps):  # the same sum as the step-by-step clock
+            t = t + dt
+        info = PeriodInfo(y[6 * n:7 * n].copy(), y[7 * n:8 * n].copy(), y[8 * n:9 * n] > 0.5,
+                          y[9 * n:].copy())
+        return FleetState._trusted(poses, q, t), info
 
     def simulate(
         self,
