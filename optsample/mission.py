@@ -550,12 +550,9 @@ def mission(
         projected.append(was_projected)
 
         # 5. consensus + feedback linearisation move the unicycles
-        qdot_d = np.array([v_applied[0], v_applied[1], 0.0])
-        sat = np.zeros(n, dtype=bool)
-        for j in range(substeps):
-            c_j = chi + (j * dt_c) * v_applied
-            fleet, info = controller.step(fleet, np.array([c_j[0], c_j[1], hd]), qdot_d, dt_c)
-            sat |= np.asarray(info.saturated, dtype=bool)
+        # (the substeps of controller.step in one call: compiled, or the same NumPy arithmetic)
+        fleet, info = controller.advance(fleet, chi, v_applied, hd, dt_c, substeps)
+        sat = info.saturated
         vs.append(info.v)
         oms.append(info.omega)
         sats.append(sat)

@@ -15,6 +15,8 @@ Conventions
 
 from __future__ import annotations
 
+import threading
+import weakref
 from collections.abc import Mapping
 
 import casadi as ca
@@ -114,40 +116,65 @@ def fisher_information(model, q, theta, *, noise_std, wind=None, prior=None,
     return F
 
 
-def _fim_compiled(model, q, theta, w, wind) -> np.ndarray | None:
-    """``sum_i w_i dC_i dC_i^T`` (p, p) from the compiled least-squares terms of
-    :mod:`optsample.estimation.nls` (at scale 1: ``z = theta``), block by block through one
-    ``FunctionBuffer``; None when those terms are not compiled (no C compiler)."""
+#: Per (model, thread): the compiled terms' FunctionBuffer bound to one block of samples and the
+#: parameter vectors, reused by every call of :func:`_fim_compiled` (a buffer costs ~20 us to make).
+_FIM_BUFFERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _fim_buffer(model):
     from optsample.estimation.nls import _sample_terms
 
-    fn, compiled, B = _sample_terms(model, None)
-    if not compiled:
+    per_model = _FIM_BUFFERS.setdefault(model, {})
+    key = threading.get_ident()
+    slot = per_model.get(key)
+    if slot is None:
+        fn, compiled, B = _sample_terms(model, None)
+        if not compiled:
+            per_model[key] = slot = (None,)
+            return slot
+        p = model.n_params
+        block = np.zeros((B, model.q_dim + 2))
+        z, s, wind = np.zeros(p), np.ones(p), np.zeros(model.wind_dim)
+        out = np.zeros(fn.nnz_out(0))
+        buf, evaluate = fn.buffer()
+        for i, arr in enumerate((block, z, s, wind)):
+            buf.set_arg(i, memoryview(arr))
+        buf.set_res(0, memoryview(out))
+        # the buffer reads and writes these arrays' memory: the slot keeps every one alive
+        per_model[key] = slot = (buf, evaluate, block, z, wind, out, B, s)
+    return slot
+
+
+def _fim_compiled(model, q, theta, w, wind) -> np.ndarray | None:
+    """``sum_i w_i dC_i dC_i^T`` (p, p) from the compiled least-squares terms of
+    :mod:`optsample.estimation.nls` (at scale 1: ``z = theta``), block by block of 32 samples
+    through one reused ``FunctionBuffer``; None when those terms are not compiled (no C
+    compiler)."""
+    slot = _fim_buffer(model)
+    if slot[0] is None:
         return None
+    buf, evaluate, block, z, wv, out, B, _s = slot
     p = model.n_params
     qd = model.q_dim
     n = q.shape[0]
     if q.shape[1] != qd:
         raise ConfigError(f"q must have {qd} columns, got {q.shape[1]}")
-    nb = -(-n // B)
-    data = np.zeros((nb * B, qd + 2))  # row i: [q_i, y_i = 0, 1 / sigma_i]; padding: weight 0
-    data[:n, :qd] = q
-    data[n:, :qd] = q[:1]
-    data[:n, qd + 1] = np.sqrt(w)
-    data = data.reshape(nb, B, qd + 2)  # block j in C order = its (q_dim + 2, B) column-major matrix
-    z = np.ascontiguousarray(theta, dtype=float)
-    s = np.ones(p)
-    wv = np.ascontiguousarray(model._wind_array(wind), dtype=float)
-    out = np.zeros((nb, fn.nnz_out(0)))
-    buf, evaluate = fn.buffer()
-    for i, a in ((1, z), (2, s), (3, wv)):
-        buf.set_arg(i, memoryview(a))
-    for j in range(nb):
-        buf.set_arg(0, memoryview(data[j]))
-        buf.set_res(0, memoryview(out[j]))
+    z[:] = theta
+    wv[:] = model._wind_array(wind)
+    sw = np.sqrt(w)
+    total = None
+    for j0 in range(0, n, B):  # block rows: [q_i, y_i = 0, 1 / sigma_i]; padding: weight 0
+        m = min(B, n - j0)
+        block[:m, :qd] = q[j0:j0 + m]
+        block[:m, qd] = 0.0
+        block[:m, qd + 1] = sw[j0:j0 + m]
+        if m < B:
+            block[m:, :qd] = q[j0]
+            block[m:, qd:] = 0.0
         evaluate()
         if buf.ret():
             raise RuntimeError("evaluation of the Fisher information terms failed")
-    total = out.sum(axis=0) if nb > 1 else out[0]
+        total = out.copy() if total is None else total + out
     return total[1:1 + p * p].reshape(p, p)
 
 
