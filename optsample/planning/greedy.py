@@ -119,9 +119,36 @@ class GreedyDOptimal:
         theta = np.asarray(theta, dtype=float)
         s = parameter_scale(self.model, theta) if scale is None else np.asarray(scale, float)
         w = np.zeros(2) if wind is None else np.asarray(wind, dtype=float)
-        J, g = self._fn(np.asarray(chi, float), float(heading), theta, np.asarray(F_past, float),
-                        s, float(t), w)
-        return float(J), np.asarray(g, dtype=float).reshape(2)
+        # one evaluation through a FunctionBuffer bound to these arrays: the same function on
+        # the same inputs as a Function call, without its DM conversions (~0.1 ms per step)
+        buf, evaluate, args, J_out, g_out = self._buffer()
+        args[0][:] = np.asarray(chi, float).reshape(2)
+        args[1][0] = float(heading)
+        args[2][:] = theta.reshape(-1)
+        args[3][:] = np.asarray(F_past, float).reshape(-1, order="F")
+        args[4][:] = np.asarray(s, float).reshape(-1)
+        args[5][0] = float(t)
+        args[6][:] = w.reshape(-1)
+        evaluate()
+        if buf.ret():
+            raise RuntimeError("evaluation of the greedy criterion failed")
+        return float(J_out[0]), g_out.copy()
+
+    def _buffer(self):
+        """(FunctionBuffer, evaluate, input arrays, J (1,), dJ_dchi (2,)), made once."""
+        slot = getattr(self, "_buf_slot", None)
+        if slot is None:
+            fn = self._fn
+            args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+            J_out, g_out = np.zeros(1), np.zeros(2)
+            buf, evaluate = fn.buffer()
+            for i, a in enumerate(args):
+                buf.set_arg(i, memoryview(a))
+            buf.set_res(0, memoryview(J_out))
+            buf.set_res(1, memoryview(g_out))
+            slot = (buf, evaluate, args, J_out, g_out)  # keeps every bound array alive
+            self._buf_slot = slot
+        return slot
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
         """Eq. (6.6) at the context's centre, estimate and FIM."""

@@ -56,11 +56,17 @@ def _check_polygon(poly: np.ndarray, name: str) -> np.ndarray:
     return p
 
 
-def _inside_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Even-odd ray casting; points on an edge may go either way. (n, 2), (k, 2) -> (n,) bool."""
+def _polygon_edges(poly: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(x1, y1, x2, y2), each (1, k): the edges' start and end coordinates, for _inside_polygon."""
+    return (poly[:, 0][None, :], poly[:, 1][None, :], np.roll(poly[:, 0], -1)[None, :],
+            np.roll(poly[:, 1], -1)[None, :])
+
+
+def _inside_polygon(pts: np.ndarray, poly: np.ndarray, edges=None) -> np.ndarray:
+    """Even-odd ray casting; points on an edge may go either way. (n, 2), (k, 2) -> (n,) bool.
+    ``edges``: :func:`_polygon_edges` of ``poly`` when already computed."""
     x, y = pts[:, 0][:, None], pts[:, 1][:, None]
-    x1, y1 = poly[:, 0][None, :], poly[:, 1][None, :]
-    x2, y2 = np.roll(poly[:, 0], -1)[None, :], np.roll(poly[:, 1], -1)[None, :]
+    x1, y1, x2, y2 = _polygon_edges(poly) if edges is None else edges
     crosses = (y1 > y) != (y2 > y)
     with np.errstate(divide="ignore", invalid="ignore"):
         x_int = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
@@ -99,6 +105,9 @@ class Region:
         object.__setattr__(self, "outer", _check_polygon(self.outer, "region.outer"))
         walls = tuple(_check_polygon(w, f"region.walls[{k}]") for k, w in enumerate(self.walls))
         object.__setattr__(self, "walls", walls)
+        # the edges of every polygon, once: contains() runs at every step of a mission
+        object.__setattr__(self, "_edges", (_polygon_edges(self.outer),
+                                            tuple(_polygon_edges(w) for w in walls)))
 
     @classmethod
     def rectangle(
@@ -119,9 +128,10 @@ class Region:
     def contains(self, xy: np.ndarray) -> np.ndarray:
         """(n,) bool: the point (n, 2) m lies in free space (inside outer, outside every wall)."""
         pts = _as_points(xy)
-        inside = _inside_polygon(pts, self.outer)
-        for w in self.walls:
-            inside &= ~_inside_polygon(pts, w)
+        outer_edges, wall_edges = self._edges
+        inside = _inside_polygon(pts, self.outer, outer_edges)
+        for w, e in zip(self.walls, wall_edges):
+            inside &= ~_inside_polygon(pts, w, e)
         return inside
 
     def signed_distance(self, xy: np.ndarray) -> np.ndarray:
