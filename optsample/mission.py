@@ -150,6 +150,9 @@ class FitPolicy:
         (above all the global search, which costs seconds) can only fit the noise.
     global_every : int. While not trusted, the global search runs at the first fit after the
         plume is seen and then at every ``global_every``-th fit (warm starts in between).
+    every_trusted : int or None. While the estimate is trusted, a fit after every
+        ``every_trusted``-th sample (counted from the mission's start) and after the last one, so
+        the final estimate uses every sample. None: ``every`` throughout (the thesis's (6.1)).
     """
 
     every: int = 10
@@ -158,6 +161,7 @@ class FitPolicy:
     trust_rel_std: float = 0.1
     detect_sigma: float = 0.0
     global_every: int = 1
+    every_trusted: int | None = None
 
     def __post_init__(self) -> None:
         if int(self.every) != self.every or self.every < 1:
@@ -166,6 +170,9 @@ class FitPolicy:
             raise ConfigError(f"fit.min_samples must be an integer >= 1, got {self.min_samples}")
         if int(self.global_every) != self.global_every or self.global_every < 1:
             raise ConfigError(f"fit.global_every must be an integer >= 1, got {self.global_every}")
+        if self.every_trusted is not None and (
+                int(self.every_trusted) != self.every_trusted or self.every_trusted < 1):
+            raise ConfigError(f"fit.every_trusted must be an integer >= 1, got {self.every_trusted}")
         if not (self.detect_sigma >= 0):
             raise ConfigError(f"fit.detect_sigma must be >= 0, got {self.detect_sigma}")
         if not (self.trust_rel_std > 0):
@@ -502,7 +509,9 @@ def mission(
         t_fit = 0.0
         if not detected and np.any(c_meas > fit.detect_sigma * noise_std):
             detected = True
-        if detected and (k + 1) % fit.every == 0 and len(y_all) >= fit.min_samples:
+        period = fit.every_trusted if (trusted and fit.every_trusted) else fit.every
+        due = (k + 1) % period == 0 or (trusted and fit.every_trusted and k == n_steps - 1)
+        if detected and due and len(y_all) >= fit.min_samples:
             tf0 = time.perf_counter()
             use_global = (not trusted) and n_untrusted_fits % fit.global_every == 0
             n_untrusted_fits = 0 if trusted else n_untrusted_fits + 1

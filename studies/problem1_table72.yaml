@@ -47,6 +47,7 @@ fit:
   detect_sigma: 5.0              # no fit until a sample exceeds 5 noise stds: before that the data are noise
   trust_rel_std: 0.1             # trusted once every CRLB std < 10 % of the parameter's scale: then warm starts only
   global_every: 5                # while untrusted, a global start at the first fit after detection and every 5th fit
+  every_trusted: 50              # once trusted, a fit every 50 samples per agent and at the end: the estimate then moves by a fraction of its CRLB std between fits, and the greedy step uses it only through the FIM
   global:
     n_xy: 11                     # coarse grid over the region (16 m spacing), refined 3 times: ~2 s per search
     n_t0: 4                      # release-time grid points

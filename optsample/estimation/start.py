@@ -29,7 +29,7 @@ import numpy as np
 
 from optsample.errors import ConfigError
 from optsample.estimation.fisher import noise_weights
-from optsample.estimation.nls import _BLOCK, _jit_or_vm, t0_upper_bound
+from optsample.estimation.nls import _jit_or_vm, t0_upper_bound
 from optsample.fastpath import resolve
 
 __all__ = ["global_start"]
@@ -45,9 +45,12 @@ def _range(name: str, value) -> tuple[float, float]:
     return lo, hi
 
 
-#: Grid points per compiled call: the compiled function evaluates one block of samples at this
-#: many grid points (the grid is padded with copies of its last point).
-_GRID_BLOCK = 8
+#: Samples and grid points per compiled call: the compiled function loops over a block of this
+#: many samples at this many grid points (samples padded with zero weight, the grid with copies
+#: of its last point). Large blocks keep the Python calls few (about 300 for 2300 samples on the
+#: 484-point coarse grid); the padding wastes under 7 % on the default grids.
+_BLOCK = 128
+_GRID_BLOCK = 32
 
 #: Per-model compiled grid function (or None when no C compiler works): see :func:`_grid_block`.
 _GRID_FN: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -145,14 +148,16 @@ def _grid_sums_compiled(fn, model, q, y, w, wind, thetas):
         buf, evaluate = fn.buffer()
         wind_arg = np.ascontiguousarray(wind, dtype=float)
         buf.set_arg(2, memoryview(wind_arg))
+        failed = 0
         for g0 in range(0, pad, KB):
             buf.set_arg(1, memoryview(th[g0:g0 + KB]))
             for j in range(start, nb):
                 buf.set_arg(0, memoryview(data[j]))
                 buf.set_res(0, memoryview(out[j - start, g0:g0 + KB]))
                 evaluate()
-                if buf.ret():
-                    raise RuntimeError("evaluation of the global-start grid failed")
+                failed |= buf.ret()
+        if failed:
+            raise RuntimeError("evaluation of the global-start grid failed")
         for i, k in enumerate(cols):
             old = cache.sums[keys[k]][:start] if start else np.zeros((0, 2))
             block_sums[k] = np.concatenate([old, out[:, i, :]])

@@ -86,7 +86,7 @@ def defaults() -> dict:
         "controller": {"gamma": 1.0, "alpha": 1.0, "k": 0.5, "d": 0.5, "v_max": 2.0,
                        "omega_max": 3.0},
         "fit": {"every": 10, "method": "gauss-newton", "min_samples": 8, "detect_sigma": 5.0,
-                "trust_rel_std": 0.1, "global_every": 5,
+                "trust_rel_std": 0.1, "global_every": 5, "every_trusted": 50,
                 "global": {"n_xy": 11, "n_t0": 4, "refine": 3, "t0_min": 0.0, "t0_max": 60.0}},
         "greedy": {"epsilon": 1.0, "v_sat": 1.0, "ridge": 1.0e-6},
         "sweep": {"lane_spacing": 30.0, "speed": 1.0, "margin": 10.0},
@@ -166,6 +166,9 @@ def validate(cfg: dict) -> None:
             node = node[part]
         if not (isinstance(node, int) and not isinstance(node, bool) and node >= low):
             raise ConfigError(f"{key} must be an integer >= {low}, got {node!r}")
+    et = cfg["fit"]["every_trusted"]
+    if et is not None and not (isinstance(et, int) and not isinstance(et, bool) and et >= 1):
+        raise ConfigError(f"fit.every_trusted must be an integer >= 1 or null, got {et!r}")
     if cfg["fit"]["detect_sigma"] < 0:
         raise ConfigError(f"fit.detect_sigma must be >= 0, got {cfg['fit']['detect_sigma']}")
     if cfg["fit"]["method"] not in ("gauss-newton", "levenberg-marquardt", "ipopt"):
@@ -293,7 +296,8 @@ def build(cfg: dict, strategy: str) -> dict:
                       "t0_range": (gl["t0_min"], gl["t0_max"]), "n_xy": int(gl["n_xy"]),
                       "n_t0": int(gl["n_t0"]), "refine": int(gl["refine"])},
         trust_rel_std=float(f["trust_rel_std"]), detect_sigma=float(f["detect_sigma"]),
-        global_every=int(f["global_every"]))
+        global_every=int(f["global_every"]),
+        every_trusted=None if f["every_trusted"] is None else int(f["every_trusted"]))
     estimator = Estimator(model, wind=wind, noise_std=noise, method=f["method"])
     return {"model": model, "truth": truth, "controller": ctrl, "region": region,
             "planner": planner, "estimator": estimator, "policy": policy, "wind": wind,
