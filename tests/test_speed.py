@@ -1,0 +1,251 @@
+"""The fast numerical paths of a mission against the former ones they replaced (the former code is
+kept behind ``compiled=False`` / :func:`optsample.fastpath.legacy_paths` as the oracle)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optsample.errors import ConfigError
+from optsample.estimation import Estimate, Estimator, fisher_information, global_start
+from optsample.estimation import start as start_mod
+from optsample.fastpath import fast, legacy_paths
+from optsample.mission import FitPolicy, PlanDecision, mission
+from optsample.models import plume_model
+from optsample.planning.greedy import GreedyDOptimal
+from optsample.robots import CommunicationGraph, Formation, FormationController
+from optsample.world.analytic import ImpulsePlumeField
+from optsample.world.region import Region
+
+TRUTH = np.array([0.07, 0.07, -0.01, 5.0e6, 80.0, 80.0, 30.0])  # Table 7.1
+PRIOR = np.array([0.084, 0.084, -0.012, 6.0e6, 1.0, 1.0, 36.0])  # Table 7.1
+MODEL = plume_model("advection-diffusion-2d", normalisation="thesis")
+FORM = Formation.square(6.0)
+CTRL = FormationController(FORM, CommunicationGraph.ring(4), gamma=1.0, alpha=1.0, k=0.5, d=0.5,
+                           v_max=2.0, omega_max=3.0)
+REGION = Region.rectangle(160.0, 160.0)
+GRID = {"x_range": (0.0, 160.0), "y_range": (0.0, 160.0), "t0_range": (0.0, 60.0), "n_xy": 11,
+        "n_t0": 4, "refine": 3}
+
+
+@pytest.fixture(scope="module")
+def data():
+    """300 noisy samples over the region (2 full blocks of 128 and a partial one), times
+    sorted as a mission's are."""
+    rng = np.random.default_rng(3)
+    n = 300
+    q = np.column_stack([rng.uniform(50, 110, n), rng.uniform(50, 110, n),
+                         np.sort(rng.uniform(100, 700, n))])
+    y = ImpulsePlumeField(*TRUTH).concentration(q[:, :2], q[:, 2]) + rng.normal(0.0, 0.1, n)
+    return q, y
+
+
+def test_fast_paths_are_the_default_and_legacy_paths_nest():
+    """Property of the switch: fast by default, legacy inside the block, restored after it."""
+    assert fast()
+    with legacy_paths():
+        assert not fast()
+        with legacy_paths(False):
+            assert fast()
+        assert not fast()
+    assert fast()
+
+
+def test_compiled_global_start_returns_the_former_start(data):
+    """Second method: the former evaluation (basis matrix on CasADi's virtual machine, sums in
+    numpy) on the same data and grid picks the same grid point; the closed-form C0 agrees to
+    1e-12 relative (the sums differ only in their order)."""
+    q, y = data
+    start_mod._SUMS.clear()
+    new = global_start(MODEL, q, y, theta_ref=PRIOR, noise_std=0.1, compiled=True, **GRID)
+    old = global_start(MODEL, q, y, theta_ref=PRIOR, noise_std=0.1, compiled=False, **GRID)
+    np.testing.assert_array_equal(new[[0, 1, 2, 4, 5, 6]], old[[0, 1, 2, 4, 5, 6]])
+    assert abs(new[3] - old[3]) <= 1e-12 * abs(old[3])
+
+
+def test_grid_costs_compiled_match_former(data):
+    """Second method: the compiled grid sums against the basis-matrix sums, every grid point,
+    to 1e-12 of the largest cost (some points predict nothing at the samples: cost = 0.5 sum w y^2)."""
+    q, y = data
+    w = np.full(y.size, 1 / 0.01)
+    rng = np.random.default_rng(0)
+    thetas = np.repeat(PRIOR[:, None], 50, axis=1)
+    thetas[4:6] = rng.uniform(40, 120, (2, 50))
+    thetas[6] = rng.uniform(0, 60, 50)
+    thetas[3] = 1.0
+    start_mod._SUMS.clear()
+    a_new, c_new = start_mod._grid_costs(MODEL, q, y, w, np.zeros(2), thetas, 3, compiled=True)
+    a_old, c_old = start_mod._grid_costs(MODEL, q, y, w, np.zeros(2), thetas, 3, compiled=False)
+    np.testing.assert_allclose(c_new, c_old, rtol=0, atol=1e-12 * np.abs(c_old).max())
+    np.testing.assert_allclose(a_new, a_old, rtol=1e-10, atol=0)
+
+
+def test_reused_block_sums_give_the_same_start_as_a_fresh_search(data):
+    """Property: a search on grown samples that reuses the block sums of a search on a prefix of
+    them returns exactly (bit for bit) what a search with no stored sums returns; different
+    samples in a stored block are not reused (a changed sample changes the answer like a fresh
+    search)."""
+    q, y = data
+    start_mod._SUMS.clear()
+    global_start(MODEL, q[:200], y[:200], theta_ref=PRIOR, noise_std=0.1, **GRID)
+    grown = global_start(MODEL, q, y, theta_ref=PRIOR, noise_std=0.1, **GRID)
+    start_mod._SUMS.clear()
+    fresh = global_start(MODEL, q, y, theta_ref=PRIOR, noise_std=0.1, **GRID)
+    np.testing.assert_array_equal(grown, fresh)
+    y2 = y.copy()
+    y2[5] += 50.0  # a changed sample inside the first stored block
+    changed = global_start(MODEL, q, y2, theta_ref=PRIOR, noise_std=0.1, **GRID)
+    start_mod._SUMS.clear()
+    changed_fresh = global_start(MODEL, q, y2, theta_ref=PRIOR, noise_std=0.1, **GRID)
+    np.testing.assert_array_equal(changed, changed_fresh)
+
+
+@pytest.mark.parametrize("n", [1, 4, 33, 300])
+def test_compiled_fisher_information_matches_the_jacobian_product(n):
+    """Second method: ``J^T W J`` from the model's Jacobian (former path), with per-sample noise
+    and a wind, to 1e-13 of the matrix's scale (entries scaled by sqrt(F_ii F_jj))."""
+    rng = np.random.default_rng(n)
+    q = np.column_stack([rng.uniform(60, 100, n), rng.uniform(60, 100, n), rng.uniform(40, 900, n)])
+    sig = rng.uniform(0.05, 0.5, n)
+    wind = np.array([0.3, -0.2])
+    a = fisher_information(MODEL, q, TRUTH, noise_std=sig, wind=wind, compiled=True)
+    b = fisher_information(MODEL, q, TRUTH, noise_std=sig, wind=wind, compiled=False)
+    d = np.sqrt(np.diag(b))
+    assert np.max(np.abs(a - b) / np.outer(d, d)) < 1e-13
+
+
+def _periods(n_periods, seed):
+    rng = np.random.default_rng(seed)
+    return [rng.normal(0.0, 1.5, 2) for _ in range(n_periods)]
+
+
+def test_advance_numpy_path_is_step_repeated():
+    """Second method: ``substeps`` calls of ``step`` along the straight reference; the NumPy
+    path of ``advance`` gives the same numbers bit for bit (saturation included: v up to ~4 m/s
+    against v_max 2)."""
+    st = CTRL.initial_state(np.array([20.0, 20.0]), 0.0, 0.0)
+    chi = np.array([20.0, 20.0])
+    n_sat = 0
+    for v in _periods(100, 0):
+        a = st
+        sat = np.zeros(4, dtype=bool)
+        for j in range(5):
+            c = chi + (j * 0.2) * v
+            a, info = CTRL.step(a, np.array([c[0], c[1], 0.0]), np.array([v[0], v[1], 0.0]), 0.2)
+            sat |= info.saturated
+        b, binfo = CTRL.advance(st, chi, v, 0.0, 0.2, 5, compiled=False)
+        np.testing.assert_array_equal(a.poses, b.poses)
+        np.testing.assert_array_equal(a.vc_estimates, b.vc_estimates)
+        assert a.t == b.t
+        np.testing.assert_array_equal(info.v, binfo.v)
+        np.testing.assert_array_equal(info.omega, binfo.omega)
+        np.testing.assert_array_equal(info.tracking_error, binfo.tracking_error)
+        np.testing.assert_array_equal(sat, binfo.saturated)
+        n_sat += int(sat.sum())
+        st, chi = a, chi + v
+    assert n_sat > 0  # the limits acted
+
+
+def test_advance_compiled_matches_numpy_path():
+    """Second method: the NumPy path over 60 sampling periods fed the same states; the compiled
+    period agrees to 1e-11 m (and rad) and on which agents saturated."""
+    st = CTRL.initial_state(np.array([20.0, 20.0]), 0.0, 0.0)
+    chi = np.array([20.0, 20.0])
+    for v in _periods(60, 1):
+        a, ai = CTRL.advance(st, chi, v, 0.0, 0.2, 5, compiled=False)
+        b, bi = CTRL.advance(st, chi, v, 0.0, 0.2, 5, compiled=True)
+        np.testing.assert_allclose(b.poses, a.poses, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(b.vc_estimates, a.vc_estimates, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(bi.v, ai.v, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(bi.tracking_error, ai.tracking_error, rtol=0, atol=1e-11)
+        np.testing.assert_array_equal(bi.saturated, ai.saturated)
+        assert a.t == b.t
+        st, chi = a, chi + v
+
+
+def test_greedy_buffer_evaluation_equals_function_call():
+    """Second method: the planner's CasADi Function called directly on the same inputs."""
+    g = GreedyDOptimal(MODEL, FORM, noise_std=0.1, epsilon=1.0, v_sat=1.0, Ts=1.0)
+    rng = np.random.default_rng(2)
+    q = np.column_stack([rng.uniform(60, 100, 40), rng.uniform(60, 100, 40), rng.uniform(50, 400, 40)])
+    F = fisher_information(MODEL, q, TRUTH, noise_std=0.1)
+    from optsample.estimation import parameter_scale
+
+    s = parameter_scale(MODEL, TRUTH)
+    for chi in ([70.0, 75.0], [90.0, 60.0]):
+        J, grad = g.objective(np.array(chi), 0.3, TRUTH, F, 400.0, np.array([0.1, 0.0]))
+        J2, g2 = g.function(np.array(chi), 0.3, TRUTH, F, s, 400.0, np.array([0.1, 0.0]))
+        assert J == float(J2)
+        np.testing.assert_array_equal(grad, np.asarray(g2).reshape(2))
+
+
+class TrustingStub:
+    """Estimator stub whose every fit succeeds with a tight covariance (so the fit is trusted)."""
+
+    def __init__(self):
+        self.steps = []
+
+    def fit(self, q, y, theta0):
+        self.steps.append(len(y) // 4 - 1)  # the step after whose sample the fit ran (4 agents)
+        cov = np.eye(7) * 1e-8 * TRUTH**2
+        return Estimate(theta=TRUTH.copy(), covariance=cov, covariance_residual=cov, success=True,
+                        message="ok", n_iter=1, cost=1.0, method="stub", n_samples=len(y),
+                        n_dropped=0, param_names=MODEL.param_names, fim=np.linalg.inv(cov))
+
+
+class Hold:
+    name = "hold"
+
+    def plan(self, ctx):
+        return PlanDecision(np.zeros(2), mode="hold")
+
+
+def test_every_trusted_schedule():
+    """Property (the schedule's definition): before trust a fit every ``every`` samples; once
+    trusted, every ``every_trusted`` samples counted from the start, and after the last sample;
+    with every_trusted None, every ``every`` throughout."""
+    def steps(policy, n_steps):
+        stub = TrustingStub()
+        mission(field=ImpulsePlumeField(*TRUTH), model=MODEL, planner=Hold(), controller=CTRL,
+                start=(80.0, 80.0), theta0=PRIOR, noise_std=0.1, Ts=1.0, n_steps=n_steps,
+                rng=np.random.default_rng(0), estimator=stub, fit=policy, region=REGION,
+                t_start=200.0, substeps=5)
+        return stub.steps
+
+    assert steps(FitPolicy(every=10, every_trusted=25), 112) == [9, 24, 49, 74, 99, 111]
+    assert steps(FitPolicy(every=10), 112) == list(range(9, 112, 10))
+    with pytest.raises(ConfigError, match="every_trusted"):
+        FitPolicy(every_trusted=0)
+
+
+def test_short_mission_fast_equals_legacy():
+    """Second method: the same mission (real estimator, a global start, fits, the compiled
+    controller; the formation crosses the plume) on the former paths: the same fit schedule and
+    winners, and final estimates that agree to 1e-8 of their Cramér-Rao std."""
+    policy = FitPolicy(every=10, global_start={**GRID, "n_xy": 9, "n_t0": 3, "refine": 2},
+                       detect_sigma=5.0, global_every=2)
+
+    def run():
+        return mission(field=ImpulsePlumeField(*TRUTH), model=MODEL, planner=Drift(),
+                       controller=CTRL, start=(68.0, 74.0), theta0=PRIOR, noise_std=0.1, Ts=1.0,
+                       n_steps=80, rng=np.random.default_rng(5),
+                       estimator=Estimator(MODEL, noise_std=0.1), fit=policy, region=REGION,
+                       t_start=200.0, substeps=5)
+
+    new = run()
+    with legacy_paths():
+        old = run()
+    assert [f.start for f in new.fits] == [f.start for f in old.fits]
+    assert [f.step for f in new.fits] == [f.step for f in old.fits]
+    assert "global" in [f.start for f in new.fits]
+    assert new.fits[-1].success and old.fits[-1].success
+    sd = np.sqrt(np.diag(old.fits[-1].covariance))
+    assert np.all(np.abs(new.final_theta - old.final_theta) <= 1e-8 * sd)
+    np.testing.assert_allclose(new.poses, old.poses, rtol=0, atol=1e-9)
+
+
+class Drift:
+    name = "drift"
+
+    def plan(self, ctx):
+        return PlanDecision(np.array([0.3, 0.1]), mode="drift")
