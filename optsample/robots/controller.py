@@ -312,8 +312,12 @@ class FormationController:
         return FleetState(poses, q, t)
 
     def sensor_positions(self, state: FleetState) -> np.ndarray:
-        """(n, 2) sensor positions in m, (5.2)."""
-        return sensor_point(state.poses, self._d_vec)
+        """(n, 2) sensor positions in m, (5.2): :func:`~optsample.robots.unicycle.sensor_point`'s
+        arithmetic without its checks (a FleetState's poses are (n, 3) floats, d checked here)."""
+        p = state.poses
+        if p.shape != (self.n_agents, 3):
+            return sensor_point(p, self._d_vec)  # its error message
+        return p[:, :2] + self._d_vec[:, None] * np.column_stack([np.cos(p[:, 2]), np.sin(p[:, 2])])
 
     def desired_positions(self, vc_estimates: np.ndarray) -> np.ndarray:
         """(n, 2) ``r_i^d`` of (4.8) from each agent's own estimate ``q_i``."""
