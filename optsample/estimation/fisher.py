@@ -90,7 +90,7 @@ def fisher_information(model, q, theta, *, noise_std, wind=None, prior=None,
         Prior information added to the samples' information.
     compiled : bool, optional
         True: sum ``J_i^T J_i / sigma_i^2`` with the fit's compiled per-sample terms (one C call
-        per block of 32 samples, no Jacobian matrix formed; about 50x faster on the few samples
+        per block of 32 samples, no Jacobian matrix formed; about 5x faster on the 4 samples
         of one mission step); False: the former path (the Jacobian from the model's function on
         CasADi's virtual machine, the product in numpy). Both give the same matrix up to the
         order of summation. None (default): :func:`optsample.fastpath.fast`. Without a working

@@ -17,7 +17,7 @@ its per-sample part JIT-compiled to C as a loop over blocks of samples and summe
 once per model and process, like the fit's terms), so no ``(n, K)`` matrix of basis values is ever
 formed or converted. ``compiled=False`` is the former path (the model function mapped over the
 samples in CasADi's virtual machine, the sums in numpy); both give the same grid costs up to the
-order of summation, hence the same start (tests/test_estimation_global.py).
+order of summation, hence the same start (tests/test_speed.py).
 """
 
 from __future__ import annotations

@@ -459,8 +459,9 @@ class FormationController:
         ``compiled=False``: the same arithmetic as :meth:`step`, operation for operation (so the
         same numbers), with the checks done once and only what a mission logs computed.
         ``compiled=True``: one call of the C function of :mod:`optsample.robots.period` (the same
-        equations, equal up to rounding; about 50x faster with 4 agents), falling back to NumPy
-        without a C compiler. None (default): :func:`optsample.fastpath.fast`.
+        equations, equal up to rounding; 27x faster than the NumPy path with 4 agents and 5
+        periods, measured), falling back to NumPy without a C compiler. None (default):
+        :func:`optsample.fastpath.fast`.
 
         Parameters
         ----------

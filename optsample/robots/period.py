@@ -9,7 +9,7 @@ arithmetic) dominates a mission's time with 4 agents. Here the same equations, (
 JIT-compiled to C: one C call per sampling period. The controller's matrices are inputs, so one
 compiled function serves every controller with the same ``n`` and ``substeps`` (cached per
 process). The numbers equal the NumPy ones up to rounding (libm against NumPy's own ``exp``,
-``sin``, ``cos``; a different order of the sums in the matrix products): tests/test_period.py.
+``sin``, ``cos``; a different order of the sums in the matrix products): tests/test_speed.py.
 """
 
 from __future__ import annotations
