@@ -196,9 +196,12 @@ def test_fim_matches_fisher_information(built, model):
 
 
 def _agents_fim(model, centre, offsets, t, th, wind, sigma, s):
+    # compiled=False: the NumPy product of the model's Jacobian, the independent method the
+    # central-difference tolerance below was set on (its rounding noise, divided by the step,
+    # is what the 1e-5 bounds; the compiled path's rounding differs)
     q = np.column_stack([centre[0] + offsets[:, 0], centre[1] + offsets[:, 1],
                          np.full(len(offsets), t)])
-    return scale_fim(fisher_information(model, q, th, wind=wind, noise_std=sigma), s)
+    return scale_fim(fisher_information(model, q, th, wind=wind, noise_std=sigma, compiled=False), s)
 
 
 def test_logdet_fim_grad_matches_python(built, model):
@@ -228,7 +231,8 @@ def test_logdet_fim_grad_matches_python(built, model):
         sigma = np.array([rng.uniform(0.5, 2.0)])
         s = np.ascontiguousarray(parameter_scale(model, th))
         q_past = _informative_q(rng, 30, th)
-        F_past = scale_fim(fisher_information(model, q_past, th, wind=wind, noise_std=sigma[0]), s)
+        F_past = scale_fim(fisher_information(model, q_past, th, wind=wind, noise_std=sigma[0],
+                                              compiled=False), s)
         # a unit prior in scaled parameters (prior std = s); exactly symmetric, since the C reads
         # one triangle and numpy's scale_fim is symmetric only to rounding
         F_past = F_past + np.eye(7)
