@@ -5,22 +5,43 @@ best-first search, THESIS_NOTES.md). This is real A*: OPEN is ordered by ``f = g
 is relaxed whenever a cheaper way to it appears. With the octile heuristic, which is admissible and
 consistent on this grid, the returned path is optimal.
 
+Two implementations of the same search:
+
+* :func:`astar` runs A* as Dijkstra's algorithm on *reduced* step costs
+  ``w'(u, v) = w(u, v) - h(u) + h(v)`` (compiled, ``scipy.sparse.csgraph.dijkstra``). With a
+  consistent ``h`` these costs are >= 0, and the reduced distance of every node is
+  ``d'(v) = g(v) + h(v) - h(start) = f(v) - h(start)``: Dijkstra settles nodes in the order of A*'s
+  ``f``. Dijkstra's ``limit`` stops the search at reduced distance ``L``; every node whose true
+  reduced distance is at most ``L`` is still exact (its shortest path only passes nodes of smaller
+  reduced distance), so any ``L >= f(goal) - h(start)`` gives the exact goal distance and path.
+  Such an ``L`` comes from an upper bound ``U`` on the goal's cost: the cost of the fewest-steps path
+  that a breadth-first search (also compiled, ``breadth_first_order``) finds, ``L = U - h(start)``
+  plus a rounding slack. The breadth-first search also says, before any Dijkstra, whether the goal
+  is reachable at all. The graph's structure (which moves are allowed) is cached per occupancy
+  array, so repeated plans on one map only recompute the reduced costs.
+* :func:`astar_reference` is the textbook A* in pure Python (a binary heap of ``(f, -g, node)``):
+  the readable reference the tests compare :func:`astar` against.
+
 Grid convention (the same as :class:`~optsample.world.occupancy.OccupancyGrid`): ``occupancy[i, j]``
 is row ``i`` (y) and column ``j`` (x); True = blocked. Cells are ``(i, j)`` integer pairs.
 """
 
 from __future__ import annotations
 
+import hashlib
 import heapq
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
+from scipy import ndimage, sparse
+from scipy.sparse.csgraph import breadth_first_order, dijkstra
 
 from optsample.errors import ConfigError, SolverError
 
-__all__ = ["Path", "NoPathError", "astar", "astar_world", "octile", "grid_graph"]
+__all__ = ["Path", "NoPathError", "astar", "astar_reference", "astar_world", "octile", "grid_graph"]
 
 _SQRT2 = math.sqrt(2.0)
 # (di, dj, step length in grid steps)
@@ -111,6 +132,23 @@ def _check_cell(occ: np.ndarray, cell, name: str, snap: bool) -> tuple[int, int]
     return (int(idx[0][i, j]), int(idx[1][i, j]))
 
 
+def _prepare(occupancy, start, goal, spacing: float, snap: bool):
+    """Validated ``(occ, spacing, start, goal)`` for both implementations."""
+    if hasattr(occupancy, "blocked") and hasattr(occupancy, "spacing"):
+        spacing = occupancy.spacing
+        occupancy = occupancy.blocked
+    occ = np.asarray(occupancy)
+    if occ.ndim != 2 or occ.dtype != bool:
+        raise ConfigError(
+            f"occupancy must be a 2-D bool array, got dtype {occ.dtype} shape {occ.shape}"
+        )
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise ConfigError(f"spacing must be > 0, got {spacing}")
+    s = _check_cell(occ, start, "start", snap)
+    g = _check_cell(occ, goal, "goal", snap)
+    return occ, float(spacing), s, g
+
+
 def astar(
     occupancy: np.ndarray,
     start,
@@ -120,6 +158,10 @@ def astar(
     snap: bool = False,
 ) -> Path:
     """Shortest 8-connected path on an occupancy grid by A* with the octile heuristic (6.8).
+
+    Runs as Dijkstra on the heuristic's reduced costs with a ``limit`` (module notes), in compiled
+    code; the same result as :func:`astar_reference` (the same cost; among several shortest paths
+    possibly another one).
 
     Parameters
     ----------
@@ -133,27 +175,63 @@ def astar(
     Returns
     -------
     Path
-        ``found=False`` (cost inf, no cells) when the goal cannot be reached; the search then ends
-        after exhausting the start's component (finite, never a hang).
+        ``found=False`` (cost inf, no cells) when the goal cannot be reached; ``n_expanded`` is
+        then the size of the start's component (what A* expands before it gives up), otherwise
+        the number of nodes with ``f`` at most the goal's (what A* expands, up to ties).
 
     Notes
     -----
     A diagonal move is allowed only when both orthogonal cells it passes are free (no cutting of
-    wall corners). Ties in ``f`` are broken towards larger ``g`` (deeper nodes), which does not
-    affect optimality.
+    wall corners).
     """
-    if hasattr(occupancy, "blocked") and hasattr(occupancy, "spacing"):
-        spacing = occupancy.spacing
-        occupancy = occupancy.blocked
-    occ = np.asarray(occupancy)
-    if occ.ndim != 2 or occ.dtype != bool:
-        raise ConfigError(
-            f"occupancy must be a 2-D bool array, got dtype {occ.dtype} shape {occ.shape}"
-        )
-    if not (np.isfinite(spacing) and spacing > 0):
-        raise ConfigError(f"spacing must be > 0, got {spacing}")
-    s = _check_cell(occ, start, "start", snap)
-    g = _check_cell(occ, goal, "goal", snap)
+    occ, spacing, s, g = _prepare(occupancy, start, goal, spacing, snap)
+    ny, nx = occ.shape
+    s_idx, g_idx = s[0] * nx + s[1], g[0] * nx + g[1]
+    if s_idx == g_idx:
+        return Path(np.array([s], dtype=int), 0.0, True, 1, s, g)
+    graph = _structure(occ)
+    h = _H_SCALE * _octile_field(ny, nx, g)
+    reduced = _reduced(graph, h)
+    # Cheap tries first: small limits suffice when the heuristic is nearly exact (open maps).
+    for limit in _FIRST_LIMITS:
+        limit = limit + 2.0 * (1.0 - _H_SCALE) * h[s_idx]
+        dist, pred = dijkstra(reduced, directed=True, indices=s_idx, limit=limit,
+                              return_predecessors=True)
+        if np.isfinite(dist[g_idx]):
+            break
+    else:
+        order, bfs_pred = breadth_first_order(graph.steps, s_idx, directed=True,
+                                              return_predecessors=True)
+        if bfs_pred[g_idx] < 0:
+            return Path(np.zeros((0, 2), dtype=int), math.inf, False, int(order.size), s, g)
+        # a real path's cost bounds the goal's: d(goal) <= upper, so this limit is exact
+        upper = _chain_cost(_chain(bfs_pred, s_idx, g_idx), nx)
+        limit = (upper - h[s_idx]) * (1.0 + 1e-12) + 1e-9  # slack for the rounded sums
+        dist, pred = dijkstra(reduced, directed=True, indices=s_idx, limit=limit,
+                              return_predecessors=True)
+        if not np.isfinite(dist[g_idx]):  # cannot happen (upper is a path's cost); never hide it
+            raise SolverError(f"reduced-cost search did not reach goal {g} within limit {limit}")
+    idx = _chain(pred, s_idx, g_idx)
+    n_expanded = int(np.count_nonzero(dist <= dist[g_idx]))
+    cells = np.column_stack([idx // nx, idx % nx]).astype(int)
+    return Path(cells, _chain_cost(idx, nx) * spacing, True, n_expanded, s, g)
+
+
+def astar_reference(
+    occupancy: np.ndarray,
+    start,
+    goal,
+    *,
+    spacing: float = 1.0,
+    snap: bool = False,
+) -> Path:
+    """:func:`astar` as textbook A* in pure Python: the readable reference (slow on big grids).
+
+    Same parameters and result as :func:`astar`; ``n_expanded`` counts the nodes taken off OPEN.
+    Ties in ``f`` are broken towards larger ``g`` (deeper nodes), which does not affect
+    optimality.
+    """
+    occ, spacing, s, g = _prepare(occupancy, start, goal, spacing, snap)
     ny, nx = occ.shape
     free = ~occ
     gi, gj = g
@@ -204,6 +282,102 @@ def astar(
     idx = np.array(chain, dtype=np.int64)
     cells = np.column_stack([idx // nx, idx % nx]).astype(int)
     return Path(cells, float(gcost[g_idx]) * spacing, True, n_expanded, s, g)
+
+
+
+@dataclass(frozen=True, eq=False)
+class _Structure:
+    """The 8-connected graph of one occupancy array: ``steps`` (CSR, step lengths in grid
+    steps, nodes ``i * nx + j``, columns sorted in each row); ``tails`` and ``heads``, each
+    entry's row and column as int64 (for fast gathers)."""
+
+    steps: sparse.csr_matrix
+    tails: np.ndarray
+    heads: np.ndarray
+
+
+#: The heuristic used by :func:`astar` is this fraction of the octile distance: still consistent
+#: (hence exact), and every reduced cost is then > 0, which breaks the large plateaus of equal
+#: ``f`` (zero reduced cost along the heuristic's own directions) that made the search about
+#: 1.4x slower; it widens the searched set only by nodes with ``f`` within 0.1 % of the goal's.
+_H_SCALE = 1.0 - 1e-3
+#: Limits tried first (grid steps, plus twice the heuristic's 0.1 % shortfall at the start): they
+#: suffice for a path a few cells longer than the octile distance and cost little when they do
+#: not; beyond them a breadth-first search bounds the cost (module notes).
+_FIRST_LIMITS = (4.0, 32.0)
+
+_CACHE: OrderedDict[tuple, _Structure] = OrderedDict()
+_CACHE_SIZE = 4
+_CACHE_LOCK = threading.Lock()
+# Moves in the order of their node offsets (di * nx + dj ascending), so CSR rows come out sorted.
+_SORTED_MOVES = sorted(_MOVES, key=lambda m: (m[0], m[1]))
+
+
+def _structure(occ: np.ndarray) -> _Structure:
+    """The allowed moves of ``occ`` (cached by its shape and contents; a few maps are kept)."""
+    key = (occ.shape, hashlib.blake2b(np.packbits(occ).tobytes(), digest_size=16).digest())
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None:
+            _CACHE.move_to_end(key)
+            return hit
+    ny, nx = occ.shape
+    free = ~occ
+    pad = np.pad(free, 1, constant_values=False)
+    ok = np.empty((ny, nx, 8), dtype=bool)
+    for k, (di, dj, _) in enumerate(_SORTED_MOVES):
+        m = free & pad[1 + di:1 + di + ny, 1 + dj:1 + dj + nx]
+        if di != 0 and dj != 0:  # no corner cutting: both orthogonal cells free
+            m &= pad[1:1 + ny, 1 + dj:1 + dj + nx] & pad[1 + di:1 + di + ny, 1:1 + nx]
+        ok[:, :, k] = m
+    pos = np.flatnonzero(ok)
+    node, k = np.divmod(pos, 8)
+    offset = np.array([di * nx + dj for di, dj, _ in _SORTED_MOVES], dtype=np.int64)
+    length = np.array([step for _, _, step in _SORTED_MOVES])
+    counts = np.count_nonzero(ok.reshape(ny * nx, 8), axis=1)
+    indptr = np.zeros(ny * nx + 1, dtype=np.int32)
+    np.cumsum(counts, out=indptr[1:])
+    steps = sparse.csr_matrix(
+        (length[k], (node + offset[k]).astype(np.int32), indptr), shape=(ny * nx, ny * nx))
+    out = _Structure(steps, node, node + offset[k])
+    with _CACHE_LOCK:
+        _CACHE[key] = out
+        while len(_CACHE) > _CACHE_SIZE:
+            _CACHE.popitem(last=False)
+    return out
+
+
+def _reduced(graph: _Structure, h: np.ndarray) -> sparse.csr_matrix:
+    """The graph with reduced step costs ``w(u, v) - h(u) + h(v)`` (h: (ny * nx,), grid steps),
+    sharing the structure's index arrays."""
+    data = h[graph.heads]
+    data -= h[graph.tails]
+    data += graph.steps.data  # >= (1 - _H_SCALE) * step > 0 for the scaled octile h
+    return sparse.csr_matrix((data, graph.steps.indices, graph.steps.indptr),
+                             shape=graph.steps.shape, copy=False)
+
+
+def _octile_field(ny: int, nx: int, goal: tuple[int, int]) -> np.ndarray:
+    """(ny * nx,) octile distance (6.8) of every cell to ``goal``, in grid steps."""
+    di = np.abs(np.arange(ny) - goal[0])[:, None]
+    dj = np.abs(np.arange(nx) - goal[1])[None, :]
+    return (_SQRT2 * np.minimum(di, dj) + np.abs(di - dj)).ravel()
+
+
+def _chain(pred: np.ndarray, s_idx: int, g_idx: int) -> np.ndarray:
+    """Node indices from ``s_idx`` to ``g_idx`` along a predecessor array."""
+    chain = [g_idx]
+    while chain[-1] != s_idx:
+        chain.append(int(pred[chain[-1]]))
+    chain.reverse()
+    return np.array(chain, dtype=np.int64)
+
+
+def _chain_cost(idx: np.ndarray, nx: int) -> float:
+    """Length in grid steps of a chain of neighbouring nodes (1 straight, sqrt(2) diagonal)."""
+    i, j = np.divmod(idx, nx)
+    n_diag = int(np.count_nonzero((np.diff(i) != 0) & (np.diff(j) != 0)))
+    return (len(idx) - 1 - n_diag) + _SQRT2 * n_diag
 
 
 def astar_world(grid, start_xy, goal_xy, *, snap: bool = True) -> Path:

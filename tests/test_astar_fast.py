@@ -1,0 +1,121 @@
+"""The compiled A* (optsample.planning.astar: Dijkstra on reduced costs with a limit) against
+the pure-Python reference A* (astar_reference) and against scipy's Dijkstra."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.sparse.csgraph import dijkstra
+
+from optsample.bench.problem2_astar import bench_grid
+from optsample.planning.astar import astar, astar_reference, grid_graph
+
+
+def _check_path_valid(occ: np.ndarray, cells: np.ndarray) -> None:
+    """Consecutive cells are 8-neighbours, all free, and a diagonal step has both orthogonal
+    cells free (the corner rule of grid_graph and astar_reference)."""
+    for (ai, aj), (bi, bj) in zip(cells[:-1], cells[1:]):
+        assert max(abs(bi - ai), abs(bj - aj)) == 1
+        assert not occ[ai, aj] and not occ[bi, bj]
+        if ai != bi and aj != bj:
+            assert not occ[ai, bj] and not occ[bi, aj]
+
+
+def _length(cells: np.ndarray, spacing: float) -> float:
+    steps = np.diff(cells, axis=0)
+    return spacing * float(np.sum(np.where(np.all(steps != 0, axis=1), math.sqrt(2.0), 1.0)))
+
+
+def _grid(kind: str, rng: np.random.Generator) -> np.ndarray:
+    ny, nx = int(rng.integers(4, 60)), int(rng.integers(4, 60))
+    if kind == "random":
+        return rng.random((ny, nx)) < float(rng.uniform(0.0, 0.45))
+    occ = rng.random((ny, nx)) < 0.05
+    for _ in range(int(rng.integers(1, 5))):  # walls with one opening each
+        if rng.random() < 0.5:
+            j = int(rng.integers(1, nx - 1))
+            occ[:, j] = True
+            a = int(rng.integers(0, ny - 1))
+            occ[a:a + int(rng.integers(1, 3)), j] = False
+        else:
+            i = int(rng.integers(1, ny - 1))
+            occ[i, :] = True
+            a = int(rng.integers(0, nx - 1))
+            occ[i, a:a + int(rng.integers(1, 3))] = False
+    return occ
+
+
+@pytest.mark.parametrize("kind,seed", [(k, s) for k in ("random", "walls") for s in range(30)])
+def test_fast_equals_reference_and_dijkstra(kind, seed):
+    """Oracles: two second methods. The cost equals the pure-Python A*'s and scipy's Dijkstra's
+    on the same graph to 1e-9 (relative); the path is valid (property) and its re-summed length
+    is the cost; unreachable goals agree, with the same expanded count (the start's component)."""
+    rng = np.random.default_rng(500 + seed)
+    occ = _grid(kind, rng)
+    free = np.argwhere(~occ)
+    if len(free) < 2:
+        pytest.skip("grid without two free cells")
+    s, g = (tuple(int(v) for v in c) for c in free[rng.choice(len(free), 2, replace=False)])
+    spacing = float(rng.uniform(0.2, 3.0))
+    fast = astar(occ, s, g, spacing=spacing)
+    ref = astar_reference(occ, s, g, spacing=spacing)
+    nx = occ.shape[1]
+    dist = dijkstra(grid_graph(occ, spacing), indices=s[0] * nx + s[1])[g[0] * nx + g[1]]
+    assert fast.found == ref.found == bool(np.isfinite(dist))
+    if not fast.found:
+        assert math.isinf(fast.cost) and fast.cells.shape == (0, 2)
+        assert fast.n_expanded == ref.n_expanded
+        return
+    assert fast.cost == pytest.approx(ref.cost, rel=1e-9)
+    assert fast.cost == pytest.approx(dist, rel=1e-9)
+    assert tuple(fast.cells[0]) == s and tuple(fast.cells[-1]) == g
+    _check_path_valid(occ, fast.cells)
+    assert _length(fast.cells, spacing) == pytest.approx(fast.cost, rel=1e-12)
+    assert fast.cells.dtype.kind == "i" and (fast.start, fast.goal) == (ref.start, ref.goal)
+
+
+@pytest.mark.parametrize("start,goal", [((0, 0), (159, 159)), ((159, 0), (0, 159)),
+                                        ((80, 3), (81, 7)), ((5, 40), (150, 12))])
+def test_fast_on_bench_style_grid(start, goal):
+    """Oracle: second method, scipy's Dijkstra on grid_graph, on the bench's maze (walls with two
+    openings each, 10 % speckle) at 160 x 160: the long searches that need the breadth-first bound
+    and the short ones that the first limits settle give the same cost (1e-9) and valid paths."""
+    occ = bench_grid(160, seed=3)
+    occ[start] = occ[goal] = False
+    p = astar(occ, start, goal, spacing=0.5)
+    d = dijkstra(grid_graph(occ, 0.5), indices=start[0] * 160 + start[1])[goal[0] * 160 + goal[1]]
+    assert np.isfinite(d) and p.found
+    assert p.cost == pytest.approx(d, rel=1e-9)
+    _check_path_valid(occ, p.cells)
+    assert _length(p.cells, 0.5) == pytest.approx(p.cost, rel=1e-12)
+    assert 1 <= p.n_expanded <= int(np.count_nonzero(~occ))
+
+
+def test_structure_cache_follows_the_array_contents():
+    """Oracle: property and second method. The move structure is cached by the grid's contents:
+    blocking the path's cells in place (same array object) gives the reference's new answer,
+    not the cached one; unblocking restores the first cost."""
+    occ = np.zeros((30, 40), dtype=bool)
+    first = astar(occ, (2, 2), (27, 37))
+    occ[:, 20] = True
+    occ[28, 20] = False
+    second = astar(occ, (2, 2), (27, 37))
+    assert second.cost == pytest.approx(astar_reference(occ, (2, 2), (27, 37)).cost, rel=1e-12)
+    assert second.cost > first.cost
+    _check_path_valid(occ, second.cells)
+    occ[:, 20] = False
+    assert astar(occ, (2, 2), (27, 37)).cost == pytest.approx(first.cost, rel=1e-12)
+
+
+def test_fast_unreachable_and_trivial_cases():
+    """Oracle: analytic / property. start == goal is one cell at cost 0; a walled-off goal is
+    found=False after the start's component (50 x 25 cells here, as the reference counts)."""
+    occ = np.zeros((50, 50), dtype=bool)
+    p = astar(occ, (3, 4), (3, 4))
+    assert p.found and p.cost == 0.0 and p.cells.tolist() == [[3, 4]]
+    occ[:, 25] = True
+    q = astar(occ, (0, 0), (49, 49))
+    assert not q.found and math.isinf(q.cost) and q.n_expanded == 50 * 25
+    assert astar_reference(occ, (0, 0), (49, 49)).n_expanded == q.n_expanded
