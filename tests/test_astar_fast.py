@@ -119,3 +119,18 @@ def test_fast_unreachable_and_trivial_cases():
     q = astar(occ, (0, 0), (49, 49))
     assert not q.found and math.isinf(q.cost) and q.n_expanded == 50 * 25
     assert astar_reference(occ, (0, 0), (49, 49)).n_expanded == q.n_expanded
+
+
+def test_fast_path_turns_once_on_an_empty_grid():
+    """Oracle: analytic. On an empty grid a shortest path can be one diagonal run and one
+    straight run, so at most one turn (3 corners with start and goal); the planners that follow
+    the path take every corner as a waypoint, so a zig-zag among equal-cost paths would cost them
+    time."""
+    occ = np.zeros((25, 31), dtype=bool)
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        s = (int(rng.integers(25)), int(rng.integers(31)))
+        g = (int(rng.integers(25)), int(rng.integers(31)))
+        p = astar(occ, s, g)
+        assert len(p.corners()) <= 3
+        assert p.cost == pytest.approx(astar_reference(occ, s, g).cost, rel=1e-12)

@@ -211,7 +211,7 @@ def astar(
                               return_predecessors=True)
         if not np.isfinite(dist[g_idx]):  # cannot happen (upper is a path's cost); never hide it
             raise SolverError(f"reduced-cost search did not reach goal {g} within limit {limit}")
-    idx = _chain(pred, s_idx, g_idx)
+    idx = _straight_chain(occ, dist + h[s_idx] - h, pred, s_idx, g_idx)
     n_expanded = int(np.count_nonzero(dist <= dist[g_idx]))
     cells = np.column_stack([idx // nx, idx % nx]).astype(int)
     return Path(cells, _chain_cost(idx, nx) * spacing, True, n_expanded, s, g)
@@ -369,6 +369,42 @@ def _chain(pred: np.ndarray, s_idx: int, g_idx: int) -> np.ndarray:
     chain = [g_idx]
     while chain[-1] != s_idx:
         chain.append(int(pred[chain[-1]]))
+    chain.reverse()
+    return np.array(chain, dtype=np.int64)
+
+
+def _straight_chain(occ: np.ndarray, g: np.ndarray, pred: np.ndarray, s_idx: int,
+                    g_idx: int) -> np.ndarray:
+    """A shortest path from ``s_idx`` to ``g_idx`` with long straight runs: walking back from the
+    goal, keep the current direction whenever its cell is a predecessor on a shortest path
+    (``g(u) + w(u, v) = g(v)``; the costs a + b sqrt(2) of distinct paths differ by far more than
+    the rounding tolerance), else take Dijkstra's predecessor. Among equal-cost paths Dijkstra's
+    own choice zig-zags, and every corner is a waypoint for the planners that follow the path.
+
+    g : (ny * nx,) distances from the start in grid steps (inf where not settled).
+    """
+    ny, nx = occ.shape
+    free = (~occ).tolist()
+    tol = 1e-9 * (1.0 + float(g[g_idx]))
+    chain = [g_idx]
+    v, move = g_idx, None
+    while v != s_idx:
+        u = -1
+        if move is not None:
+            di, dj, step = move
+            vi, vj = divmod(v, nx)
+            ui, uj = vi - di, vj - dj
+            if (0 <= ui < ny and 0 <= uj < nx and free[ui][uj]
+                    and (di == 0 or dj == 0 or (free[ui][vj] and free[vi][uj]))
+                    and abs(g[ui * nx + uj] + step - g[v]) <= tol):
+                u = ui * nx + uj
+        if u < 0:
+            u = int(pred[v])
+            (ui, uj), (vi, vj) = divmod(u, nx), divmod(v, nx)
+            di, dj = vi - ui, vj - uj
+            move = (di, dj, _SQRT2 if di != 0 and dj != 0 else 1.0)
+        chain.append(u)
+        v = u
     chain.reverse()
     return np.array(chain, dtype=np.int64)
 
