@@ -384,7 +384,7 @@ def _straight_chain(occ: np.ndarray, g: np.ndarray, pred: np.ndarray, s_idx: int
     g : (ny * nx,) distances from the start in grid steps (inf where not settled).
     """
     ny, nx = occ.shape
-    free = (~occ).tolist()
+    free = ~occ
     tol = 1e-9 * (1.0 + float(g[g_idx]))
     chain = [g_idx]
     v, move = g_idx, None
@@ -394,8 +394,8 @@ def _straight_chain(occ: np.ndarray, g: np.ndarray, pred: np.ndarray, s_idx: int
             di, dj, step = move
             vi, vj = divmod(v, nx)
             ui, uj = vi - di, vj - dj
-            if (0 <= ui < ny and 0 <= uj < nx and free[ui][uj]
-                    and (di == 0 or dj == 0 or (free[ui][vj] and free[vi][uj]))
+            if (0 <= ui < ny and 0 <= uj < nx and free[ui, uj]
+                    and (di == 0 or dj == 0 or (free[ui, vj] and free[vi, uj]))
                     and abs(g[ui * nx + uj] + step - g[v]) <= tol):
                 u = ui * nx + uj
         if u < 0:
