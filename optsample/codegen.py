@@ -492,7 +492,8 @@ def _doc_block(name: str, f: ca.Function, ex: ExportedFunctions) -> str:
         "g": "the planned centre positions [X_1, Y_1, ..., X_N, Y_N] in m",
         "lam_x": "multipliers of the control bounds",
         "lam_g": "multipliers of the constraints",
-        "lam_p": "sensitivities with respect to p",
+        "lam_p": "not computed (NaN): the solver is built with calc_lam_p off, which would "
+                 "add the gradient with respect to all of p to the C",
     }
     head = {
         "osm_plume": "The plume model " + mdl.equation + " at one sample point.",
@@ -536,7 +537,10 @@ def _rhc_head(ex: ExportedFunctions) -> str:
             f"Parameter vector p: {parts} (theta, scale s, the SCALED past FIM diag(s) F diag(s) "
             "column-major, the centre's state [X, Y, psi] in m, m, rad, the time t of the latest "
             "sample in s, the wind in m/s, the last control [v, omega], the formation's "
-            "orientation in rad). Fill it as HorizonPlanner.parameters() does.")
+            "orientation in rad). Fill it as HorizonPlanner.parameters() does. Give lbg/ubg as "
+            "HorizonPlanner.constraint_bounds() does: a region row further from the start than "
+            "the centre can travel (k v_max Ts) as -inf/+inf, or qrqp can cycle on it and the "
+            "solve stalls.")
 
 
 def _wrap_comment(text: str, width: int = 96) -> str:

@@ -119,3 +119,27 @@ def test_rhc_plain_wrapper(built):
         outs = [np.zeros(f.sparsity_out(i).numel()) for i in range(f.n_out())]
         assert lib.osm_rhc_eval(*[a.ctypes.data_as(D) for a in args + outs]) == 0
         assert np.array_equal(outs[0], np.asarray(ref["x"]).ravel())
+
+
+@pytest.mark.slow
+def test_rhc_sequence_at_n5_matches_python_solvers(tmp_path):
+    """Oracles: two second methods on the bench's sequence of 8 warm-started steps at N = 5
+    (optsample.bench.codegen.rhc_sequence, the planner's own bounds): the C solver reaches the
+    objective of the planner's Python sqpmethod and of Python Ipopt (an interior-point method)
+    to 1e-6 relative at every step. Compiles the N = 5 solver (slow: tens of seconds)."""
+    from optsample.bench.codegen import rhc_sequence
+
+    model = plume_model("advection-diffusion-2d")
+    ex = export_functions(model, batch_size=4, n_agents=4, rhc_options={"horizon": 5})
+    write_sources(ex, tmp_path)
+    lib_path, _ = compile_library(tmp_path)
+    planner, _ = rhc_planner(model, 4, {"horizon": 5})
+    solvers = {"c": ca.external("osm_rhc", str(lib_path)),
+               "python_sqpmethod": planner.solver_function("sqpmethod"),
+               "python_ipopt": planner.solver_function("ipopt")}
+    seq = rhc_sequence(planner, model, solvers, 8, repeat=1)
+    ob = seq["objectives"]
+    for other in ("python_sqpmethod", "python_ipopt"):
+        rel = np.abs(ob["c"] - ob[other]) / np.maximum(np.abs(ob[other]), 1.0)
+        assert np.max(rel) <= 1e-6, (other, rel)
+    assert all(s == "Solve_Succeeded" for s in seq["status"]["python_ipopt"])

@@ -167,32 +167,91 @@ def _plume_jac_section(quick: bool, out: Path) -> dict:
     }
 
 
-def _rhc_problem(planner, model, rng: np.random.Generator):
-    """A planning problem near the plume: a fitted estimate, the FIM of some samples so far."""
+def rhc_sequence(planner, model, solvers: dict, steps: int, *, repeat: int = 3,
+                 reference: str = "python_ipopt") -> dict:
+    """The bench's sequence of warm-started receding-horizon steps, solved by every solver.
+
+    A planning problem near the Table 7.1 plume (the truth as the estimate, the FIM of 12 past
+    samples): at every step each solver in ``solvers`` (``name -> nlpsol-signature Function``)
+    solves the same NLP from the same start, the previous ``reference`` solution shifted by one
+    step (last control repeated; a constant half-speed control at the first step), with the
+    planner's own bounds (:meth:`HorizonPlanner.control_bounds`,
+    :meth:`HorizonPlanner.constraint_bounds`). The reference's first control is applied, its
+    samples' FIM added, and the time advanced by ``Ts``.
+
+    Returns
+    -------
+    dict
+        ``times[name]`` (steps,) s: the fastest of ``repeat`` solves per step;
+        ``objectives[name]`` (steps,): ``f = -(log det - effort)`` each reached;
+        ``status[name]`` (steps,) solver return statuses; ``problems``: the steps' solver
+        arguments (x0, p, bounds), for a test to replay.
+    """
     from optsample.estimation import fisher_information
 
+    rng = np.random.default_rng(1)
     q_past = np.column_stack([rng.uniform(70, 90, 12), rng.uniform(70, 90, 12),
                               np.linspace(200, 260, 12)])
     fim = fisher_information(model, q_past, _TRUTH, noise_std=planner.noise_std)
     state = np.array([72.0, 75.0, 0.3])
-    params = planner.parameters(state, 260.0, _TRUTH, fim)
-    lbx, ubx = planner.control_bounds()
-    m = planner.margin + planner.radius
+    t = 260.0
     n = planner.horizon
-    lbg, ubg = np.tile([0.0 + m, 0.0 + m], n), np.tile([160.0 - m, 160.0 - m], n)
+    u_prev = np.zeros(2)
     x0 = np.tile([0.5 * planner.v_max, 0.0], n)
-    return {"x0": x0, "p": params, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+    lbx, ubx = planner.control_bounds()
+    times = {k: [] for k in solvers}
+    objectives = {k: [] for k in solvers}
+    status = {k: [] for k in solvers}
+    problems = []
+    for _ in range(steps):
+        params = planner.parameters(state, t, _TRUTH, fim, u_prev=u_prev)
+        lbg, ubg = planner.constraint_bounds(state)
+        prob = {"x0": x0, "p": params, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+        problems.append(prob)
+        sols = {}
+        for key, fn in solvers.items():
+            best = math.inf
+            for _ in range(repeat):
+                tic = time.perf_counter()
+                sols[key] = fn(**prob)
+                best = min(best, time.perf_counter() - tic)
+            times[key].append(best)
+            objectives[key].append(float(sols[key]["f"]))
+            try:
+                status[key].append(str(fn.stats().get("return_status", "")))
+            except RuntimeError:
+                status[key].append("unknown")
+        u = np.clip(np.asarray(sols[reference]["x"]).reshape(-1), lbx, ubx)
+        q1 = planner.evaluate(u, params)["q"][:planner.n_agents]
+        state = planner.rollout(state, u[:2])[1]
+        t += planner.Ts
+        fim = fim + fisher_information(model, q1, _TRUTH, noise_std=planner.noise_std)
+        u_prev = u[:2].copy()
+        x0 = np.concatenate([u[2:], u[-2:]])
+    return {"times": {k: np.array(v) for k, v in times.items()},
+            "objectives": {k: np.array(v) for k, v in objectives.items()},
+            "status": status, "problems": problems}
 
 
 def _rhc_section(quick: bool, out: Path) -> dict:
-    from optsample.codegen import compile_library, export_functions, write_sources
+    """``osm_rhc`` compiled at N = 5 and N = 10 (N = 2 and 5 with ``quick``) against Python."""
+    res: dict = {}
+    for horizon in ((2, 5) if quick else (5, 10)):
+        res.update(_rhc_horizon(horizon, 6 if quick else 20, out / f"N{horizon}"))
+    return res
+
+
+def _rhc_horizon(horizon: int, steps: int, out: Path) -> dict:
+    from optsample.codegen import RHC_SOURCE, compile_library, export_functions, write_sources
     from optsample.models import plume_model
 
     model = plume_model("advection-diffusion-2d")
-    horizon = 2 if quick else 5
+    tag = f"rhc_N{horizon}"
+    tic = time.perf_counter()
     ex = export_functions(model, batch_size=8, include_rhc=True, rhc_options={"horizon": horizon})
+    export_s = time.perf_counter() - tic
     if "osm_rhc" not in ex.functions:
-        return {"rhc_status": f"not exported: {ex.skipped.get('osm_rhc')}"}
+        return {f"{tag}_status": f"not exported: {ex.skipped.get('osm_rhc')}"}
     from optsample.codegen import rhc_planner
 
     planner, _ = rhc_planner(model, ex.n_agents, {"horizon": horizon})
@@ -200,25 +259,43 @@ def _rhc_section(quick: bool, out: Path) -> dict:
     tic = time.perf_counter()
     lib_path, _ = compile_library(out)
     compile_s = time.perf_counter() - tic
-    c_rhc = ca.external("osm_rhc", str(lib_path))
-    py_sqp = planner.solver_function("sqpmethod")
-    py_ipopt = planner.solver_function("ipopt")
-    prob = _rhc_problem(planner, model, np.random.default_rng(1))
-    repeat = 5 if quick else 15
-    res = {}
-    for key, fn in (("c_sqpmethod", c_rhc), ("python_sqpmethod", py_sqp),
-                    ("python_ipopt", py_ipopt)):
-        t, _ = median_time(lambda fn=fn: fn(**prob), repeat)
-        sol = fn(**prob)
-        res[f"rhc_{key}_s"] = t
-        res[f"rhc_{key}_objective"] = float(sol["f"])
-    res["rhc_horizon"] = horizon
-    res["rhc_n_agents"] = ex.n_agents
-    res["rhc_ratio_python_ipopt_over_c"] = res["rhc_python_ipopt_s"] / res["rhc_c_sqpmethod_s"]
-    res["rhc_ratio_python_sqpmethod_over_c"] = (res["rhc_python_sqpmethod_s"]
-                                                / res["rhc_c_sqpmethod_s"])
-    res["rhc_library_compile_s"] = compile_s
+    solvers = {"c_sqpmethod": ca.external("osm_rhc", str(lib_path)),
+               "python_sqpmethod": planner.solver_function("sqpmethod"),
+               "python_ipopt": planner.solver_function("ipopt")}
+    seq = rhc_sequence(planner, model, solvers, steps)
+    tm, ob = seq["times"], seq["objectives"]
+    res: dict = {f"{tag}_steps": steps, f"{tag}_n_agents": ex.n_agents}
+    for key in solvers:
+        res[f"{tag}_{key}_median_s"] = float(np.median(tm[key]))
+        res[f"{tag}_{key}_max_s"] = float(np.max(tm[key]))
+    best_py = np.minimum(tm["python_ipopt"], tm["python_sqpmethod"])
+    res[f"{tag}_c_over_best_python_median"] = float(np.median(tm["c_sqpmethod"] / best_py))
+    res[f"{tag}_c_over_python_ipopt_median"] = float(np.median(tm["c_sqpmethod"]
+                                                               / tm["python_ipopt"]))
+    res[f"{tag}_c_over_python_sqpmethod_median"] = float(np.median(tm["c_sqpmethod"]
+                                                                   / tm["python_sqpmethod"]))
+    for other in ("python_ipopt", "python_sqpmethod"):
+        rel = (ob["c_sqpmethod"] - ob[other]) / np.maximum(np.abs(ob[other]), 1.0)
+        res[f"{tag}_objective_gap_c_vs_{other}_max_abs_rel"] = float(np.max(np.abs(rel)))
+        res[f"{tag}_objective_gap_c_vs_{other}_median_rel"] = float(np.median(rel))
+    res[f"{tag}_c_per_step_ms"] = " ".join(f"{1e3 * v:.2f}" for v in tm["c_sqpmethod"])
+    res[f"{tag}_python_sqpmethod_per_step_ms"] = " ".join(f"{1e3 * v:.2f}"
+                                                          for v in tm["python_sqpmethod"])
+    res[f"{tag}_python_ipopt_per_step_ms"] = " ".join(f"{1e3 * v:.2f}" for v in tm["python_ipopt"])
+    res[f"{tag}_objective_gap_c_vs_ipopt_per_step"] = " ".join(
+        f"{v:+.1e}" for v in (ob["c_sqpmethod"] - ob["python_ipopt"])
+        / np.maximum(np.abs(ob["python_ipopt"]), 1.0))
+    res[f"{tag}_c_statuses"] = _status_counts(seq["status"]["c_sqpmethod"])
+    res[f"{tag}_python_ipopt_statuses"] = _status_counts(seq["status"]["python_ipopt"])
+    res[f"{tag}_c_file_bytes"] = (out / f"{RHC_SOURCE}.c").stat().st_size
+    res[f"{tag}_library_compile_s"] = compile_s
+    res[f"{tag}_export_s"] = export_s
     return res
+
+
+def _status_counts(statuses) -> str:
+    keys = sorted(set(statuses))
+    return ", ".join(f"{k}: {statuses.count(k)}" for k in keys)
 
 
 def run(quick: bool = False) -> dict:

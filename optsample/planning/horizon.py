@@ -515,10 +515,25 @@ class HorizonPlanner:
         return out
 
     def _build(self) -> None:
+        graph = self._graph(ca.SX)
+        self._nlp = graph["nlp"]
+        self._hess_parts = graph["hess_parts"]
+        self._g_kinds = graph["g_kinds"]
+        self._n_g = int(self._nlp["g"].shape[0])
+        U, P = self._nlp["x"], self._nlp["p"]
+        self._eval = ca.Function("rhc_eval", [U, P], graph["eval"],
+                                 ["u", "p"], ["logdet", "effort", "g", "states", "q"])
+        self._solvers: dict[str, ca.Function] = {}
+        self._solver = self.solver_function(self.solver_name)
+
+    def _graph(self, sym) -> dict:
+        """The NLP's expressions in ``sym`` (``casadi.SX``: every operation inlined, what the
+        Python solvers use; ``casadi.MX``: the model's Jacobian stays one mapped Function, so the
+        derivatives CasADi generates from it are small (the C export, ``graph="mx"``))."""
         N, p, n_ag = self.horizon, self.n_params, self.n_agents
         layout = self.parameter_layout()
         n_par = layout["formation_heading"][1]
-        P = ca.SX.sym("p", n_par)
+        P = sym.sym("p", n_par)
 
         def part(key):
             a, b = layout[key]
@@ -529,7 +544,7 @@ class HorizonPlanner:
         state0, t0, wind, u_prev = part("state"), part("t"), part("wind"), part("u_prev")
         psi_f = part("formation_heading")
 
-        U = ca.SX.sym("u", 2 * N)  # [v_1, omega_1, ..., v_N, omega_N]
+        U = sym.sym("u", 2 * N)  # [v_1, omega_1, ..., v_N, omega_N]
         step = unicycle_step if self.discretisation == "exact" else unicycle_step_rk4
         offsets = self.formation.offsets
         x = state0
@@ -546,34 +561,34 @@ class HorizonPlanner:
                 q_rows.append(ca.horzcat(x[0] + c * ox - s * oy, x[1] + s * ox + c * oy, tk))
         Q = ca.vertcat(*q_rows)  # (N * n_agents, 3)
         F_new = fim_expression(self.model, Q, theta, wind, noise_std=self.noise_std, scale=scale)
-        F_tot = 0.5 * (F_past + F_past.T) + self.regularisation * ca.SX.eye(p) + F_new
-        logdet = logdet_expression(F_tot)
+        F_tot = 0.5 * (F_past + F_past.T) + self.regularisation * sym.eye(p) + F_new
+        if sym is ca.SX:
+            logdet = logdet_expression(F_tot)
+        else:  # one SX Function of the 7 x 7 matrix: its derivatives stay small functions too
+            Fs = ca.SX.sym("F", p, p)
+            logdet = ca.Function("rhc_logdet", [Fs], [logdet_expression(Fs)])(F_tot)
         V = U[0::2] / self.v_max
         W = U[1::2] / self.omega_max
         effort = self.effort_weight / N * (ca.sumsqr(V) + ca.sumsqr(W))
         X = ca.horzcat(*states).T  # (N + 1, 3)
 
-        g, self._g_kinds = [], []
+        g, g_kinds = [], []
         g.append(ca.vec(X[1:, 0:2].T))  # X_1, Y_1, X_2, ... (2N)
-        self._g_kinds.append(("region", 2 * N))
+        g_kinds.append(("region", 2 * N))
         for z in self.no_fly:
             g.append((X[1:, 0] - z.x) ** 2 + (X[1:, 1] - z.y) ** 2)
-            self._g_kinds.append(("no_fly", N))
+            g_kinds.append(("no_fly", N))
         if self.accel_max is not None or self.omega_accel_max is not None:
             prev = ca.vertcat(u_prev, U[:-2])
             g.append(U - prev)
-            self._g_kinds.append(("accel", 2 * N))
+            g_kinds.append(("accel", 2 * N))
         G = ca.vertcat(*g)
-        self._nlp = {"x": U, "p": P, "f": -(logdet - effort), "g": G}
-        self._hess_parts = (U, P, F_tot, effort)
-        self._n_g = int(G.shape[0])
-        self._eval = ca.Function(
-            "rhc_eval", [U, P], [logdet, effort, G, X, Q],
-            ["u", "p"], ["logdet", "effort", "g", "states", "q"])
-        self._solvers: dict[str, ca.Function] = {}
-        self._solver = self.solver_function(self.solver_name)
+        return {"nlp": {"x": U, "p": P, "f": -(logdet - effort), "g": G},
+                "hess_parts": (U, P, F_tot, effort), "g_kinds": g_kinds,
+                "eval": [logdet, effort, G, X, Q]}
 
-    def solver_function(self, solver: str = "sqpmethod", *, name: str | None = None) -> ca.Function:
+    def solver_function(self, solver: str = "sqpmethod", *, name: str | None = None,
+                        graph: str = "sx") -> ca.Function:
         """The CasADi ``nlpsol`` Function of this planner's NLP (built once per solver, cached).
 
         Parameters
@@ -583,6 +598,12 @@ class HorizonPlanner:
             the C export can carry whole (export it as ``osm_rhc``).
         name : str, optional
             The Function's name (default ``"rhc_ipopt"`` / ``"rhc_sqp"``).
+        graph : {"sx", "mx"}
+            The NLP's expressions: ``"sx"`` (default) inlines every operation (fastest from
+            Python); ``"mx"`` keeps the model's Jacobian as one Function mapped over the samples,
+            so the Hessian CasADi derives is a few small functions called in loops instead of
+            megabytes of unrolled code: what the C export (``osm_rhc``) uses. The same NLP: the
+            solvers take the same steps up to rounding.
 
         Returns
         -------
@@ -592,12 +613,16 @@ class HorizonPlanner:
             :meth:`parameter_layout` (fill it with :meth:`parameters`), ``f = -(log det - effort)``,
             bounds from :meth:`control_bounds` and :meth:`constraint_bounds`.
         """
-        return self._solver_function(solver, name, self.sqp_hessian)
+        return self._solver_function(solver, name, self.sqp_hessian, graph)
 
-    def _solver_function(self, solver: str, name: str | None, hessian: str) -> ca.Function:
+    def _solver_function(self, solver: str, name: str | None, hessian: str,
+                         graph: str = "sx") -> ca.Function:
         if solver not in SOLVERS:
             raise ConfigError(f"solver must be one of {list(SOLVERS)}, got {solver!r}")
-        key = f"{solver}:{name}" + (f":{hessian}" if solver == "sqpmethod" else "")
+        if graph not in ("sx", "mx"):
+            raise ConfigError(f"graph must be 'sx' or 'mx', got {graph!r}")
+        key = (f"{solver}:{name}:{graph}"
+               + (f":{hessian}" if solver == "sqpmethod" else ""))
         if key in self._solvers:
             return self._solvers[key]
         if solver == "ipopt":
@@ -614,6 +639,7 @@ class HorizonPlanner:
                     "qpsol_options": {"print_iter": False, "print_header": False,
                                       "print_info": False, "error_on_fail": False},
                     "max_iter": self.max_iter, "tol_pr": 1e-6, "tol_du": 1e-6,
+                    "calc_lam_p": False,
                     "error_on_fail": False}
             if hessian == "gauss-newton":
                 opts["hess_lag"] = self._gauss_newton_function()
@@ -627,8 +653,9 @@ class HorizonPlanner:
             opts.update({"jit": True, "compiler": "shell",
                          "jit_options": {"flags": ["-O1"], "verbose": False}})
         opts.update(self._solver_options.get(solver, {}))
+        nlp = self._nlp if graph == "sx" else self._graph(ca.MX)["nlp"]
         fn = ca.nlpsol(name or ("rhc_ipopt" if solver == "ipopt" else "rhc_sqp"), solver,
-                       self._nlp, opts)
+                       nlp, opts)
         self._solvers[key] = fn
         return fn
 
