@@ -7,8 +7,11 @@
 * ``optsample_gen.h`` -- a documented header: every function's inputs and outputs (names, shapes,
   memory order, units), the model's sizes and parameter names as macros, then CasADi's declarations;
 * ``optsample_gen_rhc.c`` -- only when ``osm_rhc`` is exported: the solver in its own translation
-  unit (megabytes of unrolled derivatives), built with ``-O1`` (:data:`RHC_CFLAGS`) into the same
-  library;
+  unit, built with ``-O1`` (:data:`RHC_CFLAGS`) into the same library. It comes from the
+  planner's NLP written with MX (``HorizonPlanner.solver_function(graph="mx")``): the model's
+  Jacobian and the 7 x 7 log det stay functions, so their derivatives are small functions called
+  in loops (about 0.9 MB of C at N = 5 and 1.8 MB at N = 10, where the fully inlined SX graph
+  gave 3.4 and 10.5 MB);
 * ``Makefile`` -- builds ``liboptsample_gen.so`` and the example program ``example_fit``;
 * ``example_fit.c`` -- reads samples from a CSV file and fits them by iterating ``osm_gn_step``
   (summing ``osm_gn_normal`` over batches when there are more than ``N`` samples).
@@ -80,8 +83,9 @@ FUNCTION_NAMES = ("osm_plume", "osm_plume_jac", "osm_fim", "osm_logdet_fim_grad"
                   "osm_gn_normal", "osm_rhc")
 #: Flags of the library build; the tests use the same ones.
 CFLAGS = ("-std=c99", "-O2", "-Wall", "-fPIC")
-#: Flags of the separate ``osm_rhc`` translation unit: its code is megabytes of unrolled
-#: derivatives, and -O2 takes minutes where -O1 takes under one (horizon 5: 80 s against 45 s).
+#: Flags of the separate ``osm_rhc`` translation unit: about a megabyte of generated derivatives,
+#: which -O1 builds in a fraction of -O2's time (measured on the inlined SX graph of an earlier
+#: version, horizon 5: 80 s against 45 s).
 RHC_CFLAGS = ("-std=c99", "-O1", "-Wall", "-fPIC")
 RHC_SOURCE = "optsample_gen_rhc"
 LIB_NAME = "liboptsample_gen.so"
@@ -205,7 +209,7 @@ def _planar(model: PlumeModel) -> bool:
 
 #: Defaults of the receding-horizon NLP baked into ``osm_rhc`` (see :func:`rhc_planner`).
 RHC_DEFAULTS: dict[str, float] = {
-    "horizon": 5,            # N steps; the C grows fast with N (N = 5: ~3.4 MB, ~45 s at -O1)
+    "horizon": 5,            # N steps; the C grows with N (N = 5: ~0.9 MB, N = 10: ~1.8 MB)
     "Ts": 1.0,               # s, one planned step = one sample per agent
     "noise_std": 1.0,        # concentration units, (6.2)
     "v_max": 1.0,            # m/s
@@ -276,7 +280,7 @@ def _rhc_function(model: PlumeModel, n_agents: int, rhc_options
     if not _planar(model):
         return None, f"model {model.name!r} is not planar [x, y, t]", {}
     try:
-        fn = planner.solver_function("sqpmethod")
+        fn = planner.solver_function("sqpmethod", graph="mx")  # compact C, same NLP
     except Exception as exc:
         return None, f"HorizonPlanner.solver_function('sqpmethod') failed: {exc}".splitlines()[0], {}
     info = dict(opts)
@@ -735,7 +739,7 @@ def _makefile_text(ex: ExportedFunctions) -> str:
     has_rhc = "osm_rhc" in ex.functions
     objs = "optsample_gen.o" + (f" {RHC_SOURCE}.o" if has_rhc else "")
     rhc_rule = (f"""
-# osm_rhc is megabytes of unrolled derivatives: -O1 builds it in a fraction of -O2's time
+# osm_rhc is about a megabyte of generated derivatives: -O1 builds it in a fraction of -O2's time
 {RHC_SOURCE}.o: {RHC_SOURCE}.c optsample_gen.h
 \t$(CC) $(RHC_CFLAGS) -c {RHC_SOURCE}.c -o $@
 """ if has_rhc else "")

@@ -84,7 +84,7 @@ def test_rhc_matches_python_sqpmethod(built):
     problems. The C solver (loaded with ``casadi.external``) returns the same controls and
     objective to 1e-8 relative (controls scaled by their bounds)."""
     planner = built["planner"]
-    py = planner.solver_function("sqpmethod")
+    py = planner.solver_function("sqpmethod", graph="mx")  # the Function exported
     c = ca.external("osm_rhc", built["lib_path"])
     rng = np.random.default_rng(21)
     scale = np.tile([planner.v_max, planner.omega_max], HORIZON)

@@ -6,10 +6,18 @@
   virtual machine, mapped), and :func:`plume_jac_numpy`, a hand-written vectorised numpy
   implementation of (3.7) and its derivatives. Reported as median seconds per 10,000 points and
   points per second, with the largest disagreement between them.
-* ``osm_rhc`` (the receding-horizon planner's sqpmethod + qrqp solver compiled as C) against the
-  same NLP solved from Python with Ipopt and with sqpmethod: median seconds per solve from the
-  same start, and the objective each reaches. The C file is compiled here (``-O1``, see
-  :data:`optsample.codegen.RHC_CFLAGS`); its compile time is reported too.
+* ``osm_rhc`` (the receding-horizon planner's sqpmethod + qrqp solver compiled as C) at N = 5 and
+  N = 10 (2 and 5 with ``--quick``) against the same NLP solved from Python with Ipopt and with
+  sqpmethod, over a sequence of 20 warm-started steps (:func:`rhc_sequence`: every solver from the
+  same start at every step, the planner's own bounds): per-step times (the fastest of 3 solves),
+  their medians and the median of the per-step ratio of C to the faster Python solver, and each
+  step's objective gap (relative). The C file is compiled here (``-O1``, see
+  :data:`optsample.codegen.RHC_CFLAGS`); its size and compile time are reported too.
+
+  An earlier version timed one solve whose region bounds were all finite, though no step of the
+  horizon can reach them: ``qrqp`` cycles on such rows (``optsample.planning.horizon`` notes), so
+  that sqpmethod, in C as in Python, stalled ("Search_Direction_Becomes_Too_Small") short of
+  Ipopt's objective, slower than Ipopt.
 
 Timings are medians on a shared machine; never pass/fail.
 """
