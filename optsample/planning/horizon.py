@@ -101,7 +101,12 @@ sqpmethod aborting without a return status), :meth:`HorizonPlanner.solve` retrie
 same start with ``"regularize"`` and all bounds finite (``sqp_retry``; the status says
 "retried"). In casadi 3.8.2 the eigen-* strategies at N = 20 (a 40 x 40 Hessian) abort on nearly
 every solve (``stats()`` raises "construction from null"), hence ``"auto"``. The C export carries
-the one sqpmethod Function of ``sqp_hessian``, not the Python retry.
+the one sqpmethod Function of ``sqp_hessian``, not the Python retry, and is built from the NLP
+written with MX (``solver_function(graph="mx")``: the model's Jacobian and the 7 x 7 log det stay
+functions, so the generated Hessian is a few small functions called in loops rather than
+megabytes of inlined code); from Python the SX graph (the default) is the faster one. sqpmethod is
+built without ``lam_p`` (``calc_lam_p`` off: it would add the gradient with respect to all of
+``p``).
 
 Measured (``python -m optsample bench --section horizon``, 4 agents, 25 warm-started steps, on
 the shared 2-core development machine; medians per step; "gap": each step's objective minus
