@@ -1,7 +1,7 @@
 """A* graph search on an 8-connected occupancy grid (thesis Sec. 6.2, heuristic (6.8)).
 
 The thesis's listing sorts OPEN by the heuristic alone and never re-parents a node (greedy
-best-first search, THESIS_NOTES.md). This is real A*: OPEN is ordered by ``f = g + h`` and a node
+best-first search, docs/thesis-notes.md). This is real A*: OPEN is ordered by ``f = g + h`` and a node
 is relaxed whenever a cheaper way to it appears. With the octile heuristic, which is admissible and
 consistent on this grid, the returned path is optimal.
 
@@ -56,7 +56,7 @@ class NoPathError(SolverError):
 
 
 def octile(cell: tuple[int, int], goal: tuple[int, int], spacing: float = 1.0) -> float:
-    """Octile distance (6.8) in m, with delta_x, delta_y counted in grid steps (THESIS_NOTES.md):
+    """Octile distance (6.8) in m, with delta_x, delta_y counted in grid steps (docs/thesis-notes.md):
 
     h = spacing * (sqrt(2) * min(|di|, |dj|) + | |di| - |dj| |).
     """
