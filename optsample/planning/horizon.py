@@ -175,6 +175,8 @@ _FEAS_TOL = 1e-6
 _REACH_SLACK = 1e-3
 #: sqpmethod's ``convexify_margin``: smallest eigenvalue of the convexified Hessian.
 _CONVEXIFY_MARGIN = 1e-6
+#: sqpmethod's ``max_iter_eig`` for the eigen-* convexifications (see _solver_function).
+_MAX_ITER_EIG = 2000
 #: Longest horizon for which ``sqp_hessian="auto"`` picks eigen-reflect (beyond: regularize).
 _REFLECT_MAX_HORIZON = 10
 
@@ -652,7 +654,12 @@ class HorizonPlanner:
                 opts["hessian_approximation"] = "limited-memory"
             else:
                 opts.update({"convexify_strategy": hessian,
-                             "convexify_margin": _CONVEXIFY_MARGIN})
+                             "convexify_margin": _CONVEXIFY_MARGIN,
+                             # the eigen-decomposition's QR sweeps: the default 200 runs out on
+                             # the N = 10 Hessian (20 x 20, eigenvalues clustered near the
+                             # effort's curvature); CasADi's own sqpmethod then goes on with a
+                             # half-transformed matrix, the generated C returns an error
+                             "max_iter_eig": _MAX_ITER_EIG})
         if self.jit:
             # compile the NLP's functions (the Hessian of the Lagrangian dominates a solve) to C
             opts.update({"jit": True, "compiler": "shell",
