@@ -293,7 +293,6 @@ def _rhc_horizon(horizon: int, steps: int, out: Path) -> dict:
     res[f"{tag}_objective_gap_c_vs_ipopt_per_step"] = " ".join(
         f"{v:+.1e}" for v in (ob["c_sqpmethod"] - ob["python_ipopt"])
         / np.maximum(np.abs(ob["python_ipopt"]), 1.0))
-    res[f"{tag}_c_statuses"] = _status_counts(seq["status"]["c_sqpmethod"])
     res[f"{tag}_python_ipopt_statuses"] = _status_counts(seq["status"]["python_ipopt"])
     res[f"{tag}_c_file_bytes"] = (out / f"{RHC_SOURCE}.c").stat().st_size
     res[f"{tag}_library_compile_s"] = compile_s
