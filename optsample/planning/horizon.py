@@ -617,7 +617,8 @@ class HorizonPlanner:
             ``(x0[2N], p[P], lbx, ubx, lbg, ubg, lam_x0, lam_g0) -> (x, f, g, lam_x, lam_g, lam_p)``
             with ``x = [v_1, omega_1, ..., v_N, omega_N]``, ``p`` laid out as
             :meth:`parameter_layout` (fill it with :meth:`parameters`), ``f = -(log det - effort)``,
-            bounds from :meth:`control_bounds` and :meth:`constraint_bounds`.
+            bounds from :meth:`control_bounds` and :meth:`constraint_bounds`; sqpmethod's ``lam_p`` is
+            NaN (not computed).
         """
         return self._solver_function(solver, name, self.sqp_hessian, graph)
 
