@@ -1,0 +1,284 @@
+"""Approximate (continuous) optimal designs: weights on candidates, D / A / E, local or ED.
+
+The problem: ``maximise Phi(F(w))`` over the simplex ``w_i >= 0, sum w_i = 1``, with
+``F(w) = sum_i w_i M_i`` linear in ``w`` and ``Phi`` one of the criteria of
+:mod:`optsample.design.criteria` (log det and ``lambda_min`` are concave, ``-trace(F^-1)`` is
+concave): a convex problem with one optimal information matrix (D, A: strictly concave in ``F``),
+found by either
+
+* ``method="multiplicative"`` (D and A): ``w_i <- w_i d_i(w) / p`` for D (Titterington 1976), with
+  ``d_i = trace(F^-1 M_i)``; ``w_i <- w_i g_i^(1/2) / sum_j w_j g_j^(1/2)`` for A (Silvey,
+  Titterington & Torsney 1978), ``g_i = trace(F^-1 M_i F^-1)``. Averages over the parameter
+  samples for ED. Monotone, cheap per iteration, slow (sub-linear) near the optimum; or
+* ``method="ipopt"`` (D, A, E): CasADi's Ipopt on the same problem with exact derivatives. The
+  E-design is written smoothly as ``maximise t`` subject to ``F(w) - t I = L L^T`` (``L`` lower
+  triangular, a Cholesky factor: the feasible ``(w, t)`` set is the convex set
+  ``lambda_min(F(w)) >= t``). Converges to the tolerance in tens of iterations.
+
+``method="auto"`` (the default, D and A) runs up to 1000 multiplicative steps and, when they do not
+reach the tolerance, Ipopt from where they stopped, then up to 200 multiplicative steps more (they
+remove Ipopt's barrier residue on the zero weights);
+E uses Ipopt. Every solve can be warm-started with ``w0`` (e.g. the previous result's weights).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from optsample.design.criteria import (
+    as_stack,
+    check_criterion,
+    check_weights,
+    design_value,
+    information,
+)
+from optsample.errors import ConfigError
+from optsample.estimation import logdet_expression
+
+__all__ = ["ApproximateDesign", "approximate_design", "METHODS"]
+
+#: Solvers of :func:`approximate_design`.
+METHODS = ("auto", "multiplicative", "ipopt")
+
+
+@dataclass(frozen=True, eq=False)
+class ApproximateDesign:
+    """An approximate design: weights on the candidates and its criterion.
+
+    Attributes
+    ----------
+    weights : (m,) array
+        ``w_i >= 0``, ``sum w_i = 1``.
+    criterion : {"D", "A", "E"}
+    value : float
+        The criterion at ``weights``, averaged over the parameter samples (scaled parameters):
+        ``mean log det F`` (D), ``mean trace F^-1`` (A), ``mean lambda_min F`` (E).
+    information : (S, p, p) array
+        ``F_s(w)`` per parameter sample (scaled parameters).
+    method : str
+        The solver that produced the weights (``"multiplicative"``, ``"ipopt"`` or
+        ``"multiplicative+ipopt"``).
+    n_iter : int
+        Iterations (multiplicative steps plus Ipopt iterations).
+    success : bool
+        Whether the solver met its tolerance.
+    message : str
+    """
+
+    weights: np.ndarray
+    criterion: str
+    value: float
+    information: np.ndarray
+    method: str
+    n_iter: int
+    success: bool
+    message: str
+
+    def support(self, tol: float = 1e-6) -> np.ndarray:
+        """Indices of the candidates with weight above ``tol`` times the largest weight."""
+        return np.flatnonzero(self.weights > tol * float(self.weights.max()))
+
+
+# ------------------------------------------------------------------------- multiplicative
+def _multiplicative(M: np.ndarray, w: np.ndarray, kind: str, tol: float, max_iter: int):
+    S, m, p, _ = M.shape
+    for it in range(1, max_iter + 1):
+        F = information(M, w)
+        try:
+            Finv = np.linalg.inv(F)
+        except np.linalg.LinAlgError:
+            return w, it, False, "the information matrix is singular at the start weights"
+        if kind == "D":
+            d = np.einsum("sab,smba->m", Finv, M) / S  # trace(F^-1 M_i), averaged
+            gap = float(d.max() - p)
+            if gap <= tol * p:
+                return w, it, True, f"equivalence gap {gap:.3g} <= tol"
+            w = w * d / p
+        else:  # A
+            F2 = Finv @ Finv
+            g = np.einsum("sab,smba->m", F2, M) / S
+            bound = float(np.trace(Finv, axis1=1, axis2=2).mean())
+            if g.max() - bound <= tol * bound:
+                return w, it, True, "equivalence gap <= tol"
+            r = np.sqrt(np.maximum(g, 0.0))
+            w = w * r / float(w @ r)
+        w = w / w.sum()
+    return w, max_iter, False, f"no convergence in {max_iter} multiplicative steps"
+
+
+# ---------------------------------------------------------------------------------- ipopt
+_SOLVERS: dict = {}
+
+
+def _inner(kind: str, p: int) -> ca.Function:
+    """SX function of the information matrix alone (cheap to differentiate twice); the NLP calls
+    it on ``F = reshape(P w)``, so its derivatives in ``w`` are ``P^T (...) P`` products."""
+    Fv = ca.SX.sym("F", p * p)
+    F = ca.reshape(Fv, p, p)
+    F = 0.5 * (F + F.T)
+    if kind == "D":
+        return ca.Function("neg_logdet", [Fv], [-logdet_expression(F)], ["F"], ["f"])
+    if kind == "A":
+        return ca.Function("trace_inv", [Fv], [ca.trace(ca.solve(F, ca.SX.eye(p)))], ["F"], ["f"])
+    t = ca.SX.sym("t")
+    rows, cols = np.tril_indices(p)
+    Lv = ca.SX.sym("L", len(rows))
+    L = ca.SX(p, p)
+    for k, (r, c) in enumerate(zip(rows, cols)):
+        L[int(r), int(c)] = Lv[k]
+    R = F - t * ca.SX.eye(p) - ca.mtimes(L, L.T)
+    res = ca.vertcat(*[R[int(r), int(c)] for r, c in zip(rows, cols)])
+    return ca.Function("e_residual", [Fv, t, Lv], [res], ["F", "t", "L"], ["r"])
+
+
+def _ipopt_solver(kind: str, S: int, m: int, p: int, tol: float, max_iter: int):
+    """The NLP of one criterion and size, built once per process (parameter: the stack)."""
+    key = (kind, S, m, p, tol, max_iter)
+    if key in _SOLVERS:
+        return _SOLVERS[key]
+    w = ca.MX.sym("w", m)
+    P = ca.MX.sym("M", p * p, S * m)  # column s*m + i: vec(M_si)
+    Fs = [ca.mtimes(P[:, s * m:(s + 1) * m], w) for s in range(S)]
+    inner = _inner(kind, p)
+    g = [ca.sum1(w) - 1]
+    x = [w]
+    if kind in ("D", "A"):
+        f = sum(inner(F) for F in Fs) / S
+    else:  # E: maximise t_s with F_s - t_s I = L_s L_s^T
+        nl = p * (p + 1) // 2
+        t = ca.MX.sym("t", S)
+        Lv = ca.MX.sym("L", nl * S)
+        x += [t, Lv]
+        g += [inner(F, t[s], Lv[s * nl:(s + 1) * nl]) for s, F in enumerate(Fs)]
+        f = -ca.sum1(t) / S
+    nlp = {"x": ca.vertcat(*x), "p": ca.vec(P), "f": f, "g": ca.vertcat(*g)}
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.tol": tol, "ipopt.max_iter": max_iter}
+    solver = ca.nlpsol(f"design_{kind}", "ipopt", nlp, opts)
+    _SOLVERS[key] = solver
+    return solver
+
+
+def _ipopt(M: np.ndarray, w0: np.ndarray, kind: str, tol: float, max_iter: int):
+    S, m, p, _ = M.shape
+    solver = _ipopt_solver(kind, S, m, p, tol, max_iter)
+    # interior start: Ipopt moves weights at their bound 0 poorly
+    w0 = (1 - 1e-3) * w0 + 1e-3 / m
+    # one constant c brings the start's information to order one (the optimal weights are the
+    # same for c M: D shifts by p log c, A scales by 1/c, E by c)
+    c = float(np.mean(np.trace(information(M, w0), axis1=1, axis2=2))) / p
+    M = M / (c if c > 0 else 1.0)
+    P = np.concatenate([M[s].reshape(m, p * p).T for s in range(S)], axis=1)
+    x0 = [w0]
+    lbx = [np.zeros(m)]
+    ubx = [np.ones(m)]
+    n_g = 1
+    if kind == "E":
+        F = information(M, w0)
+        rows, cols = np.tril_indices(p)
+        ts, Ls = [], []
+        for s in range(S):
+            lam = np.linalg.eigvalsh(F[s])[0]
+            t0 = 0.5 * lam if lam > 0 else lam - 1.0
+            L = np.linalg.cholesky(F[s] - t0 * np.eye(p))
+            ts.append(t0)
+            Ls.append(L[rows, cols])
+        x0 += [np.array(ts), np.concatenate(Ls)]
+        lbx += [np.full(S, -np.inf), np.full(S * len(rows), -np.inf)]
+        ubx += [np.full(S, np.inf), np.full(S * len(rows), np.inf)]
+        n_g += S * len(rows)
+    sol = solver(x0=np.concatenate(x0), p=P.reshape(-1, order="F"), lbx=np.concatenate(lbx),
+                 ubx=np.concatenate(ubx), lbg=np.zeros(n_g), ubg=np.zeros(n_g))
+    stats = solver.stats()
+    w = np.maximum(np.asarray(sol["x"]).reshape(-1)[:m], 0.0)
+    ok = bool(stats.get("success", False))
+    return w / w.sum(), int(stats.get("iter_count", 0)), ok, str(stats.get("return_status", ""))
+
+
+def approximate_design(M, criterion: str = "D", *, w0=None, method: str = "auto",
+                       tol: float = 1e-10, max_iter: int = 3000) -> ApproximateDesign:
+    """The approximate optimal design of candidates with information ``M``.
+
+    Parameters
+    ----------
+    M : (m, p, p) or (S, m, p, p) array
+        Elementary information matrices of the candidates (scaled parameters,
+        :func:`~optsample.design.point_information`, :func:`~optsample.design.sensor_information`),
+        per parameter sample for an ED design (criterion averaged over the samples).
+    criterion : {"D", "A", "E"}
+        Maximise ``log det F`` (D), minimise ``trace F^-1`` (A), maximise ``lambda_min F`` (E);
+        eq. (6.4) for D, as a log.
+    w0 : (m,) array, optional
+        Start weights (warm start, e.g. a previous result's ``weights``); default uniform.
+        Candidates with zero start weight stay at zero under the multiplicative algorithm.
+    method : {"auto", "multiplicative", "ipopt"}
+        See the module notes. ``"auto"``: the multiplicative algorithm, Ipopt when it does not
+        converge (D, A); Ipopt for E.
+    tol : float
+        Stopping tolerance: the relative equivalence gap (multiplicative), Ipopt's ``tol``.
+    max_iter : int
+        Iteration limit of the multiplicative algorithm (Ipopt: at most 500).
+
+    Returns
+    -------
+    ApproximateDesign
+
+    Raises
+    ------
+    ConfigError
+        On a bad shape, criterion or method, or the multiplicative algorithm for E.
+
+    Examples
+    --------
+    Quadratic regression on [-1, 1], ``f(x) = (1, x, x^2)``: the D-optimal design puts 1/3 on
+    each of -1, 0 and 1.
+
+    >>> import numpy as np
+    >>> from optsample.design import approximate_design
+    >>> x = np.linspace(-1, 1, 11)
+    >>> f = np.column_stack([np.ones_like(x), x, x**2])
+    >>> d = approximate_design(f[:, :, None] * f[:, None, :], "D")
+    >>> x[d.support()].tolist(), np.round(d.weights[d.support()], 6).tolist()
+    ([-1.0, 0.0, 1.0], [0.333333, 0.333333, 0.333333])
+    """
+    A = as_stack(M)
+    kind = check_criterion(criterion)
+    if method not in METHODS:
+        raise ConfigError(f"method must be one of {list(METHODS)}, got {method!r}")
+    if kind == "E" and method == "multiplicative":
+        raise ConfigError("method 'multiplicative' solves D and A designs only; use 'ipopt' for E")
+    if not (isinstance(max_iter, int) and max_iter >= 1):
+        raise ConfigError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+    if not (np.isfinite(tol) and tol > 0):
+        raise ConfigError(f"tol must be > 0, got {tol!r}")
+    S, m, p, _ = A.shape
+    w = np.full(m, 1.0 / m) if w0 is None else check_weights(w0, m, "w0")
+    F0 = information(A, w)
+    lam = np.linalg.eigvalsh(F0)
+    if np.any(lam[:, 0] <= 1e-12 * np.abs(lam[:, -1])) and kind != "E":
+        raise ConfigError(f"the start design's information is singular: the candidates (or the "
+                          f"start weights) do not identify all {p} parameters")
+    n_iter = 0
+    if method == "multiplicative":
+        w, n_iter, ok, msg = _multiplicative(A, w, kind, tol, max_iter)
+        used = "multiplicative"
+    elif method == "ipopt" or kind == "E":
+        w, n_iter, ok, msg = _ipopt(A, w, kind, tol, min(max_iter, 500))
+        used = "ipopt"
+    else:
+        w, n_iter, ok, msg = _multiplicative(A, w, kind, tol, min(max_iter, 1000))
+        used = "multiplicative"
+        if not ok:
+            w, n2, ok, msg = _ipopt(A, w, kind, tol, 500)
+            # monotone multiplicative steps remove Ipopt's barrier residue on the zero weights
+            w, n3, ok3, msg3 = _multiplicative(A, w, kind, tol, 200)
+            ok, msg = ok or ok3, msg if not ok3 else msg3
+            n_iter, used = n_iter + n2 + n3, "multiplicative+ipopt"
+    F = information(A, w)
+    return ApproximateDesign(weights=w, criterion=kind, value=design_value(F, kind),
+                             information=F, method=used, n_iter=int(n_iter), success=bool(ok),
+                             message=msg)
+

@@ -1,0 +1,104 @@
+"""The Kiefer-Wolfowitz equivalence check of an approximate design.
+
+For D-optimality (Kiefer & Wolfowitz 1960): ``w`` maximises ``log det F(w)`` over the simplex if
+and only if ``max_i trace(F(w)^-1 M_i) = p``, the number of parameters (for rank-one candidates
+``M_i = f_i f_i^T`` the sensitivity is the variance function ``f_i^T F^-1 f_i``); at the optimum the
+maximum is reached on the support. For an ED design (averaged over parameter samples) the
+sensitivity is the average of the samples' ones, and the bound is still ``p``. For A-optimality
+the condition is ``max_i trace(F^-1 M_i F^-1) = trace(F^-1)``.
+
+Since ``sum_i w_i d_i(w) = p`` for every ``w``, the maximum is never below the bound; its excess
+(the gap) measures how far ``w`` is from optimal: the D-efficiency of ``w`` is at least
+``p / max_i d_i(w)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from optsample.design.criteria import as_stack, check_criterion, check_weights, information
+from optsample.errors import ConfigError
+
+__all__ = ["Equivalence", "equivalence_check"]
+
+
+@dataclass(frozen=True, eq=False)
+class Equivalence:
+    """The equivalence check of a design.
+
+    Attributes
+    ----------
+    sensitivity : (m,) array
+        ``d_i = trace(F^-1 M_i)`` (D) or ``trace(F^-1 M_i F^-1)`` (A) per candidate (scaled
+        parameters), averaged over parameter samples.
+    bound : float
+        ``p`` (D) or ``trace(F^-1)`` (A): the maximum of the sensitivity at the optimum.
+    max_sensitivity : float
+    argmax : int
+        The candidate of the largest sensitivity (where a design would gain most weight).
+    gap : float
+        ``max_sensitivity - bound`` (``>= 0`` up to rounding; 0 at the optimum).
+    relative_gap : float
+        ``gap / bound``.
+    efficiency_bound : float
+        ``bound / max_sensitivity``: a lower bound on the D-efficiency (D only; NaN for A).
+    """
+
+    sensitivity: np.ndarray
+    bound: float
+    max_sensitivity: float
+    argmax: int
+    gap: float
+    relative_gap: float
+    efficiency_bound: float
+
+    def is_optimal(self, tol: float = 1e-6) -> bool:
+        """Whether the relative gap is at most ``tol``."""
+        return bool(self.relative_gap <= tol)
+
+
+def equivalence_check(M, weights, criterion: str = "D") -> Equivalence:
+    """The Kiefer-Wolfowitz check of ``weights`` on candidates ``M``.
+
+    Parameters
+    ----------
+    M : (m, p, p) or (S, m, p, p) array
+        Candidate information (scaled parameters), as for
+        :func:`~optsample.design.approximate_design`.
+    weights : (m,) array
+        The design (normalised to sum 1).
+    criterion : {"D", "A"}
+
+    Returns
+    -------
+    Equivalence
+
+    Raises
+    ------
+    ConfigError
+        On bad shapes, a singular design, or criterion E (its condition involves the
+        eigenvectors of the smallest eigenvalue and has no single-number form here).
+    """
+    A = as_stack(M)
+    kind = check_criterion(criterion)
+    if kind == "E":
+        raise ConfigError("equivalence_check supports criteria 'D' and 'A', got 'E'")
+    S, m, p, _ = A.shape
+    w = check_weights(weights, m)
+    F = information(A, w)
+    if np.any(np.linalg.eigvalsh(F)[:, 0] <= 0):
+        raise ConfigError("the design's information matrix is singular: no equivalence check")
+    Finv = np.linalg.inv(F)
+    if kind == "D":
+        d = np.einsum("sab,smba->m", Finv, A) / S
+        bound = float(p)
+    else:
+        d = np.einsum("sab,smba->m", Finv @ Finv, A) / S
+        bound = float(np.trace(Finv, axis1=1, axis2=2).mean())
+    i = int(np.argmax(d))
+    mx = float(d[i])
+    return Equivalence(sensitivity=d, bound=bound, max_sensitivity=mx, argmax=i, gap=mx - bound,
+                       relative_gap=(mx - bound) / bound,
+                       efficiency_bound=bound / mx if kind == "D" else float("nan"))
