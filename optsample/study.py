@@ -39,6 +39,7 @@ KINDS: dict[str, str] = {
     "problem1": "optsample.experiments.problem1",
     "problem2": "optsample.experiments.problem2",
     "greedy_vs_horizon": "optsample.experiments.greedy_vs_horizon",
+    "static_vs_moving": "optsample.experiments.static_vs_moving",
 }
 
 #: The study ``optsample run`` runs without an argument.

@@ -36,7 +36,7 @@ from optsample.design.criteria import (
     information,
 )
 from optsample.errors import ConfigError
-from optsample.estimation import logdet_expression
+from optsample.estimation import logdet_expression, logdet_spd
 
 __all__ = ["ApproximateDesign", "approximate_design", "METHODS"]
 
@@ -257,8 +257,7 @@ def approximate_design(M, criterion: str = "D", *, w0=None, method: str = "auto"
     S, m, p, _ = A.shape
     w = np.full(m, 1.0 / m) if w0 is None else check_weights(w0, m, "w0")
     F0 = information(A, w)
-    lam = np.linalg.eigvalsh(F0)
-    if np.any(lam[:, 0] <= 1e-12 * np.abs(lam[:, -1])) and kind != "E":
+    if kind != "E" and not all(logdet_spd(F)[1] for F in F0):
         raise ConfigError(f"the start design's information is singular: the candidates (or the "
                           f"start weights) do not identify all {p} parameters")
     n_iter = 0

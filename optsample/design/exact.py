@@ -34,7 +34,8 @@ class ExactDesign:
         The chosen candidates, sorted (repeats allowed unless the design was ``distinct``).
     criterion : {"D", "A", "E"}
     value : float
-        The criterion of ``sum_j M_{indices_j}`` (averaged over parameter samples; scaled).
+        The criterion of ``sum_j M_{indices_j}`` (plus ``ridge I`` when a ridge was given;
+        averaged over parameter samples; scaled).
     start_indices : (n,) int array
         Where the exchange started (the rounded approximate design, or the given start).
     start_value : float
@@ -82,7 +83,7 @@ def round_design(weights, n: int, *, distinct: bool = False) -> np.ndarray:
 
 
 def exchange(M, start, criterion: str = "D", *, allowed=None, distinct: bool = False,
-             max_iter: int = 1000) -> ExactDesign:
+             ridge: float = 0.0, max_iter: int = 1000) -> ExactDesign:
     """Fedorov exchange from the exact design ``start``.
 
     Parameters
@@ -96,6 +97,10 @@ def exchange(M, start, criterion: str = "D", *, allowed=None, distinct: bool = F
         Candidates a swap may bring in (default: all).
     distinct : bool
         Never hold a candidate twice.
+    ridge : float
+        ``delta >= 0`` added to the diagonal of the (scaled) information before the criterion is
+        taken: with fewer points than parameters, or a model that ``n`` points cannot identify,
+        every ``n``-point design is singular and only ``log det(F + delta I)`` ranks them.
     max_iter : int
         Swap limit.
 
@@ -115,7 +120,11 @@ def exchange(M, start, criterion: str = "D", *, allowed=None, distinct: bool = F
     ok = np.ones(m, bool) if allowed is None else np.asarray(allowed, dtype=bool).reshape(-1)
     if ok.size != m:
         raise ConfigError(f"allowed must have {m} entries, got {ok.size}")
+    if not (np.isfinite(ridge) and ridge >= 0):
+        raise ConfigError(f"ridge must be a finite number >= 0, got {ridge!r}")
     cand = np.flatnonzero(ok)
+    R = float(ridge) * np.eye(p)
+    A = A + (R / idx.size)[None, None]  # every design of idx.size points gets F + ridge I
     F = A[:, idx].sum(axis=1)  # (S, p, p)
     u = float(utility(F, kind))
     start_idx, start_val = np.sort(idx.copy()), design_value(F, kind)
@@ -147,7 +156,7 @@ def exchange(M, start, criterion: str = "D", *, allowed=None, distinct: bool = F
 
 
 def exact_design(M, n: int, criterion: str = "D", *, allowed=None, distinct: bool = False,
-                 start=None, w0=None, method: str = "auto") -> ExactDesign:
+                 start=None, w0=None, method: str = "auto", ridge: float = 0.0) -> ExactDesign:
     """An exact ``n``-point design: the approximate design rounded, then Fedorov exchange.
 
     Parameters
@@ -165,6 +174,8 @@ def exact_design(M, n: int, criterion: str = "D", *, allowed=None, distinct: boo
         Start of the exchange instead of the rounded approximate design.
     w0, method
         Warm start and solver of the approximate design (:func:`approximate_design`).
+    ridge : float
+        Added to the information's diagonal in the exchange (see :func:`exchange`).
 
     Returns
     -------
@@ -205,7 +216,7 @@ def exact_design(M, n: int, criterion: str = "D", *, allowed=None, distinct: boo
             method=approx_sub.method, n_iter=approx_sub.n_iter, success=approx_sub.success,
             message=approx_sub.message)
         start = round_design(w, n, distinct=distinct)
-    res = exchange(A, start, kind, allowed=ok, distinct=distinct)
+    res = exchange(A, start, kind, allowed=ok, distinct=distinct, ridge=ridge)
     return ExactDesign(indices=res.indices, criterion=kind, value=res.value,
                        start_indices=res.start_indices, start_value=res.start_value,
                        n_exchanges=res.n_exchanges, approximate=approx)
