@@ -54,6 +54,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("studies", help="list the bundled studies")
 
+    animate = sub.add_parser("animate", help="a GIF (or MP4, with ffmpeg) of a mission from its log")
+    animate.add_argument("results_dir", metavar="RESULTS_DIR", help="a folder written by optsample run")
+    animate.add_argument("--run", type=int, default=0, metavar="N",
+                         help="which mission log (log_*.npz, sorted by name, from 0; default 0)")
+    animate.add_argument("--out", default=None, metavar="FILE",
+                         help="output .gif or .mp4 (default RESULTS_DIR/animation_<log>.gif)")
+    animate.add_argument("--frames", type=int, default=40, help="frames (default 40)")
+    animate.add_argument("--fps", type=int, default=8, help="frames per second (default 8)")
+
     demo = sub.add_parser("demo", help="the small built-in fit demo")
     demo.add_argument("--seed", type=int, default=0)
 
@@ -101,6 +110,16 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         for name in study_mod.bundled_studies():
             print(name)
+        return 0
+    if args.command == "animate":
+        from optsample.plotting.animation import animate_results, mission_logs
+
+        if args.fps < 1:
+            raise ConfigError(f"--fps must be >= 1, got {args.fps}")
+        res = animate_results(args.results_dir, args.run, args.out, n_frames=args.frames, fps=args.fps)
+        names = [p.name for p in mission_logs(args.results_dir)]
+        print(f"wrote {res.path} ({res.n_frames} frames, {res.writer}) from {res.log} "
+              f"(run {args.run} of {len(names)})")
         return 0
     if args.command == "bench":
         from optsample.bench import cli_bench

@@ -84,3 +84,4 @@ targets:                         # issue 4's targets: relative for D and C0, abs
 output:
   figures: true                  # trajectories, estimates with CRLB bands, true vs estimated plume, log det
   logs: true                     # the first seed's mission logs as .npz
+  animation: false               # one GIF per start of the greedy mission (optsample animate draws any log later)

@@ -94,7 +94,7 @@ def defaults() -> dict:
         "baselines": {"static": True, "lawnmower": True, "seeds": 10},
         "targets": {"Dxx": 0.02, "Dyy": 0.02, "Dxy": 0.10, "C0": 0.02, "x0": 0.5, "y0": 0.5,
                     "t0": 2.0},
-        "output": {"figures": True, "logs": True},
+        "output": {"figures": True, "logs": True, "animation": False},
     }
 
 
@@ -452,7 +452,7 @@ def run(cfg: dict, ctx) -> dict:
     n_base = min(int(cfg["baselines"]["seeds"]), n_mc)
     seeds = [seed0 + i for i in range(n_mc)]
     strategies = ["greedy"] + [s for s in ("static", "lawnmower") if cfg["baselines"][s]]
-    keep = bool(cfg["output"]["figures"] or cfg["output"]["logs"])
+    keep = bool(cfg["output"]["figures"] or cfg["output"]["logs"] or cfg["output"]["animation"])
     tasks = []
     for start in cfg["starts"]:
         for strategy in strategies:
@@ -481,6 +481,8 @@ def run(cfg: dict, ctx) -> dict:
             files.append(name)
     if cfg["output"]["figures"]:
         files += _figures(cfg, records, logs, curves, out)
+    if cfg["output"]["animation"]:
+        files += _animations(cfg, logs, out)
 
     targets = cfg["targets"]
     table = {}
@@ -548,6 +550,24 @@ def _figures(cfg: dict, records: list[dict], logs: dict, curves: dict, out: Path
         fig.savefig(out / f"logdet_{key.replace(',', '_')}.png", dpi=110)
         close(fig)
         files.append(f"logdet_{key.replace(',', '_')}.png")
+    return files
+
+
+def _animations(cfg: dict, logs: dict, out: Path) -> list[str]:
+    """One GIF per start of the greedy mission (first seed): :mod:`optsample.plotting.animation`."""
+    from optsample.plotting.animation import _problem1_objects, animate_mission
+
+    model, field, truth, wind, extent = _problem1_objects(cfg)
+    files = []
+    for (strategy, key), log in sorted(logs.items()):
+        if strategy != "greedy":
+            continue
+        name = f"animation_{strategy}_{key.replace(',', '_')}.gif"
+        animate_mission(log.as_arrays(), model=model, truth_theta=truth, truth_field=field,
+                        wind=wind, extent=extent, out=out / name,
+                        noise_std=float(cfg["measurement"]["noise_std"]),
+                        title=f"{strategy}, start ({key})")
+        files.append(name)
     return files
 
 

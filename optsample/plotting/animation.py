@@ -1,0 +1,264 @@
+"""Animations of a mission from its saved log: the field (the truth and the current estimate side by
+side), the agents and their paths, and log det of the FIM and the parameter errors over time.
+
+The log is the ``.npz`` a study writes (:meth:`optsample.mission.MissionLog.as_arrays`); the truth
+and the model come from the study's resolved ``config.yaml`` beside it. Studies with an analytic
+plume (Problem 1's sections: ``plume.truth``, ``plume.model``, ``region``) are supported; the
+rooms of Problem 2 are not. A ``.gif`` is written with matplotlib's Pillow writer (no ffmpeg); an
+``.mp4`` needs ffmpeg on the path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from optsample.errors import ConfigError
+
+__all__ = ["Animation", "animate_mission", "animate_results", "mission_logs"]
+
+
+@dataclass(frozen=True)
+class Animation:
+    """What was written: the file, its frames, the writer and the log it shows."""
+
+    path: Path
+    n_frames: int
+    writer: str
+    log: str
+
+
+def _writer(out: Path, fps: int):
+    from matplotlib import animation
+
+    suffix = out.suffix.lower()
+    if suffix == ".gif":
+        return animation.PillowWriter(fps=fps), "pillow"
+    if suffix == ".mp4":
+        if not animation.writers.is_available("ffmpeg"):
+            raise ConfigError(f"--out {str(out)!r}: an .mp4 needs ffmpeg on the path (not found); "
+                              f"write a .gif instead")
+        return animation.FFMpegWriter(fps=fps), "ffmpeg"
+    raise ConfigError(f"--out must end in .gif or .mp4, got {str(out)!r}")
+
+
+def animate_mission(arrays, *, model, truth_theta, truth_field, wind, extent, out, noise_std: float = 1.0,
+                    n_frames: int = 40, fps: int = 8, dpi: int = 80, grid: int = 61,
+                    title: str = "") -> Animation:
+    """Write an animation of one mission.
+
+    Parameters
+    ----------
+    arrays : mapping of arrays
+        A mission log (:meth:`~optsample.mission.MissionLog.as_arrays`, or the loaded ``.npz``):
+        ``t`` (m+1,) s, ``sensor_xy`` (m+1, n, 2) m, ``theta_hat`` (m, p), ``logdet_fim`` (m,),
+        ``q`` (N, 3), ``sample_step`` (N,).
+    model : PlumeModel
+        The model the mission fitted (its field at the current estimate is drawn).
+    truth_theta : (p,) array
+        True parameters (for the errors and the log det at the truth).
+    truth_field : Field
+        The true field (``concentration(xy, t)``).
+    wind : (2,) array
+        The model's known wind (m/s).
+    extent : (x_min, x_max, y_min, y_max)
+        The region (m).
+    out : path
+        ``.gif`` (Pillow) or ``.mp4`` (ffmpeg).
+    noise_std : float
+        Measurement noise std of the mission (for the log det at the truth).
+    n_frames : int
+        Frames, spread evenly over the mission's steps (at most one per step).
+    fps, dpi, grid : int
+        Frames per second, resolution, field grid points per axis.
+    title : str
+
+    Returns
+    -------
+    Animation
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib import animation
+    from matplotlib.ticker import NullLocator
+
+    from optsample.estimation import parameter_scale
+
+    if not (isinstance(n_frames, int) and n_frames >= 1):
+        raise ConfigError(f"frames must be an integer >= 1, got {n_frames!r}")
+    out = Path(out)
+    writer, wname = _writer(out, int(fps))
+    t = np.asarray(arrays["t"], dtype=float)
+    sxy = np.asarray(arrays["sensor_xy"], dtype=float)
+    th = np.asarray(arrays["theta_hat"], dtype=float)
+    ld = np.asarray(arrays["logdet_fim"], dtype=float)
+    m = th.shape[0]
+    steps = np.unique(np.linspace(0, m - 1, min(n_frames, m)).round().astype(int))
+    truth = np.asarray(truth_theta, dtype=float)
+    names = [str(n) for n in arrays.get("param_names", model.param_names)]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.abs(th - truth[None]) / np.abs(truth)[None]
+    # log det of the scaled FIM at the truth of the samples up to each step (the design alone)
+    s = parameter_scale(model, truth)
+    J = model.jacobian(np.asarray(arrays["q"]), truth, wind) * s[None] / float(noise_std)
+    per = np.zeros((m, len(s), len(s)))
+    np.add.at(per, np.asarray(arrays["sample_step"]), J[:, :, None] * J[:, None, :])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sign, val = np.linalg.slogdet(np.cumsum(per, axis=0))
+    ld_truth = np.where(sign > 0, val, np.nan)
+
+    x0, x1, y0, y1 = extent
+    X, Y = np.meshgrid(np.linspace(x0, x1, grid), np.linspace(y0, y1, grid))
+    XY = np.column_stack([X.ravel(), Y.ravel()])
+
+    def fields(k):
+        tk = float(t[k])
+        c_true = np.asarray(truth_field.concentration(XY, tk), dtype=float).reshape(X.shape)
+        qk = np.column_stack([XY, np.full(len(XY), tk)])
+        try:
+            c_est = model.value(qk, th[k], wind).reshape(X.shape)
+        except ConfigError:  # an inadmissible estimate: nothing to draw
+            c_est = np.zeros_like(X)
+        return c_true, c_est
+
+    fig = plt.figure(figsize=(9, 6.5))
+    gs = fig.add_gridspec(2, 2, height_ratios=[1.3, 1.0])
+    ax_t, ax_e = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1])
+    ax_l, ax_r = fig.add_subplot(gs[1, 0]), fig.add_subplot(gs[1, 1])
+    c_true, c_est = fields(int(steps[0]))
+    ims, paths, dots = [], [], []
+    for ax, c, label in ((ax_t, c_true, "truth"), (ax_e, c_est, "estimate")):
+        ims.append(ax.imshow(c, origin="lower", extent=extent, cmap="viridis", aspect="equal"))
+        ax.set_title(label)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ps = [ax.plot([], [], lw=0.8, color="w")[0] for _ in range(sxy.shape[1])]
+        paths.append(ps)
+        dots.append(ax.plot([], [], "o", ms=4, color="r")[0])
+    ax_e.plot([truth[names.index("x0")]] if "x0" in names else [], [truth[names.index("y0")]]
+              if "y0" in names else [], "x", color="w", ms=8)
+    tt = t[:m] - t[0]
+    ax_l.plot(tt, np.where(np.isfinite(ld), ld, np.nan), lw=1.0, label="at the estimate (mission)")
+    ax_l.plot(tt, ld_truth, lw=1.0, ls="--", label="at the truth")
+    fin = np.concatenate([ld[np.isfinite(ld)], ld_truth[np.isfinite(ld_truth)]])
+    if fin.size:  # the curves start far below zero while the plume is unseen: show the end
+        ax_l.set_ylim(max(float(fin.min()), float(fin.max()) - 150.0) - 5.0, float(fin.max()) + 5.0)
+    ax_l.set_xlabel("time (s)")
+    ax_l.set_ylabel("log det FIM (scaled)")
+    ax_l.legend(fontsize=7, loc="lower right")
+    vl = ax_l.axvline(tt[steps[0]], color="0.4", lw=0.8)
+    for i, n in enumerate(names):
+        ax_r.semilogy(tt, np.maximum(rel[:, i], 1e-8), lw=0.9, label=n)
+    ax_r.yaxis.set_minor_locator(NullLocator())  # minor log ticks cost most of a frame's drawing
+    ax_r.set_xlabel("time (s)")
+    ax_r.set_ylabel("relative error")
+    ax_r.legend(fontsize=7, ncol=4, loc="lower left")
+    vr = ax_r.axvline(tt[steps[0]], color="0.4", lw=0.8)
+    head = fig.suptitle(title)
+    fig.tight_layout()
+
+    def update(i):
+        k = int(steps[i])
+        c_true, c_est = fields(k)
+        vmax = max(float(c_true.max()), 1e-12)
+        for im, c in zip(ims, (c_true, c_est)):
+            im.set_data(c)
+            im.set_clim(0.0, vmax)
+        for ps, dot in zip(paths, dots):
+            for a, line in enumerate(ps):
+                line.set_data(sxy[: k + 1, a, 0], sxy[: k + 1, a, 1])
+            dot.set_data(sxy[k, :, 0], sxy[k, :, 1])
+        vl.set_xdata([tt[k], tt[k]])
+        vr.set_xdata([tt[k], tt[k]])
+        head.set_text(f"{title}  t = {t[k]:.0f} s (step {k + 1}/{m})")
+        return ims
+
+    anim = animation.FuncAnimation(fig, update, frames=len(steps), blit=False)
+    try:
+        anim.save(str(out), writer=writer, dpi=dpi)
+    finally:
+        plt.close(fig)
+    return Animation(path=out, n_frames=int(len(steps)), writer=wname, log="")
+
+
+def mission_logs(results_dir) -> list[Path]:
+    """The mission logs (``log_*.npz``) of a results folder, sorted by name."""
+    d = Path(results_dir)
+    if not d.is_dir():
+        raise ConfigError(f"RESULTS_DIR {str(d)!r} is not a folder")
+    return sorted(d.glob("log_*.npz"))
+
+
+def _problem1_objects(cfg: dict):
+    """Model, truth field, truth parameters, wind and extent of a study with Problem 1's plume."""
+    from optsample.experiments import problem1
+
+    if "plume" not in cfg or "truth" not in cfg.get("plume", {}) or "region" not in cfg:
+        raise ConfigError(f"animate needs a study with an analytic plume (problem1, "
+                          f"greedy_vs_horizon, static_vs_moving), got kind {cfg.get('kind')!r}")
+    from optsample.models import plume_model
+    from optsample.world.analytic import ImpulsePlumeField
+
+    pl, r = cfg["plume"], cfg["region"]
+    try:
+        model = plume_model(pl["model"], normalisation=pl["normalisation"])
+        truth = np.array([float(pl["truth"][k]) for k in problem1.PARAMS])
+        wind = np.array(pl["wind"], dtype=float)
+        tr = pl["truth"]
+        # the truth as Problem 1 builds it (problem1.build), without the mission's machinery
+        field = ImpulsePlumeField(tr["Dxx"], tr["Dyy"], tr["Dxy"], tr["C0"], tr["x0"], tr["y0"],
+                                  tr["t0"], velocity=(0.0, 0.0) if pl["model"] == "diffusion-2d"
+                                  else (float(wind[0]), float(wind[1])),
+                                  normalisation=pl["normalisation"])
+        extent = (r["x_min"], r["x_max"], r["y_min"], r["y_max"])
+    except (KeyError, TypeError) as exc:
+        raise ConfigError(f"config.yaml: the plume or region section is incomplete ({exc})") from None
+    return model, field, truth, wind, extent
+
+
+def animate_results(results_dir, run: int = 0, out=None, *, n_frames: int = 40, fps: int = 8
+                    ) -> Animation:
+    """Animate the ``run``-th mission log (sorted by name) of a results folder.
+
+    Parameters
+    ----------
+    results_dir : path
+        A folder written by ``optsample run`` (``config.yaml`` and ``log_*.npz``).
+    run : int
+        Which log (0-based, in the order of :func:`mission_logs`).
+    out : path, optional
+        Default ``results_dir/animation_<log name>.gif``.
+    n_frames, fps : int
+
+    Raises
+    ------
+    ConfigError
+        No such folder, no logs, ``run`` out of range, a study without an analytic plume, or an
+        output that is neither .gif nor .mp4 (or .mp4 without ffmpeg).
+    """
+    from optsample.config import load_yaml
+
+    d = Path(results_dir)
+    logs = mission_logs(d)
+    if not logs:
+        raise ConfigError(f"RESULTS_DIR {str(d)!r} holds no mission logs (log_*.npz); run the study "
+                          f"with its logs on")
+    if not (isinstance(run, int) and 0 <= run < len(logs)):
+        raise ConfigError(f"--run must be in 0..{len(logs) - 1} ({len(logs)} logs), got {run!r}")
+    if not (d / "config.yaml").exists():
+        raise ConfigError(f"RESULTS_DIR {str(d)!r} has no config.yaml")
+    cfg = load_yaml(d / "config.yaml")
+    model, field, truth, wind, extent = _problem1_objects(cfg)
+    log = logs[run]
+    out = Path(out) if out else d / f"animation_{log.stem[4:]}.gif"
+    with np.load(log) as z:
+        arrays = {k: z[k] for k in z.files}
+    noise = float(cfg.get("measurement", {}).get("noise_std", 1.0))
+    res = animate_mission(arrays, model=model, truth_theta=truth, truth_field=field, wind=wind,
+                          extent=extent, out=out, noise_std=noise, n_frames=n_frames, fps=fps,
+                          title=log.stem[4:])
+    return Animation(path=res.path, n_frames=res.n_frames, writer=res.writer, log=log.name)
