@@ -1,6 +1,6 @@
 """What the robots believe: symbolic CasADi plume models with exact sensitivities."""
 
-from optsample.models.base import PlumeModel
+from optsample.models.base import PlumeModel, build_model
 from optsample.models.continuous import CONTINUOUS_FORMS, continuous_source
 from optsample.models.impulse import (
     NORMALISATIONS,
@@ -12,6 +12,7 @@ from optsample.models.registry import MODELS, plume_model
 
 __all__ = [
     "PlumeModel",
+    "build_model",
     "plume_model",
     "MODELS",
     "NORMALISATIONS",
