@@ -90,6 +90,23 @@ def fisher_information(model, q, theta, *, noise_std, wind=None, prior=None) -> 
     (p, p) array
         ``F = J^T W J + prior``, ``J = dC/dtheta`` ``(n, p)``, ``W = diag(1 / noise_std^2)``;
         symmetric positive semi-definite, in units of ``1 / (theta_i theta_j)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import optsample
+    >>> model = optsample.plume_model("advection-diffusion-2d")
+    >>> theta = np.array([0.07, 0.07, -0.01, 5e6, 80.0, 80.0, 30.0])
+    >>> q = np.array([[75.0, 80.0, 300.0], [85.0, 80.0, 600.0], [80.0, 90.0, 900.0]])
+    >>> F = optsample.fisher_information(model, q, theta, noise_std=0.1)
+    >>> F.shape, bool(np.allclose(F, F.T))
+    ((7, 7), True)
+
+    Three samples cannot identify seven parameters: the FIM has rank 3 and a singular log det.
+
+    >>> from optsample.estimation import parameter_scale, scale_fim
+    >>> int(np.linalg.matrix_rank(scale_fim(F, parameter_scale(model, theta))))
+    3
     """
     th = model.check_theta(theta)
     q = np.asarray(q, dtype=float)

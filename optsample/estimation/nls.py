@@ -758,6 +758,21 @@ def fit(model, q, y, theta0, *, wind=None, noise_std, method: str = "gauss-newto
     -----
     Inside a loop, make one :class:`Estimator` and call its ``fit``: this function builds the
     graphs every time it is called.
+
+    Examples
+    --------
+    Noise-free samples of the Table 7.1 plume, a start 10 % off: the fit recovers the truth.
+
+    >>> import numpy as np
+    >>> import optsample
+    >>> model = optsample.plume_model("advection-diffusion-2d")
+    >>> theta = np.array([0.07, 0.07, -0.01, 5e6, 80.0, 80.0, 30.0])
+    >>> x, y, t = np.meshgrid(np.linspace(65, 95, 5), np.linspace(65, 95, 5), [400.0, 900.0, 1400.0])
+    >>> q = np.column_stack([x.ravel(), y.ravel(), t.ravel()])
+    >>> est = optsample.fit(model, q, model.value(q, theta), theta * 1.1, noise_std=1.0,
+    ...                     method="levenberg-marquardt")
+    >>> bool(est.success), bool(np.allclose(est.theta, theta, rtol=1e-6))
+    (True, True)
     """
     est = Estimator(model, wind=wind, noise_std=noise_std, method=method, bounds=bounds,
                     prior=prior, max_iter=max_iter, tol=tol, scale=scale, **options)

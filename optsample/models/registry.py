@@ -43,6 +43,20 @@ def plume_model(name: str, **options) -> PlumeModel:
     ------
     ConfigError
         For an unknown name (the closest valid one is suggested) or option.
+
+    Examples
+    --------
+    >>> from optsample import plume_model
+    >>> model = plume_model("advection-diffusion-2d")
+    >>> model.param_names
+    ('Dxx', 'Dyy', 'Dxy', 'C0', 'x0', 'y0', 't0')
+    >>> c = model.value([[80.0, 80.0, 20.0], [80.0, 80.0, 130.0]], [0.07, 0.07, -0.01, 5e6, 80, 80, 30])
+    >>> float(c[0]), bool(c[1] > 0)  # nothing before the release at t0 = 30 s
+    (0.0, True)
+    >>> plume_model("advection-difusion-2d")
+    Traceback (most recent call last):
+    ...
+    optsample.errors.ConfigError: model must be one of [...], got ...; did you mean 'advection-diffusion-2d'?
     """
     if not isinstance(name, str) or name not in MODELS:
         raise ConfigError(f"model must be one of {list(MODELS)}, got {name!r}"

@@ -87,6 +87,24 @@ class GreedyDOptimal:
     v_sat : saturation speed of the virtual centre (6.6), m/s, > 0.
     Ts : sampling time in s: the next samples are taken at ``ctx.t + Ts``.
     ridge : added to the scaled FIM before the log det (see the module doc), > 0.
+
+    Examples
+    --------
+    Either side of the source, the ascent direction of log det points towards it (the plume is
+    symmetric about its centre, so the gradients are mirror images):
+
+    >>> import numpy as np
+    >>> from optsample.models import plume_model
+    >>> from optsample.robots import Formation
+    >>> from optsample.planning.greedy import GreedyDOptimal
+    >>> model = plume_model("advection-diffusion-2d")
+    >>> planner = GreedyDOptimal(model, Formation.square(6.0), noise_std=0.1, epsilon=1.0,
+    ...                          v_sat=1.0, Ts=1.0)
+    >>> theta = np.array([0.07, 0.07, -0.01, 5e6, 80.0, 80.0, 30.0])
+    >>> _, west = planner.objective([60.0, 80.0], 0.0, theta, np.zeros((7, 7)), t=300.0)
+    >>> _, east = planner.objective([100.0, 80.0], 0.0, theta, np.zeros((7, 7)), t=300.0)
+    >>> bool(west[0] > 0 > east[0]), bool(np.allclose(west, -east, rtol=1e-5))
+    (True, True)
     """
 
     model: object

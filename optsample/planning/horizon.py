@@ -405,6 +405,26 @@ class HorizonPlanner:
         sqpmethod's Hessian (module notes); "auto": eigen-reflect for N <= 10, else regularize.
     sqp_retry : bool
         Retry a failed sqpmethod solve once with the "regularize" Hessian (module notes).
+
+    Examples
+    --------
+    Five steps of 5 s from 20 m west of the source, before any sample: the plan respects the
+    speed limit and ends with far more information than the start's (the prior-free, regularised
+    FIM).
+
+    >>> import numpy as np
+    >>> from optsample.models import plume_model
+    >>> from optsample.robots import Formation
+    >>> from optsample.planning.horizon import HorizonPlanner
+    >>> model = plume_model("advection-diffusion-2d")
+    >>> planner = HorizonPlanner(model, Formation.square(6.0), horizon=5, Ts=5.0, noise_std=0.1,
+    ...                          v_max=1.0, omega_max=0.2)
+    >>> theta = np.array([0.07, 0.07, -0.01, 5e6, 80.0, 80.0, 30.0])
+    >>> sol = planner.solve([60.0, 80.0, 0.0], 300.0, theta, None)
+    >>> sol.success, sol.controls.shape
+    (True, (5, 2))
+    >>> bool(np.all(np.abs(sol.controls[:, 0]) <= 1.0 + 1e-6)), bool(sol.logdet > sol.logdet_past)
+    (True, True)
     """
 
     def __init__(self, model, formation: Formation, *, horizon: int = 10, Ts: float, noise_std: float,
