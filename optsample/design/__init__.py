@@ -10,7 +10,7 @@
   rounding, Fedorov exchange, optionally restricted to :func:`reachable` points) ->
   :class:`ExactDesign`.
 
-See ``docs/design.md`` for the formulation.
+See ``docs/static_designs.md`` for the formulation.
 """
 
 from optsample.design.approximate import METHODS, ApproximateDesign, approximate_design
