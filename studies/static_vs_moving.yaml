@@ -5,7 +5,7 @@
 kind: static_vs_moving
 name: static_vs_moving
 seed: 0                          # run k uses seed + k; Problem 1's noise stream per (seed, start)
-seeds: 5                         # noise seeds (x 3 starts for the moving runs): keeps the study to a few minutes
+seeds: 2                         # noise seeds (x 3 starts for the moving runs): keeps the study to about 5 minutes
 
 plume:
   model: advection-diffusion-2d  # the thesis's model (3.7); the truth has the same form (inverse crime, Sec. 7.1)
@@ -79,7 +79,7 @@ horizon:                         # optsample.planning.horizon.HorizonPlanner, af
   omega_accel_max: null
   discretisation: exact          # exact constant-input unicycle step (5.1)
 
-horizons: [10]                   # one receding horizon: greedy_vs_horizon found N = 5..20 within 0.7 in log det
+horizons: [5]                    # one receding horizon: greedy_vs_horizon found N = 5..20 within 0.7 in log det
 
 static:                          # optsample.design.exact_design on fixed sensors (one per agent)
   grid: 21                       # candidate positions per axis: 7 m apart inside the margin

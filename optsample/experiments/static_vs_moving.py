@@ -58,8 +58,8 @@ def defaults() -> dict:
     out = {"kind": "static_vs_moving", "name": "static_vs_moving"}
     out.update({k: copy.deepcopy(g[k]) for k in SHARED})
     out.update({
-        "seeds": 5,
-        "horizons": [10],
+        "seeds": 2,
+        "horizons": [5],
         "static": {"grid": 21, "margin": 10.0, "ed_samples": 16, "criterion": "D",
                    "networks": list(STATIC)},
         "logs": True,
