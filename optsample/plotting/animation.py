@@ -79,9 +79,6 @@ def animate_mission(arrays, *, model, truth_theta, truth_field, wind, extent, ou
     -------
     Animation
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
     from matplotlib import animation
     from matplotlib.ticker import NullLocator
