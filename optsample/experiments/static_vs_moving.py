@@ -23,10 +23,17 @@ and the final estimate's relative error per parameter. Four fixed sensors cannot
 parameters of (3.7) whatever their places: a sensor's time series depends on the parameters only
 through the amount, ``t0`` and one quadratic form ``r^T D^-1 r`` of its offset ``r`` from the
 source, so ``n`` sensors see ``2 + n`` quantities, and their FIM has rank at most 6 for ``n = 4``
-(log det ``-inf``); the exchange then ranks networks by ``log det(F + ridge I)``. The static networks' samples
-are fitted once at the end, from the better (lower cost) of the a-priori values and a global start
-over ``(x0, y0, t0)`` (Problem 1's fit settings and estimator). Their noise stream depends on the
-seed only; the moving runs use Problem 1's stream per (seed, start).
+(log det ``-inf``); the exchange then ranks networks by ``log det(F + ridge I)``. The static
+networks' samples are fitted once at the end, from the better (lower cost) of the a-priori values
+and a global start over ``(x0, y0, t0)`` (Problem 1's fit settings and estimator). Their noise
+stream depends on the seed only; the moving runs use Problem 1's stream per (seed, start).
+
+Measured (``optsample run static_vs_moving --workers 1``: 2 seeds x 3 starts, 200 samples per
+agent, 392 s on the loaded 2-core machine): log det F at the truth, medians, greedy 115.8, horizon-5
+120.3; the static networks have rank 5 (a-priori, ED) and 6 (truth), ``log det(F + 1e-6 I)`` -96.7,
+16.6 and 114.3. Median relative errors: t0 2.9e-2 (greedy), 6.7e-3 (horizon), 2.6 (a-priori
+network: it never sees the plume), 5.9e-3 (ED), 2.9e-4 (truth); Dxy 2.5e-3, 7.5e-4, 6.9, 0.15,
+0.72 (the truth's network cannot identify it). The README has the table.
 """
 
 from __future__ import annotations
