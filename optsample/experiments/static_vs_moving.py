@@ -18,15 +18,16 @@ rounded and improved by Fedorov exchange, one sensor per position), placed with
   (it knows the answer; it is reported as a bound, never as a strategy).
 
 Per run: log det of the scaled FIM at the truth of all samples (the truth's parameter scale, as in
-greedy_vs_horizon), also with the planners' ridge ``greedy.ridge`` added, the FIM's numerical rank,
-and the final estimate's relative error per parameter. Four fixed sensors cannot identify the seven
-parameters of (3.7) whatever their places: a sensor's time series depends on the parameters only
-through the amount, ``t0`` and one quadratic form ``r^T D^-1 r`` of its offset ``r`` from the
-source, so ``n`` sensors see ``2 + n`` quantities, and their FIM has rank at most 6 for ``n = 4``
-(log det ``-inf``); the exchange then ranks networks by ``log det(F + ridge I)``. The static
-networks' samples are fitted once at the end, from the better (lower cost) of the a-priori values
-and a global start over ``(x0, y0, t0)`` (Problem 1's fit settings and estimator). Their noise
-stream depends on the seed only; the moving runs use Problem 1's stream per (seed, start).
+greedy_vs_horizon), also with the planners' ridge (Problem 1's ``greedy`` regularisation) added,
+the FIM's numerical rank, and the final estimate's relative error per parameter. Four fixed sensors
+cannot identify the seven parameters of (3.7) whatever their places: a sensor's time series depends
+on the parameters only through the amount, ``t0`` and one quadratic form ``r^T D^-1 r`` of its
+offset ``r`` from the source, so ``n`` sensors see ``2 + n`` quantities, and their FIM has rank at
+most 6 for ``n = 4`` (log det ``-inf``); the exchange then ranks networks by ``log det(F + ridge
+I)``. The static networks' samples are fitted once at the end, from the better (lower cost) of the
+a-priori values and a global start over ``(x0, y0, t0)`` (Problem 1's fit settings and estimator).
+Their noise stream depends on the seed only; the moving runs use Problem 1's stream per (seed,
+start).
 
 Measured (``optsample run static_vs_moving --workers 1``: 2 seeds x 3 starts, 200 samples per
 agent, 392 s on the loaded 2-core machine): log det F at the truth, medians, greedy 115.8, horizon-5
@@ -123,6 +124,13 @@ def strategies(cfg: dict) -> list[str]:
 
 
 # ------------------------------------------------------------------------------- static designs
+def _ridge(cfg: dict) -> float:
+    """The planners' regularisation of the scaled FIM (Problem 1's ``greedy`` section; its key is
+    ``ridge`` in older schemas and ``regularisation`` in newer ones)."""
+    g = cfg["greedy"]
+    return float(g["regularisation"] if "regularisation" in g else g["ridge"])
+
+
 def _times(cfg: dict) -> np.ndarray:
     ms = cfg["mission"]
     return float(ms["t_start"]) + float(ms["Ts"]) * np.arange(int(ms["steps"]))
@@ -180,7 +188,7 @@ def design_networks(cfg: dict, model) -> dict:
         # series gives the amount, t0 and one quadratic form r^T D^-1 r, so 2 + n quantities for
         # 7 parameters), nor may a short mission's candidates: every candidate carries the
         # planners' ridge, so that the designs maximise log det(F + ridge I)
-        M = M + float(cfg["greedy"]["ridge"]) * np.eye(model.n_params)
+        M = M + _ridge(cfg) * np.eye(model.n_params)
         approx = approximate_design(M, st["criterion"])
         gap = (equivalence_check(M, approx.weights, st["criterion"]).relative_gap
                if st["criterion"] != "E" else None)
@@ -195,7 +203,7 @@ def design_networks(cfg: dict, model) -> dict:
 
 def _at_truth(cfg: dict, model, q, noise: float, wind) -> dict:
     """log det of the scaled FIM (6.2) at the truth of samples ``q``, with and without the ridge
-    ``greedy.ridge`` (the planners' regularisation), and its numerical rank."""
+    of the ``greedy`` section (the planners' regularisation), and its numerical rank."""
     from optsample.estimation import fisher_information, logdet_spd, parameter_scale, scale_fim
 
     truth = _theta(cfg, "truth")
@@ -203,7 +211,7 @@ def _at_truth(cfg: dict, model, q, noise: float, wind) -> dict:
                   parameter_scale(model, truth))
     d = 1.0 / np.sqrt(np.maximum(np.diag(F), np.finfo(float).tiny))
     lam = np.linalg.eigvalsh(d[:, None] * F * d[None, :])
-    ridge = float(cfg["greedy"]["ridge"])
+    ridge = _ridge(cfg)
     return {"final_logdet_fim_at_truth": float(logdet_spd(F)[0]),
             "final_logdet_fim_ridge_at_truth": float(logdet_spd(F + ridge * np.eye(len(F)))[0]),
             "fim_rank_at_truth": int(np.sum(lam > 1e-12 * lam.max()))}
