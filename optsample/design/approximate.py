@@ -29,6 +29,7 @@ import casadi as ca
 import numpy as np
 
 from optsample.design.criteria import (
+    _batch,
     as_stack,
     check_criterion,
     check_weights,
@@ -257,7 +258,8 @@ def approximate_design(M, criterion: str = "D", *, w0=None, method: str = "auto"
     S, m, p, _ = A.shape
     w = np.full(m, 1.0 / m) if w0 is None else check_weights(w0, m, "w0")
     F0 = information(A, w)
-    if kind != "E" and not all(logdet_spd(F)[1] for F in F0):
+    # singular: a unit-diagonal eigenvalue below 1e-14 (criteria._batch), or no Cholesky factor
+    if kind != "E" and not (np.all(np.isfinite(_batch(F0, "D"))) and all(logdet_spd(F)[1] for F in F0)):
         raise ConfigError(f"the start design's information is singular: the candidates (or the "
                           f"start weights) do not identify all {p} parameters")
     n_iter = 0
