@@ -40,39 +40,55 @@ network: it never sees the plume), 5.9e-3 (ED), 2.9e-4 (truth); Dxy 2.5e-3, 7.5e
 from __future__ import annotations
 
 import copy
-import math
 import time
 from pathlib import Path
 
 import numpy as np
 
+from optsample.config import Field, defaults_of, validate_config
 from optsample.errors import ConfigError
 from optsample.experiments import greedy_vs_horizon as gvh
 from optsample.experiments import problem1
 
-__all__ = ["defaults", "validate", "quick", "run", "summary", "design_networks", "strategies",
-           "PARAMS"]
+__all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "design_networks",
+           "strategies", "PARAMS"]
 
 PARAMS = problem1.PARAMS
 #: Sections of greedy_vs_horizon's schema used unchanged (its moving strategies and their runs).
-SHARED = gvh.SHARED + ("seeds", "horizon", "horizons")
+SHARED = gvh.SHARED + ("horizon",)
 #: The static networks, by what they are placed with.
 STATIC = ("static-prior", "static-ed", "static-truth")
 
 
+#: This study's schema: greedy_vs_horizon's sections in :data:`SHARED` (the same fields, defaults
+#: and reasons) with fewer seeds and one horizon, plus the static design's keys.
+#: studies/static_vs_moving.yaml sets what differs (greedy_vs_horizon's mission and fit period).
+SCHEMA = {
+    **{k: gvh.SCHEMA[k] for k in SHARED},
+    "seeds": Field(2, ge=1, doc="noise seeds (x the starts for the moving runs); run k uses seed + k: "
+                                "keeps the study to a few minutes"),
+    "horizons": Field([5], unique=True, items=Field(1, ge=1),
+                      doc="one receding horizon: greedy_vs_horizon found N = 5..20 within 0.7 in "
+                          "log det"),
+    "static": {  # optsample.design.exact_design on fixed sensors, one per agent of the formation
+        "grid": Field(21, ge=2, doc="candidate positions per axis (7 m apart inside the margin)"),
+        "margin": Field(10.0, ge=0.0, unit="m", doc="candidates stay inside the region, as the "
+                                                     "sweep's lanes"),
+        "ed_samples": Field(16, ge=1, doc="parameter samples of the ED network: source uniform in "
+                                          "the region, t0 in the fit's range"),
+        "criterion": Field("D", choices=("D", "A", "E"),
+                           doc="log det of the FIM (6.4), the moving planners' criterion"),
+        "networks": Field(list(STATIC), min_length=1, unique=True,
+                          items=Field("static-prior", choices=STATIC),
+                          doc="static-truth is a bound: it is placed with the truth"),
+    },
+    "logs": Field(True, doc="the first seed's moving mission logs (.npz), for optsample animate"),
+}
+
+
 def defaults() -> dict:
-    """greedy_vs_horizon's schema (the sections in :data:`SHARED`) plus the static design's keys."""
-    g = gvh.defaults()
-    out = {"kind": "static_vs_moving", "name": "static_vs_moving"}
-    out.update({k: copy.deepcopy(g[k]) for k in SHARED})
-    out.update({
-        "seeds": 2,
-        "horizons": [5],
-        "static": {"grid": 21, "margin": 10.0, "ed_samples": 16, "criterion": "D",
-                   "networks": list(STATIC)},
-        "logs": True,
-    })
-    return out
+    """Every key of a static_vs_moving study with its default (:data:`SCHEMA`'s)."""
+    return defaults_of(SCHEMA)
 
 
 def _gvh_cfg(cfg: dict) -> dict:
@@ -84,26 +100,30 @@ def _gvh_cfg(cfg: dict) -> dict:
     return g
 
 
-def validate(cfg: dict) -> None:
-    """greedy_vs_horizon's checks of the shared sections, then the static design's."""
-    gvh.validate(_gvh_cfg(cfg))
-    st = cfg["static"]
-    for key, low in (("grid", 2), ("ed_samples", 1)):
-        v = st[key]
-        if isinstance(v, bool) or not isinstance(v, int) or v < low:
-            raise ConfigError(f"static.{key} must be an integer >= {low}, got {v!r}")
-    m = st["margin"]
+def _check_shared(cfg: dict) -> None:
+    """greedy_vs_horizon's cross-field rules on the shared sections."""
+    g = _gvh_cfg(cfg)
+    for check in gvh.CHECKS:
+        check(g)
+
+
+def _check_margin(cfg: dict) -> None:
+    """The candidates' margin leaves room inside the region."""
+    m = cfg["static"]["margin"]
     r = cfg["region"]
     half = min(r["x_max"] - r["x_min"], r["y_max"] - r["y_min"]) / 2.0
-    if isinstance(m, bool) or not (isinstance(m, int | float) and math.isfinite(m) and 0 <= m < half):
+    if not m < half:
         raise ConfigError(f"static.margin must be a number in [0, {half:g}) m, got {m!r}")
-    if st["criterion"] not in ("D", "A", "E"):
-        raise ConfigError(f"static.criterion must be 'D', 'A' or 'E', got {st['criterion']!r}")
-    nets = st["networks"]
-    if not isinstance(nets, list) or not nets or any(n not in STATIC for n in nets):
-        raise ConfigError(f"static.networks must be a non-empty list of {list(STATIC)}, got {nets!r}")
-    if not isinstance(cfg["logs"], bool):
-        raise ConfigError(f"logs must be true or false, got {cfg['logs']!r}")
+
+
+#: Cross-field rules, run after the schema's own checks.
+CHECKS = (_check_shared, _check_margin)
+
+
+def validate(cfg: dict) -> None:
+    """The schema's checks, then :data:`CHECKS`; ConfigError names the field, the value and what
+    was expected."""
+    validate_config(SCHEMA, cfg, CHECKS)
 
 
 def quick(cfg: dict) -> dict:
@@ -233,11 +253,13 @@ def _static_run(task: dict) -> dict:
     prior = _theta(cfg, "prior")
     truth = _theta(cfg, "truth")
     fits = [est.fit(q, y, prior)]
-    try:
-        start = global_start(model, q, y, theta_ref=prior, wind=b["wind"], noise_std=b["noise_std"],
-                             **dict(policy.global_start))
-    except ConfigError:
-        start = None  # no sample sees the plume: no global start
+    start = None
+    if policy.global_start is not None:
+        try:
+            start = global_start(model, q, y, theta_ref=prior, wind=b["wind"],
+                                 noise_std=b["noise_std"], **dict(policy.global_start))
+        except ConfigError:
+            start = None  # no sample sees the plume: no global start
     if start is not None:
         fits.append(est.fit(q, y, start))
     ok = [f for f in fits if np.all(np.isfinite(f.theta)) and np.isfinite(f.cost)]
