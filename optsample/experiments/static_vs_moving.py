@@ -12,7 +12,7 @@ rounded and improved by Fedorov exchange, one sensor per position), placed with
 * ``static-prior``: the information at the a-priori values (the only local design a user has);
 * ``static-ed``: the ED criterion (mean log det) over ``static.ed_samples`` parameter samples,
   the source uniform over the region (inside ``static.margin``) and released uniformly in
-  ``fit.global.t0_min .. t0_max``, the other parameters at their a-priori values: a network
+  ``fit.global_start.t0_min .. t0_max``, the other parameters at their a-priori values: a network
   that does not trust the a-priori source position;
 * ``static-truth``: the information at the true parameters: a bound no static network can beat
   (it knows the answer; it is reported as a bound, never as a strategy).
@@ -199,7 +199,7 @@ def design_networks(cfg: dict, model) -> dict:
             rng = np.random.default_rng([int(cfg["seed"]), 15])
             S = int(st["ed_samples"])
             thetas = np.tile(prior, (S, 1))
-            g = cfg["fit"]["global"]
+            g = cfg["fit"]["global_start"]
             thetas[:, PARAMS.index("x0")] = rng.uniform(*xr, S)
             thetas[:, PARAMS.index("y0")] = rng.uniform(*yr, S)
             thetas[:, PARAMS.index("t0")] = rng.uniform(g["t0_min"], g["t0_max"], S)
