@@ -30,7 +30,7 @@ Their noise stream depends on the seed only; the moving runs use Problem 1's str
 start).
 
 Measured (``optsample run static_vs_moving --workers 1``: 2 seeds x 3 starts, 200 samples per
-agent, 392 s on the loaded 2-core machine): log det F at the truth, medians, greedy 115.8, horizon-5
+agent, 253-392 s on the loaded 2-core machine): log det F at the truth, medians, greedy 115.8, horizon-5
 120.3; the static networks have rank 5 (a-priori, ED) and 6 (truth), ``log det(F + 1e-6 I)`` -96.7,
 16.6 and 114.3. Median relative errors: t0 2.9e-2 (greedy), 6.7e-3 (horizon), 2.6 (a-priori
 network: it never sees the plume), 5.9e-3 (ED), 2.9e-4 (truth); Dxy 2.5e-3, 7.5e-4, 6.9, 0.15,
