@@ -523,6 +523,14 @@ def _stats(records: list[dict], targets: dict) -> dict:
     }
 
 
+def _with_failed(stats: dict, failed: list[dict], strategy: str, key: str, seeds) -> dict:
+    """``stats`` (over the runs that finished) with ``n_failed``, the group's runs that raised,
+    when there are any (they enter no statistic)."""
+    n = sum(1 for f in failed if f["key"]["strategy"] == strategy
+            and _start_key(f["key"]["start"]) == key and f["key"]["seed"] in seeds)
+    return {**stats, "n_failed": n} if n else stats
+
+
 def run(cfg: dict, ctx) -> dict:
     """Run the study; figures (PNG) and logs (.npz) go to ``ctx.out``."""
     from optsample.study import map_runs
@@ -540,8 +548,10 @@ def run(cfg: dict, ctx) -> dict:
                 tasks.append({"cfg": cfg, "strategy": strategy, "start": list(start),
                               "seed": seed, "keep_log": keep and i == 0})
     t0 = time.perf_counter()
-    records = map_runs(run_one, tasks, workers=ctx.workers, progress=ctx.progress,
+    # ok runs only, in task order; the runs that raised are in records.failed (run_study lists them)
+    records = map_runs(run_one, tasks, ctx=ctx, key=("strategy", "start", "seed"),
                        desc="problem1 missions")
+    failed = getattr(records, "failed", [])
     wall = time.perf_counter() - t0
     logs = {}
     curves = {}
@@ -571,16 +581,18 @@ def run(cfg: dict, ctx) -> dict:
     for start in cfg["starts"]:
         key = _start_key(start)
         greedy = [r for r in records if r["strategy"] == "greedy" and _start_key(r["start"]) == key]
-        first = next(r for r in greedy if r["seed"] == seed0)
-        table[key] = {"estimate": first["estimate"], "error": first["error"],
-                      "within_target": first["within_target"], "crlb_std": first["crlb_std"],
-                      "thesis": THESIS_TABLE72.get(key)}
-        mc[key] = _stats(greedy, targets)
+        first = next((r for r in greedy if r["seed"] == seed0), None)
+        table[key] = None if first is None else {  # None: that run failed
+            "estimate": first["estimate"], "error": first["error"],
+            "within_target": first["within_target"], "crlb_std": first["crlb_std"],
+            "thesis": THESIS_TABLE72.get(key)}
+        mc[key] = _with_failed(_stats(greedy, targets), failed, "greedy", key, seeds)
         base[key] = {}
         for strategy in strategies:
             rs = [r for r in records if r["strategy"] == strategy
                   and _start_key(r["start"]) == key and r["seed"] in seeds[:n_base]]
-            base[key][strategy] = _stats(rs, targets)
+            base[key][strategy] = _with_failed(_stats(rs, targets), failed, strategy, key,
+                                               seeds[:n_base])
     return {
         "runs": records,
         "table72": table,
@@ -657,7 +669,7 @@ def summary(results: dict) -> str:
     lines = []
     truth = results["truth"]
     table = results["table72"]
-    keys = list(table)
+    keys = [k for k in table if table[k] is not None]  # None: the first seed's run failed
     head = f"{'param':<6}{'truth':>12}" + "".join(f"{'(' + k + ')':>14}" for k in keys)
     lines.append("Table 7.2, greedy D-optimal, first seed")
     lines.append(head)
@@ -668,8 +680,11 @@ def summary(results: dict) -> str:
     lines.append("within target: " + ", ".join(
         f"({k}) {sum(table[k]['within_target'].values())}/{len(PARAMS)}" for k in keys))
     lines.append("")
-    for k in keys:
+    for k in results["monte_carlo"]:
         mc = results["monte_carlo"][k]
+        if not mc.get("n_runs"):  # every greedy run of this start failed (or none ran)
+            lines.append(f"Monte-Carlo start ({k}): no finished run ({mc.get('n_failed', 0)} failed)")
+            continue
         lines.append(f"Monte-Carlo start ({k}): {mc['n_runs']} seeds, success "
                      f"{100 * mc['success_rate']:.0f}%, converged {100 * mc['converged_rate']:.0f}%")
         lines.append(f"  {'param':<6}{'RMSE':>12}{'RMSE conv.':>12}{'CRLB std':>12}" + "".join(
@@ -679,10 +694,10 @@ def summary(results: dict) -> str:
                    f"{_fmt(mc['crlb_std_rms'][p]):>12}")
             for s, st in results["baselines"][k].items():
                 if s != "greedy":
-                    row += f"{_fmt(st['rmse'][p]) if st else '-':>16}"
+                    row += f"{_fmt(st['rmse'][p]) if st.get('n_runs') else '-':>16}"
             lines.append(row)
         rates = ", ".join(f"{s} {100 * st['success_rate']:.0f}%"
-                          for s, st in results["baselines"][k].items() if st)
+                          for s, st in results["baselines"][k].items() if st.get("n_runs"))
         lines.append(f"  success rate on the baseline seeds: {rates}")
     return "\n".join(lines)
 

@@ -325,9 +325,12 @@ def run(cfg: dict, ctx) -> dict:
                               "seed": seed0 + k,
                               "out": str(ctx.out) if (cfg["logs"] and k == 0) else None})
         for name in cfg["static"]["networks"]:
-            tasks.append({"cfg": cfg, "strategy": name, "seed": seed0 + k,
+            tasks.append({"cfg": cfg, "strategy": name, "start_index": None, "seed": seed0 + k,
                           "positions": nets[name]["positions"].tolist()})
-    runs = map_runs(_run, tasks, workers=ctx.workers, progress=ctx.progress, desc="static_vs_moving")
+    # ok runs only, in task order; the runs that raised are in runs.failed (run_study lists them)
+    runs = map_runs(_run, tasks, ctx=ctx, key=("strategy", "start_index", "seed"),
+                    desc="static_vs_moving")
+    failed = getattr(runs, "failed", [])
     by = {}
     for s in strategies(cfg):
         sel = [r for r in runs if r["strategy"] == s]
@@ -343,6 +346,9 @@ def run(cfg: dict, ctx) -> dict:
             "converged_rate": float(np.mean([r["converged"] for r in sel])) if sel else None,
             "n_samples": int(sel[0]["n_samples"]) if sel else None,
         }
+        n_failed = sum(1 for f in failed if f["key"]["strategy"] == s)
+        if n_failed:  # runs that raised enter no statistic
+            by[s]["n_failed"] = n_failed
     return {"strategies": strategies(cfg), "networks": nets, "by_strategy": by, "runs": runs,
             "design_time_s": design_time, "n_sensors": problem1._formation(cfg).n_agents}
 
