@@ -730,7 +730,8 @@ class Estimator:
 
 def fit(model, q, y, theta0, *, wind=None, noise_std, method: str = "gauss-newton", bounds=None,
         prior: Prior | None = None, max_iter: int = 100, tol: float = 1e-10, scale=None,
-        **options) -> Estimate:
+        loss: str = "linear", f_scale: float = 1.0, censored=None, saturated=None,
+        censored_mode: str = "bound", **options) -> Estimate:
     """Fit ``model`` to samples ``(q, y)``, eq. (6.1). One-off form of :class:`Estimator`.
 
     Parameters
@@ -749,6 +750,16 @@ def fit(model, q, y, theta0, *, wind=None, noise_std, method: str = "gauss-newto
     method : {"gauss-newton", "levenberg-marquardt", "ipopt"}
     bounds, prior, max_iter, tol, scale, **options
         See :class:`Estimator`.
+    loss : {"linear", "huber", "soft_l1", "cauchy"}
+        Robust loss on the noise-normalised residuals, as ``scipy.optimize.least_squares`` names
+        them; anything but ``"linear"``, or ``censored`` / ``saturated`` given, fits with
+        :class:`optsample.estimation.robust.RobustEstimator` (iteratively reweighted
+        Levenberg–Marquardt; ``method`` is then ignored, ``"ipopt"`` refused).
+    f_scale : float
+        The loss's soft threshold, in noise standard deviations.
+    censored, saturated : (n,) bool arrays, optional
+        Readings below a detection limit / at a saturation; ``censored_mode`` ``"drop"`` or
+        ``"bound"`` (one-sided residuals), see :mod:`optsample.estimation.robust`.
 
     Returns
     -------
@@ -759,6 +770,15 @@ def fit(model, q, y, theta0, *, wind=None, noise_std, method: str = "gauss-newto
     Inside a loop, make one :class:`Estimator` and call its ``fit``: this function builds the
     graphs every time it is called.
     """
+    if loss != "linear" or censored is not None or saturated is not None:
+        from optsample.estimation.robust import robust_fit
+
+        if method == "ipopt":
+            raise ConfigError(f"method 'ipopt' has no robust loss or censoring; got loss={loss!r}")
+        return robust_fit(model, q, y, theta0, wind=wind, noise_std=noise_std, loss=loss,
+                          f_scale=f_scale, censored=censored, saturated=saturated,
+                          censored_mode=censored_mode, bounds=bounds, prior=prior, scale=scale,
+                          **{k: v for k, v in options.items() if k == "plume_threshold"})
     est = Estimator(model, wind=wind, noise_std=noise_std, method=method, bounds=bounds,
                     prior=prior, max_iter=max_iter, tol=tol, scale=scale, **options)
     return est.fit(q, y, theta0)

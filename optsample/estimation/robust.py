@@ -1,0 +1,360 @@
+"""Robust nonlinear least squares: the fit (6.1) with a robust loss, and censored readings.
+
+The cost, in the noise-normalised residuals ``f_i = (y_i - C(Q_i, theta)) / sigma_i``, is
+
+    cost = 0.5 f_scale^2 sum_i rho((f_i / f_scale)^2)  [+ 0.5 (theta - m)^T P (theta - m)]
+
+with the losses named as in ``scipy.optimize.least_squares`` (``f_scale`` in noise standard
+deviations, ``u = (f / f_scale)^2``):
+
+=========== ================================ ==========================
+loss        rho(u)                           rho'(u)
+=========== ================================ ==========================
+linear      u                                1
+huber       u if u <= 1 else 2 sqrt(u) - 1   1 if u <= 1 else u^-1/2
+soft_l1     2 (sqrt(1 + u) - 1)              (1 + u)^-1/2
+cauchy      log(1 + u)                       1 / (1 + u)
+=========== ================================ ==========================
+
+(scipy's bounded ``"arctan"`` loss is not offered: from a start 5 % off the Table 7.1 plume the
+reweighted iteration stopped at a cost four times scipy's, in a flat region where the weights of
+almost every sample vanish.)
+
+Algorithm: iteratively reweighted Gauss–Newton with Levenberg–Marquardt damping, in scaled
+parameters ``z = theta / s``, on the exact (AD) Jacobian ``J`` of the residuals. At each iterate
+the weights ``w_i = rho'(u_i)`` give the exact gradient ``g = J^T W f`` of the cost and the
+Hessian model ``H = J^T W J`` (the Beaton–Tukey / IRLS normal equations; positive semi-definite
+for every loss, unlike the full Gauss–Newton Hessian of a non-convex loss such as Cauchy's). The
+step solves ``(H + lambda I) dz = -g``; a trial is accepted when the true robust cost decreases,
+``lambda`` follows Nielsen's gain-ratio rule. A fixed point has ``g = 0``: the stationarity
+condition that ``scipy.optimize.least_squares`` solves with the same loss (its rescaling trick
+changes the Hessian model, not the gradient), so both find the same minimiser from the same start.
+
+Censored readings (below a detection limit, ``censored=``; at a saturation, ``saturated=``):
+
+* ``censored_mode="drop"``: they are left out (simple; loses the information that the plume was
+  weak there, and biases the fit towards the plume's strong part).
+* ``censored_mode="bound"``: each is an inequality, kept as a one-sided residual. A censored
+  reading ``y_i`` (the limit ``L``) says ``C_i <= L``: its residual is ``min(f_i, 0)``, zero while
+  the model predicts below the limit and quadratic (through the loss) beyond it. A saturated
+  reading says ``C_i >= y_i``: its residual is ``max(f_i, 0)``. This is the limit of a censored
+  (Tobit) likelihood for small noise, kept in least-squares form so the same solver and Fisher
+  information apply. With ``below_limit="zero"`` sensors the caller must pass the limit as ``y``.
+
+Fisher information of a robust fit (stated, used for the covariance and for planning): the
+IRLS weights at the solution, ``F = J^T diag(rho'(u_i)) J`` (+ prior), in parameter units, with
+the one-sided residuals of inactive bounds contributing nothing. For the linear loss this is
+(6.2). It is the information of a Gaussian fit that down-weights each sample as the loss does;
+it does not include the sandwich correction ``H^-1 (J^T diag(rho'^2 f^2) J) H^-1``.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+from optsample.errors import ConfigError
+from optsample.estimation.fisher import crlb, noise_weights, parameter_scale
+from optsample.estimation.prior import Prior
+from optsample.estimation.result import Estimate
+
+__all__ = ["LOSSES", "CENSORED_MODES", "RobustEstimator", "loss_rho", "robust_fit"]
+
+LOSSES = ("linear", "huber", "soft_l1", "cauchy")
+CENSORED_MODES = ("drop", "bound")
+
+
+def loss_rho(loss: str, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``rho(u)`` and ``rho'(u)`` of a loss (scipy.optimize.least_squares's definitions), ``u >= 0``.
+
+    Parameters
+    ----------
+    loss : one of :data:`LOSSES`
+    u : (n,) array, squared scaled residuals ``(f / f_scale)^2``.
+
+    Returns
+    -------
+    rho, drho : (n,) arrays
+    """
+    u = np.asarray(u, dtype=float)
+    if loss == "linear":
+        return u.copy(), np.ones_like(u)
+    if loss == "huber":
+        big = u > 1.0
+        su = np.sqrt(np.where(big, u, 1.0))
+        return np.where(big, 2.0 * su - 1.0, u), np.where(big, 1.0 / su, 1.0)
+    if loss == "soft_l1":
+        t = np.sqrt(1.0 + u)
+        return 2.0 * (t - 1.0), 1.0 / t
+    if loss == "cauchy":
+        return np.log1p(u), 1.0 / (1.0 + u)
+    raise ConfigError(f"loss must be one of {list(LOSSES)}, got {loss!r}")
+
+
+def _mask(name: str, mask, n: int) -> np.ndarray:
+    if mask is None:
+        return np.zeros(n, dtype=bool)
+    m = np.asarray(mask)
+    if m.shape != (n,) or m.dtype != bool:
+        raise ConfigError(f"{name} must be a boolean array with one entry per sample ({n}), got "
+                          f"shape {m.shape} and dtype {m.dtype}")
+    return m
+
+
+class RobustEstimator:
+    """A robust (and censoring-aware) nonlinear least-squares estimator, see the module docstring.
+
+    Parameters
+    ----------
+    model : PlumeModel
+    wind : (wind_dim,) array, optional
+        Known constant wind, m/s.
+    noise_std : float or (n,) array
+        Noise standard deviation (the residuals are divided by it).
+    loss : one of :data:`LOSSES`
+    f_scale : float
+        Soft threshold between inlier and outlier residuals, in noise standard deviations.
+    bounds, prior, max_iter, tol, scale, plume_threshold
+        As for :class:`~optsample.estimation.nls.Estimator`.
+    censored_mode : {"drop", "bound"}
+        What to do with censored and saturated readings (module docstring).
+    """
+
+    def __init__(self, model, *, wind=None, noise_std, loss: str = "huber", f_scale: float = 1.0,
+                 bounds=None, prior: Prior | None = None, max_iter: int = 200, tol: float = 1e-12,
+                 scale=None, plume_threshold: float | None = 5.0, censored_mode: str = "bound") -> None:
+        from optsample.estimation.nls import _parse_bounds  # the same bound rules as the fit
+
+        if loss not in LOSSES:
+            raise ConfigError(f"loss must be one of {list(LOSSES)}, got {loss!r}")
+        if not (isinstance(f_scale, int | float | np.floating) and math.isfinite(f_scale)
+                and f_scale > 0):
+            raise ConfigError(f"f_scale must be a number > 0 (noise stds), got {f_scale!r}")
+        if censored_mode not in CENSORED_MODES:
+            raise ConfigError(f"censored_mode must be one of {list(CENSORED_MODES)}, got "
+                              f"{censored_mode!r}")
+        if not (isinstance(max_iter, int | np.integer) and max_iter >= 1):
+            raise ConfigError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+        if not (np.isfinite(tol) and tol > 0):
+            raise ConfigError(f"tol must be > 0, got {tol!r}")
+        self.model = model
+        self.loss = loss
+        self.f_scale = float(f_scale)
+        self.censored_mode = censored_mode
+        self.max_iter = int(max_iter)
+        self.tol = float(tol)
+        self.plume_threshold = plume_threshold
+        self.wind = model._wind_array(wind)
+        sig = np.asarray(noise_std, dtype=float)
+        noise_weights(sig, sig.size if sig.ndim else 1)
+        self.noise_std = sig
+        self.lower, self.upper = _parse_bounds(model, bounds)
+        p = model.n_params
+        if prior is not None and not isinstance(prior, Prior):
+            raise ConfigError(f"prior must be an optsample.estimation.Prior, got {type(prior).__name__}")
+        if prior is not None and prior.n_params != p:
+            raise ConfigError(f"prior must have {p} parameters, got {prior.n_params}")
+        self.prior = prior
+        self._P = np.zeros((p, p)) if prior is None else np.array(prior.information)
+        self._m = np.zeros(p) if prior is None else np.array(prior.mean)
+        if scale is not None:
+            s = np.asarray(scale, dtype=float).reshape(-1)
+            if s.size != p or not np.all(np.isfinite(s) & (s > 0)):
+                raise ConfigError(f"scale must be {p} positive finite numbers, got "
+                                  f"{np.asarray(scale).tolist()}")
+            scale = s
+        self.scale = scale
+
+    @property
+    def method(self) -> str:
+        return f"irls-lm/{self.loss}"
+
+    # ------------------------------------------------------------------ numerics
+    def residuals(self, z, s, data):
+        """Normalised residuals ``f`` (n,), their Jacobian ``df/dz`` (n, p) and the active mask
+        (one-sided residuals of satisfied bounds are inactive: zero with zero Jacobian)."""
+        qT, y, sw, cen, sat = data
+        c, dc = self.model.jacobian_function(qT, z * s, self.wind)
+        c = np.asarray(c).reshape(-1)
+        n, p = y.size, s.size
+        dc = np.asarray(dc).reshape(p, n, order="F").T
+        f = sw * (y - c)
+        J = -(sw[:, None] * dc) * s[None, :]
+        active = ~((cen & (f > 0)) | (sat & (f < 0)))
+        f = np.where(active, f, 0.0)
+        J = np.where(active[:, None], J, 0.0)
+        return f, J, active
+
+    def _evaluate(self, z, s, data):
+        f, J, active = self.residuals(z, s, data)
+        fs2 = self.f_scale ** 2
+        rho, w = loss_rho(self.loss, f * f / fs2)
+        Pz = s[:, None] * self._P * s[None, :]
+        dm = z - self._m / s
+        c_data = 0.5 * fs2 * float(rho.sum())
+        cost = c_data + 0.5 * float(dm @ Pz @ dm)
+        Jw = J * w[:, None]
+        H = Jw.T @ J + Pz
+        g = Jw.T @ f + Pz @ dm
+        return cost, 0.5 * (H + H.T), g, c_data, w, active
+
+    def _admissible(self, z, s, lo, hi) -> bool:
+        return bool(np.all(np.isfinite(z)) and (z >= lo).all() and (z <= hi).all()
+                    and self.model.is_admissible(z * s))
+
+    def _solve(self, z, s, lo, hi, data):
+        cur = self._evaluate(z, s, data)
+        cost, H, g = cur[0], cur[1], cur[2]
+        if not (math.isfinite(cost) and np.isfinite(H).all() and np.isfinite(g).all()):
+            return z, 0, False, "non-finite residual or Jacobian at the start", cur
+        lam = 1e-3 * max(float(np.max(np.diag(H))), np.finfo(float).tiny)
+        nu = 2.0
+        p = z.size
+        for it in range(1, self.max_iter + 1):
+            if np.abs(g).max() <= 1e-15 * (1.0 + cost):
+                return z, it - 1, True, "converged: gradient zero", cur
+            accepted = False
+            for _ in range(60):
+                try:
+                    dz = np.linalg.solve(H + lam * np.eye(p), -g)
+                except np.linalg.LinAlgError:
+                    dz = np.full(p, np.nan)
+                zt = np.clip(z + dz, lo, hi)
+                trial = None
+                ct = math.inf
+                if self._admissible(zt, s, lo, hi):
+                    trial = self._evaluate(zt, s, data)
+                    if math.isfinite(trial[0]):
+                        ct = trial[0]
+                step = zt - z
+                pred = -(g @ step) - 0.5 * float(step @ H @ step)
+                if ct < cost and pred > 0:
+                    rho = (cost - ct) / pred
+                    lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                    nu = 2.0
+                    accepted = True
+                    break
+                if ct <= cost and np.abs(step).max() <= 1e-14 * (1.0 + np.abs(z).max()):
+                    return z, it - 1, True, "converged: no further decrease possible", cur
+                lam *= nu
+                nu *= 2.0
+                if lam > 1e16 * max(float(np.max(np.diag(H))), 1.0):
+                    break
+            if not accepted:
+                # LM damping exhausted: a stationary point up to round-off when the undamped
+                # model predicts a negligible decrease
+                gn = np.linalg.lstsq(H, -g, rcond=None)[0]
+                pred = -(g @ gn) - 0.5 * float(gn @ H @ gn)
+                if pred <= 10 * self.tol * max(cost, np.finfo(float).tiny):
+                    return z, it - 1, True, "converged: no further decrease possible", cur
+                return z, it - 1, False, "robust Levenberg-Marquardt could not decrease the cost", cur
+            dcost = cost - ct
+            z = zt
+            cur = trial
+            cost, H, g = cur[0], cur[1], cur[2]
+            smax, zmax = np.abs(step).max(), np.abs(z).max()
+            if (dcost <= self.tol * max(cost, np.finfo(float).tiny) and smax <= 1e-8 * (1 + zmax)) \
+                    or smax <= 1e-13 * (1.0 + zmax):
+                return z, it, True, "converged", cur
+        return z, self.max_iter, False, f"no convergence in max_iter={self.max_iter} iterations", cur
+
+    # ------------------------------------------------------------------ the fit
+    def fit(self, q, y, theta0, *, censored=None, saturated=None) -> Estimate:
+        """Fit the model to ``(q, y)`` with the robust loss, from ``theta0``.
+
+        Parameters
+        ----------
+        q : (n, q_dim) array
+            Sample points ``[x, y, t]`` (m, m, s), eq. (3.10).
+        y : (n,) array
+            Readings; NaN/inf (dropouts) are dropped and counted in ``n_dropped`` (warned about).
+            A censored reading holds the detection limit, a saturated one the saturation value.
+        theta0 : (p,) array or dict
+            Start, clipped into the bounds.
+        censored, saturated : (n,) bool arrays, optional
+            Readings below the detection limit / at the saturation (see ``censored_mode``).
+
+        Returns
+        -------
+        Estimate
+            ``method`` is ``"irls-lm/<loss>"``; ``fim`` and ``covariance`` from the weights at the
+            solution (module docstring); ``cost`` the robust cost.
+        """
+        from optsample.estimation.nls import t0_upper_bound
+
+        m = self.model
+        p = m.n_params
+        q = m._q_array(q)
+        y = np.asarray(y, dtype=float).reshape(-1)
+        n_all = y.size
+        if n_all != q.shape[0]:
+            raise ConfigError(f"y must have one entry per row of q ({q.shape[0]}), got {n_all}")
+        cen = _mask("censored", censored, n_all)
+        sat = _mask("saturated", saturated, n_all)
+        if (cen & sat).any():
+            raise ConfigError("a reading cannot be both censored and saturated")
+        sig = self.noise_std
+        if sig.ndim and sig.size != n_all:
+            raise ConfigError(f"noise_std has {sig.size} entries but there are {n_all} samples")
+        sig = sig if sig.ndim else np.full(n_all, float(sig))
+        keep = np.isfinite(y) & np.all(np.isfinite(q), axis=1)
+        n_dropped = int(np.sum(~keep))
+        if n_dropped:
+            warnings.warn(f"fit: dropped {n_dropped} of {n_all} samples with NaN or inf values",
+                          RuntimeWarning, stacklevel=2)
+        if self.censored_mode == "drop":
+            keep &= ~(cen | sat)
+        q, y, sig, cen, sat = q[keep], y[keep], sig[keep], cen[keep], sat[keep]
+        n = y.size
+        n_exact = int(np.sum(~(cen | sat)))
+        if n_exact < p:
+            raise ConfigError(f"fit needs at least {p} finite, uncensored samples (one per parameter "
+                              f"{list(m.param_names)}), got {n_exact}")
+        theta0 = m.check_theta(theta0, name="theta0")
+        s = self.scale if self.scale is not None else parameter_scale(m, theta0)
+        lo, hi = self.lower.copy(), self.upper.copy()
+        if self.plume_threshold is not None and "t0" in m.param_names:
+            it0 = m.param_names.index("t0")
+            # a censored reading is no detection; a saturated one is
+            y_seen = np.where(cen, -np.inf, y)
+            hi[it0] = min(hi[it0], t0_upper_bound(q, y_seen, sig, threshold=self.plume_threshold))
+            if not lo[it0] < hi[it0]:
+                raise ConfigError(f"bounds for t0 ({lo[it0]}, {self.upper[it0]}) leave no release time "
+                                  f"before the first sample that sees the plume (t0 <= {hi[it0]:g})")
+        theta_start = np.clip(theta0, lo, hi)
+        if not m.is_admissible(theta_start):
+            raise ConfigError(f"theta0 clipped into the bounds is not admissible: {theta_start.tolist()}")
+        data = (np.ascontiguousarray(q.T), y, 1.0 / sig, cen, sat)
+        try:
+            z, n_iter, ok, msg, at_z = self._solve(theta_start / s, s, lo / s, hi / s, data)
+        except (RuntimeError, np.linalg.LinAlgError, FloatingPointError) as exc:
+            z, n_iter, ok, msg, at_z = theta_start / s, 0, False, f"solver failed: {exc}", None
+            at_z = self._evaluate(z, s, data)
+        cost, H, _g, c_data, w, active = at_z
+        if not (math.isfinite(cost) and np.isfinite(H).all()):
+            ok, msg = False, msg + "; non-finite residuals at the result"
+            H = np.nan_to_num(H)
+        Pz = s[:, None] * self._P * s[None, :]
+        cov = s[:, None] * crlb(H) * s[None, :]
+        dof = int(active.sum()) - p
+        ratio = 2.0 * c_data / dof if dof > 0 else math.inf
+        if math.isfinite(ratio) and ratio > 0:
+            cov_res = s[:, None] * crlb((H - Pz) / ratio + Pz) * s[None, :]
+        else:
+            cov_res = np.full((p, p), np.inf)
+        fim = H / (s[:, None] * s[None, :])
+        return Estimate(theta=z * s, covariance=cov, covariance_residual=cov_res, success=bool(ok),
+                        message=msg, n_iter=int(n_iter), cost=cost, method=self.method,
+                        n_samples=int(n), n_dropped=int(n_all - n), param_names=m.param_names,
+                        fim=0.5 * (fim + fim.T))
+
+
+def robust_fit(model, q, y, theta0, *, wind=None, noise_std, loss: str = "huber",
+               f_scale: float = 1.0, censored=None, saturated=None, censored_mode: str = "bound",
+               **options) -> Estimate:
+    """One-off form of :class:`RobustEstimator` (see the module docstring)."""
+    est = RobustEstimator(model, wind=wind, noise_std=noise_std, loss=loss, f_scale=f_scale,
+                          censored_mode=censored_mode, **options)
+    return est.fit(q, y, theta0, censored=censored, saturated=saturated)
