@@ -1,0 +1,340 @@
+"""Infotaxis (Vergassola, Villermaux & Shraiman, Nature 445, 2007): move where the belief about
+the source's position is expected to shrink most. A baseline from the field, not the thesis.
+
+Belief
+    A probability per candidate source cell: the free cells of a grid (a room's walls grid, or a
+    rectangle rasterised over an open region), uniform at the start.
+Observation model
+    Hits are Poisson events; a sensor at ``r`` counts hits from a source at ``r0`` at the mean
+    rate (2-D, eq. (S4) of the paper's supplement, written for a wind vector ``V``)
+
+        R(r | r0) = rate / ln(lambda / a) * exp(V . (r - r0) / (2 D)) * K0(|r - r0| / lambda),
+        lambda = sqrt(D tau / (1 + |V|^2 tau / (4 D))),
+
+    with ``D`` an effective diffusivity, ``tau`` a particle lifetime, ``a`` the sensor's size (the
+    distance is floored at ``a``) and ``V`` the mean wind the agents measure (its mean over the
+    agents at the step, used as the plume's mean wind everywhere). A sample lasting ``dt`` s is a
+    binary detection: the reading exceeds ``threshold``, with ``P(detect | r0) = 1 - exp(-R dt)``;
+    agents are conditionally independent given the source; a missing reading (NaN) says nothing.
+Not finding
+    As in the paper, the search ends when an agent comes within ``found_radius`` of the source; an
+    agent there whose search goes on has learned the source is not there, so the belief of the
+    cells within ``found_radius`` of every agent is set to zero at each step.
+Move
+    Among the formation's reachable moves (the centre moved by ``step`` m along x, y or both: the
+    8 king moves, to a free cell of the no-fly grid that A* reaches within ``1.5`` times the
+    move's length), the one that minimises
+    the expected entropy after one sample at the new place,
+
+        E[S'] = (1 - P_found) sum_o p(o | not found) S(b | o, not found)   (the found branch has S = 0),
+
+    summed over all ``2^n_agents`` detection patterns ``o``. The centre then follows the A* path's
+    corners at ``speed``; a new move is chosen on arrival (within ``arrive_radius``).
+
+The model's constants (``rate``, ``D``, ``tau``, ``a``, ``threshold``) are settings of the
+strategy, not properties of the truth: they are chosen once (on one case) and kept.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import special
+
+from optsample.errors import ConfigError
+from optsample.mission import PlanContext, PlanDecision
+from optsample.planning.anemotaxis import _positive, avoid_walls
+from optsample.planning.astar import astar
+from optsample.world.occupancy import OccupancyGrid
+
+__all__ = ["HitModel", "InfotaxisPlanner", "bayes_update", "entropy", "expected_entropy",
+           "outcome_probabilities"]
+
+#: The 8 king moves on the grid, in units of ``step``.
+_DIRS = np.array([[dx, dy] for dx in (-1, 0, 1) for dy in (-1, 0, 1) if dx or dy], dtype=float)
+
+
+@dataclass(frozen=True)
+class HitModel:
+    """Vergassola et al.'s 2-D mean hit rate (module docstring).
+
+    Parameters
+    ----------
+    rate : float, hits/s (the emission's strength as the sensor sees it), > 0.
+    diffusivity : float, m^2/s, > 0.
+    lifetime : float, s, > 0 (tau).
+    sensor_radius : float, m, > 0 (a).
+    """
+
+    rate: float
+    diffusivity: float
+    lifetime: float
+    sensor_radius: float
+
+    def __post_init__(self) -> None:
+        for name in ("rate", "diffusivity", "lifetime", "sensor_radius"):
+            object.__setattr__(self, name, _positive(f"infotaxis.{name}", getattr(self, name)))
+
+    def correlation_length(self, wind) -> float:
+        """lambda (m) for the mean wind (2,) m/s."""
+        D, tau = self.diffusivity, self.lifetime
+        v2 = float(np.dot(wind, wind))
+        return math.sqrt(D * tau / (1.0 + v2 * tau / (4.0 * D)))
+
+    def hit_rate(self, sensor_xy, source_xy, wind) -> np.ndarray:
+        """Mean hit rate (hits/s) of sensors ``(n, 2)`` for sources ``(m, 2)``: ``(n, m)``."""
+        s = np.atleast_2d(np.asarray(sensor_xy, dtype=float))
+        c = np.atleast_2d(np.asarray(source_xy, dtype=float))
+        w = np.asarray(wind, dtype=float).reshape(2)
+        lam = self.correlation_length(w)
+        d = s[:, None, :] - c[None, :, :]  # from source to sensor
+        r = np.maximum(np.hypot(d[..., 0], d[..., 1]), self.sensor_radius)
+        x = r / lam
+        # K0(x) = k0e(x) exp(-x); exp(V.d / 2D - x) <= 1 since 1 / lambda >= |V| / (2 D)
+        log_r = (np.log(special.k0e(x)) - x + (d @ w) / (2.0 * self.diffusivity)
+                 + math.log(self.rate) - math.log(max(math.log(lam / self.sensor_radius), 1e-12)))
+        return np.exp(log_r)
+
+    def detection_probability(self, sensor_xy, source_xy, wind, dt: float) -> np.ndarray:
+        """``P(at least one hit in dt s)`` = 1 - exp(-R dt), ``(n, m)``."""
+        return -np.expm1(-self.hit_rate(sensor_xy, source_xy, wind) * dt)
+
+
+def entropy(b: np.ndarray) -> float:
+    """Shannon entropy ``-sum b log b`` (nats) of a probability vector (zeros count 0)."""
+    b = np.asarray(b, dtype=float)
+    nz = b[b > 0]
+    return float(-(nz * np.log(nz)).sum())
+
+
+def bayes_update(b: np.ndarray, p_detect: np.ndarray, detected: np.ndarray) -> np.ndarray:
+    """Posterior over source cells after one sample of ``n`` agents.
+
+    Parameters
+    ----------
+    b : (m,) prior probabilities.
+    p_detect : (n, m) P(detection of agent k | source in cell j).
+    detected : (n,) array of 1 (detection), 0 (none) or NaN (no reading: no information).
+
+    Returns
+    -------
+    (m,) posterior; the prior unchanged when the likelihood vanishes everywhere.
+    """
+    b = np.asarray(b, dtype=float)
+    d = np.asarray(detected, dtype=float).reshape(-1)
+    lik = np.ones_like(b)
+    for k, dk in enumerate(d):
+        if np.isnan(dk):
+            continue
+        lik = lik * (p_detect[k] if dk > 0.5 else 1.0 - p_detect[k])
+    post = b * lik
+    tot = post.sum()
+    return b.copy() if not tot > 0 else post / tot
+
+
+def outcome_probabilities(p_detect: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All ``2^n`` detection patterns of ``n`` agents and ``P(pattern | cell j)``.
+
+    Returns ``patterns`` (2^n, n) of 0/1 and ``lik`` (2^n, m)."""
+    n = p_detect.shape[0]
+    patterns = np.array(list(itertools.product((0, 1), repeat=n)), dtype=float).reshape(-1, n)
+    lik = np.ones((patterns.shape[0], p_detect.shape[1]))
+    for k in range(n):
+        lik *= np.where(patterns[:, k:k + 1] > 0.5, p_detect[k][None, :], 1.0 - p_detect[k][None, :])
+    return patterns, lik
+
+
+def expected_entropy(b: np.ndarray, p_detect: np.ndarray, found: np.ndarray) -> float:
+    """Expected entropy of the belief after one sample at a new place (module docstring).
+
+    Parameters
+    ----------
+    b : (m,) current belief.
+    p_detect : (n, m) detection probabilities of the agents at the new place.
+    found : (m,) bool, cells within ``found_radius`` of an agent there (finding ends the search).
+
+    Returns
+    -------
+    float, nats.
+    """
+    b = np.asarray(b, dtype=float)
+    rest = np.where(found, 0.0, b)  # joint P(source in j, not found)
+    _, lik = outcome_probabilities(p_detect)
+    joint = lik * rest[None, :]  # P(o, j, not found)
+    po = joint.sum(axis=1)  # P(o, not found)
+    out = 0.0
+    for k in np.flatnonzero(po > 0):
+        out += po[k] * entropy(joint[k] / po[k])
+    return float(out)
+
+
+@dataclass(eq=False)
+class InfotaxisPlanner:
+    """Infotaxis as a :class:`~optsample.mission.Planner` (module docstring).
+
+    Parameters
+    ----------
+    cells : OccupancyGrid
+        Candidate source cells: its free cells (a room's walls grid, or an open region rasterised).
+    no_fly : OccupancyGrid
+        Where the formation's centre may go (walls inflated by the formation's size).
+    hits : HitModel
+    threshold : float
+        A reading above it is a detection (concentration units).
+    speed : float, m/s.  dt : float, sampling time in s (also the detection window).
+    step : float, m, length of one move (default: two no-fly cells).
+    found_radius : float, m (default: the sensor radius of ``hits``).
+    arrive_radius : float, m, a move is done within it of its target (default 0.25 step).
+    name : str
+    """
+
+    cells: OccupancyGrid
+    no_fly: OccupancyGrid
+    hits: HitModel
+    threshold: float
+    speed: float
+    dt: float
+    step: float | None = None
+    found_radius: float | None = None
+    arrive_radius: float | None = None
+    name: str = "infotaxis"
+    belief: np.ndarray = field(init=False, repr=False)
+    _xy: np.ndarray = field(init=False, repr=False)
+    _target: np.ndarray | None = field(default=None, init=False, repr=False)
+    _path: list = field(default_factory=list, init=False, repr=False)
+    n_moves: int = field(default=0, init=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.cells, OccupancyGrid) or not isinstance(self.no_fly, OccupancyGrid):
+            raise ConfigError("infotaxis.cells and infotaxis.no_fly must be OccupancyGrids")
+        if not isinstance(self.hits, HitModel):
+            raise ConfigError(f"infotaxis.hits must be a HitModel, got {type(self.hits).__name__}")
+        if not math.isfinite(float(self.threshold)):
+            raise ConfigError(f"infotaxis.threshold must be a finite number, got {self.threshold!r}")
+        self.speed = _positive("infotaxis.speed", self.speed)
+        self.dt = _positive("dt", self.dt)
+        self.step = _positive("infotaxis.step", 2.0 * self.no_fly.spacing if self.step is None
+                              else self.step)
+        self.found_radius = _positive("infotaxis.found_radius", self.hits.sensor_radius
+                                      if self.found_radius is None else self.found_radius)
+        self.arrive_radius = _positive("infotaxis.arrive_radius", 0.25 * self.step
+                                       if self.arrive_radius is None else self.arrive_radius)
+        free = np.argwhere(self.cells.free)
+        if free.size == 0:
+            raise ConfigError("infotaxis.cells has no free cell (no candidate source)")
+        self._xy = self.cells.cell_to_world(free)
+        self.reset()
+
+    @property
+    def cell_xy(self) -> np.ndarray:
+        """(m, 2) centres of the candidate source cells, m."""
+        return self._xy
+
+    def reset(self) -> None:
+        """Uniform belief, no move."""
+        self.belief = np.full(len(self._xy), 1.0 / len(self._xy))
+        self._target = None
+        self._path = []
+        self.n_moves = 0
+
+    # ------------------------------------------------------------------ belief
+    def observe(self, sensor_xy, readings, wind) -> None:
+        """Bayes update with one sample of the agents, then the not-found update."""
+        s = np.atleast_2d(np.asarray(sensor_xy, dtype=float))
+        r = np.asarray(readings, dtype=float).reshape(-1)
+        det = np.where(np.isfinite(r), (r > self.threshold).astype(float), np.nan)
+        p = self.hits.detection_probability(s, self._xy, wind, self.dt)
+        b = bayes_update(self.belief, p, det)
+        b = np.where(self._near(s), 0.0, b)
+        tot = b.sum()
+        self.belief = b / tot if tot > 0 else np.full_like(b, 1.0 / b.size)
+
+    def _near_each(self, sensor_xy) -> np.ndarray:
+        d = sensor_xy[:, None, :] - self._xy[None, :, :]
+        return (d[..., 0] ** 2 + d[..., 1] ** 2) <= self.found_radius ** 2
+
+    def _near(self, sensor_xy) -> np.ndarray:
+        return self._near_each(sensor_xy).any(axis=0)
+
+    def estimate(self) -> np.ndarray:
+        """The most probable source cell's centre (2,) m."""
+        return self._xy[int(np.argmax(self.belief))].copy()
+
+    # ------------------------------------------------------------------ moves
+    def candidate_moves(self, centre) -> list[tuple[np.ndarray, list]]:
+        """Reachable moves from ``centre``: (target (2,) m, waypoints) pairs. A move whose straight
+        segment stays in free cells (tested every quarter cell) goes straight; otherwise along the
+        A* path's corners, kept when that path is at most 1.5 times the move's length plus a
+        cell."""
+        grid = self.no_fly
+        c = np.asarray(centre, dtype=float)
+        targets = c[None, :] + self.step * _DIRS
+        ok = grid.is_free(targets)
+        # points every quarter cell along each straight move, tested in one call
+        n_pts = int(math.ceil(4.0 * self.step * math.sqrt(2.0) / grid.spacing)) + 1
+        frac = np.linspace(0.0, 1.0, n_pts)
+        pts = c[None, None, :] + frac[None, :, None] * (self.step * _DIRS)[:, None, :]
+        straight = grid.is_free(pts.reshape(-1, 2)).reshape(len(_DIRS), n_pts).all(axis=1)
+        out = []
+        start = None
+        for d, tgt, free, line in zip(_DIRS, targets, ok, straight):
+            if not free:
+                continue
+            if line:
+                out.append((tgt, [tgt]))
+                continue
+            if start is None:
+                start = tuple(grid.world_to_cell(c)[0])
+            goal = tuple(grid.world_to_cell(tgt)[0])
+            path = astar(grid.blocked, start, goal, spacing=grid.spacing, snap=True)
+            if not path.found or path.cost > 1.5 * self.step * float(np.hypot(*d)) + grid.spacing:
+                continue
+            corners = list(grid.cell_to_world(path.corners()))[1:-1] if len(path.cells) > 2 else []
+            out.append((tgt, corners + [tgt]))
+        return out
+
+    def choose(self, centre, offsets, wind) -> tuple[np.ndarray | None, list, np.ndarray]:
+        """The move minimising the expected entropy; returns (target, waypoints, scores)."""
+        moves = self.candidate_moves(centre)
+        if not moves:
+            return None, [], np.zeros(0)
+        n_ag = len(offsets)
+        sens = np.concatenate([tgt[None, :] + offsets for tgt, _ in moves])  # one batched call
+        p_all = self.hits.detection_probability(sens, self._xy, wind, self.dt)
+        near = self._near_each(sens)
+        scores = np.empty(len(moves))
+        for k in range(len(moves)):
+            sl = slice(k * n_ag, (k + 1) * n_ag)
+            scores[k] = expected_entropy(self.belief, p_all[sl], near[sl].any(axis=0))
+        best = int(np.argmin(scores))
+        return moves[best][0], moves[best][1], scores
+
+    def plan(self, ctx: PlanContext) -> PlanDecision:
+        """Update the belief with the latest sample, choose a move on arrival, steer to it."""
+        chi = np.asarray(ctx.centre, dtype=float)
+        sxy = np.asarray(ctx.sensor_xy, dtype=float).reshape(-1, 2)
+        w = np.asarray(ctx.wind_at_agents, dtype=float).reshape(-1, 2)
+        w = w[np.isfinite(w).all(axis=1)]
+        wind = w.mean(axis=0) if len(w) else np.zeros(2)
+        self.observe(sxy, ctx.concentration_at_agents, wind)
+        info = {"entropy": entropy(self.belief), "estimate": self.estimate().tolist()}
+        if self._target is None or np.hypot(*(self._target - chi)) <= self.arrive_radius:
+            tgt, path, scores = self.choose(chi, sxy - chi[None, :], wind)
+            self._target, self._path = tgt, path
+            if tgt is not None:
+                self.n_moves += 1
+                info["expected_entropy"] = float(scores.min())
+        if self._target is None:
+            return PlanDecision(velocity=np.zeros(2), mode="hold", target=self.estimate(), info=info)
+        while len(self._path) > 1 and np.hypot(*(self._path[0] - chi)) <= self.arrive_radius:
+            self._path.pop(0)
+        way = self._path[0] if self._path else self._target
+        d = way - chi
+        dist = float(np.hypot(*d))
+        v = np.zeros(2) if dist == 0 else d * min(self.speed, dist / self.dt) / dist
+        v, turn = avoid_walls(self.no_fly, chi, v, self.dt, lookahead_m=0.0)
+        info["n_moves"] = self.n_moves
+        return PlanDecision(velocity=v, mode="infotaxis", target=self.estimate(), info=info)
