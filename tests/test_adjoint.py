@@ -1,0 +1,112 @@
+"""Adjoint transport and source-receptor maps (optsample.world.adjoint) against forward runs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optsample.errors import ConfigError
+from optsample.world.adjoint import SourceReceptor, adjoint_transient, inflow_source, transport_matrix
+from optsample.world.flow import FlowProblem, Inlet, Outlet, solve_flow
+from optsample.world.occupancy import OccupancyGrid
+from optsample.world.transport import _Operator, inlet_inflow, transport
+
+K = 0.05
+
+
+@pytest.fixture(scope="module")
+def room():
+    """A small ventilated room: 16 x 8 cells of 0.5 m, a wall stub, an inlet on the left, a second
+    inlet at the bottom, an outlet on the right."""
+    ny, nx, h = 8, 16, 0.5
+    blocked = np.zeros((ny, nx), bool)
+    blocked[3:8, 7] = True
+    grid = OccupancyGrid((0.0, 0.0), h, blocked)
+    problem = FlowProblem(grid, viscosity=0.05, scheme="hybrid",
+                          inlets=(Inlet((0.0, 1.0), (0.0, 3.0), 0.2, name="contaminated"),
+                                  Inlet((1.0, 0.0), (2.5, 0.0), 0.1, name="A")),
+                          outlets=(Outlet((8.0, 2.0), (8.0, 4.0)),))
+    return grid, problem, solve_flow(problem)
+
+
+def test_matrix_equals_the_transport_operator(room):
+    """Oracle: second method. A c equals the upwind operator of world.transport applied to
+    random fields c (rel. 1e-12): the five-colour probing recovers A exactly."""
+    grid, _, flow = room
+    A = transport_matrix(grid, flow.u, flow.v, K)
+    op = _Operator(grid, flow.u, flow.v, K, np.zeros_like(flow.u), np.zeros_like(flow.v), "upwind")
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        c = rng.random(grid.shape) * ~grid.blocked
+        ref = op(c).ravel()
+        np.testing.assert_allclose(A @ c.ravel(), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+
+
+def test_transient_adjoint_matches_forward_runs(room):
+    """Oracle: forward transport (upwind, the same steps) from a unit initial concentration in
+    each of four source cells; the adjoint run's sensitivity at two receptors agrees with the
+    forward runs' receptor values to 1e-12 relative to the largest (round-off: the discrete
+    adjoint of the same steps)."""
+    grid, _, flow = room
+    T = 30.0
+    receptors = np.array([[2, 12], [6, 3]])
+    S = adjoint_transient(grid, flow.u, flow.v, K, T, receptors)
+    for src in ([1, 1], [5, 2], [2, 9], [6, 14]):
+        c0 = np.zeros(grid.shape)
+        c0[src[0], src[1]] = 1.0
+        fwd = transport(grid, flow.u, flow.v, K, [T], c0=c0, limiter="upwind").c[-1]
+        got = S[:, src[0], src[1]]
+        ref = fwd[receptors[:, 0], receptors[:, 1]]
+        assert np.abs(ref).max() > 1e-8  # the receptors see these sources
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * max(np.abs(S).max(), 1e-300))
+
+
+def test_steady_source_receptor_is_a_fixed_point_of_forward_transport(room):
+    """Oracle: forward transport. For a constant release of 2 on each inlet, the field the steady
+    adjoint rows predict at every fluid cell (one row per cell) is a fixed point of the forward
+    transport run (upwind, same release): 50 s of transport from it change no cell by more than
+    1e-9 of the field's maximum (round-off accumulated over ~350 steps); a run from zero is
+    still approaching it (it is not trivially stationary)."""
+    grid, problem, flow = room
+    openings = {k: inflow_source(problem, flow, K, {k: 1.0}) for k in ("contaminated", "A")}
+    sr = SourceReceptor(grid, flow.u, flow.v, K, openings)
+    ny, nx = grid.shape
+    cells = np.column_stack(np.divmod(sr.fluid, nx))
+    rows = np.array([sr.row(c) for c in cells])  # (n_fluid, n_sources)
+    for j, name in enumerate(openings):
+        c_ss = np.zeros(grid.shape)
+        c_ss[cells[:, 0], cells[:, 1]] = 2.0 * rows[:, sr.fluid.size + j]
+        iu, iv = inlet_inflow(problem, {name: 2.0})
+        res = transport(grid, flow.u, flow.v, K, [50.0], c0=c_ss, inflow_u=iu, inflow_v=iv,
+                        limiter="upwind")
+        assert c_ss.max() > 0.1
+        assert np.abs(res.c[-1] - c_ss).max() < 1e-9 * c_ss.max()
+        cold = transport(grid, flow.u, flow.v, K, [50.0], inflow_u=iu, inflow_v=iv, limiter="upwind")
+        assert np.abs(cold.c[-1] - c_ss).max() > 1e-3 * c_ss.max()
+
+
+def test_point_source_row_matches_direct_steady_solve(room):
+    """Oracle: second method. The adjoint row G[r, s] = -(A^-T e_r)_s / h^2 against a direct
+    steady solve A c = -e_s / h^2 for three source cells (rel. 1e-10)."""
+    grid, _, flow = room
+    sr = SourceReceptor(grid, flow.u, flow.v, K)
+    A = transport_matrix(grid, flow.u, flow.v, K)
+    Af = A[sr.fluid][:, sr.fluid].toarray()
+    h2 = grid.spacing ** 2
+    for s in (0, 20, 70):
+        e = np.zeros(sr.fluid.size)
+        e[s] = 1.0
+        c = np.linalg.solve(Af, -e / h2)
+        for cell in ((2, 12), (6, 3)):
+            k = np.searchsorted(sr.fluid, cell[0] * grid.shape[1] + cell[1])
+            assert sr.row(cell)[s] == pytest.approx(c[k], rel=1e-10)
+
+
+def test_bad_input(room):
+    """Bad input: ConfigErrors naming the argument."""
+    grid, _, flow = room
+    with pytest.raises(ConfigError, match="t_end"):
+        adjoint_transient(grid, flow.u, flow.v, K, -1.0, [[0, 0]])
+    sr = SourceReceptor(grid, flow.u, flow.v, K)
+    with pytest.raises(ConfigError, match="not a fluid cell"):
+        sr.row((4, 7))
