@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from optsample.errors import ConfigError
-from optsample.world.adjoint import SourceReceptor, adjoint_transient, inflow_source, transport_matrix
+from optsample.world.adjoint import (
+    SourceReceptor,
+    TransientSourceReceptor,
+    adjoint_transient,
+    inflow_source,
+    transport_matrix,
+)
 from optsample.world.flow import FlowProblem, Inlet, Outlet, solve_flow
 from optsample.world.occupancy import OccupancyGrid
 from optsample.world.transport import _Operator, inlet_inflow, transport
@@ -100,6 +106,29 @@ def test_point_source_row_matches_direct_steady_solve(room):
         for cell in ((2, 12), (6, 3)):
             k = np.searchsorted(sr.fluid, cell[0] * grid.shape[1] + cell[1])
             assert sr.row(cell)[s] == pytest.approx(c[k], rel=1e-10)
+
+
+def test_transient_source_receptor_matches_forward_release(room):
+    """Oracle: forward transport (upwind) of a release of 1.5 on each inlet switched on at t = 0,
+    output every 10 s: the backward runs' sensitivities times 1.5 equal the receptor values at each
+    output time to 1e-6 of the largest (the same steps; the tables are float32), and a reading between two
+    snapshots is their linear interpolation."""
+    grid, problem, flow = room
+    openings = {k: inflow_source(problem, flow, K, {k: 1.0}) for k in ("contaminated", "A")}
+    tsr = TransientSourceReceptor(grid, flow.u, flow.v, K, snapshot_dt=10.0, t_max=60.0,
+                                  openings=openings)
+    cells = np.array([[2, 12], [6, 3], [1, 5]])
+    times = 10.0 * np.arange(1, 7)
+    for j, name in enumerate(openings):
+        iu, iv = inlet_inflow(problem, {name: 1.5})
+        fwd = transport(grid, flow.u, flow.v, K, times, inflow_u=iu, inflow_v=iv, limiter="upwind")
+        for cell in cells:
+            got = np.array([1.5 * tsr.rows([cell], [t])[0, tsr.cells.size + j] for t in times])
+            ref = fwd.c[:, cell[0], cell[1]]
+            assert np.abs(ref).max() > 1e-4
+            np.testing.assert_allclose(got, ref, rtol=0, atol=1e-6 * np.abs(ref).max())
+    tab = tsr.table(cells[0])
+    np.testing.assert_allclose(tsr.rows([cells[0]], [25.0])[0], 0.5 * (tab[2] + tab[3]), rtol=1e-6)
 
 
 def test_bad_input(room):

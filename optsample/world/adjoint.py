@@ -25,6 +25,11 @@ source at once:
   ``c_r(T) = ((M^T)^m e_r)[s]`` for every ``s`` from one backward run
   (:func:`adjoint_transient`). This is the discrete adjoint: it agrees with forward runs to
   round-off.
+* transient, a release switched on at ``t = 0`` and held (the affine term ``b`` from then on):
+  with the Heun step, ``c_m = M c_{m-1} + (dt I + dt^2 A / 2) b``, so after ``m`` steps
+  ``c_r = b . (dt I + dt^2 A^T / 2) sum_{k < m} (M^T)^k e_r``: one backward run per receptor cell
+  gives the reading's sensitivity at every snapshot time to every candidate source
+  (:class:`TransientSourceReceptor`; a point source of ``q`` in cell ``s`` is ``b = q e_s / h^2``).
 
 ``A`` is non-singular when every fluid cell drains to an outlet (a ventilated room); a closed box
 conserves mass and has no steady state for a source.
@@ -43,7 +48,8 @@ from optsample.world.flow import FlowProblem
 from optsample.world.occupancy import OccupancyGrid
 from optsample.world.transport import _Operator, inlet_inflow
 
-__all__ = ["transport_matrix", "inflow_source", "adjoint_transient", "SourceReceptor"]
+__all__ = ["transport_matrix", "inflow_source", "adjoint_transient", "SourceReceptor",
+           "TransientSourceReceptor"]
 
 
 def _operator(grid, u, v, diffusivity, inflow_u=None, inflow_v=None):
@@ -209,6 +215,10 @@ class SourceReceptor:
             self._cache[k] = lam
         return lam
 
+    def rows(self, cells, times=None) -> np.ndarray:
+        """:meth:`row` of each cell ``(k, 2)``: ``(k, n_sources)`` (``times`` ignored: steady)."""
+        return np.array([self.row(c) for c in np.atleast_2d(np.asarray(cells, dtype=int))])
+
     def row(self, cell) -> np.ndarray:
         """Steady sensitivities ``(n_sources,)`` of the reading in ``cell``: to a unit point
         source (concentration m^2/s) in each fluid cell, then to a unit release concentration
@@ -216,3 +226,118 @@ class SourceReceptor:
         lam = self.adjoint(cell)
         out = [-lam / self._h2] + [np.array([-lam @ b]) for b in self.openings.values()]
         return np.concatenate(out)
+
+
+class TransientSourceReceptor:
+    """Sensitivities of readings to releases that start at ``t = 0`` and are then held (module
+    docstring), from backward runs of the discrete adjoint, one per receptor cell (cached).
+
+    The runs take the steps :func:`~optsample.world.transport.transport` takes between outputs
+    spaced ``snapshot_dt`` apart (``dt = snapshot_dt / ceil(snapshot_dt / dt_max)``), so at the
+    snapshot times the sensitivities equal forward upwind runs to round-off; between snapshots
+    they are interpolated linearly in time (as the room's field is), and held after ``t_max``.
+
+    Parameters
+    ----------
+    grid, u, v, diffusivity
+        As for :func:`transport_matrix`.
+    snapshot_dt : float, s.  t_max : float, s (the latest reading time needed).
+    openings : mapping name -> (ny nx,) array, optional
+        Inflow terms per unit release concentration of candidate openings (:func:`inflow_source`).
+    candidates : (ny, nx) bool array, optional
+        Cells that are candidate point sources (default: every fluid cell).
+    cfl : float
+    """
+
+    def __init__(self, grid: OccupancyGrid, u, v, diffusivity: float, *, snapshot_dt: float,
+                 t_max: float, openings: Mapping[str, np.ndarray] | None = None, candidates=None,
+                 cfl: float = 0.45) -> None:
+        if not (np.isfinite(snapshot_dt) and snapshot_dt > 0):
+            raise ConfigError(f"snapshot_dt must be > 0 s, got {snapshot_dt!r}")
+        if not (np.isfinite(t_max) and t_max > 0):
+            raise ConfigError(f"t_max must be > 0 s, got {t_max!r}")
+        self.grid = grid
+        op = _operator(grid, u, v, diffusivity)
+        A = transport_matrix(grid, u, v, diffusivity)
+        self._AT = A.T.tocsr()
+        dt_max = op.stable_dt(cfl)
+        self.m = 1 if not np.isfinite(dt_max) else int(np.ceil(snapshot_dt / dt_max - 1e-9))
+        self.dt = snapshot_dt / self.m
+        self.snapshot_dt = float(snapshot_dt)
+        self.n_snap = int(np.ceil(t_max / snapshot_dt - 1e-9))
+        self.times = self.snapshot_dt * np.arange(self.n_snap + 1)
+        fluid = ~grid.blocked
+        cand = fluid if candidates is None else (np.asarray(candidates, dtype=bool) & fluid)
+        if cand.shape != grid.shape:
+            raise ConfigError(f"candidates must have shape {grid.shape}, got {cand.shape}")
+        self.cells = np.flatnonzero(cand.ravel())
+        self.fluid = self.cells  # the candidate point sources (the name SourceReceptor uses)
+        self.openings = {k: np.asarray(b, dtype=float).ravel() for k, b in (openings or {}).items()}
+        # columns of the source matrix B (n_cells, n_sources): e_s / h^2, then the openings' b
+        n = grid.shape[0] * grid.shape[1]
+        cols = [sparse.csr_matrix((np.full(self.cells.size, 1.0 / grid.spacing ** 2),
+                                   (self.cells, np.arange(self.cells.size))), shape=(n, self.cells.size))]
+        if self.openings:
+            cols.append(sparse.csr_matrix(np.column_stack(list(self.openings.values()))))
+        self._BT = sparse.hstack(cols).T.tocsr()
+        self._cache: dict[int, np.ndarray] = {}
+
+    @property
+    def n_sources(self) -> int:
+        return self.cells.size + len(self.openings)
+
+    def source_xy(self, opening_xy: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
+        """(n_sources, 2) positions (m): candidate cell centres, then the openings' centres."""
+        nx = self.grid.shape[1]
+        xy = self.grid.cell_to_world(np.column_stack(np.divmod(self.cells, nx)))
+        extra = np.array([np.asarray((opening_xy or {}).get(k, (np.nan, np.nan)), dtype=float)
+                          for k in self.openings]).reshape(-1, 2)
+        return np.vstack([xy, extra])
+
+    def _run(self, keys: list[int]) -> None:
+        n = self._AT.shape[0]
+        k = len(keys)
+        lam = np.zeros((n, k))
+        lam[keys, np.arange(k)] = 1.0
+        S = np.zeros((n, k))
+        AT, dt = self._AT, self.dt
+        out = np.zeros((self.n_snap + 1, self.n_sources, k), dtype=np.float32)
+        for j in range(1, self.n_snap + 1):
+            for _ in range(self.m):
+                S += lam
+                l1 = lam + dt * (AT @ lam)
+                lam = 0.5 * (lam + l1 + dt * (AT @ l1))
+            W = dt * S + 0.5 * dt * dt * (AT @ S)
+            out[j] = self._BT @ W
+        for i, key in enumerate(keys):
+            self._cache[key] = np.ascontiguousarray(out[:, :, i])
+
+    def table(self, cell) -> np.ndarray:
+        """(n_snap + 1, n_sources) sensitivities of a reading in ``cell`` at :attr:`times`."""
+        i, j = (int(c) for c in np.asarray(cell).reshape(2))
+        key = i * self.grid.shape[1] + j
+        if key not in self._cache:
+            self.rows([[i, j]], [0.0])
+        return self._cache[key]
+
+    def rows(self, cells, times) -> np.ndarray:
+        """Sensitivities ``(k, n_sources)`` of readings in ``cells`` ((k, 2) ``[i, j]``, fluid)
+        at ``times`` ((k,) s): to a unit point source (concentration m^2/s) in each candidate
+        cell and a unit release concentration on each opening, both switched on at t = 0."""
+        c = np.atleast_2d(np.asarray(cells, dtype=int))
+        t = np.broadcast_to(np.asarray(times, dtype=float), (len(c),))
+        nx = self.grid.shape[1]
+        if not self.grid.in_grid(c).all() or self.grid.blocked[c[:, 0], c[:, 1]].any():
+            raise ConfigError(f"receptor cells must be fluid cells of the grid, got {c.tolist()}")
+        keys = (c[:, 0] * nx + c[:, 1]).tolist()
+        new = sorted({k for k in keys if k not in self._cache})
+        if new:
+            self._run(new)
+        f = np.clip(t / self.snapshot_dt, 0.0, float(self.n_snap))
+        k0 = np.minimum(np.floor(f).astype(int), self.n_snap - 1)
+        w = (f - k0)[:, None]
+        out = np.empty((len(c), self.n_sources))
+        for r, key in enumerate(keys):
+            tab = self._cache[key]
+            out[r] = (1 - w[r]) * tab[k0[r]] + w[r] * tab[k0[r] + 1]
+        return out
