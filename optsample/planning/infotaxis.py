@@ -29,7 +29,8 @@ Move
         E[S'] = (1 - P_found) sum_o p(o | not found) S(b | o, not found)   (the found branch has S = 0),
 
     summed over all ``2^n_agents`` detection patterns ``o``. The centre then follows the A* path's
-    corners at ``speed``; a new move is chosen on arrival (within ``arrive_radius``).
+    corners at ``speed``; a new move is chosen on arrival (within ``arrive_radius``), or when a
+    move is not done in three times its travel time (a wall holds the formation).
 
 The model's constants (``rate``, ``D``, ``tau``, ``a``, ``threshold``) are settings of the
 strategy, not properties of the truth: they are chosen once (on one case) and kept.
@@ -51,7 +52,7 @@ from optsample.planning.astar import astar
 from optsample.world.occupancy import OccupancyGrid
 
 __all__ = ["HitModel", "InfotaxisPlanner", "bayes_update", "entropy", "expected_entropy",
-           "outcome_probabilities"]
+           "outcome_probabilities", "king_moves", "follow"]
 
 #: The 8 king moves on the grid, in units of ``step``.
 _DIRS = np.array([[dx, dy] for dx in (-1, 0, 1) for dy in (-1, 0, 1) if dx or dy], dtype=float)
@@ -171,6 +172,55 @@ def expected_entropy(b: np.ndarray, p_detect: np.ndarray, found: np.ndarray) -> 
     return float(out)
 
 
+def king_moves(no_fly: OccupancyGrid, centre, step: float) -> list[tuple[np.ndarray, list]]:
+    """The formation centre's reachable moves: ``centre`` moved by ``step`` m along x, y or both
+    (the 8 king moves), to a free cell of ``no_fly``. Returns (target (2,) m, waypoints) pairs. A
+    move whose straight segment stays in free cells (tested every quarter cell) goes straight;
+    otherwise along the A* path's corners, kept when that path is at most 1.5 times the move's
+    length plus a cell."""
+    grid = no_fly
+    c = np.asarray(centre, dtype=float)
+    targets = c[None, :] + step * _DIRS
+    ok = grid.is_free(targets)
+    n_pts = int(math.ceil(4.0 * step * math.sqrt(2.0) / grid.spacing)) + 1
+    frac = np.linspace(0.0, 1.0, n_pts)
+    pts = c[None, None, :] + frac[None, :, None] * (step * _DIRS)[:, None, :]
+    straight = grid.is_free(pts.reshape(-1, 2)).reshape(len(_DIRS), n_pts).all(axis=1)
+    out = []
+    start = None
+    for d, tgt, free, line in zip(_DIRS, targets, ok, straight):
+        if not free:
+            continue
+        if line:
+            out.append((tgt, [tgt]))
+            continue
+        if start is None:
+            start = tuple(grid.world_to_cell(c)[0])
+        goal = tuple(grid.world_to_cell(tgt)[0])
+        path = astar(grid.blocked, start, goal, spacing=grid.spacing, snap=True)
+        if not path.found or path.cost > 1.5 * step * float(np.hypot(*d)) + grid.spacing:
+            continue
+        corners = list(grid.cell_to_world(path.corners()))[1:-1] if len(path.cells) > 2 else []
+        out.append((tgt, corners + [tgt]))
+    return out
+
+
+def follow(no_fly: OccupancyGrid, centre, path: list, speed: float, dt: float,
+           arrive_radius: float) -> np.ndarray:
+    """Velocity (2,) m/s towards the first waypoint of ``path`` (a list of (2,) points, consumed
+    in place as they are reached within ``arrive_radius``), at most ``speed`` and no farther
+    than the waypoint in one step ``dt``, turned off walls by :func:`avoid_walls`."""
+    chi = np.asarray(centre, dtype=float)
+    while len(path) > 1 and np.hypot(*(path[0] - chi)) <= arrive_radius:
+        path.pop(0)
+    if not path:
+        return np.zeros(2)
+    d = path[0] - chi
+    dist = float(np.hypot(*d))
+    v = np.zeros(2) if dist == 0 else d * min(speed, dist / dt) / dist
+    return avoid_walls(no_fly, chi, v, dt, lookahead_m=0.0)[0]
+
+
 @dataclass(eq=False)
 class InfotaxisPlanner:
     """Infotaxis as a :class:`~optsample.mission.Planner` (module docstring).
@@ -205,6 +255,7 @@ class InfotaxisPlanner:
     _xy: np.ndarray = field(init=False, repr=False)
     _target: np.ndarray | None = field(default=None, init=False, repr=False)
     _path: list = field(default_factory=list, init=False, repr=False)
+    _on_move: int = field(default=0, init=False, repr=False)
     n_moves: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
@@ -238,6 +289,7 @@ class InfotaxisPlanner:
         self.belief = np.full(len(self._xy), 1.0 / len(self._xy))
         self._target = None
         self._path = []
+        self._on_move = 0
         self.n_moves = 0
 
     # ------------------------------------------------------------------ belief
@@ -265,36 +317,8 @@ class InfotaxisPlanner:
 
     # ------------------------------------------------------------------ moves
     def candidate_moves(self, centre) -> list[tuple[np.ndarray, list]]:
-        """Reachable moves from ``centre``: (target (2,) m, waypoints) pairs. A move whose straight
-        segment stays in free cells (tested every quarter cell) goes straight; otherwise along the
-        A* path's corners, kept when that path is at most 1.5 times the move's length plus a
-        cell."""
-        grid = self.no_fly
-        c = np.asarray(centre, dtype=float)
-        targets = c[None, :] + self.step * _DIRS
-        ok = grid.is_free(targets)
-        # points every quarter cell along each straight move, tested in one call
-        n_pts = int(math.ceil(4.0 * self.step * math.sqrt(2.0) / grid.spacing)) + 1
-        frac = np.linspace(0.0, 1.0, n_pts)
-        pts = c[None, None, :] + frac[None, :, None] * (self.step * _DIRS)[:, None, :]
-        straight = grid.is_free(pts.reshape(-1, 2)).reshape(len(_DIRS), n_pts).all(axis=1)
-        out = []
-        start = None
-        for d, tgt, free, line in zip(_DIRS, targets, ok, straight):
-            if not free:
-                continue
-            if line:
-                out.append((tgt, [tgt]))
-                continue
-            if start is None:
-                start = tuple(grid.world_to_cell(c)[0])
-            goal = tuple(grid.world_to_cell(tgt)[0])
-            path = astar(grid.blocked, start, goal, spacing=grid.spacing, snap=True)
-            if not path.found or path.cost > 1.5 * self.step * float(np.hypot(*d)) + grid.spacing:
-                continue
-            corners = list(grid.cell_to_world(path.corners()))[1:-1] if len(path.cells) > 2 else []
-            out.append((tgt, corners + [tgt]))
-        return out
+        """Reachable moves from ``centre`` (:func:`king_moves` of :attr:`step`)."""
+        return king_moves(self.no_fly, centre, self.step)
 
     def choose(self, centre, offsets, wind) -> tuple[np.ndarray | None, list, np.ndarray]:
         """The move minimising the expected entropy; returns (target, waypoints, scores)."""
@@ -321,20 +345,19 @@ class InfotaxisPlanner:
         wind = w.mean(axis=0) if len(w) else np.zeros(2)
         self.observe(sxy, ctx.concentration_at_agents, wind)
         info = {"entropy": entropy(self.belief), "estimate": self.estimate().tolist()}
-        if self._target is None or np.hypot(*(self._target - chi)) <= self.arrive_radius:
+        self._on_move += 1
+        # a move not done in three times its travel time (held by a wall) is given up
+        stalled = self._on_move > 3 * (1.5 * self.step / (self.speed * self.dt)) + 3
+        if self._target is None or stalled or np.hypot(*(self._target - chi)) <= self.arrive_radius:
             tgt, path, scores = self.choose(chi, sxy - chi[None, :], wind)
-            self._target, self._path = tgt, path
+            self._target, self._path, self._on_move = tgt, path, 0
             if tgt is not None:
                 self.n_moves += 1
                 info["expected_entropy"] = float(scores.min())
         if self._target is None:
             return PlanDecision(velocity=np.zeros(2), mode="hold", target=self.estimate(), info=info)
-        while len(self._path) > 1 and np.hypot(*(self._path[0] - chi)) <= self.arrive_radius:
-            self._path.pop(0)
-        way = self._path[0] if self._path else self._target
-        d = way - chi
-        dist = float(np.hypot(*d))
-        v = np.zeros(2) if dist == 0 else d * min(self.speed, dist / self.dt) / dist
-        v, turn = avoid_walls(self.no_fly, chi, v, self.dt, lookahead_m=0.0)
+        if not self._path:
+            self._path = [self._target]
+        v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
         info["n_moves"] = self.n_moves
         return PlanDecision(velocity=v, mode="infotaxis", target=self.estimate(), info=info)
