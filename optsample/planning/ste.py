@@ -1,0 +1,285 @@
+"""Bayesian source-term estimation on the room's computed flow (beyond the thesis).
+
+What the robots are assumed to know
+    The room's geometry (walls, openings), the inlets' speeds and the outlets' pressures, the air's
+    viscosity and the contaminant's diffusivity: from these they compute the ventilation flow
+    themselves (:func:`optsample.world.flow.solve_flow`, the same solver the simulation's truth
+    uses, so in simulation their flow is the true flow), and the transport's sensitivities on it
+    by the adjoint (:mod:`optsample.world.adjoint`, first-order upwind, where the truth uses a TVD
+    scheme). They know the release started at ``t = 0`` of the mission clock and has been held
+    since, and their sensors' noise level. They do not know where the source is (a fluid cell,
+    or one of the openings), nor its strength; they never read the truth's concentration field.
+
+Model
+    A reading at cell ``r`` at time ``t`` is ``y = q G_j(r, t) + e``: linear in the source term
+    ``q`` of source ``j`` (:class:`~optsample.world.adjoint.TransientSourceReceptor` or the
+    steady :class:`~optsample.world.adjoint.SourceReceptor` gives ``G`` for every candidate from
+    one backward solve per receptor cell), with ``e ~ N(0, noise_std^2 + (rel_error q G)^2)``
+    (the second term allows for the model's own error: the upwind scheme, interpolation between
+    cells). A reading at or below ``detection_limit`` is censored: its likelihood is
+    ``P(y <= limit)``. Missing readings (NaN) say nothing.
+Posterior
+    On a grid: every candidate source times a grid of rates (log-spaced, per candidate), uniform
+    prior; updated by Bayes at every sample. The estimate is the most probable source's position.
+Move
+    Among the formation's reachable king moves (:func:`~optsample.planning.infotaxis.king_moves`),
+    the one with the largest expected information gain of the agents' readings at the new place
+    (the mutual information between those readings and (source, rate)), estimated by Monte Carlo
+    from ``n_draws`` posterior draws with common random numbers across moves:
+    ``I ~ mean_i [log p(y_i | h_i) - log mean_j p(y_i | h_j)]``, ``h_i`` drawn from the
+    posterior, ``y_i`` from ``p(y | h_i)`` (censoring is ignored in this estimate).
+    Once the posterior's position spread (the standard deviation of the source position) is below
+    ``commit_std`` m, the formation goes to the estimate along A* paths.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import special
+
+from optsample.errors import ConfigError
+from optsample.mission import PlanContext, PlanDecision
+from optsample.planning.anemotaxis import _positive
+from optsample.planning.astar import astar
+from optsample.planning.infotaxis import follow, king_moves
+from optsample.world.occupancy import OccupancyGrid
+
+__all__ = ["FlowSTEPlanner", "log_likelihood", "mutual_information"]
+
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+def log_likelihood(y: np.ndarray, mean: np.ndarray, noise_std: float, rel_error: float,
+                   detection_limit: float | None = None) -> np.ndarray:
+    """Log-likelihood of readings ``y`` (k,) under predicted means ``mean`` (k, ...): summed over
+    the readings, shape ``mean.shape[1:]``. Gaussian with variance ``noise_std^2 + (rel_error
+    mean)^2``; censored (``y <= detection_limit``) readings contribute ``log P(y <= limit)``."""
+    y = np.asarray(y, dtype=float).reshape((-1,) + (1,) * (mean.ndim - 1))
+    var = noise_std ** 2 + (rel_error * mean) ** 2
+    if detection_limit is None:
+        cen = np.zeros(y.shape, dtype=bool)
+    else:
+        cen = y <= detection_limit
+    ll_g = -0.5 * (_LOG_2PI + np.log(var) + (y - mean) ** 2 / var)
+    if detection_limit is not None and cen.any():
+        ll_c = special.log_ndtr((detection_limit - mean) / np.sqrt(var))
+        ll_g = np.where(cen, ll_c, ll_g)
+    return ll_g.sum(axis=0)
+
+
+def mutual_information(mu: np.ndarray, sd: np.ndarray, z: np.ndarray) -> float:
+    """Monte-Carlo mutual information (nats) between readings and hypotheses drawn from the
+    posterior (module docstring): ``mu``, ``sd`` (M, k) predicted means and standard deviations of
+    ``k`` readings under ``M`` posterior draws, ``z`` (M, k) standard normal draws."""
+    y = mu + sd * z  # y_i ~ p(y | h_i)
+    # log p(y_i | h_j) for all i, j: (M, M)
+    d = (y[:, None, :] - mu[None, :, :]) / sd[None, :, :]
+    lp = -0.5 * (d * d).sum(axis=2) - np.log(sd).sum(axis=1)[None, :]
+    own = np.diagonal(lp)
+    mix = special.logsumexp(lp, axis=1) - math.log(len(mu))
+    return float(np.mean(own - mix))
+
+
+@dataclass(eq=False)
+class FlowSTEPlanner:
+    """Bayesian source-term estimation as a :class:`~optsample.mission.Planner` (module docstring).
+
+    Parameters
+    ----------
+    no_fly : OccupancyGrid
+        Where the formation's centre may go (walls inflated by the formation's size).
+    receptor : TransientSourceReceptor or SourceReceptor
+        Sensitivities on the computed flow; its grid is the walls grid (cells of the readings).
+    source_xy : (n_sources, 2) array
+        Positions of the candidate sources, m (``receptor.source_xy(...)``).
+    rates : (n_rates,) or (n_sources, n_rates) array
+        The grid of source terms per candidate (point sources in concentration m^2/s, openings in
+        release concentration), > 0.
+    noise_std : float
+        The sensors' noise standard deviation.
+    speed : float, m/s.  dt : float, sampling time, s.
+    rng : numpy Generator (the Monte-Carlo draws).
+    step : float, m, one move (default: two no-fly cells).
+    rel_error : float, relative model error (default 0.2).
+    detection_limit : float or None.
+    n_draws : int, posterior draws for the information gain (default 128).
+    commit_std : float or None, m (default: two walls-grid cells).
+    arrive_radius : float, m (default 0.25 step).
+    name : str
+    """
+
+    no_fly: OccupancyGrid
+    receptor: object
+    source_xy: np.ndarray
+    rates: np.ndarray
+    noise_std: float
+    speed: float
+    dt: float
+    rng: np.random.Generator
+    step: float | None = None
+    rel_error: float = 0.2
+    detection_limit: float | None = None
+    n_draws: int = 128
+    commit_std: float | None = None
+    arrive_radius: float | None = None
+    name: str = "ste"
+    log_post: np.ndarray = field(init=False, repr=False)
+    _target: np.ndarray | None = field(default=None, init=False, repr=False)
+    _path: list = field(default_factory=list, init=False, repr=False)
+    _on_move: int = field(default=0, init=False, repr=False)
+    _mode: str = field(default="ste", init=False, repr=False)
+    n_moves: int = field(default=0, init=False)
+
+    def __post_init__(self) -> None:
+        if not hasattr(self.receptor, "rows") or not hasattr(self.receptor, "grid"):
+            raise ConfigError("ste.receptor must be a SourceReceptor or TransientSourceReceptor")
+        n_src = int(self.receptor.n_sources)
+        xy = np.asarray(self.source_xy, dtype=float)
+        if xy.shape != (n_src, 2) or not np.isfinite(xy).all():
+            raise ConfigError(f"ste.source_xy must be ({n_src}, 2) finite positions, got shape "
+                              f"{xy.shape}")
+        self.source_xy = xy
+        r = np.asarray(self.rates, dtype=float)
+        r = np.broadcast_to(r, (n_src, r.shape[-1])) if r.ndim == 1 else r
+        if r.shape[0] != n_src or not (np.isfinite(r).all() and (r > 0).all()):
+            raise ConfigError(f"ste.rates must be positive, (n_rates,) or ({n_src}, n_rates), got "
+                              f"shape {np.shape(self.rates)}")
+        self.rates = np.ascontiguousarray(r)
+        self.noise_std = _positive("ste.noise_std", self.noise_std)
+        self.speed = _positive("ste.speed", self.speed)
+        self.dt = _positive("dt", self.dt)
+        if not isinstance(self.rng, np.random.Generator):
+            raise ConfigError(f"rng must be a numpy Generator, got {type(self.rng).__name__}")
+        if not (math.isfinite(self.rel_error) and self.rel_error >= 0):
+            raise ConfigError(f"ste.rel_error must be >= 0, got {self.rel_error!r}")
+        if not (isinstance(self.n_draws, int) and self.n_draws >= 2):
+            raise ConfigError(f"ste.n_draws must be an integer >= 2, got {self.n_draws!r}")
+        h = self.receptor.grid.spacing
+        self.step = _positive("ste.step", 2.0 * self.no_fly.spacing if self.step is None else self.step)
+        self.commit_std = _positive("ste.commit_std", 2.0 * h if self.commit_std is None
+                                    else self.commit_std)
+        self.arrive_radius = _positive("ste.arrive_radius", 0.25 * self.step
+                                       if self.arrive_radius is None else self.arrive_radius)
+        self.reset()
+
+    def reset(self) -> None:
+        """Uniform prior over (source, rate); no move."""
+        self.log_post = np.zeros(self.rates.shape)
+        self._target = None
+        self._path = []
+        self._on_move = 0
+        self._mode = "ste"
+        self.n_moves = 0
+
+    # ------------------------------------------------------------------ belief
+    def _cells(self, xy) -> np.ndarray:
+        """Fluid cells of the receptor grid containing the points (n, 2) (nearest fluid cell for
+        points in walls)."""
+        g = self.receptor.grid
+        c = g.world_to_cell(np.atleast_2d(np.asarray(xy, dtype=float)))
+        bad = ~g.in_grid(c)
+        bad[~bad] = g.blocked[c[~bad, 0], c[~bad, 1]]
+        if bad.any():
+            c[bad] = g.nearest_free_cell(c[bad])
+        return c
+
+    def observe(self, sensor_xy, readings, t: float) -> None:
+        """Bayes update with the readings (n,) of sensors at ``sensor_xy`` (n, 2) at time ``t``."""
+        y = np.asarray(readings, dtype=float).reshape(-1)
+        ok = np.isfinite(y)
+        if not ok.any():
+            return
+        s = np.atleast_2d(np.asarray(sensor_xy, dtype=float))[ok]
+        G = self.receptor.rows(self._cells(s), np.full(len(s), float(t)))  # (k, n_src)
+        mean = G[:, :, None] * self.rates[None, :, :]
+        self.log_post = self.log_post + log_likelihood(y[ok], mean, self.noise_std, self.rel_error,
+                                                       self.detection_limit)
+        self.log_post -= self.log_post.max()
+
+    def posterior(self) -> np.ndarray:
+        """(n_sources, n_rates) posterior probabilities."""
+        p = np.exp(self.log_post - self.log_post.max())
+        return p / p.sum()
+
+    def source_posterior(self) -> np.ndarray:
+        """(n_sources,) marginal posterior of the source."""
+        return self.posterior().sum(axis=1)
+
+    def estimate(self) -> np.ndarray:
+        """Position (2,) m of the most probable source."""
+        return self.source_xy[int(np.argmax(self.source_posterior()))].copy()
+
+    def spread(self) -> float:
+        """Standard deviation (m) of the source position under the posterior."""
+        p = self.source_posterior()
+        m = p @ self.source_xy
+        d = self.source_xy - m
+        return float(math.sqrt(max(float(p @ (d * d).sum(axis=1)), 0.0)))
+
+    # ------------------------------------------------------------------ moves
+    def choose(self, centre, offsets, t_next: float) -> tuple[np.ndarray | None, list, np.ndarray]:
+        """The move with the largest expected information gain; (target, waypoints, gains)."""
+        moves = king_moves(self.no_fly, centre, self.step)
+        if not moves:
+            return None, [], np.zeros(0)
+        p = self.posterior().ravel()
+        M = self.n_draws
+        idx = self.rng.choice(p.size, size=M, p=p)
+        src, rate_i = np.divmod(idx, self.rates.shape[1])
+        q = self.rates[src, rate_i]
+        n_ag = len(offsets)
+        z = self.rng.standard_normal((M, n_ag))  # common random numbers across the moves
+        sens = np.concatenate([tgt[None, :] + offsets for tgt, _ in moves])
+        G = self.receptor.rows(self._cells(sens), np.full(len(sens), float(t_next)))
+        gains = np.empty(len(moves))
+        for k in range(len(moves)):
+            mu = (G[k * n_ag:(k + 1) * n_ag][:, src] * q[None, :]).T  # (M, n_ag)
+            sd = np.sqrt(self.noise_std ** 2 + (self.rel_error * mu) ** 2)
+            gains[k] = mutual_information(mu, sd, z)
+        best = int(np.argmax(gains))
+        return moves[best][0], moves[best][1], gains
+
+    def _path_to(self, centre, goal_xy) -> list:
+        grid = self.no_fly
+        start = tuple(grid.world_to_cell(np.asarray(centre, dtype=float))[0])
+        goal = tuple(grid.world_to_cell(np.asarray(goal_xy, dtype=float))[0])
+        path = astar(grid.blocked, start, goal, spacing=grid.spacing, snap=True)
+        if not path.found:
+            return []
+        return list(grid.cell_to_world(path.corners()))[1:]
+
+    def plan(self, ctx: PlanContext) -> PlanDecision:
+        """Update the posterior with the latest readings; move for information, or to the
+        estimate once the posterior is concentrated."""
+        chi = np.asarray(ctx.centre, dtype=float)
+        sxy = np.asarray(ctx.sensor_xy, dtype=float).reshape(-1, 2)
+        self.observe(sxy, ctx.concentration_at_agents, ctx.t)
+        est = self.estimate()
+        spread = self.spread()
+        info = {"spread": spread, "estimate": est.tolist()}
+        if spread <= self.commit_std:
+            if self._mode != "seek" or self._target is None or np.hypot(*(self._target - est)) > 1e-9:
+                self._mode, self._target = "seek", est
+                self._path = self._path_to(chi, est)
+            v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
+            return PlanDecision(velocity=v, mode="seek", target=est, info=info)
+        self._on_move += 1
+        stalled = self._on_move > 3 * (1.5 * self.step / (self.speed * self.dt)) + 3
+        if self._mode != "ste" or self._target is None or stalled or \
+                np.hypot(*(self._target - chi)) <= self.arrive_radius:
+            t_next = ctx.t + self.step / self.speed
+            tgt, path, gains = self.choose(chi, sxy - chi[None, :], t_next)
+            self._mode, self._target, self._path, self._on_move = "ste", tgt, path, 0
+            if tgt is not None:
+                self.n_moves += 1
+                info["information_gain"] = float(gains.max())
+        if self._target is None:
+            return PlanDecision(velocity=np.zeros(2), mode="hold", target=est, info=info)
+        if not self._path:
+            self._path = [self._target]
+        v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
+        info["n_moves"] = self.n_moves
+        return PlanDecision(velocity=v, mode="ste", target=est, info=info)
