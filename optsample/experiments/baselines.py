@@ -1,0 +1,171 @@
+"""The field's baselines in Problem 2's rooms: infotaxis and Bayesian source-term estimation on
+the robots' own computation of the room's flow.
+
+This module builds the planners (it sits above ``world`` and ``planning``): the STE planner's
+belief needs the ventilation flow, which the robots compute from what they are assumed to know
+(the room's geometry, inlet speeds, outlet pressures, viscosity and diffusivity; never the truth's
+concentration field), see :mod:`optsample.planning.ste`. :func:`run_baseline` runs one Problem 2
+mission with one of them through :func:`optsample.mission.mission`, with the metrics of
+:func:`optsample.experiments.problem2.mission_metrics`.
+
+Settings (the ``infotaxis`` and ``ste`` mappings, defaults in :func:`baseline_defaults`) were set
+once by reasoning about room 1's scales, not tuned on its outcomes; they are stated beside each.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+from functools import lru_cache
+
+import numpy as np
+
+from optsample.errors import ConfigError
+
+__all__ = ["BASELINES", "baseline_defaults", "robot_flow", "build_infotaxis", "build_ste",
+           "run_baseline"]
+
+BASELINES = ("infotaxis", "ste")
+
+
+def baseline_defaults() -> dict:
+    """The baselines' settings, with the reason for each."""
+    return {
+        "infotaxis": {
+            "speed": 1.0,           # m/s, as the thesis's strategies in the bundled studies
+            "step": 4.0,            # m, one move: two planning cells
+            "threshold_sigma": 5.0,  # a detection is a reading above 5 noise stds
+            "rate": 1.0,            # hits/s near the source: a detection is nearly certain there
+            "diffusivity": 5.0,     # m^2/s, an effective (turbulent) spread, 10x the molecular one
+            "lifetime": 400.0,      # s; with 0.5 m/s wind lambda ~ 18 m, about a bay's width / 3
+            "sensor_radius": 2.0,   # m, one planning cell
+            "found_radius": 8.0,    # m, the no-fly margin: as close as the centre gets to a wall
+            "cell_spacing": 4.0,    # m, belief cells (the room's flow grid)
+        },
+        "ste": {
+            "speed": 1.0,            # m/s
+            "step": 4.0,             # m
+            "snapshot_dt": 30.0,     # s, as the room's stored snapshots
+            "rel_error": 0.3,        # the upwind model against the truth's TVD transport
+            "n_draws": 128,          # posterior draws for the information gain
+            "rates_openings": [0.01, 100.0, 25],   # release concentration grid (log), 4 decades
+            "rates_cells": [0.01, 1000.0, 25],     # point sources, concentration m^2/s (log)
+            "commit_std": 8.0,       # m: go to the estimate once its spread is below the margin
+        },
+    }
+
+
+@lru_cache(maxsize=4)
+def _robot_flow(room_json: str):
+    from optsample.world import rooms
+    from optsample.world.flow import solve_flow
+
+    cfg = rooms.resolve_room(json.loads(room_json))
+    _, grid = rooms.room_geometry(cfg)
+    problem = rooms.flow_problem(cfg, grid)
+    return cfg, grid, problem, solve_flow(problem)
+
+
+def robot_flow(room_cfg: dict):
+    """``(resolved room cfg, grid, FlowProblem, FlowSolution)``: the flow the robots compute from
+    the room's geometry and inlet speeds (the same solver as the truth; no concentration field)."""
+    return _robot_flow(json.dumps(room_cfg, sort_keys=True))
+
+
+def build_infotaxis(cfg: dict, cells, no_fly, Ts: float, noise_std: float):
+    """An :class:`~optsample.planning.infotaxis.InfotaxisPlanner` for a room: belief over the
+    free cells of ``cells`` (the walls rasterised at ``cell_spacing``)."""
+    from optsample.planning.infotaxis import HitModel, InfotaxisPlanner
+
+    c = cfg["infotaxis"]
+    hits = HitModel(rate=c["rate"], diffusivity=c["diffusivity"], lifetime=c["lifetime"],
+                    sensor_radius=c["sensor_radius"])
+    return InfotaxisPlanner(cells, no_fly, hits, threshold=float(c["threshold_sigma"]) * noise_std,
+                            speed=c["speed"], dt=Ts, step=c["step"], found_radius=c["found_radius"],
+                            name="infotaxis")
+
+
+def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_max: float, rng,
+              detection_limit: float | None = None):
+    """A :class:`~optsample.planning.ste.FlowSTEPlanner` on the robots' computed flow: candidates
+    every fluid cell (point sources) and every inlet (release concentration)."""
+    from optsample.planning.ste import FlowSTEPlanner
+    from optsample.world.adjoint import TransientSourceReceptor, inflow_source
+    from optsample.world.flow import boundary_segment
+
+    s = cfg["ste"]
+    rcfg, grid, problem, flow = robot_flow(room_cfg)
+    K = float(rcfg["diffusivity"])
+    openings = {i.name: inflow_source(problem, flow, K, {i.name: 1.0}) for i in problem.inlets}
+    centres = {}
+    for k, inlet in enumerate(problem.inlets):
+        # the centre of the opening's first fluid cells (its source acts there)
+        side, idx = boundary_segment(grid, inlet.p0, inlet.p1, f"inlets[{k}]")
+        mid = int(np.median(idx))
+        ny, nx = grid.shape
+        cell = {"left": (mid, 0), "right": (mid, nx - 1), "bottom": (0, mid), "top": (ny - 1, mid)}[side]
+        centres[inlet.name] = grid.cell_to_world(np.array(cell))[0]
+    tsr = TransientSourceReceptor(grid, flow.u, flow.v, K, snapshot_dt=float(s["snapshot_dt"]),
+                                  t_max=float(t_max), openings=openings)
+    lo, hi, n = s["rates_cells"]
+    rc = np.geomspace(float(lo), float(hi), int(n))
+    lo, hi, n2 = s["rates_openings"]
+    ro = np.geomspace(float(lo), float(hi), int(n2))
+    if len(rc) != len(ro):
+        raise ConfigError(f"ste.rates_cells and ste.rates_openings must have as many rates, got "
+                          f"{len(rc)} and {len(ro)}")
+    rates = np.vstack([np.broadcast_to(rc, (tsr.cells.size, len(rc))),
+                       np.broadcast_to(ro, (len(openings), len(ro)))])
+    return FlowSTEPlanner(no_fly, tsr, tsr.source_xy(centres), rates, noise_std, speed=s["speed"],
+                          dt=Ts, rng=rng, step=s["step"], rel_error=s["rel_error"],
+                          detection_limit=detection_limit, n_draws=int(s["n_draws"]),
+                          commit_std=s["commit_std"], name="ste")
+
+
+def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: int = 0,
+                 baselines: dict | None = None) -> dict:
+    """One Problem 2 mission of ``strategy`` (``"infotaxis"``, ``"ste"``, or any strategy of
+    :mod:`optsample.experiments.problem2` that does not fit, e.g. ``"anemotaxis"``) from
+    ``start`` with the study ``cfg`` (a resolved problem2 configuration). Gaussian sensor noise
+    (the mission's). Returns the run's metrics and wall time."""
+    from optsample.experiments import problem2 as p2
+    from optsample.mission import FitPolicy, mission
+    from optsample.models import plume_model
+    from optsample.planning.anemotaxis import check_free_start
+
+    b = copy.deepcopy(baselines or baseline_defaults())
+    truth = p2.room_truth(cfg["room"])
+    walls = truth.planning_walls(float(cfg["no_fly"]["grid_spacing_m"]))
+    no_fly = walls.inflate(float(cfg["no_fly"]["margin_m"]))
+    start = check_free_start(no_fly, walls, start, name=f"starts[{start_index}]")
+    rng = np.random.default_rng([int(cfg["seed"]), int(seed), int(start_index)])
+    noise = float(cfg["measurement"]["noise_std"])
+    m = cfg["mission"]
+    Ts = float(m["Ts"])
+    t_end = p2.mission_end(cfg)
+    if strategy == "infotaxis":
+        cells = truth.region.rasterise(float(b["infotaxis"]["cell_spacing"])) \
+            if truth.region is not None else truth.walls
+        planner = build_infotaxis(b, cells, no_fly, Ts, noise)
+    elif strategy == "ste":
+        planner = build_ste(b, cfg["room"], no_fly, Ts, noise, t_end + Ts, rng)
+    else:
+        planner = p2._planner(cfg, strategy, no_fly, None, rng)
+    model = plume_model("diffusion-2d")  # not fitted (FitPolicy never fits): the loop needs one
+    theta0 = {"Dxx": 0.5, "Dyy": 0.5, "Dxy": 0.0, "C0": 1e6, "x0": 80.0, "y0": 80.0, "t0": 0.0}
+    t0 = time.perf_counter()
+    log = mission(field=truth.field, model=model, planner=planner, controller=p2._controller(cfg),
+                  start=start, theta0=theta0, noise_std=noise, Ts=Ts, n_steps=int(m["steps"]),
+                  rng=rng, estimator=object(), fit=FitPolicy(every=10**9), region=walls,
+                  t_start=float(m["t_start"]))
+    wall = time.perf_counter() - t0
+    maximum = p2.field_maximum(truth, cfg)
+    metrics = p2.mission_metrics(log.reference, log.modes, log.t, maximum,
+                                 float(cfg["success"]["radius_m"]),
+                                 p2.optimal_length(no_fly, start, maximum))
+    est = getattr(planner, "estimate", None)
+    err = float(np.hypot(*(est() - maximum))) if callable(est) else None
+    return {"strategy": strategy, "start": start.tolist(), "seed": int(seed), **metrics,
+            "estimate_error_m": err, "wall_time_s": wall,
+            "mode_counts": {mo: int(sum(1 for x in log.modes if x == mo)) for mo in sorted(set(log.modes))}}
