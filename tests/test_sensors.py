@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 from optsample.errors import ConfigError
-from optsample.world.sensors import SensorModel, sensor_from_config
+from optsample.world.sensors import SensedField, SensorModel, sensor_from_config
 
 N = 20000
 
@@ -142,3 +142,28 @@ def test_from_config_and_errors():
         sensor_from_config({"outlier_rate": 0.1})
     with pytest.raises(ConfigError, match="detection_limit"):
         sensor_from_config({"detection_limit": 5.0, "saturation": 4.0})
+
+
+class _Step:
+    """A constructed field: 0 before t = 10 s, 1 after, everywhere; wind (1, 0)."""
+
+    def concentration(self, xy, t):
+        return np.full(len(np.atleast_2d(xy)), 1.0 if t >= 10 else 0.0)
+
+    def wind(self, xy, t):
+        return np.tile([1.0, 0.0], (len(np.atleast_2d(xy)), 1))
+
+
+def test_sensed_field_carries_the_lag_between_calls():
+    """Oracle: the exact ZOH step response 1 - exp(-(t - 10) / tau) at two agents sampled every
+    2 s, the lag carried across concentration() calls; flags recorded per call."""
+    f = SensedField(_Step(), SensorModel(lag_tau=4.0), _rng())
+    ts = np.arange(0.0, 30.0, 2.0)
+    out = np.array([f.concentration(np.zeros((2, 2)), t) for t in ts])
+    # the input read at a sample is held over the interval before it (module docstring): the
+    # 10 s sample has seen 1 for 2 s
+    ref = np.where(ts >= 10, 1 - np.exp(-(ts - 8) / 4.0), 0.0)
+    np.testing.assert_allclose(out[:, 0], ref, atol=1e-14)
+    np.testing.assert_array_equal(out[:, 0], out[:, 1])
+    assert f.flags()["values"].shape == (len(ts), 2)
+    np.testing.assert_array_equal(f.wind(np.zeros((1, 2)), 0.0), [[1.0, 0.0]])

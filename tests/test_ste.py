@@ -67,11 +67,17 @@ def test_posterior_update_is_bayes(room):
 
 
 def test_log_likelihood_missing_and_shapes():
-    """Property: the log-likelihood sums over readings; NaN readings are skipped by observe."""
+    """Definition: the log-likelihood sums the readings' Gaussian log-densities (scipy.stats), and
+    with outliers the log of the mixture density."""
     mean = np.ones((2, 3, 4))
     ll = log_likelihood(np.array([1.0, 2.0]), mean, 1.0, 0.0)
     assert ll.shape == (3, 4)
     assert ll[0, 0] == pytest.approx(stats.norm.logpdf(1, 1, 1) + stats.norm.logpdf(2, 1, 1))
+    # the outlier mixture: log((1 - e) N(y; m, s) + e u), summed (definition)
+    e, u = 0.01, 0.5
+    ll = log_likelihood(np.array([1.0, 9.0]), mean, 1.0, 0.0, outlier_prob=e, outlier_density=u)
+    ref = sum(math.log((1 - e) * stats.norm.pdf(v, 1, 1) + e * u) for v in (1.0, 9.0))
+    assert ll[0, 0] == pytest.approx(ref, rel=1e-12)
 
 
 def test_mutual_information_against_analytic_values():

@@ -23,8 +23,8 @@ import numpy as np
 
 from optsample.errors import ConfigError
 
-__all__ = ["BASELINES", "baseline_defaults", "robot_flow", "build_infotaxis", "build_ste",
-           "run_baseline"]
+__all__ = ["BASELINES", "baseline_defaults", "realistic_sensor", "robot_flow", "build_infotaxis",
+           "build_ste", "run_baseline"]
 
 BASELINES = ("infotaxis", "ste")
 
@@ -56,6 +56,14 @@ def baseline_defaults() -> dict:
     }
 
 
+def realistic_sensor(noise_std: float = 0.01) -> dict:
+    """A MOX-like sensor for the rooms (release concentration = 1): the given noise, a detection
+    limit of 5 noise stds reported as zero, a 10 s lag (MOX sensors respond in seconds to tens of
+    seconds), 1 % gross outliers of 0.5 (half the release concentration), 5 % dropouts."""
+    return {"noise_std": noise_std, "detection_limit": 5.0 * noise_std, "below_limit": "zero",
+            "lag_tau": 10.0, "outlier_rate": 0.01, "outlier_size": 0.5, "dropout_rate": 0.05}
+
+
 @lru_cache(maxsize=4)
 def _robot_flow(room_json: str):
     from optsample.world import rooms
@@ -73,7 +81,8 @@ def robot_flow(room_cfg: dict):
     return _robot_flow(json.dumps(room_cfg, sort_keys=True))
 
 
-def build_infotaxis(cfg: dict, cells, no_fly, Ts: float, noise_std: float):
+def build_infotaxis(cfg: dict, cells, no_fly, Ts: float, noise_std: float,
+                    detection_limit: float | None = None):
     """An :class:`~optsample.planning.infotaxis.InfotaxisPlanner` for a room: belief over the
     free cells of ``cells`` (the walls rasterised at ``cell_spacing``)."""
     from optsample.planning.infotaxis import HitModel, InfotaxisPlanner
@@ -81,13 +90,16 @@ def build_infotaxis(cfg: dict, cells, no_fly, Ts: float, noise_std: float):
     c = cfg["infotaxis"]
     hits = HitModel(rate=c["rate"], diffusivity=c["diffusivity"], lifetime=c["lifetime"],
                     sensor_radius=c["sensor_radius"])
-    return InfotaxisPlanner(cells, no_fly, hits, threshold=float(c["threshold_sigma"]) * noise_std,
+    threshold = float(c["threshold_sigma"]) * noise_std
+    if detection_limit is not None:
+        threshold = max(threshold, float(detection_limit))
+    return InfotaxisPlanner(cells, no_fly, hits, threshold=threshold,
                             speed=c["speed"], dt=Ts, step=c["step"], found_radius=c["found_radius"],
                             name="infotaxis")
 
 
 def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_max: float, rng,
-              detection_limit: float | None = None):
+              detection_limit: float | None = None, outlier_prob: float = 0.0):
     """A :class:`~optsample.planning.ste.FlowSTEPlanner` on the robots' computed flow: candidates
     every fluid cell (point sources) and every inlet (release concentration)."""
     from optsample.planning.ste import FlowSTEPlanner
@@ -119,16 +131,24 @@ def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_
                        np.broadcast_to(ro, (len(openings), len(ro)))])
     return FlowSTEPlanner(no_fly, tsr, tsr.source_xy(centres), rates, noise_std, speed=s["speed"],
                           dt=Ts, rng=rng, step=s["step"], rel_error=s["rel_error"],
-                          detection_limit=detection_limit, n_draws=int(s["n_draws"]),
+                          detection_limit=detection_limit, outlier_prob=outlier_prob,
+                          n_draws=int(s["n_draws"]),
                           commit_std=s["commit_std"], name="ste")
 
 
 def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: int = 0,
-                 baselines: dict | None = None) -> dict:
+                 baselines: dict | None = None, sensor: dict | None = None) -> dict:
     """One Problem 2 mission of ``strategy`` (``"infotaxis"``, ``"ste"``, or any strategy of
     :mod:`optsample.experiments.problem2` that does not fit, e.g. ``"anemotaxis"``) from
-    ``start`` with the study ``cfg`` (a resolved problem2 configuration). Gaussian sensor noise
-    (the mission's). Returns the run's metrics and wall time."""
+    ``start`` with the study ``cfg`` (a resolved problem2 configuration).
+
+    ``sensor`` None: the mission's Gaussian noise (``measurement.noise_std``). Otherwise a sensor
+    configuration (:func:`optsample.world.sensors.sensor_from_config`; its ``noise_std`` replaces
+    the study's): the truth is seen through a :class:`~optsample.world.sensors.SensedField`
+    with its own generator, and the mission adds no noise of its own (a negligible 1e-12). The
+    robots are assumed to know their sensor's data sheet: the detection limit (infotaxis's
+    threshold is at least the limit; the STE treats readings at or below it as censored) and the
+    outlier rate (the STE's outlier mixture). Returns the run's metrics and wall time."""
     from optsample.experiments import problem2 as p2
     from optsample.mission import FitPolicy, mission
     from optsample.models import plume_model
@@ -141,22 +161,36 @@ def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: in
     start = check_free_start(no_fly, walls, start, name=f"starts[{start_index}]")
     rng = np.random.default_rng([int(cfg["seed"]), int(seed), int(start_index)])
     noise = float(cfg["measurement"]["noise_std"])
+    field, mission_noise, limit, p_out = truth.field, noise, None, 0.0
+    if sensor is not None:
+        from optsample.world.sensors import SensedField, sensor_from_config
+
+        model_s = sensor_from_config(sensor)
+        noise = model_s.noise_std
+        if not noise > 0:
+            raise ConfigError(f"sensor.noise_std must be > 0 for the baselines, got {noise}")
+        field = SensedField(truth.field, model_s,
+                            np.random.default_rng([int(cfg["seed"]), int(seed), int(start_index), 1]))
+        mission_noise = 1e-12
+        limit = model_s.detection_limit if np.isfinite(model_s.detection_limit) else None
+        p_out = model_s.outlier_rate
     m = cfg["mission"]
     Ts = float(m["Ts"])
     t_end = p2.mission_end(cfg)
     if strategy == "infotaxis":
         cells = truth.region.rasterise(float(b["infotaxis"]["cell_spacing"])) \
             if truth.region is not None else truth.walls
-        planner = build_infotaxis(b, cells, no_fly, Ts, noise)
+        planner = build_infotaxis(b, cells, no_fly, Ts, noise, detection_limit=limit)
     elif strategy == "ste":
-        planner = build_ste(b, cfg["room"], no_fly, Ts, noise, t_end + Ts, rng)
+        planner = build_ste(b, cfg["room"], no_fly, Ts, noise, t_end + Ts, rng,
+                            detection_limit=limit, outlier_prob=p_out)
     else:
         planner = p2._planner(cfg, strategy, no_fly, None, rng)
     model = plume_model("diffusion-2d")  # not fitted (FitPolicy never fits): the loop needs one
     theta0 = {"Dxx": 0.5, "Dyy": 0.5, "Dxy": 0.0, "C0": 1e6, "x0": 80.0, "y0": 80.0, "t0": 0.0}
     t0 = time.perf_counter()
-    log = mission(field=truth.field, model=model, planner=planner, controller=p2._controller(cfg),
-                  start=start, theta0=theta0, noise_std=noise, Ts=Ts, n_steps=int(m["steps"]),
+    log = mission(field=field, model=model, planner=planner, controller=p2._controller(cfg),
+                  start=start, theta0=theta0, noise_std=mission_noise, Ts=Ts, n_steps=int(m["steps"]),
                   rng=rng, estimator=object(), fit=FitPolicy(every=10**9), region=walls,
                   t_start=float(m["t_start"]))
     wall = time.perf_counter() - t0
@@ -166,6 +200,11 @@ def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: in
                                  p2.optimal_length(no_fly, start, maximum))
     est = getattr(planner, "estimate", None)
     err = float(np.hypot(*(est() - maximum))) if callable(est) else None
-    return {"strategy": strategy, "start": start.tolist(), "seed": int(seed), **metrics,
+    flags = {}
+    if sensor is not None:
+        fl = field.flags()
+        flags = {f"share_{k}": float(fl[k].mean()) for k in ("censored", "saturated", "dropped",
+                                                              "outlier")}
+    return {"strategy": strategy, "start": start.tolist(), "seed": int(seed), **metrics, **flags,
             "estimate_error_m": err, "wall_time_s": wall,
             "mode_counts": {mo: int(sum(1 for x in log.modes if x == mo)) for mo in sorted(set(log.modes))}}

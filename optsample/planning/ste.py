@@ -17,7 +17,8 @@ Model
     one backward solve per receptor cell), with ``e ~ N(0, noise_std^2 + (rel_error q G)^2)``
     (the second term allows for the model's own error: the upwind scheme, interpolation between
     cells). A reading at or below ``detection_limit`` is censored: its likelihood is
-    ``P(y <= limit)``. Missing readings (NaN) say nothing.
+    ``P(y <= limit)``. With ``outlier_prob`` a reading may be a gross error (a mixture with a
+    uniform density over the readings' range). Missing readings (NaN) say nothing.
 Posterior
     On a grid: every candidate source times a grid of rates (log-spaced, per candidate), uniform
     prior; updated by Bayes at every sample. The estimate is the most probable source's position.
@@ -53,10 +54,13 @@ _LOG_2PI = math.log(2.0 * math.pi)
 
 
 def log_likelihood(y: np.ndarray, mean: np.ndarray, noise_std: float, rel_error: float,
-                   detection_limit: float | None = None) -> np.ndarray:
+                   detection_limit: float | None = None, outlier_prob: float = 0.0,
+                   outlier_density: float = 1.0) -> np.ndarray:
     """Log-likelihood of readings ``y`` (k,) under predicted means ``mean`` (k, ...): summed over
     the readings, shape ``mean.shape[1:]``. Gaussian with variance ``noise_std^2 + (rel_error
-    mean)^2``; censored (``y <= detection_limit``) readings contribute ``log P(y <= limit)``."""
+    mean)^2``; censored (``y <= detection_limit``) readings contribute ``log P(y <= limit)``.
+    With ``outlier_prob > 0`` an uncensored reading is a gross error with that probability, of
+    density ``outlier_density`` (1 / the readings' range): the likelihood is the mixture."""
     y = np.asarray(y, dtype=float).reshape((-1,) + (1,) * (mean.ndim - 1))
     var = noise_std ** 2 + (rel_error * mean) ** 2
     if detection_limit is None:
@@ -64,6 +68,9 @@ def log_likelihood(y: np.ndarray, mean: np.ndarray, noise_std: float, rel_error:
     else:
         cen = y <= detection_limit
     ll_g = -0.5 * (_LOG_2PI + np.log(var) + (y - mean) ** 2 / var)
+    if outlier_prob > 0:
+        ll_g = np.logaddexp(math.log1p(-outlier_prob) + ll_g,
+                            math.log(outlier_prob) + math.log(outlier_density))
     if detection_limit is not None and cen.any():
         ll_c = special.log_ndtr((detection_limit - mean) / np.sqrt(var))
         ll_g = np.where(cen, ll_c, ll_g)
@@ -105,6 +112,7 @@ class FlowSTEPlanner:
     step : float, m, one move (default: two no-fly cells).
     rel_error : float, relative model error (default 0.2).
     detection_limit : float or None.
+    outlier_prob : float in [0, 1), outlier_density : float > 0 (see :func:`log_likelihood`).
     n_draws : int, posterior draws for the information gain (default 128).
     commit_std : float or None, m (default: two walls-grid cells).
     arrive_radius : float, m (default 0.25 step).
@@ -122,6 +130,8 @@ class FlowSTEPlanner:
     step: float | None = None
     rel_error: float = 0.2
     detection_limit: float | None = None
+    outlier_prob: float = 0.0
+    outlier_density: float = 1.0
     n_draws: int = 128
     commit_std: float | None = None
     arrive_radius: float | None = None
@@ -155,6 +165,9 @@ class FlowSTEPlanner:
             raise ConfigError(f"rng must be a numpy Generator, got {type(self.rng).__name__}")
         if not (math.isfinite(self.rel_error) and self.rel_error >= 0):
             raise ConfigError(f"ste.rel_error must be >= 0, got {self.rel_error!r}")
+        if not (math.isfinite(self.outlier_prob) and 0 <= self.outlier_prob < 1):
+            raise ConfigError(f"ste.outlier_prob must be in [0, 1), got {self.outlier_prob!r}")
+        self.outlier_density = _positive("ste.outlier_density", self.outlier_density)
         if not (isinstance(self.n_draws, int) and self.n_draws >= 2):
             raise ConfigError(f"ste.n_draws must be an integer >= 2, got {self.n_draws!r}")
         h = self.receptor.grid.spacing
@@ -196,7 +209,8 @@ class FlowSTEPlanner:
         G = self.receptor.rows(self._cells(s), np.full(len(s), float(t)))  # (k, n_src)
         mean = G[:, :, None] * self.rates[None, :, :]
         self.log_post = self.log_post + log_likelihood(y[ok], mean, self.noise_std, self.rel_error,
-                                                       self.detection_limit)
+                                                       self.detection_limit, self.outlier_prob,
+                                                       self.outlier_density)
         self.log_post -= self.log_post.max()
 
     def posterior(self) -> np.ndarray:

@@ -37,8 +37,8 @@ import numpy as np
 
 from optsample.errors import ConfigError
 
-__all__ = ["SENSOR_KEYS", "STAGE_ORDER", "SensorModel", "SensorReading", "sensor_from_config",
-           "gaussian_sensor"]
+__all__ = ["SENSOR_KEYS", "STAGE_ORDER", "SensorModel", "SensorReading", "SensedField",
+           "sensor_from_config", "gaussian_sensor"]
 
 #: The stages in the order they act on a reading.
 STAGE_ORDER = ("lag", "noise", "outliers", "saturation", "detection_limit", "dropouts")
@@ -267,3 +267,56 @@ def sensor_from_config(cfg: Mapping | None, where: str = "sensor") -> SensorMode
 def gaussian_sensor(noise_std: float) -> SensorModel:
     """Today's sensor: additive Gaussian noise of standard deviation ``noise_std`` only."""
     return SensorModel(noise_std=noise_std)
+
+
+class SensedField:
+    """A truth field seen through a sensor model: :meth:`concentration` returns what the sensors
+    report (the chain of a :class:`SensorModel`, NaN for dropouts), :meth:`wind` the field's wind.
+
+    For a mission loop that samples ``field.concentration(xy, t)`` once per step with the same
+    agents in the same order: the lag's state is carried from one call to the next (``dt`` from
+    the calls' times) and every call's :class:`SensorReading` is kept in :attr:`readings`. A loop
+    that adds its own noise should be given a negligible noise level.
+
+    Parameters
+    ----------
+    field : a Field (``concentration(xy, t)``, ``wind(xy, t)``).
+    sensor : SensorModel.
+    rng : numpy Generator, the sensor's own draws.
+    """
+
+    def __init__(self, field, sensor: SensorModel, rng: np.random.Generator) -> None:
+        if not isinstance(sensor, SensorModel):
+            raise ConfigError(f"sensor must be a SensorModel, got {type(sensor).__name__}")
+        if not isinstance(rng, np.random.Generator):
+            raise ConfigError(f"rng must be a numpy Generator, got {type(rng).__name__}")
+        self.field = field
+        self.sensor = sensor
+        self.rng = rng
+        self.readings: list[SensorReading] = []
+        self.times: list[float] = []
+        self._state = None
+
+    def __getattr__(self, name):  # region, maximum, ... of the wrapped field
+        if name == "field":
+            raise AttributeError(name)
+        return getattr(self.field, name)
+
+    def concentration(self, xy, t) -> np.ndarray:
+        clean = np.asarray(self.field.concentration(xy, t), dtype=float).reshape(-1)
+        state = self._state if self._state is not None and self._state.shape == clean.shape else None
+        dt = float(t) - self.times[-1] if (self.times and state is not None) else 1.0
+        if state is not None and not dt > 0:
+            state, dt = None, 1.0
+        reading, self._state = self.sensor.read(clean, self.rng, dt=dt, state=state)
+        self.readings.append(reading)
+        self.times.append(float(t))
+        return np.array(reading.values)
+
+    def wind(self, xy, t) -> np.ndarray:
+        return self.field.wind(xy, t)
+
+    def flags(self) -> dict[str, np.ndarray]:
+        """The recorded readings and flags stacked over the calls: each (n_calls, n_agents)."""
+        keys = ("values", "censored", "saturated", "dropped", "outlier")
+        return {k: np.array([getattr(r, k) for r in self.readings]) for k in keys}
