@@ -46,6 +46,8 @@ IRLS weights at the solution, ``F = J^T diag(rho'(u_i)) J`` (+ prior), in parame
 the one-sided residuals of inactive bounds contributing nothing. For the linear loss this is
 (6.2). It is the information of a Gaussian fit that down-weights each sample as the loss does;
 it does not include the sandwich correction ``H^-1 (J^T diag(rho'^2 f^2) J) H^-1``.
+
+See docs/sensors-and-baselines.md.
 """
 
 from __future__ import annotations

@@ -34,6 +34,8 @@ Move
 
 The model's constants (``rate``, ``D``, ``tau``, ``a``, ``threshold``) are settings of the
 strategy, not properties of the truth: they are chosen once (on one case) and kept.
+
+See docs/sensors-and-baselines.md.
 """
 
 from __future__ import annotations

@@ -31,6 +31,8 @@ Move
     posterior, ``y_i`` from ``p(y | h_i)`` (censoring is ignored in this estimate).
     Once the posterior's position spread (the standard deviation of the source position) is below
     ``commit_std`` m, the formation goes to the estimate along A* paths.
+
+See docs/sensors-and-baselines.md.
 """
 
 from __future__ import annotations

@@ -33,6 +33,8 @@ source at once:
 
 ``A`` is non-singular when every fluid cell drains to an outlet (a ventilated room); a closed box
 conserves mass and has no steady state for a source.
+
+See docs/sensors-and-baselines.md.
 """
 
 from __future__ import annotations

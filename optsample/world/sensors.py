@@ -25,6 +25,8 @@ differ in one rate see the same noise).
 A model is built from a plain mapping by :func:`sensor_from_config`, e.g.
 ``{"noise_std": 1.0, "detection_limit": 2.0, "lag_tau": 3.0, "outlier_rate": 0.01,
 "outlier_size": 50.0, "dropout_rate": 0.05}``.
+
+See docs/sensors-and-baselines.md.
 """
 
 from __future__ import annotations
