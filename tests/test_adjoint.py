@@ -129,6 +129,12 @@ def test_transient_source_receptor_matches_forward_release(room):
             np.testing.assert_allclose(got, ref, rtol=0, atol=1e-6 * np.abs(ref).max())
     tab = tsr.table(cells[0])
     np.testing.assert_allclose(tsr.rows([cells[0]], [25.0])[0], 0.5 * (tab[2] + tab[3]), rtol=1e-6)
+    # prefetching neighbours computes the same columns (batched backward runs)
+    pre = TransientSourceReceptor(grid, flow.u, flow.v, K, snapshot_dt=10.0, t_max=60.0,
+                                  openings=openings, prefetch=2)
+    np.testing.assert_allclose(pre.rows(cells, times[:3]), tsr.rows(cells, times[:3]), rtol=1e-6,
+                               atol=1e-9)
+    assert len(pre._cache) > len(cells)
 
 
 def test_bad_input(room):

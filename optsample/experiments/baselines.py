@@ -40,7 +40,9 @@ def baseline_defaults() -> dict:
             "diffusivity": 5.0,     # m^2/s, an effective (turbulent) spread, 10x the molecular one
             "lifetime": 400.0,      # s; with 0.5 m/s wind lambda ~ 18 m, about a bay's width / 3
             "sensor_radius": 2.0,   # m, one planning cell
-            "found_radius": 8.0,    # m, the no-fly margin: as close as the centre gets to a wall
+            # m: below the closest a sensor gets to a source at a wall (the 8 m no-fly margin less
+            # the formation's half-size), so a search that goes on never rules out the true source
+            "found_radius": 2.0,
             "cell_spacing": 4.0,    # m, belief cells (the room's flow grid)
         },
         "ste": {
@@ -52,6 +54,7 @@ def baseline_defaults() -> dict:
             "rates_openings": [0.01, 100.0, 25],   # release concentration grid (log), 4 decades
             "rates_cells": [0.01, 1000.0, 25],     # point sources, concentration m^2/s (log)
             "commit_std": 8.0,       # m: go to the estimate once its spread is below the margin
+            "prefetch": 1,           # the 3 x 3 cells around a new receptor in the same backward run
         },
     }
 
@@ -119,7 +122,8 @@ def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_
         cell = {"left": (mid, 0), "right": (mid, nx - 1), "bottom": (0, mid), "top": (ny - 1, mid)}[side]
         centres[inlet.name] = grid.cell_to_world(np.array(cell))[0]
     tsr = TransientSourceReceptor(grid, flow.u, flow.v, K, snapshot_dt=float(s["snapshot_dt"]),
-                                  t_max=float(t_max), openings=openings)
+                                  t_max=float(t_max), openings=openings,
+                                  prefetch=int(s["prefetch"]))
     lo, hi, n = s["rates_cells"]
     rc = np.geomspace(float(lo), float(hi), int(n))
     lo, hi, n2 = s["rates_openings"]

@@ -249,11 +249,18 @@ class TransientSourceReceptor:
     candidates : (ny, nx) bool array, optional
         Cells that are candidate point sources (default: every fluid cell).
     cfl : float
+    prefetch : int
+        When a receptor cell is not cached, the fluid cells within ``prefetch`` cells of it
+        (Chebyshev distance) are computed in the same backward run: a run costs about the same for
+        one column as for dozens, and a moving sensor reads the neighbouring cells next.
     """
 
     def __init__(self, grid: OccupancyGrid, u, v, diffusivity: float, *, snapshot_dt: float,
                  t_max: float, openings: Mapping[str, np.ndarray] | None = None, candidates=None,
-                 cfl: float = 0.45) -> None:
+                 cfl: float = 0.45, prefetch: int = 0) -> None:
+        if not (isinstance(prefetch, int | np.integer) and prefetch >= 0):
+            raise ConfigError(f"prefetch must be an integer >= 0, got {prefetch!r}")
+        self.prefetch = int(prefetch)
         if not (np.isfinite(snapshot_dt) and snapshot_dt > 0):
             raise ConfigError(f"snapshot_dt must be > 0 s, got {snapshot_dt!r}")
         if not (np.isfinite(t_max) and t_max > 0):
@@ -332,9 +339,18 @@ class TransientSourceReceptor:
         if not self.grid.in_grid(c).all() or self.grid.blocked[c[:, 0], c[:, 1]].any():
             raise ConfigError(f"receptor cells must be fluid cells of the grid, got {c.tolist()}")
         keys = (c[:, 0] * nx + c[:, 1]).tolist()
-        new = sorted({k for k in keys if k not in self._cache})
+        new = {k for k in keys if k not in self._cache}
+        if new and self.prefetch:
+            ny = self.grid.shape[0]
+            p = self.prefetch
+            for k in list(new):
+                i, j = divmod(k, nx)
+                for a in range(max(i - p, 0), min(i + p + 1, ny)):
+                    for b in range(max(j - p, 0), min(j + p + 1, nx)):
+                        if not self.grid.blocked[a, b] and (a * nx + b) not in self._cache:
+                            new.add(a * nx + b)
         if new:
-            self._run(new)
+            self._run(sorted(new))
         f = np.clip(t / self.snapshot_dt, 0.0, float(self.n_snap))
         k0 = np.minimum(np.floor(f).astype(int), self.n_snap - 1)
         w = (f - k0)[:, None]
