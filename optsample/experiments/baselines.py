@@ -209,6 +209,8 @@ def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: in
         fl = field.flags()
         flags = {f"share_{k}": float(fl[k].mean()) for k in ("censored", "saturated", "dropped",
                                                               "outlier")}
+    flags["centre_steps_in_no_fly"] = int((~no_fly.is_free(log.reference)).sum())
+    flags["sensor_samples_in_walls"] = int((~walls.is_free(log.sensor_xy.reshape(-1, 2))).sum())
     return {"strategy": strategy, "start": start.tolist(), "seed": int(seed), **metrics, **flags,
             "estimate_error_m": err, "wall_time_s": wall,
             "mode_counts": {mo: int(sum(1 for x in log.modes if x == mo)) for mo in sorted(set(log.modes))}}
