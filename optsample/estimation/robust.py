@@ -118,15 +118,20 @@ class RobustEstimator:
     loss : one of :data:`LOSSES`
     f_scale : float
         Soft threshold between inlier and outlier residuals, in noise standard deviations.
-    bounds, prior, max_iter, tol, scale, plume_threshold
+    bounds, prior, max_iter, tol, scale
         As for :class:`~optsample.estimation.nls.Estimator`.
+    plume_threshold : float or None
+        As for the Estimator, but off by default: the bound ``t0 <= first reading above the
+        threshold`` rests on a single reading, and one gross outlier before the plume arrives
+        then fixes the release time (seen with 1 % outliers on Problem 1: the bound fell to
+        6-51 s after the release instead of 381 s, and the fit ended at the bound).
     censored_mode : {"drop", "bound"}
         What to do with censored and saturated readings (module docstring).
     """
 
     def __init__(self, model, *, wind=None, noise_std, loss: str = "huber", f_scale: float = 1.0,
                  bounds=None, prior: Prior | None = None, max_iter: int = 200, tol: float = 1e-12,
-                 scale=None, plume_threshold: float | None = 5.0, censored_mode: str = "bound") -> None:
+                 scale=None, plume_threshold: float | None = None, censored_mode: str = "bound") -> None:
         from optsample.estimation.nls import _parse_bounds  # the same bound rules as the fit
 
         if loss not in LOSSES:
