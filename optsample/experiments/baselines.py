@@ -24,7 +24,7 @@ import numpy as np
 from optsample.errors import ConfigError
 
 __all__ = ["BASELINES", "baseline_defaults", "realistic_sensor", "robot_flow", "build_infotaxis",
-           "build_ste", "run_baseline"]
+           "build_ste", "run_baseline", "baseline_rows", "summary_table"]
 
 BASELINES = ("infotaxis", "ste")
 
@@ -214,3 +214,61 @@ def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: in
     return {"strategy": strategy, "start": start.tolist(), "seed": int(seed), **metrics, **flags,
             "estimate_error_m": err, "wall_time_s": wall,
             "mode_counts": {mo: int(sum(1 for x in log.modes if x == mo)) for mo in sorted(set(log.modes))}}
+
+
+def baseline_rows(study: str, strategies, start_indices, sensors=("gaussian", "realistic"), *,
+                  quick: bool = True):
+    """Yield :func:`run_baseline` records (with ``room``, ``sensor``, ``start_index``) for a
+    bundled problem2 study, each strategy, each start of the study's full start list given by
+    index, each sensor (``"gaussian"``: the study's noise; ``"realistic"``: :func:`realistic_sensor`
+    at the study's noise level). ``quick``: the study's --quick mission length and start time."""
+    from optsample.study import load_study
+
+    cfg = load_study(study, quick=quick).config
+    starts = load_study(study).config["starts"]
+    noise = float(cfg["measurement"]["noise_std"])
+    for sen in sensors:
+        for st in strategies:
+            for i in start_indices:
+                r = run_baseline(cfg, st, starts[i], seed=0, start_index=i,
+                                 sensor=None if sen == "gaussian" else realistic_sensor(noise))
+                r.update(room=study, sensor=sen, start_index=int(i))
+                yield r
+
+
+def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    if n == 0:
+        return float("nan"), float("nan")
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * float(np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))) / d
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+def _mean_or_dash(v, f: str) -> str:
+    return "-" if not v else format(float(np.mean(v)), f)
+
+
+def summary_table(rows) -> str:
+    """A markdown table per (room, sensor, strategy): success with its 95 % Wilson interval, the
+    runs that reached the success radius, mean time to the source and path over the A* length
+    (of those that reached it), median final distance and median error of the strategy's own
+    estimate of the source (where it has one)."""
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["room"], r["sensor"], r["strategy"]), []).append(r)
+    out = ["| room | sensor | strategy | success (95 % CI) | reached | time to source s | path / A* "
+           "| final distance m | estimate error m |", "|---|---|---|---|---|---|---|---|---|"]
+    for (room, sen, st), rs in sorted(groups.items()):
+        n, k = len(rs), sum(bool(r["success"]) for r in rs)
+        lo, hi = _wilson(k, n)
+        tt = [r["time_to_source_s"] for r in rs if r["time_to_source_s"] is not None]
+        pr = [r["path_ratio"] for r in rs if r["path_ratio"] is not None]
+        ee = [r["estimate_error_m"] for r in rs if r.get("estimate_error_m") is not None]
+        out.append(f"| {room} | {sen} | {st} | {k}/{n} ({lo:.2f}-{hi:.2f}) | "
+                   f"{sum(bool(r['reached']) for r in rs)}/{n} | {_mean_or_dash(tt, '.0f')} | "
+                   f"{_mean_or_dash(pr, '.2f')} | "
+                   f"{float(np.median([r['final_distance_m'] for r in rs])):.1f} | "
+                   f"{'-' if not ee else format(float(np.median(ee)), '.1f')} |")
+    return "\n".join(out)
