@@ -47,9 +47,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import special
 
+from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
 from optsample.mission import PlanContext, PlanDecision
-from optsample.planning.anemotaxis import _positive, avoid_walls
+from optsample.planning.anemotaxis import avoid_walls
 from optsample.planning.astar import astar
 from optsample.world.occupancy import OccupancyGrid
 

@@ -43,9 +43,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import special
 
+from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
 from optsample.mission import PlanContext, PlanDecision
-from optsample.planning.anemotaxis import _positive
 from optsample.planning.astar import astar
 from optsample.planning.infotaxis import follow, king_moves
 from optsample.world.occupancy import OccupancyGrid
