@@ -165,6 +165,11 @@ SCHEMA = {
         },
         "global_every": Field(5, ge=1, doc="while untrusted, a global start at the first fit "
                                            "after detection and every 5th fit"),
+        "every_trusted": Field(50, ge=1, nullable=True,
+                               doc="once trusted, a fit every 50 samples per agent and after the "
+                                   "last: the estimate then moves by a fraction of its CRLB std "
+                                   "between fits, and the greedy step uses it only through the "
+                                   "FIM (null: every fit.every throughout; docs/performance.md)"),
         "global_start": {
             "enabled": Field(True, doc="a global start over (x0, y0, t0) while the fit is not "
                                        "trusted (the thesis's warm starts alone miss the plume)"),
@@ -219,6 +224,8 @@ SCHEMA = {
         "figures": Field(True, doc="trajectories, estimates with CRLB bands, true vs estimated "
                                    "plume, log det"),
         "logs": Field(True, doc="the first seed's mission logs as .npz"),
+        "animation": Field(False, doc="one GIF per start of the greedy mission (first seed; "
+                                      "optsample.plotting.animation)"),
     },
 }
 
@@ -392,7 +399,8 @@ def build(cfg: dict, strategy: str) -> dict:
                       "n_t0": int(gl["n_t0"]), "refine": int(gl["refine"])}
         if gl["enabled"] else None,
         trust_rel_std=float(f["trust_rel_std"]), detect_sigma=float(f["detect_sigma"]),
-        global_every=int(f["global_every"]), trust=trust_rule(cfg))
+        global_every=int(f["global_every"]), trust=trust_rule(cfg),
+        every_trusted=None if f["every_trusted"] is None else int(f["every_trusted"]))
     estimator = Estimator(model, wind=wind, noise_std=noise, method=f["method"])
     return {"model": model, "truth": truth, "controller": ctrl, "region": region,
             "planner": planner, "estimator": estimator, "policy": policy, "wind": wind,
@@ -573,7 +581,7 @@ def run(cfg: dict, ctx) -> dict:
     n_base = min(int(cfg["baselines"]["seeds"]), n_mc)
     seeds = [seed0 + i for i in range(n_mc)]
     strategies = ["greedy"] + [s for s in ("static", "lawnmower") if cfg["baselines"][s]]
-    keep = bool(cfg["output"]["figures"] or cfg["output"]["logs"])
+    keep = bool(cfg["output"]["figures"] or cfg["output"]["logs"] or cfg["output"]["animation"])
     tasks = []
     for start in cfg["starts"]:
         for strategy in strategies:
@@ -604,6 +612,8 @@ def run(cfg: dict, ctx) -> dict:
             files.append(name)
     if cfg["output"]["figures"]:
         files += _figures(cfg, records, logs, curves, out)
+    if cfg["output"]["animation"]:
+        files += _animations(cfg, logs, out)
 
     targets = cfg["targets"]
     table = {}
@@ -673,6 +683,24 @@ def _figures(cfg: dict, records: list[dict], logs: dict, curves: dict, out: Path
         fig.savefig(out / f"logdet_{key.replace(',', '_')}.png", dpi=110)
         close(fig)
         files.append(f"logdet_{key.replace(',', '_')}.png")
+    return files
+
+
+def _animations(cfg: dict, logs: dict, out: Path) -> list[str]:
+    """One GIF per start of the greedy mission (first seed): :mod:`optsample.plotting.animation`."""
+    from optsample.plotting.animation import _problem1_objects, animate_mission
+
+    model, field, truth, wind, extent = _problem1_objects(cfg)
+    files = []
+    for (strategy, key), log in sorted(logs.items()):
+        if strategy != "greedy":
+            continue
+        name = f"animation_{strategy}_{key.replace(',', '_')}.gif"
+        animate_mission(log.as_arrays(), model=model, truth_theta=truth, truth_field=field,
+                        wind=wind, extent=extent, out=out / name,
+                        noise_std=float(cfg["measurement"]["noise_std"]),
+                        title=f"{strategy}, start ({key})")
+        files.append(name)
     return files
 
 
