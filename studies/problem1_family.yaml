@@ -18,4 +18,4 @@ family:
 
 noise_levels: [0.1, 1.0]         # problem1_table72's noise and ten times it
 
-strategies: [greedy, robust-greedy, horizon, lawnmower]   # the lawnmower alone is the baseline
+strategies: [greedy, robust-greedy, horizon, robust-horizon, lawnmower]   # the lawnmower alone is the baseline

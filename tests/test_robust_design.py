@@ -264,3 +264,55 @@ def test_trust_rule_bad_input_is_config_error():
         TrustRule(kind="sometimes")
     with pytest.raises(ConfigError, match="fit.trust.alpha"):
         TrustRule(alpha=1.5)
+
+
+# ------------------------------------------------------------------------------ robust horizon
+@pytest.mark.parametrize("kind", ["ED", "maximin"])
+def test_robust_horizon_objective_matches_numpy(model, kind):
+    """Oracle: second method: the NLP's objective at a control sequence equals robust_value
+    (numpy Cholesky) of the per-sample FIMs built with fisher_information at the planned sample
+    points (from the NLP's own rollout) plus each sample's past FIM and the regularisation, to
+    1e-9 relative; and a solve from the planner's own start ends feasible and no worse."""
+    from optsample.planning.horizon import HorizonPlanner
+
+    rng = np.random.default_rng(8)
+    q = _design(rng, 60)
+    F = fisher_information(model, q, THETA, noise_std=0.1, wind=[0, 0])
+    cov = np.linalg.inv(F)
+    form = Formation.square(6.0)
+    hp = HorizonPlanner(model, form, horizon=3, Ts=5.0, noise_std=0.1, v_max=1.0, omega_max=0.2,
+                        criterion=kind, n_samples=3, smoothing=2.0)
+    thetas = hp._samples.samples(THETA, cov)
+    fims = np.array([fisher_information(model, q, th, noise_std=0.1, wind=[0, 0]) for th in thetas])
+    state = [70.0, 75.0, 0.3]
+    params = hp.parameters(state, 900.0, THETA, F, theta_samples=thetas, fim_samples=fims)
+    u = np.array([0.8, 0.05, 0.6, -0.1, 1.0, 0.0])
+    ev = hp.evaluate(u, params)
+    s = parameter_scale(model, THETA)
+    qs = ev["q"].reshape(-1, 3)
+    Fk = np.array([scale_fim(fims[k] + fisher_information(model, qs, thetas[k], noise_std=0.1,
+                                                          wind=[0, 0]), s) + 1e-6 * np.eye(7)
+                   for k in range(3)])
+    want = robust_value(Fk, kind, smoothing=2.0 if kind == "maximin" else None)
+    assert ev["logdet"] == pytest.approx(want, rel=1e-9)
+    sol = hp.solve(state, 900.0, THETA, F, theta_samples=thetas, fim_samples=fims)
+    assert sol.success and sol.max_violation <= 1e-6
+    assert sol.objective >= sol.info["objective_start"] - 1e-9
+
+
+def test_local_horizon_layout_is_unchanged(model):
+    """Oracle: property: with the local criterion the NLP parameter vector keeps its layout (one
+    theta, one FIM), which the C export (osm_rhc) relies on; a robust planner's theta and fim_past
+    slices are S times longer."""
+    from optsample.planning.horizon import HorizonPlanner
+
+    form = Formation.square(6.0)
+    kw = dict(horizon=2, Ts=5.0, noise_std=0.1, v_max=1.0, omega_max=0.2)
+    local = HorizonPlanner(model, form, **kw).parameter_layout()
+    robust = HorizonPlanner(model, form, criterion="ED", n_samples=5, **kw).parameter_layout()
+    assert local["theta"] == (0, 7) and local["fim_past"][1] - local["fim_past"][0] == 49
+    assert robust["theta"][1] - robust["theta"][0] == 35
+    assert robust["fim_past"][1] - robust["fim_past"][0] == 5 * 49
+    with pytest.raises(ConfigError, match="theta_samples"):
+        HorizonPlanner(model, form, criterion="ED", n_samples=3, **kw).parameters(
+            [0, 0, 0], 0.0, THETA, None)

@@ -13,6 +13,7 @@ same strategy settings (the Problem 1 sections, shared with :mod:`optsample.expe
 * ``robust-greedy``: the same sweep, then the greedy ascent of the robust criterion
   (``robust`` section: ED or maximin over Laplace samples of the fit's covariance);
 * ``horizon``: the same sweep, then the receding-horizon D-optimal planner (``horizon`` section);
+* ``robust-horizon``: the same, on the robust criterion (``robust`` section);
 * ``lawnmower``: the sweep for the whole mission: the baseline with the same number of samples.
 
 The truth has the model's form (the inverse crime of Problem 1, docs/design.md). Reported per
@@ -41,7 +42,7 @@ __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary"
            "PARAMS"]
 
 PARAMS = problem1.PARAMS
-STRATEGIES = ("greedy", "robust-greedy", "horizon", "lawnmower")
+STRATEGIES = ("greedy", "robust-greedy", "horizon", "robust-horizon", "lawnmower")
 #: Problem 1's sections used unchanged (the same fields, defaults and reasons).
 SHARED = ("seed", "region", "starts", "mission", "formation", "controller", "fit", "greedy",
           "sweep")
@@ -230,14 +231,19 @@ def _builder(cfg: dict):
                 criterion=rb["criterion"], n_samples=int(rb["n_samples"]),
                 smoothing=float(rb["smoothing"]), seed=int(rb["seed"]),
                 max_rel_std=float(rb["max_rel_std"]), name="robust-greedy")
-        elif strategy == "horizon":
+        elif strategy in ("horizon", "robust-horizon"):
             h = cfg["horizon"]
+            rb = cfg["robust"]
+            robust = {} if strategy == "horizon" else {
+                "criterion": rb["criterion"], "n_samples": int(rb["n_samples"]),
+                "smoothing": float(rb["smoothing"]), "robust_seed": int(rb["seed"]),
+                "max_rel_std": float(rb["max_rel_std"])}
             exploit = HorizonPlanner(
                 b["model"], greedy.exploit.formation, horizon=int(h["N"]), Ts=b["Ts"],
                 noise_std=b["noise_std"], v_max=h["v_max"], omega_max=h["omega_max"],
                 wind=b["wind"], region=b["region"], margin=1.0,
                 regularisation=p1["greedy"]["regularisation"], solver=h["solver"],
-                fallback=greedy.exploit, name="horizon")
+                fallback=greedy.exploit, name=strategy, **robust)
         else:
             raise ConfigError(f"strategy must be one of {list(STRATEGIES)}, got {strategy!r}")
         b["planner"] = ExploreThenExploit(greedy.explore, exploit, name=strategy)

@@ -411,6 +411,16 @@ class HorizonPlanner:
         sqpmethod's Hessian (module notes); "auto": eigen-reflect for N <= 10, else regularize.
     sqp_retry : bool
         Retry a failed sqpmethod solve once with the "regularize" Hessian (module notes).
+    criterion : {"local", "ED", "maximin"}
+        "local" (default): the log det at the estimate, as above. "ED" / "maximin": the robust
+        criterion of :mod:`optsample.estimation.robust_design` over ``n_samples`` parameter
+        samples (Laplace samples of the fit's covariance, or ``prior_samples``): the mean, or the
+        smoothed minimum with ``smoothing``, of the log dets ``log det(F_past(theta_k) + delta I +
+        sum_k F_k(x_k; theta_k))``. The samples and their past FIMs are NLP parameters (the
+        ``theta`` and ``fim_past`` slices hold all S of them), so the NLP is still built once.
+        See docs/robust.md. The fallback stays the local greedy step.
+    n_samples, smoothing, robust_seed, max_rel_std, prior_samples
+        The robust criterion's samples (see :class:`~optsample.planning.robust_greedy.RobustGreedyDOptimal`).
 
     Examples
     --------
@@ -442,7 +452,9 @@ class HorizonPlanner:
                  formation_rotation: str = "fixed", fallback=None, fallback_epsilon: float = 1.0,
                  name: str = "horizon", solver_options: dict | None = None,
                  jit: bool = False, sqp_hessian: str = "auto",
-                 sqp_retry: bool = True) -> None:
+                 sqp_retry: bool = True, criterion: str = "local", n_samples: int = 9,
+                 smoothing: float = 10.0, robust_seed: int = 0, max_rel_std: float = 1.0,
+                 prior_samples=None) -> None:
         if not isinstance(formation, Formation):
             formation = Formation.from_offsets(formation)
         if int(horizon) != horizon or int(horizon) < 1:
@@ -511,6 +523,8 @@ class HorizonPlanner:
         self._warm: np.ndarray | None = None
         self._u_prev = np.zeros(2)
         self._psi: float | None = None
+        self._init_robust(criterion, n_samples, smoothing, robust_seed, max_rel_std,
+                          prior_samples)
         self._build()
 
     # ------------------------------------------------------------------ construction
@@ -522,6 +536,37 @@ class HorizonPlanner:
     def n_agents(self) -> int:
         return self.formation.n_agents
 
+    def _init_robust(self, criterion, n_samples, smoothing, seed, max_rel_std, prior_samples
+                     ) -> None:
+        from optsample.estimation.robust_design import ROBUST_CRITERIA, standard_draws
+        from optsample.planning.robust_greedy import SampleSet
+
+        if criterion not in ROBUST_CRITERIA:
+            raise ConfigError(f"criterion must be one of {list(ROBUST_CRITERIA)}, got {criterion!r}")
+        self.criterion = criterion
+        self.smoothing = _positive("smoothing", smoothing)
+        p = self.model.n_params
+        if criterion == "local":
+            self.n_samples = 1
+            self._samples = None
+            return
+        if self.sqp_hessian == "gauss-newton":
+            raise ConfigError("sqp_hessian 'gauss-newton' is for the local criterion only; "
+                              f"got it with criterion {criterion!r}")
+        if prior_samples is not None:
+            ps = np.asarray(prior_samples, dtype=float)
+            if ps.ndim != 2 or ps.shape[1] != p or not np.isfinite(ps).all():
+                raise ConfigError(f"prior_samples must be a finite (S, {p}) array, got shape "
+                                  f"{ps.shape}")
+            self.n_samples = int(ps.shape[0])
+            draws = None
+        else:
+            draws = standard_draws(n_samples, p, seed)
+            self.n_samples = int(n_samples)
+            ps = None
+        self._samples = SampleSet(self.model, self.noise_std, draws=draws, prior_samples=ps,
+                                  max_rel_std=_positive("max_rel_std", max_rel_std))
+
     def parameter_layout(self) -> dict[str, tuple[int, int]]:
         """Slices ``{name: (start, stop)}`` of the NLP parameter vector ``p``.
 
@@ -532,7 +577,8 @@ class HorizonPlanner:
         formation's offsets when ``formation_rotation="fixed"``; unused otherwise).
         """
         p = self.n_params
-        sizes = [("theta", p), ("scale", p), ("fim_past", p * p), ("state", 3), ("t", 1),
+        S = getattr(self, "n_samples", 1)
+        sizes = [("theta", p * S), ("scale", p), ("fim_past", p * p * S), ("state", 3), ("t", 1),
                  ("wind", self.model.wind_dim), ("u_prev", 2), ("formation_heading", 1)]
         out, k = {}, 0
         for key, n in sizes:
@@ -566,7 +612,10 @@ class HorizonPlanner:
             return P[a:b]
 
         theta, scale = part("theta"), part("scale")
-        F_past = ca.reshape(part("fim_past"), p, p)
+        S = self.n_samples
+        thetas = [theta[k * p:(k + 1) * p] for k in range(S)]
+        fims = part("fim_past")
+        F_pasts = [ca.reshape(fims[k * p * p:(k + 1) * p * p], p, p) for k in range(S)]
         state0, t0, wind, u_prev = part("state"), part("t"), part("wind"), part("u_prev")
         psi_f = part("formation_heading")
 
@@ -586,13 +635,23 @@ class HorizonPlanner:
                 ox, oy = float(offsets[i, 0]), float(offsets[i, 1])
                 q_rows.append(ca.horzcat(x[0] + c * ox - s * oy, x[1] + s * ox + c * oy, tk))
         Q = ca.vertcat(*q_rows)  # (N * n_agents, 3)
-        F_new = fim_expression(self.model, Q, theta, wind, noise_std=self.noise_std, scale=scale)
-        F_tot = 0.5 * (F_past + F_past.T) + self.regularisation * sym.eye(p) + F_new
+        F_tots = [0.5 * (Fp + Fp.T) + self.regularisation * sym.eye(p)
+                  + fim_expression(self.model, Q, th, wind, noise_std=self.noise_std, scale=scale)
+                  for th, Fp in zip(thetas, F_pasts)]
         if sym is ca.SX:
-            logdet = logdet_expression(F_tot)
+            lds = [logdet_expression(F) for F in F_tots]
         else:  # one SX Function of the 7 x 7 matrix: its derivatives stay small functions too
             Fs = ca.SX.sym("F", p, p)
-            logdet = ca.Function("rhc_logdet", [Fs], [logdet_expression(Fs)])(F_tot)
+            ld_fn = ca.Function("rhc_logdet", [Fs], [logdet_expression(Fs)])
+            lds = [ld_fn(F) for F in F_tots]
+        F_tot = F_tots[0]
+        if S == 1:
+            logdet = lds[0]
+        elif self.criterion == "ED":
+            logdet = sum(lds) / S
+        else:  # smoothed minimum, shifted by the estimate's log det (docs/robust.md)
+            acc = sum(ca.exp(-self.smoothing * (ld - lds[0])) for ld in lds) / S
+            logdet = lds[0] - ca.log(acc) / self.smoothing
         V = U[0::2] / self.v_max
         W = U[1::2] / self.omega_max
         effort = self.effort_weight / N * (ca.sumsqr(V) + ca.sumsqr(W))
@@ -705,7 +764,8 @@ class HorizonPlanner:
 
     # ------------------------------------------------------------------ numeric helpers
     def parameters(self, state, t: float, theta_hat, fim, *, wind=None, u_prev=None,
-                   scale=None, formation_heading: float = 0.0) -> np.ndarray:
+                   scale=None, formation_heading: float = 0.0, theta_samples=None,
+                   fim_samples=None) -> np.ndarray:
         """The NLP parameter vector (layout :meth:`parameter_layout`).
 
         Parameters
@@ -718,6 +778,8 @@ class HorizonPlanner:
         u_prev : (2,) last applied [v, omega], default zeros.
         scale : (p,) parameter scale, default ``parameter_scale(model, theta_hat)``.
         formation_heading : orientation of the formation's offsets, rad (``"fixed"`` rotation).
+        theta_samples, fim_samples : (S, p) and (S, p, p) unscaled, the robust criterion's
+            parameter samples and the past samples' FIM at each (needed when S > 1).
         """
         p = self.n_params
         th = np.asarray(theta_hat, dtype=float).reshape(-1)
@@ -733,8 +795,20 @@ class HorizonPlanner:
             raise ConfigError(f"state must be [X, Y, heading], got {x0.size} entries")
         w = self.wind if wind is None else np.asarray(wind, dtype=float).reshape(-1)
         up = np.zeros(2) if u_prev is None else np.asarray(u_prev, dtype=float).reshape(-1)
-        return np.concatenate([th, s, Fs.reshape(-1, order="F"), x0, [float(t)], w, up,
-                               [float(formation_heading)]])
+        if self.n_samples > 1:
+            if theta_samples is None or fim_samples is None:
+                raise ConfigError(f"criterion {self.criterion!r} needs theta_samples and "
+                                  f"fim_samples ({self.n_samples} each)")
+            ths = np.asarray(theta_samples, dtype=float)
+            fss = np.asarray(fim_samples, dtype=float)
+            if ths.shape != (self.n_samples, p) or fss.shape != (self.n_samples, p, p):
+                raise ConfigError(f"theta_samples must be ({self.n_samples}, {p}) and fim_samples "
+                                  f"({self.n_samples}, {p}, {p}), got {ths.shape} and {fss.shape}")
+            th = ths.reshape(-1)
+            Fvec = np.concatenate([scale_fim(Fk, s).reshape(-1, order="F") for Fk in fss])
+        else:
+            Fvec = Fs.reshape(-1, order="F")
+        return np.concatenate([th, s, Fvec, x0, [float(t)], w, up, [float(formation_heading)]])
 
     def control_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """``(lbx, ubx)`` of the controls, (2N,) each: ``+-v_max``, ``+-omega_max``."""
@@ -866,7 +940,7 @@ class HorizonPlanner:
 
     def solve(self, state, t: float, theta_hat, fim, *, wind=None, u_prev=None,
               formation_heading: float = 0.0, initial_guess=None,
-              solver: str | None = None) -> HorizonSolution:
+              solver: str | None = None, theta_samples=None, fim_samples=None) -> HorizonSolution:
         """Solve the horizon NLP once from ``state`` at time ``t``.
 
         Parameters
@@ -888,7 +962,8 @@ class HorizonPlanner:
         """
         up = self._u_prev if u_prev is None else np.asarray(u_prev, dtype=float).reshape(-1)
         params = self.parameters(state, t, theta_hat, fim, wind=wind, u_prev=up,
-                                 formation_heading=formation_heading)
+                                 formation_heading=formation_heading,
+                                 theta_samples=theta_samples, fim_samples=fim_samples)
         lbx, ubx = self.control_bounds()
         lbg, ubg = self.constraint_bounds(state)
         u0, start = self._initial_guess(params, lbg, ubg, initial_guess)
@@ -914,8 +989,8 @@ class HorizonPlanner:
         success, status, n_iter, elapsed = (run["success"], run["status"], run["n_iter"],
                                             run["elapsed"])
         p = self.n_params
-        a, b = self.parameter_layout()["fim_past"]
-        Fp = params[a:b].reshape(p, p, order="F")
+        a, _ = self.parameter_layout()["fim_past"]
+        Fp = params[a:a + p * p].reshape(p, p, order="F")  # the estimate's (first) sample
         lp, _ = logdet_spd(0.5 * (Fp + Fp.T) + self.regularisation * np.eye(p))
         N = self.horizon
         q = ev["q"].reshape(N, self.n_agents, 3)
@@ -933,6 +1008,10 @@ class HorizonPlanner:
         self._warm = None
         self._u_prev = np.zeros(2)
         self._psi = None
+        if getattr(self, "_samples", None) is not None:
+            self._samples = type(self._samples)(
+                self.model, self.noise_std, draws=self._samples.draws,
+                prior_samples=self._samples.prior_samples, max_rel_std=self._samples.max_rel_std)
 
     def _shift(self, u: np.ndarray) -> np.ndarray:
         uu = u.reshape(self.horizon, 2)
@@ -968,7 +1047,12 @@ class HorizonPlanner:
         tic = time.perf_counter()
         err = ""
         try:
-            sol = self.solve(state, float(ctx.t), ctx.theta_hat, ctx.fim, wind=wind,
+            robust = {}
+            if self._samples is not None:
+                self._samples.update(ctx)
+                robust = {"theta_samples": self._samples.thetas,
+                          "fim_samples": self._samples.F_past}
+            sol = self.solve(state, float(ctx.t), ctx.theta_hat, ctx.fim, wind=wind, **robust,
                              formation_heading=float(ctx.heading))
         except ConfigError:
             raise
