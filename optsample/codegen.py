@@ -25,6 +25,8 @@ The exported functions (``p`` parameters, ``d`` coordinates per sample, ``m`` wi
 ``osm_fim``               the FIM (6.2) of a batch of ``N`` weighted samples, in scaled parameters
 ``osm_logdet_fim_grad``   log det of (past FIM + FIM of the formation's next samples) and its
                           gradient with respect to the formation's centre, eq. (6.5) in log form
+``osm_robust_logdet_grad`` the robust (ED and smoothed maximin) criterion over ``S`` parameter
+                          samples and its gradient with respect to the centre (docs/robust.md)
 ``osm_gn_step``           one damped Gauss--Newton (Levenberg--Marquardt) step on a batch
 ``osm_gn_normal``         that step's normal equations ``(A, g, cost)``, summable over batches
 ``osm_rhc``               the receding-horizon planner's solver (sqpmethod + qrqp), exported whole,
@@ -79,8 +81,11 @@ DEFAULT_BATCH_SIZE = 256
 #: Default number of agents (sensor points) in ``osm_logdet_fim_grad``.
 DEFAULT_N_AGENTS = 4
 #: The exported functions, in the order they appear in the library.
-FUNCTION_NAMES = ("osm_plume", "osm_plume_jac", "osm_fim", "osm_logdet_fim_grad", "osm_gn_step",
-                  "osm_gn_normal", "osm_rhc")
+FUNCTION_NAMES = ("osm_plume", "osm_plume_jac", "osm_fim", "osm_logdet_fim_grad",
+                  "osm_robust_logdet_grad", "osm_gn_step", "osm_gn_normal", "osm_rhc")
+#: Default number of parameter samples of ``osm_robust_logdet_grad`` (the estimate and 4
+#: antithetic pairs, as the robust planners' default).
+DEFAULT_ROBUST_SAMPLES = 9
 #: Flags of the library build; the tests use the same ones.
 CFLAGS = ("-std=c99", "-O2", "-Wall", "-fPIC")
 #: Flags of the separate ``osm_rhc`` translation unit: about a megabyte of generated derivatives,
@@ -295,7 +300,8 @@ def export_functions(model: str | PlumeModel = "advection-diffusion-2d", *,
                      batch_size: int = DEFAULT_BATCH_SIZE, n_agents: int = DEFAULT_N_AGENTS,
                      include_rhc: bool = True,
                      rhc_options: Mapping[str, float] | None = None,
-                     model_options: Mapping[str, object] | None = None) -> ExportedFunctions:
+                     model_options: Mapping[str, object] | None = None,
+                     robust_samples: int = DEFAULT_ROBUST_SAMPLES) -> ExportedFunctions:
     """Build the ``osm_*`` CasADi functions of a model, once.
 
     Parameters
@@ -312,6 +318,8 @@ def export_functions(model: str | PlumeModel = "advection-diffusion-2d", *,
         Overrides of :data:`RHC_DEFAULTS` (horizon, Ts, noise_std, limits, formation radius).
     model_options : mapping, optional
         Options passed to :func:`plume_model` with a model name.
+    robust_samples : int
+        ``S``, the parameter samples of ``osm_robust_logdet_grad`` (>= 1).
 
     Returns
     -------
@@ -374,9 +382,32 @@ def export_functions(model: str | PlumeModel = "advection-diffusion-2d", *,
             [centre, offsets, t, thl, wl, sigl, scalel, fim_past], [logdet, grad, ok],
             ["centre", "offsets", "t", "theta", "wind", "noise_std", "scale", "fim_past"],
             ["logdet", "grad_centre", "ok"])
+        # osm_robust_logdet_grad: the same at S parameter samples, combined as their mean (ED)
+        # and their smoothed minimum (maximin), with the gradients (docs/robust.md)
+        S = _positive_int("robust_samples", robust_samples)
+        ths = ca.MX.sym("thetas", p, S)
+        fps = ca.MX.sym("fim_pasts", p, p * S)
+        beta = ca.MX.sym("smoothing")
+        lds = []
+        for k in range(S):
+            _, jk = funcs["osm_plume_jac"].map(n_ag, "serial")(qa, ths[:, k], wl)
+            jsk = ca.reshape(jk, p, n_ag) * ca.repmat(scalel, 1, n_ag)
+            ld_k, _ok = logdet_fn(fps[:, k * p:(k + 1) * p] + ca.mtimes(jsk, jsk.T) / sigl**2)
+            lds.append(ld_k)
+        lds_v = ca.vertcat(*lds)
+        j_ed = ca.sum1(lds_v) / S
+        j_mm = lds[0] - ca.log(ca.sum1(ca.exp(-beta * (lds_v - lds[0]))) / S) / beta
+        funcs["osm_robust_logdet_grad"] = ca.Function(
+            "osm_robust_logdet_grad",
+            [centre, offsets, t, ths, wl, sigl, scalel, fps, beta],
+            [j_ed, ca.gradient(j_ed, centre), j_mm, ca.gradient(j_mm, centre), lds_v],
+            ["centre", "offsets", "t", "thetas", "wind", "noise_std", "scale", "fim_pasts",
+             "smoothing"],
+            ["ed", "grad_ed", "maximin", "grad_maximin", "logdets"])
     else:
         skipped["osm_logdet_fim_grad"] = (f"model {mdl.name!r} samples {list(mdl.q_names)}, not "
                                           "planar [x, y, t] points around a formation centre")
+        skipped["osm_robust_logdet_grad"] = skipped["osm_logdet_fim_grad"]
 
     # osm_gn_step: one Levenberg-Marquardt-damped Gauss-Newton step in scaled parameters
     thg = ca.MX.sym("theta", p)
@@ -510,6 +541,12 @@ def _doc_block(name: str, f: ca.Function, ex: ExportedFunctions) -> str:
                                 "points chi + offsets_i at time t, added to the FIM so far, and its "
                                 "exact gradient with respect to chi: the ascent direction of the "
                                 "greedy planner, eq. (6.5) written for log det (THESIS_NOTES.md)."),
+        "osm_robust_logdet_grad": (
+            f"Robust D-criteria of the next samples at the A = {ex.n_agents} sensor points over S "
+            "parameter samples (thetas, column k = sample k, the first the estimate; fim_pasts, "
+            "the scaled past FIM at each sample, blocks side by side): ed is the mean of the S "
+            "log dets, maximin their smoothed minimum -(1/beta) log(mean exp(-beta l_k)), each "
+            "with its exact gradient with respect to chi (docs/robust.md)."),
         "osm_gn_step": (f"One damped Gauss-Newton step on a batch of N = {ex.batch_size} weighted "
                         "samples, in scaled parameters: A = J_s^T W J_s, g = J_s^T W r, "
                         "(A + mu diag(A)) dz = -g. Iterate it, accepting a step only when the cost "
