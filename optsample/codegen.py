@@ -134,7 +134,7 @@ def _cholesky_pivots(a: ca.SX) -> tuple[list, list, ca.SX]:
 
 def _logdet_function(p: int) -> ca.Function:
     """``osm_logdet(F[p x p]) -> (logdet, ok)``: log det through a Cholesky factor, ``-inf`` when
-    ``F`` is not positive definite (DESIGN.md: never ``det`` of a symbolic matrix)."""
+    ``F`` is not positive definite (docs/design.md: never ``det`` of a symbolic matrix)."""
     f = ca.SX.sym("F", p, p)
     _, pivots, ok = _cholesky_pivots(f)
     logdet = sum((ca.log(d) for d in pivots), ca.SX(0))
@@ -540,7 +540,7 @@ def _doc_block(name: str, f: ca.Function, ex: ExportedFunctions) -> str:
         "osm_logdet_fim_grad": (f"D-criterion of the next samples at the A = {ex.n_agents} sensor "
                                 "points chi + offsets_i at time t, added to the FIM so far, and its "
                                 "exact gradient with respect to chi: the ascent direction of the "
-                                "greedy planner, eq. (6.5) written for log det (THESIS_NOTES.md)."),
+                                "greedy planner, eq. (6.5) written for log det (docs/thesis-notes.md)."),
         "osm_robust_logdet_grad": (
             f"Robust D-criteria of the next samples at the A = {ex.n_agents} sensor points over S "
             "parameter samples (thetas, column k = sample k, the first the estimate; fim_pasts, "

@@ -2,7 +2,7 @@
 
 ``optsample demo`` (and ``optsample run`` while no default study is bundled) prints
 :func:`fit_demo`. It uses the thesis's normalisation of (3.7), which is what makes Table 7.1's
-``C0 = 5.0e6`` meaningful (THESIS_NOTES.md).
+``C0 = 5.0e6`` meaningful (docs/thesis-notes.md).
 
 The truth is :class:`optsample.world.analytic.ImpulsePlumeField`, an independent numpy
 implementation of (3.7), not the model that is fitted. The start is Table 7.1's a-priori values;

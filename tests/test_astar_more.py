@@ -1,4 +1,4 @@
-"""More checks of optsample.planning.astar (issue 5, "The strategy" and its tests).
+"""More checks of optsample.planning.astar: the strategy and its tests.
 
 Complements tests/test_astar.py: structured grids (rooms with wall openings, mazes) beside the
 random ones, the heuristic's admissibility and consistency on many grids, a geometric test that no
@@ -128,7 +128,7 @@ def test_cost_equals_dijkstra_and_path_is_geometrically_free(kind, seed):
 def test_octile_admissible_and_consistent_on_many_grids(kind, seed):
     """Oracle: property on 51 grids. Admissible: h(n) <= d(n, goal) with d from Dijkstra run from
     the goal (the graph is symmetric). Consistent: h(u) <= c(u, v) + h(v) on every edge, and
-    h(goal) = 0. Both in m with the grid's spacing applied once (THESIS_NOTES.md on (6.8))."""
+    h(goal) = 0. Both in m with the grid's spacing applied once (docs/thesis-notes.md on (6.8))."""
     occ = _grid(kind, seed)
     free = np.argwhere(~occ)
     if len(free) < 1:

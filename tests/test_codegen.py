@@ -77,7 +77,7 @@ def _random_q(rng, n, theta):
 
 def _informative_q(rng, n, theta):
     """Samples spread over the plume and over time (they identify every parameter, so the FIM is
-    well conditioned: D and t0 trade off unless the times differ, THESIS_NOTES.md)."""
+    well conditioned: D and t0 trade off unless the times differ, docs/thesis-notes.md)."""
     t = theta[6] + rng.uniform(60.0, 700.0, n)
     spread = np.sqrt(4 * 0.1 * (t - theta[6]))  # about the plume's 1/e radius
     return np.column_stack([theta[4] + rng.normal(0, 1, n) * spread,
@@ -564,7 +564,7 @@ def test_example_program_reports_failure_from_an_uninformative_start(built, mode
     """Oracle: ``optsample.fit`` from the same start, which reports failure. From the thesis's
     a-priori source position (1, 1), about 110 m from a plume that the samples see, the predicted
     plume misses every sample and the data carry no gradient towards the source
-    (THESIS_NOTES.md): the example accepts no step, prints converged = 0 and exits with 1 instead
+    (docs/thesis-notes.md): the example accepts no step, prints converged = 0 and exits with 1 instead
     of wandering off to a meaningless estimate."""
     rng = np.random.default_rng(1)
     n = 40

@@ -165,7 +165,7 @@ def test_controller_exact_consensus_step_matches_integrated_41(graph):
 
 def test_J_has_corrected_negative_diagonal():
     """Oracle: analytic, (4.8) gives J_ii = -alpha_i - sum_j g_ij k_ij and J_ij = g_ij k_ij
-    (THESIS_NOTES.md: the thesis prints + on the diagonal)."""
+    (docs/thesis-notes.md: the thesis prints + on the diagonal)."""
     graph = CommunicationGraph.ring(4)
     alpha = np.array([0.5, 1.0, 1.5, 2.0])
     k = np.arange(16, dtype=float).reshape(4, 4) + 1.0

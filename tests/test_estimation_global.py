@@ -31,7 +31,7 @@ def data():
 
 
 def test_local_fit_from_table_7_1_prior_does_not_find_the_source(model, data):
-    """Oracle: THESIS_NOTES.md ("a local solve started from (1, 1) stays at (1, 1)"). The plume
+    """Oracle: docs/thesis-notes.md ("a local solve started from (1, 1) stays at (1, 1)"). The plume
     predicted from the prior does not overlap the samples, so the Jacobian is zero and the fit
     reports failure instead of a spurious success."""
     q, y = data

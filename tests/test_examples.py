@@ -56,7 +56,7 @@ def test_static_design(tmp_path):
 @pytest.mark.slow
 def test_custom_study(tmp_path):
     """Oracles: the files the study runner writes (config.yaml first, results.json last), and
-    Problem 1's targets (issue 4: 0.5 m in x0, y0, 2 s in t0) on the printed estimates."""
+    Problem 1's targets (0.5 m in x0, y0, 2 s in t0) on the printed estimates."""
     out = _run([sys.executable, str(EXAMPLES / "custom_study.py"), str(tmp_path / "out")], tmp_path)
     assert "study 'my_problem1' (kind problem1), 400 steps" in out
     assert "missions: 1" in out

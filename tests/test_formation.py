@@ -263,7 +263,7 @@ def _controller(**over):
      r"^dt must be > 0, got 0.0$"),
 ])
 def test_bad_input_raises_one_line_config_error(make, match):
-    """Oracle: specification (issue 3, DESIGN.md), negative or zero gains, d <= 0, a non-square
+    """Oracle: specification (docs/design.md), negative or zero gains, d <= 0, a non-square
     adjacency, offsets not matching the agents, bad shapes: ConfigError, one line, naming the
     field and the value that arrived."""
     with pytest.raises(ConfigError, match=match) as info:

@@ -83,7 +83,7 @@ def test_remove_agent_reports_whether_a_spanning_tree_remains():
     (lambda: CommunicationGraph.ring(3).remove_agent(3), r"agent index must be in \[0, 2\], got 3"),
 ])
 def test_bad_graphs_raise_one_line_config_errors(make, match):
-    """Oracle: specification (DESIGN.md), bad input raises ConfigError, one line, naming the field
+    """Oracle: specification (docs/design.md), bad input raises ConfigError, one line, naming the field
     and the value."""
     with pytest.raises(ConfigError, match=match) as info:
         make()

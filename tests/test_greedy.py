@@ -97,7 +97,7 @@ def test_plan_is_saturated_gradient_and_ascends():
 
 
 def test_graph_is_built_once(monkeypatch):
-    """Property (DESIGN.md): the CasADi graph is built when the planner is made, never per step."""
+    """Property (docs/design.md): the CasADi graph is built when the planner is made, never per step."""
     calls = []
     real = greedy_mod.greedy_function
 
@@ -127,7 +127,7 @@ def test_singular_past_information_stays_finite():
 
 @pytest.mark.parametrize("key", ["epsilon", "v_sat", "noise_std", "Ts", "regularisation"])
 def test_bad_gains_raise(key):
-    """Oracle: specification (issue 4, house rules): a non-positive gain raises ConfigError naming it."""
+    """Oracle: specification (docs/design.md): a non-positive gain raises ConfigError naming it."""
     kwargs = {"noise_std": SIGMA, "epsilon": 1.0, "v_sat": 1.0, "Ts": 1.0, "regularisation": 1e-6}
     kwargs[key] = 0.0
     with pytest.raises(ConfigError, match=key):

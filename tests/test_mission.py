@@ -129,7 +129,7 @@ def test_fits_run_every_p_samples_and_are_logged():
 
 
 def test_failed_fit_keeps_previous_estimate_and_is_logged():
-    """Oracle: specification (issue 4, DESIGN.md), checked with a stub estimator that fails on
+    """Oracle: specification (docs/design.md), checked with a stub estimator that fails on
     chosen calls: a solver that fails (or raises SolverError) inside the loop does not end the
     mission; the previous estimate is kept and the failure is logged with its status."""
     est = StubEstimator(TRUTH, fail={2}, boom={3})

@@ -44,7 +44,7 @@ def _nominal(model):
 # ----------------------------------------------------------------------------- the public API
 
 def test_public_api_names_and_shapes():
-    """Oracle: the API contract (issue 2, API.md): names, param_names of (3.9), q_dim, shapes."""
+    """Oracle: the API contract (docs/api.md): names, param_names of (3.9), q_dim, shapes."""
     assert optsample.plume_model is plume_model
     assert set(MODELS) == {"advection-diffusion-2d", "advection-diffusion-3d", "diffusion-2d",
                            "continuous-source", "surrogate"}
@@ -110,7 +110,7 @@ def test_functions_embed_symbolically():
 
 @pytest.mark.parametrize("name,options", ALL_MODELS, ids=IDS)
 def test_zero_before_release_with_finite_jacobian(name, options):
-    """Oracle: the rule of issue 2 (nothing released yet). At t <= t0 (t = t0 exactly, a hair and
+    """Oracle: the model's rule (nothing released yet). At t <= t0 (t = t0 exactly, a hair and
     far before, at the source and away from it; also within DT_MIN = 1e-6 s after, which counts as
     not yet released) the value is exactly 0 and the Jacobian finite (and 0); 1 s after the
     release the value at the source is positive.
@@ -172,7 +172,7 @@ _wind = st.floats(-20, 20)
 @given(data=st.data())
 @pytest.mark.parametrize("name,options", ALL_MODELS, ids=IDS)
 def test_no_nan_or_inf_for_admissible_input(name, options, data):
-    """Oracle: property (issue 2): no NaN or inf from value or Jacobian for any admissible input.
+    """Oracle: property: no NaN or inf from value or Jacobian for any admissible input.
     Admissible here: D positive definite with eigenvalues 1e-4..1e2 m^2/s in any orientation,
     K in 1e-4..1e2, C0/q0 1e-3..1e9, coordinates +-1e4 m (the far field, where exp underflows),
     t0 +-1e5 s, t - t0 anywhere in +-1e5 s including 0 and +-1e-5 s, wind +-20 m/s. Also the
@@ -214,7 +214,7 @@ def test_no_nan_or_inf_for_admissible_input(name, options, data):
     ([0.07, 0.07, 0.07, 5e6, 80, 80, 30], "det D = 0"),
 ])
 def test_non_pd_dispersion_raises_config_error_naming_the_value(theta, needle):
-    """Oracle: the error contract (issue 2, PREAMBLE): a D that is not positive definite raises
+    """Oracle: the error contract (docs/design.md): a D that is not positive definite raises
     ConfigError (a ValueError), one line, naming the offending value; from value(), jacobian() and
     check_theta() alike, for both 2-D models.
     """

@@ -143,7 +143,7 @@ CASES = {
 def test_ad_jacobian_matches_central_differences(case):
     """Oracle: central differences of model.value, h_j = 1e-5 L_j, at 200 random admissible points.
 
-    Target (issue 2): relative error <= 1e-6 in the measure of the module docstring. Also checks
+    Target: relative error <= 1e-6 in the measure of the module docstring. Also checks
     that every drawn point is admissible and gives a finite, positive value.
     """
     (name, options), draw = CASES[case]
@@ -178,10 +178,10 @@ def _appendix_points(rng, n):
 
 @pytest.mark.parametrize("normalisation", ["thesis", "physical"])
 def test_ad_matches_corrected_appendix_sensitivities(normalisation):
-    """Oracle: the Appendix's hand-derived sensitivities (2)-(7), corrected as THESIS_NOTES.md says
+    """Oracle: the Appendix's hand-derived sensitivities (2)-(7), corrected as docs/thesis-notes.md says
     (optsample.models.appendix, plain numpy), at 200 random points; value against Appendix (1).
 
-    Target (issue 2): relative error <= 1e-10 (entrywise, floored at 1e-3 of the scaled row). The
+    Target: relative error <= 1e-10 (entrywise, floored at 1e-3 of the scaled row). The
     thesis's normalisation is the Appendix's own; the physical one changes only the prefactor's
     derivatives (re-derived in appendix.py).
     """

@@ -125,7 +125,7 @@ def test_physical_2d_solves_pde_3_5(name):
 def test_thesis_2d_residual_is_minus_c_over_2dt():
     """Oracle: analytic. (3.7) with the thesis's prefactor sqrt((4 pi)^3 dt^3 det D) is the physical
     solution times 1 / sqrt(4 pi dt), so its residual in (3.5) is exactly d/dt(1/sqrt(dt)) *
-    sqrt(dt) * C = -C / (2 (t - t0)) (THESIS_NOTES.md): checked at 100 random points to 1e-9
+    sqrt(dt) * C = -C / (2 (t - t0)) (docs/thesis-notes.md): checked at 100 random points to 1e-9
     relative, and shown to be far from zero (it is the whole discrepancy, on record).
     """
     model = plume_model("advection-diffusion-2d", normalisation="thesis")
@@ -328,7 +328,7 @@ def test_point_3d_tends_to_the_steady_point_source():
 
 
 def _as_written(form, q, theta, rc):
-    """(6.7) and its consistent forms written out with scipy.special (THESIS_NOTES.md)."""
+    """(6.7) and its consistent forms written out with scipy.special (docs/thesis-notes.md)."""
     k, q0, x0, y0, t0 = theta
     dt = q[:, 2] - t0
     d = np.sqrt((q[:, 0] - x0) ** 2 + (q[:, 1] - y0) ** 2 + rc**2)

@@ -1,5 +1,5 @@
 """Package-level checks: importability, version, error hierarchy, and that numerics stay free of
-matplotlib and yaml (DESIGN.md: only plotting.py and config.py import them)."""
+matplotlib and yaml (docs/design.md: only plotting.py and config.py import them)."""
 
 import subprocess
 import sys
@@ -29,7 +29,7 @@ def test_import_does_not_pull_matplotlib_or_yaml():
 
 
 def test_only_plotting_imports_matplotlib_and_only_config_imports_yaml():
-    """Oracle: property of the source tree (DESIGN.md's layout rule), by scanning every module's
+    """Oracle: property of the source tree (docs/design.md's layout rule), by scanning every module's
     import statements: matplotlib only under optsample/plotting/, yaml only in optsample/config.py."""
     import ast
     from pathlib import Path
@@ -55,7 +55,7 @@ def test_only_plotting_imports_matplotlib_and_only_config_imports_yaml():
 
 
 def test_cli_help_and_version():
-    """Oracle: the CLI contract (issue 4): --help lists the subcommands and exits 0, --version
+    """Oracle: the CLI contract: --help lists the subcommands and exits 0, --version
     prints the installed version."""
     out = subprocess.run([sys.executable, "-m", "optsample", "--help"], capture_output=True,
                          text=True, check=True).stdout

@@ -1,4 +1,4 @@
-"""The public planning API that issue 5 names: ``optsample.planning.astar(occupancy, start, goal, *,
+"""The public planning API: ``optsample.planning.astar(occupancy, start, goal, *,
 spacing=1.0)`` returning a path with integer ``cells`` (m, 2) and ``cost``."""
 
 import numpy as np

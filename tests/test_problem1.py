@@ -43,7 +43,7 @@ def test_study_yaml_matches_the_schema_and_table_71():
     ("plume.normalisation=physics", r"plume.normalisation must be"),
 ])
 def test_bad_values_raise_config_error(override, match):
-    """Oracle: specification (issue 4): one ConfigError naming the field, the value and what was
+    """Oracle: specification: one ConfigError naming the field, the value and what was
     expected."""
     with pytest.raises(ConfigError, match=match):
         load_study(STUDY, [override])
@@ -58,7 +58,7 @@ def test_bad_values_raise_config_error(override, match):
     ("mission.steps=many", "mission.steps must be an integer, got 'many'"),
 ])
 def test_cli_check_exits_2_with_one_line(override, text, capsys):
-    """Oracle: specification (issue 4): bad input (semantic, an unknown key with the closest valid
+    """Oracle: specification: bad input (semantic, an unknown key with the closest valid
     one suggested, a wrong type) prints one line on stderr naming it and exits with status 2."""
     assert main(["check", STUDY, "--set", override]) == 2
     err = capsys.readouterr().err.strip()
@@ -67,7 +67,7 @@ def test_cli_check_exits_2_with_one_line(override, text, capsys):
 
 
 def test_cli_check_accepts_the_study(capsys):
-    """Oracle: specification (issue 4): the study as shipped validates (exit 0)."""
+    """Oracle: specification: the study as shipped validates (exit 0)."""
     assert main(["check", STUDY]) == 0
 
 
@@ -81,9 +81,9 @@ def test_quick_form_is_smaller():
 
 @pytest.mark.slow  # the whole --quick study: three 500-step missions, about 30 s
 def test_quick_study_end_to_end(tmp_path):
-    """Oracle: specification (issue 4) and internal consistency: the --quick run writes
+    """Oracle: specification and internal consistency: the --quick run writes
     results.json with one record per strategy, start and
-    seed carrying the fields issue 4 names; every strategy took the same number of samples; the
+    seed carrying the fields the study names; every strategy took the same number of samples; the
     figures and logs exist; the logged samples reproduce the record's n_samples."""
     st = load_study(STUDY, quick=True)
     res = run_study(st, tmp_path, workers=1, quick=True)

@@ -220,7 +220,7 @@ def test_seeker_switches_on_j_min(grids):
 
 
 def test_bad_input_is_a_config_error(grids):
-    """Oracle: property (DESIGN.md, bad input). A start in a wall, in the no-fly band, or off the
+    """Oracle: property (docs/design.md, bad input). A start in a wall, in the no-fly band, or off the
     grid is a ConfigError naming the start; bad planner settings name the field."""
     walls, no_fly = grids
     wall_cell = np.array([10, int(np.flatnonzero(walls.blocked[10, 10:30])[0]) + 10])
@@ -258,7 +258,7 @@ def _planner(kind: str, no_fly: OccupancyGrid, rng):
 
 @pytest.mark.parametrize("kind", ["seek", "anemotaxis", "chemotaxis"])
 def test_no_agent_enters_a_wall_or_no_fly_cell(grids, kind):
-    """Oracle: property (issue 5). Over 6 random starts (and, for the seeker, random targets
+    """Oracle: property. Over 6 random starts (and, for the seeker, random targets
     reached along A* paths without fits), the virtual centre never lies in a no-fly cell, no
     sensor ever lies in a wall cell, and no straight move of a sensor between two samples
     crosses a wall cell."""

@@ -1,4 +1,4 @@
-"""Benchmark section ``horizon``: planning time per receding-horizon step (issue 6).
+"""Benchmark section ``horizon``: planning time per receding-horizon step.
 
 A receding-horizon loop on the Problem 1 plume (Table 7.1 truth as the estimate), 4 agents in a
 10 m square, ``Ts = 5 s``, 20 past steps of samples near the plume: at every step the planner

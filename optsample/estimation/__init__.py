@@ -1,6 +1,6 @@
 """Estimation: nonlinear least-squares fits of plume models, Fisher information and the CRLB.
 
-Public names (API.md): :func:`fit`, :class:`Estimate`, :class:`Estimator`, :class:`Prior`,
+Public names (docs/api.md): :func:`fit`, :class:`Estimate`, :class:`Estimator`, :class:`Prior`,
 :func:`global_start`, :func:`fisher_information` (6.2), :func:`crlb` (6.3), :func:`criterion`,
 :func:`logdet_spd`, :func:`parameter_scale`, :func:`scale_fim`, :func:`fim_expression`,
 :func:`logdet_expression`.

@@ -2,7 +2,7 @@
 
 A local least-squares solve started from the thesis's a-priori source (1, 1), about 110 m from the
 truth, stays there: samples that see the plume carry no gradient towards a source whose predicted
-plume does not overlap them (THESIS_NOTES.md). The amount released (``C0``, or ``q0`` for the
+plume does not overlap them (docs/thesis-notes.md). The amount released (``C0``, or ``q0`` for the
 continuous source) enters the model linearly, so for every candidate ``(x0, y0, t0)`` on a grid
 its best value is the closed-form weighted projection
 

@@ -1,4 +1,4 @@
-"""Greedy D-optimal ascent (6.5)-(6.6) against receding-horizon D-optimal plans (issue 6).
+"""Greedy D-optimal ascent (6.5)-(6.6) against receding-horizon D-optimal plans.
 
 The Problem 1 scenario (thesis Secs. 6.1, 7.1), built by the Problem 1 experiment's own builders
 (:func:`optsample.experiments.problem1.build`): Table 7.1's plume as the truth, its a-priori
@@ -8,7 +8,7 @@ planner: sweep until the fit is trusted, then (6.5)-(6.6)) and ``horizon-N`` for
 ``horizons``: the same sweep, then :class:`~optsample.planning.horizon.HorizonPlanner` with
 horizon N (Problem 1's greedy planner is its fallback). The sweep is shared because 60-85 m from
 the source nothing but noise is measured and no D-optimal step at the a-priori estimate leads
-anywhere (THESIS_NOTES.md); the comparison is about what the planners do with an estimate.
+anywhere (docs/thesis-notes.md); the comparison is about what the planners do with an estimate.
 
 Every key of Problem 1's shared sections exists here with the same meaning and default (the
 same schema fields, ``--set`` works the same); the study file sets which values differ from

@@ -2,14 +2,14 @@
 reproduce Table 7.2 from the starts (20, 20), (120, 20), (20, 120).
 
 The truth is :class:`~optsample.world.analytic.ImpulsePlumeField`, the same form (3.7) as the model
-the leader fits: this is the thesis's deliberate "inverse crime" (DESIGN.md). The field is a second,
+the leader fits: this is the thesis's deliberate "inverse crime" (docs/design.md). The field is a second,
 independent numpy implementation, so model and truth agree by test, not by construction; but a
 perfect model means the estimates here say nothing about model mismatch (Problem 2 does).
 
 Strategies, all with the same samples per mission (``mission.steps`` per agent):
 
 * ``greedy``: the plume is unseen from the starts (85 m away the samples are noise,
-  THESIS_NOTES.md), so the centre first sweeps the region (lawnmower) until the fit is trusted
+  docs/thesis-notes.md), so the centre first sweeps the region (lawnmower) until the fit is trusted
   (:class:`~optsample.mission.FitPolicy`), then ascends log det FIM, (6.5)-(6.6), for good;
 * ``static``: the formation stays at its start (baseline);
 * ``lawnmower``: the sweep for the whole mission (baseline).
@@ -21,7 +21,7 @@ the mean Cramér–Rao std per parameter, success rate) and ``baselines`` (their
 greedy ones on the same seeds).
 
 Measured (``optsample run problem1_table72 --workers 2``, seed 0, noise_std 0.1, 2-core shared
-machine, about 17 min for 150 missions): every target of issue 4 is met from all three starts on
+machine, about 17 min for 150 missions): every target of the study is met from all three starts on
 the first seed (t0 errors +0.21, +0.05, -0.19 s, against the thesis's -5.73 s from (20, 20)), and in
 60 of 60 Monte-Carlo runs (20 seeds x 3 starts); the RMSE of every parameter is within a factor 1.4
 of its Cramér–Rao std (t0: 0.21 / 0.35 / 0.20 s RMSE beside 0.23 / 0.28 / 0.29 s). The lawnmower
@@ -235,7 +235,7 @@ def defaults() -> dict:
     return defaults_of(SCHEMA)
 
 
-#: Targets: relative for D and C0, absolute (m, s) for x0, y0, t0 (issue 4).
+#: Targets: relative for D and C0, absolute (m, s) for x0, y0, t0.
 _RELATIVE_TARGETS = ("Dxx", "Dyy", "Dxy", "C0")
 
 

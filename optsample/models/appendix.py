@@ -1,7 +1,7 @@
 """The thesis Appendix's hand-derived sensitivities of (3.7), in plain numpy: an independent oracle.
 
 The Appendix ("Sensitivity Coefficients", eqs. (1)-(7)) differentiates the 2-D impulse response by
-hand. Three of its formulas carry typesetting errors (THESIS_NOTES.md, checked here by re-deriving
+hand. Three of its formulas carry typesetting errors (docs/thesis-notes.md, checked here by re-deriving
 each one); :func:`appendix_sensitivities` implements them corrected, and, with ``as_printed=True``,
 exactly as printed, so that a test can show each correction is needed:
 

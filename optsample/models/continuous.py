@@ -1,6 +1,6 @@
 """Continuous-source isotropic diffusion models, eq. (6.7) and its dimensionally consistent forms.
 
-Three forms, named for what they are (THESIS_NOTES.md, note on (6.7)):
+Three forms, named for what they are (docs/thesis-notes.md, note on (6.7)):
 
 * ``"thesis"``: ``q0 (t - t0) / (2 pi K d) erfc(d / (2 sqrt(K (t - t0))))``, as printed in (6.7).
   Not dimensionally consistent; offered only to reproduce the thesis.

@@ -1,6 +1,6 @@
 """Impulse responses of the averaged advection–diffusion equation (3.3): eqs. (3.6) and (3.7).
 
-The 2-D response comes with two normalisations (THESIS_NOTES.md, note on (3.7)):
+The 2-D response comes with two normalisations (docs/thesis-notes.md, note on (3.7)):
 
 * ``"thesis"`` (default): the prefactor ``C0 / sqrt((4 pi)^3 (t - t0)^3 det D)`` printed in (3.7).
   Table 7.1's ``C0 = 5.0e6`` only makes sense with it, so the reproduction studies use it. It does

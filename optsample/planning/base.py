@@ -6,7 +6,7 @@
 * :class:`ExploreThenExploit`: one planner until the mission's fit is trusted, then another for
   good. Problem 1 needs it because the thesis's a-priori source position (1, 1) is far from the
   truth (80, 80): the greedy gradient at the prior points at the wrong corner, and 85 m from the
-  source the samples are pure noise (THESIS_NOTES.md), so the plume must be found first.
+  source the samples are pure noise (docs/thesis-notes.md), so the plume must be found first.
 """
 
 from __future__ import annotations

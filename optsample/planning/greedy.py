@@ -6,9 +6,9 @@
 * ``F_next(chi)`` that of the next samples, one per agent at its formation position about ``chi``
   (rotated by the centre's heading, (4.8)) at the next sampling time;
 * ``S = diag(s)`` the parameter scale (:func:`optsample.estimation.parameter_scale`): the FIM in
-  scaled parameters, since ``C0 ~ 1e6`` beside ``D ~ 0.07`` (THESIS_NOTES.md, note on (6.5));
+  scaled parameters, since ``C0 ~ 1e6`` beside ``D ~ 0.07`` (docs/thesis-notes.md, note on (6.5));
 * ``log det`` instead of the thesis's ``det``: the same maximiser, and it neither overflows nor
-  vanishes (THESIS_NOTES.md). The ``regularisation`` keeps ``J`` finite while the samples so far do not
+  vanishes (docs/thesis-notes.md). The ``regularisation`` keeps ``J`` finite while the samples so far do not
   identify every parameter (before the plume is seen); once the information is much larger than
   ``regularisation`` it changes nothing.
 

@@ -1,4 +1,4 @@
-"""Receding-horizon D-optimal planning of the virtual centre as a unicycle (issue 6).
+"""Receding-horizon D-optimal planning of the virtual centre as a unicycle.
 
 At every planning step the planner solves one nonlinear programme (NLP)
 

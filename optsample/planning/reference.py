@@ -5,7 +5,7 @@ Each segment filters a step from ``p0`` to ``p1`` through ``H(s) = 1 / (tau s + 
     q_d(t)    = (p1 - p0) (1 - exp(-(t - t0) / tau)) + p0                    (6.10)
     qdot_d(t) = (p1 - p0) / tau * exp(-(t - t0) / tau)                       (6.11, corrected)
 
-(the thesis's (6.11) lost the minus sign in the exponent, THESIS_NOTES.md).
+(the thesis's (6.11) lost the minus sign in the exponent, docs/thesis-notes.md).
 
 Advance rule: when the reference comes within ``advance_radius`` of the current waypoint ``p1``,
 a new segment starts from the reference's current position (so ``q_d`` is continuous; its velocity

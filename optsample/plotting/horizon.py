@@ -1,4 +1,4 @@
-"""Figures of the greedy-against-horizon study (issue 6): bands over runs, trajectories side by side."""
+"""Figures of the greedy-against-horizon study: bands over runs, trajectories side by side."""
 
 from __future__ import annotations
 

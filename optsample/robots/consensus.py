@@ -7,7 +7,7 @@ Two facts worth knowing:
   ``gamma B_ij``), so whenever ``I - B`` is invertible ``F = (I - B)^-1 A = -gamma I``: every estimate
   error decays at exactly the rate ``gamma``, whatever the graph, as long as every agent is reachable
   from a leader. :func:`consensus_matrices` computes F numerically all the same.
-* The diagonal of J is ``-alpha_i - sum_j g_ij k_ij`` (THESIS_NOTES.md: the thesis prints ``+``).
+* The diagonal of J is ``-alpha_i - sum_j g_ij k_ij`` (docs/thesis-notes.md: the thesis prints ``+``).
   With it J is diagonally dominant with a negative diagonal, so by Gershgorin every eigenvalue has
   real part ``<= -min(alpha)``.
 
@@ -152,7 +152,7 @@ def extended_consensus_matrix(graph: CommunicationGraph, alpha, k) -> np.ndarray
     Returns
     -------
     J : (n, n), off-diagonal ``g_ij k_ij``, diagonal ``-alpha_i - sum_j g_ij k_ij`` (corrected sign;
-        THESIS_NOTES.md).
+        docs/thesis-notes.md).
     """
     n = graph.n_agents
     a = check_alpha(alpha, n)

@@ -1,7 +1,7 @@
 """The protocol every truth field follows: what the robots' sensors read.
 
 A field is the world's truth, never the model the robots fit (``world/`` does not import
-``models/``; DESIGN.md's "inverse crime").
+``models/``; docs/design.md's "inverse crime").
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The two ventilated rooms of the thesis's Problem 2 (Sec. 6.2, Figs. 6.3/7.5 and 7.6).
 
-The thesis took both fields from Comsol and gives none of its set-up (THESIS_NOTES.md); the values
+The thesis took both fields from Comsol and gives none of its set-up (docs/thesis-notes.md); the values
 here are this project's choices, each with its reason beside it. A room is plain data, a dict that
 a study's YAML sets (``room_defaults(n)`` is the full schema with its defaults):
 
