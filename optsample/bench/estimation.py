@@ -16,20 +16,8 @@ in a 40 m square around the source, 100..1000 s, noise std 0.5), start 20% above
 Both must reach the same final cost (relative difference reported; the issue asks <= 1e-6).
 Also the median time to evaluate value and Jacobian at 100,000 points.
 
-Measured on the shared 2-core development machine at load 4-7 (noisy; each number is a median
-of interleaved rounds in one process), over four runs of ``optsample bench --section
-estimation``: the compiled Gauss–Newton fit (22 iterations, 25 evaluations) took 3.9-7.6 ms
-against 79-128 ms for the scipy baseline, a ratio of 15x-29x (target 10x: met);
-Levenberg–Marquardt (16 iterations) 20x-34x; Gauss–Newton on CasADi's virtual machine
-(``jit=False``) 4.7x-5.1x (below the target). Before commit b88c985 (Function calls with DM
-conversions, the one-sample compiled function mapped over the samples in the virtual machine)
-the same fit took about 18 ms, 7.9x-8.1x. Levenberg–Marquardt's lead on this problem is its
-path from this start (20 evaluations against 25): over 40 random starts 30% off (200 samples)
-the trust region used fewer evaluations than Levenberg–Marquardt (2708 against 3250), so its
-radius rule is unchanged. scipy takes about 25 iterations too (the path runs along the D–t0
-valley); the gain is an exact Jacobian at about 1.1 evaluations per iteration against 8 for
-two-point differences, compiled code, and no per-call conversions. Final costs agree to about
-1e-14 (relative).
+The measured figures are in docs/benchmarks.md (``optsample bench --markdown``); the history
+behind the implementation choices is in docs/solver-notes.md.
 """
 
 from __future__ import annotations

@@ -84,12 +84,9 @@ it (``sqp_hessian``):
   solves them.
 * ``"gauss-newton"``: a ``hess_lag`` of our own, ``tr(F^-1 dF_i F^-1 dF_j)`` (the Fisher-metric
   Gauss--Newton matrix of ``-log det F(u)``, PSD by construction, :func:`gauss_newton_logdet_hessian`)
-  plus the effort term. Measured (N = 5, the 25 bench steps, no retry): 4/25 converged, median
-  100 iterations (the limit), objective median 0.07 below Ipopt's (min -1.06): the left-out
-  ``tr(F^-1 d2F_ij)`` is not small here, and qrqp cycled on some of its ill-conditioned QPs.
-* ``"limited-memory"``: sqpmethod's BFGS. Same measurement: 23/25 converged, median 50
-  iterations, 2.7 ms per solve, objective within 0.04 of Ipopt's; before the far bounds were
-  dropped it stalled ("Search_Direction_Becomes_Too_Small") on most steps.
+  plus the effort term. It converged on few bench steps (docs/solver-notes.md): the left-out
+  ``tr(F^-1 d2F_ij)`` is not small here.
+* ``"limited-memory"``: sqpmethod's BFGS (docs/solver-notes.md).
 
 Two things make eigen-reflect usable. (1) ``qrqp`` (an active-set method) cycles, "enforcing" and
 "dropping" the same row until its 1000-iteration limit, on region rows that are nowhere near
@@ -108,42 +105,9 @@ megabytes of inlined code); from Python the SX graph (the default) is the faster
 built without ``lam_p`` (``calc_lam_p`` off: it would add the gradient with respect to all of
 ``p``).
 
-Measured (``python -m optsample bench --section horizon``, 4 agents, 25 warm-started steps, on
-the shared 2-core development machine; medians per step; "gap": each step's objective minus
-Ipopt's on the same NLP from the same start):
-
-=====  ===============================  =====================================================
-N      Ipopt                            sqpmethod + qrqp
-=====  ===============================  =====================================================
-5      6.9 ms, 11 iterations,           eigen-reflect: 3.2 ms, 5.1 iterations, p95 4.4 ms,
-       p95 13 ms                        25/25 converged first try, gap median +9e-7
-                                        (min +7e-7, max +1.09: a better local optimum)
-10     24 ms, 18 iterations, p95 35 ms  eigen-reflect: 14 ms, 10 iterations, p95 27 ms,
-                                        25/25 converged first try, gap median +1.4e-6
-                                        (min -0.14: another local optimum; max +2e-6)
-20     84 ms, 24 iterations,            regularize ("auto"): 385 ms, 100 iterations (the limit)
-       p95 189 ms                       on every step, 0/25 converged, gap median -0.53
-                                        (min -4.7, max -0.31); eigen-reflect here: 1.5 s, 80 %
-                                        retried after casadi's abort
-=====  ===============================  =====================================================
-
-A second run gave the same iterations and gaps, with times up to 1.6x these (the machine is
-shared).
-
-Before this (``regularize`` at every N, all bounds finite): sqpmethod reached its 100-iteration
-limit on every step (``converged_share`` 0 in ``--quick``: 36 / 105 ms at N = 5 / 10 against Ipopt's
-7 / 19 ms; gap median -8e-5 at N = 5, -0.59 at N = 10, min -2.95), on the quick bench with this
-module's previous version; such a feasible, improved point is still used (``status`` says
-"accepted"). The Hessian of the Lagrangian is ~90 % of an Ipopt solve (CasADi's
-VM); ``jit=True`` cut a solve at N = 10 from 97 to 38 ms but took 6 minutes to compile here.
-
-When a solve fails (no convergence and no strict feasible improvement over its start, or an
-exception), the planner takes the ``fallback`` planner's step (the greedy ascent (6.5)-(6.6) by
-default) and says so in ``PlanDecision.info`` (``fallback: True``, ``solver_status`` and
-``fallback_reason``: the failed solve's status or the exception); the mission keeps them per step
-(``MissionLog.plan_status``, ``plan_fallback``, ``plan_fallback_reason``). Ipopt's
-``Solved_To_Acceptable_Level`` is not convergence (:mod:`optsample.solver_status`): such a plan is
-used only as a feasible improvement over its start.
+Timings, iterations and objective gaps of each solver and Hessian strategy are measured by
+``optsample bench --section horizon`` and kept in docs/benchmarks.md (generated, dated); the
+measurements behind the choices above are in docs/solver-notes.md.
 """
 
 from __future__ import annotations
