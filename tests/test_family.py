@@ -94,3 +94,40 @@ def test_group_stats_shares_and_medians():
     assert g["engaged_share"] == pytest.approx(2 / 3) and g["within_share"] == pytest.approx(1 / 3)
     assert g["median_localised_after_s"] == 200.0 and g["localised_share"] == pytest.approx(2 / 3)
     assert g["median_normalised_error"]["t0"] == 5.0
+
+
+def test_versus_baseline_uses_the_lawnmower_std_of_the_same_plume():
+    """Oracle: hand computation on constructed records: the error over the lawnmower's CRLB std
+    on the same plume and noise (2 / 4 = 0.5 and 6 / 3 = 2), an infinite baseline std counts as
+    infinite, and the median over plumes of each strategy."""
+    def rec(strategy, plume, err, std):
+        return {"strategy": strategy, "plume": plume, "noise_std": 0.1,
+                "estimate": {k: 10.0 + err for k in fam.PARAMS},
+                "truth": {k: 10.0 for k in fam.PARAMS},
+                "crlb_std_at_truth": {k: std for k in fam.PARAMS}}
+    records = [rec("lawnmower", 0, 1.0, 4.0), rec("lawnmower", 1, 1.0, 3.0),
+               rec("greedy", 0, 2.0, 1.0), rec("greedy", 1, 6.0, 1.0)]
+    vs = fam.versus_baseline(records)
+    assert vs["0.1"]["greedy"]["median"]["t0"] == pytest.approx((0.5 + 2.0) / 2)
+    assert vs["0.1"]["lawnmower"]["median_max"] == pytest.approx((0.25 + 1 / 3) / 2)
+    records[0]["crlb_std_at_truth"]["t0"] = float("inf")
+    # plume 0's error now counts as infinite: the median of (inf, 2.0) is inf
+    assert fam.versus_baseline(records)["0.1"]["greedy"]["median"]["t0"] == float("inf")
+
+
+@pytest.mark.slow
+def test_family_quick_form_engages_and_estimates_within_3_std(tmp_path):
+    """Oracle: the issue's targets on a small family (3 plumes, noise 0.1, 1000 steps, greedy and
+    the lawnmower baseline): the D-optimal phase engaged in every greedy mission, and every
+    parameter of every greedy mission is within 3 CRLB stds at the truth (stated threshold: 3 of
+    3; the full study measures the shares over 30 plumes at two noise levels)."""
+    from optsample.study import load_study, run_study
+
+    study = load_study("problem1_family", ["family.n_plumes=3", "noise_levels=[0.1]",
+                                           "strategies=[greedy, lawnmower]", "figures=false"])
+    res = run_study(study, tmp_path, workers=1)
+    g = res["groups"]["0.1"]["greedy"]
+    assert g["n_runs"] == 3
+    assert g["engaged_share"] == 1.0
+    assert g["within_share"] == 1.0
+    assert res["groups"]["0.1"]["lawnmower"]["engaged_share"] == 0.0

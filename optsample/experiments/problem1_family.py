@@ -38,7 +38,7 @@ from optsample.errors import ConfigError
 from optsample.experiments import problem1
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "run_one",
-           "draw_plume", "normalised_errors", "group_stats", "STRATEGIES",
+           "draw_plume", "normalised_errors", "group_stats", "versus_baseline", "STRATEGIES",
            "PARAMS"]
 
 PARAMS = problem1.PARAMS
@@ -332,6 +332,33 @@ def group_stats(records: list[dict]) -> dict:
     }
 
 
+def versus_baseline(records: list[dict], baseline: str = "lawnmower") -> dict:
+    """Errors on a common yardstick: per noise level and strategy, the median over plumes of
+    ``|error| / (the baseline's CRLB std at the truth on the same plume and noise)`` per parameter
+    and its maximum over the parameters. Each strategy's own normalised error is ~1 for an
+    efficient estimator whatever its design; this one is smaller where the design bought more
+    information than the baseline's samples did. Empty when the baseline did not run."""
+    base = {(r["plume"], r["noise_std"]): r for r in records if r["strategy"] == baseline}
+    if not base:
+        return {}
+    out: dict = {}
+    for r in records:
+        b = base.get((r["plume"], r["noise_std"]))
+        if b is None:
+            continue
+        errs = {}
+        for k in PARAMS:
+            std = b["crlb_std_at_truth"][k]
+            e = abs(r["estimate"][k] - r["truth"][k])
+            errs[k] = e / std if (std is not None and math.isfinite(std) and std > 0) else math.inf
+        key = f"{float(r['noise_std']):g}"
+        out.setdefault(key, {}).setdefault(r["strategy"], []).append(errs)
+    return {nz: {s: {"n_runs": len(v),
+                     "median": {k: _median([e[k] for e in v]) for k in PARAMS},
+                     "median_max": _median([max(e.values()) for e in v])}
+                 for s, v in by.items()} for nz, by in out.items()}
+
+
 def run(cfg: dict, ctx) -> dict:
     """Run every strategy on every plume at every noise level; summarise per (strategy, noise)."""
     from optsample.study import map_runs
@@ -353,7 +380,8 @@ def run(cfg: dict, ctx) -> dict:
     files = []
     if cfg["figures"] and records:
         files += _figures(cfg, records, Path(ctx.out))
-    return {"runs": records, "groups": groups, "plumes": [draw_plume(cfg, i) for i in
+    return {"runs": records, "groups": groups, "versus_lawnmower": versus_baseline(records),
+            "plumes": [draw_plume(cfg, i) for i in
                                                          range(int(cfg["family"]["n_plumes"]))],
             "n_missions": len(records), "missions_wall_time_s": wall, "files": files}
 
@@ -370,8 +398,10 @@ def _figures(cfg: dict, records: list[dict], out: Path) -> list[str]:
 
 
 def summary(results: dict) -> str:
-    """Per noise level, one row per strategy: engaged, within k std, medians."""
+    """Per noise level, one row per strategy: engaged, within k std, medians; then the errors in
+    units of the lawnmower's CRLB std on the same plume (a common yardstick)."""
     lines = []
+    vs = results.get("versus_lawnmower") or versus_baseline(results["runs"])
     for nz, groups in results["groups"].items():
         lines.append(f"noise std {nz}")
         lines.append(f"  {'strategy':<15}{'runs':>5}{'engaged':>9}{'within':>8}"
@@ -386,6 +416,10 @@ def summary(results: dict) -> str:
                          f"{100 * g['within_share']:>7.0f}%"
                          f"{_fmt(g['median_max_normalised_error']):>16}{_fmt(t0e):>15}"
                          f"{_fmt(loc):>12}")
+        if nz in vs:
+            lines.append("  |error| / lawnmower's CRLB std on the same plume, median: "
+                         + ", ".join(f"{s} max {_fmt(v['median_max'])} t0 {_fmt(v['median']['t0'])}"
+                                     f" C0 {_fmt(v['median']['C0'])}" for s, v in vs[nz].items()))
     return "\n".join(lines)
 
 
