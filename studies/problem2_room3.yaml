@@ -1,6 +1,6 @@
 # Problem 2, room 3 (not in the thesis): a room nobody calibrated on. Its geometry, inlets and
 # outlets differ from rooms 1 and 2 (each with its reason below); every other setting is room 2's,
-# unchanged (including the J_min values calibrated in room 1), so the room tests the strategies
+# unchanged (the switch's rule included: one setting for every room), so the room tests the strategies
 # as they are. Find the contaminated inlet; estimation only against switching to anemotaxis for
 # each local model, with pure anemotaxis and chemotaxis as baselines.
 kind: problem2
@@ -65,7 +65,7 @@ mission:
 fit:
   every: 10            # the estimator period p: a fit every 20 s (10 samples per agent)
   min_samples: 40      # more than 5x the 7 parameters before the first fit
-  trust_rel_std: 0.1   # the mission's trust flag (logged only; the switch uses J_min below)
+  trust_rel_std: 0.1   # the mission's trust flag (logged only; the switch uses switch.rule below)
   method: gauss-newton # local NLS warm-started from the last estimate, as (6.1)
   max_iter: 50         # a fit that has not converged in 50 steps counts as failed and the last estimate is kept
   global_every: 5      # (used only with global_start.enabled) the search at every 5th untrusted fit
@@ -80,37 +80,47 @@ models:
     options: {normalisation: thesis}
     wind: zero
     window_s: 0.0     # every sample so far, as (6.1)
-    # J_min: calibrated in room 1 (the same strategy runs in both rooms): the largest J the fit reaches when the anemotaxis path of any of the three starts first
-    # comes within success.radius_m of the maximum (measured from switching runs with J_min = 1e9);
-    # Sec. 7.2: the estimator is "not utilized until the agents are almost at the maximum"
-    j_min: 63.0
     prior: {Dxx: 0.5, Dyy: 0.5, Dxy: 0.0, C0: 1.0e+6, x0: 100.0, y0: 60.0, t0: 0.0}  # D = the room's diffusivity; C0 gives c ~ 1 at 1000 s; source: the room's centre (nothing known but the region; the same rule as rooms 1-2); t0: the release starts at 0
   advection:      # (3.7) with the wind measured at the agents (mean over the latest step)
     name: advection-diffusion-2d
     options: {normalisation: thesis}
     wind: measured
     window_s: 0.0
-    j_min: 68.3       # same calibration rule as diffusion
     prior: {Dxx: 0.5, Dyy: 0.5, Dxy: 0.0, C0: 1.0e+6, x0: 100.0, y0: 60.0, t0: 0.0}  # as diffusion
   continuous:     # (6.7) as printed (the thesis's form, for the reproduction)
     name: continuous-source
     options: {form: thesis}
     wind: zero
     window_s: 0.0
-    j_min: 74.2       # same calibration rule as diffusion
     prior: {K: 0.5, q0: 0.1, x0: 100.0, y0: 60.0, t0: 0.0}  # the room's centre, as above; K = the room's diffusivity; q0 gives c ~ 1 at 20 m after 1000 s
   local:          # not in the thesis: (3.7), V = 0, fitted to the last 60 s of samples only (a local model in time and space)
     name: diffusion-2d
     options: {normalisation: thesis}
     wind: zero
     window_s: 60.0    # 30 samples per agent: the formation's recent neighbourhood
-    j_min: 63.0       # as diffusion (the FIM still covers every sample)
     prior: {Dxx: 0.5, Dyy: 0.5, Dxy: 0.0, C0: 1.0e+6, x0: 100.0, y0: 60.0, t0: 0.0}  # as diffusion
+
+  surrogate:      # the Chapter 8 surrogate of an inlet jet (optsample.models.surrogate): estimates x0, y0, direction, q0
+    name: surrogate
+    # d, V, nu, D are fixed. Assumed known to the robots, as the room's drawings and the flow model's
+    # eddy values, not taken from which inlet is contaminated: d = 16 m, the width of every supply of
+    # the room; V = 0.625 m/s, the mean speed of the room's supplies of 0.5 and 0.75 m/s (the robots do not know which
+    # supply carries the contaminant); nu = D = 0.5 m^2/s, the eddy viscosity and diffusivity of the room
+    options: {inlet_width: 16.0, inlet_speed: 0.625, viscosity: 0.5, diffusivity: 0.5}
+    wind: zero        # the surrogate carries its own jet; the wind is not an input
+    window_s: 0.0
+    prior: {x0: 100.0, y0: 60.0, direction: 0.0, q0: 160.0}  # the room's centre (as the other models); direction +x (nothing known); q0 = c_in V d^2 with c_in = 1, the field's unit
 
 # the 'local' model is not run by default (its windowed fits failed as the others); add
 # estimation-local / switching-local here to run it
 strategies: [estimation-diffusion, switching-diffusion, estimation-advection, switching-advection,
-             estimation-continuous, switching-continuous, anemotaxis, chemotaxis]
+             estimation-continuous, switching-continuous, estimation-surrogate, switching-surrogate,
+             anemotaxis, chemotaxis]
+
+switch:             # when a switching strategy seeks its estimate (one setting for every room, nothing from the truth)
+  rule: localised   # seek while the latest fit's CRLB std of x0 and y0 < length_m and its residuals pass a chi-square test against noise_std; anemotaxis otherwise (also the switch back)
+  length_m: null    # null: the formation's size (11.3 m, the square's diagonal): the formation knows where the source is to within its own extent
+  alpha: 0.001      # chi-square level: a fit that matches the data to the stated noise is rejected 1 time in 1000
 
 seek:
   speed: 1.0          # m/s; reference top speed (a walking-pace ground robot)
@@ -140,7 +150,7 @@ starts:             # eight starts spread over the room, in and out of the sourc
   - [120.0, 60.0]   # between the block and the partition
   - [88.0, 20.0]    # under the block, beside the floor
 
-seeds: 1            # noise seeds per start: the outcome is set by the fits' model mismatch, not by the noise (1% of the source)
+seeds: 10           # noise seeds per start (>= 10): the success rate counts 8 starts x 10 seeds = 80 runs per strategy
 success:
   radius_m: 15.0    # m; the maximum is the inlet's cell (2 m from the floor here) and the centre can come no closer than the 8 m no-fly margin (~6 m); 15 m (about the 16 m inlet's width) counts a formation in front of the inlet and not one in a neighbouring bay; unchanged from rooms 1-2
 figures: true       # one path figure and one log det FIM figure per start

@@ -4,11 +4,33 @@ Strategies, each named ``<variant>-<model>`` or a baseline:
 
 * ``estimation-<model>``: after each fit the formation goes to the estimated source along A*
   paths, whatever the fit's quality (Fig. 7.5a);
-* ``switching-<model>``: the same while ``log det FIM >= J_min``, anemotaxis below (Fig. 7.5b);
+* ``switching-<model>``: the same while the latest fit is *trusted*, anemotaxis otherwise
+  (Fig. 7.5b); see "The switch" below;
 * ``anemotaxis``: upwind only; ``chemotaxis``: gradient climbing on the formation's samples.
 
 ``<model>`` is a key of the ``models`` section (the study files use ``diffusion``, ``advection``,
-``continuous``: (3.7) with V = 0, (3.7) with the measured wind, and (6.7)).
+``continuous``, ``surrogate``: (3.7) with V = 0, (3.7) with the measured wind, (6.7), and the
+Chapter 8 surrogate of an inlet jet, :mod:`optsample.models.surrogate`).
+
+The switch
+----------
+``switch.rule`` decides when a switching strategy seeks its estimate. The default,
+``"localised"``, uses only what the robots have: the latest accepted fit's own Cramer-Rao bound
+and residuals, and the noise level they were given (:class:`optsample.estimation.trust.TrustRule`):
+seek while the CRLB std of ``x0`` and of ``y0`` is below ``switch.length_m`` (null: the
+formation's size, the largest distance between two agents) *and* the weighted residuals pass a
+chi-square test at level ``switch.alpha`` against the stated noise; anemotaxis otherwise. The same
+rule, re-evaluated at every fit, switches back: a fit that fails it (or a mission with no accepted
+fit yet) returns the formation to anemotaxis. One setting serves every room.
+
+``"thesis-calibrated"`` keeps the earlier reproduction's rule, seek while ``log det FIM >=
+models.<model>.j_min``. Those thresholds were calibrated on the true source (the J at which the
+anemotaxis path first came within ``success.radius_m`` of the field's maximum), so the option is
+for reproducing those numbers only; no bundled study uses it.
+
+Outcomes over runs are reported as rates with 95 % Wilson score intervals
+(:func:`wilson_interval`), with the median time to source and the median path length over the A*
+length from the start (runs that reached the source).
 
 Per run, ``results.json`` holds ``success`` (the virtual centre ends within ``success.radius_m`` of
 the field's maximum), ``time_to_source_s`` (first time within that radius, from the mission's
@@ -27,6 +49,7 @@ import copy
 import json
 import math
 import time
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
@@ -34,12 +57,33 @@ import numpy as np
 
 from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
+from optsample.planning.seek import SourceSeeker
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "BASELINES", "VARIANTS",
-           "run_one", "room_truth", "RoomTruth", "WindowedEstimator", "mission_metrics"]
+           "SWITCH_RULES", "run_one", "room_truth", "RoomTruth", "WindowedEstimator", "TrustSeeker",
+           "mission_metrics", "wilson_interval", "formation_size"]
 
 BASELINES = ("anemotaxis", "chemotaxis")
 VARIANTS = ("estimation", "switching")
+#: ``switch.rule`` values (module notes, "The switch").
+SWITCH_RULES = ("localised", "thesis-calibrated")
+
+
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion ``k / n`` (Wilson 1927; e.g. Agresti and
+    Coull 1998, eq. 2): ``(p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)``. ``z = 1.96``
+    gives the 95 % interval. ``n = 0``: (0, 1)."""
+    k, n = int(k), int(n)
+    if n < 0 or not (0 <= k <= n):
+        raise ValueError(f"wilson_interval needs 0 <= k <= n, got k={k}, n={n}")
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    z2 = float(z) ** 2
+    centre = p + z2 / (2 * n)
+    half = float(z) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    den = 1 + z2 / n
+    return max(0.0, (centre - half) / den), min(1.0, (centre + half) / den)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -59,7 +103,9 @@ def _model(name: str, wind: str, window_s: float, prior: dict, what: str) -> dic
         "options": Field({}, doc="keyword arguments of the model (free-form, checked by the model)"),
         "wind": Field(wind, choices=("zero", "measured"),
                       doc="the model's wind: zero, or measured at the agents (mean over the step)"),
-        "j_min": Field(0.0, doc="switching: seek while log det FIM >= j_min, anemotaxis below"),
+        "j_min": Field(0.0, doc="only with switch.rule 'thesis-calibrated': seek while log det FIM "
+                                "(scaled) >= j_min (no bundled study uses it: the old values were "
+                                "calibrated on the true source)"),
         "window_s": Field(window_s, ge=0.0, unit="s", expect=">= 0 s (0: every sample)",
                           doc="fit only the samples of the last window_s seconds (0: every "
                               "sample, as (6.1))"),
@@ -128,6 +174,20 @@ SCHEMA = {
                              "(6.7), a continuous source"),
         "local": _model("diffusion-2d", "zero", 60.0, _IMPULSE_PRIOR,
                         "(3.7), V = 0, fitted to the last window_s of samples"),
+        "surrogate": _model("surrogate", "zero", 0.0,
+                            {"x0": 50.0, "y0": 50.0, "direction": 0.0, "q0": 128.0},
+                            "the Chapter 8 surrogate of an inlet jet (8.1)-(8.14)"),
+    },
+    "switch": {
+        "rule": Field("localised", choices=SWITCH_RULES,
+                      doc="'localised': seek while the fit's CRLB localises the source and its "
+                          "residuals pass a chi-square test (module notes); 'thesis-calibrated': "
+                          "log det FIM >= models.<model>.j_min (reproduction only)"),
+        "length_m": Field(None, type=float, gt=0.0, unit="m", nullable=True,
+                          doc="bound on the CRLB std of x0 and y0 (null: the formation's size)"),
+        "alpha": Field(1.0e-3, gt=0.0, lt=1.0,
+                       doc="level of the chi-square test of the residuals (the chance of "
+                           "rejecting a fit that matches the data to the stated noise)"),
     },
     "strategies": Field(["estimation-diffusion", "switching-diffusion", "anemotaxis", "chemotaxis"],
                         min_length=1, items=Field("", type=str), expect="strategy names",
@@ -159,7 +219,7 @@ SCHEMA = {
     "starts": Field([[20.0, 20.0]], min_length=1, expect="[x, y] starts",
                     items=Field([0.0, 0.0], length=2, items=Field(0.0), expect="[x, y] in m"),
                     doc="virtual-centre starts, m (checked against the walls before any run)"),
-    "seeds": Field(1, ge=1, doc="noise seeds per start"),
+    "seeds": Field(1, ge=1, doc="noise seeds per start (the studies use >= 10)"),
     "success": {"radius_m": Field(8.0, gt=0.0, unit="m", doc="success: the centre ends within "
                                                               "this of the field's maximum")},
     "figures": Field(True, doc="one path figure and one log det FIM figure per start and seed"),
@@ -312,6 +372,36 @@ class WindowedEstimator:
         return self.base.fit(q, y, theta0)
 
 
+@dataclass(eq=False)
+class TrustSeeker(SourceSeeker):
+    """The switching seeker with a trust rule on the fit's own numbers (module notes, "The
+    switch"): seek while ``rule`` trusts the latest accepted fit (``ctx.estimate``: its
+    CRLB and its residual cost), anemotaxis otherwise and before any fit. ``model`` gives
+    the parameter scale; ``formation_size`` (m) the rule's default length."""
+
+    rule: object = None
+    model: object = None
+    formation_size: float = 1.0
+    _decided: tuple = field(default=(None, False), init=False, repr=False)
+    n_trust_changes: int = field(default=0, init=False)
+
+    def trusted(self, ctx) -> bool:
+        e = ctx.estimate
+        if e is None:
+            return False
+        if self._decided[0] is not e:
+            from optsample.estimation import parameter_scale
+
+            theta = np.asarray(e.theta, dtype=float)
+            d = self.rule.decide(param_names=self.param_names, theta=theta,
+                                 covariance=np.asarray(e.covariance, dtype=float),
+                                 scale=np.asarray(parameter_scale(self.model, theta), float),
+                                 cost=float(e.cost), n_samples=int(e.n_samples),
+                                 formation_size=self.formation_size)
+            self._decided = (e, bool(d.trusted))
+        return self._decided[1]
+
+
 def _formation(cfg: dict):
     from optsample.robots import Formation
 
@@ -337,8 +427,6 @@ def _controller(cfg: dict):
 def _planner(cfg: dict, strategy: str, no_fly, model, rng):
     from optsample.planning.anemotaxis import AnemotaxisPlanner
     from optsample.planning.chemotaxis import ChemotaxisPlanner
-    from optsample.planning.seek import SourceSeeker
-
     Ts = float(cfg["mission"]["Ts"])
     a = cfg["anemotaxis"]
     anemo = AnemotaxisPlanner(no_fly, a["speed"], Ts, wind_floor=a["wind_floor"],
@@ -353,10 +441,28 @@ def _planner(cfg: dict, strategy: str, no_fly, model, rng):
                                  turn_step_deg=a["turn_step_deg"], name="chemotaxis")
     variant, key = _strategy_parts(strategy, cfg["models"])
     s = cfg["seek"]
-    j_min = float(cfg["models"][key]["j_min"]) if variant == "switching" else None
-    return SourceSeeker(no_fly, model.param_names, speed=s["speed"], Ts=Ts, tau=s["tau"],
-                        advance_radius=s["advance_radius"], j_min=j_min, anemotaxis=anemo,
-                        arrive_radius=s["arrive_radius"], name=strategy)
+    kw = dict(speed=s["speed"], Ts=Ts, tau=s["tau"], advance_radius=s["advance_radius"],
+              anemotaxis=anemo, arrive_radius=s["arrive_radius"], name=strategy)
+    if variant != "switching":
+        return SourceSeeker(no_fly, model.param_names, j_min=None, **kw)
+    sw = cfg["switch"]
+    if sw["rule"] == "thesis-calibrated":
+        return SourceSeeker(no_fly, model.param_names, j_min=float(cfg["models"][key]["j_min"]), **kw)
+    from optsample.estimation.trust import TrustRule
+
+    rule = TrustRule("localised", length=sw["length_m"], alpha=float(sw["alpha"]))
+    # j_min is a placeholder that makes SourceSeeker a switching seeker; TrustSeeker.trusted
+    # replaces its test
+    return TrustSeeker(no_fly, model.param_names, j_min=0.0, rule=rule, model=model,
+                       formation_size=formation_size(cfg), **kw)
+
+
+def formation_size(cfg: dict) -> float:
+    """The formation's size, m: the largest distance between two of its agents."""
+    off = np.asarray(_formation(cfg).offsets, dtype=float)
+    return float(np.max(np.hypot(*(off[:, None, :] - off[None, :, :]).transpose(2, 0, 1))))
+
+
 
 
 def _group(mode: str) -> str:
@@ -552,11 +658,10 @@ def run(cfg: dict, ctx) -> dict:
                     for r in fitted:
                         variant, key = _strategy_parts(r["strategy"], cfg["models"])
                         j.append(float(cfg["models"][key]["j_min"]) if variant == "switching"
-                                 else None)
+                                 and cfg["switch"]["rule"] == "thesis-calibrated" else None)
                     plot_logdet_runs([r["_path"] for r in fitted],
                                      [r["strategy"] for r in fitted], j, ax=ax)
-                    ax.set_title(f"start {i} {cfg['starts'][i]}: log det FIM, J_min dashed,"
-                                 " switches x")
+                    ax.set_title(f"start {i} {cfg['starts'][i]}: log det FIM, switches x")
                     name = f"logdet_start{i}_seed{seed}.png"
                     fig.tight_layout()
                     fig.savefig(Path(ctx.out) / name, dpi=110)
@@ -572,9 +677,17 @@ def run(cfg: dict, ctx) -> dict:
             by_strategy[s] = {"n_runs": 0, "n_failed": n_failed}
             continue
         ratios = [r["path_ratio"] for r in sel if r["path_ratio"] is not None]
+        times = [r["time_to_source_s"] for r in sel if r["time_to_source_s"] is not None]
+        k = int(sum(bool(r["success"]) for r in sel))
+        k_reached = int(sum(bool(r["reached"]) for r in sel))
         by_strategy[s] = {
             "n_runs": len(sel),
-            "success_rate": float(np.mean([r["success"] for r in sel])),
+            "n_success": k,
+            "success_rate": k / len(sel),
+            "success_wilson95": list(wilson_interval(k, len(sel))),
+            "n_reached": k_reached,
+            "reached_wilson95": list(wilson_interval(k_reached, len(sel))),
+            "median_time_to_source_s": float(np.median(times)) if times else None,
             "median_final_distance_m": float(np.median([r["final_distance_m"] for r in sel])),
             "median_path_ratio": float(np.median(ratios)) if ratios else None,
             "total_switches": int(sum(r["n_switches"] for r in sel)),
@@ -590,14 +703,17 @@ def summary(results: dict) -> str:
     """A table: per strategy, success rate, median final distance and path ratio."""
     lines = [f"Problem 2, room {results.get('room', '')!s}: maximum at "
              f"{results.get('field_maximum')}, success radius {results.get('success_radius_m')} m",
-             f"{'strategy':<26}{'runs':>5}{'success':>9}{'final d (m)':>13}{'path ratio':>12}"
-             f"{'switches':>10}{'fits failed':>13}"]
+             f"{'strategy':<26}{'runs':>5}{'success':>9}{'95% Wilson':>15}{'t src (s)':>11}"
+             f"{'final d (m)':>13}{'path ratio':>12}{'switches':>10}{'fits failed':>13}"]
     for s, row in results.get("by_strategy", {}).items():
         if not row.get("n_runs"):
             lines.append(f"{s:<26}{0:>5}  every run failed ({row.get('n_failed', 0)})")
             continue
         ratio = row.get("median_path_ratio")
+        lo, hi = row.get("success_wilson95") or (math.nan, math.nan)
+        tts = row.get("median_time_to_source_s")
         lines.append(f"{s:<26}{row['n_runs']:>5}{row['success_rate']:>9.2f}"
+                     f"{f'[{lo:.2f}, {hi:.2f}]':>15}{(f'{tts:.0f}' if tts is not None else '-'):>11}"
                      f"{row['median_final_distance_m']:>13.1f}"
                      f"{(f'{ratio:.2f}' if ratio is not None else '-'):>12}"
                      f"{row['total_switches']:>10}{row['total_fits_failed']:>13}")
