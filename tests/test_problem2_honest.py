@@ -243,3 +243,16 @@ def test_the_leak_check_can_fail():
     del seeker.anemotaxis.hint
     seeker.rule_cache = (truth,)
     assert _leaks(seeker, (truth,), source, 2.0) == ["planner.rule_cache[0]"]
+
+
+@pytest.mark.parametrize("key, value", [("rule", "j-min"), ("length_m", -1.0), ("alpha", 1.5)])
+def test_bad_switch_is_one_line_config_error(key, value):
+    """Oracle: property (the house rule on bad input). A bad switch setting is a one-line
+    ConfigError naming the field."""
+    from optsample.errors import ConfigError
+
+    cfg = load_study("problem2_room1", quick=True).config
+    cfg["switch"][key] = value
+    with pytest.raises(ConfigError, match=f"switch.{key}") as info:
+        problem2.validate(cfg)
+    assert "\n" not in str(info.value)
