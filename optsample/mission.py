@@ -171,6 +171,10 @@ class FitPolicy:
         (above all the global search, which costs seconds) can only fit the noise.
     global_every : int. While not trusted, the global search runs at the first fit after the
         plume is seen and then at every ``global_every``-th fit (warm starts in between).
+    every_trusted : int or None. While the estimate is trusted, a fit after every
+        ``every_trusted``-th sample (counted from the mission's start) and after the last one, so
+        the final estimate uses every sample. None: ``every`` throughout (the thesis's (6.1)).
+        See docs/performance.md.
     """
 
     every: int = 10
@@ -179,6 +183,7 @@ class FitPolicy:
     trust_rel_std: float = 0.1
     detect_sigma: float = 0.0
     global_every: int = 1
+    every_trusted: int | None = None
 
     def __post_init__(self) -> None:
         if int(self.every) != self.every or self.every < 1:
@@ -187,6 +192,9 @@ class FitPolicy:
             raise ConfigError(f"fit.min_samples must be an integer >= 1, got {self.min_samples}")
         if int(self.global_every) != self.global_every or self.global_every < 1:
             raise ConfigError(f"fit.global_every must be an integer >= 1, got {self.global_every}")
+        if self.every_trusted is not None and (
+                int(self.every_trusted) != self.every_trusted or self.every_trusted < 1):
+            raise ConfigError(f"fit.every_trusted must be an integer >= 1, got {self.every_trusted}")
         if not (self.detect_sigma >= 0):
             raise ConfigError(f"fit.detect_sigma must be >= 0, got {self.detect_sigma}")
         if not (self.trust_rel_std > 0):
@@ -288,10 +296,17 @@ class Belief:
         return est.logdet_spd(est.scale_fim(self.F, self.scale))[0]
 
 
-def fit_due(policy: FitPolicy, belief: Belief, step: int) -> bool:
+def fit_due(policy: FitPolicy, belief: Belief, step: int, n_steps: int | None = None) -> bool:
     """Step 2's schedule (6.1): after every ``policy.every``-th sample, once the plume has been
-    seen and there are ``policy.min_samples`` samples."""
-    return belief.detected and (step + 1) % policy.every == 0 and len(belief.y) >= policy.min_samples
+    seen and there are ``policy.min_samples`` samples; while trusted, with
+    ``policy.every_trusted`` set, after every ``every_trusted``-th sample and the last one (step
+    ``n_steps - 1``)."""
+    every_trusted = policy.every_trusted if belief.trusted else None
+    if every_trusted:
+        due = (step + 1) % every_trusted == 0 or (n_steps is not None and step == n_steps - 1)
+    else:
+        due = (step + 1) % policy.every == 0
+    return belief.detected and due and len(belief.y) >= policy.min_samples
 
 
 def _fitter_for(estimator: Any, wind: np.ndarray, measured_wind: bool) -> Any:
@@ -371,11 +386,12 @@ def fit_once(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belie
 
 
 def fit_step(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belief, rec: MissionRecorder,
-             *, step: int, t: float, noise_std: float, measured_wind: bool) -> float:
+             *, step: int, t: float, noise_std: float, measured_wind: bool,
+             n_steps: int | None = None) -> float:
     """Step 2 on its schedule: when a fit is due, :func:`fit_once`, record it, and update the
     belief (a failed fit keeps the previous estimate; trust follows the fit). Returns the seconds
     spent (0 when no fit was due)."""
-    if not fit_due(policy, belief, step):
+    if not fit_due(policy, belief, step, n_steps):
         return 0.0
     tic = time.perf_counter()
     record, estimate = fit_once(model, estimator, policy, belief, step=step, t=t,
@@ -418,16 +434,12 @@ def move_fleet(controller: FormationController, fleet: FleetState, chi: np.ndarr
                v_applied: np.ndarray, heading: float, Ts: float, substeps: int):
     """Step 5: the consensus (4.1) + extended consensus (4.8) + feedback linearisation (5.6)
     controller moves the unicycles over ``Ts`` s in ``substeps`` control periods while the
-    reference moves from ``chi`` at ``v_applied`` (2,) m/s. Returns (FleetState, last StepInfo,
+    reference moves from ``chi`` at ``v_applied`` (2,) m/s. Returns (FleetState, PeriodInfo,
     saturated (n_a,) bool in any period)."""
-    dt_c = Ts / substeps
-    qdot_d = np.array([v_applied[0], v_applied[1], 0.0])
-    sat = np.zeros(controller.n_agents, dtype=bool)
-    for j in range(substeps):
-        c_j = chi + (j * dt_c) * v_applied
-        fleet, info = controller.step(fleet, np.array([c_j[0], c_j[1], heading]), qdot_d, dt_c)
-        sat |= np.asarray(info.saturated, dtype=bool)
-    return fleet, info, sat
+    # the substeps of controller.step in one call: compiled, or the same NumPy arithmetic
+    # (optsample.fastpath); info is a PeriodInfo (the last period's v, omega, tracking error)
+    fleet, info = controller.advance(fleet, chi, v_applied, heading, Ts / substeps, substeps)
+    return fleet, info, info.saturated
 
 
 def check_dropouts(dropouts, graph: CommunicationGraph, *, name: str = "dropouts"
@@ -639,7 +651,7 @@ def mission(
 
         # 2. fit, every p-th sample
         t_fit = fit_step(model, estimator, fit, belief, rec, step=k, t=t, noise_std=noise_std,
-                         measured_wind=measured_wind)
+                         measured_wind=measured_wind, n_steps=n_steps)
         ld = belief.logdet()
 
         # 3. plan

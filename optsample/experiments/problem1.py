@@ -155,6 +155,11 @@ SCHEMA = {
                                                 "parameter's scale: then warm starts only"),
         "global_every": Field(5, ge=1, doc="while untrusted, a global start at the first fit "
                                            "after detection and every 5th fit"),
+        "every_trusted": Field(50, ge=1, nullable=True,
+                               doc="once trusted, a fit every 50 samples per agent and after the "
+                                   "last: the estimate then moves by a fraction of its CRLB std "
+                                   "between fits, and the greedy step uses it only through the "
+                                   "FIM (null: every fit.every throughout; docs/performance.md)"),
         "global_start": {
             "enabled": Field(True, doc="a global start over (x0, y0, t0) while the fit is not "
                                        "trusted (the thesis's warm starts alone miss the plume)"),
@@ -368,7 +373,8 @@ def build(cfg: dict, strategy: str) -> dict:
                       "n_t0": int(gl["n_t0"]), "refine": int(gl["refine"])}
         if gl["enabled"] else None,
         trust_rel_std=float(f["trust_rel_std"]), detect_sigma=float(f["detect_sigma"]),
-        global_every=int(f["global_every"]))
+        global_every=int(f["global_every"]),
+        every_trusted=None if f["every_trusted"] is None else int(f["every_trusted"]))
     estimator = Estimator(model, wind=wind, noise_std=noise, method=f["method"])
     return {"model": model, "truth": truth, "controller": ctrl, "region": region,
             "planner": planner, "estimator": estimator, "policy": policy, "wind": wind,
