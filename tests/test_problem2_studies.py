@@ -17,7 +17,7 @@ def _cache(tmp_path_factory, monkeypatch):
     monkeypatch.setenv("OPTSAMPLE_CACHE", str(tmp_path_factory.getbasetemp() / "room_cache"))
 
 
-@pytest.mark.slow  # each quick study: 8 strategies x 120 steps, about 25 s
+@pytest.mark.slow  # each quick study: 10 strategies x 120 steps, about 25 s
 @pytest.mark.parametrize("name", ["problem2_room1", "problem2_room2"])
 def test_bundled_study_quick_form_runs(name, tmp_path):
     """Oracle: properties. The quick form of the bundled study validates and runs every strategy
@@ -56,15 +56,15 @@ def _assert_readme_claims(runs: list[dict]) -> None:
     (the centre ends within success.radius_m of the field's maximum) and the fit counts.
 
     * estimation alone does not reach the source (README: 0-1 of 8 starts): no estimation-* run
-      succeeds here (measured: 0 of 3 in each room);
+      succeeds here (measured: 0 of 4 in each room);
     * switching reaches it more often than estimation alone (README: 2-4 of 8 against 0-1):
-      more switching-* runs succeed than estimation-* runs (measured: 2 of 3 in room 1, 3 of 3
-      in room 2);
+      more switching-* runs succeed than estimation-* runs (measured with the trust-rule switch
+      and four models: 3 of 4 in room 1, 4 of 4 in room 2);
     * but no more often than pure anemotaxis (README: anemotaxis 4 of 8): no switching run
       succeeds where anemotaxis from the same start fails;
     * the impulse and continuous-source local models do not fit the ventilated plume, most fits
-      fail (README): over every model-based run, more than half the fits failed (measured: 50
-      of 72 in room 1, 57 of 72 in room 2).
+      fail (README): over every model-based run, more than half the fits failed (measured: 59
+      of 96 in room 1, 60 of 96 in room 2, the surrogate's runs included).
 
     Not supported by the quick form: the success counts over the 8 starts, and room 2's failure
     from the starts in the bay fed by the clean inlet (the quick start is not in that bay);
