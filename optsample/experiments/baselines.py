@@ -1,0 +1,274 @@
+"""The field's baselines in Problem 2's rooms: infotaxis and Bayesian source-term estimation on
+the robots' own computation of the room's flow.
+
+This module builds the planners (it sits above ``world`` and ``planning``): the STE planner's
+belief needs the ventilation flow, which the robots compute from what they are assumed to know
+(the room's geometry, inlet speeds, outlet pressures, viscosity and diffusivity; never the truth's
+concentration field), see :mod:`optsample.planning.ste`. :func:`run_baseline` runs one Problem 2
+mission with one of them through :func:`optsample.mission.mission`, with the metrics of
+:func:`optsample.experiments.problem2.mission_metrics`.
+
+Settings (the ``infotaxis`` and ``ste`` mappings, defaults in :func:`baseline_defaults`) were set
+once by reasoning about room 1's scales, not tuned on its outcomes; they are stated beside each.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+from functools import lru_cache
+
+import numpy as np
+
+from optsample.errors import ConfigError
+
+__all__ = ["BASELINES", "baseline_defaults", "realistic_sensor", "robot_flow", "build_infotaxis",
+           "build_ste", "run_baseline", "baseline_rows", "summary_table"]
+
+BASELINES = ("infotaxis", "ste")
+
+
+def baseline_defaults() -> dict:
+    """The baselines' settings, with the reason for each."""
+    return {
+        "infotaxis": {
+            "speed": 1.0,           # m/s, as the thesis's strategies in the bundled studies
+            "step": 4.0,            # m, one move: two planning cells
+            "threshold_sigma": 5.0,  # a detection is a reading above 5 noise stds
+            "rate": 1.0,            # hits/s near the source: a detection is nearly certain there
+            "diffusivity": 5.0,     # m^2/s, an effective (turbulent) spread, 10x the molecular one
+            "lifetime": 400.0,      # s; with 0.5 m/s wind lambda ~ 18 m, about a bay's width / 3
+            "sensor_radius": 2.0,   # m, one planning cell
+            # m: below the closest a sensor gets to a source at a wall (the 8 m no-fly margin less
+            # the formation's half-size), so a search that goes on never rules out the true source
+            "found_radius": 2.0,
+            "cell_spacing": 4.0,    # m, belief cells (the room's flow grid)
+        },
+        "ste": {
+            "speed": 1.0,            # m/s
+            "step": 4.0,             # m
+            "snapshot_dt": 30.0,     # s, as the room's stored snapshots
+            "rel_error": 0.3,        # the upwind model against the truth's TVD transport
+            "n_draws": 128,          # posterior draws for the information gain
+            "rates_openings": [0.01, 100.0, 25],   # release concentration grid (log), 4 decades
+            "rates_cells": [0.01, 1000.0, 25],     # point sources, concentration m^2/s (log)
+            "commit_std": 8.0,       # m: go to the estimate once its spread is below the margin
+            "prefetch": 1,           # the 3 x 3 cells around a new receptor in the same backward run
+        },
+    }
+
+
+def realistic_sensor(noise_std: float = 0.01) -> dict:
+    """A MOX-like sensor for the rooms (release concentration = 1): the given noise, a detection
+    limit of 5 noise stds reported as zero, a 10 s lag (MOX sensors respond in seconds to tens of
+    seconds), 1 % gross outliers of 0.5 (half the release concentration), 5 % dropouts."""
+    return {"noise_std": noise_std, "detection_limit": 5.0 * noise_std, "below_limit": "zero",
+            "lag_tau": 10.0, "outlier_rate": 0.01, "outlier_size": 0.5, "dropout_rate": 0.05}
+
+
+@lru_cache(maxsize=4)
+def _robot_flow(room_json: str):
+    from optsample.world import rooms
+    from optsample.world.flow import solve_flow
+
+    cfg = rooms.resolve_room(json.loads(room_json))
+    _, grid = rooms.room_geometry(cfg)
+    problem = rooms.flow_problem(cfg, grid)
+    return cfg, grid, problem, solve_flow(problem)
+
+
+def robot_flow(room_cfg: dict):
+    """``(resolved room cfg, grid, FlowProblem, FlowSolution)``: the flow the robots compute from
+    the room's geometry and inlet speeds (the same solver as the truth; no concentration field)."""
+    return _robot_flow(json.dumps(room_cfg, sort_keys=True))
+
+
+def build_infotaxis(cfg: dict, cells, no_fly, Ts: float, noise_std: float,
+                    detection_limit: float | None = None):
+    """An :class:`~optsample.planning.infotaxis.InfotaxisPlanner` for a room: belief over the
+    free cells of ``cells`` (the walls rasterised at ``cell_spacing``)."""
+    from optsample.planning.infotaxis import HitModel, InfotaxisPlanner
+
+    c = cfg["infotaxis"]
+    hits = HitModel(rate=c["rate"], diffusivity=c["diffusivity"], lifetime=c["lifetime"],
+                    sensor_radius=c["sensor_radius"])
+    threshold = float(c["threshold_sigma"]) * noise_std
+    if detection_limit is not None:
+        threshold = max(threshold, float(detection_limit))
+    return InfotaxisPlanner(cells, no_fly, hits, threshold=threshold,
+                            speed=c["speed"], dt=Ts, step=c["step"], found_radius=c["found_radius"],
+                            name="infotaxis")
+
+
+def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_max: float, rng,
+              detection_limit: float | None = None, outlier_prob: float = 0.0):
+    """A :class:`~optsample.planning.ste.FlowSTEPlanner` on the robots' computed flow: candidates
+    every fluid cell (point sources) and every inlet (release concentration)."""
+    from optsample.planning.ste import FlowSTEPlanner
+    from optsample.world.adjoint import TransientSourceReceptor, inflow_source
+    from optsample.world.flow import boundary_segment
+
+    s = cfg["ste"]
+    rcfg, grid, problem, flow = robot_flow(room_cfg)
+    K = float(rcfg["diffusivity"])
+    openings = {i.name: inflow_source(problem, flow, K, {i.name: 1.0}) for i in problem.inlets}
+    centres = {}
+    for k, inlet in enumerate(problem.inlets):
+        # the centre of the opening's first fluid cells (its source acts there)
+        side, idx = boundary_segment(grid, inlet.p0, inlet.p1, f"inlets[{k}]")
+        mid = int(np.median(idx))
+        ny, nx = grid.shape
+        cell = {"left": (mid, 0), "right": (mid, nx - 1), "bottom": (0, mid), "top": (ny - 1, mid)}[side]
+        centres[inlet.name] = grid.cell_to_world(np.array(cell))[0]
+    tsr = TransientSourceReceptor(grid, flow.u, flow.v, K, snapshot_dt=float(s["snapshot_dt"]),
+                                  t_max=float(t_max), openings=openings,
+                                  prefetch=int(s["prefetch"]))
+    lo, hi, n = s["rates_cells"]
+    rc = np.geomspace(float(lo), float(hi), int(n))
+    lo, hi, n2 = s["rates_openings"]
+    ro = np.geomspace(float(lo), float(hi), int(n2))
+    if len(rc) != len(ro):
+        raise ConfigError(f"ste.rates_cells and ste.rates_openings must have as many rates, got "
+                          f"{len(rc)} and {len(ro)}")
+    rates = np.vstack([np.broadcast_to(rc, (tsr.cells.size, len(rc))),
+                       np.broadcast_to(ro, (len(openings), len(ro)))])
+    return FlowSTEPlanner(no_fly, tsr, tsr.source_xy(centres), rates, noise_std, speed=s["speed"],
+                          dt=Ts, rng=rng, step=s["step"], rel_error=s["rel_error"],
+                          detection_limit=detection_limit, outlier_prob=outlier_prob,
+                          n_draws=int(s["n_draws"]),
+                          commit_std=s["commit_std"], name="ste")
+
+
+def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: int = 0,
+                 baselines: dict | None = None, sensor: dict | None = None) -> dict:
+    """One Problem 2 mission of ``strategy`` (``"infotaxis"``, ``"ste"``, or any strategy of
+    :mod:`optsample.experiments.problem2` that does not fit, e.g. ``"anemotaxis"``) from
+    ``start`` with the study ``cfg`` (a resolved problem2 configuration).
+
+    ``sensor`` None: the mission's Gaussian noise (``measurement.noise_std``). Otherwise a sensor
+    configuration (:func:`optsample.world.sensors.sensor_from_config`; its ``noise_std`` replaces
+    the study's): the truth is seen through a :class:`~optsample.world.sensors.SensedField`
+    with its own generator, and the mission adds no noise of its own (a negligible 1e-12). The
+    robots are assumed to know their sensor's data sheet: the detection limit (infotaxis's
+    threshold is at least the limit; the STE treats readings at or below it as censored) and the
+    outlier rate (the STE's outlier mixture). Returns the run's metrics and wall time."""
+    from optsample.experiments import problem2 as p2
+    from optsample.mission import FitPolicy, mission
+    from optsample.models import plume_model
+    from optsample.planning.anemotaxis import check_free_start
+
+    b = copy.deepcopy(baselines or baseline_defaults())
+    truth = p2.room_truth(cfg["room"])
+    walls = truth.planning_walls(float(cfg["no_fly"]["grid_spacing_m"]))
+    no_fly = walls.inflate(float(cfg["no_fly"]["margin_m"]))
+    start = check_free_start(no_fly, walls, start, name=f"starts[{start_index}]")
+    rng = np.random.default_rng([int(cfg["seed"]), int(seed), int(start_index)])
+    noise = float(cfg["measurement"]["noise_std"])
+    field, mission_noise, limit, p_out = truth.field, noise, None, 0.0
+    if sensor is not None:
+        from optsample.world.sensors import SensedField, sensor_from_config
+
+        model_s = sensor_from_config(sensor)
+        noise = model_s.noise_std
+        if not noise > 0:
+            raise ConfigError(f"sensor.noise_std must be > 0 for the baselines, got {noise}")
+        field = SensedField(truth.field, model_s,
+                            np.random.default_rng([int(cfg["seed"]), int(seed), int(start_index), 1]))
+        mission_noise = 1e-12
+        limit = model_s.detection_limit if np.isfinite(model_s.detection_limit) else None
+        p_out = model_s.outlier_rate
+    m = cfg["mission"]
+    Ts = float(m["Ts"])
+    t_end = p2.mission_end(cfg)
+    if strategy == "infotaxis":
+        cells = truth.region.rasterise(float(b["infotaxis"]["cell_spacing"])) \
+            if truth.region is not None else truth.walls
+        planner = build_infotaxis(b, cells, no_fly, Ts, noise, detection_limit=limit)
+    elif strategy == "ste":
+        planner = build_ste(b, cfg["room"], no_fly, Ts, noise, t_end + Ts, rng,
+                            detection_limit=limit, outlier_prob=p_out)
+    else:
+        planner = p2._planner(cfg, strategy, no_fly, None, rng)
+    model = plume_model("diffusion-2d")  # not fitted (FitPolicy never fits): the loop needs one
+    theta0 = {"Dxx": 0.5, "Dyy": 0.5, "Dxy": 0.0, "C0": 1e6, "x0": 80.0, "y0": 80.0, "t0": 0.0}
+    t0 = time.perf_counter()
+    log = mission(field=field, model=model, planner=planner, controller=p2._controller(cfg),
+                  start=start, theta0=theta0, noise_std=mission_noise, Ts=Ts, n_steps=int(m["steps"]),
+                  rng=rng, estimator=object(), fit=FitPolicy(every=10**9), region=walls,
+                  t_start=float(m["t_start"]))
+    wall = time.perf_counter() - t0
+    maximum = p2.field_maximum(truth, cfg)
+    metrics = p2.mission_metrics(log.reference, log.modes, log.t, maximum,
+                                 float(cfg["success"]["radius_m"]),
+                                 p2.optimal_length(no_fly, start, maximum))
+    est = getattr(planner, "estimate", None)
+    err = float(np.hypot(*(est() - maximum))) if callable(est) else None
+    flags = {}
+    if sensor is not None:
+        fl = field.flags()
+        flags = {f"share_{k}": float(fl[k].mean()) for k in ("censored", "saturated", "dropped",
+                                                              "outlier")}
+    flags["centre_steps_in_no_fly"] = int((~no_fly.is_free(log.reference)).sum())
+    flags["sensor_samples_in_walls"] = int((~walls.is_free(log.sensor_xy.reshape(-1, 2))).sum())
+    return {"strategy": strategy, "start": start.tolist(), "seed": int(seed), **metrics, **flags,
+            "estimate_error_m": err, "wall_time_s": wall,
+            "mode_counts": {mo: int(sum(1 for x in log.modes if x == mo)) for mo in sorted(set(log.modes))}}
+
+
+def baseline_rows(study: str, strategies, start_indices, sensors=("gaussian", "realistic"), *,
+                  quick: bool = True):
+    """Yield :func:`run_baseline` records (with ``room``, ``sensor``, ``start_index``) for a
+    bundled problem2 study, each strategy, each start of the study's full start list given by
+    index, each sensor (``"gaussian"``: the study's noise; ``"realistic"``: :func:`realistic_sensor`
+    at the study's noise level). ``quick``: the study's --quick mission length and start time."""
+    from optsample.study import load_study
+
+    cfg = load_study(study, quick=quick).config
+    starts = load_study(study).config["starts"]
+    noise = float(cfg["measurement"]["noise_std"])
+    for sen in sensors:
+        for st in strategies:
+            for i in start_indices:
+                r = run_baseline(cfg, st, starts[i], seed=0, start_index=i,
+                                 sensor=None if sen == "gaussian" else realistic_sensor(noise))
+                r.update(room=study, sensor=sen, start_index=int(i))
+                yield r
+
+
+def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    if n == 0:
+        return float("nan"), float("nan")
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * float(np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))) / d
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+def _mean_or_dash(v, f: str) -> str:
+    return "-" if not v else format(float(np.mean(v)), f)
+
+
+def summary_table(rows) -> str:
+    """A markdown table per (room, sensor, strategy): success with its 95 % Wilson interval, the
+    runs that reached the success radius, mean time to the source and path over the A* length
+    (of those that reached it), median final distance and median error of the strategy's own
+    estimate of the source (where it has one)."""
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["room"], r["sensor"], r["strategy"]), []).append(r)
+    out = ["| room | sensor | strategy | success (95 % CI) | reached | time to source s | path / A* "
+           "| final distance m | estimate error m |", "|---|---|---|---|---|---|---|---|---|"]
+    for (room, sen, st), rs in sorted(groups.items()):
+        n, k = len(rs), sum(bool(r["success"]) for r in rs)
+        lo, hi = _wilson(k, n)
+        tt = [r["time_to_source_s"] for r in rs if r["time_to_source_s"] is not None]
+        pr = [r["path_ratio"] for r in rs if r["path_ratio"] is not None]
+        ee = [r["estimate_error_m"] for r in rs if r.get("estimate_error_m") is not None]
+        out.append(f"| {room} | {sen} | {st} | {k}/{n} ({lo:.2f}-{hi:.2f}) | "
+                   f"{sum(bool(r['reached']) for r in rs)}/{n} | {_mean_or_dash(tt, '.0f')} | "
+                   f"{_mean_or_dash(pr, '.2f')} | "
+                   f"{float(np.median([r['final_distance_m'] for r in rs])):.1f} | "
+                   f"{'-' if not ee else format(float(np.median(ee)), '.1f')} |")
+    return "\n".join(out)

@@ -1,0 +1,361 @@
+"""The linear transport operator, its adjoint, and source-receptor maps on a computed flow.
+
+With the first-order upwind scheme, the semi-discrete transport of :mod:`optsample.world.transport`
+is linear and affine in the release:
+
+    dc/dt = A c + b,
+
+``A`` the (n_cells, n_cells) upwind advection–diffusion operator of a flow (zero rows and columns
+in solid cells) and ``b`` the inflow term of the openings' release concentrations (``A 0 + b`` is
+the operator applied to ``c = 0``). :func:`transport_matrix` builds ``A`` exactly by applying the
+transport's own operator to five probe fields (cells coloured ``(i + 2 j) mod 5``: a 5-point
+stencil's columns of one colour never share a row), so ``A c`` equals the operator to round-off.
+
+The concentration at a receptor cell ``r`` is linear in the source term, so one solve of the
+adjoint (transposed) problem for ``r`` gives the sensitivity of that reading to every candidate
+source at once:
+
+* steady, a point source of ``q`` (concentration m^2/s per unit depth) in cell ``s`` adds
+  ``q / h^2`` to ``dc_s/dt``; the steady state ``c = -A^{-1} e_s q / h^2`` gives
+  ``c_r = q G[r, s]`` with ``G[r, :] = -(A^{-T} e_r) / h^2`` (one sparse solve with ``A^T``);
+  a release concentration ``c_in`` on an opening gives ``c_r = c_in (-(A^{-T} e_r) . b_1)``,
+  ``b_1`` that opening's inflow term per unit concentration (:class:`SourceReceptor`).
+* transient, an initial field ``c(0) = e_s`` evolves as ``c(T) = M^m e_s`` with the transport's
+  Heun step ``M = I + dt A + dt^2 A^2 / 2`` and the same steps ``dt``; so
+  ``c_r(T) = ((M^T)^m e_r)[s]`` for every ``s`` from one backward run
+  (:func:`adjoint_transient`). This is the discrete adjoint: it agrees with forward runs to
+  round-off.
+* transient, a release switched on at ``t = 0`` and held (the affine term ``b`` from then on):
+  with the Heun step, ``c_m = M c_{m-1} + (dt I + dt^2 A / 2) b``, so after ``m`` steps
+  ``c_r = b . (dt I + dt^2 A^T / 2) sum_{k < m} (M^T)^k e_r``: one backward run per receptor cell
+  gives the reading's sensitivity at every snapshot time to every candidate source
+  (:class:`TransientSourceReceptor`; a point source of ``q`` in cell ``s`` is ``b = q e_s / h^2``).
+
+``A`` is non-singular when every fluid cell drains to an outlet (a ventilated room); a closed box
+conserves mass and has no steady state for a source.
+
+See docs/sensors-and-baselines.md.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import linalg as splinalg
+
+from optsample.errors import ConfigError, SolverError
+from optsample.world.flow import FlowProblem
+from optsample.world.occupancy import OccupancyGrid
+from optsample.world.transport import _Operator, inlet_inflow
+
+__all__ = ["transport_matrix", "inflow_source", "adjoint_transient", "SourceReceptor",
+           "TransientSourceReceptor"]
+
+
+def _operator(grid, u, v, diffusivity, inflow_u=None, inflow_v=None):
+    ny, nx = grid.shape
+    u = np.asarray(u, dtype=float)
+    v = np.asarray(v, dtype=float)
+    if u.shape != (ny, nx + 1) or v.shape != (ny + 1, nx):
+        raise ConfigError(f"u, v must have shapes {(ny, nx + 1)} and {(ny + 1, nx)}, got {u.shape},"
+                          f" {v.shape}")
+    if not (np.isfinite(diffusivity) and diffusivity >= 0):
+        raise ConfigError(f"diffusivity must be >= 0 m^2/s, got {diffusivity}")
+    iu = np.zeros_like(u) if inflow_u is None else np.asarray(inflow_u, dtype=float)
+    iv = np.zeros_like(v) if inflow_v is None else np.asarray(inflow_v, dtype=float)
+    return _Operator(grid, u, v, float(diffusivity), iu, iv, "upwind")
+
+
+def transport_matrix(grid: OccupancyGrid, u, v, diffusivity: float) -> sparse.csr_matrix:
+    """The upwind transport operator ``A`` (module docstring) as a sparse matrix.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid (blocked = solid).
+    u : (ny, nx + 1) array, v : (ny + 1, nx) array
+        Face velocities, m/s (``FlowSolution.u``, ``.v``).
+    diffusivity : float, m^2/s.
+
+    Returns
+    -------
+    (ny nx, ny nx) csr_matrix, cells numbered row-major (``k = i nx + j``), units 1/s.
+    """
+    op = _operator(grid, u, v, diffusivity)
+    ny, nx = grid.shape
+    ii, jj = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
+    colour = (ii + 2 * jj) % 5
+    rows, cols, vals = [], [], []
+    for col in range(5):
+        probe = (colour == col).astype(float)
+        out = op(probe)
+        nz = np.flatnonzero(out.ravel())
+        if nz.size == 0:
+            continue
+        ri, rj = np.divmod(nz, nx)
+        # the probed column that reaches row (ri, rj): the cell of this colour among its stencil
+        for di, dj in ((0, 0), (-1, 0), (1, 0), (0, -1), (0, 1)):
+            si, sj = ri + di, rj + dj
+            ok = (si >= 0) & (si < ny) & (sj >= 0) & (sj < nx)
+            ok[ok] &= colour[si[ok], sj[ok]] == col
+            rows.append(nz[ok])
+            cols.append(si[ok] * nx + sj[ok])
+            vals.append(out.ravel()[nz[ok]])
+    n = ny * nx
+    return sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                             shape=(n, n))
+
+
+def inflow_source(problem: FlowProblem, flow, diffusivity: float,
+                  concentration: Mapping[str, float]) -> np.ndarray:
+    """The inflow term ``b`` (ny nx,) in concentration/s of a release on the named openings
+    (``{name: c_in}``), for the flow ``flow`` (a FlowSolution) of ``problem``."""
+    iu, iv = inlet_inflow(problem, concentration)
+    op = _operator(problem.grid, flow.u, flow.v, diffusivity, iu, iv)
+    return op(np.zeros(problem.grid.shape)).ravel()
+
+
+def adjoint_transient(grid: OccupancyGrid, u, v, diffusivity: float, t_end: float, receptors,
+                      *, cfl: float = 0.45) -> np.ndarray:
+    """Sensitivity of the concentration at receptor cells at ``t_end`` to a unit initial
+    concentration in every cell (the discrete adjoint of ``transport(..., limiter="upwind")``).
+
+    Parameters
+    ----------
+    grid, u, v, diffusivity
+        As for :func:`transport_matrix`.
+    t_end : float, s, > 0.
+    receptors : (k, 2) int array of cells ``[i, j]``.
+    cfl : float, as for :func:`~optsample.world.transport.transport` (the same steps are taken).
+
+    Returns
+    -------
+    (k, ny, nx) array: ``S[r, i, j] = c_r(t_end)`` for ``c(0) = 1`` in cell ``(i, j)``, 0 elsewhere.
+    """
+    if not (np.isfinite(t_end) and t_end > 0):
+        raise ConfigError(f"t_end must be > 0 s, got {t_end!r}")
+    if not 0 < cfl <= 1:
+        raise ConfigError(f"cfl must be in (0, 1], got {cfl}")
+    op = _operator(grid, u, v, diffusivity)
+    A = transport_matrix(grid, u, v, diffusivity)
+    AT = A.T.tocsr()
+    ny, nx = grid.shape
+    rc = np.atleast_2d(np.asarray(receptors, dtype=int))
+    if rc.shape[1] != 2 or not grid.in_grid(rc).all():
+        raise ConfigError(f"receptors must be (k, 2) cells on the grid {grid.shape}, got {rc.tolist()}")
+    L = np.zeros((ny * nx, len(rc)))
+    L[rc[:, 0] * nx + rc[:, 1], np.arange(len(rc))] = 1.0
+    dt_max = op.stable_dt(cfl)
+    m = 1 if not np.isfinite(dt_max) else int(np.ceil(t_end / dt_max - 1e-9))
+    dt = t_end / m
+    for _ in range(m):
+        L1 = L + dt * (AT @ L)
+        L = 0.5 * (L + L1 + dt * (AT @ L1))
+    return L.T.reshape(len(rc), ny, nx)
+
+
+class SourceReceptor:
+    """Steady source-receptor map of a ventilated room's computed flow (module docstring).
+
+    One sparse LU factorisation of ``A^T`` on the fluid cells; each receptor cell then costs one
+    pair of triangular solves, cached.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    u, v : face velocities (m/s) of the computed flow.
+    diffusivity : float, m^2/s.
+    openings : mapping name -> (ny nx,) array, optional
+        Inflow terms per unit release concentration of candidate openings
+        (:func:`inflow_source` with ``{name: 1.0}``).
+    """
+
+    def __init__(self, grid: OccupancyGrid, u, v, diffusivity: float,
+                 openings: Mapping[str, np.ndarray] | None = None) -> None:
+        self.grid = grid
+        A = transport_matrix(grid, u, v, diffusivity)
+        self.fluid = np.flatnonzero(~grid.blocked.ravel())
+        Af = A[self.fluid][:, self.fluid].tocsc()
+        try:
+            self._lu = splinalg.splu(Af.T.tocsc())
+        except RuntimeError as exc:
+            raise SolverError(f"the transport operator is singular (no outlet drains some cells?): "
+                              f"{exc}") from None
+        self.openings = {k: np.asarray(b, dtype=float).ravel()[self.fluid]
+                         for k, b in (openings or {}).items()}
+        self._cache: dict[int, np.ndarray] = {}
+        self._h2 = grid.spacing ** 2
+
+    @property
+    def n_sources(self) -> int:
+        """Candidate sources: the fluid cells, then the openings."""
+        return self.fluid.size + len(self.openings)
+
+    def source_xy(self, opening_xy: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
+        """(n_sources, 2) positions (m) of the candidates: cell centres, then the openings'
+        centres from ``opening_xy`` (NaN where not given)."""
+        ny, nx = self.grid.shape
+        cells = np.column_stack(np.divmod(self.fluid, nx))
+        xy = self.grid.cell_to_world(cells)
+        extra = np.array([np.asarray((opening_xy or {}).get(k, (np.nan, np.nan)), dtype=float)
+                          for k in self.openings]).reshape(-1, 2)
+        return np.vstack([xy, extra])
+
+    def adjoint(self, cell) -> np.ndarray:
+        """``lambda = A^{-T} e_r`` on the fluid cells for receptor cell ``[i, j]`` (cached)."""
+        i, j = (int(c) for c in np.asarray(cell).reshape(2))
+        k = i * self.grid.shape[1] + j
+        lam = self._cache.get(k)
+        if lam is None:
+            pos = np.searchsorted(self.fluid, k)
+            if pos >= self.fluid.size or self.fluid[pos] != k:
+                raise ConfigError(f"receptor cell {(i, j)} is not a fluid cell")
+            e = np.zeros(self.fluid.size)
+            e[pos] = 1.0
+            lam = self._lu.solve(e)
+            self._cache[k] = lam
+        return lam
+
+    def rows(self, cells, times=None) -> np.ndarray:
+        """:meth:`row` of each cell ``(k, 2)``: ``(k, n_sources)`` (``times`` ignored: steady)."""
+        return np.array([self.row(c) for c in np.atleast_2d(np.asarray(cells, dtype=int))])
+
+    def row(self, cell) -> np.ndarray:
+        """Steady sensitivities ``(n_sources,)`` of the reading in ``cell``: to a unit point
+        source (concentration m^2/s) in each fluid cell, then to a unit release concentration
+        on each opening."""
+        lam = self.adjoint(cell)
+        out = [-lam / self._h2] + [np.array([-lam @ b]) for b in self.openings.values()]
+        return np.concatenate(out)
+
+
+class TransientSourceReceptor:
+    """Sensitivities of readings to releases that start at ``t = 0`` and are then held (module
+    docstring), from backward runs of the discrete adjoint, one per receptor cell (cached).
+
+    The runs take the steps :func:`~optsample.world.transport.transport` takes between outputs
+    spaced ``snapshot_dt`` apart (``dt = snapshot_dt / ceil(snapshot_dt / dt_max)``), so at the
+    snapshot times the sensitivities equal forward upwind runs to round-off; between snapshots
+    they are interpolated linearly in time (as the room's field is), and held after ``t_max``.
+
+    Parameters
+    ----------
+    grid, u, v, diffusivity
+        As for :func:`transport_matrix`.
+    snapshot_dt : float, s.  t_max : float, s (the latest reading time needed).
+    openings : mapping name -> (ny nx,) array, optional
+        Inflow terms per unit release concentration of candidate openings (:func:`inflow_source`).
+    candidates : (ny, nx) bool array, optional
+        Cells that are candidate point sources (default: every fluid cell).
+    cfl : float
+    prefetch : int
+        When a receptor cell is not cached, the fluid cells within ``prefetch`` cells of it
+        (Chebyshev distance) are computed in the same backward run: a run costs about the same for
+        one column as for dozens, and a moving sensor reads the neighbouring cells next.
+    """
+
+    def __init__(self, grid: OccupancyGrid, u, v, diffusivity: float, *, snapshot_dt: float,
+                 t_max: float, openings: Mapping[str, np.ndarray] | None = None, candidates=None,
+                 cfl: float = 0.45, prefetch: int = 0) -> None:
+        if not (isinstance(prefetch, int | np.integer) and prefetch >= 0):
+            raise ConfigError(f"prefetch must be an integer >= 0, got {prefetch!r}")
+        self.prefetch = int(prefetch)
+        if not (np.isfinite(snapshot_dt) and snapshot_dt > 0):
+            raise ConfigError(f"snapshot_dt must be > 0 s, got {snapshot_dt!r}")
+        if not (np.isfinite(t_max) and t_max > 0):
+            raise ConfigError(f"t_max must be > 0 s, got {t_max!r}")
+        self.grid = grid
+        op = _operator(grid, u, v, diffusivity)
+        A = transport_matrix(grid, u, v, diffusivity)
+        self._AT = A.T.tocsr()
+        dt_max = op.stable_dt(cfl)
+        self.m = 1 if not np.isfinite(dt_max) else int(np.ceil(snapshot_dt / dt_max - 1e-9))
+        self.dt = snapshot_dt / self.m
+        self.snapshot_dt = float(snapshot_dt)
+        self.n_snap = int(np.ceil(t_max / snapshot_dt - 1e-9))
+        self.times = self.snapshot_dt * np.arange(self.n_snap + 1)
+        fluid = ~grid.blocked
+        cand = fluid if candidates is None else (np.asarray(candidates, dtype=bool) & fluid)
+        if cand.shape != grid.shape:
+            raise ConfigError(f"candidates must have shape {grid.shape}, got {cand.shape}")
+        self.cells = np.flatnonzero(cand.ravel())
+        self.fluid = self.cells  # the candidate point sources (the name SourceReceptor uses)
+        self.openings = {k: np.asarray(b, dtype=float).ravel() for k, b in (openings or {}).items()}
+        # columns of the source matrix B (n_cells, n_sources): e_s / h^2, then the openings' b
+        n = grid.shape[0] * grid.shape[1]
+        cols = [sparse.csr_matrix((np.full(self.cells.size, 1.0 / grid.spacing ** 2),
+                                   (self.cells, np.arange(self.cells.size))), shape=(n, self.cells.size))]
+        if self.openings:
+            cols.append(sparse.csr_matrix(np.column_stack(list(self.openings.values()))))
+        self._BT = sparse.hstack(cols).T.tocsr()
+        self._cache: dict[int, np.ndarray] = {}
+
+    @property
+    def n_sources(self) -> int:
+        return self.cells.size + len(self.openings)
+
+    def source_xy(self, opening_xy: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
+        """(n_sources, 2) positions (m): candidate cell centres, then the openings' centres."""
+        nx = self.grid.shape[1]
+        xy = self.grid.cell_to_world(np.column_stack(np.divmod(self.cells, nx)))
+        extra = np.array([np.asarray((opening_xy or {}).get(k, (np.nan, np.nan)), dtype=float)
+                          for k in self.openings]).reshape(-1, 2)
+        return np.vstack([xy, extra])
+
+    def _run(self, keys: list[int]) -> None:
+        n = self._AT.shape[0]
+        k = len(keys)
+        lam = np.zeros((n, k))
+        lam[keys, np.arange(k)] = 1.0
+        S = np.zeros((n, k))
+        AT, dt = self._AT, self.dt
+        out = np.zeros((self.n_snap + 1, self.n_sources, k), dtype=np.float32)
+        for j in range(1, self.n_snap + 1):
+            for _ in range(self.m):
+                S += lam
+                l1 = lam + dt * (AT @ lam)
+                lam = 0.5 * (lam + l1 + dt * (AT @ l1))
+            W = dt * S + 0.5 * dt * dt * (AT @ S)
+            out[j] = self._BT @ W
+        for i, key in enumerate(keys):
+            self._cache[key] = np.ascontiguousarray(out[:, :, i])
+
+    def table(self, cell) -> np.ndarray:
+        """(n_snap + 1, n_sources) sensitivities of a reading in ``cell`` at :attr:`times`."""
+        i, j = (int(c) for c in np.asarray(cell).reshape(2))
+        key = i * self.grid.shape[1] + j
+        if key not in self._cache:
+            self.rows([[i, j]], [0.0])
+        return self._cache[key]
+
+    def rows(self, cells, times) -> np.ndarray:
+        """Sensitivities ``(k, n_sources)`` of readings in ``cells`` ((k, 2) ``[i, j]``, fluid)
+        at ``times`` ((k,) s): to a unit point source (concentration m^2/s) in each candidate
+        cell and a unit release concentration on each opening, both switched on at t = 0."""
+        c = np.atleast_2d(np.asarray(cells, dtype=int))
+        t = np.broadcast_to(np.asarray(times, dtype=float), (len(c),))
+        nx = self.grid.shape[1]
+        if not self.grid.in_grid(c).all() or self.grid.blocked[c[:, 0], c[:, 1]].any():
+            raise ConfigError(f"receptor cells must be fluid cells of the grid, got {c.tolist()}")
+        keys = (c[:, 0] * nx + c[:, 1]).tolist()
+        new = {k for k in keys if k not in self._cache}
+        if new and self.prefetch:
+            ny = self.grid.shape[0]
+            p = self.prefetch
+            for k in list(new):
+                i, j = divmod(k, nx)
+                for a in range(max(i - p, 0), min(i + p + 1, ny)):
+                    for b in range(max(j - p, 0), min(j + p + 1, nx)):
+                        if not self.grid.blocked[a, b] and (a * nx + b) not in self._cache:
+                            new.add(a * nx + b)
+        if new:
+            self._run(sorted(new))
+        f = np.clip(t / self.snapshot_dt, 0.0, float(self.n_snap))
+        k0 = np.minimum(np.floor(f).astype(int), self.n_snap - 1)
+        w = (f - k0)[:, None]
+        out = np.empty((len(c), self.n_sources))
+        for r, key in enumerate(keys):
+            tab = self._cache[key]
+            out[r] = (1 - w[r]) * tab[k0[r]] + w[r] * tab[k0[r] + 1]
+        return out
