@@ -8,3 +8,7 @@
 # each value with its reason; `optsample run` writes the resolved values to config.yaml.
 kind: problem1                   # the experiment module optsample.experiments.problem1
 description: "Table 7.2: greedy D-optimal from three starts, 20 noise seeds, two baselines"  # shown to the reader
+
+fit:
+  trust:
+    rule: relative-std           # reproduction: hand over once every CRLB std < 10 % (the localised default engages ~130 steps earlier; from (20, 20) its Monte-Carlo met the targets in 12 of 20 seeds, docs/robust.md)

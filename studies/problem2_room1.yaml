@@ -1,7 +1,7 @@
 # Problem 2, room 1 (thesis Secs. 6.2, 7.2, Figs. 6.3 / 7.5): find the contaminated inlet of a
 # ventilated, walled room. Estimation only against switching to anemotaxis, for each local model,
 # with pure anemotaxis and chemotaxis as baselines. Every value the thesis leaves open is set
-# here with its reason (THESIS_NOTES.md, "What the thesis leaves open").
+# here with its reason (docs/thesis-notes.md, "What the thesis leaves open").
 kind: problem2
 name: problem2_room1
 description: "Room 1: estimation-only vs switching (seek while the fit localises the source and passes a chi-square test, else anemotaxis), four local models, two baselines"

@@ -14,3 +14,5 @@ mission:
 
 fit:
   every: 2                       # as greedy_vs_horizon: keeps Problem 1's fit every 10 s
+  trust:
+    rule: relative-std         # as problem1_table72: its figures were measured with the late hand-over (docs/robust.md)

@@ -138,7 +138,7 @@ def test_anemotaxis_reaches_the_source_of_a_radial_wind(truth, monkeypatch):
     ("mission.steps", 0, "mission.steps"),
 ])
 def test_bad_configuration_is_one_line_config_error(truth, monkeypatch, key, value, match):
-    """Oracle: property (DESIGN.md). Each bad value is a ConfigError naming the field; a start
+    """Oracle: property (docs/design.md). Each bad value is a ConfigError naming the field; a start
     in a wall or the no-fly zone is caught before any mission runs."""
     monkeypatch.setattr(problem2, "room_truth", lambda room: truth)
     cfg = _cfg(**{key: value})

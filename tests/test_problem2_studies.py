@@ -84,7 +84,7 @@ def _assert_readme_claims(runs: list[dict]) -> None:
 
 @pytest.mark.parametrize("room", [1, 2])
 def test_no_agent_enters_a_wall_from_random_starts_in_the_rooms(room):
-    """Oracle: property (issue 5). In the computed rooms, from 5 random free starts each, for
+    """Oracle: property. In the computed rooms, from 5 random free starts each, for
     anemotaxis, chemotaxis and estimation-only seeking (toward random a-priori sources), the
     centre never lies in a no-fly cell and no sensor position, nor any straight sensor move
     between two samples, touches a wall cell of the room's own (flow) grid."""

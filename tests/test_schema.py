@@ -113,11 +113,16 @@ def test_every_key_is_declared_with_a_doc_and_valid_defaults(kind):
 
 def test_problem1_defaults_are_the_table72_study():
     """Property: the schema's defaults are the single source of the Table 7.2 study: its file
-    sets nothing else (kind and description only), so the resolved study equals the defaults."""
+    sets nothing else but the hand-over rule (the reproduction keeps the late, relative-std rule;
+    the schema's default is the plume-independent "localised" rule, docs/robust.md), so the
+    resolved study equals the defaults but for that one key."""
     user = config.load_yaml(STUDIES / "problem1_table72.yaml")
-    assert set(user) <= {"kind", "description"}
+    assert set(user) <= {"kind", "description", "fit"}
+    assert user["fit"] == {"trust": {"rule": "relative-std"}}
     cfg = load_study("problem1_table72").config
-    assert {k: v for k, v in cfg.items() if k not in config.COMMON_KEYS} == problem1.defaults()
+    want = problem1.defaults()
+    want["fit"]["trust"]["rule"] = "relative-std"
+    assert {k: v for k, v in cfg.items() if k not in config.COMMON_KEYS} == want
 
 
 def test_greedy_vs_horizon_shares_problem1_sections():
