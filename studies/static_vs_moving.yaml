@@ -16,3 +16,6 @@ fit:
   every: 2                       # as greedy_vs_horizon: keeps Problem 1's fit every 10 s
   trust:
     rule: relative-std         # as problem1_table72: its figures were measured with the late hand-over (docs/robust.md)
+  global_start:
+    t0_min: 0.0                # the ED network's release-time prior, as the README's table was made: 0-60 s
+    t0_max: 60.0               # (the schema derives the window from the mission when these are null)

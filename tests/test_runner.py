@@ -27,7 +27,10 @@ from optsample.runner.engine import RunFailed
 from optsample.runner.store import RunStore, read_entries
 
 #: 2 greedy seeds + 1 static + 1 lawnmower, 40 steps from (80, 80) after the release: ~0.5 s each
+# sampling starts 30 s after the release (t0 = 30 s), so the release-time search must reach back
+# before the start of sampling: t0_min = 0 (the schema's default window starts at t_start)
 TINY = ["problem1_table72", "--quiet", "--set", "mission.steps=40", "--set", "mission.t_start=60",
+        "--set", "fit.global_start.t0_min=0.0",
         "--set", "monte_carlo.seeds=2", "--set", "baselines.seeds=1", "--set", "output.figures=false",
         "--set", "starts=[[80, 80]]"]
 N_RUNS = 4

@@ -199,10 +199,10 @@ def design_networks(cfg: dict, model) -> dict:
             rng = np.random.default_rng([int(cfg["seed"]), 15])
             S = int(st["ed_samples"])
             thetas = np.tile(prior, (S, 1))
-            g = cfg["fit"]["global_start"]
             thetas[:, PARAMS.index("x0")] = rng.uniform(*xr, S)
             thetas[:, PARAMS.index("y0")] = rng.uniform(*yr, S)
-            thetas[:, PARAMS.index("t0")] = rng.uniform(g["t0_min"], g["t0_max"], S)
+            # the release-time window of the global start (derived from the mission unless set)
+            thetas[:, PARAMS.index("t0")] = rng.uniform(*problem1.t0_window(cfg), S)
         M = sensor_information(model, xy, times, thetas, noise_std=noise, wind=wind, scale=s)
         # n sensors may not identify every parameter (4 fixed sensors cannot: each one's time
         # series gives the amount, t0 and one quadratic form r^T D^-1 r, so 2 + n quantities for
