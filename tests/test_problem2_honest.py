@@ -17,7 +17,8 @@ from optsample.models import plume_model
 from optsample.study import load_study
 
 ROOMS = ("problem2_room1", "problem2_room2", "problem2_room3")
-STUDIES = Path(problem2.__file__).resolve().parents[2] / "studies"
+# the checkout's study files (the package may be installed elsewhere, without this layout)
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
 
 
 # ----------------------------------------------------------------------------------------------

@@ -86,9 +86,11 @@ def test_killed_study_resumed_equals_uninterrupted(tmp_path, reference):
     unchanged: the finished runs were reloaded, not recomputed (every computed run appends a
     line). The reloaded greedy record still carries its MissionLog (its .npz log is written)."""
     env = {**os.environ, faults.ENV_VAR: "hang:strategy=static", "MPLBACKEND": "Agg"}
+    # from the test's own folder: run from a checkout's root, ``-m optsample`` would import the
+    # source tree (without its bundled studies) instead of the installed package
     proc = subprocess.Popen([sys.executable, "-m", "optsample", "run", *TINY, "--workers", "1",
                              "--out", str(tmp_path)], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+                            stderr=subprocess.DEVNULL, cwd=tmp_path)
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
