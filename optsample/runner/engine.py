@@ -9,13 +9,34 @@ import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import as_completed
+from concurrent.futures import BrokenExecutor, CancelledError, as_completed
 from typing import Any
+
+import numpy as np
 
 from optsample.errors import OptsampleError
 from optsample.runner import faults
 from optsample.runner.executors import open_executor
 from optsample.runner.store import RunStore, run_id
+
+#: What a run may fail with and still be recorded as a failed run while the study goes on: the
+#: package's own errors (bad input met at run time, a solver's failure, the test-only fault),
+#: CasADi's (RuntimeError) and numerical ones (ValueError, ArithmeticError, numpy's LinAlgError).
+#: Anything else (TypeError, AttributeError, KeyError, ...: a bug) stops the study, with the runs
+#: finished so far kept in runs.jsonl for ``--resume``.
+RUN_FAILURES = (OptsampleError, RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError)
+
+
+def _lost_run_errors() -> tuple[type[BaseException], ...]:
+    """What a future raises when the executor, not the run, failed (a worker process died)."""
+    errors: list[type[BaseException]] = [BrokenExecutor, CancelledError]
+    try:  # dask is optional
+        from distributed import KilledWorker
+    except ImportError:
+        pass
+    else:
+        errors.append(KilledWorker)
+    return tuple(errors)
 
 __all__ = ["RunList", "RunFailed", "map_runs", "task_key"]
 
@@ -85,12 +106,13 @@ def _one_line(exc: BaseException) -> str:
 
 
 def _execute(fn: Callable[[Any], Any], task: Any, key: dict, action: str | None) -> dict:
-    """Run one task where the executor put it; never raises (but for KeyboardInterrupt)."""
+    """Run one task where the executor put it; a failure of :data:`RUN_FAILURES` becomes a failed
+    record, anything else (a bug) propagates."""
     t0 = time.perf_counter()
     try:
         faults.apply_fault(action, key)
         record = fn(task)
-    except Exception as exc:
+    except RUN_FAILURES as exc:
         return {"ok": False, "error": _one_line(exc), "traceback": traceback.format_exc(),
                 "wall_time_s": time.perf_counter() - t0}
     return {"ok": True, "record": record, "wall_time_s": time.perf_counter() - t0}
@@ -178,10 +200,11 @@ def map_runs(fn: Callable[[Any], Any], tasks: Iterable[Any], *, ctx: Any = None,
                     finish(i, _execute(fn, tasks[i], keys[i], actions[i]))
             elif pending:
                 futures = {ex.submit(_execute, fn, tasks[i], keys[i], actions[i]): i for i in pending}
+                lost = _lost_run_errors()
                 for fut in as_completed(futures):
                     try:
                         out = fut.result()
-                    except Exception as exc:  # the executor lost the run (a worker died, ...)
+                    except lost as exc:  # the executor lost the run (a worker died, ...)
                         out = {"ok": False, "error": _one_line(exc), "traceback": None,
                                "wall_time_s": 0.0}
                     finish(futures[fut], out)
