@@ -42,6 +42,17 @@ def saturate(v: np.ndarray, v_sat: float) -> np.ndarray:
     return v
 
 
+def formation_points(formation: Formation, chi, heading, t):
+    """Symbolic sample points ``(n_agents, 3)`` of the formation about centre ``chi`` (2,) m with
+    its offsets rotated by ``heading`` (4.8), all at time ``t`` (s): rows ``[x, y, t]`` (3.10)."""
+    off = formation.offsets
+    n = formation.n_agents
+    c, sn = ca.cos(heading), ca.sin(heading)
+    xs = [chi[0] + c * off[i, 0] - sn * off[i, 1] for i in range(n)]
+    ys = [chi[1] + sn * off[i, 0] + c * off[i, 1] for i in range(n)]
+    return ca.horzcat(ca.vertcat(*xs), ca.vertcat(*ys), ca.repmat(t, n, 1))
+
+
 def greedy_function(model, formation: Formation, *, noise_std: float, regularisation: float) -> ca.Function:
     """The CasADi function ``greedy_dopt`` of the criterion and its exact gradient.
 
@@ -51,7 +62,6 @@ def greedy_function(model, formation: Formation, *, noise_std: float, regularisa
     (2,), the gradient of (6.5) with log det.
     """
     p = model.n_params
-    n = formation.n_agents
     chi = ca.SX.sym("chi", 2)
     heading = ca.SX.sym("heading")
     theta = ca.SX.sym("theta", p)
@@ -59,11 +69,7 @@ def greedy_function(model, formation: Formation, *, noise_std: float, regularisa
     s = ca.SX.sym("scale", p)
     t = ca.SX.sym("t")
     wind = ca.SX.sym("wind", 2)
-    off = formation.offsets
-    c, sn = ca.cos(heading), ca.sin(heading)
-    xs = [chi[0] + c * off[i, 0] - sn * off[i, 1] for i in range(n)]
-    ys = [chi[1] + sn * off[i, 0] + c * off[i, 1] for i in range(n)]
-    q = ca.horzcat(ca.vertcat(*xs), ca.vertcat(*ys), ca.repmat(t, n, 1))
+    q = formation_points(formation, chi, heading, t)
     F_next = fim_expression(model, q, theta, wind, noise_std=noise_std, scale=s)
     S = ca.diag(s)
     F_total = ca.mtimes([S, F_past, S]) + F_next + regularisation * ca.SX.eye(p)

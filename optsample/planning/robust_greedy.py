@@ -35,7 +35,7 @@ from optsample.estimation.robust_design import (
     standard_draws,
 )
 from optsample.mission import PlanContext, PlanDecision
-from optsample.planning.greedy import saturate
+from optsample.planning.greedy import formation_points, saturate
 from optsample.robots import Formation
 
 __all__ = ["RobustGreedyDOptimal", "robust_greedy_function", "SampleSet"]
@@ -102,15 +102,6 @@ class SampleSet:
             self._n_rows = len(q)
 
 
-def _formation_points(formation: Formation, chi, heading, t):
-    off = formation.offsets
-    n = formation.n_agents
-    c, sn = ca.cos(heading), ca.sin(heading)
-    xs = [chi[0] + c * off[i, 0] - sn * off[i, 1] for i in range(n)]
-    ys = [chi[1] + sn * off[i, 0] + c * off[i, 1] for i in range(n)]
-    return ca.horzcat(ca.vertcat(*xs), ca.vertcat(*ys), ca.repmat(t, n, 1))
-
-
 def robust_greedy_function(model, formation: Formation, *, noise_std: float, ridge: float,
                            n_samples: int, criterion: str, smoothing: float) -> ca.Function:
     """The CasADi function ``robust_greedy_dopt``.
@@ -129,7 +120,7 @@ def robust_greedy_function(model, formation: Formation, *, noise_std: float, rid
     s = ca.SX.sym("scale", p)
     t = ca.SX.sym("t")
     wind = ca.SX.sym("wind", 2)
-    q = _formation_points(formation, chi, heading, t)
+    q = formation_points(formation, chi, heading, t)
     Sd = ca.diag(s)
     F_tot = []
     for k in range(S):
