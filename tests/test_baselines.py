@@ -29,3 +29,115 @@ def test_baselines_run_in_the_mission_loop(cfg, strategy):
     assert r["estimate_error_m"] is not None and np.isfinite(r["estimate_error_m"])
     assert 0 <= r["share_dropped"] <= 1
     assert r["mode_counts"]
+
+
+# ----------------------------------------------------------------------------------------------
+# no truth reaches the baselines
+# ----------------------------------------------------------------------------------------------
+def _values(obj, seen=None, path="planner"):
+    """(path, value) of every value reachable from ``obj`` (attributes, dicts, sequences)."""
+    seen = set() if seen is None else seen
+    if id(obj) in seen:
+        return
+    seen.add(id(obj))
+    yield path, obj
+    if isinstance(obj, (str, bytes, int, float, bool, type(None), np.ndarray, np.generic)):
+        return
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield f"{path}[{k!r}]/key", k
+            yield from _values(v, seen, f"{path}[{k!r}]")
+        return
+    if isinstance(obj, (list, tuple, set, frozenset)):
+        for i, v in enumerate(obj):
+            yield from _values(v, seen, f"{path}[{i}]")
+        return
+    if isinstance(obj, np.random.Generator):
+        return
+    d = getattr(obj, "__dict__", None)
+    if d is None and hasattr(obj, "__slots__"):
+        d = {s: getattr(obj, s) for s in obj.__slots__ if hasattr(obj, s)}
+    for k, v in (d or {}).items():
+        yield from _values(v, seen, f"{path}.{k}")
+
+
+def _fingerprint(planner) -> dict:
+    """path -> comparable value of every number, string and array reachable from the planner."""
+    out = {}
+    for path, v in _values(planner):
+        if isinstance(v, np.ndarray):
+            out[path] = (v.shape, v.dtype.str, v.tobytes())
+        elif isinstance(v, (str, bytes, int, float, bool, type(None), np.generic)):
+            out[path] = v
+        elif hasattr(v, "toarray"):  # scipy sparse
+            out[path] = v.toarray().tobytes()
+    return out
+
+
+def _swapped(cfg):
+    """The same study with the contaminated inlet moved: the clean inlet "A" carries the release,
+    and every inlet and outlet is renamed."""
+    import copy
+
+    c = copy.deepcopy(cfg)
+    inlets = c["room"]["inlets"]
+    conc = [i["concentration"] for i in inlets]
+    for i, v, n in zip(inlets, conc[::-1], ("west-high", "west-low")):
+        i["concentration"], i["name"] = v, n
+    for k, o in enumerate(c["room"]["outlets"]):
+        o["name"] = f"exhaust-{k}"
+    return c
+
+
+@pytest.mark.parametrize("strategy", ["infotaxis", "ste"])
+def test_no_truth_reaches_the_baselines(strategy):
+    """Oracle: invariance and inspection. Room 2 has two inlets; moving the release from one to
+    the other (and renaming every opening) changes the truth but not what the robots know, so the
+    planner the study builds (problem2._planner, as run_one calls it) must be identical, value by
+    value, in both studies (every number, string and array reachable from it). And no value
+    reachable from it is an inlet's name, a concentration section, a RoomTruth or the study's
+    room section."""
+    from optsample.experiments import problem2
+
+    a = load_study("problem2_room2", quick=True).config
+    b = _swapped(a)
+    assert [i["concentration"] for i in a["room"]["inlets"]] != \
+        [i["concentration"] for i in b["room"]["inlets"]]
+    # the walls (geometry) are the same in both; b's truth is never computed
+    walls = problem2.room_truth(a["room"]).planning_walls(float(a["no_fly"]["grid_spacing_m"]))
+    no_fly = walls.inflate(float(a["no_fly"]["margin_m"]))
+    prints, built = [], []
+    for cfg in (a, b):
+        p = problem2._planner(cfg, strategy, no_fly, None, np.random.default_rng(0))
+        prints.append(_fingerprint(p))
+        built.append(p)
+    assert prints[0].keys() == prints[1].keys()
+    differ = [k for k in prints[0] if prints[0][k] != prints[1][k]]
+    assert differ == []
+    names = {i["name"] for c in (a, b) for i in c["room"]["inlets"]} | \
+        {o["name"] for c in (a, b) for o in c["room"]["outlets"]}
+    for path, v in _values(built[0]):
+        assert not (isinstance(v, str) and v in names), path
+        assert not isinstance(v, problem2.RoomTruth), path
+        assert v is not a["room"], path
+        assert not (isinstance(v, dict) and "concentration" in v), path
+
+
+def test_the_invariance_check_can_fail():
+    """Oracle: mutation. The fingerprint of the check above tells two planners apart when one
+    number deep inside differs, and the robots' room does change with the geometry."""
+    from optsample.experiments import problem2
+    from optsample.experiments.baselines import robot_room
+
+    a = load_study("problem2_room2", quick=True).config
+    walls = problem2.room_truth(a["room"]).planning_walls(2.0).inflate(8.0)
+    p = problem2._planner(a, "infotaxis", walls, None, np.random.default_rng(0))
+    q = problem2._planner(a, "infotaxis", walls, None, np.random.default_rng(0))
+    assert _fingerprint(p) == _fingerprint(q)
+    q.hits = type(q.hits)(q.hits.rate, q.hits.diffusivity * 1.001, q.hits.lifetime,
+                          q.hits.sensor_radius)
+    assert _fingerprint(p) != _fingerprint(q)
+    assert robot_room(a["room"]) == robot_room(_swapped(a)["room"])
+    moved = _swapped(a)
+    moved["room"]["inlets"][1]["speed"] = 0.9
+    assert robot_room(a["room"]) != robot_room(moved["room"])

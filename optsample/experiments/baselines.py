@@ -23,8 +23,8 @@ import numpy as np
 
 from optsample.errors import ConfigError
 
-__all__ = ["BASELINES", "baseline_defaults", "realistic_sensor", "robot_flow", "build_infotaxis",
-           "build_ste", "run_baseline", "baseline_rows", "summary_table"]
+__all__ = ["BASELINES", "baseline_defaults", "realistic_sensor", "robot_room", "robot_flow",
+           "build_infotaxis", "study_planner", "build_ste", "run_baseline", "baseline_rows", "summary_table"]
 
 BASELINES = ("infotaxis", "ste")
 
@@ -67,21 +67,46 @@ def realistic_sensor(noise_std: float = 0.01) -> dict:
             "lag_tau": 10.0, "outlier_rate": 0.01, "outlier_size": 0.5, "dropout_rate": 0.05}
 
 
+def robot_room(room_cfg: dict) -> dict:
+    """What the robots know of the room: the resolved ``room`` section with every mark of the
+    source removed. The inlets keep their segment and speed but lose their ``concentration`` and
+    their names (renamed ``inlet0``, ``inlet1``, ... in order of position, so neither a name nor
+    the study's order tells the contaminated one); the outlets are renamed likewise; the room's
+    own name is dropped. Two studies that differ only in which inlet is contaminated give the
+    same result."""
+    from optsample.world import rooms
+
+    cfg = rooms.resolve_room(room_cfg)
+
+    def key(o):
+        return (tuple(map(float, o["p0"])), tuple(map(float, o["p1"])))
+
+    inlets = [{"name": f"inlet{k}", "p0": [float(v) for v in i["p0"]],
+               "p1": [float(v) for v in i["p1"]], "speed": float(i["speed"])}
+              for k, i in enumerate(sorted(cfg["inlets"], key=key))]
+    outlets = [{"name": f"outlet{k}", "p0": [float(v) for v in o["p0"]],
+                "p1": [float(v) for v in o["p1"]], "pressure": float(o["pressure"])}
+               for k, o in enumerate(sorted(cfg["outlets"], key=key))]
+    keep = ("width", "height", "spacing", "walls", "viscosity", "diffusivity", "scheme")
+    return {**{k: copy.deepcopy(cfg[k]) for k in keep}, "inlets": inlets, "outlets": outlets}
+
+
 @lru_cache(maxsize=4)
 def _robot_flow(room_json: str):
     from optsample.world import rooms
     from optsample.world.flow import solve_flow
 
-    cfg = rooms.resolve_room(json.loads(room_json))
-    _, grid = rooms.room_geometry(cfg)
+    cfg = json.loads(room_json)
+    region, grid = rooms.room_geometry(cfg)
     problem = rooms.flow_problem(cfg, grid)
-    return cfg, grid, problem, solve_flow(problem)
+    return cfg, region, grid, problem, solve_flow(problem)
 
 
 def robot_flow(room_cfg: dict):
-    """``(resolved room cfg, grid, FlowProblem, FlowSolution)``: the flow the robots compute from
-    the room's geometry and inlet speeds (the same solver as the truth; no concentration field)."""
-    return _robot_flow(json.dumps(room_cfg, sort_keys=True))
+    """``(robots' room cfg, Region, grid, FlowProblem, FlowSolution)``: the flow the robots
+    compute from :func:`robot_room` (the room's geometry and inlet speeds; the same solver as the
+    truth; no concentration field, no inlet's concentration or name)."""
+    return _robot_flow(json.dumps(robot_room(room_cfg), sort_keys=True))
 
 
 def build_infotaxis(cfg: dict, cells, no_fly, Ts: float, noise_std: float,
@@ -96,9 +121,13 @@ def build_infotaxis(cfg: dict, cells, no_fly, Ts: float, noise_std: float,
     threshold = float(c["threshold_sigma"]) * noise_std
     if detection_limit is not None:
         threshold = max(threshold, float(detection_limit))
+    rates = None
+    if c.get("rates") is not None:
+        lo, hi, n = c["rates"]
+        rates = np.geomspace(float(lo), float(hi), int(n))
     return InfotaxisPlanner(cells, no_fly, hits, threshold=threshold,
                             speed=c["speed"], dt=Ts, step=c["step"], found_radius=c["found_radius"],
-                            name="infotaxis")
+                            rates=rates, name="infotaxis")
 
 
 def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_max: float, rng,
@@ -110,7 +139,7 @@ def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_
     from optsample.world.flow import boundary_segment
 
     s = cfg["ste"]
-    rcfg, grid, problem, flow = robot_flow(room_cfg)
+    rcfg, _, grid, problem, flow = robot_flow(room_cfg)
     K = float(rcfg["diffusivity"])
     openings = {i.name: inflow_source(problem, flow, K, {i.name: 1.0}) for i in problem.inlets}
     centres = {}
@@ -138,6 +167,35 @@ def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_
                           detection_limit=detection_limit, outlier_prob=outlier_prob,
                           n_draws=int(s["n_draws"]),
                           commit_std=s["commit_std"], name="ste")
+
+
+def study_planner(cfg: dict, strategy: str, no_fly, rng, *, baselines: dict | None = None,
+                  noise_std: float | None = None, detection_limit: float | None = None,
+                  outlier_prob: float = 0.0):
+    """The ``"infotaxis"`` or ``"ste"`` planner of a problem2 study ``cfg``, built only from what
+    the robots know: the room's geometry and inlet speeds (:func:`robot_room`), the no-fly grid,
+    the mission's timing, the sensor's noise level, detection limit and outlier rate (its data
+    sheet; ``noise_std`` None: the study's ``measurement.noise_std``), and the settings
+    ``baselines`` (default: the study's ``infotaxis`` and ``ste`` sections where it has them,
+    else :func:`baseline_defaults`)."""
+    from optsample.experiments import problem2 as p2
+    from optsample.world.rooms import room_geometry
+
+    b = copy.deepcopy(baselines) if baselines is not None else baseline_defaults()
+    if baselines is None:
+        for k in BASELINES:
+            if isinstance(cfg.get(k), dict):
+                b[k].update(copy.deepcopy(cfg[k]))
+    noise = float(cfg["measurement"]["noise_std"]) if noise_std is None else float(noise_std)
+    Ts = float(cfg["mission"]["Ts"])
+    if strategy == "infotaxis":
+        region, _ = room_geometry(robot_room(cfg["room"]))
+        cells = region.rasterise(float(b["infotaxis"]["cell_spacing"]))
+        return build_infotaxis(b, cells, no_fly, Ts, noise, detection_limit=detection_limit)
+    if strategy == "ste":
+        return build_ste(b, cfg["room"], no_fly, Ts, noise, p2.mission_end(cfg) + Ts, rng,
+                         detection_limit=detection_limit, outlier_prob=outlier_prob)
+    raise ConfigError(f"strategy must be one of {list(BASELINES)}, got {strategy!r}")
 
 
 def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: int = 0,
@@ -180,14 +238,9 @@ def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: in
         p_out = model_s.outlier_rate
     m = cfg["mission"]
     Ts = float(m["Ts"])
-    t_end = p2.mission_end(cfg)
-    if strategy == "infotaxis":
-        cells = truth.region.rasterise(float(b["infotaxis"]["cell_spacing"])) \
-            if truth.region is not None else truth.walls
-        planner = build_infotaxis(b, cells, no_fly, Ts, noise, detection_limit=limit)
-    elif strategy == "ste":
-        planner = build_ste(b, cfg["room"], no_fly, Ts, noise, t_end + Ts, rng,
-                            detection_limit=limit, outlier_prob=p_out)
+    if strategy in BASELINES:
+        planner = study_planner(cfg, strategy, no_fly, rng, baselines=b, noise_std=noise,
+                                detection_limit=limit, outlier_prob=p_out)
     else:
         planner = p2._planner(cfg, strategy, no_fly, None, rng)
     model = plume_model("diffusion-2d")  # not fitted (FitPolicy never fits): the loop needs one

@@ -6,7 +6,9 @@ Strategies, each named ``<variant>-<model>`` or a baseline:
   paths, whatever the fit's quality (Fig. 7.5a);
 * ``switching-<model>``: the same while the latest fit is *trusted*, anemotaxis otherwise
   (Fig. 7.5b); see "The switch" below;
-* ``anemotaxis``: upwind only; ``chemotaxis``: gradient climbing on the formation's samples.
+* ``anemotaxis``: upwind only; ``chemotaxis``: gradient climbing on the formation's samples;
+  ``infotaxis`` and ``ste`` (Bayesian source-term estimation on the robots' own computation of
+  the room's flow): the field's baselines, :mod:`optsample.experiments.baselines`.
 
 ``<model>`` is a key of the ``models`` section (the study files use ``diffusion``, ``advection``,
 ``continuous``, ``surrogate``: (3.7) with V = 0, (3.7) with the measured wind, (6.7), and the
@@ -63,7 +65,7 @@ __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary"
            "SWITCH_RULES", "run_one", "room_truth", "RoomTruth", "WindowedEstimator", "TrustSeeker",
            "mission_metrics", "wilson_interval", "formation_size"]
 
-BASELINES = ("anemotaxis", "chemotaxis")
+BASELINES = ("anemotaxis", "chemotaxis", "infotaxis", "ste")
 VARIANTS = ("estimation", "switching")
 #: ``switch.rule`` values (module notes, "The switch").
 SWITCH_RULES = ("localised", "thesis-calibrated")
@@ -434,6 +436,10 @@ def _planner(cfg: dict, strategy: str, no_fly, model, rng):
                               max_turn_deg=a["max_turn_deg"], rng=rng)
     if strategy == "anemotaxis":
         return anemo
+    if strategy in ("infotaxis", "ste"):  # the field's baselines (docs/sensors-and-baselines.md)
+        from optsample.experiments.baselines import study_planner
+
+        return study_planner(cfg, strategy, no_fly, rng)
     if strategy == "chemotaxis":
         c = cfg["chemotaxis"]
         return ChemotaxisPlanner(no_fly, c["speed"], Ts, c["window_s"], rng,

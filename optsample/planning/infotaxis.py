@@ -54,7 +54,7 @@ from optsample.planning.anemotaxis import avoid_walls
 from optsample.planning.astar import astar
 from optsample.world.occupancy import OccupancyGrid
 
-__all__ = ["HitModel", "InfotaxisPlanner", "bayes_update", "entropy", "expected_entropy",
+__all__ = ["HitModel", "InfotaxisPlanner", "bayes_update", "entropy", "expected_entropy", "marginal",
            "outcome_probabilities", "king_moves", "follow"]
 
 #: The 8 king moves on the grid, in units of ``step``.
@@ -151,27 +151,36 @@ def outcome_probabilities(p_detect: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return patterns, lik
 
 
-def expected_entropy(b: np.ndarray, p_detect: np.ndarray, found: np.ndarray) -> float:
-    """Expected entropy of the belief after one sample at a new place (module docstring).
+def marginal(b: np.ndarray, n_rates: int = 1) -> np.ndarray:
+    """The source-position marginal (m,) of a belief over (cell, rate) flattened with the rate
+    fastest, (m * n_rates,); ``n_rates`` 1: ``b`` itself."""
+    b = np.asarray(b, dtype=float)
+    return b if n_rates == 1 else b.reshape(-1, n_rates).sum(axis=1)
+
+
+def expected_entropy(b: np.ndarray, p_detect: np.ndarray, found: np.ndarray, n_rates: int = 1) -> float:
+    """Expected entropy of the source position after one sample at a new place (module docstring).
 
     Parameters
     ----------
-    b : (m,) current belief.
-    p_detect : (n, m) detection probabilities of the agents at the new place.
+    b : (m * n_rates,) current belief over (cell, rate), the rate fastest.
+    p_detect : (n, m * n_rates) detection probabilities of the agents at the new place.
     found : (m,) bool, cells within ``found_radius`` of an agent there (finding ends the search).
+    n_rates : int, rates per cell (1: a known emission rate, the paper's setting).
 
     Returns
     -------
-    float, nats.
+    float, nats: the entropy of the position marginal, expected over the outcomes.
     """
     b = np.asarray(b, dtype=float)
-    rest = np.where(found, 0.0, b)  # joint P(source in j, not found)
+    f = np.repeat(np.asarray(found, dtype=bool), n_rates)
+    rest = np.where(f, 0.0, b)  # joint P(source in j, not found)
     _, lik = outcome_probabilities(p_detect)
     joint = lik * rest[None, :]  # P(o, j, not found)
     po = joint.sum(axis=1)  # P(o, not found)
     out = 0.0
     for k in np.flatnonzero(po > 0):
-        out += po[k] * entropy(joint[k] / po[k])
+        out += po[k] * entropy(marginal(joint[k] / po[k], n_rates))
     return float(out)
 
 
@@ -241,6 +250,10 @@ class InfotaxisPlanner:
     step : float, m, length of one move (default: two no-fly cells).
     found_radius : float, m (default: the sensor radius of ``hits``).
     arrive_radius : float, m, a move is done within it of its target (default 0.25 step).
+    rates : (n_rates,) array or None
+        Emission rates (hits/s, the ``rate`` of the hit model) the source may have: the belief is
+        over (cell, rate) with a uniform prior, the entropy that of the position's marginal
+        (module docstring, "Unknown emission rate"). None: the hit model's own ``rate``, known.
     name : str
     """
 
@@ -253,6 +266,7 @@ class InfotaxisPlanner:
     step: float | None = None
     found_radius: float | None = None
     arrive_radius: float | None = None
+    rates: np.ndarray | None = None
     name: str = "infotaxis"
     belief: np.ndarray = field(init=False, repr=False)
     _xy: np.ndarray = field(init=False, repr=False)
@@ -280,6 +294,11 @@ class InfotaxisPlanner:
         if free.size == 0:
             raise ConfigError("infotaxis.cells has no free cell (no candidate source)")
         self._xy = self.cells.cell_to_world(free)
+        r = np.atleast_1d(np.asarray([self.hits.rate] if self.rates is None else self.rates,
+                                     dtype=float))
+        if r.ndim != 1 or r.size == 0 or not (np.isfinite(r).all() and (r > 0).all()):
+            raise ConfigError(f"infotaxis.rates must be positive finite numbers, got {self.rates!r}")
+        self.rates = r
         self.reset()
 
     @property
@@ -289,7 +308,8 @@ class InfotaxisPlanner:
 
     def reset(self) -> None:
         """Uniform belief, no move."""
-        self.belief = np.full(len(self._xy), 1.0 / len(self._xy))
+        n = len(self._xy) * len(self.rates)
+        self.belief = np.full(n, 1.0 / n)
         self._target = None
         self._path = []
         self._on_move = 0
@@ -301,11 +321,22 @@ class InfotaxisPlanner:
         s = np.atleast_2d(np.asarray(sensor_xy, dtype=float))
         r = np.asarray(readings, dtype=float).reshape(-1)
         det = np.where(np.isfinite(r), (r > self.threshold).astype(float), np.nan)
-        p = self.hits.detection_probability(s, self._xy, wind, self.dt)
+        p = self.detection_probability(s, wind)
         b = bayes_update(self.belief, p, det)
-        b = np.where(self._near(s), 0.0, b)
+        b = np.where(np.repeat(self._near(s), len(self.rates)), 0.0, b)
         tot = b.sum()
         self.belief = b / tot if tot > 0 else np.full_like(b, 1.0 / b.size)
+
+    def detection_probability(self, sensor_xy, wind) -> np.ndarray:
+        """P(detection) of sensors (n, 2) for every (cell, rate) hypothesis, (n, m * n_rates):
+        the hit rate is linear in the emission rate."""
+        shape = self.hits.hit_rate(sensor_xy, self._xy, wind) / self.hits.rate  # (n, m)
+        lam = shape[:, :, None] * (self.rates * self.dt)[None, None, :]
+        return -np.expm1(-lam).reshape(shape.shape[0], -1)
+
+    def position_belief(self) -> np.ndarray:
+        """(m,) the belief's marginal over the candidate cells."""
+        return marginal(self.belief, len(self.rates))
 
     def _near_each(self, sensor_xy) -> np.ndarray:
         d = sensor_xy[:, None, :] - self._xy[None, :, :]
@@ -316,7 +347,7 @@ class InfotaxisPlanner:
 
     def estimate(self) -> np.ndarray:
         """The most probable source cell's centre (2,) m."""
-        return self._xy[int(np.argmax(self.belief))].copy()
+        return self._xy[int(np.argmax(self.position_belief()))].copy()
 
     # ------------------------------------------------------------------ moves
     def candidate_moves(self, centre) -> list[tuple[np.ndarray, list]]:
@@ -330,12 +361,13 @@ class InfotaxisPlanner:
             return None, [], np.zeros(0)
         n_ag = len(offsets)
         sens = np.concatenate([tgt[None, :] + offsets for tgt, _ in moves])  # one batched call
-        p_all = self.hits.detection_probability(sens, self._xy, wind, self.dt)
+        p_all = self.detection_probability(sens, wind)
         near = self._near_each(sens)
         scores = np.empty(len(moves))
         for k in range(len(moves)):
             sl = slice(k * n_ag, (k + 1) * n_ag)
-            scores[k] = expected_entropy(self.belief, p_all[sl], near[sl].any(axis=0))
+            scores[k] = expected_entropy(self.belief, p_all[sl], near[sl].any(axis=0),
+                                         len(self.rates))
         best = int(np.argmin(scores))
         return moves[best][0], moves[best][1], scores
 
@@ -347,7 +379,7 @@ class InfotaxisPlanner:
         w = w[np.isfinite(w).all(axis=1)]
         wind = w.mean(axis=0) if len(w) else np.zeros(2)
         self.observe(sxy, ctx.concentration_at_agents, wind)
-        info = {"entropy": entropy(self.belief), "estimate": self.estimate().tolist()}
+        info = {"entropy": entropy(self.position_belief()), "estimate": self.estimate().tolist()}
         self._on_move += 1
         # a move not done in three times its travel time (held by a wall) is given up
         stalled = self._on_move > 3 * (1.5 * self.step / (self.speed * self.dt)) + 3
