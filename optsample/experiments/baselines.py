@@ -24,7 +24,8 @@ import numpy as np
 from optsample.errors import ConfigError
 
 __all__ = ["BASELINES", "baseline_defaults", "realistic_sensor", "robot_room", "robot_flow",
-           "build_infotaxis", "study_planner", "build_ste", "run_baseline", "baseline_rows", "summary_table"]
+           "residence_time", "build_infotaxis", "study_planner", "build_ste", "run_baseline",
+           "table_run", "baseline_rows", "row_key", "summary_table", "TABLE_STRATEGIES", "main"]
 
 BASELINES = ("infotaxis", "ste")
 
@@ -36,13 +37,19 @@ def baseline_defaults() -> dict:
             "speed": 1.0,           # m/s, as the thesis's strategies in the bundled studies
             "step": 4.0,            # m, one move: two planning cells
             "threshold_sigma": 5.0,  # a detection is a reading above 5 noise stds
-            "rate": 1.0,            # hits/s near the source: a detection is nearly certain there
+            # hits/s near the source (used only with rates null): the emission is unknown, so by
+            # default the belief is over (cell, rate) with these rates, 4 decades log-spaced
+            "rate": 1.0,
+            "rates": [0.1, 1000.0, 9],
             "diffusivity": 5.0,     # m^2/s, an effective (turbulent) spread, 10x the molecular one
-            "lifetime": 400.0,      # s; with 0.5 m/s wind lambda ~ 18 m, about a bay's width / 3
+            # s; null: the room's mean residence time (free area / inflow, from the geometry and
+            # inlet speeds), how long a particle stays in the ventilated room (room 1: 2992 s)
+            "lifetime": None,
             "sensor_radius": 2.0,   # m, one planning cell
-            # m: below the closest a sensor gets to a source at a wall (the 8 m no-fly margin less
-            # the formation's half-size), so a search that goes on never rules out the true source
-            "found_radius": 2.0,
+            # m: above the belief cell's half-diagonal (2.83 m), so an agent anywhere in a cell
+            # rules it out, and below the closest a sensor gets to a source at a wall (the 8 m
+            # no-fly margin less the formation's half-size), so the true source is never ruled out
+            "found_radius": 3.0,
             "cell_spacing": 4.0,    # m, belief cells (the room's flow grid)
         },
         "ste": {
@@ -89,6 +96,19 @@ def robot_room(room_cfg: dict) -> dict:
                for k, o in enumerate(sorted(cfg["outlets"], key=key))]
     keep = ("width", "height", "spacing", "walls", "viscosity", "diffusivity", "scheme")
     return {**{k: copy.deepcopy(cfg[k]) for k in keep}, "inlets": inlets, "outlets": outlets}
+
+
+def residence_time(room: dict) -> float:
+    """The room's mean residence time (s): its free area over the inlets' total inflow (speed
+    times width, m^2/s), from the robots' room (:func:`robot_room`): how long the air, and a
+    contaminant particle with it, stays in the room on average."""
+    from optsample.world.rooms import room_geometry
+
+    _, grid = room_geometry(room)
+    area = float(grid.free.sum()) * float(grid.spacing) ** 2
+    inflow = sum(float(i["speed"]) * float(np.hypot(*np.subtract(i["p1"], i["p0"])))
+                 for i in room["inlets"])
+    return area / inflow
 
 
 @lru_cache(maxsize=4)
@@ -189,8 +209,11 @@ def study_planner(cfg: dict, strategy: str, no_fly, rng, *, baselines: dict | No
     noise = float(cfg["measurement"]["noise_std"]) if noise_std is None else float(noise_std)
     Ts = float(cfg["mission"]["Ts"])
     if strategy == "infotaxis":
-        region, _ = room_geometry(robot_room(cfg["room"]))
+        room = robot_room(cfg["room"])
+        region, _ = room_geometry(room)
         cells = region.rasterise(float(b["infotaxis"]["cell_spacing"]))
+        if b["infotaxis"]["lifetime"] is None:
+            b["infotaxis"]["lifetime"] = residence_time(room)
         return build_infotaxis(b, cells, no_fly, Ts, noise, detection_limit=detection_limit)
     if strategy == "ste":
         return build_ste(b, cfg["room"], no_fly, Ts, noise, p2.mission_end(cfg) + Ts, rng,
@@ -216,7 +239,6 @@ def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: in
     from optsample.models import plume_model
     from optsample.planning.anemotaxis import check_free_start
 
-    b = copy.deepcopy(baselines or baseline_defaults())
     truth = p2.room_truth(cfg["room"])
     walls = truth.planning_walls(float(cfg["no_fly"]["grid_spacing_m"]))
     no_fly = walls.inflate(float(cfg["no_fly"]["margin_m"]))
@@ -239,7 +261,7 @@ def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: in
     m = cfg["mission"]
     Ts = float(m["Ts"])
     if strategy in BASELINES:
-        planner = study_planner(cfg, strategy, no_fly, rng, baselines=b, noise_std=noise,
+        planner = study_planner(cfg, strategy, no_fly, rng, baselines=baselines, noise_std=noise,
                                 detection_limit=limit, outlier_prob=p_out)
     else:
         planner = p2._planner(cfg, strategy, no_fly, None, rng)
@@ -269,24 +291,98 @@ def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: in
             "mode_counts": {mo: int(sum(1 for x in log.modes if x == mo)) for mo in sorted(set(log.modes))}}
 
 
+TABLE_STRATEGIES = ("switching-diffusion", "switching-advection", "switching-surrogate",
+                    "infotaxis", "ste", "anemotaxis", "chemotaxis")
+
+
+def table_run(cfg: dict, strategy: str, start, start_index: int, seed: int, sensor: str) -> dict:
+    """One mission of the baselines' table: ``sensor`` ``"gaussian"`` (the study's noise) or
+    ``"realistic"`` (:func:`realistic_sensor` at the study's noise level). Fitting strategies
+    run through :func:`optsample.experiments.problem2.run_one` (with the study's ``sensor``
+    section for the realistic sensor where the study schema has one); the baselines through
+    :func:`run_baseline` (the same seeds, starts and mission)."""
+    from optsample.experiments import problem2 as p2
+
+    noise = float(cfg["measurement"]["noise_std"])
+    if strategy in p2.BASELINES:
+        return run_baseline(cfg, strategy, start, seed=seed, start_index=start_index,
+                            sensor=None if sensor == "gaussian" else realistic_sensor(noise))
+    c = copy.deepcopy(cfg)
+    if sensor != "gaussian":
+        if "sensor" not in p2.SCHEMA:
+            raise ConfigError("the realistic sensor for fitting strategies needs problem2's "
+                              "'sensor' section (not in this version)")
+        c["sensor"] = realistic_sensor(noise)
+    r = p2.run_one({"cfg": c, "strategy": strategy, "start": start, "start_index": start_index,
+                    "seed": seed, "out": None})
+    r.pop("_path", None)
+    r.setdefault("estimate_error_m", None)
+    return r
+
+
 def baseline_rows(study: str, strategies, start_indices, sensors=("gaussian", "realistic"), *,
-                  quick: bool = True):
-    """Yield :func:`run_baseline` records (with ``room``, ``sensor``, ``start_index``) for a
-    bundled problem2 study, each strategy, each start of the study's full start list given by
-    index, each sensor (``"gaussian"``: the study's noise; ``"realistic"``: :func:`realistic_sensor`
-    at the study's noise level). ``quick``: the study's --quick mission length and start time."""
+                  seeds=(0,), quick: bool = True, done=()):
+    """Yield :func:`table_run` records (with ``room``, ``sensor``, ``start_index``) for a bundled
+    problem2 study, each sensor, strategy, start (by index into the study's full start list) and
+    noise seed. ``quick``: the study's --quick mission length and start time. ``done``: keys
+    ``(room, sensor, strategy, start_index, seed)`` to skip (a resumed run)."""
     from optsample.study import load_study
 
     cfg = load_study(study, quick=quick).config
     starts = load_study(study).config["starts"]
-    noise = float(cfg["measurement"]["noise_std"])
+    done = set(done)
     for sen in sensors:
         for st in strategies:
             for i in start_indices:
-                r = run_baseline(cfg, st, starts[i], seed=0, start_index=i,
-                                 sensor=None if sen == "gaussian" else realistic_sensor(noise))
-                r.update(room=study, sensor=sen, start_index=int(i))
-                yield r
+                for seed in seeds:
+                    if (study, sen, st, int(i), int(seed)) in done:
+                        continue
+                    r = table_run(cfg, st, starts[i], int(i), int(seed), sen)
+                    r.update(room=study, sensor=sen, start_index=int(i), seed=int(seed))
+                    yield r
+
+
+def row_key(r: dict) -> tuple:
+    """``(room, sensor, strategy, start_index, seed)`` of a table record."""
+    return (r["room"], r["sensor"], r["strategy"], int(r["start_index"]), int(r["seed"]))
+
+
+def main(argv=None) -> None:
+    """``python -m optsample.experiments.baselines``: run the table's missions, appending one
+    JSON line per mission to ``--out`` (resumable: missions already there are skipped), or print
+    the table of an existing file with ``--table``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m optsample.experiments.baselines")
+    ap.add_argument("--studies", nargs="+", default=["problem2_room1", "problem2_room2",
+                                                     "problem2_room3"])
+    ap.add_argument("--strategies", nargs="+", default=list(TABLE_STRATEGIES))
+    ap.add_argument("--starts", nargs="+", type=int, default=[0, 1, 2, 3])
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
+    ap.add_argument("--sensors", nargs="+", default=["gaussian", "realistic"],
+                    choices=["gaussian", "realistic"])
+    ap.add_argument("--out", default="baselines_rows.jsonl")
+    ap.add_argument("--table", action="store_true", help="print the table of --out and stop")
+    a = ap.parse_args(argv)
+    rows = []
+    try:
+        with open(a.out) as f:
+            rows = [json.loads(line) for line in f if line.strip()]
+    except FileNotFoundError:
+        pass
+    if a.table:
+        print(summary_table(rows))
+        return
+    done = {row_key(r) for r in rows}
+    with open(a.out, "a") as f:
+        for st in a.strategies:
+            for study in a.studies:
+                for r in baseline_rows(study, [st], a.starts, a.sensors, seeds=a.seeds, done=done):
+                    f.write(json.dumps(r, default=float) + "\n")
+                    f.flush()
+                    print(f"{study} {r['sensor']} {st} start {r['start_index']} seed {r['seed']}: "
+                          f"{'found' if r['success'] else 'not found'} "
+                          f"{r['final_distance_m']:.1f} m, {r['wall_time_s']:.0f} s", flush=True)
 
 
 def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -303,25 +399,30 @@ def _mean_or_dash(v, f: str) -> str:
     return "-" if not v else format(float(np.mean(v)), f)
 
 
-def summary_table(rows) -> str:
+def summary_table(rows, speed: float = 1.0) -> str:
     """A markdown table per (room, sensor, strategy): success with its 95 % Wilson interval, the
-    runs that reached the success radius, mean time to the source and path over the A* length
-    (of those that reached it), median final distance and median error of the strategy's own
+    runs that reached the success radius, mean time to the source and that time over the A*
+    optimal travel time (the A* length at ``speed`` m/s, the strategies' common top speed) of
+    those that reached it, median final distance and median error of the strategy's own
     estimate of the source (where it has one)."""
     groups: dict = {}
     for r in rows:
         groups.setdefault((r["room"], r["sensor"], r["strategy"]), []).append(r)
-    out = ["| room | sensor | strategy | success (95 % CI) | reached | time to source s | path / A* "
+    out = ["| room | sensor | strategy | success (95 % CI) | reached | time to source s | time / A* time "
            "| final distance m | estimate error m |", "|---|---|---|---|---|---|---|---|---|"]
     for (room, sen, st), rs in sorted(groups.items()):
         n, k = len(rs), sum(bool(r["success"]) for r in rs)
         lo, hi = _wilson(k, n)
         tt = [r["time_to_source_s"] for r in rs if r["time_to_source_s"] is not None]
-        pr = [r["path_ratio"] for r in rs if r["path_ratio"] is not None]
+        tr = [r["time_to_source_s"] / (r["astar_optimal_m"] / speed) for r in rs
+              if r["time_to_source_s"] is not None and r["astar_optimal_m"] > 0]
         ee = [r["estimate_error_m"] for r in rs if r.get("estimate_error_m") is not None]
-        out.append(f"| {room} | {sen} | {st} | {k}/{n} ({lo:.2f}-{hi:.2f}) | "
+        out.append(f"| {room.replace('problem2_', '')} | {sen} | {st} | {k}/{n} ({lo:.2f}-{hi:.2f}) | "
                    f"{sum(bool(r['reached']) for r in rs)}/{n} | {_mean_or_dash(tt, '.0f')} | "
-                   f"{_mean_or_dash(pr, '.2f')} | "
+                   f"{_mean_or_dash(tr, '.2f')} | "
                    f"{float(np.median([r['final_distance_m'] for r in rs])):.1f} | "
                    f"{'-' if not ee else format(float(np.median(ee)), '.1f')} |")
     return "\n".join(out)
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
