@@ -324,12 +324,16 @@ def baseline_rows(study: str, strategies, start_indices, sensors=("gaussian", "r
                   seeds=(0,), quick: bool = True, done=()):
     """Yield :func:`table_run` records (with ``room``, ``sensor``, ``start_index``) for a bundled
     problem2 study, each sensor, strategy, start (by index into the study's full start list) and
-    noise seed. ``quick``: the study's --quick mission length and start time. ``done``: keys
+    noise seed (``study``: a bundled study's name, or ``(name, cfg, starts)``). ``quick``: the
+    study's --quick mission length and start time. ``done``: keys
     ``(room, sensor, strategy, start_index, seed)`` to skip (a resumed run)."""
     from optsample.study import load_study
 
-    cfg = load_study(study, quick=quick).config
-    starts = load_study(study).config["starts"]
+    if isinstance(study, tuple):  # (name, quick cfg, full start list), loaded once by main
+        study, cfg, starts = study
+    else:
+        cfg = load_study(study, quick=quick).config
+        starts = load_study(study).config["starts"]
     done = set(done)
     for sen in sensors:
         for st in strategies:
@@ -373,11 +377,17 @@ def main(argv=None) -> None:
     if a.table:
         print(summary_table(rows))
         return
+    from optsample.study import load_study
+
     done = {row_key(r) for r in rows}
+    # the studies are read once, before any mission
+    loaded = {s: (s, load_study(s, quick=True).config, load_study(s).config["starts"])
+              for s in a.studies}
     with open(a.out, "a") as f:
         for st in a.strategies:
             for study in a.studies:
-                for r in baseline_rows(study, [st], a.starts, a.sensors, seeds=a.seeds, done=done):
+                for r in baseline_rows(loaded[study], [st], a.starts, a.sensors, seeds=a.seeds,
+                                       done=done):
                     f.write(json.dumps(r, default=float) + "\n")
                     f.flush()
                     print(f"{study} {r['sensor']} {st} start {r['start_index']} seed {r['seed']}: "
