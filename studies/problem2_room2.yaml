@@ -113,7 +113,7 @@ models:
 # estimation-local / switching-local here to run it
 strategies: [estimation-diffusion, switching-diffusion, estimation-advection, switching-advection,
              estimation-continuous, switching-continuous, estimation-surrogate, switching-surrogate,
-             anemotaxis, chemotaxis]
+             anemotaxis, chemotaxis, infotaxis, ste]  # ste: 1-2.5 min per --quick mission
 
 switch:             # when a switching strategy seeks its estimate (one setting for every room, nothing from the truth)
   rule: localised   # seek while the latest fit's CRLB std of x0 and y0 < length_m and its residuals pass a chi-square test against noise_std; anemotaxis otherwise (also the switch back)
@@ -137,6 +137,30 @@ chemotaxis:
   speed: 1.0          # m/s; as seek
   window_s: 20.0      # s; 10 samples per agent enter the local gradient
   min_t_stat: 3.0     # follow the gradient only when it is 3 standard errors from zero
+
+# The field's baselines (docs/sensors-and-baselines.md). Set once from the rooms' scales, not from
+# outcomes; the robots know the room's geometry and inlet speeds, never which inlet is contaminated.
+infotaxis:            # Vergassola et al. 2007: a belief over the room's cells, binary detections
+  speed: 1.0          # m/s; as seek
+  step: 4.0           # m; one move: two planning cells
+  threshold_sigma: 5.0  # a detection is a reading above 5 noise stds (and above a detection limit)
+  rates: [0.1, 1000.0, 9]  # hits/s; the emission is unknown: belief over (cell, rate), 4 decades
+  diffusivity: 5.0    # m^2/s; an effective spread, 10x the room's eddy diffusivity
+  lifetime: null      # s; null: the room's mean residence time (free area / inflow)
+  sensor_radius: 2.0  # m; one planning cell
+  found_radius: 3.0   # m; above a belief cell's half-diagonal (2.83 m), below the 4 m a sensor gets to a source at a wall
+  cell_spacing: 4.0   # m; belief cells: the room's flow grid
+
+ste:                  # Bayesian source-term estimation on the robots' own computation of the flow
+  speed: 1.0          # m/s; as seek
+  step: 4.0           # m; one move
+  snapshot_dt: 30.0   # s; as the room's stored snapshots
+  rel_error: 0.3      # the upwind model's error against the truth's TVD transport
+  n_draws: 128        # posterior draws for the information gain
+  rates_openings: [0.01, 100.0, 25]  # release concentration of an inlet, log grid, 4 decades
+  rates_cells: [0.01, 1000.0, 25]    # point sources, concentration m^2/s, log grid, 5 decades
+  commit_std: 8.0     # m; go to the estimate once its spread is below the no-fly margin
+  prefetch: 1         # the 3 x 3 cells around a new receptor in the same backward run
 
 starts:             # eight starts spread over the three bays, in and out of the main stream (no choice of the lucky ones)
   - [140.0, 20.0]   # downstream, beside the outlet: the longest way, along the main stream

@@ -88,6 +88,50 @@ def test_expected_entropy_against_brute_force():
     assert entropy(np.full(8, 1 / 8)) == pytest.approx(math.log(8), rel=1e-14)
 
 
+def test_unknown_rate_belief_and_entropy_against_brute_force():
+    """Oracle: direct Bayes and brute force over (cell, rate) hypotheses. With two emission
+    rates the planner's update is P(j, q | o) proportional to P(o | j, q) P(j, q) (hit rate linear
+    in q, written with the formula above), and the expected entropy is that of the position
+    marginal sum_q P(j, q | o), summed over the 2^2 patterns of two agents and the not-found
+    branch."""
+    grid = OccupancyGrid(np.zeros(2), 1.0, np.zeros((2, 2), bool))
+    rates = np.array([0.5, 4.0])
+    pl = InfotaxisPlanner(grid, grid, HITS, threshold=0.5, speed=1.0, dt=2.0, step=1.0,
+                          found_radius=0.5, rates=rates)
+    cells = [tuple(c) for c in pl.cell_xy]
+    agents = [(3.0, 0.5), (0.5, 4.0)]
+    wind = (0.2, 0.0)
+
+    def p_det(a, c, q):
+        return 1 - math.exp(-_rate_direct(*a, *c, wind) * q / HITS.rate * 2.0)
+
+    pl.observe(np.array(agents), np.array([1.0, 0.0]), wind)  # a detection and a miss
+    ref = np.array([[p_det(agents[0], c, q) * (1 - p_det(agents[1], c, q)) for q in rates]
+                    for c in cells])
+    ref /= ref.sum()
+    np.testing.assert_allclose(pl.belief, ref.ravel(), rtol=1e-12)
+    np.testing.assert_allclose(pl.position_belief(), ref.sum(axis=1), rtol=1e-12)
+    # the expected entropy after a sample at two new places, by brute force
+    new = [(1.2, 0.4), (0.4, 1.7)]
+    found = np.array([any(math.hypot(c[0] - a[0], c[1] - a[1]) <= 0.5 for a in new) for c in cells])
+    assert 0 < found.sum() < len(cells)
+    total = 0.0
+    for o in itertools.product((0, 1), repeat=2):
+        post = np.zeros((len(cells), len(rates)))
+        for j, c in enumerate(cells):
+            for r, q in enumerate(rates):
+                if found[j]:
+                    continue
+                lk = np.prod([p_det(a, c, q) if ok else 1 - p_det(a, c, q) for a, ok in zip(new, o)])
+                post[j, r] = ref[j, r] * lk
+        po = post.sum()
+        if po > 0:
+            m = post.sum(axis=1) / po
+            total += po * -sum(x * math.log(x) for x in m if x > 0)
+    p = pl.detection_probability(np.array(new), wind)
+    assert expected_entropy(pl.belief, p, found, 2) == pytest.approx(total, rel=1e-12)
+
+
 def _open_grid(n=21, h=1.0):
     return OccupancyGrid(np.zeros(2), h, np.zeros((n, n), bool))
 

@@ -17,7 +17,7 @@ def _cache(tmp_path_factory, monkeypatch):
     monkeypatch.setenv("OPTSAMPLE_CACHE", str(tmp_path_factory.getbasetemp() / "room_cache"))
 
 
-@pytest.mark.slow  # each quick study: 10 strategies x 120 steps, about 25 s
+@pytest.mark.slow  # each quick study: 11 strategies x 120 steps, about 40 s
 @pytest.mark.parametrize("name", ["problem2_room1", "problem2_room2"])
 def test_bundled_study_quick_form_runs(name, tmp_path):
     """Oracle: properties. The quick form of the bundled study validates and runs every strategy
@@ -26,6 +26,9 @@ def test_bundled_study_quick_form_runs(name, tmp_path):
     switching variants; fits only for model-based strategies); no sensor sample lies in a wall
     and no centre step in the no-fly zone; results.json is valid JSON; one figure per start."""
     study = load_study(name, quick=True)
+    # the STE alone takes 1-2.5 min a --quick mission (its backward runs): left out here; its
+    # run through run_one is tested in test_baselines.py
+    study.config["strategies"] = [s for s in study.config["strategies"] if s != "ste"]
     res = run_study(study, tmp_path, workers=1, quick=True)
     json.loads((tmp_path / "results.json").read_text())
     cfg = study.config

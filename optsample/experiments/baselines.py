@@ -21,49 +21,74 @@ from functools import lru_cache
 
 import numpy as np
 
+from optsample.config import Field, defaults_of
 from optsample.errors import ConfigError
 
-__all__ = ["BASELINES", "baseline_defaults", "realistic_sensor", "robot_room", "robot_flow",
+__all__ = ["BASELINES", "SETTINGS_SCHEMA", "baseline_defaults", "realistic_sensor", "robot_room",
+           "robot_flow",
            "residence_time", "build_infotaxis", "study_planner", "build_ste", "run_baseline",
            "table_run", "baseline_rows", "row_key", "summary_table", "TABLE_STRATEGIES", "main"]
 
 BASELINES = ("infotaxis", "ste")
 
 
+_GRID = "[lowest, highest, count] (log-spaced)"
+
+#: The ``infotaxis`` and ``ste`` sections of a problem2 study (the defaults, with the reason for
+#: each; set once from the rooms' scales, never from an outcome in a room).
+SETTINGS_SCHEMA = {
+    "infotaxis": {
+        "speed": Field(1.0, gt=0.0, unit="m/s", doc="as the thesis's strategies in the studies"),
+        "step": Field(4.0, gt=0.0, unit="m", doc="one move: two planning cells"),
+        "threshold_sigma": Field(5.0, gt=0.0, doc="a detection is a reading above this many noise "
+                                                  "stds (and above the detection limit)"),
+        "rate": Field(1.0, gt=0.0, unit="hits/s", doc="the source's emission as the sensor sees "
+                                                      "it; used only with rates null"),
+        "rates": Field([0.1, 1000.0, 9], nullable=True, length=3, items=Field(0.0, gt=0.0),
+                       expect=_GRID, doc="the emission is unknown: the belief is over (cell, "
+                                         "rate), these rates (hits/s), 4 decades"),
+        "diffusivity": Field(5.0, gt=0.0, unit="m^2/s", doc="an effective (turbulent) spread, "
+                                                            "10x the rooms' eddy diffusivity"),
+        "lifetime": Field(None, type=float, gt=0.0, nullable=True, unit="s",
+                          doc="null: the room's mean residence time (free area / inflow, from "
+                              "the geometry and the inlet speeds; room 1: 2992 s)"),
+        "sensor_radius": Field(2.0, gt=0.0, unit="m", doc="one planning cell"),
+        "found_radius": Field(3.0, gt=0.0, unit="m",
+                              doc="above the belief cell's half-diagonal (2.83 m), so an agent "
+                                  "anywhere in a cell rules it out; below the 4 m a sensor can "
+                                  "get to a source at a wall (8 m margin less the half-size)"),
+        "cell_spacing": Field(4.0, gt=0.0, unit="m", doc="belief cells (the room's flow grid)"),
+    },
+    "ste": {
+        "speed": Field(1.0, gt=0.0, unit="m/s", doc="as the thesis's strategies"),
+        "step": Field(4.0, gt=0.0, unit="m", doc="one move: two planning cells"),
+        "snapshot_dt": Field(30.0, gt=0.0, unit="s", doc="as the rooms' stored snapshots"),
+        "rel_error": Field(0.3, ge=0.0, doc="the upwind model's error against the truth's TVD "
+                                            "transport"),
+        "n_draws": Field(128, ge=2, doc="posterior draws for the information gain"),
+        "rates_openings": Field([0.01, 100.0, 25], length=3, items=Field(0.0, gt=0.0),
+                                expect=_GRID, doc="release concentrations of an inlet, 4 decades"),
+        "rates_cells": Field([0.01, 1000.0, 25], length=3, items=Field(0.0, gt=0.0), expect=_GRID,
+                             doc="point sources, concentration m^2/s, 5 decades"),
+        "commit_std": Field(8.0, gt=0.0, unit="m", doc="go to the estimate once its spread is "
+                                                       "below the no-fly margin"),
+        "prefetch": Field(1, ge=0, doc="the 3 x 3 cells around a new receptor in the same "
+                                       "backward run"),
+    },
+}
+
+
 def baseline_defaults() -> dict:
-    """The baselines' settings, with the reason for each."""
-    return {
-        "infotaxis": {
-            "speed": 1.0,           # m/s, as the thesis's strategies in the bundled studies
-            "step": 4.0,            # m, one move: two planning cells
-            "threshold_sigma": 5.0,  # a detection is a reading above 5 noise stds
-            # hits/s near the source (used only with rates null): the emission is unknown, so by
-            # default the belief is over (cell, rate) with these rates, 4 decades log-spaced
-            "rate": 1.0,
-            "rates": [0.1, 1000.0, 9],
-            "diffusivity": 5.0,     # m^2/s, an effective (turbulent) spread, 10x the molecular one
-            # s; null: the room's mean residence time (free area / inflow, from the geometry and
-            # inlet speeds), how long a particle stays in the ventilated room (room 1: 2992 s)
-            "lifetime": None,
-            "sensor_radius": 2.0,   # m, one planning cell
-            # m: above the belief cell's half-diagonal (2.83 m), so an agent anywhere in a cell
-            # rules it out, and below the closest a sensor gets to a source at a wall (the 8 m
-            # no-fly margin less the formation's half-size), so the true source is never ruled out
-            "found_radius": 3.0,
-            "cell_spacing": 4.0,    # m, belief cells (the room's flow grid)
-        },
-        "ste": {
-            "speed": 1.0,            # m/s
-            "step": 4.0,             # m
-            "snapshot_dt": 30.0,     # s, as the room's stored snapshots
-            "rel_error": 0.3,        # the upwind model against the truth's TVD transport
-            "n_draws": 128,          # posterior draws for the information gain
-            "rates_openings": [0.01, 100.0, 25],   # release concentration grid (log), 4 decades
-            "rates_cells": [0.01, 1000.0, 25],     # point sources, concentration m^2/s (log)
-            "commit_std": 8.0,       # m: go to the estimate once its spread is below the margin
-            "prefetch": 1,           # the 3 x 3 cells around a new receptor in the same backward run
-        },
-    }
+    """The baselines' settings (:data:`SETTINGS_SCHEMA`'s defaults)."""
+    return defaults_of(SETTINGS_SCHEMA)
+
+
+def _rate_grid(value, name: str) -> np.ndarray:
+    lo, hi, n = value
+    if not (float(hi) >= float(lo) > 0 and float(n) == int(n) and int(n) >= 1):
+        raise ConfigError(f"{name} must be {_GRID} with 0 < lowest <= highest and an integer "
+                          f"count >= 1, got {value!r}")
+    return np.geomspace(float(lo), float(hi), int(n))
 
 
 def realistic_sensor(noise_std: float = 0.01) -> dict:
@@ -141,10 +166,7 @@ def build_infotaxis(cfg: dict, cells, no_fly, Ts: float, noise_std: float,
     threshold = float(c["threshold_sigma"]) * noise_std
     if detection_limit is not None:
         threshold = max(threshold, float(detection_limit))
-    rates = None
-    if c.get("rates") is not None:
-        lo, hi, n = c["rates"]
-        rates = np.geomspace(float(lo), float(hi), int(n))
+    rates = None if c.get("rates") is None else _rate_grid(c["rates"], "infotaxis.rates")
     return InfotaxisPlanner(cells, no_fly, hits, threshold=threshold,
                             speed=c["speed"], dt=Ts, step=c["step"], found_radius=c["found_radius"],
                             rates=rates, name="infotaxis")
@@ -173,10 +195,8 @@ def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_
     tsr = TransientSourceReceptor(grid, flow.u, flow.v, K, snapshot_dt=float(s["snapshot_dt"]),
                                   t_max=float(t_max), openings=openings,
                                   prefetch=int(s["prefetch"]))
-    lo, hi, n = s["rates_cells"]
-    rc = np.geomspace(float(lo), float(hi), int(n))
-    lo, hi, n2 = s["rates_openings"]
-    ro = np.geomspace(float(lo), float(hi), int(n2))
+    rc = _rate_grid(s["rates_cells"], "ste.rates_cells")
+    ro = _rate_grid(s["rates_openings"], "ste.rates_openings")
     if len(rc) != len(ro):
         raise ConfigError(f"ste.rates_cells and ste.rates_openings must have as many rates, got "
                           f"{len(rc)} and {len(ro)}")

@@ -59,6 +59,7 @@ import numpy as np
 
 from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
+from optsample.experiments.baselines import SETTINGS_SCHEMA as _BASELINE_SETTINGS
 from optsample.planning.seek import SourceSeeker
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "BASELINES", "VARIANTS",
@@ -194,7 +195,7 @@ SCHEMA = {
     "strategies": Field(["estimation-diffusion", "switching-diffusion", "anemotaxis", "chemotaxis"],
                         min_length=1, items=Field("", type=str), expect="strategy names",
                         doc="'<variant>-<model>' (variant estimation or switching) or a baseline "
-                            "(anemotaxis, chemotaxis)"),
+                            "(anemotaxis, chemotaxis, infotaxis, ste)"),
     "seek": {
         "speed": Field(1.0, gt=0.0, unit="m/s", doc="reference top speed"),
         "tau": Field(4.0, gt=0.0, unit="s", doc="low-pass time constant of the reference (6.9)"),
@@ -218,6 +219,9 @@ SCHEMA = {
         "min_t_stat": Field(3.0, ge=0.0, doc="follow the gradient only this many standard errors "
                                              "from zero"),
     },
+    # the field's baselines' settings (optsample.experiments.baselines)
+    "infotaxis": _BASELINE_SETTINGS["infotaxis"],
+    "ste": _BASELINE_SETTINGS["ste"],
     "starts": Field([[20.0, 20.0]], min_length=1, expect="[x, y] starts",
                     items=Field([0.0, 0.0], length=2, items=Field(0.0), expect="[x, y] in m"),
                     doc="virtual-centre starts, m (checked against the walls before any run)"),
@@ -330,10 +334,13 @@ _RASTERS: dict = {}
 
 
 def _raster_cached(region, spacing: float):
+    # the region is kept with its raster: an id is unique only while its object lives (a region
+    # collected and another made at the same address got the first one's raster)
     key = (id(region), spacing)
-    if key not in _RASTERS:
-        _RASTERS[key] = region.rasterise(spacing)
-    return _RASTERS[key]
+    hit = _RASTERS.get(key)
+    if hit is None or hit[0] is not region:
+        _RASTERS[key] = hit = (region, region.rasterise(spacing))
+    return hit[1]
 
 
 @lru_cache(maxsize=4)
