@@ -141,3 +141,39 @@ def test_the_invariance_check_can_fail():
     moved = _swapped(a)
     moved["room"]["inlets"][1]["speed"] = 0.9
     assert robot_room(a["room"]) != robot_room(moved["room"])
+
+
+# ----------------------------------------------------------------------------------------------
+# Problem 1's infotaxis
+# ----------------------------------------------------------------------------------------------
+def test_problem1_infotaxis_ignores_the_truth():
+    """Oracle: invariance. The Problem 1 infotaxis planner that problem1.build makes is the same,
+    value by value, when the true plume (source position, release time, strength, diffusion) is
+    changed; and its candidate cells cover the region (on the study's grid) with a uniform belief."""
+    from optsample.experiments import problem1
+
+    cfg = load_study("problem1_table72", quick=True).config
+    import copy
+
+    moved = copy.deepcopy(cfg)
+    moved["plume"]["truth"].update(x0=31.0, y0=127.0, t0=90.0, C0=2.0e6, Dxx=0.2)
+    a = problem1.build(cfg, "infotaxis")["planner"]
+    b = problem1.build(moved, "infotaxis")["planner"]
+    assert _fingerprint(a) == _fingerprint(b)
+    assert len(a.cell_xy) == (160 // 4) ** 2
+    np.testing.assert_allclose(a.belief, 1.0 / a.belief.size)
+
+
+def test_seek_metrics_on_a_constructed_path():
+    """Oracle: hand computation. A path at 1 m/s along x from (0, 0) towards a source at (20, 0)
+    with radius 5: first within at x = 15 (t = 15 s), the straight-line time to the radius is
+    15 s (ratio 1); it ends at x = 18 (2 m away). A path that never comes within has None."""
+    from optsample.experiments.baselines import seek_metrics
+
+    t = np.arange(19.0)
+    c = np.column_stack([t, np.zeros_like(t)])
+    m = seek_metrics(c, t, np.array([20.0, 0.0]), 5.0, 1.0)
+    assert m == {"reached": True, "time_to_source_s": 15.0, "time_over_straight": 1.0,
+                 "final_distance_m": 2.0}
+    m = seek_metrics(c[:10], t[:10], np.array([20.0, 0.0]), 5.0, 1.0)
+    assert m["reached"] is False and m["time_to_source_s"] is None and m["time_over_straight"] is None

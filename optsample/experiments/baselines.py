@@ -27,7 +27,8 @@ from optsample.errors import ConfigError
 __all__ = ["BASELINES", "SETTINGS_SCHEMA", "baseline_defaults", "realistic_sensor", "robot_room",
            "robot_flow",
            "residence_time", "build_infotaxis", "study_planner", "build_ste", "run_baseline",
-           "table_run", "baseline_rows", "row_key", "summary_table", "TABLE_STRATEGIES", "main"]
+           "table_run", "baseline_rows", "row_key", "summary_table", "TABLE_STRATEGIES", "main",
+           "PROBLEM1_INFOTAXIS", "problem1_infotaxis", "seek_metrics"]
 
 BASELINES = ("infotaxis", "ste")
 
@@ -76,6 +77,75 @@ SETTINGS_SCHEMA = {
                                        "backward run"),
     },
 }
+
+
+#: The ``infotaxis`` section of a problem1 study: infotaxis over the open region (defaults argued
+#: from Problem 1's scales and its a-priori values, never from the truth).
+PROBLEM1_INFOTAXIS = {
+    "speed": Field(1.0, gt=0.0, unit="m/s", doc="the sweep's speed and the greedy's v_sat"),
+    "step": Field(4.0, gt=0.0, unit="m", doc="one move: one belief cell"),
+    "threshold_sigma": Field(5.0, gt=0.0, doc="a detection is a reading above 5 noise stds, as "
+                                              "the fit's detect_sigma"),
+    "rates": Field([0.1, 1000.0, 9], length=3, items=Field(0.0, gt=0.0), expect=_GRID,
+                   doc="hits/s; the emission is unknown: belief over (cell, rate), 4 decades"),
+    "diffusivity": Field(0.084, gt=0.0, unit="m^2/s", doc="Table 7.1's a-priori Dxx"),
+    "lifetime": Field(1000.0, gt=0.0, unit="s", doc="the mission's length: lambda = sqrt(D tau) "
+                                                    "= 9 m, the puff's scale over the mission"),
+    "sensor_radius": Field(2.0, gt=0.0, unit="m", doc="half a belief cell"),
+    "found_radius": Field(3.0, gt=0.0, unit="m", doc="above a belief cell's half-diagonal "
+                                                     "(2.83 m): an agent in a cell rules it out"),
+    "cell_spacing": Field(4.0, gt=0.0, unit="m", doc="belief cells over the region"),
+    "margin": Field(10.0, ge=0.0, unit="m", doc="moves keep the centre this far inside the "
+                                                "region (as the sweep's margin)"),
+    "success_radius_m": Field(8.5, gt=0.0, unit="m",
+                              doc="reached: the centre within the formation's diagonal (6 m "
+                                  "square) of the source"),
+}
+
+
+def problem1_infotaxis(cfg: dict):
+    """Infotaxis for Problem 1 (a problem1 study ``cfg``): the belief over the region on a grid
+    of ``infotaxis.cell_spacing``, the Poisson hit model with the wind the agents measure, the
+    unknown emission rate marginalised, detections from a threshold on the reading, the
+    formation's king moves inside the region less ``infotaxis.margin``."""
+    from optsample.planning.infotaxis import HitModel, InfotaxisPlanner
+    from optsample.world.occupancy import OccupancyGrid
+    from optsample.world.region import Region
+
+    c = cfg["infotaxis"]
+    r = cfg["region"]
+    region = Region.rectangle(r["x_max"] - r["x_min"], r["y_max"] - r["y_min"],
+                              origin=(r["x_min"], r["y_min"]))
+    cells = region.rasterise(float(c["cell_spacing"]))
+    fine = region.rasterise(0.5 * float(c["cell_spacing"]))
+    xy = fine.cell_to_world(np.argwhere(np.ones(fine.shape, bool)))
+    m = float(c["margin"])
+    inside = ((xy[:, 0] >= r["x_min"] + m) & (xy[:, 0] <= r["x_max"] - m)
+              & (xy[:, 1] >= r["y_min"] + m) & (xy[:, 1] <= r["y_max"] - m))
+    no_fly = OccupancyGrid(fine.origin, fine.spacing, ~inside.reshape(fine.shape))
+    hits = HitModel(rate=1.0, diffusivity=c["diffusivity"], lifetime=c["lifetime"],
+                    sensor_radius=c["sensor_radius"])
+    noise = float(cfg["measurement"]["noise_std"])
+    return InfotaxisPlanner(cells, no_fly, hits, threshold=float(c["threshold_sigma"]) * noise,
+                            speed=c["speed"], dt=float(cfg["mission"]["Ts"]), step=c["step"],
+                            found_radius=c["found_radius"],
+                            rates=_rate_grid(c["rates"], "infotaxis.rates"), name="infotaxis")
+
+
+def seek_metrics(centre, t, source, radius: float, speed: float) -> dict:
+    """Source-seeking numbers of a path: ``centre`` (m+1, 2) m at times ``t`` (m+1,) s, the
+    true ``source`` (2,) m (for reporting only), the success ``radius`` m and the strategies'
+    speed m/s: ``reached`` (ever within the radius), ``time_to_source_s`` (first time within),
+    ``time_over_straight`` (that time over the straight-line travel time from the start to the
+    radius), ``final_distance_m``."""
+    c = np.asarray(centre, dtype=float)
+    d = np.hypot(*(c - np.asarray(source, dtype=float)[None, :]).T)
+    inside = np.flatnonzero(d <= radius)
+    tt = float(t[inside[0]] - t[0]) if len(inside) else None
+    straight = max(float(d[0]) - radius, 0.0) / speed
+    return {"reached": bool(len(inside)), "time_to_source_s": tt,
+            "time_over_straight": (tt / straight if tt is not None and straight > 0 else None),
+            "final_distance_m": float(d[-1])}
 
 
 def baseline_defaults() -> dict:

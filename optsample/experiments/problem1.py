@@ -43,6 +43,7 @@ import numpy as np
 
 from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
+from optsample.experiments.baselines import PROBLEM1_INFOTAXIS
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
            "build", "simulate", "run_one"]
@@ -59,7 +60,7 @@ THESIS_TABLE72 = {
                "y0": 79.95, "t0": 29.4507},
 }
 
-STRATEGIES = ("greedy", "static", "lawnmower")
+STRATEGIES = ("greedy", "static", "lawnmower", "infotaxis")
 
 
 def _theta_fields(values: dict, what: str) -> dict:
@@ -207,9 +208,12 @@ SCHEMA = {
     "baselines": {
         "static": Field(True, doc="the formation stays at its start for the whole mission"),
         "lawnmower": Field(True, doc="the sweep for the whole mission (same samples as greedy)"),
+        "infotaxis": Field(False, doc="infotaxis (section infotaxis) for the whole mission, the "
+                                      "fits as the others'; off by default (run time)"),
         "seeds": Field(10, ge=1, doc="baseline seeds per start (the first Monte-Carlo seeds): "
                                      "bounds the run time"),
     },
+    "infotaxis": PROBLEM1_INFOTAXIS,  # the field's baseline (docs/sensors-and-baselines.md)
     "targets": {  # relative for D and C0, absolute (m, s) for x0, y0, t0
         "Dxx": Field(0.02, gt=0.0, doc="relative error target (2 %)"),
         "Dyy": Field(0.02, gt=0.0, doc="relative error target (2 %)"),
@@ -388,6 +392,10 @@ def build(cfg: dict, strategy: str) -> dict:
         planner = Hold()
     elif strategy == "lawnmower":
         planner = lawnmower()
+    elif strategy == "infotaxis":
+        from optsample.experiments.baselines import problem1_infotaxis
+
+        planner = problem1_infotaxis(cfg)
     else:
         raise ConfigError(f"strategy must be one of {list(STRATEGIES)}, got {strategy!r}")
     f = cfg["fit"]
@@ -504,6 +512,8 @@ def run_one(task: dict) -> dict:
         "fit_time_s": float(np.sum(log.fit_time_s)),
         "plan_time_s": float(np.sum(log.plan_time_s)),
         "wall_time_s": time.perf_counter() - t0,
+        # reaching the source (the field's metric; the truth used for reporting only)
+        "seek": _seek(cfg, log, truth),
         # the planner's and the fits' statuses (MissionLog.status_counts)
         **log.status_counts(),
     }
@@ -511,6 +521,13 @@ def run_one(task: dict) -> dict:
         rec["log"] = log
         rec["logdet_truth_curve"] = logdet_curve(model, log, truth, b["noise_std"], b["wind"])
     return rec
+
+
+def _seek(cfg: dict, log, truth: np.ndarray) -> dict:
+    from optsample.experiments.baselines import seek_metrics
+
+    return seek_metrics(log.reference, log.t, truth[4:6], cfg["infotaxis"]["success_radius_m"],
+                        cfg["infotaxis"]["speed"])
 
 
 def logdet_curve(model, log, theta, noise_std: float, wind) -> np.ndarray:
@@ -580,7 +597,7 @@ def run(cfg: dict, ctx) -> dict:
     n_mc = int(cfg["monte_carlo"]["seeds"])
     n_base = min(int(cfg["baselines"]["seeds"]), n_mc)
     seeds = [seed0 + i for i in range(n_mc)]
-    strategies = ["greedy"] + [s for s in ("static", "lawnmower") if cfg["baselines"][s]]
+    strategies = ["greedy"] + [s for s in ("static", "lawnmower", "infotaxis") if cfg["baselines"][s]]
     keep = bool(cfg["output"]["figures"] or cfg["output"]["logs"] or cfg["output"]["animation"])
     tasks = []
     for start in cfg["starts"]:
