@@ -279,6 +279,23 @@ def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_
                           commit_std=s["commit_std"], name="ste")
 
 
+def _datasheet(cfg: dict) -> tuple[float, float | None, float]:
+    """``(noise_std, detection_limit or None, outlier_rate)`` of a study's sensor, as its data
+    sheet gives them to the robots: the ``sensor`` section where the study has one (its preset
+    and overrides), else the Gaussian ``measurement.noise_std``."""
+    noise = float(cfg["measurement"]["noise_std"])
+    if not isinstance(cfg.get("sensor"), dict):
+        return noise, None, 0.0
+    from optsample.experiments import sensing
+
+    s = sensing.sensor_settings(cfg, realistic_sensor)
+    if s is None:
+        return noise, None, 0.0
+    limit = s.get("detection_limit")
+    limit = float(limit) if limit is not None and np.isfinite(float(limit)) else None
+    return float(s.get("noise_std", noise)), limit, float(s.get("outlier_rate") or 0.0)
+
+
 def study_planner(cfg: dict, strategy: str, no_fly, rng, *, baselines: dict | None = None,
                   noise_std: float | None = None, detection_limit: float | None = None,
                   outlier_prob: float = 0.0):
@@ -296,7 +313,11 @@ def study_planner(cfg: dict, strategy: str, no_fly, rng, *, baselines: dict | No
         for k in BASELINES:
             if isinstance(cfg.get(k), dict):
                 b[k].update(copy.deepcopy(cfg[k]))
-    noise = float(cfg["measurement"]["noise_std"]) if noise_std is None else float(noise_std)
+    if noise_std is None:
+        noise_std, limit, p_out = _datasheet(cfg)
+        detection_limit = limit if detection_limit is None else detection_limit
+        outlier_prob = outlier_prob or p_out
+    noise = float(noise_std)
     Ts = float(cfg["mission"]["Ts"])
     if strategy == "infotaxis":
         room = robot_room(cfg["room"])
@@ -388,9 +409,10 @@ TABLE_STRATEGIES = ("switching-diffusion", "switching-advection", "switching-sur
 def table_run(cfg: dict, strategy: str, start, start_index: int, seed: int, sensor: str) -> dict:
     """One mission of the baselines' table: ``sensor`` ``"gaussian"`` (the study's noise) or
     ``"realistic"`` (:func:`realistic_sensor` at the study's noise level). Fitting strategies
-    run through :func:`optsample.experiments.problem2.run_one` (with the study's ``sensor``
-    section for the realistic sensor where the study schema has one); the baselines through
-    :func:`run_baseline` (the same seeds, starts and mission)."""
+    run through :func:`optsample.experiments.problem2.run_one` (the realistic sensor as the
+    study's ``sensor.preset: realistic``, in the mission loop); the non-fitting ones through
+    :func:`run_baseline` (the sensor as a :class:`~optsample.world.sensors.SensedField`): the
+    same seeds, starts, mission and sensor model, not the same sensor random numbers."""
     from optsample.experiments import problem2 as p2
 
     noise = float(cfg["measurement"]["noise_std"])
@@ -402,7 +424,8 @@ def table_run(cfg: dict, strategy: str, start, start_index: int, seed: int, sens
         if "sensor" not in p2.SCHEMA:
             raise ConfigError("the realistic sensor for fitting strategies needs problem2's "
                               "'sensor' section (not in this version)")
-        c["sensor"] = realistic_sensor(noise)
+        # the study's realistic preset: realistic_sensor at the study's noise (problem2's)
+        c["sensor"] = {**c.get("sensor", {}), "preset": "realistic"}
     r = p2.run_one({"cfg": c, "strategy": strategy, "start": start, "start_index": start_index,
                     "seed": seed, "out": None})
     r.pop("_path", None)
