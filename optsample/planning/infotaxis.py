@@ -16,6 +16,13 @@ Observation model
     agents at the step, used as the plume's mean wind everywhere). A sample lasting ``dt`` s is a
     binary detection: the reading exceeds ``threshold``, with ``P(detect | r0) = 1 - exp(-R dt)``;
     agents are conditionally independent given the source; a missing reading (NaN) says nothing.
+Unknown emission rate
+    The paper takes the source's emission rate as known. With ``rates`` given, the belief is over
+    (cell, rate) pairs, uniform over a grid of rates (the hit rate is linear in the rate), Bayes
+    updates the joint, and the entropy the moves minimise is that of the position's marginal.
+    A single known rate that is too low makes every sustained detection far from the source
+    impossible under the model, so the belief collapses onto the cells next to the agents
+    (docs/sensors-and-baselines.md, "Why infotaxis found nothing in the rooms").
 Not finding
     As in the paper, the search ends when an agent comes within ``found_radius`` of the source; an
     agent there whose search goes on has learned the source is not there, so the belief of the
