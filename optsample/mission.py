@@ -7,8 +7,10 @@ module:
 0. agents whose dropout time has come leave the fleet (:func:`drop_due`; checked in advance by
    :func:`check_dropouts`);
 1. :func:`take_sample`: every agent samples the truth field at its sensor point with noise
-   (:func:`optsample.world.field.measure`, explicit ``rng``) and reads the wind there; the
-   :class:`Belief` adds them (and their Fisher information (6.2));
+   (:func:`optsample.world.field.measure`, explicit ``rng``), or through a sensor model
+   (``mission(sensor=...)``, :mod:`optsample.world.sensors`: detection limit, saturation, lag,
+   dropouts, outliers), and reads the wind there; the :class:`Belief` adds them (and the Fisher
+   information (6.2) of the readings that carry it: not dropped, not censored);
 2. :func:`fit_step`: every ``p``-th sample (``fit.every``, :func:`fit_due`) the leader fits the model
    to all samples so far (6.1), warm-started from the last estimate; until a fit is *trusted* (see
    :class:`FitPolicy`) it also fits from a global start and keeps the better of the two
@@ -46,6 +48,7 @@ from optsample.errors import ConfigError, SolverError
 from optsample.recorder import FitRecord, MissionLog, MissionRecorder
 from optsample.robots import CommunicationGraph, FleetState, FormationController
 from optsample.world.field import Field, measure
+from optsample.world.sensors import SensorBank, SensorModel
 
 if TYPE_CHECKING:  # pragma: no cover
     from optsample.estimation import Estimate
@@ -229,22 +232,44 @@ def region_contains(region: Any, xy: np.ndarray) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class Sample:
-    """One step's samples: ``q`` (n_a, 3) rows ``[x, y, t]``, ``y`` (n_a,) measured concentrations,
-    ``wind`` (n_a, 2) m/s measured at the sensors."""
+    """One step's samples: ``q`` (n_a, 3) rows ``[x, y, t]``, ``y`` (n_a,) the readings the
+    sensors reported (NaN for a dropout), ``wind`` (n_a, 2) m/s measured at the sensors.
+
+    With a sensor model, its flags (n_a,) bool each (None: plain Gaussian noise, nothing flagged):
+    ``dropped`` (no reading), ``censored`` (below the detection limit: ``y`` holds the limit or
+    zero), ``saturated`` (at the saturation value) — what the robots know — and
+    ``outlier_injected``, the simulator's truth that a gross error was added, which the robots
+    cannot know: it goes to the log only, never to the belief or the estimator."""
 
     q: np.ndarray
     y: np.ndarray
     wind: np.ndarray
+    dropped: np.ndarray | None = None
+    censored: np.ndarray | None = None
+    saturated: np.ndarray | None = None
+    outlier_injected: np.ndarray | None = None
 
 
 def take_sample(field: Field, xy: np.ndarray, t: float, noise_std: float,
-                rng: np.random.Generator) -> Sample:
+                rng: np.random.Generator, *, sensors: SensorBank | None = None,
+                agents: np.ndarray | None = None) -> Sample:
     """Step 1: every agent samples the truth at its sensor point ``xy`` (n_a, 2) m at time ``t``
-    s with Gaussian noise (the only use of ``rng``) and reads the wind there."""
+    s and reads the wind there. Without ``sensors``: Gaussian noise of std ``noise_std`` (the only
+    use of ``rng``). With ``sensors`` (a :class:`~optsample.world.sensors.SensorBank`): the truth
+    goes through its sensor model, drawing from ``rng``, the lag's state kept per agent
+    (``agents`` (n_a,) the original indices of the rows); ``noise_std`` is then not used here."""
     n = len(xy)
-    c = measure(field, xy, t, noise_std, rng)
     w = np.asarray(field.wind(xy, t), dtype=float).reshape(n, 2)
-    return Sample(q=np.column_stack([xy, np.full(n, t)]), y=c, wind=w)
+    q = np.column_stack([xy, np.full(n, t)])
+    if sensors is None:
+        c = measure(field, xy, t, noise_std, rng)
+        return Sample(q=q, y=c, wind=w)
+    clean = np.asarray(field.concentration(np.atleast_2d(np.asarray(xy, dtype=float)), t),
+                       dtype=float).reshape(-1)
+    r = sensors.read(clean, rng, t, agents)
+    return Sample(q=q, y=np.array(r.values), wind=w, dropped=np.array(r.dropped),
+                  censored=np.array(r.censored), saturated=np.array(r.saturated),
+                  outlier_injected=np.array(r.outlier))
 
 
 @dataclass
@@ -253,7 +278,13 @@ class Belief:
     ``y`` (N,), the estimate ``theta_hat`` (p,) (the a-priori value until a fit is accepted), the
     latest accepted ``estimate``, ``trusted``, the FIM ``F`` (p, p) (6.2) of the samples at
     ``theta_hat``, the parameter ``scale`` (p,), the model's ``wind`` (2,) m/s, and the fit
-    schedule's state (``detected``, ``n_untrusted_fits``)."""
+    schedule's state (``detected``, ``n_untrusted_fits``).
+
+    Readings of a sensor model (docs/sensors-and-baselines.md): ``y`` holds what the sensors
+    reported, NaN for a dropout, with the masks ``dropped``, ``censored`` and ``saturated`` (N,).
+    Dropouts enter no fit and no FIM. Censored readings carry no Fisher information at the
+    estimate (the model predicts below the limit there) and are left out of ``F``; what a fit does
+    with them is :meth:`fit_data`'s. ``detection_limit`` is the sensor's (-inf: none)."""
 
     theta_hat: np.ndarray
     theta_prior: np.ndarray
@@ -266,6 +297,10 @@ class Belief:
     trusted: bool = False
     detected: bool = False
     n_untrusted_fits: int = 0
+    dropped: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    censored: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    saturated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    detection_limit: float = -math.inf
 
     @classmethod
     def prior(cls, model: PlumeModel, theta0: np.ndarray, wind: np.ndarray, detected: bool) -> Belief:
@@ -278,24 +313,72 @@ class Belief:
     def add(self, sample: Sample, model: PlumeModel, noise_std: float, *, measured_wind: bool,
             detect_level: float) -> None:
         """Append a step's samples, take the measured wind (mean over the agents) when asked, add
-        their information to ``F`` and note whether the plume has been seen (a sample above
-        ``detect_level``)."""
+        the information of the exact readings (neither dropped nor censored) to ``F`` and note
+        whether the plume has been seen (an exact reading above ``detect_level``)."""
         self.q = np.vstack([self.q, sample.q])
         self.y = np.concatenate([self.y, sample.y])
+        n = len(sample.y)
+        flags = [np.zeros(n, dtype=bool) if f is None else np.asarray(f, dtype=bool)
+                 for f in (sample.dropped, sample.censored, sample.saturated)]
+        self.dropped = np.concatenate([self.dropped, flags[0]])
+        self.censored = np.concatenate([self.censored, flags[1]])
+        self.saturated = np.concatenate([self.saturated, flags[2]])
+        exact = ~(flags[0] | flags[1])
+        q_info = sample.q if exact.all() else sample.q[exact]
         if measured_wind:
             self.wind = sample.wind.mean(axis=0)
-        self.F = self.F + est.fisher_information(model, sample.q, self.theta_hat,
+        self.F = self.F + est.fisher_information(model, q_info, self.theta_hat,
                                                  noise_std=noise_std, wind=self.wind)
-        if not self.detected and np.any(sample.y > detect_level):
+        if not self.detected and np.any(sample.y[exact] > detect_level):
             self.detected = True
 
+    @property
+    def exact(self) -> np.ndarray:
+        """(N,) bool: readings that are neither dropped nor censored."""
+        return ~(self.dropped | self.censored)
+
+    @property
+    def n_exact(self) -> int:
+        """Readings that are neither dropped nor censored."""
+        return int(len(self.y) - np.count_nonzero(self.dropped | self.censored))
+
+    def exact_data(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, y)`` of the exact readings (all of them without a sensor model's flags)."""
+        if not (self.dropped.any() or self.censored.any()):
+            return self.q, self.y
+        keep = self.exact
+        return self.q[keep], self.y[keep]
+
+    def fit_data(self, fitter: Any) -> tuple[np.ndarray, np.ndarray, dict]:
+        """``(q, y, kwargs)`` for ``fitter.fit(q, y, theta0, **kwargs)``: dropouts skipped always.
+        A fitter that takes censoring (one with a ``censored_mode``, such as
+        :class:`~optsample.estimation.robust.RobustEstimator`) gets the censored readings at the
+        detection limit with the ``censored`` and ``saturated`` masks (its ``censored_mode`` then
+        drops them or keeps them as one-sided residuals); any other fitter gets the exact
+        readings only (censored ones dropped, saturated ones at their reported value)."""
+        if not (self.dropped.any() or self.censored.any() or self.saturated.any()):
+            return self.q, self.y, {}
+        if not hasattr(fitter, "censored_mode"):
+            q, y = self.exact_data()
+            return q, y, {}
+        keep = ~self.dropped
+        cen, sat = self.censored[keep], self.saturated[keep]
+        y = np.where(cen, self.detection_limit, self.y[keep])
+        kw = {}
+        if cen.any():
+            kw["censored"] = cen
+        if sat.any():
+            kw["saturated"] = sat
+        return self.q[keep], y, kw
+
     def accept(self, estimate, model: PlumeModel, noise_std: float) -> None:
-        """The fit's estimate replaces ``theta_hat``; the FIM of every sample is re-evaluated at it."""
+        """The fit's estimate replaces ``theta_hat``; the FIM of every exact sample is re-evaluated
+        at it."""
         self.estimate = estimate
         self.theta_hat = np.asarray(estimate.theta, dtype=float).copy()
         self.scale = np.asarray(est.parameter_scale(model, self.theta_hat), dtype=float)
-        self.F = est.fisher_information(model, self.q, self.theta_hat, noise_std=noise_std,
-                                        wind=self.wind)
+        self.F = est.fisher_information(model, self.exact_data()[0], self.theta_hat,
+                                        noise_std=noise_std, wind=self.wind)
 
     def logdet(self) -> float:
         """log det of the scaled FIM (-inf if singular)."""
@@ -306,13 +389,13 @@ def fit_due(policy: FitPolicy, belief: Belief, step: int, n_steps: int | None = 
     """Step 2's schedule (6.1): after every ``policy.every``-th sample, once the plume has been
     seen and there are ``policy.min_samples`` samples; while trusted, with
     ``policy.every_trusted`` set, after every ``every_trusted``-th sample and the last one (step
-    ``n_steps - 1``)."""
+    ``n_steps - 1``). Samples are counted as exact readings (neither dropped nor censored)."""
     every_trusted = policy.every_trusted if belief.trusted else None
     if every_trusted:
         due = (step + 1) % every_trusted == 0 or (n_steps is not None and step == n_steps - 1)
     else:
         due = (step + 1) % policy.every == 0
-    return belief.detected and due and len(belief.y) >= policy.min_samples
+    return belief.detected and due and belief.n_exact >= policy.min_samples
 
 
 def _fitter_for(estimator: Any, wind: np.ndarray, measured_wind: bool) -> Any:
@@ -339,7 +422,7 @@ def fit_once(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belie
     """
     use_global = (not belief.trusted) and belief.n_untrusted_fits % policy.global_every == 0
     belief.n_untrusted_fits = 0 if belief.trusted else belief.n_untrusted_fits + 1
-    q, y = belief.q, belief.y
+    q, y = belief.exact_data()  # dropouts and censored readings: no global search on them
     messages: list[str] = []
     errors = rejected = False
     starts = [("warm", belief.theta_hat)]
@@ -355,10 +438,11 @@ def fit_once(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belie
             errors = True
             messages.append(f"global start failed: {exc}")
     fitter = _fitter_for(estimator, belief.wind, measured_wind)
+    q, y, fit_kw = belief.fit_data(fitter)
     attempts = []
     for label, theta_start in starts:
         try:
-            e = fitter.fit(q, y, theta_start)
+            e = fitter.fit(q, y, theta_start, **fit_kw)
         except SolverError as exc:
             errors = True
             messages.append(f"{label}: {type(exc).__name__}: {exc}")
@@ -561,6 +645,7 @@ def mission(
     t_start: float = 0.0,
     substeps: int = 10,
     dropouts=None,
+    sensor: SensorModel | None = None,
 ) -> MissionLog:
     """Run the closed loop of Section 6.1 / Fig. 6.1 for ``n_steps`` sampling steps.
 
@@ -574,10 +659,12 @@ def mission(
     controller : the formation controller (Chapters 4, 5); its formation gives the agents.
     start : (2,) initial virtual-centre position in m; the fleet starts exactly in formation.
     theta0 : (p,) array or dict, the a-priori estimate (Table 7.1) and the first warm start.
-    noise_std : measurement noise standard deviation (concentration units), > 0.
+    noise_std : measurement noise standard deviation (concentration units), > 0: the noise of the
+        plain Gaussian sensor, and with ``sensor`` given the noise level the belief assumes (its
+        FIM (6.2) and detection level).
     Ts : sampling time in s, > 0.
     n_steps : number of sampling steps (each agent takes one sample per step), >= 1.
-    rng : numpy Generator for the measurement noise.
+    rng : numpy Generator for the measurement noise (and the sensor model's draws).
     estimator : an :class:`optsample.estimation.Estimator` built once by the caller (shared
         by many missions), or None to build one for ``model`` and ``noise_std``. Anything with
         ``fit(q, y, theta0) -> Estimate`` will do; with ``wind="measured"`` it must also have a
@@ -599,6 +686,14 @@ def mission(
         (:meth:`~optsample.robots.FormationController.drop_agent`). Checked before the first step
         (:func:`check_dropouts`): a drop that leaves an agent without a directed path from a leader
         is a ConfigError. Planners keep planning with the formation they were built with.
+    sensor : :class:`~optsample.world.sensors.SensorModel` or None. None: additive Gaussian noise
+        of std ``noise_std`` (the thesis's sensor). Otherwise every agent's readings go through
+        it (its own ``noise_std`` is the truth's noise), seeded by ``rng``, each agent's lag state
+        kept from step to step (:class:`~optsample.world.sensors.SensorBank`). Dropouts (NaN) are
+        skipped by every fit; censored readings are dropped by a plain estimator and handed, at
+        the detection limit with their masks, to one that takes censoring (``censored_mode``:
+        :class:`~optsample.estimation.robust.RobustEstimator`); see :meth:`Belief.fit_data` and
+        docs/sensors-and-baselines.md. The log records each reading and its flags.
 
     Returns
     -------
@@ -646,6 +741,9 @@ def mission(
     if measured_wind and not hasattr(estimator, "wind"):
         raise ConfigError(f"wind='measured' needs an estimator with a 'wind' attribute (such as "
                           f"optsample.estimation.Estimator), got {type(estimator).__name__}")
+    if sensor is not None and not isinstance(sensor, SensorModel):
+        raise ConfigError(f"sensor must be an optsample.world.sensors.SensorModel or None, got "
+                          f"{type(sensor).__name__}")
     pending = check_dropouts(dropouts, controller.graph)
     if hasattr(planner, "reset"):
         planner.reset()
@@ -654,6 +752,9 @@ def mission(
     agents = np.arange(controller.n_agents)
     belief = Belief.prior(model, theta0, wind_model, detected=fit.detect_sigma == 0)
     rec = MissionRecorder(controller.n_agents)
+    sensors = None if sensor is None else SensorBank(sensor, controller.n_agents)
+    if sensor is not None:
+        belief.detection_limit = sensor.detection_limit
 
     for k in range(n_steps):
         t = t_start + k * Ts
@@ -665,7 +766,8 @@ def mission(
         rec.state(t, fleet.poses, fleet.vc_estimates, xy, chi, agents)
 
         # 1. sample
-        sample = take_sample(field, xy, t, noise_std, rng)
+        sample = take_sample(field, xy, t, noise_std, rng, sensors=sensors, agents=agents)
+        rec.sensor(sample)
         belief.add(sample, model, noise_std, measured_wind=measured_wind,
                    detect_level=fit.detect_sigma * noise_std)
 

@@ -94,8 +94,13 @@ class MissionLog:
         planner fell back (e.g. the horizon planner to the greedy step); plan_fallback_reason
         (m,) str, why ("" where it did not).
     Samples
-        q (N, 3) [x, y, t], y (N,), sample_step (N,), sample_agent (N,) (the agent's index in the
-        original fleet), wind (m, n, 2).
+        q (N, 3) [x, y, t], y (N,) what each sensor reported (NaN for a dropout), sample_step (N,),
+        sample_agent (N,) (the agent's index in the original fleet), wind (m, n, 2).
+    Sensor flags (N,) bool, per sample (all False for the plain Gaussian sensor)
+        What the robots know: sensor_dropped (no reading), sensor_censored (below the detection
+        limit; ``y`` holds the limit or zero), sensor_saturated (at the saturation value). What
+        only the simulator knows: sim_outlier_injected (a gross error was added to the reading);
+        it is never handed to the belief or the estimator.
     Belief (per step, after that step's fit)
         theta_hat (m, p), logdet_fim (m,) log det of the scaled FIM of the samples so far at
         theta_hat, trusted (m,) bool; fits: tuple of FitRecord.
@@ -142,6 +147,10 @@ class MissionLog:
     plan_fallback_reason: tuple[str, ...] = ()
     active: np.ndarray = None  # type: ignore[assignment]
     dropped_step: np.ndarray = None  # type: ignore[assignment]
+    sensor_dropped: np.ndarray = None  # type: ignore[assignment]
+    sensor_censored: np.ndarray = None  # type: ignore[assignment]
+    sensor_saturated: np.ndarray = None  # type: ignore[assignment]
+    sim_outlier_injected: np.ndarray = None  # type: ignore[assignment]
 
     @property
     def n_steps(self) -> int:
@@ -172,6 +181,17 @@ class MissionLog:
     def converged(self) -> bool:
         """The last fit succeeded and the estimate is trusted."""
         return bool(self.fits and self.fits[-1].success and self.trusted[-1])
+
+    def sensor_counts(self) -> dict[str, int]:
+        """Readings flagged by the sensor model, plain ints: ``n_readings``, ``n_dropped``,
+        ``n_censored``, ``n_saturated`` and the simulator's ``n_outliers_injected``."""
+        def count(a) -> int:
+            return 0 if a is None else int(np.count_nonzero(a))
+
+        return {"n_readings": self.n_samples, "n_dropped": count(self.sensor_dropped),
+                "n_censored": count(self.sensor_censored),
+                "n_saturated": count(self.sensor_saturated),
+                "n_outliers_injected": count(self.sim_outlier_injected)}
 
     def status_counts(self) -> dict[str, Any]:
         """Counts of the planner's and the fits' statuses, plain values for ``results.json``.
@@ -216,7 +236,8 @@ class MissionLog:
                      "velocity", "velocity_applied", "v", "omega", "saturated", "targets",
                      "tracking_error", "projected", "q", "y", "sample_step", "sample_agent", "wind",
                      "theta_hat", "logdet_fim", "trusted", "fit_time_s", "plan_time_s", "theta0",
-                     "plan_iterations", "plan_fallback", "active", "dropped_step"):
+                     "plan_iterations", "plan_fallback", "active", "dropped_step", "sensor_dropped",
+                     "sensor_censored", "sensor_saturated", "sim_outlier_injected"):
             out[name] = np.asarray(getattr(self, name))
         out["modes"] = np.array(self.modes, dtype=str)
         out["plan_status"] = np.array(self.plan_status, dtype=str)
@@ -253,6 +274,7 @@ class MissionRecorder:
         self._steps: list[dict[str, Any]] = []
         self._fits: list[FitRecord] = []
         self._dropped = np.full(self.n, -1, dtype=int)
+        self._flags: list[tuple] = []  # per step: (n_a,) flags of the sensor model, or None
 
     # ---- per state / step ---------------------------------------------------------------------
     def state(self, t: float, poses, vc_estimates, sensor_xy, centre, agents) -> None:
@@ -268,6 +290,14 @@ class MissionRecorder:
 
     def fit(self, record: FitRecord) -> None:
         self._fits.append(record)
+
+    def sensor(self, sample) -> None:
+        """A step's sensor flags (a :class:`~optsample.mission.Sample`: its ``dropped``,
+        ``censored``, ``saturated``, ``outlier_injected``, None for the plain Gaussian sensor)."""
+        flags = (sample.dropped, sample.censored, sample.saturated, sample.outlier_injected)
+        n = len(sample.y)
+        self._flags.append(None if all(f is None for f in flags) else tuple(
+            np.zeros(n, dtype=bool) if f is None else np.asarray(f, dtype=bool) for f in flags))
 
     def step(self, *, agents, wind, theta_hat, logdet_fim: float, trusted: bool, fit_time_s: float,
              decision, plan_time_s: float, velocity, velocity_applied, projected: bool, v, omega,
@@ -321,6 +351,13 @@ class MissionRecorder:
         active = np.zeros((len(st), n), dtype=bool)
         for k, s in enumerate(st):
             active[k, s[5]] = True
+        flags = np.zeros((4, len(y)), dtype=bool)
+        if any(f is not None for f in self._flags):
+            if len(self._flags) != m:
+                raise ValueError(f"sensor flags recorded for {len(self._flags)} of {m} steps")
+            flags = np.vstack([np.concatenate([np.zeros(len(s["agents"]), dtype=bool)
+                                               if f is None else f[i]
+                                               for f, s in zip(self._flags, sp)]) for i in range(4)])
         return MissionLog(
             param_names=tuple(param_names), planner=str(planner),
             t=_frozen([s[0] for s in st]), poses=_frozen(states(1)),
@@ -342,4 +379,6 @@ class MissionRecorder:
             plan_iterations=_frozen(np.array(col("plan_iterations"), dtype=int).reshape(m), int),
             plan_fallback=_frozen(np.array(col("plan_fallback"), dtype=bool).reshape(m), bool),
             plan_fallback_reason=tuple(col("plan_fallback_reason")),
-            active=_frozen(active, bool), dropped_step=_frozen(self._dropped, int))
+            active=_frozen(active, bool), dropped_step=_frozen(self._dropped, int),
+            sensor_dropped=_frozen(flags[0], bool), sensor_censored=_frozen(flags[1], bool),
+            sensor_saturated=_frozen(flags[2], bool), sim_outlier_injected=_frozen(flags[3], bool))

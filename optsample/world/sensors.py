@@ -39,7 +39,7 @@ import numpy as np
 
 from optsample.errors import ConfigError
 
-__all__ = ["SENSOR_KEYS", "STAGE_ORDER", "SensorModel", "SensorReading", "SensedField",
+__all__ = ["SENSOR_KEYS", "STAGE_ORDER", "SensorModel", "SensorReading", "SensedField", "SensorBank",
            "sensor_from_config", "gaussian_sensor"]
 
 #: The stages in the order they act on a reading.
@@ -269,6 +269,49 @@ def sensor_from_config(cfg: Mapping | None, where: str = "sensor") -> SensorMode
 def gaussian_sensor(noise_std: float) -> SensorModel:
     """Today's sensor: additive Gaussian noise of standard deviation ``noise_std`` only."""
     return SensorModel(noise_std=noise_std)
+
+
+class SensorBank:
+    """One :class:`SensorModel` fitted to every agent of a fleet: the lag's state is kept per agent
+    (indexed by the agent's index in the fleet at the start, so agents that leave the fleet do not
+    shift the others' states), with the time of each agent's last reading.
+
+    Parameters
+    ----------
+    sensor : SensorModel.
+    n_agents : int, the fleet's size at the start.
+    """
+
+    def __init__(self, sensor: SensorModel, n_agents: int) -> None:
+        if not isinstance(sensor, SensorModel):
+            raise ConfigError(f"sensor must be a SensorModel, got {type(sensor).__name__}")
+        self.sensor = sensor
+        self.n_agents = int(n_agents)
+        self._state = np.full(self.n_agents, np.nan)  # the lag's output; NaN: no reading yet
+        self._t = np.full(self.n_agents, np.nan)
+
+    def read(self, clean, rng: np.random.Generator, t: float, agents=None) -> SensorReading:
+        """The readings of the ``agents`` (n_a,) original indices (None: all) for the true
+        concentrations ``clean`` (n_a,) at time ``t`` s; four arrays of ``n_a`` draws from ``rng``
+        (:meth:`SensorModel.read`). An agent's first reading starts its lag at the input."""
+        idx = np.arange(self.n_agents) if agents is None else np.asarray(agents, dtype=int)
+        u = np.atleast_1d(np.asarray(clean, dtype=float))
+        if u.shape != idx.shape:
+            raise ConfigError(f"clean must have one entry per agent ({idx.size}), got shape {u.shape}")
+        prev, t_prev = self._state[idx], self._t[idx]
+        seen = np.isfinite(prev)
+        if seen.any():
+            dt = float(t) - float(np.max(t_prev[seen]))
+            if not dt > 0:
+                raise ConfigError(f"sensor readings must move forward in time, got t = {t} after "
+                                  f"{float(np.max(t_prev[seen]))}")
+            state = np.where(seen, prev, u)  # a new agent's lag starts at its input
+        else:
+            dt, state = 1.0, None
+        reading, lagged = self.sensor.read(u, rng, dt=dt, state=state)
+        self._state[idx] = lagged
+        self._t[idx] = float(t)
+        return reading
 
 
 class SensedField:
