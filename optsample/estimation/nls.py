@@ -504,7 +504,7 @@ class Estimator:
                             None if self.prior is None else self._prior_mean / s)
 
     # -------------------------------------------------------------- the fit
-    def fit(self, q, y, theta0) -> Estimate:
+    def fit(self, q, y, theta0, *, weights=None) -> Estimate:
         """Fit the model to samples ``(q, y)`` from the start (or warm start) ``theta0``.
 
         Parameters
@@ -516,6 +516,10 @@ class Estimator:
             counted in ``n_dropped`` and warned about.
         theta0 : (p,) array or dict
             Start; the previous estimate inside a mission. Clipped into the bounds.
+        weights : (n,) array of finite numbers >= 0, optional
+            Each sample's squared residual is multiplied by its weight (its noise std divided by
+            ``sqrt(weight)``; 0 leaves it out of the cost): the weighted step that the
+            iteratively reweighted robust fit (:mod:`optsample.estimation.robust`) repeats.
 
         Returns
         -------
@@ -547,6 +551,13 @@ class Estimator:
                           RuntimeWarning, stacklevel=2)
         q, y = q[keep], y[keep]
         sig = sig[keep] if sig.ndim else np.full(y.size, float(sig))
+        if weights is not None:
+            w = np.asarray(weights, dtype=float).reshape(-1)
+            if w.size != keep.size or not np.all(np.isfinite(w) & (w >= 0)):
+                raise ConfigError(f"weights must be {keep.size} finite numbers >= 0 (one per "
+                                  f"sample), got shape {np.shape(weights)}")
+            with np.errstate(divide="ignore"):
+                sig = sig / np.sqrt(w[keep])  # 1 / sig = 0 where the weight is 0
         n = y.size
         if n < p:
             # fewer rows than parameters is bad input; too few left after dropping non-finite

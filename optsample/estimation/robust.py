@@ -20,15 +20,18 @@ cauchy      log(1 + u)                       1 / (1 + u)
 reweighted iteration stopped at a cost four times scipy's, in a flat region where the weights of
 almost every sample vanish.)
 
-Algorithm: iteratively reweighted Gauss–Newton with Levenberg–Marquardt damping, in scaled
-parameters ``z = theta / s``, on the exact (AD) Jacobian ``J`` of the residuals. At each iterate
-the weights ``w_i = rho'(u_i)`` give the exact gradient ``g = J^T W f`` of the cost and the
-Hessian model ``H = J^T W J`` (the Beaton–Tukey / IRLS normal equations; positive semi-definite
-for every loss, unlike the full Gauss–Newton Hessian of a non-convex loss such as Cauchy's). The
-step solves ``(H + lambda I) dz = -g``; a trial is accepted when the true robust cost decreases,
-``lambda`` follows Nielsen's gain-ratio rule. A fixed point has ``g = 0``: the stationarity
-condition that ``scipy.optimize.least_squares`` solves with the same loss (its rescaling trick
-changes the Hessian model, not the gradient), so both find the same minimiser from the same start.
+Algorithm: iteratively reweighted least squares (IRLS), each weighted problem solved by the
+plain fit's own solver, :meth:`optsample.estimation.nls.Estimator.fit` with ``weights=`` (its
+trust-region Gauss–Newton or Levenberg–Marquardt in scaled parameters ``z = theta / s`` on the exact
+AD Jacobian). At the iterate ``theta_k`` the weights ``w_i = rho'(u_i)`` define the surrogate
+``0.5 f_scale^2 sum_i [rho(u_i^k) + w_i (u_i - u_i^k)]``, which touches the robust cost at
+``theta_k`` with the same gradient ``J^T W f`` and, every ``rho`` here being concave in ``u``, lies
+above it (a majorise–minimise step: the robust cost cannot increase). The weighted fit minimises
+the surrogate; a step whose robust cost does not decrease (possible only through the one-sided
+residuals below) is halved along the segment (the admissible set is convex). A fixed point has
+``J^T W f = 0``: the stationarity condition that ``scipy.optimize.least_squares`` solves with the same
+loss (its rescaling trick changes the Hessian model, not the gradient), so both find the same
+minimiser from the same start.
 
 Censored readings (below a detection limit, ``censored=``; at a saturation, ``saturated=``):
 
@@ -52,6 +55,7 @@ See docs/sensors-and-baselines.md.
 
 from __future__ import annotations
 
+import copy
 import math
 import warnings
 
@@ -118,8 +122,15 @@ class RobustEstimator:
     loss : one of :data:`LOSSES`
     f_scale : float
         Soft threshold between inlier and outlier residuals, in noise standard deviations.
-    bounds, prior, max_iter, tol, scale
+    bounds, prior, scale
         As for :class:`~optsample.estimation.nls.Estimator`.
+    max_iter, tol
+        Reweightings at most, and the relative decrease of the robust cost below which they stop
+        (with a small step).
+    method : {"gauss-newton", "levenberg-marquardt"}
+        The plain fit's solver for each weighted problem (the trust-region Gauss–Newton needed
+        half the time of Levenberg–Marquardt on 4000 Problem 1 samples: LM restarts its damping
+        at every reweighting); ``inner_max_iter`` its iterations.
     plume_threshold : float or None
         As for the Estimator, but off by default: the bound ``t0 <= first reading above the
         threshold`` rests on a single reading, and one gross outlier before the plume arrives
@@ -131,8 +142,9 @@ class RobustEstimator:
 
     def __init__(self, model, *, wind=None, noise_std, loss: str = "huber", f_scale: float = 1.0,
                  bounds=None, prior: Prior | None = None, max_iter: int = 200, tol: float = 1e-12,
-                 scale=None, plume_threshold: float | None = None, censored_mode: str = "bound") -> None:
-        from optsample.estimation.nls import _parse_bounds  # the same bound rules as the fit
+                 scale=None, plume_threshold: float | None = None, censored_mode: str = "bound",
+                 method: str = "gauss-newton", inner_max_iter: int = 100) -> None:
+        from optsample.estimation.nls import Estimator, _parse_bounds  # the plain fit's rules
 
         if loss not in LOSSES:
             raise ConfigError(f"loss must be one of {list(LOSSES)}, got {loss!r}")
@@ -144,6 +156,9 @@ class RobustEstimator:
                               f"{censored_mode!r}")
         if not (isinstance(max_iter, int | np.integer) and max_iter >= 1):
             raise ConfigError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+        if method == "ipopt":
+            raise ConfigError("method 'ipopt' has no robust loss or censoring; expected "
+                              "'gauss-newton' or 'levenberg-marquardt'")
         if not (np.isfinite(tol) and tol > 0):
             raise ConfigError(f"tol must be > 0, got {tol!r}")
         self.model = model
@@ -173,99 +188,73 @@ class RobustEstimator:
                                   f"{np.asarray(scale).tolist()}")
             scale = s
         self.scale = scale
+        # the weighted problem of each reweighting: the plain fit, without its own t0 bound
+        # (this estimator sets the bounds of every fit)
+        self._inner = Estimator(model, wind=self.wind, noise_std=1.0, method=method, prior=prior,
+                                max_iter=inner_max_iter, tol=1e-14, plume_threshold=None)
 
     @property
     def method(self) -> str:
-        return f"irls-lm/{self.loss}"
+        return f"irls-{self._inner.method}/{self.loss}"
 
     # ------------------------------------------------------------------ numerics
-    def residuals(self, z, s, data):
-        """Normalised residuals ``f`` (n,), their Jacobian ``df/dz`` (n, p) and the active mask
-        (one-sided residuals of satisfied bounds are inactive: zero with zero Jacobian)."""
-        qT, y, sw, cen, sat = data
-        c, dc = self.model.jacobian_function(qT, z * s, self.wind)
-        c = np.asarray(c).reshape(-1)
-        n, p = y.size, s.size
-        dc = np.asarray(dc).reshape(p, n, order="F").T
+    def _terms(self, theta, data):
+        """The robust cost's parts at ``theta``: normalised residuals ``f`` (n,) (zero where a
+        one-sided residual is satisfied), the active mask, the weights ``rho'(u)`` (zero where
+        inactive) and the cost (data part, prior part)."""
+        q, y, sw, cen, sat = data
+        c = self.model.value(q, theta, self.wind)
         f = sw * (y - c)
-        J = -(sw[:, None] * dc) * s[None, :]
         active = ~((cen & (f > 0)) | (sat & (f < 0)))
         f = np.where(active, f, 0.0)
-        J = np.where(active[:, None], J, 0.0)
-        return f, J, active
-
-    def _evaluate(self, z, s, data):
-        f, J, active = self.residuals(z, s, data)
         fs2 = self.f_scale ** 2
         rho, w = loss_rho(self.loss, f * f / fs2)
-        Pz = s[:, None] * self._P * s[None, :]
-        dm = z - self._m / s
+        dm = theta - self._m
         c_data = 0.5 * fs2 * float(rho.sum())
-        cost = c_data + 0.5 * float(dm @ Pz @ dm)
-        Jw = J * w[:, None]
-        H = Jw.T @ J + Pz
-        g = Jw.T @ f + Pz @ dm
-        return cost, 0.5 * (H + H.T), g, c_data, w, active
+        return f, active, np.where(active, w, 0.0), c_data, 0.5 * float(dm @ self._P @ dm)
 
-    def _admissible(self, z, s, lo, hi) -> bool:
-        return bool(np.all(np.isfinite(z)) and (z >= lo).all() and (z <= hi).all()
-                    and self.model.is_admissible(z * s))
-
-    def _solve(self, z, s, lo, hi, data):
-        cur = self._evaluate(z, s, data)
-        cost, H, g = cur[0], cur[1], cur[2]
-        if not (math.isfinite(cost) and np.isfinite(H).all() and np.isfinite(g).all()):
-            return z, 0, False, "non-finite residual or Jacobian at the start", cur
-        lam = 1e-3 * max(float(np.max(np.diag(H))), np.finfo(float).tiny)
-        nu = 2.0
-        p = z.size
+    def _solve(self, theta, s, lo, hi, data):
+        """IRLS from ``theta`` (module docstring). Returns ``(theta, n_iter, success, message,
+        terms at theta)``."""
+        cur = self._terms(theta, data)
+        cost = cur[3] + cur[4]
+        if not math.isfinite(cost):
+            return theta, 0, False, "non-finite residuals at the start", cur
+        inner = copy.copy(self._inner)  # this fit's bounds, scale, wind and noise
+        inner.lower, inner.upper, inner.scale = lo, hi, s
+        inner.wind, inner.noise_std = self.wind, 1.0 / data[2]
+        q, y = data[0], data[1]
+        n_inner = 0
         for it in range(1, self.max_iter + 1):
-            if np.abs(g).max() <= 1e-15 * (1.0 + cost):
-                return z, it - 1, True, "converged: gradient zero", cur
-            accepted = False
-            for _ in range(60):
-                try:
-                    dz = np.linalg.solve(H + lam * np.eye(p), -g)
-                except np.linalg.LinAlgError:
-                    dz = np.full(p, np.nan)
-                zt = np.clip(z + dz, lo, hi)
-                trial = None
-                ct = math.inf
-                if self._admissible(zt, s, lo, hi):
-                    trial = self._evaluate(zt, s, data)
-                    if math.isfinite(trial[0]):
-                        ct = trial[0]
-                step = zt - z
-                pred = -(g @ step) - 0.5 * float(step @ H @ step)
-                if ct < cost and pred > 0:
-                    rho = (cost - ct) / pred
-                    lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-                    nu = 2.0
-                    accepted = True
-                    break
-                if ct <= cost and np.abs(step).max() <= 1e-14 * (1.0 + np.abs(z).max()):
-                    return z, it - 1, True, "converged: no further decrease possible", cur
-                lam *= nu
-                nu *= 2.0
-                if lam > 1e16 * max(float(np.max(np.diag(H))), 1.0):
-                    break
-            if not accepted:
-                # LM damping exhausted: a stationary point up to round-off when the undamped
-                # model predicts a negligible decrease
-                gn = np.linalg.lstsq(H, -g, rcond=None)[0]
-                pred = -(g @ gn) - 0.5 * float(gn @ H @ gn)
-                if pred <= 10 * self.tol * max(cost, np.finfo(float).tiny):
-                    return z, it - 1, True, "converged: no further decrease possible", cur
-                return z, it - 1, False, "robust Levenberg-Marquardt could not decrease the cost", cur
+            e = inner.fit(q, y, theta, weights=cur[2])
+            n_inner += int(e.n_iter)
+            new = np.asarray(e.theta, dtype=float)
+            step = new - theta
+            trial, ct = None, math.inf
+            for _ in range(30):  # halve along the segment until the robust cost decreases
+                if self._admissible(theta + step, lo, hi):
+                    trial = self._terms(theta + step, data)
+                    ct = trial[3] + trial[4]
+                    if ct <= cost:
+                        break
+                step = 0.5 * step
+            dz = np.abs(step / s).max()
+            zmax = np.abs(theta / s).max()
+            if trial is None or not ct <= cost:
+                if dz <= 1e-10 * (1.0 + zmax):
+                    return theta, it, True, "converged: no further decrease possible", cur
+                return theta, it, False, "reweighted fit could not decrease the robust cost", cur
             dcost = cost - ct
-            z = zt
-            cur = trial
-            cost, H, g = cur[0], cur[1], cur[2]
-            smax, zmax = np.abs(step).max(), np.abs(z).max()
-            if (dcost <= self.tol * max(cost, np.finfo(float).tiny) and smax <= 1e-8 * (1 + zmax)) \
-                    or smax <= 1e-13 * (1.0 + zmax):
-                return z, it, True, "converged", cur
-        return z, self.max_iter, False, f"no convergence in max_iter={self.max_iter} iterations", cur
+            theta, cur, cost = theta + step, trial, ct
+            if dz <= 1e-13 * (1.0 + zmax) or (dcost <= self.tol * max(cost, np.finfo(float).tiny)
+                                               and dz <= 1e-9 * (1.0 + zmax)):
+                return theta, it, True, "converged", cur
+        return theta, self.max_iter, False, (f"no convergence in max_iter={self.max_iter} "
+                                             f"reweightings"), cur
+
+    def _admissible(self, theta, lo, hi) -> bool:
+        return bool(np.all(np.isfinite(theta)) and (theta >= lo).all() and (theta <= hi).all()
+                    and self.model.is_admissible(theta))
 
     # ------------------------------------------------------------------ the fit
     def fit(self, q, y, theta0, *, censored=None, saturated=None) -> Estimate:
@@ -333,17 +322,21 @@ class RobustEstimator:
         theta_start = np.clip(theta0, lo, hi)
         if not m.is_admissible(theta_start):
             raise ConfigError(f"theta0 clipped into the bounds is not admissible: {theta_start.tolist()}")
-        data = (np.ascontiguousarray(q.T), y, 1.0 / sig, cen, sat)
+        data = (q, y, 1.0 / sig, cen, sat)
         try:
-            z, n_iter, ok, msg, at_z = self._solve(theta_start / s, s, lo / s, hi / s, data)
+            theta, n_iter, ok, msg, at = self._solve(theta_start, s, lo, hi, data)
         except (RuntimeError, np.linalg.LinAlgError, FloatingPointError) as exc:
-            z, n_iter, ok, msg, at_z = theta_start / s, 0, False, f"solver failed: {exc}", None
-            at_z = self._evaluate(z, s, data)
-        cost, H, _g, c_data, w, active = at_z
+            theta, n_iter, ok, msg = theta_start, 0, False, f"solver failed: {exc}"
+            at = self._terms(theta, data)
+        _f, active, w, c_data, c_prior = at
+        cost = c_data + c_prior
+        # the information at the solution, the loss's weights there: J^T diag(w / sigma^2) J + P
+        Jz = m.jacobian(q, theta, self.wind) * (data[2] * np.sqrt(w))[:, None] * s[None, :]
+        Pz = s[:, None] * self._P * s[None, :]
+        H = Jz.T @ Jz + Pz
         if not (math.isfinite(cost) and np.isfinite(H).all()):
             ok, msg = False, msg + "; non-finite residuals at the result"
             H = np.nan_to_num(H)
-        Pz = s[:, None] * self._P * s[None, :]
         cov = s[:, None] * crlb(H) * s[None, :]
         dof = int(active.sum()) - p
         ratio = 2.0 * c_data / dof if dof > 0 else math.inf
@@ -352,7 +345,7 @@ class RobustEstimator:
         else:
             cov_res = np.full((p, p), np.inf)
         fim = H / (s[:, None] * s[None, :])
-        return Estimate(theta=z * s, covariance=cov, covariance_residual=cov_res, success=bool(ok),
+        return Estimate(theta=theta, covariance=cov, covariance_residual=cov_res, success=bool(ok),
                         message=msg, n_iter=int(n_iter), cost=cost, method=self.method,
                         n_samples=int(n), n_dropped=int(n_all - n), param_names=m.param_names,
                         fim=0.5 * (fim + fim.T))
