@@ -43,6 +43,7 @@ import numpy as np
 
 from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
+from optsample.experiments import sensing
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
            "build", "simulate", "run_one"]
@@ -105,6 +106,8 @@ SCHEMA = {
         "noise_std": Field(0.1, gt=0.0, doc="not in the thesis; 0.1 kg/m^3 is 0.2-1 % of the "
                                             "plume's peak over the mission"),
     },
+    "sensor": sensing.sensor_schema("realistic: a 5-std detection limit, a 2 s lag, 1 % outliers "
+                                    "of 50 stds, 5 % dropouts (sensing.realistic_problem1)"),
     "mission": {
         "steps": Field(1000, ge=1, doc="samples per agent (4000 in all): the sweep finds the plume "
                                        "by ~500 s, then >= 400 greedy steps"),
@@ -185,6 +188,7 @@ SCHEMA = {
                                 "also cuts t0 at the first detection)"),
         },
         "global": Renamed("fit.global_start"),
+        **sensing.fit_loss_fields(),
     },
     "greedy": {
         "epsilon": Field(1.0, gt=0.0, doc="gain of (6.6), m/s per unit of dJ/dchi (1/m); "
@@ -298,7 +302,8 @@ def _check_dropouts(cfg: dict) -> None:
 
 
 #: Cross-field rules, run after the schema's own checks.
-CHECKS = (_check_diffusion, _check_region, _check_t0_range, _check_starts_inside, _check_dropouts)
+CHECKS = (_check_diffusion, _check_region, _check_t0_range, _check_starts_inside, _check_dropouts,
+          sensing.check_sensor(sensing.realistic_problem1))
 
 
 def validate(cfg: dict) -> None:
@@ -345,7 +350,6 @@ def _theta(cfg: dict, which: str) -> np.ndarray:
 
 def build(cfg: dict, strategy: str) -> dict:
     """The objects of one mission: model, truth, controller, region, planner, estimator, policy."""
-    from optsample.estimation import Estimator
     from optsample.mission import FitPolicy
     from optsample.models import plume_model
     from optsample.planning.base import ExploreThenExploit, Hold, Lawnmower
@@ -401,10 +405,12 @@ def build(cfg: dict, strategy: str) -> dict:
         trust_rel_std=float(f["trust_rel_std"]), detect_sigma=float(f["detect_sigma"]),
         global_every=int(f["global_every"]), trust=trust_rule(cfg),
         every_trusted=None if f["every_trusted"] is None else int(f["every_trusted"]))
-    estimator = Estimator(model, wind=wind, noise_std=noise, method=f["method"])
+    sensor = sensing.sensor_model(cfg, sensing.realistic_problem1)  # None: Gaussian noise
+    estimator = sensing.estimator_for(model, cfg, wind=wind, noise_std=noise, sensor=sensor,
+                                      method=f["method"])
     return {"model": model, "truth": truth, "controller": ctrl, "region": region,
             "planner": planner, "estimator": estimator, "policy": policy, "wind": wind,
-            "noise_std": noise, "Ts": Ts}
+            "noise_std": noise, "Ts": Ts, "sensor": sensor}
 
 
 def trust_rule(cfg: dict):
@@ -451,7 +457,7 @@ def simulate(cfg: dict, strategy: str, start, seed: int, builder=None):
                   n_steps=int(ms["steps"]), rng=rng, estimator=b["estimator"], fit=b["policy"],
                   wind=b["wind"], region=b["region"], heading=ms["heading"],
                   t_start=ms["t_start"], substeps=int(ms["substeps"]),
-                  dropouts=ms.get("dropouts") or None)
+                  dropouts=ms.get("dropouts") or None, sensor=b.get("sensor"))
     return b, log
 
 
@@ -472,8 +478,10 @@ def run_one(task: dict) -> dict:
     est = log.final_estimate
     std = (np.sqrt(np.maximum(np.diag(np.asarray(est.covariance)), 0.0)) if est is not None
            else np.full(len(PARAMS), np.inf))
-    # the design's information at the truth: what the samples could give at best (6.3)
-    F_true = fisher_information(model, log.q, truth, noise_std=b["noise_std"], wind=b["wind"])
+    # the design's information at the truth: what the samples could give at best (6.3); with a
+    # sensor model, of the readings that carry it (neither dropped nor censored)
+    q_info = log.q if b.get("sensor") is None else log.q[~(log.sensor_dropped | log.sensor_censored)]
+    F_true = fisher_information(model, q_info, truth, noise_std=b["noise_std"], wind=b["wind"])
     std_truth = np.sqrt(np.maximum(np.diag(crlb(F_true)), 0.0))
     logdet_true = logdet_spd(scale_fim(F_true, parameter_scale(model, truth)))[0]
     err = _errors(theta, truth)
@@ -507,6 +515,9 @@ def run_one(task: dict) -> dict:
         # the planner's and the fits' statuses (MissionLog.status_counts)
         **log.status_counts(),
     }
+    if b.get("sensor") is not None:  # what the sensor model did (the outliers: simulator's truth)
+        rec["sensor_counts"] = log.sensor_counts()
+        rec["fit_loss"] = getattr(b["estimator"], "loss", "linear")
     if task.get("keep_log"):
         rec["log"] = log
         rec["logdet_truth_curve"] = logdet_curve(model, log, truth, b["noise_std"], b["wind"])
@@ -521,6 +532,10 @@ def logdet_curve(model, log, theta, noise_std: float, wind) -> np.ndarray:
     s = parameter_scale(model, theta)
     J = model.jacobian(np.asarray(log.q), theta, wind) * s[None, :] / noise_std
     steps = np.asarray(log.sample_step)
+    lost = getattr(log, "sensor_dropped", None)
+    if lost is not None and (lost.any() or log.sensor_censored.any()):
+        keep = ~(lost | log.sensor_censored)  # no information in dropped or censored readings
+        J, steps = J[keep], steps[keep]
     m = log.n_steps
     per_step = np.zeros((m, J.shape[1], J.shape[1]))
     np.add.at(per_step, steps, J[:, :, None] * J[:, None, :])

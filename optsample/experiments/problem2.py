@@ -57,6 +57,7 @@ import numpy as np
 
 from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
+from optsample.experiments import sensing
 from optsample.planning.seek import SourceSeeker
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "BASELINES", "VARIANTS",
@@ -138,6 +139,9 @@ SCHEMA = {
     },
     "measurement": {"noise_std": Field(0.01, gt=0.0, doc="measurement noise std, concentration "
                                                          "units")},
+    "sensor": sensing.sensor_schema("realistic: the rooms' MOX-like sensor (baselines."
+                                    "realistic_sensor: a 5-std limit as zero, 10 s lag, 1 % "
+                                    "outliers of 0.5, 5 % dropouts)"),
     "mission": {
         "Ts": Field(1.0, gt=0.0, unit="s", doc="sampling time"),
         "dt": Renamed("mission.Ts"),
@@ -164,6 +168,7 @@ SCHEMA = {
             "t0_max": Field(1200.0, unit="s", doc="latest release time searched"),
         },
         "t0_range": Renamed("fit.global_start.t0_min"),
+        **sensing.fit_loss_fields(),
     },
     "models": {
         "diffusion": _model("diffusion-2d", "zero", 0.0, _IMPULSE_PRIOR, "(3.7) with V = 0"),
@@ -278,7 +283,15 @@ def _check_strategies(cfg: dict) -> None:
 
 
 #: Cross-field rules, run after the schema's own checks.
-CHECKS = (_check_seek, _check_t0_range, _check_models, _check_strategies)
+def _room_realistic(noise_std: float) -> dict:
+    """The rooms' realistic sensor (one definition, in the baselines module)."""
+    from optsample.experiments.baselines import realistic_sensor
+
+    return realistic_sensor(noise_std)
+
+
+CHECKS = (_check_seek, _check_t0_range, _check_models, _check_strategies,
+          sensing.check_sensor(_room_realistic))
 
 
 def validate(cfg: dict) -> None:
@@ -528,7 +541,6 @@ def optimal_length(no_fly, start, maximum) -> float:
 def run_one(task: dict) -> dict:
     """One mission: ``task`` holds ``cfg``, ``strategy``, ``start`` (2,), ``start_index``, ``seed``
     and ``out`` (a folder for the .npz log, or None). Returns the run's metrics and its path."""
-    from optsample.estimation import Estimator
     from optsample.mission import FitPolicy, mission
     from optsample.models import plume_model
     from optsample.planning.anemotaxis import check_free_start
@@ -543,6 +555,7 @@ def run_one(task: dict) -> dict:
     mcfg = cfg["models"][key if key is not None else sorted(cfg["models"])[0]]
     model = plume_model(mcfg["name"], **dict(mcfg.get("options") or {}))
     noise = float(cfg["measurement"]["noise_std"])
+    sensor = sensing.sensor_model(cfg, _room_realistic)  # None: Gaussian noise at noise_std
     f = cfg["fit"]
     if key is None:  # baselines never fit
         policy, estimator, wind = FitPolicy(every=10**9), None, None
@@ -560,8 +573,8 @@ def run_one(task: dict) -> dict:
         wind = "measured" if mcfg["wind"] == "measured" else None
         # with the measured wind the mission refits through a copy of this estimator carrying
         # the new wind (window_s is 0 there, checked by validate)
-        estimator = Estimator(model, noise_std=noise, method=f["method"],
-                              max_iter=int(f["max_iter"]))
+        estimator = sensing.estimator_for(model, cfg, wind=None, noise_std=noise, sensor=sensor,
+                                          method=f["method"], max_iter=int(f["max_iter"]))
         if float(mcfg["window_s"]) > 0:
             estimator = WindowedEstimator(estimator, float(mcfg["window_s"]))
     planner = _planner(cfg, strategy, no_fly, model, rng)
@@ -570,7 +583,7 @@ def run_one(task: dict) -> dict:
     log = mission(field=truth.field, model=model, planner=planner, controller=_controller(cfg),
                   start=start, theta0=mcfg["prior"], noise_std=noise, Ts=float(m["Ts"]),
                   n_steps=int(m["steps"]), rng=rng, estimator=estimator if key else object(),
-                  fit=policy, wind=wind, region=walls, t_start=float(m["t_start"]))
+                  fit=policy, wind=wind, region=walls, t_start=float(m["t_start"]), sensor=sensor)
     wall = time.perf_counter() - t0
     maximum = field_maximum(truth, cfg)
     metrics = mission_metrics(log.reference, log.modes, log.t, maximum,

@@ -1,0 +1,153 @@
+"""The ``sensor`` section and the robust-fit keys of the Problem 1 and Problem 2 schemas.
+
+A study chooses its sensor with ``sensor.preset`` and may override any of its settings
+(:data:`optsample.world.sensors.SENSOR_KEYS`), each ``null`` by default (the preset's value):
+
+* ``gaussian`` (default): today's additive Gaussian noise at ``measurement.noise_std``; with no
+  override the mission takes its plain Gaussian path (``mission(sensor=None)``), so results are
+  bit-identical to a study without the section;
+* ``realistic``: a detection limit, a first-order lag, 1 % gross outliers and 5 % dropouts, scaled
+  for each problem (:func:`realistic_problem1`; Problem 2 uses the rooms' sensor of
+  :func:`optsample.experiments.baselines.realistic_sensor`).
+
+``fit.loss`` / ``fit.loss_scale`` choose the fit's loss (:mod:`optsample.estimation.robust`) and
+``fit.censored`` what it does with censored readings; :func:`estimator_for` builds the estimator.
+See docs/sensors-and-baselines.md.
+"""
+
+from __future__ import annotations
+
+import math
+
+from optsample.config import Field
+
+__all__ = ["PRESETS", "sensor_schema", "fit_loss_fields", "realistic_problem1", "sensor_settings",
+           "sensor_model", "estimator_for", "check_sensor"]
+
+PRESETS = ("gaussian", "realistic")
+
+
+def realistic_problem1(noise_std: float) -> dict:
+    """A realistic sensor for Problem 1's plume, each number argued from the problem (not from
+    results):
+
+    * ``noise_std``: the study's ``measurement.noise_std`` (the noise the fits assume);
+    * ``detection_limit`` 5 noise stds, reported as zero: a limit of detection is conventionally
+      3 blank standard deviations; 5 matches the study's own detection threshold
+      (``fit.detect_sigma`` = 5), so the limit hides exactly what the fit would not have called
+      a detection;
+    * ``lag_tau`` 2 s: the formation crosses the plume's 1/e radius (10-17 m) in 10-17 s at
+      1 m/s; a sensor chosen for such a mission must respond well within that (a fast
+      photo-ionisation or pulsed metal-oxide sensor, t90 = 2.3 tau = 4.6 s), and 2 s is two
+      sampling periods, so the lag is visible in consecutive samples;
+    * ``outlier_rate`` 1 % of size 50 noise stds: the issue's rate; 50 stds is impossible as
+      noise, yet inside the range of the plume's own readings along the path (0.5 to ~100), so
+      no threshold can tell an outlier from the plume;
+    * ``dropout_rate`` 5 %: the issue's rate;
+    * no saturation: the plume's readings stay within a sensor's range (no number in the problem
+      asks for one).
+    """
+    s = float(noise_std)
+    return {"noise_std": s, "detection_limit": 5.0 * s, "below_limit": "zero", "lag_tau": 2.0,
+            "outlier_rate": 0.01, "outlier_size": 50.0 * s, "dropout_rate": 0.05}
+
+
+def _opt(doc: str, **kw) -> Field:
+    return Field(None, type=kw.pop("type", float), nullable=True, doc=doc, **kw)
+
+
+def sensor_schema(realistic_doc: str) -> dict:
+    """The ``sensor`` section: ``preset`` and one nullable override per sensor setting."""
+    return {
+        "preset": Field("gaussian", choices=PRESETS,
+                        doc="gaussian: today's noise at measurement.noise_std (the thesis's); "
+                            + realistic_doc),
+        "noise_std": _opt("noise std of the sensor; null: measurement.noise_std", gt=0.0),
+        "noise_rel": _opt("noise std per unit reading (proportional noise); null: the preset's",
+                          ge=0.0),
+        "lag_tau": _opt("first-order lag time constant, s (0: none); null: the preset's", ge=0.0,
+                        unit="s"),
+        "outlier_rate": _opt("share of readings with a gross error; null: the preset's", ge=0.0,
+                             le=1.0),
+        "outlier_size": _opt("size of a gross error, concentration units; null: the preset's",
+                             ge=0.0),
+        "saturation": _opt("largest reading; null: the preset's (none)", gt=0.0),
+        "detection_limit": _opt("smallest reading reported as such; null: the preset's",
+                                ge=0.0),
+        "below_limit": _opt("what a reading below the limit reports; null: the preset's",
+                            type=str, choices=("limit", "zero")),
+        "dropout_rate": _opt("share of missing readings; null: the preset's", ge=0.0, le=1.0),
+    }
+
+
+def fit_loss_fields() -> dict:
+    """``fit.loss``, ``fit.loss_scale`` and ``fit.censored``."""
+    from optsample.estimation.robust import CENSORED_MODES, LOSSES
+
+    return {
+        "loss": Field("linear", choices=LOSSES,
+                      doc="the fit's loss, as scipy.optimize.least_squares names them (linear: "
+                          "the thesis's least squares (6.1))"),
+        "loss_scale": Field(1.0, gt=0.0,
+                            doc="the robust loss's soft threshold, in noise stds (f_scale)"),
+        "censored": Field("bound", choices=CENSORED_MODES,
+                          doc="readings below the detection limit: bound = one-sided residuals "
+                              "(C <= limit), drop = left out"),
+    }
+
+
+def sensor_settings(cfg: dict, realistic) -> dict | None:
+    """The sensor settings of a resolved study (a mapping for
+    :func:`~optsample.world.sensors.sensor_from_config`), or None for today's Gaussian noise at
+    ``measurement.noise_std`` (the preset ``gaussian`` with no override, or overrides that change
+    nothing). ``realistic(noise_std)`` gives the problem's realistic preset."""
+    sec = cfg["sensor"]
+    noise = float(cfg["measurement"]["noise_std"])
+    base = {"noise_std": noise} if sec["preset"] == "gaussian" else dict(realistic(noise))
+    for key, value in sec.items():
+        if key != "preset" and value is not None:
+            base[key] = value
+    plain = {"noise_std": noise}
+    defaults = {"noise_rel": 0.0, "lag_tau": 0.0, "outlier_rate": 0.0, "outlier_size": 0.0,
+                "saturation": math.inf, "detection_limit": -math.inf, "below_limit": "limit",
+                "dropout_rate": 0.0}
+    if all(base.get(k, defaults.get(k)) == v for k, v in {**defaults, **plain}.items()):
+        return None
+    return base
+
+
+def sensor_model(cfg: dict, realistic):
+    """The :class:`~optsample.world.sensors.SensorModel` of a resolved study, or None (see
+    :func:`sensor_settings`). Bad combinations (a limit above the saturation, an outlier rate
+    without a size) are ConfigErrors naming the ``sensor.`` key."""
+    from optsample.world.sensors import sensor_from_config
+
+    settings = sensor_settings(cfg, realistic)
+    return None if settings is None else sensor_from_config(settings, where="sensor")
+
+
+def estimator_for(model, cfg: dict, *, wind, noise_std: float, sensor, **options):
+    """The fit of a study: today's :class:`~optsample.estimation.Estimator` for the linear loss
+    and the plain Gaussian sensor (bit-identical to before), else a
+    :class:`~optsample.estimation.robust.RobustEstimator` with ``fit.loss``, ``fit.loss_scale``
+    (noise stds) and ``fit.censored`` (so a plain and a robust fit of the same readings differ
+    only in the loss). ``options``: the Estimator's (``method``, ``max_iter``)."""
+    from optsample.estimation import Estimator
+    from optsample.estimation.robust import RobustEstimator
+
+    f = cfg["fit"]
+    if f["loss"] == "linear" and sensor is None:
+        return Estimator(model, wind=wind, noise_std=noise_std, **options)
+    if "max_iter" in options:  # the plain fit's iterations: those of each weighted problem
+        options["inner_max_iter"] = options.pop("max_iter")
+    return RobustEstimator(model, wind=wind, noise_std=noise_std, loss=f["loss"],
+                           f_scale=float(f["loss_scale"]), censored_mode=f["censored"], **options)
+
+
+def check_sensor(realistic):
+    """A cross-field check for a schema's CHECKS: the sensor builds (its own rules, e.g. a
+    detection limit below the saturation), errors naming the ``sensor.`` key."""
+    def _check_sensor(cfg: dict) -> None:
+        sensor_model(cfg, realistic)
+
+    return _check_sensor
