@@ -8,8 +8,8 @@
 # Add --set sensor.lag_tau=0 to both to separate the lag from the other stages.
 # Both fits treat censored readings alike (fit.censored: bound, one-sided residuals), so the two
 # runs differ only in the loss. See docs/sensors-and-baselines.md.
-kind: problem1
-description: "Table 7.2 with a realistic sensor (limit, lag, outliers, dropouts); plain or robust loss"
+kind: problem1                   # the experiment module optsample.experiments.problem1
+description: "Table 7.2 with a realistic sensor (limit, lag, outliers, dropouts); plain or robust loss"  # shown to the reader
 
 sensor:
   preset: realistic              # the case of this study; every setting of the preset is sensing.realistic_problem1's

@@ -11,8 +11,8 @@ fits start from that mission's final estimate:
   one-sided residuals at the detection limit (a sensor that reports zero below the limit is known
   to have been below it).
 
-The mission loop does not yet pass readings through a sensor model, so this checks the estimator
-on a fixed design, not the closed loop (the design does not react to the sensor).
+This checks the estimator on a fixed design (the design does not react to the sensor); the closed
+loop with the sensor is ``mission(sensor=...)``, run by studies/problem1_sensors.yaml.
 """
 
 from __future__ import annotations
