@@ -41,8 +41,6 @@ mission that adds samples every few steps rebuilds it only ``log2(n)`` times).
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 import warnings
 import weakref
 from collections import OrderedDict
@@ -201,31 +199,21 @@ _TERMS_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _BLOCK = 32
 
 
-_JIT_DIR: dict[int, str] = {}
-
-
-def _jit_directory() -> str:
-    """A private temporary folder per process for CasADi's JIT sources and objects, so that no
-    ``jit_tmp*.c`` lands in the user's working directory (not even when a process is killed)."""
-    pid = os.getpid()
-    if pid not in _JIT_DIR:
-        _JIT_DIR[pid] = tempfile.mkdtemp(prefix="optsample_jit_")
-    return _JIT_DIR[pid]
-
-
 def _jit_or_vm(name, args, outs, names_in, names_out, jit):
-    """The Function JIT-compiled to C (when ``jit`` is not False and a C compiler works), else
-    CasADi's SX virtual machine. Compiled evaluation is about 3x faster (optsample bench)."""
+    """The Function compiled to C (when ``jit`` is not False and a C compiler works), else
+    CasADi's SX virtual machine. Compiled evaluation is about 3x faster (optsample bench). The
+    compiled object comes from the disk cache of :mod:`optsample.jitcache` when another process
+    built the same function before (no compilation, no temporary files left behind)."""
+    vm = ca.Function(name, args, outs, names_in, names_out)
     if jit is not False:
+        from optsample.jitcache import JitError, compile_function
+
         try:
-            return ca.Function(name, args, outs, names_in, names_out,
-                               {"jit": True, "compiler": "shell",
-                                "jit_options": {"flags": ["-O2"], "verbose": False,
-                                                "directory": _jit_directory()}}), True
-        except Exception:  # noqa: BLE001 - no compiler / failed build: fall back to the VM
+            return compile_function(vm, flags=("-O2",)), True
+        except (JitError, RuntimeError, OSError):  # no compiler / failed build: the VM
             if jit:
                 raise
-    return ca.Function(name, args, outs, names_in, names_out), False
+    return vm, False
 
 
 def _sample_terms(model, jit):
