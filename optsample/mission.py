@@ -43,6 +43,7 @@ import numpy as np
 
 from optsample import estimation as est
 from optsample.errors import ConfigError, SolverError
+from optsample.estimation.fisher import fim_increment, logdet_scaled, noise_weights
 from optsample.recorder import FitRecord, MissionLog, MissionRecorder
 from optsample.robots import CommunicationGraph, FleetState, FormationController
 from optsample.world.field import Field, measure
@@ -253,7 +254,10 @@ class Belief:
     ``y`` (N,), the estimate ``theta_hat`` (p,) (the a-priori value until a fit is accepted), the
     latest accepted ``estimate``, ``trusted``, the FIM ``F`` (p, p) (6.2) of the samples at
     ``theta_hat``, the parameter ``scale`` (p,), the model's ``wind`` (2,) m/s, and the fit
-    schedule's state (``detected``, ``n_untrusted_fits``)."""
+    schedule's state (``detected``, ``n_untrusted_fits``).
+
+    ``q`` and ``y`` are read-only views of the first N rows of buffers that grow by doubling
+    (appending a step's rows copies nothing else): a view handed out earlier keeps its rows."""
 
     theta_hat: np.ndarray
     theta_prior: np.ndarray
@@ -266,6 +270,9 @@ class Belief:
     trusted: bool = False
     detected: bool = False
     n_untrusted_fits: int = 0
+    _qbuf: Any = field(default=None, repr=False)
+    _ybuf: Any = field(default=None, repr=False)
+    _sqrt_w: Any = field(default=None, repr=False)
 
     @classmethod
     def prior(cls, model: PlumeModel, theta0: np.ndarray, wind: np.ndarray, detected: bool) -> Belief:
@@ -275,18 +282,38 @@ class Belief:
                    F=np.zeros((p, p)), wind=np.asarray(wind, dtype=float).copy(),
                    q=np.zeros((0, 3)), y=np.zeros(0), detected=detected)
 
+    def _append(self, q: np.ndarray, y: np.ndarray) -> None:
+        n, m = len(self.y), len(y)
+        if self._qbuf is None or n + m > len(self._ybuf):
+            cap = max(64, 2 * (n + m))
+            qbuf = np.empty((cap, self.q.shape[1] if self.q.ndim == 2 else q.shape[1]))
+            ybuf = np.empty(cap)
+            qbuf[:n], ybuf[:n] = self.q, self.y
+            self._qbuf, self._ybuf = qbuf, ybuf
+        self._qbuf[n:n + m] = q
+        self._ybuf[n:n + m] = y
+        self.q, self.y = self._qbuf[:n + m], self._ybuf[:n + m]
+        self.q.flags.writeable = False
+        self.y.flags.writeable = False
+
     def add(self, sample: Sample, model: PlumeModel, noise_std: float, *, measured_wind: bool,
             detect_level: float) -> None:
         """Append a step's samples, take the measured wind (mean over the agents) when asked, add
         their information to ``F`` and note whether the plume has been seen (a sample above
         ``detect_level``)."""
-        self.q = np.vstack([self.q, sample.q])
-        self.y = np.concatenate([self.y, sample.y])
+        self._append(sample.q, sample.y)
         if measured_wind:
             self.wind = sample.wind.mean(axis=0)
-        self.F = self.F + est.fisher_information(model, sample.q, self.theta_hat,
-                                                 noise_std=noise_std, wind=self.wind)
-        if not self.detected and np.any(sample.y > detect_level):
+        n = len(sample.y)
+        if self._sqrt_w is None or self._sqrt_w[0] != (noise_std, n):
+            self._sqrt_w = ((noise_std, n), np.sqrt(noise_weights(noise_std, n)))
+        # fisher_information's numbers without its per-call checks (docs/performance.md)
+        F = fim_increment(model, sample.q, self.theta_hat, self._sqrt_w[1], self.wind)
+        if F is None:
+            F = est.fisher_information(model, sample.q, self.theta_hat, noise_std=noise_std,
+                                       wind=self.wind)
+        self.F = self.F + F
+        if not self.detected and (sample.y > detect_level).any():
             self.detected = True
 
     def accept(self, estimate, model: PlumeModel, noise_std: float) -> None:
@@ -298,8 +325,8 @@ class Belief:
                                         wind=self.wind)
 
     def logdet(self) -> float:
-        """log det of the scaled FIM (-inf if singular)."""
-        return est.logdet_spd(est.scale_fim(self.F, self.scale))[0]
+        """log det of the scaled FIM (-inf if singular): ``logdet_spd(scale_fim(F, scale))``."""
+        return logdet_scaled(self.F, self.scale)
 
 
 def fit_due(policy: FitPolicy, belief: Belief, step: int, n_steps: int | None = None) -> bool:

@@ -38,6 +38,8 @@ __all__ = [
     "fim_expression",
     "logdet_expression",
     "noise_weights",
+    "fim_increment",
+    "logdet_scaled",
 ]
 
 #: Optimality criteria understood by :func:`criterion`.
@@ -193,6 +195,78 @@ def _fim_compiled(model, q, theta, w, wind) -> np.ndarray | None:
             raise RuntimeError("evaluation of the Fisher information terms failed")
         total = out.copy() if total is None else total + out
     return total[1:1 + p * p].reshape(p, p)
+
+
+def fim_increment(model, q: np.ndarray, theta: np.ndarray, sqrt_w: np.ndarray,
+                  wind: np.ndarray) -> np.ndarray | None:
+    """The information (6.2) ``(p, p)`` of a few samples, for a running sum over a mission's
+    steps: the numbers of :func:`fisher_information` on the compiled path (bit for bit), without
+    its input checks and conversions, which cost more than the 4 samples of a step.
+
+    Parameters
+    ----------
+    model : PlumeModel.
+    q : (n, q_dim) float array of sample points (m, m, s).
+    theta : (p,) float array, already checked (``model.check_theta``).
+    sqrt_w : (n,) ``sqrt(noise_weights(noise_std, n))``, i.e. ``1 / sigma_i``.
+    wind : (wind_dim,) float array, already checked.
+
+    Returns
+    -------
+    (p, p) array, or None when the compiled path is off (:func:`optsample.fastpath.legacy_paths`,
+    no C compiler): then call :func:`fisher_information`.
+    """
+    if not resolve(None):
+        return None
+    slot = _fim_buffer(model)
+    if slot[0] is None:
+        return None
+    buf, evaluate, block, z, wv, out, B, _s = slot
+    n, qd = q.shape
+    if qd != model.q_dim or n == 0:
+        return None
+    p = model.n_params
+    z[:] = theta
+    wv[:] = wind
+    total = None
+    for j0 in range(0, n, B):  # as _fim_compiled: rows [q_i, 0, 1 / sigma_i], padding weight 0
+        m = min(B, n - j0)
+        block[:m, :qd] = q[j0:j0 + m]
+        block[:m, qd] = 0.0
+        block[:m, qd + 1] = sqrt_w[j0:j0 + m]
+        if m < B:
+            block[m:, :qd] = q[j0]
+            block[m:, qd:] = 0.0
+        evaluate()
+        if buf.ret():
+            raise RuntimeError("evaluation of the Fisher information terms failed")
+        total = out.copy() if total is None else total + out
+    F = total[1:1 + p * p].reshape(p, p)
+    return 0.5 * (F + F.T)
+
+
+def logdet_scaled(F: np.ndarray, s: np.ndarray) -> float:
+    """``logdet_spd(scale_fim(F, s))[0]`` for a symmetric float ``F`` (p, p) and scale ``s`` (p,):
+    the same operations, hence the same number, with fewer NumPy calls (a mission evaluates it
+    at every step). ``-inf`` when the scaled matrix is not positive definite."""
+    S = s[:, None] * F * s[None, :]
+    S = 0.5 * (S + S.T)
+    if S.shape[0] == 0:
+        return 0.0
+    if not np.isfinite(S).all():
+        return -np.inf
+    diag = S.diagonal()
+    if (diag <= 0).any():
+        return -np.inf
+    d = 1.0 / np.sqrt(diag)
+    try:
+        L = np.linalg.cholesky(d[:, None] * S * d[None, :])
+    except np.linalg.LinAlgError:
+        return -np.inf
+    piv = L.diagonal()
+    if not (np.isfinite(piv).all() and (piv > 0).all()):
+        return -np.inf
+    return float(2.0 * np.log(piv).sum() + np.log(diag).sum())
 
 
 def _as_square(F, name: str = "F") -> np.ndarray:

@@ -74,6 +74,24 @@ def _inside_polygon(pts: np.ndarray, poly: np.ndarray, edges=None) -> np.ndarray
     return (np.count_nonzero(hits, axis=1) % 2) == 1
 
 
+def _box_of(poly: np.ndarray) -> tuple[float, float, float, float] | None:
+    """``(x0, y0, x1, y1)`` when ``poly`` is :func:`rectangle_polygon`'s axis-aligned rectangle
+    (that vertex order), else None.
+
+    For that polygon :func:`_inside_polygon`'s even-odd test reduces to
+    ``x0 <= x < x1 and y0 <= y < y1``: the two horizontal edges never cross the ray, the vertical
+    ones cross it exactly when ``y0 <= y < y1``, at ``x = x1`` and ``x = x0`` (the interpolation
+    adds an exact zero), so a point has one crossing when ``x0 <= x < x1``, two left of the box
+    and none right of it; NaN coordinates cross nothing. The same booleans, four comparisons
+    (a mission tests its formation against the region at every step)."""
+    if poly.shape != (4, 2):
+        return None
+    (a, b), (c, d), (e, f), (g, h) = poly.tolist()
+    if a == g and c == e and b == d and f == h and c > a and f > b:
+        return (a, b, c, f)
+    return None
+
+
 def _distance_to_edges(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """Euclidean distance from each point to the polygon's boundary. (n, 2) -> (n,) m."""
     a = poly[None, :, :]
@@ -108,6 +126,7 @@ class Region:
         # the edges of every polygon, once: contains() runs at every step of a mission
         object.__setattr__(self, "_edges", (_polygon_edges(self.outer),
                                             tuple(_polygon_edges(w) for w in walls)))
+        object.__setattr__(self, "_box", _box_of(self.outer) if not walls else None)
 
     @classmethod
     def rectangle(
@@ -128,6 +147,10 @@ class Region:
     def contains(self, xy: np.ndarray) -> np.ndarray:
         """(n,) bool: the point (n, 2) m lies in free space (inside outer, outside every wall)."""
         pts = _as_points(xy)
+        if self._box is not None:  # the ray casting's answer for this rectangle (see _box_of)
+            x0, y0, x1, y1 = self._box
+            x, y = pts[:, 0], pts[:, 1]
+            return (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
         outer_edges, wall_edges = self._edges
         inside = _inside_polygon(pts, self.outer, outer_edges)
         for w, e in zip(self.walls, wall_edges):
