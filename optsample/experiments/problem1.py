@@ -45,7 +45,7 @@ from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
-           "build", "simulate", "run_one"]
+           "build", "simulate", "run_one", "mission_figures"]
 
 PARAMS = ("Dxx", "Dyy", "Dxy", "C0", "x0", "y0", "t0")
 
@@ -458,8 +458,12 @@ def simulate(cfg: dict, strategy: str, start, seed: int, builder=None):
 def run_one(task: dict) -> dict:
     """One mission (top-level so that the process pool can pickle it).
 
-    ``task``: cfg, strategy, start, seed, keep_log. Returns the run record (plain values) and,
-    with keep_log, the MissionLog under ``"log"``.
+    ``task``: cfg, strategy, start, seed, keep_log, and optionally ``figures_out``: a folder
+    where this mission's own figures are written (:func:`mission_figures`; the study asks for
+    them with the kept logs, so that the figures are drawn by the workers, beside the other
+    missions, instead of one after the other at the end). Returns the run record (plain values)
+    and, with keep_log, the MissionLog under ``"log"`` (and the figures' names under
+    ``"figure_files"``).
     """
     from optsample.estimation import crlb, fisher_information, logdet_spd, parameter_scale, scale_fim
 
@@ -510,6 +514,9 @@ def run_one(task: dict) -> dict:
     if task.get("keep_log"):
         rec["log"] = log
         rec["logdet_truth_curve"] = logdet_curve(model, log, truth, b["noise_std"], b["wind"])
+        if task.get("figures_out"):
+            rec["figure_files"] = mission_figures(cfg, strategy, _start_key(start), log,
+                                                  Path(task["figures_out"]), model=model)
     return rec
 
 
@@ -582,12 +589,16 @@ def run(cfg: dict, ctx) -> dict:
     seeds = [seed0 + i for i in range(n_mc)]
     strategies = ["greedy"] + [s for s in ("static", "lawnmower") if cfg["baselines"][s]]
     keep = bool(cfg["output"]["figures"] or cfg["output"]["logs"] or cfg["output"]["animation"])
+    figures_out = str(ctx.out) if cfg["output"]["figures"] else None
     tasks = []
     for start in cfg["starts"]:
         for strategy in strategies:
             for i, seed in enumerate(seeds if strategy == "greedy" else seeds[:n_base]):
-                tasks.append({"cfg": cfg, "strategy": strategy, "start": list(start),
-                              "seed": seed, "keep_log": keep and i == 0})
+                task = {"cfg": cfg, "strategy": strategy, "start": list(start),
+                        "seed": seed, "keep_log": keep and i == 0}
+                if task["keep_log"] and figures_out is not None:
+                    task["figures_out"] = figures_out  # not part of the run's identity ("out")
+                tasks.append(task)
     t0 = time.perf_counter()
     # ok runs only, in task order; the runs that raised are in records.failed (run_study lists them)
     records = map_runs(run_one, tasks, ctx=ctx, key=("strategy", "start", "seed"),
@@ -596,12 +607,16 @@ def run(cfg: dict, ctx) -> dict:
     wall = time.perf_counter() - t0
     logs = {}
     curves = {}
+    mission_files = {}
     for rec in records:
         log = rec.pop("log", None)
         curve = rec.pop("logdet_truth_curve", None)
+        drawn = rec.pop("figure_files", None)
         if log is not None:
             logs[(rec["strategy"], _start_key(rec["start"]))] = log
             curves[(rec["strategy"], _start_key(rec["start"]))] = curve
+            if drawn is not None:
+                mission_files[(rec["strategy"], _start_key(rec["start"]))] = drawn
 
     out = Path(ctx.out)
     files = []
@@ -611,7 +626,7 @@ def run(cfg: dict, ctx) -> dict:
             np.savez_compressed(out / name, **log.as_arrays())
             files.append(name)
     if cfg["output"]["figures"]:
-        files += _figures(cfg, records, logs, curves, out)
+        files += _figures(cfg, logs, curves, out, drawn=mission_files)
     if cfg["output"]["animation"]:
         files += _animations(cfg, logs, out)
 
@@ -647,34 +662,54 @@ def run(cfg: dict, ctx) -> dict:
     }
 
 
-def _figures(cfg: dict, records: list[dict], logs: dict, curves: dict, out: Path) -> list[str]:
+def mission_figures(cfg: dict, strategy: str, key: str, log, out: Path, *, model=None) -> list[str]:
+    """One mission's figures (PNG in ``out``): its trajectories over the true field and, for the
+    greedy strategy, its estimates with CRLB bands and the true against the estimated plume.
+    ``key`` is the start as ``"x,y"``. Returns the files' names."""
     from optsample.plotting import close
     from optsample.plotting import problem1 as p1
 
     truth = _theta(cfg, "truth")
-    files = []
-    model = build(cfg, "static")["model"]
+    model = build(cfg, "static")["model"] if model is None else model
     wind = np.array(cfg["plume"]["wind"], dtype=float)
     r = cfg["region"]
     extent = (r["x_min"], r["x_max"], r["y_min"], r["y_max"])
-    for (strategy, key), log in sorted(logs.items()):
-        tag = f"{strategy}_{key.replace(',', '_')}"
-        fig = p1.trajectory_figure(log, model, truth, wind, extent,
-                                   title=f"{strategy}, start ({key})")
-        fig.savefig(out / f"trajectories_{tag}.png", dpi=110)
+    tag = f"{strategy}_{key.replace(',', '_')}"
+    files = []
+    fig = p1.trajectory_figure(log, model, truth, wind, extent, title=f"{strategy}, start ({key})")
+    fig.savefig(out / f"trajectories_{tag}.png", dpi=110)
+    close(fig)
+    files.append(f"trajectories_{tag}.png")
+    if strategy == "greedy":
+        fig = p1.estimates_figure(log, truth, title=f"estimates, start ({key})")
+        fig.savefig(out / f"estimates_{tag}.png", dpi=110)
         close(fig)
-        files.append(f"trajectories_{tag}.png")
-        if strategy == "greedy":
-            fig = p1.estimates_figure(log, truth, title=f"estimates, start ({key})")
-            fig.savefig(out / f"estimates_{tag}.png", dpi=110)
-            close(fig)
-            files.append(f"estimates_{tag}.png")
-            fig = p1.plume_comparison_figure(model, truth, np.asarray(log.final_theta), wind,
-                                             extent, t=float(log.t[-1]),
-                                             title=f"true vs estimated plume, start ({key})")
-            fig.savefig(out / f"plume_{tag}.png", dpi=110)
-            close(fig)
-            files.append(f"plume_{tag}.png")
+        files.append(f"estimates_{tag}.png")
+        fig = p1.plume_comparison_figure(model, truth, np.asarray(log.final_theta), wind,
+                                         extent, t=float(log.t[-1]),
+                                         title=f"true vs estimated plume, start ({key})")
+        fig.savefig(out / f"plume_{tag}.png", dpi=110)
+        close(fig)
+        files.append(f"plume_{tag}.png")
+    return files
+
+
+def _figures(cfg: dict, logs: dict, curves: dict, out: Path, drawn: dict | None = None) -> list[str]:
+    """Every mission's figures (:func:`mission_figures`, drawn here unless ``drawn`` already
+    lists them), then the log det figure of each start."""
+    from optsample.plotting import close
+    from optsample.plotting import problem1 as p1
+
+    drawn = drawn or {}
+    files = []
+    model = None
+    for (strategy, key), log in sorted(logs.items()):
+        if (strategy, key) in drawn:
+            files += drawn[(strategy, key)]
+            continue
+        if model is None:
+            model = build(cfg, "static")["model"]
+        files += mission_figures(cfg, strategy, key, log, out, model=model)
     for key in sorted({k for (_, k) in logs}):
         these = {s: lg for (s, k), lg in logs.items() if k == key}
         at_truth = {s: (np.asarray(logs[(s, k)].t[:-1]), c) for (s, k), c in curves.items()
