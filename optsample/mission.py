@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 from optsample import estimation as est
+from optsample import fastpath
 from optsample.errors import ConfigError, SolverError
 from optsample.estimation.fisher import fim_increment, logdet_scaled, noise_weights
 from optsample.recorder import FitRecord, MissionLog, MissionRecorder
@@ -301,7 +302,12 @@ class Belief:
         """Append a step's samples, take the measured wind (mean over the agents) when asked, add
         their information to ``F`` and note whether the plume has been seen (a sample above
         ``detect_level``)."""
-        self._append(sample.q, sample.y)
+        if fastpath.fast():
+            self._append(sample.q, sample.y)
+        else:  # the former code (optsample.fastpath.legacy_paths): new arrays at every step
+            self.q = np.vstack([self.q, sample.q])
+            self.y = np.concatenate([self.y, sample.y])
+            self._qbuf = None
         if measured_wind:
             self.wind = sample.wind.mean(axis=0)
         n = len(sample.y)
@@ -326,6 +332,8 @@ class Belief:
 
     def logdet(self) -> float:
         """log det of the scaled FIM (-inf if singular): ``logdet_spd(scale_fim(F, scale))``."""
+        if not fastpath.fast():
+            return est.logdet_spd(est.scale_fim(self.F, self.scale))[0]
         return logdet_scaled(self.F, self.scale)
 
 

@@ -249,3 +249,135 @@ class Drift:
 
     def plan(self, ctx):
         return PlanDecision(np.array([0.3, 0.1]), mode="drift")
+
+
+# ---- the per-step paths of the mission loop (Belief, log det, region test) -----------------------
+def _steps(n_steps, seed=7):
+    """Four-agent samples of a mission's steps near the plume: (q (4, 3), y (4,)) per step."""
+    rng = np.random.default_rng(seed)
+    field = ImpulsePlumeField(*TRUTH)
+    out = []
+    for k in range(n_steps):
+        xy = np.array([70.0, 75.0]) + rng.uniform(-3, 3, (4, 2))
+        t = 200.0 + k
+        y = field.concentration(xy, t) + rng.normal(0.0, 0.1, 4)
+        out.append((np.column_stack([xy, np.full(4, t)]), y))
+    return out
+
+
+def test_belief_fast_path_equals_former_code_bit_for_bit():
+    """Second method: the former Belief.add (vstack, concatenate, fisher_information per step
+    on its compiled path) against the buffers and fim_increment: the same samples and the same
+    FIM, bit for bit, over 40 steps (the buffers grow twice); an earlier view of q keeps its
+    rows and is read-only."""
+    from optsample.mission import Belief, Sample
+
+    fast_b = Belief.prior(MODEL, PRIOR, np.zeros(2), detected=False)
+    old_q, old_y, old_F = np.zeros((0, 3)), np.zeros(0), np.zeros((7, 7))
+    early = None
+    for k, (q, y) in enumerate(_steps(40)):
+        fast_b.add(Sample(q=q, y=y, wind=np.zeros((4, 2))), MODEL, 0.1, measured_wind=False,
+                   detect_level=0.5)
+        old_q, old_y = np.vstack([old_q, q]), np.concatenate([old_y, y])
+        old_F = old_F + fisher_information(MODEL, q, PRIOR, noise_std=0.1, wind=np.zeros(2))
+        if k == 3:
+            early = fast_b.q
+    np.testing.assert_array_equal(fast_b.q, old_q)
+    np.testing.assert_array_equal(fast_b.y, old_y)
+    np.testing.assert_array_equal(fast_b.F, old_F)
+    np.testing.assert_array_equal(early, old_q[:16])
+    assert not early.flags.writeable and fast_b.detected
+
+
+def test_belief_legacy_path_equals_fast_path():
+    """Second method: the same steps with the former code (legacy_paths) give the same samples,
+    a FIM equal to 1e-12 of its scale (the former FIM is the Jacobian product in numpy) and the
+    same log det to 1e-9 (at the truth, where 48 samples near the source identify every
+    parameter)."""
+    from optsample.mission import Belief, Sample
+
+    def fill():
+        b = Belief.prior(MODEL, TRUTH, np.zeros(2), detected=False)
+        for q, y in _steps(12):
+            b.add(Sample(q=q, y=y, wind=np.zeros((4, 2))), MODEL, 0.1, measured_wind=False,
+                  detect_level=0.5)
+        return b, b.logdet()
+
+    new, ld_new = fill()
+    with legacy_paths():
+        old, ld_old = fill()
+    np.testing.assert_array_equal(new.q, old.q)
+    scale = np.abs(old.F).max()
+    np.testing.assert_allclose(new.F, old.F, rtol=0, atol=1e-12 * scale)
+    assert np.isfinite(ld_old) and ld_new == pytest.approx(ld_old, rel=1e-9, abs=1e-9)
+
+
+def test_logdet_scaled_equals_logdet_spd_of_scale_fim():
+    """Second method: logdet_spd(scale_fim(F, s)) on symmetric matrices: positive definite,
+    rank-deficient, indefinite, with a zero or negative diagonal, with inf and NaN; the same
+    value bit for bit (or both -inf)."""
+    from optsample.estimation import logdet_spd, parameter_scale, scale_fim
+    from optsample.estimation.fisher import logdet_scaled
+
+    rng = np.random.default_rng(11)
+    s = parameter_scale(MODEL, TRUTH)
+    cases = []
+    for rank in (7, 5, 1):
+        J = rng.normal(size=(rank, 7)) / s[None, :]
+        cases.append(J.T @ J)
+    A = rng.normal(size=(7, 7))
+    cases.append((A + A.T) / (s[:, None] * s[None, :]))  # indefinite
+    F = cases[0].copy()
+    F[2, 2] = 0.0
+    cases.append(F)
+    F = cases[0].copy()
+    F[1, 4] = F[4, 1] = np.inf
+    cases.append(F)
+    F = cases[0].copy()
+    F[0, 0] = np.nan
+    cases.append(F)
+    cases.append(np.zeros((7, 7)))
+    for F in cases:
+        F = 0.5 * (F + F.T)
+        expected = logdet_spd(scale_fim(F, s))[0]
+        got = logdet_scaled(F, s)
+        assert got == expected or (np.isneginf(got) and np.isneginf(expected))
+
+
+@pytest.mark.parametrize("n", [1, 4, 33])
+def test_fim_increment_equals_fisher_information(n):
+    """Second method: fisher_information on the same samples (its compiled path): bit for bit."""
+    from optsample.estimation.fisher import fim_increment, noise_weights
+
+    rng = np.random.default_rng(n)
+    q = np.column_stack([rng.uniform(60, 100, (n, 2)), rng.uniform(100, 900, n)])
+    wind = np.array([0.2, -0.1])
+    got = fim_increment(MODEL, q, TRUTH, np.sqrt(noise_weights(0.1, n)), wind)
+    np.testing.assert_array_equal(got, fisher_information(MODEL, q, TRUTH, noise_std=0.1, wind=wind))
+    with legacy_paths():
+        assert fim_increment(MODEL, q, TRUTH, np.sqrt(noise_weights(0.1, n)), wind) is None
+
+
+def test_rectangle_region_test_equals_ray_casting():
+    """Second method: the even-odd ray casting of the rectangle's polygon (_inside_polygon) on
+    points inside, outside, exactly on every edge and corner and 1e-12 m either side: the same
+    booleans.
+    A region with a wall, or a polygon that is not an axis-aligned rectangle, keeps the ray
+    casting."""
+    from optsample.world.region import _inside_polygon, rectangle_polygon, segment_polygon
+
+    reg = Region.rectangle(160.0, 120.0, origin=(-10.0, 5.0))
+    rng = np.random.default_rng(2)
+    edges_x = np.array([-10.0, 150.0, -10.0 - 1e-12, 150.0 + 1e-12, 70.0])
+    edges_y = np.array([5.0, 125.0, 5.0 - 1e-12, 125.0 - 1e-12, 60.0])
+    grid = np.array(np.meshgrid(edges_x, edges_y)).reshape(2, -1).T
+    pts = np.vstack([rng.uniform(-30, 170, (500, 2)), grid])  # (contains rejects non-finite)
+    assert reg._box is not None
+    with legacy_paths():
+        ray = reg.contains(pts)
+    np.testing.assert_array_equal(reg.contains(pts), ray)
+    np.testing.assert_array_equal(ray, _inside_polygon(pts, rectangle_polygon(-10, 5, 150, 125)))
+    assert ray.any() and not ray.all()
+    walled = Region.rectangle(160.0, 160.0, walls=[segment_polygon((40, 40), (40, 120), 2.0)])
+    assert walled._box is None
+    assert Region(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 20.0]]))._box is None
