@@ -8,6 +8,10 @@ seed 0), today's code against the former code path, in the same process, and whe
   formation controller (:meth:`optsample.robots.FormationController.advance`), and once the fit is
   trusted, a fit every ``fit.every_trusted`` samples (and at the end) instead of every
   ``fit.every``.
+  Per step, the belief's samples are appended into growing buffers and its FIM and log det
+  computed without per-call checks (``fim_increment``, ``logdet_scaled``), and the rectangle
+  region is tested by four comparisons; the C functions come from the disk cache
+  (:mod:`optsample.jitcache`).
 * **legacy**: the former paths (:func:`optsample.fastpath.legacy_paths`) and the former schedule
   (``fit.every_trusted: null``, a fit every ``fit.every`` samples throughout) on the same mission.
 
@@ -40,8 +44,9 @@ __all__ = ["run", "profile_shares", "PARTS"]
 PARTS: dict[str, tuple[tuple[str, str], ...]] = {
     "global start": (("global_start", "estimation/start.py"),),
     "local fits": (("fit", "estimation/nls.py"),),
-    "FIM updates (6.2)": (("fisher_information", "estimation/fisher.py"),),
-    "log det FIM": (("logdet_spd", "estimation/fisher.py"),),
+    "FIM updates (6.2)": (("fisher_information", "estimation/fisher.py"),
+                          ("fim_increment", "estimation/fisher.py")),
+    "log det FIM": (("logdet_spd", "estimation/fisher.py"), ("logdet_scaled", "estimation/fisher.py")),
     "planning": (("plan", "planning/base.py"), ("plan_step", "optsample/mission.py")),
     "controller (4.1)/(4.8)/(5.6)": (("advance", "robots/controller.py"),
                                      ("step", "robots/controller.py")),
