@@ -97,7 +97,10 @@ def test_plan_is_saturated_gradient_and_ascends():
 
 
 def test_graph_is_built_once(monkeypatch):
-    """Property (docs/design.md): the CasADi graph is built when the planner is made, never per step."""
+    """Property (docs/design.md): the CasADi graph is built when the planner is made, never per
+    step, and once for every planner of the same model, formation, noise and regularisation (a
+    study makes one per mission)."""
+    greedy_mod._FUNCTIONS.clear()
     calls = []
     real = greedy_mod.greedy_function
 
@@ -112,6 +115,11 @@ def test_graph_is_built_once(monkeypatch):
     for k in range(5):
         planner.plan(_ctx([70.0 + k, 80.0], F_past, t=700.0 + k))
     assert len(calls) == 1
+    again = GreedyDOptimal(MODEL, Formation.square(6.0), noise_std=SIGMA, epsilon=2.0,
+                           v_sat=1.0, Ts=1.0)
+    assert len(calls) == 1 and again.function is planner.function
+    GreedyDOptimal(MODEL, Formation.square(8.0), noise_std=SIGMA, epsilon=1.0, v_sat=1.0, Ts=1.0)
+    assert len(calls) == 2  # another formation: another graph
     assert planner.function.name() == "greedy_dopt"
     assert planner.function.name_in() == ["chi", "heading", "theta", "F_past", "scale", "t", "wind"]
 

@@ -20,6 +20,7 @@ function serves every step of every mission.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -80,6 +81,27 @@ def greedy_function(model, formation: Formation, *, noise_std: float, regularisa
                        ["J", "dJ_dchi"])
 
 
+#: Per model: the ``greedy_dopt`` functions already built, keyed by the formation's offsets, the
+#: noise std and the regularisation (a study builds a planner per mission; the graph is the same).
+_FUNCTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _cached_greedy_function(model, formation: Formation, noise_std: float,
+                            regularisation: float) -> ca.Function:
+    """:func:`greedy_function`, built once per model, formation, noise std and regularisation."""
+    off = np.ascontiguousarray(formation.offsets, dtype=float)
+    key = (off.shape, off.tobytes(), float(noise_std), float(regularisation))
+    try:
+        per_model = _FUNCTIONS.setdefault(model, {})
+    except TypeError:  # a model that cannot be weakly referenced: no cache
+        return greedy_function(model, formation, noise_std=noise_std, regularisation=regularisation)
+    fn = per_model.get(key)
+    if fn is None:
+        fn = greedy_function(model, formation, noise_std=noise_std, regularisation=regularisation)
+        per_model[key] = fn
+    return fn
+
+
 @dataclass(eq=False)
 class GreedyDOptimal:
     """Greedy D-optimal planner of Section 6.1: ``v = epsilon dJ/dchi``, saturated at ``v_sat``.
@@ -129,8 +151,8 @@ class GreedyDOptimal:
             if not (np.isfinite(value) and value > 0):
                 raise ConfigError(f"greedy.{key} must be > 0, got {value}")
             setattr(self, key, value)
-        self._fn = greedy_function(self.model, self.formation, noise_std=self.noise_std,
-                                   regularisation=self.regularisation)
+        self._fn = _cached_greedy_function(self.model, self.formation, self.noise_std,
+                                           self.regularisation)
 
     @property
     def function(self) -> ca.Function:
