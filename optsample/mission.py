@@ -44,7 +44,9 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 from optsample import estimation as est
+from optsample import fastpath
 from optsample.errors import ConfigError, SolverError
+from optsample.estimation.fisher import fim_increment, logdet_scaled, noise_weights
 from optsample.recorder import FitRecord, MissionLog, MissionRecorder
 from optsample.robots import CommunicationGraph, FleetState, FormationController
 from optsample.world.field import Field, measure
@@ -284,7 +286,11 @@ class Belief:
     reported, NaN for a dropout, with the masks ``dropped``, ``censored`` and ``saturated`` (N,).
     Dropouts enter no fit and no FIM. Censored readings carry no Fisher information at the
     estimate (the model predicts below the limit there) and are left out of ``F``; what a fit does
-    with them is :meth:`fit_data`'s. ``detection_limit`` is the sensor's (-inf: none)."""
+    with them is :meth:`fit_data`'s. ``detection_limit`` is the sensor's (-inf: none).
+
+    ``q``, ``y`` and the masks are read-only views of the first N rows of buffers that grow by
+    doubling (appending a step's rows copies nothing else): a view handed out earlier keeps its
+    rows."""
 
     theta_hat: np.ndarray
     theta_prior: np.ndarray
@@ -301,6 +307,8 @@ class Belief:
     censored: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     saturated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     detection_limit: float = -math.inf
+    _bufs: Any = field(default=None, repr=False)
+    _sqrt_w: Any = field(default=None, repr=False)
 
     @classmethod
     def prior(cls, model: PlumeModel, theta0: np.ndarray, wind: np.ndarray, detected: bool) -> Belief:
@@ -310,26 +318,66 @@ class Belief:
                    F=np.zeros((p, p)), wind=np.asarray(wind, dtype=float).copy(),
                    q=np.zeros((0, 3)), y=np.zeros(0), detected=detected)
 
+    def _append(self, sample: Sample, plain: bool) -> None:
+        """The step's rows written after the first N of the buffers (grown by doubling), and the
+        views ``q``, ``y``, ``dropped``, ``censored``, ``saturated`` moved on."""
+        q, y = sample.q, sample.y
+        n, m = len(self.y), len(y)
+        old = (self.q, self.y, self.dropped, self.censored, self.saturated)
+        if self._bufs is None or n + m > len(self._bufs[1]):
+            cap = max(64, 2 * (n + m))
+            bufs = (np.empty((cap, q.shape[1])), np.empty(cap), np.zeros(cap, dtype=bool),
+                    np.zeros(cap, dtype=bool), np.zeros(cap, dtype=bool))
+            for buf, arr in zip(bufs, old):
+                buf[:n] = arr
+            self._bufs = bufs
+        bufs = self._bufs
+        bufs[0][n:n + m] = q
+        bufs[1][n:n + m] = y
+        for buf, flag in zip(bufs[2:], (sample.dropped, sample.censored, sample.saturated)):
+            buf[n:n + m] = False if plain or flag is None else np.asarray(flag, dtype=bool)
+        views = tuple(b[:n + m] for b in bufs)
+        for v in views:
+            v.flags.writeable = False
+        self.q, self.y, self.dropped, self.censored, self.saturated = views
+
     def add(self, sample: Sample, model: PlumeModel, noise_std: float, *, measured_wind: bool,
             detect_level: float) -> None:
         """Append a step's samples, take the measured wind (mean over the agents) when asked, add
         the information of the exact readings (neither dropped nor censored) to ``F`` and note
         whether the plume has been seen (an exact reading above ``detect_level``)."""
-        self.q = np.vstack([self.q, sample.q])
-        self.y = np.concatenate([self.y, sample.y])
         n = len(sample.y)
-        flags = [np.zeros(n, dtype=bool) if f is None else np.asarray(f, dtype=bool)
-                 for f in (sample.dropped, sample.censored, sample.saturated)]
-        self.dropped = np.concatenate([self.dropped, flags[0]])
-        self.censored = np.concatenate([self.censored, flags[1]])
-        self.saturated = np.concatenate([self.saturated, flags[2]])
-        exact = ~(flags[0] | flags[1])
-        q_info = sample.q if exact.all() else sample.q[exact]
+        plain = sample.dropped is None and sample.censored is None and sample.saturated is None
+        if fastpath.fast():
+            self._append(sample, plain)
+        else:  # the former code (optsample.fastpath.legacy_paths): new arrays at every step
+            self._bufs = None
+            self.q = np.vstack([self.q, sample.q])
+            self.y = np.concatenate([self.y, sample.y])
+            flags = [np.zeros(n, dtype=bool) if f is None else np.asarray(f, dtype=bool)
+                     for f in (sample.dropped, sample.censored, sample.saturated)]
+            self.dropped = np.concatenate([self.dropped, flags[0]])
+            self.censored = np.concatenate([self.censored, flags[1]])
+            self.saturated = np.concatenate([self.saturated, flags[2]])
+        if plain:  # no sensor model: every reading is exact
+            exact, q_info, y_exact = None, sample.q, sample.y
+        else:
+            k = len(self.y) - n  # this step's rows: k..N
+            exact = ~(self.dropped[k:] | self.censored[k:])
+            q_info = sample.q if exact.all() else sample.q[exact]
+            y_exact = sample.y[exact]
         if measured_wind:
             self.wind = sample.wind.mean(axis=0)
-        self.F = self.F + est.fisher_information(model, q_info, self.theta_hat,
-                                                 noise_std=noise_std, wind=self.wind)
-        if not self.detected and np.any(sample.y[exact] > detect_level):
+        m = len(q_info)
+        if self._sqrt_w is None or self._sqrt_w[0] != (noise_std, m):
+            self._sqrt_w = ((noise_std, m), np.sqrt(noise_weights(noise_std, m)))
+        # fisher_information's numbers without its per-call checks (docs/performance.md)
+        F = fim_increment(model, q_info, self.theta_hat, self._sqrt_w[1], self.wind) if m else None
+        if F is None:
+            F = est.fisher_information(model, q_info, self.theta_hat, noise_std=noise_std,
+                                       wind=self.wind)
+        self.F = self.F + F
+        if not self.detected and (y_exact > detect_level).any():
             self.detected = True
 
     @property
@@ -381,8 +429,10 @@ class Belief:
                                         noise_std=noise_std, wind=self.wind)
 
     def logdet(self) -> float:
-        """log det of the scaled FIM (-inf if singular)."""
-        return est.logdet_spd(est.scale_fim(self.F, self.scale))[0]
+        """log det of the scaled FIM (-inf if singular): ``logdet_spd(scale_fim(F, scale))``."""
+        if not fastpath.fast():
+            return est.logdet_spd(est.scale_fim(self.F, self.scale))[0]
+        return logdet_scaled(self.F, self.scale)
 
 
 def fit_due(policy: FitPolicy, belief: Belief, step: int, n_steps: int | None = None) -> bool:
