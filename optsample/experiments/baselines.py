@@ -1,15 +1,17 @@
-"""The field's baselines in Problem 2's rooms: infotaxis and Bayesian source-term estimation on
-the robots' own computation of the room's flow.
+"""The field's baselines: infotaxis and Bayesian source-term estimation (STE) on the robots'
+own computation of the room's flow (Problem 2), infotaxis over the open region (Problem 1).
 
-This module builds the planners (it sits above ``world`` and ``planning``): the STE planner's
-belief needs the ventilation flow, which the robots compute from what they are assumed to know
-(the room's geometry, inlet speeds, outlet pressures, viscosity and diffusivity; never the truth's
-concentration field), see :mod:`optsample.planning.ste`. :func:`run_baseline` runs one Problem 2
-mission with one of them through :func:`optsample.mission.mission`, with the metrics of
-:func:`optsample.experiments.problem2.mission_metrics`.
+This module builds the planners (it sits above ``world`` and ``planning``) from what the robots
+are assumed to know (:func:`robot_room`: the room's geometry, inlet speeds, outlet pressures,
+viscosity and diffusivity; never the truth's concentration field, nor which inlet carries the
+release), see :mod:`optsample.planning.ste`. :func:`study_planner` is what
+:mod:`optsample.experiments.problem2` calls for the strategies ``"infotaxis"`` and ``"ste"``;
+:func:`run_baseline` runs one Problem 2 mission of a non-fitting strategy with a sensor seen
+through a :class:`~optsample.world.sensors.SensedField`; :func:`main` runs the baselines' table.
 
-Settings (the ``infotaxis`` and ``ste`` mappings, defaults in :func:`baseline_defaults`) were set
-once by reasoning about room 1's scales, not tuned on its outcomes; they are stated beside each.
+Settings (:data:`SETTINGS_SCHEMA`, :data:`PROBLEM1_INFOTAXIS`) are argued from the problems'
+scales beside each. Infotaxis's in the rooms were revised after a diagnosis on room 1's starts
+4-7 (not those of the table), see docs/sensors-and-baselines.md.
 """
 
 from __future__ import annotations
