@@ -4,9 +4,12 @@ the pure-Python reference A* (astar_reference) and against scipy's Dijkstra."""
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.sparse.csgraph import dijkstra
 
 from optsample.bench.problem2_astar import bench_grid
@@ -134,3 +137,76 @@ def test_fast_path_turns_once_on_an_empty_grid():
         p = astar(occ, s, g)
         assert len(p.corners()) <= 3
         assert p.cost == pytest.approx(astar_reference(occ, s, g).cost, rel=1e-12)
+
+
+def _random_grid(seed: int, ny: int, nx: int, density: float, walls: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    occ = rng.random((ny, nx)) < density
+    for _ in range(walls):  # long walls with one or two openings: poor heuristic, long detours
+        if rng.random() < 0.5:
+            j = int(rng.integers(1, nx - 1))
+            occ[:, j] = True
+            for _ in range(int(rng.integers(1, 3))):
+                a = int(rng.integers(0, ny - 2))
+                occ[a:a + 2, j] = False
+        else:
+            i = int(rng.integers(1, ny - 1))
+            occ[i, :] = True
+            for _ in range(int(rng.integers(1, 3))):
+                a = int(rng.integers(0, nx - 2))
+                occ[i, a:a + 2] = False
+    return occ
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), ny=st.integers(4, 60), nx=st.integers(4, 110),
+       density=st.floats(0.0, 0.4), walls=st.integers(0, 6))
+def test_fast_equals_reference_and_dijkstra_hypothesis(seed, ny, nx, density, walls):
+    """Oracles: two second methods, on random obstacle grids of any shape (tall or wide, so both
+    the grid and its transpose are searched; open or walled, so the limited tries, their
+    subgraphs and the plain-Dijkstra fallback all occur). The cost equals the pure-Python A*'s
+    and scipy's Dijkstra's on grid_graph to 1e-9; the path is valid and its length is the cost;
+    an unreachable goal gives the start's component as the reference counts it."""
+    occ = _random_grid(seed, ny, nx, density, walls)
+    free = np.argwhere(~occ)
+    if len(free) < 2:
+        return
+    rng = np.random.default_rng(seed + 1)
+    s, g = (tuple(int(v) for v in c) for c in free[rng.choice(len(free), 2, replace=False)])
+    fast = astar(occ, s, g)
+    ref = astar_reference(occ, s, g)
+    dist = dijkstra(grid_graph(occ), indices=s[0] * nx + s[1])[g[0] * nx + g[1]]
+    assert fast.found == ref.found == bool(np.isfinite(dist))
+    if not fast.found:
+        assert fast.n_expanded == ref.n_expanded
+        return
+    assert fast.cost == pytest.approx(ref.cost, rel=1e-9)
+    assert fast.cost == pytest.approx(dist, rel=1e-9)
+    assert tuple(fast.cells[0]) == s and tuple(fast.cells[-1]) == g
+    _check_path_valid(occ, fast.cells)
+    assert _length(fast.cells, 1.0) == pytest.approx(fast.cost, rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_limited_search_and_plain_fallback_agree(seed, monkeypatch):
+    """Oracle: second method. The same queries answered by the reduced-cost searches (tries
+    allowed on the whole graph) and by the plain-Dijkstra fallback (no try beyond the first)
+    give the same cost (1e-12) and the same A* closed-set size up to ties at f = f(goal)
+    (0.5 % here); a goal the first try reaches needs no fallback, so both answers are one."""
+    astar_module = sys.modules["optsample.planning.astar"]
+    occ = _random_grid(900 + seed, 70, 110, 0.15, 4)
+    free = np.argwhere(~occ)
+    rng = np.random.default_rng(seed)
+    queries = [tuple(tuple(int(v) for v in c) for c in free[rng.choice(len(free), 2, replace=False)])
+               for _ in range(8)]
+    monkeypatch.setattr(astar_module, "_MAX_TRY_FRACTION", 1.0)
+    tries = [astar(occ, s, g) for s, g in queries]
+    monkeypatch.setattr(astar_module, "_MAX_TRY_FRACTION", 0.0)
+    plain = [astar(occ, s, g) for s, g in queries]
+    for a, b in zip(tries, plain):
+        assert a.found == b.found
+        if a.found:
+            assert a.cost == pytest.approx(b.cost, rel=1e-12)
+            assert abs(a.n_expanded - b.n_expanded) <= max(2, 0.005 * a.n_expanded)
+        else:
+            assert a.n_expanded == b.n_expanded

@@ -13,12 +13,20 @@ Two implementations of the same search:
   ``d'(v) = g(v) + h(v) - h(start) = f(v) - h(start)``: Dijkstra settles nodes in the order of A*'s
   ``f``. Dijkstra's ``limit`` stops the search at reduced distance ``L``; every node whose true
   reduced distance is at most ``L`` is still exact (its shortest path only passes nodes of smaller
-  reduced distance), so any ``L >= f(goal) - h(start)`` gives the exact goal distance and path.
-  Such an ``L`` comes from an upper bound ``U`` on the goal's cost: the cost of the fewest-steps path
-  that a breadth-first search (also compiled, ``breadth_first_order``) finds, ``L = U - h(start)``
-  plus a rounding slack. The breadth-first search also says, before any Dijkstra, whether the goal
-  is reachable at all. The graph's structure (which moves are allowed) is cached per occupancy
-  array, so repeated plans on one map only recompute the reduced costs.
+  reduced distance), so any ``L >= f(goal) - h(start)`` gives the exact goal distance and path,
+  and a search that misses the goal proves ``f(goal) - h(start) > L``. The searches try
+  ``L = 4, 16, 64, ...`` grid steps. Each runs on a subgraph built for its ``L`` only: a node it
+  can settle has ``octile(start, v) + h(v) <= h(start) + L`` (the octile distance is the
+  obstacle-free path length, a lower bound on ``g``), an ellipse about start and goal, so only
+  the moves out of the ellipse's cells are kept and only their reduced costs are computed (the
+  grid is transposed first when that puts start and goal on fewer rows). When the next ellipse
+  would hold more than a tenth of the grid's moves the heuristic is poor here (walls force long
+  detours) and A* would expand much of the grid anyway: the search then runs as plain Dijkstra on
+  the step lengths, which scipy settles faster per node and needs no per-goal costs, and A*'s
+  result follows from it (every node with ``g(v) <= g(goal)`` is exact: the same cost, the same
+  straightened path, ``n_expanded`` counted as A*'s closed set ``g + h <= g(goal)``). The graph's
+  structure (which moves are allowed) is cached per occupancy array, so repeated plans on one map
+  only compute the reduced costs they use. docs/performance.md has the measured times.
 * :func:`astar_reference` is the textbook A* in pure Python (a binary heap of ``(f, -g, node)``):
   the readable reference the tests compare :func:`astar` against.
 
@@ -37,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage, sparse
-from scipy.sparse.csgraph import breadth_first_order, dijkstra
+from scipy.sparse.csgraph import dijkstra
 
 from optsample.errors import ConfigError, SolverError
 
@@ -159,9 +167,9 @@ def astar(
 ) -> Path:
     """Shortest 8-connected path on an occupancy grid by A* with the octile heuristic (6.8).
 
-    Runs as Dijkstra on the heuristic's reduced costs with a ``limit`` (module notes), in compiled
-    code; the same result as :func:`astar_reference` (the same cost; among several shortest paths
-    possibly another one).
+    Runs as Dijkstra on the heuristic's reduced costs with a ``limit``, or as plain Dijkstra where
+    the heuristic is poor (module notes), in compiled code; the same result as
+    :func:`astar_reference` (the same cost; among several shortest paths possibly another one).
 
     Parameters
     ----------
@@ -189,32 +197,43 @@ def astar(
     s_idx, g_idx = s[0] * nx + s[1], g[0] * nx + g[1]
     if s_idx == g_idx:
         return Path(np.array([s], dtype=int), 0.0, True, 1, s, g)
-    graph = _structure(occ)
-    h = _H_SCALE * _octile_field(ny, nx, g)
-    reduced = _reduced(graph, h)
-    # Cheap tries first: small limits suffice when the heuristic is nearly exact (open maps).
-    for limit in _FIRST_LIMITS:
-        limit = limit + 2.0 * (1.0 - _H_SCALE) * h[s_idx]
-        dist, pred = dijkstra(reduced, directed=True, indices=s_idx, limit=limit,
-                              return_predecessors=True)
-        if np.isfinite(dist[g_idx]):
-            break
+    # Search the grid or its transpose, whichever puts start and goal on fewer rows: a search only
+    # touches the rows its limit can reach (_band), at the full width of the grid.
+    if (abs(s[0] - g[0]) + 1) * nx <= (abs(s[1] - g[1]) + 1) * ny:
+        cells, n_expanded = _search(occ, s, g)
     else:
-        order, bfs_pred = breadth_first_order(graph.steps, s_idx, directed=True,
-                                              return_predecessors=True)
-        if bfs_pred[g_idx] < 0:
-            return Path(np.zeros((0, 2), dtype=int), math.inf, False, int(order.size), s, g)
-        # a real path's cost bounds the goal's: d(goal) <= upper, so this limit is exact
-        upper = _chain_cost(_chain(bfs_pred, s_idx, g_idx), nx)
-        limit = (upper - h[s_idx]) * (1.0 + 1e-12) + 1e-9  # slack for the rounded sums
-        dist, pred = dijkstra(reduced, directed=True, indices=s_idx, limit=limit,
-                              return_predecessors=True)
-        if not np.isfinite(dist[g_idx]):  # cannot happen (upper is a path's cost); never hide it
-            raise SolverError(f"reduced-cost search did not reach goal {g} within limit {limit}")
-    idx = _straight_chain(occ, dist + h[s_idx] - h, pred, s_idx, g_idx)
-    n_expanded = int(np.count_nonzero(dist <= dist[g_idx]))
-    cells = np.column_stack([idx // nx, idx % nx]).astype(int)
-    return Path(cells, _chain_cost(idx, nx) * spacing, True, n_expanded, s, g)
+        cells, n_expanded = _search(np.ascontiguousarray(occ.T), s[::-1], g[::-1])
+        cells = cells[:, ::-1] if cells is not None else None
+    if cells is None:
+        return Path(np.zeros((0, 2), dtype=int), math.inf, False, n_expanded, s, g)
+    cells = np.ascontiguousarray(cells, dtype=int)
+    return Path(cells, _chain_cost(cells[:, 0] * nx + cells[:, 1], nx) * spacing, True,
+                n_expanded, s, g)
+
+
+def _search(occ: np.ndarray, s: tuple[int, int], g: tuple[int, int]):
+    """:func:`astar`'s search on ``occ`` (start != goal): ``(cells, n_expanded)``, cells (m, 2)
+    from start to goal or None when the goal cannot be reached."""
+    graph = _structure(occ)
+    h_start = _H_SCALE * octile(s, g)
+    # Cheap tries first: small limits suffice when the heuristic is nearly exact (open maps), and
+    # each searches only the rows its limit can reach; a try is made only while it stays small.
+    limit = _FIRST_LIMIT + 2.0 * (1.0 - _H_SCALE) * h_start
+    max_try = _MAX_TRY_FRACTION * graph.steps.nnz
+    sub = _subgraph(graph, s, g, limit)
+    found = _limited_search(graph, sub, s, g)
+    while found is None and sub.n_entries < graph.steps.nnz:
+        limit *= _GROWTH
+        sub = _subgraph(graph, s, g, limit, max_entries=max_try)
+        if sub is None:
+            break
+        found = _limited_search(graph, sub, s, g)
+    if found is None:  # the heuristic is poor here: plain Dijkstra, the same result
+        found = _plain_search(graph, s, g)
+    idx, n_expanded = found
+    if idx is None:
+        return None, n_expanded
+    return np.column_stack(np.divmod(idx, occ.shape[1])), n_expanded
 
 
 def astar_reference(
@@ -288,12 +307,16 @@ def astar_reference(
 @dataclass(frozen=True, eq=False)
 class _Structure:
     """The 8-connected graph of one occupancy array: ``steps`` (CSR, step lengths in grid
-    steps, nodes ``i * nx + j``, columns sorted in each row); ``tails`` and ``heads``, each
-    entry's row and column as int64 (for fast gathers)."""
+    steps, nodes ``i * nx + j``, columns sorted in each row, int32 indices); ``tails``, each entry's
+    row (its move's tail) as int64; ``blocked``, a read-only copy of the occupancy."""
 
     steps: sparse.csr_matrix
     tails: np.ndarray
-    heads: np.ndarray
+    blocked: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.blocked.shape
 
 
 #: The heuristic used by :func:`astar` is this fraction of the octile distance: still consistent
@@ -301,10 +324,14 @@ class _Structure:
 #: ``f`` (zero reduced cost along the heuristic's own directions) that made the search about
 #: 1.4x slower; it widens the searched set only by nodes with ``f`` within 0.1 % of the goal's.
 _H_SCALE = 1.0 - 1e-3
-#: Limits tried first (grid steps, plus twice the heuristic's 0.1 % shortfall at the start): they
-#: suffice for a path a few cells longer than the octile distance and cost little when they do
-#: not; beyond them a breadth-first search bounds the cost (module notes).
-_FIRST_LIMITS = (4.0, 32.0)
+#: First limit tried (grid steps, plus twice the heuristic's 0.1 % shortfall at the start): enough
+#: for a path a few cells longer than the octile distance. Each failed try multiplies the limit by
+#: ``_GROWTH``; tries go on while the part of the graph they can reach holds at most
+#: ``_MAX_TRY_FRACTION`` of its moves; beyond that, plain Dijkstra (module notes). Chosen on the
+#: bench's maze (docs/performance.md): a larger fraction wastes more failed tries on far goals.
+_FIRST_LIMIT = 4.0
+_GROWTH = 4.0
+_MAX_TRY_FRACTION = 0.1
 
 _CACHE: OrderedDict[tuple, _Structure] = OrderedDict()
 _CACHE_SIZE = 4
@@ -339,7 +366,9 @@ def _structure(occ: np.ndarray) -> _Structure:
     np.cumsum(counts, out=indptr[1:])
     steps = sparse.csr_matrix(
         (length[k], (node + offset[k]).astype(np.int32), indptr), shape=(ny * nx, ny * nx))
-    out = _Structure(steps, node, node + offset[k])
+    blocked = occ.copy()
+    blocked.flags.writeable = False
+    out = _Structure(steps, node, blocked)
     with _CACHE_LOCK:
         _CACHE[key] = out
         while len(_CACHE) > _CACHE_SIZE:
@@ -347,19 +376,216 @@ def _structure(occ: np.ndarray) -> _Structure:
     return out
 
 
-def _reduced(graph: _Structure, h: np.ndarray) -> sparse.csr_matrix:
-    """The graph with reduced step costs ``w(u, v) - h(u) + h(v)`` (h: (ny * nx,), grid steps),
-    sharing the structure's index arrays."""
-    data = h[graph.heads]
-    data -= h[graph.tails]
-    data += graph.steps.data  # >= (1 - _H_SCALE) * step > 0 for the scaled octile h
-    return sparse.csr_matrix((data, graph.steps.indices, graph.steps.indptr),
-                             shape=graph.steps.shape, copy=False)
+@dataclass(frozen=True)
+class _Band:
+    """The rows ``lo..hi`` (inclusive) that a search with a given limit can settle, padded by one
+    row each side (``a..b``, the subgrid searched); ``e0:e1`` are the CSR entries (moves) of the
+    rows ``lo..hi``, the only rows whose moves the search can use."""
+
+    a: int
+    b: int
+    e0: int
+    e1: int
+
+    @property
+    def n_entries(self) -> int:
+        return self.e1 - self.e0
 
 
-def _octile_field(ny: int, nx: int, goal: tuple[int, int]) -> np.ndarray:
-    """(ny * nx,) octile distance (6.8) of every cell to ``goal``, in grid steps."""
-    di = np.abs(np.arange(ny) - goal[0])[:, None]
+def _band(graph: _Structure, s: tuple[int, int], g: tuple[int, int], limit: float) -> _Band:
+    """Rows a search on the reduced costs with ``limit`` can reach.
+
+    A settled node ``v`` has ``g(v) + H h(v) <= H h(s) + limit`` (H = ``_H_SCALE``), and both
+    octile distances are at least the row difference, so ``|v_i - s_i| + H |v_i - g_i| <= F``.
+    Outside that row range no node is settled; the moves of the rows inside lead at most one row
+    further (hence the padding).
+    """
+    ny, nx = graph.shape
+    F = _H_SCALE * octile(s, g) + limit
+    c = s[0] + _H_SCALE * g[0]
+    lo = min(s[0], g[0], math.floor((c - F) / (1.0 + _H_SCALE)) - 1)
+    hi = max(s[0], g[0], math.ceil((c + F) / (1.0 + _H_SCALE)) + 1)
+    lo, hi = max(lo, 0), min(hi, ny - 1)
+    indptr = graph.steps.indptr
+    return _Band(max(lo - 1, 0), min(hi + 1, ny - 1), int(indptr[lo * nx]),
+                 int(indptr[(hi + 1) * nx]))
+
+
+@dataclass(frozen=True, eq=False)
+class _Subgraph:
+    """The part of the graph a search with ``limit`` can use (:func:`_subgraph`): ``csr`` over the
+    nodes of rows ``a..b`` (node ``v`` of the grid is ``v - off``) with the reduced step costs."""
+
+    csr: sparse.csr_matrix
+    a: int
+    b: int
+    off: int
+    limit: float
+
+    @property
+    def n_entries(self) -> int:
+        return int(self.csr.indptr[-1])
+
+
+def _octile_arr(di: np.ndarray, dj: np.ndarray) -> np.ndarray:
+    """Octile distance (6.8) of integer offsets (arrays), in grid steps."""
+    di, dj = np.abs(di), np.abs(dj)
+    return _SQRT2 * np.minimum(di, dj) + np.abs(di - dj)
+
+
+def _row_intervals(s, g, F: float, rows: np.ndarray, nx: int):
+    """For each row ``i`` of ``rows``, the columns ``c0..c1`` where
+    ``phi(j) = octile((i, j), s) + H octile((i, j), g) <= F`` (empty: ``c0 > c1``).
+
+    ``phi`` is convex in ``j`` (a sum of norms), so each row's set is an interval: its minimum is
+    at one of the octile distances' breakpoints, and each end is found by bisection, all rows at
+    once (about 30 evaluations per row instead of one per cell).
+    """
+    i = rows[:, None]
+
+    def phi(j):
+        return _octile_arr(i - s[0], j - s[1]) + _H_SCALE * _octile_arr(i - g[0], j - g[1])
+
+    di_s, di_g = np.abs(rows - s[0])[:, None], np.abs(rows - g[0])[:, None]
+    cand = np.concatenate([np.full_like(i, s[1]), np.full_like(i, g[1]), s[1] - di_s,
+                           s[1] + di_s, g[1] - di_g, g[1] + di_g], axis=1)
+    cand = np.clip(cand, 0, nx - 1)
+    vals = phi(cand)
+    k = np.argmin(vals, axis=1)
+    jmin = cand[np.arange(len(rows)), k]
+    ok = vals[np.arange(len(rows)), k] <= F
+    jm = jmin[:, None]
+    # left end: smallest j <= jmin with phi(j) <= F (phi is non-increasing on [0, jmin])
+    lo, hi = np.zeros_like(jm), jm.copy()  # phi(hi) <= F where ok
+    for _ in range(max(int(nx).bit_length(), 1) + 1):
+        mid = (lo + hi) // 2
+        inside = phi(mid) <= F
+        hi = np.where(inside, mid, hi)
+        lo = np.where(inside, lo, np.minimum(mid + 1, hi))
+    c0 = hi[:, 0]
+    lo, hi = jm.copy(), np.full_like(jm, nx - 1)  # right end: largest j >= jmin, phi(j) <= F
+    for _ in range(max(int(nx).bit_length(), 1) + 1):
+        mid = (lo + hi + 1) // 2
+        inside = phi(mid) <= F
+        lo = np.where(inside, mid, lo)
+        hi = np.where(inside, hi, np.maximum(mid - 1, lo))
+    c1 = lo[:, 0]
+    c0, c1 = np.maximum(c0 - 1, 0), np.minimum(c1 + 1, nx - 1)  # one cell of margin
+    c1 = np.where(ok, c1, c0 - 1)
+    return c0, c1
+
+
+def _subgraph(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
+              limit: float, max_entries: float = math.inf) -> _Subgraph | None:
+    """The subgraph on which Dijkstra with ``limit`` settles exactly what it would on the whole
+    graph; None when it would hold more than ``max_entries`` moves.
+
+    It keeps every node of the band's rows ``a..b`` (:func:`_band`) but only the moves out of
+    nodes the search can settle: a settled ``v`` has
+    ``octile(s, v) + H octile(v, g) <= g(v) + H h(v) <= H h(s) + limit`` (the octile distance is
+    the obstacle-free path length, a lower bound on ``g``), an ellipse about start and goal whose
+    row intervals :func:`_row_intervals` gives (with a cell of margin). The moves of one row's
+    interval are one contiguous slice of the CSR arrays; when the ellipse holds most of the
+    band's moves, all moves of the band's rows are kept (slices, no gathers).
+    """
+    band = _band(graph, s, g, limit)
+    ny, nx = graph.shape
+    off = band.a * nx
+    n_rows = band.b - band.a + 1
+    n_sub = n_rows * nx
+    F = _H_SCALE * octile(s, g) + limit
+    F += 1e-9 * (1.0 + F)  # slack for rounding: a larger set is still exact
+    rows = np.arange(band.a, band.b + 1)
+    c0, c1 = _row_intervals(s, g, F, rows, nx)
+    full = graph.steps.indptr
+    start = full[rows * nx + c0].astype(np.int64)
+    end = np.where(c1 >= c0, full[rows * nx + np.maximum(c1, c0 - 1) + 1], start)
+    count = end - start
+    total = int(count.sum())
+    if total > max_entries:
+        return None
+    if total > 0.5 * band.n_entries:  # most of the band: all moves of its rows, no gathers
+        e0, e1 = band.e0, band.e1
+        indptr = np.clip(full[off:off + n_sub + 1], e0, e1) - e0
+        sel = slice(e0, e1)
+        total = e1 - e0
+    else:
+        first = np.cumsum(count) - count  # each row's first move in the subgraph
+        indptr = np.empty(n_sub + 1, dtype=np.int32)
+        rows_ptr = indptr[:-1].reshape(n_rows, nx)
+        np.clip(full[off:off + n_sub].reshape(n_rows, nx), start.astype(np.int32)[:, None],
+                end.astype(np.int32)[:, None], out=rows_ptr)
+        rows_ptr -= (start - first).astype(np.int32)[:, None]
+        indptr[-1] = total
+        sel = np.arange(total) + np.repeat(start - first, count)
+    heads = graph.steps.indices[sel]
+    tails_h = graph.tails[sel]
+    steps = graph.steps.data[sel]
+    if total > 2 * n_sub:  # dense: one heuristic field for the band's nodes, gathered
+        h = _H_SCALE * _octile_field(band.a, band.b + 1, nx, g)
+        data = h[heads - np.int32(off)] if off else h[heads]
+        data -= h[tails_h - off] if off else h[tails_h]
+    else:  # sparse: the heuristic of each move's ends directly
+        hi_, hj = np.divmod(heads, nx)
+        ti, tj = np.divmod(tails_h, nx)
+        data = _H_SCALE * (_octile_arr(hi_ - g[0], hj - g[1]) - _octile_arr(ti - g[0], tj - g[1]))
+    data += steps  # >= (1 - _H_SCALE) * step > 0 for the scaled octile h
+    heads = heads - np.int32(off) if off else heads
+    csr = sparse.csr_matrix((data, heads, indptr), shape=(n_sub, n_sub), copy=False)
+    return _Subgraph(csr, band.a, band.b, off, limit)
+
+
+def _limited_search(graph: _Structure, sub: _Subgraph, s: tuple[int, int],
+                    g: tuple[int, int]):
+    """Dijkstra on the subgraph's reduced costs from ``s``, stopped at its ``limit``.
+
+    Returns ``(idx, n_expanded)``, the path's node indices (whole grid) and the number of nodes
+    with ``f`` at most the goal's; or None when the goal's reduced distance exceeds the limit.
+    """
+    nx = graph.shape[1]
+    s_loc, g_loc = s[0] * nx + s[1] - sub.off, g[0] * nx + g[1] - sub.off
+    dist, pred = dijkstra(sub.csr, directed=True, indices=s_loc, limit=sub.limit,
+                          return_predecessors=True)
+    if not np.isfinite(dist[g_loc]):
+        return None
+    a = sub.a
+
+    def g_true(v: int) -> float:  # distance from the start (grid steps) of a settled node
+        vi, vj = divmod(v, nx)
+        return float(dist[v]) - _H_SCALE * octile((vi + a, vj), g)
+
+    occ_band = graph.blocked[sub.a:sub.b + 1]
+    idx = _straight_chain(occ_band, g_true, pred, s_loc, g_loc) + sub.off
+    return idx, int(np.count_nonzero(dist <= dist[g_loc]))
+
+
+def _plain_search(graph: _Structure, s: tuple[int, int], g: tuple[int, int]):
+    """A*'s result by plain Dijkstra on the step lengths, when the limited tries failed.
+
+    Returns ``(idx, n_expanded)`` as :func:`_limited_search`, or ``(None, size of the start's
+    component)`` when the goal cannot be reached. Every node with ``g(v) <= g(goal)`` has its
+    exact distance, so A*'s closed set ``g(v) + H h(v) <= g(goal)`` (its ``n_expanded``) and the
+    same straightened shortest path follow from the one search; scipy's Dijkstra settles a
+    node faster on these costs than on the reduced ones, and needs no per-goal costs.
+    """
+    ny, nx = graph.shape
+    s_idx, g_idx = s[0] * nx + s[1], g[0] * nx + g[1]
+    dist, pred = dijkstra(graph.steps, directed=True, indices=s_idx, return_predecessors=True)
+    d_goal = float(dist[g_idx])
+    if not math.isfinite(d_goal):
+        return None, int(np.count_nonzero(np.isfinite(dist)))
+    h = _octile_field(0, ny, nx, g)
+    h *= _H_SCALE
+    h += dist
+    n_expanded = int(np.count_nonzero(h <= d_goal * (1.0 + 1e-12)))
+    idx = _straight_chain(graph.blocked, lambda v: float(dist[v]), pred, s_idx, g_idx)
+    return idx, n_expanded
+
+
+def _octile_field(i0: int, i1: int, nx: int, goal: tuple[int, int]) -> np.ndarray:
+    """((i1 - i0) * nx,) octile distance (6.8) to ``goal`` of every cell of rows ``i0..i1-1``, in
+    grid steps."""
+    di = np.abs(np.arange(i0, i1) - goal[0])[:, None]
     dj = np.abs(np.arange(nx) - goal[1])[None, :]
     return (_SQRT2 * np.minimum(di, dj) + np.abs(di - dj)).ravel()
 
@@ -373,7 +599,7 @@ def _chain(pred: np.ndarray, s_idx: int, g_idx: int) -> np.ndarray:
     return np.array(chain, dtype=np.int64)
 
 
-def _straight_chain(occ: np.ndarray, g: np.ndarray, pred: np.ndarray, s_idx: int,
+def _straight_chain(occ: np.ndarray, g, pred: np.ndarray, s_idx: int,
                     g_idx: int) -> np.ndarray:
     """A shortest path from ``s_idx`` to ``g_idx`` with long straight runs: walking back from the
     goal, keep the current direction whenever its cell is a predecessor on a shortest path
@@ -381,11 +607,11 @@ def _straight_chain(occ: np.ndarray, g: np.ndarray, pred: np.ndarray, s_idx: int
     the rounding tolerance), else take Dijkstra's predecessor. Among equal-cost paths Dijkstra's
     own choice zig-zags, and every corner is a waypoint for the planners that follow the path.
 
-    g : (ny * nx,) distances from the start in grid steps (inf where not settled).
+    g : callable, ``g(v)`` the distance (grid steps) from the start of node ``v`` up to a constant
+        (inf where not settled).
     """
     ny, nx = occ.shape
-    free = ~occ
-    tol = 1e-9 * (1.0 + float(g[g_idx]))
+    tol = 1e-9 * (1.0 + abs(g(g_idx) - g(s_idx)))
     chain = [g_idx]
     v, move = g_idx, None
     while v != s_idx:
@@ -394,9 +620,9 @@ def _straight_chain(occ: np.ndarray, g: np.ndarray, pred: np.ndarray, s_idx: int
             di, dj, step = move
             vi, vj = divmod(v, nx)
             ui, uj = vi - di, vj - dj
-            if (0 <= ui < ny and 0 <= uj < nx and free[ui, uj]
-                    and (di == 0 or dj == 0 or (free[ui, vj] and free[vi, uj]))
-                    and abs(g[ui * nx + uj] + step - g[v]) <= tol):
+            if (0 <= ui < ny and 0 <= uj < nx and not occ[ui, uj]
+                    and (di == 0 or dj == 0 or not (occ[ui, vj] or occ[vi, uj]))
+                    and abs(g(ui * nx + uj) + step - g(v)) <= tol):
                 u = ui * nx + uj
         if u < 0:
             u = int(pred[v])
