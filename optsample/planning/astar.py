@@ -550,9 +550,11 @@ def _limited_search(graph: _Structure, sub: _Subgraph, s: tuple[int, int],
         return None
     a = sub.a
 
+    d_at = dist.item
+
     def g_true(v: int) -> float:  # distance from the start (grid steps) of a settled node
         vi, vj = divmod(v, nx)
-        return float(dist[v]) - _H_SCALE * octile((vi + a, vj), g)
+        return d_at(v) - _H_SCALE * octile((vi + a, vj), g)
 
     occ_band = graph.blocked[sub.a:sub.b + 1]
     idx = _straight_chain(occ_band, g_true, pred, s_loc, g_loc) + sub.off
@@ -578,7 +580,7 @@ def _plain_search(graph: _Structure, s: tuple[int, int], g: tuple[int, int]):
     h *= _H_SCALE
     h += dist
     n_expanded = int(np.count_nonzero(h <= d_goal * (1.0 + 1e-12)))
-    idx = _straight_chain(graph.blocked, lambda v: float(dist[v]), pred, s_idx, g_idx)
+    idx = _straight_chain(graph.blocked, dist.item, pred, s_idx, g_idx)
     return idx, n_expanded
 
 
@@ -611,6 +613,7 @@ def _straight_chain(occ: np.ndarray, g, pred: np.ndarray, s_idx: int,
         (inf where not settled).
     """
     ny, nx = occ.shape
+    blocked, pred_at = occ.item, pred.item  # scalar access without numpy scalars
     tol = 1e-9 * (1.0 + abs(g(g_idx) - g(s_idx)))
     chain = [g_idx]
     v, move = g_idx, None
@@ -620,12 +623,12 @@ def _straight_chain(occ: np.ndarray, g, pred: np.ndarray, s_idx: int,
             di, dj, step = move
             vi, vj = divmod(v, nx)
             ui, uj = vi - di, vj - dj
-            if (0 <= ui < ny and 0 <= uj < nx and not occ[ui, uj]
-                    and (di == 0 or dj == 0 or not (occ[ui, vj] or occ[vi, uj]))
+            if (0 <= ui < ny and 0 <= uj < nx and not blocked(ui, uj)
+                    and (di == 0 or dj == 0 or not (blocked(ui, vj) or blocked(vi, uj)))
                     and abs(g(ui * nx + uj) + step - g(v)) <= tol):
                 u = ui * nx + uj
         if u < 0:
-            u = int(pred[v])
+            u = pred_at(v)
             (ui, uj), (vi, vj) = divmod(u, nx), divmod(v, nx)
             di, dj = vi - ui, vj - uj
             move = (di, dj, _SQRT2 if di != 0 and dj != 0 else 1.0)
