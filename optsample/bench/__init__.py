@@ -34,6 +34,7 @@ SECTIONS: dict[str, str] = {
     "horizon": "optsample.bench.horizon",
     "codegen": "optsample.bench.codegen",
     "study": "optsample.bench.study",
+    "executors": "optsample.bench.executors",
 }
 
 

@@ -8,8 +8,9 @@ is interrupted: the finished ones are already on disk).
 * ``process``: :class:`concurrent.futures.ProcessPoolExecutor` of ``workers`` processes
   (``workers <= 1``: this process).
 * ``dask``: ``Client.get_executor(pure=False)`` on a ``LocalCluster`` of ``workers`` worker
-  processes with one thread each, or on the existing cluster whose scheduler address is given
-  (``--scheduler tcp://HOST:8786`` or the environment variable :data:`SCHEDULER_ENV`). Every
+  processes with one thread each (configured by :data:`LOCAL_WORKER_CONFIG`), or on the existing
+  cluster whose scheduler address is given (``--scheduler tcp://HOST:8786`` or the environment
+  variable :data:`SCHEDULER_ENV`). Every
   worker must be able to import the same version of optsample. dask is an optional dependency
   (``pip install 'optsample[dask]'``); without it, asking for this executor is a ConfigError.
 
@@ -38,6 +39,18 @@ SCHEDULER_ENV = "OPTSAMPLE_DASK_SCHEDULER"
 CONNECT_TIMEOUT_S = 30.0
 
 _DASK_HINT = "pip install 'optsample[dask]'"
+
+#: Dask settings for the workers of the local cluster (docs/runner.md has the measurements): no
+#: statistical profiler (it samples the running mission's stack every 10 ms in a thread of the
+#: worker, holding the GIL, and cost a mission about a third more CPU time), and glibc's own malloc
+#: tuning instead of dask's ``MALLOC_TRIM_THRESHOLD_=65536`` (which fixes the mmap threshold, so every
+#: large NumPy temporary is mapped and unmapped again; the variable also reaches the C compiler
+#: that the fits' JIT runs). One BLAS/OpenMP thread per worker stays (dask's default), as one
+#: mission per core wants. A remote cluster's workers are configured where they are started.
+LOCAL_WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+}
 
 
 def dask_available() -> bool:
@@ -130,8 +143,11 @@ def _dask_client(workers: int, scheduler: str | None) -> Iterator[Any]:
         finally:
             client.close()
         return
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+    import dask
+
+    with dask.config.set(LOCAL_WORKER_CONFIG):  # read when the nannies start their workers
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
     try:
         client = Client(cluster)
         try:

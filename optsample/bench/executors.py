@@ -1,0 +1,93 @@
+"""Benchmark section ``executors``: what one mission costs inside a worker of the process pool and
+of a Dask LocalCluster, on the same machine, in one process.
+
+The same tasks (Problem 1's default study, greedy from its first start, seeds 0..5, 150 steps;
+``--quick``: seeds 0..3, 60 steps) run on 2 workers of each executor, one after the other:
+
+* ``pool``: ``concurrent.futures.ProcessPoolExecutor`` (forked from this process);
+* ``dask``: ``optsample``'s LocalCluster (one thread per worker, its worker configuration
+  :data:`optsample.runner.executors.LOCAL_WORKER_CONFIG`);
+* ``dask_defaults``: the same LocalCluster with dask's own worker defaults (what it was before).
+
+Each mission is timed inside its worker: wall time, CPU time of the thread that ran it, CPU time of
+the whole worker process (its other threads included: the worker's event loop, and the profiler
+when it runs) and CPU time of its child processes (the C compiler the fits' JIT calls). The first
+mission of each worker builds and compiles the fit's functions ("cold"); the others are "warm".
+CPU times are the figures to compare on a loaded machine: wall times there mostly measure the load.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+__all__ = ["run", "timed_mission"]
+
+
+def timed_mission(task: dict) -> dict:
+    """Run one Problem 1 mission; its wall and CPU times (s) measured where it ran."""
+    import resource
+
+    from optsample.experiments.problem1 import run_one
+
+    c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t, p, w = time.thread_time(), time.process_time(), time.perf_counter()
+    run_one(task)
+    wall, thread, process = time.perf_counter() - w, time.thread_time() - t, time.process_time() - p
+    c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    children = (c1.ru_utime + c1.ru_stime) - (c0.ru_utime + c0.ru_stime)
+    return {"wall": wall, "thread": thread, "process": process, "children": children}
+
+
+def _tasks(n: int, steps: int) -> list[dict]:
+    from optsample.study import load_study
+
+    cfg = load_study(None, [f"mission.steps={steps}"], quick=True).config
+    return [{"cfg": cfg, "strategy": "greedy", "start": list(cfg["starts"][0]), "seed": s,
+             "keep_log": False} for s in range(n)]
+
+
+def _measure(kind: str, tasks: list[dict], workers: int) -> list[dict]:
+    from concurrent.futures import ProcessPoolExecutor
+
+    if kind == "pool":
+        with ProcessPoolExecutor(workers) as ex:
+            return [f.result() for f in [ex.submit(timed_mission, t) for t in tasks]]
+    from optsample.runner import executors
+
+    saved = executors.LOCAL_WORKER_CONFIG
+    if kind == "dask_defaults":
+        executors.LOCAL_WORKER_CONFIG = {}
+    try:
+        with executors.open_executor("dask", workers) as ex:
+            return [f.result() for f in [ex.submit(timed_mission, t) for t in tasks]]
+    finally:
+        executors.LOCAL_WORKER_CONFIG = saved
+
+
+def run(quick: bool = False) -> dict:
+    """``optsample bench --section executors``: medians of the cold and warm missions' times."""
+    from optsample.runner import dask_available
+
+    workers = 2
+    tasks = _tasks(4 if quick else 6, 60 if quick else 150)
+    out: dict = {"executors_tasks": f"{len(tasks)} greedy missions of "
+                                    f"{tasks[0]['cfg']['mission']['steps']} steps, {workers} workers"}
+    kinds = ["pool"] + (["dask", "dask_defaults"] if dask_available() else [])
+    if len(kinds) == 1:
+        out["dask"] = "not installed (pip install 'optsample[dask]')"
+    for kind in kinds:
+        t0 = time.perf_counter()
+        res = _measure(kind, tasks, workers)
+        out[f"{kind}_total_wall_s"] = time.perf_counter() - t0
+        for part, rows in (("cold", res[:workers]), ("warm", res[workers:])):
+            for what in ("wall", "thread", "process", "children"):
+                out[f"{kind}_{part}_{what}_s"] = statistics.median(r[what] for r in rows)
+    for kind in kinds[1:]:
+        for part in ("cold", "warm"):
+            cpu = out[f"{kind}_{part}_process_s"] + out[f"{kind}_{part}_children_s"]
+            base = out[f"pool_{part}_process_s"] + out[f"pool_{part}_children_s"]
+            out[f"{kind}_over_pool_{part}_cpu"] = cpu / base if base > 0 else float("nan")
+            out[f"{kind}_over_pool_{part}_wall"] = (out[f"{kind}_{part}_wall_s"]
+                                                    / out[f"pool_{part}_wall_s"])
+    return out
