@@ -36,23 +36,32 @@ def room():
 
 
 def test_matrix_equals_the_transport_operator(room):
-    """Oracle: second method. A c equals the upwind operator of world.transport applied to
-    random fields c (rel. 1e-12): the five-colour probing recovers A exactly."""
-    grid, _, flow = room
+    """Oracle: second method. A c + b (the matrix and inflow term assembled from the transport's
+    faces) equals the transport's face-by-face upwind evaluation (``_Operator.__call__``, which
+    the TVD schemes also use) applied to random fields c, without and with a release on both
+    inlets (rel. 1e-12)."""
+    grid, problem, flow = room
     A = transport_matrix(grid, flow.u, flow.v, K)
     op = _Operator(grid, flow.u, flow.v, K, np.zeros_like(flow.u), np.zeros_like(flow.v), "upwind")
+    iu, iv = inlet_inflow(problem, {"contaminated": 1.3, "A": 0.7})
+    op_in = _Operator(grid, flow.u, flow.v, K, iu, iv, "upwind")
+    b = inflow_source(problem, flow, K, {"contaminated": 1.3, "A": 0.7})
+    assert np.abs(b).max() > 0
     rng = np.random.default_rng(0)
     for _ in range(3):
         c = rng.random(grid.shape) * ~grid.blocked
         ref = op(c).ravel()
         np.testing.assert_allclose(A @ c.ravel(), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        ref = op_in(c).ravel()
+        np.testing.assert_allclose(A @ c.ravel() + b, ref, rtol=1e-12,
+                                   atol=1e-12 * np.abs(ref).max())
 
 
 def test_transient_adjoint_matches_forward_runs(room):
     """Oracle: forward transport (upwind, the same steps) from a unit initial concentration in
     each of four source cells; the adjoint run's sensitivity at two receptors agrees with the
-    forward runs' receptor values to 1e-12 relative to the largest (round-off: the discrete
-    adjoint of the same steps)."""
+    forward runs' receptor values to 1e-14 relative to the largest (round-off: the forward runs
+    step with the matrix whose transpose the adjoint runs, over the same steps)."""
     grid, _, flow = room
     T = 30.0
     receptors = np.array([[2, 12], [6, 3]])
@@ -64,7 +73,7 @@ def test_transient_adjoint_matches_forward_runs(room):
         got = S[:, src[0], src[1]]
         ref = fwd[receptors[:, 0], receptors[:, 1]]
         assert np.abs(ref).max() > 1e-8  # the receptors see these sources
-        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * max(np.abs(S).max(), 1e-300))
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-14 * max(np.abs(S).max(), 1e-300))
 
 
 def test_steady_source_receptor_is_a_fixed_point_of_forward_transport(room):

@@ -6,10 +6,11 @@ is linear and affine in the release:
     dc/dt = A c + b,
 
 ``A`` the (n_cells, n_cells) upwind advection–diffusion operator of a flow (zero rows and columns
-in solid cells) and ``b`` the inflow term of the openings' release concentrations (``A 0 + b`` is
-the operator applied to ``c = 0``). :func:`transport_matrix` builds ``A`` exactly by applying the
-transport's own operator to five probe fields (cells coloured ``(i + 2 j) mod 5``: a 5-point
-stencil's columns of one colour never share a row), so ``A c`` equals the operator to round-off.
+in solid cells) and ``b`` the inflow term of the openings' release concentrations. Both come from
+the transport module itself (:func:`~optsample.world.transport.upwind_operator`, assembled from
+the faces of its operator), and the forward upwind runs step with this very ``A``: the adjoint
+runs below use its transpose, so they are the discrete adjoint of exactly what a forward run
+computes.
 
 The concentration at a receptor cell ``r`` is linear in the source term, so one solve of the
 adjoint (transposed) problem for ``r`` gives the sensitivity of that reading to every candidate
@@ -48,28 +49,15 @@ from scipy.sparse import linalg as splinalg
 from optsample.errors import ConfigError, SolverError
 from optsample.world.flow import FlowProblem
 from optsample.world.occupancy import OccupancyGrid
-from optsample.world.transport import _Operator, inlet_inflow
+from optsample.world.transport import inlet_inflow, n_steps_for, upwind_operator
 
 __all__ = ["transport_matrix", "inflow_source", "adjoint_transient", "SourceReceptor",
            "TransientSourceReceptor"]
 
 
-def _operator(grid, u, v, diffusivity, inflow_u=None, inflow_v=None):
-    ny, nx = grid.shape
-    u = np.asarray(u, dtype=float)
-    v = np.asarray(v, dtype=float)
-    if u.shape != (ny, nx + 1) or v.shape != (ny + 1, nx):
-        raise ConfigError(f"u, v must have shapes {(ny, nx + 1)} and {(ny + 1, nx)}, got {u.shape},"
-                          f" {v.shape}")
-    if not (np.isfinite(diffusivity) and diffusivity >= 0):
-        raise ConfigError(f"diffusivity must be >= 0 m^2/s, got {diffusivity}")
-    iu = np.zeros_like(u) if inflow_u is None else np.asarray(inflow_u, dtype=float)
-    iv = np.zeros_like(v) if inflow_v is None else np.asarray(inflow_v, dtype=float)
-    return _Operator(grid, u, v, float(diffusivity), iu, iv, "upwind")
-
-
 def transport_matrix(grid: OccupancyGrid, u, v, diffusivity: float) -> sparse.csr_matrix:
-    """The upwind transport operator ``A`` (module docstring) as a sparse matrix.
+    """The upwind transport operator ``A`` (module docstring) as a sparse matrix: the one
+    :func:`~optsample.world.transport.transport` steps with (``limiter="upwind"``).
 
     Parameters
     ----------
@@ -82,29 +70,7 @@ def transport_matrix(grid: OccupancyGrid, u, v, diffusivity: float) -> sparse.cs
     -------
     (ny nx, ny nx) csr_matrix, cells numbered row-major (``k = i nx + j``), units 1/s.
     """
-    op = _operator(grid, u, v, diffusivity)
-    ny, nx = grid.shape
-    ii, jj = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
-    colour = (ii + 2 * jj) % 5
-    rows, cols, vals = [], [], []
-    for col in range(5):
-        probe = (colour == col).astype(float)
-        out = op(probe)
-        nz = np.flatnonzero(out.ravel())
-        if nz.size == 0:
-            continue
-        ri, rj = np.divmod(nz, nx)
-        # the probed column that reaches row (ri, rj): the cell of this colour among its stencil
-        for di, dj in ((0, 0), (-1, 0), (1, 0), (0, -1), (0, 1)):
-            si, sj = ri + di, rj + dj
-            ok = (si >= 0) & (si < ny) & (sj >= 0) & (sj < nx)
-            ok[ok] &= colour[si[ok], sj[ok]] == col
-            rows.append(nz[ok])
-            cols.append(si[ok] * nx + sj[ok])
-            vals.append(out.ravel()[nz[ok]])
-    n = ny * nx
-    return sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                             shape=(n, n))
+    return upwind_operator(grid, u, v, diffusivity).upwind_terms()[0]
 
 
 def inflow_source(problem: FlowProblem, flow, diffusivity: float,
@@ -112,8 +78,7 @@ def inflow_source(problem: FlowProblem, flow, diffusivity: float,
     """The inflow term ``b`` (ny nx,) in concentration/s of a release on the named openings
     (``{name: c_in}``), for the flow ``flow`` (a FlowSolution) of ``problem``."""
     iu, iv = inlet_inflow(problem, concentration)
-    op = _operator(problem.grid, flow.u, flow.v, diffusivity, iu, iv)
-    return op(np.zeros(problem.grid.shape)).ravel()
+    return upwind_operator(problem.grid, flow.u, flow.v, diffusivity, iu, iv).upwind_terms()[1]
 
 
 def adjoint_transient(grid: OccupancyGrid, u, v, diffusivity: float, t_end: float, receptors,
@@ -137,17 +102,15 @@ def adjoint_transient(grid: OccupancyGrid, u, v, diffusivity: float, t_end: floa
         raise ConfigError(f"t_end must be > 0 s, got {t_end!r}")
     if not 0 < cfl <= 1:
         raise ConfigError(f"cfl must be in (0, 1], got {cfl}")
-    op = _operator(grid, u, v, diffusivity)
-    A = transport_matrix(grid, u, v, diffusivity)
-    AT = A.T.tocsr()
+    op = upwind_operator(grid, u, v, diffusivity)
+    AT = op.upwind_terms()[0].T.tocsr()
     ny, nx = grid.shape
     rc = np.atleast_2d(np.asarray(receptors, dtype=int))
     if rc.shape[1] != 2 or not grid.in_grid(rc).all():
         raise ConfigError(f"receptors must be (k, 2) cells on the grid {grid.shape}, got {rc.tolist()}")
     L = np.zeros((ny * nx, len(rc)))
     L[rc[:, 0] * nx + rc[:, 1], np.arange(len(rc))] = 1.0
-    dt_max = op.stable_dt(cfl)
-    m = 1 if not np.isfinite(dt_max) else int(np.ceil(t_end / dt_max - 1e-9))
+    m = n_steps_for(t_end, op.stable_dt(cfl))
     dt = t_end / m
     for _ in range(m):
         L1 = L + dt * (AT @ L)
@@ -266,11 +229,9 @@ class TransientSourceReceptor:
         if not (np.isfinite(t_max) and t_max > 0):
             raise ConfigError(f"t_max must be > 0 s, got {t_max!r}")
         self.grid = grid
-        op = _operator(grid, u, v, diffusivity)
-        A = transport_matrix(grid, u, v, diffusivity)
-        self._AT = A.T.tocsr()
-        dt_max = op.stable_dt(cfl)
-        self.m = 1 if not np.isfinite(dt_max) else int(np.ceil(snapshot_dt / dt_max - 1e-9))
+        op = upwind_operator(grid, u, v, diffusivity)
+        self._AT = op.upwind_terms()[0].T.tocsr()
+        self.m = n_steps_for(snapshot_dt, op.stable_dt(cfl))
         self.dt = snapshot_dt / self.m
         self.snapshot_dt = float(snapshot_dt)
         self.n_snap = int(np.ceil(t_max / snapshot_dt - 1e-9))

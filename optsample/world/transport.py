@@ -17,6 +17,9 @@ exactly the flow's mass fluxes and a divergence-free flow transports mass withou
   a positive ``c_in`` on the contaminated inlet) and ``u_n c_P`` where it leaves.
 * Time: explicit SSP Runge–Kutta 2 (Heun), step ``dt = cfl * min_cells h^2 / (h sum_f |u_f| + 4 K)``
   (``cfl <= 0.5`` keeps the TVD schemes positive), shortened to hit every requested output time.
+  The upwind scheme is linear, ``dc/dt = A c + b``: it steps with the sparse matrix ``A`` that
+  :func:`upwind_operator` assembles from the same faces, and :mod:`optsample.world.adjoint`
+  runs its transpose.
 
 Units: m, s, and any concentration unit (the release concentration sets it).
 """
@@ -32,7 +35,8 @@ from optsample.errors import ConfigError
 from optsample.world.flow import FlowProblem, boundary_segment
 from optsample.world.occupancy import OccupancyGrid
 
-__all__ = ["LIMITERS", "TransportResult", "transport", "inlet_inflow"]
+__all__ = ["LIMITERS", "TransportResult", "transport", "inlet_inflow", "upwind_operator",
+           "n_steps_for"]
 
 LIMITERS = ("upwind", "minmod", "van_leer")
 
@@ -148,6 +152,48 @@ class _Operator:
         dC = -(fx[:, 1:] - fx[:, :-1] + fy[1:, :] - fy[:-1, :]) / (h * h)
         return np.where(self.fluid, dC, 0.0)
 
+    def upwind_terms(self):
+        """``(A, b)`` with ``dc/dt = A c + b`` for the upwind scheme: ``A`` (n, n) csr (1/s, cells
+        ``k = i nx + j``, zero rows and columns in solid cells), ``b`` (n,) the inflow faces'
+        release (concentration/s). Built from the faces :meth:`__call__` uses, each face flux
+        ``F = a_first c_first + a_second c_second + f_in`` (first = left or lower cell) taken out
+        of its first cell and into its second; the adjoint of the scheme is ``A^T``."""
+        from scipy import sparse
+
+        h, K = self.h, self.K
+        ny, nx = self.fluid.shape
+        n = ny * nx
+        idx = np.arange(n).reshape(ny, nx)
+        rows, cols, vals = [], [], []
+        b = np.zeros(n)
+        for vel, inner, b_first, b_second, inflow, axis in (
+                (self.u, self.int_x, self.bx_L, self.bx_R, self.inflow_u, 1),
+                (self.v, self.int_y, self.by_L, self.by_R, self.inflow_v, 0)):
+            pos, neg = vel > 0, vel < 0
+            a1 = np.where(inner, h * vel * pos + K, np.where(b_first, h * vel * pos, 0.0))
+            a2 = np.where(inner, h * vel * ~pos - K, np.where(b_second, h * vel * neg, 0.0))
+            f_in = (np.where(b_first, h * vel * ~pos * inflow, 0.0)
+                    + np.where(b_second, h * vel * ~neg * inflow, 0.0))
+            # the cells on each side of every face (-1 beyond the grid)
+            pad = [(0, 0), (0, 0)]
+            pad[axis] = (1, 1)
+            cells = np.pad(idx, pad, constant_values=-1)
+            first = cells[:, :-1] if axis == 1 else cells[:-1, :]
+            second = cells[:, 1:] if axis == 1 else cells[1:, :]
+            for cell, sign in ((first, -1.0), (second, 1.0)):  # out of the first, into the second
+                for coef, other in ((a1, first), (a2, second)):
+                    ok = (cell >= 0) & (other >= 0) & (coef != 0)
+                    rows.append(cell[ok])
+                    cols.append(other[ok])
+                    vals.append(sign * coef[ok] / (h * h))
+                ok = (cell >= 0) & (f_in != 0)
+                np.add.at(b, cell[ok], sign * f_in[ok] / (h * h))
+        r, c, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+        keep = self.fluid.ravel()[r]
+        A = sparse.csr_matrix((w[keep], (r[keep], c[keep])), shape=(n, n))
+        b[~self.fluid.ravel()] = 0.0
+        return A, b
+
     def stable_dt(self, cfl: float) -> float:
         h, K = self.h, self.K
         u, v = np.abs(self.u), np.abs(self.v)
@@ -196,13 +242,7 @@ def transport(
     TransportResult
     """
     ny, nx = grid.shape
-    u = np.asarray(u, dtype=float)
-    v = np.asarray(v, dtype=float)
-    if u.shape != (ny, nx + 1) or v.shape != (ny + 1, nx):
-        raise ConfigError(f"u, v must have shapes {(ny, nx + 1)} and {(ny + 1, nx)}, got {u.shape},"
-                          f" {v.shape}")
-    if not (np.isfinite(diffusivity) and diffusivity >= 0):
-        raise ConfigError(f"diffusivity must be >= 0 m^2/s, got {diffusivity}")
+    u, v = _check_flow(grid, u, v, diffusivity)
     if limiter not in LIMITERS:
         raise ConfigError(f"limiter must be one of {LIMITERS}, got {limiter!r}")
     if not 0 < cfl <= 1:
@@ -219,6 +259,12 @@ def transport(
         raise ConfigError(f"c0 must have shape {(ny, nx)}, got {C.shape}")
     C[grid.blocked] = 0.0
     op = _Operator(grid, u, v, float(diffusivity), iu, iv, limiter)
+    rhs = op
+    if limiter == "upwind":  # linear: step with its matrix, whose transpose is world.adjoint's
+        A, b = op.upwind_terms()
+
+        def rhs(C):
+            return (A @ C.ravel() + b).reshape(ny, nx)
     dt_max = op.stable_dt(cfl)
     h2 = grid.spacing**2
     out = np.empty((times.size, ny, nx))
@@ -228,16 +274,47 @@ def transport(
     for k, t_out in enumerate(times):
         span = t_out - t
         if span > 0:
-            m = 1 if not np.isfinite(dt_max) else int(np.ceil(span / dt_max - 1e-9))
+            m = n_steps_for(span, dt_max)
             dt = span / m
             for _ in range(m):
-                C1 = C + dt * op(C)
-                C = 0.5 * (C + C1 + dt * op(C1))
+                C1 = C + dt * rhs(C)
+                C = 0.5 * (C + C1 + dt * rhs(C1))
             n_steps += m
             t = t_out
         out[k] = C
         mass[k] = float(C.sum() * h2)
     return TransportResult(times, out, mass, float(dt_max), n_steps, limiter)
+
+
+def _check_flow(grid: OccupancyGrid, u, v, diffusivity: float) -> tuple[np.ndarray, np.ndarray]:
+    """``u, v`` as float arrays, after checking their shapes and the diffusivity."""
+    ny, nx = grid.shape
+    u = np.asarray(u, dtype=float)
+    v = np.asarray(v, dtype=float)
+    if u.shape != (ny, nx + 1) or v.shape != (ny + 1, nx):
+        raise ConfigError(f"u, v must have shapes {(ny, nx + 1)} and {(ny + 1, nx)}, got {u.shape},"
+                          f" {v.shape}")
+    if not (np.isfinite(diffusivity) and diffusivity >= 0):
+        raise ConfigError(f"diffusivity must be >= 0 m^2/s, got {diffusivity}")
+    return u, v
+
+
+def n_steps_for(span: float, dt_max: float) -> int:
+    """The number of equal Heun steps :func:`transport` takes over ``span`` s (step <= dt_max)."""
+    return 1 if not np.isfinite(dt_max) else int(np.ceil(span / dt_max - 1e-9))
+
+
+def upwind_operator(grid: OccupancyGrid, u, v, diffusivity: float, inflow_u=None,
+                    inflow_v=None) -> _Operator:
+    """The semi-discrete operator :func:`transport` steps with ``limiter="upwind"``; its
+    ``upwind_terms()`` is ``(A, b)`` of ``dc/dt = A c + b`` and ``stable_dt(cfl)`` its step
+    bound. Arguments as for :func:`transport` (``inflow_u, inflow_v``: 0 by default)."""
+    u, v = _check_flow(grid, u, v, diffusivity)
+    iu = np.zeros_like(u) if inflow_u is None else np.asarray(inflow_u, dtype=float)
+    iv = np.zeros_like(v) if inflow_v is None else np.asarray(inflow_v, dtype=float)
+    if iu.shape != u.shape or iv.shape != v.shape:
+        raise ConfigError("inflow_u, inflow_v must have the shapes of u and v")
+    return _Operator(grid, u, v, float(diffusivity), iu, iv, "upwind")
 
 
 def inlet_inflow(
