@@ -219,14 +219,13 @@ def _search(occ: np.ndarray, s: tuple[int, int], g: tuple[int, int]):
     # Cheap tries first: small limits suffice when the heuristic is nearly exact (open maps), and
     # each searches only the rows its limit can reach; a try is made only while it stays small.
     limit = _FIRST_LIMIT + 2.0 * (1.0 - _H_SCALE) * h_start
-    max_try = _MAX_TRY_FRACTION * graph.steps.nnz
     sub = _subgraph(graph, s, g, limit)
     found = _limited_search(graph, sub, s, g)
     while found is None and sub.n_entries < graph.steps.nnz:
         limit *= _GROWTH
-        sub = _subgraph(graph, s, g, limit, max_entries=max_try)
-        if sub is None:
+        if _ellipse_fraction(graph.shape, s, g, limit) > _MAX_TRY_FRACTION:
             break
+        sub = _subgraph(graph, s, g, limit)
         found = _limited_search(graph, sub, s, g)
     if found is None:  # the heuristic is poor here: plain Dijkstra, the same result
         found = _plain_search(graph, s, g)
@@ -326,8 +325,9 @@ class _Structure:
 _H_SCALE = 1.0 - 1e-3
 #: First limit tried (grid steps, plus twice the heuristic's 0.1 % shortfall at the start): enough
 #: for a path a few cells longer than the octile distance. Each failed try multiplies the limit by
-#: ``_GROWTH``; tries go on while the part of the graph they can reach holds at most
-#: ``_MAX_TRY_FRACTION`` of its moves; beyond that, plain Dijkstra (module notes). Chosen on the
+#: ``_GROWTH``; tries go on while the part of the grid they can reach (bounded by
+#: :func:`_ellipse_fraction`) is at most ``_MAX_TRY_FRACTION`` of it; beyond that, plain Dijkstra
+#: (module notes). Chosen on the
 #: bench's maze (docs/performance.md): a larger fraction wastes more failed tries on far goals.
 _FIRST_LIMIT = 4.0
 _GROWTH = 4.0
@@ -475,10 +475,28 @@ def _row_intervals(s, g, F: float, rows: np.ndarray, nx: int):
     return c0, c1
 
 
+def _ellipse_fraction(shape: tuple[int, int], s: tuple[int, int], g: tuple[int, int],
+                      limit: float) -> float:
+    """An upper bound on the fraction of the grid's cells that a search with ``limit`` can settle
+    (the ellipse of :func:`_subgraph`), in O(1): as ``octile >= euclidean``, the ellipse lies in
+    the Euclidean one with foci ``s, g`` and ``|v - s| + |v - g| <= F / H``; its area, capped by
+    the bounding box of the rows and columns it spans, over the grid's. Only decides whether to
+    try; never affects a result."""
+    ny, nx = shape
+    F = (_H_SCALE * octile(s, g) + limit) / _H_SCALE
+    d = math.hypot(s[0] - g[0], s[1] - g[1])
+    a = 0.5 * F
+    b = math.sqrt(max(a * a - 0.25 * d * d, 0.0))
+    ci, cj = 0.5 * (s[0] + g[0]), 0.5 * (s[1] + g[1])
+    rows = min(ci + a + 1, ny) - max(ci - a - 1, 0)
+    cols = min(cj + a + 1, nx) - max(cj - a - 1, 0)
+    return min(math.pi * (a + 1) * (b + 1), rows * cols) / (ny * nx)
+
+
 def _subgraph(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
-              limit: float, max_entries: float = math.inf) -> _Subgraph | None:
+              limit: float) -> _Subgraph:
     """The subgraph on which Dijkstra with ``limit`` settles exactly what it would on the whole
-    graph; None when it would hold more than ``max_entries`` moves.
+    graph.
 
     It keeps every node of the band's rows ``a..b`` (:func:`_band`) but only the moves out of
     nodes the search can settle: a settled ``v`` has
@@ -502,8 +520,6 @@ def _subgraph(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
     end = np.where(c1 >= c0, full[rows * nx + np.maximum(c1, c0 - 1) + 1], start)
     count = end - start
     total = int(count.sum())
-    if total > max_entries:
-        return None
     if total > 0.5 * band.n_entries:  # most of the band: all moves of its rows, no gathers
         e0, e1 = band.e0, band.e1
         indptr = np.clip(full[off:off + n_sub + 1], e0, e1) - e0
