@@ -33,6 +33,8 @@ P2 = str(STUDIES / "problem2_room1.yaml")
                           r"'arctan'$"),
     (["fit.loss_scale=0"], r"^fit.loss_scale must be > 0, got 0"),
     (["fit.censored=keep"], r"^fit.censored must be 'drop' or 'bound', got 'keep'$"),
+    (["fit.loss=huber", "fit.method=ipopt"], r"^fit.method 'ipopt' has no robust loss .*; expected "
+                                             r"'gauss-newton' or 'levenberg-marquardt'$"),
 ])
 def test_bad_sensor_and_loss_values(study, overrides, match):
     """Oracle: specification: one line of ConfigError naming the field, the value and what was

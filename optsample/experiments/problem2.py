@@ -601,6 +601,7 @@ def run_one(task: dict) -> dict:
         "mode_counts": {mo: int(sum(1 for x in log.modes if x == mo)) for mo in sorted(set(log.modes))},
         "wall_time_s": wall,
         **log.status_counts(),  # the planner's and the fits' statuses
+        **({"sensor_counts": log.sensor_counts()} if sensor is not None else {}),
     }
     if task.get("out"):
         path = Path(task["out"]) / f"log_{strategy}_start{task['start_index']}_seed{task['seed']}.npz"

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 
 from optsample.config import Field
+from optsample.errors import ConfigError
 
 __all__ = ["PRESETS", "sensor_schema", "fit_loss_fields", "realistic_problem1", "sensor_settings",
            "sensor_model", "estimator_for", "check_sensor"]
@@ -146,8 +147,14 @@ def estimator_for(model, cfg: dict, *, wind, noise_std: float, sensor, **options
 
 def check_sensor(realistic):
     """A cross-field check for a schema's CHECKS: the sensor builds (its own rules, e.g. a
-    detection limit below the saturation), errors naming the ``sensor.`` key."""
+    detection limit below the saturation), errors naming the ``sensor.`` key; a robust loss or a
+    sensor model needs a solver of the reweighted fit (not ``fit.method: ipopt``)."""
     def _check_sensor(cfg: dict) -> None:
-        sensor_model(cfg, realistic)
+        sensor = sensor_model(cfg, realistic)
+        f = cfg["fit"]
+        if f.get("method") == "ipopt" and (f["loss"] != "linear" or sensor is not None):
+            raise ConfigError(f"fit.method 'ipopt' has no robust loss or censored readings "
+                              f"(fit.loss {f['loss']!r}, sensor.preset {cfg['sensor']['preset']!r}); "
+                              f"expected 'gauss-newton' or 'levenberg-marquardt'")
 
     return _check_sensor
