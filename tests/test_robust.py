@@ -142,3 +142,18 @@ def test_bad_input(model, data):
         fit(model, q, y, TRUTH, noise_std=NOISE, loss="huber", method="ipopt")
     with pytest.raises(ConfigError, match="censored must be a boolean"):
         fit(model, q, y, TRUTH, noise_std=NOISE, censored=np.zeros(3, bool))
+
+
+def test_trust_region_step_with_a_singular_hessian():
+    """Oracle: the trust-region subproblem's definition. With a Gauss-Newton matrix that has an
+    exactly zero eigenvalue along which the gradient has a component (met by the reweighted fit
+    of a Problem 1 mission with the realistic sensor), the step is finite and lies on the
+    trust-region boundary (||d|| = delta to 1e-8); it used to divide by zero."""
+    from optsample.estimation.nls import _tr_step
+
+    lam = np.array([0.0, 1.0, 10.0])
+    V = np.linalg.qr(np.random.default_rng(0).normal(size=(3, 3)))[0]
+    g = V @ np.array([1.0, 2.0, 3.0])
+    d = _tr_step(lam, V, g, 0.5)
+    assert np.all(np.isfinite(d))
+    assert abs(np.linalg.norm(d) - 0.5) <= 1e-8 * 0.5
