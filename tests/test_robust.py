@@ -157,3 +157,8 @@ def test_trust_region_step_with_a_singular_hessian():
     d = _tr_step(lam, V, g, 0.5)
     assert np.all(np.isfinite(d))
     assert abs(np.linalg.norm(d) - 0.5) <= 1e-8 * 0.5
+    # rank one, the gradient along the one nonzero eigenvalue (as met in that mission): the step
+    # is the gradient step cut to the boundary, -delta g / |g|
+    lam = np.array([0.0, 0.0, 5.98])
+    g = V @ np.array([0.0, 0.0, -27.3])
+    np.testing.assert_allclose(_tr_step(lam, V, g, 2.0), -2.0 * g / np.linalg.norm(g), rtol=1e-8)

@@ -172,13 +172,15 @@ def _tr_step(lam, V, g, delta):
     lam_c = [max(v, 0.0) for v in lam_l]
     a2 = [v * v for v in vg.tolist()]
     mu = max(1e-300, -min(lam_l) if lam_l else 0.0)
-    if any(a > 0.0 and (lc + mu) * (lc + mu) == 0.0 for a, lc in zip(a2, lam_c)):
-        # a (clamped) zero eigenvalue along which g has a component: ||d(mu)|| overflows at so
-        # small a mu, so start Newton at a floor relative to H's scale (still left of the root)
+    # directions without a gradient component add nothing (and 0 / den^2 is 0 / 0 where an
+    # eigenvalue is exactly zero); along a zero eigenvalue with a component ||d(mu)|| overflows at
+    # so small a mu, so Newton then starts at a floor relative to H's scale (left of the root)
+    terms = [(a, lc) for a, lc in zip(a2, lam_c) if a > 0.0]
+    if any((lc + mu) * (lc + mu) == 0.0 for _a, lc in terms):
         mu = max(mu, 1e-14 * max(lam_max, 1e-300))
     for _ in range(100):
         n2 = n3 = 0.0
-        for a, lc in zip(a2, lam_c):
+        for a, lc in terms:
             den = lc + mu
             t = a / (den * den)
             n2 += t
