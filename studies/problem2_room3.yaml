@@ -100,16 +100,19 @@ models:
     window_s: 60.0    # 30 samples per agent: the formation's recent neighbourhood
     prior: {Dxx: 0.5, Dyy: 0.5, Dxy: 0.0, C0: 1.0e+6, x0: 100.0, y0: 60.0, t0: 0.0}  # as diffusion
 
-  surrogate:      # the Chapter 8 surrogate of an inlet jet (optsample.models.surrogate): estimates x0, y0, direction, q0
+  surrogate:      # the Chapter 8 surrogate of an inlet jet (optsample.models.surrogate) on the room's outer wall: estimates s (where along the wall), q0, background
     name: surrogate
     # d, V, nu, D are fixed. Assumed known to the robots, as the room's drawings and the flow model's
     # eddy values, not taken from which inlet is contaminated: d = 16 m, the width of every supply of
     # the room; V = 0.625 m/s, the mean speed of the room's supplies of 0.5 and 0.75 m/s (the robots do not know which
     # supply carries the contaminant); nu = D = 0.5 m^2/s, the eddy viscosity and diffusivity of the room
-    options: {inlet_width: 16.0, inlet_speed: 0.625, viscosity: 0.5, diffusivity: 0.5}
+    # boundary: room, the inlet lies on the room's outer wall and blows along its inward normal (the
+    # robots know the room's outline; a supply sits in a wall); a free fit put it behind a wall
+    options: {inlet_width: 16.0, inlet_speed: 0.625, viscosity: 0.5, diffusivity: 0.5, boundary: room}
     wind: zero        # the surrogate carries its own jet; the wind is not an input
     window_s: 0.0
-    prior: {x0: 100.0, y0: 60.0, direction: 0.0, q0: 160.0}  # the room's centre (as the other models); direction +x (nothing known); q0 = c_in V d^2 with c_in = 1, the field's unit
+    wall_search_m: 4.0  # m; every fit starts from the best inlet position on a 4 m (one flow cell) search along the wall, q0 and background solved linearly there
+    prior: {s: 0.0, q0: 160.0, background: 0.0}  # s = 0: the room's first corner (nothing known; the search along the wall replaces it); q0 = c_in V d^2 with c_in = 1, the field's unit; no background
 
 # the 'local' model is not run by default (its windowed fits failed as the others); add
 # estimation-local / switching-local here to run it

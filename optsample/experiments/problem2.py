@@ -61,6 +61,7 @@ from optsample.planning.seek import SourceSeeker
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "BASELINES", "VARIANTS",
            "SWITCH_RULES", "run_one", "room_truth", "RoomTruth", "WindowedEstimator", "TrustSeeker",
+           "WallSearchEstimator", "SourceMap", "MappedSeeker", "model_options",
            "mission_metrics", "wilson_interval", "formation_size"]
 
 BASELINES = ("anemotaxis", "chemotaxis")
@@ -109,8 +110,26 @@ def _model(name: str, wind: str, window_s: float, prior: dict, what: str) -> dic
         "window_s": Field(window_s, ge=0.0, unit="s", expect=">= 0 s (0: every sample)",
                           doc="fit only the samples of the last window_s seconds (0: every "
                               "sample, as (6.1))"),
+        "wall_search_m": Field(0.0, ge=0.0, unit="m", expect=">= 0 m (0: off)",
+                               doc="only for a model on the room's wall (options.boundary): start "
+                                   "every fit from the best of a search along the wall at this "
+                                   "step (0: warm start only)"),
         "prior": _prior(prior),
     }
+
+
+def _surrogate_section() -> dict:
+    """The Chapter 8 surrogate on the room's wall: ``(s, q0, background)``, every fit started
+    from a search along the wall (module notes of :mod:`optsample.models.surrogate`)."""
+    sec = _model("surrogate", "zero", 0.0, {"s": 0.0, "q0": 128.0, "background": 0.0},
+                 "the Chapter 8 surrogate of an inlet jet (8.1)-(8.14)")
+    sec["options"] = Field({"boundary": "room"},
+                           doc="keyword arguments of the model; boundary 'room': the inlet lies "
+                               "on the room's outer wall (the rectangle of its extent)")
+    sec["wall_search_m"] = Field(4.0, ge=0.0, unit="m", expect=">= 0 m (0: off)",
+                                 doc="start every fit from the best of a search along the wall "
+                                     "at this step (one flow cell; 0: warm start only)")
+    return sec
 
 
 #: The problem2 schema. Its defaults are a small generic room's (the unit tests' stand-in); the
@@ -174,9 +193,7 @@ SCHEMA = {
                              "(6.7), a continuous source"),
         "local": _model("diffusion-2d", "zero", 60.0, _IMPULSE_PRIOR,
                         "(3.7), V = 0, fitted to the last window_s of samples"),
-        "surrogate": _model("surrogate", "zero", 0.0,
-                            {"x0": 50.0, "y0": 50.0, "direction": 0.0, "q0": 128.0},
-                            "the Chapter 8 surrogate of an inlet jet (8.1)-(8.14)"),
+        "surrogate": _surrogate_section(),
     },
     "switch": {
         "rule": Field("localised", choices=SWITCH_RULES,
@@ -258,14 +275,47 @@ def _check_t0_range(cfg: dict) -> None:
                           f"{g['t0_min']}..{g['t0_max']}")
 
 
+def _room_outline(cfg: dict, walls=None) -> tuple:
+    """The room's outer wall as corners ``((x, y), ...)``, m, counter-clockwise: the rectangle of
+    the planning grid's extent (what the robots are given), or before the room is built that of
+    ``room.width`` x ``room.height`` from the origin (the rooms of :mod:`optsample.world.rooms`)."""
+    if walls is not None:
+        x0, x1, y0, y1 = (float(v) for v in walls.extent)
+    else:
+        room = cfg.get("room") or {}
+        x0, y0 = 0.0, 0.0
+        x1, y1 = float(room.get("width", 1.0)), float(room.get("height", 1.0))
+    return ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
+
+
+def _hashable(value):
+    if isinstance(value, (list, tuple)):
+        return tuple(_hashable(v) for v in value)
+    return value
+
+
+def model_options(cfg: dict, key: str, walls=None) -> dict:
+    """The options of ``models.<key>`` for :func:`optsample.plume_model`: lists become tuples and
+    ``boundary: room`` the room's outer wall (:func:`_room_outline`)."""
+    opts = {k: _hashable(v) for k, v in dict(cfg["models"][key].get("options") or {}).items()}
+    if opts.get("boundary") == "room":
+        opts["boundary"] = _room_outline(cfg, walls)
+    return opts
+
+
 def _check_models(cfg: dict) -> None:
     """Each model exists with its options, its prior is valid for it, and a windowed fit does
     not use the measured wind."""
     from optsample.models import plume_model
 
     for key, m in cfg["models"].items():
-        model = plume_model(m["name"], **dict(m["options"] or {}))
+        opts = model_options(cfg, key)
+        model = plume_model(m["name"], **opts)
         model.check_theta(m["prior"], name=f"models.{key}.prior")
+        if float(m.get("wall_search_m", 0.0)) > 0 and "boundary" not in opts:
+            raise ConfigError(f"models.{key}.wall_search_m needs a model on the room's wall "
+                              f"(options.boundary), got {m['wall_search_m']} with options "
+                              f"{dict(m['options'] or {})}")
         if m["window_s"] > 0 and m["wind"] == "measured":
             raise ConfigError(f"models.{key}.window_s must be 0 with wind 'measured' (the mission"
                               f" fits a measured-wind model itself, on every sample), got "
@@ -372,8 +422,151 @@ class WindowedEstimator:
         return self.base.fit(q, y, theta0)
 
 
+class WallSearchEstimator:
+    """Fits of a model on the room's wall (parameters ``(s, q0, background)``,
+    :mod:`optsample.models.surrogate`) started from a search along the wall.
+
+    At every fit the inlet's arc length ``s`` runs over the wall at ``step`` m; at each, ``q0``
+    and ``background`` (linear) are solved by least squares (``q0, background >= 0``) on at most
+    ``max_samples`` of the samples (evenly strided), and the best of these and of the warm start
+    ``theta0`` (by the same cost) starts ``base.fit`` on every sample. Only the samples enter.
+    """
+
+    def __init__(self, base, model, step: float, max_samples: int = 600) -> None:
+        from optsample.models.surrogate import Boundary
+
+        self.base = base
+        self.model = model
+        self.wall = Boundary.of(model.options["boundary"])
+        n = max(int(math.ceil(self.wall.perimeter / float(step))), 1)
+        self.grid = np.arange(n) * (self.wall.perimeter / n)
+        self.max_samples = int(max_samples)
+        self.n_searches = 0
+
+    @staticmethod
+    def linear(G: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Least squares ``y ~ q0 g + b`` with ``q0, b >= 0`` for every row ``g`` of ``G`` (K, n):
+        ``q0`` (K,), ``b`` (K,), the residual sums of squares (K,). The unconstrained solution
+        where it is feasible, else the better of the two edges (``q0 = 0`` or ``b = 0``)."""
+        n = y.size
+        gg, g1, gy = np.einsum("kn,kn->k", G, G), G.sum(axis=1), G @ y
+        sy, yy = float(y.sum()), float(y @ y)
+        det = gg * n - g1**2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            q_free = np.where(det > 0, (gy * n - g1 * sy) / det, -1.0)
+            b_free = np.where(det > 0, (gg * sy - g1 * gy) / det, -1.0)
+            q_edge = np.where(gg > 0, np.maximum(gy / gg, 0.0), 0.0)
+        b_edge = max(sy / n, 0.0)
+
+        def rss(q0, b):
+            return yy + q0**2 * gg + n * b**2 - 2 * q0 * gy - 2 * b * sy + 2 * q0 * b * g1
+
+        cands = [(q_free, b_free), (q_edge, np.zeros_like(q_edge)),
+                 (np.zeros_like(q_edge), np.full_like(q_edge, b_edge))]
+        costs = np.array([np.where((q0 >= 0) & (b >= 0), rss(q0, b), np.inf) for q0, b in cands])
+        pick = np.argmin(costs, axis=0)
+        k = np.arange(len(gg))
+        q0 = np.array([c[0] for c in cands])[pick, k]
+        b = np.array([c[1] for c in cands])[pick, k]
+        return q0, b, costs[pick, k]
+
+    def search(self, q, y) -> np.ndarray:
+        """The best ``(s, q0, background)`` on the search grid, ``(3,)``."""
+        q = np.asarray(q, dtype=float)
+        y = np.asarray(y, dtype=float)
+        keep = np.isfinite(y) & np.all(np.isfinite(q), axis=1)
+        q, y = q[keep], y[keep]
+        from optsample.models.surrogate import wall_jet_profiles
+
+        stride = max(1, int(math.ceil(len(y) / self.max_samples)))
+        qs, ys = q[::stride], y[::stride]
+        q0, b, rss = self.linear(wall_jet_profiles(self.model, qs[:, :2], self.grid), ys)
+        k = int(np.argmin(rss))
+        self.n_searches += 1
+        return np.array([self.grid[k], q0[k], b[k]])
+
+    def fit(self, q, y, theta0):
+        start = self.search(q, y)
+        th0 = self.model.theta_array(theta0)
+        q_ = np.asarray(q, dtype=float)
+        y_ = np.asarray(y, dtype=float)
+        keep = np.isfinite(y_) & np.all(np.isfinite(q_), axis=1)
+        if np.sum((self.model.value(q_[keep], th0) - y_[keep]) ** 2) < np.sum(
+                (self.model.value(q_[keep], start) - y_[keep]) ** 2):
+            start = th0
+        return self.base.fit(q, y, start)
+
+
+class SourceMap:
+    """Where a model's parameters put the source, for the seekers and the trust rule.
+
+    A model with parameters ``x0, y0`` maps to itself. A model on the room's wall (parameters
+    ``(s, q0, background)``) puts it at the wall's point ``B(s)``; its CRLB carries over by the
+    delta method, ``cov(x0, y0) = t cov(s) t^T`` with ``t`` the wall's unit tangent (``dB/ds``).
+    ``names`` are the parameters as the seekers see them (``x0, y0`` and the rest).
+    """
+
+    def __init__(self, model) -> None:
+        self.model = model
+        names = tuple(model.param_names)
+        self.wall = None
+        if "boundary" in (model.options or {}) and "s" in names:
+            from optsample.models.surrogate import Boundary
+
+            self.wall = Boundary.of(model.options["boundary"])
+            self._is = names.index("s")
+            rest = tuple(n for n in names if n != "s")
+            self.names = ("x0", "y0") + rest
+            self._rest = [names.index(n) for n in rest]
+        else:
+            self.names = names
+
+    @property
+    def identity(self) -> bool:
+        """True for a model with ``x0, y0`` of its own."""
+        return self.wall is None
+
+    def position(self, theta) -> np.ndarray:
+        """The source ``(x0, y0)`` of ``theta``, (2,) m."""
+        th = np.asarray(theta, dtype=float).reshape(-1)
+        if self.identity:
+            return np.array([th[self.names.index("x0")], th[self.names.index("y0")]])
+        from optsample.models.surrogate import boundary_point
+
+        return boundary_point(self.wall, np.array([th[self._is]]))[0][0]
+
+    def transform(self, theta, covariance) -> tuple[np.ndarray, np.ndarray]:
+        """``theta`` and its covariance in :attr:`names`' order: ``(q,)``, ``(q, q)``."""
+        th = np.asarray(theta, dtype=float).reshape(-1)
+        cov = np.asarray(covariance, dtype=float)
+        if self.identity:
+            return th, cov
+        s_ = th[self._is]
+        u = np.mod(s_, self.wall.perimeter)
+        k = int(np.clip(np.searchsorted(self.wall.lengths, u, side="right") - 1, 0,
+                        len(self.wall.tangents) - 1))
+        J = np.zeros((len(self.names), len(th)))
+        J[:2, self._is] = self.wall.tangents[k]
+        for row, i in enumerate(self._rest, start=2):
+            J[row, i] = 1.0
+        return np.concatenate([self.position(th), th[self._rest]]), J @ cov @ J.T
+
+
 @dataclass(eq=False)
-class TrustSeeker(SourceSeeker):
+class MappedSeeker(SourceSeeker):
+    """:class:`~optsample.planning.seek.SourceSeeker` whose target is ``source_map``'s source
+    position (a model on the room's wall has no ``x0, y0`` of its own): estimation only."""
+
+    source_map: object = None
+
+    def target_of(self, theta, centre) -> np.ndarray:
+        if self.source_map is None:
+            return super().target_of(theta, centre)
+        return self._space.project(self.source_map.position(theta), centre)
+
+
+@dataclass(eq=False)
+class TrustSeeker(MappedSeeker):
     """The switching seeker with a trust rule on the fit's own numbers (module notes, "The
     switch"): seek while ``rule`` trusts the latest accepted fit (``ctx.estimate``: its
     CRLB and its residual cost), anemotaxis otherwise and before any fit. ``model`` gives
@@ -393,10 +586,19 @@ class TrustSeeker(SourceSeeker):
             from optsample.estimation import parameter_scale
 
             theta = np.asarray(e.theta, dtype=float)
-            d = self.rule.decide(param_names=self.param_names, theta=theta,
-                                 covariance=np.asarray(e.covariance, dtype=float),
-                                 scale=np.asarray(parameter_scale(self.model, theta), float),
-                                 cost=float(e.cost), n_samples=int(e.n_samples),
+            cov = np.asarray(e.covariance, dtype=float)
+            scale = np.asarray(parameter_scale(self.model, theta), float)
+            n = int(e.n_samples)
+            sm = self.source_map
+            if sm is not None and not sm.identity:
+                # the rule reads x0, y0: the wall's point and its delta-method CRLB; it counts
+                # the residual degrees of freedom as n_samples - len(names), and the names hold
+                # one more entry (x0, y0 for s) than the model has parameters
+                theta, cov = sm.transform(theta, cov)
+                scale = np.concatenate([[scale[0], scale[0]], scale[1:]])
+                n += len(sm.names) - self.model.n_params
+            d = self.rule.decide(param_names=self.param_names, theta=theta, covariance=cov,
+                                 scale=scale, cost=float(e.cost), n_samples=n,
                                  formation_size=self.formation_size)
             self._decided = (e, bool(d.trusted))
         return self._decided[1]
@@ -441,19 +643,21 @@ def _planner(cfg: dict, strategy: str, no_fly, model, rng):
                                  turn_step_deg=a["turn_step_deg"], name="chemotaxis")
     variant, key = _strategy_parts(strategy, cfg["models"])
     s = cfg["seek"]
+    sm = SourceMap(model)
     kw = dict(speed=s["speed"], Ts=Ts, tau=s["tau"], advance_radius=s["advance_radius"],
               anemotaxis=anemo, arrive_radius=s["arrive_radius"], name=strategy)
     if variant != "switching":
-        return SourceSeeker(no_fly, model.param_names, j_min=None, **kw)
+        return MappedSeeker(no_fly, sm.names, j_min=None, source_map=sm, **kw)
     sw = cfg["switch"]
     if sw["rule"] == "thesis-calibrated":
-        return SourceSeeker(no_fly, model.param_names, j_min=float(cfg["models"][key]["j_min"]), **kw)
+        return MappedSeeker(no_fly, sm.names, j_min=float(cfg["models"][key]["j_min"]),
+                            source_map=sm, **kw)
     from optsample.estimation.trust import TrustRule
 
     rule = TrustRule("localised", length=sw["length_m"], alpha=float(sw["alpha"]))
     # j_min is a placeholder that makes SourceSeeker a switching seeker; TrustSeeker.trusted
     # replaces its test
-    return TrustSeeker(no_fly, model.param_names, j_min=0.0, rule=rule, model=model,
+    return TrustSeeker(no_fly, sm.names, j_min=0.0, source_map=sm, rule=rule, model=model,
                        formation_size=formation_size(cfg), **kw)
 
 
@@ -540,8 +744,9 @@ def run_one(task: dict) -> dict:
     start = check_free_start(no_fly, walls, task["start"], name=f"starts[{task['start_index']}]")
     rng = np.random.default_rng([int(cfg["seed"]), int(task["seed"]), int(task["start_index"])])
     variant, key = _strategy_parts(strategy, cfg["models"])
-    mcfg = cfg["models"][key if key is not None else sorted(cfg["models"])[0]]
-    model = plume_model(mcfg["name"], **dict(mcfg.get("options") or {}))
+    mkey = key if key is not None else sorted(cfg["models"])[0]
+    mcfg = cfg["models"][mkey]
+    model = plume_model(mcfg["name"], **model_options(cfg, mkey, walls))
     noise = float(cfg["measurement"]["noise_std"])
     f = cfg["fit"]
     if key is None:  # baselines never fit
@@ -560,8 +765,14 @@ def run_one(task: dict) -> dict:
         wind = "measured" if mcfg["wind"] == "measured" else None
         # with the measured wind the mission refits through a copy of this estimator carrying
         # the new wind (window_s is 0 there, checked by validate)
+        on_wall = "boundary" in model.options
         estimator = Estimator(model, noise_std=noise, method=f["method"],
-                              max_iter=int(f["max_iter"]))
+                              max_iter=int(f["max_iter"]),
+                              # the inlet's rate and the room's background are not negative
+                              bounds={"q0": (0.0, math.inf), "background": (0.0, math.inf)}
+                              if on_wall else None)
+        if on_wall and float(mcfg.get("wall_search_m", 0.0)) > 0:
+            estimator = WallSearchEstimator(estimator, model, float(mcfg["wall_search_m"]))
         if float(mcfg["window_s"]) > 0:
             estimator = WindowedEstimator(estimator, float(mcfg["window_s"]))
     planner = _planner(cfg, strategy, no_fly, model, rng)

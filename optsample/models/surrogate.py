@@ -46,6 +46,21 @@ range, where the RBF sum means nothing. Their defaults are the centre of the tra
 study that uses the model must set them with its own reason (a room's supply diffusers are
 usually known from its drawings; the viscosity and diffusivity are the eddy values of the flow
 model). Their groups must lie inside the training range (ConfigError otherwise).
+
+On the room's boundary (option ``boundary``)
+--------------------------------------------
+Fitted freely to a room's plume, ``(x0, y0)`` leave the room: a far, wide jet behind a wall explains
+a room that has filled best. The robots know the room's geometry and that a supply lies in its outer
+wall and blows into the room, so with ``boundary`` (the room's outer wall as a polygon) the model is
+written on the wall instead (:func:`boundary_point`): ``theta = (s, q0, background)``, where ``s``
+(m) is the arc length along the polygon from its first vertex, counter-clockwise (taken modulo the
+perimeter, so any real ``s`` is a point of the wall), the inlet centre is ``(X0, Y0) = B(s)`` and the
+jet's direction the wall's inward normal there; ``background`` (concentration units) is a uniform
+level added to the jet, the air of the room that has already been contaminated (the canonical jet
+is the plume in a fresh box). Both ``q0`` and ``background`` enter linearly. The inlet position then
+never leaves the wall (a property test checks it), the direction is no longer estimated (a supply
+blows along its wall's normal), and a one-dimensional search along the wall is cheap
+(``docs/surrogate.md`` gives the fit errors against the rooms' plumes, with and without).
 """
 
 from __future__ import annotations
@@ -68,7 +83,8 @@ from optsample.models.rbf import GaussianGrid
 
 __all__ = ["DIMENSIONS", "BASE_UNITS", "REPEATING", "PI_GROUPS", "PARAMS_SURROGATE",
            "COEFFICIENT_FILE", "group_dimension", "pi_groups", "lambda_coordinates",
-           "to_local", "SurrogateCoefficients", "load_coefficients", "surrogate_model",
+           "to_local", "PARAMS_BOUNDARY", "Boundary", "boundary_point", "wall_jet_profiles",
+           "SurrogateCoefficients", "load_coefficients", "surrogate_model",
            "surrogate"]
 
 #: The base dimensions the exponent vectors count: metres, seconds, kilograms.
@@ -97,6 +113,8 @@ PI_GROUPS: dict[str, dict[str, int]] = {
 #: ``(X0, Y0)`` of (8.13) are named ``x0, y0`` as every model's source position (the source seeker
 #: and the studies look them up by these names).
 PARAMS_SURROGATE = ("x0", "y0", "direction", "q0")
+#: The parameters of the model on the room's boundary (``boundary`` given).
+PARAMS_BOUNDARY = ("s", "q0", "background")
 #: The bundled coefficient file (in ``optsample/data``).
 COEFFICIENT_FILE = "surrogate_jet.json"
 
@@ -139,6 +157,79 @@ def to_local(X, Y, X0, Y0, direction):
     cos, sin = (ca.cos, ca.sin) if isinstance(direction, (ca.SX, ca.MX)) else (np.cos, np.sin)
     dx, dy = X - X0, Y - Y0
     return dx * cos(direction) + dy * sin(direction), -dx * sin(direction) + dy * cos(direction)
+
+
+@dataclass(frozen=True, eq=False)
+class Boundary:
+    """A room's outer wall as a closed polygon, walked counter-clockwise by arc length.
+
+    Attributes
+    ----------
+    vertices : (k, 2) array, m
+        The corners, counter-clockwise (a clockwise list is reversed), the last joined to the first.
+    lengths : (k + 1,) array, m
+        Arc length at each vertex from the first, ``lengths[-1]`` the perimeter.
+    tangents, normals : (k, 2) arrays
+        Unit tangent of each edge and its inward normal (the tangent turned by +90 degrees).
+    """
+
+    vertices: np.ndarray
+    lengths: np.ndarray
+    tangents: np.ndarray
+    normals: np.ndarray
+
+    @classmethod
+    def of(cls, vertices, name: str = "boundary") -> Boundary:
+        """From ``[[x, y], ...]`` (at least 3 corners, no repeated corner); ConfigError otherwise."""
+        try:
+            v = np.asarray(vertices, dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{name} must be a list of [x, y] corners, got {vertices!r}") from None
+        if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3 or not np.all(np.isfinite(v)):
+            raise ConfigError(f"{name} must be at least 3 finite [x, y] corners, got {vertices!r}")
+        area = 0.5 * float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
+        if abs(area) <= 0:
+            raise ConfigError(f"{name} encloses no area: {vertices!r}")
+        if area < 0:
+            v = v[::-1].copy()
+        edges = np.roll(v, -1, axis=0) - v
+        lens = np.hypot(edges[:, 0], edges[:, 1])
+        if np.any(lens <= 0):
+            raise ConfigError(f"{name} repeats a corner: {vertices!r}")
+        t = edges / lens[:, None]
+        return cls(vertices=v, lengths=np.concatenate([[0.0], np.cumsum(lens)]), tangents=t,
+                   normals=np.column_stack([-t[:, 1], t[:, 0]]))
+
+    @property
+    def perimeter(self) -> float:
+        """The polygon's length, m."""
+        return float(self.lengths[-1])
+
+
+def boundary_point(boundary: Boundary, s):
+    """The point of the wall at arc length ``s`` and the inward normal there.
+
+    ``s`` (m) is taken modulo the perimeter. Works on numpy arrays ``(n,)`` (returns ``(n, 2)``
+    points and normals) and on CasADi scalars (returns ``(X0, Y0, nx, ny)`` expressions, piecewise
+    linear in ``s``: the derivative along an edge is its tangent; the normal jumps at a corner).
+    """
+    P, L, T, N = boundary.vertices, boundary.lengths, boundary.tangents, boundary.normals
+    per = float(L[-1])
+    if isinstance(s, (ca.SX, ca.MX)):
+        u = s - per * ca.floor(s / per)
+        X0 = Y0 = nx = ny = 0
+        for k in range(len(P)):
+            last = k == len(P) - 1
+            ind = (u >= L[k]) * ((u <= L[k + 1]) if last else (u < L[k + 1]))
+            X0 = X0 + ind * (P[k, 0] + (u - L[k]) * T[k, 0])
+            Y0 = Y0 + ind * (P[k, 1] + (u - L[k]) * T[k, 1])
+            nx = nx + ind * N[k, 0]
+            ny = ny + ind * N[k, 1]
+        return X0, Y0, nx, ny
+    u = np.mod(np.asarray(s, dtype=float), per)
+    k = np.clip(np.searchsorted(L, u, side="right") - 1, 0, len(P) - 1)
+    pts = P[k] + (u - L[k])[..., None] * T[k]
+    return pts, N[k]
 
 
 @dataclass(frozen=True, eq=False)
@@ -220,7 +311,8 @@ def _positive(value, name: str) -> float:
 
 def surrogate_model(coefficients: SurrogateCoefficients, *, inlet_width: float = 16.0,
                     inlet_speed: float = 0.5, viscosity: float = 0.5, diffusivity: float = 0.5,
-                    name: str = "surrogate", options: Mapping | None = None) -> PlumeModel:
+                    boundary=None, name: str = "surrogate",
+                    options: Mapping | None = None) -> PlumeModel:
     """The surrogate plume model of given coefficients (see the module docstring).
 
     ``C(X, Y) = q0 / (d nu) f(x / d, y / d, V d / nu, nu / D)`` with ``(x, y)`` from the similarity
@@ -233,6 +325,11 @@ def surrogate_model(coefficients: SurrogateCoefficients, *, inlet_width: float =
     coefficients : SurrogateCoefficients
     inlet_width, inlet_speed, viscosity, diffusivity : float
         ``d`` m, ``V`` m/s, ``nu`` m^2/s, ``D`` m^2/s (fixed, see the module docstring).
+    boundary : sequence of [x, y], optional
+        The room's outer wall (m, see "On the room's boundary" in the module docstring): the
+        parameters become ``(s, q0, background)`` in m, (concentration unit) m^3/s, concentration
+        unit, and ``C = q0 / (d nu) f(...) + background`` with the inlet at ``B(s)`` blowing
+        along the wall's inward normal.
 
     Raises
     ------
@@ -256,34 +353,88 @@ def surrogate_model(coefficients: SurrogateCoefficients, *, inlet_width: float =
     table_dm = ca.DM(table)
     scale = 1.0 / (d * nu)
 
-    def body(q, theta, wind):
-        x, y = to_local(q[0], q[1], theta[0], theta[1], theta[2])
+    def jet(x, y):
         gx = grid.factor(0, x / d)
         gy = grid.factor(1, y / d)
-        return theta[3] * scale * ca.mtimes(gx.T, ca.mtimes(table_dm, gy))
+        return scale * ca.mtimes(gx.T, ca.mtimes(table_dm, gy))
 
     opts = {"inlet_width": d, "inlet_speed": v, "viscosity": nu, "diffusivity": k}
+    desc = (f"Chapter 8 RBF surrogate of an inlet jet (d = {d:g} m, V = {v:g} m/s, "
+            f"Re = {re:.3g}, Sc = {sc:.3g}, tau = {coefficients.tau:g})")
+    if boundary is None:
+        def body(q, theta, wind):
+            x, y = to_local(q[0], q[1], theta[0], theta[1], theta[2])
+            return theta[3] * jet(x, y)
+
+        params, typical = PARAMS_SURROGATE, (10.0, 10.0, 1.0, 100.0)
+    else:
+        wall = Boundary.of(boundary, name="boundary")
+        opts["boundary"] = tuple(tuple(map(float, p)) for p in wall.vertices)
+
+        def body(q, theta, wind):
+            X0, Y0, nx, ny = boundary_point(wall, theta[0])
+            dx, dy = q[0] - X0, q[1] - Y0
+            # (8.13)-(8.15) with cos psi = nx, sin psi = ny: psi is the inward normal's angle
+            return theta[1] * jet(dx * nx + dy * ny, -dx * ny + dy * nx) + theta[2]
+
+        params, typical = PARAMS_BOUNDARY, (10.0, 100.0, 0.1)
+        desc += f", inlet on a wall of {len(wall.vertices)} corners, {wall.perimeter:g} m long"
     opts.update(options or {})
     return build_model(
-        name=name, param_names=PARAMS_SURROGATE, q_names=("x", "y", "t"), wind_names=("Vx", "Vy"),
+        name=name, param_names=params, q_names=("x", "y", "t"), wind_names=("Vx", "Vy"),
         expression=body, equation="(8.8)-(8.15), Chapter 8 surrogate",
-        typical_scale=(10.0, 10.0, 1.0, 100.0), options=opts,
-        description=f"Chapter 8 RBF surrogate of an inlet jet (d = {d:g} m, V = {v:g} m/s, "
-                    f"Re = {re:.3g}, Sc = {sc:.3g}, tau = {coefficients.tau:g})")
+        typical_scale=typical, options=opts, description=desc)
 
 
 def surrogate(inlet_width: float = 16.0, inlet_speed: float = 0.5, viscosity: float = 0.5,
-              diffusivity: float = 0.5, coefficients: str = COEFFICIENT_FILE) -> PlumeModel:
+              diffusivity: float = 0.5, coefficients: str = COEFFICIENT_FILE,
+              boundary=None) -> PlumeModel:
     """The registered ``"surrogate"`` model: :func:`surrogate_model` with coefficients from a file.
 
     Parameters
     ----------
-    inlet_width, inlet_speed, viscosity, diffusivity : float
-        See :func:`surrogate_model`.
+    inlet_width, inlet_speed, viscosity, diffusivity, boundary
+        See :func:`surrogate_model` (``boundary`` a tuple of ``(x, y)`` corners: the registry
+        caches models by their options, which must be hashable).
     coefficients : str
         A file name in ``optsample/data`` (default the bundled one) or a path.
     """
     coeffs = load_coefficients(str(coefficients))
     return surrogate_model(coeffs, inlet_width=inlet_width, inlet_speed=inlet_speed,
-                           viscosity=viscosity, diffusivity=diffusivity,
+                           viscosity=viscosity, diffusivity=diffusivity, boundary=boundary,
                            options={"coefficients": str(coefficients)})
+
+
+@lru_cache(maxsize=16)
+def _table(coefficients: str, d: float, v: float, nu: float, k: float) -> tuple:
+    coeffs = load_coefficients(coefficients)
+    grid = coeffs.grid
+    return grid, grid.contract(coeffs.theta, {2: math.log(v * d / nu), 3: math.log(nu / k)})
+
+
+def wall_jet_profiles(model: PlumeModel, xy, s_values) -> np.ndarray:
+    """The unit-rate jet of a model on the room's wall at many inlet positions, in numpy.
+
+    ``C(X, Y; s, q0, background) = q0 G(X, Y; s) + background``; this returns ``G`` for every
+    ``s`` of ``s_values`` (K,) m at the points ``xy`` (n, 2) m: ``(K, n)``. It is
+    :func:`surrogate_model`'s expression evaluated without CasADi (a search along the wall
+    evaluates it many times; a test checks it against ``model.value``).
+    """
+    opts = model.options
+    if "boundary" not in opts:
+        raise ConfigError(f"wall_jet_profiles needs a model on the room's wall (option boundary), "
+                          f"got {model!r}")
+    d, nu = float(opts["inlet_width"]), float(opts["viscosity"])
+    grid, table = _table(str(opts.get("coefficients", COEFFICIENT_FILE)), d,
+                         float(opts["inlet_speed"]), nu, float(opts["diffusivity"]))
+    wall = Boundary.of(opts["boundary"])
+    pts, normals = boundary_point(wall, np.asarray(s_values, dtype=float).reshape(-1))
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    dx = xy[None, :, 0] - pts[:, None, 0]
+    dy = xy[None, :, 1] - pts[:, None, 1]
+    nx, ny = normals[:, None, 0], normals[:, None, 1]
+    xl, yl = dx * nx + dy * ny, -dx * ny + dy * nx
+    K, n = xl.shape
+    gx = grid.factor(0, xl.reshape(-1) / d).reshape(K, n, -1)
+    gy = grid.factor(1, yl.reshape(-1) / d).reshape(K, n, -1)
+    return np.einsum("kni,ij,knj->kn", gx, table, gy) / (d * nu)
