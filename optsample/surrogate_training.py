@@ -37,143 +37,26 @@ from pathlib import Path
 import numpy as np
 
 from optsample.study import map_runs
-from optsample.world.cache import load_or_compute
-from optsample.world.flow import FlowProblem, Inlet, Outlet, solve_flow
-from optsample.world.region import Region
-from optsample.world.transport import inlet_inflow, transport
+from optsample.world.jet import (
+    BOX_HALF_WIDTH,
+    BOX_LENGTH,
+    CELLS_PER_D,
+    OUTLET_WIDTH,
+    TAU,
+    JetRun,
+    cache_version,
+    compute_jet,
+    jet_config,
+    jet_field,
+)
 
 __all__ = ["BOX_LENGTH", "BOX_HALF_WIDTH", "OUTLET_WIDTH", "CELLS_PER_D", "TAU", "REGION_X",
-           "REGION_Y", "JET_CACHE_VERSION", "jet_config", "compute_jet", "jet_field", "JetRun"]
+           "REGION_Y", "jet_config", "compute_jet", "jet_field", "JetRun", "cache_version"]
 
-#: Box length along the jet, in inlet widths.
-BOX_LENGTH = 20.0
-#: Half the box's width across the jet, in inlet widths.
-BOX_HALF_WIDTH = 8.0
-#: Width of the outlet in the middle of the far wall, in inlet widths.
-OUTLET_WIDTH = 4.0
-#: Flow cells across the inlet (the rooms' 16 m inlets on 4 m cells have 4).
-CELLS_PER_D = 4
-#: Stated dimensionless time ``t V / d`` of the training field.
-TAU = 25.0
 #: The region the surrogate describes, in inlet widths: along the jet from the inlet's wall ...
 REGION_X = (0.0, 10.0)
 #: ... and across it, from the inlet's axis.
 REGION_Y = (-5.0, 5.0)
-#: Bump when the numerics change so cached jets of older code are recomputed.
-JET_CACHE_VERSION = "jet-1"
-
-
-def jet_config(speed: float, width: float, diffusivity: float, viscosity: float, *,
-               cells_per_d: int = CELLS_PER_D, tau: float = TAU, box_length: float = BOX_LENGTH,
-               box_half_width: float = BOX_HALF_WIDTH) -> dict:
-    """The plain-data configuration of one canonical jet (what its cache key hashes).
-
-    Parameters
-    ----------
-    speed : float
-        Inlet speed ``V``, m/s.
-    width : float
-        Inlet width ``d``, m.
-    diffusivity : float
-        Isotropic diffusivity ``D``, m^2/s.
-    viscosity : float
-        Kinematic viscosity ``nu``, m^2/s.
-    cells_per_d : int
-        Flow cells across the inlet (>= 2).
-    tau : float
-        Stated dimensionless time ``t V / d`` of the field.
-    box_length, box_half_width : float
-        The box in inlet widths (smaller boxes make the quick training sets of the tests).
-    """
-    return {"speed": float(speed), "width": float(width), "diffusivity": float(diffusivity),
-            "viscosity": float(viscosity), "cells_per_d": int(cells_per_d), "tau": float(tau),
-            "box_length": float(box_length), "box_half_width": float(box_half_width),
-            "outlet_width": OUTLET_WIDTH, "scheme": "hybrid", "limiter": "van_leer"}
-
-
-def _problem(cfg) -> FlowProblem:
-    d = cfg["width"]
-    h = d / cfg["cells_per_d"]
-    length, half = cfg["box_length"] * d, cfg["box_half_width"] * d
-    grid = Region.rectangle(length, 2 * half, origin=(0.0, -half)).rasterise(h, check_openings=False)
-    inlet = Inlet((0.0, -0.5 * d), (0.0, 0.5 * d), cfg["speed"], "jet")
-    w = 0.5 * cfg["outlet_width"] * d
-    outlet = Outlet((length, -w), (length, w), 0.0, "outlet")
-    return FlowProblem(grid, cfg["viscosity"], (inlet,), (outlet,), scheme=cfg["scheme"],
-                       min_opening_cells=2)
-
-
-def compute_jet(cfg, *, cache_dir=None, use_cache: bool = True) -> dict[str, np.ndarray]:
-    """Solve one canonical jet's flow and plume; the arrays the cache stores.
-
-    Keys: ``c`` (ny, nx) the concentration (release concentration 1) at ``t = tau d / V``,
-    ``x``, ``y`` (nx,), (ny,) cell-centre coordinates in m (inlet centre at the origin, jet along +x),
-    ``velocity`` (ny, nx, 2) m/s, and timing scalars.
-    """
-    problem = _problem(cfg)
-    t0 = time.perf_counter()
-    # the flow does not depend on the diffusivity: the runs of one (V, d) share one cached flow
-    flow_cfg = {k: v for k, v in cfg.items() if k not in ("diffusivity", "tau", "limiter")}
-    arrays, _ = load_or_compute("jetflow", flow_cfg, lambda: _flow_arrays(problem),
-                                version=JET_CACHE_VERSION, directory=cache_dir,
-                                use_cache=use_cache)
-    t1 = time.perf_counter()
-    iu, iv = inlet_inflow(problem, {"jet": 1.0})
-    t_out = cfg["tau"] * cfg["width"] / cfg["speed"]
-    res = transport(problem.grid, arrays["u"], arrays["v"], cfg["diffusivity"], [t_out], inflow_u=iu,
-                    inflow_v=iv, limiter=cfg["limiter"])
-    t2 = time.perf_counter()
-    grid = problem.grid
-    x0, x1, y0, y1 = grid.extent
-    h = grid.spacing
-    ny, nx = grid.shape
-    return {"c": res.c[-1], "x": x0 + (np.arange(nx) + 0.5) * h, "y": y0 + (np.arange(ny) + 0.5) * h,
-            "velocity": arrays["velocity"], "flow_seconds": np.array(t1 - t0),
-            "transport_seconds": np.array(t2 - t1), "picard_iterations": arrays["picard_iterations"]}
-
-
-def _flow_arrays(problem: FlowProblem) -> dict[str, np.ndarray]:
-    flow = solve_flow(problem)
-    return {"u": flow.u, "v": flow.v, "velocity": flow.cell_velocity(),
-            "picard_iterations": np.array(flow.n_iter)}
-
-
-@dataclass(frozen=True, eq=False)
-class JetRun:
-    """One computed canonical jet.
-
-    Attributes
-    ----------
-    config : dict
-        :func:`jet_config`.
-    c : (ny, nx) array
-        Concentration (release concentration 1) at the stated time.
-    x, y : (nx,), (ny,) arrays
-        Cell centres, m, inlet centre at the origin, jet along +x.
-    velocity : (ny, nx, 2) array
-        Cell-centre velocity, m/s.
-    info : dict
-        ``flow_seconds``, ``transport_seconds``, ``picard_iterations``, ``cache_hit``.
-    """
-
-    config: dict
-    c: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    velocity: np.ndarray
-    info: dict
-
-
-def jet_field(cfg, *, cache_dir=None, use_cache: bool = True) -> JetRun:
-    """The canonical jet of ``cfg`` (:func:`jet_config`), computed once and cached on disk."""
-    arrays, hit = load_or_compute("jet", dict(cfg), lambda: compute_jet(cfg, cache_dir=cache_dir,
-                                                                  use_cache=use_cache),
-                                  version=JET_CACHE_VERSION, directory=cache_dir,
-                                  use_cache=use_cache)
-    info = {k: float(arrays[k]) for k in ("flow_seconds", "transport_seconds", "picard_iterations")}
-    info["cache_hit"] = bool(hit)
-    return JetRun(config=dict(cfg), c=np.asarray(arrays["c"], dtype=float), x=arrays["x"],
-                  y=arrays["y"], velocity=arrays["velocity"], info=info)
 
 
 def _jet_task(task) -> list[JetRun]:
@@ -346,7 +229,7 @@ def train_bundled(*, workers: int = 1, cache_dir=None, progress: bool = False) -
         "canonical_jet": {"box_length_d": BOX_LENGTH, "box_half_width_d": BOX_HALF_WIDTH,
                           "outlet_width_d": OUTLET_WIDTH, "cells_per_d": CELLS_PER_D,
                           "tau": TAU, "scheme": "hybrid", "limiter": "van_leer",
-                          "release_concentration": 1.0, "cache_version": JET_CACHE_VERSION},
+                          "release_concentration": 1.0, "cache_version": cache_version()},
         "region_d": {"x": list(REGION_X), "y": list(REGION_Y)},
         "training_grid": {"speeds": list(SPEEDS), "widths": list(WIDTHS),
                           "diffusivities": list(DIFFUSIVITIES), "viscosity": VISCOSITY},
@@ -362,6 +245,108 @@ def train_bundled(*, workers: int = 1, cache_dir=None, progress: bool = False) -
     return dataclasses.replace(result, coefficients=coeffs)
 
 
+# ----------------------------------------------------------------- against the rooms' plumes
+def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), *,
+                    near_d: float = 3.0, cache_dir=None) -> list[dict]:
+    """How well the surrogate describes a Problem 2 room's computed plume, free and on the wall.
+
+    The study's room is built (from the cache) and its plume taken at each time in ``times`` (s)
+    on the cell centres where the formation's sensors go: the free cells outside the study's
+    no-fly margin less the formation's half size (``region "sampled"``) and those of them within
+    ``near_d`` inlet widths of the contaminated inlet (``"near"``). On each region the study's
+    surrogate is fitted by least squares to the noise-free plume: **free**, ``(x0, y0, direction,
+    q0)`` (the best of Levenberg-Marquardt from 36 starts: a 3 x 3 grid over the room times four
+    directions); **wall**, ``(s, q0)`` on the room's outline with no background; **wall + bg**,
+    ``(s, q0, background)`` (the search along the wall at 4 m, then Levenberg-Marquardt). These
+    fits use the truth: they measure the models, they are no strategy's setting.
+
+    Returns one dict per (time, region, fit): relative L2 error of the concentration, the fitted
+    inlet position (m) and its distance from the true inlet's centre (m), the constant field's
+    error for scale.
+    """
+    from scipy.optimize import least_squares
+
+    from optsample.config import load_yaml
+    from optsample.models import plume_model
+    from optsample.models.surrogate import Boundary, boundary_point, wall_jet_profiles
+    from optsample.world.rooms import build_room
+
+    cfg = load_yaml(study_path)
+    built = build_room(cfg["room"], cache_dir=cache_dir)
+    fld, occ = built.field, built.walls
+    margin = float(cfg.get("no_fly", {}).get("margin_m", 8.0))
+    size = float(cfg.get("formation", {}).get("size", 8.0))
+    reach = occ.inflate(max(margin - 0.5 * size, 0.0))
+    xc, yc = occ.cell_centres()
+    X, Y = np.meshgrid(xc, yc)
+    x0r, x1r, y0r, y1r = (float(v) for v in occ.extent)
+    outline = ((x0r, y0r), (x1r, y0r), (x1r, y1r), (x0r, y1r))
+    opts = {k: v for k, v in dict(cfg["models"]["surrogate"]["options"]).items() if k != "boundary"}
+    free_m = plume_model("surrogate", **opts)
+    wall_m = plume_model("surrogate", **opts, boundary=outline)
+    wall = Boundary.of(outline)
+    inlet = np.asarray(fld.inlets["contaminated"], dtype=float)
+    d = float(opts.get("inlet_width", 16.0))
+    s_grid = np.arange(0.0, wall.perimeter, 4.0)
+    out = []
+    for t in times:
+        for region in ("sampled", "near"):
+            keep = ~reach.blocked
+            if region == "near":
+                keep &= np.hypot(X - inlet[0], Y - inlet[1]) <= near_d * d
+            xy = np.column_stack([X[keep], Y[keep]])
+            q = np.column_stack([xy, np.full(len(xy), float(t))])
+            c = np.asarray(fld.concentration(xy, float(t)), dtype=float)
+            norm = float(np.linalg.norm(c))
+            const = float(np.linalg.norm(c - c.mean()) / norm)
+            best = None
+            for gx in np.linspace(x0r, x1r, 3):
+                for gy in np.linspace(y0r, y1r, 3):
+                    for psi in (0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi):
+                        r = least_squares(lambda th, q=q, c=c: free_m.value(q, th) - c,
+                                          [gx, gy, psi, 100.0], method="lm",
+                                          jac=lambda th, q=q: free_m.jacobian(q, th),
+                                          max_nfev=200)
+                        if best is None or r.cost < best.cost:
+                            best = r
+            rows = [("free", float(np.linalg.norm(best.fun) / norm), best.x[:2])]
+            G = wall_jet_profiles(wall_m, xy, s_grid)
+            for label, with_bg in (("wall", False), ("wall + bg", True)):
+                if with_bg:
+                    from optsample.experiments.problem2 import WallSearchEstimator
+
+                    q0, b, rss = WallSearchEstimator.linear(G, c)
+                else:
+                    gg = np.einsum("kn,kn->k", G, G)
+                    q0 = np.maximum(G @ c / gg, 0.0)
+                    b = np.zeros_like(q0)
+                    rss = np.sum((q0[:, None] * G - c) ** 2, axis=1)
+                k = int(np.argmin(rss))
+
+                def res(th, bg=with_bg, q=q, c=c):
+                    full = np.array([th[0], th[1], th[2] if bg else 0.0])
+                    return wall_m.value(q, full) - c
+
+                def jac(th, bg=with_bg, q=q):
+                    full = np.array([th[0], th[1], th[2] if bg else 0.0])
+                    j = wall_m.jacobian(q, full)
+                    return j if bg else j[:, :2]
+
+                x_start = [s_grid[k], q0[k], b[k]] if with_bg else [s_grid[k], q0[k]]
+                lo = [-np.inf, 0.0, 0.0] if with_bg else [-np.inf, 0.0]
+                r = least_squares(res, x_start, jac=jac, bounds=(lo, np.inf), method="trf",
+                                  max_nfev=200)
+                pos = boundary_point(wall, np.array([r.x[0]]))[0][0]
+                rows.append((label, float(np.linalg.norm(r.fun) / norm), pos))
+            for label, err, pos in rows:
+                out.append({"room": str(built.config["name"]), "t": float(t), "region": region,
+                            "n_cells": int(len(c)), "fit": label, "rel_l2": err,
+                            "inlet_xy": [float(pos[0]), float(pos[1])],
+                            "inlet_error_m": float(np.hypot(*(np.asarray(pos) - inlet))),
+                            "constant_rel_l2": const})
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m optsample.surrogate_training``: recompute (or load from the cache) and refit."""
     parser = argparse.ArgumentParser(
@@ -375,7 +360,19 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="also draw the surrogate against the first held-out run")
     parser.add_argument("--figure-only", action="store_true",
                         help="no fit: draw --figure from the coefficient file --out")
+    parser.add_argument("--rooms", nargs="+", default=None, metavar="STUDY",
+                        help="no fit: the surrogate's errors against these Problem 2 studies' "
+                             "rooms (free and on the wall), see room_fit_errors")
     args = parser.parse_args(argv)
+    if args.rooms:
+        print(f"{'room':6s}{'t (s)':>7s} {'region':8s}{'cells':>6s} {'fit':10s}{'rel L2':>8s}"
+              f"{'inlet at (m)':>18s}{'off by (m)':>11s}{'constant':>10s}")
+        for path in args.rooms:
+            for r in room_fit_errors(path, cache_dir=args.cache_dir):
+                print(f"{r['room']:6s}{r['t']:7.0f} {r['region']:8s}{r['n_cells']:6d} {r['fit']:10s}"
+                      f"{100 * r['rel_l2']:7.0f}%  ({r['inlet_xy'][0]:6.1f}, {r['inlet_xy'][1]:6.1f})"
+                      f"{r['inlet_error_m']:11.1f}{100 * r['constant_rel_l2']:9.0f}%", flush=True)
+        return 0
     if args.figure_only:
         if not args.figure:
             parser.error("--figure-only needs --figure PNG")
