@@ -254,11 +254,12 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
     on the cell centres where the formation's sensors go: the free cells outside the study's
     no-fly margin less the formation's half size (``region "sampled"``) and those of them within
     ``near_d`` inlet widths of the contaminated inlet (``"near"``). On each region the study's
-    surrogate is fitted by least squares to the noise-free plume: **free**, ``(x0, y0, direction,
-    q0)`` (the best of Levenberg-Marquardt from 36 starts: a 3 x 3 grid over the room times four
-    directions); **wall**, ``(s, q0)`` on the room's outline with no background; **wall + bg**,
-    ``(s, q0, background)`` (the search along the wall at 4 m, then Levenberg-Marquardt). These
-    fits use the truth: they measure the models, they are no strategy's setting.
+    surrogate is fitted by least squares to the noise-free plume: **free**,
+    ``(x0, y0, direction, q0)`` (the best of Levenberg-Marquardt from 9 starts: a 3 x 3 grid over
+    the room, each pointing to the room's centre); **wall**, ``(s, q0)`` on the room's outline
+    with no background; **wall + bg**, ``(s, q0, background)`` (the search along the wall at
+    4 m, then a bounded trust-region least squares). These fits use the truth: they measure the
+    models, they are no strategy's setting.
 
     Returns one dict per (time, region, fit): relative L2 error of the concentration, the fitted
     inlet position (m) and its distance from the true inlet's centre (m), the constant field's
@@ -300,15 +301,16 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
             norm = float(np.linalg.norm(c))
             const = float(np.linalg.norm(c - c.mean()) / norm)
             best = None
+            cx, cy = 0.5 * (x0r + x1r), 0.5 * (y0r + y1r)
             for gx in np.linspace(x0r, x1r, 3):
                 for gy in np.linspace(y0r, y1r, 3):
-                    for psi in (0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi):
-                        r = least_squares(lambda th, q=q, c=c: free_m.value(q, th) - c,
-                                          [gx, gy, psi, 100.0], method="lm",
-                                          jac=lambda th, q=q: free_m.jacobian(q, th),
-                                          max_nfev=200)
-                        if best is None or r.cost < best.cost:
-                            best = r
+                    # towards the room's centre (+x from the centre itself)
+                    psi = float(np.arctan2(cy - gy, cx - gx)) if (gx, gy) != (cx, cy) else 0.0
+                    r = least_squares(lambda th, q=q, c=c: free_m.value(q, th) - c,
+                                      [gx, gy, psi, 100.0], method="lm",
+                                      jac=lambda th, q=q: free_m.jacobian(q, th), max_nfev=100)
+                    if best is None or r.cost < best.cost:
+                        best = r
             rows = [("free", float(np.linalg.norm(best.fun) / norm), best.x[:2])]
             G = wall_jet_profiles(wall_m, xy, s_grid)
             for label, with_bg in (("wall", False), ("wall + bg", True)):
