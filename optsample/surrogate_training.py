@@ -246,6 +246,43 @@ def train_bundled(*, workers: int = 1, cache_dir=None, progress: bool = False) -
 
 
 # ----------------------------------------------------------------- against the rooms' plumes
+def wall_fit(wall_model, q: np.ndarray, c: np.ndarray, s_grid: np.ndarray, *,
+             background: bool = True) -> tuple[np.ndarray, float]:
+    """Least-squares fit of a model on the room's wall to concentrations ``c`` (n,) at ``q``
+    (n, 3): the best ``s`` of ``s_grid`` (m) with ``q0`` (and ``background``) >= 0 solved
+    linearly, then a bounded trust-region least squares from there. Returns ``(s, q0,
+    background)`` (background 0 when not fitted) and the relative L2 error."""
+    from scipy.optimize import least_squares
+
+    from optsample.experiments.problem2 import WallSearchEstimator
+    from optsample.models.surrogate import wall_jet_profiles
+
+    G = wall_jet_profiles(wall_model, q[:, :2], s_grid)
+    if background:
+        q0, b, rss = WallSearchEstimator.linear(G, c)
+    else:
+        gg = np.einsum("kn,kn->k", G, G)
+        q0 = np.maximum(G @ c / gg, 0.0)
+        b = np.zeros_like(q0)
+        rss = np.sum((q0[:, None] * G - c) ** 2, axis=1)
+    k = int(np.argmin(rss))
+
+    def full(th):
+        return np.array([th[0], th[1], th[2] if background else 0.0])
+
+    def res(th):
+        return wall_model.value(q, full(th)) - c
+
+    def jac(th):
+        j = wall_model.jacobian(q, full(th))
+        return j if background else j[:, :2]
+
+    x_start = [s_grid[k], q0[k], b[k]] if background else [s_grid[k], q0[k]]
+    lo = [-np.inf, 0.0, 0.0] if background else [-np.inf, 0.0]
+    r = least_squares(res, x_start, jac=jac, bounds=(lo, np.inf), method="trf", max_nfev=200)
+    return full(r.x), float(np.linalg.norm(r.fun) / np.linalg.norm(c))
+
+
 def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), *,
                     near_d: float = 3.0, cache_dir=None) -> list[dict]:
     """How well the surrogate describes a Problem 2 room's computed plume, free and on the wall.
@@ -269,7 +306,7 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
 
     from optsample.config import load_yaml
     from optsample.models import plume_model
-    from optsample.models.surrogate import Boundary, boundary_point, wall_jet_profiles
+    from optsample.models.surrogate import Boundary, boundary_point
     from optsample.world.rooms import build_room
 
     cfg = load_yaml(study_path)
@@ -312,34 +349,9 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
                     if best is None or r.cost < best.cost:
                         best = r
             rows = [("free", float(np.linalg.norm(best.fun) / norm), best.x[:2])]
-            G = wall_jet_profiles(wall_m, xy, s_grid)
             for label, with_bg in (("wall", False), ("wall + bg", True)):
-                if with_bg:
-                    from optsample.experiments.problem2 import WallSearchEstimator
-
-                    q0, b, rss = WallSearchEstimator.linear(G, c)
-                else:
-                    gg = np.einsum("kn,kn->k", G, G)
-                    q0 = np.maximum(G @ c / gg, 0.0)
-                    b = np.zeros_like(q0)
-                    rss = np.sum((q0[:, None] * G - c) ** 2, axis=1)
-                k = int(np.argmin(rss))
-
-                def res(th, bg=with_bg, q=q, c=c):
-                    full = np.array([th[0], th[1], th[2] if bg else 0.0])
-                    return wall_m.value(q, full) - c
-
-                def jac(th, bg=with_bg, q=q):
-                    full = np.array([th[0], th[1], th[2] if bg else 0.0])
-                    j = wall_m.jacobian(q, full)
-                    return j if bg else j[:, :2]
-
-                x_start = [s_grid[k], q0[k], b[k]] if with_bg else [s_grid[k], q0[k]]
-                lo = [-np.inf, 0.0, 0.0] if with_bg else [-np.inf, 0.0]
-                r = least_squares(res, x_start, jac=jac, bounds=(lo, np.inf), method="trf",
-                                  max_nfev=200)
-                pos = boundary_point(wall, np.array([r.x[0]]))[0][0]
-                rows.append((label, float(np.linalg.norm(r.fun) / norm), pos))
+                th, err = wall_fit(wall_m, q, c, s_grid, background=with_bg)
+                rows.append((label, err, boundary_point(wall, np.array([th[0]]))[0][0]))
             for label, err, pos in rows:
                 out.append({"room": str(built.config["name"]), "t": float(t), "region": region,
                             "n_cells": int(len(c)), "fit": label, "rel_l2": err,
@@ -347,6 +359,58 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
                             "inlet_error_m": float(np.hypot(*(np.asarray(pos) - inlet))),
                             "constant_rel_l2": const})
     return out
+
+
+def room_figure(study_paths: Sequence[str], path: str, t: float = 1200.0, *, cache_dir=None) -> None:
+    """One row per study: its room's computed plume at ``t`` (s), the surrogate on the wall with
+    a background fitted to it over the sampled region (:func:`room_fit_errors`), and their
+    difference, walls at 0 (plotting imported here)."""
+    from optsample import plotting
+    from optsample.config import load_yaml
+    from optsample.models import plume_model
+    from optsample.models.surrogate import Boundary, boundary_point
+    from optsample.plotting.surrogate import plot_surrogate_vs_computed
+    from optsample.world.rooms import build_room
+
+    fig, axes = plotting.subplots(len(study_paths), 3, figsize=(14, 4.2 * len(study_paths)),
+                                  squeeze=False)
+    for row, study in zip(axes, study_paths):
+        cfg = load_yaml(study)
+        built = build_room(cfg["room"], cache_dir=cache_dir)
+        fld, occ = built.field, built.walls
+        reach = occ.inflate(max(float(cfg["no_fly"]["margin_m"])
+                                - 0.5 * float(cfg["formation"]["size"]), 0.0))
+        xc, yc = occ.cell_centres()
+        X, Y = np.meshgrid(xc, yc)
+        x0r, x1r, y0r, y1r = (float(v) for v in occ.extent)
+        outline = ((x0r, y0r), (x1r, y0r), (x1r, y1r), (x0r, y1r))
+        opts = {k: v for k, v in dict(cfg["models"]["surrogate"]["options"]).items()
+                if k != "boundary"}
+        model = plume_model("surrogate", **opts, boundary=outline)
+        keep = ~reach.blocked
+        q = np.column_stack([X[keep], Y[keep], np.full(int(keep.sum()), t)])
+        th, err = wall_fit(model, q, np.asarray(fld.concentration(q[:, :2], t)),
+                           np.arange(0.0, Boundary.of(outline).perimeter, 4.0))
+        free = ~occ.blocked
+        qa = np.column_stack([X.ravel(), Y.ravel(), np.full(X.size, t)])
+        computed = np.where(free, np.asarray(fld.concentration(qa[:, :2], t)).reshape(X.shape), 0.0)
+        fitted = np.where(free, model.value(qa, th).reshape(X.shape), 0.0)
+        pos = boundary_point(Boundary.of(outline), np.array([th[0]]))[0][0]
+        inlet = np.asarray(fld.inlets["contaminated"], dtype=float)
+        plot_surrogate_vs_computed(xc, yc, computed, fitted, row)
+        row[0].set_title(f"{built.config['name']}: computed plume, t = {t:g} s", fontsize=9)
+        row[1].set_title(f"wall + background fit ({100 * err:.0f} % on the sampled cells): inlet "
+                         f"x at ({pos[0]:.0f}, {pos[1]:.0f}) m, true ^ ({inlet[0]:.0f}, "
+                         f"{inlet[1]:.0f}) m", fontsize=9)
+        for ax in row:
+            ax.set_xlabel("x (m)")
+        row[0].set_ylabel("y (m)")
+        for ax in row[:2]:
+            ax.plot(*inlet, "r^", ms=9)
+            ax.plot(*pos, "wx", ms=9, mew=2)
+    fig.subplots_adjust(hspace=0.35, wspace=0.3)
+    fig.savefig(path, dpi=90)
+    plotting.close(fig)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -364,7 +428,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="no fit: draw --figure from the coefficient file --out")
     parser.add_argument("--rooms", nargs="+", default=None, metavar="STUDY",
                         help="no fit: the surrogate's errors against these Problem 2 studies' "
-                             "rooms (free and on the wall), see room_fit_errors")
+                             "rooms (free and on the wall), see room_fit_errors; with --figure "
+                             "also the wall fit against each room's plume (room_figure)")
     args = parser.parse_args(argv)
     if args.rooms:
         print(f"{'room':6s}{'t (s)':>7s} {'region':8s}{'cells':>6s} {'fit':10s}{'rel L2':>8s}"
@@ -374,6 +439,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"{r['room']:6s}{r['t']:7.0f} {r['region']:8s}{r['n_cells']:6d} {r['fit']:10s}"
                       f"{100 * r['rel_l2']:7.0f}%  ({r['inlet_xy'][0]:6.1f}, {r['inlet_xy'][1]:6.1f})"
                       f"{r['inlet_error_m']:11.1f}{100 * r['constant_rel_l2']:9.0f}%", flush=True)
+        if args.figure:
+            room_figure(args.rooms, args.figure, cache_dir=args.cache_dir)
+            print(f"wrote {args.figure}")
         return 0
     if args.figure_only:
         if not args.figure:
