@@ -3,8 +3,10 @@ the wall and the trust rule's delta-method CRLB."""
 
 from __future__ import annotations
 
+import functools
 from types import SimpleNamespace
 
+import casadi as ca
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -18,6 +20,12 @@ from optsample.models.surrogate import Boundary, boundary_point, wall_jet_profil
 from optsample.world.region import Region
 
 ROOM = ((0.0, 0.0), (200.0, 0.0), (200.0, 120.0), (0.0, 120.0))
+
+
+@functools.cache
+def _casadi_wall():
+    sym = ca.SX.sym("s")
+    return ca.Function("b", [sym], list(boundary_point(Boundary.of(ROOM), sym)))
 
 
 def _model():
@@ -39,11 +47,7 @@ def test_inlet_never_leaves_the_wall(s):
     assert any(on)
     inward = {0: (0, 1), 1: (-1, 0), 2: (0, -1), 3: (1, 0)}
     assert any(np.allclose(n, inward[k]) for k in range(4) if on[k])
-    import casadi as ca
-
-    sym = ca.SX.sym("s")
-    f = ca.Function("b", [sym], list(boundary_point(wall, sym)))
-    np.testing.assert_allclose([float(v) for v in f(s)], [x, y, *n], atol=1e-9)
+    np.testing.assert_allclose([float(v) for v in _casadi_wall()(s)], [x, y, *n], atol=1e-9)
 
 
 def test_clockwise_outline_is_reversed_and_bad_outline_is_config_error():

@@ -556,6 +556,7 @@ class SourceMap:
             return th, cov
         s_ = th[self._is]
         u = np.mod(s_, self.wall.perimeter)
+        u = u - self.wall.perimeter if u >= self.wall.perimeter else u  # as boundary_point
         k = int(np.clip(np.searchsorted(self.wall.lengths, u, side="right") - 1, 0,
                         len(self.wall.tangents) - 1))
         J = np.zeros((len(self.names), len(th)))

@@ -216,17 +216,19 @@ def boundary_point(boundary: Boundary, s):
     P, L, T, N = boundary.vertices, boundary.lengths, boundary.tangents, boundary.normals
     per = float(L[-1])
     if isinstance(s, (ca.SX, ca.MX)):
+        # in [0, per): for a tiny negative s, s / per can round to -0 (u < 0) or u to per
         u = s - per * ca.floor(s / per)
+        u = ca.fmax(ca.if_else(u >= per, u - per, u), 0.0)
         X0 = Y0 = nx = ny = 0
         for k in range(len(P)):
-            last = k == len(P) - 1
-            ind = (u >= L[k]) * ((u <= L[k + 1]) if last else (u < L[k + 1]))
+            ind = (u >= L[k]) * (u < L[k + 1])
             X0 = X0 + ind * (P[k, 0] + (u - L[k]) * T[k, 0])
             Y0 = Y0 + ind * (P[k, 1] + (u - L[k]) * T[k, 1])
             nx = nx + ind * N[k, 0]
             ny = ny + ind * N[k, 1]
         return X0, Y0, nx, ny
     u = np.mod(np.asarray(s, dtype=float), per)
+    u = np.where(u >= per, u - per, u)  # np.mod of a tiny negative s rounds to per
     k = np.clip(np.searchsorted(L, u, side="right") - 1, 0, len(P) - 1)
     pts = P[k] + (u - L[k])[..., None] * T[k]
     return pts, N[k]
