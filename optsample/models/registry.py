@@ -40,7 +40,8 @@ def plume_model(name: str, **options) -> PlumeModel:
         ``"physical"``); ``"advection-diffusion-3d"`` eq. (3.6); ``"diffusion-2d"`` (3.7) with no
         wind; ``"continuous-source"`` eq. (6.7) (``form="thesis" | "point-3d" | "line-2d"``);
         ``"surrogate"`` the Chapter 8 RBF surrogate of an inlet jet, (8.8)-(8.15) (options
-        ``inlet_width``, ``inlet_speed``, ``viscosity``, ``diffusivity``, ``coefficients``).
+        ``inlet_width``, ``inlet_speed``, ``viscosity``, ``diffusivity``, ``coefficients``, and
+        ``boundary``, the room's outline, to put the inlet on it).
     **options
         Passed to the model's factory.
 
