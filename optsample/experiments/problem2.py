@@ -23,6 +23,11 @@ chi-square test at level ``switch.alpha`` against the stated noise; anemotaxis o
 rule, re-evaluated at every fit, switches back: a fit that fails it (or a mission with no accepted
 fit yet) returns the formation to anemotaxis. One setting serves every room.
 
+A model on the room's wall (the surrogate with ``options.boundary: room``, parameters ``s, q0,
+background``) has no ``x0, y0`` of its own: :class:`SourceMap` gives the seekers and the rule the
+wall's point ``B(s)`` and its CRLB by the delta method, and :class:`WallSearchEstimator` starts
+every fit from a search along the wall (``models.<model>.wall_search_m``); ``docs/problem2.md``.
+
 ``"thesis-calibrated"`` keeps the earlier reproduction's rule, seek while ``log det FIM >=
 models.<model>.j_min``. Those thresholds were calibrated on the true source (the J at which the
 anemotaxis path first came within ``success.radius_m`` of the field's maximum), so the option is
