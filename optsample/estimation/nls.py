@@ -41,8 +41,6 @@ mission that adds samples every few steps rebuilds it only ``log2(n)`` times).
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 import warnings
 import weakref
 from collections import OrderedDict
@@ -172,9 +170,15 @@ def _tr_step(lam, V, g, delta):
     lam_c = [max(v, 0.0) for v in lam_l]
     a2 = [v * v for v in vg.tolist()]
     mu = max(1e-300, -min(lam_l) if lam_l else 0.0)
+    # directions without a gradient component add nothing (and 0 / den^2 is 0 / 0 where an
+    # eigenvalue is exactly zero); along a zero eigenvalue with a component ||d(mu)|| overflows at
+    # so small a mu, so Newton then starts at a floor relative to H's scale (left of the root)
+    terms = [(a, lc) for a, lc in zip(a2, lam_c) if a > 0.0]
+    if any((lc + mu) * (lc + mu) == 0.0 for _a, lc in terms):
+        mu = max(mu, 1e-14 * max(lam_max, 1e-300))
     for _ in range(100):
         n2 = n3 = 0.0
-        for a, lc in zip(a2, lam_c):
+        for a, lc in terms:
             den = lc + mu
             t = a / (den * den)
             n2 += t
@@ -201,31 +205,21 @@ _TERMS_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _BLOCK = 32
 
 
-_JIT_DIR: dict[int, str] = {}
-
-
-def _jit_directory() -> str:
-    """A private temporary folder per process for CasADi's JIT sources and objects, so that no
-    ``jit_tmp*.c`` lands in the user's working directory (not even when a process is killed)."""
-    pid = os.getpid()
-    if pid not in _JIT_DIR:
-        _JIT_DIR[pid] = tempfile.mkdtemp(prefix="optsample_jit_")
-    return _JIT_DIR[pid]
-
-
 def _jit_or_vm(name, args, outs, names_in, names_out, jit):
-    """The Function JIT-compiled to C (when ``jit`` is not False and a C compiler works), else
-    CasADi's SX virtual machine. Compiled evaluation is about 3x faster (optsample bench)."""
+    """The Function compiled to C (when ``jit`` is not False and a C compiler works), else
+    CasADi's SX virtual machine. Compiled evaluation is about 3x faster (optsample bench). The
+    compiled object comes from the disk cache of :mod:`optsample.jitcache` when another process
+    built the same function before (no compilation, no temporary files left behind)."""
+    vm = ca.Function(name, args, outs, names_in, names_out)
     if jit is not False:
+        from optsample.jitcache import JitError, compile_function
+
         try:
-            return ca.Function(name, args, outs, names_in, names_out,
-                               {"jit": True, "compiler": "shell",
-                                "jit_options": {"flags": ["-O2"], "verbose": False,
-                                                "directory": _jit_directory()}}), True
-        except Exception:  # noqa: BLE001 - no compiler / failed build: fall back to the VM
+            return compile_function(vm, flags=("-O2",)), True
+        except (JitError, RuntimeError, OSError):  # no compiler / failed build: the VM
             if jit:
                 raise
-    return ca.Function(name, args, outs, names_in, names_out), False
+    return vm, False
 
 
 def _sample_terms(model, jit):
