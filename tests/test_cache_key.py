@@ -62,7 +62,11 @@ def test_numerics_modules_cover_every_optsample_import_of_the_room_code():
         tree = ast.parse(Path(importlib.import_module(name).__file__).read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("optsample"):
-                assert node.module in listed | exempt, f"{name} imports {node.module}, not listed"
+                # ``from optsample import fastpath`` imports the module optsample.fastpath
+                mods = ([f"{node.module}.{a.name}" for a in node.names]
+                        if node.module == "optsample" else [node.module])
+                for mod in mods:
+                    assert mod in listed | exempt, f"{name} imports {mod}, not listed"
             if isinstance(node, ast.Import):
                 for alias in node.names:
                     assert not alias.name.startswith("optsample") or alias.name in listed | exempt
