@@ -47,6 +47,7 @@ from optsample import estimation as est
 from optsample import fastpath
 from optsample.errors import ConfigError, SolverError
 from optsample.estimation.fisher import fim_increment, logdet_scaled, noise_weights
+from optsample.estimation.lag import lag_operator, lagged_fisher_information
 from optsample.recorder import FitRecord, MissionLog, MissionRecorder
 from optsample.robots import CommunicationGraph, FleetState, FormationController
 from optsample.world.field import Field, measure
@@ -250,6 +251,7 @@ class Sample:
     censored: np.ndarray | None = None
     saturated: np.ndarray | None = None
     outlier_injected: np.ndarray | None = None
+    agent: np.ndarray | None = None
 
 
 def take_sample(field: Field, xy: np.ndarray, t: float, noise_std: float,
@@ -271,7 +273,8 @@ def take_sample(field: Field, xy: np.ndarray, t: float, noise_std: float,
     r = sensors.read(clean, rng, t, agents)
     return Sample(q=q, y=np.array(r.values), wind=w, dropped=np.array(r.dropped),
                   censored=np.array(r.censored), saturated=np.array(r.saturated),
-                  outlier_injected=np.array(r.outlier))
+                  outlier_injected=np.array(r.outlier),
+                  agent=np.arange(n) if agents is None else np.asarray(agents, dtype=int).copy())
 
 
 @dataclass
@@ -287,6 +290,12 @@ class Belief:
     Dropouts enter no fit and no FIM. Censored readings carry no Fisher information at the
     estimate (the model predicts below the limit there) and are left out of ``F``; what a fit does
     with them is :meth:`fit_data`'s. ``detection_limit`` is the sensor's (-inf: none).
+
+    The sensor's lag, modelled (``lag_tau`` > 0, :mod:`optsample.estimation.lag`): ``agent`` (N,)
+    holds each row's agent (its index in the starting fleet; with the row's time, the lag's
+    sequence), every fit gets the whole sequence with the lag operator, and ``F`` is the
+    information of the lagged readings, ``(L J)^T W (L J)`` over the exact rows. ``lag_tau`` 0
+    (default): the lag is not modelled and nothing of this is used.
 
     ``q``, ``y`` and the masks are read-only views of the first N rows of buffers that grow by
     doubling (appending a step's rows copies nothing else): a view handed out earlier keeps its
@@ -307,6 +316,8 @@ class Belief:
     censored: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     saturated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     detection_limit: float = -math.inf
+    lag_tau: float = 0.0
+    agent: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     _bufs: Any = field(default=None, repr=False)
     _sqrt_w: Any = field(default=None, repr=False)
 
@@ -366,8 +377,18 @@ class Belief:
             exact = ~(self.dropped[k:] | self.censored[k:])
             q_info = sample.q if exact.all() else sample.q[exact]
             y_exact = sample.y[exact]
+        if self.lag_tau > 0:
+            if sample.agent is None:
+                raise ConfigError("a lag-aware belief needs each sample's agent (a sensor model's "
+                                  "samples, take_sample with sensors)")
+            self.agent = np.concatenate([self.agent, np.asarray(sample.agent, dtype=int)])
         if measured_wind:
             self.wind = sample.wind.mean(axis=0)
+        if self.lag_tau > 0:  # the lagged readings' information, re-built over the sequence
+            self.F = self._lagged_fim(model, noise_std)
+            if not self.detected and (y_exact > detect_level).any():
+                self.detected = True
+            return
         m = len(q_info)
         if self._sqrt_w is None or self._sqrt_w[0] != (noise_std, m):
             self._sqrt_w = ((noise_std, m), np.sqrt(noise_weights(noise_std, m)))
@@ -379,6 +400,20 @@ class Belief:
         self.F = self.F + F
         if not self.detected and (y_exact > detect_level).any():
             self.detected = True
+
+    def lag(self):
+        """The lag operator of the rows so far (:func:`optsample.estimation.lag.lag_operator`),
+        None when the lag is not modelled."""
+        if not self.lag_tau > 0:
+            return None
+        return lag_operator(self.agent, self.q[:, -1], self.lag_tau)
+
+    def _lagged_fim(self, model: PlumeModel, noise_std: float) -> np.ndarray:
+        exact = self.exact
+        if not exact.any():
+            return np.zeros((model.n_params, model.n_params))
+        return lagged_fisher_information(model, self.q, self.theta_hat, self.lag(), exact,
+                                         noise_std=noise_std, wind=self.wind)
 
     @property
     def exact(self) -> np.ndarray:
@@ -403,7 +438,21 @@ class Belief:
         :class:`~optsample.estimation.robust.RobustEstimator`) gets the censored readings at the
         detection limit with the ``censored`` and ``saturated`` masks (its ``censored_mode`` then
         drops them or keeps them as one-sided residuals); any other fitter gets the exact
-        readings only (censored ones dropped, saturated ones at their reported value)."""
+        readings only (censored ones dropped, saturated ones at their reported value).
+
+        With the lag modelled (``lag_tau`` > 0): every row, in order, with ``lag`` (the operator)
+        in the kwargs; a row without a residual (a dropout; a censored reading for a fitter
+        without censoring) has a NaN reading and still advances the lag."""
+        if self.lag_tau > 0:
+            kw = {"lag": self.lag()}
+            if not hasattr(fitter, "censored_mode"):
+                return self.q, np.where(self.exact, self.y, np.nan), kw
+            y = np.where(self.censored, self.detection_limit, self.y)
+            if self.censored.any():
+                kw["censored"] = self.censored.copy()
+            if self.saturated.any():
+                kw["saturated"] = self.saturated.copy()
+            return self.q, y, kw
         if not (self.dropped.any() or self.censored.any() or self.saturated.any()):
             return self.q, self.y, {}
         if not hasattr(fitter, "censored_mode"):
@@ -425,6 +474,9 @@ class Belief:
         self.estimate = estimate
         self.theta_hat = np.asarray(estimate.theta, dtype=float).copy()
         self.scale = np.asarray(est.parameter_scale(model, self.theta_hat), dtype=float)
+        if self.lag_tau > 0:
+            self.F = self._lagged_fim(model, noise_std)
+            return
         self.F = est.fisher_information(model, self.exact_data()[0], self.theta_hat,
                                         noise_std=noise_std, wind=self.wind)
 
@@ -489,6 +541,7 @@ def fit_once(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belie
             messages.append(f"global start failed: {exc}")
     fitter = _fitter_for(estimator, belief.wind, measured_wind)
     q, y, fit_kw = belief.fit_data(fitter)
+    n_fit = len(y) if "lag" not in fit_kw else int(np.count_nonzero(np.isfinite(y)))
     attempts = []
     for label, theta_start in starts:
         try:
@@ -510,7 +563,7 @@ def fit_once(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belie
     p = model.n_params
     if not attempts:
         status = "rejected" if rejected else ("error" if errors else "failed")
-        return FitRecord(step=step, t=t, n_samples=len(y), theta=_frozen(np.full(p, np.nan)),
+        return FitRecord(step=step, t=t, n_samples=n_fit, theta=_frozen(np.full(p, np.nan)),
                          covariance=_frozen(np.full((p, p), np.nan)), success=False,
                          accepted=False, trusted=False, message="; ".join(messages), start="",
                          n_iter=0, cost=math.nan, wall_time_s=0.0, status=status), None
@@ -527,7 +580,7 @@ def fit_once(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belie
         trusted = decision.trusted
         if not trusted:
             messages.append(f"not trusted: {decision.reason}")
-    return FitRecord(step=step, t=t, n_samples=len(y), theta=_frozen(e.theta),
+    return FitRecord(step=step, t=t, n_samples=n_fit, theta=_frozen(e.theta),
                      covariance=_frozen(cov), success=True, accepted=True,
                      trusted=trusted,
                      message="; ".join(messages), start=label, n_iter=int(e.n_iter), cost=cost,
@@ -696,6 +749,7 @@ def mission(
     substeps: int = 10,
     dropouts=None,
     sensor: SensorModel | None = None,
+    model_lag: bool = False,
 ) -> MissionLog:
     """Run the closed loop of Section 6.1 / Fig. 6.1 for ``n_steps`` sampling steps.
 
@@ -744,6 +798,10 @@ def mission(
         the detection limit with their masks, to one that takes censoring (``censored_mode``:
         :class:`~optsample.estimation.robust.RobustEstimator`); see :meth:`Belief.fit_data` and
         docs/sensors-and-baselines.md. The log records each reading and its flags.
+    model_lag : bool. True (with a ``sensor`` that has a lag): the belief models the lag — every
+        fit predicts the lagged reading along each agent's sequence and the FIM is that of the
+        lagged readings (:mod:`optsample.estimation.lag`); the fitter must take ``lag=`` (the
+        Estimator and the RobustEstimator do). False (default): the lag is not modelled.
 
     Returns
     -------
@@ -805,6 +863,8 @@ def mission(
     sensors = None if sensor is None else SensorBank(sensor, controller.n_agents)
     if sensor is not None:
         belief.detection_limit = sensor.detection_limit
+        if model_lag:
+            belief.lag_tau = sensor.lag_tau
 
     for k in range(n_steps):
         t = t_start + k * Ts

@@ -485,6 +485,13 @@ class Estimator:
         return cost, 0.5 * (H + H.T), g, c_data, float(out[-1])
 
     def _context(self, s, data):
+        if len(data) == 5:  # lag-aware: (q_all, y, sw, lag, rows), optsample.estimation.lag
+            from optsample.estimation.lag import LagContext
+
+            q_all, y, sw, lag, rows = data
+            return LagContext(self.model, q_all, lag, rows, y.ravel(), sw.ravel(), s, self.wind,
+                              s[:, None] * self._prior_info * s[None, :],
+                              None if self.prior is None else self._prior_mean / s)
         qT, y, sw = data
         n = y.size
         fn, cap = self._mapped_terms(n)
@@ -498,7 +505,7 @@ class Estimator:
                             None if self.prior is None else self._prior_mean / s)
 
     # -------------------------------------------------------------- the fit
-    def fit(self, q, y, theta0, *, weights=None) -> Estimate:
+    def fit(self, q, y, theta0, *, weights=None, lag=None) -> Estimate:
         """Fit the model to samples ``(q, y)`` from the start (or warm start) ``theta0``.
 
         Parameters
@@ -514,6 +521,11 @@ class Estimator:
             Each sample's squared residual is multiplied by its weight (its noise std divided by
             ``sqrt(weight)``; 0 leaves it out of the cost): the weighted step that the
             iteratively reweighted robust fit (:mod:`optsample.estimation.robust`) repeats.
+        lag : :class:`~optsample.estimation.lag.LagOperator` over the n rows, optional
+            The sensor's lag, modelled: the predicted reading is ``L C(Q, theta)`` along each
+            agent's sequence. Rows with a non-finite ``y`` (dropouts) then stay in the sequence
+            (they advance the lag) without a residual, and are not warned about. None: the plain
+            fit (6.1), unchanged.
 
         Returns
         -------
@@ -540,7 +552,17 @@ class Estimator:
             raise ConfigError(f"noise_std has {sig.size} entries but there are {y.size} samples")
         keep = np.isfinite(y) & np.all(np.isfinite(q), axis=1)
         n_dropped = int(np.sum(~keep))
-        if n_dropped:
+        q_all = q
+        if lag is not None:
+            if self.method == "ipopt":
+                raise ConfigError("method 'ipopt' has no lag model; expected 'gauss-newton' or "
+                                  "'levenberg-marquardt'")
+            if getattr(lag, "n", None) != y.size:
+                raise ConfigError(f"lag must be a LagOperator over the {y.size} samples, got "
+                                  f"{type(lag).__name__} of {getattr(lag, 'n', '?')}")
+            if not np.all(np.isfinite(q)):
+                raise ConfigError("q must be finite for a lag-aware fit (every sample advances the lag)")
+        elif n_dropped:
             warnings.warn(f"fit: dropped {n_dropped} of {y.size} samples with NaN or inf values",
                           RuntimeWarning, stacklevel=2)
         q, y = q[keep], y[keep]
@@ -572,6 +594,8 @@ class Estimator:
         if not m.is_admissible(theta_start):
             raise ConfigError(f"theta0 clipped into the bounds is not admissible: {theta_start.tolist()}")
         data = (np.ascontiguousarray(q.T), y.reshape(1, -1), (1.0 / sig).reshape(1, -1))
+        if lag is not None:
+            data = (q_all, data[1], data[2], lag, keep)
         try:
             if self.method == "ipopt":
                 z, n_iter, ok, msg = self._solve_ipopt(theta_start / s, s, lo, hi, data)

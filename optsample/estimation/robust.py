@@ -202,8 +202,8 @@ class RobustEstimator:
         """The robust cost's parts at ``theta``: normalised residuals ``f`` (n,) (zero where a
         one-sided residual is satisfied), the active mask, the weights ``rho'(u)`` (zero where
         inactive) and the cost (data part, prior part)."""
-        q, y, sw, cen, sat = data
-        c = self.model.value(q, theta, self.wind)
+        q, y, sw, cen, sat = data[:5]
+        c = self._predict(theta, data)[0] if len(data) > 5 else self.model.value(q, theta, self.wind)
         f = sw * (y - c)
         active = ~((cen & (f > 0)) | (sat & (f < 0)))
         f = np.where(active, f, 0.0)
@@ -212,6 +212,15 @@ class RobustEstimator:
         dm = theta - self._m
         c_data = 0.5 * fs2 * float(rho.sum())
         return f, active, np.where(active, w, 0.0), c_data, 0.5 * float(dm @ self._P @ dm)
+
+    def _predict(self, theta, data) -> tuple[np.ndarray, np.ndarray]:
+        """Lag-aware data ``(..., q_all, lag, keep, vj)`` (``vj`` the model's values and
+        sensitivities at ``q_all``): the lagged prediction ``(L C)[keep]`` and its sensitivities
+        ``(L J)[keep]`` (optsample.estimation.lag)."""
+        _q_all, lag, keep, vj = data[5:]
+        c, jac = vj(theta)
+        both = lag.apply(np.column_stack([c, jac]))[keep]
+        return both[:, 0], both[:, 1:]
 
     def _solve(self, theta, s, lo, hi, data):
         """IRLS from ``theta`` (module docstring). Returns ``(theta, n_iter, success, message,
@@ -226,7 +235,17 @@ class RobustEstimator:
         q, y = data[0], data[1]
         n_inner = 0
         for it in range(1, self.max_iter + 1):
-            e = inner.fit(q, y, theta, weights=cur[2])
+            if len(data) > 5:  # the whole sequence, no residual outside keep (weight 0)
+                q_all, lag, keep, _vj = data[5:]
+                y_all = np.full(keep.size, np.nan)
+                y_all[keep] = y
+                w_all = np.zeros(keep.size)
+                w_all[keep] = cur[2]
+                inner.noise_std = np.ones(keep.size)
+                inner.noise_std[keep] = 1.0 / data[2]
+                e = inner.fit(q_all, y_all, theta, weights=w_all, lag=lag)
+            else:
+                e = inner.fit(q, y, theta, weights=cur[2])
             n_inner += int(e.n_iter)
             new = np.asarray(e.theta, dtype=float)
             step = new - theta
@@ -257,7 +276,7 @@ class RobustEstimator:
                     and self.model.is_admissible(theta))
 
     # ------------------------------------------------------------------ the fit
-    def fit(self, q, y, theta0, *, censored=None, saturated=None) -> Estimate:
+    def fit(self, q, y, theta0, *, censored=None, saturated=None, lag=None) -> Estimate:
         """Fit the model to ``(q, y)`` with the robust loss, from ``theta0``.
 
         Parameters
@@ -271,6 +290,10 @@ class RobustEstimator:
             Start, clipped into the bounds.
         censored, saturated : (n,) bool arrays, optional
             Readings below the detection limit / at the saturation (see ``censored_mode``).
+        lag : :class:`~optsample.estimation.lag.LagOperator` over the n rows, optional
+            The sensor's lag, modelled: every prediction (the censoring rule's too) is the lagged
+            ``L C(Q, theta)``; rows left out (dropouts, NaN; censored ones with ``"drop"``) still
+            advance the lag. None: unchanged.
 
         Returns
         -------
@@ -297,7 +320,14 @@ class RobustEstimator:
         sig = sig if sig.ndim else np.full(n_all, float(sig))
         keep = np.isfinite(y) & np.all(np.isfinite(q), axis=1)
         n_dropped = int(np.sum(~keep))
-        if n_dropped:
+        q_all = q
+        if lag is not None:
+            if getattr(lag, "n", None) != n_all:
+                raise ConfigError(f"lag must be a LagOperator over the {n_all} samples, got "
+                                  f"{type(lag).__name__} of {getattr(lag, 'n', '?')}")
+            if not np.all(np.isfinite(q)):
+                raise ConfigError("q must be finite for a lag-aware fit (every sample advances the lag)")
+        elif n_dropped:
             warnings.warn(f"fit: dropped {n_dropped} of {n_all} samples with NaN or inf values",
                           RuntimeWarning, stacklevel=2)
         if self.censored_mode == "drop":
@@ -323,6 +353,10 @@ class RobustEstimator:
         if not m.is_admissible(theta_start):
             raise ConfigError(f"theta0 clipped into the bounds is not admissible: {theta_start.tolist()}")
         data = (q, y, 1.0 / sig, cen, sat)
+        if lag is not None:
+            from optsample.estimation.lag import ValueJacobian
+
+            data = data + (q_all, lag, keep, ValueJacobian(m, q_all, self.wind))
         try:
             theta, n_iter, ok, msg, at = self._solve(theta_start, s, lo, hi, data)
         except (RuntimeError, np.linalg.LinAlgError, FloatingPointError) as exc:
@@ -331,7 +365,8 @@ class RobustEstimator:
         _f, active, w, c_data, c_prior = at
         cost = c_data + c_prior
         # the information at the solution, the loss's weights there: J^T diag(w / sigma^2) J + P
-        Jz = m.jacobian(q, theta, self.wind) * (data[2] * np.sqrt(w))[:, None] * s[None, :]
+        jac = self._predict(theta, data)[1] if lag is not None else m.jacobian(q, theta, self.wind)
+        Jz = jac * (data[2] * np.sqrt(w))[:, None] * s[None, :]
         Pz = s[:, None] * self._P * s[None, :]
         H = Jz.T @ Jz + Pz
         if not (math.isfinite(cost) and np.isfinite(H).all()):

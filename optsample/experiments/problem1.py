@@ -190,6 +190,7 @@ SCHEMA = {
         },
         "global": Renamed("fit.global_start"),
         **sensing.fit_loss_fields(),
+        **sensing.sensor_lag_field(),
     },
     "greedy": {
         "epsilon": Field(1.0, gt=0.0, doc="gain of (6.6), m/s per unit of dJ/dchi (1/m); "
@@ -411,7 +412,8 @@ def build(cfg: dict, strategy: str) -> dict:
                                       method=f["method"])
     return {"model": model, "truth": truth, "controller": ctrl, "region": region,
             "planner": planner, "estimator": estimator, "policy": policy, "wind": wind,
-            "noise_std": noise, "Ts": Ts, "sensor": sensor}
+            "noise_std": noise, "Ts": Ts, "sensor": sensor,
+            "model_lag": sensing.model_lag(cfg, sensor)}
 
 
 def trust_rule(cfg: dict):
@@ -458,7 +460,8 @@ def simulate(cfg: dict, strategy: str, start, seed: int, builder=None):
                   n_steps=int(ms["steps"]), rng=rng, estimator=b["estimator"], fit=b["policy"],
                   wind=b["wind"], region=b["region"], heading=ms["heading"],
                   t_start=ms["t_start"], substeps=int(ms["substeps"]),
-                  dropouts=ms.get("dropouts") or None, sensor=b.get("sensor"))
+                  dropouts=ms.get("dropouts") or None, sensor=b.get("sensor"),
+                  model_lag=bool(b.get("model_lag", False)))
     return b, log
 
 

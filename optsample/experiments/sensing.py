@@ -12,6 +12,7 @@ A study chooses its sensor with ``sensor.preset`` and may override any of its se
 
 ``fit.loss`` / ``fit.loss_scale`` choose the fit's loss (:mod:`optsample.estimation.robust`) and
 ``fit.censored`` what it does with censored readings; :func:`estimator_for` builds the estimator.
+``fit.sensor_lag`` (Problem 1) whether the fit models the sensor's lag (:func:`model_lag`).
 See docs/sensors-and-baselines.md.
 """
 
@@ -22,7 +23,8 @@ import math
 from optsample.config import Field
 from optsample.errors import ConfigError
 
-__all__ = ["PRESETS", "sensor_schema", "fit_loss_fields", "realistic_problem1", "sensor_settings",
+__all__ = ["PRESETS", "SENSOR_LAG", "sensor_schema", "fit_loss_fields", "sensor_lag_field",
+           "model_lag", "realistic_problem1", "sensor_settings",
            "sensor_model", "estimator_for", "check_sensor"]
 
 PRESETS = ("gaussian", "realistic")
@@ -95,6 +97,25 @@ def fit_loss_fields() -> dict:
                           doc="readings below the detection limit: bound = one-sided residuals "
                               "(C <= limit), drop = left out"),
     }
+
+
+#: What the fit does with the sensor's lag (``fit.sensor_lag``).
+SENSOR_LAG = ("model", "ignore")
+
+
+def sensor_lag_field() -> dict:
+    """``fit.sensor_lag``: model the sensor's lag in the fit (its data sheet's time constant,
+    :mod:`optsample.estimation.lag`) or ignore it. No effect without a lag."""
+    return {"sensor_lag": Field("model", choices=SENSOR_LAG,
+                                doc="the sensor's lag (sensor.lag_tau): model = the fit predicts the "
+                                    "lagged reading along each agent's samples and the FIM is the "
+                                    "lagged readings'; ignore = fitted as if there were none")}
+
+
+def model_lag(cfg: dict, sensor) -> bool:
+    """True when the study's fit models its sensor's lag: ``fit.sensor_lag: model`` and a
+    sensor with ``lag_tau`` > 0 (``mission(model_lag=...)``)."""
+    return sensor is not None and sensor.lag_tau > 0 and cfg["fit"]["sensor_lag"] == "model"
 
 
 def sensor_settings(cfg: dict, realistic) -> dict | None:

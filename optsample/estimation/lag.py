@@ -1,0 +1,257 @@
+"""The sensor's first-order lag as a linear operator on the plume model's values (lag-aware fit).
+
+A sensor with a first-order lag of time constant ``tau`` (s) reports, along one agent's own
+sequence of samples ``k = 0, 1, ...`` at times ``t_k`` (the exact zero-order-hold step of
+``tau dy/dt = u - y``, :mod:`optsample.world.sensors`)::
+
+    y_0 = u_0,     y_k = y_{k-1} + a_k (u_k - y_{k-1}),     a_k = 1 - exp(-(t_k - t_{k-1}) / tau)
+
+with ``u_k`` the concentration at the sensor. The map ``u -> y`` is linear: ``y = L u`` with ``L``
+block lower triangular (one block per agent, in each agent's time order). The predicted reading
+of the fit (6.1) is then ``L C(Q, theta)``: the residual ``r = y - L C(theta)``, its Jacobian
+``L J(theta)`` (the model's exact sensitivities, filtered), and the Fisher information (6.2)
+``(L J)^T W (L J)`` of the rows that carry a reading. A dropped reading (no value) still advances
+the lag state: its row stays in ``C`` (its position and time are known), only its residual is
+absent. A censored reading is judged, by the fit's censoring rule, on its lagged prediction.
+
+``L`` is never formed in a fit: :meth:`LagOperator.apply` runs the recursion along each agent's
+sequence as a first-order filter (``scipy.signal.lfilter``, one per run of equal sampling
+interval), ``O(N p)`` per evaluation; the model's values and sensitivities at every sample come
+from one compiled CasADi function (:func:`value_and_jacobian`). :meth:`LagOperator.matrix` gives the dense
+``L`` for checks. See docs/sensors-and-baselines.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy.signal import lfilter
+
+from optsample.errors import ConfigError
+
+__all__ = ["LagOperator", "LagContext", "lag_operator", "lagged_fisher_information",
+           "value_and_jacobian", "ValueJacobian"]
+
+
+@dataclass(frozen=True, eq=False)
+class LagOperator:
+    """The lag filter ``y = L u`` over ``n`` samples (rows in the order of the fit's data).
+
+    Attributes
+    ----------
+    prev : (n,) int array
+        Index of the same agent's previous sample, -1 for an agent's first one.
+    a : (n,) float array
+        The step's gain ``a_k = 1 - exp(-dt / tau)`` (1 at an agent's first sample).
+    tau : float
+        The time constant, s.
+    """
+
+    prev: np.ndarray
+    a: np.ndarray
+    tau: float
+
+    def __post_init__(self) -> None:
+        # each agent's sequence (rows in order), cut into runs of equal gain: a run is one
+        # first-order filter (scipy.signal.lfilter, in C) started from the previous output
+        n = self.prev.size
+        head = np.flatnonzero(self.prev < 0)
+        nxt = np.full(n, -1, dtype=int)
+        has = self.prev >= 0
+        nxt[self.prev[has]] = np.flatnonzero(has)
+        runs = []
+        for h in head:
+            seq = [int(h)]
+            while nxt[seq[-1]] >= 0:
+                seq.append(int(nxt[seq[-1]]))
+            seq = np.array(seq)
+            a = self.a[seq[1:]]
+            cut = np.flatnonzero(np.diff(a) != 0) + 1 if a.size else np.zeros(0, dtype=int)
+            for part in np.split(np.arange(1, seq.size), cut):
+                if part.size:
+                    runs.append((seq[part], int(seq[part[0] - 1]), float(self.a[seq[part[0]]])))
+        object.__setattr__(self, "_heads", head)
+        object.__setattr__(self, "_runs", runs)
+
+    @property
+    def n(self) -> int:
+        return int(self.prev.size)
+
+    def apply(self, u: np.ndarray) -> np.ndarray:
+        """``L u`` for ``u`` (n,) or (n, k): the lagged values, same shape."""
+        u = np.asarray(u, dtype=float)
+        if u.shape[0] != self.n:
+            raise ConfigError(f"the lag operator has {self.n} samples, got an array of shape {u.shape}")
+        if self.n == 0:
+            return u.copy()
+        y = np.empty_like(u)
+        y[self._heads] = u[self._heads]  # an agent's first sample: the lag starts at its input
+        for rows, before, a in self._runs:  # y_k = (1 - a) y_{k-1} + a u_k from y[before]
+            zi = ((1.0 - a) * y[before])[None, ...]
+            y[rows] = lfilter([a], [1.0, -(1.0 - a)], u[rows], axis=0, zi=zi)[0]
+        return y
+
+    def matrix(self) -> np.ndarray:
+        """The dense ``L`` (n, n) (for checks; a fit uses :meth:`apply`)."""
+        return self.apply(np.eye(self.n))
+
+
+def lag_operator(agent, t, tau: float) -> LagOperator:
+    """The lag operator of samples taken by agents ``agent`` (n,) at times ``t`` (n,) s, lag time
+    constant ``tau`` s (> 0). Each agent's samples must have increasing times in row order (a
+    mission's rows are in time order); an agent's first sample starts its lag at its input."""
+    agent = np.asarray(agent).reshape(-1)
+    t = np.asarray(t, dtype=float).reshape(-1)
+    if agent.size != t.size:
+        raise ConfigError(f"agent and t must have one entry per sample, got {agent.size} and {t.size}")
+    tau = float(tau)
+    if not (math.isfinite(tau) and tau > 0):
+        raise ConfigError(f"the lag's time constant must be a number > 0 s, got {tau!r}")
+    n = agent.size
+    prev = np.full(n, -1, dtype=int)
+    a = np.ones(n)
+    last: dict = {}
+    for i in range(n):
+        j = last.get(agent[i].item())
+        if j is not None:
+            dt = t[i] - t[j]
+            if not dt > 0:
+                raise ConfigError(f"agent {agent[i]}'s samples must move forward in time, got t = "
+                                  f"{t[i]} after {t[j]}")
+            prev[i] = j
+            a[i] = 1.0 - math.exp(-dt / tau)  # as the sensor's own step
+        last[agent[i].item()] = i
+    return LagOperator(prev=prev, a=a, tau=tau)
+
+
+_VJ_CACHE: dict = {}
+
+
+def _vj_function(model, cap: int):
+    """``(q (q_dim, cap), theta, wind) -> [C; dC/dtheta] (1 + p, cap)``: the model's per-sample
+    function, compiled for a block of samples (as the plain fit's terms, optsample.estimation.nls)
+    and mapped over ``cap / block`` blocks; cached per model and capacity."""
+    from optsample.estimation.nls import _BLOCK, _jit_or_vm
+
+    per = _VJ_CACHE.setdefault(model, {})
+    if "block" not in per:
+        p = model.n_params
+        q = ca.SX.sym("q", model.q_dim)
+        th = ca.SX.sym("theta", p)
+        w = ca.SX.sym("wind", model.wind_dim)
+        c, dc = model.jacobian_function(q, th, w)
+        one = ca.Function("lag_vj_one", [q, th, w], [ca.vertcat(c, ca.vec(dc))],
+                          ["q", "theta", "wind"], ["cj"])
+        qb = ca.MX.sym("q", model.q_dim, _BLOCK)
+        tb, wb = ca.MX.sym("theta", p), ca.MX.sym("wind", model.wind_dim)
+        mapped = one.map("lag_vj_map", "serial", _BLOCK, [1, 2], [])(qb, tb, wb)
+        fn, compiled = _jit_or_vm("lag_vj_block", [qb, tb, wb], [mapped], ["q", "theta", "wind"],
+                                  ["cj"], None)
+        per["block"] = (fn, _BLOCK) if compiled else (one, 1)
+    fn, block = per["block"]
+    nb = -(-cap // block)
+    key = nb * block
+    if key not in per:
+        per[key] = fn.map(f"lag_vj_{key}", "serial", nb, [1, 2], [])
+        if len(per) > 64:
+            per.pop(next(k for k in per if k != "block"))
+    return per[key], key
+
+
+class ValueJacobian:
+    """The model's concentration (N,) and exact sensitivities (N, p) at fixed samples ``q``
+    (N, q_dim), for any ``theta``: the numbers of :meth:`PlumeModel.value_and_jacobian` from a
+    compiled function bound to numpy memory once (the lag-aware fit evaluates every sample of the
+    sequence at every iterate; one C call per evaluation, no conversion)."""
+
+    def __init__(self, model, q, wind=None) -> None:
+        q = np.asarray(q, dtype=float)
+        self.n, self.p = q.shape[0], model.n_params
+        cap = 1 << max(5, int(math.ceil(math.log2(max(self.n, 1)))))  # a new map when N doubles
+        fn, cap = _vj_function(model, cap)
+        qT = np.empty((q.shape[1], cap))
+        qT[:, :self.n] = q.T
+        qT[:, self.n:] = q[:1].T if self.n else 0.0
+        self._arrays = [qT.ravel(order="F"), np.zeros(self.p), np.array(model._wind_array(wind),
+                                                                         dtype=float).ravel()]
+        self._out = np.zeros(fn.nnz_out(0))
+        self._buf, self._eval = fn.buffer()
+        for i, a in enumerate(self._arrays):
+            self._buf.set_arg(i, memoryview(a))
+        self._buf.set_res(0, memoryview(self._out))
+        self._cap = cap
+
+    def __call__(self, theta) -> tuple[np.ndarray, np.ndarray]:
+        self._arrays[1][:] = theta
+        self._eval()
+        if self._buf.ret():
+            raise RuntimeError("evaluation of the model's values and sensitivities failed")
+        out = self._out.reshape(self._cap, 1 + self.p)[:self.n]  # column-major (1 + p, cap)
+        return out[:, 0].copy(), out[:, 1:].copy()
+
+
+def value_and_jacobian(model, q, theta, wind=None) -> tuple[np.ndarray, np.ndarray]:
+    """One evaluation of :class:`ValueJacobian` (same numbers as the model's own)."""
+    if np.asarray(q).shape[0] == 0:
+        return np.zeros(0), np.zeros((0, model.n_params))
+    return ValueJacobian(model, q, wind)(np.asarray(theta, dtype=float))
+
+
+class LagContext:
+    """One lag-aware fit's evaluation of the stacked least-squares terms at ``z`` (the layout of
+    the plain fit's per-sample terms, so its solver is used unchanged): ``[0.5 r^T r;
+    vec((dr/dz)^T (dr/dz)); (dr/dz)^T r; sum (sw * prediction)^2]`` with ``r = sw (y - (L C)[rows])``.
+
+    Parameters
+    ----------
+    model : PlumeModel
+    q_all : (N, q_dim) every sample of the sequence (dropped ones included).
+    lag : LagOperator over the N samples.
+    rows : (N,) bool, the samples with a residual (n of them).
+    y, sw : (n,) readings and 1 / sigma of those rows.
+    s : (p,) parameter scale; wind : (wind_dim,); Pz, mz : the prior in scaled parameters or None.
+    """
+
+    __slots__ = ("model", "q_all", "lag", "rows", "y", "sw", "s", "wind", "Pz", "mz", "_vj")
+
+    def __init__(self, model, q_all, lag, rows, y, sw, s, wind, Pz, mz):
+        self.model, self.q_all, self.lag, self.rows = model, q_all, lag, rows
+        self._vj = ValueJacobian(model, q_all, wind)
+        self.y, self.sw, self.s, self.wind, self.Pz, self.mz = y, sw, s, wind, Pz, mz
+
+    def predict(self, theta) -> tuple[np.ndarray, np.ndarray]:
+        """The lagged prediction ``(L C)[rows]`` (n,) and its sensitivities ``(L J)[rows]`` (n, p)."""
+        c, jac = self._vj(theta)
+        both = self.lag.apply(np.column_stack([c, jac]))[self.rows]
+        return both[:, 0], both[:, 1:]
+
+    def evaluate(self, z) -> np.ndarray:
+        pred, jac = self.predict(z * self.s)
+        r = self.sw * (self.y - pred)
+        g = -(self.sw[:, None] * jac) * self.s[None, :]  # dr/dz, (n, p)
+        return np.concatenate([[0.5 * float(r @ r)], (g.T @ g).ravel(), g.T @ r,
+                               [float(np.sum((self.sw * pred) ** 2))]])
+
+
+def lagged_fisher_information(model, q_all, theta, lag: LagOperator, rows, *, noise_std: float,
+                              wind=None) -> np.ndarray:
+    """The Fisher information (6.2) of the lagged readings: ``(L J)[rows]^T (L J)[rows] /
+    sigma^2`` (p, p), ``J = dC/dtheta`` at every sample ``q_all`` (N, q_dim) (dropped ones advance
+    the lag), ``rows`` (N,) bool the readings that carry information, ``noise_std`` > 0."""
+    q_all = model._q_array(q_all)
+    rows = np.asarray(rows, dtype=bool).reshape(-1)
+    if rows.size != lag.n or q_all.shape[0] != lag.n:
+        raise ConfigError(f"q_all and rows must have {lag.n} entries (the lag operator's), got "
+                          f"{q_all.shape[0]} and {rows.size}")
+    sig = float(noise_std)
+    if not (math.isfinite(sig) and sig > 0):
+        raise ConfigError(f"noise_std must be a number > 0, got {noise_std!r}")
+    p = model.n_params
+    if not rows.any():
+        return np.zeros((p, p))
+    jac = lag.apply(value_and_jacobian(model, q_all, model.check_theta(theta), wind)[1])[rows] / sig
+    F = jac.T @ jac
+    return 0.5 * (F + F.T)
