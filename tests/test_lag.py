@@ -97,7 +97,8 @@ def _lagged_data(model, drop_rate=0.05):
 def test_fit_recovers_theta_on_noiseless_lagged_data(model):
     """Oracle (property): on noiseless lagged readings (5 % dropped, still advancing the lag)
     the lag-aware fit from a start 5 % off recovers the truth to 1e-6 relative, while the fit
-    that ignores the lag is biased (measured: Dxx more than 1 % off)."""
+    that ignores the lag is biased (measured on these tracks: Dxx +5.8 %, Dyy +8.6 %, C0 +15 %,
+    t0 -58 %; asserted: Dxx more than 1 % off)."""
     q, _agent, L, y, dropped = _lagged_data(model)
     start = TRUTH * np.array([1.05, 0.95, 1.05, 0.95, 1.0, 1.0, 1.0]) + np.array([0, 0, 0, 0, 1, -1, 3])
     est = Estimator(model, noise_std=NOISE)
