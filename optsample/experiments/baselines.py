@@ -1,15 +1,17 @@
-"""The field's baselines in Problem 2's rooms: infotaxis and Bayesian source-term estimation on
-the robots' own computation of the room's flow.
+"""The field's baselines: infotaxis and Bayesian source-term estimation (STE) on the robots'
+own computation of the room's flow (Problem 2), infotaxis over the open region (Problem 1).
 
-This module builds the planners (it sits above ``world`` and ``planning``): the STE planner's
-belief needs the ventilation flow, which the robots compute from what they are assumed to know
-(the room's geometry, inlet speeds, outlet pressures, viscosity and diffusivity; never the truth's
-concentration field), see :mod:`optsample.planning.ste`. :func:`run_baseline` runs one Problem 2
-mission with one of them through :func:`optsample.mission.mission`, with the metrics of
-:func:`optsample.experiments.problem2.mission_metrics`.
+This module builds the planners (it sits above ``world`` and ``planning``) from what the robots
+are assumed to know (:func:`robot_room`: the room's geometry, inlet speeds, outlet pressures,
+viscosity and diffusivity; never the truth's concentration field, nor which inlet carries the
+release), see :mod:`optsample.planning.ste`. :func:`study_planner` is what
+:mod:`optsample.experiments.problem2` calls for the strategies ``"infotaxis"`` and ``"ste"``;
+:func:`run_baseline` runs one Problem 2 mission of a non-fitting strategy with a sensor seen
+through a :class:`~optsample.world.sensors.SensedField`; :func:`main` runs the baselines' table.
 
-Settings (the ``infotaxis`` and ``ste`` mappings, defaults in :func:`baseline_defaults`) were set
-once by reasoning about room 1's scales, not tuned on its outcomes; they are stated beside each.
+Settings (:data:`SETTINGS_SCHEMA`, :data:`PROBLEM1_INFOTAXIS`) are argued from the problems'
+scales beside each. Infotaxis's in the rooms were revised after a diagnosis on room 1's starts
+4-7 (not those of the table), see docs/sensors-and-baselines.md.
 """
 
 from __future__ import annotations
@@ -21,42 +23,144 @@ from functools import lru_cache
 
 import numpy as np
 
+from optsample.config import Field, defaults_of
 from optsample.errors import ConfigError
 
-__all__ = ["BASELINES", "baseline_defaults", "realistic_sensor", "robot_flow", "build_infotaxis",
-           "build_ste", "run_baseline", "baseline_rows", "summary_table"]
+__all__ = ["BASELINES", "SETTINGS_SCHEMA", "baseline_defaults", "realistic_sensor", "robot_room",
+           "robot_flow",
+           "residence_time", "build_infotaxis", "study_planner", "build_ste", "run_baseline",
+           "table_run", "baseline_rows", "row_key", "summary_table", "TABLE_STRATEGIES", "main",
+           "PROBLEM1_INFOTAXIS", "problem1_infotaxis", "seek_metrics"]
 
 BASELINES = ("infotaxis", "ste")
 
 
+_GRID = "[lowest, highest, count] (log-spaced)"
+
+#: The ``infotaxis`` and ``ste`` sections of a problem2 study (the defaults, with the reason for
+#: each; set once from the rooms' scales, never from an outcome in a room).
+SETTINGS_SCHEMA = {
+    "infotaxis": {
+        "speed": Field(1.0, gt=0.0, unit="m/s", doc="as the thesis's strategies in the studies"),
+        "step": Field(4.0, gt=0.0, unit="m", doc="one move: two planning cells"),
+        "threshold_sigma": Field(5.0, gt=0.0, doc="a detection is a reading above this many noise "
+                                                  "stds (and above the detection limit)"),
+        "rate": Field(1.0, gt=0.0, unit="hits/s", doc="the source's emission as the sensor sees "
+                                                      "it; used only with rates null"),
+        "rates": Field([0.1, 1000.0, 9], nullable=True, length=3, items=Field(0.0, gt=0.0),
+                       expect=_GRID, doc="the emission is unknown: the belief is over (cell, "
+                                         "rate), these rates (hits/s), 4 decades"),
+        "diffusivity": Field(5.0, gt=0.0, unit="m^2/s", doc="an effective (turbulent) spread, "
+                                                            "10x the rooms' eddy diffusivity"),
+        "lifetime": Field(None, type=float, gt=0.0, nullable=True, unit="s",
+                          doc="null: the room's mean residence time (free area / inflow, from "
+                              "the geometry and the inlet speeds; room 1: 2992 s)"),
+        "sensor_radius": Field(2.0, gt=0.0, unit="m", doc="one planning cell"),
+        "found_radius": Field(3.0, gt=0.0, unit="m",
+                              doc="above the belief cell's half-diagonal (2.83 m), so an agent "
+                                  "anywhere in a cell rules it out; below the 4 m a sensor can "
+                                  "get to a source at a wall (8 m margin less the half-size)"),
+        "cell_spacing": Field(4.0, gt=0.0, unit="m", doc="belief cells (the room's flow grid)"),
+    },
+    "ste": {
+        "speed": Field(1.0, gt=0.0, unit="m/s", doc="as the thesis's strategies"),
+        "step": Field(4.0, gt=0.0, unit="m", doc="one move: two planning cells"),
+        "snapshot_dt": Field(30.0, gt=0.0, unit="s", doc="as the rooms' stored snapshots"),
+        "rel_error": Field(0.3, ge=0.0, doc="the upwind model's error against the truth's TVD "
+                                            "transport"),
+        "n_draws": Field(128, ge=2, doc="posterior draws for the information gain"),
+        "rates_openings": Field([0.01, 100.0, 25], length=3, items=Field(0.0, gt=0.0),
+                                expect=_GRID, doc="release concentrations of an inlet, 4 decades"),
+        "rates_cells": Field([0.01, 1000.0, 25], length=3, items=Field(0.0, gt=0.0), expect=_GRID,
+                             doc="point sources, concentration m^2/s, 5 decades"),
+        "commit_std": Field(8.0, gt=0.0, unit="m", doc="go to the estimate once its spread is "
+                                                       "below the no-fly margin"),
+        "prefetch": Field(1, ge=0, doc="the 3 x 3 cells around a new receptor in the same "
+                                       "backward run"),
+    },
+}
+
+
+#: The ``infotaxis`` section of a problem1 study: infotaxis over the open region (defaults argued
+#: from Problem 1's scales and its a-priori values, never from the truth).
+PROBLEM1_INFOTAXIS = {
+    "speed": Field(1.0, gt=0.0, unit="m/s", doc="the sweep's speed and the greedy's v_sat"),
+    "step": Field(4.0, gt=0.0, unit="m", doc="one move: one belief cell"),
+    "threshold_sigma": Field(5.0, gt=0.0, doc="a detection is a reading above 5 noise stds, as "
+                                              "the fit's detect_sigma"),
+    "rates": Field([0.1, 1000.0, 9], length=3, items=Field(0.0, gt=0.0), expect=_GRID,
+                   doc="hits/s; the emission is unknown: belief over (cell, rate), 4 decades"),
+    "diffusivity": Field(0.084, gt=0.0, unit="m^2/s", doc="Table 7.1's a-priori Dxx"),
+    "lifetime": Field(1000.0, gt=0.0, unit="s", doc="the mission's length: lambda = sqrt(D tau) "
+                                                    "= 9 m, the puff's scale over the mission"),
+    "sensor_radius": Field(2.0, gt=0.0, unit="m", doc="half a belief cell"),
+    "found_radius": Field(3.0, gt=0.0, unit="m", doc="above a belief cell's half-diagonal "
+                                                     "(2.83 m): an agent in a cell rules it out"),
+    "cell_spacing": Field(4.0, gt=0.0, unit="m", doc="belief cells over the region"),
+    "margin": Field(10.0, ge=0.0, unit="m", doc="moves keep the centre this far inside the "
+                                                "region (as the sweep's margin)"),
+    "success_radius_m": Field(8.5, gt=0.0, unit="m",
+                              doc="reached: the centre within the formation's diagonal (6 m "
+                                  "square) of the source"),
+}
+
+
+def problem1_infotaxis(cfg: dict):
+    """Infotaxis for Problem 1 (a problem1 study ``cfg``): the belief over the region on a grid
+    of ``infotaxis.cell_spacing``, the Poisson hit model with the wind the agents measure, the
+    unknown emission rate marginalised, detections from a threshold on the reading, the
+    formation's king moves inside the region less ``infotaxis.margin``."""
+    from optsample.planning.infotaxis import HitModel, InfotaxisPlanner
+    from optsample.world.occupancy import OccupancyGrid
+    from optsample.world.region import Region
+
+    c = cfg["infotaxis"]
+    r = cfg["region"]
+    region = Region.rectangle(r["x_max"] - r["x_min"], r["y_max"] - r["y_min"],
+                              origin=(r["x_min"], r["y_min"]))
+    cells = region.rasterise(float(c["cell_spacing"]))
+    fine = region.rasterise(0.5 * float(c["cell_spacing"]))
+    xy = fine.cell_to_world(np.argwhere(np.ones(fine.shape, bool)))
+    m = float(c["margin"])
+    inside = ((xy[:, 0] >= r["x_min"] + m) & (xy[:, 0] <= r["x_max"] - m)
+              & (xy[:, 1] >= r["y_min"] + m) & (xy[:, 1] <= r["y_max"] - m))
+    no_fly = OccupancyGrid(fine.origin, fine.spacing, ~inside.reshape(fine.shape))
+    hits = HitModel(rate=1.0, diffusivity=c["diffusivity"], lifetime=c["lifetime"],
+                    sensor_radius=c["sensor_radius"])
+    noise = float(cfg["measurement"]["noise_std"])
+    return InfotaxisPlanner(cells, no_fly, hits, threshold=float(c["threshold_sigma"]) * noise,
+                            speed=c["speed"], dt=float(cfg["mission"]["Ts"]), step=c["step"],
+                            found_radius=c["found_radius"],
+                            rates=_rate_grid(c["rates"], "infotaxis.rates"), name="infotaxis")
+
+
+def seek_metrics(centre, t, source, radius: float, speed: float) -> dict:
+    """Source-seeking numbers of a path: ``centre`` (m+1, 2) m at times ``t`` (m+1,) s, the
+    true ``source`` (2,) m (for reporting only), the success ``radius`` m and the strategies'
+    speed m/s: ``reached`` (ever within the radius), ``time_to_source_s`` (first time within),
+    ``time_over_straight`` (that time over the straight-line travel time from the start to the
+    radius), ``final_distance_m``."""
+    c = np.asarray(centre, dtype=float)
+    d = np.hypot(*(c - np.asarray(source, dtype=float)[None, :]).T)
+    inside = np.flatnonzero(d <= radius)
+    tt = float(t[inside[0]] - t[0]) if len(inside) else None
+    straight = max(float(d[0]) - radius, 0.0) / speed
+    return {"reached": bool(len(inside)), "time_to_source_s": tt,
+            "time_over_straight": (tt / straight if tt is not None and straight > 0 else None),
+            "final_distance_m": float(d[-1])}
+
+
 def baseline_defaults() -> dict:
-    """The baselines' settings, with the reason for each."""
-    return {
-        "infotaxis": {
-            "speed": 1.0,           # m/s, as the thesis's strategies in the bundled studies
-            "step": 4.0,            # m, one move: two planning cells
-            "threshold_sigma": 5.0,  # a detection is a reading above 5 noise stds
-            "rate": 1.0,            # hits/s near the source: a detection is nearly certain there
-            "diffusivity": 5.0,     # m^2/s, an effective (turbulent) spread, 10x the molecular one
-            "lifetime": 400.0,      # s; with 0.5 m/s wind lambda ~ 18 m, about a bay's width / 3
-            "sensor_radius": 2.0,   # m, one planning cell
-            # m: below the closest a sensor gets to a source at a wall (the 8 m no-fly margin less
-            # the formation's half-size), so a search that goes on never rules out the true source
-            "found_radius": 2.0,
-            "cell_spacing": 4.0,    # m, belief cells (the room's flow grid)
-        },
-        "ste": {
-            "speed": 1.0,            # m/s
-            "step": 4.0,             # m
-            "snapshot_dt": 30.0,     # s, as the room's stored snapshots
-            "rel_error": 0.3,        # the upwind model against the truth's TVD transport
-            "n_draws": 128,          # posterior draws for the information gain
-            "rates_openings": [0.01, 100.0, 25],   # release concentration grid (log), 4 decades
-            "rates_cells": [0.01, 1000.0, 25],     # point sources, concentration m^2/s (log)
-            "commit_std": 8.0,       # m: go to the estimate once its spread is below the margin
-            "prefetch": 1,           # the 3 x 3 cells around a new receptor in the same backward run
-        },
-    }
+    """The baselines' settings (:data:`SETTINGS_SCHEMA`'s defaults)."""
+    return defaults_of(SETTINGS_SCHEMA)
+
+
+def _rate_grid(value, name: str) -> np.ndarray:
+    lo, hi, n = value
+    if not (float(hi) >= float(lo) > 0 and float(n) == int(n) and int(n) >= 1):
+        raise ConfigError(f"{name} must be {_GRID} with 0 < lowest <= highest and an integer "
+                          f"count >= 1, got {value!r}")
+    return np.geomspace(float(lo), float(hi), int(n))
 
 
 def realistic_sensor(noise_std: float = 0.01) -> dict:
@@ -67,21 +171,59 @@ def realistic_sensor(noise_std: float = 0.01) -> dict:
             "lag_tau": 10.0, "outlier_rate": 0.01, "outlier_size": 0.5, "dropout_rate": 0.05}
 
 
+def robot_room(room_cfg: dict) -> dict:
+    """What the robots know of the room: the resolved ``room`` section with every mark of the
+    source removed. The inlets keep their segment and speed but lose their ``concentration`` and
+    their names (renamed ``inlet0``, ``inlet1``, ... in order of position, so neither a name nor
+    the study's order tells the contaminated one); the outlets are renamed likewise; the room's
+    own name is dropped. Two studies that differ only in which inlet is contaminated give the
+    same result."""
+    from optsample.world import rooms
+
+    cfg = rooms.resolve_room(room_cfg)
+
+    def key(o):
+        return (tuple(map(float, o["p0"])), tuple(map(float, o["p1"])))
+
+    inlets = [{"name": f"inlet{k}", "p0": [float(v) for v in i["p0"]],
+               "p1": [float(v) for v in i["p1"]], "speed": float(i["speed"])}
+              for k, i in enumerate(sorted(cfg["inlets"], key=key))]
+    outlets = [{"name": f"outlet{k}", "p0": [float(v) for v in o["p0"]],
+                "p1": [float(v) for v in o["p1"]], "pressure": float(o["pressure"])}
+               for k, o in enumerate(sorted(cfg["outlets"], key=key))]
+    keep = ("width", "height", "spacing", "walls", "viscosity", "diffusivity", "scheme")
+    return {**{k: copy.deepcopy(cfg[k]) for k in keep}, "inlets": inlets, "outlets": outlets}
+
+
+def residence_time(room: dict) -> float:
+    """The room's mean residence time (s): its free area over the inlets' total inflow (speed
+    times width, m^2/s), from the robots' room (:func:`robot_room`): how long the air, and a
+    contaminant particle with it, stays in the room on average."""
+    from optsample.world.rooms import room_geometry
+
+    _, grid = room_geometry(room)
+    area = float(grid.free.sum()) * float(grid.spacing) ** 2
+    inflow = sum(float(i["speed"]) * float(np.hypot(*np.subtract(i["p1"], i["p0"])))
+                 for i in room["inlets"])
+    return area / inflow
+
+
 @lru_cache(maxsize=4)
 def _robot_flow(room_json: str):
     from optsample.world import rooms
     from optsample.world.flow import solve_flow
 
-    cfg = rooms.resolve_room(json.loads(room_json))
-    _, grid = rooms.room_geometry(cfg)
+    cfg = json.loads(room_json)
+    region, grid = rooms.room_geometry(cfg)
     problem = rooms.flow_problem(cfg, grid)
-    return cfg, grid, problem, solve_flow(problem)
+    return cfg, region, grid, problem, solve_flow(problem)
 
 
 def robot_flow(room_cfg: dict):
-    """``(resolved room cfg, grid, FlowProblem, FlowSolution)``: the flow the robots compute from
-    the room's geometry and inlet speeds (the same solver as the truth; no concentration field)."""
-    return _robot_flow(json.dumps(room_cfg, sort_keys=True))
+    """``(robots' room cfg, Region, grid, FlowProblem, FlowSolution)``: the flow the robots
+    compute from :func:`robot_room` (the room's geometry and inlet speeds; the same solver as the
+    truth; no concentration field, no inlet's concentration or name)."""
+    return _robot_flow(json.dumps(robot_room(room_cfg), sort_keys=True))
 
 
 def build_infotaxis(cfg: dict, cells, no_fly, Ts: float, noise_std: float,
@@ -96,9 +238,10 @@ def build_infotaxis(cfg: dict, cells, no_fly, Ts: float, noise_std: float,
     threshold = float(c["threshold_sigma"]) * noise_std
     if detection_limit is not None:
         threshold = max(threshold, float(detection_limit))
+    rates = None if c.get("rates") is None else _rate_grid(c["rates"], "infotaxis.rates")
     return InfotaxisPlanner(cells, no_fly, hits, threshold=threshold,
                             speed=c["speed"], dt=Ts, step=c["step"], found_radius=c["found_radius"],
-                            name="infotaxis")
+                            rates=rates, name="infotaxis")
 
 
 def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_max: float, rng,
@@ -110,7 +253,7 @@ def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_
     from optsample.world.flow import boundary_segment
 
     s = cfg["ste"]
-    rcfg, grid, problem, flow = robot_flow(room_cfg)
+    rcfg, _, grid, problem, flow = robot_flow(room_cfg)
     K = float(rcfg["diffusivity"])
     openings = {i.name: inflow_source(problem, flow, K, {i.name: 1.0}) for i in problem.inlets}
     centres = {}
@@ -124,10 +267,8 @@ def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_
     tsr = TransientSourceReceptor(grid, flow.u, flow.v, K, snapshot_dt=float(s["snapshot_dt"]),
                                   t_max=float(t_max), openings=openings,
                                   prefetch=int(s["prefetch"]))
-    lo, hi, n = s["rates_cells"]
-    rc = np.geomspace(float(lo), float(hi), int(n))
-    lo, hi, n2 = s["rates_openings"]
-    ro = np.geomspace(float(lo), float(hi), int(n2))
+    rc = _rate_grid(s["rates_cells"], "ste.rates_cells")
+    ro = _rate_grid(s["rates_openings"], "ste.rates_openings")
     if len(rc) != len(ro):
         raise ConfigError(f"ste.rates_cells and ste.rates_openings must have as many rates, got "
                           f"{len(rc)} and {len(ro)}")
@@ -138,6 +279,59 @@ def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_
                           detection_limit=detection_limit, outlier_prob=outlier_prob,
                           n_draws=int(s["n_draws"]),
                           commit_std=s["commit_std"], name="ste")
+
+
+def _datasheet(cfg: dict) -> tuple[float, float | None, float]:
+    """``(noise_std, detection_limit or None, outlier_rate)`` of a study's sensor, as its data
+    sheet gives them to the robots: the ``sensor`` section where the study has one (its preset
+    and overrides), else the Gaussian ``measurement.noise_std``."""
+    noise = float(cfg["measurement"]["noise_std"])
+    if not isinstance(cfg.get("sensor"), dict):
+        return noise, None, 0.0
+    from optsample.experiments import sensing
+
+    s = sensing.sensor_settings(cfg, realistic_sensor)
+    if s is None:
+        return noise, None, 0.0
+    limit = s.get("detection_limit")
+    limit = float(limit) if limit is not None and np.isfinite(float(limit)) else None
+    return float(s.get("noise_std", noise)), limit, float(s.get("outlier_rate") or 0.0)
+
+
+def study_planner(cfg: dict, strategy: str, no_fly, rng, *, baselines: dict | None = None,
+                  noise_std: float | None = None, detection_limit: float | None = None,
+                  outlier_prob: float = 0.0):
+    """The ``"infotaxis"`` or ``"ste"`` planner of a problem2 study ``cfg``, built only from what
+    the robots know: the room's geometry and inlet speeds (:func:`robot_room`), the no-fly grid,
+    the mission's timing, the sensor's noise level, detection limit and outlier rate (its data
+    sheet; ``noise_std`` None: the study's ``measurement.noise_std``), and the settings
+    ``baselines`` (default: the study's ``infotaxis`` and ``ste`` sections where it has them,
+    else :func:`baseline_defaults`)."""
+    from optsample.experiments import problem2 as p2
+    from optsample.world.rooms import room_geometry
+
+    b = copy.deepcopy(baselines) if baselines is not None else baseline_defaults()
+    if baselines is None:
+        for k in BASELINES:
+            if isinstance(cfg.get(k), dict):
+                b[k].update(copy.deepcopy(cfg[k]))
+    if noise_std is None:
+        noise_std, limit, p_out = _datasheet(cfg)
+        detection_limit = limit if detection_limit is None else detection_limit
+        outlier_prob = outlier_prob or p_out
+    noise = float(noise_std)
+    Ts = float(cfg["mission"]["Ts"])
+    if strategy == "infotaxis":
+        room = robot_room(cfg["room"])
+        region, _ = room_geometry(room)
+        cells = region.rasterise(float(b["infotaxis"]["cell_spacing"]))
+        if b["infotaxis"]["lifetime"] is None:
+            b["infotaxis"]["lifetime"] = residence_time(room)
+        return build_infotaxis(b, cells, no_fly, Ts, noise, detection_limit=detection_limit)
+    if strategy == "ste":
+        return build_ste(b, cfg["room"], no_fly, Ts, noise, p2.mission_end(cfg) + Ts, rng,
+                         detection_limit=detection_limit, outlier_prob=outlier_prob)
+    raise ConfigError(f"strategy must be one of {list(BASELINES)}, got {strategy!r}")
 
 
 def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: int = 0,
@@ -158,7 +352,6 @@ def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: in
     from optsample.models import plume_model
     from optsample.planning.anemotaxis import check_free_start
 
-    b = copy.deepcopy(baselines or baseline_defaults())
     truth = p2.room_truth(cfg["room"])
     walls = truth.planning_walls(float(cfg["no_fly"]["grid_spacing_m"]))
     no_fly = walls.inflate(float(cfg["no_fly"]["margin_m"]))
@@ -180,14 +373,9 @@ def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: in
         p_out = model_s.outlier_rate
     m = cfg["mission"]
     Ts = float(m["Ts"])
-    t_end = p2.mission_end(cfg)
-    if strategy == "infotaxis":
-        cells = truth.region.rasterise(float(b["infotaxis"]["cell_spacing"])) \
-            if truth.region is not None else truth.walls
-        planner = build_infotaxis(b, cells, no_fly, Ts, noise, detection_limit=limit)
-    elif strategy == "ste":
-        planner = build_ste(b, cfg["room"], no_fly, Ts, noise, t_end + Ts, rng,
-                            detection_limit=limit, outlier_prob=p_out)
+    if strategy in BASELINES:
+        planner = study_planner(cfg, strategy, no_fly, rng, baselines=baselines, noise_std=noise,
+                                detection_limit=limit, outlier_prob=p_out)
     else:
         planner = p2._planner(cfg, strategy, no_fly, None, rng)
     model = plume_model("diffusion-2d")  # not fitted (FitPolicy never fits): the loop needs one
@@ -216,24 +404,110 @@ def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: in
             "mode_counts": {mo: int(sum(1 for x in log.modes if x == mo)) for mo in sorted(set(log.modes))}}
 
 
+TABLE_STRATEGIES = ("switching-diffusion", "switching-advection", "switching-surrogate",
+                    "infotaxis", "ste", "anemotaxis", "chemotaxis")
+
+
+def table_run(cfg: dict, strategy: str, start, start_index: int, seed: int, sensor: str) -> dict:
+    """One mission of the baselines' table: ``sensor`` ``"gaussian"`` (the study's noise) or
+    ``"realistic"`` (:func:`realistic_sensor` at the study's noise level). Fitting strategies
+    run through :func:`optsample.experiments.problem2.run_one` (the realistic sensor as the
+    study's ``sensor.preset: realistic``, in the mission loop); the non-fitting ones through
+    :func:`run_baseline` (the sensor as a :class:`~optsample.world.sensors.SensedField`): the
+    same seeds, starts, mission and sensor model, not the same sensor random numbers."""
+    from optsample.experiments import problem2 as p2
+
+    noise = float(cfg["measurement"]["noise_std"])
+    if strategy in p2.BASELINES:
+        return run_baseline(cfg, strategy, start, seed=seed, start_index=start_index,
+                            sensor=None if sensor == "gaussian" else realistic_sensor(noise))
+    c = copy.deepcopy(cfg)
+    if sensor != "gaussian":
+        if "sensor" not in p2.SCHEMA:
+            raise ConfigError("the realistic sensor for fitting strategies needs problem2's "
+                              "'sensor' section (not in this version)")
+        # the study's realistic preset: realistic_sensor at the study's noise (problem2's)
+        c["sensor"] = {**c.get("sensor", {}), "preset": "realistic"}
+    r = p2.run_one({"cfg": c, "strategy": strategy, "start": start, "start_index": start_index,
+                    "seed": seed, "out": None})
+    r.pop("_path", None)
+    r.setdefault("estimate_error_m", None)
+    return r
+
+
 def baseline_rows(study: str, strategies, start_indices, sensors=("gaussian", "realistic"), *,
-                  quick: bool = True):
-    """Yield :func:`run_baseline` records (with ``room``, ``sensor``, ``start_index``) for a
-    bundled problem2 study, each strategy, each start of the study's full start list given by
-    index, each sensor (``"gaussian"``: the study's noise; ``"realistic"``: :func:`realistic_sensor`
-    at the study's noise level). ``quick``: the study's --quick mission length and start time."""
+                  seeds=(0,), quick: bool = True, done=()):
+    """Yield :func:`table_run` records (with ``room``, ``sensor``, ``start_index``) for a bundled
+    problem2 study, each sensor, strategy, start (by index into the study's full start list) and
+    noise seed (``study``: a bundled study's name, or ``(name, cfg, starts)``). ``quick``: the
+    study's --quick mission length and start time. ``done``: keys
+    ``(room, sensor, strategy, start_index, seed)`` to skip (a resumed run)."""
     from optsample.study import load_study
 
-    cfg = load_study(study, quick=quick).config
-    starts = load_study(study).config["starts"]
-    noise = float(cfg["measurement"]["noise_std"])
+    if isinstance(study, tuple):  # (name, quick cfg, full start list), loaded once by main
+        study, cfg, starts = study
+    else:
+        cfg = load_study(study, quick=quick).config
+        starts = load_study(study).config["starts"]
+    done = set(done)
     for sen in sensors:
         for st in strategies:
             for i in start_indices:
-                r = run_baseline(cfg, st, starts[i], seed=0, start_index=i,
-                                 sensor=None if sen == "gaussian" else realistic_sensor(noise))
-                r.update(room=study, sensor=sen, start_index=int(i))
-                yield r
+                for seed in seeds:
+                    if (study, sen, st, int(i), int(seed)) in done:
+                        continue
+                    r = table_run(cfg, st, starts[i], int(i), int(seed), sen)
+                    r.update(room=study, sensor=sen, start_index=int(i), seed=int(seed))
+                    yield r
+
+
+def row_key(r: dict) -> tuple:
+    """``(room, sensor, strategy, start_index, seed)`` of a table record."""
+    return (r["room"], r["sensor"], r["strategy"], int(r["start_index"]), int(r["seed"]))
+
+
+def main(argv=None) -> None:
+    """``python -m optsample.experiments.baselines``: run the table's missions, appending one
+    JSON line per mission to ``--out`` (resumable: missions already there are skipped), or print
+    the table of an existing file with ``--table``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m optsample.experiments.baselines")
+    ap.add_argument("--studies", nargs="+", default=["problem2_room1", "problem2_room2",
+                                                     "problem2_room3"])
+    ap.add_argument("--strategies", nargs="+", default=list(TABLE_STRATEGIES))
+    ap.add_argument("--starts", nargs="+", type=int, default=[0, 1, 2, 3])
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
+    ap.add_argument("--sensors", nargs="+", default=["gaussian", "realistic"],
+                    choices=["gaussian", "realistic"])
+    ap.add_argument("--out", default="baselines_rows.jsonl")
+    ap.add_argument("--table", action="store_true", help="print the table of --out and stop")
+    a = ap.parse_args(argv)
+    rows = []
+    try:
+        with open(a.out) as f:
+            rows = [json.loads(line) for line in f if line.strip()]
+    except FileNotFoundError:
+        pass
+    if a.table:
+        print(summary_table(rows))
+        return
+    from optsample.study import load_study
+
+    done = {row_key(r) for r in rows}
+    # the studies are read once, before any mission
+    loaded = {s: (s, load_study(s, quick=True).config, load_study(s).config["starts"])
+              for s in a.studies}
+    with open(a.out, "a") as f:
+        for st in a.strategies:
+            for study in a.studies:
+                for r in baseline_rows(loaded[study], [st], a.starts, a.sensors, seeds=a.seeds,
+                                       done=done):
+                    f.write(json.dumps(r, default=float) + "\n")
+                    f.flush()
+                    print(f"{study} {r['sensor']} {st} start {r['start_index']} seed {r['seed']}: "
+                          f"{'found' if r['success'] else 'not found'} "
+                          f"{r['final_distance_m']:.1f} m, {r['wall_time_s']:.0f} s", flush=True)
 
 
 def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -250,25 +524,30 @@ def _mean_or_dash(v, f: str) -> str:
     return "-" if not v else format(float(np.mean(v)), f)
 
 
-def summary_table(rows) -> str:
+def summary_table(rows, speed: float = 1.0) -> str:
     """A markdown table per (room, sensor, strategy): success with its 95 % Wilson interval, the
-    runs that reached the success radius, mean time to the source and path over the A* length
-    (of those that reached it), median final distance and median error of the strategy's own
+    runs that reached the success radius, mean time to the source and that time over the A*
+    optimal travel time (the A* length at ``speed`` m/s, the strategies' common top speed) of
+    those that reached it, median final distance and median error of the strategy's own
     estimate of the source (where it has one)."""
     groups: dict = {}
     for r in rows:
         groups.setdefault((r["room"], r["sensor"], r["strategy"]), []).append(r)
-    out = ["| room | sensor | strategy | success (95 % CI) | reached | time to source s | path / A* "
+    out = ["| room | sensor | strategy | success (95 % CI) | reached | time to source s | time / A* time "
            "| final distance m | estimate error m |", "|---|---|---|---|---|---|---|---|---|"]
     for (room, sen, st), rs in sorted(groups.items()):
         n, k = len(rs), sum(bool(r["success"]) for r in rs)
         lo, hi = _wilson(k, n)
         tt = [r["time_to_source_s"] for r in rs if r["time_to_source_s"] is not None]
-        pr = [r["path_ratio"] for r in rs if r["path_ratio"] is not None]
+        tr = [r["time_to_source_s"] / (r["astar_optimal_m"] / speed) for r in rs
+              if r["time_to_source_s"] is not None and r["astar_optimal_m"] > 0]
         ee = [r["estimate_error_m"] for r in rs if r.get("estimate_error_m") is not None]
-        out.append(f"| {room} | {sen} | {st} | {k}/{n} ({lo:.2f}-{hi:.2f}) | "
+        out.append(f"| {room.replace('problem2_', '')} | {sen} | {st} | {k}/{n} ({lo:.2f}-{hi:.2f}) | "
                    f"{sum(bool(r['reached']) for r in rs)}/{n} | {_mean_or_dash(tt, '.0f')} | "
-                   f"{_mean_or_dash(pr, '.2f')} | "
+                   f"{_mean_or_dash(tr, '.2f')} | "
                    f"{float(np.median([r['final_distance_m'] for r in rs])):.1f} | "
                    f"{'-' if not ee else format(float(np.median(ee)), '.1f')} |")
     return "\n".join(out)
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -6,7 +6,9 @@ Strategies, each named ``<variant>-<model>`` or a baseline:
   paths, whatever the fit's quality (Fig. 7.5a);
 * ``switching-<model>``: the same while the latest fit is *trusted*, anemotaxis otherwise
   (Fig. 7.5b); see "The switch" below;
-* ``anemotaxis``: upwind only; ``chemotaxis``: gradient climbing on the formation's samples.
+* ``anemotaxis``: upwind only; ``chemotaxis``: gradient climbing on the formation's samples;
+  ``infotaxis`` and ``ste`` (Bayesian source-term estimation on the robots' own computation of
+  the room's flow): the field's baselines, :mod:`optsample.experiments.baselines`.
 
 ``<model>`` is a key of the ``models`` section (the study files use ``diffusion``, ``advection``,
 ``continuous``, ``surrogate``: (3.7) with V = 0, (3.7) with the measured wind, (6.7), and the
@@ -58,13 +60,14 @@ import numpy as np
 from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
 from optsample.experiments import sensing
+from optsample.experiments.baselines import SETTINGS_SCHEMA as _BASELINE_SETTINGS
 from optsample.planning.seek import SourceSeeker
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "BASELINES", "VARIANTS",
            "SWITCH_RULES", "run_one", "room_truth", "RoomTruth", "WindowedEstimator", "TrustSeeker",
            "mission_metrics", "wilson_interval", "formation_size"]
 
-BASELINES = ("anemotaxis", "chemotaxis")
+BASELINES = ("anemotaxis", "chemotaxis", "infotaxis", "ste")
 VARIANTS = ("estimation", "switching")
 #: ``switch.rule`` values (module notes, "The switch").
 SWITCH_RULES = ("localised", "thesis-calibrated")
@@ -197,7 +200,7 @@ SCHEMA = {
     "strategies": Field(["estimation-diffusion", "switching-diffusion", "anemotaxis", "chemotaxis"],
                         min_length=1, items=Field("", type=str), expect="strategy names",
                         doc="'<variant>-<model>' (variant estimation or switching) or a baseline "
-                            "(anemotaxis, chemotaxis)"),
+                            "(anemotaxis, chemotaxis, infotaxis, ste)"),
     "seek": {
         "speed": Field(1.0, gt=0.0, unit="m/s", doc="reference top speed"),
         "tau": Field(4.0, gt=0.0, unit="s", doc="low-pass time constant of the reference (6.9)"),
@@ -221,6 +224,9 @@ SCHEMA = {
         "min_t_stat": Field(3.0, ge=0.0, doc="follow the gradient only this many standard errors "
                                              "from zero"),
     },
+    # the field's baselines' settings (optsample.experiments.baselines)
+    "infotaxis": _BASELINE_SETTINGS["infotaxis"],
+    "ste": _BASELINE_SETTINGS["ste"],
     "starts": Field([[20.0, 20.0]], min_length=1, expect="[x, y] starts",
                     items=Field([0.0, 0.0], length=2, items=Field(0.0), expect="[x, y] in m"),
                     doc="virtual-centre starts, m (checked against the walls before any run)"),
@@ -341,10 +347,13 @@ _RASTERS: dict = {}
 
 
 def _raster_cached(region, spacing: float):
+    # the region is kept with its raster: an id is unique only while its object lives (a region
+    # collected and another made at the same address got the first one's raster)
     key = (id(region), spacing)
-    if key not in _RASTERS:
-        _RASTERS[key] = region.rasterise(spacing)
-    return _RASTERS[key]
+    hit = _RASTERS.get(key)
+    if hit is None or hit[0] is not region:
+        _RASTERS[key] = hit = (region, region.rasterise(spacing))
+    return hit[1]
 
 
 @lru_cache(maxsize=4)
@@ -447,6 +456,10 @@ def _planner(cfg: dict, strategy: str, no_fly, model, rng):
                               max_turn_deg=a["max_turn_deg"], rng=rng)
     if strategy == "anemotaxis":
         return anemo
+    if strategy in ("infotaxis", "ste"):  # the field's baselines (docs/sensors-and-baselines.md)
+        from optsample.experiments.baselines import study_planner
+
+        return study_planner(cfg, strategy, no_fly, rng)
     if strategy == "chemotaxis":
         c = cfg["chemotaxis"]
         return ChemotaxisPlanner(no_fly, c["speed"], Ts, c["window_s"], rng,
