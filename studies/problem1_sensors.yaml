@@ -5,7 +5,9 @@
 #   optsample run problem1_sensors                       # the plain loss (least squares, (6.1))
 #   optsample run problem1_sensors --set fit.loss=huber --set fit.loss_scale=1.345 \
 #       --out results/problem1_sensors_huber             # the robust loss, same seeds
-# Add --set sensor.lag_tau=0 to both to separate the lag from the other stages.
+# The fits model the sensor's lag (fit.sensor_lag: model, the schema's default: the robots know
+# their sensor's time constant from its data sheet); --set fit.sensor_lag=ignore gives the fits
+# that do not, and --set sensor.lag_tau=0 a sensor without lag.
 # Both fits treat censored readings alike (fit.censored: bound, one-sided residuals), so the two
 # runs differ only in the loss. See docs/sensors-and-baselines.md.
 kind: problem1                   # the experiment module optsample.experiments.problem1
