@@ -172,21 +172,28 @@ def _fim_compiled(model, q, theta, w, wind) -> np.ndarray | None:
     slot = _fim_buffer(model)
     if slot[0] is None:
         return None
-    buf, evaluate, block, z, wv, out, B, _s = slot
+    z, wv = slot[3], slot[4]
     p = model.n_params
     qd = model.q_dim
-    n = q.shape[0]
     if q.shape[1] != qd:
         raise ConfigError(f"q must have {qd} columns, got {q.shape[1]}")
     z[:] = theta
     wv[:] = model._wind_array(wind)
-    sw = np.sqrt(w)
+    return _fim_blocks(slot, q, np.sqrt(w), p)
+
+
+def _fim_blocks(slot, q: np.ndarray, sqrt_w: np.ndarray, p: int) -> np.ndarray:
+    """The compiled terms summed block by block (rows ``[q_i, y_i = 0, 1 / sigma_i]``, padding
+    rows of weight 0) through the slot's buffer, whose theta and wind are already set: the
+    ``(p, p)`` sum ``sum_i w_i dC_i dC_i^T``."""
+    buf, evaluate, block, _z, _wv, out, B, _s = slot
+    n, qd = q.shape
     total = None
-    for j0 in range(0, n, B):  # block rows: [q_i, y_i = 0, 1 / sigma_i]; padding: weight 0
+    for j0 in range(0, n, B):
         m = min(B, n - j0)
         block[:m, :qd] = q[j0:j0 + m]
         block[:m, qd] = 0.0
-        block[:m, qd + 1] = sw[j0:j0 + m]
+        block[:m, qd + 1] = sqrt_w[j0:j0 + m]
         if m < B:
             block[m:, :qd] = q[j0]
             block[m:, qd:] = 0.0
@@ -221,27 +228,14 @@ def fim_increment(model, q: np.ndarray, theta: np.ndarray, sqrt_w: np.ndarray,
     slot = _fim_buffer(model)
     if slot[0] is None:
         return None
-    buf, evaluate, block, z, wv, out, B, _s = slot
+    z, wv = slot[3], slot[4]
     n, qd = q.shape
     if qd != model.q_dim or n == 0:
         return None
     p = model.n_params
     z[:] = theta
     wv[:] = wind
-    total = None
-    for j0 in range(0, n, B):  # as _fim_compiled: rows [q_i, 0, 1 / sigma_i], padding weight 0
-        m = min(B, n - j0)
-        block[:m, :qd] = q[j0:j0 + m]
-        block[:m, qd] = 0.0
-        block[:m, qd + 1] = sqrt_w[j0:j0 + m]
-        if m < B:
-            block[m:, :qd] = q[j0]
-            block[m:, qd:] = 0.0
-        evaluate()
-        if buf.ret():
-            raise RuntimeError("evaluation of the Fisher information terms failed")
-        total = out.copy() if total is None else total + out
-    F = total[1:1 + p * p].reshape(p, p)
+    F = _fim_blocks(slot, q, sqrt_w, p)
     return 0.5 * (F + F.T)
 
 
