@@ -5,7 +5,6 @@ Each test names its oracle in its docstring.
 
 from __future__ import annotations
 
-import ast
 import importlib
 import importlib.util
 import sys
@@ -13,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _imports import optsample_imports
 
 from optsample.errors import ConfigError
 from optsample.world import rooms
@@ -59,17 +59,8 @@ def test_numerics_modules_cover_every_optsample_import_of_the_room_code():
     listed = set(rooms.NUMERICS_MODULES)
     exempt = {"optsample.errors", "optsample.world.cache", "optsample.world.room_field"}
     for name in rooms.NUMERICS_MODULES:
-        tree = ast.parse(Path(importlib.import_module(name).__file__).read_text())
-        for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("optsample"):
-                # ``from optsample import fastpath`` imports the module optsample.fastpath
-                mods = ([f"{node.module}.{a.name}" for a in node.names]
-                        if node.module == "optsample" else [node.module])
-                for mod in mods:
-                    assert mod in listed | exempt, f"{name} imports {mod}, not listed"
-            if isinstance(node, ast.Import):
-                for alias in node.names:
-                    assert not alias.name.startswith("optsample") or alias.name in listed | exempt
+        for imported in optsample_imports(name):
+            assert imported in listed | exempt, f"{name} imports {imported}, not listed"
 
 
 def test_room_version_is_the_hash_of_the_listed_sources():

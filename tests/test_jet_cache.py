@@ -5,12 +5,11 @@ Each test names its oracle in its docstring.
 
 from __future__ import annotations
 
-import ast
 import importlib
 import sys
-from pathlib import Path
 
 import numpy as np
+from _imports import optsample_imports
 
 from optsample.world import jet
 from optsample.world.cache import config_key, load_or_compute, source_version
@@ -31,17 +30,8 @@ def test_jet_numerics_modules_cover_every_optsample_import():
     listed = set(jet.NUMERICS_MODULES)
     exempt = {"optsample.errors", "optsample.world.cache", "optsample.world.room_field"}
     for name in jet.NUMERICS_MODULES:
-        tree = ast.parse(Path(importlib.import_module(name).__file__).read_text())
-        for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("optsample"):
-                # ``from optsample import fastpath`` imports the module optsample.fastpath
-                mods = ([f"{node.module}.{a.name}" for a in node.names]
-                        if node.module == "optsample" else [node.module])
-                for mod in mods:
-                    assert mod in listed | exempt, f"{name} imports {mod}, not listed"
-            if isinstance(node, ast.Import):
-                for alias in node.names:
-                    assert not alias.name.startswith("optsample") or alias.name in listed | exempt
+        for imported in optsample_imports(name):
+            assert imported in listed | exempt, f"{name} imports {imported}, not listed"
 
 
 def test_changing_a_hashed_source_changes_the_jet_key(tmp_path, monkeypatch):
