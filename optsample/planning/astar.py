@@ -592,12 +592,40 @@ def _plain_search(graph: _Structure, s: tuple[int, int], g: tuple[int, int]):
     d_goal = float(dist[g_idx])
     if not math.isfinite(d_goal):
         return None, int(np.count_nonzero(np.isfinite(dist)))
-    h = _octile_field(0, ny, nx, g)
-    h *= _H_SCALE
-    h += dist
-    n_expanded = int(np.count_nonzero(h <= d_goal * (1.0 + 1e-12)))
     idx = _straight_chain(graph.blocked, dist.item, pred, s_idx, g_idx)
+    # A*'s closed set g + H h <= g(goal), with dist (not used further) overwritten by g + H h:
+    # H h for this goal is a view of the shape's table, so one addition and one comparison.
+    t = _h_table(ny, nx)
+    f = dist.reshape(ny, nx)
+    np.add(f, t[ny - 1 - g[0]:2 * ny - 1 - g[0], nx - 1 - g[1]:2 * nx - 1 - g[1]], out=f)
+    n_expanded = int(np.count_nonzero(f <= d_goal * (1.0 + 1e-12)))
     return idx, n_expanded
+
+
+_H_TABLES: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()
+
+
+def _h_table(ny: int, nx: int) -> np.ndarray:
+    """(2 ny - 1, 2 nx - 1) read-only table of ``H octile`` (H = ``_H_SCALE``, grid steps) of every
+    offset ``(di, dj)``, at ``[di + ny - 1, dj + nx - 1]``: the heuristic field of any goal of an
+    (ny, nx) grid is one slice of it (the same floating-point operations as
+    :func:`_octile_field`, so the same values). Cached by shape (a few are kept)."""
+    key = (ny, nx)
+    with _CACHE_LOCK:
+        hit = _H_TABLES.get(key)
+        if hit is not None:
+            _H_TABLES.move_to_end(key)
+            return hit
+    di = np.abs(np.arange(-(ny - 1), ny))[:, None]
+    dj = np.abs(np.arange(-(nx - 1), nx))[None, :]
+    t = _SQRT2 * np.minimum(di, dj) + np.abs(di - dj)
+    t *= _H_SCALE
+    t.flags.writeable = False
+    with _CACHE_LOCK:
+        _H_TABLES[key] = t
+        while len(_H_TABLES) > _CACHE_SIZE:
+            _H_TABLES.popitem(last=False)
+    return t
 
 
 def _octile_field(i0: int, i1: int, nx: int, goal: tuple[int, int]) -> np.ndarray:
@@ -632,24 +660,30 @@ def _straight_chain(occ: np.ndarray, g, pred: np.ndarray, s_idx: int,
     blocked, pred_at = occ.item, pred.item  # scalar access without numpy scalars
     tol = 1e-9 * (1.0 + abs(g(g_idx) - g(s_idx)))
     chain = [g_idx]
-    v, move = g_idx, None
+    append = chain.append
+    v, gv = g_idx, g(g_idx)
+    vi, vj = divmod(v, nx)
+    di = dj = 0
+    step = 0.0
+    move = False
     while v != s_idx:
-        u = -1
-        if move is not None:
-            di, dj, step = move
-            vi, vj = divmod(v, nx)
+        if move:  # keep the direction while it stays on a shortest path
             ui, uj = vi - di, vj - dj
             if (0 <= ui < ny and 0 <= uj < nx and not blocked(ui, uj)
-                    and (di == 0 or dj == 0 or not (blocked(ui, vj) or blocked(vi, uj)))
-                    and abs(g(ui * nx + uj) + step - g(v)) <= tol):
+                    and (di == 0 or dj == 0 or not (blocked(ui, vj) or blocked(vi, uj)))):
                 u = ui * nx + uj
-        if u < 0:
-            u = pred_at(v)
-            (ui, uj), (vi, vj) = divmod(u, nx), divmod(v, nx)
-            di, dj = vi - ui, vj - uj
-            move = (di, dj, _SQRT2 if di != 0 and dj != 0 else 1.0)
-        chain.append(u)
-        v = u
+                gu = g(u)
+                if abs(gu + step - gv) <= tol:
+                    append(u)
+                    v, gv, vi, vj = u, gu, ui, uj
+                    continue
+        u = pred_at(v)
+        ui, uj = divmod(u, nx)
+        di, dj = vi - ui, vj - uj
+        step = _SQRT2 if di != 0 and dj != 0 else 1.0
+        move = True
+        append(u)
+        v, gv, vi, vj = u, g(u), ui, uj
     chain.reverse()
     return np.array(chain, dtype=np.int64)
 
