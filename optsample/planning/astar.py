@@ -537,14 +537,20 @@ def _subgraph(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
     heads = graph.steps.indices[sel]
     tails_h = graph.tails[sel]
     steps = graph.steps.data[sel]
-    if total > 2 * n_sub:  # dense: one heuristic field for the band's nodes, gathered
-        h = _H_SCALE * _octile_field(band.a, band.b + 1, nx, g)
-        data = h[heads - np.int32(off)] if off else h[heads]
-        data -= h[tails_h - off] if off else h[tails_h]
-    else:  # sparse: the heuristic of each move's ends directly
-        hi_, hj = np.divmod(heads, nx)
-        ti, tj = np.divmod(tails_h, nx)
-        data = _H_SCALE * (_octile_arr(hi_ - g[0], hj - g[1]) - _octile_arr(ti - g[0], tj - g[1]))
+    # Each move end's octile distance to the goal, gathered from the shape's tables (_h_table):
+    # node i * nx + j is entry (i - g_i + ny - 1) (2 nx - 1) + (j - g_j + nx - 1).
+    raw, scaled = _h_table(ny, nx)
+    base = (ny - 1 - g[0]) * (2 * nx - 1) + (nx - 1 - g[1])
+    heads64 = heads.astype(np.int64)
+    pos_h = heads64 + (heads64 // nx) * (nx - 1) + base
+    pos_t = tails_h + (tails_h // nx) * (nx - 1) + base
+    if total > 2 * n_sub:  # dense (was: one heuristic field for the band's nodes): H h(v) - H h(u)
+        data = scaled[pos_h]
+        data -= scaled[pos_t]
+    else:  # sparse: H (h(v) - h(u))
+        data = raw[pos_h]
+        data -= raw[pos_t]
+        data *= _H_SCALE
     data += steps  # >= (1 - _H_SCALE) * step > 0 for the scaled octile h
     heads = heads - np.int32(off) if off else heads
     csr = sparse.csr_matrix((data, heads, indptr), shape=(n_sub, n_sub), copy=False)
@@ -595,21 +601,22 @@ def _plain_search(graph: _Structure, s: tuple[int, int], g: tuple[int, int]):
     idx = _straight_chain(graph.blocked, dist.item, pred, s_idx, g_idx)
     # A*'s closed set g + H h <= g(goal), with dist (not used further) overwritten by g + H h:
     # H h for this goal is a view of the shape's table, so one addition and one comparison.
-    t = _h_table(ny, nx)
+    t = _h_table(ny, nx)[1].reshape(2 * ny - 1, 2 * nx - 1)
     f = dist.reshape(ny, nx)
     np.add(f, t[ny - 1 - g[0]:2 * ny - 1 - g[0], nx - 1 - g[1]:2 * nx - 1 - g[1]], out=f)
     n_expanded = int(np.count_nonzero(f <= d_goal * (1.0 + 1e-12)))
     return idx, n_expanded
 
 
-_H_TABLES: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()
+_H_TABLES: OrderedDict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
 
 
-def _h_table(ny: int, nx: int) -> np.ndarray:
-    """(2 ny - 1, 2 nx - 1) read-only table of ``H octile`` (H = ``_H_SCALE``, grid steps) of every
-    offset ``(di, dj)``, at ``[di + ny - 1, dj + nx - 1]``: the heuristic field of any goal of an
-    (ny, nx) grid is one slice of it (the same floating-point operations as
-    :func:`_octile_field`, so the same values). Cached by shape (a few are kept)."""
+def _h_table(ny: int, nx: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(raw, scaled)``: read-only ((2 ny - 1) (2 nx - 1),) tables of the octile distance (6.8)
+    (grid steps) of every offset ``(di, dj)`` and of ``H`` times it (H = ``_H_SCALE``), at
+    ``(di + ny - 1) (2 nx - 1) + dj + nx - 1``: the heuristic of any goal of an (ny, nx) grid is one
+    slice of them, with the same floating-point operations as :func:`_octile_arr` (so the same
+    values). Cached by shape (a few are kept)."""
     key = (ny, nx)
     with _CACHE_LOCK:
         hit = _H_TABLES.get(key)
@@ -618,22 +625,14 @@ def _h_table(ny: int, nx: int) -> np.ndarray:
             return hit
     di = np.abs(np.arange(-(ny - 1), ny))[:, None]
     dj = np.abs(np.arange(-(nx - 1), nx))[None, :]
-    t = _SQRT2 * np.minimum(di, dj) + np.abs(di - dj)
-    t *= _H_SCALE
-    t.flags.writeable = False
+    raw = (_SQRT2 * np.minimum(di, dj) + np.abs(di - dj)).ravel()
+    scaled = raw * _H_SCALE
+    raw.flags.writeable = scaled.flags.writeable = False
     with _CACHE_LOCK:
-        _H_TABLES[key] = t
+        _H_TABLES[key] = (raw, scaled)
         while len(_H_TABLES) > _CACHE_SIZE:
             _H_TABLES.popitem(last=False)
-    return t
-
-
-def _octile_field(i0: int, i1: int, nx: int, goal: tuple[int, int]) -> np.ndarray:
-    """((i1 - i0) * nx,) octile distance (6.8) to ``goal`` of every cell of rows ``i0..i1-1``, in
-    grid steps."""
-    di = np.abs(np.arange(i0, i1) - goal[0])[:, None]
-    dj = np.abs(np.arange(nx) - goal[1])[None, :]
-    return (_SQRT2 * np.minimum(di, dj) + np.abs(di - dj)).ravel()
+    return raw, scaled
 
 
 def _chain(pred: np.ndarray, s_idx: int, g_idx: int) -> np.ndarray:
