@@ -656,7 +656,7 @@ def _straight_chain(occ: np.ndarray, g, pred: np.ndarray, s_idx: int,
         (inf where not settled).
     """
     ny, nx = occ.shape
-    blocked, pred_at = occ.item, pred.item  # scalar access without numpy scalars
+    blocked, pred_at = occ.reshape(-1).item, pred.item  # flat scalar access, no numpy scalars
     tol = 1e-9 * (1.0 + abs(g(g_idx) - g(s_idx)))
     chain = [g_idx]
     append = chain.append
@@ -668,9 +668,9 @@ def _straight_chain(occ: np.ndarray, g, pred: np.ndarray, s_idx: int,
     while v != s_idx:
         if move:  # keep the direction while it stays on a shortest path
             ui, uj = vi - di, vj - dj
-            if (0 <= ui < ny and 0 <= uj < nx and not blocked(ui, uj)
-                    and (di == 0 or dj == 0 or not (blocked(ui, vj) or blocked(vi, uj)))):
-                u = ui * nx + uj
+            u = ui * nx + uj  # the corner cells of a diagonal: (ui, vj) = u + dj, (vi, uj) = v - dj
+            if (0 <= ui < ny and 0 <= uj < nx and not blocked(u)
+                    and (di == 0 or dj == 0 or not (blocked(u + dj) or blocked(v - dj)))):
                 gu = g(u)
                 if abs(gu + step - gv) <= tol:
                     append(u)
