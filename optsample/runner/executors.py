@@ -104,21 +104,22 @@ def open_executor(kind: str = "process", workers: int = 1, *, scheduler: str | N
             yield None
             return
         pool = ProcessPoolExecutor(max_workers=workers)
+        finished = False
         try:
             yield pool
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown(wait=True)
+            finished = True
+        finally:
+            # an interrupted study (an error, Ctrl-C) does not wait for the queued runs
+            pool.shutdown(wait=finished, cancel_futures=not finished)
         return
     with _dask_client(workers, scheduler) as client:
         ex = client.get_executor(pure=False)
+        finished = False
         try:
             yield ex
-        except BaseException:
-            ex.shutdown(wait=False)
-            raise
-        ex.shutdown(wait=True)
+            finished = True
+        finally:
+            ex.shutdown(wait=finished)
 
 
 @contextlib.contextmanager

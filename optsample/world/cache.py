@@ -153,8 +153,7 @@ def load_or_compute(
                                 **arrays)
         os.chmod(tmp, 0o644)  # mkstemp makes it private; other users of the folder may read it
         os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
+    finally:
+        if os.path.exists(tmp):  # only when the write failed: os.replace moved it otherwise
             os.unlink(tmp)
-        raise
     return arrays, False
