@@ -173,25 +173,14 @@ class RobustEstimator:
         noise_weights(sig, sig.size if sig.ndim else 1)
         self.noise_std = sig
         self.lower, self.upper = _parse_bounds(model, bounds)
-        p = model.n_params
-        if prior is not None and not isinstance(prior, Prior):
-            raise ConfigError(f"prior must be an optsample.estimation.Prior, got {type(prior).__name__}")
-        if prior is not None and prior.n_params != p:
-            raise ConfigError(f"prior must have {p} parameters, got {prior.n_params}")
-        self.prior = prior
-        self._P = np.zeros((p, p)) if prior is None else np.array(prior.information)
-        self._m = np.zeros(p) if prior is None else np.array(prior.mean)
-        if scale is not None:
-            s = np.asarray(scale, dtype=float).reshape(-1)
-            if s.size != p or not np.all(np.isfinite(s) & (s > 0)):
-                raise ConfigError(f"scale must be {p} positive finite numbers, got "
-                                  f"{np.asarray(scale).tolist()}")
-            scale = s
-        self.scale = scale
         # the weighted problem of each reweighting: the plain fit, without its own t0 bound
-        # (this estimator sets the bounds of every fit)
+        # (this estimator sets the bounds of every fit); it checks the prior and the scale
         self._inner = Estimator(model, wind=self.wind, noise_std=1.0, method=method, prior=prior,
                                 max_iter=inner_max_iter, tol=1e-14, plume_threshold=None)
+        self.prior = prior
+        self._P = self._inner._prior_info
+        self._m = self._inner._prior_mean
+        self.scale = None if scale is None else self._inner._check_scale(scale)
 
     @property
     def method(self) -> str:
