@@ -51,6 +51,7 @@ from optsample.estimation.lag import lag_operator, lagged_fisher_information
 from optsample.recorder import FitRecord, MissionLog, MissionRecorder
 from optsample.robots import CommunicationGraph, FleetState, FormationController
 from optsample.world.field import Field, measure
+from optsample.world.region import Region
 from optsample.world.sensors import SensorBank, SensorModel
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -264,7 +265,9 @@ def take_sample(field: Field, xy: np.ndarray, t: float, noise_std: float,
     (``agents`` (n_a,) the original indices of the rows); ``noise_std`` is then not used here."""
     n = len(xy)
     w = np.asarray(field.wind(xy, t), dtype=float).reshape(n, 2)
-    q = np.column_stack([xy, np.full(n, t)])
+    q = np.empty((n, 3))
+    q[:, :2] = xy
+    q[:, 2] = t
     if sensors is None:
         c = measure(field, xy, t, noise_std, rng)
         return Sample(q=q, y=c, wind=w)
@@ -625,9 +628,18 @@ def move_centre(controller: FormationController, region: Any, chi: np.ndarray,
     y only; else keep ``chi``. Returns (centre (2,) m, projected)."""
     if region is None:
         return chi_new, False
-    form = controller.formation
+    rot = controller.formation.rotated_offsets(heading)  # positions(c) = c + rot
+    box = getattr(region, "_box", None) if type(region) is Region and fastpath.fast() else None
     for cand in (chi_new, np.array([chi_new[0], chi[1]]), np.array([chi[0], chi_new[1]])):
-        if region_contains(region, form.positions(cand, heading)).all():
+        pts = cand[None, :] + rot
+        if box is not None:  # Region.contains's box test, without its per-call checks
+            if not np.isfinite(pts).all():
+                region_contains(region, pts)  # its error message
+            x, y = pts[:, 0], pts[:, 1]
+            inside = ((x >= box[0]) & (x < box[2]) & (y >= box[1]) & (y < box[3])).all()
+        else:
+            inside = region_contains(region, pts).all()
+        if inside:
             return cand, bool(cand is not chi_new)
     return chi.copy(), True
 

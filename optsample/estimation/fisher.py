@@ -15,6 +15,7 @@ Conventions
 
 from __future__ import annotations
 
+import math
 import threading
 import weakref
 from collections.abc import Mapping
@@ -239,6 +240,18 @@ def fim_increment(model, q: np.ndarray, theta: np.ndarray, sqrt_w: np.ndarray,
     return 0.5 * (F + F.T)
 
 
+try:  # numpy's own Cholesky gufunc: np.linalg.cholesky's numbers without its wrapper's checks
+    from numpy.linalg import _umath_linalg as _ul
+
+    def _cholesky(a: np.ndarray) -> np.ndarray:
+        """Lower Cholesky factor of a (p, p) float array; NaN where it is not positive
+        definite (np.linalg.cholesky raises LinAlgError there)."""
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
+            return _ul.cholesky_lo(a, signature="d->d")
+except (ImportError, AttributeError):  # pragma: no cover - another numpy layout
+    _cholesky = np.linalg.cholesky
+
+
 def logdet_scaled(F: np.ndarray, s: np.ndarray) -> float:
     """``logdet_spd(scale_fim(F, s))[0]`` for a symmetric float ``F`` (p, p) and scale ``s`` (p,):
     the same operations, hence the same number, with fewer NumPy calls (a mission evaluates it
@@ -247,14 +260,14 @@ def logdet_scaled(F: np.ndarray, s: np.ndarray) -> float:
     S = 0.5 * (S + S.T)
     if S.shape[0] == 0:
         return 0.0
-    if not np.isfinite(S).all():
-        return -np.inf
     diag = S.diagonal()
-    if (diag <= 0).any():
-        return -np.inf
+    # every entry finite and the diagonal > 0 (NaN fails the comparison): one reduction
+    if not (math.isfinite(float(S.sum())) and diag.min() > 0):
+        if not np.isfinite(S).all() or (diag <= 0).any():
+            return -np.inf
     d = 1.0 / np.sqrt(diag)
     try:
-        L = np.linalg.cholesky(d[:, None] * S * d[None, :])
+        L = _cholesky(d[:, None] * S * d[None, :])
     except np.linalg.LinAlgError:
         return -np.inf
     piv = L.diagonal()

@@ -95,7 +95,20 @@ class Formation:
         c = np.asarray(centre, dtype=float)
         if c.shape != (2,):
             raise ConfigError(f"centre must have shape (2,), got shape {c.shape}")
-        return c[None, :] + self.offsets @ rotation(float(heading)).T
+        return c[None, :] + self.rotated_offsets(heading)
+
+    def rotated_offsets(self, heading: float) -> np.ndarray:
+        """The offsets (n, 2) m turned by ``heading`` rad, ``offsets @ R(heading)^T`` (4.8);
+        the last heading's kept (a mission holds its heading, and asks at every step).
+        Read-only."""
+        h = float(heading)
+        cached = self.__dict__.get("_rotated")
+        if cached is not None and cached[0] == h:
+            return cached[1]
+        rot = self.offsets @ rotation(h).T
+        rot.setflags(write=False)
+        object.__setattr__(self, "_rotated", (h, rot))
+        return rot
 
     def remove_agent(self, i: int) -> Formation:
         """The formation without agent ``i`` (the others keep their offsets)."""

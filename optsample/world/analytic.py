@@ -62,28 +62,43 @@ class ImpulsePlumeField:
     def concentration(self, xy: np.ndarray, t: float | np.ndarray) -> np.ndarray:
         """Concentration ``(n,)`` at points ``xy`` ``(n, 2)`` (m) and time(s) ``t`` (s)."""
         xy = np.atleast_2d(np.asarray(xy, dtype=float))
-        t = np.broadcast_to(np.asarray(t, dtype=float), (xy.shape[0],))
-        dt = t - self.t0
-        out = np.zeros(xy.shape[0])
-        live = dt > 1e-6
-        if not live.any():
-            return out
-        d = dt[live]
+        n = xy.shape[0]
+        if isinstance(t, float | int) and not isinstance(t, bool):
+            # one time for every point (a mission's step): the same arithmetic on the same
+            # (n,) arrays as below, without the masks when the release has happened
+            if not t - self.t0 > 1e-6:
+                return np.zeros(n)
+            d = np.full(n, t - self.t0)
+            rx, ry = xy[:, 0], xy[:, 1]
+            live = None
+        else:
+            dt = np.broadcast_to(np.asarray(t, dtype=float), (n,)) - self.t0
+            live = dt > 1e-6
+            if not live.any():
+                return np.zeros(n)
+            d = dt[live]
+            rx, ry = xy[live, 0], xy[live, 1]
         det = self.Dxx * self.Dyy - self.Dxy**2
-        rx = xy[live, 0] - self.x0 - self.velocity[0] * d
-        ry = xy[live, 1] - self.y0 - self.velocity[1] * d
+        rx = rx - self.x0 - self.velocity[0] * d
+        ry = ry - self.y0 - self.velocity[1] * d
         quad = (self.Dyy * rx**2 - 2 * self.Dxy * rx * ry + self.Dxx * ry**2) / det
         if self.normalisation == "thesis":
             norm = np.sqrt((4 * math.pi) ** 3 * d**3 * det)
         else:
             norm = 4 * math.pi * d * math.sqrt(det)
-        out[live] = self.C0 / norm * np.exp(-quad / (4 * d))
+        c = self.C0 / norm * np.exp(-quad / (4 * d))
+        if live is None:
+            return c
+        out = np.zeros(n)
+        out[live] = c
         return out
 
     def wind(self, xy: np.ndarray, t: float) -> np.ndarray:
         """Wind ``(n, 2)`` m/s at ``xy``: uniform."""
         n = np.atleast_2d(np.asarray(xy)).shape[0]
-        return np.tile(np.asarray(self.velocity, dtype=float), (n, 1))
+        out = np.empty((n, 2))
+        out[:] = self.velocity
+        return out
 
     def maximum(self, t: float) -> np.ndarray:
         """Where the concentration peaks at time ``t``: the advected release point, ``(2,)`` m."""
