@@ -78,6 +78,7 @@ __all__ = [
     "move_fleet",
     "check_dropouts",
     "drop_due",
+    "SharedPrefix",
 ]
 
 
@@ -738,6 +739,67 @@ def _rel_std_ok(cov: np.ndarray, s: np.ndarray, threshold: float) -> bool:
 
 
 # ----------------------------------------------------------------------------------------------
+# a shared prefix: two missions that are the same until the fit is first trusted
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SharedPrefix:
+    """Two missions that differ only in what their planner does once the fit is first trusted
+    (a sweep baseline and explore-then-exploit with the same sweep, on the same seed) compute
+    the same steps until then. ``role="save"``: the mission writes its state at that step (the
+    first step whose fit is trusted, after the fit, before the planner) to ``path``;
+    ``role="resume"``: a mission that finds ``path`` starts from that state instead of step 0,
+    if its planner adopts the saved one (``planner.adopt_prefix(saved_planner)`` returns True,
+    see :class:`~optsample.planning.base.ExploreThenExploit`).
+
+    The caller guarantees that the two missions share every other argument (field, model,
+    controller, start, a-priori values, noise, schedule, estimator, fit policy, wind, region,
+    sensor, and the rng's seed): ``path`` must name that combination, e.g. a hash of the study's
+    config, the start and the seed. Under that guarantee the resumed mission's log is the one of
+    a full run, value for value (its timings aside). Missions with dropouts never share. A
+    missing, unreadable or foreign file means a full run. See docs/performance.md.
+    """
+
+    path: str
+    role: str
+
+    def __post_init__(self) -> None:
+        if self.role not in ("save", "resume"):
+            raise ConfigError(f"shared_prefix.role must be 'save' or 'resume', got {self.role!r}")
+
+    def save(self, state: dict) -> None:
+        """Write ``state`` atomically (a reader sees the whole file or none)."""
+        import os
+        import pickle
+
+        tmp = f"{self.path}.{os.getpid()}.tmp"
+        try:
+            with open(tmp, "wb") as fh:
+                pickle.dump({"format": _PREFIX_FORMAT, **state}, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            os.replace(tmp, self.path)
+        except OSError:  # a prefix is an optimisation: no file, a full run for the other
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+
+    def load(self) -> dict | None:
+        """The saved state, or None (no file, unreadable, another format)."""
+        import pickle
+
+        try:
+            with open(self.path, "rb") as fh:
+                state = pickle.load(fh)
+        except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError, TypeError,
+                ValueError):
+            return None
+        return state if isinstance(state, dict) and state.get("format") == _PREFIX_FORMAT else None
+
+
+#: Version of :class:`SharedPrefix` files: changed whenever the loop's state changes.
+_PREFIX_FORMAT = "optsample-mission-prefix-1"
+
+
+# ----------------------------------------------------------------------------------------------
 # the loop
 # ----------------------------------------------------------------------------------------------
 def mission(
@@ -762,6 +824,7 @@ def mission(
     dropouts=None,
     sensor: SensorModel | None = None,
     model_lag: bool = False,
+    shared_prefix: SharedPrefix | None = None,
 ) -> MissionLog:
     """Run the closed loop of Section 6.1 / Fig. 6.1 for ``n_steps`` sampling steps.
 
@@ -814,6 +877,9 @@ def mission(
         fit predicts the lagged reading along each agent's sequence and the FIM is that of the
         lagged readings (:mod:`optsample.estimation.lag`); the fitter must take ``lag=`` (the
         Estimator and the RobustEstimator do). False (default): the lag is not modelled.
+    shared_prefix : :class:`SharedPrefix` or None. Save this mission's state at its first trusted
+        step, or resume from a state saved so by a mission that is the same until then (the
+        log is the same as a full run's, timings aside). None (default): neither.
 
     Returns
     -------
@@ -878,25 +944,52 @@ def mission(
         if model_lag:
             belief.lag_tau = sensor.lag_tau
 
-    for k in range(n_steps):
-        t = t_start + k * Ts
-        if pending:
-            dropped, controller, fleet, agents = drop_due(pending, t, agents, controller, fleet)
-            for agent in dropped:
-                rec.dropout(agent, k)
-        xy = controller.sensor_positions(fleet)
-        rec.state(t, fleet.poses, fleet.vc_estimates, xy, chi, agents)
+    if shared_prefix is not None and not isinstance(shared_prefix, SharedPrefix):
+        raise ConfigError(f"shared_prefix must be an optsample.mission.SharedPrefix or None, got "
+                          f"{type(shared_prefix).__name__}")
+    share = shared_prefix if (shared_prefix is not None and not pending) else None
+    k_first, middle = 0, None
+    if share is not None and share.role == "resume":
+        saved = share.load()
+        adopt = getattr(planner, "adopt_prefix", None)
+        if (saved is not None and saved.get("n_steps") == n_steps and callable(adopt)
+                and adopt(saved["planner"])):
+            k_first = int(saved["k"])
+            chi, fleet, belief, rec = saved["chi"], saved["fleet"], saved["belief"], saved["rec"]
+            agents, sensors = saved["agents"], saved["sensors"]
+            rng.bit_generator.state = saved["rng"]
+            middle = saved["middle"]  # (t, xy, sample, t_fit, ld) of step k_first
+        share = None
 
-        # 1. sample
-        sample = take_sample(field, xy, t, noise_std, rng, sensors=sensors, agents=agents)
-        rec.sensor(sample)
-        belief.add(sample, model, noise_std, measured_wind=measured_wind,
-                   detect_level=fit.detect_sigma * noise_std)
+    for k in range(k_first, n_steps):
+        if middle is not None:  # resumed inside step k_first: its sample and fit are done
+            t, xy, sample, t_fit, ld = middle
+            middle = None
+        else:
+            t = t_start + k * Ts
+            if pending:
+                dropped, controller, fleet, agents = drop_due(pending, t, agents, controller, fleet)
+                for agent in dropped:
+                    rec.dropout(agent, k)
+            xy = controller.sensor_positions(fleet)
+            rec.state(t, fleet.poses, fleet.vc_estimates, xy, chi, agents)
 
-        # 2. fit, every p-th sample
-        t_fit = fit_step(model, estimator, fit, belief, rec, step=k, t=t, noise_std=noise_std,
-                         measured_wind=measured_wind, n_steps=n_steps)
-        ld = belief.logdet()
+            # 1. sample
+            sample = take_sample(field, xy, t, noise_std, rng, sensors=sensors, agents=agents)
+            rec.sensor(sample)
+            belief.add(sample, model, noise_std, measured_wind=measured_wind,
+                       detect_level=fit.detect_sigma * noise_std)
+
+            # 2. fit, every p-th sample
+            t_fit = fit_step(model, estimator, fit, belief, rec, step=k, t=t, noise_std=noise_std,
+                             measured_wind=measured_wind, n_steps=n_steps)
+            ld = belief.logdet()
+            if share is not None and belief.trusted:  # the first trusted step: where they part
+                share.save({"n_steps": n_steps, "k": k, "chi": chi, "fleet": fleet,
+                            "belief": belief, "rec": rec, "agents": agents, "sensors": sensors,
+                            "rng": rng.bit_generator.state, "planner": planner,
+                            "middle": (t, xy, sample, t_fit, ld)})
+                share = None
 
         # 3. plan
         ctx = PlanContext(

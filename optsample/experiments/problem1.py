@@ -37,7 +37,11 @@ noise).
 from __future__ import annotations
 
 import copy
+import hashlib
+import json
+import shutil
 import time
+from typing import TYPE_CHECKING
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +50,9 @@ from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
 from optsample.experiments import sensing
 from optsample.experiments.baselines import PROBLEM1_INFOTAXIS
+
+if TYPE_CHECKING:
+    from optsample.mission import SharedPrefix
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
            "build", "simulate", "run_one", "mission_figures"]
@@ -448,13 +455,14 @@ def _errors(theta: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     return out
 
 
-def simulate(cfg: dict, strategy: str, start, seed: int, builder=None):
+def simulate(cfg: dict, strategy: str, start, seed: int, builder=None, shared_prefix=None):
     """One mission of a study: the strategy built by ``builder`` (default :func:`build`), the loop
     run from ``start`` with the a-priori values as the first estimate.
 
     The noise stream is one per ``(seed, start)``: runs differ by seed, and strategies share the
     stream, so they are compared on the same noise. Returns ``(built, log)``: the dict of
-    :func:`build` and the :class:`~optsample.mission.MissionLog`.
+    :func:`build` and the :class:`~optsample.mission.MissionLog`. ``shared_prefix``: a
+    :class:`~optsample.mission.SharedPrefix` (see :func:`prefix_for`), or None.
     """
     from optsample.mission import mission
 
@@ -469,8 +477,29 @@ def simulate(cfg: dict, strategy: str, start, seed: int, builder=None):
                   wind=b["wind"], region=b["region"], heading=ms["heading"],
                   t_start=ms["t_start"], substeps=int(ms["substeps"]),
                   dropouts=ms.get("dropouts") or None, sensor=b.get("sensor"),
-                  model_lag=bool(b.get("model_lag", False)))
+                  model_lag=bool(b.get("model_lag", False)), shared_prefix=shared_prefix)
     return b, log
+
+
+#: The strategy whose missions save their state at the first trusted step, and the one that
+#: resumes from it: greedy explores with the lawnmower's own sweep until its fit is trusted, on
+#: the same noise stream, so until then the two missions are the same computation.
+PREFIX_ROLES = {"lawnmower": "save", "greedy": "resume"}
+
+
+def prefix_for(cfg: dict, strategy: str, start, seed: int, folder) -> SharedPrefix | None:
+    """The :class:`~optsample.mission.SharedPrefix` of one mission in ``folder`` (None for a
+    strategy that shares nothing). Its file is named by a hash of the resolved config, the start
+    and the seed, so only missions that are the same until the hand-over share it."""
+    from optsample.mission import SharedPrefix
+
+    role = PREFIX_ROLES.get(strategy)
+    if role is None or folder is None:
+        return None
+    text = json.dumps([cfg, [float(start[0]), float(start[1])], int(seed)], sort_keys=True,
+                      default=str)
+    name = hashlib.sha256(text.encode()).hexdigest()[:32]
+    return SharedPrefix(str(Path(folder) / f"prefix_{name}.pkl"), role)
 
 
 def run_one(task: dict) -> dict:
@@ -487,7 +516,8 @@ def run_one(task: dict) -> dict:
 
     cfg, strategy, start, seed = task["cfg"], task["strategy"], task["start"], task["seed"]
     t0 = time.perf_counter()
-    b, log = simulate(cfg, strategy, start, seed)
+    share = prefix_for(cfg, strategy, start, seed, task.get("prefix_dir"))
+    b, log = simulate(cfg, strategy, start, seed, shared_prefix=share)
     model = b["model"]
     truth = _theta(cfg, "truth")
     theta = np.asarray(log.final_theta, dtype=float)
@@ -635,12 +665,33 @@ def run(cfg: dict, ctx) -> dict:
                 if task["keep_log"] and figures_out is not None:
                     task["figures_out"] = figures_out  # not part of the run's identity ("out")
                 tasks.append(task)
+    # The lawnmower missions save their state where greedy's sweep hands over (the first trusted
+    # fit) and greedy's missions on the same seeds resume from it (optsample.mission.SharedPrefix:
+    # the same numbers as a full run). So the lawnmower missions go first; the records come back
+    # in the tasks' order below.
+    prefix_dir = None
+    if "lawnmower" in strategies:
+        prefix_dir = Path(ctx.out) / "_prefix"
+        prefix_dir.mkdir(parents=True, exist_ok=True)
+        for task in tasks:
+            if task["strategy"] in PREFIX_ROLES:
+                task["prefix_dir"] = str(prefix_dir)  # not part of the run's identity
+    rank = {"lawnmower": 0, "greedy": 1}
+    order = sorted(range(len(tasks)), key=lambda i: (
+        rank.get(tasks[i]["strategy"], 2),
+        tasks[i]["strategy"] == "greedy" and tasks[i]["seed"] in seeds[:n_base], i))
     t0 = time.perf_counter()
-    # ok runs only, in task order; the runs that raised are in records.failed (run_study lists them)
-    records = map_runs(run_one, tasks, ctx=ctx, key=("strategy", "start", "seed"),
-                       desc="problem1 missions")
-    failed = getattr(records, "failed", [])
+    try:
+        # ok runs only; the runs that raised are in records.failed (run_study lists them)
+        ran = map_runs(run_one, [tasks[i] for i in order], ctx=ctx,
+                       key=("strategy", "start", "seed"), desc="problem1 missions")
+    finally:
+        if prefix_dir is not None:
+            shutil.rmtree(prefix_dir, ignore_errors=True)
+    failed = getattr(ran, "failed", [])
     wall = time.perf_counter() - t0
+    position = {(t["strategy"], _start_key(t["start"]), t["seed"]): i for i, t in enumerate(tasks)}
+    records = sorted(ran, key=lambda r: position[(r["strategy"], _start_key(r["start"]), r["seed"])])
     logs = {}
     curves = {}
     mission_files = {}

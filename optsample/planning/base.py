@@ -146,6 +146,17 @@ class ExploreThenExploit:
         """Step at which the exploit planner took over (None if never)."""
         return self._switched_at
 
+    def adopt_prefix(self, saved) -> bool:
+        """Take over ``saved``, the planner of a mission that ran this planner's ``explore``
+        alone until its fit was first trusted (an :class:`optsample.mission.SharedPrefix`):
+        True, with ``explore`` replaced by ``saved`` and its state, when this planner has not
+        switched yet and ``saved`` is a planner of ``explore``'s type and settings; else False
+        (nothing changed)."""
+        if self._switched_at is not None or not _same_settings(self.explore, saved):
+            return False
+        self.explore = saved
+        return True
+
     def plan(self, ctx: PlanContext) -> PlanDecision:
         if self._switched_at is None and ctx.trusted:
             self._switched_at = int(ctx.step)
@@ -154,3 +165,22 @@ class ExploreThenExploit:
         info = dict(d.info)
         info["phase"] = "exploit" if sub is self.exploit else "explore"
         return PlanDecision(d.velocity, mode=d.mode, target=d.target, info=info)
+
+
+def _same_settings(a, b) -> bool:
+    """Two planners of the same dataclass type whose public fields (the settings, not the
+    state, which is kept in ``_``-prefixed fields) are equal."""
+    import dataclasses
+
+    if type(a) is not type(b) or not dataclasses.is_dataclass(a):
+        return False
+    for f in dataclasses.fields(a):
+        if f.name.startswith("_"):
+            continue
+        va, vb = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(va, np.ndarray) or isinstance(vb, np.ndarray):
+            if not np.array_equal(np.asarray(va), np.asarray(vb)):
+                return False
+        elif va != vb:
+            return False
+    return True
