@@ -41,8 +41,8 @@ import hashlib
 import json
 import shutil
 import time
-from typing import TYPE_CHECKING
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
