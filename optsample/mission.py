@@ -349,8 +349,9 @@ class Belief:
         bufs = self._bufs
         bufs[0][n:n + m] = q
         bufs[1][n:n + m] = y
-        for buf, flag in zip(bufs[2:], (sample.dropped, sample.censored, sample.saturated)):
-            buf[n:n + m] = False if plain or flag is None else np.asarray(flag, dtype=bool)
+        if not plain:  # the flag buffers start all False (np.zeros, grown by copying)
+            for buf, flag in zip(bufs[2:], (sample.dropped, sample.censored, sample.saturated)):
+                buf[n:n + m] = False if flag is None else np.asarray(flag, dtype=bool)
         views = tuple(b[:n + m] for b in bufs)
         for v in views:
             v.flags.writeable = False

@@ -261,7 +261,7 @@ def logdet_scaled(F: np.ndarray, s: np.ndarray) -> float:
     if S.shape[0] == 0:
         return 0.0
     diag = S.diagonal()
-    # every entry finite and the diagonal > 0 (NaN fails the comparison): one reduction
+    # every entry finite and the diagonal > 0 (NaN fails the comparison): two reductions
     if not (math.isfinite(float(S.sum())) and diag.min() > 0):
         if not np.isfinite(S).all() or (diag <= 0).any():
             return -np.inf
@@ -271,7 +271,9 @@ def logdet_scaled(F: np.ndarray, s: np.ndarray) -> float:
     except np.linalg.LinAlgError:
         return -np.inf
     piv = L.diagonal()
-    if not (np.isfinite(piv).all() and (piv > 0).all()):
+    # positive definite: every pivot > 0 (NaN fails the comparison; a unit-diagonal matrix has
+    # pivots <= 1, so none is infinite)
+    if not piv.min() > 0:
         return -np.inf
     return float(2.0 * np.log(piv).sum() + np.log(diag).sum())
 

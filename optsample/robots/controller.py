@@ -317,7 +317,10 @@ class FormationController:
         p = state.poses
         if p.shape != (self.n_agents, 3):
             return sensor_point(p, self._d_vec)  # its error message
-        return p[:, :2] + self._d_vec[:, None] * np.column_stack([np.cos(p[:, 2]), np.sin(p[:, 2])])
+        head = np.empty((p.shape[0], 2))
+        np.cos(p[:, 2], out=head[:, 0])
+        np.sin(p[:, 2], out=head[:, 1])
+        return p[:, :2] + self._d_vec[:, None] * head
 
     def desired_positions(self, vc_estimates: np.ndarray) -> np.ndarray:
         """(n, 2) ``r_i^d`` of (4.8) from each agent's own estimate ``q_i``."""
