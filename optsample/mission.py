@@ -188,6 +188,12 @@ class FitPolicy:
         for the source localised to the formation's size and a chi-square residual test), and
         ``trust_rel_std`` is not used; a rule without a ``length`` gets the formation's size from
         the mission. None: the relative-std rule with ``trust_rel_std``.
+    warm_from_prior : bool. Before any fit has been accepted, the warm start is the a-priori
+        value itself. True (the former schedule): a local fit from it at every fit in between
+        the global searches. False: those fits are skipped (the schedule's count goes on), so
+        until the first accepted estimate only the global searches' rounds fit, each also from
+        the a-priori value; such a local fit on a plume the a-priori value does not describe
+        rarely converges and mostly runs out its iterations (docs/performance.md).
     """
 
     every: int = 10
@@ -198,6 +204,7 @@ class FitPolicy:
     global_every: int = 1
     every_trusted: int | None = None
     trust: Any = None
+    warm_from_prior: bool = True
 
     def __post_init__(self) -> None:
         if int(self.every) != self.every or self.every < 1:
@@ -599,6 +606,10 @@ def fit_step(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belie
     belief (a failed fit keeps the previous estimate; trust follows the fit). Returns the seconds
     spent (0 when no fit was due)."""
     if not fit_due(policy, belief, step, n_steps):
+        return 0.0
+    if (not policy.warm_from_prior and belief.estimate is None and policy.global_start is not None
+            and belief.n_untrusted_fits % policy.global_every != 0):
+        belief.n_untrusted_fits += 1  # a round with the a-priori warm start only: skipped
         return 0.0
     tic = time.perf_counter()
     record, estimate = fit_once(model, estimator, policy, belief, step=step, t=t,

@@ -177,6 +177,10 @@ SCHEMA = {
         },
         "global_every": Field(5, ge=1, doc="while untrusted, a global start at the first fit "
                                            "after detection and every 5th fit"),
+        "warm_from_prior": Field(False, doc="before the first accepted fit, a local fit from "
+                                            "the a-priori values between the global searches "
+                                            "too (false: only in the global searches' rounds; "
+                                            "docs/performance.md)"),
         "every_trusted": Field(50, ge=1, nullable=True,
                                doc="once trusted, a fit every 50 samples per agent and after the "
                                    "last: the estimate then moves by a fraction of its CRLB std "
@@ -421,6 +425,7 @@ def build(cfg: dict, strategy: str) -> dict:
         if gl["enabled"] else None,
         trust_rel_std=float(f["trust_rel_std"]), detect_sigma=float(f["detect_sigma"]),
         global_every=int(f["global_every"]), trust=trust_rule(cfg),
+        warm_from_prior=bool(f["warm_from_prior"]),
         every_trusted=None if f["every_trusted"] is None else int(f["every_trusted"]))
     sensor = sensing.sensor_model(cfg, sensing.realistic_problem1)  # None: Gaussian noise
     estimator = sensing.estimator_for(model, cfg, wind=wind, noise_std=noise, sensor=sensor,
