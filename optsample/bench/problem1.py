@@ -12,8 +12,12 @@ seed 0), today's code against the former code path, in the same process, and whe
   computed without per-call checks (``fim_increment``, ``logdet_scaled``), and the rectangle
   region is tested by four comparisons; the C functions come from the disk cache
   (:mod:`optsample.jitcache`).
+  Before the first accepted estimate only the global searches' rounds fit
+  (``fit.warm_from_prior: false``).
 * **legacy**: the former paths (:func:`optsample.fastpath.legacy_paths`) and the former schedule
-  (``fit.every_trusted: null``, a fit every ``fit.every`` samples throughout) on the same mission.
+  (``fit.every_trusted: null``, a fit every ``fit.every`` samples throughout; ``fit.
+  warm_from_prior: true``, a local fit from the a-priori values between the global searches too)
+  on the same mission.
 
 Reported: medians over interleaved rounds (legacy, fast, legacy, fast, ...) of the wall time and
 of the process's CPU time (``time.process_time``: on a shared machine the wall time also counts
@@ -82,6 +86,7 @@ def _config(quick: bool) -> dict:
 def _legacy_config(cfg: dict) -> dict:
     out = copy.deepcopy(cfg)
     out["fit"]["every_trusted"] = None  # the former schedule: every fit.every samples throughout
+    out["fit"]["warm_from_prior"] = True  # and a local fit from the a-priori values in between
     return out
 
 
