@@ -210,3 +210,46 @@ def test_limited_search_and_plain_fallback_agree(seed, monkeypatch):
             assert abs(a.n_expanded - b.n_expanded) <= max(2, 0.005 * a.n_expanded)
         else:
             assert a.n_expanded == b.n_expanded
+
+
+def _maze_queries(n: int, seed: int, k: int):
+    occ = bench_grid(n, seed)
+    free = np.argwhere(~occ)
+    rng = np.random.default_rng(seed)
+    queries = [tuple(tuple(int(v) for v in c) for c in free[rng.choice(len(free), 2, replace=False)])
+               for _ in range(k)]
+    return occ, queries + [((0, 0), (n - 1, n - 1))]
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_landmark_bounds_hold(seed):
+    """Oracle: scipy's Dijkstra. The landmarks' triangle-inequality bounds bracket every pair's
+    shortest-path length (grid steps): lower <= d(s, g) <= upper."""
+    astar_module = sys.modules["optsample.planning.astar"]
+    occ, queries = _maze_queries(120, seed, 25)
+    graph = astar_module._structure(occ)
+    for s, g in queries:
+        d = dijkstra(graph.steps, directed=True, indices=s[0] * 120 + s[1])[g[0] * 120 + g[1]]
+        lower, upper = astar_module._bounds(graph, s, g)
+        assert lower <= d * (1 + 1e-12) and d <= upper * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_landmark_bounds_change_no_result(seed, monkeypatch):
+    """Oracle: second method, the search without the landmarks' bounds (never read): with them
+    the same cells, cost and closed-set size on mazes, an open grid and a split one (the bounds
+    only skip tries that cannot reach the goal and stop plain Dijkstra beyond a path's length)."""
+    astar_module = sys.modules["optsample.planning.astar"]
+    occ, queries = _maze_queries(150, seed, 20)
+    split = np.zeros((40, 90), dtype=bool)
+    split[:, 45] = True
+    cases = [(occ, q) for q in queries] + [(np.zeros((90, 90), dtype=bool), ((0, 0), (89, 89))),
+                                           (split, ((0, 0), (39, 89))), (split, ((0, 0), (39, 40)))]
+    with_bounds = [astar(o, s, g) for o, (s, g) in cases]
+    monkeypatch.setattr(astar_module, "_BOUND_FRACTION", math.inf)
+    without = [astar(o, s, g) for o, (s, g) in cases]
+    assert sum(astar_module._ellipse_fraction(o.shape, s, g, 4.0) > 0.05
+               for o, (s, g) in cases) >= 3  # the bounds were read on some pairs
+    for a, b in zip(with_bounds, without):
+        assert a.found == b.found and a.n_expanded == b.n_expanded
+        assert np.array_equal(a.cells, b.cells) and (a.cost == b.cost or not a.found)

@@ -41,7 +41,7 @@ import heapq
 import math
 import threading
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage, sparse
@@ -215,20 +215,36 @@ def _search(occ: np.ndarray, s: tuple[int, int], g: tuple[int, int]):
     """:func:`astar`'s search on ``occ`` (start != goal): ``(cells, n_expanded)``, cells (m, 2)
     from start to goal or None when the goal cannot be reached."""
     graph = _structure(occ)
+    nnz = graph.steps.nnz
     h_start = _H_SCALE * octile(s, g)
     # Cheap tries first: small limits suffice when the heuristic is nearly exact (open maps), and
     # each searches only the rows its limit can reach; a try is made only while it stays small.
+    # A try whose limit is below the goal's reduced distance fails: where the first try's
+    # ellipse is large, the landmarks' lower bound on the path (_bounds) tells which tries
+    # would, and those are not made; the same tries as before decide the result.
     limit = _FIRST_LIMIT + 2.0 * (1.0 - _H_SCALE) * h_start
-    sub = _subgraph(graph, s, g, limit)
-    found = _limited_search(graph, sub, s, g)
-    while found is None and sub.n_entries < graph.steps.nnz:
+    lower, upper = 0.0, math.inf
+    if _ellipse_fraction(graph.shape, s, g, limit) > _BOUND_FRACTION:
+        lower, upper = _bounds(graph, s, g)
+    fails_below = (lower - h_start) * (1.0 - 1e-9) - 1e-9  # the goal's reduced distance exceeds it
+    found, skipped = None, None
+    for k in range(64):
+        if k:
+            if _ellipse_fraction(graph.shape, s, g, limit) > _MAX_TRY_FRACTION:
+                break
+            if skipped is not None and _subgraph_entries(graph, s, g, skipped) >= nnz:
+                break  # the skipped try covered the whole graph: as a failed one, no more tries
+        skipped = None
+        if limit < fails_below:
+            skipped = limit
+        else:
+            sub = _subgraph(graph, s, g, limit)
+            found = _limited_search(graph, sub, s, g)
+            if found is not None or sub.n_entries >= nnz:
+                break
         limit *= _GROWTH
-        if _ellipse_fraction(graph.shape, s, g, limit) > _MAX_TRY_FRACTION:
-            break
-        sub = _subgraph(graph, s, g, limit)
-        found = _limited_search(graph, sub, s, g)
     if found is None:  # the heuristic is poor here: plain Dijkstra, the same result
-        found = _plain_search(graph, s, g)
+        found = _plain_search(graph, s, g, upper)
     idx, n_expanded = found
     if idx is None:
         return None, n_expanded
@@ -312,6 +328,8 @@ class _Structure:
     steps: sparse.csr_matrix
     tails: np.ndarray
     blocked: np.ndarray
+    #: (k, ny nx) distances (grid steps) from k landmark cells, built on first use (_landmarks)
+    landmark_dist: list = field(default_factory=list, repr=False)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -332,6 +350,12 @@ _H_SCALE = 1.0 - 1e-3
 _FIRST_LIMIT = 4.0
 _GROWTH = 4.0
 _MAX_TRY_FRACTION = 0.1
+#: Where the first try's ellipse may cover more than this fraction of the grid, the landmarks'
+#: bounds on the path (:func:`_bounds`) are read first (built on the first such plan of a map):
+#: they skip the tries that cannot reach the goal and stop plain Dijkstra at a path's length.
+_BOUND_FRACTION = 0.05
+#: Landmark cells per map (:func:`_landmarks`): one Dijkstra each, once per map.
+_N_LANDMARKS = 4
 
 _CACHE: OrderedDict[tuple, _Structure] = OrderedDict()
 _CACHE_SIZE = 4
@@ -493,6 +517,29 @@ def _ellipse_fraction(shape: tuple[int, int], s: tuple[int, int], g: tuple[int, 
     return min(math.pi * (a + 1) * (b + 1), rows * cols) / (ny * nx)
 
 
+def _ellipse_moves(graph: _Structure, s: tuple[int, int], g: tuple[int, int], limit: float):
+    """The first part of :func:`_subgraph`: ``(band, rows, start, end, count, total)``, the CSR
+    slice ``start:end`` of each row's ellipse interval and ``total = count.sum()``."""
+    band = _band(graph, s, g, limit)
+    nx = graph.shape[1]
+    F = _H_SCALE * octile(s, g) + limit
+    F += 1e-9 * (1.0 + F)  # slack for rounding: a larger set is still exact
+    rows = np.arange(band.a, band.b + 1)
+    c0, c1 = _row_intervals(s, g, F, rows, nx)
+    full = graph.steps.indptr
+    start = full[rows * nx + c0].astype(np.int64)
+    end = np.where(c1 >= c0, full[rows * nx + np.maximum(c1, c0 - 1) + 1], start)
+    count = end - start
+    return band, rows, start, end, count, int(count.sum())
+
+
+def _subgraph_entries(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
+                      limit: float) -> int:
+    """``_subgraph(graph, s, g, limit).n_entries`` without building the subgraph."""
+    band, _rows, _start, _end, _count, total = _ellipse_moves(graph, s, g, limit)
+    return band.e1 - band.e0 if total > 0.5 * band.n_entries else total
+
+
 def _subgraph(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
               limit: float) -> _Subgraph:
     """The subgraph on which Dijkstra with ``limit`` settles exactly what it would on the whole
@@ -506,20 +553,12 @@ def _subgraph(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
     interval are one contiguous slice of the CSR arrays; when the ellipse holds most of the
     band's moves, all moves of the band's rows are kept (slices, no gathers).
     """
-    band = _band(graph, s, g, limit)
+    band, rows, start, end, count, total = _ellipse_moves(graph, s, g, limit)
     ny, nx = graph.shape
     off = band.a * nx
     n_rows = band.b - band.a + 1
     n_sub = n_rows * nx
-    F = _H_SCALE * octile(s, g) + limit
-    F += 1e-9 * (1.0 + F)  # slack for rounding: a larger set is still exact
-    rows = np.arange(band.a, band.b + 1)
-    c0, c1 = _row_intervals(s, g, F, rows, nx)
     full = graph.steps.indptr
-    start = full[rows * nx + c0].astype(np.int64)
-    end = np.where(c1 >= c0, full[rows * nx + np.maximum(c1, c0 - 1) + 1], start)
-    count = end - start
-    total = int(count.sum())
     if total > 0.5 * band.n_entries:  # most of the band: all moves of its rows, no gathers
         e0, e1 = band.e0, band.e1
         indptr = np.clip(full[off:off + n_sub + 1], e0, e1) - e0
@@ -583,18 +622,27 @@ def _limited_search(graph: _Structure, sub: _Subgraph, s: tuple[int, int],
     return idx, int(np.count_nonzero(dist <= dist[g_loc]))
 
 
-def _plain_search(graph: _Structure, s: tuple[int, int], g: tuple[int, int]):
+def _plain_search(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
+                  upper: float = math.inf):
     """A*'s result by plain Dijkstra on the step lengths, when the limited tries failed.
 
     Returns ``(idx, n_expanded)`` as :func:`_limited_search`, or ``(None, size of the start's
     component)`` when the goal cannot be reached. Every node with ``g(v) <= g(goal)`` has its
     exact distance, so A*'s closed set ``g(v) + H h(v) <= g(goal)`` (its ``n_expanded``) and the
     same straightened shortest path follow from the one search; scipy's Dijkstra settles a
-    node faster on these costs than on the reduced ones, and needs no per-goal costs.
+    node faster on these costs than on the reduced ones, and needs no per-goal costs. ``upper``:
+    a bound on the goal's distance (grid steps, :func:`_bounds`); the search stops beyond it
+    (with slack for rounding), which settles the same nodes up to the goal's distance.
     """
     ny, nx = graph.shape
     s_idx, g_idx = s[0] * nx + s[1], g[0] * nx + g[1]
-    dist, pred = dijkstra(graph.steps, directed=True, indices=s_idx, return_predecessors=True)
+    if math.isfinite(upper):
+        dist, pred = dijkstra(graph.steps, directed=True, indices=s_idx, return_predecessors=True,
+                              limit=upper * (1.0 + 1e-9) + 1e-9)
+        if not math.isfinite(float(dist[g_idx])):  # cannot happen for a true bound: no limit
+            return _plain_search(graph, s, g)
+    else:
+        dist, pred = dijkstra(graph.steps, directed=True, indices=s_idx, return_predecessors=True)
     d_goal = float(dist[g_idx])
     if not math.isfinite(d_goal):
         return None, int(np.count_nonzero(np.isfinite(dist)))
@@ -606,6 +654,50 @@ def _plain_search(graph: _Structure, s: tuple[int, int], g: tuple[int, int]):
     np.add(f, t[ny - 1 - g[0]:2 * ny - 1 - g[0], nx - 1 - g[1]:2 * nx - 1 - g[1]], out=f)
     n_expanded = int(np.count_nonzero(f <= d_goal * (1.0 + 1e-12)))
     return idx, n_expanded
+
+
+def _landmarks(graph: _Structure) -> np.ndarray:
+    """(k, ny nx) distances (grid steps, inf where unreachable) from ``_N_LANDMARKS`` cells of
+    the map, chosen far apart (the first free cell, then each time the cell farthest from those
+    chosen): one Dijkstra each, on the first call for a map, then kept with its structure."""
+    with _CACHE_LOCK:
+        if graph.landmark_dist:
+            return graph.landmark_dist[0]
+    free = np.flatnonzero(~graph.blocked.reshape(-1))
+    rows = []
+    if free.size:
+        node = int(free[0])
+        nearest = None
+        for _ in range(_N_LANDMARKS):
+            d = dijkstra(graph.steps, directed=True, indices=node)
+            rows.append(d)
+            nearest = d if nearest is None else np.minimum(nearest, d)
+            reach = np.where(np.isfinite(nearest), nearest, -1.0)
+            node = int(np.argmax(reach))
+            if reach[node] <= 0:
+                break
+    table = np.array(rows) if rows else np.zeros((0, graph.blocked.size))
+    table.flags.writeable = False
+    with _CACHE_LOCK:
+        if not graph.landmark_dist:
+            graph.landmark_dist.append(table)
+        return graph.landmark_dist[0]
+
+
+def _bounds(graph: _Structure, s: tuple[int, int], g: tuple[int, int]) -> tuple[float, float]:
+    """``(lower, upper)`` bounds (grid steps) on the shortest path's length from ``s`` to ``g``
+    by the triangle inequality through the landmarks (:func:`_landmarks`; the moves are
+    symmetric): ``|d(L, g) - d(L, s)| <= d(s, g) <= d(L, s) + d(L, g)``. ``(0, inf)`` when no
+    landmark reaches both."""
+    nx = graph.shape[1]
+    table = _landmarks(graph)
+    if not len(table):
+        return 0.0, math.inf
+    ds, dg = table[:, s[0] * nx + s[1]], table[:, g[0] * nx + g[1]]
+    both = np.isfinite(ds) & np.isfinite(dg)
+    if not both.any():
+        return 0.0, math.inf
+    return float(np.max(np.abs(dg[both] - ds[both]))), float(np.min(ds[both] + dg[both]))
 
 
 _H_TABLES: OrderedDict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
