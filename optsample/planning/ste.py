@@ -50,7 +50,8 @@ from optsample.planning.astar import astar
 from optsample.planning.infotaxis import follow, king_moves
 from optsample.world.occupancy import OccupancyGrid
 
-__all__ = ["FlowSTEPlanner", "log_likelihood", "mutual_information"]
+__all__ = ["FlowSTEPlanner", "PosteriorSeeker", "information_gains", "log_likelihood",
+           "mutual_information"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
 
@@ -92,8 +93,110 @@ def mutual_information(mu: np.ndarray, sd: np.ndarray, z: np.ndarray) -> float:
     return float(np.mean(own - mix))
 
 
+def information_gains(mu_moves: np.ndarray, noise_std: float, rel_error: float,
+                      z: np.ndarray) -> np.ndarray:
+    """Expected information gain (nats) of each move: ``mu_moves`` (n_moves, M, k) predicted
+    means of the ``k`` readings at each move under ``M`` posterior draws, ``z`` (M, k) standard
+    normal draws shared by the moves (common random numbers); the readings' standard deviation
+    is ``sqrt(noise_std^2 + (rel_error mu)^2)`` (:func:`mutual_information`)."""
+    gains = np.empty(len(mu_moves))
+    for k, mu in enumerate(mu_moves):
+        sd = np.sqrt(noise_std ** 2 + (rel_error * mu) ** 2)
+        gains[k] = mutual_information(mu, sd, z)
+    return gains
+
+
+class PosteriorSeeker:
+    """What the STE planners share (a mixin of dataclass planners): summaries of a grid posterior
+    whose first axis is the candidate source (at ``source_xy`` (n_sources, 2) m), and the
+    :meth:`plan` loop of the module docstring: update, then a move for information or, once
+    the position spread is below ``commit_std``, the A* path to the estimate.
+
+    A subclass has the fields ``no_fly``, ``source_xy``, ``speed``, ``dt``, ``step``,
+    ``commit_std``, ``arrive_radius``, ``log_post``, ``_target``, ``_path``, ``_on_move``,
+    ``_mode``, ``n_moves``, and the methods ``_update(ctx)`` (the Bayes update with the context's
+    readings) and ``choose(centre, offsets, t_next, ctx) -> (target, waypoints, gains)``.
+    """
+
+    def _reset_moves(self) -> None:
+        self._target = None
+        self._path = []
+        self._on_move = 0
+        self._mode = "ste"
+        self.n_moves = 0
+
+    def posterior(self) -> np.ndarray:
+        """The posterior probabilities, ``log_post``'s shape."""
+        p = np.exp(self.log_post - self.log_post.max())
+        return p / p.sum()
+
+    def source_posterior(self) -> np.ndarray:
+        """(n_sources,) marginal posterior of the source."""
+        p = self.posterior()
+        return p.reshape(p.shape[0], -1).sum(axis=1)
+
+    def estimate(self) -> np.ndarray:
+        """Position (2,) m of the most probable source."""
+        return self.source_xy[int(np.argmax(self.source_posterior()))].copy()
+
+    def spread(self) -> float:
+        """Standard deviation (m) of the source position under the posterior."""
+        p = self.source_posterior()
+        m = p @ self.source_xy
+        d = self.source_xy - m
+        return float(math.sqrt(max(float(p @ (d * d).sum(axis=1)), 0.0)))
+
+    def _draws(self, n: int) -> tuple[np.ndarray, ...]:
+        """``n`` posterior draws as index arrays, one per axis of ``log_post``."""
+        p = self.posterior()
+        idx = self.rng.choice(p.size, size=n, p=p.ravel())
+        return np.unravel_index(idx, p.shape)
+
+    def _path_to(self, centre, goal_xy) -> list:
+        grid = self.no_fly
+        start = tuple(grid.world_to_cell(np.asarray(centre, dtype=float))[0])
+        goal = tuple(grid.world_to_cell(np.asarray(goal_xy, dtype=float))[0])
+        path = astar(grid.blocked, start, goal, spacing=grid.spacing, snap=True)
+        if not path.found:
+            return []
+        return list(grid.cell_to_world(path.corners()))[1:]
+
+    def plan(self, ctx: PlanContext) -> PlanDecision:
+        """Update the posterior with the latest readings; move for information, or to the
+        estimate once the posterior is concentrated."""
+        chi = np.asarray(ctx.centre, dtype=float)
+        sxy = np.asarray(ctx.sensor_xy, dtype=float).reshape(-1, 2)
+        self._update(ctx)
+        est = self.estimate()
+        spread = self.spread()
+        info = {"spread": spread, "estimate": est.tolist()}
+        if spread <= self.commit_std:
+            if self._mode != "seek" or self._target is None or np.hypot(*(self._target - est)) > 1e-9:
+                self._mode, self._target = "seek", est
+                self._path = self._path_to(chi, est)
+            v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
+            return PlanDecision(velocity=v, mode="seek", target=est, info=info)
+        self._on_move += 1
+        stalled = self._on_move > 3 * (1.5 * self.step / (self.speed * self.dt)) + 3
+        if self._mode != "ste" or self._target is None or stalled or \
+                np.hypot(*(self._target - chi)) <= self.arrive_radius:
+            t_next = ctx.t + self.step / self.speed
+            tgt, path, gains = self.choose(chi, sxy - chi[None, :], t_next, ctx)
+            self._mode, self._target, self._path, self._on_move = "ste", tgt, path, 0
+            if tgt is not None:
+                self.n_moves += 1
+                info["information_gain"] = float(gains.max())
+        if self._target is None:
+            return PlanDecision(velocity=np.zeros(2), mode="hold", target=est, info=info)
+        if not self._path:
+            self._path = [self._target]
+        v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
+        info["n_moves"] = self.n_moves
+        return PlanDecision(velocity=v, mode="ste", target=est, info=info)
+
+
 @dataclass(eq=False)
-class FlowSTEPlanner:
+class FlowSTEPlanner(PosteriorSeeker):
     """Bayesian source-term estimation as a :class:`~optsample.mission.Planner` (module docstring).
 
     Parameters
@@ -183,11 +286,7 @@ class FlowSTEPlanner:
     def reset(self) -> None:
         """Uniform prior over (source, rate); no move."""
         self.log_post = np.zeros(self.rates.shape)
-        self._target = None
-        self._path = []
-        self._on_move = 0
-        self._mode = "ste"
-        self.n_moves = 0
+        self._reset_moves()
 
     # ------------------------------------------------------------------ belief
     def _cells(self, xy) -> np.ndarray:
@@ -215,87 +314,24 @@ class FlowSTEPlanner:
                                                        self.outlier_density)
         self.log_post -= self.log_post.max()
 
-    def posterior(self) -> np.ndarray:
-        """(n_sources, n_rates) posterior probabilities."""
-        p = np.exp(self.log_post - self.log_post.max())
-        return p / p.sum()
-
-    def source_posterior(self) -> np.ndarray:
-        """(n_sources,) marginal posterior of the source."""
-        return self.posterior().sum(axis=1)
-
-    def estimate(self) -> np.ndarray:
-        """Position (2,) m of the most probable source."""
-        return self.source_xy[int(np.argmax(self.source_posterior()))].copy()
-
-    def spread(self) -> float:
-        """Standard deviation (m) of the source position under the posterior."""
-        p = self.source_posterior()
-        m = p @ self.source_xy
-        d = self.source_xy - m
-        return float(math.sqrt(max(float(p @ (d * d).sum(axis=1)), 0.0)))
-
     # ------------------------------------------------------------------ moves
-    def choose(self, centre, offsets, t_next: float) -> tuple[np.ndarray | None, list, np.ndarray]:
+    def choose(self, centre, offsets, t_next: float, ctx: PlanContext | None = None
+               ) -> tuple[np.ndarray | None, list, np.ndarray]:
         """The move with the largest expected information gain; (target, waypoints, gains)."""
         moves = king_moves(self.no_fly, centre, self.step)
         if not moves:
             return None, [], np.zeros(0)
-        p = self.posterior().ravel()
-        M = self.n_draws
-        idx = self.rng.choice(p.size, size=M, p=p)
-        src, rate_i = np.divmod(idx, self.rates.shape[1])
+        src, rate_i = self._draws(self.n_draws)
         q = self.rates[src, rate_i]
         n_ag = len(offsets)
-        z = self.rng.standard_normal((M, n_ag))  # common random numbers across the moves
+        z = self.rng.standard_normal((self.n_draws, n_ag))  # common random numbers across the moves
         sens = np.concatenate([tgt[None, :] + offsets for tgt, _ in moves])
         G = self.receptor.rows(self._cells(sens), np.full(len(sens), float(t_next)))
-        gains = np.empty(len(moves))
-        for k in range(len(moves)):
-            mu = (G[k * n_ag:(k + 1) * n_ag][:, src] * q[None, :]).T  # (M, n_ag)
-            sd = np.sqrt(self.noise_std ** 2 + (self.rel_error * mu) ** 2)
-            gains[k] = mutual_information(mu, sd, z)
+        mu = (G[:, src] * q[None, :]).reshape(len(moves), n_ag, -1).transpose(0, 2, 1)
+        gains = information_gains(mu, self.noise_std, self.rel_error, z)
         best = int(np.argmax(gains))
         return moves[best][0], moves[best][1], gains
 
-    def _path_to(self, centre, goal_xy) -> list:
-        grid = self.no_fly
-        start = tuple(grid.world_to_cell(np.asarray(centre, dtype=float))[0])
-        goal = tuple(grid.world_to_cell(np.asarray(goal_xy, dtype=float))[0])
-        path = astar(grid.blocked, start, goal, spacing=grid.spacing, snap=True)
-        if not path.found:
-            return []
-        return list(grid.cell_to_world(path.corners()))[1:]
-
-    def plan(self, ctx: PlanContext) -> PlanDecision:
-        """Update the posterior with the latest readings; move for information, or to the
-        estimate once the posterior is concentrated."""
-        chi = np.asarray(ctx.centre, dtype=float)
-        sxy = np.asarray(ctx.sensor_xy, dtype=float).reshape(-1, 2)
-        self.observe(sxy, ctx.concentration_at_agents, ctx.t)
-        est = self.estimate()
-        spread = self.spread()
-        info = {"spread": spread, "estimate": est.tolist()}
-        if spread <= self.commit_std:
-            if self._mode != "seek" or self._target is None or np.hypot(*(self._target - est)) > 1e-9:
-                self._mode, self._target = "seek", est
-                self._path = self._path_to(chi, est)
-            v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
-            return PlanDecision(velocity=v, mode="seek", target=est, info=info)
-        self._on_move += 1
-        stalled = self._on_move > 3 * (1.5 * self.step / (self.speed * self.dt)) + 3
-        if self._mode != "ste" or self._target is None or stalled or \
-                np.hypot(*(self._target - chi)) <= self.arrive_radius:
-            t_next = ctx.t + self.step / self.speed
-            tgt, path, gains = self.choose(chi, sxy - chi[None, :], t_next)
-            self._mode, self._target, self._path, self._on_move = "ste", tgt, path, 0
-            if tgt is not None:
-                self.n_moves += 1
-                info["information_gain"] = float(gains.max())
-        if self._target is None:
-            return PlanDecision(velocity=np.zeros(2), mode="hold", target=est, info=info)
-        if not self._path:
-            self._path = [self._target]
-        v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
-        info["n_moves"] = self.n_moves
-        return PlanDecision(velocity=v, mode="ste", target=est, info=info)
+    def _update(self, ctx: PlanContext) -> None:
+        self.observe(np.asarray(ctx.sensor_xy, dtype=float).reshape(-1, 2),
+                     ctx.concentration_at_agents, ctx.t)
