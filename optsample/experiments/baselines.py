@@ -30,7 +30,8 @@ __all__ = ["BASELINES", "SETTINGS_SCHEMA", "baseline_defaults", "realistic_senso
            "robot_flow",
            "residence_time", "build_infotaxis", "study_planner", "build_ste", "run_baseline",
            "table_run", "baseline_rows", "row_key", "summary_table", "TABLE_STRATEGIES", "main",
-           "PROBLEM1_INFOTAXIS", "problem1_infotaxis", "seek_metrics"]
+           "PROBLEM1_INFOTAXIS", "problem1_infotaxis", "PROBLEM1_STE", "problem1_ste",
+           "seek_metrics"]
 
 BASELINES = ("infotaxis", "ste")
 
@@ -105,26 +106,38 @@ PROBLEM1_INFOTAXIS = {
 }
 
 
+def _problem1_region(cfg: dict):
+    from optsample.world.region import Region
+
+    r = cfg["region"]
+    return Region.rectangle(r["x_max"] - r["x_min"], r["y_max"] - r["y_min"],
+                            origin=(r["x_min"], r["y_min"]))
+
+
+def _problem1_no_fly(cfg: dict, spacing: float, margin: float):
+    """Where the centre may go in Problem 1: the region on a grid of ``spacing`` m, less
+    ``margin`` m along its sides."""
+    from optsample.world.occupancy import OccupancyGrid
+
+    r = cfg["region"]
+    fine = _problem1_region(cfg).rasterise(float(spacing))
+    xy = fine.cell_to_world(np.argwhere(np.ones(fine.shape, bool)))
+    m = float(margin)
+    inside = ((xy[:, 0] >= r["x_min"] + m) & (xy[:, 0] <= r["x_max"] - m)
+              & (xy[:, 1] >= r["y_min"] + m) & (xy[:, 1] <= r["y_max"] - m))
+    return OccupancyGrid(fine.origin, fine.spacing, ~inside.reshape(fine.shape))
+
+
 def problem1_infotaxis(cfg: dict):
     """Infotaxis for Problem 1 (a problem1 study ``cfg``): the belief over the region on a grid
     of ``infotaxis.cell_spacing``, the Poisson hit model with the wind the agents measure, the
     unknown emission rate marginalised, detections from a threshold on the reading, the
     formation's king moves inside the region less ``infotaxis.margin``."""
     from optsample.planning.infotaxis import HitModel, InfotaxisPlanner
-    from optsample.world.occupancy import OccupancyGrid
-    from optsample.world.region import Region
 
     c = cfg["infotaxis"]
-    r = cfg["region"]
-    region = Region.rectangle(r["x_max"] - r["x_min"], r["y_max"] - r["y_min"],
-                              origin=(r["x_min"], r["y_min"]))
-    cells = region.rasterise(float(c["cell_spacing"]))
-    fine = region.rasterise(0.5 * float(c["cell_spacing"]))
-    xy = fine.cell_to_world(np.argwhere(np.ones(fine.shape, bool)))
-    m = float(c["margin"])
-    inside = ((xy[:, 0] >= r["x_min"] + m) & (xy[:, 0] <= r["x_max"] - m)
-              & (xy[:, 1] >= r["y_min"] + m) & (xy[:, 1] <= r["y_max"] - m))
-    no_fly = OccupancyGrid(fine.origin, fine.spacing, ~inside.reshape(fine.shape))
+    cells = _problem1_region(cfg).rasterise(float(c["cell_spacing"]))
+    no_fly = _problem1_no_fly(cfg, 0.5 * float(c["cell_spacing"]), c["margin"])
     hits = HitModel(rate=1.0, diffusivity=c["diffusivity"], lifetime=c["lifetime"],
                     sensor_radius=c["sensor_radius"])
     noise = float(cfg["measurement"]["noise_std"])
@@ -132,6 +145,67 @@ def problem1_infotaxis(cfg: dict):
                             speed=c["speed"], dt=float(cfg["mission"]["Ts"]), step=c["step"],
                             found_radius=c["found_radius"],
                             rates=_rate_grid(c["rates"], "infotaxis.rates"), name="infotaxis")
+
+
+#: The ``ste`` section of a problem1 study: Bayesian STE on the analytic plume
+#: (:mod:`optsample.planning.ste_plume`); defaults argued from Problem 1's scales and a-priori
+#: values, never from the truth.
+PROBLEM1_STE = {
+    "speed": Field(1.0, gt=0.0, unit="m/s", doc="as infotaxis and the sweep"),
+    "step": Field(4.0, gt=0.0, unit="m", doc="one move: one source cell"),
+    "cell_spacing": Field(4.0, gt=0.0, unit="m",
+                          doc="candidate sources at the region's 4 m cells' centres (1600), as "
+                              "infotaxis's belief; the plume is seen 15-30 m from its centre"),
+    "t0_step": Field(20.0, gt=0.0, unit="s",
+                     doc="release times every 20 s over the a-priori window (the fit's global "
+                         "start: fit.global_start.t0_min/max, else the mission's span)"),
+    "amounts": Field([0.1, 10.0, 13], length=3, items=Field(0.0, gt=0.0),
+                     expect="[lowest, highest, count] factors of plume.prior.C0 (log-spaced)",
+                     doc="C0 over two decades around its a-priori value, 1.47x apart"),
+    "rel_error": Field(0.3, ge=0.0, doc="model error: the dispersion fixed at its a-priori value "
+                                        "and the t0 (20 s) and C0 (+-20 %) grids"),
+    "n_draws": Field(256, ge=2, doc="posterior draws for the information gain"),
+    "commit_std": Field(3.0, gt=0.0, unit="m",
+                        doc="go to the estimate once the position's posterior std is below 3 m "
+                            "(the 6 m formation's half-side)"),
+    "margin": Field(10.0, ge=0.0, unit="m", doc="moves keep the centre this far inside the "
+                                                "region (as the sweep's margin)"),
+}
+
+
+def problem1_ste(cfg: dict, rng=None):
+    """The Bayesian STE for Problem 1 (:class:`~optsample.planning.ste_plume.PlumeSTEPlanner`),
+    from what the robots know: the study's model form and normalisation, the region, the
+    a-priori dispersion and amount (``plume.prior``), the a-priori release-time window
+    (:func:`optsample.experiments.problem1.t0_window`), the sensor's data sheet; the ``ste``
+    section's settings. ``rng``: the Monte-Carlo draws' generator (default: from the study's
+    ``seed``). Never reads ``plume.truth``."""
+    from optsample.experiments.problem1 import t0_window
+    from optsample.experiments.sensing import realistic_problem1
+    from optsample.planning.ste_plume import PlumeSTEPlanner
+
+    c = cfg["ste"]
+    prior = cfg["plume"]["prior"]
+    cells = _problem1_region(cfg).rasterise(float(c["cell_spacing"]))
+    source_xy = cells.cell_to_world(np.argwhere(cells.free))
+    lo, hi = t0_window(cfg)
+    n_t0 = int(np.floor((hi - lo) / float(c["t0_step"]) + 1e-9)) + 1
+    t0 = lo + float(c["t0_step"]) * np.arange(n_t0)
+    amounts = float(prior["C0"]) * _rate_grid(c["amounts"], "ste.amounts")
+    sheet = _sheet(cfg, realistic_problem1)
+    size = sheet["outlier_size"]
+    rng = np.random.default_rng([int(cfg["seed"]), 5]) if rng is None else rng
+    return PlumeSTEPlanner(_problem1_no_fly(cfg, 0.5 * float(c["cell_spacing"]), c["margin"]),
+                           source_xy, t0, amounts,
+                           [prior["Dxx"], prior["Dyy"], prior["Dxy"]], sheet["noise_std"],
+                           speed=c["speed"], dt=float(cfg["mission"]["Ts"]), rng=rng,
+                           normalisation=cfg["plume"]["normalisation"],
+                           advect=cfg["plume"]["model"] == "advection-diffusion-2d",
+                           step=c["step"], rel_error=c["rel_error"],
+                           detection_limit=sheet["detection_limit"],
+                           outlier_prob=sheet["outlier_rate"],
+                           outlier_density=1.0 / (2.0 * size) if size > 0 else 1.0,
+                           n_draws=int(c["n_draws"]), commit_std=c["commit_std"], name="ste")
 
 
 def seek_metrics(centre, t, source, radius: float, speed: float) -> dict:
@@ -281,21 +355,33 @@ def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_
                           commit_std=s["commit_std"], name="ste")
 
 
-def _datasheet(cfg: dict) -> tuple[float, float | None, float]:
-    """``(noise_std, detection_limit or None, outlier_rate)`` of a study's sensor, as its data
-    sheet gives them to the robots: the ``sensor`` section where the study has one (its preset
-    and overrides), else the Gaussian ``measurement.noise_std``."""
+def _sheet(cfg: dict, realistic=None) -> dict:
+    """A study's sensor as its data sheet gives it to the robots: ``noise_std``,
+    ``detection_limit`` (None when there is none), ``outlier_rate`` and ``outlier_size``, from
+    the ``sensor`` section where the study has one (its preset, ``realistic(noise_std)`` for
+    ``preset: realistic``, default :func:`realistic_sensor`, and overrides), else the Gaussian
+    ``measurement.noise_std``."""
     noise = float(cfg["measurement"]["noise_std"])
+    plain = {"noise_std": noise, "detection_limit": None, "outlier_rate": 0.0, "outlier_size": 0.0}
     if not isinstance(cfg.get("sensor"), dict):
-        return noise, None, 0.0
+        return plain
     from optsample.experiments import sensing
 
-    s = sensing.sensor_settings(cfg, realistic_sensor)
+    s = sensing.sensor_settings(cfg, realistic or realistic_sensor)
     if s is None:
-        return noise, None, 0.0
+        return plain
     limit = s.get("detection_limit")
     limit = float(limit) if limit is not None and np.isfinite(float(limit)) else None
-    return float(s.get("noise_std", noise)), limit, float(s.get("outlier_rate") or 0.0)
+    return {"noise_std": float(s.get("noise_std", noise)), "detection_limit": limit,
+            "outlier_rate": float(s.get("outlier_rate") or 0.0),
+            "outlier_size": float(s.get("outlier_size") or 0.0)}
+
+
+def _datasheet(cfg: dict) -> tuple[float, float | None, float]:
+    """``(noise_std, detection_limit or None, outlier_rate)`` of a problem2 study's sensor
+    (:func:`_sheet`)."""
+    s = _sheet(cfg)
+    return s["noise_std"], s["detection_limit"], s["outlier_rate"]
 
 
 def study_planner(cfg: dict, strategy: str, no_fly, rng, *, baselines: dict | None = None,

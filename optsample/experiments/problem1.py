@@ -45,7 +45,7 @@ import numpy as np
 from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
 from optsample.experiments import sensing
-from optsample.experiments.baselines import PROBLEM1_INFOTAXIS
+from optsample.experiments.baselines import PROBLEM1_INFOTAXIS, PROBLEM1_STE
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
            "build", "simulate", "run_one", "mission_figures"]
@@ -62,7 +62,7 @@ THESIS_TABLE72 = {
                "y0": 79.95, "t0": 29.4507},
 }
 
-STRATEGIES = ("greedy", "static", "lawnmower", "infotaxis")
+STRATEGIES = ("greedy", "static", "lawnmower", "infotaxis", "ste")
 
 
 def _theta_fields(values: dict, what: str) -> dict:
@@ -216,10 +216,14 @@ SCHEMA = {
         "lawnmower": Field(True, doc="the sweep for the whole mission (same samples as greedy)"),
         "infotaxis": Field(False, doc="infotaxis (section infotaxis) for the whole mission, the "
                                       "fits as the others'; off by default (run time)"),
+        "ste": Field(False, doc="Bayesian source-term estimation on the analytic plume (section "
+                                "ste) for the whole mission, the fits as the others'; off by "
+                                "default (run time)"),
         "seeds": Field(10, ge=1, doc="baseline seeds per start (the first Monte-Carlo seeds): "
                                      "bounds the run time"),
     },
     "infotaxis": PROBLEM1_INFOTAXIS,  # the field's baseline (docs/sensors-and-baselines.md)
+    "ste": PROBLEM1_STE,  # Bayesian STE on the analytic plume (docs/sensors-and-baselines.md)
     "targets": {  # relative for D and C0, absolute (m, s) for x0, y0, t0
         "Dxx": Field(0.02, gt=0.0, doc="relative error target (2 %)"),
         "Dyy": Field(0.02, gt=0.0, doc="relative error target (2 %)"),
@@ -307,9 +311,16 @@ def _check_dropouts(cfg: dict) -> None:
     check_dropouts(cfg["mission"].get("dropouts") or [], graph, name="mission.dropouts")
 
 
+def _check_ste(cfg: dict) -> None:
+    """``ste.amounts``: a log-spaced grid ``[lowest, highest, count]`` with 0 < lowest <= highest."""
+    from optsample.experiments.baselines import _rate_grid
+
+    _rate_grid(cfg["ste"]["amounts"], "ste.amounts")
+
+
 #: Cross-field rules, run after the schema's own checks.
 CHECKS = (_check_diffusion, _check_region, _check_t0_range, _check_starts_inside, _check_dropouts,
-          sensing.check_sensor(sensing.realistic_problem1))
+          sensing.check_sensor(sensing.realistic_problem1), _check_ste)
 
 
 def validate(cfg: dict) -> None:
@@ -402,6 +413,10 @@ def build(cfg: dict, strategy: str) -> dict:
         from optsample.experiments.baselines import problem1_infotaxis
 
         planner = problem1_infotaxis(cfg)
+    elif strategy == "ste":
+        from optsample.experiments.baselines import problem1_ste
+
+        planner = problem1_ste(cfg)
     else:
         raise ConfigError(f"strategy must be one of {list(STRATEGIES)}, got {strategy!r}")
     f = cfg["fit"]
@@ -461,6 +476,9 @@ def simulate(cfg: dict, strategy: str, start, seed: int, builder=None):
     b = (builder or build)(cfg, strategy)
     rng = np.random.default_rng([int(seed), int(round(start[0] * 1000)),
                                  int(round(start[1] * 1000))])
+    if strategy == "ste":  # the STE's Monte-Carlo draws: a stream of their own per (seed, start)
+        b["planner"].rng = np.random.default_rng([int(seed), int(round(start[0] * 1000)),
+                                                  int(round(start[1] * 1000)), 1])
     ms = cfg["mission"]
     log = mission(field=b["truth"], model=b["model"], planner=b["planner"],
                   controller=b["controller"], start=np.array(start, dtype=float),
@@ -533,6 +551,8 @@ def run_one(task: dict) -> dict:
         # the planner's and the fits' statuses (MissionLog.status_counts)
         **log.status_counts(),
     }
+    if strategy == "ste":  # the STE's own estimate of the release (truth for reporting only)
+        rec["ste_estimate"] = _ste_estimate(b["planner"], truth)
     if b.get("sensor") is not None:  # what the sensor model did (the outliers: simulator's truth)
         rec["sensor_counts"] = log.sensor_counts()
         rec["fit_loss"] = getattr(b["estimator"], "loss", "linear")
@@ -543,6 +563,15 @@ def run_one(task: dict) -> dict:
             rec["figure_files"] = mission_figures(cfg, strategy, _start_key(start), log,
                                                   Path(task["figures_out"]), model=model)
     return rec
+
+
+def _ste_estimate(planner, truth: np.ndarray) -> dict:
+    """The STE's final posterior summary (``release_summary``: the most probable position, the
+    posterior mean t0 and geometric-mean C0, the position's spread) and its errors against the
+    truth: ``position_error_m``, ``t0_error_s``, ``C0_rel_error``."""
+    est = planner.release_summary()
+    return {**est, "position_error_m": float(np.hypot(est["x0"] - truth[4], est["y0"] - truth[5])),
+            "t0_error_s": est["t0"] - float(truth[6]), "C0_rel_error": est["C0"] / float(truth[3]) - 1.0}
 
 
 def _seek(cfg: dict, log, truth: np.ndarray) -> dict:
@@ -623,7 +652,8 @@ def run(cfg: dict, ctx) -> dict:
     n_mc = int(cfg["monte_carlo"]["seeds"])
     n_base = min(int(cfg["baselines"]["seeds"]), n_mc)
     seeds = [seed0 + i for i in range(n_mc)]
-    strategies = ["greedy"] + [s for s in ("static", "lawnmower", "infotaxis") if cfg["baselines"][s]]
+    strategies = ["greedy"] + [s for s in ("static", "lawnmower", "infotaxis", "ste")
+                               if cfg["baselines"][s]]
     keep = bool(cfg["output"]["figures"] or cfg["output"]["logs"] or cfg["output"]["animation"])
     figures_out = str(ctx.out) if cfg["output"]["figures"] else None
     tasks = []

@@ -62,7 +62,7 @@ from optsample.planning.astar import astar
 from optsample.world.occupancy import OccupancyGrid
 
 __all__ = ["HitModel", "InfotaxisPlanner", "bayes_update", "entropy", "expected_entropy", "marginal",
-           "outcome_probabilities", "king_moves", "follow"]
+           "outcome_probabilities", "king_moves", "follow", "mean_wind"]
 
 #: The 8 king moves on the grid, in units of ``step``.
 _DIRS = np.array([[dx, dy] for dx in (-1, 0, 1) for dy in (-1, 0, 1) if dx or dy], dtype=float)
@@ -224,6 +224,14 @@ def king_moves(no_fly: OccupancyGrid, centre, step: float) -> list[tuple[np.ndar
     return out
 
 
+def mean_wind(ctx: PlanContext) -> np.ndarray:
+    """The mean (2,) m/s of the wind the agents measure at the step (``ctx.wind_at_agents``,
+    missing readings left out; zero when none): the plume's mean wind everywhere."""
+    w = np.asarray(ctx.wind_at_agents, dtype=float).reshape(-1, 2)
+    w = w[np.isfinite(w).all(axis=1)]
+    return w.mean(axis=0) if len(w) else np.zeros(2)
+
+
 def follow(no_fly: OccupancyGrid, centre, path: list, speed: float, dt: float,
            arrive_radius: float) -> np.ndarray:
     """Velocity (2,) m/s towards the first waypoint of ``path`` (a list of (2,) points, consumed
@@ -382,9 +390,7 @@ class InfotaxisPlanner:
         """Update the belief with the latest sample, choose a move on arrival, steer to it."""
         chi = np.asarray(ctx.centre, dtype=float)
         sxy = np.asarray(ctx.sensor_xy, dtype=float).reshape(-1, 2)
-        w = np.asarray(ctx.wind_at_agents, dtype=float).reshape(-1, 2)
-        w = w[np.isfinite(w).all(axis=1)]
-        wind = w.mean(axis=0) if len(w) else np.zeros(2)
+        wind = mean_wind(ctx)
         self.observe(sxy, ctx.concentration_at_agents, wind)
         info = {"entropy": entropy(self.position_belief()), "estimate": self.estimate().tolist()}
         self._on_move += 1
