@@ -106,17 +106,42 @@ def information_gains(mu_moves: np.ndarray, noise_std: float, rel_error: float,
     return gains
 
 
+@dataclass(eq=False)
 class PosteriorSeeker:
-    """What the STE planners share (a mixin of dataclass planners): summaries of a grid posterior
-    whose first axis is the candidate source (at ``source_xy`` (n_sources, 2) m), and the
+    """What the STE planners share (the base of dataclass planners): the state of the moves,
+    summaries of a grid posterior ``log_post`` whose first axis is the candidate source (at
+    ``source_xy`` (n_sources, 2) m), the checks of the sensing and moving settings, and the
     :meth:`plan` loop of the module docstring: update, then a move for information or, once
     the position spread is below ``commit_std``, the A* path to the estimate.
 
-    A subclass has the fields ``no_fly``, ``source_xy``, ``speed``, ``dt``, ``step``,
-    ``commit_std``, ``arrive_radius``, ``log_post``, ``_target``, ``_path``, ``_on_move``,
-    ``_mode``, ``n_moves``, and the methods ``_update(ctx)`` (the Bayes update with the context's
-    readings) and ``choose(centre, offsets, t_next, ctx) -> (target, waypoints, gains)``.
+    A subclass has the fields ``no_fly``, ``source_xy``, ``noise_std``, ``speed``, ``dt``,
+    ``rng``, ``step``, ``rel_error``, ``outlier_prob``, ``outlier_density``, ``n_draws``,
+    ``commit_std``, ``arrive_radius``, and the methods ``_update(ctx)`` (the Bayes update with
+    the context's readings) and ``choose(centre, offsets, t_next, ctx) -> (target, waypoints,
+    gains)``.
     """
+
+    log_post: np.ndarray = field(init=False, repr=False)
+    _target: np.ndarray | None = field(default=None, init=False, repr=False)
+    _path: list = field(default_factory=list, init=False, repr=False)
+    _on_move: int = field(default=0, init=False, repr=False)
+    _mode: str = field(default="ste", init=False, repr=False)
+    n_moves: int = field(default=0, init=False)
+
+    def _check_settings(self) -> None:
+        """The sensing and Monte-Carlo settings (ConfigError naming the field and the value)."""
+        self.noise_std = _positive("ste.noise_std", self.noise_std)
+        self.speed = _positive("ste.speed", self.speed)
+        self.dt = _positive("dt", self.dt)
+        if not isinstance(self.rng, np.random.Generator):
+            raise ConfigError(f"rng must be a numpy Generator, got {type(self.rng).__name__}")
+        if not (math.isfinite(self.rel_error) and self.rel_error >= 0):
+            raise ConfigError(f"ste.rel_error must be >= 0, got {self.rel_error!r}")
+        if not (math.isfinite(self.outlier_prob) and 0 <= self.outlier_prob < 1):
+            raise ConfigError(f"ste.outlier_prob must be in [0, 1), got {self.outlier_prob!r}")
+        self.outlier_density = _positive("ste.outlier_density", self.outlier_density)
+        if not (isinstance(self.n_draws, int) and self.n_draws >= 2):
+            raise ConfigError(f"ste.n_draws must be an integer >= 2, got {self.n_draws!r}")
 
     def _reset_moves(self) -> None:
         self._target = None
@@ -241,12 +266,6 @@ class FlowSTEPlanner(PosteriorSeeker):
     commit_std: float | None = None
     arrive_radius: float | None = None
     name: str = "ste"
-    log_post: np.ndarray = field(init=False, repr=False)
-    _target: np.ndarray | None = field(default=None, init=False, repr=False)
-    _path: list = field(default_factory=list, init=False, repr=False)
-    _on_move: int = field(default=0, init=False, repr=False)
-    _mode: str = field(default="ste", init=False, repr=False)
-    n_moves: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
         if not hasattr(self.receptor, "rows") or not hasattr(self.receptor, "grid"):
@@ -263,18 +282,7 @@ class FlowSTEPlanner(PosteriorSeeker):
             raise ConfigError(f"ste.rates must be positive, (n_rates,) or ({n_src}, n_rates), got "
                               f"shape {np.shape(self.rates)}")
         self.rates = np.ascontiguousarray(r)
-        self.noise_std = _positive("ste.noise_std", self.noise_std)
-        self.speed = _positive("ste.speed", self.speed)
-        self.dt = _positive("dt", self.dt)
-        if not isinstance(self.rng, np.random.Generator):
-            raise ConfigError(f"rng must be a numpy Generator, got {type(self.rng).__name__}")
-        if not (math.isfinite(self.rel_error) and self.rel_error >= 0):
-            raise ConfigError(f"ste.rel_error must be >= 0, got {self.rel_error!r}")
-        if not (math.isfinite(self.outlier_prob) and 0 <= self.outlier_prob < 1):
-            raise ConfigError(f"ste.outlier_prob must be in [0, 1), got {self.outlier_prob!r}")
-        self.outlier_density = _positive("ste.outlier_density", self.outlier_density)
-        if not (isinstance(self.n_draws, int) and self.n_draws >= 2):
-            raise ConfigError(f"ste.n_draws must be an integer >= 2, got {self.n_draws!r}")
+        self._check_settings()
         h = self.receptor.grid.spacing
         self.step = _positive("ste.step", 2.0 * self.no_fly.spacing if self.step is None else self.step)
         self.commit_std = _positive("ste.commit_std", 2.0 * h if self.commit_std is None

@@ -41,7 +41,7 @@ See docs/sensors-and-baselines.md ("Bayesian STE in Problem 1").
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -137,12 +137,6 @@ class PlumeSTEPlanner(PosteriorSeeker):
     arrive_radius: float | None = None
     negligible: float = 1e-6
     name: str = "ste"
-    log_post: np.ndarray = field(init=False, repr=False)
-    _target: np.ndarray | None = field(default=None, init=False, repr=False)
-    _path: list = field(default_factory=list, init=False, repr=False)
-    _on_move: int = field(default=0, init=False, repr=False)
-    _mode: str = field(default="ste", init=False, repr=False)
-    n_moves: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.no_fly, OccupancyGrid):
@@ -170,20 +164,9 @@ class PlumeSTEPlanner(PosteriorSeeker):
         if self.normalisation not in ("thesis", "physical"):
             raise ConfigError(f"ste.normalisation must be 'thesis' or 'physical', got "
                               f"{self.normalisation!r}")
-        self.noise_std = _positive("ste.noise_std", self.noise_std)
-        self.speed = _positive("ste.speed", self.speed)
-        self.dt = _positive("dt", self.dt)
-        if not isinstance(self.rng, np.random.Generator):
-            raise ConfigError(f"rng must be a numpy Generator, got {type(self.rng).__name__}")
-        for name in ("rel_error", "negligible"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ConfigError(f"ste.{name} must be a finite number >= 0, got {v!r}")
-        if not (math.isfinite(self.outlier_prob) and 0 <= self.outlier_prob < 1):
-            raise ConfigError(f"ste.outlier_prob must be in [0, 1), got {self.outlier_prob!r}")
-        self.outlier_density = _positive("ste.outlier_density", self.outlier_density)
-        if not (isinstance(self.n_draws, int) and self.n_draws >= 2):
-            raise ConfigError(f"ste.n_draws must be an integer >= 2, got {self.n_draws!r}")
+        self._check_settings()
+        if not (math.isfinite(self.negligible) and self.negligible >= 0):
+            raise ConfigError(f"ste.negligible must be >= 0, got {self.negligible!r}")
         self.step = _positive("ste.step", 2.0 * self.no_fly.spacing if self.step is None else self.step)
         self.commit_std = _positive("ste.commit_std", self.commit_std)
         self.arrive_radius = _positive("ste.arrive_radius", 0.25 * self.step
