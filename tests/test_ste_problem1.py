@@ -219,3 +219,25 @@ def test_bad_planner_arguments(kw, match):
                 rng=np.random.default_rng(0))
     with pytest.raises(ConfigError, match=match):
         PlumeSTEPlanner(**{**args, **kw})
+
+
+def test_problem1_table_on_constructed_records():
+    """Oracle: hand computation. Two STE runs from one start, one that reached the source at
+    100 s (2.0 times the straight-line time) and one that did not: reached 1/2 with the Wilson
+    interval (0.09-0.91), the mean time and ratio of the one, median final distance (4 + 20) / 2
+    = 12.0 m, the fit's position error median of 5 and 13 m (9.00), the STE's of 1 and 3 m
+    (2.00), 1 of 2 fits on target; a row for all starts and one for the start."""
+    from optsample.experiments.baselines import problem1_table
+
+    def rec(reached, t, ratio, final, fit_xy, ste_err, success):
+        return {"strategy": "ste", "start": [20.0, 20.0], "success": success,
+                "seek": {"reached": reached, "time_to_source_s": t, "time_over_straight": ratio,
+                         "final_distance_m": final},
+                "error": {"x0": fit_xy[0], "y0": fit_xy[1]}, "ste_estimate": {"position_error_m": ste_err}}
+
+    rows = [rec(True, 100.0, 2.0, 4.0, (3.0, 4.0), 1.0, True),
+            rec(False, None, None, 20.0, (5.0, 12.0), 3.0, False)]
+    lines = problem1_table(rows).splitlines()
+    assert lines[2] == "| ste | all | 1/2 (0.09-0.91) | 100 | 2.00 | 12.0 | 9.00 | 2.00 | 1/2 |"
+    assert lines[3].startswith("| ste | (20, 20) | 1/2 ")
+    assert len(lines) == 4

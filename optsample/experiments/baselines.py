@@ -31,7 +31,8 @@ __all__ = ["BASELINES", "SETTINGS_SCHEMA", "baseline_defaults", "realistic_senso
            "residence_time", "build_infotaxis", "study_planner", "build_ste", "run_baseline",
            "table_run", "baseline_rows", "row_key", "summary_table", "TABLE_STRATEGIES", "main",
            "PROBLEM1_INFOTAXIS", "problem1_infotaxis", "PROBLEM1_STE", "problem1_ste",
-           "seek_metrics"]
+           "seek_metrics", "problem1_rows", "problem1_table", "problem1_key",
+           "PROBLEM1_TABLE_STRATEGIES"]
 
 BASELINES = ("infotaxis", "ste")
 
@@ -552,6 +553,90 @@ def row_key(r: dict) -> tuple:
     return (r["room"], r["sensor"], r["strategy"], int(r["start_index"]), int(r["seed"]))
 
 
+PROBLEM1_TABLE_STRATEGIES = ("greedy", "infotaxis", "ste")
+
+
+def problem1_rows(strategies=PROBLEM1_TABLE_STRATEGIES, start_indices=(0, 1, 2), seeds=(0, 1, 2), *,
+                  study: str = "problem1_table72", quick: bool = True, overrides=(), done=()):
+    """Yield Problem 1 run records (:func:`optsample.experiments.problem1.run_one`, with
+    ``start_index``) of each strategy, start (by index into the study's full start list) and
+    noise seed (the study's ``seed`` plus it), the study's --quick mission (500 steps) unless
+    ``quick`` is False. ``done``: keys ``("problem1", strategy, start_index, seed)`` to skip."""
+    from optsample.experiments import problem1
+    from optsample.study import load_study
+
+    cfg = load_study(study, list(overrides), quick=quick).config
+    starts = load_study(study, list(overrides)).config["starts"]
+    done = set(done)
+    for st in strategies:
+        for i in start_indices:
+            for seed in seeds:
+                if ("problem1", st, int(i), int(seed)) in done:
+                    continue
+                r = problem1.run_one({"cfg": cfg, "strategy": st, "start": list(starts[i]),
+                                      "seed": int(cfg["seed"]) + int(seed), "keep_log": False})
+                r.update(problem="problem1", start_index=int(i), noise_seed=int(seed))
+                yield r
+
+
+def problem1_key(r: dict) -> tuple:
+    """``("problem1", strategy, start_index, seed)`` of a Problem 1 table record."""
+    return ("problem1", r["strategy"], int(r["start_index"]), int(r["noise_seed"]))
+
+
+def problem1_table(rows) -> str:
+    """A markdown table per strategy (all starts and seeds together) and per (strategy, start):
+    reached (the centre within ``infotaxis.success_radius_m`` of the source) with its 95 %
+    Wilson interval, mean time to the source of the runs that reached it and that time over the
+    straight-line time, median final distance of the centre, median position error of the fit's
+    estimate (the thesis's estimator, run on every strategy's samples) and of the STE's own
+    estimate, and the runs whose fit met every target."""
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["strategy"], "all"), []).append(r)
+        groups.setdefault((r["strategy"], f"({r['start'][0]:g}, {r['start'][1]:g})"), []).append(r)
+    out = ["| strategy | start | reached (95 % CI) | time to source s | time / straight | "
+           "final distance m | fit position error m | STE estimate error m | fit meets targets |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    order = {s: k for k, s in enumerate(PROBLEM1_TABLE_STRATEGIES)}
+    for (st, where), rs in sorted(groups.items(), key=lambda g: (order.get(g[0][0], 99), g[0][0],
+                                                                 g[0][1] != "all", g[0][1])):
+        n, k = len(rs), sum(bool(r["seek"]["reached"]) for r in rs)
+        lo, hi = _wilson(k, n)
+        tt = [r["seek"]["time_to_source_s"] for r in rs if r["seek"]["reached"]]
+        tr = [r["seek"]["time_over_straight"] for r in rs if r["seek"]["time_over_straight"] is not None]
+        fit = [float(np.hypot(r["error"]["x0"], r["error"]["y0"])) for r in rs]
+        ste = [r["ste_estimate"]["position_error_m"] for r in rs if r.get("ste_estimate")]
+        out.append(f"| {st} | {where} | {k}/{n} ({lo:.2f}-{hi:.2f}) | {_mean_or_dash(tt, '.0f')} | "
+                   f"{_mean_or_dash(tr, '.2f')} | "
+                   f"{float(np.median([r['seek']['final_distance_m'] for r in rs])):.1f} | "
+                   f"{float(np.median(fit)):.2f} | "
+                   f"{'-' if not ste else format(float(np.median(ste)), '.2f')} | "
+                   f"{sum(bool(r['success']) for r in rs)}/{n} |")
+    return "\n".join(out)
+
+
+def _main_problem1(a) -> None:
+    rows = []
+    try:
+        with open(a.out) as f:
+            rows = [json.loads(line) for line in f if line.strip()]
+    except FileNotFoundError:
+        pass
+    if not a.table:
+        done = {problem1_key(r) for r in rows}
+        with open(a.out, "a") as f:
+            for r in problem1_rows(a.strategies or PROBLEM1_TABLE_STRATEGIES, a.starts, a.seeds,
+                                   quick=not a.full, done=done):
+                f.write(json.dumps(r, default=float) + "\n")
+                f.flush()
+                rows.append(r)
+                print(f"problem1 {r['strategy']} start {r['start_index']} seed {r['noise_seed']}: "
+                      f"{'reached' if r['seek']['reached'] else 'not reached'}, final distance "
+                      f"{r['seek']['final_distance_m']:.1f} m, {r['wall_time_s']:.0f} s", flush=True)
+    print(problem1_table(rows))
+
+
 def main(argv=None) -> None:
     """``python -m optsample.experiments.baselines``: run the table's missions, appending one
     JSON line per mission to ``--out`` (resumable: missions already there are skipped), or print
@@ -561,14 +646,28 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="python -m optsample.experiments.baselines")
     ap.add_argument("--studies", nargs="+", default=["problem2_room1", "problem2_room2",
                                                      "problem2_room3"])
-    ap.add_argument("--strategies", nargs="+", default=list(TABLE_STRATEGIES))
-    ap.add_argument("--starts", nargs="+", type=int, default=[0, 1, 2, 3])
+    ap.add_argument("--strategies", nargs="+", default=None,
+                    help=f"default: {' '.join(TABLE_STRATEGIES)}; with --problem1: "
+                         f"{' '.join(PROBLEM1_TABLE_STRATEGIES)}")
+    ap.add_argument("--starts", nargs="+", type=int, default=None,
+                    help="indices into each study's starts (default: 0 1 2 3; with --problem1: 0 1 2)")
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
     ap.add_argument("--sensors", nargs="+", default=["gaussian", "realistic"],
                     choices=["gaussian", "realistic"])
     ap.add_argument("--out", default="baselines_rows.jsonl")
     ap.add_argument("--table", action="store_true", help="print the table of --out and stop")
+    ap.add_argument("--problem1", action="store_true",
+                    help="Problem 1 (problem1_table72, --quick missions; starts index its three "
+                         "starts, seeds are added to its seed): run, then print its table")
+    ap.add_argument("--full", action="store_true",
+                    help="with --problem1: the study's full missions (1000 steps), not --quick")
     a = ap.parse_args(argv)
+    if a.problem1:
+        a.starts = a.starts or [0, 1, 2]
+        _main_problem1(a)
+        return
+    a.strategies = a.strategies or list(TABLE_STRATEGIES)
+    a.starts = a.starts or [0, 1, 2, 3]
     rows = []
     try:
         with open(a.out) as f:

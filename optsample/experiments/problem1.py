@@ -12,7 +12,11 @@ Strategies, all with the same samples per mission (``mission.steps`` per agent):
   docs/thesis-notes.md), so the centre first sweeps the region (lawnmower) until the fit is trusted
   (:class:`~optsample.mission.FitPolicy`), then ascends log det FIM, (6.5)-(6.6), for good;
 * ``static``: the formation stays at its start (baseline);
-* ``lawnmower``: the sweep for the whole mission (baseline).
+* ``lawnmower``: the sweep for the whole mission (baseline);
+* ``infotaxis`` and ``ste`` (off by default, ``baselines.infotaxis`` / ``baselines.ste``): the
+  field's baselines, infotaxis over the region and Bayesian source-term estimation on the
+  analytic plume (:func:`~optsample.experiments.baselines.problem1_ste`;
+  docs/sensors-and-baselines.md).
 
 Every fit is the same: warm start (6.1), plus a global start over ``(x0, y0, t0)`` while the fit is
 not trusted. ``results.json``: ``runs`` (one record per strategy, start and seed), ``table72``
