@@ -616,13 +616,17 @@ def problem1_table(rows) -> str:
     return "\n".join(out)
 
 
-def _main_problem1(a) -> None:
-    rows = []
+def _read_rows(path: str) -> list:
+    """The JSON lines of a table's ``--out`` file ([] when there is none yet)."""
     try:
-        with open(a.out) as f:
-            rows = [json.loads(line) for line in f if line.strip()]
+        with open(path) as f:
+            return [json.loads(line) for line in f if line.strip()]
     except FileNotFoundError:
-        pass
+        return []
+
+
+def _main_problem1(a) -> None:
+    rows = _read_rows(a.out)
     if not a.table:
         done = {problem1_key(r) for r in rows}
         with open(a.out, "a") as f:
@@ -668,12 +672,7 @@ def main(argv=None) -> None:
         return
     a.strategies = a.strategies or list(TABLE_STRATEGIES)
     a.starts = a.starts or [0, 1, 2, 3]
-    rows = []
-    try:
-        with open(a.out) as f:
-            rows = [json.loads(line) for line in f if line.strip()]
-    except FileNotFoundError:
-        pass
+    rows = _read_rows(a.out)
     if a.table:
         print(summary_table(rows))
         return
