@@ -30,7 +30,9 @@ __all__ = ["BASELINES", "SETTINGS_SCHEMA", "baseline_defaults", "realistic_senso
            "robot_flow",
            "residence_time", "build_infotaxis", "study_planner", "build_ste", "run_baseline",
            "table_run", "baseline_rows", "row_key", "summary_table", "TABLE_STRATEGIES", "main",
-           "PROBLEM1_INFOTAXIS", "problem1_infotaxis", "seek_metrics"]
+           "PROBLEM1_INFOTAXIS", "problem1_infotaxis", "PROBLEM1_STE", "problem1_ste",
+           "seek_metrics", "problem1_rows", "problem1_table", "problem1_key",
+           "PROBLEM1_TABLE_STRATEGIES"]
 
 BASELINES = ("infotaxis", "ste")
 
@@ -105,26 +107,38 @@ PROBLEM1_INFOTAXIS = {
 }
 
 
+def _problem1_region(cfg: dict):
+    from optsample.world.region import Region
+
+    r = cfg["region"]
+    return Region.rectangle(r["x_max"] - r["x_min"], r["y_max"] - r["y_min"],
+                            origin=(r["x_min"], r["y_min"]))
+
+
+def _problem1_no_fly(cfg: dict, spacing: float, margin: float):
+    """Where the centre may go in Problem 1: the region on a grid of ``spacing`` m, less
+    ``margin`` m along its sides."""
+    from optsample.world.occupancy import OccupancyGrid
+
+    r = cfg["region"]
+    fine = _problem1_region(cfg).rasterise(float(spacing))
+    xy = fine.cell_to_world(np.argwhere(np.ones(fine.shape, bool)))
+    m = float(margin)
+    inside = ((xy[:, 0] >= r["x_min"] + m) & (xy[:, 0] <= r["x_max"] - m)
+              & (xy[:, 1] >= r["y_min"] + m) & (xy[:, 1] <= r["y_max"] - m))
+    return OccupancyGrid(fine.origin, fine.spacing, ~inside.reshape(fine.shape))
+
+
 def problem1_infotaxis(cfg: dict):
     """Infotaxis for Problem 1 (a problem1 study ``cfg``): the belief over the region on a grid
     of ``infotaxis.cell_spacing``, the Poisson hit model with the wind the agents measure, the
     unknown emission rate marginalised, detections from a threshold on the reading, the
     formation's king moves inside the region less ``infotaxis.margin``."""
     from optsample.planning.infotaxis import HitModel, InfotaxisPlanner
-    from optsample.world.occupancy import OccupancyGrid
-    from optsample.world.region import Region
 
     c = cfg["infotaxis"]
-    r = cfg["region"]
-    region = Region.rectangle(r["x_max"] - r["x_min"], r["y_max"] - r["y_min"],
-                              origin=(r["x_min"], r["y_min"]))
-    cells = region.rasterise(float(c["cell_spacing"]))
-    fine = region.rasterise(0.5 * float(c["cell_spacing"]))
-    xy = fine.cell_to_world(np.argwhere(np.ones(fine.shape, bool)))
-    m = float(c["margin"])
-    inside = ((xy[:, 0] >= r["x_min"] + m) & (xy[:, 0] <= r["x_max"] - m)
-              & (xy[:, 1] >= r["y_min"] + m) & (xy[:, 1] <= r["y_max"] - m))
-    no_fly = OccupancyGrid(fine.origin, fine.spacing, ~inside.reshape(fine.shape))
+    cells = _problem1_region(cfg).rasterise(float(c["cell_spacing"]))
+    no_fly = _problem1_no_fly(cfg, 0.5 * float(c["cell_spacing"]), c["margin"])
     hits = HitModel(rate=1.0, diffusivity=c["diffusivity"], lifetime=c["lifetime"],
                     sensor_radius=c["sensor_radius"])
     noise = float(cfg["measurement"]["noise_std"])
@@ -132,6 +146,67 @@ def problem1_infotaxis(cfg: dict):
                             speed=c["speed"], dt=float(cfg["mission"]["Ts"]), step=c["step"],
                             found_radius=c["found_radius"],
                             rates=_rate_grid(c["rates"], "infotaxis.rates"), name="infotaxis")
+
+
+#: The ``ste`` section of a problem1 study: Bayesian STE on the analytic plume
+#: (:mod:`optsample.planning.ste_plume`); defaults argued from Problem 1's scales and a-priori
+#: values, never from the truth.
+PROBLEM1_STE = {
+    "speed": Field(1.0, gt=0.0, unit="m/s", doc="as infotaxis and the sweep"),
+    "step": Field(4.0, gt=0.0, unit="m", doc="one move: one source cell"),
+    "cell_spacing": Field(4.0, gt=0.0, unit="m",
+                          doc="candidate sources at the region's 4 m cells' centres (1600), as "
+                              "infotaxis's belief; the plume is seen 15-30 m from its centre"),
+    "t0_step": Field(20.0, gt=0.0, unit="s",
+                     doc="release times every 20 s over the a-priori window (the fit's global "
+                         "start: fit.global_start.t0_min/max, else the mission's span)"),
+    "amounts": Field([0.1, 10.0, 13], length=3, items=Field(0.0, gt=0.0),
+                     expect="[lowest, highest, count] factors of plume.prior.C0 (log-spaced)",
+                     doc="C0 over two decades around its a-priori value, 1.47x apart"),
+    "rel_error": Field(0.3, ge=0.0, doc="model error: the dispersion fixed at its a-priori value "
+                                        "and the t0 (20 s) and C0 (+-20 %) grids"),
+    "n_draws": Field(256, ge=2, doc="posterior draws for the information gain"),
+    "commit_std": Field(3.0, gt=0.0, unit="m",
+                        doc="go to the estimate once the position's posterior std is below 3 m "
+                            "(the 6 m formation's half-side)"),
+    "margin": Field(10.0, ge=0.0, unit="m", doc="moves keep the centre this far inside the "
+                                                "region (as the sweep's margin)"),
+}
+
+
+def problem1_ste(cfg: dict, rng=None):
+    """The Bayesian STE for Problem 1 (:class:`~optsample.planning.ste_plume.PlumeSTEPlanner`),
+    from what the robots know: the study's model form and normalisation, the region, the
+    a-priori dispersion and amount (``plume.prior``), the a-priori release-time window
+    (:func:`optsample.experiments.problem1.t0_window`), the sensor's data sheet; the ``ste``
+    section's settings. ``rng``: the Monte-Carlo draws' generator (default: from the study's
+    ``seed``). Never reads ``plume.truth``."""
+    from optsample.experiments.problem1 import t0_window
+    from optsample.experiments.sensing import realistic_problem1
+    from optsample.planning.ste_plume import PlumeSTEPlanner
+
+    c = cfg["ste"]
+    prior = cfg["plume"]["prior"]
+    cells = _problem1_region(cfg).rasterise(float(c["cell_spacing"]))
+    source_xy = cells.cell_to_world(np.argwhere(cells.free))
+    lo, hi = t0_window(cfg)
+    n_t0 = int(np.floor((hi - lo) / float(c["t0_step"]) + 1e-9)) + 1
+    t0 = lo + float(c["t0_step"]) * np.arange(n_t0)
+    amounts = float(prior["C0"]) * _rate_grid(c["amounts"], "ste.amounts")
+    sheet = _sheet(cfg, realistic_problem1)
+    size = sheet["outlier_size"]
+    rng = np.random.default_rng([int(cfg["seed"]), 5]) if rng is None else rng
+    return PlumeSTEPlanner(_problem1_no_fly(cfg, 0.5 * float(c["cell_spacing"]), c["margin"]),
+                           source_xy, t0, amounts,
+                           [prior["Dxx"], prior["Dyy"], prior["Dxy"]], sheet["noise_std"],
+                           speed=c["speed"], dt=float(cfg["mission"]["Ts"]), rng=rng,
+                           normalisation=cfg["plume"]["normalisation"],
+                           advect=cfg["plume"]["model"] == "advection-diffusion-2d",
+                           step=c["step"], rel_error=c["rel_error"],
+                           detection_limit=sheet["detection_limit"],
+                           outlier_prob=sheet["outlier_rate"],
+                           outlier_density=1.0 / (2.0 * size) if size > 0 else 1.0,
+                           n_draws=int(c["n_draws"]), commit_std=c["commit_std"], name="ste")
 
 
 def seek_metrics(centre, t, source, radius: float, speed: float) -> dict:
@@ -281,21 +356,33 @@ def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_
                           commit_std=s["commit_std"], name="ste")
 
 
-def _datasheet(cfg: dict) -> tuple[float, float | None, float]:
-    """``(noise_std, detection_limit or None, outlier_rate)`` of a study's sensor, as its data
-    sheet gives them to the robots: the ``sensor`` section where the study has one (its preset
-    and overrides), else the Gaussian ``measurement.noise_std``."""
+def _sheet(cfg: dict, realistic=None) -> dict:
+    """A study's sensor as its data sheet gives it to the robots: ``noise_std``,
+    ``detection_limit`` (None when there is none), ``outlier_rate`` and ``outlier_size``, from
+    the ``sensor`` section where the study has one (its preset, ``realistic(noise_std)`` for
+    ``preset: realistic``, default :func:`realistic_sensor`, and overrides), else the Gaussian
+    ``measurement.noise_std``."""
     noise = float(cfg["measurement"]["noise_std"])
+    plain = {"noise_std": noise, "detection_limit": None, "outlier_rate": 0.0, "outlier_size": 0.0}
     if not isinstance(cfg.get("sensor"), dict):
-        return noise, None, 0.0
+        return plain
     from optsample.experiments import sensing
 
-    s = sensing.sensor_settings(cfg, realistic_sensor)
+    s = sensing.sensor_settings(cfg, realistic or realistic_sensor)
     if s is None:
-        return noise, None, 0.0
+        return plain
     limit = s.get("detection_limit")
     limit = float(limit) if limit is not None and np.isfinite(float(limit)) else None
-    return float(s.get("noise_std", noise)), limit, float(s.get("outlier_rate") or 0.0)
+    return {"noise_std": float(s.get("noise_std", noise)), "detection_limit": limit,
+            "outlier_rate": float(s.get("outlier_rate") or 0.0),
+            "outlier_size": float(s.get("outlier_size") or 0.0)}
+
+
+def _datasheet(cfg: dict) -> tuple[float, float | None, float]:
+    """``(noise_std, detection_limit or None, outlier_rate)`` of a problem2 study's sensor
+    (:func:`_sheet`)."""
+    s = _sheet(cfg)
+    return s["noise_std"], s["detection_limit"], s["outlier_rate"]
 
 
 def study_planner(cfg: dict, strategy: str, no_fly, rng, *, baselines: dict | None = None,
@@ -466,6 +553,94 @@ def row_key(r: dict) -> tuple:
     return (r["room"], r["sensor"], r["strategy"], int(r["start_index"]), int(r["seed"]))
 
 
+PROBLEM1_TABLE_STRATEGIES = ("greedy", "infotaxis", "ste")
+
+
+def problem1_rows(strategies=PROBLEM1_TABLE_STRATEGIES, start_indices=(0, 1, 2), seeds=(0, 1, 2), *,
+                  study: str = "problem1_table72", quick: bool = True, overrides=(), done=()):
+    """Yield Problem 1 run records (:func:`optsample.experiments.problem1.run_one`, with
+    ``start_index``) of each strategy, start (by index into the study's full start list) and
+    noise seed (the study's ``seed`` plus it), the study's --quick mission (500 steps) unless
+    ``quick`` is False. ``done``: keys ``("problem1", strategy, start_index, seed)`` to skip."""
+    from optsample.experiments import problem1
+    from optsample.study import load_study
+
+    cfg = load_study(study, list(overrides), quick=quick).config
+    starts = load_study(study, list(overrides)).config["starts"]
+    done = set(done)
+    for st in strategies:
+        for i in start_indices:
+            for seed in seeds:
+                if ("problem1", st, int(i), int(seed)) in done:
+                    continue
+                r = problem1.run_one({"cfg": cfg, "strategy": st, "start": list(starts[i]),
+                                      "seed": int(cfg["seed"]) + int(seed), "keep_log": False})
+                r.update(problem="problem1", start_index=int(i), noise_seed=int(seed))
+                yield r
+
+
+def problem1_key(r: dict) -> tuple:
+    """``("problem1", strategy, start_index, seed)`` of a Problem 1 table record."""
+    return ("problem1", r["strategy"], int(r["start_index"]), int(r["noise_seed"]))
+
+
+def problem1_table(rows) -> str:
+    """A markdown table per strategy (all starts and seeds together) and per (strategy, start):
+    reached (the centre within ``infotaxis.success_radius_m`` of the source) with its 95 %
+    Wilson interval, mean time to the source of the runs that reached it and that time over the
+    straight-line time, median final distance of the centre, median position error of the fit's
+    estimate (the thesis's estimator, run on every strategy's samples) and of the STE's own
+    estimate, and the runs whose fit met every target."""
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["strategy"], "all"), []).append(r)
+        groups.setdefault((r["strategy"], f"({r['start'][0]:g}, {r['start'][1]:g})"), []).append(r)
+    out = ["| strategy | start | reached (95 % CI) | time to source s | time / straight | "
+           "final distance m | fit position error m | STE estimate error m | fit meets targets |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    order = {s: k for k, s in enumerate(PROBLEM1_TABLE_STRATEGIES)}
+    for (st, where), rs in sorted(groups.items(), key=lambda g: (order.get(g[0][0], 99), g[0][0],
+                                                                 g[0][1] != "all", g[0][1])):
+        n, k = len(rs), sum(bool(r["seek"]["reached"]) for r in rs)
+        lo, hi = _wilson(k, n)
+        tt = [r["seek"]["time_to_source_s"] for r in rs if r["seek"]["reached"]]
+        tr = [r["seek"]["time_over_straight"] for r in rs if r["seek"]["time_over_straight"] is not None]
+        fit = [float(np.hypot(r["error"]["x0"], r["error"]["y0"])) for r in rs]
+        ste = [r["ste_estimate"]["position_error_m"] for r in rs if r.get("ste_estimate")]
+        out.append(f"| {st} | {where} | {k}/{n} ({lo:.2f}-{hi:.2f}) | {_mean_or_dash(tt, '.0f')} | "
+                   f"{_mean_or_dash(tr, '.2f')} | "
+                   f"{float(np.median([r['seek']['final_distance_m'] for r in rs])):.1f} | "
+                   f"{float(np.median(fit)):.2f} | "
+                   f"{'-' if not ste else format(float(np.median(ste)), '.2f')} | "
+                   f"{sum(bool(r['success']) for r in rs)}/{n} |")
+    return "\n".join(out)
+
+
+def _read_rows(path: str) -> list:
+    """The JSON lines of a table's ``--out`` file ([] when there is none yet)."""
+    try:
+        with open(path) as f:
+            return [json.loads(line) for line in f if line.strip()]
+    except FileNotFoundError:
+        return []
+
+
+def _main_problem1(a) -> None:
+    rows = _read_rows(a.out)
+    if not a.table:
+        done = {problem1_key(r) for r in rows}
+        with open(a.out, "a") as f:
+            for r in problem1_rows(a.strategies or PROBLEM1_TABLE_STRATEGIES, a.starts, a.seeds,
+                                   quick=not a.full, done=done):
+                f.write(json.dumps(r, default=float) + "\n")
+                f.flush()
+                rows.append(r)
+                print(f"problem1 {r['strategy']} start {r['start_index']} seed {r['noise_seed']}: "
+                      f"{'reached' if r['seek']['reached'] else 'not reached'}, final distance "
+                      f"{r['seek']['final_distance_m']:.1f} m, {r['wall_time_s']:.0f} s", flush=True)
+    print(problem1_table(rows))
+
+
 def main(argv=None) -> None:
     """``python -m optsample.experiments.baselines``: run the table's missions, appending one
     JSON line per mission to ``--out`` (resumable: missions already there are skipped), or print
@@ -475,20 +650,29 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="python -m optsample.experiments.baselines")
     ap.add_argument("--studies", nargs="+", default=["problem2_room1", "problem2_room2",
                                                      "problem2_room3"])
-    ap.add_argument("--strategies", nargs="+", default=list(TABLE_STRATEGIES))
-    ap.add_argument("--starts", nargs="+", type=int, default=[0, 1, 2, 3])
+    ap.add_argument("--strategies", nargs="+", default=None,
+                    help=f"default: {' '.join(TABLE_STRATEGIES)}; with --problem1: "
+                         f"{' '.join(PROBLEM1_TABLE_STRATEGIES)}")
+    ap.add_argument("--starts", nargs="+", type=int, default=None,
+                    help="indices into each study's starts (default: 0 1 2 3; with --problem1: 0 1 2)")
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
     ap.add_argument("--sensors", nargs="+", default=["gaussian", "realistic"],
                     choices=["gaussian", "realistic"])
     ap.add_argument("--out", default="baselines_rows.jsonl")
     ap.add_argument("--table", action="store_true", help="print the table of --out and stop")
+    ap.add_argument("--problem1", action="store_true",
+                    help="Problem 1 (problem1_table72, --quick missions; starts index its three "
+                         "starts, seeds are added to its seed): run, then print its table")
+    ap.add_argument("--full", action="store_true",
+                    help="with --problem1: the study's full missions (1000 steps), not --quick")
     a = ap.parse_args(argv)
-    rows = []
-    try:
-        with open(a.out) as f:
-            rows = [json.loads(line) for line in f if line.strip()]
-    except FileNotFoundError:
-        pass
+    if a.problem1:
+        a.starts = a.starts or [0, 1, 2]
+        _main_problem1(a)
+        return
+    a.strategies = a.strategies or list(TABLE_STRATEGIES)
+    a.starts = a.starts or [0, 1, 2, 3]
+    rows = _read_rows(a.out)
     if a.table:
         print(summary_table(rows))
         return
