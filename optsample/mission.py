@@ -189,11 +189,13 @@ class FitPolicy:
         ``trust_rel_std`` is not used; a rule without a ``length`` gets the formation's size from
         the mission. None: the relative-std rule with ``trust_rel_std``.
     warm_from_prior : bool. Before any fit has been accepted, the warm start is the a-priori
-        value itself. True (the former schedule): a local fit from it at every fit in between
-        the global searches. False: those fits are skipped (the schedule's count goes on), so
-        until the first accepted estimate only the global searches' rounds fit, each also from
-        the a-priori value; such a local fit on a plume the a-priori value does not describe
-        rarely converges and mostly runs out its iterations (docs/performance.md).
+        value itself. True (the former schedule): a local fit from it at every fit, beside the
+        global search's start in the search's rounds. False: no local fit from the a-priori
+        value (the global search takes it as its reference for the parameters it does not
+        search): the fits in between the global searches are skipped (the schedule's count goes
+        on) and a search's round fits from the search's start alone (from the a-priori value
+        only when the search itself fails). Such a local fit on a plume the a-priori value does
+        not describe rarely converges and mostly runs out its iterations (docs/performance.md).
     """
 
     every: int = 10
@@ -548,6 +550,8 @@ def fit_once(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belie
             g = est.global_start(model, q, y, theta_ref=belief.theta_prior, wind=belief.wind,
                                  noise_std=noise_std, **dict(policy.global_start))
             starts.append(("global", np.asarray(g, dtype=float)))
+            if not policy.warm_from_prior and belief.estimate is None:
+                del starts[0]  # no estimate yet: the search's start only (see FitPolicy)
         except SolverError as exc:
             errors = True
             messages.append(f"global start failed: {exc}")

@@ -181,9 +181,9 @@ SCHEMA = {
         },
         "global_every": Field(5, ge=1, doc="while untrusted, a global start at the first fit "
                                            "after detection and every 5th fit"),
-        "warm_from_prior": Field(False, doc="before the first accepted fit, a local fit from "
-                                            "the a-priori values between the global searches "
-                                            "too (false: only in the global searches' rounds; "
+        "warm_from_prior": Field(False, doc="before the first accepted fit, local fits from "
+                                            "the a-priori values too (false: only from the "
+                                            "global searches' starts, in their rounds; "
                                             "docs/performance.md)"),
         "every_trusted": Field(50, ge=1, nullable=True,
                                doc="once trusted, a fit every 50 samples per agent and after the "
