@@ -165,7 +165,9 @@ def _grid_sums_compiled(fn, model, q, y, w, wind, thetas):
         cache.sums[keys[k]] = block_sums[k][:n_full]
     if len(cache.data) < n_full:
         cache.data = data[:n_full].copy()
-    totals = np.array([np.sum(bs, axis=0) for bs in block_sums])  # (K, 2), blocks in order
+    # (K, 2): each point's block sums added in block order (a reduction over a non-contiguous
+    # axis adds in order, point by point, as np.sum(bs, axis=0) did)
+    totals = np.stack(block_sums).sum(axis=1)
     return totals[:, 0], totals[:, 1]
 
 
