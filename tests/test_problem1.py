@@ -99,6 +99,8 @@ def test_quick_study_end_to_end(tmp_path):
     n = {r["n_samples"] for r in runs}
     assert n == {4 * 500}
     assert (tmp_path / "config.yaml").exists()
+    assert not (tmp_path / ".shared_prefix").exists()  # the missions' shared states, removed
+    assert [r["strategy"] for r in runs] == ["greedy", "static", "lawnmower"]  # the study's order
     for name in res["files"]:
         assert (tmp_path / name).stat().st_size > 0
     log = np.load(tmp_path / "log_greedy_20_20.npz")

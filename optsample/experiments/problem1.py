@@ -43,7 +43,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import shutil
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -710,7 +709,7 @@ def run(cfg: dict, ctx) -> dict:
     # in the tasks' order below.
     prefix_dir = None
     if "lawnmower" in strategies:
-        prefix_dir = Path(ctx.out) / "_prefix"
+        prefix_dir = Path(ctx.out) / ".shared_prefix"
         prefix_dir.mkdir(parents=True, exist_ok=True)
         for task in tasks:
             if task["strategy"] in PREFIX_ROLES:
@@ -725,8 +724,13 @@ def run(cfg: dict, ctx) -> dict:
         ran = map_runs(run_one, [tasks[i] for i in order], ctx=ctx,
                        key=("strategy", "start", "seed"), desc="problem1 missions")
     finally:
-        if prefix_dir is not None:
-            shutil.rmtree(prefix_dir, ignore_errors=True)
+        if prefix_dir is not None:  # this study's own files only, then the folder if empty
+            for f in list(prefix_dir.glob("prefix_*.pkl")) + list(prefix_dir.glob("prefix_*.tmp")):
+                f.unlink(missing_ok=True)
+            try:
+                prefix_dir.rmdir()
+            except OSError:
+                pass
     failed = getattr(ran, "failed", [])
     wall = time.perf_counter() - t0
     position = {(t["strategy"], _start_key(t["start"]), t["seed"]): i for i, t in enumerate(tasks)}
