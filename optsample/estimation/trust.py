@@ -19,11 +19,31 @@ at 20 s and 10 s of one at 100 s). Two rules:
     With Gaussian noise of the stated std and a model that fits, this fails with probability
     ``alpha``; a fit to the noise alone, or to the wrong basin, fails it. It uses only the
     noise level the robots were given, not the truth.
+  - with a model error ``model_error = kappa > 0`` (:func:`model_error_chi2`), the residual of
+    sample ``i`` is taken to have the variance ``sigma^2 + (kappa C_i)^2``, ``C_i`` the fit's
+    prediction there, and the test reads ``sum((y - C)^2 / (sigma^2 + (kappa C)^2))`` against the
+    same quantile. ``kappa = 0`` is the test above, computed from the cost as before.
 
 * ``"relative-std"``: the previous rule: every Cramér–Rao std below ``rel_std`` times the
   parameter's scale. Kept for reproducing earlier results.
 
-See docs/robust.md (the hand-over rule).
+Why a relative model error. A local model that is not the truth (the Chapter 8 surrogate in a
+room: an inlet jet learnt in an open box) misses the data by much more than the sensor noise,
+and a test against the noise alone rejects it everywhere, also where it puts the source right.
+The surrogate's error is measured, and stated, as a *relative* error (relative L2 over a region,
+docs/surrogate.md), so the simplest model of it is a residual proportional to the concentration
+the model predicts: ``y_i = C_i (1 + kappa eta_i) + sigma eps_i`` with ``eta, eps`` independent
+standard normals, i.e. the variance ``sigma^2 + kappa^2 C_i^2``. It needs only the fit's own
+prediction at the robots' samples and the stated noise (no truth), reduces to the noise-only test
+at ``kappa = 0``, and weights each residual by what the model can be expected to get right there:
+a miss of 0.1 where the fit predicts 0.5 is a 20 % model error, the same miss where it predicts
+0.01 (a model that says "clean air" where the air is not) is not forgiven. The prediction, not
+the reading, sets the variance (Pearson's form of the statistic), so a noisy reading cannot widen
+its own tolerance. The errors of a smooth model are correlated in space, not independent, so
+``kappa`` is an effective value to be calibrated on a case (it is not the surrogate's measured
+L2 error) and then kept unchanged. The CRLB of the localisation test keeps the stated noise.
+
+See docs/robust.md (the hand-over rule) and docs/problem2.md (the model error of the switch).
 """
 
 from __future__ import annotations
@@ -35,7 +55,7 @@ import numpy as np
 
 from optsample.errors import ConfigError
 
-__all__ = ["TRUST_RULES", "TrustRule", "TrustDecision", "chi2_upper"]
+__all__ = ["TRUST_RULES", "TrustRule", "TrustDecision", "chi2_upper", "model_error_chi2"]
 
 #: The rules :class:`TrustRule` understands.
 TRUST_RULES = ("localised", "relative-std")
@@ -46,6 +66,27 @@ def chi2_upper(dof: int, alpha: float) -> float:
     from scipy.stats import chi2
 
     return float(chi2.ppf(1.0 - float(alpha), int(dof)))
+
+
+def model_error_chi2(residuals, predicted, noise_std: float, kappa: float) -> float:
+    """The residuals' chi-square statistic with a relative model error (module notes).
+
+    ``sum(r_i^2 / (sigma^2 + (kappa C_i)^2))``: with ``kappa = 0`` it is ``sum((r / sigma)^2)``,
+    twice the plain fit's cost (6.1).
+
+    Parameters
+    ----------
+    residuals : (n,) ``y - C(theta)`` at the fit's samples (concentration units).
+    predicted : (n,) ``C(theta)`` there, the fit's prediction (concentration units).
+    noise_std : float, the stated noise std ``sigma`` (> 0, concentration units).
+    kappa : float, the relative model error (>= 0, dimensionless).
+    """
+    r = np.asarray(residuals, dtype=float).reshape(-1)
+    c = np.asarray(predicted, dtype=float).reshape(-1)
+    if r.shape != c.shape:
+        raise ValueError(f"residuals {r.shape} and predicted {c.shape} must have the same shape")
+    var = float(noise_std) ** 2 + (float(kappa) * c) ** 2
+    return float(np.sum(r * r / var))
 
 
 @dataclass(frozen=True)
@@ -72,12 +113,17 @@ class TrustRule:
         ``"localised"``: the chi-square test's level (probability of rejecting a good fit).
     rel_std : float
         ``"relative-std"``: the bound on each CRLB std relative to the parameter's scale.
+    model_error : float
+        ``"localised"``: the relative model error ``kappa`` (>= 0) of the chi-square test (module
+        notes); 0, the default, is the test against the stated noise alone. Above 0,
+        :meth:`decide` needs the fit's ``residuals``, ``predicted`` and ``noise_std``.
     """
 
     kind: str = "localised"
     length: float | None = None
     alpha: float = 1e-3
     rel_std: float = 0.1
+    model_error: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in TRUST_RULES:
@@ -89,9 +135,17 @@ class TrustRule:
             raise ConfigError(f"fit.trust.alpha must be in (0, 1), got {self.alpha}")
         if not (math.isfinite(self.rel_std) and self.rel_std > 0):
             raise ConfigError(f"fit.trust.rel_std must be > 0, got {self.rel_std}")
+        try:
+            kappa = float(self.model_error)
+        except (TypeError, ValueError):
+            kappa = math.nan
+        if not (math.isfinite(kappa) and kappa >= 0):
+            raise ConfigError(f"model_error (the relative model error kappa of the residual test) "
+                              f"must be a finite number >= 0, got {self.model_error!r}")
 
     def decide(self, *, param_names, theta, covariance, scale, cost: float, n_samples: int,
-               formation_size: float | None = None) -> TrustDecision:
+               formation_size: float | None = None, residuals=None, predicted=None,
+               noise_std: float | None = None) -> TrustDecision:
         """Whether an accepted fit is trusted.
 
         Parameters
@@ -102,6 +156,9 @@ class TrustRule:
         cost : ``0.5 sum(((y - C) / sigma)^2)`` at the estimate (the fit's cost).
         n_samples : samples in the fit.
         formation_size : m, the default ``length``.
+        residuals, predicted : (n_samples,) ``y - C`` and ``C`` at the fit's samples, and
+        noise_std : the stated noise std: needed only with ``model_error > 0`` (the test then
+            reads :func:`model_error_chi2` instead of ``2 cost``).
         """
         cov = np.asarray(covariance, dtype=float)
         d = np.diag(cov)
@@ -134,8 +191,15 @@ class TrustRule:
             reasons.append("cost not finite")
         else:
             limit = chi2_upper(dof, self.alpha)
-            consistent = 2.0 * float(cost) <= limit
+            if self.model_error > 0:
+                if residuals is None or predicted is None or noise_std is None:
+                    raise ValueError("a trust rule with model_error > 0 needs the fit's residuals, "
+                                     "predicted values and noise_std")
+                stat = model_error_chi2(residuals, predicted, noise_std, self.model_error)
+            else:
+                stat = 2.0 * float(cost)
+            consistent = stat <= limit
             if not consistent:
-                reasons.append(f"chi-square {2 * cost:.4g} > {limit:.4g} ({dof} dof)")
+                reasons.append(f"chi-square {stat:.4g} > {limit:.4g} ({dof} dof)")
         ok = localised and consistent
         return TrustDecision(ok, "; ".join(reasons), localised=localised, consistent=consistent)
