@@ -114,9 +114,10 @@ strategies: [estimation-diffusion, switching-diffusion, estimation-advection, sw
              anemotaxis, chemotaxis, infotaxis, ste]  # ste: 1-2.5 min per --quick mission
 
 switch:             # when a switching strategy seeks its estimate (one setting for every room, nothing from the truth)
-  rule: localised   # seek while the latest fit's CRLB std of x0 and y0 < length_m and its residuals pass a chi-square test against noise_std; anemotaxis otherwise (also the switch back)
+  rule: localised   # seek while the latest fit's CRLB std of x0 and y0 < length_m and its residuals pass a chi-square test against noise_std and the model error; anemotaxis otherwise (also the switch back)
   length_m: null    # null: the formation's size (11.3 m, the square's diagonal): the formation knows where the source is to within its own extent
   alpha: 0.001      # chi-square level: a fit that matches the data to the stated noise is rejected 1 time in 1000
+  model_error: 0.2  # relative model error kappa of that test: residual variance noise_std^2 + (0.2 C)^2, C the fit's prediction; calibrated on room 1 only (0, 0.1, 0.15, 0.2, 0.25, 0.3, 0.5; 8 starts x 2 seeds; docs/problem2.md), the same in every room
 
 seek:
   speed: 1.0          # m/s; reference top speed (a walking-pace ground robot)

@@ -75,11 +75,12 @@ def test_quick_study_runs_and_reports_consistent_numbers(truth, tmp_path, monkey
     """Oracle: properties of the definitions in the module docstring, recomputed from the saved
     .npz logs (a second computation): success <=> final distance <= R; time to source = first
     time within R; path length = summed centre steps up to then; A* length from astar; the
-    switching strategy with J_min = 1e6 (never reached) is pure anemotaxis (0 switches, no
-    seeking); no sensor sample in a wall and no centre step in the no-fly zone; the results are
-    JSON-serialisable and a figure is written per start."""
+    switching strategy whose fits never pass the noise-only residual test (switch.model_error
+    0: the continuous model does not describe the stand-in's plume to the noise) is pure
+    anemotaxis (0 switches, no seeking); no sensor sample in a wall and no centre step in the
+    no-fly zone; the results are JSON-serialisable and a figure is written per start."""
     monkeypatch.setattr(problem2, "room_truth", lambda room: truth)
-    cfg = problem2.quick(_cfg())
+    cfg = problem2.quick(_cfg(**{"switch.model_error": 0.0}))
     problem2.validate(cfg)
     assert len(cfg["starts"]) == 1 and cfg["mission"]["steps"] == 120
     res = problem2.run(cfg, RunContext(out=tmp_path, workers=1, quick=True))

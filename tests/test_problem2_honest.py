@@ -123,12 +123,18 @@ def test_switching_planner_uses_the_rule_and_thesis_option_is_explicit():
 def test_bundled_studies_follow_the_protocol(name):
     """Oracle: the protocol's requirements, read from the files. No j_min anywhere in the study
     file (the old values were calibrated on the true source); the switch is the data rule with
-    the same setting in every room; >= 8 starts and >= 10 seeds; the surrogate is a local model
-    with estimation-only and switching strategies; the quick form has 1 start and 1 seed."""
+    the same setting in every room (its model error the schema's default, written out); >= 8
+    starts and >= 10 seeds; the surrogate is a local model with estimation-only and switching
+    strategies; the quick form has 1 start and 1 seed."""
     text = (STUDIES / f"{name}.yaml").read_text()
     assert not re.search(r"j_min", text, re.IGNORECASE)
     cfg = load_study(name).config
-    assert cfg["switch"] == {"rule": "localised", "length_m": None, "alpha": 0.001}
+    # the model error of the residual test: calibrated on room 1 (docs/problem2.md), the schema's
+    # default, written out in every study
+    kappa = problem2.defaults()["switch"]["model_error"]
+    assert re.search(r"^\s*model_error:", text, re.MULTILINE)
+    assert cfg["switch"] == {"rule": "localised", "length_m": None, "alpha": 0.001,
+                             "model_error": kappa}
     assert len(cfg["starts"]) >= 8 and cfg["seeds"] >= 10
     assert cfg["models"]["surrogate"]["name"] == "surrogate"
     assert {"estimation-surrogate", "switching-surrogate"} <= set(cfg["strategies"])
@@ -246,7 +252,9 @@ def test_the_leak_check_can_fail():
     assert _leaks(seeker, (truth,), source, 2.0) == ["planner.rule_cache[0]"]
 
 
-@pytest.mark.parametrize("key, value", [("rule", "j-min"), ("length_m", -1.0), ("alpha", 1.5)])
+@pytest.mark.parametrize("key, value", [("rule", "j-min"), ("length_m", -1.0), ("alpha", 1.5),
+                                        ("model_error", -0.1), ("model_error", math.nan),
+                                        ("model_error", "large")])
 def test_bad_switch_is_one_line_config_error(key, value):
     """Oracle: property (the house rule on bad input). A bad switch setting is a one-line
     ConfigError naming the field."""

@@ -21,9 +21,14 @@ The switch
 and residuals, and the noise level they were given (:class:`optsample.estimation.trust.TrustRule`):
 seek while the CRLB std of ``x0`` and of ``y0`` is below ``switch.length_m`` (null: the
 formation's size, the largest distance between two agents) *and* the weighted residuals pass a
-chi-square test at level ``switch.alpha`` against the stated noise; anemotaxis otherwise. The same
-rule, re-evaluated at every fit, switches back: a fit that fails it (or a mission with no accepted
-fit yet) returns the formation to anemotaxis. One setting serves every room.
+chi-square test at level ``switch.alpha``; anemotaxis otherwise. The test allows for the local
+model's error: each residual's variance is ``noise_std^2 + (kappa C)^2``, ``C`` the fit's
+prediction at the sample and ``kappa = switch.model_error`` a relative model error
+(:func:`optsample.estimation.trust.model_error_chi2`; 0 is the test against the stated noise
+alone). ``kappa = 0.2`` was calibrated on room 1 only and is the same in every room
+(``docs/problem2.md``, "The model error"). The same rule, re-evaluated at every fit, switches
+back: a fit that fails it (or a mission with no accepted fit yet) returns the formation to
+anemotaxis. One setting serves every room.
 
 A model on the room's wall (the surrogate with ``options.boundary: room``, parameters ``s, q0,
 background``) has no ``x0, y0`` of its own: :class:`SourceMap` gives the seekers and the rule the
@@ -218,6 +223,11 @@ SCHEMA = {
         "alpha": Field(1.0e-3, gt=0.0, lt=1.0,
                        doc="level of the chi-square test of the residuals (the chance of "
                            "rejecting a fit that matches the data to the stated noise)"),
+        "model_error": Field(0.2, ge=0.0,
+                             doc="relative model error kappa of the residual test: residual "
+                                 "variance noise_std^2 + (kappa C)^2, C the fit's prediction "
+                                 "(0: the stated noise alone); 0.2 calibrated on room 1 only "
+                                 "(docs/problem2.md, 'The model error')"),
     },
     "strategies": Field(["estimation-diffusion", "switching-diffusion", "anemotaxis", "chemotaxis"],
                         min_length=1, items=Field("", type=str), expect="strategy names",
@@ -603,6 +613,7 @@ class TrustSeeker(MappedSeeker):
     rule: object = None
     model: object = None
     formation_size: float = 1.0
+    noise_std: float = 1.0
     _decided: tuple = field(default=(None, False), init=False, repr=False)
     n_trust_changes: int = field(default=0, init=False)
 
@@ -625,11 +636,30 @@ class TrustSeeker(MappedSeeker):
                 theta, cov = sm.transform(theta, cov)
                 scale = np.concatenate([[scale[0], scale[0]], scale[1:]])
                 n += len(sm.names) - self.model.n_params
+            extra = {}
+            if getattr(self.rule, "model_error", 0.0) > 0:
+                extra = dict(zip(("residuals", "predicted"), self.residuals(ctx, e)),
+                             noise_std=self.noise_std)
             d = self.rule.decide(param_names=self.param_names, theta=theta, covariance=cov,
                                  scale=scale, cost=float(e.cost), n_samples=n,
-                                 formation_size=self.formation_size)
+                                 formation_size=self.formation_size, **extra)
             self._decided = (e, bool(d.trusted))
         return self._decided[1]
+
+    def residuals(self, ctx, e) -> tuple[np.ndarray, np.ndarray]:
+        """``y - C`` and ``C`` (each ``(e.n_samples,)``) at the fit's samples, ``C`` the model at
+        the fit's ``theta`` with the wind it was fitted with. The fit's samples are the last
+        ``e.n_samples`` finite rows of the context's: the mission fits the samples so far (or
+        the last ``window_s`` of them) and plans in the same step, and :meth:`trusted` decides
+        a new estimate at the first step that sees it."""
+        q = np.asarray(ctx.q, dtype=float)
+        y = np.asarray(ctx.y, dtype=float).reshape(-1)
+        keep = np.flatnonzero(np.isfinite(y) & np.all(np.isfinite(q), axis=1))
+        keep = keep[len(keep) - int(e.n_samples):] if int(e.n_samples) > 0 else keep[:0]
+        c = np.asarray(self.model.value(q[keep], np.asarray(e.theta, dtype=float),
+                                        wind=np.asarray(ctx.wind_model, dtype=float)),
+                       dtype=float).reshape(-1)
+        return y[keep] - c, c
 
 
 def _formation(cfg: dict):
@@ -686,11 +716,13 @@ def _planner(cfg: dict, strategy: str, no_fly, model, rng):
                             source_map=sm, **kw)
     from optsample.estimation.trust import TrustRule
 
-    rule = TrustRule("localised", length=sw["length_m"], alpha=float(sw["alpha"]))
+    rule = TrustRule("localised", length=sw["length_m"], alpha=float(sw["alpha"]),
+                     model_error=float(sw["model_error"]))
     # j_min is a placeholder that makes SourceSeeker a switching seeker; TrustSeeker.trusted
     # replaces its test
     return TrustSeeker(no_fly, sm.names, j_min=0.0, source_map=sm, rule=rule, model=model,
-                       formation_size=formation_size(cfg), **kw)
+                       formation_size=formation_size(cfg),
+                       noise_std=float(cfg["measurement"]["noise_std"]), **kw)
 
 
 def formation_size(cfg: dict) -> float:
