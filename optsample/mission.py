@@ -51,6 +51,7 @@ from optsample.estimation.lag import lag_operator, lagged_fisher_information
 from optsample.recorder import FitRecord, MissionLog, MissionRecorder
 from optsample.robots import CommunicationGraph, FleetState, FormationController
 from optsample.world.field import Field, measure
+from optsample.world.region import Region
 from optsample.world.sensors import SensorBank, SensorModel
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -77,6 +78,7 @@ __all__ = [
     "move_fleet",
     "check_dropouts",
     "drop_due",
+    "SharedPrefix",
 ]
 
 
@@ -186,6 +188,12 @@ class FitPolicy:
         for the source localised to the formation's size and a chi-square residual test), and
         ``trust_rel_std`` is not used; a rule without a ``length`` gets the formation's size from
         the mission. None: the relative-std rule with ``trust_rel_std``.
+    warm_from_prior : bool. Before any fit has been accepted, the warm start is the a-priori
+        value itself. True (the former schedule): a local fit from it at every fit in between
+        the global searches. False: those fits are skipped (the schedule's count goes on), so
+        until the first accepted estimate only the global searches' rounds fit, each also from
+        the a-priori value; such a local fit on a plume the a-priori value does not describe
+        rarely converges and mostly runs out its iterations (docs/performance.md).
     """
 
     every: int = 10
@@ -196,6 +204,7 @@ class FitPolicy:
     global_every: int = 1
     every_trusted: int | None = None
     trust: Any = None
+    warm_from_prior: bool = True
 
     def __post_init__(self) -> None:
         if int(self.every) != self.every or self.every < 1:
@@ -264,7 +273,9 @@ def take_sample(field: Field, xy: np.ndarray, t: float, noise_std: float,
     (``agents`` (n_a,) the original indices of the rows); ``noise_std`` is then not used here."""
     n = len(xy)
     w = np.asarray(field.wind(xy, t), dtype=float).reshape(n, 2)
-    q = np.column_stack([xy, np.full(n, t)])
+    q = np.empty((n, 3))
+    q[:, :2] = xy
+    q[:, 2] = t
     if sensors is None:
         c = measure(field, xy, t, noise_std, rng)
         return Sample(q=q, y=c, wind=w)
@@ -345,8 +356,9 @@ class Belief:
         bufs = self._bufs
         bufs[0][n:n + m] = q
         bufs[1][n:n + m] = y
-        for buf, flag in zip(bufs[2:], (sample.dropped, sample.censored, sample.saturated)):
-            buf[n:n + m] = False if plain or flag is None else np.asarray(flag, dtype=bool)
+        if not plain:  # the flag buffers start all False (np.zeros, grown by copying)
+            for buf, flag in zip(bufs[2:], (sample.dropped, sample.censored, sample.saturated)):
+                buf[n:n + m] = False if flag is None else np.asarray(flag, dtype=bool)
         views = tuple(b[:n + m] for b in bufs)
         for v in views:
             v.flags.writeable = False
@@ -595,6 +607,10 @@ def fit_step(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belie
     spent (0 when no fit was due)."""
     if not fit_due(policy, belief, step, n_steps):
         return 0.0
+    if (not policy.warm_from_prior and belief.estimate is None and policy.global_start is not None
+            and belief.n_untrusted_fits % policy.global_every != 0):
+        belief.n_untrusted_fits += 1  # a round with the a-priori warm start only: skipped
+        return 0.0
     tic = time.perf_counter()
     record, estimate = fit_once(model, estimator, policy, belief, step=step, t=t,
                                 noise_std=noise_std, measured_wind=measured_wind)
@@ -625,9 +641,18 @@ def move_centre(controller: FormationController, region: Any, chi: np.ndarray,
     y only; else keep ``chi``. Returns (centre (2,) m, projected)."""
     if region is None:
         return chi_new, False
-    form = controller.formation
+    rot = controller.formation.rotated_offsets(heading)  # positions(c) = c + rot
+    box = getattr(region, "_box", None) if type(region) is Region and fastpath.fast() else None
     for cand in (chi_new, np.array([chi_new[0], chi[1]]), np.array([chi[0], chi_new[1]])):
-        if region_contains(region, form.positions(cand, heading)).all():
+        pts = cand[None, :] + rot
+        if box is not None:  # Region.contains's box test, without its per-call checks
+            if not np.isfinite(pts).all():
+                region_contains(region, pts)  # its error message
+            x, y = pts[:, 0], pts[:, 1]
+            inside = ((x >= box[0]) & (x < box[2]) & (y >= box[1]) & (y < box[3])).all()
+        else:
+            inside = region_contains(region, pts).all()
+        if inside:
             return cand, bool(cand is not chi_new)
     return chi.copy(), True
 
@@ -726,6 +751,67 @@ def _rel_std_ok(cov: np.ndarray, s: np.ndarray, threshold: float) -> bool:
 
 
 # ----------------------------------------------------------------------------------------------
+# a shared prefix: two missions that are the same until the fit is first trusted
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SharedPrefix:
+    """Two missions that differ only in what their planner does once the fit is first trusted
+    (a sweep baseline and explore-then-exploit with the same sweep, on the same seed) compute
+    the same steps until then. ``role="save"``: the mission writes its state at that step (the
+    first step whose fit is trusted, after the fit, before the planner) to ``path``;
+    ``role="resume"``: a mission that finds ``path`` starts from that state instead of step 0,
+    if its planner adopts the saved one (``planner.adopt_prefix(saved_planner)`` returns True,
+    see :class:`~optsample.planning.base.ExploreThenExploit`).
+
+    The caller guarantees that the two missions share every other argument (field, model,
+    controller, start, a-priori values, noise, schedule, estimator, fit policy, wind, region,
+    sensor, and the rng's seed): ``path`` must name that combination, e.g. a hash of the study's
+    config, the start and the seed. Under that guarantee the resumed mission's log is the one of
+    a full run, value for value (its timings aside). Missions with dropouts never share. A
+    missing, unreadable or foreign file means a full run. See docs/performance.md.
+    """
+
+    path: str
+    role: str
+
+    def __post_init__(self) -> None:
+        if self.role not in ("save", "resume"):
+            raise ConfigError(f"shared_prefix.role must be 'save' or 'resume', got {self.role!r}")
+
+    def save(self, state: dict) -> None:
+        """Write ``state`` atomically (a reader sees the whole file or none)."""
+        import os
+        import pickle
+
+        tmp = f"{self.path}.{os.getpid()}.tmp"
+        try:
+            with open(tmp, "wb") as fh:
+                pickle.dump({"format": _PREFIX_FORMAT, **state}, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            os.replace(tmp, self.path)
+        except OSError:  # a prefix is an optimisation: no file, a full run for the other
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+
+    def load(self) -> dict | None:
+        """The saved state, or None (no file, unreadable, another format)."""
+        import pickle
+
+        try:
+            with open(self.path, "rb") as fh:
+                state = pickle.load(fh)
+        except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError, TypeError,
+                ValueError):
+            return None
+        return state if isinstance(state, dict) and state.get("format") == _PREFIX_FORMAT else None
+
+
+#: Version of :class:`SharedPrefix` files: changed whenever the loop's state changes.
+_PREFIX_FORMAT = "optsample-mission-prefix-1"
+
+
+# ----------------------------------------------------------------------------------------------
 # the loop
 # ----------------------------------------------------------------------------------------------
 def mission(
@@ -750,6 +836,7 @@ def mission(
     dropouts=None,
     sensor: SensorModel | None = None,
     model_lag: bool = False,
+    shared_prefix: SharedPrefix | None = None,
 ) -> MissionLog:
     """Run the closed loop of Section 6.1 / Fig. 6.1 for ``n_steps`` sampling steps.
 
@@ -802,6 +889,9 @@ def mission(
         fit predicts the lagged reading along each agent's sequence and the FIM is that of the
         lagged readings (:mod:`optsample.estimation.lag`); the fitter must take ``lag=`` (the
         Estimator and the RobustEstimator do). False (default): the lag is not modelled.
+    shared_prefix : :class:`SharedPrefix` or None. Save this mission's state at its first trusted
+        step, or resume from a state saved so by a mission that is the same until then (the
+        log is the same as a full run's, timings aside). None (default): neither.
 
     Returns
     -------
@@ -866,25 +956,52 @@ def mission(
         if model_lag:
             belief.lag_tau = sensor.lag_tau
 
-    for k in range(n_steps):
-        t = t_start + k * Ts
-        if pending:
-            dropped, controller, fleet, agents = drop_due(pending, t, agents, controller, fleet)
-            for agent in dropped:
-                rec.dropout(agent, k)
-        xy = controller.sensor_positions(fleet)
-        rec.state(t, fleet.poses, fleet.vc_estimates, xy, chi, agents)
+    if shared_prefix is not None and not isinstance(shared_prefix, SharedPrefix):
+        raise ConfigError(f"shared_prefix must be an optsample.mission.SharedPrefix or None, got "
+                          f"{type(shared_prefix).__name__}")
+    share = shared_prefix if (shared_prefix is not None and not pending) else None
+    k_first, middle = 0, None
+    if share is not None and share.role == "resume":
+        saved = share.load()
+        adopt = getattr(planner, "adopt_prefix", None)
+        if (saved is not None and saved.get("n_steps") == n_steps and callable(adopt)
+                and adopt(saved["planner"])):
+            k_first = int(saved["k"])
+            chi, fleet, belief, rec = saved["chi"], saved["fleet"], saved["belief"], saved["rec"]
+            agents, sensors = saved["agents"], saved["sensors"]
+            rng.bit_generator.state = saved["rng"]
+            middle = saved["middle"]  # (t, xy, sample, t_fit, ld) of step k_first
+        share = None
 
-        # 1. sample
-        sample = take_sample(field, xy, t, noise_std, rng, sensors=sensors, agents=agents)
-        rec.sensor(sample)
-        belief.add(sample, model, noise_std, measured_wind=measured_wind,
-                   detect_level=fit.detect_sigma * noise_std)
+    for k in range(k_first, n_steps):
+        if middle is not None:  # resumed inside step k_first: its sample and fit are done
+            t, xy, sample, t_fit, ld = middle
+            middle = None
+        else:
+            t = t_start + k * Ts
+            if pending:
+                dropped, controller, fleet, agents = drop_due(pending, t, agents, controller, fleet)
+                for agent in dropped:
+                    rec.dropout(agent, k)
+            xy = controller.sensor_positions(fleet)
+            rec.state(t, fleet.poses, fleet.vc_estimates, xy, chi, agents)
 
-        # 2. fit, every p-th sample
-        t_fit = fit_step(model, estimator, fit, belief, rec, step=k, t=t, noise_std=noise_std,
-                         measured_wind=measured_wind, n_steps=n_steps)
-        ld = belief.logdet()
+            # 1. sample
+            sample = take_sample(field, xy, t, noise_std, rng, sensors=sensors, agents=agents)
+            rec.sensor(sample)
+            belief.add(sample, model, noise_std, measured_wind=measured_wind,
+                       detect_level=fit.detect_sigma * noise_std)
+
+            # 2. fit, every p-th sample
+            t_fit = fit_step(model, estimator, fit, belief, rec, step=k, t=t, noise_std=noise_std,
+                             measured_wind=measured_wind, n_steps=n_steps)
+            ld = belief.logdet()
+            if share is not None and belief.trusted:  # the first trusted step: where they part
+                share.save({"n_steps": n_steps, "k": k, "chi": chi, "fleet": fleet,
+                            "belief": belief, "rec": rec, "agents": agents, "sensors": sensors,
+                            "rng": rng.bit_generator.state, "planner": planner,
+                            "middle": (t, xy, sample, t_fit, ld)})
+                share = None
 
         # 3. plan
         ctx = PlanContext(

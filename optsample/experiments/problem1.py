@@ -12,7 +12,11 @@ Strategies, all with the same samples per mission (``mission.steps`` per agent):
   docs/thesis-notes.md), so the centre first sweeps the region (lawnmower) until the fit is trusted
   (:class:`~optsample.mission.FitPolicy`), then ascends log det FIM, (6.5)-(6.6), for good;
 * ``static``: the formation stays at its start (baseline);
-* ``lawnmower``: the sweep for the whole mission (baseline).
+* ``lawnmower``: the sweep for the whole mission (baseline);
+* ``infotaxis`` and ``ste`` (off by default, ``baselines.infotaxis`` / ``baselines.ste``): the
+  field's baselines, infotaxis over the region and Bayesian source-term estimation on the
+  analytic plume (:func:`~optsample.experiments.baselines.problem1_ste`;
+  docs/sensors-and-baselines.md).
 
 Every fit is the same: warm start (6.1), plus a global start over ``(x0, y0, t0)`` while the fit is
 not trusted. ``results.json``: ``runs`` (one record per strategy, start and seed), ``table72``
@@ -37,15 +41,22 @@ noise).
 from __future__ import annotations
 
 import copy
+import hashlib
+import json
+import shutil
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
 from optsample.experiments import sensing
-from optsample.experiments.baselines import PROBLEM1_INFOTAXIS
+from optsample.experiments.baselines import PROBLEM1_INFOTAXIS, PROBLEM1_STE
+
+if TYPE_CHECKING:
+    from optsample.mission import SharedPrefix
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
            "build", "simulate", "run_one", "mission_figures"]
@@ -62,7 +73,7 @@ THESIS_TABLE72 = {
                "y0": 79.95, "t0": 29.4507},
 }
 
-STRATEGIES = ("greedy", "static", "lawnmower", "infotaxis")
+STRATEGIES = ("greedy", "static", "lawnmower", "infotaxis", "ste")
 
 
 def _theta_fields(values: dict, what: str) -> dict:
@@ -170,6 +181,10 @@ SCHEMA = {
         },
         "global_every": Field(5, ge=1, doc="while untrusted, a global start at the first fit "
                                            "after detection and every 5th fit"),
+        "warm_from_prior": Field(False, doc="before the first accepted fit, a local fit from "
+                                            "the a-priori values between the global searches "
+                                            "too (false: only in the global searches' rounds; "
+                                            "docs/performance.md)"),
         "every_trusted": Field(50, ge=1, nullable=True,
                                doc="once trusted, a fit every 50 samples per agent and after the "
                                    "last: the estimate then moves by a fraction of its CRLB std "
@@ -216,10 +231,14 @@ SCHEMA = {
         "lawnmower": Field(True, doc="the sweep for the whole mission (same samples as greedy)"),
         "infotaxis": Field(False, doc="infotaxis (section infotaxis) for the whole mission, the "
                                       "fits as the others'; off by default (run time)"),
+        "ste": Field(False, doc="Bayesian source-term estimation on the analytic plume (section "
+                                "ste) for the whole mission, the fits as the others'; off by "
+                                "default (run time)"),
         "seeds": Field(10, ge=1, doc="baseline seeds per start (the first Monte-Carlo seeds): "
                                      "bounds the run time"),
     },
     "infotaxis": PROBLEM1_INFOTAXIS,  # the field's baseline (docs/sensors-and-baselines.md)
+    "ste": PROBLEM1_STE,  # Bayesian STE on the analytic plume (docs/sensors-and-baselines.md)
     "targets": {  # relative for D and C0, absolute (m, s) for x0, y0, t0
         "Dxx": Field(0.02, gt=0.0, doc="relative error target (2 %)"),
         "Dyy": Field(0.02, gt=0.0, doc="relative error target (2 %)"),
@@ -307,9 +326,16 @@ def _check_dropouts(cfg: dict) -> None:
     check_dropouts(cfg["mission"].get("dropouts") or [], graph, name="mission.dropouts")
 
 
+def _check_ste(cfg: dict) -> None:
+    """``ste.amounts``: a log-spaced grid ``[lowest, highest, count]`` with 0 < lowest <= highest."""
+    from optsample.experiments.baselines import _rate_grid
+
+    _rate_grid(cfg["ste"]["amounts"], "ste.amounts")
+
+
 #: Cross-field rules, run after the schema's own checks.
 CHECKS = (_check_diffusion, _check_region, _check_t0_range, _check_starts_inside, _check_dropouts,
-          sensing.check_sensor(sensing.realistic_problem1))
+          sensing.check_sensor(sensing.realistic_problem1), _check_ste)
 
 
 def validate(cfg: dict) -> None:
@@ -402,6 +428,10 @@ def build(cfg: dict, strategy: str) -> dict:
         from optsample.experiments.baselines import problem1_infotaxis
 
         planner = problem1_infotaxis(cfg)
+    elif strategy == "ste":
+        from optsample.experiments.baselines import problem1_ste
+
+        planner = problem1_ste(cfg)
     else:
         raise ConfigError(f"strategy must be one of {list(STRATEGIES)}, got {strategy!r}")
     f = cfg["fit"]
@@ -414,6 +444,7 @@ def build(cfg: dict, strategy: str) -> dict:
         if gl["enabled"] else None,
         trust_rel_std=float(f["trust_rel_std"]), detect_sigma=float(f["detect_sigma"]),
         global_every=int(f["global_every"]), trust=trust_rule(cfg),
+        warm_from_prior=bool(f["warm_from_prior"]),
         every_trusted=None if f["every_trusted"] is None else int(f["every_trusted"]))
     sensor = sensing.sensor_model(cfg, sensing.realistic_problem1)  # None: Gaussian noise
     estimator = sensing.estimator_for(model, cfg, wind=wind, noise_std=noise, sensor=sensor,
@@ -448,19 +479,23 @@ def _errors(theta: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     return out
 
 
-def simulate(cfg: dict, strategy: str, start, seed: int, builder=None):
+def simulate(cfg: dict, strategy: str, start, seed: int, builder=None, shared_prefix=None):
     """One mission of a study: the strategy built by ``builder`` (default :func:`build`), the loop
     run from ``start`` with the a-priori values as the first estimate.
 
     The noise stream is one per ``(seed, start)``: runs differ by seed, and strategies share the
     stream, so they are compared on the same noise. Returns ``(built, log)``: the dict of
-    :func:`build` and the :class:`~optsample.mission.MissionLog`.
+    :func:`build` and the :class:`~optsample.mission.MissionLog`. ``shared_prefix``: a
+    :class:`~optsample.mission.SharedPrefix` (see :func:`prefix_for`), or None.
     """
     from optsample.mission import mission
 
     b = (builder or build)(cfg, strategy)
     rng = np.random.default_rng([int(seed), int(round(start[0] * 1000)),
                                  int(round(start[1] * 1000))])
+    if strategy == "ste":  # the STE's Monte-Carlo draws: a stream of their own per (seed, start)
+        b["planner"].rng = np.random.default_rng([int(seed), int(round(start[0] * 1000)),
+                                                  int(round(start[1] * 1000)), 1])
     ms = cfg["mission"]
     log = mission(field=b["truth"], model=b["model"], planner=b["planner"],
                   controller=b["controller"], start=np.array(start, dtype=float),
@@ -469,8 +504,29 @@ def simulate(cfg: dict, strategy: str, start, seed: int, builder=None):
                   wind=b["wind"], region=b["region"], heading=ms["heading"],
                   t_start=ms["t_start"], substeps=int(ms["substeps"]),
                   dropouts=ms.get("dropouts") or None, sensor=b.get("sensor"),
-                  model_lag=bool(b.get("model_lag", False)))
+                  model_lag=bool(b.get("model_lag", False)), shared_prefix=shared_prefix)
     return b, log
+
+
+#: The strategy whose missions save their state at the first trusted step, and the one that
+#: resumes from it: greedy explores with the lawnmower's own sweep until its fit is trusted, on
+#: the same noise stream, so until then the two missions are the same computation.
+PREFIX_ROLES = {"lawnmower": "save", "greedy": "resume"}
+
+
+def prefix_for(cfg: dict, strategy: str, start, seed: int, folder) -> SharedPrefix | None:
+    """The :class:`~optsample.mission.SharedPrefix` of one mission in ``folder`` (None for a
+    strategy that shares nothing). Its file is named by a hash of the resolved config, the start
+    and the seed, so only missions that are the same until the hand-over share it."""
+    from optsample.mission import SharedPrefix
+
+    role = PREFIX_ROLES.get(strategy)
+    if role is None or folder is None:
+        return None
+    text = json.dumps([cfg, [float(start[0]), float(start[1])], int(seed)], sort_keys=True,
+                      default=str)
+    name = hashlib.sha256(text.encode()).hexdigest()[:32]
+    return SharedPrefix(str(Path(folder) / f"prefix_{name}.pkl"), role)
 
 
 def run_one(task: dict) -> dict:
@@ -487,7 +543,8 @@ def run_one(task: dict) -> dict:
 
     cfg, strategy, start, seed = task["cfg"], task["strategy"], task["start"], task["seed"]
     t0 = time.perf_counter()
-    b, log = simulate(cfg, strategy, start, seed)
+    share = prefix_for(cfg, strategy, start, seed, task.get("prefix_dir"))
+    b, log = simulate(cfg, strategy, start, seed, shared_prefix=share)
     model = b["model"]
     truth = _theta(cfg, "truth")
     theta = np.asarray(log.final_theta, dtype=float)
@@ -533,6 +590,8 @@ def run_one(task: dict) -> dict:
         # the planner's and the fits' statuses (MissionLog.status_counts)
         **log.status_counts(),
     }
+    if strategy == "ste":  # the STE's own estimate of the release (truth for reporting only)
+        rec["ste_estimate"] = _ste_estimate(b["planner"], truth)
     if b.get("sensor") is not None:  # what the sensor model did (the outliers: simulator's truth)
         rec["sensor_counts"] = log.sensor_counts()
         rec["fit_loss"] = getattr(b["estimator"], "loss", "linear")
@@ -543,6 +602,15 @@ def run_one(task: dict) -> dict:
             rec["figure_files"] = mission_figures(cfg, strategy, _start_key(start), log,
                                                   Path(task["figures_out"]), model=model)
     return rec
+
+
+def _ste_estimate(planner, truth: np.ndarray) -> dict:
+    """The STE's final posterior summary (``release_summary``: the most probable position, the
+    posterior mean t0 and geometric-mean C0, the position's spread) and its errors against the
+    truth: ``position_error_m``, ``t0_error_s``, ``C0_rel_error``."""
+    est = planner.release_summary()
+    return {**est, "position_error_m": float(np.hypot(est["x0"] - truth[4], est["y0"] - truth[5])),
+            "t0_error_s": est["t0"] - float(truth[6]), "C0_rel_error": est["C0"] / float(truth[3]) - 1.0}
 
 
 def _seek(cfg: dict, log, truth: np.ndarray) -> dict:
@@ -623,7 +691,8 @@ def run(cfg: dict, ctx) -> dict:
     n_mc = int(cfg["monte_carlo"]["seeds"])
     n_base = min(int(cfg["baselines"]["seeds"]), n_mc)
     seeds = [seed0 + i for i in range(n_mc)]
-    strategies = ["greedy"] + [s for s in ("static", "lawnmower", "infotaxis") if cfg["baselines"][s]]
+    strategies = ["greedy"] + [s for s in ("static", "lawnmower", "infotaxis", "ste")
+                               if cfg["baselines"][s]]
     keep = bool(cfg["output"]["figures"] or cfg["output"]["logs"] or cfg["output"]["animation"])
     figures_out = str(ctx.out) if cfg["output"]["figures"] else None
     tasks = []
@@ -635,12 +704,33 @@ def run(cfg: dict, ctx) -> dict:
                 if task["keep_log"] and figures_out is not None:
                     task["figures_out"] = figures_out  # not part of the run's identity ("out")
                 tasks.append(task)
+    # The lawnmower missions save their state where greedy's sweep hands over (the first trusted
+    # fit) and greedy's missions on the same seeds resume from it (optsample.mission.SharedPrefix:
+    # the same numbers as a full run). So the lawnmower missions go first; the records come back
+    # in the tasks' order below.
+    prefix_dir = None
+    if "lawnmower" in strategies:
+        prefix_dir = Path(ctx.out) / "_prefix"
+        prefix_dir.mkdir(parents=True, exist_ok=True)
+        for task in tasks:
+            if task["strategy"] in PREFIX_ROLES:
+                task["prefix_dir"] = str(prefix_dir)  # not part of the run's identity
+    rank = {"lawnmower": 0, "greedy": 1}
+    order = sorted(range(len(tasks)), key=lambda i: (
+        rank.get(tasks[i]["strategy"], 2),
+        tasks[i]["strategy"] == "greedy" and tasks[i]["seed"] in seeds[:n_base], i))
     t0 = time.perf_counter()
-    # ok runs only, in task order; the runs that raised are in records.failed (run_study lists them)
-    records = map_runs(run_one, tasks, ctx=ctx, key=("strategy", "start", "seed"),
-                       desc="problem1 missions")
-    failed = getattr(records, "failed", [])
+    try:
+        # ok runs only; the runs that raised are in records.failed (run_study lists them)
+        ran = map_runs(run_one, [tasks[i] for i in order], ctx=ctx,
+                       key=("strategy", "start", "seed"), desc="problem1 missions")
+    finally:
+        if prefix_dir is not None:
+            shutil.rmtree(prefix_dir, ignore_errors=True)
+    failed = getattr(ran, "failed", [])
     wall = time.perf_counter() - t0
+    position = {(t["strategy"], _start_key(t["start"]), t["seed"]): i for i, t in enumerate(tasks)}
+    records = sorted(ran, key=lambda r: position[(r["strategy"], _start_key(r["start"]), r["seed"])])
     logs = {}
     curves = {}
     mission_files = {}
