@@ -381,3 +381,48 @@ def test_rectangle_region_test_equals_ray_casting():
     walled = Region.rectangle(160.0, 160.0, walls=[segment_polygon((40, 40), (40, 120), 2.0)])
     assert walled._box is None
     assert Region(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 20.0]]))._box is None
+
+
+def _block_inputs(rng, n, q_dim=3):
+    d = np.vstack([rng.uniform(0, 160, (2, n)), rng.uniform(0, 1000, (1, n)),
+                   rng.normal(size=(1, n)), rng.uniform(0.0, 20.0, (1, n))])
+    d[:, -3:] = np.vstack([d[:3, :3], np.zeros((2, 3))])  # padding-like rows: weight 0
+    return d
+
+
+def test_unrolled_kernels_equal_a_map_of_the_one_sample_function():
+    """Oracle: second method, bit for bit. The compiled block kernels written out sample by
+    sample (with the subexpressions of the parameters computed once) against CasADi's map of
+    the one-sample function, summed in sample order: the global start's grid block and the
+    fits' least-squares terms (cost, J^T J, J^T r, signal), on random samples and points."""
+    import casadi as ca
+
+    from optsample.estimation import nls
+
+    rng = np.random.default_rng(7)
+    qd = MODEL.q_dim
+    # the global start's block: (d, theta, wind) -> [sum w g y; sum w g^2]
+    d1, th1, w1 = ca.SX.sym("d", qd + 2), ca.SX.sym("theta", MODEL.n_params), ca.SX.sym("w", 2)
+    g = MODEL.function(d1[:qd], th1, w1)
+    one = ca.Function("one", [d1, th1, w1], [ca.vertcat(d1[qd + 1] * g * d1[qd], d1[qd + 1] * g * g)])
+    B = start_mod._BLOCK
+    mapped = one.map("m", "serial", B, [1, 2], [0])
+    unrolled = start_mod._unrolled_block(MODEL)
+    for _ in range(3):
+        d = _block_inputs(rng, B)
+        theta = PRIOR.copy()
+        theta[4:7] = rng.uniform(0, 160), rng.uniform(0, 160), rng.uniform(0, 300)
+        wind = rng.normal(size=2) * 0.1
+        assert np.array_equal(np.array(mapped(d, theta, wind)), np.array(unrolled(d, theta, wind)))
+    # the fits' terms: the compiled block against the map of nls's one-sample function
+    fn, compiled, block = nls._sample_terms(MODEL, None)
+    one_t, _, _ = nls._sample_terms(MODEL, False)
+    if not compiled:
+        pytest.skip("no C compiler: the map itself is used")
+    mapped_t = one_t.map("mt", "serial", block, [1, 2, 3], [0])
+    for _ in range(3):
+        d = _block_inputs(rng, block)
+        s = np.abs(TRUTH) * rng.uniform(0.5, 2.0, 7)
+        z = TRUTH / s * rng.uniform(0.9, 1.1, 7)
+        wind = rng.normal(size=2) * 0.1
+        assert np.array_equal(np.array(mapped_t(d, z, s, wind)), np.array(fn(d, z, s, wind)))

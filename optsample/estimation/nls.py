@@ -248,10 +248,15 @@ def _sample_terms(model, jit):
     one = ca.Function("nls_sample_terms", [d, z, s, wind], [terms], names_in, names_out)
     fn, compiled, block = one, False, 1
     if jit is not False:
-        db = ca.MX.sym("d", model.q_dim + 2, _BLOCK)
-        zb, sb, wb = ca.MX.sym("z", p), ca.MX.sym("s", p), ca.MX.sym("wind", model.wind_dim)
-        summed = one.map("nls_block_map", "serial", _BLOCK, [1, 2, 3], [0])(db, zb, sb, wb)
-        fn, compiled = _jit_or_vm("nls_block_terms", [db, zb, sb, wb], [summed], names_in,
+        # The block's samples written out one after the other and added in sample order (the
+        # numbers of a map of `one`, bit for bit), with the subexpressions of (z, s, wind) alone
+        # computed once (casadi.cse): about twice as fast compiled as the map.
+        db = ca.SX.sym("d", model.q_dim + 2, _BLOCK)
+        summed = None
+        for i in range(_BLOCK):
+            term = one(db[:, i], z, s, wind)
+            summed = term if summed is None else summed + term
+        fn, compiled = _jit_or_vm("nls_block_terms", [db, z, s, wind], [ca.cse(summed)], names_in,
                                   names_out, jit)
         if compiled:
             block = _BLOCK

@@ -59,6 +59,26 @@ _GRID_FN: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _SUMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
+def _unrolled_block(model):
+    """``(d, theta, wind) -> sums`` for one grid point and a block of ``_BLOCK`` samples as one
+    SX expression: the samples' terms written out one after the other (no per-sample call) and
+    added in sample order, with the subexpressions of ``theta`` alone (e.g. ``log det D``)
+    computed once (``casadi.cse``). The same operations per sample as a map of the one-sample
+    function, so the same numbers (tests/test_speed.py), about twice as fast compiled."""
+    qd = model.q_dim
+    d = ca.SX.sym("d", qd + 2, _BLOCK)
+    th = ca.SX.sym("theta", model.n_params)
+    wind = ca.SX.sym("wind", model.wind_dim)
+    acc = None
+    for i in range(_BLOCK):
+        g = model.function(d[:qd, i], th, wind)
+        wg = d[qd + 1, i] * g
+        term = ca.vertcat(wg * d[qd, i], wg * g)
+        acc = term if acc is None else acc + term
+    return ca.Function("global_start_samples", [d, th, wind], [ca.cse(acc)],
+                       ["d", "theta", "wind"], ["sums"])
+
+
 def _grid_block(model):
     """``(d, theta, wind) -> sums``: for a block of ``_BLOCK`` samples ``d = [q; y; w]``
     ``(q_dim + 2, _BLOCK)`` and ``_GRID_BLOCK`` grid points ``theta`` ``(p, _GRID_BLOCK)``, the
@@ -66,17 +86,9 @@ def _grid_block(model):
     JIT-compiled to C once per model and process; None when no C compiler works."""
     if model in _GRID_FN:
         return _GRID_FN[model]
-    qd = model.q_dim
-    d = ca.SX.sym("d", qd + 2)
-    th = ca.SX.sym("theta", model.n_params)
-    wind = ca.SX.sym("wind", model.wind_dim)
-    g = model.function(d[:qd], th, wind)
-    wg = d[qd + 1] * g
-    one = ca.Function("global_start_sample", [d, th, wind], [ca.vertcat(wg * d[qd], wg * g)])
-    db = ca.MX.sym("d", qd + 2, _BLOCK)
-    tb, wb = ca.MX.sym("theta", model.n_params), ca.MX.sym("wind", model.wind_dim)
-    block = ca.Function("global_start_samples", [db, tb, wb],
-                        [one.map("global_start_sample_map", "serial", _BLOCK, [1, 2], [0])(db, tb, wb)])
+    block = _unrolled_block(model)
+    db = ca.MX.sym("d", model.q_dim + 2, _BLOCK)
+    wb = ca.MX.sym("wind", model.wind_dim)
     tg = ca.MX.sym("theta", model.n_params, _GRID_BLOCK)
     sums = block.map("global_start_grid_map", "serial", _GRID_BLOCK, [0, 2], [])(db, tg, wb)
     fn, compiled = _jit_or_vm("global_start_block", [db, tg, wb], [sums], ["d", "theta", "wind"],
