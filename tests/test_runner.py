@@ -81,11 +81,13 @@ def test_dask_local_cluster_gives_the_process_pool_results(tmp_path, reference):
 
 def test_killed_study_resumed_equals_uninterrupted(tmp_path, reference):
     """Second method (the uninterrupted run) and a count: a study SIGKILLed after two runs
-    finished (the third hangs, by the test-only fault hook), then resumed, writes the
+    finished (the third hangs, by the test-only fault hook; the order a Problem 1 study runs its
+    missions in: the lawnmower's first, then greedy seed 1, greedy seed 0, static), then resumed,
+    writes the
     uninterrupted results.json; runs.jsonl then holds each run once, the first two lines
     unchanged: the finished runs were reloaded, not recomputed (every computed run appends a
     line). The reloaded greedy record still carries its MissionLog (its .npz log is written)."""
-    env = {**os.environ, faults.ENV_VAR: "hang:strategy=static", "MPLBACKEND": "Agg"}
+    env = {**os.environ, faults.ENV_VAR: "hang:strategy=greedy,seed=0", "MPLBACKEND": "Agg"}
     # from the test's own folder: run from a checkout's root, ``-m optsample`` would import the
     # source tree (without its bundled studies) instead of the installed package
     proc = subprocess.Popen([sys.executable, "-m", "optsample", "run", *TINY, "--workers", "1",
