@@ -204,6 +204,11 @@ _TERMS_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 #: at most one block.
 _BLOCK = 32
 
+#: A block's per-sample terms are written out one after the other (no per-sample call) when the
+#: written-out expression has at most this many instructions; above it the generated C would
+#: take too long to compile, and the block maps the one-sample function instead.
+UNROLL_MAX_INSTRUCTIONS = 12000
+
 
 def _jit_or_vm(name, args, outs, names_in, names_out, jit):
     """The Function compiled to C (when ``jit`` is not False and a C compiler works), else
@@ -251,13 +256,21 @@ def _sample_terms(model, jit):
         # The block's samples written out one after the other and added in sample order (the
         # numbers of a map of `one`, bit for bit), with the subexpressions of (z, s, wind) alone
         # computed once (casadi.cse): about twice as fast compiled as the map.
-        db = ca.SX.sym("d", model.q_dim + 2, _BLOCK)
-        summed = None
-        for i in range(_BLOCK):
-            term = one(db[:, i], z, s, wind)
-            summed = term if summed is None else summed + term
-        fn, compiled = _jit_or_vm("nls_block_terms", [db, z, s, wind], [ca.cse(summed)], names_in,
-                                  names_out, jit)
+        # Written out only for a small one-sample expression (the C must stay quick to compile;
+        # a large model, e.g. the RBF surrogate, keeps the map).
+        if one.n_instructions() * _BLOCK <= UNROLL_MAX_INSTRUCTIONS:
+            db = ca.SX.sym("d", model.q_dim + 2, _BLOCK)
+            summed = None
+            for i in range(_BLOCK):
+                term = one(db[:, i], z, s, wind)
+                summed = term if summed is None else summed + term
+            args, outs = [db, z, s, wind], [ca.cse(summed)]
+        else:
+            db = ca.MX.sym("d", model.q_dim + 2, _BLOCK)
+            zb, sb, wb = ca.MX.sym("z", p), ca.MX.sym("s", p), ca.MX.sym("wind", model.wind_dim)
+            args = [db, zb, sb, wb]
+            outs = [one.map("nls_block_map", "serial", _BLOCK, [1, 2, 3], [0])(db, zb, sb, wb)]
+        fn, compiled = _jit_or_vm("nls_block_terms", args, outs, names_in, names_out, jit)
         if compiled:
             block = _BLOCK
         else:

@@ -65,10 +65,22 @@ def _unrolled_block(model):
     added in sample order, with the subexpressions of ``theta`` alone (e.g. ``log det D``)
     computed once (``casadi.cse``). The same operations per sample as a map of the one-sample
     function, so the same numbers (tests/test_speed.py), about twice as fast compiled."""
+    from optsample.estimation.nls import UNROLL_MAX_INSTRUCTIONS
+
     qd = model.q_dim
-    d = ca.SX.sym("d", qd + 2, _BLOCK)
+    d1 = ca.SX.sym("d", qd + 2)
     th = ca.SX.sym("theta", model.n_params)
     wind = ca.SX.sym("wind", model.wind_dim)
+    g1 = model.function(d1[:qd], th, wind)
+    wg1 = d1[qd + 1] * g1
+    one = ca.Function("global_start_sample", [d1, th, wind], [ca.vertcat(wg1 * d1[qd], wg1 * g1)])
+    if one.n_instructions() * _BLOCK > UNROLL_MAX_INSTRUCTIONS:  # a large model: the map
+        db = ca.MX.sym("d", qd + 2, _BLOCK)
+        tb, wb = ca.MX.sym("theta", model.n_params), ca.MX.sym("wind", model.wind_dim)
+        return ca.Function("global_start_samples", [db, tb, wb],
+                           [one.map("global_start_sample_map", "serial", _BLOCK, [1, 2], [0])(
+                               db, tb, wb)], ["d", "theta", "wind"], ["sums"])
+    d = ca.SX.sym("d", qd + 2, _BLOCK)
     acc = None
     for i in range(_BLOCK):
         g = model.function(d[:qd, i], th, wind)
