@@ -9,17 +9,11 @@ See ``docs/surrogate.md`` for the set-up, its reasons and the measured errors.
 
 The canonical jet
 -----------------
-An inlet of width ``d`` and speed ``V`` (release concentration 1) in the middle of the left wall of
-a closed rectangular box ``BOX_LENGTH d`` long and ``2 BOX_HALF_WIDTH d`` wide, with an outlet
-``OUTLET_WIDTH d`` wide in the middle of the far wall; ``CELLS_PER_D`` flow cells across the inlet
-(the resolution the rooms have at their 16 m inlets on 4 m cells). The box is scaled with ``d``, so
-the computed field in units of ``d`` depends only on ``V d / nu``, ``nu / D`` and the dimensionless
-time ``t V / d`` (eq. (8.8) plus the time): every run is sampled at the same stated time
-``t = TAU d / V``. A closed box with a single contaminated supply has a uniform steady state (all
-its air came from the inlet), so "steady" would say nothing; a stated time while the plume is still
-growing is the meaningful canonical field. ``TAU`` is about the age of the rooms' plumes when their
-missions begin. The far walls stay outside the region the surrogate describes (``x / d`` in
-``REGION_X``, ``y / d`` in ``REGION_Y``) by at least three inlet widths.
+The training runs are :mod:`optsample.world.jet`'s canonical inlet jet (its module notes: the box
+scaled with the inlet width ``d``, sampled at the stated time ``t = TAU d / V``). ``TAU`` is
+about the age of the rooms' plumes when their missions begin. The far walls stay outside the region
+the surrogate describes (``x / d`` in ``REGION_X``, ``y / d`` in ``REGION_Y``) by at least three
+inlet widths.
 
 The rooms of the studies are never part of the training set: only this box is computed here.
 """

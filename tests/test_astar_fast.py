@@ -26,6 +26,27 @@ def _check_path_valid(occ: np.ndarray, cells: np.ndarray) -> None:
             assert not occ[ai, bj] and not occ[bi, aj]
 
 
+def _check_against_oracles(occ: np.ndarray, s, g, spacing: float):
+    """``astar`` on ``occ`` from ``s`` to ``g`` against the pure-Python A* and scipy's Dijkstra
+    on ``grid_graph``: found alike; unreachable: the same expanded count; else the same cost
+    (1e-9), ends at s and g, a valid path whose re-summed length is the cost. Returns
+    ``(fast, ref)``."""
+    fast = astar(occ, s, g, spacing=spacing)
+    ref = astar_reference(occ, s, g, spacing=spacing)
+    nx = occ.shape[1]
+    dist = dijkstra(grid_graph(occ, spacing), indices=s[0] * nx + s[1])[g[0] * nx + g[1]]
+    assert fast.found == ref.found == bool(np.isfinite(dist))
+    if not fast.found:
+        assert fast.n_expanded == ref.n_expanded
+        return fast, ref
+    assert fast.cost == pytest.approx(ref.cost, rel=1e-9)
+    assert fast.cost == pytest.approx(dist, rel=1e-9)
+    assert tuple(fast.cells[0]) == s and tuple(fast.cells[-1]) == g
+    _check_path_valid(occ, fast.cells)
+    assert _length(fast.cells, spacing) == pytest.approx(fast.cost, rel=1e-12)
+    return fast, ref
+
+
 def _length(cells: np.ndarray, spacing: float) -> float:
     steps = np.diff(cells, axis=0)
     return spacing * float(np.sum(np.where(np.all(steps != 0, axis=1), math.sqrt(2.0), 1.0)))
@@ -61,21 +82,10 @@ def test_fast_equals_reference_and_dijkstra(kind, seed):
     if len(free) < 2:
         pytest.skip("grid without two free cells")
     s, g = (tuple(int(v) for v in c) for c in free[rng.choice(len(free), 2, replace=False)])
-    spacing = float(rng.uniform(0.2, 3.0))
-    fast = astar(occ, s, g, spacing=spacing)
-    ref = astar_reference(occ, s, g, spacing=spacing)
-    nx = occ.shape[1]
-    dist = dijkstra(grid_graph(occ, spacing), indices=s[0] * nx + s[1])[g[0] * nx + g[1]]
-    assert fast.found == ref.found == bool(np.isfinite(dist))
+    fast, ref = _check_against_oracles(occ, s, g, float(rng.uniform(0.2, 3.0)))
     if not fast.found:
         assert math.isinf(fast.cost) and fast.cells.shape == (0, 2)
-        assert fast.n_expanded == ref.n_expanded
         return
-    assert fast.cost == pytest.approx(ref.cost, rel=1e-9)
-    assert fast.cost == pytest.approx(dist, rel=1e-9)
-    assert tuple(fast.cells[0]) == s and tuple(fast.cells[-1]) == g
-    _check_path_valid(occ, fast.cells)
-    assert _length(fast.cells, spacing) == pytest.approx(fast.cost, rel=1e-12)
     assert fast.cells.dtype.kind == "i" and (fast.start, fast.goal) == (ref.start, ref.goal)
 
 
@@ -173,18 +183,7 @@ def test_fast_equals_reference_and_dijkstra_hypothesis(seed, ny, nx, density, wa
         return
     rng = np.random.default_rng(seed + 1)
     s, g = (tuple(int(v) for v in c) for c in free[rng.choice(len(free), 2, replace=False)])
-    fast = astar(occ, s, g)
-    ref = astar_reference(occ, s, g)
-    dist = dijkstra(grid_graph(occ), indices=s[0] * nx + s[1])[g[0] * nx + g[1]]
-    assert fast.found == ref.found == bool(np.isfinite(dist))
-    if not fast.found:
-        assert fast.n_expanded == ref.n_expanded
-        return
-    assert fast.cost == pytest.approx(ref.cost, rel=1e-9)
-    assert fast.cost == pytest.approx(dist, rel=1e-9)
-    assert tuple(fast.cells[0]) == s and tuple(fast.cells[-1]) == g
-    _check_path_valid(occ, fast.cells)
-    assert _length(fast.cells, 1.0) == pytest.approx(fast.cost, rel=1e-12)
+    _check_against_oracles(occ, s, g, 1.0)
 
 
 @pytest.mark.parametrize("seed", range(6))

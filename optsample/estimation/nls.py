@@ -227,6 +227,30 @@ def _jit_or_vm(name, args, outs, names_in, names_out, jit):
     return vm, False
 
 
+def block_sum(one: ca.Function, block: int) -> tuple[list, list]:
+    """``(args, outs)`` of ``(d, *rest) -> sum over the block's columns i of one(d[:, i], *rest)``,
+    ``d`` of ``one.size1_in(0)`` rows and ``block`` columns, the sum taken in column order.
+
+    Written out one sample after the other as one SX expression, with the subexpressions of
+    ``rest`` alone computed once (``casadi.cse``), when that stays at most
+    ``UNROLL_MAX_INSTRUCTIONS``: the same operations as a map of ``one``, so the same numbers,
+    about twice as fast compiled (docs/performance.md). A larger expression (its C would take
+    minutes to compile) is CasADi's map of ``one``."""
+    rest = range(1, one.n_in())
+    if one.n_instructions() * block <= UNROLL_MAX_INSTRUCTIONS:
+        d = ca.SX.sym(one.name_in(0), one.size1_in(0), block)
+        fixed = [ca.SX.sym(one.name_in(i), one.sparsity_in(i)) for i in rest]
+        summed = None
+        for i in range(block):
+            term = one(d[:, i], *fixed)
+            summed = term if summed is None else summed + term
+        return [d, *fixed], [ca.cse(summed)]
+    d = ca.MX.sym(one.name_in(0), one.size1_in(0), block)
+    fixed = [ca.MX.sym(one.name_in(i), one.sparsity_in(i)) for i in rest]
+    mapped = one.map(f"{one.name()}_map", "serial", block, list(rest), [0])(d, *fixed)
+    return [d, *fixed], [mapped]
+
+
 def _sample_terms(model, jit):
     """Least-squares terms summed over a block of samples, cached per model: ``(d, z, s,
     wind) -> sum over the block's samples of [0.5 r^2; vec((dr/dz)^T (dr/dz)); (dr/dz)^T r;
@@ -253,23 +277,7 @@ def _sample_terms(model, jit):
     one = ca.Function("nls_sample_terms", [d, z, s, wind], [terms], names_in, names_out)
     fn, compiled, block = one, False, 1
     if jit is not False:
-        # The block's samples written out one after the other and added in sample order (the
-        # numbers of a map of `one`, bit for bit), with the subexpressions of (z, s, wind) alone
-        # computed once (casadi.cse): about twice as fast compiled as the map.
-        # Written out only for a small one-sample expression (the C must stay quick to compile;
-        # a large model, e.g. the RBF surrogate, keeps the map).
-        if one.n_instructions() * _BLOCK <= UNROLL_MAX_INSTRUCTIONS:
-            db = ca.SX.sym("d", model.q_dim + 2, _BLOCK)
-            summed = None
-            for i in range(_BLOCK):
-                term = one(db[:, i], z, s, wind)
-                summed = term if summed is None else summed + term
-            args, outs = [db, z, s, wind], [ca.cse(summed)]
-        else:
-            db = ca.MX.sym("d", model.q_dim + 2, _BLOCK)
-            zb, sb, wb = ca.MX.sym("z", p), ca.MX.sym("s", p), ca.MX.sym("wind", model.wind_dim)
-            args = [db, zb, sb, wb]
-            outs = [one.map("nls_block_map", "serial", _BLOCK, [1, 2, 3], [0])(db, zb, sb, wb)]
+        args, outs = block_sum(one, _BLOCK)
         fn, compiled = _jit_or_vm("nls_block_terms", args, outs, names_in, names_out, jit)
         if compiled:
             block = _BLOCK

@@ -60,35 +60,22 @@ _SUMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _unrolled_block(model):
-    """``(d, theta, wind) -> sums`` for one grid point and a block of ``_BLOCK`` samples as one
-    SX expression: the samples' terms written out one after the other (no per-sample call) and
-    added in sample order, with the subexpressions of ``theta`` alone (e.g. ``log det D``)
-    computed once (``casadi.cse``). The same operations per sample as a map of the one-sample
-    function, so the same numbers (tests/test_speed.py), about twice as fast compiled."""
-    from optsample.estimation.nls import UNROLL_MAX_INSTRUCTIONS
+    """``(d, theta, wind) -> sums`` for one grid point and a block of ``_BLOCK`` samples: the
+    one-sample sums added over the block (:func:`optsample.estimation.nls.block_sum`: written
+    out with ``theta``'s subexpressions once for a small model, a map for a large one; the same
+    numbers either way, tests/test_speed.py)."""
+    from optsample.estimation.nls import block_sum
 
     qd = model.q_dim
-    d1 = ca.SX.sym("d", qd + 2)
+    d = ca.SX.sym("d", qd + 2)
     th = ca.SX.sym("theta", model.n_params)
     wind = ca.SX.sym("wind", model.wind_dim)
-    g1 = model.function(d1[:qd], th, wind)
-    wg1 = d1[qd + 1] * g1
-    one = ca.Function("global_start_sample", [d1, th, wind], [ca.vertcat(wg1 * d1[qd], wg1 * g1)])
-    if one.n_instructions() * _BLOCK > UNROLL_MAX_INSTRUCTIONS:  # a large model: the map
-        db = ca.MX.sym("d", qd + 2, _BLOCK)
-        tb, wb = ca.MX.sym("theta", model.n_params), ca.MX.sym("wind", model.wind_dim)
-        return ca.Function("global_start_samples", [db, tb, wb],
-                           [one.map("global_start_sample_map", "serial", _BLOCK, [1, 2], [0])(
-                               db, tb, wb)], ["d", "theta", "wind"], ["sums"])
-    d = ca.SX.sym("d", qd + 2, _BLOCK)
-    acc = None
-    for i in range(_BLOCK):
-        g = model.function(d[:qd, i], th, wind)
-        wg = d[qd + 1, i] * g
-        term = ca.vertcat(wg * d[qd, i], wg * g)
-        acc = term if acc is None else acc + term
-    return ca.Function("global_start_samples", [d, th, wind], [ca.cse(acc)],
-                       ["d", "theta", "wind"], ["sums"])
+    g = model.function(d[:qd], th, wind)
+    wg = d[qd + 1] * g
+    one = ca.Function("global_start_sample", [d, th, wind], [ca.vertcat(wg * d[qd], wg * g)],
+                      ["d", "theta", "wind"], ["sums"])
+    args, outs = block_sum(one, _BLOCK)
+    return ca.Function("global_start_samples", args, outs, ["d", "theta", "wind"], ["sums"])
 
 
 def _grid_block(model):
