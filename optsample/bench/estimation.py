@@ -16,11 +16,24 @@ in a 40 m square around the source, 100..1000 s, noise std 0.5), start 20% above
 Both must reach the same final cost (relative difference reported; the issue asks <= 1e-6).
 Also the median time to evaluate value and Jacobian at 100,000 points.
 
+**A mission's fits** (:func:`mission_fits`): every ``Estimator.fit`` call of one Problem 1
+lawnmower mission (the default study's configuration, from (20, 20), seed 0; 500 steps in the quick
+form) is recorded with its inputs and replayed, today's path against the former one
+(:func:`optsample.fastpath.legacy_paths`: the least-squares terms built with every product of
+``g g^T``, so the 2-D block is a map of the one-sample function, and a fused evaluation at every
+trial point) in interleaved rounds in the same process: the median CPU time of each, the median
+of the per-round ratios, and whether the two give the same estimates, costs, covariances,
+iteration counts and messages (they must: the same numbers bit for bit). Also the median time of
+one evaluation of the fused terms (former and today's) and of the cost-only kernel at 2048 samples.
+
 The measured figures are in docs/benchmarks.md (``optsample bench --markdown``); the history
 behind the implementation choices is in docs/solver-notes.md.
 """
 
 from __future__ import annotations
+
+import time
+from unittest import mock
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -30,7 +43,7 @@ from optsample.estimation import Estimator, fit
 from optsample.models import plume_model
 from optsample.world.analytic import ImpulsePlumeField
 
-__all__ = ["run", "problem"]
+__all__ = ["run", "problem", "mission_fits"]
 
 TRUTH = np.array([0.07, 0.07, -0.01, 5e6, 80.0, 80.0, 30.0])  # Table 7.1
 NOISE = 0.5
@@ -96,7 +109,7 @@ def run(quick: bool = False) -> dict:
     qeT = np.ascontiguousarray(qe.T)
     t_vj_fn, _ = median_time(lambda: model.jacobian_function(qeT, TRUTH, zero_wind), 3 if quick else 7)
     t_vj, _ = median_time(lambda: model.value_and_jacobian(qe, TRUTH), 3 if quick else 7)
-    return {
+    return mission_fits(quick) | {
         "n_samples": int(len(y)),
         "start": "20% above every Table 7.1 parameter",
         "gn_success": bool(gn.success),
@@ -124,3 +137,76 @@ def run(quick: bool = False) -> dict:
         "value_jacobian_model_method_median_s": t_vj,
         "repeats": int(repeat),
     }
+
+
+def _kernel_times(quick: bool) -> dict:
+    """Median seconds of one evaluation of the fit's fused terms (former and today's
+    construction) and of the cost-only kernel, at 2048 samples of the benchmark problem."""
+    from optsample.estimation import nls
+
+    model, q, y, theta0 = problem(2048, seed=2)
+    est = Estimator(model, noise_std=NOISE)
+    if not est.compiled:
+        return {}
+    s = np.abs(theta0)
+    data = (np.ascontiguousarray(q.T), y.reshape(1, -1), np.full((1, y.size), 1.0 / NOISE))
+    ctx = est._context(s, data)
+    from optsample.fastpath import legacy_paths
+
+    with legacy_paths():
+        ctx_former = est._context(s, data)
+    z = theta0 / s
+    n = 50 if quick else 300
+    return {"fit_cost_only_equals_fused_cost": bool(ctx.cost(z) == ctx.evaluate(z)[0]
+                                                    == ctx_former.evaluate(z)[0]),
+            "fit_terms_2048_former_median_s": median_time(lambda: ctx_former.evaluate(z), n)[0],
+            "fit_terms_2048_median_s": median_time(lambda: ctx.evaluate(z), n)[0],
+            "fit_cost_only_2048_median_s": median_time(lambda: ctx.cost(z), n)[0],
+            "fit_terms_compiled_blocks": nls._sample_terms(model, None)[2]}
+
+
+def mission_fits(quick: bool = False) -> dict:
+    """A Problem 1 lawnmower mission's fits recorded and replayed, former path against today's
+    (module notes): medians, ratio, identity of the results, and the kernel timings."""
+    from optsample.bench.problem1 import _config
+    from optsample.experiments import problem1
+    from optsample.fastpath import legacy_paths
+
+    cfg = _config(quick)
+    calls = []
+    real_fit = Estimator.fit
+
+    def record(self, q, y, theta0, **kw):
+        calls.append((self, np.array(q), np.array(y), np.array(theta0), dict(kw)))
+        return real_fit(self, q, y, theta0, **kw)
+
+    with mock.patch.object(Estimator, "fit", record):
+        problem1.simulate(cfg, "lawnmower", [20.0, 20.0], int(cfg["seed"]))
+
+    def replay(legacy: bool):
+        with legacy_paths(legacy):
+            c0 = time.process_time()
+            out = [est.fit(q, y, th, **kw) for est, q, y, th, kw in calls]
+            return time.process_time() - c0, out
+
+    def same(a, b) -> bool:
+        return (np.array_equal(a.theta, b.theta) and a.cost == b.cost and a.n_iter == b.n_iter
+                and a.message == b.message and np.array_equal(a.covariance, b.covariance,
+                                                              equal_nan=True))
+
+    _, former = replay(True)  # untimed: the former terms' compilation, once per process
+    _, fast = replay(False)
+    identical = len(former) == len(fast) and all(same(a, b) for a, b in zip(former, fast))
+    t_former, t_fast = [], []
+    for _ in range(3 if quick else 7):  # interleaved: a change of load hits both alike
+        t_former.append(replay(True)[0])
+        t_fast.append(replay(False)[0])
+    return {"mission_fits_strategy": "lawnmower from (20, 20), seed 0, "
+                                     f"{cfg['mission']['steps']} steps",
+            "mission_fits_n": len(calls),
+            "mission_fits_iterations": int(sum(e.n_iter for e in fast)),
+            "mission_fits_former_cpu_median_s": float(np.median(t_former)),
+            "mission_fits_cpu_median_s": float(np.median(t_fast)),
+            "mission_fits_speedup_former_over_today": float(np.median(np.array(t_former)
+                                                                      / np.array(t_fast))),
+            "mission_fits_identical_to_former": bool(identical)} | _kernel_times(quick)

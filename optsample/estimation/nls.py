@@ -33,7 +33,8 @@ All work in scaled parameters ``z = theta / s`` (:func:`parameter_scale` of the 
 
 Graphs are built once per :class:`Estimator`: the residual/Jacobian function when it is made (the
 summed per-sample terms JIT-compiled to C once per model and process, as a loop over blocks of
-32 samples, and evaluated through a ``FunctionBuffer`` bound to numpy memory), an IPOPT solver
+32 samples, and evaluated through a ``FunctionBuffer`` bound to numpy memory; beside it the cost
+alone, for the trial points after a rejected one, docs/performance.md), an IPOPT solver
 once per capacity (samples are padded with zero weight to the next power of two, so a
 mission that adds samples every few steps rebuilds it only ``log2(n)`` times).
 """
@@ -53,12 +54,18 @@ from optsample.errors import ConfigError, DataError
 from optsample.estimation.fisher import crlb, noise_weights, parameter_scale
 from optsample.estimation.prior import Prior
 from optsample.estimation.result import Estimate
+from optsample.fastpath import fast
 from optsample.solver_status import converged as solve_converged
 
 __all__ = ["METHODS", "Estimator", "fit", "t0_upper_bound"]
 
 METHODS = ("gauss-newton", "levenberg-marquardt", "ipopt")
 _HESSIANS = ("gauss-newton", "exact")
+#: Trial points after a rejected trial are evaluated with the cost-only kernel first
+#: (:meth:`Estimator._cheap_trial`); False: a fused evaluation at every trial (the tests' second
+#: method). A trial after an accepted one keeps the fused call: most are accepted and then need
+#: ``J^T J`` anyway (docs/performance.md).
+_CHEAP_TRIALS = True
 #: Relative margin kept from the open boundary of the positive-definite cone (ipopt constraints).
 _PD_MARGIN = 1e-8
 
@@ -251,14 +258,23 @@ def block_sum(one: ca.Function, block: int) -> tuple[list, list]:
     return [d, *fixed], [mapped]
 
 
-def _sample_terms(model, jit):
-    """Least-squares terms summed over a block of samples, cached per model: ``(d, z, s,
-    wind) -> sum over the block's samples of [0.5 r^2; vec((dr/dz)^T (dr/dz)); (dr/dz)^T r;
-    (C / sigma)^2]`` with ``d = [q; y; 1 / sigma]`` of shape ``(q_dim + 2, block)``.
+def _one_sample(model, former: bool = False):
+    """The one-sample functions of the fit, cached per model, built from one residual
+    expression: ``(terms, cost)``, ``terms(d, z, s, wind) = [0.5 r^2; vec((dr/dz)^T (dr/dz));
+    (dr/dz)^T r; (C / sigma)^2]`` and ``cost(d, z, s, wind) = 0.5 r^2`` with ``d = [q; y; 1 /
+    sigma]`` and ``r = (y - C(q, z s)) / sigma``.
 
-    Returns ``(function, compiled, block)``: compiled, ``block = _BLOCK`` samples; on CasADi's
-    virtual machine (``jit=False`` or no working compiler), one sample per block."""
-    key = "jit" if jit is not False else "vm"
+    The cost function's instructions are a subset of the terms' (the same SX nodes for ``C`` and
+    ``r``; the Jacobian's nodes dropped), so both give the same ``0.5 r^2`` bit for bit. The
+    product ``g_i g_j`` is formed once for ``i >= j`` and used for both ``(i, j)`` and ``(j, i)``:
+    floating-point multiplication is commutative, so the entries equal those of ``g g^T``
+    formed in full, with 21 fewer multiplications for 7 parameters (which keeps the 2-D impulse
+    models' block under :data:`UNROLL_MAX_INSTRUCTIONS`, so it is written out).
+
+    ``former=True``: the former construction (``vec(g g^T)`` with all ``p^2`` products, so the
+    2-D models' block is a map of the one-sample function), kept for ``optsample bench`` and
+    the tests; the same numbers."""
+    key = "one-former" if former else "one"
     per_model = _TERMS_CACHE.setdefault(model, {})
     if key in per_model:
         return per_model[key]
@@ -271,23 +287,63 @@ def _sample_terms(model, jit):
     y, sw = d[model.q_dim], d[model.q_dim + 1]
     r = sw * (y - c)
     g = -sw * dc.T * s  # dr/dz, (p, 1)
+    ggt = ca.mtimes(g, g.T)  # (i, j): g_i g_j; the lower triangle's nodes serve both halves
+    jtj = (ca.vec(ggt) if former else
+           ca.vertcat(*[ggt[max(i, j), min(i, j)] for j in range(p) for i in range(p)]))
+    cost = 0.5 * r**2
     # one stacked output [0.5 r^2; vec(J^T J); J^T r; signal]: one conversion per call
-    terms = ca.vertcat(0.5 * r**2, ca.vec(ca.mtimes(g, g.T)), g * r, (sw * c) ** 2)
-    names_in, names_out = ["d", "z", "s", "wind"], ["terms"]
-    one = ca.Function("nls_sample_terms", [d, z, s, wind], [terms], names_in, names_out)
+    terms = ca.vertcat(cost, jtj, g * r, (sw * c) ** 2)
+    names_in = ["d", "z", "s", "wind"]
+    out = (ca.Function("nls_sample_terms", [d, z, s, wind], [terms], names_in, ["terms"]),
+           ca.Function("nls_sample_cost", [d, z, s, wind], [cost], names_in, ["cost"]))
+    per_model[key] = out
+    return out
+
+
+def _compiled_blocks(model, which: int, name: str, jit, former: bool = False):
+    """``(function, compiled, block)`` of :func:`_one_sample`'s function ``which`` summed over
+    blocks of ``_BLOCK`` samples (:func:`block_sum`) and JIT-compiled, cached per model; on
+    CasADi's virtual machine (``jit=False`` or no working compiler) the one-sample function
+    itself, one sample per block. ``former``: see :func:`_one_sample`."""
+    key = (name, "jit" if jit is not False else "vm", former)
+    per_model = _TERMS_CACHE.setdefault(model, {})
+    if key in per_model:
+        return per_model[key]
+    one = _one_sample(model, former)[which]
     fn, compiled, block = one, False, 1
     if jit is not False:
         args, outs = block_sum(one, _BLOCK)
-        fn, compiled = _jit_or_vm("nls_block_terms", args, outs, names_in, names_out, jit)
+        fn, compiled = _jit_or_vm(name, args, outs, [one.name_in(i) for i in range(one.n_in())],
+                                  [one.name_out(0)], jit)
         if compiled:
             block = _BLOCK
         else:
             fn = one
     out = (fn, compiled, block)
     per_model[key] = out
-    if key == "jit" and not compiled:
-        per_model["vm"] = out
+    if key[1] == "jit" and not compiled:
+        per_model[(name, "vm", former)] = out
     return out
+
+
+def _sample_terms(model, jit, former: bool = False):
+    """Least-squares terms summed over a block of samples, cached per model: ``(d, z, s,
+    wind) -> sum over the block's samples of [0.5 r^2; vec((dr/dz)^T (dr/dz)); (dr/dz)^T r;
+    (C / sigma)^2]`` with ``d = [q; y; 1 / sigma]`` of shape ``(q_dim + 2, block)``.
+
+    Returns ``(function, compiled, block)``: compiled, ``block = _BLOCK`` samples; on CasADi's
+    virtual machine (``jit=False`` or no working compiler), one sample per block. ``former``:
+    the former construction of the same numbers (:func:`_one_sample`)."""
+    return _compiled_blocks(model, 0, "nls_block_terms", jit, former)
+
+
+def _sample_cost(model, jit):
+    """The cost alone, ``(d, z, s, wind) -> sum over the block's samples of 0.5 r^2``: the first
+    entry of :func:`_sample_terms` (the same number bit for bit: the same instructions for
+    ``r``, the same block and order of summation), without the Jacobian, for the trial points
+    of :meth:`Estimator._solve_gn`. Returns ``(function, compiled, block)`` as
+    :func:`_sample_terms`."""
+    return _compiled_blocks(model, 1, "nls_block_cost", jit)
 
 
 class _EvalContext:
@@ -295,12 +351,13 @@ class _EvalContext:
     ``FunctionBuffer``: the constant inputs (samples, scale, wind) and the output are bound to
     numpy memory once, so an evaluation is one C call with no DM conversion (a ``Function`` call
     with DM arguments costs about 0.1 ms of Python/SWIG overhead, as much as the 600-sample
-    evaluation itself). ``Pz``: the prior's information in scaled parameters, ``mz``: its mean
-    in scaled parameters, ``None`` without a prior."""
+    evaluation itself). ``cost_fn`` (optional): the cost alone over the same blocks
+    (:func:`_sample_cost`), bound to the same input memory. ``Pz``: the prior's information in
+    scaled parameters, ``mz``: its mean in scaled parameters, ``None`` without a prior."""
 
-    __slots__ = ("Pz", "mz", "_arrays", "_buf", "_eval", "_z", "_out")
+    __slots__ = ("Pz", "mz", "_arrays", "_buf", "_eval", "_z", "_out", "_cbuf", "_ceval", "_cout")
 
-    def __init__(self, fn, dmat, s, wind, Pz, mz):
+    def __init__(self, fn, dmat, s, wind, Pz, mz, cost_fn=None):
         p = s.size
         # CasADi reads column-major dense memory of exactly nnz doubles per argument
         # (flattened column-major; the flat arrays themselves are bound and kept alive)
@@ -315,10 +372,22 @@ class _EvalContext:
         for i, a in enumerate(arrays):
             self._buf.set_arg(i, memoryview(a))
         self._buf.set_res(0, memoryview(self._out))
-        self._arrays = arrays  # the buffer points into these: keep them alive
+        self._cbuf = self._ceval = self._cout = None
+        if cost_fn is not None:
+            self._cout = np.zeros(1)
+            self._cbuf, self._ceval = cost_fn.buffer()
+            for i, a in enumerate(arrays):
+                self._cbuf.set_arg(i, memoryview(a))
+            self._cbuf.set_res(0, memoryview(self._cout))
+        self._arrays = arrays  # the buffers point into these: keep them alive
         self._z = arrays[1]
         self.Pz = Pz
         self.mz = mz
+
+    @property
+    def has_cost(self) -> bool:
+        """Whether :meth:`cost` is available (a compiled cost-only function was given)."""
+        return self._cbuf is not None
 
     def evaluate(self, z) -> np.ndarray:
         """The stacked terms ``[cost; vec(J^T J); J^T r; signal]`` at ``z`` (a fresh array)."""
@@ -327,6 +396,15 @@ class _EvalContext:
         if self._buf.ret():
             raise RuntimeError("evaluation of the least-squares terms failed")
         return self._out.copy()
+
+    def cost(self, z) -> float:
+        """The data cost ``0.5 sum r^2`` at ``z``: the first entry of :meth:`evaluate`, bit for
+        bit, several times cheaper (no Jacobian)."""
+        self._z[:] = z
+        self._ceval()
+        if self._cbuf.ret():
+            raise RuntimeError("evaluation of the least-squares cost failed")
+        return float(self._cout[0])
 
 
 class Estimator:
@@ -420,32 +498,46 @@ class Estimator:
         self._res = ca.Function("nls_residual", [q, z, s, wind, y, sw], [sw * (y - c)],
                                 ["q", "z", "s", "wind", "y", "sw"], ["r"])
         self._terms, self.compiled, self._block = _sample_terms(m, self.jit)
+        # the cost alone for the trial points, only beside compiled terms of the same block
+        # (the same summation order; on the virtual machine a trial keeps the fused call)
+        self._cost = None
+        if self.compiled:
+            cost, cost_compiled, cost_block = _sample_cost(m, self.jit)
+            if cost_compiled and cost_block == self._block:
+                self._cost = cost
         names = m.param_names
         d2 = ("Dxx", "Dyy", "Dxy")
         self._d2 = (tuple(names.index(k) for k in d2)
                     if set(d2) <= set(names) and "Dzz" not in names else None)
-        self._map_cache: OrderedDict[int, ca.Function] = OrderedDict()
+        self._map_cache: OrderedDict[tuple[int, bool], tuple] = OrderedDict()
 
-    def _mapped_terms(self, n: int) -> tuple[ca.Function, int]:
+    def _mapped_terms(self, n: int, former: bool = False
+                      ) -> tuple[ca.Function, ca.Function | None, int]:
         """The block terms mapped over ``nb`` blocks of ``self._block`` samples and summed (one
         call per iterate), capacity ``cap = nb * block >= n``, with ``nb`` the next of
         ``round(2^(k/4))`` above the blocks needed: a mission whose sample count grows builds
         a new map (no compilation) only every ~19% growth, and padding (zero weight) wastes at
-        most that, or one block."""
+        most that, or one block. Also the cost alone mapped the same way (None when it is not
+        compiled, see :meth:`_build`). Returns ``(terms, cost, cap)``. ``former``: the former
+        terms' construction and no cost-only function (:func:`_one_sample`; compiled terms
+        only)."""
         B = self._block
         need = max(1, -(-n // B))
         k = max(0, math.ceil(4 * math.log2(need) - 1e-9))
         nb = max(need, round(2 ** (k / 4)))
         cap = nb * B
-        fn = self._map_cache.get(cap)
-        if fn is None:
-            fn = self._terms.map(f"nls_terms_{cap}", "serial", nb, [1, 2, 3], [0])
-            self._map_cache[cap] = fn
+        fns = self._map_cache.get((cap, former))
+        if fns is None:
+            terms = _sample_terms(self.model, self.jit, former=True)[0] if former else self._terms
+            cost = None if former else self._cost
+            fns = (terms.map(f"nls_terms_{cap}", "serial", nb, [1, 2, 3], [0]),
+                   None if cost is None else cost.map(f"nls_cost_{cap}", "serial", nb, [1, 2, 3], [0]))
+            self._map_cache[(cap, former)] = fns
             if len(self._map_cache) > 64:
                 self._map_cache.popitem(last=False)
         else:
-            self._map_cache.move_to_end(cap)
-        return fn, cap
+            self._map_cache.move_to_end((cap, former))
+        return fns[0], fns[1], cap
 
     def _ipopt_solver(self, n: int) -> tuple[ca.Function, int]:
         cap = 1 << max(0, int(math.ceil(math.log2(max(n, 1)))))
@@ -520,7 +612,8 @@ class Estimator:
                               None if self.prior is None else self._prior_mean / s)
         qT, y, sw = data
         n = y.size
-        fn, cap = self._mapped_terms(n)
+        # inside optsample.fastpath.legacy_paths: the former terms, a fused call at every trial
+        fn, cost_fn, cap = self._mapped_terms(n, former=self.compiled and not fast())
         dmat = np.vstack([qT, y.reshape(1, -1), sw.reshape(1, -1)])
         if cap > n:  # padding: copies of the first sample with zero weight (contribute 0)
             pad = np.repeat(dmat[:, :1], cap - n, axis=1)
@@ -528,7 +621,7 @@ class Estimator:
             dmat = np.hstack([dmat, pad])
         Pz = s[:, None] * self._prior_info * s[None, :]
         return _EvalContext(fn, dmat, s, self.wind, Pz,
-                            None if self.prior is None else self._prior_mean / s)
+                            None if self.prior is None else self._prior_mean / s, cost_fn)
 
     # -------------------------------------------------------------- the fit
     def fit(self, q, y, theta0, *, weights=None, lag=None) -> Estimate:
@@ -671,8 +764,10 @@ class Estimator:
     def _solve_gn(self, z, s, lo, hi, data, *, lm: bool):
         """Trust-region Gauss–Newton or Levenberg–Marquardt in scaled parameters.
 
-        Returns ``(z, n_iter, success, message, objective at z)``; every iteration makes one
-        evaluation per trial point (cost, ``J^T J`` and ``J^T r`` in one call)."""
+        Returns ``(z, n_iter, success, message, objective at z)``; every trial point is
+        evaluated once (cost, ``J^T J`` and ``J^T r`` in one call), except after a rejected
+        trial: then the cost alone first, and the fused call only for a trial that is accepted
+        (:meth:`_cheap_trial`; the same iterates and decisions)."""
         ctx = self._context(s, data)
         n = data[1].size
         cur = self._objective(z, s, ctx)  # the objective at z, handed to _result at the end
@@ -680,6 +775,8 @@ class Estimator:
         if not (np.isfinite(cost) and np.all(np.isfinite(H)) and np.all(np.isfinite(g))):
             return z, 0, False, "non-finite residual or Jacobian at the start", cur
         tiny = np.finfo(float).tiny
+        cheap = _CHEAP_TRIALS and getattr(ctx, "has_cost", False)
+        rejected_last = False
         delta = max(float(np.linalg.norm(z)), 1.0)
         lam = 1e-3 * max(float(np.max(np.diag(H))), tiny)
         nu = 2.0
@@ -707,16 +804,23 @@ class Estimator:
                 else:
                     dz = _tr_step(eig, V, g, delta)
                 zt = np.clip(z + dz, lo, hi)
-                ct = np.inf
-                if self._admissible(zt, s, lo, hi):
-                    # the Jacobian comes with the trial (one fused call): most trials are
-                    # accepted and then need it anyway
-                    trial = self._objective(zt, s, ctx)
-                    if math.isfinite(trial[0]) and np.isfinite(trial[1]).all():
-                        ct = trial[0]
                 dzt = zt - z
                 pred = -(g @ dzt) - 0.5 * float(dzt @ H @ dzt)
+                ct = np.inf
+                if self._admissible(zt, s, lo, hi):
+                    if cheap and rejected_last:
+                        # after a rejection, the cost alone; the fused call only where the trial
+                        # passes the acceptance test below (see _cheap_trial for why the
+                        # decisions are those of a fused call)
+                        ct, trial = self._cheap_trial(zt, s, ctx, cost, pred, lm)
+                    else:
+                        # the Jacobian comes with the trial (one fused call): most trials are
+                        # accepted and then need it anyway
+                        trial = self._objective(zt, s, ctx)
+                        if math.isfinite(trial[0]) and np.isfinite(trial[1]).all():
+                            ct = trial[0]
                 rho = (cost - ct) / pred if pred > 0 else -np.inf
+                rejected_last = not (ct < cost and (pred > 0 if lm else rho > 1e-4))
                 if lm:
                     if ct < cost and pred > 0:
                         lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
@@ -759,6 +863,38 @@ class Estimator:
                     step_max <= 1e-12 * (1.0 + z_max):
                 return z, it, True, "converged", cur
         return z, self.max_iter, False, f"no convergence in max_iter={self.max_iter} iterations", cur
+
+    def _cheap_trial(self, zt, s, ctx, cost, pred, lm):
+        """``(ct, trial)`` at the trial point ``zt``: its cost from the cost-only function, and
+        the fused evaluation (:meth:`_objective`) only when the trial passes the acceptance test
+        of :meth:`_solve_gn` with that cost (``trial`` is None otherwise).
+
+        The iteration's decisions are the same as with a fused call at every trial: the cost is
+        the fused call's first entry bit for bit (tests/test_fit_speed.py), and a trial that
+        fails the test changes the state the same way whatever its cost (Levenberg–Marquardt:
+        ``lambda`` and ``nu`` grow regardless; the trust region: a rejected trial has
+        ``rho < 0.25``, so the radius becomes ``0.25 ||dz||``). So only an accepted trial needs
+        ``J^T J`` and its finiteness check (a non-finite ``J^T J`` makes it rejected, cost inf,
+        as before)."""
+        cc = self._trial_cost(zt, ctx)
+        if not math.isfinite(cc):
+            return np.inf, None
+        rho = (cost - cc) / pred if pred > 0 else -np.inf
+        if not (cc < cost and (pred > 0 if lm else rho > 1e-4)):
+            return cc, None
+        trial = self._objective(zt, s, ctx)
+        if math.isfinite(trial[0]) and np.isfinite(trial[1]).all():
+            return trial[0], trial
+        return np.inf, trial
+
+    def _trial_cost(self, z, ctx) -> float:
+        """The cost of :meth:`_objective` at z (the same operations), without ``J^T J``."""
+        c_data = ctx.cost(z)
+        if ctx.mz is None:
+            return c_data
+        dm = z - ctx.mz
+        Pdm = ctx.Pz @ dm
+        return c_data + 0.5 * float(dm @ Pdm)
 
     def _solve_ipopt(self, z0, s, lo, hi, data):
         qT, y, sw = data
