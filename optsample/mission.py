@@ -145,12 +145,23 @@ class PlanDecision:
 
 @runtime_checkable
 class Planner(Protocol):
-    """Maps a :class:`PlanContext` to a :class:`PlanDecision`."""
+    """Maps a :class:`PlanContext` to a :class:`PlanDecision`.
+
+    A planner that never reads ``ctx.logdet_fim`` may say so with ``reads_logdet = False``: the
+    loop then hands it NaN there and computes the log's log det values in one call at the end
+    (the same numbers, a mission's ~1000 small Cholesky factorisations saved). Without the
+    attribute the planner gets the value at every step."""
 
     name: str
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
         ...
+
+
+def reads_logdet(planner: Any) -> bool:
+    """Whether ``planner`` reads ``PlanContext.logdet_fim`` (its ``reads_logdet``, True when it
+    does not say)."""
+    return bool(getattr(planner, "reads_logdet", True))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -964,6 +975,7 @@ def mission(
         raise ConfigError(f"shared_prefix must be an optsample.mission.SharedPrefix or None, got "
                           f"{type(shared_prefix).__name__}")
     share = shared_prefix if (shared_prefix is not None and not pending) else None
+    eager_logdet = reads_logdet(planner) or not fastpath.fast()
     k_first, middle = 0, None
     if share is not None and share.role == "resume":
         saved = share.load()
@@ -999,7 +1011,9 @@ def mission(
             # 2. fit, every p-th sample
             t_fit = fit_step(model, estimator, fit, belief, rec, step=k, t=t, noise_std=noise_std,
                              measured_wind=measured_wind, n_steps=n_steps)
-            ld = belief.logdet()
+            # the log det now when the planner reads it, else at the end in one call (the
+            # same numbers; the belief's F and scale are replaced, never written into)
+            ld = belief.logdet() if eager_logdet else None
             if share is not None and belief.trusted:  # the first trusted step: where they part
                 share.save({"n_steps": n_steps, "k": k, "chi": chi, "fleet": fleet,
                             "belief": belief, "rec": rec, "agents": agents, "sensors": sensors,
@@ -1012,7 +1026,8 @@ def mission(
             t=t, step=k, centre=chi.copy(), heading=hd, fleet=fleet, sensor_xy=xy,
             q=belief.q, y=belief.y, theta_hat=belief.theta_hat.copy(), estimate=belief.estimate,
             fim=belief.F.copy(), wind_at_agents=sample.wind, concentration_at_agents=sample.y,
-            region=region, trusted=belief.trusted, logdet_fim=ld, wind_model=belief.wind.copy())
+            region=region, trusted=belief.trusted, logdet_fim=math.nan if ld is None else ld,
+            wind_model=belief.wind.copy())
         decision, v_cmd, t_plan = plan_step(planner, ctx)
 
         # 4. move the centre, projected into the region
@@ -1024,6 +1039,7 @@ def mission(
 
         # 6. record
         rec.step(agents=agents, wind=sample.wind, theta_hat=belief.theta_hat, logdet_fim=ld,
+                 fim=None if ld is not None else (belief.F, belief.scale),
                  trusted=belief.trusted, fit_time_s=t_fit, decision=decision, plan_time_s=t_plan,
                  velocity=v_cmd, velocity_applied=v_applied, projected=was_projected, v=info.v,
                  omega=info.omega, saturated=sat, tracking_error=info.tracking_error)

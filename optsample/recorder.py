@@ -299,11 +299,24 @@ class MissionRecorder:
         self._flags.append(None if all(f is None for f in flags) else tuple(
             np.zeros(n, dtype=bool) if f is None else np.asarray(f, dtype=bool) for f in flags))
 
-    def step(self, *, agents, wind, theta_hat, logdet_fim: float, trusted: bool, fit_time_s: float,
-             decision, plan_time_s: float, velocity, velocity_applied, projected: bool, v, omega,
-             saturated, tracking_error) -> None:
+    def step(self, *, agents, wind, theta_hat, logdet_fim: float | None, trusted: bool,
+             fit_time_s: float, decision, plan_time_s: float, velocity, velocity_applied,
+             projected: bool, v, omega, saturated, tracking_error, fim=None) -> None:
         """One step: the ``agents`` (n_a,) that sampled (original indices), the wind (n_a, 2) they
-        read, the belief after the fit, the planner's decision and the motion."""
+        read, the belief after the fit, the planner's decision and the motion.
+
+        ``logdet_fim`` None with ``fim = (F (p, p), scale (p,))``: the step's log det is
+        computed at :meth:`finish`, with the other deferred steps' in one call
+        (:func:`~optsample.estimation.fisher.logdet_scaled_many`, the same numbers as
+        :func:`~optsample.estimation.fisher.logdet_scaled` at the step). The arrays are kept,
+        not copied: the caller must not change them afterwards (the mission's belief replaces
+        its ``F`` and ``scale`` at every change, it never writes into them)."""
+        if logdet_fim is None:
+            if fim is None:
+                raise ValueError("a step without logdet_fim needs fim=(F, scale)")
+            ld: Any = (fim[0], fim[1])
+        else:
+            ld = float(logdet_fim)
         info = decision.info or {}
         fallback = bool(info.get("fallback", False))
         status = str(info.get("solver_status", "") or "")
@@ -311,7 +324,7 @@ class MissionRecorder:
         n_iter = info.get("n_iter", -1)
         self._steps.append({
             "agents": np.asarray(agents, dtype=int), "wind": np.asarray(wind, dtype=float),
-            "theta_hat": np.array(theta_hat, dtype=float), "logdet_fim": float(logdet_fim),
+            "theta_hat": np.array(theta_hat, dtype=float), "logdet_fim": ld,
             "trusted": bool(trusted), "fit_time_s": float(fit_time_s),
             "mode": str(decision.mode),
             "target": (np.full(2, np.nan) if decision.target is None
@@ -326,6 +339,18 @@ class MissionRecorder:
         })
 
     # ---- the log ------------------------------------------------------------------------------
+    def _logdets(self) -> np.ndarray:
+        """(m,) every step's log det FIM, the deferred ones computed here in one call."""
+        vals = [s["logdet_fim"] for s in self._steps]
+        out = np.array([v if isinstance(v, float) else np.nan for v in vals], dtype=float)
+        late = [k for k, v in enumerate(vals) if not isinstance(v, float)]
+        if late:
+            from optsample.estimation.fisher import logdet_scaled_many
+
+            out[late] = logdet_scaled_many(np.stack([vals[k][0] for k in late]),
+                                           np.stack([vals[k][1] for k in late]))
+        return out
+
     def finish(self, *, param_names, planner: str, heading: float, q, y, theta0,
                wall_time_s: float, final_estimate) -> MissionLog:
         """The frozen log. ``q`` (N, 3) and ``y`` (N,) are the samples in step order, each step's
@@ -371,7 +396,7 @@ class MissionRecorder:
             projected=_frozen(col("projected"), bool),
             q=_frozen(q), y=_frozen(y), sample_step=_frozen(sample_step, int),
             sample_agent=_frozen(sample_agent, int), wind=_frozen(steps("wind")),
-            theta_hat=_frozen(col("theta_hat")), logdet_fim=_frozen(col("logdet_fim")),
+            theta_hat=_frozen(col("theta_hat")), logdet_fim=_frozen(self._logdets()),
             trusted=_frozen(col("trusted"), bool), fits=tuple(self._fits),
             fit_time_s=_frozen(col("fit_time_s")), plan_time_s=_frozen(col("plan_time_s")),
             wall_time_s=float(wall_time_s), theta0=_frozen(theta0), final_estimate=final_estimate,

@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.signal import lfilter
 
 from optsample.errors import ConfigError
 
@@ -87,6 +86,8 @@ class LagOperator:
             raise ConfigError(f"the lag operator has {self.n} samples, got an array of shape {u.shape}")
         if self.n == 0:
             return u.copy()
+        from scipy.signal import lfilter  # imported here: scipy.signal takes ~1 s to import
+
         y = np.empty_like(u)
         y[self._heads] = u[self._heads]  # an agent's first sample: the lag starts at its input
         for rows, before, a in self._runs:  # y_k = (1 - a) y_{k-1} + a u_k from y[before]

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.mission import PlanContext, PlanDecision, Planner
+from optsample.mission import PlanContext, PlanDecision, Planner, reads_logdet
 
 __all__ = ["Hold", "Lawnmower", "ExploreThenExploit", "lawnmower_waypoints"]
 
@@ -26,6 +26,7 @@ class Hold:
     """Zero velocity: the formation stays at its start."""
 
     name: str = "static"
+    reads_logdet = False  # (not a field) see optsample.mission.Planner
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
         return PlanDecision(np.zeros(2), mode="hold")
@@ -84,6 +85,7 @@ class Lawnmower:
     speed: float
     Ts: float
     name: str = "lawnmower"
+    reads_logdet = False  # (not a field) see optsample.mission.Planner
     _waypoints: np.ndarray | None = field(default=None, init=False, repr=False)
     _index: int = field(default=0, init=False, repr=False)
     _direction: int = field(default=1, init=False, repr=False)
@@ -134,6 +136,11 @@ class ExploreThenExploit:
     exploit: Planner
     name: str = "explore-then-exploit"
     _switched_at: int | None = field(default=None, init=False, repr=False)
+
+    @property
+    def reads_logdet(self) -> bool:
+        """Whether either sub-planner reads ``PlanContext.logdet_fim``."""
+        return reads_logdet(self.explore) or reads_logdet(self.exploit)
 
     def reset(self) -> None:
         self._switched_at = None

@@ -143,6 +143,7 @@ class GreedyDOptimal:
     Ts: float
     regularisation: float = 1e-6
     name: str = "greedy"
+    reads_logdet = False  # (not a field) see optsample.mission.Planner
     _fn: ca.Function = field(init=False, repr=False)
 
     def __post_init__(self) -> None:

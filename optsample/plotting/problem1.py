@@ -17,6 +17,12 @@ __all__ = ["plot_field", "plot_trajectories", "trajectory_figure", "plot_estimat
 PARAMS = ("Dxx", "Dyy", "Dxy", "C0", "x0", "y0", "t0")
 
 
+def _margins(fig, **kw) -> None:
+    """Fixed margins (fractions of the figure) instead of ``tight_layout``, which draws every
+    figure twice to measure its labels: half of a study's figure time."""
+    fig.subplots_adjust(**kw)
+
+
 def _grid(model, theta, wind, extent, t, n=161):
     xs = np.linspace(extent[0], extent[1], n)
     ys = np.linspace(extent[2], extent[3], n)
@@ -60,7 +66,7 @@ def trajectory_figure(log, model, truth, wind, extent, title=""):
     plot_field(model, truth, wind, extent, float(log.t[-1]), ax=ax)
     plot_trajectories(log, ax=ax)
     ax.set_title(title)
-    fig.tight_layout()
+    _margins(fig, left=0.13, right=0.97, bottom=0.1, top=0.93)
     return fig
 
 
@@ -96,7 +102,7 @@ def estimates_figure(log, truth, title=""):
     for ax in axes[-1]:
         ax.set_xlabel("t (s)")
     fig.suptitle(title)
-    fig.tight_layout()
+    _margins(fig, left=0.1, right=0.98, bottom=0.06, top=0.94, wspace=0.3, hspace=0.15)
     return fig
 
 
@@ -163,5 +169,5 @@ def logdet_figure(logs, at_truth=None, title=""):
         fig, ax = plt.subplots(figsize=(6, 4))
         plot_logdet(logs, ax=ax)
         ax.set_title(title)
-    fig.tight_layout()
+    _margins(fig, left=0.08, right=0.98, bottom=0.12, top=0.86, wspace=0.25)
     return fig

@@ -63,14 +63,24 @@ class ImpulsePlumeField:
         """Concentration ``(n,)`` at points ``xy`` ``(n, 2)`` (m) and time(s) ``t`` (s)."""
         xy = np.atleast_2d(np.asarray(xy, dtype=float))
         n = xy.shape[0]
-        if isinstance(t, float | int) and not isinstance(t, bool):
-            # one time for every point (a mission's step): the same arithmetic on the same
-            # (n,) arrays as below, without the masks when the release has happened
-            if not t - self.t0 > 1e-6:
+        if type(t) is float or (isinstance(t, float | int) and not isinstance(t, bool)):
+            # one time for every point (a mission's step): the same IEEE operations as below,
+            # element by element, those that depend on the time alone done once on the scalar
+            # (the same number at every point: + - * / and sqrt are correctly rounded), no masks
+            d = t - self.t0
+            if not d > 1e-6:
                 return np.zeros(n)
-            d = np.full(n, t - self.t0)
-            rx, ry = xy[:, 0], xy[:, 1]
-            live = None
+            d = float(d)
+            det = self.Dxx * self.Dyy - self.Dxy**2
+            rx = xy[:, 0] - self.x0 - self.velocity[0] * d
+            ry = xy[:, 1] - self.y0 - self.velocity[1] * d
+            quad = (self.Dyy * rx**2 - 2 * self.Dxy * rx * ry + self.Dxx * ry**2) / det
+            if self.normalisation == "thesis":  # numpy's power on the (n,) array, as below: its
+                # SIMD pow differs from Python's float ** in the last bit for some d
+                norm = np.sqrt((4 * math.pi) ** 3 * np.full(n, d) ** 3 * det)
+            else:
+                norm = 4 * math.pi * d * math.sqrt(det)
+            return self.C0 / norm * np.exp(-quad / (4 * d))
         else:
             dt = np.broadcast_to(np.asarray(t, dtype=float), (n,)) - self.t0
             live = dt > 1e-6
