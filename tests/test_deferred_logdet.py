@@ -23,7 +23,7 @@ from optsample.world.analytic import ImpulsePlumeField
 from optsample.world.region import Region
 
 TRUTH = np.array([0.07, 0.07, -0.01, 5.0e6, 80.0, 80.0, 30.0])
-PRIOR = np.array([0.084, 0.084, -0.012, 6.0e6, 70.0, 75.0, 36.0])
+PRIOR = np.array([0.075, 0.065, -0.009, 5.5e6, 78.0, 82.0, 32.0])  # near the truth: fits succeed
 MODEL = plume_model("advection-diffusion-2d")
 FORM = Formation.square(6.0)
 CTRL = FormationController(FORM, CommunicationGraph.ring(4), gamma=1.0, alpha=1.0, k=0.5, d=0.5,
@@ -81,7 +81,7 @@ def test_deferred_logdet_equals_the_one_computed_at_every_step(make):
     """A mission's logged log det FIM, with the fits accepted on the way, is the same when it is
     computed at the end (the planner does not read it) as at every step (oracle: the same planner
     wrapped in one that reads it, whose ctx values are also the logged ones)."""
-    kw = dict(field=ImpulsePlumeField(*TRUTH), model=MODEL, controller=CTRL, start=(60.0, 70.0),
+    kw = dict(field=ImpulsePlumeField(*TRUTH), model=MODEL, controller=CTRL, start=(70.0, 72.0),
               theta0=PRIOR, noise_std=0.1, Ts=2.0, n_steps=80, t_start=300.0, substeps=5,
               estimator=Estimator(MODEL, noise_std=0.1), fit=FitPolicy(every=10),
               region=Region.rectangle(160.0, 160.0))
