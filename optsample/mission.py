@@ -658,18 +658,38 @@ def move_centre(controller: FormationController, region: Any, chi: np.ndarray,
         return chi_new, False
     rot = controller.formation.rotated_offsets(heading)  # positions(c) = c + rot
     box = getattr(region, "_box", None) if type(region) is Region and fastpath.fast() else None
+    if box is not None:
+        lo_x, hi_x, lo_y, hi_y = _extent(rot)
     for cand in (chi_new, np.array([chi_new[0], chi[1]]), np.array([chi[0], chi_new[1]])):
-        pts = cand[None, :] + rot
-        if box is not None:  # Region.contains's box test, without its per-call checks
-            if not np.isfinite(pts).all():
-                region_contains(region, pts)  # its error message
-            x, y = pts[:, 0], pts[:, 1]
-            inside = ((x >= box[0]) & (x < box[2]) & (y >= box[1]) & (y < box[3])).all()
+        if box is not None:
+            # Region.contains's box test, without its per-call checks, on the extreme points:
+            # rounding is monotone, so min_i fl(c + r_i) = fl(c + min_i r_i), and the box holds
+            # every point c + r_i exactly when it holds those four sums
+            cx, cy = float(cand[0]), float(cand[1])
+            x0, x1, y0, y1 = cx + lo_x, cx + hi_x, cy + lo_y, cy + hi_y
+            if not (math.isfinite(x0) and math.isfinite(x1) and math.isfinite(y0)
+                    and math.isfinite(y1)):
+                region_contains(region, cand[None, :] + rot)  # its error message
+            inside = x0 >= box[0] and x1 < box[2] and y0 >= box[1] and y1 < box[3]
         else:
-            inside = region_contains(region, pts).all()
+            inside = region_contains(region, cand[None, :] + rot).all()
         if inside:
             return cand, bool(cand is not chi_new)
     return chi.copy(), True
+
+
+_EXTENT: list = [(None, None)]  # (the last offsets array, its extent), replaced as one tuple
+
+
+def _extent(rot: np.ndarray) -> tuple[float, float, float, float]:
+    """(min x, max x, min y, max y) of the rows of ``rot`` (n, 2); the last array's is kept (a
+    mission asks at every step with the formation's cached offsets)."""
+    last, ext = _EXTENT[0]
+    if last is not rot:
+        ext = (float(rot[:, 0].min()), float(rot[:, 0].max()), float(rot[:, 1].min()),
+               float(rot[:, 1].max()))
+        _EXTENT[0] = (rot, ext)
+    return ext
 
 
 def move_fleet(controller: FormationController, fleet: FleetState, chi: np.ndarray,

@@ -360,10 +360,15 @@ class MissionRecorder:
         st, sp = self._states, self._steps
         m = len(sp)
 
+        # every agent in every state and step (no dropout): the rows as they are
+        full = all(len(s[5]) == n for s in st) and all(len(s["agents"]) == n for s in sp)
+
         def states(i):
-            return [_spread(s[i], s[5], n) for s in st]
+            return [s[i] for s in st] if full else [_spread(s[i], s[5], n) for s in st]
 
         def steps(key, fill=np.nan):
+            if full:
+                return [s[key] for s in sp]
             return [_spread(s[key], s["agents"], n, fill) for s in sp]
 
         def col(key):

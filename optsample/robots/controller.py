@@ -561,24 +561,27 @@ class FormationController:
             for i, arr in enumerate((x, u, par)):
                 buf.set_arg(i, memoryview(arr))
             buf.set_res(0, memoryview(y))
-            slot = (buf, evaluate, x, u, par, y)
+            # views into the bound memory: the state in, the state and the period's info out
+            views = (x[:3 * n].reshape(n, 3), x[3 * n:].reshape(n, 3),
+                     y[:6 * n].reshape(2, n, 3), y[6 * n:8 * n].reshape(2, n),
+                     y[8 * n:9 * n], y[9 * n:])
+            slot = (buf, evaluate, x, u, par, y, views)
             self._step_cache[key] = slot
-        buf, evaluate, x, u, _par, y = slot
-        n = self.n_agents
-        x[:3 * n] = state.poses.ravel()
-        x[3 * n:] = state.vc_estimates.ravel()
-        u[0:2], u[2:4], u[4] = chi, vel, hd
+        buf, evaluate, _x, u, _par, _y, views = slot
+        x_poses, x_q, y_state, y_vo, y_sat, y_err = views
+        x_poses[...] = state.poses
+        x_q[...] = state.vc_estimates
+        u[0], u[1], u[2], u[3], u[4] = chi[0], chi[1], vel[0], vel[1], hd
         evaluate()
         if buf.ret():
             raise RuntimeError("evaluation of the compiled controller period failed")
-        poses = y[:3 * n].reshape(n, 3).copy()
-        q = y[3 * n:6 * n].reshape(n, 3).copy()
+        out = y_state.copy()
+        vo = y_vo.copy()
         t = state.t
         for _ in range(substeps):  # the same sum as the step-by-step clock
             t = t + dt
-        info = PeriodInfo(y[6 * n:7 * n].copy(), y[7 * n:8 * n].copy(), y[8 * n:9 * n] > 0.5,
-                          y[9 * n:].copy())
-        return FleetState._trusted(poses, q, t), info
+        info = PeriodInfo(vo[0], vo[1], y_sat > 0.5, y_err.copy())
+        return FleetState._trusted(out[0], out[1], t), info
 
     def simulate(
         self,

@@ -72,15 +72,21 @@ class ImpulsePlumeField:
                 return np.zeros(n)
             d = float(d)
             det = self.Dxx * self.Dyy - self.Dxy**2
-            rx = xy[:, 0] - self.x0 - self.velocity[0] * d
-            ry = xy[:, 1] - self.y0 - self.velocity[1] * d
-            quad = (self.Dyy * rx**2 - 2 * self.Dxy * rx * ry + self.Dxx * ry**2) / det
+            # the exponent point by point in Python floats: the same operations in the same
+            # order as the array code below (numpy's x**2 is x * x), a few points a step
+            vxd, vyd, k2, d4 = self.velocity[0] * d, self.velocity[1] * d, 2 * self.Dxy, 4 * d
+            x0, y0, dxx, dyy = self.x0, self.y0, self.Dxx, self.Dyy
+            arg = []
+            for px, py in xy.tolist():
+                rx = px - x0 - vxd
+                ry = py - y0 - vyd
+                arg.append(-((dyy * (rx * rx) - k2 * rx * ry + dxx * (ry * ry)) / det) / d4)
             if self.normalisation == "thesis":  # numpy's power on the (n,) array, as below: its
                 # SIMD pow differs from Python's float ** in the last bit for some d
                 norm = np.sqrt((4 * math.pi) ** 3 * np.full(n, d) ** 3 * det)
             else:
                 norm = 4 * math.pi * d * math.sqrt(det)
-            return self.C0 / norm * np.exp(-quad / (4 * d))
+            return self.C0 / norm * np.exp(np.array(arg))
         else:
             dt = np.broadcast_to(np.asarray(t, dtype=float), (n,)) - self.t0
             live = dt > 1e-6
