@@ -259,6 +259,60 @@ def _spread(values: np.ndarray, agents: np.ndarray, n: int, fill=np.nan) -> np.n
     return out
 
 
+def _pack(rows: list[dict]) -> tuple[list, dict]:
+    """``rows`` (dicts with the same keys) as (keys, columns): a column of arrays of one shape and
+    dtype is one stacked array; a column of floats and ``(F, s)`` pairs (the deferred log dets)
+    is a float array (NaN for a pair) with the pairs' indices and stacked F and s; any other
+    column stays a list."""
+    if not rows:
+        return [], {}
+    keys = list(rows[0])
+    cols = {}
+    for key in keys:
+        vals = [r[key] for r in rows]
+        first = vals[0]
+        if isinstance(first, np.ndarray) and all(
+                isinstance(v, np.ndarray) and v.shape == first.shape and v.dtype == first.dtype
+                for v in vals):
+            cols[key] = ("stack", np.stack(vals))
+        elif key == "logdet_fim" and all(isinstance(v, float | tuple) for v in vals):
+            late = [k for k, v in enumerate(vals) if isinstance(v, tuple)]
+            floats = np.array([np.nan if isinstance(v, tuple) else v for v in vals], dtype=float)
+            if late:
+                cols[key] = ("logdet", floats, np.array(late, dtype=int),
+                             np.stack([vals[k][0] for k in late]), np.stack([vals[k][1] for k in late]))
+            else:
+                cols[key] = ("logdet", floats, np.zeros(0, dtype=int), None, None)
+        else:
+            cols[key] = ("list", vals)
+    return keys, cols
+
+
+def _unpack(packed: tuple[list, dict]) -> list[dict]:
+    """The rows of :func:`_pack` (arrays as views of its columns)."""
+    keys, cols = packed
+    if not keys:
+        return []
+    out = []
+    n = None
+    for key in keys:
+        col = cols[key]
+        if col[0] == "stack":
+            vals = list(col[1])
+        elif col[0] == "logdet":
+            vals = [float(v) for v in col[1]]
+            for j, k in enumerate(col[2]):
+                vals[int(k)] = (col[3][j], col[4][j])
+        else:
+            vals = col[1]
+        if n is None:
+            n = len(vals)
+            out = [{} for _ in range(n)]
+        for row, v in zip(out, vals):
+            row[key] = v
+    return out
+
+
 class MissionRecorder:
     """Collects a mission's states, steps, samples and fits; :meth:`finish` returns the
     :class:`MissionLog`.
@@ -275,6 +329,23 @@ class MissionRecorder:
         self._fits: list[FitRecord] = []
         self._dropped = np.full(self.n, -1, dtype=int)
         self._flags: list[tuple] = []  # per step: (n_a,) flags of the sensor model, or None
+
+    # ---- pickling (a mission's shared prefix) -----------------------------------------------
+    def __getstate__(self) -> dict:
+        """The rows packed column by column: a few large arrays instead of ~20 small ones per
+        step (pickling those took ~0.1 s for a 1000-step mission's prefix). The rows come back
+        as views of the columns, the same values."""
+        state = dict(self.__dict__)
+        state["_states"] = _pack([dict(enumerate(s)) for s in self._states])
+        state["_steps"] = _pack(self._steps)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        state = dict(state)
+        states = _unpack(state["_states"])
+        state["_states"] = [tuple(row[i] for i in range(len(row))) for row in states]
+        state["_steps"] = _unpack(state["_steps"])
+        self.__dict__.update(state)
 
     # ---- per state / step ---------------------------------------------------------------------
     def state(self, t: float, poses, vc_estimates, sensor_xy, centre, agents) -> None:

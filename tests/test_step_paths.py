@@ -67,3 +67,44 @@ def test_box_test_at_the_exact_edge():
     hi = 160.0 - rot.max(axis=0)
     got, projected = move_centre(CTRL, REGION, np.array([80.0, 80.0]), hi.copy(), 0.0)
     assert projected == (not region_contains(REGION, hi[None, :] + rot).all())
+
+
+def test_recorder_survives_pickling_with_the_same_log():
+    """Oracle: the recorder that was not pickled. Rows packed into columns at pickling (the
+    shared prefix) come back with the same values: arrays of one shape, a column whose shape
+    changes (an agent dropped out), floats and deferred log dets mixed, strings."""
+    import pickle
+
+    from optsample.mission import PlanDecision
+    from optsample.recorder import MissionRecorder
+
+    rng = np.random.default_rng(2)
+    rec = MissionRecorder(3)
+    p = 7
+    for k in range(12):
+        agents = np.arange(3) if k < 6 else np.array([0, 2])  # agent 1 drops out at step 6
+        n = len(agents)
+        rec.state(float(k), rng.normal(size=(n, 3)), rng.normal(size=(n, 3)),
+                  rng.normal(size=(n, 2)), rng.normal(size=2), agents)
+        A = rng.normal(size=(p, p))
+        ld = None if k % 3 else float(rng.normal())
+        rec.step(agents=agents, wind=rng.normal(size=(n, 2)), theta_hat=rng.normal(size=p),
+                 logdet_fim=ld, fim=(A @ A.T, rng.uniform(0.5, 2, p)) if ld is None else None,
+                 trusted=bool(k % 2), fit_time_s=0.1 * k,
+                 decision=PlanDecision(rng.normal(size=2), mode=f"m{k % 3}",
+                                       target=None if k % 2 else rng.normal(size=2)),
+                 plan_time_s=0.01, velocity=rng.normal(size=2), velocity_applied=rng.normal(size=2),
+                 projected=bool(k % 4 == 0), v=rng.normal(size=n), omega=rng.normal(size=n),
+                 saturated=rng.random(n) > 0.5, tracking_error=rng.random(n))
+    rec.dropout(1, 6)
+    rec.state(12.0, rng.normal(size=(2, 3)), rng.normal(size=(2, 3)), rng.normal(size=(2, 2)),
+              rng.normal(size=2), np.array([0, 2]))
+    copy = pickle.loads(pickle.dumps(rec, protocol=pickle.HIGHEST_PROTOCOL))
+    kw = dict(param_names=tuple(f"p{i}" for i in range(p)), planner="x", heading=0.0,
+              q=np.zeros((30, 3)), y=np.zeros(30), theta0=np.zeros(p), wall_time_s=0.0,
+              final_estimate=None)
+    a, b = rec.finish(**kw).as_arrays(), copy.finish(**kw).as_arrays()
+    assert a.keys() == b.keys()
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert np.isfinite(a["logdet_fim"]).all()
