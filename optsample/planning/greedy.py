@@ -164,7 +164,16 @@ class GreedyDOptimal:
                   scale=None) -> tuple[float, np.ndarray]:
         """``(J, dJ/dchi)`` at centre ``chi`` (2,) m for next samples at time ``t`` (s)."""
         theta = np.asarray(theta, dtype=float)
-        s = parameter_scale(self.model, theta) if scale is None else np.asarray(scale, float)
+        if scale is None:  # the estimate changes only at a fit: its scale is kept until then
+            key = theta.tobytes()
+            last = self.__dict__.get("_scale_of")
+            if last is not None and last[0] == key:
+                s = last[1]
+            else:
+                s = np.asarray(parameter_scale(self.model, theta), dtype=float)
+                self._scale_of = (key, s)
+        else:
+            s = np.asarray(scale, float)
         w = np.zeros(2) if wind is None else np.asarray(wind, dtype=float)
         # one evaluation through a FunctionBuffer bound to these arrays: the same function on
         # the same inputs as a Function call, without its DM conversions (~0.1 ms per step)
