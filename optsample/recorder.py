@@ -445,13 +445,18 @@ class MissionRecorder:
         def col(key):
             return [s[key] for s in sp]
 
-        sample_step = np.concatenate([np.full(len(s["agents"]), k) for k, s in enumerate(sp)])
-        sample_agent = np.concatenate([s["agents"] for s in sp])
+        counts = [len(s["agents"]) for s in sp]
+        sample_step = np.repeat(np.arange(m), counts)
+        sample_agent = (np.concatenate([s["agents"] for s in sp]) if m
+                        else np.zeros(0, dtype=int))
         if len(sample_step) != len(y):
             raise ValueError(f"{len(y)} samples recorded for {len(sample_step)} agent-steps")
-        active = np.zeros((len(st), n), dtype=bool)
-        for k, s in enumerate(st):
-            active[k, s[5]] = True
+        if full:
+            active = np.ones((len(st), n), dtype=bool)
+        else:
+            active = np.zeros((len(st), n), dtype=bool)
+            for k, s in enumerate(st):
+                active[k, s[5]] = True
         flags = np.zeros((4, len(y)), dtype=bool)
         if any(f is not None for f in self._flags):
             if len(self._flags) != m:
