@@ -230,7 +230,7 @@ def mission_fits(quick: bool = False) -> dict:
     identical = len(former) == len(fast) == len(fused) and all(
         same(a, b) and same(a, c) for a, b, c in zip(fast, former, fused))
     t_former, t_fast, t_fused = [], [], []
-    for _ in range(3 if quick else 7):  # interleaved: a change of load hits all alike
+    for _ in range(2 if quick else 7):  # interleaved: a change of load hits all alike
         t_former.append(replay(True)[0])
         t_fast.append(replay(False)[0])
         t_fused.append(replay(False, cheap=False)[0])
