@@ -54,6 +54,31 @@ def test_cost_only_kernel_equals_the_fused_kernels_cost_bit_for_bit(n):
         assert ctx.cost(z) == fused, (k, ctx.cost(z), fused)
 
 
+def test_cost_only_kernel_of_the_3d_model_equals_the_fused_kernels_cost():
+    """Oracle: the fused kernel, as above, for a model whose terms are a map of the one-sample
+    function (too large to write out) while its cost alone is written out: both add the samples
+    in order, so the costs are equal (==)."""
+    model = plume_model("advection-diffusion-3d")
+    est = Estimator(model, noise_std=0.1)
+    if not est.compiled:
+        pytest.skip("no C compiler")
+    one_terms, one_cost = nls._one_sample(model)
+    assert one_terms.n_instructions() * nls._BLOCK > nls.UNROLL_MAX_INSTRUCTIONS
+    assert one_cost.n_instructions() * nls._BLOCK <= nls.UNROLL_MAX_INSTRUCTIONS
+    truth = np.array([0.07, 0.07, 0.05, -0.01, 0.005, 0.0, 5.0e6, 80.0, 80.0, 5.0, 30.0])
+    rng = np.random.default_rng(4)
+    n = 300
+    q = np.column_stack([rng.uniform(50, 110, (n, 2)), rng.uniform(0, 10, n),
+                         np.sort(rng.uniform(0, 700, n))])
+    y = model.value(q, truth) + rng.normal(0.0, 0.1, n)
+    s = np.abs(truth) + 1.0
+    ctx = _context(est, q, y, s)
+    assert ctx.has_cost
+    for _ in range(20):
+        z = truth * rng.uniform(0.7, 1.3, truth.size) / s
+        assert ctx.cost(z) == ctx.evaluate(z)[0]
+
+
 def test_written_out_terms_equal_the_former_mapped_terms():
     """Oracle: the former construction of the terms (vec(g g^T) with every product formed,
     CasADi's map of the one-sample function, compiled): every entry equal, on random blocks and
