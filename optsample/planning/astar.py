@@ -244,6 +244,8 @@ def _search(occ: np.ndarray, s: tuple[int, int], g: tuple[int, int]):
                 break
         limit *= _GROWTH
     if found is None:  # the heuristic is poor here: plain Dijkstra, the same result
+        if math.isfinite(upper) and upper > lower * (1.0 + 1e-9) + 1e-9:
+            upper = min(upper, _tree_upper(graph, s, g))  # a tighter stop (same result)
         found = _plain_search(graph, s, g, upper)
     idx, n_expanded = found
     if idx is None:
@@ -328,8 +330,11 @@ class _Structure:
     steps: sparse.csr_matrix
     tails: np.ndarray
     blocked: np.ndarray
-    #: (k, ny nx) distances (grid steps) from k landmark cells, built on first use (_landmarks)
+    #: ``(dist, pred)``: (k, ny nx) distances (grid steps) from k landmark cells and their
+    #: shortest-path trees (scipy's predecessors), built on first use (_landmarks)
     landmark_dist: list = field(default_factory=list, repr=False)
+    #: (k, ny nx) the trees' ``_JUMP``-th ancestors, built on the first :func:`_tree_upper`
+    landmark_jumps: list = field(default_factory=list, repr=False)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -356,6 +361,8 @@ _MAX_TRY_FRACTION = 0.1
 _BOUND_FRACTION = 0.05
 #: Landmark cells per map (:func:`_landmarks`): one Dijkstra each, once per map.
 _N_LANDMARKS = 4
+#: Tree paths to the landmarks are walked this many nodes at a time (:func:`_tree_paths`).
+_JUMP = 16
 
 _CACHE: OrderedDict[tuple, _Structure] = OrderedDict()
 _CACHE_SIZE = 4
@@ -609,13 +616,16 @@ def _limited_search(graph: _Structure, sub: _Subgraph, s: tuple[int, int],
                           return_predecessors=True)
     if not np.isfinite(dist[g_loc]):
         return None
-    a = sub.a
-
+    ny = graph.shape[0]
     d_at = dist.item
+    # H h(v) of the grid's node w = v + off from the shape's table (_h_table): the same values
+    # as H * octile(v, g)
+    h_at = _h_table(ny, nx)[1].item
+    off, base = sub.off, (ny - 1 - g[0]) * (2 * nx - 1) + (nx - 1 - g[1])
 
     def g_true(v: int) -> float:  # distance from the start (grid steps) of a settled node
-        vi, vj = divmod(v, nx)
-        return d_at(v) - _H_SCALE * octile((vi + a, vj), g)
+        w = v + off
+        return d_at(v) - h_at(w + (w // nx) * (nx - 1) + base)
 
     occ_band = graph.blocked[sub.a:sub.b + 1]
     idx = _straight_chain(occ_band, g_true, pred, s_loc, g_loc) + sub.off
@@ -659,28 +669,61 @@ def _plain_search(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
 def _landmarks(graph: _Structure) -> np.ndarray:
     """(k, ny nx) distances (grid steps, inf where unreachable) from ``_N_LANDMARKS`` cells of
     the map, chosen far apart (the first free cell, then each time the cell farthest from those
-    chosen): one Dijkstra each, on the first call for a map, then kept with its structure."""
+    chosen): one Dijkstra each, on the first call for a map, then kept with its structure (with
+    the landmarks' shortest-path trees, :func:`_landmark_trees`)."""
+    return _landmark_data(graph)[0]
+
+
+def _landmark_trees(graph: _Structure) -> np.ndarray:
+    """(k, ny nx) int32 parents in the landmarks' shortest-path trees (scipy's predecessors from
+    the same Dijkstra as :func:`_landmarks`), a node itself at the landmark and where the
+    landmark does not reach it."""
+    return _landmark_data(graph)[1]
+
+
+def _tree_jumps(graph: _Structure) -> np.ndarray:
+    """(k, ny nx) int32 ``_JUMP``-th ancestor of every node in each landmark's tree (the root's
+    is itself): built by squaring the parent map on the first call for a map, then kept."""
+    with _CACHE_LOCK:
+        if graph.landmark_jumps:
+            return graph.landmark_jumps[0]
+    jumps = np.array(_landmark_trees(graph))
+    for row in jumps:
+        for _ in range(_JUMP.bit_length() - 1):
+            row[:] = row[row]
+    jumps.flags.writeable = False
+    with _CACHE_LOCK:
+        if not graph.landmark_jumps:
+            graph.landmark_jumps.append(jumps)
+        return graph.landmark_jumps[0]
+
+
+def _landmark_data(graph: _Structure) -> tuple[np.ndarray, np.ndarray]:
     with _CACHE_LOCK:
         if graph.landmark_dist:
             return graph.landmark_dist[0]
     free = np.flatnonzero(~graph.blocked.reshape(-1))
-    rows = []
+    rows, preds = [], []
     if free.size:
         node = int(free[0])
         nearest = None
         for _ in range(_N_LANDMARKS):
-            d = dijkstra(graph.steps, directed=True, indices=node)
+            d, p = dijkstra(graph.steps, directed=True, indices=node, return_predecessors=True)
             rows.append(d)
+            preds.append(p)
             nearest = d if nearest is None else np.minimum(nearest, d)
             reach = np.where(np.isfinite(nearest), nearest, -1.0)
             node = int(np.argmax(reach))
             if reach[node] <= 0:
                 break
     table = np.array(rows) if rows else np.zeros((0, graph.blocked.size))
-    table.flags.writeable = False
+    trees = np.zeros((len(preds), graph.blocked.size), dtype=np.int32)
+    for k, p in enumerate(preds):  # parents, a node itself at the root and where unreachable
+        np.copyto(trees[k], np.where(p >= 0, p, np.arange(p.size, dtype=p.dtype)))
+    table.flags.writeable = trees.flags.writeable = False
     with _CACHE_LOCK:
         if not graph.landmark_dist:
-            graph.landmark_dist.append(table)
+            graph.landmark_dist.append((table, trees))
         return graph.landmark_dist[0]
 
 
@@ -698,6 +741,62 @@ def _bounds(graph: _Structure, s: tuple[int, int], g: tuple[int, int]) -> tuple[
     if not both.any():
         return 0.0, math.inf
     return float(np.max(np.abs(dg[both] - ds[both]))), float(np.min(ds[both] + dg[both]))
+
+
+def _tree_paths(graph: _Structure, node: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """For each landmark that reaches ``node``: ``(nodes, length)``, the nodes of ``node``'s path
+    up that landmark's tree (:func:`_landmark_trees`) to it (the landmark possibly repeated at the
+    end) and each one's length (grid steps) along the path from ``node``. The paths are walked
+    ``_JUMP`` nodes at a time in Python (:func:`_tree_jumps`) and filled in between in numpy, all
+    landmarks at once."""
+    table, trees = _landmark_data(graph)
+    jumps = _tree_jumps(graph)
+    heads, which = [], []
+    for k in range(len(table)):
+        if not math.isfinite(table[k, node]):
+            continue
+        at = jumps[k].item
+        v = node
+        n0 = len(heads)
+        heads.append(v)
+        while True:
+            u = at(v)
+            if u == v:
+                break
+            heads.append(u)
+            v = u
+        which.append((k, n0, len(heads)))
+    if not heads:
+        return []
+    rows = np.empty((len(heads), _JUMP), dtype=np.int64)
+    rows[:, 0] = heads
+    ks = np.repeat(np.array([k for k, _, _ in which]), [b - a for _, a, b in which])
+    for c in range(1, _JUMP):
+        rows[:, c] = trees[ks, rows[:, c - 1]]
+    out = []
+    for k, a, b in which:
+        nodes = rows[a:b].reshape(-1)
+        out.append((nodes, table[k, node] - table[k][nodes]))
+    return out
+
+
+def _tree_upper(graph: _Structure, s: tuple[int, int], g: tuple[int, int]) -> float:
+    """An upper bound (grid steps) on the shortest path's length from ``s`` to ``g``: the length
+    of a real path, from ``s`` along landmark ``a``'s shortest-path tree (:func:`_landmark_trees`)
+    to a node ``v`` that also lies on ``g``'s tree path to landmark ``b``, then down that one to
+    ``g``: ``d(a, s) - d(a, v) + d(b, g) - d(b, v)``, least over all landmark pairs and such
+    nodes (inf when there is none). With ``v`` the landmark itself and ``a = b`` this is the
+    triangle bound of :func:`_bounds`; where shortest paths funnel through the same gaps (walls
+    with few openings) the tree paths usually meet on the shortest path itself, and the bound
+    is then exact. Costs one walk up each tree from ``s`` and from ``g`` (:func:`_tree_paths`)."""
+    nx = graph.shape[1]
+    from_s = np.full(graph.blocked.size, np.inf)  # least length from s along a tree path
+    for nodes, length in _tree_paths(graph, s[0] * nx + s[1]):
+        from_s[nodes] = np.minimum(from_s[nodes], length)  # repeats in nodes: the same value
+    best = math.inf
+    for nodes, length in _tree_paths(graph, g[0] * nx + g[1]):
+        best = min(best, float(np.min(from_s[nodes] + length)))
+    return best
 
 
 _H_TABLES: OrderedDict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
@@ -752,29 +851,37 @@ def _straight_chain(occ: np.ndarray, g, pred: np.ndarray, s_idx: int,
     tol = 1e-9 * (1.0 + abs(g(g_idx) - g(s_idx)))
     chain = [g_idx]
     append = chain.append
-    v, gv = g_idx, g(g_idx)
+    v = g_idx
     vi, vj = divmod(v, nx)
-    di = dj = 0
-    step = 0.0
-    move = False
     while v != s_idx:
-        if move:  # keep the direction while it stays on a shortest path
-            ui, uj = vi - di, vj - dj
-            u = ui * nx + uj  # the corner cells of a diagonal: (ui, vj) = u + dj, (vi, uj) = v - dj
-            if (0 <= ui < ny and 0 <= uj < nx and not blocked(u)
-                    and (di == 0 or dj == 0 or not (blocked(u + dj) or blocked(v - dj)))):
-                gu = g(u)
-                if abs(gu + step - gv) <= tol:
-                    append(u)
-                    v, gv, vi, vj = u, gu, ui, uj
-                    continue
-        u = pred_at(v)
+        u = pred_at(v)  # Dijkstra's predecessor, then on in its direction while that stays tight
         ui, uj = divmod(u, nx)
         di, dj = vi - ui, vj - uj
-        step = _SQRT2 if di != 0 and dj != 0 else 1.0
-        move = True
         append(u)
-        v, gv, vi, vj = u, g(u), ui, uj
+        gu = g(u)
+        o = v - u
+        # how many further steps back in this direction stay on the grid
+        k = ui if di > 0 else (ny - 1 - ui if di < 0 else nx)  # (dj != 0 when di == 0)
+        if dj:
+            k = min(k, uj if dj > 0 else nx - 1 - uj)
+        if di and dj:  # diagonal: both corner cells free, (wi, uj) = w + dj and (ui, wj) = u - dj
+            while k:
+                w = u - o
+                gw = g(w)  # inf where blocked or not settled
+                if abs(gw + _SQRT2 - gu) > tol or blocked(w + dj) or blocked(u - dj):
+                    break
+                append(w)
+                u, gu, k = w, gw, k - 1
+        else:
+            while k:
+                w = u - o
+                gw = g(w)
+                if abs(gw + 1.0 - gu) > tol:
+                    break
+                append(w)
+                u, gu, k = w, gw, k - 1
+        v = u
+        vi, vj = divmod(v, nx)
     chain.reverse()
     return np.array(chain, dtype=np.int64)
 
