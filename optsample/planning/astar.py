@@ -24,9 +24,13 @@ Two implementations of the same search:
   detours) and A* would expand much of the grid anyway: the search then runs as plain Dijkstra on
   the step lengths, which scipy settles faster per node and needs no per-goal costs, and A*'s
   result follows from it (every node with ``g(v) <= g(goal)`` is exact: the same cost, the same
-  straightened path, ``n_expanded`` counted as A*'s closed set ``g + h <= g(goal)``). The graph's
-  structure (which moves are allowed) is cached per occupancy array, so repeated plans on one map
-  only compute the reduced costs they use. docs/performance.md has the measured times.
+  straightened path, ``n_expanded`` counted as A*'s closed set ``g + h <= g(goal)``). That
+  Dijkstra stops at an upper bound on the goal's distance: the length of a real path along the
+  shortest-path trees of a few landmark cells (``_tree_upper``; often the exact distance on maps
+  whose walls have few openings), so it settles little beyond the goal's distance. The graph's
+  structure (which moves are allowed) and the landmarks are cached per occupancy array, so
+  repeated plans on one map only compute the reduced costs they use. docs/performance.md has the
+  measured times.
 * :func:`astar_reference` is the textbook A* in pure Python (a binary heap of ``(f, -g, node)``):
   the readable reference the tests compare :func:`astar` against.
 
@@ -641,8 +645,9 @@ def _plain_search(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
     exact distance, so A*'s closed set ``g(v) + H h(v) <= g(goal)`` (its ``n_expanded``) and the
     same straightened shortest path follow from the one search; scipy's Dijkstra settles a
     node faster on these costs than on the reduced ones, and needs no per-goal costs. ``upper``:
-    a bound on the goal's distance (grid steps, :func:`_bounds`); the search stops beyond it
-    (with slack for rounding), which settles the same nodes up to the goal's distance.
+    a bound on the goal's distance (grid steps, :func:`_bounds`, :func:`_tree_upper`); the
+    search stops beyond it (with slack for rounding), which settles the same nodes up to the
+    goal's distance.
     """
     ny, nx = graph.shape
     s_idx, g_idx = s[0] * nx + s[1], g[0] * nx + g[1]
@@ -770,9 +775,11 @@ def _tree_paths(graph: _Structure, node: int) -> list[tuple[np.ndarray, np.ndarr
         return []
     rows = np.empty((len(heads), _JUMP), dtype=np.int64)
     rows[:, 0] = heads
-    ks = np.repeat(np.array([k for k, _, _ in which]), [b - a for _, a, b in which])
+    flat = trees.reshape(-1)  # row k's node v at k * n + v
+    row0 = np.repeat(np.array([k * trees.shape[1] for k, _, _ in which]),
+                     [b - a for _, a, b in which])
     for c in range(1, _JUMP):
-        rows[:, c] = trees[ks, rows[:, c - 1]]
+        rows[:, c] = flat[row0 + rows[:, c - 1]]
     out = []
     for k, a, b in which:
         nodes = rows[a:b].reshape(-1)
@@ -790,13 +797,21 @@ def _tree_upper(graph: _Structure, s: tuple[int, int], g: tuple[int, int]) -> fl
     with few openings) the tree paths usually meet on the shortest path itself, and the bound
     is then exact. Costs one walk up each tree from ``s`` and from ``g`` (:func:`_tree_paths`)."""
     nx = graph.shape[1]
-    from_s = np.full(graph.blocked.size, np.inf)  # least length from s along a tree path
-    for nodes, length in _tree_paths(graph, s[0] * nx + s[1]):
-        from_s[nodes] = np.minimum(from_s[nodes], length)  # repeats in nodes: the same value
-    best = math.inf
-    for nodes, length in _tree_paths(graph, g[0] * nx + g[1]):
-        best = min(best, float(np.min(from_s[nodes] + length)))
-    return best
+    ends = []
+    for node in (s[0] * nx + s[1], g[0] * nx + g[1]):
+        paths = _tree_paths(graph, node)
+        if not paths:
+            return math.inf
+        ends.append((np.concatenate([p for p, _ in paths]),
+                     np.concatenate([c for _, c in paths])))
+    (n_s, c_s), (n_g, c_g) = ends
+    order = np.argsort(n_s, kind="stable")  # the nodes reached from s, each with its least length
+    n_s, c_s = n_s[order], c_s[order]
+    first = np.flatnonzero(np.concatenate([[True], n_s[1:] != n_s[:-1]]))
+    n_s, c_s = n_s[first], np.minimum.reduceat(c_s, first)
+    pos = np.minimum(np.searchsorted(n_s, n_g), len(n_s) - 1)
+    meet = n_s[pos] == n_g
+    return float(np.min(c_s[pos[meet]] + c_g[meet])) if meet.any() else math.inf
 
 
 _H_TABLES: OrderedDict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
@@ -842,9 +857,12 @@ def _straight_chain(occ: np.ndarray, g, pred: np.ndarray, s_idx: int,
     (``g(u) + w(u, v) = g(v)``; the costs a + b sqrt(2) of distinct paths differ by far more than
     the rounding tolerance), else take Dijkstra's predecessor. Among equal-cost paths Dijkstra's
     own choice zig-zags, and every corner is a waypoint for the planners that follow the path.
+    Walked run by run: after each predecessor, the cells on in its direction are tested in a
+    tight loop (the grid's edge bounds the run; a blocked cell fails the test by its infinite
+    ``g``), the same chain as a cell-by-cell walk (tests/test_astar_tree.py).
 
     g : callable, ``g(v)`` the distance (grid steps) from the start of node ``v`` up to a constant
-        (inf where not settled).
+        (inf where not settled, hence at every blocked cell).
     """
     ny, nx = occ.shape
     blocked, pred_at = occ.reshape(-1).item, pred.item  # flat scalar access, no numpy scalars
