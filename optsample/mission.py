@@ -659,7 +659,7 @@ def move_centre(controller: FormationController, region: Any, chi: np.ndarray,
     rot = controller.formation.rotated_offsets(heading)  # positions(c) = c + rot
     box = getattr(region, "_box", None) if type(region) is Region and fastpath.fast() else None
     if box is not None:
-        lo_x, hi_x, lo_y, hi_y = _extent(rot)
+        lo_x, hi_x, lo_y, hi_y = controller.formation.rotated_extent(heading)
     for cand in (chi_new, np.array([chi_new[0], chi[1]]), np.array([chi[0], chi_new[1]])):
         if box is not None:
             # Region.contains's box test, without its per-call checks, on the extreme points:
@@ -676,20 +676,6 @@ def move_centre(controller: FormationController, region: Any, chi: np.ndarray,
         if inside:
             return cand, bool(cand is not chi_new)
     return chi.copy(), True
-
-
-_EXTENT: list = [(None, None)]  # (the last offsets array, its extent), replaced as one tuple
-
-
-def _extent(rot: np.ndarray) -> tuple[float, float, float, float]:
-    """(min x, max x, min y, max y) of the rows of ``rot`` (n, 2); the last array's is kept (a
-    mission asks at every step with the formation's cached offsets)."""
-    last, ext = _EXTENT[0]
-    if last is not rot:
-        ext = (float(rot[:, 0].min()), float(rot[:, 0].max()), float(rot[:, 1].min()),
-               float(rot[:, 1].max()))
-        _EXTENT[0] = (rot, ext)
-    return ext
 
 
 def move_fleet(controller: FormationController, fleet: FleetState, chi: np.ndarray,

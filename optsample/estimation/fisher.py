@@ -189,17 +189,6 @@ def _fim_blocks(slot, q: np.ndarray, sqrt_w: np.ndarray, p: int) -> np.ndarray:
     ``(p, p)`` sum ``sum_i w_i dC_i dC_i^T``."""
     buf, evaluate, block, _z, _wv, out, B, _s = slot
     n, qd = q.shape
-    if n <= B:  # one block (a mission's step): the loop below's numbers, fewer calls
-        block[:n, :qd] = q
-        block[:n, qd] = 0.0
-        block[:n, qd + 1] = sqrt_w
-        if n < B:
-            block[n:, :qd] = q[0]
-            block[n:, qd:] = 0.0
-        evaluate()
-        if buf.ret():
-            raise RuntimeError("evaluation of the Fisher information terms failed")
-        return out[1:1 + p * p].reshape(p, p).copy()
     total = None
     for j0 in range(0, n, B):
         m = min(B, n - j0)

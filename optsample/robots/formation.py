@@ -107,8 +107,15 @@ class Formation:
             return cached[1]
         rot = self.offsets @ rotation(h).T
         rot.setflags(write=False)
-        object.__setattr__(self, "_rotated", (h, rot))
+        ext = (float(rot[:, 0].min()), float(rot[:, 0].max()), float(rot[:, 1].min()),
+               float(rot[:, 1].max()))
+        object.__setattr__(self, "_rotated", (h, rot, ext))
         return rot
+
+    def rotated_extent(self, heading: float) -> tuple[float, float, float, float]:
+        """``(min x, max x, min y, max y)`` of :meth:`rotated_offsets` (m), kept with them."""
+        self.rotated_offsets(heading)
+        return self.__dict__["_rotated"][2]
 
     def remove_agent(self, i: int) -> Formation:
         """The formation without agent ``i`` (the others keep their offsets)."""
