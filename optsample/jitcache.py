@@ -7,6 +7,8 @@ cache folder (``$OPTSAMPLE_CACHE/jit``, else ``./.optsample_cache/jit``: see
 the generated C source, the compiler's path and version, the flags, CasADi's version and the
 platform. A second process (a study's worker, the next study) that builds the same graph loads the
 binary instead of compiling it again (about 0.5-1.7 s per function saved, docs/performance.md).
+:func:`compile_library` does the same for a hand-written C source (A*'s grid kernel,
+:mod:`optsample.planning.grid_kernel`), opened by the caller's loader (``ctypes``).
 
 Entries are written to a temporary file in the cache folder and renamed, so concurrent workers
 never load a half-written object; each ``.so`` has a ``.sha256`` beside it, checked before loading,
@@ -32,7 +34,10 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["compile_function", "cache_folder", "entry_key", "JitError", "MAX_ENTRIES", "SUBDIR"]
+__all__ = [
+    "compile_function", "compile_library", "cache_folder", "entry_key", "JitError", "MAX_ENTRIES",
+    "SUBDIR",
+]
 
 #: The cache folder's subfolder for compiled functions.
 SUBDIR = "jit"
@@ -161,11 +166,45 @@ def compile_function(fn: ca.Function, *, flags=("-O2",), folder: str | os.PathLi
         No working compiler, or the build failed.
     """
     name = fn.name()
+    names_in, names_out = list(fn.name_in()), list(fn.name_out())
+    return _cached_build(_source(fn), name, flags, folder, max_entries,
+                         lambda so: _load(name, so, names_in, names_out))
+
+
+def compile_library(source: str, name: str, load, *, flags=("-O2",),
+                    folder: str | os.PathLike | None = None, max_entries: int = MAX_ENTRIES):
+    """A hand-written C source compiled to a shared object (the same disk cache, key and checks
+    as :func:`compile_function`) and opened with ``load``.
+
+    Parameters
+    ----------
+    source : str
+        C source (no ``main``).
+    name : str
+        Base name of the object (``name-<key>.so`` in the cache).
+    load : callable
+        ``load(path)`` opens the object (e.g. ``ctypes.CDLL``) and returns what the caller keeps;
+        it may raise OSError or JitError, which count as a failed load (built again once).
+    flags, folder, max_entries
+        As :func:`compile_function`.
+
+    Raises
+    ------
+    JitError
+        No working compiler, or the build or the load failed.
+    """
+    try:
+        return _cached_build(source, name, flags, folder, max_entries, load)
+    except OSError as exc:
+        raise JitError(f"loading {name}: {exc}") from None
+
+
+def _cached_build(source: str, name: str, flags, folder, max_entries: int, load):
+    """``load(path)`` of ``source`` compiled, from the cache folder when an intact entry is
+    there (module notes)."""
     flags = tuple(str(f) for f in flags)
     cc = _compiler()
-    source = _source(fn)
     key = entry_key(source, flags, _compiler_id(cc))
-    names_in, names_out = list(fn.name_in()), list(fn.name_out())
     base = cache_folder(folder)
     with _LOCK:
         try:
@@ -175,8 +214,7 @@ def compile_function(fn: ca.Function, *, flags=("-O2",), folder: str | os.PathLi
             writable = False
         if not writable:
             with tempfile.TemporaryDirectory(prefix="optsample_jit_") as tmp:
-                so = _build(source, name, flags, cc, Path(tmp))
-                return _load(name, so, names_in, names_out)
+                return load(_build(source, name, flags, cc, Path(tmp)))
         so = base / f"{name}-{key[:24]}.so"
         check = so.with_suffix(".sha256")
         if so.exists() and check.exists():
@@ -186,8 +224,8 @@ def compile_function(fn: ca.Function, *, flags=("-O2",), folder: str | os.PathLi
                 intact = False
             if intact:
                 try:
-                    loaded = _load(name, so, names_in, names_out)
-                except (RuntimeError, JitError):
+                    loaded = load(so)
+                except (RuntimeError, OSError, JitError):
                     pass  # not loadable after all: build it again below
                 else:
                     try:
@@ -203,4 +241,4 @@ def compile_function(fn: ca.Function, *, flags=("-O2",), folder: str | os.PathLi
             os.replace(built, so)
             os.replace(tmp_check, check)
         _prune(base, max_entries)
-        return _load(name, so, names_in, names_out)
+        return load(so)

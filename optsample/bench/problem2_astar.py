@@ -18,11 +18,15 @@ Reported: per class the median over its pairs of the per-pair median times and o
 Dijkstra (distances only) and A* / Dijkstra with predecessors; the largest relative difference
 between A*'s cost and Dijkstra's over all pairs (must be <= 1e-9); the first call on a new map
 (structure build included) against Dijkstra plus its graph build; the pure-Python reference A*
-once on the far corner pair; an empty grid corner to corner.
+once on the far corner pair; an empty grid corner to corner. ``astar_engine`` says which engine
+A*'s plain search used (the compiled grid kernel, :mod:`optsample.planning.grid_kernel`, or
+scipy's where no C compiler works); the far class is timed again with scipy's engine
+(``OPTSAMPLE_GRID_KERNEL=0``) in the same rounds, as the before/after ratio of that change.
 """
 
 from __future__ import annotations
 
+import os
 import statistics
 import time
 
@@ -87,6 +91,7 @@ def astar_vs_dijkstra(quick: bool = False) -> dict:
 
     from scipy.sparse.csgraph import dijkstra
 
+    from optsample.planning import grid_kernel
     from optsample.planning.astar import astar, astar_reference, grid_graph
 
     astar_module = sys.modules["optsample.planning.astar"]  # the package exports the function
@@ -143,6 +148,39 @@ def astar_vs_dijkstra(quick: bool = False) -> dict:
             med["astar"][p] / med["dij_pred"][p] for p in ps)
         out[f"astar_{cls}_expanded_fraction"] = statistics.median(
             expanded[p] / n_free for p in ps)
+
+    out["astar_engine"] = ("compiled grid kernel (C)" if grid_kernel.available()
+                           else "scipy (no working C compiler)")
+    if grid_kernel.available():  # the far class again with scipy's engine, in the same rounds
+        far = [p for p, pair in enumerate(pairs) if pair[0] == "far"]
+        t_k, t_s, t_d = ([[] for _ in far] for _ in range(3))
+        for _ in range(repeat):
+            for q, p in enumerate(far):
+                _, s, g, _ = pairs[p]
+                t0 = time.perf_counter()
+                astar(occ, s, g)
+                t_k[q].append(time.perf_counter() - t0)
+                before = os.environ.get("OPTSAMPLE_GRID_KERNEL")
+                os.environ["OPTSAMPLE_GRID_KERNEL"] = "0"
+                try:
+                    t0 = time.perf_counter()
+                    astar(occ, s, g)
+                    t_s[q].append(time.perf_counter() - t0)
+                finally:
+                    if before is None:
+                        os.environ.pop("OPTSAMPLE_GRID_KERNEL", None)
+                    else:
+                        os.environ["OPTSAMPLE_GRID_KERNEL"] = before
+                t0 = time.perf_counter()
+                dijkstra(graph, indices=s[0] * n + s[1])
+                t_d[q].append(time.perf_counter() - t0)
+        med_k = [statistics.median(t) for t in t_k]
+        med_s = [statistics.median(t) for t in t_s]
+        med_d = [statistics.median(t) for t in t_d]
+        out["astar_scipy_engine_over_dijkstra_far"] = statistics.median(
+            a / d for a, d in zip(med_s, med_d))
+        out["astar_kernel_over_scipy_engine_far"] = statistics.median(
+            a / b for a, b in zip(med_k, med_s))
 
     corner = next(p for p, pair in enumerate(pairs) if pair[0] == "far" and pair[1] == (0, 0))
     t_ref, _ = median_time(lambda: astar_reference(occ, (0, 0), (n - 1, n - 1)), repeat=1,

@@ -52,6 +52,7 @@ from scipy import ndimage, sparse
 from scipy.sparse.csgraph import dijkstra
 
 from optsample.errors import ConfigError, SolverError
+from optsample.planning import grid_kernel
 
 __all__ = ["Path", "NoPathError", "astar", "astar_reference", "astar_world", "octile", "grid_graph"]
 
@@ -368,6 +369,9 @@ _N_LANDMARKS = 4
 #: Tree paths to the landmarks are walked this many nodes at a time (:func:`_tree_paths`).
 _JUMP = 16
 
+#: The grid kernel indexes nodes with int32 (as scipy does); larger grids use scipy's engine.
+_KERNEL_MAX_NODES = 2**31 - 1
+
 _CACHE: OrderedDict[tuple, _Structure] = OrderedDict()
 _CACHE_SIZE = 4
 _CACHE_LOCK = threading.Lock()
@@ -651,17 +655,17 @@ def _plain_search(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
     """
     ny, nx = graph.shape
     s_idx, g_idx = s[0] * nx + s[1], g[0] * nx + g[1]
-    if math.isfinite(upper):
-        dist, pred = dijkstra(graph.steps, directed=True, indices=s_idx, return_predecessors=True,
-                              limit=upper * (1.0 + 1e-9) + 1e-9)
-        if not math.isfinite(float(dist[g_idx])):  # cannot happen for a true bound: no limit
-            return _plain_search(graph, s, g)
-    else:
-        dist, pred = dijkstra(graph.steps, directed=True, indices=s_idx, return_predecessors=True)
+    limit = upper * (1.0 + 1e-9) + 1e-9 if math.isfinite(upper) else math.inf
+    dist, pred = _grid_dijkstra(graph, s_idx, limit)
+    if math.isfinite(limit) and not math.isfinite(float(dist[g_idx])):
+        return _plain_search(graph, s, g)  # cannot happen for a true bound: no limit
     d_goal = float(dist[g_idx])
     if not math.isfinite(d_goal):
         return None, int(np.count_nonzero(np.isfinite(dist)))
-    idx = _straight_chain(graph.blocked, dist.item, pred, s_idx, g_idx)
+    if graph.blocked.size < _KERNEL_MAX_NODES and grid_kernel.available():
+        idx = grid_kernel.walk(graph.blocked, dist, pred, s_idx, g_idx)
+    else:
+        idx = _straight_chain(graph.blocked, dist.item, pred, s_idx, g_idx)
     # A*'s closed set g + H h <= g(goal), with dist (not used further) overwritten by g + H h:
     # H h for this goal is a view of the shape's table, so one addition and one comparison.
     t = _h_table(ny, nx)[1].reshape(2 * ny - 1, 2 * nx - 1)
@@ -669,6 +673,17 @@ def _plain_search(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
     np.add(f, t[ny - 1 - g[0]:2 * ny - 1 - g[0], nx - 1 - g[1]:2 * nx - 1 - g[1]], out=f)
     n_expanded = int(np.count_nonzero(f <= d_goal * (1.0 + 1e-12)))
     return idx, n_expanded
+
+
+def _grid_dijkstra(graph: _Structure, source: int, limit: float = math.inf):
+    """``(dist, pred)`` of Dijkstra on the step lengths from node ``source``, stopped at
+    ``limit`` (grid steps): the compiled grid kernel (:mod:`optsample.planning.grid_kernel`, the
+    same arrays as scipy's) where it is available, else ``scipy.sparse.csgraph.dijkstra``."""
+    if graph.blocked.size < _KERNEL_MAX_NODES and grid_kernel.available():
+        dist, pred, _ = grid_kernel.dijkstra(graph.blocked, source, limit)
+        return dist, pred
+    return dijkstra(graph.steps, directed=True, indices=source, return_predecessors=True,
+                    limit=limit)
 
 
 def _landmarks(graph: _Structure) -> np.ndarray:
@@ -713,7 +728,7 @@ def _landmark_data(graph: _Structure) -> tuple[np.ndarray, np.ndarray]:
         node = int(free[0])
         nearest = None
         for _ in range(_N_LANDMARKS):
-            d, p = dijkstra(graph.steps, directed=True, indices=node, return_predecessors=True)
+            d, p = _grid_dijkstra(graph, node)
             rows.append(d)
             preds.append(p)
             nearest = d if nearest is None else np.minimum(nearest, d)
