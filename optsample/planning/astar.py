@@ -22,8 +22,10 @@ Two implementations of the same search:
   grid is transposed first when that puts start and goal on fewer rows). When the next ellipse
   would hold more than a tenth of the grid's moves the heuristic is poor here (walls force long
   detours) and A* would expand much of the grid anyway: the search then runs as plain Dijkstra on
-  the step lengths, which scipy settles faster per node and needs no per-goal costs, and A*'s
-  result follows from it (every node with ``g(v) <= g(goal)`` is exact: the same cost, the same
+  the step lengths, in the compiled grid kernel (:mod:`optsample.planning.grid_kernel`: the
+  same distances and predecessors as scipy's, about 2x faster on a maze; scipy's where no C
+  compiler works), which needs no per-goal costs, and A*'s result follows from it (every node
+  with ``g(v) <= g(goal)`` is exact: the same cost, the same
   straightened path, ``n_expanded`` counted as A*'s closed set ``g + h <= g(goal)``). That
   Dijkstra stops at an upper bound on the goal's distance: the length of a real path along the
   shortest-path trees of a few landmark cells (``_tree_upper``; often the exact distance on maps

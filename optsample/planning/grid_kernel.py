@@ -3,8 +3,8 @@
 :func:`optsample.planning.astar.astar` falls back to plain Dijkstra where its heuristic is poor
 (walls force long detours). That search ran in ``scipy.sparse.csgraph.dijkstra`` on the grid's
 CSR matrix; :func:`dijkstra` runs it in C on the grid itself (``grid_dijkstra.c``, beside this
-module), with a binary heap and the neighbours computed from the occupancy: about 2-3x faster
-(docs/performance.md, "A*"). It is compiled once per machine into the JIT cache
+module), with a bucket queue and the neighbours computed from the occupancy: about 2x faster on
+the bench's maze, 4x on an empty grid (docs/performance.md, "The compiled grid kernel"). It is compiled once per machine into the JIT cache
 (:func:`optsample.jitcache.compile_library`) and opened with ``ctypes``; without a working C
 compiler :func:`available` is False and A* keeps scipy's engine.
 
