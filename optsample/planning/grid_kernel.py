@@ -4,9 +4,10 @@
 (walls force long detours). That search ran in ``scipy.sparse.csgraph.dijkstra`` on the grid's
 CSR matrix; :func:`dijkstra` runs it in C on the grid itself (``grid_dijkstra.c``, beside this
 module), with a bucket queue and the neighbours computed from the occupancy: about 2x faster on
-the bench's maze, 4x on an empty grid (docs/performance.md, "The compiled grid kernel"). It is compiled once per machine into the JIT cache
-(:func:`optsample.jitcache.compile_library`) and opened with ``ctypes``; without a working C
-compiler :func:`available` is False and A* keeps scipy's engine.
+the bench's maze, 4x on an empty grid (docs/performance.md, "The compiled grid kernel"). It is
+compiled once per machine into the JIT cache (:func:`optsample.jitcache.compile_library`) and
+opened with ``ctypes``; without a working C compiler :func:`available` is False and A* keeps
+scipy's engine.
 
 The result is scipy's, not only the same cost: the distances are bit for bit those of
 ``scipy.sparse.csgraph.dijkstra`` on the same graph (both take the least ``dist[u] + w`` over a
