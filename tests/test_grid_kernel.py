@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
+import shutil
 import sys
 
 import numpy as np
@@ -21,8 +23,14 @@ from optsample.planning import astar, grid_kernel
 
 A = sys.modules["optsample.planning.astar"]
 
-pytestmark = pytest.mark.skipif(not grid_kernel.available(),
-                                reason="no working C compiler: A* keeps scipy's engine")
+# without a C compiler A* keeps scipy's engine; with one, the kernel must load (a packaging slip,
+# such as the C source missing from the install, fails test_kernel_is_in_use)
+pytestmark = pytest.mark.skipif(shutil.which(os.environ.get("CC") or "gcc") is None,
+                                reason="no C compiler: A* keeps scipy's engine")
+
+
+def test_kernel_is_in_use():
+    assert grid_kernel.available()
 
 # scipy with a priority queue (1.17 here) settles, of two nodes at exactly the same distance, the
 # larger first; versions with Fibonacci heaps may settle the other first
