@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _small_room import small_room
 
 from optsample.errors import ConfigError
 from optsample.world.adjoint import (
@@ -13,8 +14,6 @@ from optsample.world.adjoint import (
     inflow_source,
     transport_matrix,
 )
-from optsample.world.flow import FlowProblem, Inlet, Outlet, solve_flow
-from optsample.world.occupancy import OccupancyGrid
 from optsample.world.transport import _Operator, inlet_inflow, transport
 
 K = 0.05
@@ -22,17 +21,8 @@ K = 0.05
 
 @pytest.fixture(scope="module")
 def room():
-    """A small ventilated room: 16 x 8 cells of 0.5 m, a wall stub, an inlet on the left, a second
-    inlet at the bottom, an outlet on the right."""
-    ny, nx, h = 8, 16, 0.5
-    blocked = np.zeros((ny, nx), bool)
-    blocked[3:8, 7] = True
-    grid = OccupancyGrid((0.0, 0.0), h, blocked)
-    problem = FlowProblem(grid, viscosity=0.05, scheme="hybrid",
-                          inlets=(Inlet((0.0, 1.0), (0.0, 3.0), 0.2, name="contaminated"),
-                                  Inlet((1.0, 0.0), (2.5, 0.0), 0.1, name="A")),
-                          outlets=(Outlet((8.0, 2.0), (8.0, 4.0)),))
-    return grid, problem, solve_flow(problem)
+    """The small ventilated room of tests/_small_room.py: ``(grid, problem, flow)``."""
+    return small_room()
 
 
 def test_matrix_equals_the_transport_operator(room):

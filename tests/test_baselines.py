@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _reachable import reachable
 
 from optsample.experiments.baselines import realistic_sensor, run_baseline
 from optsample.study import load_study
@@ -34,37 +35,10 @@ def test_baselines_run_in_the_mission_loop(cfg, strategy):
 # ----------------------------------------------------------------------------------------------
 # no truth reaches the baselines
 # ----------------------------------------------------------------------------------------------
-def _values(obj, seen=None, path="planner"):
-    """(path, value) of every value reachable from ``obj`` (attributes, dicts, sequences)."""
-    seen = set() if seen is None else seen
-    if id(obj) in seen:
-        return
-    seen.add(id(obj))
-    yield path, obj
-    if isinstance(obj, (str, bytes, int, float, bool, type(None), np.ndarray, np.generic)):
-        return
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            yield f"{path}[{k!r}]/key", k
-            yield from _values(v, seen, f"{path}[{k!r}]")
-        return
-    if isinstance(obj, (list, tuple, set, frozenset)):
-        for i, v in enumerate(obj):
-            yield from _values(v, seen, f"{path}[{i}]")
-        return
-    if isinstance(obj, np.random.Generator):
-        return
-    d = getattr(obj, "__dict__", None)
-    if d is None and hasattr(obj, "__slots__"):
-        d = {s: getattr(obj, s) for s in obj.__slots__ if hasattr(obj, s)}
-    for k, v in (d or {}).items():
-        yield from _values(v, seen, f"{path}.{k}")
-
-
 def _fingerprint(planner) -> dict:
     """path -> comparable value of every number, string and array reachable from the planner."""
     out = {}
-    for path, v in _values(planner):
+    for path, v in reachable(planner):
         if isinstance(v, np.ndarray):
             out[path] = (v.shape, v.dtype.str, v.tobytes())
         elif isinstance(v, (str, bytes, int, float, bool, type(None), np.generic)):
@@ -116,7 +90,7 @@ def test_no_truth_reaches_the_baselines(strategy):
     assert differ == []
     names = {i["name"] for c in (a, b) for i in c["room"]["inlets"]} | \
         {o["name"] for c in (a, b) for o in c["room"]["outlets"]}
-    for path, v in _values(built[0]):
+    for path, v in reachable(built[0]):
         assert not (isinstance(v, str) and v in names), path
         assert not isinstance(v, problem2.RoomTruth), path
         assert v is not a["room"], path

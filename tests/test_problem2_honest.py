@@ -10,6 +10,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from _reachable import reachable
 
 from optsample.estimation.trust import TrustRule
 from optsample.experiments import problem2
@@ -148,29 +149,6 @@ def test_bundled_studies_follow_the_protocol(name):
 # ----------------------------------------------------------------------------------------------
 # no truth reaches the strategies
 # ----------------------------------------------------------------------------------------------
-def _walk(obj, seen, path="planner"):
-    """Yield (path, value) for every object reachable through attributes, dicts and sequences."""
-    if id(obj) in seen:
-        return
-    seen.add(id(obj))
-    yield path, obj
-    if isinstance(obj, (str, bytes, int, float, bool, type(None), np.ndarray, np.generic)):
-        return
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            yield from _walk(v, seen, f"{path}[{k!r}]")
-        return
-    if isinstance(obj, (list, tuple, set, frozenset)):
-        for i, v in enumerate(obj):
-            yield from _walk(v, seen, f"{path}[{i}]")
-        return
-    d = getattr(obj, "__dict__", None)
-    if d is None and hasattr(obj, "__slots__"):
-        d = {s: getattr(obj, s) for s in obj.__slots__ if hasattr(obj, s)}
-    for k, v in (d or {}).items():
-        yield from _walk(v, seen, f"{path}.{k}")
-
-
 @pytest.mark.parametrize("name", ROOMS)
 def test_no_truth_reaches_the_strategies(name, monkeypatch):
     """Oracle: inspection. Every strategy of the study is built exactly as run_one builds it
@@ -223,7 +201,7 @@ def _leaks(planner, forbidden, source, spacing) -> list[str]:
     """Paths of the planner's reachable values that are a forbidden object, a RoomTruth, or a
     point within ``spacing`` of ``source``."""
     out = []
-    for path, v in _walk(planner, set()):
+    for path, v in reachable(planner):
         if any(v is f for f in forbidden) or isinstance(v, problem2.RoomTruth):
             out.append(path)
             continue

@@ -6,14 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from _small_room import small_room
 from scipy import stats
 
 from optsample.errors import ConfigError
 from optsample.mission import PlanContext
 from optsample.planning.ste import FlowSTEPlanner, log_likelihood, mutual_information
 from optsample.world.adjoint import SourceReceptor, TransientSourceReceptor, inflow_source
-from optsample.world.flow import FlowProblem, Inlet, Outlet, solve_flow
-from optsample.world.occupancy import OccupancyGrid
 from optsample.world.transport import inlet_inflow, transport
 
 K = 0.05
@@ -23,16 +22,8 @@ NOISE = 0.01
 @pytest.fixture(scope="module")
 def room():
     """16 x 8 cells of 0.5 m, a wall stub, inlets "contaminated" (left) and "A" (floor), an outlet
-    on the right (the same small room as test_adjoint)."""
-    ny, nx, h = 8, 16, 0.5
-    blocked = np.zeros((ny, nx), bool)
-    blocked[3:8, 7] = True
-    grid = OccupancyGrid((0.0, 0.0), h, blocked)
-    problem = FlowProblem(grid, viscosity=0.05, scheme="hybrid",
-                          inlets=(Inlet((0.0, 1.0), (0.0, 3.0), 0.2, name="contaminated"),
-                                  Inlet((1.0, 0.0), (2.5, 0.0), 0.1, name="A")),
-                          outlets=(Outlet((8.0, 2.0), (8.0, 4.0)),))
-    flow = solve_flow(problem)
+    on the right (tests/_small_room.py)."""
+    grid, problem, flow = small_room()
     openings = {k: inflow_source(problem, flow, K, {k: 1.0}) for k in ("contaminated", "A")}
     centres = {"contaminated": (0.0, 2.0), "A": (1.75, 0.0)}
     return grid, problem, flow, openings, centres
