@@ -7,7 +7,7 @@ cache folder (``$OPTSAMPLE_CACHE/jit``, else ``./.optsample_cache/jit``: see
 the generated C source, the compiler's path and version, the flags, CasADi's version and the
 platform. A second process (a study's worker, the next study) that builds the same graph loads the
 binary instead of compiling it again (about 0.5-1.7 s per function saved, docs/performance.md).
-:func:`compile_library` does the same for a hand-written C source (A*'s grid kernel,
+:func:`compile_source` does the same for a hand-written C source (A*'s grid kernel,
 :mod:`optsample.planning.grid_kernel`), opened by the caller's loader (``ctypes``).
 
 Entries are written to a temporary file in the cache folder and renamed, so concurrent workers
@@ -35,7 +35,7 @@ from pathlib import Path
 import casadi as ca
 
 __all__ = [
-    "compile_function", "compile_library", "cache_folder", "entry_key", "JitError", "MAX_ENTRIES",
+    "compile_function", "compile_source", "cache_folder", "entry_key", "JitError", "MAX_ENTRIES",
     "SUBDIR",
 ]
 
@@ -171,7 +171,7 @@ def compile_function(fn: ca.Function, *, flags=("-O2",), folder: str | os.PathLi
                          lambda so: _load(name, so, names_in, names_out))
 
 
-def compile_library(source: str, name: str, load, *, flags=("-O2",),
+def compile_source(source: str, name: str, load, *, flags=("-O2",),
                     folder: str | os.PathLike | None = None, max_entries: int = MAX_ENTRIES):
     """A hand-written C source compiled to a shared object (the same disk cache, key and checks
     as :func:`compile_function`) and opened with ``load``.

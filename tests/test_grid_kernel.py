@@ -18,7 +18,7 @@ import pytest
 from scipy.sparse.csgraph import dijkstra
 
 from optsample.bench.problem2_astar import bench_grid
-from optsample.jitcache import JitError, compile_library
+from optsample.jitcache import JitError, compile_source
 from optsample.planning import astar, grid_kernel
 
 A = sys.modules["optsample.planning.astar"]
@@ -170,12 +170,12 @@ def test_unreachable_goal_counts_the_component(monkeypatch):
     assert got.n_expanded == ref.n_expanded == 30 * 15
 
 
-def test_compile_library_builds_caches_and_reports_errors(tmp_path):
+def test_compile_source_builds_caches_and_reports_errors(tmp_path):
     src = "int osm_twice(int x) { return 2 * x; }\n"
-    lib = compile_library(src, "osm_test_twice", ctypes.CDLL, folder=tmp_path)
+    lib = compile_source(src, "osm_test_twice", ctypes.CDLL, folder=tmp_path)
     assert lib.osm_twice(21) == 42
     assert len(list(tmp_path.glob("osm_test_twice-*.so"))) == 1
-    again = compile_library(src, "osm_test_twice", ctypes.CDLL, folder=tmp_path)  # from cache
+    again = compile_source(src, "osm_test_twice", ctypes.CDLL, folder=tmp_path)  # from cache
     assert again.osm_twice(4) == 8
     with pytest.raises(JitError, match="osm_test_broken"):
-        compile_library("int f( {", "osm_test_broken", ctypes.CDLL, folder=tmp_path)
+        compile_source("int f( {", "osm_test_broken", ctypes.CDLL, folder=tmp_path)

@@ -21,12 +21,12 @@ between A*'s cost and Dijkstra's over all pairs (must be <= 1e-9); the first cal
 once on the far corner pair; an empty grid corner to corner. ``astar_engine`` says which engine
 A*'s plain search used (the compiled grid kernel, :mod:`optsample.planning.grid_kernel`, or
 scipy's where no C compiler works); the far class is timed again with scipy's engine
-(``OPTSAMPLE_GRID_KERNEL=0``) in the same rounds, as the before/after ratio of that change.
+(:func:`optsample.fastpath.legacy_paths`) in the same rounds, as the before/after ratio of that
+change.
 """
 
 from __future__ import annotations
 
-import os
 import statistics
 import time
 
@@ -91,6 +91,7 @@ def astar_vs_dijkstra(quick: bool = False) -> dict:
 
     from scipy.sparse.csgraph import dijkstra
 
+    from optsample.fastpath import legacy_paths
     from optsample.planning import grid_kernel
     from optsample.planning.astar import astar, astar_reference, grid_graph
 
@@ -160,17 +161,10 @@ def astar_vs_dijkstra(quick: bool = False) -> dict:
                 t0 = time.perf_counter()
                 astar(occ, s, g)
                 t_k[q].append(time.perf_counter() - t0)
-                before = os.environ.get("OPTSAMPLE_GRID_KERNEL")
-                os.environ["OPTSAMPLE_GRID_KERNEL"] = "0"
-                try:
+                with legacy_paths():
                     t0 = time.perf_counter()
                     astar(occ, s, g)
                     t_s[q].append(time.perf_counter() - t0)
-                finally:
-                    if before is None:
-                        os.environ.pop("OPTSAMPLE_GRID_KERNEL", None)
-                    else:
-                        os.environ["OPTSAMPLE_GRID_KERNEL"] = before
                 t0 = time.perf_counter()
                 dijkstra(graph, indices=s[0] * n + s[1])
                 t_d[q].append(time.perf_counter() - t0)

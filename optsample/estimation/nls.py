@@ -346,6 +346,15 @@ def _sample_cost(model, jit):
     return _compiled_blocks(model, 1, "nls_block_cost", jit)
 
 
+def _accepts(ct: float, cost: float, pred: float, lm: bool) -> bool:
+    """The step test of :meth:`Estimator._solve_gn`: a trial cost ``ct`` below ``cost`` with a
+    positive predicted decrease ``pred`` (Levenberg–Marquardt), or with a gain ratio
+    ``(cost - ct) / pred`` above 1e-4 (trust region)."""
+    if not (ct < cost and pred > 0):
+        return False
+    return lm or (cost - ct) / pred > 1e-4
+
+
 class _EvalContext:
     """One fit's evaluation of the summed per-sample terms at ``z``, through a CasADi
     ``FunctionBuffer``: the constant inputs (samples, scale, wind) and the output are bound to
@@ -820,9 +829,10 @@ class Estimator:
                         if math.isfinite(trial[0]) and np.isfinite(trial[1]).all():
                             ct = trial[0]
                 rho = (cost - ct) / pred if pred > 0 else -np.inf
-                rejected_last = not (ct < cost and (pred > 0 if lm else rho > 1e-4))
+                ok = _accepts(ct, cost, pred, lm)
+                rejected_last = not ok
                 if lm:
-                    if ct < cost and pred > 0:
+                    if ok:
                         lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
                         nu = 2.0
                         accepted = True
@@ -837,7 +847,7 @@ class Estimator:
                         delta = 0.25 * nrm
                     elif rho > 0.75 and nrm >= 0.95 * delta:
                         delta = min(2.0 * delta, 1e6)
-                    if ct < cost and rho > 1e-4:
+                    if ok:
                         accepted = True
                         break
                     if delta <= 1e-14 * (1.0 + np.linalg.norm(z)):
@@ -879,8 +889,7 @@ class Estimator:
         cc = self._trial_cost(zt, ctx)
         if not math.isfinite(cc):
             return np.inf, None
-        rho = (cost - cc) / pred if pred > 0 else -np.inf
-        if not (cc < cost and (pred > 0 if lm else rho > 1e-4)):
+        if not _accepts(cc, cost, pred, lm):
             return cc, None
         trial = self._objective(zt, s, ctx)
         if math.isfinite(trial[0]) and np.isfinite(trial[1]).all():

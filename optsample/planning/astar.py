@@ -53,6 +53,7 @@ import numpy as np
 from scipy import ndimage, sparse
 from scipy.sparse.csgraph import dijkstra
 
+from optsample import fastpath
 from optsample.errors import ConfigError, SolverError
 from optsample.planning import grid_kernel
 
@@ -371,9 +372,6 @@ _N_LANDMARKS = 4
 #: Tree paths to the landmarks are walked this many nodes at a time (:func:`_tree_paths`).
 _JUMP = 16
 
-#: The grid kernel indexes nodes with int32 (as scipy does); larger grids use scipy's engine.
-_KERNEL_MAX_NODES = 2**31 - 1
-
 _CACHE: OrderedDict[tuple, _Structure] = OrderedDict()
 _CACHE_SIZE = 4
 _CACHE_LOCK = threading.Lock()
@@ -649,8 +647,9 @@ def _plain_search(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
     Returns ``(idx, n_expanded)`` as :func:`_limited_search`, or ``(None, size of the start's
     component)`` when the goal cannot be reached. Every node with ``g(v) <= g(goal)`` has its
     exact distance, so A*'s closed set ``g(v) + H h(v) <= g(goal)`` (its ``n_expanded``) and the
-    same straightened shortest path follow from the one search; scipy's Dijkstra settles a
-    node faster on these costs than on the reduced ones, and needs no per-goal costs. ``upper``:
+    same straightened shortest path follow from the one search (:func:`_grid_dijkstra`, which
+    needs no per-goal costs, and the walk, both in the grid kernel where :func:`_kernel` says
+    so). ``upper``:
     a bound on the goal's distance (grid steps, :func:`_bounds`, :func:`_tree_upper`); the
     search stops beyond it (with slack for rounding), which settles the same nodes up to the
     goal's distance.
@@ -664,7 +663,7 @@ def _plain_search(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
     d_goal = float(dist[g_idx])
     if not math.isfinite(d_goal):
         return None, int(np.count_nonzero(np.isfinite(dist)))
-    if graph.blocked.size < _KERNEL_MAX_NODES and grid_kernel.available():
+    if _kernel(graph):
         idx = grid_kernel.walk(graph.blocked, dist, pred, s_idx, g_idx)
     else:
         idx = _straight_chain(graph.blocked, dist.item, pred, s_idx, g_idx)
@@ -677,11 +676,19 @@ def _plain_search(graph: _Structure, s: tuple[int, int], g: tuple[int, int],
     return idx, n_expanded
 
 
+def _kernel(graph: _Structure) -> bool:
+    """Whether the plain search runs in the compiled grid kernel: it is available, the grid fits
+    its int32 node indices, and the process is not inside :func:`optsample.fastpath.legacy_paths`
+    (scipy's engine there, the same results)."""
+    return (graph.blocked.size <= grid_kernel.MAX_NODES and fastpath.fast()
+            and grid_kernel.available())
+
+
 def _grid_dijkstra(graph: _Structure, source: int, limit: float = math.inf):
     """``(dist, pred)`` of Dijkstra on the step lengths from node ``source``, stopped at
     ``limit`` (grid steps): the compiled grid kernel (:mod:`optsample.planning.grid_kernel`, the
-    same arrays as scipy's) where it is available, else ``scipy.sparse.csgraph.dijkstra``."""
-    if graph.blocked.size < _KERNEL_MAX_NODES and grid_kernel.available():
+    same arrays as scipy's) where :func:`_kernel` says so, else ``scipy.sparse.csgraph.dijkstra``."""
+    if _kernel(graph):
         dist, pred, _ = grid_kernel.dijkstra(graph.blocked, source, limit)
         return dist, pred
     return dijkstra(graph.steps, directed=True, indices=source, return_predecessors=True,

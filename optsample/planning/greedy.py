@@ -145,6 +145,8 @@ class GreedyDOptimal:
     name: str = "greedy"
     reads_logdet = False  # (not a field) see optsample.mission.Planner
     _fn: ca.Function = field(init=False, repr=False)
+    #: ``(theta bytes, scale)`` of the last estimate (the scale is kept until the estimate changes)
+    _scale_of: tuple | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         for key in ("noise_std", "epsilon", "v_sat", "Ts", "regularisation"):
@@ -166,7 +168,7 @@ class GreedyDOptimal:
         theta = np.asarray(theta, dtype=float)
         if scale is None:  # the estimate changes only at a fit: its scale is kept until then
             key = theta.tobytes()
-            last = self.__dict__.get("_scale_of")
+            last = self._scale_of
             if last is not None and last[0] == key:
                 s = last[1]
             else:

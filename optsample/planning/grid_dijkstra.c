@@ -22,7 +22,8 @@
 #include <stdint.h>
 
 #define NULL_IDX (-9999) /* scipy's predecessor of an unreached node */
-#define NONE (-1)
+#define NONE (-1)    /* queued: in no bucket */
+#define SETTLED (-2) /* queued: settled */
 
 /* Single-source Dijkstra from node s, stopped at `limit` (INFINITY for none).
  *
@@ -70,7 +71,7 @@ int64_t osm_grid_dijkstra(const uint8_t *blocked, int32_t ny, int32_t nx, int32_
         for (int64_t q = 0; q < len[b]; q++) {
             const int32_t u = cur[q];
             if (queued[u] != b) continue; /* settled already, or moved to a lower bucket */
-            queued[u] = -2;               /* settled */
+            queued[u] = SETTLED;
             settled++;
             const double du = dist[u];
             const int32_t ui = u / nx, uj = u - ui * nx;
@@ -91,7 +92,7 @@ int64_t osm_grid_dijkstra(const uint8_t *blocked, int32_t ny, int32_t nx, int32_
             if (down && right && !blocked[u + nx + 1]) { nb[m] = u + nx + 1; w[m++] = diag; }
             for (int k = 0; k < m; k++) {
                 const int32_t v = nb[k];
-                if (queued[v] == -2) continue;
+                if (queued[v] == SETTLED) continue;
                 const double next = du + w[k];
                 if (!(next <= limit)) continue;
                 const double dv = dist[v];

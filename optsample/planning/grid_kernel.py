@@ -5,7 +5,7 @@
 CSR matrix; :func:`dijkstra` runs it in C on the grid itself (``grid_dijkstra.c``, beside this
 module), with a bucket queue and the neighbours computed from the occupancy: about 2x faster on
 the bench's maze, 4x on an empty grid (docs/performance.md, "The compiled grid kernel"). It is
-compiled once per machine into the JIT cache (:func:`optsample.jitcache.compile_library`) and
+compiled once per machine into the JIT cache (:func:`optsample.jitcache.compile_source`) and
 opened with ``ctypes``; without a working C compiler :func:`available` is False and A* keeps
 scipy's engine.
 
@@ -17,8 +17,8 @@ of two at the same distance the larger node), chosen explicitly rather than by t
 settling (``grid_dijkstra.c`` says why). tests/test_grid_kernel.py compares distances,
 predecessors, paths and whole A* plans with scipy's engine.
 
-Set the environment variable ``OPTSAMPLE_GRID_KERNEL=0`` to keep scipy's engine (the benchmark
-compares both).
+Set the environment variable ``OPTSAMPLE_GRID_KERNEL=0`` to keep scipy's engine; A* also uses
+scipy's inside :func:`optsample.fastpath.legacy_paths` (how the benchmark times both).
 """
 
 from __future__ import annotations
@@ -31,10 +31,12 @@ from importlib import resources
 
 import numpy as np
 
-__all__ = ["available", "dijkstra", "walk", "NULL_IDX"]
+__all__ = ["available", "dijkstra", "walk", "NULL_IDX", "MAX_NODES"]
 
 #: scipy's predecessor of a node that is not reached (and of the source).
 NULL_IDX = -9999
+#: Nodes indexed with int32 (as scipy does): larger grids are the caller's to search otherwise.
+MAX_NODES = 2**31 - 2
 _SQRT2 = math.sqrt(2.0)
 
 _LOCK = threading.Lock()
@@ -63,11 +65,11 @@ def _lib():
         return _LIB[0]
     with _LOCK:
         if not _LIB:
-            from optsample.jitcache import JitError, compile_library
+            from optsample.jitcache import JitError, compile_source
 
             source = resources.files("optsample.planning").joinpath("grid_dijkstra.c")
             try:
-                lib = compile_library(source.read_text(encoding="utf-8"), "osm_grid_dijkstra",
+                lib = compile_source(source.read_text(encoding="utf-8"), "osm_grid_dijkstra",
                                       _open, flags=("-O2",))
             except (JitError, OSError, AttributeError):
                 lib = None
@@ -119,6 +121,8 @@ def dijkstra(blocked: np.ndarray, source: int, limit: float = math.inf):
     b = _as_u8(blocked)
     ny, nx = b.shape
     n = ny * nx
+    if n > MAX_NODES:
+        raise ValueError(f"dijkstra: a grid of {n} nodes, more than the kernel's {MAX_NODES}")
     dist = np.empty(n)
     pred = np.empty(n, dtype=np.int32)
     work = np.empty(4 * n, dtype=np.int32)
