@@ -39,7 +39,7 @@ import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -48,6 +48,7 @@ from optsample import fastpath
 from optsample.errors import ConfigError, SolverError
 from optsample.estimation.fisher import fim_increment, logdet_scaled, noise_weights
 from optsample.estimation.lag import lag_operator, lagged_fisher_information
+from optsample.planning.protocol import PlanContext, PlanDecision, Planner, reads_logdet
 from optsample.recorder import FitRecord, MissionLog, MissionRecorder
 from optsample.robots import CommunicationGraph, FleetState, FormationController
 from optsample.world.field import Field, measure
@@ -55,7 +56,6 @@ from optsample.world.region import Region
 from optsample.world.sensors import SensorBank, SensorModel
 
 if TYPE_CHECKING:  # pragma: no cover
-    from optsample.estimation import Estimate
     from optsample.models import PlumeModel
 
 __all__ = [
@@ -80,88 +80,6 @@ __all__ = [
     "drop_due",
     "SharedPrefix",
 ]
-
-
-# ----------------------------------------------------------------------------------------------
-# planner interface
-# ----------------------------------------------------------------------------------------------
-@dataclass(frozen=True, eq=False)
-class PlanContext:
-    """What a planner sees at one planning step.
-
-    Attributes
-    ----------
-    t : float, s, time of the step.
-    step : int, index of the step (0-based).
-    centre : (2,) virtual-centre reference position ``chi`` in m.
-    heading : float, virtual-centre reference heading in rad.
-    fleet : FleetState of the unicycles at ``t``.
-    sensor_xy : (n_agents, 2) sensor positions in m at ``t``.
-    q : (n, 3) all samples so far, rows ``[x, y, t]`` (m, m, s) — (3.10).
-    y : (n,) measured concentrations of those samples.
-    theta_hat : (p,) current estimate (the a-priori value before the first accepted fit) — (3.9).
-    estimate : Estimate or None, the latest accepted fit.
-    fim : (p, p) Fisher information (6.2) of the samples so far at ``theta_hat``, unscaled.
-    wind_at_agents : (n_agents, 2) wind measured at the sensors, m/s.
-    concentration_at_agents : (n_agents,) the latest measurements.
-    region : the region (``Region``, ``OccupancyGrid`` or None).
-    trusted : bool, the fit is trusted (see :class:`FitPolicy`).
-    logdet_fim : float, log det of the FIM in scaled parameters (-inf if singular).
-    wind_model : (2,) wind the model is fitted with, m/s.
-    """
-
-    t: float
-    step: int
-    centre: np.ndarray
-    heading: float
-    fleet: FleetState
-    sensor_xy: np.ndarray
-    q: np.ndarray
-    y: np.ndarray
-    theta_hat: np.ndarray
-    estimate: Estimate | None
-    fim: np.ndarray
-    wind_at_agents: np.ndarray
-    concentration_at_agents: np.ndarray
-    region: Any = None
-    trusted: bool = False
-    logdet_fim: float = -math.inf
-    wind_model: np.ndarray = field(default_factory=lambda: np.zeros(2))
-
-
-@dataclass(frozen=True, eq=False)
-class PlanDecision:
-    """A planner's decision: the commanded virtual-centre velocity (m/s) and why.
-
-    ``mode`` names the behaviour ("greedy", "horizon", "seek", "anemotaxis", "hold", ...),
-    ``target`` an optional goal position (2,) in m, ``info`` anything worth logging (plain values).
-    """
-
-    velocity: np.ndarray
-    mode: str = "hold"
-    target: np.ndarray | None = None
-    info: Mapping[str, Any] = field(default_factory=dict)
-
-
-@runtime_checkable
-class Planner(Protocol):
-    """Maps a :class:`PlanContext` to a :class:`PlanDecision`.
-
-    A planner that never reads ``ctx.logdet_fim`` may say so with ``reads_logdet = False``: the
-    loop then hands it NaN there and computes the log's log det values in one call at the end
-    (the same numbers, a mission's ~1000 small Cholesky factorisations saved). Without the
-    attribute the planner gets the value at every step."""
-
-    name: str
-
-    def plan(self, ctx: PlanContext) -> PlanDecision:
-        ...
-
-
-def reads_logdet(planner: Any) -> bool:
-    """Whether ``planner`` reads ``PlanContext.logdet_fim`` (its ``reads_logdet``, True when it
-    does not say)."""
-    return bool(getattr(planner, "reads_logdet", True))
 
 
 # ----------------------------------------------------------------------------------------------

@@ -27,7 +27,7 @@ _TS = 5.0
 
 
 def _context(form, centre, t, F):
-    from optsample.mission import PlanContext
+    from optsample.planning.protocol import PlanContext
     from optsample.robots import FleetState
 
     n = form.n_agents

@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from optsample.errors import ConfigError
+from optsample.estimation.ldl import ldl
 from optsample.estimation.prior import prior_information
 from optsample.fastpath import resolve
 
@@ -562,20 +563,8 @@ def logdet_expression(F_sym, *, floor: float | None = None):
     p = int(F_sym.shape[0])
     if p != int(F_sym.shape[1]):
         raise ConfigError(f"F_sym must be square, got {F_sym.shape[0]}x{F_sym.shape[1]}")
-    L = [[None] * p for _ in range(p)]
-    dpiv = [None] * p
+    _, dpiv = ldl(F_sym, floor=floor)
     logdet = 0
-    for j in range(p):
-        dj = F_sym[j, j]
-        for k in range(j):
-            dj = dj - L[j][k] ** 2 * dpiv[k]
-        if floor is not None:
-            dj = ca.fmax(dj, floor)
-        dpiv[j] = dj
+    for dj in dpiv:
         logdet = logdet + ca.log(dj)
-        for i in range(j + 1, p):
-            lij = F_sym[i, j]
-            for k in range(j):
-                lij = lij - L[i][k] * L[j][k] * dpiv[k]
-            L[i][j] = lij / dj
     return logdet

@@ -15,7 +15,7 @@ import numpy as np
 
 from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
-from optsample.mission import PlanContext, PlanDecision
+from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.world.occupancy import OccupancyGrid
 
 __all__ = ["AnemotaxisPlanner", "avoid_walls", "free_segment", "segment_cells", "check_free_start",
@@ -257,6 +257,6 @@ class AnemotaxisPlanner:
                    "exploring": False}
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
-        """One anemotaxis step (the :class:`~optsample.mission.Planner` protocol)."""
+        """One anemotaxis step (the :class:`~optsample.planning.protocol.Planner` protocol)."""
         v, info = self.upwind_velocity(ctx.centre, ctx.wind_at_agents)
         return PlanDecision(velocity=v, mode=anemotaxis_mode(v, info), target=None, info=info)

@@ -1,4 +1,4 @@
-"""Simple planners of the :class:`optsample.mission.Planner` protocol, and a combinator.
+"""Simple planners of the :class:`optsample.planning.protocol.Planner` protocol, and a combinator.
 
 * :class:`Hold`: the formation stays where it is (the "static formation" baseline).
 * :class:`Lawnmower`: a boustrophedon sweep of a rectangle at constant speed (the sweep baseline,
@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.mission import PlanContext, PlanDecision, Planner, reads_logdet
+from optsample.planning.protocol import PlanContext, PlanDecision, Planner, reads_logdet
 
 __all__ = ["Hold", "Lawnmower", "ExploreThenExploit", "lawnmower_waypoints"]
 
@@ -26,7 +26,7 @@ class Hold:
     """Zero velocity: the formation stays at its start."""
 
     name: str = "static"
-    reads_logdet = False  # (not a field) see optsample.mission.Planner
+    reads_logdet = False  # (not a field) see optsample.planning.protocol.Planner
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
         return PlanDecision(np.zeros(2), mode="hold")
@@ -85,7 +85,7 @@ class Lawnmower:
     speed: float
     Ts: float
     name: str = "lawnmower"
-    reads_logdet = False  # (not a field) see optsample.mission.Planner
+    reads_logdet = False  # (not a field) see optsample.planning.protocol.Planner
     _waypoints: np.ndarray | None = field(default=None, init=False, repr=False)
     _index: int = field(default=0, init=False, repr=False)
     _direction: int = field(default=1, init=False, repr=False)

@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.mission import PlanContext, PlanDecision
 from optsample.planning.anemotaxis import _positive, avoid_walls
+from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.world.occupancy import OccupancyGrid
 
 __all__ = ["ChemotaxisPlanner", "local_gradient"]
@@ -93,7 +93,7 @@ class ChemotaxisPlanner:
         self._sign = 1.0
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
-        """One chemotaxis step (the :class:`~optsample.mission.Planner` protocol)."""
+        """One chemotaxis step (the :class:`~optsample.planning.protocol.Planner` protocol)."""
         q = np.asarray(ctx.q, dtype=float).reshape(-1, 3)
         recent = q[:, 2] >= ctx.t - self.window_s
         g, se, n_used = local_gradient(q[recent], np.asarray(ctx.y)[recent], ctx.centre, ctx.t)

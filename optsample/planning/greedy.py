@@ -28,7 +28,7 @@ import numpy as np
 
 from optsample.errors import ConfigError
 from optsample.estimation import fim_expression, logdet_expression, parameter_scale
-from optsample.mission import PlanContext, PlanDecision
+from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.robots import Formation
 
 __all__ = ["GreedyDOptimal", "saturate", "greedy_function"]
@@ -143,7 +143,7 @@ class GreedyDOptimal:
     Ts: float
     regularisation: float = 1e-6
     name: str = "greedy"
-    reads_logdet = False  # (not a field) see optsample.mission.Planner
+    reads_logdet = False  # (not a field) see optsample.planning.protocol.Planner
     _fn: ca.Function = field(init=False, repr=False)
     #: ``(theta bytes, scale)`` of the last estimate (the scale is kept until the estimate changes)
     _scale_of: tuple | None = field(default=None, init=False, repr=False)

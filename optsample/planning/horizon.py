@@ -127,7 +127,8 @@ from optsample.estimation import (
     parameter_scale,
     scale_fim,
 )
-from optsample.mission import PlanContext, PlanDecision
+from optsample.estimation.ldl import ldl
+from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.robots.formation import Formation
 from optsample.robots.unicycle import unicycle_step, unicycle_step_numpy, unicycle_step_rk4
 from optsample.solver_status import converged as solve_converged
@@ -276,19 +277,7 @@ def gauss_newton_logdet_hessian(F, u):
     p, n = int(F.shape[0]), int(u.numel())
     low = [(i, j) for j in range(p) for i in range(j, p)]
     J = ca.jacobian(ca.vertcat(*[F[i, j] for i, j in low]), u)  # (p(p+1)/2, n)
-    # unit lower-triangular L and pivots d of F = L diag(d) L^T (unrolled, as logdet_expression)
-    L = [[None] * p for _ in range(p)]
-    d = [None] * p
-    for j in range(p):
-        dj = F[j, j]
-        for k in range(j):
-            dj = dj - L[j][k] ** 2 * d[k]
-        d[j] = dj
-        for i in range(j + 1, p):
-            lij = F[i, j]
-            for k in range(j):
-                lij = lij - L[i][k] * L[j][k] * d[k]
-            L[i][j] = lij / dj
+    L, d = ldl(F)  # F = L diag(d) L^T, the factorisation of logdet_expression
     # Linv = L^-1 (unit lower-triangular), by forward substitution column by column
     Linv = [[ca.SX(0)] * p for _ in range(p)]
     for c in range(p):

@@ -56,9 +56,9 @@ from scipy import special
 
 from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
-from optsample.mission import PlanContext, PlanDecision
 from optsample.planning.anemotaxis import avoid_walls
 from optsample.planning.astar import astar
+from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.world.occupancy import OccupancyGrid
 
 __all__ = ["HitModel", "InfotaxisPlanner", "bayes_update", "entropy", "expected_entropy", "marginal",
@@ -250,7 +250,7 @@ def follow(no_fly: OccupancyGrid, centre, path: list, speed: float, dt: float,
 
 @dataclass(eq=False)
 class InfotaxisPlanner:
-    """Infotaxis as a :class:`~optsample.mission.Planner` (module docstring).
+    """Infotaxis as a :class:`~optsample.planning.protocol.Planner` (module docstring).
 
     Parameters
     ----------

@@ -34,8 +34,8 @@ from optsample.estimation.robust_design import (
     robust_expression,
     standard_draws,
 )
-from optsample.mission import PlanContext, PlanDecision
 from optsample.planning.greedy import formation_points, saturate
+from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.robots import Formation
 
 __all__ = ["RobustGreedyDOptimal", "robust_greedy_function", "SampleSet"]

@@ -28,7 +28,6 @@ import numpy as np
 from scipy import ndimage
 
 from optsample.errors import ConfigError
-from optsample.mission import PlanContext, PlanDecision
 from optsample.planning.anemotaxis import (
     AnemotaxisPlanner,
     _positive,
@@ -36,6 +35,7 @@ from optsample.planning.anemotaxis import (
     avoid_walls,
 )
 from optsample.planning.astar import astar
+from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.planning.reference import LowPassReference
 from optsample.world.occupancy import OccupancyGrid
 
@@ -109,7 +109,7 @@ def densify(waypoints: np.ndarray, max_piece: float) -> np.ndarray:
 
 @dataclass(eq=False)
 class SourceSeeker:
-    """The switching source-seeking strategy of Sec. 6.2 (a :class:`~optsample.mission.Planner`).
+    """The switching source-seeking strategy of Sec. 6.2 (a :class:`~optsample.planning.protocol.Planner`).
 
     Parameters
     ----------

@@ -45,9 +45,9 @@ from scipy import special
 
 from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
-from optsample.mission import PlanContext, PlanDecision
 from optsample.planning.astar import astar
 from optsample.planning.infotaxis import follow, king_moves
+from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.world.occupancy import OccupancyGrid
 
 __all__ = ["FlowSTEPlanner", "PosteriorSeeker", "information_gains", "log_likelihood",
@@ -222,7 +222,7 @@ class PosteriorSeeker:
 
 @dataclass(eq=False)
 class FlowSTEPlanner(PosteriorSeeker):
-    """Bayesian source-term estimation as a :class:`~optsample.mission.Planner` (module docstring).
+    """Bayesian source-term estimation as a :class:`~optsample.planning.protocol.Planner` (module docstring).
 
     Parameters
     ----------

@@ -47,8 +47,8 @@ import numpy as np
 
 from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
-from optsample.mission import PlanContext
 from optsample.planning.infotaxis import king_moves, mean_wind
+from optsample.planning.protocol import PlanContext
 from optsample.planning.ste import PosteriorSeeker, information_gains, log_likelihood
 from optsample.world.occupancy import OccupancyGrid
 
@@ -81,7 +81,7 @@ def impulse_shape(rx: np.ndarray, ry: np.ndarray, age: np.ndarray, dispersion,
 
 @dataclass(eq=False)
 class PlumeSTEPlanner(PosteriorSeeker):
-    """Bayesian STE on the analytic plume as a :class:`~optsample.mission.Planner` (module
+    """Bayesian STE on the analytic plume as a :class:`~optsample.planning.protocol.Planner` (module
     docstring).
 
     Parameters
