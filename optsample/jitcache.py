@@ -2,9 +2,8 @@
 
 :func:`compile_function` turns a CasADi ``Function`` (built on CasADi's virtual machine) into the
 same function compiled to C and loaded with ``casadi.external``. The shared object is kept in the
-cache folder (``$OPTSAMPLE_CACHE/jit``, else ``./.optsample_cache/jit``: see
-:func:`optsample.world.cache.cache_dir`) under a key that hashes everything the binary depends on:
-the generated C source, the compiler's path and version, the flags, CasADi's version and the
+cache folder (the ``jit`` subfolder of :func:`user_cache_dir`) under a key that hashes everything
+the binary depends on: the generated C source, the compiler's path and version, the flags, CasADi's version and the
 platform. A second process (a study's worker, the next study) that builds the same graph loads the
 binary instead of compiling it again (about 0.5-1.7 s per function saved, docs/performance.md).
 :func:`compile_source` does the same for a hand-written C source (A*'s grid kernel,
@@ -18,7 +17,7 @@ used go first). When the cache folder cannot be written, the function is compile
 folder that is removed once the object is loaded (a loaded object stays mapped).
 
 Raises :class:`JitError` when no compiler works or the build fails; callers fall back to the
-virtual machine (``optsample.estimation.nls._jit_or_vm``).
+virtual machine (:func:`jit_or_vm`).
 """
 
 from __future__ import annotations
@@ -35,9 +34,12 @@ from pathlib import Path
 import casadi as ca
 
 __all__ = [
-    "compile_function", "compile_source", "cache_folder", "entry_key", "JitError", "MAX_ENTRIES",
-    "SUBDIR",
+    "compile_function", "compile_source", "cache_folder", "entry_key", "jit_or_vm", "JitError",
+    "MAX_ENTRIES", "SUBDIR", "user_cache_dir", "ENV_VAR",
 ]
+
+#: The environment variable that overrides the cache folder.
+ENV_VAR = "OPTSAMPLE_CACHE"
 
 #: The cache folder's subfolder for compiled functions.
 SUBDIR = "jit"
@@ -52,13 +54,36 @@ class JitError(RuntimeError):
     """No working C compiler, or the build of a generated function failed."""
 
 
-def cache_folder(path: str | os.PathLike | None = None) -> Path:
-    """``path`` if given, else the ``jit`` subfolder of :func:`optsample.world.cache.cache_dir`."""
-    if path is not None:
-        return Path(path)
-    from optsample.world.cache import cache_dir
+def user_cache_dir() -> Path:
+    """optsample's cache folder: ``$OPTSAMPLE_CACHE`` if set, else ``$XDG_CACHE_HOME/optsample``,
+    else ``~/.cache/optsample`` (the XDG base-directory convention); never the current folder."""
+    env = os.environ.get(ENV_VAR)
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "optsample"
 
-    return cache_dir() / SUBDIR
+
+def cache_folder(path: str | os.PathLike | None = None) -> Path:
+    """``path`` if given, else the ``jit`` subfolder of :func:`user_cache_dir`."""
+    return Path(path) if path is not None else user_cache_dir() / SUBDIR
+
+
+def jit_or_vm(name: str, args: list, outs: list, names_in: list[str], names_out: list[str],
+              jit: bool | None) -> tuple[ca.Function, bool]:
+    """``(function, compiled)``: the Function compiled to C (when ``jit`` is not False and a C
+    compiler works), else CasADi's SX virtual machine. Compiled evaluation is about 3x faster
+    (optsample bench). The compiled object comes from this module's disk cache when another
+    process built the same function before. ``jit=True`` raises :class:`JitError` when the build
+    fails; None falls back to the virtual machine."""
+    vm = ca.Function(name, args, outs, names_in, names_out)
+    if jit is not False:
+        try:
+            return compile_function(vm, flags=("-O2",)), True
+        except (JitError, RuntimeError, OSError):  # no compiler / failed build: the VM
+            if jit:
+                raise
+    return vm, False
 
 
 def _compiler() -> str:

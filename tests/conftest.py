@@ -1,12 +1,12 @@
 """Shared by every test module: one cache folder for the whole test session.
 
 The package caches compiled C functions (``$OPTSAMPLE_CACHE/jit``, optsample.jitcache) and computed
-rooms and jets in the folder ``$OPTSAMPLE_CACHE``, else ``./.optsample_cache`` of the working
-directory. Tests that run ``python -m optsample`` in a temporary directory would otherwise each
-start from an empty cache and compile every C function again (about 6 s for each of the fits' and
-the global start's kernels). When ``OPTSAMPLE_CACHE`` is not set, the session sets it to a
-temporary folder that every test and every process it starts shares, and removes it at the end.
-Tests that need a cache of their own still set it (monkeypatch) or pass a folder explicitly.
+rooms and jets in ``$OPTSAMPLE_CACHE``, else in the user's cache folder
+(``optsample.jitcache.user_cache_dir``). When ``OPTSAMPLE_CACHE`` is not set, the session sets it to
+a temporary folder that every test and every process it starts shares, and removes it at the end:
+a test run then neither fills the user's cache nor compiles every C function again in each test
+process (about 6 s for each of the fits' and the global start's kernels). Tests that need a cache
+of their own still set it (monkeypatch) or pass a folder explicitly.
 """
 
 from __future__ import annotations

@@ -135,7 +135,8 @@ def _vj_function(model, cap: int):
     """``(q (q_dim, cap), theta, wind) -> [C; dC/dtheta] (1 + p, cap)``: the model's per-sample
     function, compiled for a block of samples (as the plain fit's terms, optsample.estimation.nls)
     and mapped over ``cap / block`` blocks; cached per model and capacity."""
-    from optsample.estimation.nls import _BLOCK, _jit_or_vm
+    from optsample.estimation.nls import _BLOCK
+    from optsample.jitcache import jit_or_vm as _jit_or_vm
 
     per = _VJ_CACHE.setdefault(model, {})
     if "block" not in per:

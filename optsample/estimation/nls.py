@@ -55,6 +55,7 @@ from optsample.estimation.fisher import crlb, noise_weights, parameter_scale
 from optsample.estimation.prior import Prior
 from optsample.estimation.result import Estimate
 from optsample.fastpath import fast
+from optsample.jitcache import jit_or_vm as _jit_or_vm
 from optsample.solver_status import converged as solve_converged
 
 __all__ = ["METHODS", "Estimator", "fit", "t0_upper_bound"]
@@ -215,23 +216,6 @@ _BLOCK = 32
 #: written-out expression has at most this many instructions; above it the generated C would
 #: take too long to compile, and the block maps the one-sample function instead.
 UNROLL_MAX_INSTRUCTIONS = 12000
-
-
-def _jit_or_vm(name, args, outs, names_in, names_out, jit):
-    """The Function compiled to C (when ``jit`` is not False and a C compiler works), else
-    CasADi's SX virtual machine. Compiled evaluation is about 3x faster (optsample bench). The
-    compiled object comes from the disk cache of :mod:`optsample.jitcache` when another process
-    built the same function before (no compilation, no temporary files left behind)."""
-    vm = ca.Function(name, args, outs, names_in, names_out)
-    if jit is not False:
-        from optsample.jitcache import JitError, compile_function
-
-        try:
-            return compile_function(vm, flags=("-O2",)), True
-        except (JitError, RuntimeError, OSError):  # no compiler / failed build: the VM
-            if jit:
-                raise
-    return vm, False
 
 
 def block_sum(one: ca.Function, block: int) -> tuple[list, list]:

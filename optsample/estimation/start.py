@@ -29,8 +29,9 @@ import numpy as np
 
 from optsample.errors import ConfigError, DataError
 from optsample.estimation.fisher import noise_weights
-from optsample.estimation.nls import _jit_or_vm, t0_upper_bound
+from optsample.estimation.nls import t0_upper_bound
 from optsample.fastpath import resolve
+from optsample.jitcache import jit_or_vm as _jit_or_vm
 
 __all__ = ["global_start"]
 

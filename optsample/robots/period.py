@@ -53,7 +53,7 @@ def period_function(n: int, substeps: int) -> ca.Function | None:
     key = (int(n), int(substeps))
     if key in _CACHE:
         return _CACHE[key]
-    from optsample.estimation.nls import _jit_or_vm
+    from optsample.jitcache import jit_or_vm as _jit_or_vm
 
     x = ca.SX.sym("x", 6 * n)
     u = ca.SX.sym("u", 5)

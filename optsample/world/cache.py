@@ -6,8 +6,8 @@ the same configuration and the same numerics loads it. The key is ``(kind, versi
 is everything the field depends on (the resolved room), ``version`` the numerics' version; use
 :func:`source_version` of the modules that compute the field, so that any change of their source
 (or of the numpy / scipy versions) gives a new key and a recomputation, with no version to bump by
-hand. The directory is ``$OPTSAMPLE_CACHE`` if set, else
-``.optsample_cache`` in the current working directory (ignored by git). Files are written to a
+hand. The directory is :func:`optsample.jitcache.user_cache_dir` (``$OPTSAMPLE_CACHE``, else
+``$XDG_CACHE_HOME/optsample``, else ``~/.cache/optsample``). Files are written to a
 temporary name and renamed, so concurrent workers never read a half-written file; a file that
 cannot be read, or whose stored configuration differs from the requested one, is recomputed.
 """
@@ -25,18 +25,15 @@ from pathlib import Path
 import numpy as np
 
 from optsample.errors import ConfigError
+from optsample.jitcache import ENV_VAR, user_cache_dir
 
 __all__ = ["cache_dir", "config_key", "load_or_compute", "source_version", "ENV_VAR"]
 
-ENV_VAR = "OPTSAMPLE_CACHE"
 
 
 def cache_dir(path: str | os.PathLike | None = None) -> Path:
-    """The cache directory: ``path`` if given, else ``$OPTSAMPLE_CACHE``, else ``./.optsample_cache``."""
-    if path is not None:
-        return Path(path)
-    env = os.environ.get(ENV_VAR)
-    return Path(env) if env else Path.cwd() / ".optsample_cache"
+    """The cache directory: ``path`` if given, else :func:`optsample.jitcache.user_cache_dir`."""
+    return Path(path) if path is not None else user_cache_dir()
 
 
 def _canonical(cfg: Mapping) -> str:

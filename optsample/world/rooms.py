@@ -302,7 +302,7 @@ def room_field(cfg: Mapping, *, cache_dir=None, use_cache: bool = True) -> RoomF
     cfg : mapping
         A room configuration (see the module docstring and :func:`room_defaults`).
     cache_dir : path, optional
-        Cache folder (default ``$OPTSAMPLE_CACHE`` or ``./.optsample_cache``).
+        Cache folder (default :func:`optsample.jitcache.user_cache_dir`).
     use_cache : bool
         False recomputes without touching the cache.
     """
