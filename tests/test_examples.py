@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+import runpy
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +15,7 @@ import pytest
 from optsample.codegen import find_compiler, generate
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+README = EXAMPLES.parent / "README.md"
 
 
 def _run(args, cwd, timeout=300) -> str:
@@ -34,6 +36,39 @@ def test_custom_model(tmp_path):
         assert float(std) > 0, name
         assert abs(float(est) - float(true)) <= 4 * float(std), name
     assert re.search(r"log det FIM at the truth: -?\d+\.\d\d", out)
+
+
+def _code(text: str) -> str:
+    """The lines of a script without its module docstring, blank lines at either end stripped."""
+    if text.lstrip().startswith('"""'):
+        text = text.split('"""', 2)[2]
+    return text.strip("\n")
+
+
+def test_readme_closed_loop_is_the_example():
+    """Oracle: property of the tree: the README's closed-loop block is examples/closed_loop.py's
+    code line for line, so the test below runs what the README shows."""
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(encoding="utf-8"), re.S)
+    script = _code((EXAMPLES / "closed_loop.py").read_text(encoding="utf-8"))
+    assert script in [b.strip("\n") for b in blocks], "README's closed-loop block differs from the script"
+
+
+def test_closed_loop(capsys):
+    """Oracle: the Cramér-Rao bound (6.3) at the truth of the samples the mission took, computed
+    here with ``fisher_information`` (an independent call, not the loop's own FIM): every final
+    estimate is within 4 of its standard deviations of the truth (a 4-sigma band: a false failure
+    has probability below 1e-4 per parameter for a fit this close to linear); the log holds one
+    sample per agent and step."""
+    import optsample
+
+    env = runpy.run_path(str(EXAMPLES / "closed_loop.py"), run_name="__main__")
+    log, truth, model = env["log"], env["truth"], env["model"]
+    assert log.y.shape == (4 * 150,) and log.theta_hat.shape == (150, 7)
+    F = optsample.fisher_information(model, log.q, truth, noise_std=0.1, wind=[0.0, 0.0])
+    std = np.sqrt(np.diag(optsample.crlb(F)))
+    np.testing.assert_array_less(np.abs(log.theta_hat[-1] - truth), 4 * std)
+    out = capsys.readouterr().out
+    assert "600 samples" in out and out.count("estimate") == 7
 
 
 def test_static_design(tmp_path):
