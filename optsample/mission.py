@@ -1,8 +1,9 @@
 """The closed loop of Section 6.1, Fig. 6.1: sample, fit, plan, move, record.
 
-One function, :func:`mission`, runs it and returns a frozen :class:`MissionLog`; it does no file I/O
-and no plotting. Per step ``k`` (time ``t_k = t_start + k Ts``), each a small function of this
-module:
+A :class:`MissionRun` holds one mission, its settings and its :class:`MissionState`, and takes one
+sampling step per :meth:`~MissionRun.step`; :func:`mission` runs it to the end and returns the
+frozen :class:`MissionLog`. Neither does file I/O or plotting. Per step ``k`` (time
+``t_k = t_start + k Ts``), each a small function of this module:
 
 0. agents whose dropout time has come leave the fleet (:func:`drop_due`; checked in advance by
    :func:`check_dropouts`);
@@ -44,11 +45,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from optsample import estimation as est
-from optsample import fastpath
 from optsample.errors import ConfigError, SolverError
 from optsample.estimation.fisher import fim_increment, logdet_scaled, noise_weights
 from optsample.estimation.lag import lag_operator, lagged_fisher_information
-from optsample.planning.protocol import PlanContext, PlanDecision, Planner, reads_logdet
+from optsample.planning.protocol import PlanContext, PlanDecision, Planner
 from optsample.recorder import FitRecord, MissionLog, MissionRecorder
 from optsample.robots import CommunicationGraph, FleetState, FormationController
 from optsample.world.field import Field, measure
@@ -78,7 +78,8 @@ __all__ = [
     "move_fleet",
     "check_dropouts",
     "drop_due",
-    "SharedPrefix",
+    "MissionRun",
+    "MissionState",
 ]
 
 
@@ -302,17 +303,7 @@ class Belief:
         whether the plume has been seen (an exact reading above ``detect_level``)."""
         n = len(sample.y)
         plain = sample.dropped is None and sample.censored is None and sample.saturated is None
-        if fastpath.fast():
-            self._append(sample, plain)
-        else:  # the former code (optsample.fastpath.legacy_paths): new arrays at every step
-            self._bufs = None
-            self.q = np.vstack([self.q, sample.q])
-            self.y = np.concatenate([self.y, sample.y])
-            flags = [np.zeros(n, dtype=bool) if f is None else np.asarray(f, dtype=bool)
-                     for f in (sample.dropped, sample.censored, sample.saturated)]
-            self.dropped = np.concatenate([self.dropped, flags[0]])
-            self.censored = np.concatenate([self.censored, flags[1]])
-            self.saturated = np.concatenate([self.saturated, flags[2]])
+        self._append(sample, plain)
         if plain:  # no sensor model: every reading is exact
             exact, q_info, y_exact = None, sample.q, sample.y
         else:
@@ -425,8 +416,6 @@ class Belief:
 
     def logdet(self) -> float:
         """log det of the scaled FIM (-inf if singular): ``logdet_spd(scale_fim(F, scale))``."""
-        if not fastpath.fast():
-            return est.logdet_spd(est.scale_fim(self.F, self.scale))[0]
         return logdet_scaled(self.F, self.scale)
 
 
@@ -575,7 +564,7 @@ def move_centre(controller: FormationController, region: Any, chi: np.ndarray,
     if region is None:
         return chi_new, False
     rot = controller.formation.rotated_offsets(heading)  # positions(c) = c + rot
-    box = getattr(region, "_box", None) if type(region) is Region and fastpath.fast() else None
+    box = getattr(region, "_box", None) if type(region) is Region else None
     if box is not None:
         lo_x, hi_x, lo_y, hi_y = controller.formation.rotated_extent(heading)
     for cand in (chi_new, np.array([chi_new[0], chi[1]]), np.array([chi[0], chi_new[1]])):
@@ -602,8 +591,8 @@ def move_fleet(controller: FormationController, fleet: FleetState, chi: np.ndarr
     controller moves the unicycles over ``Ts`` s in ``substeps`` control periods while the
     reference moves from ``chi`` at ``v_applied`` (2,) m/s. Returns (FleetState, PeriodInfo,
     saturated (n_a,) bool in any period)."""
-    # the substeps of controller.step in one call: compiled, or the same NumPy arithmetic
-    # (optsample.fastpath); info is a PeriodInfo (the last period's v, omega, tracking error)
+    # the substeps of controller.step in one call; info is a PeriodInfo (the last period's v,
+    # omega, tracking error)
     fleet, info = controller.advance(fleet, chi, v_applied, heading, Ts / substeps, substeps)
     return fleet, info, info.saturated
 
@@ -690,94 +679,95 @@ def _rel_std_ok(cov: np.ndarray, s: np.ndarray, threshold: float) -> bool:
 
 
 # ----------------------------------------------------------------------------------------------
-# a shared prefix: two missions that are the same until the fit is first trusted
+# the loop, as a stepper
 # ----------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class SharedPrefix:
-    """Two missions that differ only in what their planner does once the fit is first trusted
-    (a sweep baseline and explore-then-exploit with the same sweep, on the same seed) compute
-    the same steps until then. ``role="save"``: the mission writes its state at that step (the
-    first step whose fit is trusted, after the fit, before the planner) to ``path``;
-    ``role="resume"``: a mission that finds ``path`` starts from that state instead of step 0,
-    if its planner adopts the saved one (``planner.adopt_prefix(saved_planner)`` returns True,
-    see :class:`~optsample.planning.base.ExploreThenExploit`).
+@dataclass(frozen=True, eq=False)
+class Sensed:
+    """What :meth:`MissionRun.sense` found at one step, for :meth:`MissionRun.act`: the time
+    ``t`` s, the sensor points ``xy`` (n_a, 2) m, the :class:`Sample`, the seconds the fit took
+    and the log det of the scaled FIM after it."""
 
-    The caller guarantees that the two missions share every other argument (field, model,
-    controller, start, a-priori values, noise, schedule, estimator, fit policy, wind, region,
-    sensor, and the rng's seed): ``path`` must name that combination, e.g. a hash of the study's
-    config, the start and the seed. Under that guarantee the resumed mission's log is the one of
-    a full run, value for value (its timings aside). Missions with dropouts never share. A
-    missing, unreadable or foreign file means a full run. See docs/performance.md.
-    """
-
-    path: str
-    role: str
-
-    def __post_init__(self) -> None:
-        if self.role not in ("save", "resume"):
-            raise ConfigError(f"shared_prefix.role must be 'save' or 'resume', got {self.role!r}")
-
-    def save(self, state: dict) -> None:
-        """Write ``state`` atomically (a reader sees the whole file or none)."""
-        import os
-        import pickle
-
-        tmp = f"{self.path}.{os.getpid()}.tmp"
-        try:
-            with open(tmp, "wb") as fh:
-                pickle.dump({"format": _PREFIX_FORMAT, **state}, fh, protocol=pickle.HIGHEST_PROTOCOL)
-            os.replace(tmp, self.path)
-        except OSError:  # a prefix is an optimisation: no file, a full run for the other
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-
-    def load(self) -> dict | None:
-        """The saved state, or None (no file, unreadable, another format)."""
-        import pickle
-
-        try:
-            with open(self.path, "rb") as fh:
-                state = pickle.load(fh)
-        except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError, TypeError,
-                ValueError):
-            return None
-        return state if isinstance(state, dict) and state.get("format") == _PREFIX_FORMAT else None
+    t: float
+    xy: np.ndarray
+    sample: Sample
+    fit_time_s: float
+    logdet_fim: float
 
 
-#: Version of :class:`SharedPrefix` files: changed whenever the loop's state changes.
-_PREFIX_FORMAT = "optsample-mission-prefix-1"
+@dataclass(eq=False)
+class MissionState:
+    """Everything of a mission that changes from step to step but the planner's own state and
+    the controller (which a dropout replaces, see :attr:`MissionRun.controller`).
+
+    ``k`` the next step; ``chi`` (2,) m the virtual centre; ``fleet`` the unicycles; ``agents``
+    (n_a,) the original indices of the fleet's rows; ``pending`` the dropouts still to come;
+    ``belief``; ``recorder``; ``rng`` (the caller's Generator, drawn in place); ``sensors`` the
+    sensor bank (None: Gaussian noise); ``sensed`` step ``k``'s :class:`Sensed` between
+    :meth:`MissionRun.sense` and :meth:`MissionRun.act` (None otherwise). A deep copy of it (with
+    one of the planner) is a snapshot a run can go on from (``run.state = copy``)."""
+
+    k: int
+    chi: np.ndarray
+    fleet: FleetState
+    agents: np.ndarray
+    pending: list
+    belief: Belief
+    recorder: MissionRecorder
+    rng: np.random.Generator
+    sensors: SensorBank | None
+    sensed: Sensed | None = None
 
 
-# ----------------------------------------------------------------------------------------------
-# the loop
-# ----------------------------------------------------------------------------------------------
-def mission(
-    *,
-    field: Field,
-    model: PlumeModel,
-    planner: Planner,
-    controller: FormationController,
-    start,
-    theta0,
-    noise_std: float,
-    Ts: float,
-    n_steps: int,
-    rng: np.random.Generator,
-    estimator: Any = None,
-    fit: FitPolicy | None = None,
-    wind: Any = None,
-    region: Any = None,
-    heading: float = 0.0,
-    t_start: float = 0.0,
-    substeps: int = 10,
-    dropouts=None,
-    sensor: SensorModel | None = None,
-    model_lag: bool = False,
-    shared_prefix: SharedPrefix | None = None,
-) -> MissionLog:
-    """Run the closed loop of Section 6.1 / Fig. 6.1 for ``n_steps`` sampling steps.
+def _checked_fit(fit: FitPolicy | None, controller: FormationController) -> FitPolicy:
+    """The fit policy (defaults when None), a trust rule without a length given the formation's
+    size (the largest distance between agents)."""
+    fit = fit or FitPolicy()
+    if fit.trust is not None and getattr(fit.trust, "length", 0.0) is None:
+        off = np.asarray(controller.formation.offsets, dtype=float)
+        size = float(np.max(np.linalg.norm(off[:, None, :] - off[None, :, :], axis=-1)))
+        fit = replace(fit, trust=replace(fit.trust, length=size))
+    return fit
+
+
+def _checked_numbers(noise_std: float, Ts: float, n_steps: int, substeps: int) -> None:
+    if not (np.isfinite(noise_std) and noise_std > 0):
+        raise ConfigError(f"noise_std must be > 0, got {noise_std}")
+    if not (np.isfinite(Ts) and Ts > 0):
+        raise ConfigError(f"Ts must be > 0, got {Ts}")
+    if int(n_steps) != n_steps or n_steps < 1:
+        raise ConfigError(f"n_steps must be an integer >= 1, got {n_steps}")
+    if int(substeps) != substeps or substeps < 1:
+        raise ConfigError(f"substeps must be an integer >= 1, got {substeps}")
+
+
+def _checked_start(start, controller: FormationController, region: Any, heading: float
+                   ) -> np.ndarray:
+    chi = np.asarray(start, dtype=float).reshape(-1)
+    if chi.shape != (2,) or not np.isfinite(chi).all():
+        raise ConfigError(f"start must be a finite (2,) position, got {start!r}")
+    if region is not None and not region_contains(
+            region, controller.formation.positions(chi, heading)).all():
+        raise ConfigError(f"start {chi.tolist()} puts the formation outside the region")
+    return chi
+
+
+def _checked_wind(wind: Any) -> tuple[bool, np.ndarray]:
+    """(measured, the model's wind (2,) m/s: zero when measured or None)."""
+    measured = isinstance(wind, str)
+    if measured and wind != "measured":
+        raise ConfigError(f"wind must be a (2,) array, 'measured' or None, got {wind!r}")
+    wind_model = np.zeros(2) if (wind is None or measured) else np.asarray(wind, float)
+    if wind_model.shape != (2,) or not np.isfinite(wind_model).all():
+        raise ConfigError(f"wind must be a finite (2,) array, got {wind!r}")
+    return measured, wind_model
+
+
+class MissionRun:
+    """One mission of Section 6.1 / Fig. 6.1, one :meth:`step` per sampling step (the shape of
+    do-mpc's ``make_step``): :meth:`sense` (dropouts, sample, fit) then :meth:`act` (plan, move,
+    record). The settings are the run's attributes, what changes is in :attr:`state` (a
+    :class:`MissionState`); :meth:`log` gives the :class:`MissionLog`. :func:`mission` is the
+    plain loop ``while not run.done: run.step()``.
 
     Parameters
     ----------
@@ -785,7 +775,8 @@ def mission(
         :class:`~optsample.world.analytic.ImpulsePlumeField`, the same form as the model — the
         thesis's deliberate "inverse crime"; the caller decides.
     model : the plume model the leader fits, e.g. ``plume_model("advection-diffusion-2d")``.
-    planner : a :class:`Planner`; its velocity is the virtual centre's ``qdot_d`` (6.6).
+    planner : a :class:`Planner`; its velocity is the virtual centre's ``qdot_d`` (6.6). Its
+        ``reset()``, if it has one, is called here (warm starts must not leak between missions).
     controller : the formation controller (Chapters 4, 5); its formation gives the agents.
     start : (2,) initial virtual-centre position in m; the fleet starts exactly in formation.
     theta0 : (p,) array or dict, the a-priori estimate (Table 7.1) and the first warm start.
@@ -828,151 +819,168 @@ def mission(
         fit predicts the lagged reading along each agent's sequence and the FIM is that of the
         lagged readings (:mod:`optsample.estimation.lag`); the fitter must take ``lag=`` (the
         Estimator and the RobustEstimator do). False (default): the lag is not modelled.
-    shared_prefix : :class:`SharedPrefix` or None. Save this mission's state at its first trusted
-        step, or resume from a state saved so by a mission that is the same until then (the
-        log is the same as a full run's, timings aside). None (default): neither.
-
-    Returns
-    -------
-    MissionLog (frozen).
 
     Raises
     ------
     ConfigError on bad arguments (a start outside the region, Ts <= 0, n_steps < 1, a dropout that
-    cuts the graph, ``wind="measured"`` with an estimator without ``wind``, ...), also when an
-    estimator or global start raises it. A solver's failure (``success=False`` or
-    :class:`~optsample.errors.SolverError`) does not raise: the fit is logged and the previous
-    estimate kept. Any other exception from the estimator or the planner propagates.
+    cuts the graph, ``wind="measured"`` with an estimator without ``wind``, ...), also (from
+    :meth:`step`) when an estimator or global start raises it. A solver's failure
+    (``success=False`` or :class:`~optsample.errors.SolverError`) does not raise: the fit is
+    logged and the previous estimate kept. Any other exception from the estimator or the planner
+    propagates.
     """
-    wall0 = time.perf_counter()
-    fit = fit or FitPolicy()
-    if fit.trust is not None and getattr(fit.trust, "length", 0.0) is None:
-        # the rule's default length: the formation's size, the largest distance between agents
-        off = np.asarray(controller.formation.offsets, dtype=float)
-        size = float(np.max(np.linalg.norm(off[:, None, :] - off[None, :, :], axis=-1)))
-        fit = replace(fit, trust=replace(fit.trust, length=size))
-    theta0 = model.check_theta(theta0, name="theta0")
-    if not (np.isfinite(noise_std) and noise_std > 0):
-        raise ConfigError(f"noise_std must be > 0, got {noise_std}")
-    if not (np.isfinite(Ts) and Ts > 0):
-        raise ConfigError(f"Ts must be > 0, got {Ts}")
-    if int(n_steps) != n_steps or n_steps < 1:
-        raise ConfigError(f"n_steps must be an integer >= 1, got {n_steps}")
-    if int(substeps) != substeps or substeps < 1:
-        raise ConfigError(f"substeps must be an integer >= 1, got {substeps}")
-    n_steps, substeps, hd = int(n_steps), int(substeps), float(heading)
-    chi = np.asarray(start, dtype=float).reshape(-1)
-    if chi.shape != (2,) or not np.isfinite(chi).all():
-        raise ConfigError(f"start must be a finite (2,) position, got {start!r}")
-    if region is not None and not region_contains(
-            region, controller.formation.positions(chi, hd)).all():
-        raise ConfigError(f"start {chi.tolist()} puts the formation outside the region")
-    measured_wind = isinstance(wind, str)
-    if measured_wind and wind != "measured":
-        raise ConfigError(f"wind must be a (2,) array, 'measured' or None, got {wind!r}")
-    wind_model = np.zeros(2) if (wind is None or measured_wind) else np.asarray(wind, float)
-    if wind_model.shape != (2,) or not np.isfinite(wind_model).all():
-        raise ConfigError(f"wind must be a finite (2,) array, got {wind!r}")
-    if estimator is None:
-        estimator = est.Estimator(model, wind=wind_model, noise_std=noise_std)
-    if measured_wind and not hasattr(estimator, "wind"):
-        raise ConfigError(f"wind='measured' needs an estimator with a 'wind' attribute (such as "
-                          f"optsample.estimation.Estimator), got {type(estimator).__name__}")
-    if sensor is not None and not isinstance(sensor, SensorModel):
-        raise ConfigError(f"sensor must be an optsample.world.sensors.SensorModel or None, got "
-                          f"{type(sensor).__name__}")
-    pending = check_dropouts(dropouts, controller.graph)
-    if hasattr(planner, "reset"):
-        planner.reset()
 
-    fleet = controller.initial_state(chi, hd, t_start)
-    agents = np.arange(controller.n_agents)
-    belief = Belief.prior(model, theta0, wind_model, detected=fit.detect_sigma == 0)
-    rec = MissionRecorder(controller.n_agents)
-    sensors = None if sensor is None else SensorBank(sensor, controller.n_agents)
-    if sensor is not None:
-        belief.detection_limit = sensor.detection_limit
-        if model_lag:
-            belief.lag_tau = sensor.lag_tau
+    def __init__(self, *, field: Field, model: PlumeModel, planner: Planner,
+                 controller: FormationController, start, theta0, noise_std: float, Ts: float,
+                 n_steps: int, rng: np.random.Generator, estimator: Any = None,
+                 fit: FitPolicy | None = None, wind: Any = None, region: Any = None,
+                 heading: float = 0.0, t_start: float = 0.0, substeps: int = 10, dropouts=None,
+                 sensor: SensorModel | None = None, model_lag: bool = False) -> None:
+        self._wall0 = time.perf_counter()
+        self.fit = _checked_fit(fit, controller)
+        self.theta0 = model.check_theta(theta0, name="theta0")
+        _checked_numbers(noise_std, Ts, n_steps, substeps)
+        self.heading = float(heading)
+        chi = _checked_start(start, controller, region, self.heading)
+        self.measured_wind, wind_model = _checked_wind(wind)
+        if estimator is None:
+            estimator = est.Estimator(model, wind=wind_model, noise_std=noise_std)
+        if self.measured_wind and not hasattr(estimator, "wind"):
+            raise ConfigError(f"wind='measured' needs an estimator with a 'wind' attribute (such as "
+                              f"optsample.estimation.Estimator), got {type(estimator).__name__}")
+        if sensor is not None and not isinstance(sensor, SensorModel):
+            raise ConfigError(f"sensor must be an optsample.world.sensors.SensorModel or None, got "
+                              f"{type(sensor).__name__}")
+        pending = check_dropouts(dropouts, controller.graph)
+        if hasattr(planner, "reset"):
+            planner.reset()
+        self.field, self.model, self.planner, self.controller = field, model, planner, controller
+        self.estimator, self.region = estimator, region
+        self.noise_std, self.Ts, self.n_steps = noise_std, Ts, int(n_steps)
+        self.t_start, self.substeps = t_start, int(substeps)
+        belief = Belief.prior(model, self.theta0, wind_model, detected=self.fit.detect_sigma == 0)
+        if sensor is not None:
+            belief.detection_limit = sensor.detection_limit
+            if model_lag:
+                belief.lag_tau = sensor.lag_tau
+        self.state = MissionState(
+            k=0, chi=chi, fleet=controller.initial_state(chi, self.heading, t_start),
+            agents=np.arange(controller.n_agents), pending=pending, belief=belief,
+            recorder=MissionRecorder(controller.n_agents), rng=rng,
+            sensors=None if sensor is None else SensorBank(sensor, controller.n_agents))
 
-    if shared_prefix is not None and not isinstance(shared_prefix, SharedPrefix):
-        raise ConfigError(f"shared_prefix must be an optsample.mission.SharedPrefix or None, got "
-                          f"{type(shared_prefix).__name__}")
-    share = shared_prefix if (shared_prefix is not None and not pending) else None
-    eager_logdet = reads_logdet(planner) or not fastpath.fast()
-    k_first, middle = 0, None
-    if share is not None and share.role == "resume":
-        saved = share.load()
-        adopt = getattr(planner, "adopt_prefix", None)
-        if (saved is not None and saved.get("n_steps") == n_steps and callable(adopt)
-                and adopt(saved["planner"])):
-            k_first = int(saved["k"])
-            chi, fleet, belief, rec = saved["chi"], saved["fleet"], saved["belief"], saved["rec"]
-            agents, sensors = saved["agents"], saved["sensors"]
-            rng.bit_generator.state = saved["rng"]
-            middle = saved["middle"]  # (t, xy, sample, t_fit, ld) of step k_first
-        share = None
+    @property
+    def done(self) -> bool:
+        """Every step has been taken."""
+        return self.state.k >= self.n_steps
 
-    for k in range(k_first, n_steps):
-        if middle is not None:  # resumed inside step k_first: its sample and fit are done
-            t, xy, sample, t_fit, ld = middle
-            middle = None
-        else:
-            t = t_start + k * Ts
-            if pending:
-                dropped, controller, fleet, agents = drop_due(pending, t, agents, controller, fleet)
-                for agent in dropped:
-                    rec.dropout(agent, k)
-            xy = controller.sensor_positions(fleet)
-            rec.state(t, fleet.poses, fleet.vc_estimates, xy, chi, agents)
+    def step(self) -> None:
+        """One sampling step: :meth:`sense` (unless it has run for this step) and :meth:`act`."""
+        if self.state.sensed is None:
+            self.sense()
+        self.act()
 
-            # 1. sample
-            sample = take_sample(field, xy, t, noise_std, rng, sensors=sensors, agents=agents)
-            rec.sensor(sample)
-            belief.add(sample, model, noise_std, measured_wind=measured_wind,
-                       detect_level=fit.detect_sigma * noise_std)
+    def sense(self) -> None:
+        """The first half of step ``k``: the agents whose dropout time has come leave, the fleet's
+        state is recorded, every agent samples (step 1), the belief adds the samples, the leader
+        fits when due (step 2) and the log det of the scaled FIM is taken; ``state.sensed`` holds
+        the result for :meth:`act`."""
+        s, rec = self.state, self.state.recorder
+        if s.sensed is not None or self.done:
+            raise RuntimeError(f"sense() at step {s.k}: the step is sensed already or the mission "
+                               f"is over; expected act()")
+        t = self.t_start + s.k * self.Ts
+        if s.pending:
+            dropped, self.controller, s.fleet, s.agents = drop_due(
+                s.pending, t, s.agents, self.controller, s.fleet)
+            for agent in dropped:
+                rec.dropout(agent, s.k)
+        xy = self.controller.sensor_positions(s.fleet)
+        rec.state(t, s.fleet.poses, s.fleet.vc_estimates, xy, s.chi, s.agents)
+        sample = take_sample(self.field, xy, t, self.noise_std, s.rng, sensors=s.sensors,
+                             agents=s.agents)
+        rec.sensor(sample)
+        s.belief.add(sample, self.model, self.noise_std, measured_wind=self.measured_wind,
+                     detect_level=self.fit.detect_sigma * self.noise_std)
+        t_fit = fit_step(self.model, self.estimator, self.fit, s.belief, rec, step=s.k, t=t,
+                         noise_std=self.noise_std, measured_wind=self.measured_wind,
+                         n_steps=self.n_steps)
+        s.sensed = Sensed(t=t, xy=xy, sample=sample, fit_time_s=t_fit,
+                          logdet_fim=s.belief.logdet())
 
-            # 2. fit, every p-th sample
-            t_fit = fit_step(model, estimator, fit, belief, rec, step=k, t=t, noise_std=noise_std,
-                             measured_wind=measured_wind, n_steps=n_steps)
-            # the log det now when the planner reads it, else at the end in one call (the
-            # same numbers; the belief's F and scale are replaced, never written into)
-            ld = belief.logdet() if eager_logdet else None
-            if share is not None and belief.trusted:  # the first trusted step: where they part
-                share.save({"n_steps": n_steps, "k": k, "chi": chi, "fleet": fleet,
-                            "belief": belief, "rec": rec, "agents": agents, "sensors": sensors,
-                            "rng": rng.bit_generator.state, "planner": planner,
-                            "middle": (t, xy, sample, t_fit, ld)})
-                share = None
-
-        # 3. plan
+    def act(self) -> None:
+        """The second half of step ``k``: the planner decides (step 3), the centre moves,
+        projected into the region (step 4), the formation follows (step 5) and the step is
+        recorded (step 6); then ``k`` moves on."""
+        s, b, now = self.state, self.state.belief, self.state.sensed
+        if now is None:
+            raise RuntimeError(f"act() at step {s.k} before sense()")
         ctx = PlanContext(
-            t=t, step=k, centre=chi.copy(), heading=hd, fleet=fleet, sensor_xy=xy,
-            q=belief.q, y=belief.y, theta_hat=belief.theta_hat.copy(), estimate=belief.estimate,
-            fim=belief.F.copy(), wind_at_agents=sample.wind, concentration_at_agents=sample.y,
-            region=region, trusted=belief.trusted, logdet_fim=math.nan if ld is None else ld,
-            wind_model=belief.wind.copy())
-        decision, v_cmd, t_plan = plan_step(planner, ctx)
+            t=now.t, step=s.k, centre=s.chi.copy(), heading=self.heading, fleet=s.fleet,
+            sensor_xy=now.xy, q=b.q, y=b.y, theta_hat=b.theta_hat.copy(), estimate=b.estimate,
+            fim=b.F.copy(), wind_at_agents=now.sample.wind,
+            concentration_at_agents=now.sample.y, region=self.region, trusted=b.trusted,
+            logdet_fim=now.logdet_fim, wind_model=b.wind.copy())
+        decision, v_cmd, t_plan = plan_step(self.planner, ctx)
+        chi_next, projected = move_centre(self.controller, self.region, s.chi,
+                                          s.chi + self.Ts * v_cmd, self.heading)
+        v_applied = (chi_next - s.chi) / self.Ts
+        s.fleet, info, sat = move_fleet(self.controller, s.fleet, s.chi, v_applied, self.heading,
+                                        self.Ts, self.substeps)
+        s.recorder.step(
+            agents=s.agents, wind=now.sample.wind, theta_hat=b.theta_hat,
+            logdet_fim=now.logdet_fim, trusted=b.trusted, fit_time_s=now.fit_time_s,
+            decision=decision, plan_time_s=t_plan, velocity=v_cmd, velocity_applied=v_applied,
+            projected=projected, v=info.v, omega=info.omega, saturated=sat,
+            tracking_error=info.tracking_error)
+        s.chi, s.k, s.sensed = chi_next, s.k + 1, None
 
-        # 4. move the centre, projected into the region
-        chi_next, was_projected = move_centre(controller, region, chi, chi + Ts * v_cmd, hd)
-        v_applied = (chi_next - chi) / Ts
+    def log(self) -> MissionLog:
+        """The frozen log of the finished mission (the final state recorded here)."""
+        s = self.state
+        if not self.done or s.sensed is not None:
+            raise RuntimeError(f"log() after {s.k} of {self.n_steps} steps; expected a finished "
+                               f"mission")
+        s.recorder.state(self.t_start + self.n_steps * self.Ts, s.fleet.poses,
+                         s.fleet.vc_estimates, self.controller.sensor_positions(s.fleet), s.chi,
+                         s.agents)
+        return s.recorder.finish(
+            param_names=self.model.param_names,
+            planner=str(getattr(self.planner, "name", type(self.planner).__name__)),
+            heading=self.heading, q=s.belief.q, y=s.belief.y, theta0=self.theta0,
+            wall_time_s=time.perf_counter() - self._wall0, final_estimate=s.belief.estimate)
 
-        # 5. the formation follows
-        fleet, info, sat = move_fleet(controller, fleet, chi, v_applied, hd, Ts, substeps)
 
-        # 6. record
-        rec.step(agents=agents, wind=sample.wind, theta_hat=belief.theta_hat, logdet_fim=ld,
-                 fim=None if ld is not None else (belief.F, belief.scale),
-                 trusted=belief.trusted, fit_time_s=t_fit, decision=decision, plan_time_s=t_plan,
-                 velocity=v_cmd, velocity_applied=v_applied, projected=was_projected, v=info.v,
-                 omega=info.omega, saturated=sat, tracking_error=info.tracking_error)
-        chi = chi_next
-
-    rec.state(t_start + n_steps * Ts, fleet.poses, fleet.vc_estimates,
-              controller.sensor_positions(fleet), chi, agents)
-    return rec.finish(
-        param_names=model.param_names,
-        planner=str(getattr(planner, "name", type(planner).__name__)), heading=hd,
-        q=belief.q, y=belief.y, theta0=theta0,
-        wall_time_s=time.perf_counter() - wall0, final_estimate=belief.estimate)
+def mission(
+    *,
+    field: Field,
+    model: PlumeModel,
+    planner: Planner,
+    controller: FormationController,
+    start,
+    theta0,
+    noise_std: float,
+    Ts: float,
+    n_steps: int,
+    rng: np.random.Generator,
+    estimator: Any = None,
+    fit: FitPolicy | None = None,
+    wind: Any = None,
+    region: Any = None,
+    heading: float = 0.0,
+    t_start: float = 0.0,
+    substeps: int = 10,
+    dropouts=None,
+    sensor: SensorModel | None = None,
+    model_lag: bool = False,
+) -> MissionLog:
+    """Run the closed loop of Section 6.1 / Fig. 6.1 for ``n_steps`` sampling steps and return its
+    frozen :class:`MissionLog`. The parameters and errors are :class:`MissionRun`'s."""
+    run = MissionRun(field=field, model=model, planner=planner, controller=controller,
+                     start=start, theta0=theta0, noise_std=noise_std, Ts=Ts, n_steps=n_steps,
+                     rng=rng, estimator=estimator, fit=fit, wind=wind, region=region,
+                     heading=heading, t_start=t_start, substeps=substeps, dropouts=dropouts,
+                     sensor=sensor, model_lag=model_lag)
+    while not run.done:
+        run.step()
+    return run.log()

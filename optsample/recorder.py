@@ -259,60 +259,6 @@ def _spread(values: np.ndarray, agents: np.ndarray, n: int, fill=np.nan) -> np.n
     return out
 
 
-def _pack(rows: list[dict]) -> tuple[list, dict]:
-    """``rows`` (dicts with the same keys) as (keys, columns): a column of arrays of one shape and
-    dtype is one stacked array; a column of floats and ``(F, s)`` pairs (the deferred log dets)
-    is a float array (NaN for a pair) with the pairs' indices and stacked F and s; any other
-    column stays a list."""
-    if not rows:
-        return [], {}
-    keys = list(rows[0])
-    cols = {}
-    for key in keys:
-        vals = [r[key] for r in rows]
-        first = vals[0]
-        if isinstance(first, np.ndarray) and all(
-                isinstance(v, np.ndarray) and v.shape == first.shape and v.dtype == first.dtype
-                for v in vals):
-            cols[key] = ("stack", np.stack(vals))
-        elif key == "logdet_fim" and all(isinstance(v, float | tuple) for v in vals):
-            late = [k for k, v in enumerate(vals) if isinstance(v, tuple)]
-            floats = np.array([np.nan if isinstance(v, tuple) else v for v in vals], dtype=float)
-            if late:
-                cols[key] = ("logdet", floats, np.array(late, dtype=int),
-                             np.stack([vals[k][0] for k in late]), np.stack([vals[k][1] for k in late]))
-            else:
-                cols[key] = ("logdet", floats, np.zeros(0, dtype=int), None, None)
-        else:
-            cols[key] = ("list", vals)
-    return keys, cols
-
-
-def _unpack(packed: tuple[list, dict]) -> list[dict]:
-    """The rows of :func:`_pack` (arrays as views of its columns)."""
-    keys, cols = packed
-    if not keys:
-        return []
-    out = []
-    n = None
-    for key in keys:
-        col = cols[key]
-        if col[0] == "stack":
-            vals = list(col[1])
-        elif col[0] == "logdet":
-            vals = [float(v) for v in col[1]]
-            for j, k in enumerate(col[2]):
-                vals[int(k)] = (col[3][j], col[4][j])
-        else:
-            vals = col[1]
-        if n is None:
-            n = len(vals)
-            out = [{} for _ in range(n)]
-        for row, v in zip(out, vals):
-            row[key] = v
-    return out
-
-
 class MissionRecorder:
     """Collects a mission's states, steps, samples and fits; :meth:`finish` returns the
     :class:`MissionLog`.
@@ -329,23 +275,6 @@ class MissionRecorder:
         self._fits: list[FitRecord] = []
         self._dropped = np.full(self.n, -1, dtype=int)
         self._flags: list[tuple] = []  # per step: (n_a,) flags of the sensor model, or None
-
-    # ---- pickling (a mission's shared prefix) -----------------------------------------------
-    def __getstate__(self) -> dict:
-        """The rows packed column by column: a few large arrays instead of ~20 small ones per
-        step (pickling those took ~0.1 s for a 1000-step mission's prefix). The rows come back
-        as views of the columns, the same values."""
-        state = dict(self.__dict__)
-        state["_states"] = _pack([dict(enumerate(s)) for s in self._states])
-        state["_steps"] = _pack(self._steps)
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        state = dict(state)
-        states = _unpack(state["_states"])
-        state["_states"] = [tuple(row[i] for i in range(len(row))) for row in states]
-        state["_steps"] = _unpack(state["_steps"])
-        self.__dict__.update(state)
 
     # ---- per state / step ---------------------------------------------------------------------
     def state(self, t: float, poses, vc_estimates, sensor_xy, centre, agents) -> None:
@@ -370,24 +299,12 @@ class MissionRecorder:
         self._flags.append(None if all(f is None for f in flags) else tuple(
             np.zeros(n, dtype=bool) if f is None else np.asarray(f, dtype=bool) for f in flags))
 
-    def step(self, *, agents, wind, theta_hat, logdet_fim: float | None, trusted: bool,
+    def step(self, *, agents, wind, theta_hat, logdet_fim: float, trusted: bool,
              fit_time_s: float, decision, plan_time_s: float, velocity, velocity_applied,
-             projected: bool, v, omega, saturated, tracking_error, fim=None) -> None:
+             projected: bool, v, omega, saturated, tracking_error) -> None:
         """One step: the ``agents`` (n_a,) that sampled (original indices), the wind (n_a, 2) they
-        read, the belief after the fit, the planner's decision and the motion.
-
-        ``logdet_fim`` None with ``fim = (F (p, p), scale (p,))``: the step's log det is
-        computed at :meth:`finish`, with the other deferred steps' in one call
-        (:func:`~optsample.estimation.fisher.logdet_scaled_many`, the same numbers as
-        :func:`~optsample.estimation.fisher.logdet_scaled` at the step). The arrays are kept,
-        not copied: the caller must not change them afterwards (the mission's belief replaces
-        its ``F`` and ``scale`` at every change, it never writes into them)."""
-        if logdet_fim is None:
-            if fim is None:
-                raise ValueError("a step without logdet_fim needs fim=(F, scale)")
-            ld: Any = (fim[0], fim[1])
-        else:
-            ld = float(logdet_fim)
+        read, the belief after the fit (its ``logdet_fim``), the planner's decision and the
+        motion."""
         info = decision.info or {}
         fallback = bool(info.get("fallback", False))
         status = str(info.get("solver_status", "") or "")
@@ -395,7 +312,7 @@ class MissionRecorder:
         n_iter = info.get("n_iter", -1)
         self._steps.append({
             "agents": np.asarray(agents, dtype=int), "wind": np.asarray(wind, dtype=float),
-            "theta_hat": np.array(theta_hat, dtype=float), "logdet_fim": ld,
+            "theta_hat": np.array(theta_hat, dtype=float), "logdet_fim": float(logdet_fim),
             "trusted": bool(trusted), "fit_time_s": float(fit_time_s),
             "mode": str(decision.mode),
             "target": (np.full(2, np.nan) if decision.target is None
@@ -410,18 +327,6 @@ class MissionRecorder:
         })
 
     # ---- the log ------------------------------------------------------------------------------
-    def _logdets(self) -> np.ndarray:
-        """(m,) every step's log det FIM, the deferred ones computed here in one call."""
-        vals = [s["logdet_fim"] for s in self._steps]
-        out = np.array([v if isinstance(v, float) else np.nan for v in vals], dtype=float)
-        late = [k for k, v in enumerate(vals) if not isinstance(v, float)]
-        if late:
-            from optsample.estimation.fisher import logdet_scaled_many
-
-            out[late] = logdet_scaled_many(np.stack([vals[k][0] for k in late]),
-                                           np.stack([vals[k][1] for k in late]))
-        return out
-
     def finish(self, *, param_names, planner: str, heading: float, q, y, theta0,
                wall_time_s: float, final_estimate) -> MissionLog:
         """The frozen log. ``q`` (N, 3) and ``y`` (N,) are the samples in step order, each step's
@@ -477,7 +382,7 @@ class MissionRecorder:
             projected=_frozen(col("projected"), bool),
             q=_frozen(q), y=_frozen(y), sample_step=_frozen(sample_step, int),
             sample_agent=_frozen(sample_agent, int), wind=_frozen(steps("wind")),
-            theta_hat=_frozen(col("theta_hat")), logdet_fim=_frozen(self._logdets()),
+            theta_hat=_frozen(col("theta_hat")), logdet_fim=_frozen(col("logdet_fim")),
             trusted=_frozen(col("trusted"), bool), fits=tuple(self._fits),
             fit_time_s=_frozen(col("fit_time_s")), plan_time_s=_frozen(col("plan_time_s")),
             wall_time_s=float(wall_time_s), theta0=_frozen(theta0), final_estimate=final_estimate,

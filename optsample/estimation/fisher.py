@@ -279,37 +279,6 @@ def logdet_scaled(F: np.ndarray, s: np.ndarray) -> float:
     return float(2.0 * np.log(piv).sum() + np.log(diag).sum())
 
 
-def logdet_scaled_many(F: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """:func:`logdet_scaled` of a stack: ``F`` (m, p, p) symmetric, ``s`` (m, p); returns (m,).
-
-    The same element-wise operations on the stacked arrays and numpy's Cholesky gufunc on each
-    matrix, so every entry is the number :func:`logdet_scaled` gives for that matrix alone (a
-    mission's log det curve computed once at its end instead of at every step)."""
-    F = np.asarray(F, dtype=float)
-    s = np.asarray(s, dtype=float)
-    m, p = s.shape
-    if m == 0:
-        return np.zeros(0)
-    if p == 0:
-        return np.zeros(m)
-    S = s[:, :, None] * F * s[:, None, :]
-    S = 0.5 * (S + np.swapaxes(S, 1, 2))
-    diag = np.diagonal(S, axis1=1, axis2=2)
-    ok = np.isfinite(S).all(axis=(1, 2)) & (diag > 0).all(axis=1)
-    out = np.full(m, -np.inf)
-    if not ok.any():
-        return out
-    S, diag = S[ok], diag[ok]
-    d = 1.0 / np.sqrt(diag)
-    L = _cholesky(d[:, :, None] * S * d[:, None, :])
-    piv = np.diagonal(L, axis1=1, axis2=2)
-    pd = piv.min(axis=1) > 0
-    with np.errstate(invalid="ignore", divide="ignore"):
-        val = 2.0 * np.log(piv).sum(axis=1) + np.log(diag).sum(axis=1)
-    out[np.flatnonzero(ok)[pd]] = val[pd]
-    return out
-
-
 def _as_square(F, name: str = "F") -> np.ndarray:
     F = np.asarray(F, dtype=float)
     if F.ndim != 2 or F.shape[0] != F.shape[1]:

@@ -41,11 +41,8 @@ noise).
 from __future__ import annotations
 
 import copy
-import hashlib
-import json
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -53,9 +50,6 @@ from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
 from optsample.experiments import sensing
 from optsample.experiments.baselines import PROBLEM1_INFOTAXIS, PROBLEM1_STE
-
-if TYPE_CHECKING:
-    from optsample.mission import SharedPrefix
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
            "build", "simulate", "run_one", "mission_figures"]
@@ -478,16 +472,16 @@ def _errors(theta: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     return out
 
 
-def simulate(cfg: dict, strategy: str, start, seed: int, builder=None, shared_prefix=None):
-    """One mission of a study: the strategy built by ``builder`` (default :func:`build`), the loop
-    run from ``start`` with the a-priori values as the first estimate.
+def mission_run(cfg: dict, strategy: str, start, seed: int, builder=None):
+    """One mission of a study, not yet run: the strategy built by ``builder`` (default
+    :func:`build`), a :class:`~optsample.mission.MissionRun` from ``start`` with the a-priori
+    values as the first estimate.
 
     The noise stream is one per ``(seed, start)``: runs differ by seed, and strategies share the
-    stream, so they are compared on the same noise. Returns ``(built, log)``: the dict of
-    :func:`build` and the :class:`~optsample.mission.MissionLog`. ``shared_prefix``: a
-    :class:`~optsample.mission.SharedPrefix` (see :func:`prefix_for`), or None.
+    stream, so they are compared on the same noise. Returns ``(built, run)``: the dict of
+    :func:`build` and the run.
     """
-    from optsample.mission import mission
+    from optsample.mission import MissionRun
 
     b = (builder or build)(cfg, strategy)
     rng = np.random.default_rng([int(seed), int(round(start[0] * 1000)),
@@ -496,39 +490,60 @@ def simulate(cfg: dict, strategy: str, start, seed: int, builder=None, shared_pr
         b["planner"].rng = np.random.default_rng([int(seed), int(round(start[0] * 1000)),
                                                   int(round(start[1] * 1000)), 1])
     ms = cfg["mission"]
-    log = mission(field=b["truth"], model=b["model"], planner=b["planner"],
-                  controller=b["controller"], start=np.array(start, dtype=float),
-                  theta0=_theta(cfg, "prior"), noise_std=b["noise_std"], Ts=b["Ts"],
-                  n_steps=int(ms["steps"]), rng=rng, estimator=b["estimator"], fit=b["policy"],
-                  wind=b["wind"], region=b["region"], heading=ms["heading"],
-                  t_start=ms["t_start"], substeps=int(ms["substeps"]),
-                  dropouts=ms.get("dropouts") or None, sensor=b.get("sensor"),
-                  model_lag=bool(b.get("model_lag", False)), shared_prefix=shared_prefix)
-    return b, log
+    run = MissionRun(field=b["truth"], model=b["model"], planner=b["planner"],
+                     controller=b["controller"], start=np.array(start, dtype=float),
+                     theta0=_theta(cfg, "prior"), noise_std=b["noise_std"], Ts=b["Ts"],
+                     n_steps=int(ms["steps"]), rng=rng, estimator=b["estimator"],
+                     fit=b["policy"], wind=b["wind"], region=b["region"], heading=ms["heading"],
+                     t_start=ms["t_start"], substeps=int(ms["substeps"]),
+                     dropouts=ms.get("dropouts") or None, sensor=b.get("sensor"),
+                     model_lag=bool(b.get("model_lag", False)))
+    return b, run
 
 
-#: The strategy whose missions save their state at the first trusted step, and the one that
-#: resumes from it: greedy explores with the lawnmower's own sweep until its fit is trusted, on
-#: the same noise stream, so until then the two missions are the same computation.
-PREFIX_ROLES = {"lawnmower": "save", "greedy": "resume"}
+def simulate(cfg: dict, strategy: str, start, seed: int, builder=None):
+    """:func:`mission_run` run to its end: ``(built, MissionLog)``."""
+    b, run = mission_run(cfg, strategy, start, seed, builder)
+    while not run.done:
+        run.step()
+    return b, run.log()
 
 
-def prefix_for(cfg: dict, strategy: str, start, seed: int, folder) -> SharedPrefix | None:
-    """The :class:`~optsample.mission.SharedPrefix` of one mission in ``folder`` (None for a
-    strategy that shares nothing). Its file is named by a hash of the resolved config, the start
-    and the seed, so only missions that are the same until the hand-over share it."""
-    from optsample.mission import SharedPrefix
-
-    role = PREFIX_ROLES.get(strategy)
-    if role is None or folder is None:
-        return None
-    text = json.dumps([cfg, [float(start[0]), float(start[1])], int(seed)], sort_keys=True,
-                      default=str)
-    name = hashlib.sha256(text.encode()).hexdigest()[:32]
-    return SharedPrefix(str(Path(folder) / f"prefix_{name}.pkl"), role)
+#: The strategies whose missions on one seed and start share their sweep: greedy explores with
+#: the lawnmower's own sweep until its fit is trusted, on the same noise stream, so until then
+#: the two missions are the same computation. The study runs them as one task of this name.
+SHARED_SWEEP = "lawnmower+greedy"
 
 
-def run_one(task: dict) -> dict:
+def simulate_shared_sweep(cfg: dict, start, seed: int) -> tuple[tuple, tuple]:
+    """The lawnmower's and greedy's missions on ``seed`` from ``start``, the sweep they share
+    computed once: ``((built, log) of the lawnmower, (built, log) of greedy)``, each log the
+    one :func:`simulate` gives (timings aside).
+
+    The lawnmower's run is stepped; after the fit of its first trusted step (where greedy's
+    planner hands over from its sweep) the run's state and planner are copied (a snapshot in
+    memory), and greedy's run goes on from that copy with its own planner, whose sweep is the
+    copied lawnmower. With dropouts in the config, or when the fit is never trusted, greedy's
+    mission runs from its start.
+    """
+    b_lawn, run = mission_run(cfg, "lawnmower", start, seed)
+    snapshot = None
+    while not run.done:
+        run.sense()
+        if snapshot is None and run.state.belief.trusted and not cfg["mission"].get("dropouts"):
+            snapshot = copy.deepcopy((run.state, run.planner))
+        run.act()
+    lawn = (b_lawn, run.log())
+    if snapshot is None:
+        return lawn, simulate(cfg, "greedy", start, seed)
+    b_greedy, run = mission_run(cfg, "greedy", start, seed)
+    run.state, run.planner.explore = snapshot  # the planner has not switched: it never planned
+    while not run.done:
+        run.step()
+    return lawn, (b_greedy, run.log())
+
+
+def run_one(task: dict, simulated: tuple | None = None) -> dict:
     """One mission (top-level so that the process pool can pickle it).
 
     ``task``: cfg, strategy, start, seed, keep_log, and optionally ``figures_out``: a folder
@@ -536,14 +551,20 @@ def run_one(task: dict) -> dict:
     them with the kept logs, so that the figures are drawn by the workers, beside the other
     missions, instead of one after the other at the end). Returns the run record (plain values)
     and, with keep_log, the MissionLog under ``"log"`` (and the figures' names under
-    ``"figure_files"``).
+    ``"figure_files"``). ``simulated``: the mission's ``(built, log)`` when it has run already.
+
+    The strategy :data:`SHARED_SWEEP` is the lawnmower's and greedy's missions
+    (:func:`simulate_shared_sweep`): their two records under ``"runs"``.
     """
     from optsample.estimation import crlb, fisher_information, logdet_spd, parameter_scale, scale_fim
 
     cfg, strategy, start, seed = task["cfg"], task["strategy"], task["start"], task["seed"]
+    if strategy == SHARED_SWEEP:
+        pair = simulate_shared_sweep(cfg, start, seed)
+        return {"runs": [run_one({**task, "strategy": name}, sim)
+                         for name, sim in zip(("lawnmower", "greedy"), pair)]}
     t0 = time.perf_counter()
-    share = prefix_for(cfg, strategy, start, seed, task.get("prefix_dir"))
-    b, log = simulate(cfg, strategy, start, seed, shared_prefix=share)
+    b, log = simulated or simulate(cfg, strategy, start, seed)
     model = b["model"]
     truth = _theta(cfg, "truth")
     theta = np.asarray(log.final_theta, dtype=float)
@@ -677,7 +698,7 @@ def _stats(records: list[dict], targets: dict) -> dict:
 def _with_failed(stats: dict, failed: list[dict], strategy: str, key: str, seeds) -> dict:
     """``stats`` (over the runs that finished) with ``n_failed``, the group's runs that raised,
     when there are any (they enter no statistic)."""
-    n = sum(1 for f in failed if f["key"]["strategy"] == strategy
+    n = sum(1 for f in failed if strategy in f["key"]["strategy"].split("+")
             and _start_key(f["key"]["start"]) == key and f["key"]["seed"] in seeds)
     return {**stats, "n_failed": n} if n else stats
 
@@ -703,35 +724,21 @@ def run(cfg: dict, ctx) -> dict:
                 if task["keep_log"] and figures_out is not None:
                     task["figures_out"] = figures_out  # not part of the run's identity ("out")
                 tasks.append(task)
-    # The lawnmower missions save their state where greedy's sweep hands over (the first trusted
-    # fit) and greedy's missions on the same seeds resume from it (optsample.mission.SharedPrefix:
-    # the same numbers as a full run). So the lawnmower missions go first; the records come back
-    # in the tasks' order below.
-    prefix_dir = None
-    if "lawnmower" in strategies:
-        prefix_dir = Path(ctx.out) / ".shared_prefix"
-        prefix_dir.mkdir(parents=True, exist_ok=True)
-        for task in tasks:
-            if task["strategy"] in PREFIX_ROLES:
-                task["prefix_dir"] = str(prefix_dir)  # not part of the run's identity
-    rank = {"lawnmower": 0, "greedy": 1}
-    order = sorted(range(len(tasks)), key=lambda i: (
-        rank.get(tasks[i]["strategy"], 2),
-        tasks[i]["strategy"] == "greedy" and tasks[i]["seed"] in seeds[:n_base], i))
+    # The lawnmower's and greedy's missions on the same seed share their sweep until greedy's
+    # fit is trusted: one task runs both (simulate_shared_sweep, the same numbers as two full
+    # runs). Those tasks go first (the longest), the records come back in the tasks' order below.
+    pairs = "lawnmower" in strategies
+    todo = [dict(t, strategy=SHARED_SWEEP) if pairs and t["strategy"] == "lawnmower" else t
+            for t in tasks
+            if not (pairs and t["strategy"] == "greedy" and t["seed"] in seeds[:n_base])]
+    rank = {SHARED_SWEEP: 0, "greedy": 1}
+    todo.sort(key=lambda t: rank.get(t["strategy"], 2))
     t0 = time.perf_counter()
-    try:
-        # ok runs only; the runs that raised are in records.failed (run_study lists them)
-        ran = map_runs(run_one, [tasks[i] for i in order], ctx=ctx,
-                       key=("strategy", "start", "seed"), desc="problem1 missions")
-    finally:
-        if prefix_dir is not None:  # this study's own files only, then the folder if empty
-            for f in list(prefix_dir.glob("prefix_*.pkl")) + list(prefix_dir.glob("prefix_*.tmp")):
-                f.unlink(missing_ok=True)
-            try:
-                prefix_dir.rmdir()
-            except OSError:
-                pass
+    # ok runs only; the runs that raised are in records.failed (run_study lists them)
+    ran = map_runs(run_one, todo, ctx=ctx, key=("strategy", "start", "seed"),
+                   desc="problem1 missions")
     failed = getattr(ran, "failed", [])
+    ran = [rec for r in ran for rec in (r["runs"] if "runs" in r else [r])]
     wall = time.perf_counter() - t0
     position = {(t["strategy"], _start_key(t["start"]), t["seed"]): i for i, t in enumerate(tasks)}
     records = sorted(ran, key=lambda r: position[(r["strategy"], _start_key(r["start"]), r["seed"])])

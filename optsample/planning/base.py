@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.planning.protocol import PlanContext, PlanDecision, Planner, reads_logdet
+from optsample.planning.protocol import PlanContext, PlanDecision, Planner
 
 __all__ = ["Hold", "Lawnmower", "ExploreThenExploit", "lawnmower_waypoints"]
 
@@ -26,7 +26,6 @@ class Hold:
     """Zero velocity: the formation stays at its start."""
 
     name: str = "static"
-    reads_logdet = False  # (not a field) see optsample.planning.protocol.Planner
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
         return PlanDecision(np.zeros(2), mode="hold")
@@ -85,7 +84,6 @@ class Lawnmower:
     speed: float
     Ts: float
     name: str = "lawnmower"
-    reads_logdet = False  # (not a field) see optsample.planning.protocol.Planner
     _waypoints: np.ndarray | None = field(default=None, init=False, repr=False)
     _index: int = field(default=0, init=False, repr=False)
     _direction: int = field(default=1, init=False, repr=False)
@@ -137,11 +135,6 @@ class ExploreThenExploit:
     name: str = "explore-then-exploit"
     _switched_at: int | None = field(default=None, init=False, repr=False)
 
-    @property
-    def reads_logdet(self) -> bool:
-        """Whether either sub-planner reads ``PlanContext.logdet_fim``."""
-        return reads_logdet(self.explore) or reads_logdet(self.exploit)
-
     def reset(self) -> None:
         self._switched_at = None
         for sub in (self.explore, self.exploit):
@@ -153,17 +146,6 @@ class ExploreThenExploit:
         """Step at which the exploit planner took over (None if never)."""
         return self._switched_at
 
-    def adopt_prefix(self, saved) -> bool:
-        """Take over ``saved``, the planner of a mission that ran this planner's ``explore``
-        alone until its fit was first trusted (an :class:`optsample.mission.SharedPrefix`):
-        True, with ``explore`` replaced by ``saved`` and its state, when this planner has not
-        switched yet and ``saved`` is a planner of ``explore``'s type and settings; else False
-        (nothing changed)."""
-        if self._switched_at is not None or not _same_settings(self.explore, saved):
-            return False
-        self.explore = saved
-        return True
-
     def plan(self, ctx: PlanContext) -> PlanDecision:
         if self._switched_at is None and ctx.trusted:
             self._switched_at = int(ctx.step)
@@ -173,21 +155,3 @@ class ExploreThenExploit:
         info["phase"] = "exploit" if sub is self.exploit else "explore"
         return PlanDecision(d.velocity, mode=d.mode, target=d.target, info=info)
 
-
-def _same_settings(a, b) -> bool:
-    """Two planners of the same dataclass type whose public fields (the settings, not the
-    state, which is kept in ``_``-prefixed fields) are equal."""
-    import dataclasses
-
-    if type(a) is not type(b) or not dataclasses.is_dataclass(a):
-        return False
-    for f in dataclasses.fields(a):
-        if f.name.startswith("_"):
-            continue
-        va, vb = getattr(a, f.name), getattr(b, f.name)
-        if isinstance(va, np.ndarray) or isinstance(vb, np.ndarray):
-            if not np.array_equal(np.asarray(va), np.asarray(vb)):
-                return False
-        elif va != vb:
-            return False
-    return True

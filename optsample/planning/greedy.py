@@ -143,7 +143,6 @@ class GreedyDOptimal:
     Ts: float
     regularisation: float = 1e-6
     name: str = "greedy"
-    reads_logdet = False  # (not a field) see optsample.planning.protocol.Planner
     _fn: ca.Function = field(init=False, repr=False)
     #: ``(theta bytes, scale)`` of the last estimate (the scale is kept until the estimate changes)
     _scale_of: tuple | None = field(default=None, init=False, repr=False)

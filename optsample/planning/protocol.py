@@ -16,7 +16,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from optsample.estimation import Estimate
     from optsample.robots import FleetState
 
-__all__ = ["PlanContext", "PlanDecision", "Planner", "reads_logdet"]
+__all__ = ["PlanContext", "PlanDecision", "Planner"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -82,20 +82,10 @@ class PlanDecision:
 
 @runtime_checkable
 class Planner(Protocol):
-    """Maps a :class:`PlanContext` to a :class:`PlanDecision`.
-
-    A planner that never reads ``ctx.logdet_fim`` may say so with ``reads_logdet = False``: the
-    loop then hands it NaN there and computes the log's log det values in one call at the end
-    (the same numbers, a mission's ~1000 small Cholesky factorisations saved). Without the
-    attribute the planner gets the value at every step."""
+    """Maps a :class:`PlanContext` to a :class:`PlanDecision`."""
 
     name: str
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
         ...
 
-
-def reads_logdet(planner: Any) -> bool:
-    """Whether ``planner`` reads ``PlanContext.logdet_fim`` (its ``reads_logdet``, True when it
-    does not say)."""
-    return bool(getattr(planner, "reads_logdet", True))
