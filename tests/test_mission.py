@@ -1,4 +1,5 @@
-"""Invariants of the closed loop :func:`optsample.mission.mission`.
+"""Invariants of the closed loop :func:`optsample.mission.mission` and its stepper
+:class:`optsample.mission.MissionRun`.
 
 Most tests use a stub estimator (fast, and it can be told to fail); one uses the real one.
 """
@@ -11,8 +12,15 @@ import numpy as np
 import pytest
 
 from optsample.errors import ConfigError, SolverError
-from optsample.estimation import Estimate, Estimator
-from optsample.mission import FitPolicy, MissionLog, PlanDecision, mission, region_contains
+from optsample.estimation import Estimate, Estimator, logdet_spd, parameter_scale, scale_fim
+from optsample.mission import (
+    FitPolicy,
+    MissionLog,
+    MissionRun,
+    PlanDecision,
+    mission,
+    region_contains,
+)
 from optsample.models import plume_model
 from optsample.planning.base import Hold
 from optsample.robots import CommunicationGraph, Formation, FormationController
@@ -63,6 +71,14 @@ class StubEstimator:
                         message="ok" if ok else "no convergence", n_iter=3, cost=1.0,
                         method="stub", n_samples=len(y), n_dropped=0,
                         param_names=MODEL.param_names, fim=np.linalg.inv(cov))
+
+
+def _kwargs(planner=None, *, n_steps=30, estimator=None, fit=None, start=(80.0, 80.0), rng=0,
+            noise_std=0.1, region=REGION, t_start=200.0, Ts=1.0):
+    return dict(field=FIELD, model=MODEL, planner=planner or Hold(), controller=CTRL,
+                start=start, theta0=PRIOR, noise_std=noise_std, Ts=Ts, n_steps=n_steps,
+                rng=np.random.default_rng(rng), estimator=estimator or StubEstimator(TRUTH),
+                fit=fit or FitPolicy(every=10), region=region, t_start=t_start, substeps=5)
 
 
 def _run(planner=None, *, n_steps=30, estimator=None, fit=None, start=(80.0, 80.0), rng=0,
@@ -245,3 +261,102 @@ def test_measured_wind_reaches_the_fit_and_the_planner():
     np.testing.assert_allclose(log.wind[-1], np.tile([0.1, -0.05], (4, 1)))
     assert len(log.fits) == 2 and all(f.success for f in log.fits)
     np.testing.assert_array_equal(stub.wind, [0.0, 0.0])  # the caller's estimator is untouched
+
+
+TIMINGS = ("fit_time_s", "plan_time_s", "fit_wall_time_s")
+
+
+def _same_log(a: MissionLog, b: MissionLog) -> list[str]:
+    """The arrays of two logs that differ (timings aside)."""
+    la, lb = a.as_arrays(), b.as_arrays()
+    return [k for k in la if k not in TIMINGS and not np.array_equal(
+        la[k], lb[k], equal_nan=la[k].dtype.kind in "fc")]
+
+
+class Reads:
+    """Constant drift that keeps what the planner sees of the log det and the FIM."""
+
+    name = "reads"
+
+    def __init__(self):
+        self.seen = []
+
+    def plan(self, ctx):
+        self.seen.append((ctx.logdet_fim, ctx.fim, ctx.theta_hat))
+        return PlanDecision(np.array([0.3, 0.1]), mode="drift")
+
+
+def test_planner_sees_the_logged_logdet_of_the_scaled_fim():
+    """Oracle (second method): logdet_spd(scale_fim(F, parameter_scale(theta_hat))) of the FIM
+    and estimate the planner saw, bit for bit, equals both ``ctx.logdet_fim`` and the log's
+    ``logdet_fim`` at every step, fits accepted on the way (-inf where singular)."""
+    planner = Reads()
+    log = mission(**_kwargs(planner, n_steps=40))
+    assert sum(f.accepted for f in log.fits) >= 3
+    seen = np.array([ld for ld, _, _ in planner.seen])
+    expected = np.array([logdet_spd(scale_fim(F, parameter_scale(MODEL, th)))[0]
+                         for _, F, th in planner.seen])
+    np.testing.assert_array_equal(seen, log.logdet_fim)
+    np.testing.assert_array_equal(expected, log.logdet_fim)
+    assert np.isfinite(log.logdet_fim[-1]) and np.isneginf(log.logdet_fim[0])
+
+
+def test_stepping_a_run_is_the_mission():
+    """Oracle (second method): mission(); a MissionRun stepped by hand (sense and act apart for
+    the first steps) gives the same log, timings aside, and the state moves on one step at a
+    time."""
+    full = mission(**_kwargs(Constant([0.4, -0.2]), n_steps=25))
+    run = MissionRun(**_kwargs(Constant([0.4, -0.2]), n_steps=25))
+    for k in range(25):
+        assert run.state.k == k and not run.done
+        if k < 5:
+            run.sense()
+            assert run.state.sensed is not None and run.state.sensed.t == 200.0 + k
+            run.act()
+        else:
+            run.step()
+    assert run.done and _same_log(run.log(), full) == []
+
+
+def test_a_deep_copy_of_the_state_goes_on_as_the_run_would():
+    """Oracle (second method): the uninterrupted run. A snapshot (deep copy of the state and the
+    planner) taken between sense() and act() and stepped in another run on the same settings
+    gives the same log; the original run, stepped after the copy, is not disturbed by it."""
+    import copy
+
+    class Stateless(StubEstimator):
+        def fit(self, q, y, theta0):  # a new estimate per fit, from the data alone
+            self.calls = len(y) // 4
+            return super().fit(q, y, theta0)
+
+    kw = dict(n_steps=30, fit=FitPolicy(every=5), estimator=Stateless(TRUTH))
+    full = mission(**_kwargs(Constant([0.3, 0.2]), **kw))
+    run = MissionRun(**_kwargs(Constant([0.3, 0.2]), **kw))
+    for _ in range(12):
+        run.step()
+    run.sense()
+    state, planner = copy.deepcopy((run.state, run.planner))
+    while not run.done:
+        run.step()
+    other = MissionRun(**_kwargs(Constant([9.0, 9.0]), rng=99, **kw))
+    other.state, other.planner = state, planner
+    while not other.done:
+        other.step()
+    assert _same_log(run.log(), full) == [] and _same_log(other.log(), full) == []
+    assert len({f.theta[0] for f in full.fits}) == len(full.fits) >= 5
+
+
+def test_stepper_misuse_raises():
+    """Property: sense twice, act before sense, a log before the end: RuntimeError naming the
+    step (these are bugs of the caller, not bad input)."""
+    run = MissionRun(**_kwargs(n_steps=2))
+    with pytest.raises(RuntimeError, match="act\\(\\) at step 0 before sense"):
+        run.act()
+    run.sense()
+    with pytest.raises(RuntimeError, match="sense\\(\\) at step 0"):
+        run.sense()
+    with pytest.raises(RuntimeError, match="log\\(\\) after 0 of 2 steps"):
+        run.log()
+    run.act()
+    run.step()
+    assert run.done and run.log().n_steps == 2

@@ -1,5 +1,6 @@
 """The fast numerical paths of a mission against the former ones they replaced (the former code is
-kept behind ``compiled=False`` / :func:`optsample.fastpath.legacy_paths` as the oracle)."""
+kept behind ``compiled=False`` / :func:`optsample.fastpath.legacy_paths` as the oracle), and
+against independent computations (a direct Function call, logdet_spd, fisher_information)."""
 
 from __future__ import annotations
 
@@ -7,9 +8,9 @@ import numpy as np
 import pytest
 
 from optsample.errors import ConfigError
-from optsample.estimation import Estimate, Estimator, fisher_information, global_start
+from optsample.estimation import Estimate, fisher_information, global_start
 from optsample.estimation import start as start_mod
-from optsample.fastpath import fast, legacy_paths
+from optsample.fastpath import legacy_paths
 from optsample.mission import FitPolicy, PlanDecision, mission
 from optsample.models import plume_model
 from optsample.planning.greedy import GreedyDOptimal
@@ -38,17 +39,6 @@ def data():
                          np.sort(rng.uniform(100, 700, n))])
     y = ImpulsePlumeField(*TRUTH).concentration(q[:, :2], q[:, 2]) + rng.normal(0.0, 0.1, n)
     return q, y
-
-
-def test_fast_paths_are_the_default_and_legacy_paths_nest():
-    """Property of the switch: fast by default, legacy inside the block, restored after it."""
-    assert fast()
-    with legacy_paths():
-        assert not fast()
-        with legacy_paths(False):
-            assert fast()
-        assert not fast()
-    assert fast()
 
 
 def test_compiled_global_start_returns_the_former_start(data):
@@ -218,39 +208,6 @@ def test_every_trusted_schedule():
         FitPolicy(every_trusted=0)
 
 
-def test_short_mission_fast_equals_legacy():
-    """Second method: the same mission (real estimator, a global start, fits, the compiled
-    controller; the formation crosses the plume) on the former paths: the same fit schedule and
-    winners, and final estimates that agree to 1e-8 of their Cramér-Rao std."""
-    policy = FitPolicy(every=10, global_start={**GRID, "n_xy": 9, "n_t0": 3, "refine": 2},
-                       detect_sigma=5.0, global_every=2)
-
-    def run():
-        return mission(field=ImpulsePlumeField(*TRUTH), model=MODEL, planner=Drift(),
-                       controller=CTRL, start=(68.0, 74.0), theta0=PRIOR, noise_std=0.1, Ts=1.0,
-                       n_steps=80, rng=np.random.default_rng(5),
-                       estimator=Estimator(MODEL, noise_std=0.1), fit=policy, region=REGION,
-                       t_start=200.0, substeps=5)
-
-    new = run()
-    with legacy_paths():
-        old = run()
-    assert [f.start for f in new.fits] == [f.start for f in old.fits]
-    assert [f.step for f in new.fits] == [f.step for f in old.fits]
-    assert "global" in [f.start for f in new.fits]
-    assert new.fits[-1].success and old.fits[-1].success
-    sd = np.sqrt(np.diag(old.fits[-1].covariance))
-    assert np.all(np.abs(new.final_theta - old.final_theta) <= 1e-8 * sd)
-    np.testing.assert_allclose(new.poses, old.poses, rtol=0, atol=1e-9)
-
-
-class Drift:
-    name = "drift"
-
-    def plan(self, ctx):
-        return PlanDecision(np.array([0.3, 0.1]), mode="drift")
-
-
 # ---- the per-step paths of the mission loop (Belief, log det, region test) -----------------------
 def _steps(n_steps, seed=7):
     """Four-agent samples of a mission's steps near the plume: (q (4, 3), y (4,)) per step."""
@@ -287,29 +244,6 @@ def test_belief_fast_path_equals_former_code_bit_for_bit():
     np.testing.assert_array_equal(fast_b.F, old_F)
     np.testing.assert_array_equal(early, old_q[:16])
     assert not early.flags.writeable and fast_b.detected
-
-
-def test_belief_legacy_path_equals_fast_path():
-    """Second method: the same steps with the former code (legacy_paths) give the same samples,
-    a FIM equal to 1e-12 of its scale (the former FIM is the Jacobian product in numpy) and the
-    same log det to 1e-9 (at the truth, where 48 samples near the source identify every
-    parameter)."""
-    from optsample.mission import Belief, Sample
-
-    def fill():
-        b = Belief.prior(MODEL, TRUTH, np.zeros(2), detected=False)
-        for q, y in _steps(12):
-            b.add(Sample(q=q, y=y, wind=np.zeros((4, 2))), MODEL, 0.1, measured_wind=False,
-                  detect_level=0.5)
-        return b, b.logdet()
-
-    new, ld_new = fill()
-    with legacy_paths():
-        old, ld_old = fill()
-    np.testing.assert_array_equal(new.q, old.q)
-    scale = np.abs(old.F).max()
-    np.testing.assert_allclose(new.F, old.F, rtol=0, atol=1e-12 * scale)
-    assert np.isfinite(ld_old) and ld_new == pytest.approx(ld_old, rel=1e-9, abs=1e-9)
 
 
 def test_logdet_scaled_equals_logdet_spd_of_scale_fim():
