@@ -1,36 +1,30 @@
 """The closed loop of Section 6.1, Fig. 6.1: sample, fit, plan, move, record.
 
-A :class:`MissionRun` holds one mission, its settings and its :class:`MissionState`, and takes one
+A :class:`MissionRun` holds one mission (its settings, and its :class:`MissionState`) and takes one
 sampling step per :meth:`~MissionRun.step`; :func:`mission` runs it to the end and returns the
-frozen :class:`MissionLog`. Neither does file I/O or plotting. Per step ``k`` (time
-``t_k = t_start + k Ts``), each a small function of this module:
+frozen :class:`MissionLog`. Neither does file I/O or plotting. Step ``k`` (time
+``t_k = t_start + k Ts``) is :meth:`~MissionRun.sense` then :meth:`~MissionRun.act`, each part a
+small function of this module:
 
-0. agents whose dropout time has come leave the fleet (:func:`drop_due`; checked in advance by
+0. agents whose dropout time has come leave the fleet (:func:`drop_due`, checked in advance by
    :func:`check_dropouts`);
-1. :func:`take_sample`: every agent samples the truth field at its sensor point with noise
-   (:func:`optsample.world.field.measure`, explicit ``rng``), or through a sensor model
-   (``mission(sensor=...)``, :mod:`optsample.world.sensors`: detection limit, saturation, lag,
-   dropouts, outliers), and reads the wind there; the :class:`Belief` adds them (and the Fisher
-   information (6.2) of the readings that carry it: not dropped, not censored);
-2. :func:`fit_step`: every ``p``-th sample (``fit.every``, :func:`fit_due`) the leader fits the model
-   to all samples so far (6.1), warm-started from the last estimate; until a fit is *trusted* (see
-   :class:`FitPolicy`) it also fits from a global start and keeps the better of the two
-   (:func:`fit_once`). A solver's failure keeps the previous estimate and is logged; anything else
-   raises;
-3. :func:`plan_step`: the planner maps a :class:`PlanContext` to a :class:`PlanDecision` (the
-   virtual-centre velocity);
+1. :func:`take_sample`: every agent samples the truth at its sensor point, with Gaussian noise or
+   through a sensor model (:mod:`optsample.world.sensors`), and reads the wind there; the
+   :class:`Belief` adds them and the Fisher information (6.2) of the readings that carry it;
+2. :func:`fit_step`: on the schedule of :class:`FitPolicy` the leader fits the model to all
+   samples so far (6.1), warm-started, and until the fit is *trusted* also from a global start
+   (:func:`fit_once`). A solver's failure keeps the previous estimate and is logged;
+3. :func:`plan_step`: the planner maps a :class:`PlanContext` to a :class:`PlanDecision`;
 4. :func:`move_centre`: the virtual centre moves ``chi <- chi + Ts v``, projected so that the
-   formation stays inside the region (the thesis keeps the previous position when the new one
-   leaves the region [18]; here each axis is tried separately first, so the formation slides along
-   a wall instead of sticking);
-5. :func:`move_fleet`: the consensus (4.1) + extended consensus (4.8) + feedback linearisation (5.6)
-   controller moves the unicycles over ``Ts`` towards the new reference;
-6. the :class:`~optsample.recorder.MissionRecorder` records the step (planner statuses included).
+   formation stays inside the region (the thesis keeps the previous position [18]; here each axis
+   is tried alone first, so the formation slides along a wall instead of sticking);
+5. :func:`move_fleet`: the consensus (4.1) + (4.8) + feedback linearisation (5.6) controller moves
+   the unicycles over ``Ts`` towards the new reference;
+6. the :class:`~optsample.recorder.MissionRecorder` records the step.
 
-Planners follow the :class:`Planner` protocol: an attribute ``name`` and ``plan(ctx)``. A planner
-with a ``reset()`` method has it called once at the start of every mission (for warm starts that
-must not leak from one mission into the next). A planner reports a solver in its decision's
-``info`` (keys ``solver_status``, ``n_iter``, ``fallback``, ``fallback_reason``); the log keeps them.
+Planners follow the :class:`Planner` protocol (``name``, ``plan(ctx)``); a planner's ``reset()``,
+if it has one, is called when a run is made. A planner reports a solver in its decision's ``info``
+(keys ``solver_status``, ``n_iter``, ``fallback``, ``fallback_reason``); the log keeps them.
 """
 
 from __future__ import annotations
@@ -59,27 +53,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from optsample.models import PlumeModel
 
 __all__ = [
-    "PlanContext",
-    "PlanDecision",
-    "Planner",
-    "FitPolicy",
-    "FitRecord",
-    "MissionLog",
-    "mission",
-    "region_contains",
-    "Belief",
-    "Sample",
-    "take_sample",
-    "fit_due",
-    "fit_once",
-    "fit_step",
-    "plan_step",
-    "move_centre",
-    "move_fleet",
-    "check_dropouts",
-    "drop_due",
-    "MissionRun",
-    "MissionState",
+    "PlanContext", "PlanDecision", "Planner", "FitPolicy", "FitRecord", "MissionLog", "mission",
+    "MissionRun", "MissionState", "region_contains", "Belief", "Sample", "take_sample", "fit_due",
+    "fit_once", "fit_step", "plan_step", "move_centre", "move_fleet", "check_dropouts", "drop_due",
 ]
 
 
@@ -139,15 +115,10 @@ class FitPolicy:
     warm_from_prior: bool = True
 
     def __post_init__(self) -> None:
-        if int(self.every) != self.every or self.every < 1:
-            raise ConfigError(f"fit.every must be an integer >= 1, got {self.every}")
-        if int(self.min_samples) != self.min_samples or self.min_samples < 1:
-            raise ConfigError(f"fit.min_samples must be an integer >= 1, got {self.min_samples}")
-        if int(self.global_every) != self.global_every or self.global_every < 1:
-            raise ConfigError(f"fit.global_every must be an integer >= 1, got {self.global_every}")
-        if self.every_trusted is not None and (
-                int(self.every_trusted) != self.every_trusted or self.every_trusted < 1):
-            raise ConfigError(f"fit.every_trusted must be an integer >= 1, got {self.every_trusted}")
+        for key in ("every", "min_samples", "global_every", "every_trusted"):
+            value = getattr(self, key)
+            if not (value is None and key == "every_trusted") and (int(value) != value or value < 1):
+                raise ConfigError(f"fit.{key} must be an integer >= 1, got {value}")
         if not (self.detect_sigma >= 0):
             raise ConfigError(f"fit.detect_sigma must be >= 0, got {self.detect_sigma}")
         if not (self.trust_rel_std > 0):
@@ -304,36 +275,26 @@ class Belief:
         n = len(sample.y)
         plain = sample.dropped is None and sample.censored is None and sample.saturated is None
         self._append(sample, plain)
-        if plain:  # no sensor model: every reading is exact
-            exact, q_info, y_exact = None, sample.q, sample.y
-        else:
-            k = len(self.y) - n  # this step's rows: k..N
-            exact = ~(self.dropped[k:] | self.censored[k:])
-            q_info = sample.q if exact.all() else sample.q[exact]
-            y_exact = sample.y[exact]
-        if self.lag_tau > 0:
+        # no sensor model: every reading is exact; else this step's rows (the last n) that are
+        exact = slice(None) if plain else ~(self.dropped[-n:] | self.censored[-n:])
+        q_info, y_exact = sample.q[exact], sample.y[exact]
+        if measured_wind:
+            self.wind = sample.wind.mean(axis=0)
+        if self.lag_tau > 0:  # the lagged readings' information, re-built over the sequence
             if sample.agent is None:
                 raise ConfigError("a lag-aware belief needs each sample's agent (a sensor model's "
                                   "samples, take_sample with sensors)")
             self.agent = np.concatenate([self.agent, np.asarray(sample.agent, dtype=int)])
-        if measured_wind:
-            self.wind = sample.wind.mean(axis=0)
-        if self.lag_tau > 0:  # the lagged readings' information, re-built over the sequence
             self.F = self._lagged_fim(model, noise_std)
-            if not self.detected and (y_exact > detect_level).any():
-                self.detected = True
-            return
-        m = len(q_info)
-        if self._sqrt_w is None or self._sqrt_w[0] != (noise_std, m):
-            self._sqrt_w = ((noise_std, m), np.sqrt(noise_weights(noise_std, m)))
-        # fisher_information's numbers without its per-call checks (docs/performance.md)
-        F = fim_increment(model, q_info, self.theta_hat, self._sqrt_w[1], self.wind) if m else None
-        if F is None:
-            F = est.fisher_information(model, q_info, self.theta_hat, noise_std=noise_std,
-                                       wind=self.wind)
-        self.F = self.F + F
-        if not self.detected and (y_exact > detect_level).any():
-            self.detected = True
+        else:
+            m = len(q_info)
+            if self._sqrt_w is None or self._sqrt_w[0] != (noise_std, m):
+                self._sqrt_w = ((noise_std, m), np.sqrt(noise_weights(noise_std, m)))
+            # fisher_information's numbers without its per-call checks (docs/performance.md)
+            F = fim_increment(model, q_info, self.theta_hat, self._sqrt_w[1], self.wind) if m else None
+            self.F = self.F + (F if F is not None else est.fisher_information(
+                model, q_info, self.theta_hat, noise_std=noise_std, wind=self.wind))
+        self.detected = self.detected or bool((y_exact > detect_level).any())
 
     def lag(self):
         """The lag operator of the rows so far (:func:`optsample.estimation.lag.lag_operator`),
@@ -377,25 +338,18 @@ class Belief:
         With the lag modelled (``lag_tau`` > 0): every row, in order, with ``lag`` (the operator)
         in the kwargs; a row without a residual (a dropout; a censored reading for a fitter
         without censoring) has a NaN reading and still advances the lag."""
-        if self.lag_tau > 0:
-            kw = {"lag": self.lag()}
-            if not hasattr(fitter, "censored_mode"):
-                return self.q, np.where(self.exact, self.y, np.nan), kw
-            y = np.where(self.censored, self.detection_limit, self.y)
-            if self.censored.any():
-                kw["censored"] = self.censored.copy()
-            if self.saturated.any():
-                kw["saturated"] = self.saturated.copy()
-            return self.q, y, kw
-        if not (self.dropped.any() or self.censored.any() or self.saturated.any()):
+        lag = self.lag_tau > 0
+        if not lag and not (self.dropped.any() or self.censored.any() or self.saturated.any()):
             return self.q, self.y, {}
+        kw = {"lag": self.lag()} if lag else {}
         if not hasattr(fitter, "censored_mode"):
+            if lag:
+                return self.q, np.where(self.exact, self.y, np.nan), kw
             q, y = self.exact_data()
-            return q, y, {}
-        keep = ~self.dropped
+            return q, y, kw
+        keep = np.ones(len(self.y), dtype=bool) if lag else ~self.dropped
         cen, sat = self.censored[keep], self.saturated[keep]
         y = np.where(cen, self.detection_limit, self.y[keep])
-        kw = {}
         if cen.any():
             kw["censored"] = cen
         if sat.any():
@@ -454,25 +408,9 @@ def fit_once(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belie
     or a bug, not a solver's failure. Does not change ``belief`` except for the schedule counter;
     returns (FitRecord, the winning Estimate or None).
     """
-    use_global = (not belief.trusted) and belief.n_untrusted_fits % policy.global_every == 0
-    belief.n_untrusted_fits = 0 if belief.trusted else belief.n_untrusted_fits + 1
-    q, y = belief.exact_data()  # dropouts and censored readings: no global search on them
     messages: list[str] = []
-    errors = rejected = False
-    starts = [("warm", belief.theta_hat)]
-    if policy.global_start is not None and use_global:
-        try:
-            # The search takes every parameter but (x0, y0, t0, C0) from its reference: the prior,
-            # not the current estimate, which may sit in a degenerate basin (e.g. Dyy -> 0 after
-            # a fit to the plume's edge) that the search is meant to escape.
-            g = est.global_start(model, q, y, theta_ref=belief.theta_prior, wind=belief.wind,
-                                 noise_std=noise_std, **dict(policy.global_start))
-            starts.append(("global", np.asarray(g, dtype=float)))
-            if not policy.warm_from_prior and belief.estimate is None:
-                del starts[0]  # no estimate yet: the search's start only (see FitPolicy)
-        except SolverError as exc:
-            errors = True
-            messages.append(f"global start failed: {exc}")
+    starts, errors = _starts(model, policy, belief, noise_std, messages)
+    rejected = False
     fitter = _fitter_for(estimator, belief.wind, measured_wind)
     q, y, fit_kw = belief.fit_data(fitter)
     n_fit = len(y) if "lag" not in fit_kw else int(np.count_nonzero(np.isfinite(y)))
@@ -504,21 +442,52 @@ def fit_once(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belie
     attempts.sort(key=lambda a: a[0])
     cost, label, e = attempts[0]
     cov = np.asarray(e.covariance, dtype=float)
-    new_scale = np.asarray(est.parameter_scale(model, np.asarray(e.theta)), dtype=float)
-    if policy.trust is None:
-        trusted = _rel_std_ok(cov, new_scale, policy.trust_rel_std)
-    else:
-        decision = policy.trust.decide(param_names=model.param_names, theta=np.asarray(e.theta),
-                                       covariance=cov, scale=new_scale, cost=cost,
-                                       n_samples=int(e.n_samples))
-        trusted = decision.trusted
-        if not trusted:
-            messages.append(f"not trusted: {decision.reason}")
+    trusted = _trusted(policy, model, e, cov, cost, messages)
     return FitRecord(step=step, t=t, n_samples=n_fit, theta=_frozen(e.theta),
-                     covariance=_frozen(cov), success=True, accepted=True,
-                     trusted=trusted,
+                     covariance=_frozen(cov), success=True, accepted=True, trusted=trusted,
                      message="; ".join(messages), start=label, n_iter=int(e.n_iter), cost=cost,
                      wall_time_s=0.0, status="accepted"), e
+
+
+def _starts(model: PlumeModel, policy: FitPolicy, belief: Belief, noise_std: float,
+            messages: list[str]) -> tuple[list[tuple[str, np.ndarray]], bool]:
+    """The starts of :func:`fit_once` (``[(label, theta (p,))]``: the warm start and, on the
+    global search's schedule, its start) and whether the search failed (its message appended to
+    ``messages``). Counts the fit in the belief's schedule."""
+    use_global = (not belief.trusted) and belief.n_untrusted_fits % policy.global_every == 0
+    belief.n_untrusted_fits = 0 if belief.trusted else belief.n_untrusted_fits + 1
+    starts = [("warm", belief.theta_hat)]
+    if policy.global_start is None or not use_global:
+        return starts, False
+    q, y = belief.exact_data()  # dropouts and censored readings: no global search on them
+    try:
+        # The search takes every parameter but (x0, y0, t0, C0) from its reference: the prior,
+        # not the current estimate, which may sit in a degenerate basin (e.g. Dyy -> 0 after
+        # a fit to the plume's edge) that the search is meant to escape.
+        g = est.global_start(model, q, y, theta_ref=belief.theta_prior, wind=belief.wind,
+                             noise_std=noise_std, **dict(policy.global_start))
+    except SolverError as exc:
+        messages.append(f"global start failed: {exc}")
+        return starts, True
+    starts.append(("global", np.asarray(g, dtype=float)))
+    if not policy.warm_from_prior and belief.estimate is None:
+        del starts[0]  # no estimate yet: the search's start only (see FitPolicy)
+    return starts, False
+
+
+def _trusted(policy: FitPolicy, model: PlumeModel, e: Any, cov: np.ndarray, cost: float,
+             messages: list[str]) -> bool:
+    """Whether the accepted estimate ``e`` (covariance ``cov`` (p, p)) is trusted, by the
+    policy's rule (:class:`FitPolicy`); a rule's reason not to is appended to ``messages``."""
+    new_scale = np.asarray(est.parameter_scale(model, np.asarray(e.theta)), dtype=float)
+    if policy.trust is None:
+        return _rel_std_ok(cov, new_scale, policy.trust_rel_std)
+    decision = policy.trust.decide(param_names=model.param_names, theta=np.asarray(e.theta),
+                                   covariance=cov, scale=new_scale, cost=cost,
+                                   n_samples=int(e.n_samples))
+    if not decision.trusted:
+        messages.append(f"not trusted: {decision.reason}")
+    return decision.trusted
 
 
 def fit_step(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belief, rec: MissionRecorder,
@@ -951,29 +920,12 @@ class MissionRun:
             wall_time_s=time.perf_counter() - self._wall0, final_estimate=s.belief.estimate)
 
 
-def mission(
-    *,
-    field: Field,
-    model: PlumeModel,
-    planner: Planner,
-    controller: FormationController,
-    start,
-    theta0,
-    noise_std: float,
-    Ts: float,
-    n_steps: int,
-    rng: np.random.Generator,
-    estimator: Any = None,
-    fit: FitPolicy | None = None,
-    wind: Any = None,
-    region: Any = None,
-    heading: float = 0.0,
-    t_start: float = 0.0,
-    substeps: int = 10,
-    dropouts=None,
-    sensor: SensorModel | None = None,
-    model_lag: bool = False,
-) -> MissionLog:
+def mission(*, field: Field, model: PlumeModel, planner: Planner,
+            controller: FormationController, start, theta0, noise_std: float, Ts: float,
+            n_steps: int, rng: np.random.Generator, estimator: Any = None,
+            fit: FitPolicy | None = None, wind: Any = None, region: Any = None,
+            heading: float = 0.0, t_start: float = 0.0, substeps: int = 10, dropouts=None,
+            sensor: SensorModel | None = None, model_lag: bool = False) -> MissionLog:
     """Run the closed loop of Section 6.1 / Fig. 6.1 for ``n_steps`` sampling steps and return its
     frozen :class:`MissionLog`. The parameters and errors are :class:`MissionRun`'s."""
     run = MissionRun(field=field, model=model, planner=planner, controller=controller,

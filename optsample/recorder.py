@@ -250,7 +250,7 @@ class MissionLog:
 
 def _spread(values: np.ndarray, agents: np.ndarray, n: int, fill=np.nan) -> np.ndarray:
     """Rows of the active ``agents`` (original indices) placed in an (n, ...) array, ``fill``
-    elsewhere."""
+    elsewhere (the rows as they are when every agent is active)."""
     values = np.asarray(values)
     if len(agents) == n:
         return values
@@ -336,15 +336,10 @@ class MissionRecorder:
         st, sp = self._states, self._steps
         m = len(sp)
 
-        # every agent in every state and step (no dropout): the rows as they are
-        full = all(len(s[5]) == n for s in st) and all(len(s["agents"]) == n for s in sp)
-
         def states(i):
-            return [s[i] for s in st] if full else [_spread(s[i], s[5], n) for s in st]
+            return [_spread(s[i], s[5], n) for s in st]
 
         def steps(key, fill=np.nan):
-            if full:
-                return [s[key] for s in sp]
             return [_spread(s[key], s["agents"], n, fill) for s in sp]
 
         def col(key):
@@ -356,12 +351,9 @@ class MissionRecorder:
                         else np.zeros(0, dtype=int))
         if len(sample_step) != len(y):
             raise ValueError(f"{len(y)} samples recorded for {len(sample_step)} agent-steps")
-        if full:
-            active = np.ones((len(st), n), dtype=bool)
-        else:
-            active = np.zeros((len(st), n), dtype=bool)
-            for k, s in enumerate(st):
-                active[k, s[5]] = True
+        active = np.zeros((len(st), n), dtype=bool)
+        for k, s in enumerate(st):
+            active[k, s[5]] = True
         flags = np.zeros((4, len(y)), dtype=bool)
         if any(f is not None for f in self._flags):
             if len(self._flags) != m:
