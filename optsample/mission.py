@@ -59,9 +59,7 @@ __all__ = [
 ]
 
 
-# ----------------------------------------------------------------------------------------------
-# fitting policy and records
-# ----------------------------------------------------------------------------------------------
+# ---- fitting policy and records --------------------------------------------------------------
 @dataclass(frozen=True)
 class FitPolicy:
     """When and how the leader fits (6.1).
@@ -125,9 +123,7 @@ class FitPolicy:
             raise ConfigError(f"fit.trust_rel_std must be > 0, got {self.trust_rel_std}")
 
 
-# ----------------------------------------------------------------------------------------------
-# helpers
-# ----------------------------------------------------------------------------------------------
+# ---- the region ------------------------------------------------------------------------------
 def region_contains(region: Any, xy: np.ndarray) -> np.ndarray:
     """(n,) bool: points (n, 2) m lie in the region's free space. ``region`` is a ``Region``
     (``contains``), an ``OccupancyGrid`` (``is_free``), or None (everything is inside)."""
@@ -141,10 +137,7 @@ def region_contains(region: Any, xy: np.ndarray) -> np.ndarray:
     raise ConfigError(f"region must be a Region, an OccupancyGrid or None, got {type(region).__name__}")
 
 
-
-# ----------------------------------------------------------------------------------------------
-# the steps of Fig. 6.1, each a small function
-# ----------------------------------------------------------------------------------------------
+# ---- the steps of Fig. 6.1, each a small function --------------------------------------------
 @dataclass(frozen=True, eq=False)
 class Sample:
     """One step's samples: ``q`` (n_a, 3) rows ``[x, y, t]``, ``y`` (n_a,) the readings the
@@ -647,9 +640,7 @@ def _rel_std_ok(cov: np.ndarray, s: np.ndarray, threshold: float) -> bool:
     return bool(np.all(np.sqrt(d) < threshold * s))
 
 
-# ----------------------------------------------------------------------------------------------
-# the loop, as a stepper
-# ----------------------------------------------------------------------------------------------
+# ---- the loop, as a stepper ------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class Sensed:
     """What :meth:`MissionRun.sense` found at one step, for :meth:`MissionRun.act`: the time
