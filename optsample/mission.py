@@ -689,7 +689,11 @@ def _checked_fit(fit: FitPolicy | None, controller: FormationController) -> FitP
     return fit
 
 
-def _checked_numbers(noise_std: float, Ts: float, n_steps: int, substeps: int) -> None:
+def _checked_arguments(noise_std: float, Ts: float, n_steps: int, substeps: int, start,
+                       controller: FormationController, region: Any, heading: float, wind: Any
+                       ) -> tuple[np.ndarray, bool, np.ndarray]:
+    """The numbers, the start and the wind of a run checked: (start (2,) m, the wind is
+    measured, the model's wind (2,) m/s: zero when measured or None)."""
     if not (np.isfinite(noise_std) and noise_std > 0):
         raise ConfigError(f"noise_std must be > 0, got {noise_std}")
     if not (np.isfinite(Ts) and Ts > 0):
@@ -698,28 +702,19 @@ def _checked_numbers(noise_std: float, Ts: float, n_steps: int, substeps: int) -
         raise ConfigError(f"n_steps must be an integer >= 1, got {n_steps}")
     if int(substeps) != substeps or substeps < 1:
         raise ConfigError(f"substeps must be an integer >= 1, got {substeps}")
-
-
-def _checked_start(start, controller: FormationController, region: Any, heading: float
-                   ) -> np.ndarray:
     chi = np.asarray(start, dtype=float).reshape(-1)
     if chi.shape != (2,) or not np.isfinite(chi).all():
         raise ConfigError(f"start must be a finite (2,) position, got {start!r}")
     if region is not None and not region_contains(
             region, controller.formation.positions(chi, heading)).all():
         raise ConfigError(f"start {chi.tolist()} puts the formation outside the region")
-    return chi
-
-
-def _checked_wind(wind: Any) -> tuple[bool, np.ndarray]:
-    """(measured, the model's wind (2,) m/s: zero when measured or None)."""
     measured = isinstance(wind, str)
     if measured and wind != "measured":
         raise ConfigError(f"wind must be a (2,) array, 'measured' or None, got {wind!r}")
     wind_model = np.zeros(2) if (wind is None or measured) else np.asarray(wind, float)
     if wind_model.shape != (2,) or not np.isfinite(wind_model).all():
         raise ConfigError(f"wind must be a finite (2,) array, got {wind!r}")
-    return measured, wind_model
+    return chi, measured, wind_model
 
 
 class MissionRun:
@@ -799,10 +794,9 @@ class MissionRun:
         self._wall0 = time.perf_counter()
         self.fit = _checked_fit(fit, controller)
         self.theta0 = model.check_theta(theta0, name="theta0")
-        _checked_numbers(noise_std, Ts, n_steps, substeps)
         self.heading = float(heading)
-        chi = _checked_start(start, controller, region, self.heading)
-        self.measured_wind, wind_model = _checked_wind(wind)
+        chi, self.measured_wind, wind_model = _checked_arguments(
+            noise_std, Ts, n_steps, substeps, start, controller, region, self.heading, wind)
         if estimator is None:
             estimator = est.Estimator(model, wind=wind_model, noise_std=noise_std)
         if self.measured_wind and not hasattr(estimator, "wind"):
