@@ -3,11 +3,10 @@
 :func:`compile_function` turns a CasADi ``Function`` (built on CasADi's virtual machine) into the
 same function compiled to C and loaded with ``casadi.external``. The shared object is kept in the
 cache folder (the ``jit`` subfolder of :func:`user_cache_dir`) under a key that hashes everything
-the binary depends on: the generated C source, the compiler's path and version, the flags, CasADi's version and the
-platform. A second process (a study's worker, the next study) that builds the same graph loads the
-binary instead of compiling it again (about 0.5-1.7 s per function saved, docs/performance.md).
-:func:`compile_source` does the same for a hand-written C source (A*'s grid kernel,
-:mod:`optsample.planning.grid_kernel`), opened by the caller's loader (``ctypes``).
+the binary depends on: the generated C source, the compiler's path and version, the flags,
+CasADi's version and the platform. A second process (a study's worker, the next study) that
+builds the same graph loads the binary instead of compiling it again (about 0.5-1.7 s per
+function saved, docs/performance.md).
 
 Entries are written to a temporary file in the cache folder and renamed, so concurrent workers
 never load a half-written object; each ``.so`` has a ``.sha256`` beside it, checked before loading,
@@ -34,7 +33,7 @@ from pathlib import Path
 import casadi as ca
 
 __all__ = [
-    "compile_function", "compile_source", "cache_folder", "entry_key", "jit_or_vm", "JitError",
+    "compile_function", "cache_folder", "entry_key", "jit_or_vm", "JitError",
     "MAX_ENTRIES", "SUBDIR", "user_cache_dir", "ENV_VAR",
 ]
 
@@ -194,34 +193,6 @@ def compile_function(fn: ca.Function, *, flags=("-O2",), folder: str | os.PathLi
     names_in, names_out = list(fn.name_in()), list(fn.name_out())
     return _cached_build(_source(fn), name, flags, folder, max_entries,
                          lambda so: _load(name, so, names_in, names_out))
-
-
-def compile_source(source: str, name: str, load, *, flags=("-O2",),
-                    folder: str | os.PathLike | None = None, max_entries: int = MAX_ENTRIES):
-    """A hand-written C source compiled to a shared object (the same disk cache, key and checks
-    as :func:`compile_function`) and opened with ``load``.
-
-    Parameters
-    ----------
-    source : str
-        C source (no ``main``).
-    name : str
-        Base name of the object (``name-<key>.so`` in the cache).
-    load : callable
-        ``load(path)`` opens the object (e.g. ``ctypes.CDLL``) and returns what the caller keeps;
-        it may raise OSError or JitError, which count as a failed load (built again once).
-    flags, folder, max_entries
-        As :func:`compile_function`.
-
-    Raises
-    ------
-    JitError
-        No working compiler, or the build or the load failed.
-    """
-    try:
-        return _cached_build(source, name, flags, folder, max_entries, load)
-    except OSError as exc:
-        raise JitError(f"loading {name}: {exc}") from None
 
 
 def _cached_build(source: str, name: str, flags, folder, max_entries: int, load):

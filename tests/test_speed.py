@@ -373,10 +373,8 @@ def test_rectangle_region_test_equals_ray_casting():
     grid = np.array(np.meshgrid(edges_x, edges_y)).reshape(2, -1).T
     pts = np.vstack([rng.uniform(-30, 170, (500, 2)), grid])  # (contains rejects non-finite)
     assert reg._box is not None
-    with legacy_paths():
-        ray = reg.contains(pts)
+    ray = _inside_polygon(pts, rectangle_polygon(-10, 5, 150, 125))
     np.testing.assert_array_equal(reg.contains(pts), ray)
-    np.testing.assert_array_equal(ray, _inside_polygon(pts, rectangle_polygon(-10, 5, 150, 125)))
     assert ray.any() and not ray.all()
     walled = Region.rectangle(160.0, 160.0, walls=[segment_polygon((40, 40), (40, 120), 2.0)])
     assert walled._box is None

@@ -91,9 +91,9 @@ def run(quick: bool = False) -> dict:
 
 
 def run_astar(quick: bool = False) -> dict:
-    """A* (Problem 2 engineer): A* on a 500 x 500 room-like grid (200 x 200 with ``--quick``)
-    against ``scipy.sparse.csgraph.dijkstra`` on the same graph; see
+    """A* (Problem 2 engineer) against ``scipy.sparse.csgraph.dijkstra`` on the same graph, on a
+    500 x 500 maze (200 x 200 with ``--quick``) and at the studies' size; see
     :mod:`optsample.bench.problem2_astar`."""
-    from optsample.bench.problem2_astar import astar_vs_dijkstra
+    from optsample.bench.problem2_astar import run
 
-    return astar_vs_dijkstra(quick)
+    return run(quick)

@@ -46,7 +46,7 @@ TAU = 25.0
 #: hash of their source (:func:`cache_version`), as the rooms' (:mod:`optsample.world.rooms`). A
 #: test checks that every optsample module they import is listed.
 NUMERICS_MODULES = ("optsample.world.jet", "optsample.world.flow", "optsample.world.transport",
-                    "optsample.world.occupancy", "optsample.world.region", "optsample.fastpath")
+                    "optsample.world.occupancy", "optsample.world.region")
 
 
 @functools.cache

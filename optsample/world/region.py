@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from optsample import fastpath
 from optsample.errors import ConfigError
 from optsample.world.occupancy import OccupancyGrid, _as_points
 
@@ -148,7 +147,7 @@ class Region:
     def contains(self, xy: np.ndarray) -> np.ndarray:
         """(n,) bool: the point (n, 2) m lies in free space (inside outer, outside every wall)."""
         pts = _as_points(xy)
-        if self._box is not None and fastpath.fast():  # the ray casting's answer (see _box_of)
+        if self._box is not None:  # the ray casting's answer in four comparisons (_box_of)
             x0, y0, x1, y1 = self._box
             x, y = pts[:, 0], pts[:, 1]
             return (x >= x0) & (x < x1) & (y >= y0) & (y < y1)

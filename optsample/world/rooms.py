@@ -91,7 +91,7 @@ QUICK_T_END = 900.0
 #: key's numerics version is a hash of their source (:func:`cache_version`). A test checks that
 #: every optsample module they import is listed.
 NUMERICS_MODULES = ("optsample.world.rooms", "optsample.world.flow", "optsample.world.transport",
-                    "optsample.world.occupancy", "optsample.world.region", "optsample.fastpath")
+                    "optsample.world.occupancy", "optsample.world.region")
 
 
 @functools.cache
