@@ -181,17 +181,17 @@ def _straight_chain(occ: np.ndarray, dist: np.ndarray, pred: np.ndarray, s_idx: 
         Dijkstra's predecessors.
     """
     ny, nx = occ.shape
-    blocked, d = occ.reshape(-1).tolist(), dist.tolist()
-    tol = 1e-9 * (1.0 + d[g_idx])
+    blocked, d = occ.reshape(-1).item, dist.item  # scalar access without numpy scalars
+    tol = 1e-9 * (1.0 + d(g_idx))
     chain = [g_idx]
     v, di, dj, step = g_idx, 0, 0, 0.0
     while v != s_idx:
         vi, vj = divmod(v, nx)
         ui, uj = vi - di, vj - dj
         u = ui * nx + uj
-        if not (step and 0 <= ui < ny and 0 <= uj < nx and not blocked[u]
-                and (di == 0 or dj == 0 or not (blocked[u + dj] or blocked[v - dj]))
-                and abs(d[u] + step - d[v]) <= tol):
+        if not (step and 0 <= ui < ny and 0 <= uj < nx and not blocked(u)
+                and (di == 0 or dj == 0 or not (blocked(u + dj) or blocked(v - dj)))
+                and abs(d(u) + step - d(v)) <= tol):
             u = int(pred[v])  # Dijkstra's predecessor: a new direction
             ui, uj = divmod(u, nx)
             di, dj = vi - ui, vj - uj
