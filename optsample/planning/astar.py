@@ -8,8 +8,9 @@ consistent on this grid, so A* is exact too), and then walks back from the goal,
 straight run as long as it stays on a shortest path (:func:`_straight_chain`): among the many
 paths of equal cost on a grid it picks one with few corners, the waypoints of the planners that
 follow it. ``n_expanded`` is the size of A*'s closed set, the nodes with ``g + h`` at most the
-goal's cost. A 500 x 500 maze takes a few tens of milliseconds
-(``optsample bench --section problem2``).
+goal's cost. A plan on a 500 x 500 maze takes well under a second, most of it building the
+graph and Dijkstra's search (``optsample bench --section problem2`` times both against scipy's
+Dijkstra alone).
 
 Grid convention (the same as :class:`~optsample.world.occupancy.OccupancyGrid`): ``occupancy[i, j]``
 is row ``i`` (y) and column ``j`` (x); True = blocked. Cells are ``(i, j)`` integer pairs; node
