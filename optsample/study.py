@@ -18,21 +18,18 @@ import difflib
 import importlib
 import importlib.resources
 import json
-import math
 import os
 import sys
 import time
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields, is_dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-import numpy as np
-
 from optsample import config as config_mod
 from optsample.errors import ConfigError
-from optsample.runner import RunList, RunStore, config_hash, map_runs
+from optsample.runner import RunList, RunStore, config_hash, map_runs, to_jsonable
 
 __all__ = [
     "KINDS", "DEFAULT_STUDY", "RunContext", "Study", "bundled_studies", "has_default_study",
@@ -202,32 +199,6 @@ def load_study(study: str | None = None, overrides: Sequence[str] = (), *, seed:
 
 
 # ----------------------------------------------------------------------------- running
-def to_jsonable(obj: Any) -> Any:
-    """Plain JSON types from numpy arrays/scalars, dataclasses, tuples and paths.
-
-    Non-finite floats become ``None`` (JSON has no NaN or infinity); readers treat ``None`` as
-    "not available".
-    """
-    if is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_jsonable(getattr(obj, f.name)) for f in fields(obj)}
-    if isinstance(obj, Mapping):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, (np.integer, int)):
-        return int(obj)
-    if isinstance(obj, (np.floating, float)):
-        value = float(obj)
-        return value if math.isfinite(value) else None
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
-
-
 def default_workers() -> int:
     """Worker processes by default: the cores this process may use."""
     try:

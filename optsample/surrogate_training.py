@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from optsample.study import map_runs
+from optsample.runner import map_runs
 from optsample.world.jet import (
     BOX_HALF_WIDTH,
     BOX_LENGTH,

@@ -17,12 +17,12 @@ import sys
 import time
 from pathlib import Path
 
+import _faults
 import pytest
 
 from optsample.cli import main
 from optsample.compare import diff_results, load_results
-from optsample.errors import ConfigError
-from optsample.runner import faults, map_runs
+from optsample.runner import map_runs
 from optsample.runner.engine import RunFailed
 from optsample.runner.store import RunStore, read_entries
 
@@ -55,7 +55,7 @@ def reference(tmp_path_factory) -> Path:
 def test_reference_is_not_vacuous(reference):
     """Property: the tiny study is informative: the greedy fits converge and its two seeds give
     different estimates (so equal results below mean equal randomness, not no randomness), and
-    every run is in runs.jsonl with its blob."""
+    every run is in runs.jsonl with its record's files (JSON and npz, no pickle)."""
     res = load_results(reference)
     greedy = [r for r in res["runs"] if r["strategy"] == "greedy"]
     assert len(res["runs"]) == N_RUNS and len(greedy) == 2
@@ -63,7 +63,8 @@ def test_reference_is_not_vacuous(reference):
     assert greedy[0]["estimate"] != greedy[1]["estimate"]
     lines = _lines(reference)
     assert len(lines) == N_RUNS and {e["status"] for e in lines} == {"ok"}
-    assert all((reference / e["blob"]).is_file() for e in lines)
+    assert all((reference / e["blob"]).is_file() and e["blob"].endswith(".json") for e in lines)
+    assert not list((reference / "runs").glob("*.pkl"))
     assert "n_failed_runs" not in res
 
 
@@ -81,18 +82,20 @@ def test_dask_local_cluster_gives_the_process_pool_results(tmp_path, reference):
 
 def test_killed_study_resumed_equals_uninterrupted(tmp_path, reference):
     """Second method (the uninterrupted run) and a count: a study SIGKILLed after two runs
-    finished (the third hangs, by the test-only fault hook; the order a Problem 1 study runs its
+    finished (the third hangs, by the tests' fault wrapper, _faults.py; the order a Problem 1 study runs its
     missions in: the lawnmower's first, then greedy seed 1, greedy seed 0, static), then resumed,
     writes the
     uninterrupted results.json; runs.jsonl then holds each run once, the first two lines
     unchanged: the finished runs were reloaded, not recomputed (every computed run appends a
     line). The reloaded greedy record still carries its MissionLog (its .npz log is written)."""
-    env = {**os.environ, faults.ENV_VAR: "hang:strategy=greedy,seed=0", "MPLBACKEND": "Agg"}
+    env = {**os.environ, "MPLBACKEND": "Agg"}
     # from the test's own folder: run from a checkout's root, ``-m optsample`` would import the
     # source tree (without its bundled studies) instead of the installed package
-    proc = subprocess.Popen([sys.executable, "-m", "optsample", "run", *TINY, "--workers", "1",
-                             "--out", str(tmp_path)], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, cwd=tmp_path)
+    argv = ["run", *TINY, "--workers", "1", "--out", str(tmp_path)]
+    proc = subprocess.Popen(_faults.command("optsample.experiments.problem1", "run_one", "hang",
+                                            {"strategy": "greedy", "seed": 0}, argv),
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            cwd=tmp_path)
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
@@ -119,11 +122,13 @@ def test_killed_study_resumed_equals_uninterrupted(tmp_path, reference):
 
 
 def test_failed_run_is_recorded_and_the_rest_completes(tmp_path, reference, monkeypatch, capsys):
-    """Oracle: specification. A run made to raise (test-only hook) is a failed run: exit 1 with one
+    """Oracle: specification. A run made to raise (the tests' _faults.py) is a failed run: exit 1 with one
     line on stderr, results.json lists it with its error and keeps the other three runs (equal to
     the reference's), runs.jsonl has its failed line; a resume runs it again and gives the
     uninterrupted results (second method)."""
-    monkeypatch.setenv(faults.ENV_VAR, "raise:strategy=lawnmower")
+    from optsample.experiments import problem1
+
+    _faults.inject(monkeypatch, problem1, "run_one", "raise", strategy="lawnmower")
     assert _run(tmp_path, "--workers", "1") == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "1 runs raised" in err[0] and "InjectedFault" in err[0]
@@ -135,12 +140,10 @@ def test_failed_run_is_recorded_and_the_rest_completes(tmp_path, reference, monk
     ref_runs = [r for r in load_results(reference)["runs"] if r["strategy"] != "lawnmower"]
     assert diff_results(ref_runs, res["runs"]) == []
     assert res["baselines"]["80,80"]["lawnmower"] == {"n_failed": 1}
-    from optsample.experiments import problem1
-
     assert "static" in problem1.summary(res)  # the summary reads results with a failed run
     status = sorted(e["status"] for e in _lines(tmp_path))
     assert status == ["failed", "ok", "ok", "ok"]
-    monkeypatch.delenv(faults.ENV_VAR)
+    monkeypatch.undo()
     assert _run(tmp_path, "--workers", "1", "--resume") == 0
     assert diff_results(load_results(reference), load_results(tmp_path)) == []
 
@@ -183,17 +186,27 @@ def test_scheduler_needs_dask_executor(capsys):
     assert "--scheduler" in capsys.readouterr().err
 
 
-def test_fault_spec_parsing_and_matching():
-    """Oracle: the format documented in optsample.runner.faults."""
-    spec = faults.parse_fault("raise:strategy=greedy,start=[20.0,20.0],seed=1")
-    assert spec == ("raise", {"strategy": "greedy", "start": "[20.0,20.0]", "seed": "1"})
-    key = {"fn": "f", "strategy": "greedy", "start": [20.0, 20.0], "seed": 1}
-    assert faults.fault_for(key, spec) == "raise"
-    assert faults.fault_for({**key, "seed": 2}, spec) is None
-    assert faults.parse_fault("") is None
-    for bad in ("boom:seed=1", "raise", "raise:seed"):
-        with pytest.raises(ConfigError, match=faults.ENV_VAR):
-            faults.parse_fault(bad)
+def test_record_round_trips_as_data(tmp_path):
+    """Oracle: equality after the round trip. A record of plain values, a tuple, non-finite floats,
+    numpy scalars and arrays comes back from runs/<id>.json + .npz equal (floats bit-equal, types
+    as the summaries use them); the files hold no pickle (np.load with allow_pickle=False)."""
+    import numpy as np
+
+    from optsample.runner.store import decode_record, encode_record
+
+    rec = {"a": 1, "b": float("nan"), "c": -float("inf"), "d": (1, "x"), "e": np.float64(0.1),
+           "f": np.arange(6.0).reshape(2, 3), "g": [np.array([True, False]), {"h": None}]}
+    tree, arrays = encode_record(rec)
+    back = decode_record(tree, arrays)
+    assert back["a"] == 1 and np.isnan(back["b"]) and back["c"] == -np.inf and back["d"] == (1, "x")
+    assert back["e"] == 0.1 and np.array_equal(back["f"], rec["f"]) and back["g"][1] == {"h": None}
+    out = map_runs(_echo, [3], store=RunStore(tmp_path, "h"))
+    again = RunStore(tmp_path, "h", resume=True)
+    (rid,) = [e["id"] for e in again.entries()]
+    assert np.array_equal(again.load(rid)["y"], out[0]["y"]) and again.load(rid)["t"] == (3, 3.5)
+    for bad in ({"f": lambda: 1}, {1: 2}, np.array([object()])):
+        with pytest.raises(TypeError):
+            encode_record(bad)
 
 
 _BAD = {2}
@@ -216,7 +229,7 @@ def test_map_runs_without_a_context_raises_on_a_failed_run():
 
 def test_store_records_failures_and_drops_a_partial_line(tmp_path):
     """Oracle: specification of the record (optsample.runner.store). A store keeps the ok runs'
-    records exactly (pickled), lists the failed one, and a partial last line (a kill while
+    records exactly (as JSON and npz), lists the failed one, and a partial last line (a kill while
     writing) is cut off when the folder is resumed."""
     store = RunStore(tmp_path, "h1")
     out = map_runs(_boom, [1, 2, 3], store=store)
@@ -235,13 +248,19 @@ def test_store_records_failures_and_drops_a_partial_line(tmp_path):
     assert list(out) == [1, 2, 3] and _CALLS == [2]  # only the failed run ran again
 
 
+def _echo(x):
+    import numpy as np
+
+    return {"y": np.linspace(0.0, 1.0, x), "t": (x, x + 0.5)}
+
+
 def _unpicklable(x):
     return {"x": x, "f": lambda: x}
 
 
-def test_store_keeps_a_record_that_does_not_pickle_in_memory_only(tmp_path):
-    """Oracle: specification (optsample.runner.store). A record that cannot be pickled is returned
-    and recorded without a blob, so a resume runs it again instead of failing."""
+def test_store_keeps_a_record_that_is_not_data_in_memory_only(tmp_path):
+    """Oracle: specification (optsample.runner.store). A record that is not data (a function in
+    it) is returned and recorded without a blob, so a resume runs it again instead of failing."""
     out = map_runs(_unpicklable, [1], store=RunStore(tmp_path, "h"))
     assert out[0]["x"] == 1
     (entry,) = read_entries(tmp_path / "runs.jsonl").values()

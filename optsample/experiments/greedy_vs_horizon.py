@@ -292,7 +292,7 @@ def _curve_bands(curves: list[np.ndarray]) -> dict:
 
 def run(cfg: dict, ctx) -> dict:
     """Run every strategy from every start for every seed; write the figures and .npz logs."""
-    from optsample.study import map_runs
+    from optsample.runner import map_runs
 
     strats = strategies(cfg)
     seed0 = int(cfg["seed"])

@@ -684,7 +684,7 @@ def _with_failed(stats: dict, failed: list[dict], strategy: str, key: str, seeds
 
 def run(cfg: dict, ctx) -> dict:
     """Run the study; figures (PNG) and logs (.npz) go to ``ctx.out``."""
-    from optsample.study import map_runs
+    from optsample.runner import map_runs
 
     seed0 = int(cfg["seed"])
     n_mc = int(cfg["monte_carlo"]["seeds"])

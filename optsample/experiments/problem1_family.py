@@ -361,7 +361,7 @@ def versus_baseline(records: list[dict], baseline: str = "lawnmower") -> dict:
 
 def run(cfg: dict, ctx) -> dict:
     """Run every strategy on every plume at every noise level; summarise per (strategy, noise)."""
-    from optsample.study import map_runs
+    from optsample.runner import map_runs
 
     tasks = [{"cfg": cfg, "strategy": s, "plume": i, "noise": float(nz)}
              for nz in cfg["noise_levels"] for i in range(int(cfg["family"]["n_plumes"]))

@@ -895,7 +895,7 @@ def run(cfg: dict, ctx) -> dict:
     """Run every strategy from every start for every seed; write one figure per start and seed
     (one panel per strategy) and one .npz log per run under ``ctx.out``."""
     from optsample.planning.anemotaxis import check_free_start
-    from optsample.study import map_runs
+    from optsample.runner import map_runs
 
     truth = room_truth(cfg["room"])
     walls = truth.planning_walls(float(cfg["no_fly"]["grid_spacing_m"]))

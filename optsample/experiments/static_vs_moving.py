@@ -308,7 +308,7 @@ def _run(task: dict) -> dict:
 def run(cfg: dict, ctx) -> dict:
     """Design the static networks, then run every strategy for every seed (and start)."""
     from optsample.models import plume_model
-    from optsample.study import map_runs
+    from optsample.runner import map_runs
 
     pl = cfg["plume"]
     model = plume_model(pl["model"], normalisation=pl["normalisation"])

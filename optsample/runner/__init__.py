@@ -7,9 +7,8 @@ What happens in between is this package's business:
 * :mod:`~optsample.runner.executors`: in this process, a process pool, or a ``dask.distributed``
   cluster (local or remote);
 * :mod:`~optsample.runner.store`: every finished run is appended to ``DIR/runs.jsonl`` as soon as it
-  finishes, its full record (MissionLog included) pickled to ``DIR/runs/<id>.pkl``; a resumed study
-  reloads those instead of running them again;
-* :mod:`~optsample.runner.faults`: a test-only hook that makes chosen runs raise or hang.
+  finishes, its full record (MissionLog included) as data in ``DIR/runs/<id>.json`` and ``.npz``; a
+  resumed study rebuilds those instead of running them again.
 
 A run that raises is a *failed run*: its error is recorded, the other runs go on, and the caller
 sees it in :attr:`RunList.failed` instead of in the list. See ``docs/runner.md``.
@@ -17,7 +16,7 @@ sees it in :attr:`RunList.failed` instead of in the list. See ``docs/runner.md``
 
 from optsample.runner.engine import RunList, map_runs
 from optsample.runner.executors import EXECUTORS, dask_available, open_executor, resolve_scheduler
-from optsample.runner.store import RunStore, config_hash, run_id
+from optsample.runner.store import RunStore, config_hash, run_id, to_jsonable
 
 __all__ = ["map_runs", "RunList", "RunStore", "config_hash", "run_id", "open_executor",
-           "dask_available", "resolve_scheduler", "EXECUTORS"]
+           "dask_available", "resolve_scheduler", "EXECUTORS", "to_jsonable"]

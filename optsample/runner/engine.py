@@ -15,12 +15,11 @@ from typing import Any
 import numpy as np
 
 from optsample.errors import OptsampleError
-from optsample.runner import faults
 from optsample.runner.executors import open_executor
-from optsample.runner.store import RunStore, run_id
+from optsample.runner.store import RunStore, run_id, to_jsonable
 
 #: What a run may fail with and still be recorded as a failed run while the study goes on: the
-#: package's own errors (bad input met at run time, a solver's failure, the test-only fault),
+#: package's own errors (bad input met at run time, a solver's failure),
 #: CasADi's (RuntimeError) and numerical ones (ValueError, ArithmeticError, numpy's LinAlgError).
 #: Anything else (TypeError, AttributeError, KeyError, ...: a bug) stops the study, with the runs
 #: finished so far kept in runs.jsonl for ``--resume``.
@@ -86,8 +85,6 @@ def task_key(fn: Callable, task: Any, key: Sequence[str] | Callable[[Any], dict]
     every plain field (scalars and flat lists) of a dict task but ``cfg``, ``out`` and ``truth``,
     and the task itself (or its position, when it is not plain) otherwise.
     """
-    from optsample.study import to_jsonable
-
     head = {"fn": f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"}
     if callable(key):
         body = dict(key(task))
@@ -105,12 +102,11 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
-def _execute(fn: Callable[[Any], Any], task: Any, key: dict, action: str | None) -> dict:
+def _execute(fn: Callable[[Any], Any], task: Any) -> dict:
     """Run one task where the executor put it; a failure of :data:`RUN_FAILURES` becomes a failed
     record, anything else (a bug) propagates."""
     t0 = time.perf_counter()
     try:
-        faults.apply_fault(action, key)
         record = fn(task)
     except RUN_FAILURES as exc:
         return {"ok": False, "error": _one_line(exc), "traceback": traceback.format_exc(),
@@ -160,8 +156,6 @@ def map_runs(fn: Callable[[Any], Any], tasks: Iterable[Any], *, ctx: Any = None,
     if len(set(ids)) != len(ids):
         dup = next(k for i, k in enumerate(keys) if ids.index(ids[i]) != i)
         raise OptsampleError(f"two tasks of {desc!r} have the same key {dup}: name more fields in key=")
-    fault = faults.from_environment()
-    actions = [faults.fault_for(k, fault) for k in keys]
 
     results: dict[int, Any] = {}
     failed: list[dict] = []
@@ -197,9 +191,9 @@ def map_runs(fn: Callable[[Any], Any], tasks: Iterable[Any], *, ctx: Any = None,
         with open_executor(executor, workers, scheduler=scheduler, n_tasks=len(pending)) as ex:
             if ex is None:
                 for i in pending:
-                    finish(i, _execute(fn, tasks[i], keys[i], actions[i]))
+                    finish(i, _execute(fn, tasks[i]))
             elif pending:
-                futures = {ex.submit(_execute, fn, tasks[i], keys[i], actions[i]): i for i in pending}
+                futures = {ex.submit(_execute, fn, tasks[i]): i for i in pending}
                 lost = _lost_run_errors()
                 for fut in as_completed(futures):
                     try:

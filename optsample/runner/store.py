@@ -1,20 +1,26 @@
-"""The on-disk record of a study's runs: ``DIR/runs.jsonl`` and ``DIR/runs/<id>.pkl``.
+"""The on-disk record of a study's runs: ``DIR/runs.jsonl`` and ``DIR/runs/<id>.json`` + ``.npz``.
 
 Every finished run (ok or failed) is one JSON line, appended and flushed as soon as the run
 finishes::
 
     {"id": "9f2c...", "key": {"fn": "...", "strategy": "greedy", "start": [20.0, 20.0], "seed": 0},
-     "config_hash": "41ab...", "status": "ok", "error": null, "blob": "runs/9f2c....pkl",
+     "config_hash": "41ab...", "status": "ok", "error": null, "blob": "runs/9f2c....json",
      "record": {...the record's plain fields...}, "wall_time_s": 7.1, "finished": "2026-...Z"}
 
 ``key`` is the run's identity inside its study (the function that ran it and the task fields the
 experiment names: strategy, start, seed, ...); ``id`` is a hash of it. ``config_hash`` is a hash of
 the study's resolved configuration: a resume into a folder whose runs were made with another
 configuration is refused. The line's ``record`` is for people and tools reading the folder (plain
-JSON: NaN and infinities become null, arrays and logs are left out); the record exactly as the run
-returned it, MissionLog and arrays included, is pickled to ``blob`` *before* the line is written,
-so a line always has its blob. A resume reloads the blobs, which is why a resumed study's results
-equal an uninterrupted one's: the summaries see the same objects.
+JSON: NaN and infinities become null, arrays and logs are left out).
+
+The record exactly as the run returned it is written *before* the line, as data only: its tree as
+JSON in ``blob`` (floats exact, NaN and infinities kept, tuples tagged) and its arrays in the
+``.npz`` beside it (read with ``allow_pickle=False``). Besides plain values, lists, tuples, dicts
+with string keys and numpy arrays, a record may hold the package's own records
+(:data:`RECORD_TYPES`: a :class:`~optsample.recorder.MissionLog`, its fits, an
+:class:`~optsample.estimation.Estimate`), stored field by field. A resume rebuilds the record from
+these files, which is why a resumed study's results equal an uninterrupted one's; nothing read back
+can run code. A record holding anything else is kept in memory only (a resume runs it again).
 
 A study killed mid-write leaves at most a partial last line; it is dropped when the store is opened
 again. Failed runs are recorded (``status: "failed"``, the error's one-line message and its
@@ -26,27 +32,116 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import math
 import os
-import pickle
-from dataclasses import is_dataclass
+from collections.abc import Mapping
+from dataclasses import fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from optsample.errors import ConfigError
+from optsample.estimation.result import Estimate
+from optsample.recorder import FitRecord, MissionLog
 
-__all__ = ["RunStore", "read_entries", "config_hash", "run_id", "canonical_json", "RUNS_FILE", "BLOB_DIR"]
+__all__ = ["RunStore", "read_entries", "config_hash", "run_id", "canonical_json", "to_jsonable",
+           "encode_record", "decode_record", "RECORD_TYPES", "RUNS_FILE", "BLOB_DIR"]
 
 RUNS_FILE = "runs.jsonl"
 BLOB_DIR = "runs"
+
+#: The dataclasses a stored record may hold, by the tag written for them (their fields are stored
+#: one by one and the class rebuilt from this table: a file never names code to run).
+RECORD_TYPES: dict[str, type] = {"MissionLog": MissionLog, "FitRecord": FitRecord,
+                                 "Estimate": Estimate}
+_TAG = {cls: name for name, cls in RECORD_TYPES.items()}
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Plain JSON types from numpy arrays/scalars, dataclasses, tuples and paths.
+
+    Non-finite floats become ``None`` (JSON has no NaN or infinity); readers treat ``None`` as
+    "not available".
+    """
+    if is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_jsonable(getattr(obj, f.name)) for f in fields(obj)}
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer, int)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        value = float(obj)
+        return value if math.isfinite(value) else None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def encode_record(record: Any) -> tuple[Any, dict[str, np.ndarray]]:
+    """``(tree, arrays)``: a record as a JSON tree and the arrays it refers to (``{"__array__":
+    name}``); tuples are ``{"__tuple__": [...]}``, the :data:`RECORD_TYPES` ``{"__record__": tag,
+    "fields": {...}}``, numpy scalars plain numbers.
+
+    Raises
+    ------
+    TypeError
+        For a value of any other type (or a dict with a key that is not a string).
+    """
+    arrays: dict[str, np.ndarray] = {}
+
+    def enc(v: Any) -> Any:
+        if v is None or isinstance(v, (bool, int, float, str)):
+            return v
+        if isinstance(v, np.generic):
+            return v.item()
+        if isinstance(v, np.ndarray):
+            if v.dtype.hasobject:
+                raise TypeError("an object array is not data")
+            name = f"a{len(arrays)}"
+            arrays[name] = v
+            return {"__array__": name}
+        if isinstance(v, tuple):
+            return {"__tuple__": [enc(x) for x in v]}
+        if isinstance(v, list):
+            return [enc(x) for x in v]
+        if isinstance(v, dict):
+            if not all(isinstance(k, str) and not k.startswith("__") for k in v):
+                raise TypeError("a record's dict keys must be strings (not starting with '__')")
+            return {k: enc(x) for k, x in v.items()}
+        tag = _TAG.get(type(v))
+        if tag is None:
+            raise TypeError(f"a record may not hold a {type(v).__name__}")
+        return {"__record__": tag, "fields": {f.name: enc(getattr(v, f.name)) for f in fields(v)}}
+
+    return enc(record), arrays
+
+
+def decode_record(tree: Any, arrays: Mapping[str, np.ndarray]) -> Any:
+    """The record :func:`encode_record` wrote, rebuilt from its tree and arrays."""
+    if isinstance(tree, list):
+        return [decode_record(x, arrays) for x in tree]
+    if not isinstance(tree, dict):
+        return tree
+    if "__array__" in tree:
+        return arrays[tree["__array__"]]
+    if "__tuple__" in tree:
+        return tuple(decode_record(x, arrays) for x in tree["__tuple__"])
+    if "__record__" in tree:
+        cls = RECORD_TYPES[tree["__record__"]]
+        return cls(**{k: decode_record(x, arrays) for k, x in tree["fields"].items()})
+    return {k: decode_record(x, arrays) for k, x in tree.items()}
 
 
 def canonical_json(obj: Any) -> str:
     """JSON text of ``obj`` (numpy and tuples made plain) with sorted keys and no spaces: equal
     inputs give equal text, whichever process made them."""
-    from optsample.study import to_jsonable
-
     return json.dumps(to_jsonable(obj), sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
@@ -67,8 +162,6 @@ def run_id(key: dict) -> str:
 def _plain_fields(record: Any) -> Any:
     """The record's fields that read well as JSON: no ``_private`` keys, no arrays, no logs, no
     field that JSON cannot hold."""
-    from optsample.study import to_jsonable
-
     if not isinstance(record, dict):
         return None
     plain = {}
@@ -151,9 +244,10 @@ class RunStore:
         else:
             if self.path.exists():
                 self.path.unlink()
-            if self.blob_dir.is_dir():  # only the blobs this module wrote
-                for f in list(self.blob_dir.glob("*.pkl")) + list(self.blob_dir.glob("*.pkl.tmp")):
-                    f.unlink()
+            if self.blob_dir.is_dir():  # only the files this module wrote
+                for pattern in ("*.json", "*.npz", "*.tmp"):
+                    for f in self.blob_dir.glob(pattern):
+                        f.unlink()
         self.blob_dir.mkdir(exist_ok=True)
 
     # ------------------------------------------------------------------------------- reading
@@ -161,17 +255,20 @@ class RunStore:
         return read_entries(self.path, repair=True)
 
     def finished(self, rid: str) -> bool:
-        """Whether run ``rid`` finished ok in this folder (and its blob is there)."""
+        """Whether run ``rid`` finished ok in this folder (and its record's files are there)."""
         e = self._entries.get(rid)
-        return bool(e and e.get("status") == "ok" and (self.out / str(e.get("blob"))).is_file())
+        blob = str(e.get("blob")) if e else ""
+        return bool(e and e.get("status") == "ok" and blob.endswith(".json")
+                    and (self.out / blob).is_file() and (self.out / blob).with_suffix(".npz").is_file())
 
     def load(self, rid: str) -> Any:
-        """The record of a finished run, exactly as its function returned it."""
-        e = self._entries[rid]
-        with open(self.out / str(e["blob"]), "rb") as fh:
-            record = pickle.load(fh)
+        """The record of a finished run, rebuilt from its JSON tree and its arrays."""
+        blob = self.out / str(self._entries[rid]["blob"])
+        tree = json.loads(blob.read_text(encoding="utf-8"))
+        with np.load(blob.with_suffix(".npz"), allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
         self.n_reused += 1
-        return record
+        return decode_record(tree, arrays)
 
     def entries(self) -> list[dict]:
         """Every recorded run (the last line of each id), in the order of the file."""
@@ -190,19 +287,21 @@ class RunStore:
         return _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
 
     def add_ok(self, rid: str, key: dict, record: Any, wall_time_s: float) -> None:
-        """Record a finished run: its blob first, then its line."""
-        from optsample.study import to_jsonable
-
-        blob: str | None = f"{BLOB_DIR}/{rid}.pkl"
-        tmp = self.out / f"{blob}.tmp"
+        """Record a finished run: its arrays and tree first, then its line."""
+        blob: str | None = f"{BLOB_DIR}/{rid}.json"
         try:
-            with open(tmp, "wb") as fh:
-                pickle.dump(record, fh, protocol=pickle.HIGHEST_PROTOCOL)
-            os.replace(tmp, self.out / blob)
-        except (pickle.PicklingError, TypeError, AttributeError):
-            # a record that does not pickle is kept in memory only: a resume runs it again
-            tmp.unlink(missing_ok=True)
+            tree, arrays = encode_record(record)
+        except TypeError:  # a record that is not data is kept in memory only: a resume reruns it
             blob = None
+        else:
+            path = self.out / blob
+            tmp = path.with_suffix(".npz.tmp")
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **arrays)
+            os.replace(tmp, path.with_suffix(".npz"))
+            tmp = path.with_suffix(".json.tmp")
+            tmp.write_text(json.dumps(tree, allow_nan=True), encoding="utf-8")
+            os.replace(tmp, path)
         self._append({"id": rid, "key": to_jsonable(key), "config_hash": self.config_hash,
                       "status": "ok", "error": None, "blob": blob,
                       "record": _plain_fields(record), "wall_time_s": float(wall_time_s),
@@ -211,11 +310,8 @@ class RunStore:
     def add_failed(self, rid: str, key: dict, error: str, traceback: str | None,
                    wall_time_s: float) -> None:
         """Record a failed run (its one-line error and the traceback)."""
-        from optsample.study import to_jsonable
-
-        blob = self.out / BLOB_DIR / f"{rid}.pkl"
-        if blob.exists():  # a stale blob of an earlier, ok try must not be reloaded
-            blob.unlink()
+        for suffix in (".json", ".npz"):  # a stale record of an earlier, ok try must not be reloaded
+            (self.out / BLOB_DIR / f"{rid}{suffix}").unlink(missing_ok=True)
         self._append({"id": rid, "key": to_jsonable(key), "config_hash": self.config_hash,
                       "status": "failed", "error": error, "traceback": traceback, "blob": None,
                       "record": None, "wall_time_s": float(wall_time_s), "finished": self._now()})
