@@ -10,6 +10,7 @@ import argparse
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from optsample.errors import ConfigError, OptsampleError
 
@@ -72,6 +73,10 @@ def build_parser() -> argparse.ArgumentParser:
     animate.add_argument("--frames", type=int, default=40, help="frames (default 40)")
     animate.add_argument("--fps", type=int, default=8, help="frames per second (default 8)")
 
+    baselines = sub.add_parser("baselines", add_help=False,
+                               help="the baselines' table (optsample baselines --help)")
+    baselines.add_argument("args", nargs=argparse.REMAINDER)
+
     demo = sub.add_parser("demo", help="the small built-in fit demo")
     demo.add_argument("--seed", type=int, default=0)
 
@@ -96,6 +101,41 @@ def build_parser() -> argparse.ArgumentParser:
                          help="horizon of the exported receding-horizon solver osm_rhc")
     codegen.add_argument("--no-rhc", action="store_true", help="do not export osm_rhc (faster build)")
     return parser
+
+
+def _animate(args: argparse.Namespace) -> int:
+    """``optsample animate``: the ``--run``-th mission log of a results folder, drawn beside the
+    truth and the model its ``config.yaml`` describes (a study with an analytic plume)."""
+    import numpy as np
+
+    from optsample.config import load_yaml
+    from optsample.experiments.common import analytic_plume
+    from optsample.plotting.animation import animate_mission, mission_logs
+
+    if args.fps < 1:
+        raise ConfigError(f"--fps must be >= 1, got {args.fps}")
+    d = Path(args.results_dir)
+    logs = mission_logs(d)
+    if not logs:
+        raise ConfigError(f"RESULTS_DIR {str(d)!r} holds no mission logs (log_*.npz); run the study "
+                          f"with its logs on")
+    if not 0 <= args.run < len(logs):
+        raise ConfigError(f"--run must be in 0..{len(logs) - 1} ({len(logs)} logs), got {args.run}")
+    if not (d / "config.yaml").exists():
+        raise ConfigError(f"RESULTS_DIR {str(d)!r} has no config.yaml")
+    cfg = load_yaml(d / "config.yaml")
+    plume = analytic_plume(cfg)
+    log = logs[args.run]
+    with np.load(log, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    res = animate_mission(arrays, model=plume["model"], truth_theta=plume["theta"],
+                          truth_field=plume["truth"], wind=plume["wind"], extent=plume["extent"],
+                          out=Path(args.out) if args.out else d / f"animation_{log.stem[4:]}.gif",
+                          noise_std=float(cfg.get("measurement", {}).get("noise_std", 1.0)),
+                          n_frames=args.frames, fps=args.fps, title=log.stem[4:])
+    print(f"wrote {res.path} ({res.n_frames} frames, {res.writer}) from {log.name} "
+          f"(run {args.run} of {len(logs)})")
+    return 0
 
 
 def _dispatch(args: argparse.Namespace) -> int:
@@ -124,14 +164,12 @@ def _dispatch(args: argparse.Namespace) -> int:
             print(name)
         return 0
     if args.command == "animate":
-        from optsample.plotting.animation import animate_results, mission_logs
+        return _animate(args)
+    if args.command == "baselines":
+        from optsample import study as study_mod
+        from optsample.experiments.baseline_table import main as table_main
 
-        if args.fps < 1:
-            raise ConfigError(f"--fps must be >= 1, got {args.fps}")
-        res = animate_results(args.results_dir, args.run, args.out, n_frames=args.frames, fps=args.fps)
-        names = [p.name for p in mission_logs(args.results_dir)]
-        print(f"wrote {res.path} ({res.n_frames} frames, {res.writer}) from {res.log} "
-              f"(run {args.run} of {len(names)})")
+        table_main(args.args, study_mod.load_study)
         return 0
     if args.command == "bench":
         from optsample.bench import cli_bench

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from _reachable import reachable
 
-from optsample.experiments.baselines import realistic_sensor, run_baseline
+from optsample.experiments.baseline_table import run_baseline
+from optsample.experiments.baselines import realistic_sensor
 from optsample.study import load_study
 
 

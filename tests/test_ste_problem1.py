@@ -227,7 +227,7 @@ def test_problem1_table_on_constructed_records():
     interval (0.09-0.91), the mean time and ratio of the one, median final distance (4 + 20) / 2
     = 12.0 m, the fit's position error median of 5 and 13 m (9.00), the STE's of 1 and 3 m
     (2.00), 1 of 2 fits on target; a row for all starts and one for the start."""
-    from optsample.experiments.baselines import problem1_table
+    from optsample.experiments.baseline_table import problem1_table
 
     def rec(reached, t, ratio, final, fit_xy, ste_err, success):
         return {"strategy": "ste", "start": [20.0, 20.0], "success": success,

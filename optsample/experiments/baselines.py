@@ -6,8 +6,7 @@ are assumed to know (:func:`robot_room`: the room's geometry, inlet speeds, outl
 viscosity and diffusivity; never the truth's concentration field, nor which inlet carries the
 release), see :mod:`optsample.planning.ste`. :func:`study_planner` is what
 :mod:`optsample.experiments.problem2` calls for the strategies ``"infotaxis"`` and ``"ste"``;
-:func:`run_baseline` runs one Problem 2 mission of a non-fitting strategy with a sensor seen
-through a :class:`~optsample.world.sensors.SensedField`; :func:`main` runs the baselines' table.
+:mod:`optsample.experiments.baseline_table` runs the baselines' table.
 
 Settings (:data:`SETTINGS_SCHEMA`, :data:`PROBLEM1_INFOTAXIS`) are argued from the problems'
 scales beside each. Infotaxis's in the rooms were revised after a diagnosis on room 1's starts
@@ -18,26 +17,30 @@ from __future__ import annotations
 
 import copy
 import json
-import time
 from functools import lru_cache
 
 import numpy as np
 
 from optsample.config import Field, defaults_of
 from optsample.errors import ConfigError
+from optsample.experiments.common import (
+    GRID,
+    mission_end,
+    rate_grid,
+    realistic_sensor,
+    region,
+    seek_metrics,
+    t0_window,
+)
 
 __all__ = ["BASELINES", "SETTINGS_SCHEMA", "baseline_defaults", "realistic_sensor", "robot_room",
-           "robot_flow",
-           "residence_time", "build_infotaxis", "study_planner", "build_ste", "run_baseline",
-           "table_run", "baseline_rows", "row_key", "summary_table", "TABLE_STRATEGIES", "main",
+           "robot_flow", "residence_time", "build_infotaxis", "study_planner", "build_ste",
            "PROBLEM1_INFOTAXIS", "problem1_infotaxis", "PROBLEM1_STE", "problem1_ste",
-           "seek_metrics", "problem1_rows", "problem1_table", "problem1_key",
-           "PROBLEM1_TABLE_STRATEGIES"]
+           "seek_metrics"]
 
 BASELINES = ("infotaxis", "ste")
 
 
-_GRID = "[lowest, highest, count] (log-spaced)"
 
 #: The ``infotaxis`` and ``ste`` sections of a problem2 study (the defaults, with the reason for
 #: each; set once from the rooms' scales, never from an outcome in a room).
@@ -50,7 +53,7 @@ SETTINGS_SCHEMA = {
         "rate": Field(1.0, gt=0.0, unit="hits/s", doc="the source's emission as the sensor sees "
                                                       "it; used only with rates null"),
         "rates": Field([0.1, 1000.0, 9], nullable=True, length=3, items=Field(0.0, gt=0.0),
-                       expect=_GRID, doc="the emission is unknown: the belief is over (cell, "
+                       expect=GRID, doc="the emission is unknown: the belief is over (cell, "
                                          "rate), these rates (hits/s), 4 decades"),
         "diffusivity": Field(5.0, gt=0.0, unit="m^2/s", doc="an effective (turbulent) spread, "
                                                             "10x the rooms' eddy diffusivity"),
@@ -72,8 +75,8 @@ SETTINGS_SCHEMA = {
                                             "transport"),
         "n_draws": Field(128, ge=2, doc="posterior draws for the information gain"),
         "rates_openings": Field([0.01, 100.0, 25], length=3, items=Field(0.0, gt=0.0),
-                                expect=_GRID, doc="release concentrations of an inlet, 4 decades"),
-        "rates_cells": Field([0.01, 1000.0, 25], length=3, items=Field(0.0, gt=0.0), expect=_GRID,
+                                expect=GRID, doc="release concentrations of an inlet, 4 decades"),
+        "rates_cells": Field([0.01, 1000.0, 25], length=3, items=Field(0.0, gt=0.0), expect=GRID,
                              doc="point sources, concentration m^2/s, 5 decades"),
         "commit_std": Field(8.0, gt=0.0, unit="m", doc="go to the estimate once its spread is "
                                                        "below the no-fly margin"),
@@ -90,7 +93,7 @@ PROBLEM1_INFOTAXIS = {
     "step": Field(4.0, gt=0.0, unit="m", doc="one move: one belief cell"),
     "threshold_sigma": Field(5.0, gt=0.0, doc="a detection is a reading above 5 noise stds, as "
                                               "the fit's detect_sigma"),
-    "rates": Field([0.1, 1000.0, 9], length=3, items=Field(0.0, gt=0.0), expect=_GRID,
+    "rates": Field([0.1, 1000.0, 9], length=3, items=Field(0.0, gt=0.0), expect=GRID,
                    doc="hits/s; the emission is unknown: belief over (cell, rate), 4 decades"),
     "diffusivity": Field(0.084, gt=0.0, unit="m^2/s", doc="Table 7.1's a-priori Dxx"),
     "lifetime": Field(1000.0, gt=0.0, unit="s", doc="the mission's length: lambda = sqrt(D tau) "
@@ -107,21 +110,13 @@ PROBLEM1_INFOTAXIS = {
 }
 
 
-def _problem1_region(cfg: dict):
-    from optsample.world.region import Region
-
-    r = cfg["region"]
-    return Region.rectangle(r["x_max"] - r["x_min"], r["y_max"] - r["y_min"],
-                            origin=(r["x_min"], r["y_min"]))
-
-
 def _problem1_no_fly(cfg: dict, spacing: float, margin: float):
     """Where the centre may go in Problem 1: the region on a grid of ``spacing`` m, less
     ``margin`` m along its sides."""
     from optsample.world.occupancy import OccupancyGrid
 
     r = cfg["region"]
-    fine = _problem1_region(cfg).rasterise(float(spacing))
+    fine = region(cfg).rasterise(float(spacing))
     xy = fine.cell_to_world(np.argwhere(np.ones(fine.shape, bool)))
     m = float(margin)
     inside = ((xy[:, 0] >= r["x_min"] + m) & (xy[:, 0] <= r["x_max"] - m)
@@ -137,7 +132,7 @@ def problem1_infotaxis(cfg: dict):
     from optsample.planning.infotaxis import HitModel, InfotaxisPlanner
 
     c = cfg["infotaxis"]
-    cells = _problem1_region(cfg).rasterise(float(c["cell_spacing"]))
+    cells = region(cfg).rasterise(float(c["cell_spacing"]))
     no_fly = _problem1_no_fly(cfg, 0.5 * float(c["cell_spacing"]), c["margin"])
     hits = HitModel(rate=1.0, diffusivity=c["diffusivity"], lifetime=c["lifetime"],
                     sensor_radius=c["sensor_radius"])
@@ -145,7 +140,7 @@ def problem1_infotaxis(cfg: dict):
     return InfotaxisPlanner(cells, no_fly, hits, threshold=float(c["threshold_sigma"]) * noise,
                             speed=c["speed"], dt=float(cfg["mission"]["Ts"]), step=c["step"],
                             found_radius=c["found_radius"],
-                            rates=_rate_grid(c["rates"], "infotaxis.rates"), name="infotaxis")
+                            rates=rate_grid(c["rates"], "infotaxis.rates"), name="infotaxis")
 
 
 #: The ``ste`` section of a problem1 study: Bayesian STE on the analytic plume
@@ -181,18 +176,17 @@ def problem1_ste(cfg: dict, rng=None):
     (:func:`optsample.experiments.problem1.t0_window`), the sensor's data sheet; the ``ste``
     section's settings. ``rng``: the Monte-Carlo draws' generator (default: from the study's
     ``seed``). Never reads ``plume.truth``."""
-    from optsample.experiments.problem1 import t0_window
     from optsample.experiments.sensing import realistic_problem1
     from optsample.planning.ste_plume import PlumeSTEPlanner
 
     c = cfg["ste"]
     prior = cfg["plume"]["prior"]
-    cells = _problem1_region(cfg).rasterise(float(c["cell_spacing"]))
+    cells = region(cfg).rasterise(float(c["cell_spacing"]))
     source_xy = cells.cell_to_world(np.argwhere(cells.free))
     lo, hi = t0_window(cfg)
     n_t0 = int(np.floor((hi - lo) / float(c["t0_step"]) + 1e-9)) + 1
     t0 = lo + float(c["t0_step"]) * np.arange(n_t0)
-    amounts = float(prior["C0"]) * _rate_grid(c["amounts"], "ste.amounts")
+    amounts = float(prior["C0"]) * rate_grid(c["amounts"], "ste.amounts")
     sheet = _sheet(cfg, realistic_problem1)
     size = sheet["outlier_size"]
     rng = np.random.default_rng([int(cfg["seed"]), 5]) if rng is None else rng
@@ -209,41 +203,9 @@ def problem1_ste(cfg: dict, rng=None):
                            n_draws=int(c["n_draws"]), commit_std=c["commit_std"], name="ste")
 
 
-def seek_metrics(centre, t, source, radius: float, speed: float) -> dict:
-    """Source-seeking numbers of a path: ``centre`` (m+1, 2) m at times ``t`` (m+1,) s, the
-    true ``source`` (2,) m (for reporting only), the success ``radius`` m and the strategies'
-    speed m/s: ``reached`` (ever within the radius), ``time_to_source_s`` (first time within),
-    ``time_over_straight`` (that time over the straight-line travel time from the start to the
-    radius), ``final_distance_m``."""
-    c = np.asarray(centre, dtype=float)
-    d = np.hypot(*(c - np.asarray(source, dtype=float)[None, :]).T)
-    inside = np.flatnonzero(d <= radius)
-    tt = float(t[inside[0]] - t[0]) if len(inside) else None
-    straight = max(float(d[0]) - radius, 0.0) / speed
-    return {"reached": bool(len(inside)), "time_to_source_s": tt,
-            "time_over_straight": (tt / straight if tt is not None and straight > 0 else None),
-            "final_distance_m": float(d[-1])}
-
-
 def baseline_defaults() -> dict:
     """The baselines' settings (:data:`SETTINGS_SCHEMA`'s defaults)."""
     return defaults_of(SETTINGS_SCHEMA)
-
-
-def _rate_grid(value, name: str) -> np.ndarray:
-    lo, hi, n = value
-    if not (float(hi) >= float(lo) > 0 and float(n) == int(n) and int(n) >= 1):
-        raise ConfigError(f"{name} must be {_GRID} with 0 < lowest <= highest and an integer "
-                          f"count >= 1, got {value!r}")
-    return np.geomspace(float(lo), float(hi), int(n))
-
-
-def realistic_sensor(noise_std: float = 0.01) -> dict:
-    """A MOX-like sensor for the rooms (release concentration = 1): the given noise, a detection
-    limit of 5 noise stds reported as zero, a 10 s lag (MOX sensors respond in seconds to tens of
-    seconds), 1 % gross outliers of 0.5 (half the release concentration), 5 % dropouts."""
-    return {"noise_std": noise_std, "detection_limit": 5.0 * noise_std, "below_limit": "zero",
-            "lag_tau": 10.0, "outlier_rate": 0.01, "outlier_size": 0.5, "dropout_rate": 0.05}
 
 
 def robot_room(room_cfg: dict) -> dict:
@@ -313,7 +275,7 @@ def build_infotaxis(cfg: dict, cells, no_fly, Ts: float, noise_std: float,
     threshold = float(c["threshold_sigma"]) * noise_std
     if detection_limit is not None:
         threshold = max(threshold, float(detection_limit))
-    rates = None if c.get("rates") is None else _rate_grid(c["rates"], "infotaxis.rates")
+    rates = None if c.get("rates") is None else rate_grid(c["rates"], "infotaxis.rates")
     return InfotaxisPlanner(cells, no_fly, hits, threshold=threshold,
                             speed=c["speed"], dt=Ts, step=c["step"], found_radius=c["found_radius"],
                             rates=rates, name="infotaxis")
@@ -342,8 +304,8 @@ def build_ste(cfg: dict, room_cfg: dict, no_fly, Ts: float, noise_std: float, t_
     tsr = TransientSourceReceptor(grid, flow.u, flow.v, K, snapshot_dt=float(s["snapshot_dt"]),
                                   t_max=float(t_max), openings=openings,
                                   prefetch=int(s["prefetch"]))
-    rc = _rate_grid(s["rates_cells"], "ste.rates_cells")
-    ro = _rate_grid(s["rates_openings"], "ste.rates_openings")
+    rc = rate_grid(s["rates_cells"], "ste.rates_cells")
+    ro = rate_grid(s["rates_openings"], "ste.rates_openings")
     if len(rc) != len(ro):
         raise ConfigError(f"ste.rates_cells and ste.rates_openings must have as many rates, got "
                           f"{len(rc)} and {len(ro)}")
@@ -394,7 +356,6 @@ def study_planner(cfg: dict, strategy: str, no_fly, rng, *, baselines: dict | No
     sheet; ``noise_std`` None: the study's ``measurement.noise_std``), and the settings
     ``baselines`` (default: the study's ``infotaxis`` and ``ste`` sections where it has them,
     else :func:`baseline_defaults`)."""
-    from optsample.experiments import problem2 as p2
     from optsample.world.rooms import room_geometry
 
     b = copy.deepcopy(baselines) if baselines is not None else baseline_defaults()
@@ -416,322 +377,8 @@ def study_planner(cfg: dict, strategy: str, no_fly, rng, *, baselines: dict | No
             b["infotaxis"]["lifetime"] = residence_time(room)
         return build_infotaxis(b, cells, no_fly, Ts, noise, detection_limit=detection_limit)
     if strategy == "ste":
-        return build_ste(b, cfg["room"], no_fly, Ts, noise, p2.mission_end(cfg) + Ts, rng,
+        return build_ste(b, cfg["room"], no_fly, Ts, noise, mission_end(cfg) + Ts, rng,
                          detection_limit=detection_limit, outlier_prob=outlier_prob)
     raise ConfigError(f"strategy must be one of {list(BASELINES)}, got {strategy!r}")
 
 
-def run_baseline(cfg: dict, strategy: str, start, seed: int = 0, start_index: int = 0,
-                 baselines: dict | None = None, sensor: dict | None = None) -> dict:
-    """One Problem 2 mission of ``strategy`` (``"infotaxis"``, ``"ste"``, or any strategy of
-    :mod:`optsample.experiments.problem2` that does not fit, e.g. ``"anemotaxis"``) from
-    ``start`` with the study ``cfg`` (a resolved problem2 configuration).
-
-    ``sensor`` None: the mission's Gaussian noise (``measurement.noise_std``). Otherwise a sensor
-    configuration (:func:`optsample.world.sensors.sensor_from_config`; its ``noise_std`` replaces
-    the study's): the truth is seen through a :class:`~optsample.world.sensors.SensedField`
-    with its own generator, and the mission adds no noise of its own (a negligible 1e-12). The
-    robots are assumed to know their sensor's data sheet: the detection limit (infotaxis's
-    threshold is at least the limit; the STE treats readings at or below it as censored) and the
-    outlier rate (the STE's outlier mixture). Returns the run's metrics and wall time."""
-    from optsample.experiments import problem2 as p2
-    from optsample.mission import FitPolicy, mission
-    from optsample.models import plume_model
-    from optsample.planning.anemotaxis import check_free_start
-
-    truth = p2.room_truth(cfg["room"])
-    walls = truth.planning_walls(float(cfg["no_fly"]["grid_spacing_m"]))
-    no_fly = walls.inflate(float(cfg["no_fly"]["margin_m"]))
-    start = check_free_start(no_fly, walls, start, name=f"starts[{start_index}]")
-    rng = np.random.default_rng([int(cfg["seed"]), int(seed), int(start_index)])
-    noise = float(cfg["measurement"]["noise_std"])
-    field, mission_noise, limit, p_out = truth.field, noise, None, 0.0
-    if sensor is not None:
-        from optsample.world.sensors import SensedField, sensor_from_config
-
-        model_s = sensor_from_config(sensor)
-        noise = model_s.noise_std
-        if not noise > 0:
-            raise ConfigError(f"sensor.noise_std must be > 0 for the baselines, got {noise}")
-        field = SensedField(truth.field, model_s,
-                            np.random.default_rng([int(cfg["seed"]), int(seed), int(start_index), 1]))
-        mission_noise = 1e-12
-        limit = model_s.detection_limit if np.isfinite(model_s.detection_limit) else None
-        p_out = model_s.outlier_rate
-    m = cfg["mission"]
-    Ts = float(m["Ts"])
-    if strategy in BASELINES:
-        planner = study_planner(cfg, strategy, no_fly, rng, baselines=baselines, noise_std=noise,
-                                detection_limit=limit, outlier_prob=p_out)
-    else:
-        planner = p2._planner(cfg, strategy, no_fly, None, rng)
-    model = plume_model("diffusion-2d")  # not fitted (FitPolicy never fits): the loop needs one
-    theta0 = {"Dxx": 0.5, "Dyy": 0.5, "Dxy": 0.0, "C0": 1e6, "x0": 80.0, "y0": 80.0, "t0": 0.0}
-    t0 = time.perf_counter()
-    log = mission(field=field, model=model, planner=planner, controller=p2._controller(cfg),
-                  start=start, theta0=theta0, noise_std=mission_noise, Ts=Ts, n_steps=int(m["steps"]),
-                  rng=rng, estimator=object(), fit=FitPolicy(every=10**9), region=walls,
-                  t_start=float(m["t_start"]))
-    wall = time.perf_counter() - t0
-    maximum = p2.field_maximum(truth, cfg)
-    metrics = p2.mission_metrics(log.reference, log.modes, log.t, maximum,
-                                 float(cfg["success"]["radius_m"]),
-                                 p2.optimal_length(no_fly, start, maximum))
-    est = getattr(planner, "estimate", None)
-    err = float(np.hypot(*(est() - maximum))) if callable(est) else None
-    flags = {}
-    if sensor is not None:
-        fl = field.flags()
-        flags = {f"share_{k}": float(fl[k].mean()) for k in ("censored", "saturated", "dropped",
-                                                              "outlier")}
-    flags["centre_steps_in_no_fly"] = int((~no_fly.is_free(log.reference)).sum())
-    flags["sensor_samples_in_walls"] = int((~walls.is_free(log.sensor_xy.reshape(-1, 2))).sum())
-    return {"strategy": strategy, "start": start.tolist(), "seed": int(seed), **metrics, **flags,
-            "estimate_error_m": err, "wall_time_s": wall,
-            "mode_counts": {mo: int(sum(1 for x in log.modes if x == mo)) for mo in sorted(set(log.modes))}}
-
-
-TABLE_STRATEGIES = ("switching-diffusion", "switching-advection", "switching-surrogate",
-                    "infotaxis", "ste", "anemotaxis", "chemotaxis")
-
-
-def table_run(cfg: dict, strategy: str, start, start_index: int, seed: int, sensor: str) -> dict:
-    """One mission of the baselines' table: ``sensor`` ``"gaussian"`` (the study's noise) or
-    ``"realistic"`` (:func:`realistic_sensor` at the study's noise level). Fitting strategies
-    run through :func:`optsample.experiments.problem2.run_one` (the realistic sensor as the
-    study's ``sensor.preset: realistic``, in the mission loop); the non-fitting ones through
-    :func:`run_baseline` (the sensor as a :class:`~optsample.world.sensors.SensedField`): the
-    same seeds, starts, mission and sensor model, not the same sensor random numbers."""
-    from optsample.experiments import problem2 as p2
-
-    noise = float(cfg["measurement"]["noise_std"])
-    if strategy in p2.BASELINES:
-        return run_baseline(cfg, strategy, start, seed=seed, start_index=start_index,
-                            sensor=None if sensor == "gaussian" else realistic_sensor(noise))
-    c = copy.deepcopy(cfg)
-    if sensor != "gaussian":
-        if "sensor" not in p2.SCHEMA:
-            raise ConfigError("the realistic sensor for fitting strategies needs problem2's "
-                              "'sensor' section (not in this version)")
-        # the study's realistic preset: realistic_sensor at the study's noise (problem2's)
-        c["sensor"] = {**c.get("sensor", {}), "preset": "realistic"}
-    r = p2.run_one({"cfg": c, "strategy": strategy, "start": start, "start_index": start_index,
-                    "seed": seed, "out": None})
-    r.pop("_path", None)
-    r.setdefault("estimate_error_m", None)
-    return r
-
-
-def baseline_rows(study: str, strategies, start_indices, sensors=("gaussian", "realistic"), *,
-                  seeds=(0,), quick: bool = True, done=()):
-    """Yield :func:`table_run` records (with ``room``, ``sensor``, ``start_index``) for a bundled
-    problem2 study, each sensor, strategy, start (by index into the study's full start list) and
-    noise seed (``study``: a bundled study's name, or ``(name, cfg, starts)``). ``quick``: the
-    study's --quick mission length and start time. ``done``: keys
-    ``(room, sensor, strategy, start_index, seed)`` to skip (a resumed run)."""
-    from optsample.study import load_study
-
-    if isinstance(study, tuple):  # (name, quick cfg, full start list), loaded once by main
-        study, cfg, starts = study
-    else:
-        cfg = load_study(study, quick=quick).config
-        starts = load_study(study).config["starts"]
-    done = set(done)
-    for sen in sensors:
-        for st in strategies:
-            for i in start_indices:
-                for seed in seeds:
-                    if (study, sen, st, int(i), int(seed)) in done:
-                        continue
-                    r = table_run(cfg, st, starts[i], int(i), int(seed), sen)
-                    r.update(room=study, sensor=sen, start_index=int(i), seed=int(seed))
-                    yield r
-
-
-def row_key(r: dict) -> tuple:
-    """``(room, sensor, strategy, start_index, seed)`` of a table record."""
-    return (r["room"], r["sensor"], r["strategy"], int(r["start_index"]), int(r["seed"]))
-
-
-PROBLEM1_TABLE_STRATEGIES = ("greedy", "infotaxis", "ste")
-
-
-def problem1_rows(strategies=PROBLEM1_TABLE_STRATEGIES, start_indices=(0, 1, 2), seeds=(0, 1, 2), *,
-                  study: str = "problem1_table72", quick: bool = True, overrides=(), done=()):
-    """Yield Problem 1 run records (:func:`optsample.experiments.problem1.run_one`, with
-    ``start_index``) of each strategy, start (by index into the study's full start list) and
-    noise seed (the study's ``seed`` plus it), the study's --quick mission (500 steps) unless
-    ``quick`` is False. ``done``: keys ``("problem1", strategy, start_index, seed)`` to skip."""
-    from optsample.experiments import problem1
-    from optsample.study import load_study
-
-    cfg = load_study(study, list(overrides), quick=quick).config
-    starts = load_study(study, list(overrides)).config["starts"]
-    done = set(done)
-    for st in strategies:
-        for i in start_indices:
-            for seed in seeds:
-                if ("problem1", st, int(i), int(seed)) in done:
-                    continue
-                r = problem1.run_one({"cfg": cfg, "strategy": st, "start": list(starts[i]),
-                                      "seed": int(cfg["seed"]) + int(seed), "keep_log": False})
-                r.update(problem="problem1", start_index=int(i), noise_seed=int(seed))
-                yield r
-
-
-def problem1_key(r: dict) -> tuple:
-    """``("problem1", strategy, start_index, seed)`` of a Problem 1 table record."""
-    return ("problem1", r["strategy"], int(r["start_index"]), int(r["noise_seed"]))
-
-
-def problem1_table(rows) -> str:
-    """A markdown table per strategy (all starts and seeds together) and per (strategy, start):
-    reached (the centre within ``infotaxis.success_radius_m`` of the source) with its 95 %
-    Wilson interval, mean time to the source of the runs that reached it and that time over the
-    straight-line time, median final distance of the centre, median position error of the fit's
-    estimate (the thesis's estimator, run on every strategy's samples) and of the STE's own
-    estimate, and the runs whose fit met every target."""
-    groups: dict = {}
-    for r in rows:
-        groups.setdefault((r["strategy"], "all"), []).append(r)
-        groups.setdefault((r["strategy"], f"({r['start'][0]:g}, {r['start'][1]:g})"), []).append(r)
-    out = ["| strategy | start | reached (95 % CI) | time to source s | time / straight | "
-           "final distance m | fit position error m | STE estimate error m | fit meets targets |",
-           "|---|---|---|---|---|---|---|---|---|"]
-    order = {s: k for k, s in enumerate(PROBLEM1_TABLE_STRATEGIES)}
-    for (st, where), rs in sorted(groups.items(), key=lambda g: (order.get(g[0][0], 99), g[0][0],
-                                                                 g[0][1] != "all", g[0][1])):
-        n, k = len(rs), sum(bool(r["seek"]["reached"]) for r in rs)
-        lo, hi = _wilson(k, n)
-        tt = [r["seek"]["time_to_source_s"] for r in rs if r["seek"]["reached"]]
-        tr = [r["seek"]["time_over_straight"] for r in rs if r["seek"]["time_over_straight"] is not None]
-        fit = [float(np.hypot(r["error"]["x0"], r["error"]["y0"])) for r in rs]
-        ste = [r["ste_estimate"]["position_error_m"] for r in rs if r.get("ste_estimate")]
-        out.append(f"| {st} | {where} | {k}/{n} ({lo:.2f}-{hi:.2f}) | {_mean_or_dash(tt, '.0f')} | "
-                   f"{_mean_or_dash(tr, '.2f')} | "
-                   f"{float(np.median([r['seek']['final_distance_m'] for r in rs])):.1f} | "
-                   f"{float(np.median(fit)):.2f} | "
-                   f"{'-' if not ste else format(float(np.median(ste)), '.2f')} | "
-                   f"{sum(bool(r['success']) for r in rs)}/{n} |")
-    return "\n".join(out)
-
-
-def _read_rows(path: str) -> list:
-    """The JSON lines of a table's ``--out`` file ([] when there is none yet)."""
-    try:
-        with open(path) as f:
-            return [json.loads(line) for line in f if line.strip()]
-    except FileNotFoundError:
-        return []
-
-
-def _main_problem1(a) -> None:
-    rows = _read_rows(a.out)
-    if not a.table:
-        done = {problem1_key(r) for r in rows}
-        with open(a.out, "a") as f:
-            for r in problem1_rows(a.strategies or PROBLEM1_TABLE_STRATEGIES, a.starts, a.seeds,
-                                   quick=not a.full, done=done):
-                f.write(json.dumps(r, default=float) + "\n")
-                f.flush()
-                rows.append(r)
-                print(f"problem1 {r['strategy']} start {r['start_index']} seed {r['noise_seed']}: "
-                      f"{'reached' if r['seek']['reached'] else 'not reached'}, final distance "
-                      f"{r['seek']['final_distance_m']:.1f} m, {r['wall_time_s']:.0f} s", flush=True)
-    print(problem1_table(rows))
-
-
-def main(argv=None) -> None:
-    """``python -m optsample.experiments.baselines``: run the table's missions, appending one
-    JSON line per mission to ``--out`` (resumable: missions already there are skipped), or print
-    the table of an existing file with ``--table``."""
-    import argparse
-
-    ap = argparse.ArgumentParser(prog="python -m optsample.experiments.baselines")
-    ap.add_argument("--studies", nargs="+", default=["problem2_room1", "problem2_room2",
-                                                     "problem2_room3"])
-    ap.add_argument("--strategies", nargs="+", default=None,
-                    help=f"default: {' '.join(TABLE_STRATEGIES)}; with --problem1: "
-                         f"{' '.join(PROBLEM1_TABLE_STRATEGIES)}")
-    ap.add_argument("--starts", nargs="+", type=int, default=None,
-                    help="indices into each study's starts (default: 0 1 2 3; with --problem1: 0 1 2)")
-    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
-    ap.add_argument("--sensors", nargs="+", default=["gaussian", "realistic"],
-                    choices=["gaussian", "realistic"])
-    ap.add_argument("--out", default="baselines_rows.jsonl")
-    ap.add_argument("--table", action="store_true", help="print the table of --out and stop")
-    ap.add_argument("--problem1", action="store_true",
-                    help="Problem 1 (problem1_table72, --quick missions; starts index its three "
-                         "starts, seeds are added to its seed): run, then print its table")
-    ap.add_argument("--full", action="store_true",
-                    help="with --problem1: the study's full missions (1000 steps), not --quick")
-    a = ap.parse_args(argv)
-    if a.problem1:
-        a.starts = a.starts or [0, 1, 2]
-        _main_problem1(a)
-        return
-    a.strategies = a.strategies or list(TABLE_STRATEGIES)
-    a.starts = a.starts or [0, 1, 2, 3]
-    rows = _read_rows(a.out)
-    if a.table:
-        print(summary_table(rows))
-        return
-    from optsample.study import load_study
-
-    done = {row_key(r) for r in rows}
-    # the studies are read once, before any mission
-    loaded = {s: (s, load_study(s, quick=True).config, load_study(s).config["starts"])
-              for s in a.studies}
-    with open(a.out, "a") as f:
-        for st in a.strategies:
-            for study in a.studies:
-                for r in baseline_rows(loaded[study], [st], a.starts, a.sensors, seeds=a.seeds,
-                                       done=done):
-                    f.write(json.dumps(r, default=float) + "\n")
-                    f.flush()
-                    print(f"{study} {r['sensor']} {st} start {r['start_index']} seed {r['seed']}: "
-                          f"{'found' if r['success'] else 'not found'} "
-                          f"{r['final_distance_m']:.1f} m, {r['wall_time_s']:.0f} s", flush=True)
-
-
-def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    if n == 0:
-        return float("nan"), float("nan")
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * float(np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))) / d
-    return max(0.0, c - h), min(1.0, c + h)
-
-
-def _mean_or_dash(v, f: str) -> str:
-    return "-" if not v else format(float(np.mean(v)), f)
-
-
-def summary_table(rows, speed: float = 1.0) -> str:
-    """A markdown table per (room, sensor, strategy): success with its 95 % Wilson interval, the
-    runs that reached the success radius, mean time to the source and that time over the A*
-    optimal travel time (the A* length at ``speed`` m/s, the strategies' common top speed) of
-    those that reached it, median final distance and median error of the strategy's own
-    estimate of the source (where it has one)."""
-    groups: dict = {}
-    for r in rows:
-        groups.setdefault((r["room"], r["sensor"], r["strategy"]), []).append(r)
-    out = ["| room | sensor | strategy | success (95 % CI) | reached | time to source s | time / A* time "
-           "| final distance m | estimate error m |", "|---|---|---|---|---|---|---|---|---|"]
-    for (room, sen, st), rs in sorted(groups.items()):
-        n, k = len(rs), sum(bool(r["success"]) for r in rs)
-        lo, hi = _wilson(k, n)
-        tt = [r["time_to_source_s"] for r in rs if r["time_to_source_s"] is not None]
-        tr = [r["time_to_source_s"] / (r["astar_optimal_m"] / speed) for r in rs
-              if r["time_to_source_s"] is not None and r["astar_optimal_m"] > 0]
-        ee = [r["estimate_error_m"] for r in rs if r.get("estimate_error_m") is not None]
-        out.append(f"| {room.replace('problem2_', '')} | {sen} | {st} | {k}/{n} ({lo:.2f}-{hi:.2f}) | "
-                   f"{sum(bool(r['reached']) for r in rs)}/{n} | {_mean_or_dash(tt, '.0f')} | "
-                   f"{_mean_or_dash(tr, '.2f')} | "
-                   f"{float(np.median([r['final_distance_m'] for r in rs])):.1f} | "
-                   f"{'-' if not ee else format(float(np.median(ee)), '.1f')} |")
-    return "\n".join(out)
-
-if __name__ == "__main__":  # pragma: no cover
-    main()

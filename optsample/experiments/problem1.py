@@ -53,6 +53,9 @@ from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
 from optsample.experiments import sensing
 from optsample.experiments.baselines import PROBLEM1_INFOTAXIS, PROBLEM1_STE
+from optsample.experiments.common import analytic_plume, controller, rate_grid, seek_metrics, t0_window
+from optsample.experiments.common import formation as _formation
+from optsample.experiments.common import region as _region
 
 if TYPE_CHECKING:
     from optsample.mission import SharedPrefix
@@ -283,18 +286,6 @@ def _check_region(cfg: dict) -> None:
         raise ConfigError(f"region must have x_max > x_min and y_max > y_min, got {r}")
 
 
-def t0_window(cfg: dict) -> tuple[float, float]:
-    """The release-time window of the global start: the study's ``fit.global_start.t0_min/max``
-    where set, else derived from the mission (sampling start to mission end; the search then cuts
-    it at the first detection). Never a constant that happens to bracket the truth."""
-    g = cfg["fit"]["global_start"]
-    ms = cfg["mission"]
-    lo = float(ms["t_start"]) if g["t0_min"] is None else float(g["t0_min"])
-    hi = (float(ms["t_start"]) + float(ms["Ts"]) * int(ms["steps"]) if g["t0_max"] is None
-          else float(g["t0_max"]))
-    return lo, hi
-
-
 def _check_t0_range(cfg: dict) -> None:
     lo, hi = t0_window(cfg)
     if not hi > lo:
@@ -327,9 +318,7 @@ def _check_dropouts(cfg: dict) -> None:
 
 def _check_ste(cfg: dict) -> None:
     """``ste.amounts``: a log-spaced grid ``[lowest, highest, count]`` with 0 < lowest <= highest."""
-    from optsample.experiments.baselines import _rate_grid
-
-    _rate_grid(cfg["ste"]["amounts"], "ste.amounts")
+    rate_grid(cfg["ste"]["amounts"], "ste.amounts")
 
 
 #: Cross-field rules, run after the schema's own checks.
@@ -354,27 +343,6 @@ def quick(cfg: dict) -> dict:
 
 
 # ------------------------------------------------------------------------------------ building
-def _formation(cfg: dict):
-    from optsample.robots import Formation
-
-    f = cfg["formation"]
-    if f["shape"] == "square":
-        return Formation.square(f["size"])
-    if f["shape"] == "triangle":
-        return Formation.triangle(f["size"])
-    if f["shape"] == "polygon":
-        return Formation.polygon(int(f["n_agents"]), f["size"])
-    return Formation.line(int(f["n_agents"]), f["size"])
-
-
-def _region(cfg: dict):
-    from optsample.world.region import Region
-
-    r = cfg["region"]
-    return Region.rectangle(r["x_max"] - r["x_min"], r["y_max"] - r["y_min"],
-                            origin=(r["x_min"], r["y_min"]))
-
-
 def _theta(cfg: dict, which: str) -> np.ndarray:
     return np.array([float(cfg["plume"][which][k]) for k in PARAMS])
 
@@ -382,26 +350,13 @@ def _theta(cfg: dict, which: str) -> np.ndarray:
 def build(cfg: dict, strategy: str) -> dict:
     """The objects of one mission: model, truth, controller, region, planner, estimator, policy."""
     from optsample.mission import FitPolicy
-    from optsample.models import plume_model
     from optsample.planning.base import ExploreThenExploit, Hold, Lawnmower
     from optsample.planning.greedy import GreedyDOptimal
-    from optsample.robots import CommunicationGraph, FormationController
-    from optsample.world.analytic import ImpulsePlumeField
 
-    pl = cfg["plume"]
-    model = plume_model(pl["model"], normalisation=pl["normalisation"])
-    wind = np.array(pl["wind"], dtype=float)
-    tr = pl["truth"]
-    # The inverse crime, on purpose (the thesis's Sec. 7.1): the truth has the model's form.
-    truth = ImpulsePlumeField(tr["Dxx"], tr["Dyy"], tr["Dxy"], tr["C0"], tr["x0"], tr["y0"],
-                              tr["t0"], velocity=(0.0, 0.0) if pl["model"] == "diffusion-2d"
-                              else (float(wind[0]), float(wind[1])),
-                              normalisation=pl["normalisation"])
+    plume = analytic_plume(cfg)  # the truth has the model's form: the inverse crime, Sec. 7.1
+    model, truth, wind = plume["model"], plume["truth"], plume["wind"]
     form = _formation(cfg)
-    graph = getattr(CommunicationGraph, cfg["formation"]["graph"])(form.n_agents)
-    c = cfg["controller"]
-    ctrl = FormationController(form, graph, gamma=c["gamma"], alpha=c["alpha"], k=c["k"],
-                               d=c["d"], v_max=c["v_max"], omega_max=c["omega_max"])
+    ctrl = controller(cfg, form, cfg["formation"]["graph"])
     region = _region(cfg)
     noise = float(cfg["measurement"]["noise_std"])
     Ts = float(cfg["mission"]["Ts"])
@@ -613,8 +568,6 @@ def _ste_estimate(planner, truth: np.ndarray) -> dict:
 
 
 def _seek(cfg: dict, log, truth: np.ndarray) -> dict:
-    from optsample.experiments.baselines import seek_metrics
-
     return seek_metrics(log.reference, log.t, truth[4:6], cfg["infotaxis"]["success_radius_m"],
                         cfg["infotaxis"]["speed"])
 
@@ -853,16 +806,17 @@ def _figures(cfg: dict, logs: dict, curves: dict, out: Path, drawn: dict | None 
 
 def _animations(cfg: dict, logs: dict, out: Path) -> list[str]:
     """One GIF per start of the greedy mission (first seed): :mod:`optsample.plotting.animation`."""
-    from optsample.plotting.animation import _problem1_objects, animate_mission
+    from optsample.plotting.animation import animate_mission
 
-    model, field, truth, wind, extent = _problem1_objects(cfg)
+    plume = analytic_plume(cfg)
     files = []
     for (strategy, key), log in sorted(logs.items()):
         if strategy != "greedy":
             continue
         name = f"animation_{strategy}_{key.replace(',', '_')}.gif"
-        animate_mission(log.as_arrays(), model=model, truth_theta=truth, truth_field=field,
-                        wind=wind, extent=extent, out=out / name,
+        animate_mission(log.as_arrays(), model=plume["model"], truth_theta=plume["theta"],
+                        truth_field=plume["truth"], wind=plume["wind"], extent=plume["extent"],
+                        out=out / name,
                         noise_std=float(cfg["measurement"]["noise_std"]),
                         title=f"{strategy}, start ({key})")
         files.append(name)

@@ -61,7 +61,6 @@ import copy
 import json
 import math
 import time
-from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
@@ -69,9 +68,12 @@ import numpy as np
 
 from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
+from optsample.estimation.windowed import WallSearchEstimator, WindowedEstimator
 from optsample.experiments import sensing
 from optsample.experiments.baselines import SETTINGS_SCHEMA as _BASELINE_SETTINGS
-from optsample.planning.seek import SourceSeeker
+from optsample.experiments.common import controller, mission_end, realistic_sensor, wilson_interval
+from optsample.models.source_map import SourceMap
+from optsample.planning.trust_seek import MappedSeeker, TrustSeeker
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "BASELINES", "VARIANTS",
            "SWITCH_RULES", "run_one", "room_truth", "RoomTruth", "WindowedEstimator", "TrustSeeker",
@@ -82,23 +84,6 @@ BASELINES = ("anemotaxis", "chemotaxis", "infotaxis", "ste")
 VARIANTS = ("estimation", "switching")
 #: ``switch.rule`` values (module notes, "The switch").
 SWITCH_RULES = ("localised", "thesis-calibrated")
-
-
-def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion ``k / n`` (Wilson 1927; e.g. Agresti and
-    Coull 1998, eq. 2): ``(p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)``. ``z = 1.96``
-    gives the 95 % interval. ``n = 0``: (0, 1)."""
-    k, n = int(k), int(n)
-    if n < 0 or not (0 <= k <= n):
-        raise ValueError(f"wilson_interval needs 0 <= k <= n, got k={k}, n={n}")
-    if n == 0:
-        return 0.0, 1.0
-    p = k / n
-    z2 = float(z) ** 2
-    centre = p + z2 / (2 * n)
-    half = float(z) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
-    den = 1 + z2 / n
-    return max(0.0, (centre - half) / den), min(1.0, (centre + half) / den)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -355,9 +340,7 @@ def _check_strategies(cfg: dict) -> None:
 
 #: Cross-field rules, run after the schema's own checks.
 def _room_realistic(noise_std: float) -> dict:
-    """The rooms' realistic sensor (one definition, in the baselines module)."""
-    from optsample.experiments.baselines import realistic_sensor
-
+    """The rooms' realistic sensor (one definition, :func:`optsample.experiments.common.realistic_sensor`)."""
     return realistic_sensor(noise_std)
 
 
@@ -440,228 +423,6 @@ def room_truth(room_cfg: dict) -> RoomTruth:
 # ----------------------------------------------------------------------------------------------
 # one run
 # ----------------------------------------------------------------------------------------------
-class WindowedEstimator:
-    """An estimator that fits only the samples of the last ``window_s`` seconds (a *local* model
-    in time and hence in space, Chapter 3's locally averaged plume), delegating to ``base``
-    (an :class:`optsample.estimation.Estimator`). ``window_s = 0`` fits every sample, the
-    thesis's (6.1). The mission's Fisher information (and J) still covers every sample."""
-
-    def __init__(self, base, window_s: float) -> None:
-        self.base = base
-        self.window_s = float(window_s)
-
-    def fit(self, q, y, theta0):
-        q = np.asarray(q, dtype=float)
-        y = np.asarray(y, dtype=float)
-        if self.window_s > 0 and len(y):
-            keep = q[:, -1] >= q[:, -1].max() - self.window_s
-            q, y = q[keep], y[keep]
-        return self.base.fit(q, y, theta0)
-
-
-class WallSearchEstimator:
-    """Fits of a model on the room's wall (parameters ``(s, q0, background)``,
-    :mod:`optsample.models.surrogate`) started from a search along the wall.
-
-    At every fit the inlet's arc length ``s`` runs over the wall at ``step`` m; at each, ``q0``
-    and ``background`` (linear) are solved by least squares (``q0, background >= 0``) on at most
-    ``max_samples`` of the samples (evenly strided), and the best of these and of the warm start
-    ``theta0`` (by the same cost) starts ``base.fit`` on every sample. Only the samples enter.
-    """
-
-    def __init__(self, base, model, step: float, max_samples: int = 600) -> None:
-        from optsample.models.surrogate import Boundary
-
-        self.base = base
-        self.model = model
-        self.wall = Boundary.of(model.options["boundary"])
-        n = max(int(math.ceil(self.wall.perimeter / float(step))), 1)
-        self.grid = np.arange(n) * (self.wall.perimeter / n)
-        self.max_samples = int(max_samples)
-        self.n_searches = 0
-
-    @staticmethod
-    def linear(G: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Least squares ``y ~ q0 g + b`` with ``q0, b >= 0`` for every row ``g`` of ``G`` (K, n):
-        ``q0`` (K,), ``b`` (K,), the residual sums of squares (K,). The unconstrained solution
-        where it is feasible, else the better of the two edges (``q0 = 0`` or ``b = 0``)."""
-        n = y.size
-        gg, g1, gy = np.einsum("kn,kn->k", G, G), G.sum(axis=1), G @ y
-        sy, yy = float(y.sum()), float(y @ y)
-        det = gg * n - g1**2
-        with np.errstate(divide="ignore", invalid="ignore"):
-            q_free = np.where(det > 0, (gy * n - g1 * sy) / det, -1.0)
-            b_free = np.where(det > 0, (gg * sy - g1 * gy) / det, -1.0)
-            q_edge = np.where(gg > 0, np.maximum(gy / gg, 0.0), 0.0)
-        b_edge = max(sy / n, 0.0)
-
-        def rss(q0, b):
-            return yy + q0**2 * gg + n * b**2 - 2 * q0 * gy - 2 * b * sy + 2 * q0 * b * g1
-
-        cands = [(q_free, b_free), (q_edge, np.zeros_like(q_edge)),
-                 (np.zeros_like(q_edge), np.full_like(q_edge, b_edge))]
-        costs = np.array([np.where((q0 >= 0) & (b >= 0), rss(q0, b), np.inf) for q0, b in cands])
-        pick = np.argmin(costs, axis=0)
-        k = np.arange(len(gg))
-        q0 = np.array([c[0] for c in cands])[pick, k]
-        b = np.array([c[1] for c in cands])[pick, k]
-        return q0, b, costs[pick, k]
-
-    def search(self, q, y) -> np.ndarray:
-        """The best ``(s, q0, background)`` on the search grid, ``(3,)``."""
-        q = np.asarray(q, dtype=float)
-        y = np.asarray(y, dtype=float)
-        keep = np.isfinite(y) & np.all(np.isfinite(q), axis=1)
-        q, y = q[keep], y[keep]
-        from optsample.models.surrogate import wall_jet_profiles
-
-        stride = max(1, int(math.ceil(len(y) / self.max_samples)))
-        qs, ys = q[::stride], y[::stride]
-        q0, b, rss = self.linear(wall_jet_profiles(self.model, qs[:, :2], self.grid), ys)
-        k = int(np.argmin(rss))
-        self.n_searches += 1
-        return np.array([self.grid[k], q0[k], b[k]])
-
-    def fit(self, q, y, theta0):
-        start = self.search(q, y)
-        th0 = self.model.theta_array(theta0)
-        q_ = np.asarray(q, dtype=float)
-        y_ = np.asarray(y, dtype=float)
-        keep = np.isfinite(y_) & np.all(np.isfinite(q_), axis=1)
-        if np.sum((self.model.value(q_[keep], th0) - y_[keep]) ** 2) < np.sum(
-                (self.model.value(q_[keep], start) - y_[keep]) ** 2):
-            start = th0
-        return self.base.fit(q, y, start)
-
-
-class SourceMap:
-    """Where a model's parameters put the source, for the seekers and the trust rule.
-
-    A model with parameters ``x0, y0`` maps to itself. A model on the room's wall (parameters
-    ``(s, q0, background)``) puts it at the wall's point ``B(s)``; its CRLB carries over by the
-    delta method, ``cov(x0, y0) = t cov(s) t^T`` with ``t`` the wall's unit tangent (``dB/ds``).
-    ``names`` are the parameters as the seekers see them (``x0, y0`` and the rest).
-    """
-
-    def __init__(self, model) -> None:
-        self.model = model
-        names = tuple(model.param_names)
-        self.wall = None
-        if "boundary" in (model.options or {}) and "s" in names:
-            from optsample.models.surrogate import Boundary
-
-            self.wall = Boundary.of(model.options["boundary"])
-            self._is = names.index("s")
-            rest = tuple(n for n in names if n != "s")
-            self.names = ("x0", "y0") + rest
-            self._rest = [names.index(n) for n in rest]
-        else:
-            self.names = names
-
-    @property
-    def identity(self) -> bool:
-        """True for a model with ``x0, y0`` of its own."""
-        return self.wall is None
-
-    def position(self, theta) -> np.ndarray:
-        """The source ``(x0, y0)`` of ``theta``, (2,) m."""
-        th = np.asarray(theta, dtype=float).reshape(-1)
-        if self.identity:
-            return np.array([th[self.names.index("x0")], th[self.names.index("y0")]])
-        from optsample.models.surrogate import boundary_point
-
-        return boundary_point(self.wall, np.array([th[self._is]]))[0][0]
-
-    def transform(self, theta, covariance) -> tuple[np.ndarray, np.ndarray]:
-        """``theta`` and its covariance in :attr:`names`' order: ``(q,)``, ``(q, q)``."""
-        th = np.asarray(theta, dtype=float).reshape(-1)
-        cov = np.asarray(covariance, dtype=float)
-        if self.identity:
-            return th, cov
-        s_ = th[self._is]
-        u = np.mod(s_, self.wall.perimeter)
-        u = u - self.wall.perimeter if u >= self.wall.perimeter else u  # as boundary_point
-        k = int(np.clip(np.searchsorted(self.wall.lengths, u, side="right") - 1, 0,
-                        len(self.wall.tangents) - 1))
-        J = np.zeros((len(self.names), len(th)))
-        J[:2, self._is] = self.wall.tangents[k]
-        for row, i in enumerate(self._rest, start=2):
-            J[row, i] = 1.0
-        return np.concatenate([self.position(th), th[self._rest]]), J @ cov @ J.T
-
-
-@dataclass(eq=False)
-class MappedSeeker(SourceSeeker):
-    """:class:`~optsample.planning.seek.SourceSeeker` whose target is ``source_map``'s source
-    position (a model on the room's wall has no ``x0, y0`` of its own): estimation only."""
-
-    source_map: object = None
-
-    def target_of(self, theta, centre) -> np.ndarray:
-        if self.source_map is None:
-            return super().target_of(theta, centre)
-        return self._space.project(self.source_map.position(theta), centre)
-
-
-@dataclass(eq=False)
-class TrustSeeker(MappedSeeker):
-    """The switching seeker with a trust rule on the fit's own numbers (module notes, "The
-    switch"): seek while ``rule`` trusts the latest accepted fit (``ctx.estimate``: its
-    CRLB and its residual cost), anemotaxis otherwise and before any fit. ``model`` gives
-    the parameter scale; ``formation_size`` (m) the rule's default length."""
-
-    rule: object = None
-    model: object = None
-    formation_size: float = 1.0
-    noise_std: float = 1.0
-    _decided: tuple = field(default=(None, False), init=False, repr=False)
-    n_trust_changes: int = field(default=0, init=False)
-
-    def trusted(self, ctx) -> bool:
-        e = ctx.estimate
-        if e is None:
-            return False
-        if self._decided[0] is not e:
-            from optsample.estimation import parameter_scale
-
-            theta = np.asarray(e.theta, dtype=float)
-            cov = np.asarray(e.covariance, dtype=float)
-            scale = np.asarray(parameter_scale(self.model, theta), float)
-            n = int(e.n_samples)
-            sm = self.source_map
-            if sm is not None and not sm.identity:
-                # the rule reads x0, y0: the wall's point and its delta-method CRLB; it counts
-                # the residual degrees of freedom as n_samples - len(names), and the names hold
-                # one more entry (x0, y0 for s) than the model has parameters
-                theta, cov = sm.transform(theta, cov)
-                scale = np.concatenate([[scale[0], scale[0]], scale[1:]])
-                n += len(sm.names) - self.model.n_params
-            extra = {}
-            if getattr(self.rule, "model_error", 0.0) > 0:
-                extra = dict(zip(("residuals", "predicted"), self.residuals(ctx, e)),
-                             noise_std=self.noise_std)
-            d = self.rule.decide(param_names=self.param_names, theta=theta, covariance=cov,
-                                 scale=scale, cost=float(e.cost), n_samples=n,
-                                 formation_size=self.formation_size, **extra)
-            self._decided = (e, bool(d.trusted))
-        return self._decided[1]
-
-    def residuals(self, ctx, e) -> tuple[np.ndarray, np.ndarray]:
-        """``y - C`` and ``C`` (each ``(e.n_samples,)``) at the fit's samples, ``C`` the model at
-        the fit's ``theta`` with the wind it was fitted with. The fit's samples are the last
-        ``e.n_samples`` finite rows of the context's: the mission fits the samples so far (or
-        the last ``window_s`` of them) and plans in the same step, and :meth:`trusted` decides
-        a new estimate at the first step that sees it."""
-        q = np.asarray(ctx.q, dtype=float)
-        y = np.asarray(ctx.y, dtype=float).reshape(-1)
-        keep = np.flatnonzero(np.isfinite(y) & np.all(np.isfinite(q), axis=1))
-        keep = keep[len(keep) - int(e.n_samples):] if int(e.n_samples) > 0 else keep[:0]
-        c = np.asarray(self.model.value(q[keep], np.asarray(e.theta, dtype=float),
-                                        wind=np.asarray(ctx.wind_model, dtype=float)),
-                       dtype=float).reshape(-1)
-        return y[keep] - c, c
-
-
 def _formation(cfg: dict):
     from optsample.robots import Formation
 
@@ -675,13 +436,7 @@ def _formation(cfg: dict):
 
 
 def _controller(cfg: dict):
-    from optsample.robots import CommunicationGraph, FormationController
-
-    form = _formation(cfg)
-    c = cfg["controller"]
-    return FormationController(form, CommunicationGraph.complete(form.n_agents), gamma=c["gamma"],
-                               alpha=c["alpha"], k=c["k"], d=c["d"], v_max=c["v_max"],
-                               omega_max=c["omega_max"])
+    return controller(cfg, _formation(cfg), "complete")
 
 
 def _planner(cfg: dict, strategy: str, no_fly, model, rng):
@@ -762,12 +517,6 @@ def mission_metrics(centre: np.ndarray, modes, t: np.ndarray, maximum: np.ndarra
         "min_distance_m": float(dist.min()),
         "n_switches": int(n_switches),
     }
-
-
-def mission_end(cfg: dict) -> float:
-    """Time (s) of a mission's last sample step end: ``t_start + steps * Ts``."""
-    m = cfg["mission"]
-    return float(m["t_start"]) + float(m["Ts"]) * int(m["steps"])
 
 
 def field_maximum(truth: RoomTruth, cfg: dict) -> np.ndarray:

@@ -47,8 +47,8 @@ import numpy as np
 
 from optsample.config import Field, defaults_of, validate_config
 from optsample.errors import ConfigError
+from optsample.experiments import common, problem1
 from optsample.experiments import greedy_vs_horizon as gvh
-from optsample.experiments import problem1
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "design_networks",
            "strategies", "PARAMS"]
@@ -185,7 +185,7 @@ def design_networks(cfg: dict, model) -> dict:
     times = _times(cfg)
     noise = float(cfg["measurement"]["noise_std"])
     wind = np.array(cfg["plume"]["wind"], dtype=float)
-    n = problem1._formation(cfg).n_agents
+    n = common.formation(cfg).n_agents
     prior = _theta(cfg, "prior")
     s = parameter_scale(model, prior)
     out = {}
@@ -202,7 +202,7 @@ def design_networks(cfg: dict, model) -> dict:
             thetas[:, PARAMS.index("x0")] = rng.uniform(*xr, S)
             thetas[:, PARAMS.index("y0")] = rng.uniform(*yr, S)
             # the release-time window of the global start (derived from the mission unless set)
-            thetas[:, PARAMS.index("t0")] = rng.uniform(*problem1.t0_window(cfg), S)
+            thetas[:, PARAMS.index("t0")] = rng.uniform(*common.t0_window(cfg), S)
         M = sensor_information(model, xy, times, thetas, noise_std=noise, wind=wind, scale=s)
         # n sensors may not identify every parameter (4 fixed sensors cannot: each one's time
         # series gives the amount, t0 and one quadratic form r^T D^-1 r, so 2 + n quantities for
@@ -350,7 +350,7 @@ def run(cfg: dict, ctx) -> dict:
         if n_failed:  # runs that raised enter no statistic
             by[s]["n_failed"] = n_failed
     return {"strategies": strategies(cfg), "networks": nets, "by_strategy": by, "runs": runs,
-            "design_time_s": design_time, "n_sensors": problem1._formation(cfg).n_agents}
+            "design_time_s": design_time, "n_sensors": common.formation(cfg).n_agents}
 
 
 def summary(results: dict) -> str:

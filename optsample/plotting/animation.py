@@ -1,11 +1,11 @@
 """Animations of a mission from its saved log: the field (the truth and the current estimate side by
 side), the agents and their paths, and log det of the FIM and the parameter errors over time.
 
-The log is the ``.npz`` a study writes (:meth:`optsample.mission.MissionLog.as_arrays`); the truth
-and the model come from the study's resolved ``config.yaml`` beside it. Studies with an analytic
-plume (Problem 1's sections: ``plume.truth``, ``plume.model``, ``region``) are supported; the
-rooms of Problem 2 are not. A ``.gif`` is written with matplotlib's Pillow writer (no ffmpeg); an
-``.mp4`` needs ffmpeg on the path.
+The log is a mission's arrays (:meth:`optsample.recorder.MissionLog.as_arrays`, or the ``.npz`` a
+study writes); the caller hands over the objects to draw beside it (the model, the true field and
+parameters, the wind, the region's extent): the experiment that ran the mission, or ``optsample
+animate``, which builds them from a results folder's ``config.yaml``. A ``.gif`` is written with
+matplotlib's Pillow writer (no ffmpeg); an ``.mp4`` needs ffmpeg on the path.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 
 from optsample.errors import ConfigError
 
-__all__ = ["Animation", "animate_mission", "animate_results", "mission_logs"]
+__all__ = ["Animation", "animate_mission", "mission_logs"]
 
 
 @dataclass(frozen=True)
@@ -188,74 +188,3 @@ def mission_logs(results_dir) -> list[Path]:
     if not d.is_dir():
         raise ConfigError(f"RESULTS_DIR {str(d)!r} is not a folder")
     return sorted(d.glob("log_*.npz"))
-
-
-def _problem1_objects(cfg: dict):
-    """Model, truth field, truth parameters, wind and extent of a study with Problem 1's plume."""
-    from optsample.experiments import problem1
-
-    if "plume" not in cfg or "truth" not in cfg.get("plume", {}) or "region" not in cfg:
-        raise ConfigError(f"animate needs a study with an analytic plume (problem1, "
-                          f"greedy_vs_horizon, static_vs_moving), got kind {cfg.get('kind')!r}")
-    from optsample.models import plume_model
-    from optsample.world.analytic import ImpulsePlumeField
-
-    pl, r = cfg["plume"], cfg["region"]
-    try:
-        model = plume_model(pl["model"], normalisation=pl["normalisation"])
-        truth = np.array([float(pl["truth"][k]) for k in problem1.PARAMS])
-        wind = np.array(pl["wind"], dtype=float)
-        tr = pl["truth"]
-        # the truth as Problem 1 builds it (problem1.build), without the mission's machinery
-        field = ImpulsePlumeField(tr["Dxx"], tr["Dyy"], tr["Dxy"], tr["C0"], tr["x0"], tr["y0"],
-                                  tr["t0"], velocity=(0.0, 0.0) if pl["model"] == "diffusion-2d"
-                                  else (float(wind[0]), float(wind[1])),
-                                  normalisation=pl["normalisation"])
-        extent = (r["x_min"], r["x_max"], r["y_min"], r["y_max"])
-    except (KeyError, TypeError) as exc:
-        raise ConfigError(f"config.yaml: the plume or region section is incomplete ({exc})") from None
-    return model, field, truth, wind, extent
-
-
-def animate_results(results_dir, run: int = 0, out=None, *, n_frames: int = 40, fps: int = 8
-                    ) -> Animation:
-    """Animate the ``run``-th mission log (sorted by name) of a results folder.
-
-    Parameters
-    ----------
-    results_dir : path
-        A folder written by ``optsample run`` (``config.yaml`` and ``log_*.npz``).
-    run : int
-        Which log (0-based, in the order of :func:`mission_logs`).
-    out : path, optional
-        Default ``results_dir/animation_<log name>.gif``.
-    n_frames, fps : int
-
-    Raises
-    ------
-    ConfigError
-        No such folder, no logs, ``run`` out of range, a study without an analytic plume, or an
-        output that is neither .gif nor .mp4 (or .mp4 without ffmpeg).
-    """
-    from optsample.config import load_yaml
-
-    d = Path(results_dir)
-    logs = mission_logs(d)
-    if not logs:
-        raise ConfigError(f"RESULTS_DIR {str(d)!r} holds no mission logs (log_*.npz); run the study "
-                          f"with its logs on")
-    if not (isinstance(run, int) and 0 <= run < len(logs)):
-        raise ConfigError(f"--run must be in 0..{len(logs) - 1} ({len(logs)} logs), got {run!r}")
-    if not (d / "config.yaml").exists():
-        raise ConfigError(f"RESULTS_DIR {str(d)!r} has no config.yaml")
-    cfg = load_yaml(d / "config.yaml")
-    model, field, truth, wind, extent = _problem1_objects(cfg)
-    log = logs[run]
-    out = Path(out) if out else d / f"animation_{log.stem[4:]}.gif"
-    with np.load(log) as z:
-        arrays = {k: z[k] for k in z.files}
-    noise = float(cfg.get("measurement", {}).get("noise_std", 1.0))
-    res = animate_mission(arrays, model=model, truth_theta=truth, truth_field=field, wind=wind,
-                          extent=extent, out=out, noise_std=noise, n_frames=n_frames, fps=fps,
-                          title=log.stem[4:])
-    return Animation(path=res.path, n_frames=res.n_frames, writer=res.writer, log=log.name)

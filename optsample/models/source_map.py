@@ -1,0 +1,65 @@
+"""Where a model's parameters put the source (:class:`SourceMap`): ``x0, y0`` themselves, or for a
+model on the room's wall (:mod:`optsample.models.surrogate`) the wall's point ``B(s)``, with its
+CRLB carried over by the delta method."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["SourceMap"]
+
+
+class SourceMap:
+    """Where a model's parameters put the source, for the seekers and the trust rule.
+
+    A model with parameters ``x0, y0`` maps to itself. A model on the room's wall (parameters
+    ``(s, q0, background)``) puts it at the wall's point ``B(s)``; its CRLB carries over by the
+    delta method, ``cov(x0, y0) = t cov(s) t^T`` with ``t`` the wall's unit tangent (``dB/ds``).
+    ``names`` are the parameters as the seekers see them (``x0, y0`` and the rest).
+    """
+
+    def __init__(self, model) -> None:
+        self.model = model
+        names = tuple(model.param_names)
+        self.wall = None
+        if "boundary" in (model.options or {}) and "s" in names:
+            from optsample.models.surrogate import Boundary
+
+            self.wall = Boundary.of(model.options["boundary"])
+            self._is = names.index("s")
+            rest = tuple(n for n in names if n != "s")
+            self.names = ("x0", "y0") + rest
+            self._rest = [names.index(n) for n in rest]
+        else:
+            self.names = names
+
+    @property
+    def identity(self) -> bool:
+        """True for a model with ``x0, y0`` of its own."""
+        return self.wall is None
+
+    def position(self, theta) -> np.ndarray:
+        """The source ``(x0, y0)`` of ``theta``, (2,) m."""
+        th = np.asarray(theta, dtype=float).reshape(-1)
+        if self.identity:
+            return np.array([th[self.names.index("x0")], th[self.names.index("y0")]])
+        from optsample.models.surrogate import boundary_point
+
+        return boundary_point(self.wall, np.array([th[self._is]]))[0][0]
+
+    def transform(self, theta, covariance) -> tuple[np.ndarray, np.ndarray]:
+        """``theta`` and its covariance in :attr:`names`' order: ``(q,)``, ``(q, q)``."""
+        th = np.asarray(theta, dtype=float).reshape(-1)
+        cov = np.asarray(covariance, dtype=float)
+        if self.identity:
+            return th, cov
+        s_ = th[self._is]
+        u = np.mod(s_, self.wall.perimeter)
+        u = u - self.wall.perimeter if u >= self.wall.perimeter else u  # as boundary_point
+        k = int(np.clip(np.searchsorted(self.wall.lengths, u, side="right") - 1, 0,
+                        len(self.wall.tangents) - 1))
+        J = np.zeros((len(self.names), len(th)))
+        J[:2, self._is] = self.wall.tangents[k]
+        for row, i in enumerate(self._rest, start=2):
+            J[row, i] = 1.0
+        return np.concatenate([self.position(th), th[self._rest]]), J @ cov @ J.T
