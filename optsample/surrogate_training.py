@@ -248,7 +248,7 @@ def wall_fit(wall_model, q: np.ndarray, c: np.ndarray, s_grid: np.ndarray, *,
     background)`` (background 0 when not fitted) and the relative L2 error."""
     from scipy.optimize import least_squares
 
-    from optsample.experiments.problem2 import WallSearchEstimator
+    from optsample.estimation.windowed import WallSearchEstimator
     from optsample.models.surrogate import wall_jet_profiles
 
     G = wall_jet_profiles(wall_model, q[:, :2], s_grid)
