@@ -64,6 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("studies", help="list the bundled studies")
 
+    compare = sub.add_parser("compare", help="where two studies' results.json differ, timings aside")
+    compare.add_argument("first", metavar="A", help="a results folder or results.json")
+    compare.add_argument("second", metavar="B", help="a results folder or results.json")
+
     animate = sub.add_parser("animate", help="a GIF (or MP4, with ffmpeg) of a mission from its log")
     animate.add_argument("results_dir", metavar="RESULTS_DIR", help="a folder written by optsample run")
     animate.add_argument("--run", type=int, default=0, metavar="N",
@@ -165,6 +169,16 @@ def _dispatch(args: argparse.Namespace) -> int:
         return 0
     if args.command == "animate":
         return _animate(args)
+    if args.command == "compare":
+        from optsample.compare import diff_results, load_results
+
+        try:
+            diff = diff_results(load_results(args.first), load_results(args.second))
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"compare: cannot read results ({exc})") from None
+        for line in diff:
+            print(line)
+        return 1 if diff else 0
     if args.command == "baselines":
         from optsample import study as study_mod
         from optsample.experiments.baseline_table import main as table_main

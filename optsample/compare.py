@@ -20,7 +20,7 @@ __all__ = ["TIMING_KEYS", "strip_timings", "diff_results", "load_results"]
 #: Keys whose values are measured wall-clock times (s): they differ between any two runs.
 TIMING_KEYS = frozenset({
     "wall_time_s", "fit_time_s", "plan_time_s", "median_wall_time_s", "missions_wall_time_s",
-    "plan_time_median_s", "plan_time_p95_s", "study_wall_time_s", "solve_time_s",
+    "plan_time_median_s", "plan_time_p95_s", "study_wall_time_s", "solve_time_s", "design_time_s",
 })
 
 

@@ -23,26 +23,7 @@ so to the end, both from the mission's start), and the
 planning time per step of the strategy's own planner (sweep steps excluded). ``results.json``
 summarises them per strategy (median, interquartile range, 95th percentile).
 
-Measured (``optsample run greedy_vs_horizon --workers 2``: 240 missions, 20 seeds x 3 starts, in
-553 s on the idle 2-core machine, 1180 s under load; Ipopt; the sweep handed over at step 113 of
-200, median). Re-run on the final code; the first run, before unreachable region bounds were
-dropped from the NLP, agreed to within 0.05 percentage points in t0:
-
-==========  ===================  =========  ====================  ==============  ==============
-strategy    t0 rel. error        Dxx error  final log det         within 5 %      planning time
-            median [IQR]         median     median [IQR]          from (runs)     median / p95
-==========  ===================  =========  ====================  ==============  ==============
-greedy      1.44 % [0.55, 2.92]  7.9e-4     117.0 [115.4, 118.7]  675 s (51/60)   0.2 / 0.3 ms
-horizon-5   0.87 % [0.43, 1.28]  4.4e-4     120.6 [120.0, 121.7]  625 s (52/60)   7 / 16 ms
-horizon-10  0.89 % [0.38, 1.33]  3.5e-4     120.9 [120.3, 122.1]  630 s (52/60)   15 / 52 ms
-horizon-20  0.86 % [0.44, 1.27]  3.1e-4     121.3 [120.7, 122.5]  655 s (52/60)   88 / 258 ms
-==========  ===================  =========  ====================  ==============  ==============
-
-The horizon plans end with a log det about 4 higher (the determinant ~50x larger) and about half
-the greedy's median error in t0 and Dxx; N beyond 5 adds little. The first time every parameter
-is within 5 % is 565 s for every strategy, always during the shared sweep, so it cannot separate
-them; 8 of 60 runs never got a trusted fit in 200 steps (the same runs for every strategy). The
-horizon planner never fell back to the greedy step.
+What the study measured, with its command: docs/results.md.
 """
 
 from __future__ import annotations

@@ -24,18 +24,7 @@ not trusted. ``results.json``: ``runs`` (one record per strategy, start and seed
 the mean Cramér–Rao std per parameter, success rate) and ``baselines`` (their errors beside the
 greedy ones on the same seeds).
 
-Measured (``optsample run problem1_table72 --workers 2``, seed 0, noise_std 0.1, 2-core shared
-machine; 120 missions, about 10 min at load 10-15, docs/performance.md): every target of the study
-is met from all three starts on the first seed (t0 errors +0.21, +0.05, -0.19 s, against the
-thesis's -5.73 s from (20, 20)), and in 60 of 60 Monte-Carlo runs (20 seeds x 3 starts); the RMSE of
-every parameter is within a factor 1.4 of its Cramér–Rao std (t0: 0.21 / 0.35 / 0.20 s RMSE beside
-0.23 / 0.28 / 0.29 s). The lawnmower sweep with the same samples also meets the targets, with
-1.5-5.8x the greedy's RMSE in D and C0 and 2.8-4.5x in t0 (0.74-1.03 s), but 0.7-1.2x in x0, y0
-(same 10 seeds): the greedy phase buys D, C0 and t0, not the position. The static formation never
-sees the plume (estimate = prior). Not met at a higher noise: at noise_std 1.0 (10x) the t0 CRLB is
-1-2 s after the switch and t0 misses 2 s in about half the runs; with the default trust_rel_std 0.1
-the fit is never trusted there, so the greedy phase never starts (use fit.trust_rel_std 0.5 at that
-noise).
+What the study measured, with its command: docs/results.md.
 """
 
 from __future__ import annotations

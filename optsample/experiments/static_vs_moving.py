@@ -29,12 +29,7 @@ a-priori values and a global start over ``(x0, y0, t0)`` (Problem 1's fit settin
 Their noise stream depends on the seed only; the moving runs use Problem 1's stream per (seed,
 start).
 
-Measured (``optsample run static_vs_moving --workers 1``: 2 seeds x 3 starts, 200 samples per
-agent, 253-392 s on the loaded 2-core machine): log det F at the truth, medians, greedy 115.8, horizon-5
-120.3; the static networks have rank 5 (a-priori, ED) and 6 (truth), ``log det(F + 1e-6 I)`` -96.7,
-16.6 and 114.3. Median relative errors: t0 2.9e-2 (greedy), 6.7e-3 (horizon), 2.6 (a-priori
-network: it never sees the plume), 5.9e-3 (ED), 2.9e-4 (truth); Dxy 2.5e-3, 7.5e-4, 6.9, 0.15,
-0.72 (the truth's network cannot identify it). The README has the table.
+What the study measured, with its command: docs/results.md.
 """
 
 from __future__ import annotations
@@ -145,10 +140,9 @@ def strategies(cfg: dict) -> list[str]:
 
 # ------------------------------------------------------------------------------- static designs
 def _ridge(cfg: dict) -> float:
-    """The planners' regularisation of the scaled FIM (Problem 1's ``greedy`` section; its key is
-    ``ridge`` in older schemas and ``regularisation`` in newer ones)."""
-    g = cfg["greedy"]
-    return float(g["regularisation"] if "regularisation" in g else g["ridge"])
+    """The planners' regularisation of the scaled FIM (Problem 1's ``greedy.regularisation``; the
+    schema resolves the old key ``greedy.ridge`` to it)."""
+    return float(cfg["greedy"]["regularisation"])
 
 
 def _times(cfg: dict) -> np.ndarray:
