@@ -8,7 +8,7 @@ A study chooses its sensor with ``sensor.preset`` and may override any of its se
   bit-identical to a study without the section;
 * ``realistic``: a detection limit, a first-order lag, 1 % gross outliers and 5 % dropouts, scaled
   for each problem (:func:`realistic_problem1`; Problem 2 uses the rooms' sensor of
-  :func:`optsample.experiments.baselines.realistic_sensor`).
+  :func:`optsample.experiments.common.realistic_sensor`).
 
 ``fit.loss`` / ``fit.loss_scale`` choose the fit's loss (:mod:`optsample.estimation.robust`) and
 ``fit.censored`` what it does with censored readings; :func:`estimator_for` builds the estimator.
