@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _quick_studies import quick_study
 
 from optsample.cli import main
 from optsample.errors import ConfigError
@@ -80,13 +81,12 @@ def test_quick_form_is_smaller():
 
 
 @pytest.mark.slow  # the whole --quick study: three 500-step missions, about 30 s
-def test_quick_study_end_to_end(tmp_path):
+def test_quick_study_end_to_end(tmp_path_factory):
     """Oracle: specification and internal consistency: the --quick run writes
     results.json with one record per strategy, start and
     seed carrying the fields the study names; every strategy took the same number of samples; the
     figures and logs exist; the logged samples reproduce the record's n_samples."""
-    st = load_study(STUDY, quick=True)
-    res = run_study(st, tmp_path, workers=1, quick=True)
+    _, tmp_path, res = quick_study(tmp_path_factory, "problem1_table72")
     on_disk = json.loads((tmp_path / "results.json").read_text())
     assert on_disk["kind"] == "problem1"
     runs = on_disk["runs"]

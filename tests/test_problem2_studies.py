@@ -7,9 +7,10 @@ import json
 
 import numpy as np
 import pytest
+from _quick_studies import quick_study
 
 from optsample.experiments import problem2
-from optsample.study import load_study, run_study
+from optsample.study import load_study
 
 
 @pytest.fixture(autouse=True)
@@ -19,19 +20,16 @@ def _cache(tmp_path_factory, monkeypatch):
 
 @pytest.mark.slow  # each quick study: 11 strategies x 120 steps, about 40 s
 @pytest.mark.parametrize("name", ["problem2_room1", "problem2_room2"])
-def test_bundled_study_quick_form_runs(name, tmp_path):
+def test_bundled_study_quick_form_runs(name, tmp_path_factory):
     """Oracle: properties. The quick form of the bundled study validates and runs every strategy
     it names; every run reports the issue's numbers with consistent values (success <=> final
     distance <= R; a time to source only when reached, and then a path ratio; switches only for
     switching variants; fits only for model-based strategies); no sensor sample lies in a wall
     and no centre step in the no-fly zone; results.json is valid JSON; one figure per start."""
-    study = load_study(name, quick=True)
     # the STE alone takes 1-2.5 min a --quick mission (its backward runs): left out here; its
     # run through run_one is tested in test_baselines.py
-    study.config["strategies"] = [s for s in study.config["strategies"] if s != "ste"]
-    res = run_study(study, tmp_path, workers=1, quick=True)
+    cfg, tmp_path, res = quick_study(tmp_path_factory, name, drop=("ste",))
     json.loads((tmp_path / "results.json").read_text())
-    cfg = study.config
     R = cfg["success"]["radius_m"]
     assert [r["strategy"] for r in res["runs"]] == cfg["strategies"]
     assert (tmp_path / "paths_start0_seed0.png").exists()
