@@ -11,6 +11,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from types import SimpleNamespace
 
 from optsample.errors import ConfigError, OptsampleError
 
@@ -114,6 +115,7 @@ def _animate(args: argparse.Namespace) -> int:
 
     from optsample.config import load_yaml
     from optsample.experiments.common import analytic_plume
+    from optsample.experiments.problem1 import logdet_curve
     from optsample.plotting.animation import animate_mission, mission_logs
 
     if args.fps < 1:
@@ -132,11 +134,14 @@ def _animate(args: argparse.Namespace) -> int:
     log = logs[args.run]
     with np.load(log, allow_pickle=False) as z:
         arrays = {k: z[k] for k in z.files}
+    noise = float(cfg.get("measurement", {}).get("noise_std", 1.0))
+    curve = logdet_curve(plume["model"], SimpleNamespace(**arrays, n_steps=len(arrays["velocity"])),
+                         plume["theta"], noise, plume["wind"])
     res = animate_mission(arrays, model=plume["model"], truth_theta=plume["theta"],
                           truth_field=plume["truth"], wind=plume["wind"], extent=plume["extent"],
                           out=Path(args.out) if args.out else d / f"animation_{log.stem[4:]}.gif",
-                          noise_std=float(cfg.get("measurement", {}).get("noise_std", 1.0)),
-                          n_frames=args.frames, fps=args.fps, title=log.stem[4:])
+                          logdet_truth=curve, n_frames=args.frames, fps=args.fps,
+                          title=log.stem[4:])
     print(f"wrote {res.path} ({res.n_frames} frames, {res.writer}) from {log.name} "
           f"(run {args.run} of {len(logs)})")
     return 0

@@ -563,7 +563,9 @@ def _seek(cfg: dict, log, truth: np.ndarray) -> dict:
 
 def logdet_curve(model, log, theta, noise_std: float, wind) -> np.ndarray:
     """(m,) log det of the scaled FIM (6.2) of the samples up to each step, at ``theta`` (the
-    truth: a measure of the design alone, comparable between strategies). -inf where singular."""
+    truth: a measure of the design alone, comparable between strategies). -inf where singular.
+    ``log``: a MissionLog, or anything with its ``q``, ``sample_step``, ``n_steps`` and sensor
+    flags (a loaded log's arrays)."""
     from optsample.estimation import parameter_scale
 
     s = parameter_scale(model, theta)
@@ -803,10 +805,11 @@ def _animations(cfg: dict, logs: dict, out: Path) -> list[str]:
         if strategy != "greedy":
             continue
         name = f"animation_{strategy}_{key.replace(',', '_')}.gif"
+        curve = logdet_curve(plume["model"], log, plume["theta"],
+                             float(cfg["measurement"]["noise_std"]), plume["wind"])
         animate_mission(log.as_arrays(), model=plume["model"], truth_theta=plume["theta"],
                         truth_field=plume["truth"], wind=plume["wind"], extent=plume["extent"],
-                        out=out / name,
-                        noise_std=float(cfg["measurement"]["noise_std"]),
+                        out=out / name, logdet_truth=curve,
                         title=f"{strategy}, start ({key})")
         files.append(name)
     return files

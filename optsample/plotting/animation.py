@@ -44,7 +44,7 @@ def _writer(out: Path, fps: int):
     raise ConfigError(f"--out must end in .gif or .mp4, got {str(out)!r}")
 
 
-def animate_mission(arrays, *, model, truth_theta, truth_field, wind, extent, out, noise_std: float = 1.0,
+def animate_mission(arrays, *, model, truth_theta, truth_field, wind, extent, out, logdet_truth,
                     n_frames: int = 40, fps: int = 8, dpi: int = 80, grid: int = 61,
                     title: str = "") -> Animation:
     """Write an animation of one mission.
@@ -52,13 +52,12 @@ def animate_mission(arrays, *, model, truth_theta, truth_field, wind, extent, ou
     Parameters
     ----------
     arrays : mapping of arrays
-        A mission log (:meth:`~optsample.mission.MissionLog.as_arrays`, or the loaded ``.npz``):
-        ``t`` (m+1,) s, ``sensor_xy`` (m+1, n, 2) m, ``theta_hat`` (m, p), ``logdet_fim`` (m,),
-        ``q`` (N, 3), ``sample_step`` (N,).
+        A mission log (:meth:`~optsample.recorder.MissionLog.as_arrays`, or the loaded ``.npz``):
+        ``t`` (m+1,) s, ``sensor_xy`` (m+1, n, 2) m, ``theta_hat`` (m, p), ``logdet_fim`` (m,).
     model : PlumeModel
         The model the mission fitted (its field at the current estimate is drawn).
     truth_theta : (p,) array
-        True parameters (for the errors and the log det at the truth).
+        True parameters (for the errors).
     truth_field : Field
         The true field (``concentration(xy, t)``).
     wind : (2,) array
@@ -67,8 +66,9 @@ def animate_mission(arrays, *, model, truth_theta, truth_field, wind, extent, ou
         The region (m).
     out : path
         ``.gif`` (Pillow) or ``.mp4`` (ffmpeg).
-    noise_std : float
-        Measurement noise std of the mission (for the log det at the truth).
+    logdet_truth : (m,) array
+        log det of the scaled FIM at the truth of the samples up to each step (the design alone;
+        :func:`optsample.experiments.problem1.logdet_curve`), drawn beside the mission's own.
     n_frames : int
         Frames, spread evenly over the mission's steps (at most one per step).
     fps, dpi, grid : int
@@ -82,8 +82,6 @@ def animate_mission(arrays, *, model, truth_theta, truth_field, wind, extent, ou
     import matplotlib.pyplot as plt
     from matplotlib import animation
     from matplotlib.ticker import NullLocator
-
-    from optsample.estimation import parameter_scale
 
     if not (isinstance(n_frames, int) and n_frames >= 1):
         raise ConfigError(f"frames must be an integer >= 1, got {n_frames!r}")
@@ -99,14 +97,7 @@ def animate_mission(arrays, *, model, truth_theta, truth_field, wind, extent, ou
     names = [str(n) for n in arrays.get("param_names", model.param_names)]
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.abs(th - truth[None]) / np.abs(truth)[None]
-    # log det of the scaled FIM at the truth of the samples up to each step (the design alone)
-    s = parameter_scale(model, truth)
-    J = model.jacobian(np.asarray(arrays["q"]), truth, wind) * s[None] / float(noise_std)
-    per = np.zeros((m, len(s), len(s)))
-    np.add.at(per, np.asarray(arrays["sample_step"]), J[:, :, None] * J[:, None, :])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sign, val = np.linalg.slogdet(np.cumsum(per, axis=0))
-    ld_truth = np.where(sign > 0, val, np.nan)
+    ld_truth = np.where(np.isfinite(logdet_truth), logdet_truth, np.nan)
 
     x0, x1, y0, y1 = extent
     X, Y = np.meshgrid(np.linspace(x0, x1, grid), np.linspace(y0, y1, grid))
