@@ -744,7 +744,7 @@ def mission_figures(cfg: dict, strategy: str, key: str, log, out: Path, *, model
     from optsample.plotting import problem1 as p1
 
     truth = _theta(cfg, "truth")
-    model = build(cfg, "static")["model"] if model is None else model
+    model = analytic_plume(cfg)["model"] if model is None else model
     wind = np.array(cfg["plume"]["wind"], dtype=float)
     r = cfg["region"]
     extent = (r["x_min"], r["x_max"], r["y_min"], r["y_max"])
@@ -769,21 +769,12 @@ def mission_figures(cfg: dict, strategy: str, key: str, log, out: Path, *, model
 
 
 def _figures(cfg: dict, logs: dict, curves: dict, out: Path, drawn: dict | None = None) -> list[str]:
-    """Every mission's figures (:func:`mission_figures`, drawn here unless ``drawn`` already
-    lists them), then the log det figure of each start."""
+    """Every mission's figures (drawn by :func:`run_one` where the mission ran: their names in
+    ``drawn``), then the log det figure of each start."""
     from optsample.plotting import close
     from optsample.plotting import problem1 as p1
 
-    drawn = drawn or {}
-    files = []
-    model = None
-    for (strategy, key), log in sorted(logs.items()):
-        if (strategy, key) in drawn:
-            files += drawn[(strategy, key)]
-            continue
-        if model is None:
-            model = build(cfg, "static")["model"]
-        files += mission_figures(cfg, strategy, key, log, out, model=model)
+    files = [name for k in sorted(logs) for name in (drawn or {}).get(k, [])]
     for key in sorted({k for (_, k) in logs}):
         these = {s: lg for (s, k), lg in logs.items() if k == key}
         at_truth = {s: (np.asarray(logs[(s, k)].t[:-1]), c) for (s, k), c in curves.items()
