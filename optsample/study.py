@@ -213,20 +213,6 @@ def study_hash(study: Study, quick: bool = False) -> str:
     return config_hash({"kind": study.kind, "config": study.config, "quick": bool(quick)})
 
 
-def _check_resume_config(study: Study, out: Path, quick: bool) -> None:
-    """Refuse (ConfigError, one line) to resume into a folder whose config.yaml differs."""
-    path = out / "config.yaml"
-    if not path.exists():
-        return
-    try:
-        theirs = config_mod.load_yaml(path)
-    except ConfigError:
-        theirs = None
-    if not isinstance(theirs, dict) or config_hash(theirs) != config_hash(study.config):
-        raise ConfigError(f"--resume: {str(out)!r} holds another study configuration "
-                          f"({path.name} differs from this one); use another --out or drop --resume")
-
-
 def run_study(study: Study, out: str | Path, *, workers: int | None = None, progress: bool = False,
               quick: bool = False, executor: str = "process", scheduler: str | None = None,
               resume: bool = False) -> dict:
@@ -238,8 +224,9 @@ def run_study(study: Study, out: str | Path, *, workers: int | None = None, prog
     executor, scheduler
         Where the runs execute (:class:`RunContext`).
     resume : bool
-        Keep the runs ``out`` holds already (same configuration, or ConfigError) and run only the
-        others; the results equal an uninterrupted run's, timings aside.
+        Keep the runs ``out`` holds already and run only the others; the results equal an
+        uninterrupted run's, timings aside. ConfigError (the folder left as it was) when its runs
+        were made with another configuration (:func:`study_hash`, recorded with every run).
 
     Returns the results as written (plain JSON types). Runs that raised are listed under
     ``failed_runs`` (with ``n_failed_runs``; both keys only when some run failed) and left out of
@@ -250,8 +237,6 @@ def run_study(study: Study, out: str | Path, *, workers: int | None = None, prog
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(f"--out {str(out)!r} cannot be created: {exc.strerror}") from None
-    if resume:
-        _check_resume_config(study, out, quick)
     store = RunStore(out, study_hash(study, quick), resume=resume)
     config_mod.dump_yaml(study.config, out / "config.yaml")
     ctx = RunContext(out=out, workers=default_workers() if workers is None else max(1, int(workers)),

@@ -150,14 +150,16 @@ def test_failed_run_is_recorded_and_the_rest_completes(tmp_path, reference, monk
 
 def test_resume_into_another_configuration_exits_2(tmp_path, reference, capsys):
     """Oracle: specification. --resume into a folder made with another configuration exits 2 with
-    one line, whether config.yaml says so or (without it) the hashes in runs.jsonl; the folder is
-    left as it was."""
+    one line (the configuration's hash recorded with every run in runs.jsonl differs), with or
+    without the folder's config.yaml; the folder is left as it was."""
     shutil.copytree(reference, tmp_path / "a")
     out = tmp_path / "a"
     before = (out / "runs.jsonl").read_text()
+    config = (out / "config.yaml").read_text()
     assert main(["run", *TINY, "--out", str(out), "--resume", "--set", "mission.steps=41"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--resume" in err[0] and "another" in err[0]
+    assert (out / "config.yaml").read_text() == config
     (out / "config.yaml").unlink()
     assert main(["run", *TINY, "--out", str(out), "--resume", "--set", "mission.steps=41"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
