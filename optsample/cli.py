@@ -10,6 +10,8 @@ import argparse
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from types import SimpleNamespace
 
 from optsample.errors import ConfigError, OptsampleError
 
@@ -63,6 +65,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("studies", help="list the bundled studies")
 
+    compare = sub.add_parser("compare", help="where two studies' results.json differ, timings aside")
+    compare.add_argument("first", metavar="A", help="a results folder or results.json")
+    compare.add_argument("second", metavar="B", help="a results folder or results.json")
+
     animate = sub.add_parser("animate", help="a GIF (or MP4, with ffmpeg) of a mission from its log")
     animate.add_argument("results_dir", metavar="RESULTS_DIR", help="a folder written by optsample run")
     animate.add_argument("--run", type=int, default=0, metavar="N",
@@ -71,6 +77,10 @@ def build_parser() -> argparse.ArgumentParser:
                          help="output .gif or .mp4 (default RESULTS_DIR/animation_<log>.gif)")
     animate.add_argument("--frames", type=int, default=40, help="frames (default 40)")
     animate.add_argument("--fps", type=int, default=8, help="frames per second (default 8)")
+
+    baselines = sub.add_parser("baselines", add_help=False,
+                               help="the baselines' table (optsample baselines --help)")
+    baselines.add_argument("args", nargs=argparse.REMAINDER)
 
     demo = sub.add_parser("demo", help="the small built-in fit demo")
     demo.add_argument("--seed", type=int, default=0)
@@ -96,6 +106,45 @@ def build_parser() -> argparse.ArgumentParser:
                          help="horizon of the exported receding-horizon solver osm_rhc")
     codegen.add_argument("--no-rhc", action="store_true", help="do not export osm_rhc (faster build)")
     return parser
+
+
+def _animate(args: argparse.Namespace) -> int:
+    """``optsample animate``: the ``--run``-th mission log of a results folder, drawn beside the
+    truth and the model its ``config.yaml`` describes (a study with an analytic plume)."""
+    import numpy as np
+
+    from optsample.config import load_yaml
+    from optsample.experiments.common import analytic_plume
+    from optsample.experiments.problem1 import logdet_curve
+    from optsample.plotting.animation import animate_mission, mission_logs
+
+    if args.fps < 1:
+        raise ConfigError(f"--fps must be >= 1, got {args.fps}")
+    d = Path(args.results_dir)
+    logs = mission_logs(d)
+    if not logs:
+        raise ConfigError(f"RESULTS_DIR {str(d)!r} holds no mission logs (log_*.npz); run the study "
+                          f"with its logs on")
+    if not 0 <= args.run < len(logs):
+        raise ConfigError(f"--run must be in 0..{len(logs) - 1} ({len(logs)} logs), got {args.run}")
+    if not (d / "config.yaml").exists():
+        raise ConfigError(f"RESULTS_DIR {str(d)!r} has no config.yaml")
+    cfg = load_yaml(d / "config.yaml")
+    plume = analytic_plume(cfg)
+    log = logs[args.run]
+    with np.load(log, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    noise = float(cfg.get("measurement", {}).get("noise_std", 1.0))
+    curve = logdet_curve(plume["model"], SimpleNamespace(**arrays, n_steps=len(arrays["velocity"])),
+                         plume["theta"], noise, plume["wind"])
+    res = animate_mission(arrays, model=plume["model"], truth_theta=plume["theta"],
+                          truth_field=plume["truth"], wind=plume["wind"], extent=plume["extent"],
+                          out=Path(args.out) if args.out else d / f"animation_{log.stem[4:]}.gif",
+                          logdet_truth=curve, n_frames=args.frames, fps=args.fps,
+                          title=log.stem[4:])
+    print(f"wrote {res.path} ({res.n_frames} frames, {res.writer}) from {log.name} "
+          f"(run {args.run} of {len(logs)})")
+    return 0
 
 
 def _dispatch(args: argparse.Namespace) -> int:
@@ -124,14 +173,22 @@ def _dispatch(args: argparse.Namespace) -> int:
             print(name)
         return 0
     if args.command == "animate":
-        from optsample.plotting.animation import animate_results, mission_logs
+        return _animate(args)
+    if args.command == "compare":
+        from optsample.compare import diff_results, load_results
 
-        if args.fps < 1:
-            raise ConfigError(f"--fps must be >= 1, got {args.fps}")
-        res = animate_results(args.results_dir, args.run, args.out, n_frames=args.frames, fps=args.fps)
-        names = [p.name for p in mission_logs(args.results_dir)]
-        print(f"wrote {res.path} ({res.n_frames} frames, {res.writer}) from {res.log} "
-              f"(run {args.run} of {len(names)})")
+        try:
+            diff = diff_results(load_results(args.first), load_results(args.second))
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"compare: cannot read results ({exc})") from None
+        for line in diff:
+            print(line)
+        return 1 if diff else 0
+    if args.command == "baselines":
+        from optsample import study as study_mod
+        from optsample.experiments.baseline_table import main as table_main
+
+        table_main(args.args, study_mod.load_study)
         return 0
     if args.command == "bench":
         from optsample.bench import cli_bench

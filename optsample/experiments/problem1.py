@@ -24,18 +24,7 @@ not trusted. ``results.json``: ``runs`` (one record per strategy, start and seed
 the mean Cramér–Rao std per parameter, success rate) and ``baselines`` (their errors beside the
 greedy ones on the same seeds).
 
-Measured (``optsample run problem1_table72 --workers 2``, seed 0, noise_std 0.1, 2-core shared
-machine; 120 missions, about 10 min at load 10-15, docs/performance.md): every target of the study
-is met from all three starts on the first seed (t0 errors +0.21, +0.05, -0.19 s, against the
-thesis's -5.73 s from (20, 20)), and in 60 of 60 Monte-Carlo runs (20 seeds x 3 starts); the RMSE of
-every parameter is within a factor 1.4 of its Cramér–Rao std (t0: 0.21 / 0.35 / 0.20 s RMSE beside
-0.23 / 0.28 / 0.29 s). The lawnmower sweep with the same samples also meets the targets, with
-1.5-5.8x the greedy's RMSE in D and C0 and 2.8-4.5x in t0 (0.74-1.03 s), but 0.7-1.2x in x0, y0
-(same 10 seeds): the greedy phase buys D, C0 and t0, not the position. The static formation never
-sees the plume (estimate = prior). Not met at a higher noise: at noise_std 1.0 (10x) the t0 CRLB is
-1-2 s after the switch and t0 misses 2 s in about half the runs; with the default trust_rel_std 0.1
-the fit is never trusted there, so the greedy phase never starts (use fit.trust_rel_std 0.5 at that
-noise).
+What the study measured, with its command: docs/results.md.
 """
 
 from __future__ import annotations
@@ -50,6 +39,9 @@ from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
 from optsample.experiments import sensing
 from optsample.experiments.baselines import PROBLEM1_INFOTAXIS, PROBLEM1_STE
+from optsample.experiments.common import analytic_plume, controller, rate_grid, seek_metrics, t0_window
+from optsample.experiments.common import formation as _formation
+from optsample.experiments.common import region as _region
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
            "build", "simulate", "run_one", "mission_figures"]
@@ -277,18 +269,6 @@ def _check_region(cfg: dict) -> None:
         raise ConfigError(f"region must have x_max > x_min and y_max > y_min, got {r}")
 
 
-def t0_window(cfg: dict) -> tuple[float, float]:
-    """The release-time window of the global start: the study's ``fit.global_start.t0_min/max``
-    where set, else derived from the mission (sampling start to mission end; the search then cuts
-    it at the first detection). Never a constant that happens to bracket the truth."""
-    g = cfg["fit"]["global_start"]
-    ms = cfg["mission"]
-    lo = float(ms["t_start"]) if g["t0_min"] is None else float(g["t0_min"])
-    hi = (float(ms["t_start"]) + float(ms["Ts"]) * int(ms["steps"]) if g["t0_max"] is None
-          else float(g["t0_max"]))
-    return lo, hi
-
-
 def _check_t0_range(cfg: dict) -> None:
     lo, hi = t0_window(cfg)
     if not hi > lo:
@@ -321,9 +301,7 @@ def _check_dropouts(cfg: dict) -> None:
 
 def _check_ste(cfg: dict) -> None:
     """``ste.amounts``: a log-spaced grid ``[lowest, highest, count]`` with 0 < lowest <= highest."""
-    from optsample.experiments.baselines import _rate_grid
-
-    _rate_grid(cfg["ste"]["amounts"], "ste.amounts")
+    rate_grid(cfg["ste"]["amounts"], "ste.amounts")
 
 
 #: Cross-field rules, run after the schema's own checks.
@@ -348,27 +326,6 @@ def quick(cfg: dict) -> dict:
 
 
 # ------------------------------------------------------------------------------------ building
-def _formation(cfg: dict):
-    from optsample.robots import Formation
-
-    f = cfg["formation"]
-    if f["shape"] == "square":
-        return Formation.square(f["size"])
-    if f["shape"] == "triangle":
-        return Formation.triangle(f["size"])
-    if f["shape"] == "polygon":
-        return Formation.polygon(int(f["n_agents"]), f["size"])
-    return Formation.line(int(f["n_agents"]), f["size"])
-
-
-def _region(cfg: dict):
-    from optsample.world.region import Region
-
-    r = cfg["region"]
-    return Region.rectangle(r["x_max"] - r["x_min"], r["y_max"] - r["y_min"],
-                            origin=(r["x_min"], r["y_min"]))
-
-
 def _theta(cfg: dict, which: str) -> np.ndarray:
     return np.array([float(cfg["plume"][which][k]) for k in PARAMS])
 
@@ -376,26 +333,13 @@ def _theta(cfg: dict, which: str) -> np.ndarray:
 def build(cfg: dict, strategy: str) -> dict:
     """The objects of one mission: model, truth, controller, region, planner, estimator, policy."""
     from optsample.mission import FitPolicy
-    from optsample.models import plume_model
     from optsample.planning.base import ExploreThenExploit, Hold, Lawnmower
     from optsample.planning.greedy import GreedyDOptimal
-    from optsample.robots import CommunicationGraph, FormationController
-    from optsample.world.analytic import ImpulsePlumeField
 
-    pl = cfg["plume"]
-    model = plume_model(pl["model"], normalisation=pl["normalisation"])
-    wind = np.array(pl["wind"], dtype=float)
-    tr = pl["truth"]
-    # The inverse crime, on purpose (the thesis's Sec. 7.1): the truth has the model's form.
-    truth = ImpulsePlumeField(tr["Dxx"], tr["Dyy"], tr["Dxy"], tr["C0"], tr["x0"], tr["y0"],
-                              tr["t0"], velocity=(0.0, 0.0) if pl["model"] == "diffusion-2d"
-                              else (float(wind[0]), float(wind[1])),
-                              normalisation=pl["normalisation"])
+    plume = analytic_plume(cfg)  # the truth has the model's form: the inverse crime, Sec. 7.1
+    model, truth, wind = plume["model"], plume["truth"], plume["wind"]
     form = _formation(cfg)
-    graph = getattr(CommunicationGraph, cfg["formation"]["graph"])(form.n_agents)
-    c = cfg["controller"]
-    ctrl = FormationController(form, graph, gamma=c["gamma"], alpha=c["alpha"], k=c["k"],
-                               d=c["d"], v_max=c["v_max"], omega_max=c["omega_max"])
+    ctrl = controller(cfg, form, cfg["formation"]["graph"])
     region = _region(cfg)
     noise = float(cfg["measurement"]["noise_std"])
     Ts = float(cfg["mission"]["Ts"])
@@ -634,15 +578,15 @@ def _ste_estimate(planner, truth: np.ndarray) -> dict:
 
 
 def _seek(cfg: dict, log, truth: np.ndarray) -> dict:
-    from optsample.experiments.baselines import seek_metrics
-
     return seek_metrics(log.reference, log.t, truth[4:6], cfg["infotaxis"]["success_radius_m"],
                         cfg["infotaxis"]["speed"])
 
 
 def logdet_curve(model, log, theta, noise_std: float, wind) -> np.ndarray:
     """(m,) log det of the scaled FIM (6.2) of the samples up to each step, at ``theta`` (the
-    truth: a measure of the design alone, comparable between strategies). -inf where singular."""
+    truth: a measure of the design alone, comparable between strategies). -inf where singular.
+    ``log``: a MissionLog, or anything with its ``q``, ``sample_step``, ``n_steps`` and sensor
+    flags (a loaded log's arrays)."""
     from optsample.estimation import parameter_scale
 
     s = parameter_scale(model, theta)
@@ -705,7 +649,7 @@ def _with_failed(stats: dict, failed: list[dict], strategy: str, key: str, seeds
 
 def run(cfg: dict, ctx) -> dict:
     """Run the study; figures (PNG) and logs (.npz) go to ``ctx.out``."""
-    from optsample.study import map_runs
+    from optsample.runner import map_runs
 
     seed0 = int(cfg["seed"])
     n_mc = int(cfg["monte_carlo"]["seeds"])
@@ -807,7 +751,7 @@ def mission_figures(cfg: dict, strategy: str, key: str, log, out: Path, *, model
     from optsample.plotting import problem1 as p1
 
     truth = _theta(cfg, "truth")
-    model = build(cfg, "static")["model"] if model is None else model
+    model = analytic_plume(cfg)["model"] if model is None else model
     wind = np.array(cfg["plume"]["wind"], dtype=float)
     r = cfg["region"]
     extent = (r["x_min"], r["x_max"], r["y_min"], r["y_max"])
@@ -832,21 +776,12 @@ def mission_figures(cfg: dict, strategy: str, key: str, log, out: Path, *, model
 
 
 def _figures(cfg: dict, logs: dict, curves: dict, out: Path, drawn: dict | None = None) -> list[str]:
-    """Every mission's figures (:func:`mission_figures`, drawn here unless ``drawn`` already
-    lists them), then the log det figure of each start."""
+    """Every mission's figures (drawn by :func:`run_one` where the mission ran: their names in
+    ``drawn``), then the log det figure of each start."""
     from optsample.plotting import close
     from optsample.plotting import problem1 as p1
 
-    drawn = drawn or {}
-    files = []
-    model = None
-    for (strategy, key), log in sorted(logs.items()):
-        if (strategy, key) in drawn:
-            files += drawn[(strategy, key)]
-            continue
-        if model is None:
-            model = build(cfg, "static")["model"]
-        files += mission_figures(cfg, strategy, key, log, out, model=model)
+    files = [name for k in sorted(logs) for name in (drawn or {}).get(k, [])]
     for key in sorted({k for (_, k) in logs}):
         these = {s: lg for (s, k), lg in logs.items() if k == key}
         at_truth = {s: (np.asarray(logs[(s, k)].t[:-1]), c) for (s, k), c in curves.items()
@@ -860,17 +795,19 @@ def _figures(cfg: dict, logs: dict, curves: dict, out: Path, drawn: dict | None 
 
 def _animations(cfg: dict, logs: dict, out: Path) -> list[str]:
     """One GIF per start of the greedy mission (first seed): :mod:`optsample.plotting.animation`."""
-    from optsample.plotting.animation import _problem1_objects, animate_mission
+    from optsample.plotting.animation import animate_mission
 
-    model, field, truth, wind, extent = _problem1_objects(cfg)
+    plume = analytic_plume(cfg)
     files = []
     for (strategy, key), log in sorted(logs.items()):
         if strategy != "greedy":
             continue
         name = f"animation_{strategy}_{key.replace(',', '_')}.gif"
-        animate_mission(log.as_arrays(), model=model, truth_theta=truth, truth_field=field,
-                        wind=wind, extent=extent, out=out / name,
-                        noise_std=float(cfg["measurement"]["noise_std"]),
+        curve = logdet_curve(plume["model"], log, plume["theta"],
+                             float(cfg["measurement"]["noise_std"]), plume["wind"])
+        animate_mission(log.as_arrays(), model=plume["model"], truth_theta=plume["theta"],
+                        truth_field=plume["truth"], wind=plume["wind"], extent=plume["extent"],
+                        out=out / name, logdet_truth=curve,
                         title=f"{strategy}, start ({key})")
         files.append(name)
     return files

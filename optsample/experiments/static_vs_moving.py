@@ -29,12 +29,7 @@ a-priori values and a global start over ``(x0, y0, t0)`` (Problem 1's fit settin
 Their noise stream depends on the seed only; the moving runs use Problem 1's stream per (seed,
 start).
 
-Measured (``optsample run static_vs_moving --workers 1``: 2 seeds x 3 starts, 200 samples per
-agent, 253-392 s on the loaded 2-core machine): log det F at the truth, medians, greedy 115.8, horizon-5
-120.3; the static networks have rank 5 (a-priori, ED) and 6 (truth), ``log det(F + 1e-6 I)`` -96.7,
-16.6 and 114.3. Median relative errors: t0 2.9e-2 (greedy), 6.7e-3 (horizon), 2.6 (a-priori
-network: it never sees the plume), 5.9e-3 (ED), 2.9e-4 (truth); Dxy 2.5e-3, 7.5e-4, 6.9, 0.15,
-0.72 (the truth's network cannot identify it). The README has the table.
+What the study measured, with its command: docs/results.md.
 """
 
 from __future__ import annotations
@@ -47,8 +42,8 @@ import numpy as np
 
 from optsample.config import Field, defaults_of, validate_config
 from optsample.errors import ConfigError
+from optsample.experiments import common, problem1
 from optsample.experiments import greedy_vs_horizon as gvh
-from optsample.experiments import problem1
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "design_networks",
            "strategies", "PARAMS"]
@@ -145,10 +140,9 @@ def strategies(cfg: dict) -> list[str]:
 
 # ------------------------------------------------------------------------------- static designs
 def _ridge(cfg: dict) -> float:
-    """The planners' regularisation of the scaled FIM (Problem 1's ``greedy`` section; its key is
-    ``ridge`` in older schemas and ``regularisation`` in newer ones)."""
-    g = cfg["greedy"]
-    return float(g["regularisation"] if "regularisation" in g else g["ridge"])
+    """The planners' regularisation of the scaled FIM (Problem 1's ``greedy.regularisation``; the
+    schema resolves the old key ``greedy.ridge`` to it)."""
+    return float(cfg["greedy"]["regularisation"])
 
 
 def _times(cfg: dict) -> np.ndarray:
@@ -185,7 +179,7 @@ def design_networks(cfg: dict, model) -> dict:
     times = _times(cfg)
     noise = float(cfg["measurement"]["noise_std"])
     wind = np.array(cfg["plume"]["wind"], dtype=float)
-    n = problem1._formation(cfg).n_agents
+    n = common.formation(cfg).n_agents
     prior = _theta(cfg, "prior")
     s = parameter_scale(model, prior)
     out = {}
@@ -202,7 +196,7 @@ def design_networks(cfg: dict, model) -> dict:
             thetas[:, PARAMS.index("x0")] = rng.uniform(*xr, S)
             thetas[:, PARAMS.index("y0")] = rng.uniform(*yr, S)
             # the release-time window of the global start (derived from the mission unless set)
-            thetas[:, PARAMS.index("t0")] = rng.uniform(*problem1.t0_window(cfg), S)
+            thetas[:, PARAMS.index("t0")] = rng.uniform(*common.t0_window(cfg), S)
         M = sensor_information(model, xy, times, thetas, noise_std=noise, wind=wind, scale=s)
         # n sensors may not identify every parameter (4 fixed sensors cannot: each one's time
         # series gives the amount, t0 and one quadratic form r^T D^-1 r, so 2 + n quantities for
@@ -308,7 +302,7 @@ def _run(task: dict) -> dict:
 def run(cfg: dict, ctx) -> dict:
     """Design the static networks, then run every strategy for every seed (and start)."""
     from optsample.models import plume_model
-    from optsample.study import map_runs
+    from optsample.runner import map_runs
 
     pl = cfg["plume"]
     model = plume_model(pl["model"], normalisation=pl["normalisation"])
@@ -350,7 +344,7 @@ def run(cfg: dict, ctx) -> dict:
         if n_failed:  # runs that raised enter no statistic
             by[s]["n_failed"] = n_failed
     return {"strategies": strategies(cfg), "networks": nets, "by_strategy": by, "runs": runs,
-            "design_time_s": design_time, "n_sensors": problem1._formation(cfg).n_agents}
+            "design_time_s": design_time, "n_sensors": common.formation(cfg).n_agents}
 
 
 def summary(results: dict) -> str:
