@@ -26,7 +26,9 @@ from optsample.runner import map_runs
 from optsample.runner.engine import RunFailed
 from optsample.runner.store import RunStore, read_entries
 
-#: 2 greedy seeds + 1 static + 1 lawnmower, 40 steps from (80, 80) after the release: ~0.5 s each
+#: 2 greedy seeds + 1 static + 1 lawnmower, 40 steps from (80, 80) after the release: ~0.5 s each.
+#: The lawnmower and greedy of seed 0 are one task (greedy goes on from the lawnmower's snapshot,
+#: problem1.simulate_shared_sweep), so runs.jsonl holds 3 lines for the 4 runs.
 # sampling starts 30 s after the release (t0 = 30 s), so the release-time search must reach back
 # before the start of sampling: t0_min = 0 (the schema's default window starts at t_start)
 TINY = ["problem1_table72", "--quiet", "--set", "mission.steps=40", "--set", "mission.t_start=60",
@@ -34,6 +36,7 @@ TINY = ["problem1_table72", "--quiet", "--set", "mission.steps=40", "--set", "mi
         "--set", "monte_carlo.seeds=2", "--set", "baselines.seeds=1", "--set", "output.figures=false",
         "--set", "starts=[[80, 80]]"]
 N_RUNS = 4
+N_TASKS = 3
 
 
 def _run(out: Path, *extra: str) -> int:
@@ -62,7 +65,7 @@ def test_reference_is_not_vacuous(reference):
     assert all(r["converged"] for r in greedy)
     assert greedy[0]["estimate"] != greedy[1]["estimate"]
     lines = _lines(reference)
-    assert len(lines) == N_RUNS and {e["status"] for e in lines} == {"ok"}
+    assert len(lines) == N_TASKS and {e["status"] for e in lines} == {"ok"}
     assert all((reference / e["blob"]).is_file() and e["blob"].endswith(".json") for e in lines)
     assert not list((reference / "runs").glob("*.pkl"))
     assert "n_failed_runs" not in res
@@ -81,11 +84,10 @@ def test_dask_local_cluster_gives_the_process_pool_results(tmp_path, reference):
 
 
 def test_killed_study_resumed_equals_uninterrupted(tmp_path, reference):
-    """Second method (the uninterrupted run) and a count: a study SIGKILLed after two runs
-    finished (the third hangs, by the tests' fault wrapper, _faults.py; the order a Problem 1 study runs its
-    missions in: the lawnmower's first, then greedy seed 1, greedy seed 0, static), then resumed,
-    writes the
-    uninterrupted results.json; runs.jsonl then holds each run once, the first two lines
+    """Second method (the uninterrupted run) and a count: a study SIGKILLed after two tasks
+    finished (the third hangs, by the tests' fault wrapper, _faults.py; the order a Problem 1 study
+    runs its tasks in: the lawnmower and greedy of seed 0 together, greedy seed 1, static), then
+    resumed, writes the uninterrupted results.json; runs.jsonl then holds each run once, the first two lines
     unchanged: the finished runs were reloaded, not recomputed (every computed run appends a
     line). The reloaded greedy record still carries its MissionLog (its .npz log is written)."""
     env = {**os.environ, "MPLBACKEND": "Agg"}
@@ -93,7 +95,7 @@ def test_killed_study_resumed_equals_uninterrupted(tmp_path, reference):
     # source tree (without its bundled studies) instead of the installed package
     argv = ["run", *TINY, "--workers", "1", "--out", str(tmp_path)]
     proc = subprocess.Popen(_faults.command("optsample.experiments.problem1", "run_one", "hang",
-                                            {"strategy": "greedy", "seed": 0}, argv),
+                                            {"strategy": "static"}, argv),
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             cwd=tmp_path)
     try:
@@ -116,33 +118,35 @@ def test_killed_study_resumed_equals_uninterrupted(tmp_path, reference):
     after = (tmp_path / "runs.jsonl").read_text()
     lines = _lines(tmp_path)
     assert after.startswith(before)
-    assert len(lines) == N_RUNS and len({e["id"] for e in lines}) == N_RUNS
+    assert len(lines) == N_TASKS and len({e["id"] for e in lines}) == N_TASKS
     assert diff_results(load_results(reference), load_results(tmp_path)) == []
     assert (tmp_path / "log_greedy_80_80.npz").is_file()
 
 
 def test_failed_run_is_recorded_and_the_rest_completes(tmp_path, reference, monkeypatch, capsys):
-    """Oracle: specification. A run made to raise (the tests' _faults.py) is a failed run: exit 1 with one
-    line on stderr, results.json lists it with its error and keeps the other three runs (equal to
-    the reference's), runs.jsonl has its failed line; a resume runs it again and gives the
+    """Oracle: specification. A task made to raise (the tests' _faults.py; the lawnmower and greedy
+    of seed 0, one task) is a failed run: exit 1 with one line on stderr, results.json lists it
+    with its error and keeps the other two runs (equal to the reference's), runs.jsonl has its failed line; a resume runs it again and gives the
     uninterrupted results (second method)."""
     from optsample.experiments import problem1
 
-    _faults.inject(monkeypatch, problem1, "run_one", "raise", strategy="lawnmower")
+    _faults.inject(monkeypatch, problem1, "run_one", "raise", strategy="lawnmower+greedy")
     assert _run(tmp_path, "--workers", "1") == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "1 runs raised" in err[0] and "InjectedFault" in err[0]
     res = load_results(tmp_path)
     assert res["n_failed_runs"] == 1
     (failed,) = res["failed_runs"]
-    assert failed["key"]["strategy"] == "lawnmower" and "InjectedFault" in failed["error"]
-    assert [r["strategy"] for r in res["runs"]] == ["greedy", "greedy", "static"]
-    ref_runs = [r for r in load_results(reference)["runs"] if r["strategy"] != "lawnmower"]
+    assert failed["key"]["strategy"] == "lawnmower+greedy" and "InjectedFault" in failed["error"]
+    assert [r["strategy"] for r in res["runs"]] == ["greedy", "static"]
+    ref_runs = [r for r in load_results(reference)["runs"]
+                if not (r["strategy"] in ("lawnmower", "greedy") and r["seed"] == 0)]
     assert diff_results(ref_runs, res["runs"]) == []
     assert res["baselines"]["80,80"]["lawnmower"] == {"n_failed": 1}
+    assert res["monte_carlo"]["80,80"]["n_failed"] == 1
     assert "static" in problem1.summary(res)  # the summary reads results with a failed run
     status = sorted(e["status"] for e in _lines(tmp_path))
-    assert status == ["failed", "ok", "ok", "ok"]
+    assert status == ["failed", "ok", "ok"]
     monkeypatch.undo()
     assert _run(tmp_path, "--workers", "1", "--resume") == 0
     assert diff_results(load_results(reference), load_results(tmp_path)) == []

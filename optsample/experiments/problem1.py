@@ -487,7 +487,7 @@ def simulate_shared_sweep(cfg: dict, start, seed: int) -> tuple[tuple, tuple]:
     return lawn, (b_greedy, run.log())
 
 
-def run_one(task: dict, simulated: tuple | None = None) -> dict:
+def run_one(task: dict) -> dict:
     """One mission (top-level so that the process pool can pickle it).
 
     ``task``: cfg, strategy, start, seed, keep_log, and optionally ``figures_out``: a folder
@@ -495,18 +495,24 @@ def run_one(task: dict, simulated: tuple | None = None) -> dict:
     them with the kept logs, so that the figures are drawn by the workers, beside the other
     missions, instead of one after the other at the end). Returns the run record (plain values)
     and, with keep_log, the MissionLog under ``"log"`` (and the figures' names under
-    ``"figure_files"``). ``simulated``: the mission's ``(built, log)`` when it has run already.
+    ``"figure_files"``).
 
     The strategy :data:`SHARED_SWEEP` is the lawnmower's and greedy's missions
     (:func:`simulate_shared_sweep`): their two records under ``"runs"``.
     """
+    if task["strategy"] == SHARED_SWEEP:
+        pair = simulate_shared_sweep(task["cfg"], task["start"], task["seed"])
+        return {"runs": [_mission_record({**task, "strategy": name}, sim)
+                         for name, sim in zip(("lawnmower", "greedy"), pair)]}
+    return _mission_record(task)
+
+
+def _mission_record(task: dict, simulated: tuple | None = None) -> dict:
+    """:func:`run_one`'s record of one mission; ``simulated``: its ``(built, log)`` when it has
+    run already."""
     from optsample.estimation import crlb, fisher_information, logdet_spd, parameter_scale, scale_fim
 
     cfg, strategy, start, seed = task["cfg"], task["strategy"], task["start"], task["seed"]
-    if strategy == SHARED_SWEEP:
-        pair = simulate_shared_sweep(cfg, start, seed)
-        return {"runs": [run_one({**task, "strategy": name}, sim)
-                         for name, sim in zip(("lawnmower", "greedy"), pair)]}
     t0 = time.perf_counter()
     b, log = simulated or simulate(cfg, strategy, start, seed)
     model = b["model"]
