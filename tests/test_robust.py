@@ -149,7 +149,7 @@ def test_trust_region_step_with_a_singular_hessian():
     exactly zero eigenvalue along which the gradient has a component (met by the reweighted fit
     of a Problem 1 mission with the realistic sensor), the step is finite and lies on the
     trust-region boundary (||d|| = delta to 1e-8); it used to divide by zero."""
-    from optsample.estimation.nls import _tr_step
+    from optsample.estimation.solver import trust_region_step as _tr_step
 
     lam = np.array([0.0, 1.0, 10.0])
     V = np.linalg.qr(np.random.default_rng(0).normal(size=(3, 3)))[0]

@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 from optsample.errors import ConfigError
-from optsample.estimation import Estimate, Estimator, fisher_information, global_start
-from optsample.estimation import start as start_mod
+from optsample.estimation import Estimate, Estimator, fisher_information
 from optsample.fastpath import fast, legacy_paths
 from optsample.mission import FitPolicy, PlanDecision, mission
 from optsample.models import plume_model
@@ -28,18 +27,6 @@ GRID = {"x_range": (0.0, 160.0), "y_range": (0.0, 160.0), "t0_range": (0.0, 60.0
         "n_t0": 4, "refine": 3}
 
 
-@pytest.fixture(scope="module")
-def data():
-    """300 noisy samples over the region (2 full blocks of 128 and a partial one), times
-    sorted as a mission's are."""
-    rng = np.random.default_rng(3)
-    n = 300
-    q = np.column_stack([rng.uniform(50, 110, n), rng.uniform(50, 110, n),
-                         np.sort(rng.uniform(100, 700, n))])
-    y = ImpulsePlumeField(*TRUTH).concentration(q[:, :2], q[:, 2]) + rng.normal(0.0, 0.1, n)
-    return q, y
-
-
 def test_fast_paths_are_the_default_and_legacy_paths_nest():
     """Property of the switch: fast by default, legacy inside the block, restored after it."""
     assert fast()
@@ -49,69 +36,6 @@ def test_fast_paths_are_the_default_and_legacy_paths_nest():
             assert fast()
         assert not fast()
     assert fast()
-
-
-def test_compiled_global_start_returns_the_former_start(data):
-    """Second method: the former evaluation (basis matrix on CasADi's virtual machine, sums in
-    numpy) on the same data and grid picks the same grid point; the closed-form C0 agrees to
-    1e-12 relative (the sums differ only in their order)."""
-    q, y = data
-    start_mod._SUMS.clear()
-    new = global_start(MODEL, q, y, theta_ref=PRIOR, noise_std=0.1, compiled=True, **GRID)
-    old = global_start(MODEL, q, y, theta_ref=PRIOR, noise_std=0.1, compiled=False, **GRID)
-    np.testing.assert_array_equal(new[[0, 1, 2, 4, 5, 6]], old[[0, 1, 2, 4, 5, 6]])
-    assert abs(new[3] - old[3]) <= 1e-12 * abs(old[3])
-
-
-def test_grid_costs_compiled_match_former(data):
-    """Second method: the compiled grid sums against the basis-matrix sums, every grid point,
-    to 1e-12 of the largest cost (some points predict nothing at the samples: cost = 0.5 sum w y^2)."""
-    q, y = data
-    w = np.full(y.size, 1 / 0.01)
-    rng = np.random.default_rng(0)
-    thetas = np.repeat(PRIOR[:, None], 50, axis=1)
-    thetas[4:6] = rng.uniform(40, 120, (2, 50))
-    thetas[6] = rng.uniform(0, 60, 50)
-    thetas[3] = 1.0
-    start_mod._SUMS.clear()
-    a_new, c_new = start_mod._grid_costs(MODEL, q, y, w, np.zeros(2), thetas, 3, compiled=True)
-    a_old, c_old = start_mod._grid_costs(MODEL, q, y, w, np.zeros(2), thetas, 3, compiled=False)
-    np.testing.assert_allclose(c_new, c_old, rtol=0, atol=1e-12 * np.abs(c_old).max())
-    np.testing.assert_allclose(a_new, a_old, rtol=1e-10, atol=0)
-
-
-def test_reused_block_sums_give_the_same_start_as_a_fresh_search(data):
-    """Property: a search on grown samples that reuses the block sums of a search on a prefix of
-    them returns exactly (bit for bit) what a search with no stored sums returns; different
-    samples in a stored block are not reused (a changed sample changes the answer like a fresh
-    search)."""
-    q, y = data
-    start_mod._SUMS.clear()
-    global_start(MODEL, q[:200], y[:200], theta_ref=PRIOR, noise_std=0.1, **GRID)
-    grown = global_start(MODEL, q, y, theta_ref=PRIOR, noise_std=0.1, **GRID)
-    start_mod._SUMS.clear()
-    fresh = global_start(MODEL, q, y, theta_ref=PRIOR, noise_std=0.1, **GRID)
-    np.testing.assert_array_equal(grown, fresh)
-    y2 = y.copy()
-    y2[5] += 50.0  # a changed sample inside the first stored block
-    changed = global_start(MODEL, q, y2, theta_ref=PRIOR, noise_std=0.1, **GRID)
-    start_mod._SUMS.clear()
-    changed_fresh = global_start(MODEL, q, y2, theta_ref=PRIOR, noise_std=0.1, **GRID)
-    np.testing.assert_array_equal(changed, changed_fresh)
-
-
-@pytest.mark.parametrize("n", [1, 4, 33, 300])
-def test_compiled_fisher_information_matches_the_jacobian_product(n):
-    """Second method: ``J^T W J`` from the model's Jacobian (former path), with per-sample noise
-    and a wind, to 1e-13 of the matrix's scale (entries scaled by sqrt(F_ii F_jj))."""
-    rng = np.random.default_rng(n)
-    q = np.column_stack([rng.uniform(60, 100, n), rng.uniform(60, 100, n), rng.uniform(40, 900, n)])
-    sig = rng.uniform(0.05, 0.5, n)
-    wind = np.array([0.3, -0.2])
-    a = fisher_information(MODEL, q, TRUTH, noise_std=sig, wind=wind, compiled=True)
-    b = fisher_information(MODEL, q, TRUTH, noise_std=sig, wind=wind, compiled=False)
-    d = np.sqrt(np.diag(b))
-    assert np.max(np.abs(a - b) / np.outer(d, d)) < 1e-13
 
 
 def _periods(n_periods, seed):
@@ -344,20 +268,6 @@ def test_logdet_scaled_equals_logdet_spd_of_scale_fim():
         assert got == expected or (np.isneginf(got) and np.isneginf(expected))
 
 
-@pytest.mark.parametrize("n", [1, 4, 33])
-def test_fim_increment_equals_fisher_information(n):
-    """Second method: fisher_information on the same samples (its compiled path): bit for bit."""
-    from optsample.estimation.fisher import fim_increment, noise_weights
-
-    rng = np.random.default_rng(n)
-    q = np.column_stack([rng.uniform(60, 100, (n, 2)), rng.uniform(100, 900, n)])
-    wind = np.array([0.2, -0.1])
-    got = fim_increment(MODEL, q, TRUTH, np.sqrt(noise_weights(0.1, n)), wind)
-    np.testing.assert_array_equal(got, fisher_information(MODEL, q, TRUTH, noise_std=0.1, wind=wind))
-    with legacy_paths():
-        assert fim_increment(MODEL, q, TRUTH, np.sqrt(noise_weights(0.1, n)), wind) is None
-
-
 def test_rectangle_region_test_equals_ray_casting():
     """Second method: the even-odd ray casting of the rectangle's polygon (_inside_polygon) on
     points inside, outside, exactly on every edge and corner and 1e-12 m either side: the same
@@ -381,48 +291,3 @@ def test_rectangle_region_test_equals_ray_casting():
     walled = Region.rectangle(160.0, 160.0, walls=[segment_polygon((40, 40), (40, 120), 2.0)])
     assert walled._box is None
     assert Region(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 20.0]]))._box is None
-
-
-def _block_inputs(rng, n, q_dim=3):
-    d = np.vstack([rng.uniform(0, 160, (2, n)), rng.uniform(0, 1000, (1, n)),
-                   rng.normal(size=(1, n)), rng.uniform(0.0, 20.0, (1, n))])
-    d[:, -3:] = np.vstack([d[:3, :3], np.zeros((2, 3))])  # padding-like rows: weight 0
-    return d
-
-
-def test_unrolled_kernels_equal_a_map_of_the_one_sample_function():
-    """Oracle: second method, bit for bit. The compiled block kernels written out sample by
-    sample (with the subexpressions of the parameters computed once) against CasADi's map of
-    the one-sample function, summed in sample order: the global start's grid block and the
-    fits' least-squares terms (cost, J^T J, J^T r, signal), on random samples and points."""
-    import casadi as ca
-
-    from optsample.estimation import nls
-
-    rng = np.random.default_rng(7)
-    qd = MODEL.q_dim
-    # the global start's block: (d, theta, wind) -> [sum w g y; sum w g^2]
-    d1, th1, w1 = ca.SX.sym("d", qd + 2), ca.SX.sym("theta", MODEL.n_params), ca.SX.sym("w", 2)
-    g = MODEL.function(d1[:qd], th1, w1)
-    one = ca.Function("one", [d1, th1, w1], [ca.vertcat(d1[qd + 1] * g * d1[qd], d1[qd + 1] * g * g)])
-    B = start_mod._BLOCK
-    mapped = one.map("m", "serial", B, [1, 2], [0])
-    unrolled = start_mod._unrolled_block(MODEL)
-    for _ in range(3):
-        d = _block_inputs(rng, B)
-        theta = PRIOR.copy()
-        theta[4:7] = rng.uniform(0, 160), rng.uniform(0, 160), rng.uniform(0, 300)
-        wind = rng.normal(size=2) * 0.1
-        assert np.array_equal(np.array(mapped(d, theta, wind)), np.array(unrolled(d, theta, wind)))
-    # the fits' terms: the compiled block against the map of nls's one-sample function
-    fn, compiled, block = nls._sample_terms(MODEL, None)
-    one_t, _, _ = nls._sample_terms(MODEL, False)
-    if not compiled:
-        pytest.skip("no C compiler: the map itself is used")
-    mapped_t = one_t.map("mt", "serial", block, [1, 2, 3], [0])
-    for _ in range(3):
-        d = _block_inputs(rng, block)
-        s = np.abs(TRUTH) * rng.uniform(0.5, 2.0, 7)
-        z = TRUTH / s * rng.uniform(0.9, 1.1, 7)
-        wind = rng.normal(size=2) * 0.1
-        assert np.array_equal(np.array(mapped_t(d, z, s, wind)), np.array(fn(d, z, s, wind)))

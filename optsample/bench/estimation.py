@@ -16,27 +16,11 @@ in a 40 m square around the source, 100..1000 s, noise std 0.5), start 20% above
 Both must reach the same final cost (relative difference reported; the issue asks <= 1e-6).
 Also the median time to evaluate value and Jacobian at 100,000 points.
 
-**A mission's fits** (:func:`mission_fits`): every ``Estimator.fit`` call of one Problem 1
-lawnmower mission (the default study's configuration, from (20, 20), seed 0; 500 steps in the quick
-form) is recorded with its inputs and replayed, today's path against the former one
-(:func:`optsample.fastpath.legacy_paths`: the least-squares terms built with every product of
-``g g^T``, so the 2-D block is a map of the one-sample function, and a fused evaluation at every
-trial point) in interleaved rounds in the same process: the median CPU time of each, the median
-of the per-round ratios, and whether the two give the same estimates, costs, covariances,
-iteration counts and messages (they must: the same numbers bit for bit). Also today's path with
-a fused evaluation at every trial (``nls._CHEAP_TRIALS`` off), as a ratio: what the cost-only
-trials save. And the median time of one evaluation of the fused terms (former and today's) and
-of the cost-only kernel at 2048 samples, and of one 32-sample block of the terms (as each step's
-FIM update calls it), former and today's.
-
 The measured figures are in docs/benchmarks.md (``optsample bench --markdown``); the history
 behind the implementation choices is in docs/solver-notes.md.
 """
 
 from __future__ import annotations
-
-import time
-from unittest import mock
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -46,7 +30,7 @@ from optsample.estimation import Estimator, fit
 from optsample.models import plume_model
 from optsample.world.analytic import ImpulsePlumeField
 
-__all__ = ["run", "problem", "mission_fits"]
+__all__ = ["run", "problem"]
 
 TRUTH = np.array([0.07, 0.07, -0.01, 5e6, 80.0, 80.0, 30.0])  # Table 7.1
 NOISE = 0.5
@@ -112,7 +96,7 @@ def run(quick: bool = False) -> dict:
     qeT = np.ascontiguousarray(qe.T)
     t_vj_fn, _ = median_time(lambda: model.jacobian_function(qeT, TRUTH, zero_wind), 3 if quick else 7)
     t_vj, _ = median_time(lambda: model.value_and_jacobian(qe, TRUTH), 3 if quick else 7)
-    return mission_fits(quick) | {
+    return {
         "n_samples": int(len(y)),
         "start": "20% above every Table 7.1 parameter",
         "gn_success": bool(gn.success),
@@ -140,109 +124,3 @@ def run(quick: bool = False) -> dict:
         "value_jacobian_model_method_median_s": t_vj,
         "repeats": int(repeat),
     }
-
-
-def _kernel_times(quick: bool) -> dict:
-    """Median seconds of one evaluation of the fit's fused terms (former and today's
-    construction) and of the cost-only kernel, at 2048 samples of the benchmark problem."""
-    from optsample.estimation import nls
-
-    model, q, y, theta0 = problem(2048, seed=2)
-    est = Estimator(model, noise_std=NOISE)
-    if not est.compiled:
-        return {}
-    s = np.abs(theta0)
-    data = (np.ascontiguousarray(q.T), y.reshape(1, -1), np.full((1, y.size), 1.0 / NOISE))
-    ctx = est._context(s, data)
-    from optsample.fastpath import legacy_paths
-
-    with legacy_paths():
-        ctx_former = est._context(s, data)
-    z = theta0 / s
-    n = 50 if quick else 300
-    blocks = {}
-    for former in (True, False):  # one block of 32 samples, as each step's FIM update calls it
-        fn, _c, B = nls._sample_terms(model, None, former=former)
-        args = [np.column_stack([q[:B], y[:B], np.full(B, 1.0 / NOISE)]), theta0.copy(),
-                np.ones(theta0.size), np.zeros(2)]
-        out = np.zeros(fn.nnz_out(0))
-        buf, evaluate = fn.buffer()
-        for i, a in enumerate(args):
-            buf.set_arg(i, memoryview(a))
-        buf.set_res(0, memoryview(out))
-        blocks[former] = (evaluate, args, out, buf)  # the buffer reads args: keep them alive
-    t_blocks = {True: [], False: []}
-    for _ in range(10 * n):  # interleaved
-        for former in (True, False):
-            t0 = time.perf_counter()
-            blocks[former][0]()
-            t_blocks[former].append(time.perf_counter() - t0)
-    return {"fit_cost_only_equals_fused_cost": bool(ctx.cost(z) == ctx.evaluate(z)[0]
-                                                    == ctx_former.evaluate(z)[0]),
-            "fit_terms_one_block_former_median_s": float(np.median(t_blocks[True])),
-            "fit_terms_one_block_median_s": float(np.median(t_blocks[False])),
-            "fit_terms_one_block_equal_to_former": bool(np.array_equal(blocks[True][2],
-                                                                       blocks[False][2])),
-            "fit_terms_2048_former_median_s": median_time(lambda: ctx_former.evaluate(z), n)[0],
-            "fit_terms_2048_median_s": median_time(lambda: ctx.evaluate(z), n)[0],
-            "fit_cost_only_2048_median_s": median_time(lambda: ctx.cost(z), n)[0],
-            "fit_terms_compiled_blocks": nls._sample_terms(model, None)[2]}
-
-
-def mission_fits(quick: bool = False) -> dict:
-    """A Problem 1 lawnmower mission's fits recorded and replayed, former path against today's
-    (module notes): medians, ratio, identity of the results, and the kernel timings."""
-    from optsample.bench.problem1 import _config
-    from optsample.estimation import nls
-    from optsample.experiments import problem1
-    from optsample.fastpath import legacy_paths
-
-    cfg = _config(quick)
-    calls = []
-    real_fit = Estimator.fit
-
-    def record(self, q, y, theta0, **kw):
-        calls.append((self, np.array(q), np.array(y), np.array(theta0), dict(kw)))
-        return real_fit(self, q, y, theta0, **kw)
-
-    with mock.patch.object(Estimator, "fit", record):
-        problem1.simulate(cfg, "lawnmower", [20.0, 20.0], int(cfg["seed"]))
-
-    def replay(legacy: bool, cheap: bool = True):
-        saved = nls._CHEAP_TRIALS
-        nls._CHEAP_TRIALS = cheap
-        try:
-            with legacy_paths(legacy):
-                c0 = time.process_time()
-                out = [est.fit(q, y, th, **kw) for est, q, y, th, kw in calls]
-                return time.process_time() - c0, out
-        finally:
-            nls._CHEAP_TRIALS = saved
-
-    def same(a, b) -> bool:
-        return (np.array_equal(a.theta, b.theta) and a.cost == b.cost and a.n_iter == b.n_iter
-                and a.message == b.message and np.array_equal(a.covariance, b.covariance,
-                                                              equal_nan=True))
-
-    _, former = replay(True)  # untimed: the former terms' compilation, once per process
-    _, fast = replay(False)
-    _, fused = replay(False, cheap=False)
-    identical = len(former) == len(fast) == len(fused) and all(
-        same(a, b) and same(a, c) for a, b, c in zip(fast, former, fused))
-    t_former, t_fast, t_fused = [], [], []
-    for _ in range(2 if quick else 7):  # interleaved: a change of load hits all alike
-        t_former.append(replay(True)[0])
-        t_fast.append(replay(False)[0])
-        t_fused.append(replay(False, cheap=False)[0])
-    return {"mission_fits_strategy": "lawnmower from (20, 20), seed 0, "
-                                     f"{cfg['mission']['steps']} steps",
-            "mission_fits_n": len(calls),
-            "mission_fits_iterations": int(sum(e.n_iter for e in fast)),
-            "mission_fits_former_cpu_median_s": float(np.median(t_former)),
-            "mission_fits_cpu_median_s": float(np.median(t_fast)),
-            "mission_fits_speedup_former_over_today": float(np.median(np.array(t_former)
-                                                                      / np.array(t_fast))),
-            "mission_fits_fused_trials_cpu_median_s": float(np.median(t_fused)),
-            "mission_fits_cost_only_trials_time_ratio": float(np.median(np.array(t_fast)
-                                                                        / np.array(t_fused))),
-            "mission_fits_identical_to_former": bool(identical)} | _kernel_times(quick)

@@ -16,17 +16,15 @@ Conventions
 from __future__ import annotations
 
 import math
-import threading
-import weakref
 from collections.abc import Mapping
 
 import casadi as ca
 import numpy as np
 
 from optsample.errors import ConfigError
+from optsample.estimation.kernels import fim_sum
 from optsample.estimation.ldl import ldl
 from optsample.estimation.prior import prior_information
-from optsample.fastpath import resolve
 
 __all__ = [
     "CRITERIA",
@@ -74,8 +72,7 @@ def noise_weights(noise_std, n: int) -> np.ndarray:
     return 1.0 / sig**2
 
 
-def fisher_information(model, q, theta, *, noise_std, wind=None, prior=None,
-                       compiled: bool | None = None) -> np.ndarray:
+def fisher_information(model, q, theta, *, noise_std, wind=None, prior=None) -> np.ndarray:
     """Fisher information matrix of samples ``q`` at ``theta``, eq. (6.2).
 
     Parameters
@@ -92,19 +89,14 @@ def fisher_information(model, q, theta, *, noise_std, wind=None, prior=None,
         Known mean wind ``[Vx, Vy]`` in m/s.
     prior : Prior or (p, p) array, optional
         Prior information added to the samples' information.
-    compiled : bool, optional
-        True: sum ``J_i^T J_i / sigma_i^2`` with the fit's compiled per-sample terms (one C call
-        per block of 32 samples, no Jacobian matrix formed; about 5x faster on the 4 samples
-        of one mission step); False: the former path (the Jacobian from the model's function on
-        CasADi's virtual machine, the product in numpy). Both give the same matrix up to the
-        order of summation. None (default): :func:`optsample.fastpath.fast`. Without a working
-        C compiler the former path is used.
 
     Returns
     -------
     (p, p) array
         ``F = J^T W J + prior``, ``J = dC/dtheta`` ``(n, p)``, ``W = diag(1 / noise_std^2)``;
-        symmetric positive semi-definite, in units of ``1 / (theta_i theta_j)``.
+        symmetric positive semi-definite, in units of ``1 / (theta_i theta_j)``. Summed from
+        the fit's per-sample terms (:func:`optsample.estimation.kernels.fim_sum`: one C call per
+        block of 32 samples, no Jacobian matrix formed).
 
     Examples
     --------
@@ -127,90 +119,16 @@ def fisher_information(model, q, theta, *, noise_std, wind=None, prior=None,
     q = np.asarray(q, dtype=float)
     n = 0 if q.size == 0 else (q.reshape(1, -1) if q.ndim == 1 else q).shape[0]
     w = noise_weights(noise_std, n)
-    F = None
-    if n and resolve(compiled):
-        F = _fim_compiled(model, q.reshape(n, -1), th, w, wind)
-    if F is None:
-        jac = model.jacobian(q, th, wind) if n else np.zeros((0, model.n_params))
-        F = jac.T @ (w[:, None] * jac)
-    F = 0.5 * (F + F.T) + prior_information(prior, model.n_params)
-    return F
-
-
-#: Per (model, thread): the compiled terms' FunctionBuffer bound to one block of samples and the
-#: parameter vectors, reused by every call of :func:`_fim_compiled` (a buffer costs ~20 us to make).
-_FIM_BUFFERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def _fim_buffer(model):
-    from optsample.estimation.nls import _sample_terms
-
-    per_model = _FIM_BUFFERS.setdefault(model, {})
-    key = threading.get_ident()
-    slot = per_model.get(key)
-    if slot is None:
-        fn, compiled, B = _sample_terms(model, None)
-        if not compiled:
-            per_model[key] = slot = (None,)
-            return slot
-        p = model.n_params
-        block = np.zeros((B, model.q_dim + 2))
-        z, s, wind = np.zeros(p), np.ones(p), np.zeros(model.wind_dim)
-        out = np.zeros(fn.nnz_out(0))
-        buf, evaluate = fn.buffer()
-        for i, arr in enumerate((block, z, s, wind)):
-            buf.set_arg(i, memoryview(arr))
-        buf.set_res(0, memoryview(out))
-        # the buffer reads and writes these arrays' memory: the slot keeps every one alive
-        per_model[key] = slot = (buf, evaluate, block, z, wind, out, B, s)
-    return slot
-
-
-def _fim_compiled(model, q, theta, w, wind) -> np.ndarray | None:
-    """``sum_i w_i dC_i dC_i^T`` (p, p) from the compiled least-squares terms of
-    :mod:`optsample.estimation.nls` (at scale 1: ``z = theta``), block by block of 32 samples
-    through one reused ``FunctionBuffer``; None when those terms are not compiled (no C
-    compiler)."""
-    slot = _fim_buffer(model)
-    if slot[0] is None:
-        return None
-    z, wv = slot[3], slot[4]
     p = model.n_params
-    qd = model.q_dim
-    if q.shape[1] != qd:
-        raise ConfigError(f"q must have {qd} columns, got {q.shape[1]}")
-    z[:] = theta
-    wv[:] = model._wind_array(wind)
-    return _fim_blocks(slot, q, np.sqrt(w), p)
-
-
-def _fim_blocks(slot, q: np.ndarray, sqrt_w: np.ndarray, p: int) -> np.ndarray:
-    """The compiled terms summed block by block (rows ``[q_i, y_i = 0, 1 / sigma_i]``, padding
-    rows of weight 0) through the slot's buffer, whose theta and wind are already set: the
-    ``(p, p)`` sum ``sum_i w_i dC_i dC_i^T``."""
-    buf, evaluate, block, _z, _wv, out, B, _s = slot
-    n, qd = q.shape
-    total = None
-    for j0 in range(0, n, B):
-        m = min(B, n - j0)
-        block[:m, :qd] = q[j0:j0 + m]
-        block[:m, qd] = 0.0
-        block[:m, qd + 1] = sqrt_w[j0:j0 + m]
-        if m < B:
-            block[m:, :qd] = q[j0]
-            block[m:, qd:] = 0.0
-        evaluate()
-        if buf.ret():
-            raise RuntimeError("evaluation of the Fisher information terms failed")
-        total = out.copy() if total is None else total + out
-    return total[1:1 + p * p].reshape(p, p)
+    F = fim_sum(model, q.reshape(n, -1), th, np.sqrt(w), model._wind_array(wind)) if n else np.zeros((p, p))
+    return 0.5 * (F + F.T) + prior_information(prior, p)
 
 
 def fim_increment(model, q: np.ndarray, theta: np.ndarray, sqrt_w: np.ndarray,
                   wind: np.ndarray) -> np.ndarray | None:
     """The information (6.2) ``(p, p)`` of a few samples, for a running sum over a mission's
-    steps: the numbers of :func:`fisher_information` on the compiled path (bit for bit), without
-    its input checks and conversions, which cost more than the 4 samples of a step.
+    steps: the numbers of :func:`fisher_information` (bit for bit), without its input checks and
+    conversions, which cost more than the 4 samples of a step.
 
     Parameters
     ----------
@@ -222,22 +140,13 @@ def fim_increment(model, q: np.ndarray, theta: np.ndarray, sqrt_w: np.ndarray,
 
     Returns
     -------
-    (p, p) array, or None when the compiled path is off (:func:`optsample.fastpath.legacy_paths`,
-    no C compiler): then call :func:`fisher_information`.
+    (p, p) array, or None for no samples or a ``q`` of the wrong width (then call
+    :func:`fisher_information`, which says what is wrong).
     """
-    if not resolve(None):
-        return None
-    slot = _fim_buffer(model)
-    if slot[0] is None:
-        return None
-    z, wv = slot[3], slot[4]
     n, qd = q.shape
     if qd != model.q_dim or n == 0:
         return None
-    p = model.n_params
-    z[:] = theta
-    wv[:] = wind
-    F = _fim_blocks(slot, q, sqrt_w, p)
+    F = fim_sum(model, q, theta, sqrt_w, wind)
     return 0.5 * (F + F.T)
 
 

@@ -17,8 +17,8 @@ absent. A censored reading is judged, by the fit's censoring rule, on its lagged
 ``L`` is never formed in a fit: :meth:`LagOperator.apply` runs the recursion along each agent's
 sequence as a first-order filter (``scipy.signal.lfilter``, one per run of equal sampling
 interval), ``O(N p)`` per evaluation; the model's values and sensitivities at every sample come
-from one compiled CasADi function (:func:`value_and_jacobian`). :meth:`LagOperator.matrix` gives the dense
-``L`` for checks. See docs/sensors-and-baselines.md.
+from one compiled CasADi function (:class:`~optsample.estimation.kernels.ValueJacobian`).
+:meth:`LagOperator.matrix` gives the dense ``L`` for checks. See docs/sensors-and-baselines.md.
 """
 
 from __future__ import annotations
@@ -26,10 +26,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from optsample.errors import ConfigError
+from optsample.estimation.kernels import ValueJacobian, value_and_jacobian
 
 __all__ = ["LagOperator", "LagContext", "lag_operator", "lagged_fisher_information",
            "value_and_jacobian", "ValueJacobian"]
@@ -128,80 +128,6 @@ def lag_operator(agent, t, tau: float) -> LagOperator:
     return LagOperator(prev=prev, a=a, tau=tau)
 
 
-_VJ_CACHE: dict = {}
-
-
-def _vj_function(model, cap: int):
-    """``(q (q_dim, cap), theta, wind) -> [C; dC/dtheta] (1 + p, cap)``: the model's per-sample
-    function, compiled for a block of samples (as the plain fit's terms, optsample.estimation.nls)
-    and mapped over ``cap / block`` blocks; cached per model and capacity."""
-    from optsample.estimation.nls import _BLOCK
-    from optsample.jitcache import jit_or_vm as _jit_or_vm
-
-    per = _VJ_CACHE.setdefault(model, {})
-    if "block" not in per:
-        p = model.n_params
-        q = ca.SX.sym("q", model.q_dim)
-        th = ca.SX.sym("theta", p)
-        w = ca.SX.sym("wind", model.wind_dim)
-        c, dc = model.jacobian_function(q, th, w)
-        one = ca.Function("lag_vj_one", [q, th, w], [ca.vertcat(c, ca.vec(dc))],
-                          ["q", "theta", "wind"], ["cj"])
-        qb = ca.MX.sym("q", model.q_dim, _BLOCK)
-        tb, wb = ca.MX.sym("theta", p), ca.MX.sym("wind", model.wind_dim)
-        mapped = one.map("lag_vj_map", "serial", _BLOCK, [1, 2], [])(qb, tb, wb)
-        fn, compiled = _jit_or_vm("lag_vj_block", [qb, tb, wb], [mapped], ["q", "theta", "wind"],
-                                  ["cj"], None)
-        per["block"] = (fn, _BLOCK) if compiled else (one, 1)
-    fn, block = per["block"]
-    nb = -(-cap // block)
-    key = nb * block
-    if key not in per:
-        per[key] = fn.map(f"lag_vj_{key}", "serial", nb, [1, 2], [])
-        if len(per) > 64:
-            per.pop(next(k for k in per if k != "block"))
-    return per[key], key
-
-
-class ValueJacobian:
-    """The model's concentration (N,) and exact sensitivities (N, p) at fixed samples ``q``
-    (N, q_dim), for any ``theta``: the numbers of :meth:`PlumeModel.value_and_jacobian` from a
-    compiled function bound to numpy memory once (the lag-aware fit evaluates every sample of the
-    sequence at every iterate; one C call per evaluation, no conversion)."""
-
-    def __init__(self, model, q, wind=None) -> None:
-        q = np.asarray(q, dtype=float)
-        self.n, self.p = q.shape[0], model.n_params
-        cap = 1 << max(5, int(math.ceil(math.log2(max(self.n, 1)))))  # a new map when N doubles
-        fn, cap = _vj_function(model, cap)
-        qT = np.empty((q.shape[1], cap))
-        qT[:, :self.n] = q.T
-        qT[:, self.n:] = q[:1].T if self.n else 0.0
-        self._arrays = [qT.ravel(order="F"), np.zeros(self.p), np.array(model._wind_array(wind),
-                                                                         dtype=float).ravel()]
-        self._out = np.zeros(fn.nnz_out(0))
-        self._buf, self._eval = fn.buffer()
-        for i, a in enumerate(self._arrays):
-            self._buf.set_arg(i, memoryview(a))
-        self._buf.set_res(0, memoryview(self._out))
-        self._cap = cap
-
-    def __call__(self, theta) -> tuple[np.ndarray, np.ndarray]:
-        self._arrays[1][:] = theta
-        self._eval()
-        if self._buf.ret():
-            raise RuntimeError("evaluation of the model's values and sensitivities failed")
-        out = self._out.reshape(self._cap, 1 + self.p)[:self.n]  # column-major (1 + p, cap)
-        return out[:, 0].copy(), out[:, 1:].copy()
-
-
-def value_and_jacobian(model, q, theta, wind=None) -> tuple[np.ndarray, np.ndarray]:
-    """One evaluation of :class:`ValueJacobian` (same numbers as the model's own)."""
-    if np.asarray(q).shape[0] == 0:
-        return np.zeros(0), np.zeros((0, model.n_params))
-    return ValueJacobian(model, q, wind)(np.asarray(theta, dtype=float))
-
-
 class LagContext:
     """One lag-aware fit's evaluation of the stacked least-squares terms at ``z`` (the layout of
     the plain fit's per-sample terms, so its solver is used unchanged): ``[0.5 r^T r;
@@ -214,15 +140,15 @@ class LagContext:
     lag : LagOperator over the N samples.
     rows : (N,) bool, the samples with a residual (n of them).
     y, sw : (n,) readings and 1 / sigma of those rows.
-    s : (p,) parameter scale; wind : (wind_dim,); Pz, mz : the prior in scaled parameters or None.
+    s : (p,) parameter scale; wind : (wind_dim,) m/s.
     """
 
-    __slots__ = ("model", "q_all", "lag", "rows", "y", "sw", "s", "wind", "Pz", "mz", "_vj")
+    __slots__ = ("model", "q_all", "lag", "rows", "y", "sw", "s", "wind", "_vj")
 
-    def __init__(self, model, q_all, lag, rows, y, sw, s, wind, Pz, mz):
+    def __init__(self, model, q_all, lag, rows, y, sw, s, wind):
         self.model, self.q_all, self.lag, self.rows = model, q_all, lag, rows
         self._vj = ValueJacobian(model, q_all, wind)
-        self.y, self.sw, self.s, self.wind, self.Pz, self.mz = y, sw, s, wind, Pz, mz
+        self.y, self.sw, self.s, self.wind = y, sw, s, wind
 
     def predict(self, theta) -> tuple[np.ndarray, np.ndarray]:
         """The lagged prediction ``(L C)[rows]`` (n,) and its sensitivities ``(L J)[rows]`` (n, p)."""
@@ -231,6 +157,7 @@ class LagContext:
         return both[:, 0], both[:, 1:]
 
     def evaluate(self, z) -> np.ndarray:
+        """The stacked terms at ``z`` (p,) scaled parameters."""
         pred, jac = self.predict(z * self.s)
         r = self.sw * (self.y - pred)
         g = -(self.sw[:, None] * jac) * self.s[None, :]  # dr/dz, (n, p)

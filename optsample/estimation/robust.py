@@ -21,7 +21,7 @@ reweighted iteration stopped at a cost four times scipy's, in a flat region wher
 almost every sample vanish.)
 
 Algorithm: iteratively reweighted least squares (IRLS), each weighted problem solved by the
-plain fit's own solver, :meth:`optsample.estimation.nls.Estimator.fit` with ``weights=`` (its
+plain fit's own solver, :class:`optsample.estimation.estimator.Estimator` on the weighted data (its
 trust-region Gauss–Newton or Levenberg–Marquardt in scaled parameters ``z = theta / s`` on the exact
 AD Jacobian). At the iterate ``theta_k`` the weights ``w_i = rho'(u_i)`` define the surrogate
 ``0.5 f_scale^2 sum_i [rho(u_i^k) + w_i (u_i - u_i^k)]``, which touches the robust cost at
@@ -55,14 +55,15 @@ See docs/sensors-and-baselines.md.
 
 from __future__ import annotations
 
-import copy
 import math
-import warnings
 
 import numpy as np
 
 from optsample.errors import ConfigError
+from optsample.estimation.data import FitData, fit_data, parse_bounds, release_bounds
+from optsample.estimation.estimator import Estimator
 from optsample.estimation.fisher import crlb, noise_weights, parameter_scale
+from optsample.estimation.kernels import ValueJacobian
 from optsample.estimation.prior import Prior
 from optsample.estimation.result import Estimate
 
@@ -97,16 +98,6 @@ def loss_rho(loss: str, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if loss == "cauchy":
         return np.log1p(u), 1.0 / (1.0 + u)
     raise ConfigError(f"loss must be one of {list(LOSSES)}, got {loss!r}")
-
-
-def _mask(name: str, mask, n: int) -> np.ndarray:
-    if mask is None:
-        return np.zeros(n, dtype=bool)
-    m = np.asarray(mask)
-    if m.shape != (n,) or m.dtype != bool:
-        raise ConfigError(f"{name} must be a boolean array with one entry per sample ({n}), got "
-                          f"shape {m.shape} and dtype {m.dtype}")
-    return m
 
 
 class RobustEstimator:
@@ -144,8 +135,6 @@ class RobustEstimator:
                  bounds=None, prior: Prior | None = None, max_iter: int = 200, tol: float = 1e-12,
                  scale=None, plume_threshold: float | None = None, censored_mode: str = "bound",
                  method: str = "gauss-newton", inner_max_iter: int = 100) -> None:
-        from optsample.estimation.nls import Estimator, _parse_bounds  # the plain fit's rules
-
         if loss not in LOSSES:
             raise ConfigError(f"loss must be one of {list(LOSSES)}, got {loss!r}")
         if not (isinstance(f_scale, int | float | np.floating) and math.isfinite(f_scale)
@@ -172,9 +161,9 @@ class RobustEstimator:
         sig = np.asarray(noise_std, dtype=float)
         noise_weights(sig, sig.size if sig.ndim else 1)
         self.noise_std = sig
-        self.lower, self.upper = _parse_bounds(model, bounds)
-        # the weighted problem of each reweighting: the plain fit, without its own t0 bound
-        # (this estimator sets the bounds of every fit); it checks the prior and the scale
+        self.lower, self.upper = parse_bounds(model, bounds)
+        # the weighted problem of each reweighting: the plain fit's solver (this estimator sets
+        # the bounds and scale of every solve); it checks the prior and the scale
         self._inner = Estimator(model, wind=self.wind, noise_std=1.0, method=method, prior=prior,
                                 max_iter=inner_max_iter, tol=1e-14, plume_threshold=None)
         self.prior = prior
@@ -187,14 +176,17 @@ class RobustEstimator:
         return f"irls-{self._inner.method}/{self.loss}"
 
     # ------------------------------------------------------------------ numerics
-    def _terms(self, theta, data):
+    def _terms(self, theta, data: FitData, vj):
         """The robust cost's parts at ``theta``: normalised residuals ``f`` (n,) (zero where a
         one-sided residual is satisfied), the active mask, the weights ``rho'(u)`` (zero where
-        inactive) and the cost (data part, prior part)."""
-        q, y, sw, cen, sat = data[:5]
-        c = self._predict(theta, data)[0] if len(data) > 5 else self.model.value(q, theta, self.wind)
-        f = sw * (y - c)
-        active = ~((cen & (f > 0)) | (sat & (f < 0)))
+        inactive) and the cost (data part, prior part). ``vj``: the model's values and
+        sensitivities at ``data.q_all`` with a lag, else None."""
+        if vj is None:
+            c = self.model.value(data.q, theta, self.wind)
+        else:
+            c = self._predict(theta, data, vj)[0]
+        f = data.sw * (data.y - c)
+        active = ~((data.censored & (f > 0)) | (data.saturated & (f < 0)))
         f = np.where(active, f, 0.0)
         fs2 = self.f_scale ** 2
         rho, w = loss_rho(self.loss, f * f / fs2)
@@ -202,46 +194,29 @@ class RobustEstimator:
         c_data = 0.5 * fs2 * float(rho.sum())
         return f, active, np.where(active, w, 0.0), c_data, 0.5 * float(dm @ self._P @ dm)
 
-    def _predict(self, theta, data) -> tuple[np.ndarray, np.ndarray]:
-        """Lag-aware data ``(..., q_all, lag, keep, vj)`` (``vj`` the model's values and
-        sensitivities at ``q_all``): the lagged prediction ``(L C)[keep]`` and its sensitivities
-        ``(L J)[keep]`` (optsample.estimation.lag)."""
-        _q_all, lag, keep, vj = data[5:]
+    @staticmethod
+    def _predict(theta, data: FitData, vj) -> tuple[np.ndarray, np.ndarray]:
+        """The lagged prediction ``(L C)[keep]`` and its sensitivities ``(L J)[keep]``
+        (optsample.estimation.lag)."""
         c, jac = vj(theta)
-        both = lag.apply(np.column_stack([c, jac]))[keep]
+        both = data.lag.apply(np.column_stack([c, jac]))[data.keep]
         return both[:, 0], both[:, 1:]
 
-    def _solve(self, theta, s, lo, hi, data):
+    def _solve(self, theta, s, lo, hi, data: FitData, vj):
         """IRLS from ``theta`` (module docstring). Returns ``(theta, n_iter, success, message,
         terms at theta)``."""
-        cur = self._terms(theta, data)
+        cur = self._terms(theta, data, vj)
         cost = cur[3] + cur[4]
         if not math.isfinite(cost):
             return theta, 0, False, "non-finite residuals at the start", cur
-        inner = copy.copy(self._inner)  # this fit's bounds, scale, wind and noise
-        inner.lower, inner.upper, inner.scale = lo, hi, s
-        inner.wind, inner.noise_std = self.wind, 1.0 / data[2]
-        q, y = data[0], data[1]
-        n_inner = 0
         for it in range(1, self.max_iter + 1):
-            if len(data) > 5:  # the whole sequence, no residual outside keep (weight 0)
-                q_all, lag, keep, _vj = data[5:]
-                y_all = np.full(keep.size, np.nan)
-                y_all[keep] = y
-                w_all = np.zeros(keep.size)
-                w_all[keep] = cur[2]
-                inner.noise_std = np.ones(keep.size)
-                inner.noise_std[keep] = 1.0 / data[2]
-                e = inner.fit(q_all, y_all, theta, weights=w_all, lag=lag)
-            else:
-                e = inner.fit(q, y, theta, weights=cur[2])
-            n_inner += int(e.n_iter)
-            new = np.asarray(e.theta, dtype=float)
-            step = new - theta
+            start = np.clip(theta, lo, hi)
+            z = self._inner._solve(data.weighted(cur[2]), start, s, lo, hi)[0]
+            step = z * s - theta
             trial, ct = None, math.inf
             for _ in range(30):  # halve along the segment until the robust cost decreases
                 if self._admissible(theta + step, lo, hi):
-                    trial = self._terms(theta + step, data)
+                    trial = self._terms(theta + step, data, vj)
                     ct = trial[3] + trial[4]
                     if ct <= cost:
                         break
@@ -290,72 +265,28 @@ class RobustEstimator:
             ``method`` is ``"irls-lm/<loss>"``; ``fim`` and ``covariance`` from the weights at the
             solution (module docstring); ``cost`` the robust cost.
         """
-        from optsample.estimation.nls import t0_upper_bound
-
         m = self.model
         p = m.n_params
-        q = m._q_array(q)
-        y = np.asarray(y, dtype=float).reshape(-1)
-        n_all = y.size
-        if n_all != q.shape[0]:
-            raise ConfigError(f"y must have one entry per row of q ({q.shape[0]}), got {n_all}")
-        cen = _mask("censored", censored, n_all)
-        sat = _mask("saturated", saturated, n_all)
-        if (cen & sat).any():
-            raise ConfigError("a reading cannot be both censored and saturated")
-        sig = self.noise_std
-        if sig.ndim and sig.size != n_all:
-            raise ConfigError(f"noise_std has {sig.size} entries but there are {n_all} samples")
-        sig = sig if sig.ndim else np.full(n_all, float(sig))
-        keep = np.isfinite(y) & np.all(np.isfinite(q), axis=1)
-        n_dropped = int(np.sum(~keep))
-        q_all = q
-        if lag is not None:
-            if getattr(lag, "n", None) != n_all:
-                raise ConfigError(f"lag must be a LagOperator over the {n_all} samples, got "
-                                  f"{type(lag).__name__} of {getattr(lag, 'n', '?')}")
-            if not np.all(np.isfinite(q)):
-                raise ConfigError("q must be finite for a lag-aware fit (every sample advances the lag)")
-        elif n_dropped:
-            warnings.warn(f"fit: dropped {n_dropped} of {n_all} samples with NaN or inf values",
-                          RuntimeWarning, stacklevel=2)
-        if self.censored_mode == "drop":
-            keep &= ~(cen | sat)
-        q, y, sig, cen, sat = q[keep], y[keep], sig[keep], cen[keep], sat[keep]
-        n = y.size
-        n_exact = int(np.sum(~(cen | sat)))
-        if n_exact < p:
-            raise ConfigError(f"fit needs at least {p} finite, uncensored samples (one per parameter "
-                              f"{list(m.param_names)}), got {n_exact}")
+        data = fit_data(m, q, y, self.noise_std, lag=lag, censored=censored, saturated=saturated,
+                        drop_censored=self.censored_mode == "drop")
         theta0 = m.check_theta(theta0, name="theta0")
         s = self.scale if self.scale is not None else parameter_scale(m, theta0)
-        lo, hi = self.lower.copy(), self.upper.copy()
-        if self.plume_threshold is not None and "t0" in m.param_names:
-            it0 = m.param_names.index("t0")
-            # a censored reading is no detection; a saturated one is
-            y_seen = np.where(cen, -np.inf, y)
-            hi[it0] = min(hi[it0], t0_upper_bound(q, y_seen, sig, threshold=self.plume_threshold))
-            if not lo[it0] < hi[it0]:
-                raise ConfigError(f"bounds for t0 ({lo[it0]}, {self.upper[it0]}) leave no release time "
-                                  f"before the first sample that sees the plume (t0 <= {hi[it0]:g})")
+        # a censored reading is no detection; a saturated one is
+        lo, hi = release_bounds(m, data, self.lower, self.upper, self.plume_threshold)
         theta_start = np.clip(theta0, lo, hi)
         if not m.is_admissible(theta_start):
             raise ConfigError(f"theta0 clipped into the bounds is not admissible: {theta_start.tolist()}")
-        data = (q, y, 1.0 / sig, cen, sat)
-        if lag is not None:
-            from optsample.estimation.lag import ValueJacobian
-
-            data = data + (q_all, lag, keep, ValueJacobian(m, q_all, self.wind))
+        vj = None if lag is None else ValueJacobian(m, data.q_all, self.wind)
         try:
-            theta, n_iter, ok, msg, at = self._solve(theta_start, s, lo, hi, data)
+            theta, n_iter, ok, msg, at = self._solve(theta_start, s, lo, hi, data, vj)
         except (RuntimeError, np.linalg.LinAlgError, FloatingPointError) as exc:
             theta, n_iter, ok, msg = theta_start, 0, False, f"solver failed: {exc}"
-            at = self._terms(theta, data)
+            at = self._terms(theta, data, vj)
         _f, active, w, c_data, c_prior = at
         cost = c_data + c_prior
         # the information at the solution, the loss's weights there: J^T diag(w / sigma^2) J + P
-        jac = self._predict(theta, data)[1] if lag is not None else m.jacobian(q, theta, self.wind)
-        Jz = jac * (data[2] * np.sqrt(w))[:, None] * s[None, :]
+        jac = self._predict(theta, data, vj)[1] if vj is not None else m.jacobian(data.q, theta, self.wind)
+        Jz = jac * (data.sw * np.sqrt(w))[:, None] * s[None, :]
         Pz = s[:, None] * self._P * s[None, :]
         H = Jz.T @ Jz + Pz
         if not (math.isfinite(cost) and np.isfinite(H).all()):
@@ -371,8 +302,8 @@ class RobustEstimator:
         fim = H / (s[:, None] * s[None, :])
         return Estimate(theta=theta, covariance=cov, covariance_residual=cov_res, success=bool(ok),
                         message=msg, n_iter=int(n_iter), cost=cost, method=self.method,
-                        n_samples=int(n), n_dropped=int(n_all - n), param_names=m.param_names,
-                        fim=0.5 * (fim + fim.T))
+                        n_samples=data.n, n_dropped=int(data.keep.size - data.n),
+                        param_names=m.param_names, fim=0.5 * (fim + fim.T))
 
 
 def robust_fit(model, q, y, theta0, *, wind=None, noise_std, loss: str = "huber",

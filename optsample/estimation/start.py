@@ -11,27 +11,23 @@ its best value is the closed-form weighted projection
 and the candidate's cost is ``0.5 sum_i w_i (y_i - C0* g_i)^2``. The best grid point is refined on
 finer grids around it. The other parameters are taken from ``theta_ref`` (e.g. the prior).
 
-Evaluation (``compiled=True``, the default): the two sums ``sum_i w_i g_i y_i`` and
-``sum_i w_i g_i^2`` of every grid point come from one CasADi function evaluated over the whole grid,
-its per-sample part JIT-compiled to C as a loop over blocks of samples and summed there (compiled
-once per model and process, like the fit's terms), so no ``(n, K)`` matrix of basis values is ever
-formed or converted. ``compiled=False`` is the former path (the model function mapped over the
-samples in CasADi's virtual machine, the sums in numpy); both give the same grid costs up to the
-order of summation, hence the same start (tests/test_speed.py).
+Evaluation: the two sums ``sum_i w_i g_i y_i`` and ``sum_i w_i g_i^2`` of every grid point come
+from one CasADi function evaluated over the whole grid, its per-sample part JIT-compiled to C as a
+loop over blocks of samples and summed there (compiled once per model and process, like the fit's
+terms), so no ``(n, K)`` matrix of basis values is ever formed or converted.
 """
 
 from __future__ import annotations
-
-import weakref
 
 import casadi as ca
 import numpy as np
 
 from optsample.errors import ConfigError, DataError
+from optsample.estimation.data import t0_upper_bound
 from optsample.estimation.fisher import noise_weights
-from optsample.estimation.nls import t0_upper_bound
-from optsample.fastpath import resolve
-from optsample.jitcache import jit_or_vm as _jit_or_vm
+from optsample.estimation.kernels import block_sum
+from optsample.jitcache import jit_or_vm
+from optsample.memo import per_object
 
 __all__ = ["global_start"]
 
@@ -53,20 +49,12 @@ def _range(name: str, value) -> tuple[float, float]:
 _BLOCK = 128
 _GRID_BLOCK = 32
 
-#: Per-model compiled grid function (or None when no C compiler works): see :func:`_grid_block`.
-_GRID_FN: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-#: Per-model cache of block sums (see :class:`_BlockSums`).
-_SUMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
 
 def _unrolled_block(model):
     """``(d, theta, wind) -> sums`` for one grid point and a block of ``_BLOCK`` samples: the
-    one-sample sums added over the block (:func:`optsample.estimation.nls.block_sum`: written
+    one-sample sums added over the block (:func:`optsample.estimation.kernels.block_sum`: written
     out with ``theta``'s subexpressions once for a small model, a map for a large one; the same
-    numbers either way, tests/test_speed.py)."""
-    from optsample.estimation.nls import block_sum
-
+    numbers either way, tests/test_estimation_kernels.py)."""
     qd = model.q_dim
     d = ca.SX.sym("d", qd + 2)
     th = ca.SX.sym("theta", model.n_params)
@@ -79,22 +67,20 @@ def _unrolled_block(model):
     return ca.Function("global_start_samples", args, outs, ["d", "theta", "wind"], ["sums"])
 
 
+@per_object
 def _grid_block(model):
     """``(d, theta, wind) -> sums``: for a block of ``_BLOCK`` samples ``d = [q; y; w]``
     ``(q_dim + 2, _BLOCK)`` and ``_GRID_BLOCK`` grid points ``theta`` ``(p, _GRID_BLOCK)``, the
     ``(2, _GRID_BLOCK)`` sums ``[sum_i w_i g_i y_i; sum_i w_i g_i^2]``, ``g_i = C(q_i; theta)``.
-    JIT-compiled to C once per model and process; None when no C compiler works."""
-    if model in _GRID_FN:
-        return _GRID_FN[model]
+    JIT-compiled to C once per model and process (CasADi's virtual machine when no C compiler
+    works)."""
     block = _unrolled_block(model)
     db = ca.MX.sym("d", model.q_dim + 2, _BLOCK)
     wb = ca.MX.sym("wind", model.wind_dim)
     tg = ca.MX.sym("theta", model.n_params, _GRID_BLOCK)
     sums = block.map("global_start_grid_map", "serial", _GRID_BLOCK, [0, 2], [])(db, tg, wb)
-    fn, compiled = _jit_or_vm("global_start_block", [db, tg, wb], [sums], ["d", "theta", "wind"],
-                              ["sums"], None)
-    _GRID_FN[model] = fn if compiled else None
-    return _GRID_FN[model]
+    return jit_or_vm("global_start_block", [db, tg, wb], [sums], ["d", "theta", "wind"],
+                     ["sums"], None)[0]
 
 
 class _BlockSums:
@@ -129,9 +115,16 @@ class _BlockSums:
         return m
 
 
-def _grid_sums_compiled(fn, model, q, y, w, wind, thetas):
-    """``(gy, gg)``, each (K,): the weighted sums at every grid column, block by block with the
-    compiled :func:`_grid_block`, reusing the block sums of earlier calls (:class:`_BlockSums`)."""
+@per_object
+def _block_sums(model) -> _BlockSums:
+    """The model's :class:`_BlockSums` (forgotten with the model)."""
+    return _BlockSums()
+
+
+def _grid_sums(model, q, y, w, wind, thetas):
+    """``(gy, gg)``, each (K,): the weighted sums at every grid column, block by block with
+    :func:`_grid_block`, reusing the block sums of earlier calls (:class:`_BlockSums`)."""
+    fn = _grid_block(model)
     n = y.size
     qd = model.q_dim
     B, KB = _BLOCK, _GRID_BLOCK
@@ -143,7 +136,7 @@ def _grid_sums_compiled(fn, model, q, y, w, wind, thetas):
     data[:n, qd] = y
     data[:n, qd + 1] = w
     data = data.reshape(nb, B, qd + 2)  # block j, C order = the (q_dim + 2, B) column-major block
-    cache = _SUMS.setdefault(model, _BlockSums())
+    cache = _block_sums(model)
     shared = min(cache.common_prefix(data, wind), n_full)
     K_all = thetas.shape[1]
     keys_all = [thetas[:, k].tobytes() for k in range(K_all)]
@@ -196,18 +189,10 @@ def _grid_sums_compiled(fn, model, q, y, w, wind, thetas):
     return totals[:, 0], totals[:, 1]
 
 
-def _grid_costs(model, q, y, w, wind, thetas, i_lin, compiled=True):
-    """Closed-form amount and cost for each column of ``thetas`` (p, K)."""
-    fn = _grid_block(model) if compiled else None
-    if fn is not None:
-        gy, gg = _grid_sums_compiled(fn, model, q, y, w, wind, thetas)
-    else:
-        n = q.shape[0]
-        K = thetas.shape[1]
-        fn = model.function.map("global_start_grid", "serial", n, [1, 2], [])  # theta, wind shared
-        G = np.asarray(fn(q.T, thetas, wind)).reshape(n, K, order="F")  # basis with amount = 1
-        gy = (w * y) @ G
-        gg = w @ G**2
+def _grid_costs(model, q, y, w, wind, thetas):
+    """Closed-form amount and cost for each column of ``thetas`` (p, K), the amount's row set
+    to 1 (the basis ``g``)."""
+    gy, gg = _grid_sums(model, q, y, w, wind, thetas)
     with np.errstate(divide="ignore", invalid="ignore"):
         amount = np.where(gg > 0, np.maximum(gy / np.where(gg > 0, gg, 1.0), 0.0), 0.0)
     cost = 0.5 * (float(w @ y**2) - amount * (2 * gy - amount * gg))
@@ -215,8 +200,8 @@ def _grid_costs(model, q, y, w, wind, thetas, i_lin, compiled=True):
 
 
 def global_start(model, q, y, *, theta_ref, wind=None, noise_std, x_range, y_range, t0_range,
-                 n_xy: int = 21, n_t0: int = 7, refine: int = 2, plume_threshold: float = 5.0,
-                 compiled: bool | None = None) -> np.ndarray:
+                 n_xy: int = 21, n_t0: int = 7, refine: int = 2,
+                 plume_threshold: float = 5.0) -> np.ndarray:
     """A start for :func:`fit` from a coarse search over ``(x0, y0, t0)``, amount in closed form.
 
     Parameters
@@ -247,10 +232,6 @@ def global_start(model, q, y, *, theta_ref, wind=None, noise_std, x_range, y_ran
         either side of the best point so far.
     plume_threshold : float
         Detection threshold in noise stds for the ``t0`` cut.
-    compiled : bool, optional
-        True: evaluate the grid with the compiled function; False: the former evaluation (basis
-        matrix on CasADi's virtual machine, sums in numpy), kept for comparison; None (default):
-        :func:`optsample.fastpath.fast`.
 
     Returns
     -------
@@ -296,13 +277,12 @@ def global_start(model, q, y, *, theta_ref, wind=None, noise_std, x_range, y_ran
     tr = (tr[0], t_hi)
     wind = model._wind_array(wind)
     ix, iy, it, il = (names.index(k) for k in ("x0", "y0", "t0", lin))
-    use_compiled = resolve(compiled)
 
     def search(xs, ys, ts):
         X, Y, T = np.meshgrid(xs, ys, ts, indexing="ij")
         thetas = np.repeat(ref[:, None], X.size, axis=1)
         thetas[ix], thetas[iy], thetas[it], thetas[il] = X.ravel(), Y.ravel(), T.ravel(), 1.0
-        amount, cost = _grid_costs(model, q, y, w, wind, thetas, il, use_compiled)
+        amount, cost = _grid_costs(model, q, y, w, wind, thetas)
         k = int(np.argmin(cost))
         return thetas[ix, k], thetas[iy, k], thetas[it, k], amount[k]
 
