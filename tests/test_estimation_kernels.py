@@ -1,7 +1,7 @@
-"""The fits' cheaper evaluations give the same numbers bit for bit: the cost-only kernel of the
-trial points against the fused kernel's cost, the written-out blocks against CasADi's map of the
-one-sample function, the global start's search with repeated grid points evaluated once or with
-stored block sums; and the kernels' sums against the same sums formed in numpy."""
+"""The compiled kernels give the numbers of a second method: the written-out blocks those of
+CasADi's map of the one-sample function (bit for bit), the global start's search with repeated
+grid points evaluated once or with stored block sums those of a fresh search (bit for bit), and
+the kernels' sums those formed in numpy from the model's own values and Jacobian."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from optsample.estimation import Estimator, fisher_information, global_start, kernels
+from optsample.estimation import fisher_information, global_start, kernels
 from optsample.estimation import start as start_mod
 from optsample.estimation.fisher import fim_increment, noise_weights
 from optsample.models import plume_model
@@ -26,57 +26,6 @@ def _samples(n, seed, noise=0.1):
                          np.sort(rng.uniform(0, 700, n))])  # some samples before the release
     y = ImpulsePlumeField(*TRUTH).concentration(q[:, :2], q[:, 2]) + rng.normal(0.0, noise, n)
     return q, y
-
-
-def _context(est, q, y, s):
-    return kernels.BoundTerms(est.model, q, y, np.full(y.size, 10.0), s, est.wind, None)
-
-
-@pytest.mark.parametrize("n", [7, 32, 333, 1500])
-def test_cost_only_kernel_equals_the_fused_kernels_cost_bit_for_bit(n):
-    """Oracle: the fused kernel (cost, J^T J, J^T r, signal in one call); its first entry and the
-    cost-only kernel's output are compared with ==, at random points near and far from the
-    truth (plumes that miss the samples included), with padding (n not a multiple of the block)."""
-    est = Estimator(MODEL, noise_std=0.1)
-    if not est.compiled:
-        pytest.skip("no C compiler: trials keep the fused call")
-    q, y = _samples(n, seed=n)
-    rng = np.random.default_rng(n + 1)
-    s = np.abs(TRUTH)
-    ctx = _context(est, q, y, s)
-    assert ctx.has_cost
-    for k in range(40):
-        theta = TRUTH * rng.uniform(0.5, 1.5, 7)
-        theta[4:6] = rng.uniform(0.0, 160.0, 2) if k % 4 == 0 else theta[4:6]
-        theta[2] = rng.uniform(-0.02, 0.02)
-        z = theta / s
-        fused = ctx.evaluate(z)[0]
-        assert ctx.cost(z) == fused, (k, ctx.cost(z), fused)
-
-
-def test_cost_only_kernel_of_the_3d_model_equals_the_fused_kernels_cost():
-    """Oracle: the fused kernel, as above, for a model whose terms are a map of the one-sample
-    function (too large to write out) while its cost alone is written out: both add the samples
-    in order, so the costs are equal (==)."""
-    model = plume_model("advection-diffusion-3d")
-    est = Estimator(model, noise_std=0.1)
-    if not est.compiled:
-        pytest.skip("no C compiler")
-    one_terms, one_cost = kernels.one_sample(model)
-    assert one_terms.n_instructions() * kernels.BLOCK > kernels.UNROLL_MAX_INSTRUCTIONS
-    assert one_cost.n_instructions() * kernels.BLOCK <= kernels.UNROLL_MAX_INSTRUCTIONS
-    truth = np.array([0.07, 0.07, 0.05, -0.01, 0.005, 0.0, 5.0e6, 80.0, 80.0, 5.0, 30.0])
-    rng = np.random.default_rng(4)
-    n = 300
-    q = np.column_stack([rng.uniform(50, 110, (n, 2)), rng.uniform(0, 10, n),
-                         np.sort(rng.uniform(0, 700, n))])
-    y = model.value(q, truth) + rng.normal(0.0, 0.1, n)
-    s = np.abs(truth) + 1.0
-    ctx = _context(est, q, y, s)
-    assert ctx.has_cost
-    for _ in range(20):
-        z = truth * rng.uniform(0.7, 1.3, truth.size) / s
-        assert ctx.cost(z) == ctx.evaluate(z)[0]
 
 
 def test_global_start_grid_with_repeated_points_equals_each_point_alone():
@@ -218,7 +167,7 @@ def test_unrolled_kernels_equal_a_map_of_the_one_sample_function():
     fn, compiled, block = kernels.sample_terms(MODEL, None)
     if not compiled:
         pytest.skip("no C compiler: the map itself is used")
-    mapped_t = kernels.one_sample(MODEL)[0].map("mt", "serial", block, [1, 2, 3], [0])
+    mapped_t = kernels.one_sample(MODEL).map("mt", "serial", block, [1, 2, 3], [0])
     for _ in range(3):
         d = _block_inputs(rng, block)
         s = np.abs(TRUTH) * rng.uniform(0.5, 2.0, 7)

@@ -14,7 +14,7 @@ import numpy as np
 
 from optsample.errors import ConfigError, DataError
 
-__all__ = ["FitData", "fit_data", "parse_bounds", "release_bounds", "t0_upper_bound"]
+__all__ = ["FitData", "fit_data", "fit_start", "parse_bounds", "t0_upper_bound"]
 
 
 def t0_upper_bound(q: np.ndarray, y: np.ndarray, noise_std, *, threshold: float = 5.0,
@@ -204,17 +204,21 @@ def fit_data(model, q, y, noise_std: np.ndarray, *, weights=None, lag=None, cens
     return data
 
 
-def release_bounds(model, data: FitData, lower: np.ndarray, upper: np.ndarray,
-                   threshold: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """``(lo, hi)``: copies of the box bounds with ``t0`` cut just before the first reading that
-    sees the plume (:func:`t0_upper_bound`; a censored reading is no detection); unchanged with
-    ``threshold=None`` or a model without ``t0``.
+def fit_start(model, data: FitData, theta0, lower: np.ndarray, upper: np.ndarray,
+              threshold: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(theta_start, lo, hi)``: copies of the box bounds with ``t0`` cut just before the first
+    reading that sees the plume (:func:`t0_upper_bound`; a censored reading is no detection;
+    unchanged with ``threshold=None`` or a model without ``t0``), and the start ``theta0`` (p,)
+    clipped into them.
 
     Raises
     ------
+    ConfigError
+        When ``theta0`` is not admissible, in the bounds or before.
     DataError
-        When that leaves no release time above the lower bound.
+        When the ``t0`` cut leaves no release time above the lower bound.
     """
+    theta0 = model.check_theta(theta0, name="theta0")
     lo, hi = lower.copy(), upper.copy()
     if threshold is not None and "t0" in model.param_names:
         it0 = model.param_names.index("t0")
@@ -223,4 +227,7 @@ def release_bounds(model, data: FitData, lower: np.ndarray, upper: np.ndarray,
         if not lo[it0] < hi[it0]:
             raise DataError(f"bounds for t0 ({lo[it0]}, {upper[it0]}) leave no release time "
                             f"before the first sample that sees the plume (t0 <= {hi[it0]:g})")
-    return lo, hi
+    theta_start = np.clip(theta0, lo, hi)
+    if not model.is_admissible(theta_start):
+        raise ConfigError(f"theta0 clipped into the bounds is not admissible: {theta_start.tolist()}")
+    return theta_start, lo, hi

@@ -27,8 +27,7 @@ All work in scaled parameters ``z = theta / s`` (:func:`parameter_scale` of the 
 ``scale`` given), so ``C0 ~ 1e6`` beside ``D ~ 0.07`` does not ruin the conditioning.
 
 The summed per-sample terms come from :mod:`optsample.estimation.kernels` (compiled once per model
-and process; beside them the cost alone, for the trial points after a rejected one,
-docs/performance.md). The IPOPT solver is built once per capacity (samples are padded with zero
+and process). The IPOPT solver is built once per capacity (samples are padded with zero
 weight to the next power of two, so a mission that adds samples every few steps rebuilds it only
 ``log2(n)`` times).
 """
@@ -42,12 +41,12 @@ import casadi as ca
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.estimation.data import FitData, fit_data, parse_bounds, release_bounds
-from optsample.estimation.fisher import crlb, noise_weights, parameter_scale
+from optsample.estimation.data import FitData, fit_data, fit_start, parse_bounds
+from optsample.estimation.fisher import noise_weights, parameter_scale
 from optsample.estimation.kernels import BoundTerms, sample_terms
 from optsample.estimation.lag import LagContext
 from optsample.estimation.prior import Prior
-from optsample.estimation.result import Estimate
+from optsample.estimation.result import Estimate, estimate_at
 from optsample.estimation.solver import Evaluation, least_squares
 from optsample.solver_status import converged as solve_converged
 
@@ -228,7 +227,7 @@ class Estimator:
 
     # -------------------------------------------------------------- numerics
     def _objective(self, data: FitData, s: np.ndarray):
-        """``(objective, cost_only, flat)`` for :func:`~optsample.estimation.solver.least_squares`
+        """``(objective, flat)`` for :func:`~optsample.estimation.solver.least_squares`
         in scaled parameters: the data's terms (:class:`~optsample.estimation.kernels.BoundTerms`,
         or the lagged :class:`~optsample.estimation.lag.LagContext`) plus the prior. The
         Evaluation's ``info`` is ``(data cost, signal)``."""
@@ -254,13 +253,6 @@ class Estimator:
             return Evaluation(c_data + 0.5 * float(dm @ Pdm), 0.5 * (H + H.T), g + Pdm,
                               (c_data, float(out[-1])))
 
-        def cost_only(z) -> float:
-            c_data = terms.cost(z)
-            if mz is None:
-                return c_data
-            dm = z - mz
-            return c_data + 0.5 * float(dm @ (Pz @ dm))
-
         n = data.n
 
         def flat(ev: Evaluation) -> str | None:
@@ -272,20 +264,18 @@ class Estimator:
                         "does not see the plume; try global_start")
             return None
 
-        has_cost = isinstance(terms, BoundTerms) and terms.has_cost
-        return objective, (cost_only if has_cost else None), flat
+        return objective, flat
 
     def _solve(self, data: FitData, theta_start, s, lo, hi):
         """``(z, n_iter, success, message, objective at z or None)`` from ``theta_start``."""
         try:
             if self.method == "ipopt":
                 return (*self._solve_ipopt(theta_start / s, s, lo, hi, data), None)
-            objective, cost_only, flat = self._objective(data, s)
+            objective, flat = self._objective(data, s)
             los, his = lo / s, hi / s
             res = least_squares(objective, theta_start / s, los, his, method=self.method,
                                 admissible=lambda z: self._admissible(z, s, los, his),
-                                max_iter=self.max_iter, tol=self.tol, cost_only=cost_only,
-                                flat=flat)
+                                max_iter=self.max_iter, tol=self.tol, flat=flat)
             return res.x, res.n_iter, res.success, res.message, res.at
         except (RuntimeError, np.linalg.LinAlgError, FloatingPointError) as exc:
             return theta_start / s, 0, False, f"solver failed: {exc}", None
@@ -332,12 +322,9 @@ class Estimator:
             raise ConfigError("method 'ipopt' has no lag model; expected 'gauss-newton' or "
                               "'levenberg-marquardt'")
         data = fit_data(m, q, y, self.noise_std, weights=weights, lag=lag)
-        theta0 = m.check_theta(theta0, name="theta0")
-        s = self.scale if self.scale is not None else parameter_scale(m, theta0)
-        lo, hi = release_bounds(m, data, self.lower, self.upper, self.plume_threshold)
-        theta_start = np.clip(theta0, lo, hi)
-        if not m.is_admissible(theta_start):
-            raise ConfigError(f"theta0 clipped into the bounds is not admissible: {theta_start.tolist()}")
+        theta_start, lo, hi = fit_start(m, data, theta0, self.lower, self.upper,
+                                        self.plume_threshold)
+        s = self.scale if self.scale is not None else parameter_scale(m, theta0)  # of theta0, unclipped
         z, n_iter, ok, msg, at_z = self._solve(data, theta_start, s, lo, hi)
         return self._result(z, s, data, n_iter, ok, msg, at_z)
 
@@ -345,27 +332,13 @@ class Estimator:
         """The Estimate at z; ``at_z`` is the objective at z when the solver has it (the same
         numbers a new evaluation would give: the same function at the same point)."""
         m = self.model
-        p = m.n_params
-        n = data.n
         if at_z is None:
             at_z = self._objective(data, s)[0](z)
-        cost, H = at_z.cost, at_z.hessian
-        c_data = at_z.info[0]
-        if not (np.isfinite(cost) and np.all(np.isfinite(H))):
-            ok, msg = False, msg + "; non-finite residuals at the result"
-            H = np.nan_to_num(H)
         Pz = s[:, None] * self._prior_info * s[None, :]
-        cov = s[:, None] * crlb(H) * s[None, :]
-        ratio = 2.0 * c_data / (n - p) if n > p else np.inf
-        if np.isfinite(ratio) and ratio > 0:
-            cov_res = s[:, None] * crlb((H - Pz) / ratio + Pz) * s[None, :]
-        else:
-            cov_res = np.full((p, p), np.inf)
-        fim = H / (s[:, None] * s[None, :])
-        return Estimate(theta=z * s, covariance=cov, covariance_residual=cov_res, success=bool(ok),
-                        message=msg, n_iter=int(n_iter), cost=cost, method=self.method,
-                        n_samples=int(n), n_dropped=int(data.n_dropped),
-                        param_names=m.param_names, fim=0.5 * (fim + fim.T))
+        return estimate_at(z * s, at_z.hessian, Pz, s, cost=at_z.cost, data_cost=at_z.info[0],
+                           dof=data.n - m.n_params, success=ok, message=msg, n_iter=int(n_iter),
+                           method=self.method, n_samples=data.n, n_dropped=int(data.n_dropped),
+                           param_names=m.param_names)
 
     def _admissible(self, z, s, lo, hi) -> bool:
         if not ((z >= lo).all() and (z <= hi).all()):

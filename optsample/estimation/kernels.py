@@ -27,8 +27,7 @@ from optsample.jitcache import jit_or_vm
 from optsample.memo import per_object
 
 __all__ = ["BLOCK", "UNROLL_MAX_INSTRUCTIONS", "block_sum", "one_sample", "sample_terms",
-           "sample_cost", "mapped_terms", "BoundTerms", "fim_sum", "ValueJacobian",
-           "value_and_jacobian"]
+           "mapped_terms", "BoundTerms", "fim_sum", "ValueJacobian", "value_and_jacobian"]
 
 #: Samples per compiled block: the JIT-compiled function loops over this many samples in C
 #: (and sums their terms); CasADi's map then runs over the blocks. Compiling the loop, rather
@@ -68,17 +67,13 @@ def block_sum(one: ca.Function, block: int) -> tuple[list, list]:
 
 
 @per_object
-def one_sample(model) -> tuple[ca.Function, ca.Function]:
-    """The one-sample functions of the fit, built from one residual expression: ``(terms,
-    cost)``, ``terms(d, z, s, wind)`` the stacked terms of the module notes and ``cost(d, z, s,
-    wind) = 0.5 r^2``.
-
-    The cost function's instructions are a subset of the terms' (the same SX nodes for ``C`` and
-    ``r``; the Jacobian's nodes dropped), so both give the same ``0.5 r^2`` bit for bit. The
-    product ``g_i g_j`` is formed once for ``i >= j`` and used for both ``(i, j)`` and ``(j, i)``:
-    floating-point multiplication is commutative, so the entries equal those of ``g g^T``
-    formed in full, with 21 fewer multiplications for 7 parameters (which keeps the 2-D impulse
-    models' block under :data:`UNROLL_MAX_INSTRUCTIONS`, so it is written out)."""
+def one_sample(model) -> ca.Function:
+    """The one-sample function of the fit, ``terms(d, z, s, wind)``: the stacked terms of the
+    module notes. The product ``g_i g_j`` is formed once for ``i >= j`` and used for both
+    ``(i, j)`` and ``(j, i)``: floating-point multiplication is commutative, so the entries equal
+    those of ``g g^T`` formed in full, with 21 fewer multiplications for 7 parameters (which
+    keeps the 2-D impulse models' block under :data:`UNROLL_MAX_INSTRUCTIONS`, so it is written
+    out)."""
     p = model.n_params
     d = ca.SX.sym("d", model.q_dim + 2)
     z = ca.SX.sym("z", p)
@@ -90,70 +85,45 @@ def one_sample(model) -> tuple[ca.Function, ca.Function]:
     g = -sw * dc.T * s  # dr/dz, (p, 1)
     ggt = ca.mtimes(g, g.T)  # (i, j): g_i g_j; the lower triangle's nodes serve both halves
     jtj = ca.vertcat(*[ggt[max(i, j), min(i, j)] for j in range(p) for i in range(p)])
-    cost = 0.5 * r**2
     # one stacked output [0.5 r^2; vec(J^T J); J^T r; signal]: one conversion per call
-    terms = ca.vertcat(cost, jtj, g * r, (sw * c) ** 2)
-    names_in = ["d", "z", "s", "wind"]
-    return (ca.Function("nls_sample_terms", [d, z, s, wind], [terms], names_in, ["terms"]),
-            ca.Function("nls_sample_cost", [d, z, s, wind], [cost], names_in, ["cost"]))
+    terms = ca.vertcat(0.5 * r**2, jtj, g * r, (sw * c) ** 2)
+    return ca.Function("nls_sample_terms", [d, z, s, wind], [terms], ["d", "z", "s", "wind"],
+                       ["terms"])
 
 
 @per_object
-def _compiled_blocks(model, which: int, name: str, jit: bool | None):
-    """``(function, compiled, block)`` of :func:`one_sample`'s function ``which`` summed over
-    blocks of :data:`BLOCK` samples (:func:`block_sum`) and JIT-compiled; on CasADi's virtual
-    machine (``jit=False`` or no working compiler) the one-sample function itself, one sample
-    per block."""
-    one = one_sample(model)[which]
+def sample_terms(model, jit: bool | None) -> tuple[ca.Function, bool, int]:
+    """Least-squares terms summed over a block of samples: ``(d, z, s, wind) -> sum over the
+    block's samples of the terms`` with ``d`` of shape ``(q_dim + 2, block)``, the block
+    :func:`block_sum` of :func:`one_sample`, JIT-compiled.
+
+    Returns ``(function, compiled, block)``: compiled, ``block = BLOCK`` samples; on CasADi's
+    virtual machine (``jit=False`` or no working compiler), the one-sample function itself, one
+    sample per block."""
+    one = one_sample(model)
     if jit is False:
         return one, False, 1
     args, outs = block_sum(one, BLOCK)
-    fn, compiled = jit_or_vm(name, args, outs, [one.name_in(i) for i in range(one.n_in())],
-                             [one.name_out(0)], jit)
+    fn, compiled = jit_or_vm("nls_block_terms", args, outs, ["d", "z", "s", "wind"], ["terms"], jit)
     return (fn, True, BLOCK) if compiled else (one, False, 1)
 
 
-def sample_terms(model, jit: bool | None) -> tuple[ca.Function, bool, int]:
-    """Least-squares terms summed over a block of samples: ``(d, z, s, wind) -> sum over the
-    block's samples of the terms`` with ``d`` of shape ``(q_dim + 2, block)``.
-
-    Returns ``(function, compiled, block)``: compiled, ``block = BLOCK`` samples; on CasADi's
-    virtual machine (``jit=False`` or no working compiler), one sample per block."""
-    return _compiled_blocks(model, 0, "nls_block_terms", jit)
-
-
-def sample_cost(model, jit: bool | None) -> tuple[ca.Function, bool, int]:
-    """The cost alone, ``(d, z, s, wind) -> sum over the block's samples of 0.5 r^2``: the first
-    entry of :func:`sample_terms` (the same number bit for bit: the same instructions for ``r``,
-    the same block and order of summation), without the Jacobian. Returns as
-    :func:`sample_terms`."""
-    return _compiled_blocks(model, 1, "nls_block_cost", jit)
-
-
 @per_object
-def _mapped(model, jit: bool | None, nb: int) -> tuple[ca.Function, ca.Function | None]:
-    terms, compiled, block = sample_terms(model, jit)
-    cost = None
-    if compiled:  # the cost alone only beside compiled terms of the same block (summation order)
-        fn, cost_compiled, cost_block = sample_cost(model, jit)
-        cost = fn if cost_compiled and cost_block == block else None
-    cap = nb * block
-    return (terms.map(f"nls_terms_{cap}", "serial", nb, [1, 2, 3], [0]),
-            None if cost is None else cost.map(f"nls_cost_{cap}", "serial", nb, [1, 2, 3], [0]))
+def _mapped(model, jit: bool | None, nb: int) -> ca.Function:
+    terms, _compiled, block = sample_terms(model, jit)
+    return terms.map(f"nls_terms_{nb * block}", "serial", nb, [1, 2, 3], [0])
 
 
-def mapped_terms(model, jit: bool | None, n: int) -> tuple[ca.Function, ca.Function | None, int]:
+def mapped_terms(model, jit: bool | None, n: int) -> tuple[ca.Function, int]:
     """The block terms mapped over ``nb`` blocks and summed (one call per iterate), capacity
     ``cap = nb * block >= n``, with ``nb`` the next of ``round(2^(k/4))`` above the blocks needed:
     a mission whose sample count grows builds a new map (no compilation) only every ~19% growth,
-    and padding (zero weight) wastes at most that, or one block. Also the cost alone mapped the
-    same way (None when it is not compiled). Returns ``(terms, cost, cap)``."""
+    and padding (zero weight) wastes at most that, or one block. Returns ``(terms, cap)``."""
     block = sample_terms(model, jit)[2]
     need = max(1, -(-n // block))
     k = max(0, math.ceil(4 * math.log2(need) - 1e-9))
     nb = max(need, round(2 ** (k / 4)))
-    terms, cost = _mapped(model, jit, nb)
-    return terms, cost, nb * block
+    return _mapped(model, jit, nb), nb * block
 
 
 def _bind(fn: ca.Function, arrays: list[np.ndarray], out: np.ndarray):
@@ -177,11 +147,11 @@ class BoundTerms:
     s : (p,) parameter scale; wind : (wind_dim,) m/s; jit : as for :func:`sample_terms`.
     """
 
-    __slots__ = ("_arrays", "_buf", "_eval", "_z", "_out", "_cbuf", "_ceval", "_cout")
+    __slots__ = ("_arrays", "_buf", "_eval", "_z", "_out")
 
     def __init__(self, model, q, y, sw, s, wind, jit: bool | None) -> None:
         n = y.size
-        fn, cost_fn, cap = mapped_terms(model, jit, n)
+        fn, cap = mapped_terms(model, jit, n)
         dmat = np.vstack([np.ascontiguousarray(q.T), y.reshape(1, -1), sw.reshape(1, -1)])
         if cap > n:  # padding: copies of the first sample with zero weight (contribute 0)
             pad = np.repeat(dmat[:, :1], cap - n, axis=1)
@@ -196,17 +166,8 @@ class BoundTerms:
                                    f"{fn.nnz_in(i)}")
         self._out = np.zeros(fn.nnz_out(0))
         self._buf, self._eval = _bind(fn, arrays, self._out)
-        self._cbuf = self._ceval = self._cout = None
-        if cost_fn is not None:
-            self._cout = np.zeros(1)
-            self._cbuf, self._ceval = _bind(cost_fn, arrays, self._cout)
         self._arrays = arrays
         self._z = arrays[1]
-
-    @property
-    def has_cost(self) -> bool:
-        """Whether :meth:`cost` is available (a compiled cost-only function)."""
-        return self._cbuf is not None
 
     def evaluate(self, z) -> np.ndarray:
         """The stacked terms ``[cost; vec(J^T J); J^T r; signal]`` at ``z`` (a fresh array)."""
@@ -215,15 +176,6 @@ class BoundTerms:
         if self._buf.ret():
             raise RuntimeError("evaluation of the least-squares terms failed")
         return self._out.copy()
-
-    def cost(self, z) -> float:
-        """The data cost ``0.5 sum r^2`` at ``z``: the first entry of :meth:`evaluate`, bit for
-        bit, several times cheaper (no Jacobian)."""
-        self._z[:] = z
-        self._ceval()
-        if self._cbuf.ret():
-            raise RuntimeError("evaluation of the least-squares cost failed")
-        return float(self._cout[0])
 
 
 @per_object

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Estimate"]
+from optsample.estimation.fisher import crlb
+
+__all__ = ["Estimate", "estimate_at"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,3 +82,25 @@ class Estimate:
         vals = ", ".join(f"{k}={v:.6g}" for k, v in self.as_dict().items())
         return (f"Estimate({vals}; success={self.success}, method={self.method!r}, "
                 f"n_iter={self.n_iter}, cost={self.cost:.6g})")
+
+
+def estimate_at(theta, H, Pz, s, *, cost: float, data_cost: float, dof: int, success: bool,
+                message: str, **fields) -> Estimate:
+    """The :class:`Estimate` at ``theta`` (p,) from the Gauss–Newton information in scaled
+    parameters ``H = J^T W J + Pz`` (p, p) (``Pz`` the prior's, ``s`` (p,) the scale): the CRLB
+    (6.3) with the stated noise and with the noise variance estimated from the residuals,
+    ``2 data_cost / dof`` (``inf`` for ``dof <= 0``). A non-finite cost or ``H`` makes a failed
+    fit. ``fields``: ``n_iter``, ``method``, ``n_samples``, ``n_dropped``, ``param_names``."""
+    p = s.size
+    if not (math.isfinite(cost) and np.isfinite(H).all()):
+        success, message = False, message + "; non-finite residuals at the result"
+        H = np.nan_to_num(H)
+    cov = s[:, None] * crlb(H) * s[None, :]
+    ratio = 2.0 * data_cost / dof if dof > 0 else math.inf
+    if math.isfinite(ratio) and ratio > 0:
+        cov_res = s[:, None] * crlb((H - Pz) / ratio + Pz) * s[None, :]
+    else:
+        cov_res = np.full((p, p), np.inf)
+    fim = H / (s[:, None] * s[None, :])
+    return Estimate(theta=theta, covariance=cov, covariance_residual=cov_res, success=bool(success),
+                    message=message, cost=cost, fim=0.5 * (fim + fim.T), **fields)

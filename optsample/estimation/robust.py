@@ -60,12 +60,12 @@ import math
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.estimation.data import FitData, fit_data, parse_bounds, release_bounds
+from optsample.estimation.data import FitData, fit_data, fit_start, parse_bounds
 from optsample.estimation.estimator import Estimator
-from optsample.estimation.fisher import crlb, noise_weights, parameter_scale
+from optsample.estimation.fisher import noise_weights, parameter_scale
 from optsample.estimation.kernels import ValueJacobian
 from optsample.estimation.prior import Prior
-from optsample.estimation.result import Estimate
+from optsample.estimation.result import Estimate, estimate_at
 
 __all__ = ["LOSSES", "CENSORED_MODES", "RobustEstimator", "loss_rho", "robust_fit"]
 
@@ -269,13 +269,9 @@ class RobustEstimator:
         p = m.n_params
         data = fit_data(m, q, y, self.noise_std, lag=lag, censored=censored, saturated=saturated,
                         drop_censored=self.censored_mode == "drop")
-        theta0 = m.check_theta(theta0, name="theta0")
-        s = self.scale if self.scale is not None else parameter_scale(m, theta0)
-        # a censored reading is no detection; a saturated one is
-        lo, hi = release_bounds(m, data, self.lower, self.upper, self.plume_threshold)
-        theta_start = np.clip(theta0, lo, hi)
-        if not m.is_admissible(theta_start):
-            raise ConfigError(f"theta0 clipped into the bounds is not admissible: {theta_start.tolist()}")
+        theta_start, lo, hi = fit_start(m, data, theta0, self.lower, self.upper,
+                                        self.plume_threshold)
+        s = self.scale if self.scale is not None else parameter_scale(m, theta0)  # of theta0, unclipped
         vj = None if lag is None else ValueJacobian(m, data.q_all, self.wind)
         try:
             theta, n_iter, ok, msg, at = self._solve(theta_start, s, lo, hi, data, vj)
@@ -289,21 +285,10 @@ class RobustEstimator:
         Jz = jac * (data.sw * np.sqrt(w))[:, None] * s[None, :]
         Pz = s[:, None] * self._P * s[None, :]
         H = Jz.T @ Jz + Pz
-        if not (math.isfinite(cost) and np.isfinite(H).all()):
-            ok, msg = False, msg + "; non-finite residuals at the result"
-            H = np.nan_to_num(H)
-        cov = s[:, None] * crlb(H) * s[None, :]
-        dof = int(active.sum()) - p
-        ratio = 2.0 * c_data / dof if dof > 0 else math.inf
-        if math.isfinite(ratio) and ratio > 0:
-            cov_res = s[:, None] * crlb((H - Pz) / ratio + Pz) * s[None, :]
-        else:
-            cov_res = np.full((p, p), np.inf)
-        fim = H / (s[:, None] * s[None, :])
-        return Estimate(theta=theta, covariance=cov, covariance_residual=cov_res, success=bool(ok),
-                        message=msg, n_iter=int(n_iter), cost=cost, method=self.method,
-                        n_samples=data.n, n_dropped=int(data.keep.size - data.n),
-                        param_names=m.param_names, fim=0.5 * (fim + fim.T))
+        return estimate_at(theta, H, Pz, s, cost=cost, data_cost=c_data, dof=int(active.sum()) - p,
+                           success=ok, message=msg, n_iter=int(n_iter), method=self.method,
+                           n_samples=data.n, n_dropped=int(data.keep.size - data.n),
+                           param_names=m.param_names)
 
 
 def robust_fit(model, q, y, theta0, *, wind=None, noise_std, loss: str = "huber",

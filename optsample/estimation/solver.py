@@ -109,28 +109,10 @@ def _finite(ev: Evaluation) -> bool:
     return math.isfinite(ev.cost) and bool(np.isfinite(ev.hessian).all())
 
 
-def _trial(objective, cost_only, zt, cost, pred, lm):
-    """``(ct, trial)`` at the trial point ``zt``. With ``cost_only``: its cost first, and the
-    full evaluation only when the trial passes the step test with that cost (``trial`` is None
-    otherwise). The decisions are those of a full evaluation at every trial: ``cost_only`` is the
-    full evaluation's cost bit for bit, and a trial that fails the test changes the state the
-    same way whatever its cost (Levenberg–Marquardt: ``lambda`` and ``nu`` grow regardless; the
-    trust region: a rejected trial has ``rho < 0.25``, so the radius becomes ``0.25 ||dz||``)."""
-    if cost_only is not None:
-        cc = cost_only(zt)
-        if not math.isfinite(cc):
-            return np.inf, None
-        if not _accepts(cc, cost, pred, lm):
-            return cc, None
-    trial = objective(zt)
-    return (trial.cost if _finite(trial) else np.inf), trial
-
-
 def least_squares(objective: Callable[[np.ndarray], Evaluation], x0: np.ndarray,
                   lower: np.ndarray, upper: np.ndarray, *, method: str = "gauss-newton",
                   admissible: Callable[[np.ndarray], bool], max_iter: int = 100,
-                  tol: float = 1e-10, cost_only: Callable[[np.ndarray], float] | None = None,
-                  flat: Callable[[Evaluation], str | None] | None = None) -> LsqResult:
+                  tol: float = 1e-10, flat: Callable[[Evaluation], str | None] | None = None) -> LsqResult:
     """Minimise ``objective`` from ``x0`` (p,) inside ``[lower, upper]`` (module notes).
 
     Parameters
@@ -142,9 +124,6 @@ def least_squares(objective: Callable[[np.ndarray], Evaluation], x0: np.ndarray,
     admissible : ``x -> bool`` for a point inside the bounds (e.g. a positive-definite tensor).
     max_iter : iterations at most; tol : relative decrease of the cost below which the
         iteration stops (with a small step).
-    cost_only : ``x -> float``, optional: ``objective(x).cost`` bit for bit, cheaper; used for the
-        trial points after a rejected one (most trials after an accepted one are accepted and
-        need the Hessian anyway).
     flat : ``Evaluation -> message or None``, optional: a stop test before each iteration (a
         failure with that message, e.g. an objective that does not depend on ``x``).
 
@@ -159,7 +138,6 @@ def least_squares(objective: Callable[[np.ndarray], Evaluation], x0: np.ndarray,
     if not (np.isfinite(cost) and np.all(np.isfinite(H)) and np.all(np.isfinite(g))):
         return LsqResult(z, cur, 0, False, "non-finite residual or Jacobian at the start")
     tiny = np.finfo(float).tiny
-    rejected_last = False
     delta = max(float(np.linalg.norm(z)), 1.0)
     lam = 1e-3 * max(float(np.max(np.diag(H))), tiny)
     nu = 2.0
@@ -184,11 +162,11 @@ def least_squares(objective: Callable[[np.ndarray], Evaluation], x0: np.ndarray,
             pred = -(g @ dzt) - 0.5 * float(dzt @ H @ dzt)
             ct = np.inf
             if admissible(zt):
-                ct, trial = _trial(objective, cost_only if rejected_last else None, zt, cost,
-                                   pred, lm)
+                trial = objective(zt)
+                if _finite(trial):
+                    ct = trial.cost
             rho = (cost - ct) / pred if pred > 0 else -np.inf
             ok = _accepts(ct, cost, pred, lm)
-            rejected_last = not ok
             if lm:
                 if ok:
                     lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
