@@ -13,8 +13,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from optsample.errors import ConfigError, DataError
+from optsample.estimation.fisher import noise_weights
 
-__all__ = ["FitData", "fit_data", "fit_start", "parse_bounds", "t0_upper_bound"]
+__all__ = ["FitData", "check_settings", "fit_data", "fit_start", "parse_bounds", "t0_upper_bound"]
 
 
 def t0_upper_bound(q: np.ndarray, y: np.ndarray, noise_std, *, threshold: float = 5.0,
@@ -124,6 +125,18 @@ class FitData:
         with np.errstate(divide="ignore"):
             sigma = (1.0 / self.sw) / np.sqrt(w)
         return replace(self, sigma=sigma)
+
+
+def check_settings(noise_std, max_iter, tol) -> np.ndarray:
+    """Validate an estimator's iteration settings (``max_iter`` an integer >= 1, ``tol`` > 0) and
+    return ``noise_std`` as a float array (a scalar or one entry per sample, each > 0, finite)."""
+    if not (isinstance(max_iter, int | np.integer) and max_iter >= 1):
+        raise ConfigError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+    if not (np.isfinite(tol) and tol > 0):
+        raise ConfigError(f"tol must be > 0, got {tol!r}")
+    sig = np.asarray(noise_std, dtype=float)
+    noise_weights(sig, sig.size if sig.ndim else 1)  # validates > 0, finite
+    return sig
 
 
 def _mask(name: str, mask, n: int) -> np.ndarray:

@@ -41,8 +41,8 @@ import casadi as ca
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.estimation.data import FitData, fit_data, fit_start, parse_bounds
-from optsample.estimation.fisher import noise_weights, parameter_scale
+from optsample.estimation.data import FitData, check_settings, fit_data, fit_start, parse_bounds
+from optsample.estimation.fisher import parameter_scale
 from optsample.estimation.kernels import BoundTerms, sample_terms
 from optsample.estimation.lag import LagContext
 from optsample.estimation.prior import Prior
@@ -122,10 +122,7 @@ class Estimator:
             raise ConfigError(f"method must be one of {list(METHODS)}, got {method!r}")
         if hessian not in _HESSIANS:
             raise ConfigError(f"hessian must be one of {list(_HESSIANS)}, got {hessian!r}")
-        if not (isinstance(max_iter, int | np.integer) and max_iter >= 1):
-            raise ConfigError(f"max_iter must be an integer >= 1, got {max_iter!r}")
-        if not (np.isfinite(tol) and tol > 0):
-            raise ConfigError(f"tol must be > 0, got {tol!r}")
+        self.noise_std = check_settings(noise_std, max_iter, tol)
         self.model = model
         self.method = method
         self.hessian = hessian
@@ -133,9 +130,6 @@ class Estimator:
         self.tol = float(tol)
         self.plume_threshold = plume_threshold
         self.wind = model._wind_array(wind)
-        sig = np.asarray(noise_std, dtype=float)
-        noise_weights(sig, sig.size if sig.ndim else 1)  # validates > 0, finite
-        self.noise_std = sig
         self.lower, self.upper = parse_bounds(model, bounds)
         p = model.n_params
         if prior is not None and not isinstance(prior, Prior):

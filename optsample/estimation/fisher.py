@@ -390,10 +390,6 @@ def scale_fim(F, s) -> np.ndarray:
     return s[:, None] * F * s[None, :]
 
 
-def _sym_ctor(*xs):
-    return ca.MX if any(isinstance(x, ca.MX) for x in xs) else ca.SX
-
-
 def fim_expression(model, q_sym, theta_sym, wind_sym, *, noise_std, scale):
     """Symbolic FIM of sample points ``q_sym`` in scaled parameters, eq. (6.2).
 

@@ -60,10 +60,10 @@ import math
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.estimation.data import FitData, fit_data, fit_start, parse_bounds
+from optsample.estimation.data import FitData, check_settings, fit_data, fit_start, parse_bounds
 from optsample.estimation.estimator import Estimator
-from optsample.estimation.fisher import noise_weights, parameter_scale
-from optsample.estimation.kernels import ValueJacobian
+from optsample.estimation.fisher import parameter_scale
+from optsample.estimation.lag import LagContext
 from optsample.estimation.prior import Prior
 from optsample.estimation.result import Estimate, estimate_at
 
@@ -143,13 +143,10 @@ class RobustEstimator:
         if censored_mode not in CENSORED_MODES:
             raise ConfigError(f"censored_mode must be one of {list(CENSORED_MODES)}, got "
                               f"{censored_mode!r}")
-        if not (isinstance(max_iter, int | np.integer) and max_iter >= 1):
-            raise ConfigError(f"max_iter must be an integer >= 1, got {max_iter!r}")
         if method == "ipopt":
             raise ConfigError("method 'ipopt' has no robust loss or censoring; expected "
                               "'gauss-newton' or 'levenberg-marquardt'")
-        if not (np.isfinite(tol) and tol > 0):
-            raise ConfigError(f"tol must be > 0, got {tol!r}")
+        self.noise_std = check_settings(noise_std, max_iter, tol)
         self.model = model
         self.loss = loss
         self.f_scale = float(f_scale)
@@ -158,9 +155,6 @@ class RobustEstimator:
         self.tol = float(tol)
         self.plume_threshold = plume_threshold
         self.wind = model._wind_array(wind)
-        sig = np.asarray(noise_std, dtype=float)
-        noise_weights(sig, sig.size if sig.ndim else 1)
-        self.noise_std = sig
         self.lower, self.upper = parse_bounds(model, bounds)
         # the weighted problem of each reweighting: the plain fit's solver (this estimator sets
         # the bounds and scale of every solve); it checks the prior and the scale
@@ -176,15 +170,15 @@ class RobustEstimator:
         return f"irls-{self._inner.method}/{self.loss}"
 
     # ------------------------------------------------------------------ numerics
-    def _terms(self, theta, data: FitData, vj):
+    def _terms(self, theta, data: FitData, lagged):
         """The robust cost's parts at ``theta``: normalised residuals ``f`` (n,) (zero where a
         one-sided residual is satisfied), the active mask, the weights ``rho'(u)`` (zero where
-        inactive) and the cost (data part, prior part). ``vj``: the model's values and
-        sensitivities at ``data.q_all`` with a lag, else None."""
-        if vj is None:
+        inactive) and the cost (data part, prior part). ``lagged``: the lag's
+        :class:`~optsample.estimation.lag.LagContext`, None without a lag."""
+        if lagged is None:
             c = self.model.value(data.q, theta, self.wind)
         else:
-            c = self._predict(theta, data, vj)[0]
+            c = lagged.predict(theta)[0]
         f = data.sw * (data.y - c)
         active = ~((data.censored & (f > 0)) | (data.saturated & (f < 0)))
         f = np.where(active, f, 0.0)
@@ -194,18 +188,10 @@ class RobustEstimator:
         c_data = 0.5 * fs2 * float(rho.sum())
         return f, active, np.where(active, w, 0.0), c_data, 0.5 * float(dm @ self._P @ dm)
 
-    @staticmethod
-    def _predict(theta, data: FitData, vj) -> tuple[np.ndarray, np.ndarray]:
-        """The lagged prediction ``(L C)[keep]`` and its sensitivities ``(L J)[keep]``
-        (optsample.estimation.lag)."""
-        c, jac = vj(theta)
-        both = data.lag.apply(np.column_stack([c, jac]))[data.keep]
-        return both[:, 0], both[:, 1:]
-
-    def _solve(self, theta, s, lo, hi, data: FitData, vj):
+    def _solve(self, theta, s, lo, hi, data: FitData, lagged):
         """IRLS from ``theta`` (module docstring). Returns ``(theta, n_iter, success, message,
         terms at theta)``."""
-        cur = self._terms(theta, data, vj)
+        cur = self._terms(theta, data, lagged)
         cost = cur[3] + cur[4]
         if not math.isfinite(cost):
             return theta, 0, False, "non-finite residuals at the start", cur
@@ -216,7 +202,7 @@ class RobustEstimator:
             trial, ct = None, math.inf
             for _ in range(30):  # halve along the segment until the robust cost decreases
                 if self._admissible(theta + step, lo, hi):
-                    trial = self._terms(theta + step, data, vj)
+                    trial = self._terms(theta + step, data, lagged)
                     ct = trial[3] + trial[4]
                     if ct <= cost:
                         break
@@ -272,16 +258,17 @@ class RobustEstimator:
         theta_start, lo, hi = fit_start(m, data, theta0, self.lower, self.upper,
                                         self.plume_threshold)
         s = self.scale if self.scale is not None else parameter_scale(m, theta0)  # of theta0, unclipped
-        vj = None if lag is None else ValueJacobian(m, data.q_all, self.wind)
+        lagged = None if lag is None else LagContext(m, data.q_all, lag, data.keep, data.y,
+                                                      data.sw, s, self.wind)
         try:
-            theta, n_iter, ok, msg, at = self._solve(theta_start, s, lo, hi, data, vj)
+            theta, n_iter, ok, msg, at = self._solve(theta_start, s, lo, hi, data, lagged)
         except (RuntimeError, np.linalg.LinAlgError, FloatingPointError) as exc:
             theta, n_iter, ok, msg = theta_start, 0, False, f"solver failed: {exc}"
-            at = self._terms(theta, data, vj)
+            at = self._terms(theta, data, lagged)
         _f, active, w, c_data, c_prior = at
         cost = c_data + c_prior
         # the information at the solution, the loss's weights there: J^T diag(w / sigma^2) J + P
-        jac = self._predict(theta, data, vj)[1] if vj is not None else m.jacobian(data.q, theta, self.wind)
+        jac = m.jacobian(data.q, theta, self.wind) if lagged is None else lagged.predict(theta)[1]
         Jz = jac * (data.sw * np.sqrt(w))[:, None] * s[None, :]
         Pz = s[:, None] * self._P * s[None, :]
         H = Jz.T @ Jz + Pz
