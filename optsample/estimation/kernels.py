@@ -27,7 +27,7 @@ from optsample.jitcache import jit_or_vm
 from optsample.memo import per_object
 
 __all__ = ["BLOCK", "UNROLL_MAX_INSTRUCTIONS", "block_sum", "one_sample", "sample_terms",
-           "mapped_terms", "BoundTerms", "fim_sum", "ValueJacobian", "value_and_jacobian"]
+           "mapped_terms", "BoundTerms", "fim_sum", "ValueJacobian"]
 
 #: Samples per compiled block: the JIT-compiled function loops over this many samples in C
 #: (and sums their terms); CasADi's map then runs over the blocks. Compiling the loop, rather
@@ -280,10 +280,3 @@ class ValueJacobian:
             raise RuntimeError("evaluation of the model's values and sensitivities failed")
         out = self._out.reshape(self._cap, 1 + self.p)[:self.n]  # column-major (1 + p, cap)
         return out[:, 0].copy(), out[:, 1:].copy()
-
-
-def value_and_jacobian(model, q, theta, wind=None) -> tuple[np.ndarray, np.ndarray]:
-    """One evaluation of :class:`ValueJacobian` (same numbers as the model's own)."""
-    if np.asarray(q).shape[0] == 0:
-        return np.zeros(0), np.zeros((0, model.n_params))
-    return ValueJacobian(model, q, wind)(np.asarray(theta, dtype=float))

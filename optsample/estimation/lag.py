@@ -29,10 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.estimation.kernels import ValueJacobian, value_and_jacobian
+from optsample.estimation.kernels import ValueJacobian
 
-__all__ = ["LagOperator", "LagContext", "lag_operator", "lagged_fisher_information",
-           "value_and_jacobian", "ValueJacobian"]
+__all__ = ["LagOperator", "LagContext", "lag_operator", "lagged_fisher_information"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,6 +180,6 @@ def lagged_fisher_information(model, q_all, theta, lag: LagOperator, rows, *, no
     p = model.n_params
     if not rows.any():
         return np.zeros((p, p))
-    jac = lag.apply(value_and_jacobian(model, q_all, model.check_theta(theta), wind)[1])[rows] / sig
+    jac = lag.apply(ValueJacobian(model, q_all, wind)(model.check_theta(theta))[1])[rows] / sig
     F = jac.T @ jac
     return 0.5 * (F + F.T)

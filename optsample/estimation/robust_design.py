@@ -28,7 +28,7 @@ import casadi as ca
 import numpy as np
 
 from optsample.errors import ConfigError
-from optsample.estimation.fisher import logdet_expression, logdet_spd
+from optsample.estimation.fisher import logdet_expression, logdet_spd, parameter_scale
 
 __all__ = [
     "ROBUST_CRITERIA",
@@ -86,8 +86,6 @@ def laplace_samples(model, theta, covariance, draws: np.ndarray, *, scale=None,
         ``theta + s * (L z_k)``; a sample outside the admissible set (e.g. ``det D <= 0``) is
         replaced by ``theta``. Row k uses ``draws[k]``.
     """
-    from optsample.estimation.fisher import parameter_scale
-
     th = np.asarray(theta, dtype=float).reshape(-1)
     p = th.size
     z = np.asarray(draws, dtype=float)

@@ -109,6 +109,51 @@ def _finite(ev: Evaluation) -> bool:
     return math.isfinite(ev.cost) and bool(np.isfinite(ev.hessian).all())
 
 
+def _step_search(objective, admissible, z, cur: Evaluation, lower, upper, lm: bool,
+                 damping: list) -> tuple[np.ndarray, Evaluation] | None:
+    """One iteration's trial steps from ``z`` until one passes the step test (at most 60):
+    ``(trial point, objective there)``, or None. Updates ``damping`` ``[delta, lam, nu]`` in
+    place: the trust region's radius follows the gain ratio; Levenberg's damping ``lam * I`` (the
+    variables all of order one) starts at 1e-3 max diag(H) (Nielsen) and follows his rule."""
+    cost, H, g = cur.cost, cur.hessian, cur.gradient
+    if not lm:  # Gauss-Newton step inside a trust region of radius delta: J^T J is only trusted near z
+        eig, V = np.linalg.eigh(H)
+    for _ in range(60):
+        delta, lam, nu = damping
+        if lm:
+            dz = np.linalg.solve(H + lam * np.eye(H.shape[0]), -g)
+        else:
+            dz = trust_region_step(eig, V, g, delta)
+        zt = np.clip(z + dz, lower, upper)
+        dzt = zt - z
+        pred = -(g @ dzt) - 0.5 * float(dzt @ H @ dzt)
+        ct = np.inf
+        if admissible(zt):
+            trial = objective(zt)
+            if _finite(trial):
+                ct = trial.cost
+        rho = (cost - ct) / pred if pred > 0 else -np.inf
+        ok = _accepts(ct, cost, pred, lm)
+        if lm:
+            if ok:
+                damping[1:] = [lam * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), 2.0]
+                return zt, trial
+            damping[1:] = [lam * nu, nu * 2.0]
+            if damping[1] > 1e16 * max(float(np.max(np.diag(H))), 1.0):
+                return None
+        else:
+            nrm = math.sqrt(dz @ dz)  # = np.linalg.norm(dz), fewer calls
+            if rho < 0.25:
+                damping[0] = 0.25 * nrm
+            elif rho > 0.75 and nrm >= 0.95 * delta:
+                damping[0] = min(2.0 * delta, 1e6)
+            if ok:
+                return zt, trial
+            if damping[0] <= 1e-14 * (1.0 + np.linalg.norm(z)):
+                return None
+    return None
+
+
 def least_squares(objective: Callable[[np.ndarray], Evaluation], x0: np.ndarray,
                   lower: np.ndarray, upper: np.ndarray, *, method: str = "gauss-newton",
                   admissible: Callable[[np.ndarray], bool], max_iter: int = 100,
@@ -138,57 +183,16 @@ def least_squares(objective: Callable[[np.ndarray], Evaluation], x0: np.ndarray,
     if not (np.isfinite(cost) and np.all(np.isfinite(H)) and np.all(np.isfinite(g))):
         return LsqResult(z, cur, 0, False, "non-finite residual or Jacobian at the start")
     tiny = np.finfo(float).tiny
-    delta = max(float(np.linalg.norm(z)), 1.0)
-    lam = 1e-3 * max(float(np.max(np.diag(H))), tiny)
-    nu = 2.0
+    # [trust-region radius delta, Levenberg's lam, Nielsen's nu]
+    damping = [max(float(np.linalg.norm(z)), 1.0), 1e-3 * max(float(np.max(np.diag(H))), tiny), 2.0]
     for it in range(1, max_iter + 1):
         why = flat(cur) if flat is not None else None
         if why is not None:
             return LsqResult(z, cur, it - 1, False, why)
         if np.abs(g).max() <= 1e-14 * (1.0 + cost):
             return LsqResult(z, cur, it - 1, True, "converged: gradient zero")
-        if not lm:  # Gauss-Newton step inside a trust region of radius delta: J^T J is only trusted near z
-            eig, V = np.linalg.eigh(H)
-        accepted = False
-        for _ in range(60):
-            if lm:
-                # Levenberg's damping lam * I (the variables all of order one); lam starts at
-                # 1e-3 max diag(H) (Nielsen) and follows his gain-ratio rule.
-                dz = np.linalg.solve(H + lam * np.eye(H.shape[0]), -g)
-            else:
-                dz = trust_region_step(eig, V, g, delta)
-            zt = np.clip(z + dz, lower, upper)
-            dzt = zt - z
-            pred = -(g @ dzt) - 0.5 * float(dzt @ H @ dzt)
-            ct = np.inf
-            if admissible(zt):
-                trial = objective(zt)
-                if _finite(trial):
-                    ct = trial.cost
-            rho = (cost - ct) / pred if pred > 0 else -np.inf
-            ok = _accepts(ct, cost, pred, lm)
-            if lm:
-                if ok:
-                    lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-                    nu = 2.0
-                    accepted = True
-                    break
-                lam *= nu
-                nu *= 2.0
-                if lam > 1e16 * max(float(np.max(np.diag(H))), 1.0):
-                    break
-            else:
-                nrm = math.sqrt(dz @ dz)  # = np.linalg.norm(dz), fewer calls
-                if rho < 0.25:
-                    delta = 0.25 * nrm
-                elif rho > 0.75 and nrm >= 0.95 * delta:
-                    delta = min(2.0 * delta, 1e6)
-                if ok:
-                    accepted = True
-                    break
-                if delta <= 1e-14 * (1.0 + np.linalg.norm(z)):
-                    break
-        if not accepted:
+        found = _step_search(objective, admissible, z, cur, lower, upper, lm, damping)
+        if found is None:
             ev, Vv = np.linalg.eigh(H)
             gn = trust_region_step(ev, Vv, g, np.inf)
             pred = -(g @ gn) - 0.5 * float(gn @ H @ gn)
@@ -196,8 +200,9 @@ def least_squares(objective: Callable[[np.ndarray], Evaluation], x0: np.ndarray,
                 return LsqResult(z, cur, it - 1, True, "converged: no further decrease possible")
             return LsqResult(z, cur, it - 1, False, "Levenberg-Marquardt could not decrease the cost"
                              if lm else "trust region collapsed without decreasing the cost")
+        zt, trial = found
         step = zt - z
-        dcost = cost - ct
+        dcost = cost - trial.cost
         z = zt
         cur = trial
         cost, H, g = cur.cost, cur.hessian, cur.gradient

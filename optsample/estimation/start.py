@@ -138,17 +138,8 @@ def _grid_sums(model, q, y, w, wind, thetas):
     data = data.reshape(nb, B, qd + 2)  # block j, C order = the (q_dim + 2, B) column-major block
     cache = _block_sums(model)
     shared = min(cache.common_prefix(data, wind), n_full)
-    K_all = thetas.shape[1]
-    keys_all = [thetas[:, k].tobytes() for k in range(K_all)]
-    # a refined grid clipped at the search box repeats points: each distinct point once (the
-    # same compiled function on the same inputs gives the same sums, wherever it sits)
-    first = {}
-    for k, key in enumerate(keys_all):
-        first.setdefault(key, k)
-    if len(first) < K_all:
-        thetas = thetas[:, list(first.values())]
-    keys = list(first)
-    K = len(keys)
+    K = thetas.shape[1]
+    keys = [thetas[:, k].tobytes() for k in range(K)]
     done = [min(len(cache.sums[key]), shared) if key in cache.sums else 0 for key in keys]
     block_sums: list = [None] * K
     for start in sorted(set(done)):
@@ -180,11 +171,7 @@ def _grid_sums(model, q, y, w, wind, thetas):
     if len(cache.data) < n_full:
         cache.data = data[:n_full].copy()
     # (K, 2): each point's block sums added in block order (a reduction over a non-contiguous
-    # axis adds in order, point by point, as np.sum(bs, axis=0) did); repeated points put back
-    # first, so that numpy reduces the same (K, blocks, 2) array as without the deduplication
-    if K < K_all:
-        index = {key: i for i, key in enumerate(keys)}
-        block_sums = [block_sums[index[key]] for key in keys_all]
+    # axis adds in order, point by point)
     totals = np.stack(block_sums).sum(axis=1)
     return totals[:, 0], totals[:, 1]
 
