@@ -159,6 +159,15 @@ class Estimator:
 
     def _build(self) -> None:
         m = self.model
+        sample_terms(m, self.jit)  # compiled now, not at the first fit
+        names = m.param_names
+        d2 = ("Dxx", "Dyy", "Dxy")
+        self._d2 = (tuple(names.index(k) for k in d2)
+                    if set(d2) <= set(names) and "Dzz" not in names else None)
+
+    def _residual(self) -> ca.Function:
+        """``(q, z, s, wind, y, sw) -> sw (y - C(q, z s))``, one sample (for IPOPT's graph)."""
+        m = self.model
         q = ca.SX.sym("q", m.q_dim)
         z = ca.SX.sym("z", m.n_params)
         s = ca.SX.sym("s", m.n_params)
@@ -166,13 +175,8 @@ class Estimator:
         y = ca.SX.sym("y")
         sw = ca.SX.sym("sw")  # 1 / sigma
         c = m.function(q, z * s, wind)
-        self._res = ca.Function("nls_residual", [q, z, s, wind, y, sw], [sw * (y - c)],
-                                ["q", "z", "s", "wind", "y", "sw"], ["r"])
-        sample_terms(m, self.jit)  # compiled now, not at the first fit
-        names = m.param_names
-        d2 = ("Dxx", "Dyy", "Dxy")
-        self._d2 = (tuple(names.index(k) for k in d2)
-                    if set(d2) <= set(names) and "Dzz" not in names else None)
+        return ca.Function("nls_residual", [q, z, s, wind, y, sw], [sw * (y - c)],
+                           ["q", "z", "s", "wind", "y", "sw"], ["r"])
 
     def _ipopt_solver(self, n: int) -> tuple[ca.Function, int]:
         cap = 1 << max(0, int(math.ceil(math.log2(max(n, 1)))))
@@ -187,7 +191,7 @@ class Estimator:
         SW = ca.MX.sym("sw", 1, cap)
         W = ca.MX.sym("wind", m.wind_dim)
         par = ca.vertcat(s, ca.vec(Q), Y.T, SW.T, W)
-        res_map = self._res.map("nls_residual_map", "serial", cap, [1, 2, 3], [])  # share z, s, wind
+        res_map = self._residual().map("nls_residual_map", "serial", cap, [1, 2, 3], [])  # share z, s, wind
         r = res_map(Q, z, s, W, Y, SW)
         th = z * s
         dm = th - self._prior_mean

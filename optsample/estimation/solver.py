@@ -26,8 +26,6 @@ import numpy as np
 
 __all__ = ["Evaluation", "LsqResult", "least_squares", "trust_region_step"]
 
-METHODS = ("gauss-newton", "levenberg-marquardt")
-
 
 class Evaluation(NamedTuple):
     """The objective at a point: ``cost`` (float), ``hessian`` (p, p) the Gauss–Newton
