@@ -269,3 +269,125 @@ def test_bad_input_raises_one_line_config_error(make, match):
     with pytest.raises(ConfigError, match=match) as info:
         make()
     assert "\n" not in str(info.value)
+
+
+# ---- advance: a mission's sampling period, the law of optsample.robots.law chained and compiled --
+
+
+def _square(**over) -> FormationController:
+    return FormationController(Formation.square(6.0), CommunicationGraph.ring(4), gamma=1.0,
+                               alpha=1.0, k=0.5, d=0.5, **over)
+
+
+def test_advance_in_formation_along_the_heading_translates_rigidly():
+    """Oracle: analytic. Every sensor in its slot, agents and reference facing the reference
+    velocity, estimates at q_d: (4.8) asks u_i = velocity, (5.6) gives omega = 0 and v = |velocity|,
+    the exact step (5.1) is then a straight chord, and (4.1) (K = -gamma I, a = 1) keeps
+    q_i = q_d. After m periods of 5 x 0.2 s the poses are the start moved by velocity t and the
+    estimates are [centre + velocity t, heading]. Round-off: omega is eps-sized, not 0, and each of
+    the 40 substeps adds a few ulp of the <= 40 m coordinates (~1e-14 m each); 1e-11 bounds it."""
+    ctrl, vel = _square(), np.array([0.6, 0.8])
+    heading = float(np.arctan2(vel[1], vel[0]))
+    centre = np.array([20.0, 10.0])
+    s0 = ctrl.initial_state(centre, heading)
+    state = s0
+    for m in range(1, 9):
+        state, info = ctrl.advance(state, centre + (m - 1) * vel, vel, heading, 0.2, 5)
+        np.testing.assert_allclose(state.poses[:, :2], s0.poses[:, :2] + m * vel, rtol=0,
+                                   atol=1e-11)
+        np.testing.assert_allclose(state.poses[:, 2], heading, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(state.vc_estimates, [[*(centre + m * vel), heading]] * 4,
+                                   rtol=0, atol=1e-11)
+        np.testing.assert_allclose(info.v, 1.0, rtol=0, atol=1e-12)
+        assert np.abs(info.omega).max() < 1e-12 and not info.saturated.any()
+        assert info.tracking_error.max() < 1e-11
+    assert state.t == pytest.approx(8.0, abs=1e-12)
+
+
+def test_advance_estimates_decay_at_exactly_gamma_towards_a_still_reference():
+    """Oracle: analytic. With every agent reachable from a leader, (4.1) reduces to
+    qdot_i = qdot_d - gamma (q_i - q_d) (module doc of consensus), so towards a still reference
+    q_i(t) - q_d = exp(-gamma t) (q_i(0) - q_d) whatever the robots do. Ring of 4, gamma = 0.7,
+    10 periods of 5 x 0.2 s. Tolerance: expm(K dt) is accurate to ~1e-15 relative (scipy's Pade
+    approximant), so 50 steps on O(1) errors about a reference of O(1) coordinates stay below
+    1e-13; asserted 1e-12."""
+    ctrl = FormationController(Formation.square(2.0), CommunicationGraph.ring(4), gamma=0.7,
+                               alpha=1.0, k=0.5, d=0.3)
+    rng = np.random.default_rng(3)
+    q_d = np.array([1.0, -2.0, 0.4])
+    s0 = ctrl.initial_state(q_d[:2], q_d[2])
+    e0 = rng.normal(size=(4, 3))
+    state = FleetState(s0.poses, s0.vc_estimates + e0)
+    for m in range(1, 11):
+        state, _ = ctrl.advance(state, q_d[:2], np.zeros(2), q_d[2], 0.2, 5)
+        np.testing.assert_allclose(state.vc_estimates - q_d, np.exp(-0.7 * m) * e0, rtol=0,
+                                   atol=1e-12)
+
+
+def _rk4(poses, v, omega, dt, n_sub):
+    """(n, 3) poses after ``n_sub`` classical RK4 steps of (5.1) with (v, omega) (n,) held."""
+    def rhs(x):
+        return np.column_stack([v * np.cos(x[:, 2]), v * np.sin(x[:, 2]), omega])
+    h, x = dt / n_sub, np.array(poses, dtype=float)
+    for _ in range(n_sub):
+        k1 = rhs(x)
+        k2 = rhs(x + h / 2 * k1)
+        k3 = rhs(x + h / 2 * k2)
+        k4 = rhs(x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def test_step_moves_each_unicycle_as_fine_rk4_with_the_applied_controls():
+    """Oracle: second method. The pose after a step is (5.1) integrated with the logged
+    (v, omega) held over dt: 2000 RK4 substeps (error ~1e-13 m, test_robots_unicycle).
+    Saturating limits (v_max 0.5 m/s, omega_max 0.8 rad/s) and sensors pushed off their slots, so
+    that both branches of the scale and turning arcs are exercised. Asserted 1e-11 m."""
+    ctrl = _square(v_max=0.5, omega_max=0.8)
+    rng = np.random.default_rng(4)
+    s0 = ctrl.initial_state([5.0, 5.0], 0.2)
+    state = FleetState(s0.poses + rng.normal(0.0, 0.5, (4, 3)), s0.vc_estimates)
+    n_sat = 0
+    for _ in range(5):
+        nxt, info = ctrl.step(state, [5.0, 5.0, 0.2], [1.0, -0.5, 0.0], 0.3)
+        n_sat += int(info.saturated.sum())
+        assert np.all(np.abs(info.v) <= 0.5 * (1 + 1e-12))
+        assert np.all(np.abs(info.omega) <= 0.8 * (1 + 1e-12))
+        np.testing.assert_allclose(nxt.poses, _rk4(state.poses, info.v, info.omega, 0.3, 2000),
+                                   rtol=0, atol=1e-11)
+        # the logged tracking error is |sensor - r^d(q_i)| of the new state (its definition)
+        np.testing.assert_allclose(
+            info.tracking_error, np.linalg.norm(ctrl.sensor_positions(nxt)
+                                                - ctrl.desired_positions(nxt.vc_estimates), axis=1),
+            rtol=0, atol=1e-12)
+        state = nxt
+    assert n_sat > 0
+
+
+def test_advance_is_its_substeps_of_step():
+    """Oracle: definition (advance's docstring). ``substeps`` calls of :meth:`step` along the
+    straight reference, saturation included (v_max 1 m/s against up to ~2 m/s asked): the same
+    law, evaluated by CasADi's virtual machine step by step, against the period compiled to C.
+    Both are IEEE double evaluations of one graph; a compiler that contracts a * b + c into a fused
+    multiply-add changes a result by 1 ulp, and 15 steps of a contracting loop keep that below
+    1e-13 m on 30 m coordinates; asserted 1e-10."""
+    ctrl = _square(v_max=1.0, omega_max=1.5)
+    rng = np.random.default_rng(0)
+    state, chi, n_sat = ctrl.initial_state([20.0, 20.0]), np.array([20.0, 20.0]), 0
+    for _ in range(3):
+        v = rng.normal(0.0, 1.5, 2)
+        a, sat = state, np.zeros(4, dtype=bool)
+        for j in range(5):
+            c = chi + (j * 0.2) * v
+            a, info = ctrl.step(a, [c[0], c[1], 0.0], [v[0], v[1], 0.0], 0.2)
+            sat |= info.saturated
+        b, binfo = ctrl.advance(state, chi, v, 0.0, 0.2, 5)
+        np.testing.assert_allclose(b.poses, a.poses, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(b.vc_estimates, a.vc_estimates, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(binfo.v, info.v, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(binfo.tracking_error, info.tracking_error, rtol=0, atol=1e-10)
+        np.testing.assert_array_equal(binfo.saturated, sat)
+        assert a.t == b.t
+        n_sat += int(sat.sum())
+        state, chi = a, chi + v
+    assert n_sat > 0

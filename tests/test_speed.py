@@ -114,55 +114,6 @@ def test_compiled_fisher_information_matches_the_jacobian_product(n):
     assert np.max(np.abs(a - b) / np.outer(d, d)) < 1e-13
 
 
-def _periods(n_periods, seed):
-    rng = np.random.default_rng(seed)
-    return [rng.normal(0.0, 1.5, 2) for _ in range(n_periods)]
-
-
-def test_advance_numpy_path_is_step_repeated():
-    """Second method: ``substeps`` calls of ``step`` along the straight reference; the NumPy
-    path of ``advance`` gives the same numbers bit for bit (saturation included: v up to ~4 m/s
-    against v_max 2)."""
-    st = CTRL.initial_state(np.array([20.0, 20.0]), 0.0, 0.0)
-    chi = np.array([20.0, 20.0])
-    n_sat = 0
-    for v in _periods(100, 0):
-        a = st
-        sat = np.zeros(4, dtype=bool)
-        for j in range(5):
-            c = chi + (j * 0.2) * v
-            a, info = CTRL.step(a, np.array([c[0], c[1], 0.0]), np.array([v[0], v[1], 0.0]), 0.2)
-            sat |= info.saturated
-        b, binfo = CTRL.advance(st, chi, v, 0.0, 0.2, 5, compiled=False)
-        np.testing.assert_array_equal(a.poses, b.poses)
-        np.testing.assert_array_equal(a.vc_estimates, b.vc_estimates)
-        assert a.t == b.t
-        np.testing.assert_array_equal(info.v, binfo.v)
-        np.testing.assert_array_equal(info.omega, binfo.omega)
-        np.testing.assert_array_equal(info.tracking_error, binfo.tracking_error)
-        np.testing.assert_array_equal(sat, binfo.saturated)
-        n_sat += int(sat.sum())
-        st, chi = a, chi + v
-    assert n_sat > 0  # the limits acted
-
-
-def test_advance_compiled_matches_numpy_path():
-    """Second method: the NumPy path over 60 sampling periods fed the same states; the compiled
-    period agrees to 1e-11 m (and rad) and on which agents saturated."""
-    st = CTRL.initial_state(np.array([20.0, 20.0]), 0.0, 0.0)
-    chi = np.array([20.0, 20.0])
-    for v in _periods(60, 1):
-        a, ai = CTRL.advance(st, chi, v, 0.0, 0.2, 5, compiled=False)
-        b, bi = CTRL.advance(st, chi, v, 0.0, 0.2, 5, compiled=True)
-        np.testing.assert_allclose(b.poses, a.poses, rtol=0, atol=1e-11)
-        np.testing.assert_allclose(b.vc_estimates, a.vc_estimates, rtol=0, atol=1e-11)
-        np.testing.assert_allclose(bi.v, ai.v, rtol=0, atol=1e-11)
-        np.testing.assert_allclose(bi.tracking_error, ai.tracking_error, rtol=0, atol=1e-11)
-        np.testing.assert_array_equal(bi.saturated, ai.saturated)
-        assert a.t == b.t
-        st, chi = a, chi + v
-
-
 def test_greedy_buffer_evaluation_equals_function_call():
     """Second method: the planner's CasADi Function called directly on the same inputs."""
     g = GreedyDOptimal(MODEL, FORM, noise_std=0.1, epsilon=1.0, v_sat=1.0, Ts=1.0)

@@ -10,10 +10,12 @@ One :meth:`FormationController.step` over ``dt`` does, for every agent i:
 4. ``(v_i, omega_i)`` from (5.6), scaled down to respect ``v_max`` and ``omega_max``;
 5. the exact unicycle step with ``(v_i, omega_i)`` held over ``dt`` (zero-order hold), and the exact
    step of the linear system (4.1) with the reference moving as ``q_d + s qdot_d``, ``0 <= s <= dt``
-   (matrix exponential, computed once per ``dt`` and cached).
+   (matrix exponential, computed once per controller and ``dt``).
 
-A step is plain NumPy on (n, 2) and (n, 3) arrays (no CasADi call, no linear solve); all matrices
-are built when the controller is.
+The law is written once, in :mod:`optsample.robots.law`: :meth:`~FormationController.step`
+evaluates it for one step, :meth:`~FormationController.advance` runs a mission's sampling period
+(its substeps) through the compiled chain of the same law. All matrices are built when the
+controller is.
 
 Saturation is logged in :class:`StepInfo` (``saturated``, ``u_desired`` against ``u_achieved``, and
 ``saturation_error``: how far the step's end lies from where the unsaturated controls would have
@@ -25,10 +27,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
-from optsample import fastpath
 from optsample.errors import ConfigError
+from optsample.memo import per_object
 from optsample.robots.consensus import (
     DesignReport,
     check_alpha,
@@ -41,7 +44,7 @@ from optsample.robots.consensus import (
 )
 from optsample.robots.formation import Formation
 from optsample.robots.graph import CommunicationGraph
-from optsample.robots.period import pack_params, period_function
+from optsample.robots.law import pack_parameters, period_law, step_law
 from optsample.robots.unicycle import sensor_point
 
 __all__ = ["FleetState", "StepInfo", "PeriodInfo", "FormationController", "Rollout"]
@@ -152,10 +155,6 @@ class PeriodInfo:
     tracking_error: np.ndarray
 
 
-#: np.sinc's stand-in for 0 (float64 eps), so that advance() computes sinc as numpy does.
-_EPS = float(np.finfo(float).eps)
-
-
 @dataclass(frozen=True, eq=False)
 class Rollout:
     """States ``states[0..m]`` and the infos ``infos[0..m-1]`` of the steps between them."""
@@ -196,9 +195,30 @@ class Rollout:
                 else np.zeros((0, 0), dtype=bool))
 
 
-def _as_xy(z: np.ndarray) -> np.ndarray:
-    """(n,) complex -> (n, 2) [x, y] float (a copy)."""
-    return np.ascontiguousarray(z).view(np.float64).reshape(-1, 2).copy()
+@per_object
+def _law_parameters(ctrl: FormationController, dt: float) -> dict[str, ca.DM]:
+    """The parameter inputs of :mod:`optsample.robots.law` for ``ctrl`` and control period ``dt``
+    (converted once: a conversion costs more than a step)."""
+    Phi, g0, g1 = consensus_step_matrices(ctrl.graph, ctrl.gamma, dt)
+    values = {"K": ctrl._K, "a": ctrl._a, "Phi": Phi, "g0": g0, "g1": g1, "J": ctrl._J,
+              "offsets": ctrl.formation.offsets, "d": ctrl._d_vec, "gamma": ctrl.gamma,
+              "v_max": ctrl.v_max, "omega_max": ctrl.omega_max, "dt": dt}
+    return {name: ca.DM(value) for name, value in values.items()}
+
+
+@per_object
+def _period_call(ctrl: FormationController, dt: float, substeps: int):
+    """``(buffer, evaluate, state, reference, period)``: :func:`period_law` bound to NumPy arrays
+    (``state`` and ``reference`` in, ``period`` out) with ``ctrl``'s parameters, so that a call
+    converts nothing."""
+    n = ctrl.n_agents
+    arrays = (np.zeros(6 * n), np.zeros(5), pack_parameters(_law_parameters(ctrl, dt)))
+    period = np.zeros(10 * n)
+    buf, evaluate = period_law(n, substeps).buffer()
+    for i, arr in enumerate(arrays):
+        buf.set_arg(i, memoryview(arr))
+    buf.set_res(0, memoryview(period))
+    return buf, evaluate, arrays, period
 
 
 def _limit(name: str, value) -> float:
@@ -243,8 +263,6 @@ class FormationController:
     _K: np.ndarray = field(init=False, repr=False)
     _a: np.ndarray = field(init=False, repr=False)
     _d_vec: np.ndarray = field(init=False, repr=False)
-    _offsets_c: np.ndarray = field(init=False, repr=False)
-    _step_cache: dict = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.formation, Formation):
@@ -282,9 +300,6 @@ class FormationController:
         K, a = consensus_linear_map(self.graph, self.gamma)
         object.__setattr__(self, "_K", K)
         object.__setattr__(self, "_a", a)
-        object.__setattr__(self, "_step_cache", {})
-        off = self.formation.offsets
-        object.__setattr__(self, "_offsets_c", off[:, 0] + 1j * off[:, 1])
 
     @property
     def n_agents(self) -> int:
@@ -349,14 +364,14 @@ class FormationController:
         longer connects every agent to a leader."""
         return self.remove_agent(i), state.remove_agent(i)
 
-    # ---- dynamics -----------------------------------------------------------------------------
-    def _step_matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        mats = self._step_cache.get(dt)
-        if mats is None:
-            mats = consensus_step_matrices(self.graph, self.gamma, dt)
-            if len(self._step_cache) < 64:
-                self._step_cache[dt] = mats
-        return mats
+    # ---- dynamics: the law of optsample.robots.law ---------------------------------------------
+    def _checked(self, state: FleetState, dt) -> float:
+        if state.n_agents != self.n_agents:
+            raise ConfigError(f"state must have {self.n_agents} agents, got {state.n_agents}")
+        dt = float(dt)
+        if not (dt > 0 and dt < np.inf):
+            raise ConfigError(f"dt must be > 0, got {dt}")
+        return dt
 
     def vc_derivative(self, vc_estimates: np.ndarray, q_d, qdot_d) -> np.ndarray:
         """(n, 3) ``dq_i/dt`` of (4.1) at the given estimates and reference."""
@@ -366,7 +381,8 @@ class FormationController:
             self._a, qdot_d + self.gamma * q_d)
 
     def step(self, state: FleetState, q_d, qdot_d, dt: float) -> tuple[FleetState, StepInfo]:
-        """Advance the fleet by ``dt`` s towards the reference.
+        """Advance the fleet by ``dt`` s towards the reference: one evaluation of
+        :func:`~optsample.robots.law.step_law`.
 
         Parameters
         ----------
@@ -379,92 +395,27 @@ class FormationController:
         -------
         (FleetState at ``t + dt``, StepInfo)
         """
-        n = self.n_agents
-        if state.n_agents != n:
-            raise ConfigError(f"state must have {n} agents, got {state.n_agents}")
-        dt = float(dt)
-        if not (dt > 0 and dt < np.inf):
-            raise ConfigError(f"dt must be > 0, got {dt}")
+        dt = self._checked(state, dt)
         q_d = np.asarray(q_d, dtype=float)
         qdot_d = np.asarray(qdot_d, dtype=float)
         if q_d.shape != (3,) or qdot_d.shape != (3,):
             raise ConfigError(
                 f"q_d and qdot_d must have shape (3,), got {q_d.shape} and {qdot_d.shape}")
-
-        # (4.1): qdot = K q + a c0, and its exact step with q_d(s) = q_d + s qdot_d.
-        q = state.vc_estimates
-        gamma = self.gamma
-        c0 = qdot_d + gamma * q_d
-        qdot = self._K @ q + self._a[:, None] * c0[None, :]
-        Phi, g0, g1 = self._step_matrices(dt)
-        q_next = Phi @ q + g0[:, None] * c0[None, :] + g1[:, None] * (gamma * qdot_d)[None, :]
-
-        # Plane vectors as complex numbers: a rotation by theta is a product with exp(i theta).
-        # (4.8): r_i^d = q_i,xy + R(theta_i) off_i, d/dt (R off) = i theta_dot R off.
-        off = self._offsets_c
-        rot_off = np.exp(1j * q[:, 2]) * off
-        r_d = q[:, 0] + 1j * q[:, 1] + rot_off
-        rdot_d = qdot[:, 0] + 1j * qdot[:, 1] + 1j * qdot[:, 2] * rot_off
-
-        poses = state.poses
-        d = self._d_vec
-        heading = poses[:, 2]
-        e_heading = np.exp(1j * heading)
-        r = poses[:, 0] + 1j * poses[:, 1] + d * e_heading
-        u = rdot_d + self._J @ (r - r_d)  # (4.8) written as (4.9)
-
-        # (5.6): v + i d omega = exp(-i theta) u; then one common scale factor per agent for the
-        # limits (keeps the direction of u, since (5.5) is linear in (v, omega)).
-        body = u * np.conj(e_heading)
-        v = body.real
-        omega = body.imag / d
-        with np.errstate(divide="ignore", invalid="ignore"):
-            scale = np.minimum(
-                np.where(np.abs(v) > self.v_max, self.v_max / np.abs(v), 1.0),
-                np.where(np.abs(omega) > self.omega_max, self.omega_max / np.abs(omega), 1.0))
-        saturated = scale < 1.0
-        v_sat, omega_sat = v * scale, omega * scale
-        u_achieved = e_heading * (v_sat + 1j * d * omega_sat)
-
-        # exact unicycle step (5.1) for held (v, omega): chord v dt sinc(omega dt / 2) at the
-        # mid-step heading; np.sinc(x) = sin(pi x) / (pi x).
-        half = omega_sat * (dt / 2.0)
-        axis_next = (poses[:, 0] + 1j * poses[:, 1]
-                     + v_sat * dt * np.sinc(half / np.pi) * np.exp(1j * (heading + half)))
-        heading_next = heading + omega_sat * dt
-        sensor_next = axis_next + d * np.exp(1j * heading_next)
-        poses_next = np.empty((n, 3))
-        poses_next[:, 0] = axis_next.real
-        poses_next[:, 1] = axis_next.imag
-        poses_next[:, 2] = heading_next
-
-        saturation_error = np.zeros(n)
-        if saturated.any():
-            w = saturated
-            half_free = omega[w] * (dt / 2.0)
-            free_sensor = (poses[w, 0] + 1j * poses[w, 1]
-                           + v[w] * dt * np.sinc(half_free / np.pi) * np.exp(1j * (heading[w] + half_free))
-                           + d[w] * np.exp(1j * (heading[w] + omega[w] * dt)))
-            saturation_error[w] = np.abs(free_sensor - sensor_next[w])
-
-        r_d_next = q_next[:, 0] + 1j * q_next[:, 1] + np.exp(1j * q_next[:, 2]) * off
-        err = np.abs(sensor_next - r_d_next)
-        new_state = FleetState._trusted(poses_next, q_next, state.t + dt)
-        return new_state, StepInfo(v_sat, omega_sat, saturated, _as_xy(u), _as_xy(u_achieved),
-                                   err, saturation_error, q - q_d[None, :])
+        out = step_law(self.n_agents).call(
+            {"poses": state.poses, "vc_estimates": state.vc_estimates, "q_d": q_d,
+             "qdot_d": qdot_d, **_law_parameters(self, dt)})
+        o = {name: value.full() for name, value in out.items()}
+        info = StepInfo(o["v"].ravel(), o["omega"].ravel(), o["saturated"].ravel() > 0.5,
+                        o["u_desired"], o["u_achieved"], o["tracking_error"].ravel(),
+                        o["saturation_error"].ravel(), state.vc_estimates - q_d[None, :])
+        return FleetState._trusted(o["poses_next"], o["vc_next"], state.t + dt), info
 
     def advance(self, state: FleetState, centre, velocity, heading: float, dt: float,
-                substeps: int, *, compiled: bool | None = None) -> tuple[FleetState, PeriodInfo]:
+                substeps: int) -> tuple[FleetState, PeriodInfo]:
         """``substeps`` steps of :meth:`step` along a straight virtual-centre reference: step ``j``
         has ``q_d = [centre + j dt velocity, heading]`` and ``qdot_d = [velocity, 0]`` (a
-        sampling period of a mission, its control period ``dt``).
-
-        ``compiled=False``: the same arithmetic as :meth:`step`, operation for operation (so the
-        same numbers), with the checks done once and only what a mission logs computed.
-        ``compiled=True``: one call of the C function of :mod:`optsample.robots.period` (the same
-        equations, equal up to rounding; 27x faster than the NumPy path with 4 agents and 5
-        periods, measured), falling back to NumPy without a C compiler. None (default):
-        :func:`optsample.fastpath.fast`.
+        sampling period of a mission, its control period ``dt``), in one call of
+        :func:`~optsample.robots.law.period_law` (the same law, compiled).
 
         Parameters
         ----------
@@ -476,112 +427,24 @@ class FormationController:
         -------
         (FleetState after ``substeps * dt``, PeriodInfo)
         """
-        n = self.n_agents
-        if state.n_agents != n:
-            raise ConfigError(f"state must have {n} agents, got {state.n_agents}")
-        dt = float(dt)
-        if not (dt > 0 and dt < np.inf):
-            raise ConfigError(f"dt must be > 0, got {dt}")
+        dt = self._checked(state, dt)
         if int(substeps) != substeps or substeps < 1:
             raise ConfigError(f"substeps must be an integer >= 1, got {substeps}")
-        chi = np.asarray(centre, dtype=float).reshape(2)
-        vel = np.asarray(velocity, dtype=float).reshape(2)
-        hd = float(heading)
-        if fastpath.resolve(compiled):
-            out = self._advance_compiled(state, chi, vel, hd, dt, int(substeps))
-            if out is not None:
-                return out
-        gamma = self.gamma
-        K, a, Jm, off, d = self._K, self._a, self._J, self._offsets_c, self._d_vec
-        Phi, g0, g1 = self._step_matrices(dt)
-        qdot_d = np.array([vel[0], vel[1], 0.0])
-        g1_term = g1[:, None] * (gamma * qdot_d)[None, :]
-        a_col, g0_col = a[:, None], g0[:, None]
-        v_max, omega_max = self.v_max, self.omega_max
-        q = state.vc_estimates
-        poses = state.poses
-        t = state.t
-        sat_any = np.zeros(n, dtype=bool)
-        for j in range(int(substeps)):
-            c_j = chi + (j * dt) * vel
-            c0 = (qdot_d + gamma * np.array([c_j[0], c_j[1], hd]))[None, :]
-            qdot = K @ q + a_col * c0
-            q_next = Phi @ q + g0_col * c0 + g1_term
-            rot_off = np.exp(1j * q[:, 2]) * off
-            r_d = q[:, 0] + 1j * q[:, 1] + rot_off
-            rdot_d = qdot[:, 0] + 1j * qdot[:, 1] + 1j * qdot[:, 2] * rot_off
-            heading_ = poses[:, 2]
-            e_heading = np.exp(1j * heading_)
-            r = poses[:, 0] + 1j * poses[:, 1] + d * e_heading
-            body = (rdot_d + Jm @ (r - r_d)) * np.conj(e_heading)
-            v = body.real
-            omega = body.imag / d
-            scale = np.ones(n)
-            av, ao = np.abs(v), np.abs(omega)
-            over_v, over_o = av > v_max, ao > omega_max
-            if over_v.any() or over_o.any():
-                sv, so = np.ones(n), np.ones(n)
-                sv[over_v] = v_max / av[over_v]
-                so[over_o] = omega_max / ao[over_o]
-                scale = np.minimum(sv, so)
-                sat_any |= scale < 1.0
-                v, omega = v * scale, omega * scale
-            else:  # scale 1: v * 1.0 == v exactly
-                v, omega = v * scale, omega * scale
-            half = omega * (dt / 2.0)
-            x = np.pi * (half / np.pi)  # np.sinc(half / pi), as numpy computes it
-            y = np.where(x, x, _EPS)
-            axis_next = (poses[:, 0] + 1j * poses[:, 1]
-                         + v * dt * (np.sin(y) / y) * np.exp(1j * (heading_ + half)))
-            heading_next = heading_ + omega * dt
-            poses = np.empty((n, 3))
-            poses[:, 0] = axis_next.real
-            poses[:, 1] = axis_next.imag
-            poses[:, 2] = heading_next
-            q = q_next
-            t = t + dt
-        sensor_next = axis_next + d * np.exp(1j * heading_next)
-        r_d_next = q[:, 0] + 1j * q[:, 1] + np.exp(1j * q[:, 2]) * off
-        err = np.abs(sensor_next - r_d_next)
-        return FleetState._trusted(poses, q, t), PeriodInfo(v, omega, sat_any, err)
-
-    def _advance_compiled(self, state, chi, vel, hd, dt, substeps):
-        key = ("period", dt, substeps)
-        slot = self._step_cache.get(key)
-        if slot is None:
-            n = self.n_agents
-            fn = period_function(n, substeps)
-            if fn is None:
-                return None
-            Phi, g0, g1 = self._step_matrices(dt)
-            par = pack_params(self._K, self._a, Phi, g0, g1, self._J, self.formation.offsets,
-                              self._d_vec, self.gamma, self.v_max, self.omega_max, dt)
-            x, u, y = np.zeros(6 * n), np.zeros(5), np.zeros(10 * n)
-            buf, evaluate = fn.buffer()
-            for i, arr in enumerate((x, u, par)):
-                buf.set_arg(i, memoryview(arr))
-            buf.set_res(0, memoryview(y))
-            # views into the bound memory: the state in, the state and the period's info out
-            views = (x[:3 * n].reshape(n, 3), x[3 * n:].reshape(n, 3),
-                     y[:6 * n].reshape(2, n, 3), y[6 * n:8 * n].reshape(2, n),
-                     y[8 * n:9 * n], y[9 * n:])
-            slot = (buf, evaluate, x, u, par, y, views)
-            self._step_cache[key] = slot
-        buf, evaluate, _x, u, _par, _y, views = slot
-        x_poses, x_q, y_state, y_vo, y_sat, y_err = views
-        x_poses[...] = state.poses
-        x_q[...] = state.vc_estimates
-        u[0], u[1], u[2], u[3], u[4] = chi[0], chi[1], vel[0], vel[1], hd
+        n = self.n_agents
+        buf, evaluate, (x, u, _), y = _period_call(self, dt, int(substeps))
+        x[:3 * n] = state.poses.ravel()
+        x[3 * n:] = state.vc_estimates.ravel()
+        u[:2], u[2:4], u[4] = centre, velocity, heading
         evaluate()
         if buf.ret():
-            raise RuntimeError("evaluation of the compiled controller period failed")
-        out = y_state.copy()
-        vo = y_vo.copy()
+            raise RuntimeError("evaluation of the formation controller's period failed")
         t = state.t
-        for _ in range(substeps):  # the same sum as the step-by-step clock
+        for _ in range(int(substeps)):  # the same sum as the step-by-step clock
             t = t + dt
-        info = PeriodInfo(vo[0], vo[1], y_sat > 0.5, y_err.copy())
-        return FleetState._trusted(out[0], out[1], t), info
+        info = PeriodInfo(y[6 * n:7 * n].copy(), y[7 * n:8 * n].copy(), y[8 * n:9 * n] > 0.5,
+                          y[9 * n:].copy())
+        poses, vc = y[:6 * n].reshape(2, n, 3).copy()
+        return FleetState._trusted(poses, vc, t), info
 
     def simulate(
         self,
