@@ -43,14 +43,58 @@ def _reference(t: float) -> tuple[np.ndarray, np.ndarray]:
     return q, qdot
 
 
+def _implicit_41(
+    graph: CommunicationGraph, gamma: float, q: np.ndarray, q_d: np.ndarray, qdot_d: np.ndarray
+) -> np.ndarray:
+    """Oracle for the controller's linear map: the time derivative of every agent's estimate under
+    (4.1), solved as written at every call (not through consensus_linear_map).
+
+    (4.1) has ``qdot_j`` on its right-hand side, so it is solved as the linear system
+    ``(diag(l + G) - G) qdot = l (qdot_d - gamma (q - q_d)) - gamma L q`` with ``L`` the in-degree
+    Laplacian, rather than iterated. Agents reachable from a leader get the unique solution.
+    Agents that no leader reaches form a closed subsystem whose matrix is singular; it is solved in
+    the least-squares, minimum-norm sense: an agent that hears nobody holds its estimate, and a
+    group that hears only itself contracts to its own mean (consensus, but not to ``q_d``).
+
+    Parameters
+    ----------
+    graph : communication graph with leaders.
+    gamma : gain of (4.1), 1/s, > 0 (not re-checked here; callers check once).
+    q : (n, 3) estimates [x, y, heading] of the virtual centre, m, m, rad.
+    q_d : (3,) reference [x, y, heading].
+    qdot_d : (3,) its time derivative.
+
+    Returns
+    -------
+    (n, 3) array, dq_i/dt in m/s, m/s, rad/s.
+    """
+    g = graph.adjacency
+    lead = graph.leaders.astype(float)
+    in_degree = g.sum(axis=1)
+    M = np.diag(lead + in_degree) - g
+    laplacian = np.diag(in_degree) - g
+    rhs = lead[:, None] * (qdot_d[None, :] - gamma * (q - q_d[None, :])) - gamma * laplacian @ q
+    qdot = np.zeros_like(q)
+    bad = graph.unreachable()
+    if bad.size == 0:
+        return np.linalg.solve(M, rhs)
+    good = np.setdiff1d(np.arange(graph.n_agents), bad)
+    # Unreachable agents hear only unreachable agents, so their block is closed.
+    qdot[bad] = np.linalg.lstsq(M[np.ix_(bad, bad)], rhs[bad], rcond=None)[0]
+    if good.size:
+        qdot[good] = np.linalg.solve(
+            M[np.ix_(good, good)], rhs[good] + g[np.ix_(good, bad)] @ qdot[bad])
+    return qdot
+
+
 def _simulate_41(graph, gamma, q0, t_end, n_eval=60):
-    """Integrate the implicit consensus (4.1) through consensus_derivative (a linear solve at every
+    """Integrate the implicit consensus (4.1) through _implicit_41 (a linear solve at every
     evaluation), DOP853 at rtol 1e-11. Returns t (m,), q (m, n, 3)."""
     n = graph.n_agents
 
     def rhs(t, z):
         q_d, qdot_d = _reference(t)
-        return consensus_derivative(graph, gamma, z.reshape(n, 3), q_d, qdot_d).ravel()
+        return _implicit_41(graph, gamma, z.reshape(n, 3), q_d, qdot_d).ravel()
 
     t_eval = np.linspace(0.0, t_end, n_eval)
     sol = solve_ivp(rhs, (0.0, t_end), q0.ravel(), method="DOP853", rtol=1e-11, atol=1e-12,
@@ -138,7 +182,7 @@ def test_without_spanning_tree_cut_off_agents_do_not_converge():
 def test_controller_exact_consensus_step_matches_integrated_41(graph):
     """Oracle: second method. The controller's exact (matrix-exponential) step of (4.1) with a
     reference linear in t (so the step is exact) against DOP853 on the implicit form through
-    consensus_derivative; agreement 1e-8, also for a graph with unreachable agents."""
+    _implicit_41; agreement 1e-8, also for a graph with unreachable agents."""
     n, gamma = graph.n_agents, 0.9
     ctrl = FormationController(Formation.from_offsets(np.zeros((n, 2))), graph, gamma=gamma,
                                alpha=1.0, k=1.0, d=0.2)
@@ -148,8 +192,7 @@ def test_controller_exact_consensus_step_matches_integrated_41(graph):
     q_d0 = np.array([1.0, 2.0, 0.5])
 
     def rhs(t, z):
-        return consensus_derivative(graph, gamma, z.reshape(n, 3), q_d0 + t * qdot_d,
-                                    qdot_d).ravel()
+        return _implicit_41(graph, gamma, z.reshape(n, 3), q_d0 + t * qdot_d, qdot_d).ravel()
 
     state = ctrl.initial_state([0.0, 0.0])
     state = type(state)(state.poses, q0, 0.0)
@@ -245,3 +288,19 @@ def test_design_report_of_a_ring_and_of_a_cut_off_graph():
     bad = design_report(_cut_off_graph(), 1.0, 1.0, 0.5)
     assert not bad.ok and bad.unreachable == (3, 4, 5) and bad.roots == ()
     assert bad.F_eigenvalues is None and "agents [3, 4, 5]" in bad.message
+
+
+@pytest.mark.parametrize("graph", [CommunicationGraph.ring(4), CommunicationGraph.star(5),
+                                   _cut_off_graph()], ids=["ring4", "star5", "cut-off"])
+def test_consensus_derivative_solves_41_as_written(graph):
+    """Oracle: second method, (4.1) solved as written at the point (_implicit_41: a linear solve,
+    least squares for the closed block of unreachable agents) against the linear map
+    K q + a (qdot_d + gamma q_d). Both solve with M = diag(l + G) - G or its blocks: condition
+    numbers 14.4 (ring), 5.8 (star), 4.0 for the reachable block of the cut-off graph, whose other
+    block (singular values 2, 0, 0) both solve in least squares. Hence agreement to ~15 eps
+    times the O(1) values; asserted 1e-13 (~450 eps)."""
+    rng = np.random.default_rng(7)
+    n = graph.n_agents
+    q, q_d, qdot_d = rng.normal(size=(n, 3)), rng.normal(size=3), rng.normal(size=3)
+    np.testing.assert_allclose(consensus_derivative(graph, 0.8, q, q_d, qdot_d),
+                               _implicit_41(graph, 0.8, q, q_d, qdot_d), rtol=0, atol=1e-13)

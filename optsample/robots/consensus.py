@@ -11,9 +11,9 @@ Two facts worth knowing:
   With it J is diagonally dominant with a negative diagonal, so by Gershgorin every eigenvalue has
   real part ``<= -min(alpha)``.
 
-(4.1) is implicit (``qdot_j`` on its right-hand side). :func:`consensus_derivative` solves it at
-each call; :func:`consensus_linear_map` writes it once as ``qdot = K q + a (qdot_d + gamma q_d)``
-and :func:`consensus_step_matrices` gives its exact step, which the controller uses.
+(4.1) is implicit (``qdot_j`` on its right-hand side). :func:`consensus_linear_map` solves it
+once as ``qdot = K q + a (qdot_d + gamma q_d)`` (:func:`consensus_derivative` evaluates it) and
+:func:`consensus_step_matrices` gives its exact step, which the controller uses.
 :func:`design_report` gathers the eigenvalues, reachability and a sound step size.
 """
 
@@ -170,49 +170,19 @@ def extended_consensus_eigenvalues(graph: CommunicationGraph, alpha, k) -> np.nd
 def consensus_derivative(
     graph: CommunicationGraph, gamma: float, q: np.ndarray, q_d: np.ndarray, qdot_d: np.ndarray
 ) -> np.ndarray:
-    """Time derivative of every agent's virtual-centre estimate under (4.1).
-
-    (4.1) has ``qdot_j`` on its right-hand side, so it is solved as the linear system
-    ``(diag(l + G) - G) qdot = l (qdot_d - gamma (q - q_d)) - gamma L q`` with ``L`` the in-degree
-    Laplacian, rather than iterated. Agents reachable from a leader get the unique solution.
-    Agents that no leader reaches form a closed subsystem whose matrix is singular; it is solved in
+    """Time derivative (n, 3) of every agent's virtual-centre estimate under (4.1), m/s, m/s,
+    rad/s, at the estimates ``q`` (n, 3) and the reference ``q_d``, ``qdot_d`` (3,), through
+    :func:`consensus_linear_map`. Agents that no leader reaches form a closed subsystem, solved in
     the least-squares, minimum-norm sense: an agent that hears nobody holds its estimate, and a
-    group that hears only itself contracts to its own mean (consensus, but not to ``q_d``).
-
-    Parameters
-    ----------
-    graph : communication graph with leaders.
-    gamma : gain of (4.1), 1/s, > 0 (not re-checked here; callers check once).
-    q : (n, 3) estimates [x, y, heading] of the virtual centre, m, m, rad.
-    q_d : (3,) reference [x, y, heading].
-    qdot_d : (3,) its time derivative.
-
-    Returns
-    -------
-    (n, 3) array, dq_i/dt in m/s, m/s, rad/s.
-    """
-    g = graph.adjacency
-    lead = graph.leaders.astype(float)
-    in_degree = g.sum(axis=1)
-    M = np.diag(lead + in_degree) - g
-    laplacian = np.diag(in_degree) - g
-    rhs = lead[:, None] * (qdot_d[None, :] - gamma * (q - q_d[None, :])) - gamma * laplacian @ q
-    qdot = np.zeros_like(q)
-    bad = graph.unreachable()
-    if bad.size == 0:
-        return np.linalg.solve(M, rhs)
-    good = np.setdiff1d(np.arange(graph.n_agents), bad)
-    # Unreachable agents hear only unreachable agents, so their block is closed.
-    qdot[bad] = np.linalg.lstsq(M[np.ix_(bad, bad)], rhs[bad], rcond=None)[0]
-    if good.size:
-        qdot[good] = np.linalg.solve(
-            M[np.ix_(good, good)], rhs[good] + g[np.ix_(good, bad)] @ qdot[bad])
-    return qdot
+    group that hears only itself contracts to its own mean (consensus, but not to ``q_d``)."""
+    K, a = consensus_linear_map(graph, gamma)
+    return K @ np.asarray(q, dtype=float) + np.outer(
+        a, np.asarray(qdot_d, dtype=float) + gamma * np.asarray(q_d, dtype=float))
 
 
 def _solve_map(graph: CommunicationGraph) -> np.ndarray:
-    """S (n, n) with ``qdot = S rhs`` solving ``M qdot = rhs`` as :func:`consensus_derivative` does
-    (exact for reachable agents, least-squares minimum-norm for the closed unreachable block)."""
+    """S (n, n) with ``qdot = S rhs`` solving ``M qdot = rhs`` (exact for reachable agents,
+    least-squares minimum-norm for the closed unreachable block)."""
     g = graph.adjacency
     n = graph.n_agents
     M = np.diag(graph.leaders.astype(float) + g.sum(axis=1)) - g
@@ -235,7 +205,7 @@ def consensus_linear_map(graph: CommunicationGraph, gamma: float) -> tuple[np.nd
 
     Multiplying (4.1) out gives ``M qdot = l (qdot_d + gamma q_d) - gamma M q`` with
     ``M = diag(l + G) - G`` (``G`` the adjacency), so ``K = -gamma S M`` and ``a = S l`` where ``S``
-    solves with ``M`` as :func:`consensus_derivative` does. When every agent is reachable from a
+    solves with ``M``. When every agent is reachable from a
     leader, ``M 1 = l`` gives ``a = 1`` and ``K = -gamma I``: each estimate obeys
     ``qdot_i = qdot_d - gamma (q_i - q_d)``.
 

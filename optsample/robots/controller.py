@@ -45,7 +45,7 @@ from optsample.robots.consensus import (
 from optsample.robots.formation import Formation
 from optsample.robots.graph import CommunicationGraph
 from optsample.robots.law import pack_parameters, period_law, step_law
-from optsample.robots.unicycle import sensor_point
+from optsample.robots.unicycle import check_d, sensor_point
 
 __all__ = ["FleetState", "StepInfo", "PeriodInfo", "FormationController", "Rollout"]
 
@@ -83,17 +83,6 @@ class FleetState:
         object.__setattr__(
             self, "vc_estimates", _frozen_array(self.vc_estimates, poses.shape, "vc_estimates"))
         object.__setattr__(self, "t", float(self.t))
-
-    @classmethod
-    def _trusted(cls, poses: np.ndarray, vc_estimates: np.ndarray, t: float) -> FleetState:
-        """Construct without checks or copies (arrays made here, by the controller)."""
-        obj = object.__new__(cls)
-        poses.setflags(write=False)
-        vc_estimates.setflags(write=False)
-        object.__setattr__(obj, "poses", poses)
-        object.__setattr__(obj, "vc_estimates", vc_estimates)
-        object.__setattr__(obj, "t", float(t))
-        return obj
 
     @property
     def n_agents(self) -> int:
@@ -278,21 +267,9 @@ class FormationController:
         object.__setattr__(self, "gamma", check_gamma(self.gamma))
         object.__setattr__(self, "alpha", check_alpha(self.alpha, n))
         object.__setattr__(self, "k", check_k(self.k, n, self.graph.adjacency))
-        d = np.asarray(self.d, dtype=float)
-        if d.ndim == 0:
-            d_vec = np.full(n, float(d))
-            object.__setattr__(self, "d", float(d))
-        elif d.shape == (n,):
-            d_vec = d.copy()
-            d_vec.setflags(write=False)
-            object.__setattr__(self, "d", d_vec)
-        else:
-            raise ConfigError(f"d must be a float or have shape ({n},), got shape {d.shape}")
-        bad = np.flatnonzero(~(np.isfinite(d_vec) & (d_vec > 0)))
-        if bad.size:
-            raise ConfigError(
-                f"d must be > 0 (the feedback linearisation (5.6) is singular at d = 0), got "
-                f"{d_vec[bad[0]]}")
+        d_vec = check_d(self.d, n)
+        d_vec.setflags(write=False)
+        object.__setattr__(self, "d", float(d_vec[0]) if np.ndim(self.d) == 0 else d_vec)
         object.__setattr__(self, "_d_vec", d_vec)
         object.__setattr__(self, "v_max", _limit("v_max", self.v_max))
         object.__setattr__(self, "omega_max", _limit("omega_max", self.omega_max))
@@ -327,15 +304,8 @@ class FormationController:
         return FleetState(poses, q, t)
 
     def sensor_positions(self, state: FleetState) -> np.ndarray:
-        """(n, 2) sensor positions in m, (5.2): :func:`~optsample.robots.unicycle.sensor_point`'s
-        arithmetic without its checks (a FleetState's poses are (n, 3) floats, d checked here)."""
-        p = state.poses
-        if p.shape != (self.n_agents, 3):
-            return sensor_point(p, self._d_vec)  # its error message
-        head = np.empty((p.shape[0], 2))
-        np.cos(p[:, 2], out=head[:, 0])
-        np.sin(p[:, 2], out=head[:, 1])
-        return p[:, :2] + self._d_vec[:, None] * head
+        """(n, 2) sensor positions in m, (5.2)."""
+        return sensor_point(state.poses, self._d_vec)
 
     def desired_positions(self, vc_estimates: np.ndarray) -> np.ndarray:
         """(n, 2) ``r_i^d`` of (4.8) from each agent's own estimate ``q_i``."""
@@ -373,13 +343,6 @@ class FormationController:
             raise ConfigError(f"dt must be > 0, got {dt}")
         return dt
 
-    def vc_derivative(self, vc_estimates: np.ndarray, q_d, qdot_d) -> np.ndarray:
-        """(n, 3) ``dq_i/dt`` of (4.1) at the given estimates and reference."""
-        q_d = np.asarray(q_d, dtype=float)
-        qdot_d = np.asarray(qdot_d, dtype=float)
-        return self._K @ np.asarray(vc_estimates, dtype=float) + np.outer(
-            self._a, qdot_d + self.gamma * q_d)
-
     def step(self, state: FleetState, q_d, qdot_d, dt: float) -> tuple[FleetState, StepInfo]:
         """Advance the fleet by ``dt`` s towards the reference: one evaluation of
         :func:`~optsample.robots.law.step_law`.
@@ -408,7 +371,7 @@ class FormationController:
         info = StepInfo(o["v"].ravel(), o["omega"].ravel(), o["saturated"].ravel() > 0.5,
                         o["u_desired"], o["u_achieved"], o["tracking_error"].ravel(),
                         o["saturation_error"].ravel(), state.vc_estimates - q_d[None, :])
-        return FleetState._trusted(o["poses_next"], o["vc_next"], state.t + dt), info
+        return FleetState(o["poses_next"], o["vc_next"], state.t + dt), info
 
     def advance(self, state: FleetState, centre, velocity, heading: float, dt: float,
                 substeps: int) -> tuple[FleetState, PeriodInfo]:
@@ -444,7 +407,7 @@ class FormationController:
         info = PeriodInfo(y[6 * n:7 * n].copy(), y[7 * n:8 * n].copy(), y[8 * n:9 * n] > 0.5,
                           y[9 * n:].copy())
         poses, vc = y[:6 * n].reshape(2, n, 3).copy()
-        return FleetState._trusted(poses, vc, t), info
+        return FleetState(poses, vc, t), info
 
     def simulate(
         self,

@@ -123,8 +123,10 @@ def unicycle_step_numpy(poses: np.ndarray, controls: np.ndarray, dt: float) -> n
     ])
 
 
-def _check_d(d, n: int) -> np.ndarray:
-    d_arr = np.asarray(d, dtype=float)
+def check_d(d, n: int) -> np.ndarray:
+    """The sensor offsets d of (5.2) as an (n,) array (a copy); scalar broadcast; ConfigError
+    unless finite and > 0."""
+    d_arr = np.array(d, dtype=float)
     if d_arr.ndim == 0:
         d_arr = np.full(n, float(d_arr))
     if d_arr.shape != (n,):
@@ -156,7 +158,7 @@ def sensor_point(poses: np.ndarray, d) -> np.ndarray:
     (n, 2) array of sensor positions [x, y] in m.
     """
     p = _check_poses(poses)
-    d_arr = _check_d(d, p.shape[0])
+    d_arr = check_d(d, p.shape[0])
     return p[:, :2] + d_arr[:, None] * np.column_stack([np.cos(p[:, 2]), np.sin(p[:, 2])])
 
 
@@ -174,7 +176,7 @@ def sensor_velocity(poses: np.ndarray, controls: np.ndarray, d) -> np.ndarray:
     (n, 2) array of sensor velocities [xdot, ydot] in m/s.
     """
     p = _check_poses(poses)
-    d_arr = _check_d(d, p.shape[0])
+    d_arr = check_d(d, p.shape[0])
     c = np.asarray(controls, dtype=float)
     cos_h, sin_h = np.cos(p[:, 2]), np.sin(p[:, 2])
     v, omega = c[:, 0], c[:, 1]
@@ -202,7 +204,7 @@ def feedback_linearise(poses: np.ndarray, u: np.ndarray, d) -> tuple[np.ndarray,
     u_arr = np.asarray(u, dtype=float)
     if u_arr.shape != (p.shape[0], 2):
         raise ConfigError(f"u must have shape ({p.shape[0]}, 2), got shape {u_arr.shape}")
-    d_arr = _check_d(d, p.shape[0])
+    d_arr = check_d(d, p.shape[0])
     cos_h, sin_h = np.cos(p[:, 2]), np.sin(p[:, 2])
     v = cos_h * u_arr[:, 0] + sin_h * u_arr[:, 1]
     omega = (-sin_h * u_arr[:, 0] + cos_h * u_arr[:, 1]) / d_arr
