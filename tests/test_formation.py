@@ -13,7 +13,6 @@ from optsample.robots import (
     Formation,
     FormationController,
     extended_consensus_matrix,
-    saturate_controls,
     sensor_point,
 )
 
@@ -256,7 +255,6 @@ def _controller(**over):
     (lambda: Formation.polygon(2, 1.0), r"^n must be >= 3 for a polygon, got 2$"),
     (lambda: Formation.triangle(-1.0), r"^size must be > 0, got -1.0$"),
     (lambda: sensor_point(np.zeros((2, 3)), 0.0), r"^d must be > 0"),
-    (lambda: saturate_controls(np.ones(2), np.ones(2), -1.0, 1.0), r"^v_max must be > 0"),
     (lambda: _controller().step(_controller().initial_state([0, 0]), [0, 0], [0, 0, 0], 0.1),
      r"^q_d and qdot_d must have shape \(3,\)"),
     (lambda: _controller().step(_controller().initial_state([0, 0]), [0, 0, 0], [0, 0, 0], 0.0),

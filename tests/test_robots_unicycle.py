@@ -10,11 +10,10 @@ from scipy.integrate import solve_ivp
 from optsample.errors import ConfigError
 from optsample.robots import (
     CommunicationGraph,
+    FleetState,
     Formation,
     FormationController,
-    feedback_linearise,
     feedback_linearise_function,
-    saturate_controls,
     sensor_point,
     sensor_point_function,
     sensor_velocity,
@@ -123,38 +122,48 @@ def test_sensor_point_and_its_function():
 
 
 def test_feedback_linearisation_inverts_5_5():
-    """Oracle: property, (5.5) applied to the (v, omega) of (5.6) returns u; CasADi twin agrees."""
+    """Oracle: property, (5.5) applied to the (v, omega) of (5.6) returns u (round-off: a rotation
+    and its inverse on O(1) values, ~1e-16; asserted 1e-13)."""
     rng = np.random.default_rng(0)
     poses = rng.normal(size=(5, 3))
     u = rng.normal(size=(5, 2))
     d = np.array([0.1, 0.2, 0.3, 0.5, 1.0])
-    v, omega = feedback_linearise(poses, u, d)
-    np.testing.assert_allclose(sensor_velocity(poses, np.column_stack([v, omega]), d), u,
-                               atol=1e-13)
     for i in range(5):
-        np.testing.assert_allclose(np.asarray(feedback_linearise_function(poses[i], u[i], d[i]))
-                                   .ravel(), [v[i], omega[i]], atol=1e-13)
+        control = np.asarray(feedback_linearise_function(poses[i], u[i], d[i])).ravel()
+        np.testing.assert_allclose(sensor_velocity(poses[i:i + 1], control[None, :], d[i])[0],
+                                   u[i], atol=1e-13)
 
 
 @pytest.mark.parametrize("d", [0.0, -0.1, np.nan])
-def test_feedback_linearisation_rejects_nonpositive_d(d):
+def test_sensor_offset_rejects_nonpositive_d(d):
     """Oracle: specification, d <= 0 makes (5.6) singular and must raise ConfigError naming d."""
     with pytest.raises(ConfigError, match="d must be > 0"):
-        feedback_linearise(np.zeros((1, 3)), np.ones((1, 2)), d)
+        sensor_velocity(np.zeros((1, 3)), np.ones((1, 2)), d)
+    with pytest.raises(ConfigError, match="d must be > 0"):
+        FormationController(Formation.from_offsets([[0.0, 0.0]]), CommunicationGraph.chain(1),
+                            gamma=1.0, alpha=1.0, k=1.0, d=d)
 
 
 def test_saturation_keeps_direction_and_limits():
-    """Oracle: property, scaled (v, omega) respect both limits and the sensor velocity keeps its
-    direction (5.5 is linear in (v, omega))."""
-    poses = np.array([[0.0, 0.0, 0.3], [0.0, 0.0, -1.0]])
-    v, omega = np.array([3.0, 0.2]), np.array([0.5, 0.1])
-    vs, ws, sat = saturate_controls(v, omega, v_max=1.0, omega_max=0.4)
-    assert sat.tolist() == [True, False]
-    assert np.all(np.abs(vs) <= 1.0 + 1e-15) and np.all(np.abs(ws) <= 0.4 + 1e-15)
-    u = sensor_velocity(poses, np.column_stack([v, omega]), 0.3)
-    us = sensor_velocity(poses, np.column_stack([vs, ws]), 0.3)
-    cross = u[:, 0] * us[:, 1] - u[:, 1] * us[:, 0]
-    np.testing.assert_allclose(cross, 0.0, atol=1e-14)
+    """Oracle: property. The law scales (v, omega) of an agent by one factor, so both limits hold
+    and the sensor velocity (5.5), linear in (v, omega), keeps its direction: u_achieved is
+    parallel to u_desired (cross product ~eps |u|^2, asserted 1e-13 relative), shorter where
+    saturated, and equal where not. Agent 0 starts 10 m off its slot (asks ~10 m/s), agent 1 in
+    its slot hears agent 0 with k = 1e-3 (asks ~1e-2 m/s)."""
+    ctrl = FormationController(Formation.line(2, 2.0), CommunicationGraph.chain(2), gamma=1.0,
+                               alpha=1.0, k=1e-3, d=0.3, v_max=1.0, omega_max=0.4)
+    s0 = ctrl.initial_state([0.0, 0.0], 0.3)
+    s0 = FleetState(s0.poses + np.array([[6.0, -8.0, 0.0], [0.0, 0.0, 0.0]]), s0.vc_estimates)
+    _, info = ctrl.step(s0, [0.0, 0.0, 0.3], [0.0, 0.0, 0.0], 0.1)
+    assert info.saturated.tolist() == [True, False]
+    assert np.all(np.abs(info.v) <= 1.0 * (1 + 1e-15))
+    assert np.all(np.abs(info.omega) <= 0.4 * (1 + 1e-15))
+    u, ua = info.u_desired, info.u_achieved
+    cross = (u[:, 0] * ua[:, 1] - u[:, 1] * ua[:, 0]) / (np.linalg.norm(u, axis=1)
+                                                          * np.linalg.norm(ua, axis=1))
+    np.testing.assert_allclose(cross, 0.0, atol=1e-13)
+    assert np.linalg.norm(ua[0]) < np.linalg.norm(u[0])
+    np.testing.assert_allclose(ua[1], u[1], rtol=1e-13)
 
 
 def _circle(t):
@@ -181,8 +190,8 @@ def test_continuous_tracking_error_follows_single_integrator(reference):
     def rhs(t, p):
         r_d, rdot_d = reference(t)
         e = sensor_point(p[None, :], d)[0] - r_d
-        v, omega = feedback_linearise(p[None, :], (rdot_d - alpha * e)[None, :], d)
-        return np.asarray(unicycle_function(p, [v[0], omega[0]])).ravel()
+        control = feedback_linearise_function(p, rdot_d - alpha * e, d)
+        return np.asarray(unicycle_function(p, control)).ravel()
 
     t_eval = np.linspace(0.0, 12.0, 25)
     sol = solve_ivp(rhs, (0.0, 12.0), pose0, method="DOP853", rtol=1e-12, atol=1e-12,

@@ -21,9 +21,7 @@ from optsample.robots.controller import FleetState, FormationController, Rollout
 from optsample.robots.formation import Formation, rotation
 from optsample.robots.graph import CommunicationGraph
 from optsample.robots.unicycle import (
-    feedback_linearise,
     feedback_linearise_function,
-    saturate_controls,
     sensor_point,
     sensor_point_function,
     sensor_velocity,
@@ -41,9 +39,7 @@ __all__ = [
     "sensor_point",
     "sensor_point_function",
     "sensor_velocity",
-    "feedback_linearise",
     "feedback_linearise_function",
-    "saturate_controls",
     "Formation",
     "rotation",
     "CommunicationGraph",

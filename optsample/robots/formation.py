@@ -98,24 +98,14 @@ class Formation:
         return c[None, :] + self.rotated_offsets(heading)
 
     def rotated_offsets(self, heading: float) -> np.ndarray:
-        """The offsets (n, 2) m turned by ``heading`` rad, ``offsets @ R(heading)^T`` (4.8);
-        the last heading's kept (a mission holds its heading, and asks at every step).
-        Read-only."""
-        h = float(heading)
-        cached = self.__dict__.get("_rotated")
-        if cached is not None and cached[0] == h:
-            return cached[1]
-        rot = self.offsets @ rotation(h).T
-        rot.setflags(write=False)
-        ext = (float(rot[:, 0].min()), float(rot[:, 0].max()), float(rot[:, 1].min()),
-               float(rot[:, 1].max()))
-        object.__setattr__(self, "_rotated", (h, rot, ext))
-        return rot
+        """The offsets (n, 2) m turned by ``heading`` rad, ``offsets @ R(heading)^T`` (4.8)."""
+        return self.offsets @ rotation(float(heading)).T
 
     def rotated_extent(self, heading: float) -> tuple[float, float, float, float]:
-        """``(min x, max x, min y, max y)`` of :meth:`rotated_offsets` (m), kept with them."""
-        self.rotated_offsets(heading)
-        return self.__dict__["_rotated"][2]
+        """``(min x, max x, min y, max y)`` of :meth:`rotated_offsets` (m)."""
+        rot = self.rotated_offsets(heading)
+        return (float(rot[:, 0].min()), float(rot[:, 0].max()), float(rot[:, 1].min()),
+                float(rot[:, 1].max()))
 
     def remove_agent(self, i: int) -> Formation:
         """The formation without agent ``i`` (the others keep their offsets)."""

@@ -23,10 +23,8 @@ __all__ = [
     "unicycle_step_numpy",
     "sensor_point",
     "sensor_point_function",
-    "feedback_linearise",
     "feedback_linearise_function",
     "sensor_velocity",
-    "saturate_controls",
 ]
 
 # Below this |omega dt / 2| the sinc factor uses its Taylor series; the first neglected term,
@@ -184,63 +182,6 @@ def sensor_velocity(poses: np.ndarray, controls: np.ndarray, d) -> np.ndarray:
         v * cos_h - d_arr * sin_h * omega,
         v * sin_h + d_arr * cos_h * omega,
     ])
-
-
-def feedback_linearise(poses: np.ndarray, u: np.ndarray, d) -> tuple[np.ndarray, np.ndarray]:
-    """Forward and angular velocity that give the sensor point the velocity ``u``, eq. (5.6).
-
-    Parameters
-    ----------
-    poses : (n, 3) array of [rx, ry, heading] in m, m, rad.
-    u : (n, 2) array, desired sensor-point velocity [ux, uy] in m/s.
-    d : float or (n,) array, sensor offset in m; ``d <= 0`` raises ConfigError (singular map).
-
-    Returns
-    -------
-    v : (n,) forward velocity in m/s.
-    omega : (n,) angular velocity in rad/s.
-    """
-    p = _check_poses(poses)
-    u_arr = np.asarray(u, dtype=float)
-    if u_arr.shape != (p.shape[0], 2):
-        raise ConfigError(f"u must have shape ({p.shape[0]}, 2), got shape {u_arr.shape}")
-    d_arr = check_d(d, p.shape[0])
-    cos_h, sin_h = np.cos(p[:, 2]), np.sin(p[:, 2])
-    v = cos_h * u_arr[:, 0] + sin_h * u_arr[:, 1]
-    omega = (-sin_h * u_arr[:, 0] + cos_h * u_arr[:, 1]) / d_arr
-    return v, omega
-
-
-def saturate_controls(
-    v: np.ndarray, omega: np.ndarray, v_max: float, omega_max: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Scale (v, omega) of each agent by one factor so that |v| <= v_max and |omega| <= omega_max.
-
-    Scaling both by the same factor keeps the direction of the sensor-point velocity (5.5), which
-    is linear in (v, omega); clipping each separately would turn it.
-
-    Parameters
-    ----------
-    v : (n,) forward velocity, m/s.
-    omega : (n,) angular velocity, rad/s.
-    v_max, omega_max : limits, > 0 (inf for none); ConfigError otherwise.
-
-    Returns
-    -------
-    v_sat : (n,) m/s.
-    omega_sat : (n,) rad/s.
-    saturated : (n,) bool, True where the scale factor was < 1.
-    """
-    for name, limit in (("v_max", v_max), ("omega_max", omega_max)):
-        if not float(limit) > 0:
-            raise ConfigError(f"{name} must be > 0 (inf for no limit), got {limit}")
-    v = np.asarray(v, dtype=float)
-    omega = np.asarray(omega, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio_v = np.where(np.abs(v) > v_max, v_max / np.abs(v), 1.0)
-        ratio_w = np.where(np.abs(omega) > omega_max, omega_max / np.abs(omega), 1.0)
-    scale = np.minimum(ratio_v, ratio_w)
-    return v * scale, omega * scale, scale < 1.0
 
 
 def _build_sensor_functions() -> tuple[ca.Function, ca.Function]:
