@@ -197,9 +197,10 @@ def _law_parameters(ctrl: FormationController, dt: float) -> dict[str, ca.DM]:
 
 @per_object
 def _period_call(ctrl: FormationController, dt: float, substeps: int):
-    """``(buffer, evaluate, state, reference, period)``: :func:`period_law` bound to NumPy arrays
-    (``state`` and ``reference`` in, ``period`` out) with ``ctrl``'s parameters, so that a call
-    converts nothing."""
+    """``(buffer, evaluate, (state, reference, parameters), period)``: :func:`period_law` bound
+    to NumPy arrays (``state`` and ``reference`` written by the caller, ``ctrl``'s parameters,
+    ``period`` read back), so that a call converts nothing (a conversion to CasADi costs ~20 us,
+    the compiled period ~10 us)."""
     n = ctrl.n_agents
     arrays = (np.zeros(6 * n), np.zeros(5), pack_parameters(_law_parameters(ctrl, dt)))
     period = np.zeros(10 * n)
