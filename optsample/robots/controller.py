@@ -27,7 +27,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
 from optsample.errors import ConfigError
@@ -44,7 +43,7 @@ from optsample.robots.consensus import (
 )
 from optsample.robots.formation import Formation
 from optsample.robots.graph import CommunicationGraph
-from optsample.robots.law import pack_parameters, period_law, step_law
+from optsample.robots.law import flat_step_law, pack_parameters, period_law
 from optsample.robots.unicycle import check_d, sensor_point
 
 __all__ = ["FleetState", "StepInfo", "PeriodInfo", "FormationController", "Rollout"]
@@ -185,30 +184,40 @@ class Rollout:
 
 
 @per_object
-def _law_parameters(ctrl: FormationController, dt: float) -> dict[str, ca.DM]:
-    """The parameter inputs of :mod:`optsample.robots.law` for ``ctrl`` and control period ``dt``
-    (converted once: a conversion costs more than a step)."""
-    Phi, g0, g1 = consensus_step_matrices(ctrl.graph, ctrl.gamma, dt)
-    values = {"K": ctrl._K, "a": ctrl._a, "Phi": Phi, "g0": g0, "g1": g1, "J": ctrl._J,
-              "offsets": ctrl.formation.offsets, "d": ctrl._d_vec, "gamma": ctrl.gamma,
-              "v_max": ctrl.v_max, "omega_max": ctrl.omega_max, "dt": dt}
-    return {name: ca.DM(value) for name, value in values.items()}
-
-
-@per_object
-def _period_call(ctrl: FormationController, dt: float, substeps: int):
-    """``(buffer, evaluate, (state, reference, parameters), period)``: :func:`period_law` bound
-    to NumPy arrays (``state`` and ``reference`` written by the caller, ``ctrl``'s parameters,
-    ``period`` read back), so that a call converts nothing (a conversion to CasADi costs ~20 us,
-    the compiled period ~10 us)."""
+def _bound(ctrl: FormationController, dt: float, substeps: int):
+    """``(buffer, evaluate, (state, reference, parameters), out)``: :func:`period_law` (or, for
+    ``substeps`` 0, :func:`flat_step_law`) bound to NumPy arrays with ``ctrl``'s parameters for
+    control period ``dt``. The caller writes ``state`` and ``reference``, evaluates and reads
+    ``out``: a call converts nothing (a conversion to CasADi costs ~20 us, a compiled period ~10
+    us)."""
     n = ctrl.n_agents
-    arrays = (np.zeros(6 * n), np.zeros(5), pack_parameters(_law_parameters(ctrl, dt)))
-    period = np.zeros(10 * n)
-    buf, evaluate = period_law(n, substeps).buffer()
+    Phi, g0, g1 = consensus_step_matrices(ctrl.graph, ctrl.gamma, dt)
+    parameters = pack_parameters({
+        "K": ctrl._K, "a": ctrl._a, "Phi": Phi, "g0": g0, "g1": g1, "J": ctrl._J,
+        "offsets": ctrl.formation.offsets, "d": ctrl._d_vec, "gamma": ctrl.gamma,
+        "v_max": ctrl.v_max, "omega_max": ctrl.omega_max, "dt": dt})
+    fn = period_law(n, substeps) if substeps else flat_step_law(n)
+    arrays = (np.zeros(6 * n), np.zeros(5 if substeps else 6), parameters)
+    out = np.zeros((10 if substeps else 15) * n)
+    buf, evaluate = fn.buffer()
     for i, arr in enumerate(arrays):
         buf.set_arg(i, memoryview(arr))
-    buf.set_res(0, memoryview(period))
-    return buf, evaluate, arrays, period
+    buf.set_res(0, memoryview(out))
+    return buf, evaluate, arrays, out
+
+
+def _evaluate(ctrl: FormationController, state: FleetState, dt: float, substeps: int,
+              reference) -> np.ndarray:
+    """A copy of the output of :func:`_bound`'s function at ``state`` and ``reference``."""
+    n = ctrl.n_agents
+    buf, evaluate, (x, r, _), out = _bound(ctrl, dt, substeps)
+    x[:3 * n] = state.poses.ravel()
+    x[3 * n:] = state.vc_estimates.ravel()
+    r[:] = reference
+    evaluate()
+    if buf.ret():
+        raise RuntimeError("evaluation of the formation control law failed")
+    return out.copy()
 
 
 def _limit(name: str, value) -> float:
@@ -365,14 +374,15 @@ class FormationController:
         if q_d.shape != (3,) or qdot_d.shape != (3,):
             raise ConfigError(
                 f"q_d and qdot_d must have shape (3,), got {q_d.shape} and {qdot_d.shape}")
-        out = step_law(self.n_agents).call(
-            {"poses": state.poses, "vc_estimates": state.vc_estimates, "q_d": q_d,
-             "qdot_d": qdot_d, **_law_parameters(self, dt)})
-        o = {name: value.full() for name, value in out.items()}
-        info = StepInfo(o["v"].ravel(), o["omega"].ravel(), o["saturated"].ravel() > 0.5,
-                        o["u_desired"], o["u_achieved"], o["tracking_error"].ravel(),
-                        o["saturation_error"].ravel(), state.vc_estimates - q_d[None, :])
-        return FleetState(o["poses_next"], o["vc_next"], state.t + dt), info
+        n = self.n_agents
+        y = _evaluate(self, state, dt, 0, np.concatenate([q_d, qdot_d]))
+        poses, vc = y[:6 * n].reshape(2, n, 3)
+        v, omega, saturated = y[6 * n:9 * n].reshape(3, n)
+        u_desired, u_achieved = y[9 * n:13 * n].reshape(2, n, 2)
+        tracking_error, saturation_error = y[13 * n:].reshape(2, n)
+        info = StepInfo(v, omega, saturated > 0.5, u_desired, u_achieved, tracking_error,
+                        saturation_error, state.vc_estimates - q_d[None, :])
+        return FleetState(poses, vc, state.t + dt), info
 
     def advance(self, state: FleetState, centre, velocity, heading: float, dt: float,
                 substeps: int) -> tuple[FleetState, PeriodInfo]:
@@ -395,20 +405,13 @@ class FormationController:
         if int(substeps) != substeps or substeps < 1:
             raise ConfigError(f"substeps must be an integer >= 1, got {substeps}")
         n = self.n_agents
-        buf, evaluate, (x, u, _), y = _period_call(self, dt, int(substeps))
-        x[:3 * n] = state.poses.ravel()
-        x[3 * n:] = state.vc_estimates.ravel()
-        u[:2], u[2:4], u[4] = centre, velocity, heading
-        evaluate()
-        if buf.ret():
-            raise RuntimeError("evaluation of the formation controller's period failed")
+        y = _evaluate(self, state, dt, int(substeps), [*centre, *velocity, heading])
         t = state.t
         for _ in range(int(substeps)):  # the same sum as the step-by-step clock
             t = t + dt
-        info = PeriodInfo(y[6 * n:7 * n].copy(), y[7 * n:8 * n].copy(), y[8 * n:9 * n] > 0.5,
-                          y[9 * n:].copy())
-        poses, vc = y[:6 * n].reshape(2, n, 3).copy()
-        return FleetState(poses, vc, t), info
+        v, omega, saturated, tracking_error = y[6 * n:].reshape(4, n)
+        poses, vc = y[:6 * n].reshape(2, n, 3)
+        return FleetState(poses, vc, t), PeriodInfo(v, omega, saturated > 0.5, tracking_error)
 
     def simulate(
         self,

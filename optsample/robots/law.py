@@ -33,7 +33,7 @@ import numpy as np
 
 from optsample.jitcache import jit_or_vm
 
-__all__ = ["step_law", "period_law", "pack_parameters", "PARAMS"]
+__all__ = ["step_law", "flat_step_law", "period_law", "pack_parameters", "PARAMS"]
 
 #: The parameter inputs shared by :func:`step_law` and :func:`period_law`, in order.
 PARAMS = ("K", "a", "Phi", "g0", "g1", "J", "offsets", "d", "gamma", "v_max", "omega_max", "dt")
@@ -114,6 +114,34 @@ def step_law(n: int) -> ca.Function:
                        ["poses", "vc_estimates", "q_d", "qdot_d", *PARAMS], list(_STEP_OUT))
 
 
+def _flat_inputs(n: int):
+    """``state`` (6n,) symbol (poses then vc_estimates, each (n, 3) row-major), the flat
+    ``parameters`` symbol (:func:`pack_parameters`), and the poses, estimates and parameters
+    as the matrices :func:`step_law` takes."""
+    state = ca.SX.sym("state", 6 * n)
+    flat = ca.SX.sym("parameters", sum(r * c for r, c in _shapes(n).values()))
+    p, i = {}, 0
+    for name, (r, c) in _shapes(n).items():
+        p[name] = ca.reshape(flat[i:i + r * c], r, c)
+        i += r * c
+    return state, flat, p, ca.reshape(state[:3 * n], 3, n).T, ca.reshape(state[3 * n:], 3, n).T
+
+
+@functools.cache
+def flat_step_law(n: int) -> ca.Function:
+    """:func:`step_law` on flat arrays, so that a caller binds its arrays once
+    (``Function.buffer``): inputs ``state`` (6n,) as in :func:`period_law`, ``reference`` (6,)
+    ``[q_d, qdot_d]`` and ``parameters``; output ``step`` (15n,), the outputs of :func:`step_law`
+    in their order, each flattened row-major. Evaluated by CasADi's virtual machine (a step is
+    for simulations and tests; a mission's periods go through :func:`period_law`)."""
+    state, flat, p, poses, q = _flat_inputs(n)
+    reference = ca.SX.sym("reference", 6)
+    out = step_law(n)(poses=poses, vc_estimates=q, q_d=reference[:3], qdot_d=reference[3:], **p)
+    step = ca.vertcat(*(ca.vec(out[name].T) for name in _STEP_OUT))
+    return ca.Function(f"formation_flat_step_{n}", [state, reference, flat], [step],
+                       ["state", "reference", "parameters"], ["step"])
+
+
 @functools.cache
 def period_law(n: int, substeps: int) -> ca.Function:
     """``substeps`` calls of :func:`step_law` along a straight reference, compiled.
@@ -126,13 +154,8 @@ def period_law(n: int, substeps: int) -> ca.Function:
     step's v and omega (2n), saturated in any step as 0/1 (n), the last step's tracking_error (n) m.
     """
     law = step_law(n)
-    state, reference = ca.SX.sym("state", 6 * n), ca.SX.sym("reference", 5)
-    flat = ca.SX.sym("parameters", sum(r * c for r, c in _shapes(n).values()))
-    p, i = {}, 0
-    for name, (r, c) in _shapes(n).items():
-        p[name] = ca.reshape(flat[i:i + r * c], r, c)
-        i += r * c
-    poses, q = ca.reshape(state[:3 * n], 3, n).T, ca.reshape(state[3 * n:], 3, n).T
+    state, flat, p, poses, q = _flat_inputs(n)
+    reference = ca.SX.sym("reference", 5)
     centre, velocity, heading = reference[0:2], reference[2:4], reference[4]
     qdot_d = ca.vertcat(velocity, 0)
     sat, out = ca.SX.zeros(n), {}
