@@ -245,8 +245,8 @@ def _controller(**over):
     (lambda: _controller(k=np.eye(4)), r"^k\[0, 3\] must be > 0, got 0.0$"),  # edge 3 -> 0
     (lambda: _controller(d=0.0), r"^d must be > 0 .*got 0.0$"),
     (lambda: _controller(d=-0.2), r"^d must be > 0 .*got -0.2$"),
-    (lambda: _controller(v_max=-1.0), r"^v_max must be > 0 .*got -1.0$"),
-    (lambda: _controller(omega_max=0.0), r"^omega_max must be > 0 .*got 0.0$"),
+    (lambda: _controller(v_max=-1.0), r"^v_max must be > 0, got -1.0$"),
+    (lambda: _controller(omega_max=0.0), r"^omega_max must be > 0, got 0.0$"),
     (lambda: _controller(formation=Formation.polygon(5, 1.0)),
      r"^formation.offsets must have one row per agent of the graph \(4\), got 5$"),
     (lambda: _controller(graph=CommunicationGraph(np.zeros((4, 3)), np.ones(4, bool))),

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from optsample.checks import positive
 from optsample.errors import ConfigError
 from optsample.robots.graph import CommunicationGraph
 
@@ -46,13 +47,7 @@ __all__ = [
 
 def check_gamma(gamma: float) -> float:
     """gamma of (4.1) as a float; ConfigError unless finite and > 0."""
-    try:
-        g = float(gamma)
-    except (TypeError, ValueError):
-        raise ConfigError(f"gamma must be a number > 0, got {gamma!r}") from None
-    if not (np.isfinite(g) and g > 0):
-        raise ConfigError(f"gamma must be > 0, got {g}")
-    return g
+    return positive("gamma", gamma)
 
 
 def check_alpha(alpha, n: int) -> np.ndarray:

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from optsample.checks import positive
 from optsample.errors import ConfigError
 from optsample.memo import per_object
 from optsample.robots.consensus import (
@@ -47,14 +48,6 @@ from optsample.robots.law import flat_step_law, pack_parameters, period_law
 from optsample.robots.unicycle import check_d, sensor_point
 
 __all__ = ["FleetState", "StepInfo", "PeriodInfo", "FormationController", "Rollout"]
-
-
-def _frozen_array(a, shape: tuple[int, ...], name: str) -> np.ndarray:
-    arr = np.array(a, dtype=float)
-    if arr.shape != shape:
-        raise ConfigError(f"{name} must have shape {shape}, got shape {arr.shape}")
-    arr.setflags(write=False)
-    return arr
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,8 +72,11 @@ class FleetState:
             raise ConfigError(f"poses must have shape (n, 3), got shape {poses.shape}")
         poses.setflags(write=False)
         object.__setattr__(self, "poses", poses)
-        object.__setattr__(
-            self, "vc_estimates", _frozen_array(self.vc_estimates, poses.shape, "vc_estimates"))
+        q = np.array(self.vc_estimates, dtype=float)
+        if q.shape != poses.shape:
+            raise ConfigError(f"vc_estimates must have shape {poses.shape}, got shape {q.shape}")
+        q.setflags(write=False)
+        object.__setattr__(self, "vc_estimates", q)
         object.__setattr__(self, "t", float(self.t))
 
     @property
@@ -165,22 +161,24 @@ class Rollout:
         """(m + 1, n, 3) estimates q_i of the virtual centre."""
         return np.stack([s.vc_estimates for s in self.states])
 
+    def _stack(self, name: str, dtype=float) -> np.ndarray:
+        return (np.stack([getattr(i, name) for i in self.infos]) if self.infos
+                else np.zeros((0, 0), dtype=dtype))
+
     @property
     def tracking_error(self) -> np.ndarray:
         """(m, n) :attr:`StepInfo.tracking_error` of every step, m (at times ``times[1:]``)."""
-        return np.stack([i.tracking_error for i in self.infos]) if self.infos else np.zeros((0, 0))
+        return self._stack("tracking_error")
 
     @property
     def saturation_error(self) -> np.ndarray:
         """(m, n) :attr:`StepInfo.saturation_error` of every step, m."""
-        return (np.stack([i.saturation_error for i in self.infos]) if self.infos
-                else np.zeros((0, 0)))
+        return self._stack("saturation_error")
 
     @property
     def saturated(self) -> np.ndarray:
         """(m, n) bool, where saturation acted."""
-        return (np.stack([i.saturated for i in self.infos]) if self.infos
-                else np.zeros((0, 0), dtype=bool))
+        return self._stack("saturated", bool)
 
 
 @per_object
@@ -218,16 +216,6 @@ def _evaluate(ctrl: FormationController, state: FleetState, dt: float, substeps:
     if buf.ret():
         raise RuntimeError("evaluation of the formation control law failed")
     return out.copy()
-
-
-def _limit(name: str, value) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be a number > 0, got {value!r}") from None
-    if not x > 0:  # NaN fails too
-        raise ConfigError(f"{name} must be > 0 (inf for no limit), got {x}")
-    return x
 
 
 @dataclass(frozen=True, eq=False)
@@ -281,8 +269,8 @@ class FormationController:
         d_vec.setflags(write=False)
         object.__setattr__(self, "d", float(d_vec[0]) if np.ndim(self.d) == 0 else d_vec)
         object.__setattr__(self, "_d_vec", d_vec)
-        object.__setattr__(self, "v_max", _limit("v_max", self.v_max))
-        object.__setattr__(self, "omega_max", _limit("omega_max", self.omega_max))
+        object.__setattr__(self, "v_max", positive("v_max", self.v_max, allow_inf=True))
+        object.__setattr__(self, "omega_max", positive("omega_max", self.omega_max, allow_inf=True))
         object.__setattr__(self, "_J", extended_consensus_matrix(self.graph, self.alpha, self.k))
         K, a = consensus_linear_map(self.graph, self.gamma)
         object.__setattr__(self, "_K", K)

@@ -156,10 +156,6 @@ class CommunicationGraph:
                 f"(leaders {np.flatnonzero(self.leaders).tolist()}); expected every agent reachable")
 
     # ---- changes ------------------------------------------------------------------------------
-    def with_leaders(self, leaders: Sequence[int]) -> CommunicationGraph:
-        """A copy with the given agent indices as the leaders."""
-        return CommunicationGraph(self.adjacency, self._leader_mask(self.n_agents, leaders))
-
     def remove_agent(self, i: int) -> CommunicationGraph:
         """The graph without agent ``i`` (its row, column and leader flag removed).
 

@@ -48,10 +48,6 @@ def _shapes(n: int) -> dict[str, tuple[int, int]]:
     return {name: shapes.get(name, (1, 1)) for name in PARAMS}
 
 
-def _parameters(n: int) -> dict[str, ca.SX]:
-    return {name: ca.SX.sym(name, *shape) for name, shape in _shapes(n).items()}
-
-
 def pack_parameters(values: dict) -> np.ndarray:
     """The ``parameters`` input of :func:`period_law`: the :data:`PARAMS` of ``values`` (NumPy
     arrays of the shapes above, or floats) flattened column-major, one after the other."""
@@ -73,7 +69,7 @@ def _unicycle(px, py, th, v, omega, dt):
 @functools.cache
 def step_law(n: int) -> ca.Function:
     """One control period for ``n`` agents (inputs and outputs in the module docstring)."""
-    p = _parameters(n)
+    p = {name: ca.SX.sym(name, *shape) for name, shape in _shapes(n).items()}
     poses, q = ca.SX.sym("poses", n, 3), ca.SX.sym("vc_estimates", n, 3)
     q_d, qdot_d = ca.SX.sym("q_d", 3), ca.SX.sym("qdot_d", 3)
     gamma, d, dt, J = p["gamma"], p["d"], p["dt"], p["J"]
