@@ -6,8 +6,9 @@ speed limits, and the exact unicycle step (5.1) under a zero-order hold. Plane r
 written in real arithmetic (``cos``, ``sin``). :func:`period_law` chains ``substeps`` calls of the
 same law along a straight reference (a sampling period of a mission) and compiles the chain to C
 with :func:`optsample.jitcache.jit_or_vm` (CasADi's virtual machine, the same function, without a
-C compiler). The controller's matrices are inputs, so one function serves every controller with
-the same ``n`` (and ``substeps``); both are built once per process.
+C compiler); :func:`flat_step_law` is the law on flat arrays, for a single step. The controller's
+matrices are inputs, so one function serves every controller with the same ``n`` (and
+``substeps``); each is built once per process.
 
 Inputs of :func:`step_law`
 --------------------------
