@@ -126,8 +126,8 @@ def test_killed_study_resumed_equals_uninterrupted(tmp_path, reference):
 def test_failed_run_is_recorded_and_the_rest_completes(tmp_path, reference, monkeypatch, capsys):
     """Oracle: specification. A task made to raise (the tests' _faults.py; the lawnmower and greedy
     of seed 0, one task) is a failed run: exit 1 with one line on stderr, results.json lists it
-    with its error and keeps the other two runs (equal to the reference's), runs.jsonl has its failed line; a resume runs it again and gives the
-    uninterrupted results (second method)."""
+    with its error and keeps the other two runs (equal to the reference's), runs.jsonl has its
+    failed line; a resume runs it again and gives the uninterrupted results (second method)."""
     from optsample.experiments import problem1
 
     _faults.inject(monkeypatch, problem1, "run_one", "raise", strategy="lawnmower+greedy")

@@ -1,6 +1,6 @@
-"""The fast numerical paths of a mission against the former ones they replaced (the former code is
-kept behind ``compiled=False`` / :func:`optsample.fastpath.legacy_paths` as the oracle), and
-against independent computations (a direct Function call, logdet_spd, fisher_information)."""
+"""A mission's per-step computations (the greedy planner's bound buffers, the fit schedule, the
+belief's growing buffers, the scaled log det, the region test) against independent computations:
+a direct Function call, a vstack of the samples with fisher_information, logdet_spd, ray casting."""
 
 from __future__ import annotations
 
@@ -98,9 +98,9 @@ def _steps(n_steps, seed=7):
     return out
 
 
-def test_belief_fast_path_equals_former_code_bit_for_bit():
-    """Second method: the former Belief.add (vstack, concatenate, fisher_information per step
-    on its compiled path) against the buffers and fim_increment: the same samples and the same
+def test_belief_buffers_equal_a_direct_stack_bit_for_bit():
+    """Second method: a direct stack of the samples (vstack, concatenate, fisher_information per
+    step) against the buffers and fim_increment: the same samples and the same
     FIM, bit for bit, over 40 steps (the buffers grow twice); an earlier view of q keeps its
     rows and is read-only."""
     from optsample.mission import Belief, Sample
