@@ -196,12 +196,31 @@ def test_fim_matches_fisher_information(built, model):
 
 
 def _agents_fim(model, centre, offsets, t, th, wind, sigma, s):
-    # compiled=False: the NumPy product of the model's Jacobian, the independent method the
-    # central-difference tolerance below was set on (its rounding noise, divided by the step,
-    # is what the 1e-5 bounds; the compiled path's rounding differs)
     q = np.column_stack([centre[0] + offsets[:, 0], centre[1] + offsets[:, 1],
                          np.full(len(offsets), t)])
-    return scale_fim(fisher_information(model, q, th, wind=wind, noise_std=sigma, compiled=False), s)
+    return scale_fim(fisher_information(model, q, th, wind=wind, noise_std=sigma), s)
+
+
+def _logdet_difference(F_past, F_plus, F_minus) -> float:
+    """``log det(F_past + F_plus) - log det(F_past + F_minus)`` without the cancellation of two
+    large log dets: ``log det(I + L^-1 (F_plus - F_minus) L^-T)`` with ``L L^T = F_past +
+    F_minus``. The difference of the new samples' FIMs is formed first (``F_past`` cancels
+    exactly), so its rounding is relative to that small difference, not to ``|log det F|``."""
+    L = np.linalg.cholesky(F_past + F_minus)
+    X = np.linalg.solve(L, F_plus - F_minus)
+    M = np.linalg.solve(L, X.T)
+    lam = np.linalg.eigvalsh(0.5 * (M + M.T))
+    return float(np.sum(np.log1p(lam)))
+
+
+def _central_difference(model, F_past, centre, h, *args) -> np.ndarray:
+    """Central difference of ``c -> log det(F_past + F_new(c))`` with step ``h`` m, (2,)."""
+    out = []
+    for e in np.eye(2):
+        plus = _agents_fim(model, centre + h * e, *args)
+        minus = _agents_fim(model, centre - h * e, *args)
+        out.append(_logdet_difference(F_past, plus, minus) / (2 * h))
+    return np.array(out)
 
 
 def test_logdet_fim_grad_matches_python(built, model):
@@ -215,11 +234,13 @@ def test_logdet_fim_grad_matches_python(built, model):
       differ by up to about ``p eps cond(F)`` (first-order perturbation of log det), so the
       bound is ``10 p eps cond(F)``; with cond(F) up to 1e9 here a fixed 1e-12 relative is not a
       property of either method;
-    * central differences of the numpy value (step 1e-4 m) for the gradient, 1e-5 relative."""
+    * central differences (numpy, independent of CasADi's AD) for the gradient, with a tolerance
+      derived per case from the difference's own error (the comment in the loop)."""
     lib = built["lib"]
     rng = np.random.default_rng(5)
     fn = built["ex"].functions["osm_logdet_fim_grad"]
     offsets = np.ascontiguousarray(np.array([[4.0, 0.0], [0.0, 4.0], [-4.0, 0.0], [0.0, -4.0]]))
+    eps, p = np.finfo(float).eps, 7
     worst_v = worst_g = worst_fd = 0.0
     for _ in range(N_RANDOM):
         th = np.ascontiguousarray(_random_theta(rng, 1)[0])
@@ -231,8 +252,7 @@ def test_logdet_fim_grad_matches_python(built, model):
         sigma = np.array([rng.uniform(0.5, 2.0)])
         s = np.ascontiguousarray(parameter_scale(model, th))
         q_past = _informative_q(rng, 30, th)
-        F_past = scale_fim(fisher_information(model, q_past, th, wind=wind, noise_std=sigma[0],
-                                              compiled=False), s)
+        F_past = scale_fim(fisher_information(model, q_past, th, wind=wind, noise_std=sigma[0]), s)
         # a unit prior in scaled parameters (prior std = s); exactly symmetric, since the C reads
         # one triangle and numpy's scale_fim is symmetric only to rounding
         F_past = F_past + np.eye(7)
@@ -242,24 +262,35 @@ def test_logdet_fim_grad_matches_python(built, model):
                                             _ptr(wind), _ptr(sigma), _ptr(s), _ptr(F_past),
                                             _ptr(val), _ptr(grad), _ptr(ok)) == 0
         assert ok[0] == 1.0
-
-        def value(c, F_past=F_past, t=t[0], th=th, wind=wind, sigma=sigma[0], s=s):
-            return logdet_spd(F_past + _agents_fim(model, c, offsets, t, th, wind, sigma, s))[0]
-
-        ref = value(centre)
-        F_tot = F_past + _agents_fim(model, centre, offsets, t[0], th, wind, sigma[0], s)
-        bound = 10 * 7 * np.finfo(float).eps * np.linalg.cond(F_tot)
-        worst_v = max(worst_v, abs(val[0] - ref) / bound)
+        args = (offsets, t[0], th, wind, sigma[0], s)
+        F_tot = F_past + _agents_fim(model, centre, *args)
+        cond = np.linalg.cond(F_tot)
+        worst_v = max(worst_v, abs(val[0] - logdet_spd(F_tot)[0]) / (10 * p * eps * cond))
         py = fn(centre, offsets.T, t, th, wind, sigma, s, F_past)
         worst_g = max(worst_g, _rel(grad, py[1]), abs(val[0] - float(py[0])) / abs(float(py[0])))
-        h = 1e-4
-        fd = np.array([(value(centre + h * e) - value(centre - h * e)) / (2 * h) for e in np.eye(2)])
-        worst_fd = max(worst_fd, np.linalg.norm(grad - fd) / max(np.linalg.norm(fd), 1e-8))
+        # The central difference is D(h) = f' + h^2 f'''/6 + O(h^4) (truncation) plus rounding.
+        # Rounding: the log det difference is taken without cancelling two large log dets
+        # (_logdet_difference, from F_new(c+h) - F_new(c-h) formed first), so its error is
+        # relative to that difference, about p eps sqrt(cond F) (the triangular solves with
+        # the Cholesky factor), instead of eps |f| / h. Truncation, estimated from the data with
+        # a second step (Richardson): D(h) - D(h/2) = (3/4) h^2 f'''/6 + O(h^4), so the error of
+        # D(h/2) is |D(h) - D(h/2)| / 3 (measured here: truncation dominates, the ratio of the
+        # two errors is 4 to the digits shown); twice that is allowed. The exported gradient is exact
+        # up to its own rounding, about p eps cond(F) |grad| like the log det it differentiates
+        # (first-order perturbation of tr(F^-1 dF)), allowed 10 times as for the value above.
+        # h = 1e-2 m against plume radii of 2.4 m and more keeps h^2 |f'''| / 6 far below |f'|.
+        h = 1e-2
+        d1 = _central_difference(model, F_past, centre, h, *args)
+        d2 = _central_difference(model, F_past, centre, h / 2, *args)
+        size = max(np.linalg.norm(grad), np.linalg.norm(d2))
+        tol = (2 * np.linalg.norm(d1 - d2) / 3 + p * eps * np.sqrt(cond) * size
+               + 10 * p * eps * cond * np.linalg.norm(grad))
+        worst_fd = max(worst_fd, np.linalg.norm(grad - d2) / tol)
     print(f"logdet_fim_grad: C vs CasADi {worst_g:.3g}, vs numpy (in units of the bound) "
-          f"{worst_v:.3g}, gradient vs central differences {worst_fd:.3g}")
+          f"{worst_v:.3g}, gradient vs central differences (in units of the bound) {worst_fd:.3g}")
     assert worst_v <= 1.0, worst_v
     assert worst_g <= 1e-12, worst_g
-    assert worst_fd <= 1e-5, worst_fd
+    assert worst_fd <= 1.0, worst_fd
 
 
 def test_logdet_fim_grad_singular_is_minus_inf(built, model):
