@@ -458,22 +458,16 @@ def test_example_program_fits_more_samples_than_a_batch(built, model, tmp_path):
     assert np.max(rel) <= 1e-6, rel
 
 
-def test_cli_writes_the_library_and_degrades_without_planner(tmp_path, monkeypatch, capsys):
-    """Oracle: the CLI's contract. ``optsample codegen --out DIR`` writes the C, header and
-    Makefile; when the receding-horizon planner is missing, osm_rhc is reported as not exported
-    with the reason and every other function is still written."""
-    from optsample import codegen
+def test_cli_writes_the_library_without_rhc(tmp_path, capsys):
+    """Oracle: the CLI's contract. ``optsample codegen --out DIR --no-rhc`` writes the C, header
+    and Makefile; osm_rhc is reported as not exported with the reason and every other function
+    is still written."""
     from optsample.cli import main
 
-    def missing(*args, **kwargs):
-        raise ModuleNotFoundError("No module named 'optsample.planning.horizon'",
-                                  name="optsample.planning.horizon")
-
-    monkeypatch.setattr(codegen, "rhc_planner", missing)
     out = tmp_path / "gen"
-    assert main(["codegen", "--out", str(out)]) == 0
+    assert main(["codegen", "--out", str(out), "--no-rhc", "--batch-size", "8"]) == 0
     text = capsys.readouterr().out
-    assert "not exported: osm_rhc" in text and "receding-horizon planner" in text
+    assert "not exported: osm_rhc: not requested" in text
     header = (out / "optsample_gen.h").read_text()
     for name in ("osm_plume", "osm_plume_jac", "osm_fim", "osm_logdet_fim_grad", "osm_gn_step"):
         assert f"int {name}(const casadi_real** arg" in header

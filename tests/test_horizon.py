@@ -184,7 +184,7 @@ def test_horizon_at_least_greedy(N):
     ld_greedy, ok = logdet_spd(scale_fim(F_greedy, s) + 1e-6 * np.eye(7))
     assert ok and ev["logdet"] == pytest.approx(ld_greedy, rel=1e-6)
     lo, hi = hp.constraint_bounds(state)
-    assert hp._violation(ev["g"], lo, hi) == 0.0  # the greedy plan is feasible
+    assert hp.problem.violation(ev["g"], lo, hi) == 0.0  # the greedy plan is feasible
     sol = hp.solve(state, t, theta, F, initial_guess=u_greedy)
     assert sol.success, sol.status
     assert sol.objective >= ev["logdet"] - ev["effort"] - 1e-6

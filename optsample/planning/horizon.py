@@ -58,8 +58,11 @@ RK4 step. No integrator plug-in, so ``sqpmethod`` + ``qrqp`` can be exported to 
 
 Building and warm starts
 ------------------------
-The NLP is built ONCE in ``__init__`` with :func:`casadi.nlpsol`; everything that changes between
-steps is a parameter (the layout is :meth:`HorizonPlanner.parameter_layout`):
+The settings are one frozen, validated :class:`~optsample.planning.horizon_settings.HorizonSettings`
+(``HorizonPlanner(...)`` takes them as keywords, or ``HorizonPlanner.from_settings``). The NLP is
+built ONCE, by :class:`~optsample.planning.horizon_problem.HorizonProblem`, with
+:func:`casadi.nlpsol`; everything that changes between steps is a parameter (the layout is
+:meth:`HorizonPlanner.parameter_layout`):
 
     p = [theta_hat (p), scale s (p), F_past scaled, column-major (p*p), centre state
          [X, Y, psi] (3), time t (1), wind (2), previous control [v, omega] (2)]
@@ -118,56 +121,17 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
-from optsample.estimation import (
-    fim_expression,
-    logdet_expression,
-    logdet_spd,
-    parameter_scale,
-    scale_fim,
-)
-from optsample.estimation.ldl import ldl
+from optsample.estimation import logdet_spd
+from optsample.planning.horizon_problem import FEAS_TOL, HorizonProblem, gauss_newton_logdet_hessian
+from optsample.planning.horizon_settings import HorizonSettings, NoFlyZone, rectangle_bounds
 from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.robots.formation import Formation
-from optsample.robots.unicycle import unicycle_step, unicycle_step_numpy, unicycle_step_rk4
+from optsample.robots.unicycle import unicycle_step_numpy
 from optsample.solver_status import converged as solve_converged
 
-__all__ = ["HorizonPlanner", "HorizonSolution", "NoFlyZone", "gauss_newton_logdet_hessian",
-           "rectangle_bounds"]
-
-SOLVERS = ("ipopt", "sqpmethod")
-DISCRETISATIONS = ("exact", "rk4")
-ROTATIONS = ("fixed", "heading")
-SQP_HESSIANS = ("auto", "eigen-reflect", "eigen-clip", "regularize", "gauss-newton", "limited-memory")
-#: Constraint violation (m, or m^2 for no-fly zones) accepted as feasible.
-_FEAS_TOL = 1e-6
-#: Relative (and absolute, m) slack on the reach k v_max Ts when dropping unreachable bounds.
-_REACH_SLACK = 1e-3
-#: sqpmethod's ``convexify_margin``: smallest eigenvalue of the convexified Hessian.
-_CONVEXIFY_MARGIN = 1e-6
-#: sqpmethod's ``max_iter_eig`` for the eigen-* convexifications (see _solver_function).
-_MAX_ITER_EIG = 2000
-#: Longest horizon for which ``sqp_hessian="auto"`` picks eigen-reflect (beyond: regularize).
-_REFLECT_MAX_HORIZON = 10
-
-
-@dataclass(frozen=True)
-class NoFlyZone:
-    """A circular no-fly zone: centre ``(x, y)`` in m and ``radius`` in m (> 0)."""
-
-    x: float
-    y: float
-    radius: float
-
-    def __post_init__(self) -> None:
-        for name in ("x", "y", "radius"):
-            value = float(getattr(self, name))
-            if not np.isfinite(value):
-                raise ConfigError(f"no_fly.{name} must be finite, got {value}")
-            object.__setattr__(self, name, value)
-        if not self.radius > 0:
-            raise ConfigError(f"no_fly.radius must be > 0, got {self.radius}")
+__all__ = ["HorizonPlanner", "HorizonSettings", "HorizonSolution", "NoFlyZone",
+           "gauss_newton_logdet_hessian", "rectangle_bounds"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -209,101 +173,6 @@ class HorizonSolution:
     start: str = "warm"
     max_violation: float = 0.0
     info: dict = field(default_factory=dict)
-
-
-def rectangle_bounds(region) -> tuple[float, float, float, float]:
-    """``(x_min, y_min, x_max, y_max)`` in m of a rectangular region.
-
-    Parameters
-    ----------
-    region : optsample.world.region.Region (axis-aligned rectangle without walls),
-        an OccupancyGrid (its extent), or a sequence of four numbers.
-
-    Raises
-    ------
-    ConfigError
-        For a region that is not an axis-aligned rectangle (this planner's region constraint is a
-        box; describe obstacles as circular no-fly zones).
-    """
-    if region is None:
-        return (-np.inf, -np.inf, np.inf, np.inf)
-    if hasattr(region, "outer") and hasattr(region, "bounds"):
-        if len(getattr(region, "walls", ())) > 0:
-            raise ConfigError(
-                f"region has {len(region.walls)} walls; the horizon planner expects a rectangle "
-                "without walls (give obstacles as no_fly circles)")
-        x0, y0, x1, y1 = region.bounds
-        outer = np.asarray(region.outer, dtype=float)
-        on_box = (np.isclose(outer[:, 0], x0) | np.isclose(outer[:, 0], x1)) & (
-            np.isclose(outer[:, 1], y0) | np.isclose(outer[:, 1], y1))
-        if outer.shape[0] != 4 or not on_box.all():
-            raise ConfigError(
-                "region must be an axis-aligned rectangle for the horizon planner, got a polygon "
-                f"with vertices {outer.tolist()}")
-        return (float(x0), float(y0), float(x1), float(y1))
-    if hasattr(region, "extent"):
-        x0, x1, y0, y1 = region.extent
-        return (float(x0), float(y0), float(x1), float(y1))
-    b = np.asarray(region, dtype=float).reshape(-1)
-    if b.size != 4 or not (b[2] > b[0] and b[3] > b[1]):
-        raise ConfigError(f"region must be (x_min, y_min, x_max, y_max) with max > min, got "
-                          f"{b.tolist()}")
-    return (float(b[0]), float(b[1]), float(b[2]), float(b[3]))
-
-
-def gauss_newton_logdet_hessian(F, u):
-    """Gauss--Newton (Fisher-metric) Hessian of ``-log det F(u)``: PSD by construction.
-
-    The exact Hessian of ``-log det F`` is
-    ``tr(F^-1 dF_i F^-1 dF_j) - tr(F^-1 d2F_ij)``; the first term is the curvature of the convex
-    ``-log det`` along the linearisation of ``F(u)``, the Gram matrix of
-    ``B_i = M dF_i M^T`` with ``M F M^T = I`` (``M = D^-1/2 L^-1`` from ``F = L D L^T``):
-
-        H_ij = tr(B_i B_j) = C_i . C_j,   C_i = lower triangle of B_i, off-diagonals * sqrt(2),
-
-    so ``H = C^T C``. The second term (the curvature of ``F`` itself, third derivatives of the
-    model) is left out. Needs only ``dF/du`` (second derivatives of the model).
-
-    Parameters
-    ----------
-    F : casadi SX (p, p), symmetric positive definite for every ``u`` (only its lower triangle is
-        read).
-    u : casadi SX (n,) the decision variables.
-
-    Returns
-    -------
-    casadi SX (n, n), ``C^T C``.
-    """
-    p, n = int(F.shape[0]), int(u.numel())
-    low = [(i, j) for j in range(p) for i in range(j, p)]
-    J = ca.jacobian(ca.vertcat(*[F[i, j] for i, j in low]), u)  # (p(p+1)/2, n)
-    L, d = ldl(F)  # F = L diag(d) L^T, the factorisation of logdet_expression
-    # Linv = L^-1 (unit lower-triangular), by forward substitution column by column
-    Linv = [[ca.SX(0)] * p for _ in range(p)]
-    for c in range(p):
-        Linv[c][c] = ca.SX(1)
-        for i in range(c + 1, p):
-            acc = ca.SX(0)
-            for k in range(c, i):
-                acc = acc - L[i][k] * Linv[k][c]
-            Linv[i][c] = acc
-    M = ca.SX(p, p)
-    for i in range(p):
-        inv_sd = 1 / ca.sqrt(d[i])
-        for c in range(i + 1):
-            M[i, c] = Linv[i][c] * inv_sd
-    root2 = float(np.sqrt(2.0))
-    cols = []
-    for col in range(n):
-        A = ca.SX(p, p)
-        for r, (i, j) in enumerate(low):
-            A[i, j] = J[r, col]
-            if i != j:
-                A[j, i] = J[r, col]
-        Bm = M @ A @ M.T
-        cols.append(ca.vertcat(*[Bm[i, j] * (1.0 if i == j else root2) for i, j in low]))
-    C = ca.horzcat(*cols)
-    return C.T @ C
 
 
 class HorizonPlanner:
@@ -396,91 +265,60 @@ class HorizonPlanner:
     (True, True)
     """
 
-    def __init__(self, model, formation: Formation, *, horizon: int = 10, Ts: float, noise_std: float,
-                 v_max: float, omega_max: float, wind=None, region=None, no_fly=(),
-                 margin: float = 0.0, accel_max: float | None = None,
-                 omega_accel_max: float | None = None, effort_weight: float = 1e-3,
-                 regularisation: float = 1e-6, solver: str = "ipopt",
-                 discretisation: str = "exact", max_iter: int = 100,
-                 formation_rotation: str = "fixed", fallback=None, fallback_epsilon: float = 1.0,
-                 name: str = "horizon", solver_options: dict | None = None,
-                 jit: bool = False, sqp_hessian: str = "auto",
-                 sqp_retry: bool = True, criterion: str = "local", n_samples: int = 9,
-                 smoothing: float = 10.0, robust_seed: int = 0, max_rel_std: float = 1.0,
-                 prior_samples=None) -> None:
+    def __init__(self, model, formation: Formation, *, fallback=None, **settings) -> None:
+        self._setup(model, formation, HorizonSettings(**settings), fallback)
+
+    @classmethod
+    def from_settings(cls, model, formation: Formation, settings: HorizonSettings, *,
+                      fallback=None) -> HorizonPlanner:
+        """The planner of ``settings`` (a :class:`HorizonSettings`)."""
+        planner = cls.__new__(cls)
+        planner._setup(model, formation, settings, fallback)
+        return planner
+
+    def _setup(self, model, formation, settings: HorizonSettings, fallback) -> None:
+        from optsample.estimation.robust_design import standard_draws
+        from optsample.planning.robust_greedy import SampleSet
+
         if not isinstance(formation, Formation):
             formation = Formation.from_offsets(formation)
-        if int(horizon) != horizon or int(horizon) < 1:
-            raise ConfigError(f"horizon must be an integer >= 1, got {horizon}")
-        if solver not in SOLVERS:
-            raise ConfigError(f"solver must be one of {list(SOLVERS)}, got {solver!r}")
-        if discretisation not in DISCRETISATIONS:
-            raise ConfigError(
-                f"discretisation must be one of {list(DISCRETISATIONS)}, got {discretisation!r}")
-        if formation_rotation not in ROTATIONS:
-            raise ConfigError(f"formation_rotation must be one of {list(ROTATIONS)}, got "
-                              f"{formation_rotation!r}")
-        if int(max_iter) < 1:
-            raise ConfigError(f"max_iter must be >= 1, got {max_iter}")
-        if sqp_hessian not in SQP_HESSIANS:
-            raise ConfigError(f"sqp_hessian must be one of {list(SQP_HESSIANS)}, got "
-                              f"{sqp_hessian!r}")
-        self.model = model
-        self.formation = formation
-        self.horizon = int(horizon)
-        self.Ts = _positive("Ts", Ts)
-        self.noise_std = _positive("noise_std", noise_std)
-        self.v_max = _positive("v_max", v_max)
-        self.omega_max = _positive("omega_max", omega_max)
-        self.accel_max = None if accel_max is None else _positive("accel_max", accel_max)
-        self.omega_accel_max = (None if omega_accel_max is None
-                                else _positive("omega_accel_max", omega_accel_max))
-        effort_weight = float(effort_weight)
-        if not (np.isfinite(effort_weight) and effort_weight >= 0):
-            raise ConfigError(f"effort_weight must be >= 0 and finite, got {effort_weight}")
-        self.effort_weight = effort_weight
-        self.regularisation = _positive("regularisation", regularisation)
-        margin = float(margin)
-        if not (np.isfinite(margin) and margin >= 0):
-            raise ConfigError(f"margin must be >= 0, got {margin}")
-        self.margin = margin
-        self.radius = float(np.max(np.linalg.norm(formation.offsets, axis=1)))
-        self.bounds = rectangle_bounds(region)
-        zones = []
-        for k, z in enumerate(no_fly):
-            if isinstance(z, NoFlyZone):
-                zones.append(z)
-            else:
-                zz = np.asarray(z, dtype=float).reshape(-1)
-                if zz.size != 3:
-                    raise ConfigError(f"no_fly[{k}] must be (x, y, radius), got {zz.tolist()}")
-                zones.append(NoFlyZone(*zz))
-        self.no_fly = tuple(zones)
-        self.wind = np.zeros(model.wind_dim) if wind is None else np.asarray(wind, float).reshape(-1)
-        if self.wind.size != model.wind_dim:
-            raise ConfigError(f"wind must have {model.wind_dim} entries, got {self.wind.size}")
-        self.solver_name = solver
-        self.discretisation = discretisation
-        self.max_iter = int(max_iter)
-        self.name = str(name)
-        self._solver_options = dict(solver_options or {})
-        self.jit = bool(jit)
-        if sqp_hessian == "auto":  # measured, see the module notes
-            sqp_hessian = "eigen-reflect" if self.horizon <= _REFLECT_MAX_HORIZON else "regularize"
-        self.sqp_hessian = sqp_hessian
-        self.sqp_retry = bool(sqp_retry)
-        self.formation_rotation = formation_rotation
-        self.fallback_epsilon = _positive("fallback_epsilon", fallback_epsilon)
+        self.model, self.formation, self.settings = model, formation, settings
+        p = model.n_params
+        self._samples = None
+        if settings.robust:
+            ps = settings.prior_samples
+            if ps is not None and ps.shape[1] != p:
+                raise ConfigError(f"prior_samples must be a finite (S, {p}) array, got shape "
+                                  f"{ps.shape}")
+            draws = None if ps is not None else standard_draws(settings.n_samples, p,
+                                                                 settings.robust_seed)
+            self._samples = SampleSet(model, settings.noise_std, draws=draws, prior_samples=ps,
+                                      max_rel_std=settings.max_rel_std)
+        self.problem = HorizonProblem(model, formation, settings, settings.n_criterion_samples)
         self._fallback = fallback
-        self._fallback_built = fallback is not None
         self._warm: np.ndarray | None = None
         self._u_prev = np.zeros(2)
         self._psi: float | None = None
-        self._init_robust(criterion, n_samples, smoothing, robust_seed, max_rel_std,
-                          prior_samples)
-        self._build()
+        self.solver_function(settings.solver)  # build the default solver now, not at step 1
 
-    # ------------------------------------------------------------------ construction
+    def __getattr__(self, name: str):
+        # the settings' fields read as the planner's own (planner.v_max, planner.horizon, ...)
+        if name != "settings" and "settings" in self.__dict__:
+            try:
+                return getattr(self.__dict__["settings"], name)
+            except AttributeError:
+                pass
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    # ------------------------------------------------------------------ the problem's parts
+    @property
+    def name(self) -> str:
+        return self.settings.name
+
+    @property
+    def solver_name(self) -> str:
+        return self.settings.solver
+
     @property
     def n_params(self) -> int:
         return self.model.n_params
@@ -489,342 +327,56 @@ class HorizonPlanner:
     def n_agents(self) -> int:
         return self.formation.n_agents
 
-    def _init_robust(self, criterion, n_samples, smoothing, seed, max_rel_std, prior_samples
-                     ) -> None:
-        from optsample.estimation.robust_design import ROBUST_CRITERIA, standard_draws
-        from optsample.planning.robust_greedy import SampleSet
+    @property
+    def n_samples(self) -> int:
+        """S, the parameter samples of the criterion (1 for "local")."""
+        return self.problem.n_samples
 
-        if criterion not in ROBUST_CRITERIA:
-            raise ConfigError(f"criterion must be one of {list(ROBUST_CRITERIA)}, got {criterion!r}")
-        self.criterion = criterion
-        self.smoothing = _positive("smoothing", smoothing)
-        p = self.model.n_params
-        if criterion == "local":
-            self.n_samples = 1
-            self._samples = None
-            return
-        if self.sqp_hessian == "gauss-newton":
-            raise ConfigError("sqp_hessian 'gauss-newton' is for the local criterion only; "
-                              f"got it with criterion {criterion!r}")
-        if prior_samples is not None:
-            ps = np.asarray(prior_samples, dtype=float)
-            if ps.ndim != 2 or ps.shape[1] != p or not np.isfinite(ps).all():
-                raise ConfigError(f"prior_samples must be a finite (S, {p}) array, got shape "
-                                  f"{ps.shape}")
-            self.n_samples = int(ps.shape[0])
-            draws = None
-        else:
-            draws = standard_draws(n_samples, p, seed)
-            self.n_samples = int(n_samples)
-            ps = None
-        self._samples = SampleSet(self.model, self.noise_std, draws=draws, prior_samples=ps,
-                                  max_rel_std=_positive("max_rel_std", max_rel_std))
+    @property
+    def radius(self) -> float:
+        return self.problem.radius
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        return self.settings.region
+
+    @property
+    def wind(self) -> np.ndarray:
+        return self.problem.wind
+
+    @property
+    def heading(self) -> float | None:
+        """The unicycle heading the last plan reached, rad (None after :meth:`reset`)."""
+        return self._psi
 
     def parameter_layout(self) -> dict[str, tuple[int, int]]:
-        """Slices ``{name: (start, stop)}`` of the NLP parameter vector ``p``.
+        """See :meth:`HorizonProblem.parameter_layout`."""
+        return self.problem.parameter_layout()
 
-        ``theta`` (p), ``scale`` (p), ``fim_past`` (p*p, scaled FIM of the samples so far,
-        column-major, regularisation not included), ``state`` (3: centre X, Y in m, heading in
-        rad), ``t`` (1, s: time of the latest sample), ``wind`` (wind_dim, m/s), ``u_prev``
-        (2: last applied [v, omega]), ``formation_heading`` (1, rad: the orientation of the
-        formation's offsets when ``formation_rotation="fixed"``; unused otherwise).
-        """
-        p = self.n_params
-        S = getattr(self, "n_samples", 1)
-        sizes = [("theta", p * S), ("scale", p), ("fim_past", p * p * S), ("state", 3), ("t", 1),
-                 ("wind", self.model.wind_dim), ("u_prev", 2), ("formation_heading", 1)]
-        out, k = {}, 0
-        for key, n in sizes:
-            out[key] = (k, k + n)
-            k += n
-        return out
+    def parameters(self, state, t: float, theta_hat, fim, **kwargs) -> np.ndarray:
+        """See :meth:`HorizonProblem.parameters`."""
+        return self.problem.parameters(state, t, theta_hat, fim, **kwargs)
 
-    def _build(self) -> None:
-        graph = self._graph(ca.SX)
-        self._nlp = graph["nlp"]
-        self._hess_parts = graph["hess_parts"]
-        self._g_kinds = graph["g_kinds"]
-        self._n_g = int(self._nlp["g"].shape[0])
-        U, P = self._nlp["x"], self._nlp["p"]
-        self._eval = ca.Function("rhc_eval", [U, P], graph["eval"],
-                                 ["u", "p"], ["logdet", "effort", "g", "states", "q"])
-        self._solvers: dict[str, ca.Function] = {}
-        self._solver = self.solver_function(self.solver_name)
+    def control_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """See :meth:`HorizonProblem.control_bounds`."""
+        return self.problem.control_bounds()
 
-    def _graph(self, sym) -> dict:
-        """The NLP's expressions in ``sym`` (``casadi.SX``: every operation inlined, what the
-        Python solvers use; ``casadi.MX``: the model's Jacobian stays one mapped Function, so the
-        derivatives CasADi generates from it are small (the C export, ``graph="mx"``))."""
-        N, p, n_ag = self.horizon, self.n_params, self.n_agents
-        layout = self.parameter_layout()
-        n_par = layout["formation_heading"][1]
-        P = sym.sym("p", n_par)
+    def constraint_bounds(self, state, *, drop_unreachable: bool = True):
+        """See :meth:`HorizonProblem.constraint_bounds`."""
+        return self.problem.constraint_bounds(state, drop_unreachable=drop_unreachable)
 
-        def part(key):
-            a, b = layout[key]
-            return P[a:b]
-
-        theta, scale = part("theta"), part("scale")
-        S = self.n_samples
-        thetas = [theta[k * p:(k + 1) * p] for k in range(S)]
-        fims = part("fim_past")
-        F_pasts = [ca.reshape(fims[k * p * p:(k + 1) * p * p], p, p) for k in range(S)]
-        state0, t0, wind, u_prev = part("state"), part("t"), part("wind"), part("u_prev")
-        psi_f = part("formation_heading")
-
-        U = sym.sym("u", 2 * N)  # [v_1, omega_1, ..., v_N, omega_N]
-        step = unicycle_step if self.discretisation == "exact" else unicycle_step_rk4
-        offsets = self.formation.offsets
-        x = state0
-        states = [x]
-        q_rows = []
-        for k in range(N):
-            x = step(x, U[2 * k:2 * k + 2], self.Ts)
-            states.append(x)
-            psi = x[2] if self.formation_rotation == "heading" else psi_f
-            c, s = ca.cos(psi), ca.sin(psi)
-            tk = t0 + (k + 1) * self.Ts
-            for i in range(n_ag):
-                ox, oy = float(offsets[i, 0]), float(offsets[i, 1])
-                q_rows.append(ca.horzcat(x[0] + c * ox - s * oy, x[1] + s * ox + c * oy, tk))
-        Q = ca.vertcat(*q_rows)  # (N * n_agents, 3)
-        F_tots = [0.5 * (Fp + Fp.T) + self.regularisation * sym.eye(p)
-                  + fim_expression(self.model, Q, th, wind, noise_std=self.noise_std, scale=scale)
-                  for th, Fp in zip(thetas, F_pasts)]
-        if sym is ca.SX:
-            lds = [logdet_expression(F) for F in F_tots]
-        else:  # one SX Function of the 7 x 7 matrix: its derivatives stay small functions too
-            Fs = ca.SX.sym("F", p, p)
-            ld_fn = ca.Function("rhc_logdet", [Fs], [logdet_expression(Fs)])
-            lds = [ld_fn(F) for F in F_tots]
-        F_tot = F_tots[0]
-        if S == 1:
-            logdet = lds[0]
-        elif self.criterion == "ED":
-            logdet = sum(lds) / S
-        else:  # smoothed minimum, shifted by the estimate's log det (docs/robust.md)
-            acc = sum(ca.exp(-self.smoothing * (ld - lds[0])) for ld in lds) / S
-            logdet = lds[0] - ca.log(acc) / self.smoothing
-        V = U[0::2] / self.v_max
-        W = U[1::2] / self.omega_max
-        effort = self.effort_weight / N * (ca.sumsqr(V) + ca.sumsqr(W))
-        X = ca.horzcat(*states).T  # (N + 1, 3)
-
-        g, g_kinds = [], []
-        g.append(ca.vec(X[1:, 0:2].T))  # X_1, Y_1, X_2, ... (2N)
-        g_kinds.append(("region", 2 * N))
-        for z in self.no_fly:
-            g.append((X[1:, 0] - z.x) ** 2 + (X[1:, 1] - z.y) ** 2)
-            g_kinds.append(("no_fly", N))
-        if self.accel_max is not None or self.omega_accel_max is not None:
-            prev = ca.vertcat(u_prev, U[:-2])
-            g.append(U - prev)
-            g_kinds.append(("accel", 2 * N))
-        G = ca.vertcat(*g)
-        return {"nlp": {"x": U, "p": P, "f": -(logdet - effort), "g": G},
-                "hess_parts": (U, P, F_tot, effort), "g_kinds": g_kinds,
-                "eval": [logdet, effort, G, X, Q]}
+    def evaluate(self, controls, params) -> dict:
+        """See :meth:`HorizonProblem.evaluate`."""
+        return self.problem.evaluate(controls, params)
 
     def solver_function(self, solver: str = "sqpmethod", *, name: str | None = None,
                         graph: str = "sx") -> ca.Function:
-        """The CasADi ``nlpsol`` Function of this planner's NLP (built once per solver, cached).
+        """See :meth:`HorizonProblem.solver_function`."""
+        return self.problem.solver_function(solver, name=name, graph=graph)
 
-        Parameters
-        ----------
-        solver : {"ipopt", "sqpmethod"}
-            ``"sqpmethod"`` uses ``qrqp`` for its QPs (exact Hessian, regularised): the combination
-            the C export can carry whole (export it as ``osm_rhc``).
-        name : str, optional
-            The Function's name (default ``"rhc_ipopt"`` / ``"rhc_sqp"``).
-        graph : {"sx", "mx"}
-            The NLP's expressions: ``"sx"`` (default) inlines every operation (fastest from
-            Python); ``"mx"`` keeps the model's Jacobian as one Function mapped over the samples,
-            so the Hessian CasADi derives is a few small functions called in loops instead of
-            megabytes of unrolled code: what the C export (``osm_rhc``) uses. The same NLP: the
-            solvers take the same steps up to rounding.
-
-        Returns
-        -------
-        casadi.Function
-            ``(x0[2N], p[P], lbx, ubx, lbg, ubg, lam_x0, lam_g0) -> (x, f, g, lam_x, lam_g, lam_p)``
-            with ``x = [v_1, omega_1, ..., v_N, omega_N]``, ``p`` laid out as
-            :meth:`parameter_layout` (fill it with :meth:`parameters`), ``f = -(log det - effort)``,
-            bounds from :meth:`control_bounds` and :meth:`constraint_bounds`; sqpmethod's ``lam_p`` is
-            NaN (not computed).
-        """
-        return self._solver_function(solver, name, self.sqp_hessian, graph)
-
-    def _solver_function(self, solver: str, name: str | None, hessian: str,
-                         graph: str = "sx") -> ca.Function:
-        if solver not in SOLVERS:
-            raise ConfigError(f"solver must be one of {list(SOLVERS)}, got {solver!r}")
-        if graph not in ("sx", "mx"):
-            raise ConfigError(f"graph must be 'sx' or 'mx', got {graph!r}")
-        key = (f"{solver}:{name}:{graph}"
-               + (f":{hessian}" if solver == "sqpmethod" else ""))
-        if key in self._solvers:
-            return self._solvers[key]
-        if solver == "ipopt":
-            opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-                    "ipopt.max_iter": self.max_iter, "ipopt.tol": 1e-6,
-                    "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
-                    # every solve starts near a solution (the shifted previous plan): a small
-                    # initial barrier parameter saves about a third of the iterations
-                    "ipopt.mu_init": 1e-3,
-                    "error_on_fail": False}
-        else:
-            opts = {"qpsol": "qrqp", "print_time": False, "print_header": False,
-                    "print_iteration": False, "print_status": False,
-                    "qpsol_options": {"print_iter": False, "print_header": False,
-                                      "print_info": False, "error_on_fail": False},
-                    "max_iter": self.max_iter, "tol_pr": 1e-6, "tol_du": 1e-6,
-                    "calc_lam_p": False,
-                    "error_on_fail": False}
-            if hessian == "gauss-newton":
-                opts["hess_lag"] = self._gauss_newton_function()
-            elif hessian == "limited-memory":
-                opts["hessian_approximation"] = "limited-memory"
-            else:
-                opts.update({"convexify_strategy": hessian,
-                             "convexify_margin": _CONVEXIFY_MARGIN,
-                             # the eigen-decomposition's QR sweeps: the default 200 runs out on
-                             # the N = 10 Hessian (20 x 20, eigenvalues clustered near the
-                             # effort's curvature); CasADi's own sqpmethod then goes on with a
-                             # half-transformed matrix, the generated C returns an error
-                             "max_iter_eig": _MAX_ITER_EIG})
-        if self.jit:
-            # compile the NLP's functions (the Hessian of the Lagrangian dominates a solve) to C
-            opts.update({"jit": True, "compiler": "shell",
-                         "jit_options": {"flags": ["-O1"], "verbose": False}})
-        opts.update(self._solver_options.get(solver, {}))
-        nlp = self._nlp if graph == "sx" else self._graph(ca.MX)["nlp"]
-        fn = ca.nlpsol(name or ("rhc_ipopt" if solver == "ipopt" else "rhc_sqp"), solver,
-                       nlp, opts)
-        self._solvers[key] = fn
-        return fn
-
-    def _gauss_newton_function(self) -> ca.Function:
-        """sqpmethod's ``hess_lag``: ``lam_f`` times the Gauss--Newton Hessian of ``-log det``
-        (:func:`gauss_newton_logdet_hessian`) plus the exact Hessian of the effort term; the
-        constraints' curvature is left out. Symmetric PSD (dense ``2N x 2N``)."""
-        U, P, F_tot, effort = self._hess_parts
-        lam_f = ca.SX.sym("lam_f")
-        lam_g = ca.SX.sym("lam_g", self._n_g)
-        H = gauss_newton_logdet_hessian(F_tot, U) + ca.hessian(effort, U)[0]
-        H = ca.densify(0.5 * (H + H.T))
-        return ca.Function("rhc_hess_gn", [U, P, lam_f, lam_g], [lam_f * H],
-                           ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
-
-    # ------------------------------------------------------------------ numeric helpers
-    def parameters(self, state, t: float, theta_hat, fim, *, wind=None, u_prev=None,
-                   scale=None, formation_heading: float = 0.0, theta_samples=None,
-                   fim_samples=None) -> np.ndarray:
-        """The NLP parameter vector (layout :meth:`parameter_layout`).
-
-        Parameters
-        ----------
-        state : (3,) centre [X, Y, psi] in m, m, rad.
-        t : time of the latest sample, s.
-        theta_hat : (p,) current estimate (eq. (3.9) order).
-        fim : (p, p) FIM of the samples so far at ``theta_hat``, UNSCALED (it is scaled here).
-        wind : (2,) m/s, default the planner's.
-        u_prev : (2,) last applied [v, omega], default zeros.
-        scale : (p,) parameter scale, default ``parameter_scale(model, theta_hat)``.
-        formation_heading : orientation of the formation's offsets, rad (``"fixed"`` rotation).
-        theta_samples, fim_samples : (S, p) and (S, p, p) unscaled, the robust criterion's
-            parameter samples and the past samples' FIM at each (needed when S > 1).
-        """
-        p = self.n_params
-        th = np.asarray(theta_hat, dtype=float).reshape(-1)
-        if th.size != p:
-            raise ConfigError(f"theta_hat must have {p} entries, got {th.size}")
-        s = parameter_scale(self.model, th) if scale is None else np.asarray(scale, float)
-        F = np.zeros((p, p)) if fim is None else np.asarray(fim, dtype=float)
-        if F.shape != (p, p):
-            raise ConfigError(f"fim must have shape ({p}, {p}), got {F.shape}")
-        Fs = scale_fim(F, s)
-        x0 = np.asarray(state, dtype=float).reshape(-1)
-        if x0.size != 3:
-            raise ConfigError(f"state must be [X, Y, heading], got {x0.size} entries")
-        w = self.wind if wind is None else np.asarray(wind, dtype=float).reshape(-1)
-        up = np.zeros(2) if u_prev is None else np.asarray(u_prev, dtype=float).reshape(-1)
-        if self.n_samples > 1:
-            if theta_samples is None or fim_samples is None:
-                raise ConfigError(f"criterion {self.criterion!r} needs theta_samples and "
-                                  f"fim_samples ({self.n_samples} each)")
-            ths = np.asarray(theta_samples, dtype=float)
-            fss = np.asarray(fim_samples, dtype=float)
-            if ths.shape != (self.n_samples, p) or fss.shape != (self.n_samples, p, p):
-                raise ConfigError(f"theta_samples must be ({self.n_samples}, {p}) and fim_samples "
-                                  f"({self.n_samples}, {p}, {p}), got {ths.shape} and {fss.shape}")
-            th = ths.reshape(-1)
-            Fvec = np.concatenate([scale_fim(Fk, s).reshape(-1, order="F") for Fk in fss])
-        else:
-            Fvec = Fs.reshape(-1, order="F")
-        return np.concatenate([th, s, Fvec, x0, [float(t)], w, up, [float(formation_heading)]])
-
-    def control_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(lbx, ubx)`` of the controls, (2N,) each: ``+-v_max``, ``+-omega_max``."""
-        ub = np.tile([self.v_max, self.omega_max], self.horizon)
-        return -ub, ub
-
-    def constraint_bounds(self, state, *, drop_unreachable: bool = True
-                          ) -> tuple[np.ndarray, np.ndarray]:
-        """``(lbg, ubg)`` of the region, no-fly and acceleration constraints for a start ``state``.
-
-        A bound the start itself violates is relaxed to the start's value (see module notes). A
-        region or no-fly bound of step ``k`` further from the start than ``k v_max Ts`` (the most
-        the centre can travel) is returned as ``-inf``/``+inf``: it cannot be active, and
-        ``qrqp`` cycles on such far rows (see module notes). ``drop_unreachable=False`` keeps
-        every bound finite (the bounds the ``regularize`` retry is given).
-        """
-        N = self.horizon
-        m = self.margin + self.radius
-        x0, y0, x1, y1 = self.bounds
-        cx, cy = float(state[0]), float(state[1])
-        lo = np.array([min(x0 + m, cx), min(y0 + m, cy)])
-        hi = np.array([max(x1 - m, cx), max(y1 - m, cy)])
-        # |centre_k - centre_0| <= k v_max Ts (exact step and RK4 alike): a bound further away
-        # than that cannot be active, so it is dropped (+-inf: the same feasible set), which
-        # keeps qrqp from cycling on far, irrelevant rows (module notes)
-        reach = (np.arange(1, N + 1) * self.v_max * self.Ts * (1.0 + _REACH_SLACK)
-                 + _REACH_SLACK)[:, None]
-        c = np.array([cx, cy])
-        if not drop_unreachable:
-            reach = np.full_like(reach, np.inf)
-        lbg = [np.where(c - lo > reach, -np.inf, lo).reshape(-1)]
-        ubg = [np.where(hi - c > reach, np.inf, hi).reshape(-1)]
-        for z in self.no_fly:
-            need = (z.radius + m) ** 2
-            have = (cx - z.x) ** 2 + (cy - z.y) ** 2
-            far = np.sqrt(have) - (z.radius + m) > reach[:, 0]
-            lbg.append(np.where(far, -np.inf, min(need, have)))
-            ubg.append(np.full(N, np.inf))
-        if self.accel_max is not None or self.omega_accel_max is not None:
-            a = np.inf if self.accel_max is None else self.accel_max * self.Ts
-            b = np.inf if self.omega_accel_max is None else self.omega_accel_max * self.Ts
-            lim = np.tile([a, b], N)
-            lbg.append(-lim)
-            ubg.append(lim)
-        return np.concatenate(lbg), np.concatenate(ubg)
-
-    def evaluate(self, controls, params) -> dict:
-        """Objective parts, constraints and rollout of ``controls`` ((N, 2) or (2N,)) at ``params``."""
-        u = np.asarray(controls, dtype=float).reshape(-1)
-        out = self._eval(u, params)
-        return {"logdet": float(out[0]), "effort": float(out[1]),
-                "g": np.asarray(out[2]).reshape(-1), "states": np.asarray(out[3]),
-                "q": np.asarray(out[4])}
-
-    def _violation(self, g, lbg, ubg) -> float:
-        if g.size == 0:
-            return 0.0
-        with np.errstate(invalid="ignore"):
-            v = np.maximum(np.maximum(lbg - g, g - ubg), 0.0)
-        return float(np.max(v))
-
+    # ------------------------------------------------------------------ warm start and solve
     def _primitives(self) -> dict[str, np.ndarray]:
-        N, vm, wm = self.horizon, self.v_max, self.omega_max
+        N, vm, wm = self.settings.horizon, self.settings.v_max, self.settings.omega_max
         prims = {"straight": (vm, 0.0), "back": (-vm, 0.0), "left": (vm, 0.5 * wm),
                  "right": (vm, -0.5 * wm), "half": (0.5 * vm, 0.0), "stop": (0.0, 0.0)}
         return {k: np.tile(v, N) for k, v in prims.items()}
@@ -834,22 +386,25 @@ class HorizonPlanner:
         cands: dict[str, np.ndarray] = {}
         if initial_guess is not None:
             u = np.asarray(initial_guess, dtype=float).reshape(-1)
-            if u.size != 2 * self.horizon:
-                raise ConfigError(f"initial_guess must have {self.horizon} x 2 controls, got {u.size}")
+            if u.size != 2 * self.settings.horizon:
+                raise ConfigError(f"initial_guess must have {self.settings.horizon} x 2 controls, "
+                                  f"got {u.size}")
             return np.clip(u, lbx, ubx), "given"
         if self._warm is not None:
             cands["warm"] = self._warm
         cands.update(self._primitives())
         best, best_key, best_val = None, "", -np.inf
         for key, u in cands.items():
-            ev = self.evaluate(u, params)
+            ev = self.problem.evaluate(u, params)
             val = ev["logdet"] - ev["effort"]
-            if self._violation(ev["g"], lbg, ubg) > _FEAS_TOL or not np.isfinite(val):
+            if self.problem.violation(ev["g"], lbg, ubg) > FEAS_TOL or not np.isfinite(val):
                 continue
             if val > best_val + 1e-9 * max(1.0, abs(best_val)):
                 best, best_key, best_val = u, key, val
         if best is None:  # nothing feasible: let the solver restore feasibility from a stop
-            return cands.get("warm", np.zeros(2 * self.horizon)), "warm" if "warm" in cands else "stop"
+            if "warm" in cands:
+                return cands["warm"], "warm"
+            return np.zeros(2 * self.settings.horizon), "stop"
         return best, best_key
 
     # ------------------------------------------------------------------ solve and plan
@@ -878,10 +433,10 @@ class HorizonPlanner:
             n_iter = int(stats.get("iter_count", stats.get("n_iter", -1)))
         elapsed = time.perf_counter() - tic
         u = np.clip(u, lbx, ubx)  # solvers may overshoot bounds by their tolerance
-        ev = self.evaluate(u, params)
-        viol = self._violation(ev["g"], lbg, ubg)
+        ev = self.problem.evaluate(u, params)
+        viol = self.problem.violation(ev["g"], lbg, ubg)
         val = ev["logdet"] - ev["effort"]
-        ok = bool(np.all(np.isfinite(u)) and np.isfinite(val) and viol <= 1e3 * _FEAS_TOL)
+        ok = bool(np.all(np.isfinite(u)) and np.isfinite(val) and viol <= 1e3 * FEAS_TOL)
         # an unconverged solve (iteration limit, a stalled line search) is still used when it
         # ends feasible and strictly better than the feasible start it was given; one that did
         # not move (a time limit, a failed first QP) is a failure
@@ -920,32 +475,32 @@ class HorizonPlanner:
         lbx, ubx = self.control_bounds()
         lbg, ubg = self.constraint_bounds(state)
         u0, start = self._initial_guess(params, lbg, ubg, initial_guess)
-        ev0 = self.evaluate(u0, params)
+        ev0 = self.problem.evaluate(u0, params)
         f0 = ev0["logdet"] - ev0["effort"]
-        feasible0 = self._violation(ev0["g"], lbg, ubg) <= _FEAS_TOL
-        name = solver or self.solver_name
-        fn = self._solver if solver is None else self.solver_function(solver)
+        feasible0 = self.problem.violation(ev0["g"], lbg, ubg) <= FEAS_TOL
+        name = solver or self.settings.solver
+        fn = self.solver_function(name)
         run = self._run(fn, u0, params, lbx, ubx, lbg, ubg, f0, feasible0)
         retried = ""
-        if (not run["success"] and name == "sqpmethod" and self.sqp_retry
-                and self.sqp_hessian != "regularize"):
+        if (not run["success"] and name == "sqpmethod" and self.settings.sqp_retry
+                and self.settings.sqp_hessian != "regularize"):
             # the eigen-reflect SQP failed (a qrqp QP that cycles, an infeasible iterate): retry
             # from the same start with the slow but robust Gershgorin-regularised Hessian
             first = run
             lbg_all, ubg_all = self.constraint_bounds(state, drop_unreachable=False)
-            run = self._run(self._solver_function("sqpmethod", None, "regularize"), u0, params,
+            run = self._run(self.problem.solver_function("sqpmethod", hessian="regularize"), u0, params,
                             lbx, ubx, lbg_all, ubg_all, f0, feasible0)
             run["elapsed"] += first["elapsed"]
             run["n_iter"] += max(first["n_iter"], 0)
-            retried = f" (after {self.sqp_hessian}: {first['status']}; retried with regularize)"
+            retried = f" (after {self.settings.sqp_hessian}: {first['status']}; retried with regularize)"
         u, ev, val, viol = run["u"], run["ev"], run["val"], run["viol"]
         success, status, n_iter, elapsed = (run["success"], run["status"], run["n_iter"],
                                             run["elapsed"])
         p = self.n_params
         a, _ = self.parameter_layout()["fim_past"]
         Fp = params[a:a + p * p].reshape(p, p, order="F")  # the estimate's (first) sample
-        lp, _ = logdet_spd(0.5 * (Fp + Fp.T) + self.regularisation * np.eye(p))
-        N = self.horizon
+        lp, _ = logdet_spd(0.5 * (Fp + Fp.T) + self.settings.regularisation * np.eye(p))
+        N = self.settings.horizon
         q = ev["q"].reshape(N, self.n_agents, 3)
         return HorizonSolution(
             controls=u.reshape(N, 2), states=ev["states"], sensor_xy=q[:, :, :2],
@@ -963,23 +518,23 @@ class HorizonPlanner:
         self._psi = None
         if getattr(self, "_samples", None) is not None:
             self._samples = type(self._samples)(
-                self.model, self.noise_std, draws=self._samples.draws,
+                self.model, self.settings.noise_std, draws=self._samples.draws,
                 prior_samples=self._samples.prior_samples, max_rel_std=self._samples.max_rel_std)
 
     def _shift(self, u: np.ndarray) -> np.ndarray:
-        uu = u.reshape(self.horizon, 2)
+        uu = u.reshape(self.settings.horizon, 2)
         return np.vstack([uu[1:], uu[-1:]]).reshape(-1)
 
     def fallback(self):
-        """The planner used when a solve fails (built on first use, see ``fallback``)."""
-        if not self._fallback_built:
-            self._fallback_built = True
+        """The planner used when a solve fails (the one given, else built on first use)."""
+        if self._fallback is None:
             from optsample.planning.greedy import GreedyDOptimal
 
+            st = self.settings
             self._fallback = GreedyDOptimal(
-                model=self.model, formation=self.formation, noise_std=self.noise_std,
-                epsilon=self.fallback_epsilon, v_sat=self.v_max, Ts=self.Ts,
-                regularisation=self.regularisation)
+                model=self.model, formation=self.formation, noise_std=st.noise_std,
+                epsilon=st.fallback_epsilon, v_sat=st.v_max, Ts=st.Ts,
+                regularisation=st.regularisation)
         return self._fallback
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
@@ -1017,7 +572,7 @@ class HorizonPlanner:
             self._warm = self._shift(sol.controls.reshape(-1))
             self._u_prev = sol.controls[0].copy()
             self._psi = float(sol.states[1, 2])
-            velocity = (sol.states[1, :2] - sol.states[0, :2]) / self.Ts
+            velocity = (sol.states[1, :2] - sol.states[0, :2]) / self.settings.Ts
             info = {"fallback": False, "solver": sol.solver, "solver_status": sol.status,
                     "n_iter": sol.n_iter, "solve_time_s": sol.solve_time_s,
                     "plan_time_s": plan_time, "logdet_plan": sol.logdet,
@@ -1048,6 +603,6 @@ class HorizonPlanner:
         x = np.asarray(state, dtype=float).reshape(1, 3)
         out = [x[0]]
         for u in np.asarray(controls, dtype=float).reshape(-1, 2):
-            x = unicycle_step_numpy(x, u.reshape(1, 2), self.Ts)
+            x = unicycle_step_numpy(x, u.reshape(1, 2), self.settings.Ts)
             out.append(x[0])
         return np.array(out)
