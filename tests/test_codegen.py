@@ -516,11 +516,15 @@ def test_other_models_export_and_agree(name, tmp_path):
     random points about a reference 10% perturbed; the 3-D model has no osm_logdet_fim_grad
     (its samples are not planar) and says so."""
     mdl = plume_model(name)
-    res = generate(tmp_path, model=mdl, batch_size=8, include_rhc=False, compile=True)
-    assert "warning" not in res.compiler_messages, res.compiler_messages
+    # the library alone (not the example program, which compiles it a second time), with one
+    # robust sample: the oracle is the model's Jacobian, and the C of every function still compiles
+    ex = export_functions(mdl, batch_size=8, include_rhc=False, robust_samples=1)
+    write_sources(ex, tmp_path)
+    lib_path, messages = compile_library(tmp_path)
+    assert "warning" not in messages, messages
     if mdl.q_dim != 3:
-        assert "osm_logdet_fim_grad" in res.skipped
-    lib = ctypes.CDLL(str(res.library))
+        assert "osm_logdet_fim_grad" in ex.skipped
+    lib = ctypes.CDLL(str(lib_path))
     rng = np.random.default_rng(17)
     ref = np.array(_REFERENCE[name])
     th = np.ascontiguousarray(ref * rng.uniform(0.9, 1.1, ref.size))

@@ -119,20 +119,16 @@ def test_rhc_plain_wrapper(built):
         assert np.array_equal(outs[0], np.asarray(ref["x"]).ravel())
 
 
-@pytest.mark.slow
-def test_rhc_sequence_at_n5_matches_python_solvers(tmp_path):
-    """Oracles: two second methods on the bench's sequence of 8 warm-started steps at N = 5
+def test_rhc_sequence_matches_python_solvers(built):
+    """Oracles: two second methods on the bench's sequence of 8 warm-started steps
     (optsample.bench.codegen.rhc_sequence, the planner's own bounds): the C solver reaches the
     objective of the planner's Python sqpmethod and of Python Ipopt (an interior-point method)
-    to 1e-6 relative at every step. Compiles the N = 5 solver (slow: tens of seconds)."""
+    to 1e-6 relative at every step. At the module's horizon (N = 2), so the one compiled library
+    serves; ``optsample bench --section codegen`` runs the same sequence at N = 5 and 10."""
     from optsample.bench.codegen import rhc_sequence
 
-    model = plume_model("advection-diffusion-2d")
-    ex = export_functions(model, batch_size=4, n_agents=4, rhc_options={"horizon": 5})
-    write_sources(ex, tmp_path)
-    lib_path, _ = compile_library(tmp_path)
-    planner, _ = rhc_planner(model, 4, {"horizon": 5})
-    solvers = {"c": ca.external("osm_rhc", str(lib_path)),
+    planner, model = built["planner"], built["model"]
+    solvers = {"c": ca.external("osm_rhc", built["lib_path"]),
                "python_sqpmethod": planner.solver_function("sqpmethod"),
                "python_ipopt": planner.solver_function("ipopt")}
     seq = rhc_sequence(planner, model, solvers, 8, repeat=1)

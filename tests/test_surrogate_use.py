@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import optsample
-from optsample.codegen import find_compiler, generate
+from optsample.codegen import compile_library, export_functions, find_compiler, write_sources
 from optsample.estimation import fisher_information, fit
 
 THETA = np.array([0.0, 80.0, 0.15, 128.0])  # x0, y0 m, direction rad, q0 = c_in V d^2 (c_in = 1)
@@ -47,15 +47,18 @@ def test_fisher_information_is_the_sensitivity_gram_matrix():
     assert np.linalg.eigvalsh(fim).min() > 0
 
 
-@pytest.mark.slow  # ~25 s: the export compiles the model, its FIM and Gauss-Newton step
 @pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
 def test_surrogate_exports_as_c_and_agrees(tmp_path):
     """Oracle: the model's CasADi value_and_jacobian from Python. The surrogate exports, compiles
-    without warnings, and osm_plume_jac_batch agrees with Python to 1e-12 relative."""
+    without warnings, and osm_plume_jac_batch agrees with Python to 1e-12 relative. (The library
+    only, with one robust sample: the example program would compile the library a second time
+    and nine samples repeat the same code; neither is what this test checks.)"""
     model = optsample.plume_model("surrogate")
-    res = generate(tmp_path, model=model, batch_size=8, include_rhc=False, compile=True)
-    assert "warning" not in res.compiler_messages, res.compiler_messages
-    lib = ctypes.CDLL(str(res.library))
+    ex = export_functions(model, batch_size=8, include_rhc=False, robust_samples=1)
+    write_sources(ex, tmp_path)
+    lib_path, messages = compile_library(tmp_path)
+    assert "warning" not in messages, messages
+    lib = ctypes.CDLL(str(lib_path))
     q, _ = _samples(model, n=30, seed=3)
     q = np.ascontiguousarray(q)
     th = np.ascontiguousarray(THETA)

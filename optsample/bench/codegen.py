@@ -14,11 +14,6 @@
   step's objective gap (relative). The C file is compiled here (``-O1``, see
   :data:`optsample.codegen.RHC_CFLAGS`); its size and compile time are reported too.
 
-  An earlier version timed one solve whose region bounds were all finite, though no step of the
-  horizon can reach them: ``qrqp`` cycles on such rows (``optsample.planning.horizon`` notes), so
-  that sqpmethod, in C as in Python, stalled ("Search_Direction_Becomes_Too_Small") short of
-  Ipopt's objective, slower than Ipopt.
-
 Timings are medians on a shared machine; never pass/fail.
 """
 
@@ -250,7 +245,13 @@ def _rhc_section(quick: bool, out: Path) -> dict:
 
 
 def _rhc_horizon(horizon: int, steps: int, out: Path) -> dict:
-    from optsample.codegen import RHC_SOURCE, compile_library, export_functions, write_sources
+    from optsample.codegen import (
+        RHC_SOURCE,
+        compile_library,
+        export_functions,
+        rhc_planner,
+        write_sources,
+    )
     from optsample.models import plume_model
 
     model = plume_model("advection-diffusion-2d")
@@ -260,8 +261,6 @@ def _rhc_horizon(horizon: int, steps: int, out: Path) -> dict:
     export_s = time.perf_counter() - tic
     if "osm_rhc" not in ex.functions:
         return {f"{tag}_status": f"not exported: {ex.skipped.get('osm_rhc')}"}
-    from optsample.codegen import rhc_planner
-
     planner, _ = rhc_planner(model, ex.n_agents, {"horizon": horizon})
     write_sources(ex, out)
     tic = time.perf_counter()
@@ -286,13 +285,6 @@ def _rhc_horizon(horizon: int, steps: int, out: Path) -> dict:
         rel = (ob["c_sqpmethod"] - ob[other]) / np.maximum(np.abs(ob[other]), 1.0)
         res[f"{tag}_objective_gap_c_vs_{other}_max_abs_rel"] = float(np.max(np.abs(rel)))
         res[f"{tag}_objective_gap_c_vs_{other}_median_rel"] = float(np.median(rel))
-    res[f"{tag}_c_per_step_ms"] = " ".join(f"{1e3 * v:.2f}" for v in tm["c_sqpmethod"])
-    res[f"{tag}_python_sqpmethod_per_step_ms"] = " ".join(f"{1e3 * v:.2f}"
-                                                          for v in tm["python_sqpmethod"])
-    res[f"{tag}_python_ipopt_per_step_ms"] = " ".join(f"{1e3 * v:.2f}" for v in tm["python_ipopt"])
-    res[f"{tag}_objective_gap_c_vs_ipopt_per_step"] = " ".join(
-        f"{v:+.1e}" for v in (ob["c_sqpmethod"] - ob["python_ipopt"])
-        / np.maximum(np.abs(ob["python_ipopt"]), 1.0))
     res[f"{tag}_python_ipopt_statuses"] = _status_counts(seq["status"]["python_ipopt"])
     res[f"{tag}_c_file_bytes"] = (out / f"{RHC_SOURCE}.c").stat().st_size
     res[f"{tag}_library_compile_s"] = compile_s

@@ -62,7 +62,7 @@ def _loop(model, form, horizon: int, solver: str, steps: int) -> dict:
         ref = None
         if solver != "ipopt":
             # Ipopt on the same NLP from the same start (solve() leaves the warm start alone)
-            psi = 0.0 if hp._psi is None else hp._psi
+            psi = 0.0 if hp.heading is None else hp.heading
             ref = hp.solve(np.array([centre[0], centre[1], psi]), t, _TRUTH, F,
                            formation_heading=0.0, solver="ipopt")
         tic = time.perf_counter()

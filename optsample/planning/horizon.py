@@ -72,45 +72,32 @@ solution shifted by one step (last control repeated), or, when that is not bette
 of a few constant-control primitives (straight ahead, straight back, arcs left and right, stop);
 choosing between them costs only objective evaluations.
 
-Solvers: ``"ipopt"`` (default, exact Hessian, ``print_level 0``, ``mu_init = 1e-3`` since every
-solve is warm-started) or ``"sqpmethod"`` with the ``qrqp`` QP solver.
-:meth:`HorizonPlanner.solver_function` returns the CasADi Function of either (standard nlpsol
-signature), for the C export (``osm_rhc``). The maximised log det of a FIM is not concave in the
-controls, so the minimised Lagrangian's exact Hessian is indefinite and sqpmethod must convexify
-it (``sqp_hessian``):
+Solvers: ``"ipopt"`` (default, exact Hessian, ``mu_init = 1e-3`` since every solve is
+warm-started) or ``"sqpmethod"`` with the ``qrqp`` QP solver; :meth:`HorizonPlanner.solver_function`
+returns either as a CasADi Function (nlpsol signature), the C export's ``osm_rhc``. The maximised
+log det is not concave in the controls, so sqpmethod must convexify the exact Hessian
+(``sqp_hessian``): ``"eigen-reflect"`` (``"auto"`` for N <= 10: negative eigenvalues mirrored,
+Newton-like steps), ``"regularize"`` (``"auto"`` beyond: ``H + c I`` with Gershgorin's ``c``, far
+too large here, so the SQP creeps, but qrqp always solves its QPs), ``"eigen-clip"``,
+``"gauss-newton"`` (the PSD Fisher-metric part ``tr(F^-1 dF_i F^-1 dF_j)`` of
+:func:`gauss_newton_logdet_hessian` plus the effort; converged on few bench steps, the left-out
+``tr(F^-1 d2F_ij)`` is not small here) or ``"limited-memory"`` (BFGS); docs/solver-notes.md.
 
-* ``"eigen-reflect"`` (``"auto"`` for N <= 10): exact Hessian, negative eigenvalues mirrored
-  (``convexify_strategy``, margin 1e-6): Newton-like steps, a handful of iterations.
-* ``"regularize"`` (``"auto"`` for N > 10, and the previous default): ``H + c I`` with ``c`` from
-  Gershgorin's bound, far too large for this dense Hessian, so the SQP creeps (linear
-  convergence) and hits its iteration limit; but its QPs are well conditioned and qrqp always
-  solves them.
-* ``"gauss-newton"``: a ``hess_lag`` of our own, ``tr(F^-1 dF_i F^-1 dF_j)`` (the Fisher-metric
-  Gauss--Newton matrix of ``-log det F(u)``, PSD by construction, :func:`gauss_newton_logdet_hessian`)
-  plus the effort term. It converged on few bench steps (docs/solver-notes.md): the left-out
-  ``tr(F^-1 d2F_ij)`` is not small here.
-* ``"limited-memory"``: sqpmethod's BFGS (docs/solver-notes.md).
+Two things make eigen-reflect usable. (1) ``qrqp`` cycles on region rows nowhere near active, so
+:meth:`~optsample.planning.horizon_problem.HorizonProblem.constraint_bounds` returns
+``-inf``/``+inf`` for every region / no-fly bound of step ``k`` further from the start than
+``k v_max Ts`` (unreachable: the same feasible set). (2) A failed eigen-reflect solve (a cycling
+QP, an infeasible iterate, casadi 3.8.2's sqpmethod aborting) is retried once from the same start
+with ``"regularize"`` and all bounds finite (``sqp_retry``; the status says "retried"). In casadi
+3.8.2 the eigen-* strategies at N = 20 abort on nearly every solve, hence ``"auto"``. The C export
+carries the one sqpmethod Function, not the retry, built from the NLP written with MX
+(``graph="mx"``: the model's Jacobian and the log det stay functions, so the generated Hessian is
+small functions called in loops rather than megabytes of inlined code); from Python the SX graph
+is the faster one. sqpmethod is built with ``calc_lam_p`` off.
 
-Two things make eigen-reflect usable. (1) ``qrqp`` (an active-set method) cycles, "enforcing" and
-"dropping" the same row until its 1000-iteration limit, on region rows that are nowhere near
-active; the QP failure then wrecks the SQP step. :meth:`HorizonPlanner.constraint_bounds` therefore
-returns ``-inf``/``+inf`` for every region / no-fly bound of step ``k`` further from the start than
-``k v_max Ts`` (the unicycle cannot get there: the same feasible set). (2) When an eigen-reflect
-solve still fails (qrqp cycles on a reachable row, an infeasible iterate, or casadi 3.8.2's
-sqpmethod aborting without a return status), :meth:`HorizonPlanner.solve` retries once from the
-same start with ``"regularize"`` and all bounds finite (``sqp_retry``; the status says
-"retried"). In casadi 3.8.2 the eigen-* strategies at N = 20 (a 40 x 40 Hessian) abort on nearly
-every solve (``stats()`` raises "construction from null"), hence ``"auto"``. The C export carries
-the one sqpmethod Function of ``sqp_hessian``, not the Python retry, and is built from the NLP
-written with MX (``solver_function(graph="mx")``: the model's Jacobian and the 7 x 7 log det stay
-functions, so the generated Hessian is a few small functions called in loops rather than
-megabytes of inlined code); from Python the SX graph (the default) is the faster one. sqpmethod is
-built without ``lam_p`` (``calc_lam_p`` off: it would add the gradient with respect to all of
-``p``).
-
-Timings, iterations and objective gaps of each solver and Hessian strategy are measured by
-``optsample bench --section horizon`` and kept in docs/benchmarks.md (generated, dated); the
-measurements behind the choices above are in docs/solver-notes.md.
+Timings, iterations and objective gaps of each solver are measured by ``optsample bench
+--section horizon`` (docs/benchmarks.md); the measurements behind the choices above are in
+docs/solver-notes.md.
 """
 
 from __future__ import annotations
@@ -302,76 +289,22 @@ class HorizonPlanner:
         self.solver_function(settings.solver)  # build the default solver now, not at step 1
 
     def __getattr__(self, name: str):
-        # the settings' fields read as the planner's own (planner.v_max, planner.horizon, ...)
-        if name != "settings" and "settings" in self.__dict__:
-            try:
-                return getattr(self.__dict__["settings"], name)
-            except AttributeError:
-                pass
+        # what the planner does not hold itself is its problem's (parameter_layout, parameters,
+        # control_bounds, constraint_bounds, evaluate, radius, wind, n_samples, ...), then its
+        # settings' (v_max, horizon, Ts, regularisation, name, ...)
+        for part in ("problem", "settings"):
+            if part in self.__dict__ and hasattr(self.__dict__[part], name):
+                return getattr(self.__dict__[part], name)
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-
-    # ------------------------------------------------------------------ the problem's parts
-    @property
-    def name(self) -> str:
-        return self.settings.name
-
-    @property
-    def solver_name(self) -> str:
-        return self.settings.solver
-
-    @property
-    def n_params(self) -> int:
-        return self.model.n_params
-
-    @property
-    def n_agents(self) -> int:
-        return self.formation.n_agents
-
-    @property
-    def n_samples(self) -> int:
-        """S, the parameter samples of the criterion (1 for "local")."""
-        return self.problem.n_samples
-
-    @property
-    def radius(self) -> float:
-        return self.problem.radius
-
-    @property
-    def bounds(self) -> tuple[float, float, float, float]:
-        return self.settings.region
-
-    @property
-    def wind(self) -> np.ndarray:
-        return self.problem.wind
 
     @property
     def heading(self) -> float | None:
         """The unicycle heading the last plan reached, rad (None after :meth:`reset`)."""
         return self._psi
 
-    def parameter_layout(self) -> dict[str, tuple[int, int]]:
-        """See :meth:`HorizonProblem.parameter_layout`."""
-        return self.problem.parameter_layout()
-
-    def parameters(self, state, t: float, theta_hat, fim, **kwargs) -> np.ndarray:
-        """See :meth:`HorizonProblem.parameters`."""
-        return self.problem.parameters(state, t, theta_hat, fim, **kwargs)
-
-    def control_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """See :meth:`HorizonProblem.control_bounds`."""
-        return self.problem.control_bounds()
-
-    def constraint_bounds(self, state, *, drop_unreachable: bool = True):
-        """See :meth:`HorizonProblem.constraint_bounds`."""
-        return self.problem.constraint_bounds(state, drop_unreachable=drop_unreachable)
-
-    def evaluate(self, controls, params) -> dict:
-        """See :meth:`HorizonProblem.evaluate`."""
-        return self.problem.evaluate(controls, params)
-
     def solver_function(self, solver: str = "sqpmethod", *, name: str | None = None,
                         graph: str = "sx") -> ca.Function:
-        """See :meth:`HorizonProblem.solver_function`."""
+        """See :meth:`HorizonProblem.solver_function` (the settings' sqpmethod Hessian)."""
         return self.problem.solver_function(solver, name=name, graph=graph)
 
     # ------------------------------------------------------------------ warm start and solve
@@ -382,7 +315,7 @@ class HorizonPlanner:
         return {k: np.tile(v, N) for k, v in prims.items()}
 
     def _initial_guess(self, params, lbg, ubg, initial_guess) -> tuple[np.ndarray, str]:
-        lbx, ubx = self.control_bounds()
+        lbx, ubx = self.problem.control_bounds()
         cands: dict[str, np.ndarray] = {}
         if initial_guess is not None:
             u = np.asarray(initial_guess, dtype=float).reshape(-1)
@@ -469,11 +402,11 @@ class HorizonPlanner:
         then).
         """
         up = self._u_prev if u_prev is None else np.asarray(u_prev, dtype=float).reshape(-1)
-        params = self.parameters(state, t, theta_hat, fim, wind=wind, u_prev=up,
+        params = self.problem.parameters(state, t, theta_hat, fim, wind=wind, u_prev=up,
                                  formation_heading=formation_heading,
                                  theta_samples=theta_samples, fim_samples=fim_samples)
-        lbx, ubx = self.control_bounds()
-        lbg, ubg = self.constraint_bounds(state)
+        lbx, ubx = self.problem.control_bounds()
+        lbg, ubg = self.problem.constraint_bounds(state)
         u0, start = self._initial_guess(params, lbg, ubg, initial_guess)
         ev0 = self.problem.evaluate(u0, params)
         f0 = ev0["logdet"] - ev0["effort"]
@@ -487,7 +420,7 @@ class HorizonPlanner:
             # the eigen-reflect SQP failed (a qrqp QP that cycles, an infeasible iterate): retry
             # from the same start with the slow but robust Gershgorin-regularised Hessian
             first = run
-            lbg_all, ubg_all = self.constraint_bounds(state, drop_unreachable=False)
+            lbg_all, ubg_all = self.problem.constraint_bounds(state, drop_unreachable=False)
             run = self._run(self.problem.solver_function("sqpmethod", hessian="regularize"), u0, params,
                             lbx, ubx, lbg_all, ubg_all, f0, feasible0)
             run["elapsed"] += first["elapsed"]
@@ -496,12 +429,12 @@ class HorizonPlanner:
         u, ev, val, viol = run["u"], run["ev"], run["val"], run["viol"]
         success, status, n_iter, elapsed = (run["success"], run["status"], run["n_iter"],
                                             run["elapsed"])
-        p = self.n_params
-        a, _ = self.parameter_layout()["fim_past"]
+        p = self.problem.n_params
+        a, _ = self.problem.parameter_layout()["fim_past"]
         Fp = params[a:a + p * p].reshape(p, p, order="F")  # the estimate's (first) sample
         lp, _ = logdet_spd(0.5 * (Fp + Fp.T) + self.settings.regularisation * np.eye(p))
         N = self.settings.horizon
-        q = ev["q"].reshape(N, self.n_agents, 3)
+        q = ev["q"].reshape(N, self.problem.n_agents, 3)
         return HorizonSolution(
             controls=u.reshape(N, 2), states=ev["states"], sensor_xy=q[:, :, :2],
             sample_times=q[:, 0, 2].copy(), logdet=ev["logdet"], logdet_past=float(lp),

@@ -111,7 +111,7 @@ def _integer(name: str, value, low: int) -> int:
     return int(value)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # eq=False: wind and prior_samples are arrays
 class HorizonSettings:
     """What the receding-horizon planner is configured with (see ``HorizonPlanner``).
 
