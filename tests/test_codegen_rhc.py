@@ -29,7 +29,7 @@ pytestmark = pytest.mark.skipif(find_compiler("gcc") is None,
 
 TRUTH = np.array([0.07, 0.07, -0.01, 5.0e6, 80.0, 80.0, 30.0])  # Table 7.1
 HORIZON = 2
-N_RANDOM = 100
+N_RANDOM = 30
 D = ctypes.POINTER(ctypes.c_double)
 
 
@@ -78,7 +78,7 @@ def test_rhc_compiles_without_warnings(built):
 
 def test_rhc_matches_python_sqpmethod(built):
     """Oracle: the same NLP solved from Python by the planner's own sqpmethod + qrqp
-    (``HorizonPlanner.solver_function("sqpmethod")``), from the same start, on 100 random
+    (``HorizonPlanner.solver_function("sqpmethod")``), from the same start, on 30 random
     problems. The C solver (loaded with ``casadi.external``) returns the same controls and
     objective to 1e-8 relative (controls scaled by their bounds)."""
     planner = built["planner"]

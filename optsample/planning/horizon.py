@@ -110,14 +110,18 @@ import numpy as np
 
 from optsample.errors import ConfigError
 from optsample.estimation import logdet_spd
-from optsample.planning.horizon_problem import FEAS_TOL, HorizonProblem, gauss_newton_logdet_hessian
+from optsample.planning.horizon_problem import (
+    FEAS_TOL,
+    HorizonProblem,
+    gauss_newton_logdet_hessian,
+)
 from optsample.planning.horizon_settings import HorizonSettings, NoFlyZone, rectangle_bounds
 from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.robots.formation import Formation
 from optsample.robots.unicycle import unicycle_step_numpy
 from optsample.solver_status import converged as solve_converged
 
-__all__ = ["HorizonPlanner", "HorizonSettings", "HorizonSolution", "NoFlyZone",
+__all__ = ["HorizonPlanner", "HorizonProblem", "HorizonSettings", "HorizonSolution", "NoFlyZone",
            "gauss_newton_logdet_hessian", "rectangle_bounds"]
 
 
@@ -164,6 +168,12 @@ class HorizonSolution:
 
 class HorizonPlanner:
     """Receding-horizon D-optimal planner of the virtual centre (Planner protocol).
+
+    Every keyword but ``fallback`` is a field of the planner's :class:`HorizonSettings`
+    (``planner.settings``, validated when made); the NLP is its :class:`HorizonProblem`
+    (``planner.problem``). What the planner does not hold itself (warm start, tracked heading,
+    fallback) it reads from its problem, then its settings: ``planner.v_max``,
+    ``planner.parameters(...)``, ``planner.constraint_bounds(...)``.
 
     Parameters
     ----------

@@ -158,39 +158,54 @@ class HorizonProblem:
         Python solvers use; ``casadi.MX``: the model's Jacobian stays one mapped Function, so the
         derivatives CasADi generates from it are small (the C export, ``graph="mx"``))."""
         st = self.settings
-        N, p, n_ag = st.horizon, self.n_params, self.n_agents
+        N, p, S = st.horizon, self.n_params, self.n_samples
         layout = self.parameter_layout()
-        n_par = layout["formation_heading"][1]
-        P = sym.sym("p", n_par)
+        P = sym.sym("p", layout["formation_heading"][1])
 
         def part(key):
             a, b = layout[key]
             return P[a:b]
 
-        theta, scale = part("theta"), part("scale")
-        S = self.n_samples
+        theta, fims = part("theta"), part("fim_past")
         thetas = [theta[k * p:(k + 1) * p] for k in range(S)]
-        fims = part("fim_past")
         F_pasts = [ca.reshape(fims[k * p * p:(k + 1) * p * p], p, p) for k in range(S)]
-        state0, t0, wind, u_prev = part("state"), part("t"), part("wind"), part("u_prev")
-        psi_f = part("formation_heading")
-
         U = sym.sym("u", 2 * N)  # [v_1, omega_1, ..., v_N, omega_N]
+        X, Q = self._rollout(U, part("state"), part("t"), part("formation_heading"))
+        logdet, F_tot = self._criterion(sym, Q, thetas, F_pasts, part("scale"), part("wind"))
+        effort = st.effort_weight / N * (ca.sumsqr(U[0::2] / st.v_max)
+                                         + ca.sumsqr(U[1::2] / st.omega_max))
+        g = [ca.vec(X[1:, 0:2].T)]  # region: X_1, Y_1, X_2, ... (2N)
+        for z in st.no_fly:
+            g.append((X[1:, 0] - z.x) ** 2 + (X[1:, 1] - z.y) ** 2)
+        if st.accel_max is not None or st.omega_accel_max is not None:
+            g.append(U - ca.vertcat(part("u_prev"), U[:-2]))
+        G = ca.vertcat(*g)
+        return {"nlp": {"x": U, "p": P, "f": -(logdet - effort), "g": G},
+                "hess_parts": (U, P, F_tot, effort), "eval": [logdet, effort, G, X, Q]}
+
+    def _rollout(self, U, state0, t0, psi_f):
+        """The centre's states ``X`` (N + 1, 3) under the controls ``U`` and the formation's
+        sample points ``Q`` (N * n_agents, 3) of ``[x, y, t]``, (4.8) and (5.1)."""
+        st = self.settings
         step = unicycle_step if st.discretisation == "exact" else unicycle_step_rk4
         offsets = self.formation.offsets
         x = state0
-        states = [x]
-        q_rows = []
-        for k in range(N):
+        states, q_rows = [x], []
+        for k in range(st.horizon):
             x = step(x, U[2 * k:2 * k + 2], st.Ts)
             states.append(x)
             psi = x[2] if st.formation_rotation == "heading" else psi_f
             c, s = ca.cos(psi), ca.sin(psi)
             tk = t0 + (k + 1) * st.Ts
-            for i in range(n_ag):
+            for i in range(self.n_agents):
                 ox, oy = float(offsets[i, 0]), float(offsets[i, 1])
                 q_rows.append(ca.horzcat(x[0] + c * ox - s * oy, x[1] + s * ox + c * oy, tk))
-        Q = ca.vertcat(*q_rows)  # (N * n_agents, 3)
+        return ca.horzcat(*states).T, ca.vertcat(*q_rows)
+
+    def _criterion(self, sym, Q, thetas, F_pasts, scale, wind):
+        """The maximised log det (the local one, or the robust ED / smoothed maximin over the
+        S samples) and the estimate's total FIM ``F_past + delta I + sum_k F_k``."""
+        st, p, S = self.settings, self.n_params, self.n_samples
         F_tots = [0.5 * (Fp + Fp.T) + st.regularisation * sym.eye(p)
                   + fim_expression(self.model, Q, th, wind, noise_std=st.noise_std, scale=scale)
                   for th, Fp in zip(thetas, F_pasts)]
@@ -200,33 +215,13 @@ class HorizonProblem:
             Fs = ca.SX.sym("F", p, p)
             ld_fn = ca.Function("rhc_logdet", [Fs], [logdet_expression(Fs)])
             lds = [ld_fn(F) for F in F_tots]
-        F_tot = F_tots[0]
         if S == 1:
-            logdet = lds[0]
-        elif st.criterion == "ED":
-            logdet = sum(lds) / S
-        else:  # smoothed minimum, shifted by the estimate's log det (docs/robust.md)
-            acc = sum(ca.exp(-st.smoothing * (ld - lds[0])) for ld in lds) / S
-            logdet = lds[0] - ca.log(acc) / st.smoothing
-        V = U[0::2] / st.v_max
-        W = U[1::2] / st.omega_max
-        effort = st.effort_weight / N * (ca.sumsqr(V) + ca.sumsqr(W))
-        X = ca.horzcat(*states).T  # (N + 1, 3)
-
-        g, g_kinds = [], []
-        g.append(ca.vec(X[1:, 0:2].T))  # X_1, Y_1, X_2, ... (2N)
-        g_kinds.append(("region", 2 * N))
-        for z in st.no_fly:
-            g.append((X[1:, 0] - z.x) ** 2 + (X[1:, 1] - z.y) ** 2)
-            g_kinds.append(("no_fly", N))
-        if st.accel_max is not None or st.omega_accel_max is not None:
-            prev = ca.vertcat(u_prev, U[:-2])
-            g.append(U - prev)
-            g_kinds.append(("accel", 2 * N))
-        G = ca.vertcat(*g)
-        return {"nlp": {"x": U, "p": P, "f": -(logdet - effort), "g": G},
-                "hess_parts": (U, P, F_tot, effort), "g_kinds": g_kinds,
-                "eval": [logdet, effort, G, X, Q]}
+            return lds[0], F_tots[0]
+        if st.criterion == "ED":
+            return sum(lds) / S, F_tots[0]
+        # smoothed minimum, shifted by the estimate's log det (docs/robust.md)
+        acc = sum(ca.exp(-st.smoothing * (ld - lds[0])) for ld in lds) / S
+        return lds[0] - ca.log(acc) / st.smoothing, F_tots[0]
 
     def solver_function(self, solver: str = "sqpmethod", *, name: str | None = None,
                         graph: str = "sx", hessian: str | None = None) -> ca.Function:
