@@ -38,19 +38,14 @@ At every planning step the planner solves one nonlinear programme (NLP)
 Why the virtual centre and not every agent
 ------------------------------------------
 The mission (:mod:`optsample.mission`) takes one virtual-centre velocity per step and holds the
-formation's orientation fixed (``heading`` of :func:`~optsample.mission.mission`); the consensus /
-feedback-linearisation controller keeps the agents at their offsets about the centre (Chapter 4).
-With a fixed orientation every agent's formation position is the centre's path translated by its
-offset, so **a unicycle-feasible path of the centre with controls (v_k, omega_k) is, for every
-agent, a unicycle-feasible path with the same (v_k, omega_k)** and constant distances between the
-agents: planning the centre *is* planning every agent with identical controls, with no distance
-constraints needed, at ``2 N`` unknowns whatever the number of agents (the FIM, not the dynamics,
-grows with the agents). A per-agent plan could not be applied anyway without bypassing the
-mission's controller. The formation's real sample points (offsets rotated by the formation's
-orientation, (4.8)) go into the FIM. The unicycle's heading ``psi`` is then the centre's direction
-of travel, a state the planner keeps itself between steps (the context's ``heading`` is the
-formation's orientation). ``formation_rotation="heading"`` instead rotates the offsets with
-``psi``, for a mission that turns the formation with its direction of travel.
+formation's orientation fixed; the consensus / feedback-linearisation controller keeps the agents
+at their offsets (Chapter 4). Then every agent's path is the centre's translated by its offset:
+**a unicycle-feasible path of the centre is, for every agent, a unicycle-feasible path with the
+same controls** at constant distances, so planning the centre is planning every agent, at ``2 N``
+unknowns whatever the number of agents (the FIM, not the dynamics, grows with them). The
+unicycle's heading ``psi`` is the centre's direction of travel, kept by the planner between steps
+(the context's ``heading`` is the formation's orientation); ``formation_rotation="heading"``
+instead turns the offsets with ``psi``.
 
 Dynamics are plain CasADi expressions (single shooting): the exact solution of (5.1) for inputs
 held constant over ``Ts`` (:data:`optsample.robots.unicycle_step`, sinc form) by default, or one
