@@ -18,6 +18,7 @@ from optsample.planning.greedy import GreedyDOptimal, saturate
 from optsample.planning.horizon import (
     HorizonPlanner,
     NoFlyZone,
+    gauss_newton_logdet_hessian,
     rectangle_bounds,
 )
 from optsample.robots import FleetState, Formation
@@ -277,6 +278,27 @@ def test_bad_input_raises_config_error(model):
         HorizonPlanner(model, form, horizon=3, no_fly=[(1.0, 2.0)], **kw)
     with pytest.raises(ConfigError, match="sqp_hessian"):
         HorizonPlanner(model, form, horizon=3, sqp_hessian="bfgs", **kw)
+
+
+def test_gauss_newton_hessian_exact_for_affine_fim():
+    """Oracle: CasADi's exact AD Hessian. For F(u) = A0 + sum_i u_i A_i (affine, d2F = 0) the
+    Hessian of -log det F is exactly tr(F^-1 A_i F^-1 A_j), the Gauss-Newton matrix; it is
+    also PSD (a Gram matrix) for any F."""
+    rng = np.random.default_rng(5)
+    p, n = 4, 3
+    u = ca.SX.sym("u", n)
+    B = rng.standard_normal((p, p))
+    A = [B @ B.T + p * np.eye(p)] + [(lambda M: M + M.T)(rng.standard_normal((p, p)))
+                                     for _ in range(n)]
+    F = ca.DM(A[0]) + sum(u[i] * ca.DM(A[i + 1]) for i in range(n))
+    H_gn = ca.Function("gn", [u], [gauss_newton_logdet_hessian(F, u)])
+    H_ex = ca.Function("ex", [u], [ca.hessian(-ca.log(ca.det(F)), u)[0]])
+    for _ in range(3):
+        u0 = 0.1 * rng.standard_normal(n)
+        assert np.all(np.linalg.eigvalsh(A[0] + sum(u0[i] * A[i + 1] for i in range(n))) > 0)
+        gn, ex = np.array(H_gn(u0)), np.array(H_ex(u0))
+        np.testing.assert_allclose(gn, ex, rtol=1e-9, atol=1e-12)
+        assert np.linalg.eigvalsh(gn).min() >= -1e-12
 
 
 def test_unreachable_bounds_dropped(model):

@@ -72,10 +72,11 @@ warm-started) or ``"sqpmethod"`` with the ``qrqp`` QP solver; :meth:`HorizonPlan
 returns either as a CasADi Function (nlpsol signature), the C export's ``osm_rhc``. The maximised
 log det is not concave in the controls, so sqpmethod must convexify the exact Hessian
 (``sqp_hessian``): ``"eigen-reflect"`` (``"auto"`` for N <= 10: negative eigenvalues mirrored,
-Newton-like steps) or ``"regularize"`` (``"auto"`` beyond: ``H + c I`` with Gershgorin's ``c``,
-far too large here, so the SQP creeps, but qrqp always solves its QPs); docs/solver-notes.md has
-the measurements, also of the strategies no longer offered (eigen-clip, a Gauss-Newton
-``hess_lag``, BFGS).
+Newton-like steps), ``"regularize"`` (``"auto"`` beyond: ``H + c I`` with Gershgorin's ``c``, far
+too large here, so the SQP creeps, but qrqp always solves its QPs), ``"eigen-clip"``,
+``"gauss-newton"`` (the PSD Fisher-metric part ``tr(F^-1 dF_i F^-1 dF_j)`` of
+:func:`gauss_newton_logdet_hessian` plus the effort; converged on few bench steps, the left-out
+``tr(F^-1 d2F_ij)`` is not small here) or ``"limited-memory"`` (BFGS); docs/solver-notes.md.
 
 Two things make eigen-reflect usable. (1) ``qrqp`` cycles on region rows nowhere near active, so
 :meth:`~optsample.planning.horizon_problem.HorizonProblem.constraint_bounds` returns
@@ -104,7 +105,11 @@ import numpy as np
 
 from optsample.errors import ConfigError
 from optsample.estimation import logdet_spd
-from optsample.planning.horizon_problem import FEAS_TOL, HorizonProblem
+from optsample.planning.horizon_problem import (
+    FEAS_TOL,
+    HorizonProblem,
+    gauss_newton_logdet_hessian,
+)
 from optsample.planning.horizon_settings import HorizonSettings, NoFlyZone, rectangle_bounds
 from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.robots.formation import Formation
@@ -112,7 +117,7 @@ from optsample.robots.unicycle import unicycle_step_numpy
 from optsample.solver_status import converged as solve_converged
 
 __all__ = ["HorizonPlanner", "HorizonProblem", "HorizonSettings", "HorizonSolution", "NoFlyZone",
-           "rectangle_bounds"]
+           "gauss_newton_logdet_hessian", "rectangle_bounds"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,7 +220,8 @@ class HorizonPlanner:
         Compile the NLP's functions to C with the system compiler (``gcc``) when the solver is
         built (seconds once; then each Hessian evaluation is several times faster than CasADi's
         virtual machine). Needs a working C compiler.
-    sqp_hessian : {"auto", "eigen-reflect", "regularize"}
+    sqp_hessian : {"auto", "eigen-reflect", "eigen-clip", "regularize", "gauss-newton",
+        "limited-memory"}
         sqpmethod's Hessian (module notes); "auto": eigen-reflect for N <= 10, else regularize.
     sqp_retry : bool
         Retry a failed sqpmethod solve once with the "regularize" Hessian (module notes).
@@ -354,7 +360,7 @@ class HorizonPlanner:
             u = np.asarray(sol["x"]).reshape(-1)
             try:
                 stats = fn.stats()
-            except RuntimeError:  # casadi 3.8 sqpmethod: stats() can fail after an eigen-* solve
+            except RuntimeError:  # casadi 3.8 sqpmethod: stats() can fail after an eigen-clip solve
                 stats = {"return_status": "unknown (no solver stats)", "success": False}
             status = str(stats.get("return_status", ""))
             # one rule for every solve (optsample.solver_status): Ipopt's

@@ -15,11 +15,12 @@ import numpy as np
 
 from optsample.errors import ConfigError
 from optsample.estimation import fim_expression, logdet_expression, parameter_scale, scale_fim
+from optsample.estimation.ldl import ldl
 from optsample.planning.horizon_settings import SOLVERS, HorizonSettings
 from optsample.robots.formation import Formation
 from optsample.robots.unicycle import unicycle_step, unicycle_step_rk4
 
-__all__ = ["HorizonProblem"]
+__all__ = ["HorizonProblem", "gauss_newton_logdet_hessian"]
 
 #: Constraint violation (m, or m^2 for no-fly zones) accepted as feasible.
 FEAS_TOL = 1e-6
@@ -29,6 +30,61 @@ _REACH_SLACK = 1e-3
 _CONVEXIFY_MARGIN = 1e-6
 #: sqpmethod's ``max_iter_eig`` for the eigen-* convexifications (see solver_function).
 _MAX_ITER_EIG = 2000
+
+
+def gauss_newton_logdet_hessian(F, u):
+    """Gauss--Newton (Fisher-metric) Hessian of ``-log det F(u)``: PSD by construction.
+
+    The exact Hessian of ``-log det F`` is
+    ``tr(F^-1 dF_i F^-1 dF_j) - tr(F^-1 d2F_ij)``; the first term is the curvature of the convex
+    ``-log det`` along the linearisation of ``F(u)``, the Gram matrix of
+    ``B_i = M dF_i M^T`` with ``M F M^T = I`` (``M = D^-1/2 L^-1`` from ``F = L D L^T``):
+
+        H_ij = tr(B_i B_j) = C_i . C_j,   C_i = lower triangle of B_i, off-diagonals * sqrt(2),
+
+    so ``H = C^T C``. The second term (the curvature of ``F`` itself, third derivatives of the
+    model) is left out. Needs only ``dF/du`` (second derivatives of the model).
+
+    Parameters
+    ----------
+    F : casadi SX (p, p), symmetric positive definite for every ``u`` (only its lower triangle is
+        read).
+    u : casadi SX (n,) the decision variables.
+
+    Returns
+    -------
+    casadi SX (n, n), ``C^T C``.
+    """
+    p, n = int(F.shape[0]), int(u.numel())
+    low = [(i, j) for j in range(p) for i in range(j, p)]
+    J = ca.jacobian(ca.vertcat(*[F[i, j] for i, j in low]), u)  # (p(p+1)/2, n)
+    L, d = ldl(F)  # F = L diag(d) L^T, the factorisation of logdet_expression
+    # Linv = L^-1 (unit lower-triangular), by forward substitution column by column
+    Linv = [[ca.SX(0)] * p for _ in range(p)]
+    for c in range(p):
+        Linv[c][c] = ca.SX(1)
+        for i in range(c + 1, p):
+            acc = ca.SX(0)
+            for k in range(c, i):
+                acc = acc - L[i][k] * Linv[k][c]
+            Linv[i][c] = acc
+    M = ca.SX(p, p)
+    for i in range(p):
+        inv_sd = 1 / ca.sqrt(d[i])
+        for c in range(i + 1):
+            M[i, c] = Linv[i][c] * inv_sd
+    root2 = float(np.sqrt(2.0))
+    cols = []
+    for col in range(n):
+        A = ca.SX(p, p)
+        for r, (i, j) in enumerate(low):
+            A[i, j] = J[r, col]
+            if i != j:
+                A[j, i] = J[r, col]
+        Bm = M @ A @ M.T
+        cols.append(ca.vertcat(*[Bm[i, j] * (1.0 if i == j else root2) for i, j in low]))
+    C = ca.horzcat(*cols)
+    return C.T @ C
 
 
 class HorizonProblem:
@@ -63,6 +119,8 @@ class HorizonProblem:
             raise ConfigError(f"wind must have {model.wind_dim} entries, got {self.wind.size}")
         graph = self._graph(ca.SX)
         self._nlp = graph["nlp"]
+        self._hess_parts = graph["hess_parts"]
+        self._n_g = int(self._nlp["g"].shape[0])
         U, P = self._nlp["x"], self._nlp["p"]
         self._eval = ca.Function("rhc_eval", [U, P], graph["eval"],
                                  ["u", "p"], ["logdet", "effort", "g", "states", "q"])
@@ -113,7 +171,7 @@ class HorizonProblem:
         F_pasts = [ca.reshape(fims[k * p * p:(k + 1) * p * p], p, p) for k in range(S)]
         U = sym.sym("u", 2 * N)  # [v_1, omega_1, ..., v_N, omega_N]
         X, Q = self._rollout(U, part("state"), part("t"), part("formation_heading"))
-        logdet = self._criterion(sym, Q, thetas, F_pasts, part("scale"), part("wind"))
+        logdet, F_tot = self._criterion(sym, Q, thetas, F_pasts, part("scale"), part("wind"))
         effort = st.effort_weight / N * (ca.sumsqr(U[0::2] / st.v_max)
                                          + ca.sumsqr(U[1::2] / st.omega_max))
         g = [ca.vec(X[1:, 0:2].T)]  # region: X_1, Y_1, X_2, ... (2N)
@@ -123,7 +181,7 @@ class HorizonProblem:
             g.append(U - ca.vertcat(part("u_prev"), U[:-2]))
         G = ca.vertcat(*g)
         return {"nlp": {"x": U, "p": P, "f": -(logdet - effort), "g": G},
-                "eval": [logdet, effort, G, X, Q]}
+                "hess_parts": (U, P, F_tot, effort), "eval": [logdet, effort, G, X, Q]}
 
     def _rollout(self, U, state0, t0, psi_f):
         """The centre's states ``X`` (N + 1, 3) under the controls ``U`` and the formation's
@@ -145,8 +203,8 @@ class HorizonProblem:
         return ca.horzcat(*states).T, ca.vertcat(*q_rows)
 
     def _criterion(self, sym, Q, thetas, F_pasts, scale, wind):
-        """The maximised log det: the local one, or the robust ED / smoothed maximin over the S
-        samples, of ``F_past + delta I + sum_k F_k``."""
+        """The maximised log det (the local one, or the robust ED / smoothed maximin over the
+        S samples) and the estimate's total FIM ``F_past + delta I + sum_k F_k``."""
         st, p, S = self.settings, self.n_params, self.n_samples
         F_tots = [0.5 * (Fp + Fp.T) + st.regularisation * sym.eye(p)
                   + fim_expression(self.model, Q, th, wind, noise_std=st.noise_std, scale=scale)
@@ -158,12 +216,12 @@ class HorizonProblem:
             ld_fn = ca.Function("rhc_logdet", [Fs], [logdet_expression(Fs)])
             lds = [ld_fn(F) for F in F_tots]
         if S == 1:
-            return lds[0]
+            return lds[0], F_tots[0]
         if st.criterion == "ED":
-            return sum(lds) / S
+            return sum(lds) / S, F_tots[0]
         # smoothed minimum, shifted by the estimate's log det (docs/robust.md)
         acc = sum(ca.exp(-st.smoothing * (ld - lds[0])) for ld in lds) / S
-        return lds[0] - ca.log(acc) / st.smoothing
+        return lds[0] - ca.log(acc) / st.smoothing, F_tots[0]
 
     def solver_function(self, solver: str = "sqpmethod", *, name: str | None = None,
                         graph: str = "sx", hessian: str | None = None) -> ca.Function:
@@ -220,13 +278,18 @@ class HorizonProblem:
                     "max_iter": st.max_iter, "tol_pr": 1e-6, "tol_du": 1e-6,
                     "calc_lam_p": False,
                     "error_on_fail": False}
-            opts.update({"convexify_strategy": hessian,
-                         "convexify_margin": _CONVEXIFY_MARGIN,
-                         # the eigen-decomposition's QR sweeps: the default 200 runs out on the
-                         # N = 10 Hessian (20 x 20, eigenvalues clustered near the effort's
-                         # curvature); CasADi's own sqpmethod then goes on with a
-                         # half-transformed matrix, the generated C returns an error
-                         "max_iter_eig": _MAX_ITER_EIG})
+            if hessian == "gauss-newton":
+                opts["hess_lag"] = self._gauss_newton_function()
+            elif hessian == "limited-memory":
+                opts["hessian_approximation"] = "limited-memory"
+            else:
+                opts.update({"convexify_strategy": hessian,
+                             "convexify_margin": _CONVEXIFY_MARGIN,
+                             # the eigen-decomposition's QR sweeps: the default 200 runs out on
+                             # the N = 10 Hessian (20 x 20, eigenvalues clustered near the
+                             # effort's curvature); CasADi's own sqpmethod then goes on with a
+                             # half-transformed matrix, the generated C returns an error
+                             "max_iter_eig": _MAX_ITER_EIG})
         if st.jit:
             # compile the NLP's functions (the Hessian of the Lagrangian dominates a solve) to C
             opts.update({"jit": True, "compiler": "shell",
@@ -237,6 +300,18 @@ class HorizonProblem:
                        nlp, opts)
         self._solvers[key] = fn
         return fn
+
+    def _gauss_newton_function(self) -> ca.Function:
+        """sqpmethod's ``hess_lag``: ``lam_f`` times the Gauss--Newton Hessian of ``-log det``
+        (:func:`gauss_newton_logdet_hessian`) plus the exact Hessian of the effort term; the
+        constraints' curvature is left out. Symmetric PSD (dense ``2N x 2N``)."""
+        U, P, F_tot, effort = self._hess_parts
+        lam_f = ca.SX.sym("lam_f")
+        lam_g = ca.SX.sym("lam_g", self._n_g)
+        H = gauss_newton_logdet_hessian(F_tot, U) + ca.hessian(effort, U)[0]
+        H = ca.densify(0.5 * (H + H.T))
+        return ca.Function("rhc_hess_gn", [U, P, lam_f, lam_g], [lam_f * H],
+                           ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
 
     def parameters(self, state, t: float, theta_hat, fim, *, wind=None, u_prev=None,
                    scale=None, formation_heading: float = 0.0, theta_samples=None,

@@ -21,7 +21,7 @@ __all__ = ["HorizonSettings", "NoFlyZone", "rectangle_bounds"]
 SOLVERS = ("ipopt", "sqpmethod")
 DISCRETISATIONS = ("exact", "rk4")
 ROTATIONS = ("fixed", "heading")
-SQP_HESSIANS = ("auto", "eigen-reflect", "regularize")
+SQP_HESSIANS = ("auto", "eigen-reflect", "eigen-clip", "regularize", "gauss-newton", "limited-memory")
 CRITERIA = ("local", "ED", "maximin")
 #: Longest horizon for which ``sqp_hessian="auto"`` picks eigen-reflect (beyond: regularize).
 REFLECT_MAX_HORIZON = 10
@@ -181,6 +181,9 @@ class HorizonSettings:
         if self.sqp_hessian == "auto":  # measured, see the module notes of planning.horizon
             put("sqp_hessian", "eigen-reflect" if self.horizon <= REFLECT_MAX_HORIZON
                 else "regularize")
+        if self.criterion != "local" and self.sqp_hessian == "gauss-newton":
+            raise ConfigError("sqp_hessian 'gauss-newton' is for the local criterion only; "
+                              f"got it with criterion {self.criterion!r}")
         if self.prior_samples is not None:
             ps = np.asarray(self.prior_samples, dtype=float)
             if ps.ndim != 2 or not np.isfinite(ps).all():
