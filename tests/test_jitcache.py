@@ -115,8 +115,6 @@ def test_no_compiler_is_a_jit_error(tmp_path, monkeypatch):
     monkeypatch.setenv("CC", "no-such-compiler-optsample")
     with pytest.raises(jitcache.JitError, match="no C compiler"):
         jitcache.compile_function(_function(), folder=tmp_path)
-    from optsample.estimation.nls import _jit_or_vm
-
     x = ca.SX.sym("x")
-    fn, compiled = _jit_or_vm("jc_vm", [x], [2 * x], ["x"], ["y"], None)
+    fn, compiled = jitcache.jit_or_vm("jc_vm", [x], [2 * x], ["x"], ["y"], None)
     assert compiled is False and float(fn(3.0)) == 6.0
