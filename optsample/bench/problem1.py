@@ -29,10 +29,10 @@ PARTS: dict[str, tuple[tuple[str, str], ...]] = {
     "FIM updates (6.2)": (("fisher_information", "estimation/fisher.py"),
                           ("fim_increment", "estimation/fisher.py")),
     "log det FIM": (("logdet_scaled", "estimation/fisher.py"),),
-    "planning": (("plan_step", "optsample/mission.py"),),
-    "controller (4.1)/(4.8)/(5.6)": (("move_fleet", "optsample/mission.py"),),
-    "sampling (truth + noise)": (("take_sample", "optsample/mission.py"),),
-    "region projection": (("move_centre", "optsample/mission.py"),),
+    "planning": (("plan_step", "mission/steps.py"),),
+    "controller (4.1)/(4.8)/(5.6)": (("move_fleet", "mission/steps.py"),),
+    "sampling (truth + noise)": (("take_sample", "mission/steps.py"),),
+    "region projection": (("move_centre", "mission/steps.py"),),
 }
 
 
