@@ -4,9 +4,8 @@ same process. Never pass/fail: the machine is shared and noisy.
 Each section is a module ``optsample.bench.<name>`` with ``run(quick: bool) -> dict``; the dict is
 printed and, with ``--json``, written out. A section's dict holds plain numbers and strings.
 
-Measured figures live in one generated file, ``docs/benchmarks.md``, written by
-``optsample bench --markdown`` with the date, the machine and the command; docstrings and the README
-cite that file instead of repeating numbers that go stale.
+Measured figures live in one generated file, ``docs/benchmarks.md`` (``optsample bench
+--markdown``, with the date, the machine and the command).
 """
 
 from __future__ import annotations
@@ -56,17 +55,7 @@ def run_sections(names: list[str] | None = None, quick: bool = False) -> dict[st
     unknown = [n for n in names if n not in SECTIONS]
     if unknown:
         raise ConfigError(f"bench --section must be one of {sorted(SECTIONS)}, got {unknown[0]!r}")
-    out: dict[str, dict] = {}
-    for name in names:
-        try:
-            module = importlib.import_module(SECTIONS[name])
-        except ModuleNotFoundError as exc:
-            if exc.name != SECTIONS[name]:
-                raise
-            out[name] = {"status": "not available in this version"}
-            continue
-        out[name] = module.run(quick=quick)
-    return out
+    return {name: importlib.import_module(SECTIONS[name]).run(quick=quick) for name in names}
 
 
 def _print_section(name: str, result: dict) -> None:

@@ -1,20 +1,14 @@
 """Benchmark section ``codegen``: the generated C against CasADi from Python and plain numpy.
 
-* ``osm_plume_jac`` on 10,000 points of the Table 7.1 plume: the compiled C (a C loop over the
-  points, ``osm_plume_jac_batch`` called once through ctypes, and CasADi's ``external`` of the
-  library mapped over the points), the model's CasADi function called from Python (CasADi's
-  virtual machine, mapped), and :func:`plume_jac_numpy`, a hand-written vectorised numpy
-  implementation of (3.7) and its derivatives. Reported as median seconds per 10,000 points and
-  points per second, with the largest disagreement between them.
-* ``osm_rhc`` (the receding-horizon planner's sqpmethod + qrqp solver compiled as C) at N = 5 and
-  N = 10 (2 and 5 with ``--quick``) against the same NLP solved from Python with Ipopt and with
-  sqpmethod, over a sequence of 20 warm-started steps (:func:`rhc_sequence`: every solver from the
-  same start at every step, the planner's own bounds): per-step times (the fastest of 3 solves),
-  their medians and the median of the per-step ratio of C to the faster Python solver, and each
-  step's objective gap (relative). The C file is compiled here (``-O1``, see
-  :data:`optsample.codegen.RHC_CFLAGS`); its size and compile time are reported too.
-
-Timings are medians on a shared machine; never pass/fail.
+* ``osm_plume_jac`` on 10,000 points of the Table 7.1 plume: the compiled C (its batch loop through
+  ctypes, and CasADi's ``external`` of the library mapped over the points), the model's CasADi
+  function from Python (the virtual machine, mapped) and :func:`plume_jac_numpy`, (3.7) and its
+  derivatives written out in numpy: median seconds, points per second, largest disagreement.
+* ``osm_rhc`` (the receding-horizon planner's sqpmethod + qrqp compiled as C, ``-O1``:
+  :data:`optsample.codegen.RHC_CFLAGS`) at N = 5 and 10 (2 and 5 with ``--quick``) against the same
+  NLP solved from Python with Ipopt and with sqpmethod over 20 warm-started steps
+  (:func:`rhc_sequence`): per-step times, the median per-step ratio of C to the faster Python
+  solver, the objective gaps, the C file's size and compile time.
 """
 
 from __future__ import annotations
@@ -39,9 +33,8 @@ _LOG_4PI = math.log(4.0 * math.pi)
 def plume_jac_numpy(q: np.ndarray, theta: np.ndarray, wind: np.ndarray | None = None, *,
                     normalisation: str = "thesis", dt_min: float = 1e-6
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """The 2-D impulse response (3.7) and its Jacobian, written out by hand in numpy.
-
-    The benchmark's third implementation (the test checks it against CasADi's AD).
+    """The 2-D impulse response (3.7) and its Jacobian, written out by hand in numpy (the test
+    checks it against CasADi's AD).
 
     Parameters
     ----------
@@ -100,17 +93,10 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), np.finfo(float).tiny))
 
 
-def _plume_jac_section(quick: bool, out: Path) -> dict:
+def _plume_jac_library(model, out: Path):
+    """The export of ``model`` without the planner, compiled in ``out``: (the export, library
+    path, compile time s, the library with ``osm_plume_jac_batch``'s ctypes signature set)."""
     from optsample.codegen import compile_library, export_functions, write_sources
-    from optsample.models import plume_model
-
-    model = plume_model("advection-diffusion-2d")
-    n = 10_000
-    repeat = 5 if quick else 20
-    rng = np.random.default_rng(0)
-    q = _points(n, rng)
-    wind = np.array([0.1, -0.05])
-    theta = _TRUTH.copy()
 
     ex = export_functions(model, batch_size=8, include_rhc=False)
     write_sources(ex, out)
@@ -121,53 +107,50 @@ def _plume_jac_section(quick: bool, out: Path) -> dict:
     dptr = ctypes.POINTER(ctypes.c_double)
     lib.osm_plume_jac_batch.argtypes = [ctypes.c_int, dptr, dptr, dptr, dptr, dptr]
     lib.osm_plume_jac_batch.restype = ctypes.c_int
+    return ex, lib_path, compile_s, lib
+
+
+def _plume_jac_section(quick: bool, out: Path) -> dict:
+    from optsample.models import plume_model
+
+    model = plume_model("advection-diffusion-2d")
+    n = 10_000
+    repeat = 5 if quick else 20
+    q = _points(n, np.random.default_rng(0))
+    wind = np.array([0.1, -0.05])
+    theta = _TRUTH.copy()
+    ex, lib_path, compile_s, lib = _plume_jac_library(model, out)
+    dptr = ctypes.POINTER(ctypes.c_double)
     qc = np.ascontiguousarray(q)
     c_out = np.empty(n)
     j_out = np.empty((n, model.n_params))
-
-    def c_batch():
-        lib.osm_plume_jac_batch(n, qc.ctypes.data_as(dptr), theta.ctypes.data_as(dptr),
-                                wind.ctypes.data_as(dptr), c_out.ctypes.data_as(dptr),
-                                j_out.ctypes.data_as(dptr))
-
     ext = ca.external("osm_plume_jac", str(lib_path)).map(n)
     vm = ex.functions["osm_plume_jac"].map(n)
     qt = ca.DM(q.T)
-
-    def c_external():
-        return ext(qt, theta, wind)
-
-    def casadi_vm():
-        return vm(qt, theta, wind)
-
-    def numpy_impl():
-        return plume_jac_numpy(q, theta, wind)
-
-    t_c, _ = median_time(c_batch, repeat)
-    t_ext, _ = median_time(c_external, repeat)
-    t_vm, _ = median_time(casadi_vm, repeat)
-    t_np, _ = median_time(numpy_impl, repeat)
-
-    c_vm, j_vm = (np.asarray(v) for v in casadi_vm())
-    j_vm = j_vm.reshape(model.n_params, n, order="F").T
-    c_np, j_np = numpy_impl()
-    s = np.maximum(np.abs(theta), model.typical_scale)  # column scale: compare in scaled units
-    return {
-        "plume_jac_points": n,
-        "plume_jac_c_ctypes_s": t_c,
-        "plume_jac_c_external_s": t_ext,
-        "plume_jac_casadi_python_s": t_vm,
-        "plume_jac_numpy_s": t_np,
-        "plume_jac_c_points_per_s": n / t_c,
-        "plume_jac_casadi_python_points_per_s": n / t_vm,
-        "plume_jac_numpy_points_per_s": n / t_np,
-        "ratio_casadi_python_over_c": t_vm / t_c,
-        "ratio_numpy_over_c": t_np / t_c,
-        "ratio_c_external_over_c": t_ext / t_c,
-        "max_rel_diff_c_vs_casadi": max(_rel(c_out, c_vm), _rel(j_out * s, j_vm * s)),
-        "max_rel_diff_numpy_vs_casadi": max(_rel(c_np, c_vm), _rel(j_np * s, j_vm * s)),
-        "library_compile_s": compile_s,
+    impls = {
+        "c_ctypes": lambda: lib.osm_plume_jac_batch(
+            n, qc.ctypes.data_as(dptr), theta.ctypes.data_as(dptr), wind.ctypes.data_as(dptr),
+            c_out.ctypes.data_as(dptr), j_out.ctypes.data_as(dptr)),
+        "c_external": lambda: ext(qt, theta, wind),
+        "casadi_python": lambda: vm(qt, theta, wind),
+        "numpy": lambda: plume_jac_numpy(q, theta, wind),
     }
+    t = {key: median_time(fn, repeat)[0] for key, fn in impls.items()}
+    c_vm, j_vm = (np.asarray(v) for v in impls["casadi_python"]())
+    j_vm = j_vm.reshape(model.n_params, n, order="F").T
+    c_np, j_np = impls["numpy"]()
+    s = np.maximum(np.abs(theta), model.typical_scale)  # column scale: compare in scaled units
+    res: dict = {"plume_jac_points": n}
+    res.update({f"plume_jac_{key}_s": t[key] for key in impls})
+    res["plume_jac_c_points_per_s"] = n / t["c_ctypes"]
+    for key in ("casadi_python", "numpy"):
+        res[f"plume_jac_{key}_points_per_s"] = n / t[key]
+    for key in ("casadi_python", "numpy", "c_external"):
+        res[f"ratio_{key}_over_c"] = t[key] / t["c_ctypes"]
+    res["max_rel_diff_c_vs_casadi"] = max(_rel(c_out, c_vm), _rel(j_out * s, j_vm * s))
+    res["max_rel_diff_numpy_vs_casadi"] = max(_rel(c_np, c_vm), _rel(j_np * s, j_vm * s))
+    res["library_compile_s"] = compile_s
+    return res
 
 
 def rhc_sequence(planner, model, solvers: dict, steps: int, *, repeat: int = 3,
@@ -277,10 +260,8 @@ def _rhc_horizon(horizon: int, steps: int, out: Path) -> dict:
         res[f"{tag}_{key}_max_s"] = float(np.max(tm[key]))
     best_py = np.minimum(tm["python_ipopt"], tm["python_sqpmethod"])
     res[f"{tag}_c_over_best_python_median"] = float(np.median(tm["c_sqpmethod"] / best_py))
-    res[f"{tag}_c_over_python_ipopt_median"] = float(np.median(tm["c_sqpmethod"]
-                                                               / tm["python_ipopt"]))
-    res[f"{tag}_c_over_python_sqpmethod_median"] = float(np.median(tm["c_sqpmethod"]
-                                                                   / tm["python_sqpmethod"]))
+    for other in ("python_ipopt", "python_sqpmethod"):
+        res[f"{tag}_c_over_{other}_median"] = float(np.median(tm["c_sqpmethod"] / tm[other]))
     for other in ("python_ipopt", "python_sqpmethod"):
         rel = (ob["c_sqpmethod"] - ob[other]) / np.maximum(np.abs(ob[other]), 1.0)
         res[f"{tag}_objective_gap_c_vs_{other}_max_abs_rel"] = float(np.max(np.abs(rel)))

@@ -15,9 +15,7 @@ in a 40 m square around the source, 100..1000 s, noise std 0.5), start 20% above
 
 Both must reach the same final cost (relative difference reported; the issue asks <= 1e-6).
 Also the median time to evaluate value and Jacobian at 100,000 points.
-
-The measured figures are in docs/benchmarks.md (``optsample bench --markdown``); the history
-behind the implementation choices is in docs/solver-notes.md.
+The implementation choices are argued in docs/solver-notes.md.
 """
 
 from __future__ import annotations
@@ -45,20 +43,44 @@ def problem(n: int = 600, seed: int = 0):
     return model, q, y, 1.2 * TRUTH
 
 
+def _timed_rounds(fits: dict, repeat: int) -> dict[str, np.ndarray]:
+    """Each of ``fits`` (name -> callable) timed once per round for ``repeat`` rounds,
+    interleaved so that a change of load on a shared machine hits all alike: name -> (repeat,) s."""
+    times: dict[str, list] = {name: [] for name in fits}
+    for _ in range(repeat):
+        for name, fn in fits.items():
+            times[name].append(median_time(fn, 1, warmup=0)[0])
+    return {name: np.array(v) for name, v in times.items()}
+
+
+def _evaluation_times(model, quick: bool) -> dict:
+    """Median times of value and Jacobian at 100,000 points (20,000 with ``quick``)."""
+    n_eval = 20_000 if quick else 100_000
+    rng = np.random.default_rng(1)
+    qe = np.column_stack([rng.uniform(0, 160, n_eval), rng.uniform(0, 160, n_eval),
+                          rng.uniform(0, 1500, n_eval)])
+    qeT = np.ascontiguousarray(qe.T)
+    repeat = 3 if quick else 7
+    return {
+        "eval_points": int(n_eval),
+        "value_jacobian_casadi_function_median_s": median_time(
+            lambda: model.jacobian_function(qeT, TRUTH, np.zeros(2)), repeat)[0],
+        "value_jacobian_model_method_median_s": median_time(
+            lambda: model.value_and_jacobian(qe, TRUTH), repeat)[0],
+    }
+
+
 def run(quick: bool = False) -> dict:
     """Medians (s), their ratio, the final costs' relative difference, and evaluation timings."""
     repeat = 5 if quick else 21
     model, q, y, theta0 = problem()
     qT = np.ascontiguousarray(q.T)
     zero_wind = np.zeros(2)
-
-    est = Estimator(model, noise_std=NOISE, method="gauss-newton")
-    gn = est.fit(q, y, theta0)
-    est_vm = Estimator(model, noise_std=NOISE, method="gauss-newton", jit=False)
-    gn_vm = est_vm.fit(q, y, theta0)
-    est_lm = Estimator(model, noise_std=NOISE, method="levenberg-marquardt")
-    lm = est_lm.fit(q, y, theta0)
-
+    estimators = {"gn": Estimator(model, noise_std=NOISE, method="gauss-newton"),
+                  "vm": Estimator(model, noise_std=NOISE, method="gauss-newton", jit=False),
+                  "lm": Estimator(model, noise_std=NOISE, method="levenberg-marquardt")}
+    fits = {name: e.fit(q, y, theta0) for name, e in estimators.items()}
+    gn, lm = fits["gn"], fits["lm"]
     n_res = [0]
 
     def residual(theta):
@@ -72,55 +94,35 @@ def run(quick: bool = False) -> dict:
     n_res[0] = 0
     scipy_fit()
     nfev_total = n_res[0]
-    # interleaved, so that a change of load on a shared machine hits both sides alike; the
-    # ratio is the median of the per-round ratios
-    t_gn_all, t_vm_all, t_sp_all, t_lm_all = [], [], [], []
-    for _ in range(repeat):
-        t_gn_all.append(median_time(lambda: est.fit(q, y, theta0), 1, warmup=0)[0])
-        t_vm_all.append(median_time(lambda: est_vm.fit(q, y, theta0), 1, warmup=0)[0])
-        t_sp_all.append(median_time(scipy_fit, 1, warmup=0)[0])
-        t_lm_all.append(median_time(lambda: est_lm.fit(q, y, theta0), 1, warmup=0)[0])
-    t_gn, t_vm, t_sp = (float(np.median(v)) for v in (t_gn_all, t_vm_all, t_sp_all))
-    ratio = float(np.median(np.array(t_sp_all) / np.array(t_gn_all)))
-    ratio_vm = float(np.median(np.array(t_sp_all) / np.array(t_vm_all)))
-    ratio_lm = float(np.median(np.array(t_sp_all) / np.array(t_lm_all)))
+    t = _timed_rounds({"gn": lambda: estimators["gn"].fit(q, y, theta0),
+                       "vm": lambda: estimators["vm"].fit(q, y, theta0), "sp": scipy_fit,
+                       "lm": lambda: estimators["lm"].fit(q, y, theta0)}, repeat)
+    ratio = float(np.median(t["sp"] / t["gn"]))  # the median of the per-round ratios
     t_gn_build, _ = median_time(lambda: fit(model, q, y, theta0, noise_std=NOISE), 3, warmup=0)
-
-    rel_cost = max(abs(e.cost - sp.cost) for e in (gn, gn_vm, lm)) / abs(sp.cost)
-    rel_theta = float(np.max(np.abs(gn.theta - sp.x) / np.abs(sp.x)))
-
-    n_eval = 20_000 if quick else 100_000
-    rng = np.random.default_rng(1)
-    qe = np.column_stack([rng.uniform(0, 160, n_eval), rng.uniform(0, 160, n_eval),
-                          rng.uniform(0, 1500, n_eval)])
-    qeT = np.ascontiguousarray(qe.T)
-    t_vj_fn, _ = median_time(lambda: model.jacobian_function(qeT, TRUTH, zero_wind), 3 if quick else 7)
-    t_vj, _ = median_time(lambda: model.value_and_jacobian(qe, TRUTH), 3 if quick else 7)
+    rel_cost = max(abs(e.cost - sp.cost) for e in fits.values()) / abs(sp.cost)
     return {
         "n_samples": int(len(y)),
         "start": "20% above every Table 7.1 parameter",
         "gn_success": bool(gn.success),
         "gn_iterations": int(gn.n_iter),
-        "gn_compiled_c": bool(est.compiled),
-        "gn_fit_median_s": t_gn,
-        "gn_fit_casadi_vm_no_jit_median_s": t_vm,
+        "gn_compiled_c": bool(estimators["gn"].compiled),
+        "gn_fit_median_s": float(np.median(t["gn"])),
+        "gn_fit_casadi_vm_no_jit_median_s": float(np.median(t["vm"])),
         "gn_fit_oneoff_fit_call_median_s": t_gn_build,
-        "scipy_lsq_fd_median_s": t_sp,
+        "scipy_lsq_fd_median_s": float(np.median(t["sp"])),
         "scipy_lsq_nfev_per_fit_incl_fd": int(nfev_total),
         "scipy_lsq_status": int(sp.status),
         "speedup_scipy_over_gn": ratio,
-        "speedup_scipy_over_gn_no_jit": ratio_vm,
+        "speedup_scipy_over_gn_no_jit": float(np.median(t["sp"] / t["vm"])),
         "lm_iterations": int(lm.n_iter),
-        "lm_fit_median_s": float(np.median(t_lm_all)),
-        "speedup_scipy_over_lm": ratio_lm,
+        "lm_fit_median_s": float(np.median(t["lm"])),
+        "speedup_scipy_over_lm": float(np.median(t["sp"] / t["lm"])),
         "speedup_target": 10.0,
         "speedup_target_met": bool(ratio >= 10.0),
         "gn_final_cost": float(gn.cost),
         "scipy_final_cost": float(sp.cost),
         "final_cost_rel_diff": float(rel_cost),
-        "final_theta_max_rel_diff": rel_theta,
-        "eval_points": int(n_eval),
-        "value_jacobian_casadi_function_median_s": t_vj_fn,
-        "value_jacobian_model_method_median_s": t_vj,
+        "final_theta_max_rel_diff": float(np.max(np.abs(gn.theta - sp.x) / np.abs(sp.x))),
+        **_evaluation_times(model, quick),
         "repeats": int(repeat),
     }

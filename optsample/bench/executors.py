@@ -6,8 +6,7 @@ The same tasks (Problem 1's default study, greedy from its first start, seeds 0.
 
 * ``pool``: ``concurrent.futures.ProcessPoolExecutor`` (forked from this process);
 * ``dask``: ``optsample``'s LocalCluster (one thread per worker, its worker configuration
-  :data:`optsample.runner.executors.LOCAL_WORKER_CONFIG`);
-* ``dask_defaults``: the same LocalCluster with dask's own worker defaults (what it was before).
+  :data:`optsample.runner.executors.LOCAL_WORKER_CONFIG`).
 
 Each mission is timed inside its worker: wall time, CPU time of the thread that ran it, CPU time of
 the whole worker process (its other threads included: the worker's event loop, and the profiler
@@ -50,19 +49,11 @@ def _tasks(n: int, steps: int) -> list[dict]:
 def _measure(kind: str, tasks: list[dict], workers: int) -> list[dict]:
     from concurrent.futures import ProcessPoolExecutor
 
-    if kind == "pool":
-        with ProcessPoolExecutor(workers) as ex:
-            return [f.result() for f in [ex.submit(timed_mission, t) for t in tasks]]
-    from optsample.runner import executors
+    from optsample.runner.executors import open_executor
 
-    saved = executors.LOCAL_WORKER_CONFIG
-    if kind == "dask_defaults":
-        executors.LOCAL_WORKER_CONFIG = {}
-    try:
-        with executors.open_executor("dask", workers) as ex:
-            return [f.result() for f in [ex.submit(timed_mission, t) for t in tasks]]
-    finally:
-        executors.LOCAL_WORKER_CONFIG = saved
+    pool = ProcessPoolExecutor(workers) if kind == "pool" else open_executor("dask", workers)
+    with pool as ex:
+        return [f.result() for f in [ex.submit(timed_mission, t) for t in tasks]]
 
 
 def run(quick: bool = False) -> dict:
@@ -73,7 +64,7 @@ def run(quick: bool = False) -> dict:
     tasks = _tasks(4 if quick else 6, 60 if quick else 150)
     out: dict = {"executors_tasks": f"{len(tasks)} greedy missions of "
                                     f"{tasks[0]['cfg']['mission']['steps']} steps, {workers} workers"}
-    kinds = ["pool"] + (["dask", "dask_defaults"] if dask_available() else [])
+    kinds = ["pool"] + (["dask"] if dask_available() else [])
     if len(kinds) == 1:
         out["dask"] = "not installed (pip install 'optsample[dask]')"
     for kind in kinds:

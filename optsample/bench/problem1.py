@@ -9,8 +9,6 @@ compilations (about 1-2 s per process) are not in them; the mission's fits and f
 and the share of its CPU time per part (a ``cProfile`` run with the CPU clock; the profiler's own
 overhead inflates the parts made of many small calls, so the shares are a guide, the timed rounds
 are the measurement).
-
-Never pass/fail: the machine is shared and noisy.
 """
 
 from __future__ import annotations

@@ -1,6 +1,5 @@
-"""Benchmark section ``problem2``: the truth of the ventilated rooms, and A* (:func:`run_astar`).
-
-Flow and transport (world engineer):
+"""Benchmark section ``problem2``: the truth of the ventilated rooms, and A* against scipy's
+Dijkstra (:mod:`optsample.bench.problem2_astar`).
 
 * ``room{n}_flow_s``: median wall time of the steady Navier–Stokes solve (Picard iterations, each a
   coupled sparse direct solve) of room ``n`` on its default grid, with the grid size, the number of
@@ -10,8 +9,7 @@ Flow and transport (world engineer):
 * ``cavity_flow_s_n{n}``: the lid-driven cavity (Re = 100) at ``n x n`` cells, to show how the
   coupled direct solve scales with the grid.
 
-Timings are medians on a shared machine; never pass/fail. Nothing is cached here (the cache would
-time a file read).
+Nothing is cached here (the cache would time a file read).
 """
 
 from __future__ import annotations
@@ -19,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from optsample.bench import median_time
+from optsample.bench.problem2_astar import run as run_astar
 from optsample.world.flow import FlowProblem, MovingWall, _System, solve_flow
 from optsample.world.occupancy import OccupancyGrid
 from optsample.world.rooms import flow_problem, room_defaults, room_geometry
@@ -88,12 +87,3 @@ def run(quick: bool = False) -> dict:
     out = run_flow_transport(quick)
     out.update(run_astar(quick))
     return out
-
-
-def run_astar(quick: bool = False) -> dict:
-    """A* (Problem 2 engineer) against ``scipy.sparse.csgraph.dijkstra`` on the same graph, on a
-    500 x 500 maze (200 x 200 with ``--quick``) and at the studies' size; see
-    :mod:`optsample.bench.problem2_astar`."""
-    from optsample.bench.problem2_astar import run
-
-    return run(quick)

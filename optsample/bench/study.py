@@ -1,29 +1,18 @@
 """Benchmark section ``study``: the wall time of the quick default study (``optsample run
 --quick``: Problem 1 from (20, 20), greedy + static + lawnmower, one seed, 500 steps, figures and
-logs included) on the process pool with 1 and 2 workers, their ratio, and (when dask is installed)
-on a Dask LocalCluster of 2 workers.
+logs) on the process pool with 1 and 2 workers, with 2 and an empty ``OPTSAMPLE_CACHE`` (every
+worker compiles its C functions again, :mod:`optsample.jitcache`), and on a Dask LocalCluster of 2
+workers when dask is installed. ``--quick`` shortens the missions to 100 steps, without figures.
 
-Each timing is one whole ``optsample run`` in a fresh process, from its start to its exit
-(interpreter start-up, worker start-up, CasADi graph building and C compilation of the fit's terms
-in every worker, figures): what a user waits for. Fresh processes matter: a pool forked from a
-process that has built the graphs already inherits them, a Dask worker (spawned) never does. One
-timing each, not a median (a study takes long): the machine is shared and noisy, read the ratios.
+Each timing is one whole ``optsample run`` in a fresh process (interpreter and worker start-up,
+graph building and C compilation in every worker, figures): what a user waits for; one timing
+each, with the 1-minute load average before and after. Also each run's part spent in missions, and
+``ideal_ratio_2_workers``, ``min(2, total / longest)`` over the missions of the 1-worker run: the
+best 2 workers can do with three missions of unequal length.
 
-A study is a set of independent missions, so 2 workers can at best divide its time by
-``min(2, total / longest)``: the quick study has only three missions of unequal length, and
-``ideal_ratio_2_workers`` is that bound for the missions as timed in the 1-worker run.
-``--quick`` shortens the missions to 100 steps and drops the figures.
-
-Also reported: the 2-worker study once more with an empty cache folder (``OPTSAMPLE_CACHE`` set
-to a temporary folder), so that every worker compiles its C functions again
-(:mod:`optsample.jitcache`): the difference is the compile time the disk cache saves; each run's
-split into missions (``missions_wall_time_s`` of its results) and the rest (start-up, logs,
-figures drawn after the missions); and the 1-minute load average before and after each timing,
-to read the timings by.
-
-``OPTSAMPLE_BENCH_STUDY=full`` times the whole default study (120 missions of 1000 steps, figures
-and logs) instead, with 2 workers only (and with 1 as well when ``OPTSAMPLE_BENCH_STUDY=full1``):
-the figure of docs/performance.md. Minutes, not seconds: opt-in.
+``OPTSAMPLE_BENCH_STUDY=full`` times the whole default study (120 missions of 1000 steps) with 2
+workers instead (and with 1 as well when ``OPTSAMPLE_BENCH_STUDY=full1``): the figure of
+docs/performance.md. Minutes, not seconds: opt-in.
 """
 
 from __future__ import annotations
