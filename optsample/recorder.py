@@ -6,17 +6,14 @@ The recorder keeps one list per step of plain records (state, step) instead of p
 quantity, and turns them into the read-only arrays of :class:`MissionLog` once, at the end.
 Agents that drop out (``mission(..., dropouts=...)``) keep their column in every per-agent array:
 it holds NaN (poses, sensors, controls, errors) or False (saturation) from the step they drop, and
-``MissionLog.active`` says who was there.
-
-Statuses: every fit has a :attr:`FitRecord.status` and every step the
-planner's mode, solver status, iterations and, when it fell back, the reason;
-:meth:`MissionLog.status_counts` counts them for a study's ``results.json``.
+``MissionLog.active`` says who was there. :meth:`MissionLog.status_counts` counts the fits' and
+the planner's statuses for a study's ``results.json``.
 """
 
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -215,37 +212,29 @@ class MissionLog:
     def fit_arrays(self) -> dict[str, np.ndarray]:
         """The fits as arrays: t (k,), step (k,), theta (k, p), covariance (k, p, p), success (k,),
         accepted (k,), trusted (k,), wall_time_s (k,), status (k,) str."""
-        k = len(self.fits)
-        p = len(self.param_names)
-        return {
-            "t": np.array([f.t for f in self.fits], dtype=float),
-            "step": np.array([f.step for f in self.fits], dtype=int),
-            "theta": np.array([f.theta for f in self.fits], dtype=float).reshape(k, p),
-            "covariance": np.array([f.covariance for f in self.fits], dtype=float).reshape(k, p, p),
-            "success": np.array([f.success for f in self.fits], dtype=bool),
-            "accepted": np.array([f.accepted for f in self.fits], dtype=bool),
-            "trusted": np.array([f.trusted for f in self.fits], dtype=bool),
-            "wall_time_s": np.array([f.wall_time_s for f in self.fits], dtype=float),
-            "status": np.array([f.status for f in self.fits], dtype=str),
-        }
+        k, p = len(self.fits), len(self.param_names)
+        out = {key: np.array([getattr(f, key) for f in self.fits], dtype=dtype) for key, dtype in (
+            ("t", float), ("step", int), ("theta", float), ("covariance", float), ("success", bool),
+            ("accepted", bool), ("trusted", bool), ("wall_time_s", float), ("status", str))}
+        out["theta"] = out["theta"].reshape(k, p)
+        out["covariance"] = out["covariance"].reshape(k, p, p)
+        return out
 
     def as_arrays(self) -> dict[str, np.ndarray]:
         """Plain arrays for ``np.savez`` (the fits flattened with the prefix ``fit_``)."""
-        out: dict[str, np.ndarray] = {}
-        for name in ("t", "poses", "vc_estimates", "sensor_xy", "reference", "reference_heading",
-                     "velocity", "velocity_applied", "v", "omega", "saturated", "targets",
-                     "tracking_error", "projected", "q", "y", "sample_step", "sample_agent", "wind",
-                     "theta_hat", "logdet_fim", "trusted", "fit_time_s", "plan_time_s", "theta0",
-                     "plan_iterations", "plan_fallback", "active", "dropped_step", "sensor_dropped",
-                     "sensor_censored", "sensor_saturated", "sim_outlier_injected"):
-            out[name] = np.asarray(getattr(self, name))
-        out["modes"] = np.array(self.modes, dtype=str)
-        out["plan_status"] = np.array(self.plan_status, dtype=str)
-        out["plan_fallback_reason"] = np.array(self.plan_fallback_reason, dtype=str)
-        out["param_names"] = np.array(self.param_names, dtype=str)
+        out = {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)
+               if f.name not in _NOT_ARRAYS}
+        for name in _STRINGS:
+            out[name] = np.array(getattr(self, name), dtype=str)
         for key, value in self.fit_arrays().items():
             out["fit_" + key] = value
         return out
+
+
+#: The fields of a MissionLog that :meth:`MissionLog.as_arrays` stores as string arrays, and all
+#: those it does not store as they are.
+_STRINGS = ("modes", "plan_status", "plan_fallback_reason", "param_names")
+_NOT_ARRAYS = {*_STRINGS, "planner", "fits", "wall_time_s", "final_estimate"}
 
 
 def _spread(values: np.ndarray, agents: np.ndarray, n: int, fill=np.nan) -> np.ndarray:
@@ -327,6 +316,17 @@ class MissionRecorder:
         })
 
     # ---- the log ------------------------------------------------------------------------------
+    def _sensor_flags(self, n_samples: int) -> np.ndarray:
+        """(4, N) bool: dropped, censored, saturated and outlier-injected per sample."""
+        if all(f is None for f in self._flags):
+            return np.zeros((4, n_samples), dtype=bool)
+        if len(self._flags) != len(self._steps):
+            raise ValueError(f"sensor flags recorded for {len(self._flags)} of {len(self._steps)} "
+                             f"steps")
+        return np.vstack([np.concatenate([np.zeros(len(s["agents"]), dtype=bool) if f is None
+                                          else f[i] for f, s in zip(self._flags, self._steps)])
+                          for i in range(4)])
+
     def finish(self, *, param_names, planner: str, heading: float, q, y, theta0,
                wall_time_s: float, final_estimate) -> MissionLog:
         """The frozen log. ``q`` (N, 3) and ``y`` (N,) are the samples in step order, each step's
@@ -354,13 +354,7 @@ class MissionRecorder:
         active = np.zeros((len(st), n), dtype=bool)
         for k, s in enumerate(st):
             active[k, s[5]] = True
-        flags = np.zeros((4, len(y)), dtype=bool)
-        if any(f is not None for f in self._flags):
-            if len(self._flags) != m:
-                raise ValueError(f"sensor flags recorded for {len(self._flags)} of {m} steps")
-            flags = np.vstack([np.concatenate([np.zeros(len(s["agents"]), dtype=bool)
-                                               if f is None else f[i]
-                                               for f, s in zip(self._flags, sp)]) for i in range(4)])
+        flags = self._sensor_flags(len(y))
         return MissionLog(
             param_names=tuple(param_names), planner=str(planner),
             t=_frozen([s[0] for s in st]), poses=_frozen(states(1)),

@@ -23,10 +23,10 @@ import casadi as ca
 import numpy as np
 
 from optsample.bench import median_time
+from optsample.bench.estimation import TRUTH
 
 __all__ = ["plume_jac_numpy", "run"]
 
-_TRUTH = np.array([0.07, 0.07, -0.01, 5.0e6, 80.0, 80.0, 30.0])  # Table 7.1
 _LOG_4PI = math.log(4.0 * math.pi)
 
 
@@ -118,7 +118,7 @@ def _plume_jac_section(quick: bool, out: Path) -> dict:
     repeat = 5 if quick else 20
     q = _points(n, np.random.default_rng(0))
     wind = np.array([0.1, -0.05])
-    theta = _TRUTH.copy()
+    theta = TRUTH.copy()
     ex, lib_path, compile_s, lib = _plume_jac_library(model, out)
     dptr = ctypes.POINTER(ctypes.c_double)
     qc = np.ascontiguousarray(q)
@@ -178,7 +178,7 @@ def rhc_sequence(planner, model, solvers: dict, steps: int, *, repeat: int = 3,
     rng = np.random.default_rng(1)
     q_past = np.column_stack([rng.uniform(70, 90, 12), rng.uniform(70, 90, 12),
                               np.linspace(200, 260, 12)])
-    fim = fisher_information(model, q_past, _TRUTH, noise_std=planner.noise_std)
+    fim = fisher_information(model, q_past, TRUTH, noise_std=planner.noise_std)
     state = np.array([72.0, 75.0, 0.3])
     t = 260.0
     n = planner.horizon
@@ -190,7 +190,7 @@ def rhc_sequence(planner, model, solvers: dict, steps: int, *, repeat: int = 3,
     status = {k: [] for k in solvers}
     problems = []
     for _ in range(steps):
-        params = planner.parameters(state, t, _TRUTH, fim, u_prev=u_prev)
+        params = planner.parameters(state, t, TRUTH, fim, u_prev=u_prev)
         lbg, ubg = planner.constraint_bounds(state)
         prob = {"x0": x0, "p": params, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
         problems.append(prob)
@@ -211,7 +211,7 @@ def rhc_sequence(planner, model, solvers: dict, steps: int, *, repeat: int = 3,
         q1 = planner.evaluate(u, params)["q"][:planner.n_agents]
         state = planner.rollout(state, u[:2])[1]
         t += planner.Ts
-        fim = fim + fisher_information(model, q1, _TRUTH, noise_std=planner.noise_std)
+        fim = fim + fisher_information(model, q1, TRUTH, noise_std=planner.noise_std)
         u_prev = u[:2].copy()
         x0 = np.concatenate([u[2:], u[-2:]])
     return {"times": {k: np.array(v) for k, v in times.items()},

@@ -19,9 +19,10 @@ import time
 
 import numpy as np
 
+from optsample.bench.estimation import TRUTH
+
 __all__ = ["run"]
 
-_TRUTH = np.array([0.07, 0.07, -0.01, 5.0e6, 80.0, 80.0, 30.0])
 _NOISE = 1.0e-3
 _TS = 5.0
 
@@ -35,7 +36,7 @@ def _context(form, centre, t, F):
     fleet = FleetState(np.column_stack([sensors, np.zeros(n)]),
                        np.tile([centre[0], centre[1], 0.0], (n, 1)), t)
     return PlanContext(t=t, step=0, centre=np.asarray(centre, float), heading=0.0, fleet=fleet,
-                       sensor_xy=sensors, q=np.zeros((0, 3)), y=np.zeros(0), theta_hat=_TRUTH,
+                       sensor_xy=sensors, q=np.zeros((0, 3)), y=np.zeros(0), theta_hat=TRUTH,
                        estimate=None, fim=F, wind_at_agents=np.zeros((n, 2)),
                        concentration_at_agents=np.zeros(n))
 
@@ -53,7 +54,7 @@ def _loop(model, form, horizon: int, solver: str, steps: int) -> dict:
     for k in range(20):
         for p in form.positions(np.array([55.0 + 1.0 * k, 60.0]), 0.0):
             q.append([p[0], p[1], t - (20 - k) * _TS])
-    F = fisher_information(model, np.array(q), _TRUTH, noise_std=_NOISE)
+    F = fisher_information(model, np.array(q), TRUTH, noise_std=_NOISE)
     centre = np.array([75.0, 60.0])
     hp.reset()
     times, iters, conv, fb, retry, gaps = [], [], 0, 0, 0, []
@@ -63,7 +64,7 @@ def _loop(model, form, horizon: int, solver: str, steps: int) -> dict:
         if solver != "ipopt":
             # Ipopt on the same NLP from the same start (solve() leaves the warm start alone)
             psi = 0.0 if hp.heading is None else hp.heading
-            ref = hp.solve(np.array([centre[0], centre[1], psi]), t, _TRUTH, F,
+            ref = hp.solve(np.array([centre[0], centre[1], psi]), t, TRUTH, F,
                            formation_heading=0.0, solver="ipopt")
         tic = time.perf_counter()
         dec = hp.plan(ctx)
@@ -80,9 +81,9 @@ def _loop(model, form, horizon: int, solver: str, steps: int) -> dict:
         centre = centre + _TS * np.asarray(dec.velocity)
         t += _TS
         pts = form.positions(centre, 0.0)
-        F = F + fisher_information(model, np.column_stack([pts, np.full(len(pts), t)]), _TRUTH,
+        F = F + fisher_information(model, np.column_stack([pts, np.full(len(pts), t)]), TRUTH,
                                    noise_std=_NOISE)
-    ld = logdet_spd(scale_fim(F, parameter_scale(model, _TRUTH)))[0]
+    ld = logdet_spd(scale_fim(F, parameter_scale(model, TRUTH)))[0]
     ms = np.array(times) * 1e3
     extra = {}
     if solver != "ipopt":

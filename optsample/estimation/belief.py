@@ -37,9 +37,9 @@ class Sample:
 
     With a sensor model, its flags (n_a,) bool each (None: plain Gaussian noise, nothing flagged):
     ``dropped`` (no reading), ``censored`` (below the detection limit: ``y`` holds the limit or
-    zero), ``saturated`` (at the saturation value) — what the robots know — and
-    ``outlier_injected``, the simulator's truth that a gross error was added, which the robots
-    cannot know: it goes to the log only, never to the belief or the estimator."""
+    zero), ``saturated`` (at the saturation value), and ``outlier_injected``, the simulator's truth
+    that a gross error was added (for the log only, never for the belief); and ``agent`` (n_a,) int,
+    each row's index in the starting fleet."""
 
     q: np.ndarray
     y: np.ndarray
@@ -49,8 +49,6 @@ class Sample:
     saturated: np.ndarray | None = None
     outlier_injected: np.ndarray | None = None
     agent: np.ndarray | None = None
-
-
 
 
 @dataclass
@@ -63,19 +61,16 @@ class Belief:
 
     Readings of a sensor model (docs/sensors-and-baselines.md): ``y`` holds what the sensors
     reported, NaN for a dropout, with the masks ``dropped``, ``censored`` and ``saturated`` (N,).
-    Dropouts enter no fit and no FIM. Censored readings carry no Fisher information at the
-    estimate (the model predicts below the limit there) and are left out of ``F``; what a fit does
-    with them is :meth:`fit_data`'s. ``detection_limit`` is the sensor's (-inf: none).
+    Dropouts enter no fit and no FIM; censored readings carry no Fisher information at the
+    estimate and are left out of ``F`` (what a fit does with them is :meth:`fit_data`'s).
+    ``detection_limit`` is the sensor's (-inf: none).
 
-    The sensor's lag, modelled (``lag_tau`` > 0, :mod:`optsample.estimation.lag`): ``agent`` (N,)
-    holds each row's agent (its index in the starting fleet; with the row's time, the lag's
-    sequence), every fit gets the whole sequence with the lag operator, and ``F`` is the
-    information of the lagged readings, ``(L J)^T W (L J)`` over the exact rows. ``lag_tau`` 0
-    (default): the lag is not modelled and nothing of this is used.
+    The sensor's lag, modelled when ``lag_tau`` > 0 (:mod:`optsample.estimation.lag`): ``agent``
+    (N,) holds each row's agent (with the row's time, the lag's sequence), every fit gets the whole
+    sequence with the lag operator, and ``F`` is ``(L J)^T W (L J)`` over the exact rows.
 
     ``q``, ``y`` and the masks are read-only views of the first N rows of buffers that grow by
-    doubling (appending a step's rows copies nothing else): a view handed out earlier keeps its
-    rows."""
+    doubling: a view handed out earlier keeps its rows."""
 
     theta_hat: np.ndarray
     theta_prior: np.ndarray
@@ -99,6 +94,7 @@ class Belief:
 
     @classmethod
     def prior(cls, model: PlumeModel, theta0: np.ndarray, wind: np.ndarray, detected: bool) -> Belief:
+        """No samples yet, the a-priori ``theta0`` (p,) as the estimate, the model's ``wind`` (2,)."""
         p = model.n_params
         return cls(theta_hat=theta0.copy(), theta_prior=theta0.copy(),
                    scale=np.asarray(parameter_scale(model, theta0), dtype=float),
@@ -228,7 +224,7 @@ class Belief:
             self.F = self._lagged_fim(model, noise_std)
             return
         self.F = fisher_information(model, self.exact_data()[0], self.theta_hat,
-                                        noise_std=noise_std, wind=self.wind)
+                                    noise_std=noise_std, wind=self.wind)
 
     def logdet(self) -> float:
         """log det of the scaled FIM (-inf if singular): ``logdet_spd(scale_fim(F, scale))``."""

@@ -119,54 +119,45 @@ class MissionRun:
 
     Parameters
     ----------
-    field : the truth (``concentration(xy, t)``, ``wind(xy, t)``). In Problem 1 it is
-        :class:`~optsample.world.analytic.ImpulsePlumeField`, the same form as the model — the
-        thesis's deliberate "inverse crime"; the caller decides.
+    field : the truth (``concentration(xy, t)``, ``wind(xy, t)``); in Problem 1 the same form as
+        the model, the thesis's deliberate "inverse crime".
     model : the plume model the leader fits, e.g. ``plume_model("advection-diffusion-2d")``.
     planner : a :class:`Planner`; its velocity is the virtual centre's ``qdot_d`` (6.6). Its
         ``reset()``, if it has one, is called here (warm starts must not leak between missions).
     controller : the formation controller (Chapters 4, 5); its formation gives the agents.
     start : (2,) initial virtual-centre position in m; the fleet starts exactly in formation.
     theta0 : (p,) array or dict, the a-priori estimate (Table 7.1) and the first warm start.
-    noise_std : measurement noise standard deviation (concentration units), > 0: the noise of the
-        plain Gaussian sensor, and with ``sensor`` given the noise level the belief assumes (its
-        FIM (6.2) and detection level).
+    noise_std : measurement noise std (concentration units), > 0: the plain Gaussian sensor's,
+        and with ``sensor`` the level the belief assumes (its FIM (6.2) and detection level).
     Ts : sampling time in s, > 0.
     n_steps : number of sampling steps (each agent takes one sample per step), >= 1.
     rng : numpy Generator for the measurement noise (and the sensor model's draws).
-    estimator : an :class:`optsample.estimation.Estimator` built once by the caller (shared
-        by many missions), or None to build one for ``model`` and ``noise_std``. Anything with
-        ``fit(q, y, theta0) -> Estimate`` will do; with ``wind="measured"`` it must also have a
-        ``wind`` attribute (the loop fits through a copy carrying the measured wind).
+    estimator : anything with ``fit(q, y, theta0) -> Estimate`` (such as an
+        :class:`optsample.estimation.Estimator` shared by many missions), or None to build one for
+        ``model`` and ``noise_std``; with ``wind="measured"`` it must have a ``wind`` attribute.
     fit : :class:`FitPolicy` (defaults: p = 10, warm starts only).
     wind : (2,) known wind for the model in m/s; ``"measured"`` to use the mean wind measured at
         the agents over the latest step; None for zero wind.
     region : ``Region``, ``OccupancyGrid`` or None. The centre is projected so that the formation's
         positions stay in it; the start must be inside it.
-    heading : virtual-centre heading in rad, held fixed: the formation keeps its orientation, so the
-        agents do not have to re-arrange each time the gradient turns.
+    heading : virtual-centre heading in rad, held fixed (the agents need not re-arrange each time
+        the gradient turns).
     t_start : time of the first sample in s.
     substeps : controller steps per sampling step (control period ``Ts / substeps``). The
         feedback (4.8)/(5.6) is held constant over a control period, so the period must be short
         beside ``1 / alpha`` and the turning time, or the discrete loop oscillates.
     dropouts : sequence of ``(agent, t_s)`` or None. Agent ``agent`` (index in the starting fleet)
-        drops out before the first sample at or after ``t_s`` s: it no longer samples and its
-        communication edges go; the others keep their offsets and carry on
-        (:meth:`~optsample.robots.FormationController.drop_agent`). Checked before the first step
-        (:func:`check_dropouts`): a drop that leaves an agent without a directed path from a leader
-        is a ConfigError. Planners keep planning with the formation they were built with.
+        drops out before the first sample at or after ``t_s`` s; the others keep their offsets and
+        carry on (:meth:`~optsample.robots.FormationController.drop_agent`). Checked before the
+        first step (:func:`check_dropouts`). Planners keep the formation they were built with.
     sensor : :class:`~optsample.world.sensors.SensorModel` or None. None: additive Gaussian noise
         of std ``noise_std`` (the thesis's sensor). Otherwise every agent's readings go through
-        it (its own ``noise_std`` is the truth's noise), seeded by ``rng``, each agent's lag state
-        kept from step to step (:class:`~optsample.world.sensors.SensorBank`). Dropouts (NaN) are
-        skipped by every fit; censored readings are dropped by a plain estimator and handed, at
-        the detection limit with their masks, to one that takes censoring (``censored_mode``:
-        :class:`~optsample.estimation.robust.RobustEstimator`); see :meth:`Belief.fit_data` and
-        docs/sensors-and-baselines.md. The log records each reading and its flags.
-    model_lag : bool. True (with a ``sensor`` that has a lag): the belief models the lag — every
-        fit predicts the lagged reading along each agent's sequence and the FIM is that of the
-        lagged readings (:mod:`optsample.estimation.lag`); the fitter must take ``lag=`` (the
-        Estimator and the RobustEstimator do). False (default): the lag is not modelled.
+        it (its own ``noise_std`` is the truth's noise), drawn from ``rng``, each agent's lag state
+        kept (:class:`~optsample.world.sensors.SensorBank`); what each fit gets is
+        :meth:`Belief.fit_data`'s (docs/sensors-and-baselines.md).
+    model_lag : bool. True (with a ``sensor`` that has a lag): the belief models the lag
+        (:mod:`optsample.estimation.lag`); the fitter must take ``lag=`` (the Estimator and the
+        RobustEstimator do). False (default): the lag is not modelled.
 
     Raises
     ------

@@ -109,8 +109,6 @@ def move_fleet(controller: FormationController, fleet: FleetState, chi: np.ndarr
     controller moves the unicycles over ``Ts`` s in ``substeps`` control periods while the
     reference moves from ``chi`` at ``v_applied`` (2,) m/s. Returns (FleetState, PeriodInfo,
     saturated (n_a,) bool in any period)."""
-    # the substeps of controller.step in one call; info is a PeriodInfo (the last period's v,
-    # omega, tracking error)
     fleet, info = controller.advance(fleet, chi, v_applied, heading, Ts / substeps, substeps)
     return fleet, info, info.saturated
 
