@@ -1,18 +1,12 @@
-"""Benchmark section ``executors``: what one mission costs inside a worker of the process pool and
-of a Dask LocalCluster, on the same machine, in one process.
+"""Benchmark section ``executors``: what one mission costs inside a worker of the process pool
+(``concurrent.futures.ProcessPoolExecutor``) and of optsample's Dask LocalCluster
+(:data:`optsample.runner.executors.LOCAL_WORKER_CONFIG`), 2 workers each, one after the other.
 
-The same tasks (Problem 1's default study, greedy from its first start, seeds 0..5, 150 steps;
-``--quick``: seeds 0..3, 60 steps) run on 2 workers of each executor, one after the other:
-
-* ``pool``: ``concurrent.futures.ProcessPoolExecutor`` (forked from this process);
-* ``dask``: ``optsample``'s LocalCluster (one thread per worker, its worker configuration
-  :data:`optsample.runner.executors.LOCAL_WORKER_CONFIG`).
-
-Each mission is timed inside its worker: wall time, CPU time of the thread that ran it, CPU time of
-the whole worker process (its other threads included: the worker's event loop, and the profiler
-when it runs) and CPU time of its child processes (the C compiler the fits' JIT calls). The first
-mission of each worker builds and compiles the fit's functions ("cold"); the others are "warm".
-CPU times are the figures to compare on a loaded machine: wall times there mostly measure the load.
+The tasks: Problem 1's default study, greedy from its first start, seeds 0..5, 150 steps
+(``--quick``: seeds 0..3, 60 steps). Each mission is timed inside its worker: wall time, CPU time
+of its thread, of the whole worker process and of its child processes (the C compiler of the JIT).
+The first mission of each worker compiles ("cold"), the others are "warm". On a loaded machine
+compare the CPU times: wall times there mostly measure the load.
 """
 
 from __future__ import annotations

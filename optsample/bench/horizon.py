@@ -1,16 +1,12 @@
 """Benchmark section ``horizon``: planning time per receding-horizon step.
 
 A receding-horizon loop on the Problem 1 plume (Table 7.1 truth as the estimate), 4 agents in a
-10 m square, ``Ts = 5 s``, 20 past steps of samples near the plume: at every step the planner
-solves (warm-started from its previous plan shifted by one step), the first step is applied and
-its samples' FIM is added. Reported per solver and N: the median and 95th percentile of the
-planning time per step (the whole :meth:`HorizonPlanner.plan`), solver iterations, the share of
-converged solves (first try, no "accepted"/"retried"), of sqpmethod solves retried with the
-regularised Hessian and of steps that fell back to greedy, the log det the loop reached, the
-one-off build time of the NLP, and for sqpmethod the gap of each step's objective (log det minus
-effort) to Ipopt's on the same NLP from the same start (median, min, max; positive: sqpmethod
-higher; a large gap either way is a different local optimum). The target is a median of at most
-100 ms at N = 10 with Ipopt.
+10 m square, ``Ts = 5 s``, 20 past steps of samples: at every step the planner solves
+(warm-started), the first step is applied and its samples' FIM added. Per solver and N: the median
+and 95th percentile of the time of :meth:`HorizonPlanner.plan`, iterations, the shares of
+converged, retried and fallen-back steps, the log det reached, the NLP's build time, and for
+sqpmethod each step's objective gap to Ipopt's on the same NLP from the same start (positive:
+sqpmethod higher). The target: a median of at most 100 ms at N = 10 with Ipopt.
 """
 
 from __future__ import annotations

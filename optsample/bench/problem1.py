@@ -2,13 +2,10 @@
 ``studies/problem1_table72.yaml`` from (20, 20), seed 0; 500 steps in quick form) as the study runs
 it, and where its time goes.
 
-Reported: medians over rounds (1 in quick form, 3 otherwise) of the mission's wall time and of
-the process's CPU time (``time.process_time``: on a shared machine the wall time also counts the
-other processes' turns, the CPU time much less), after one untimed mission so that the one-off JIT
-compilations (about 1-2 s per process) are not in them; the mission's fits and first trusted step;
-and the share of its CPU time per part (a ``cProfile`` run with the CPU clock; the profiler's own
-overhead inflates the parts made of many small calls, so the shares are a guide, the timed rounds
-are the measurement).
+Reported: medians over rounds (1 in quick form, 3 otherwise) of the mission's wall time and of the
+process's CPU time, after one untimed mission that does the one-off JIT compilations; its fits and
+first trusted step; and the share of its CPU time per part, from a ``cProfile`` run with the CPU
+clock (the profiler inflates parts made of many small calls: the shares are a guide).
 """
 
 from __future__ import annotations

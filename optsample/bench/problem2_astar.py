@@ -1,16 +1,13 @@
-"""Benchmark: A* (optsample.planning.astar) against ``scipy.sparse.csgraph.dijkstra`` run in the
-same process on the same 8-connected graph, on a 500 x 500 maze (200 x 200 with ``--quick``) and
-on an 80 x 80 one (the studies' grid size).
+"""Benchmark: A* (optsample.planning.astar) against ``scipy.sparse.csgraph.dijkstra`` on the same
+8-connected graph, on a 500 x 500 maze (200 x 200 with ``--quick``) and on an 80 x 80 one (the
+studies' size).
 
-For each grid: three starts (a corner, the cells nearest the centre and the opposite corner on
-the same side) and for each a goal *near* (shortest-path cost 3-10 % of the start's largest
-finite cost), *mid* (40-60 %) and *far* (at least 80 %; from the corner, the opposite corner),
-drawn with a fixed seed from Dijkstra's own distances. Timed, interleaved round by round:
-``astar(occ, start, goal)``, a whole plan (checks, graph build, search, straightened path), and
-``dijkstra(graph, indices=start, return_predecessors=True)`` on a prebuilt graph (what a path
-needs; no goal, so it settles the start's whole component). Reported per grid and class: the
-median over the pairs of each pair's median time, the median ratio A* / Dijkstra, and the largest
-relative difference of the costs (must be <= 1e-9).
+Three starts (a corner, the centre, the opposite corner on the same side), each with a goal
+*near* (3-10 % of the start's largest finite cost), *mid* (40-60 %) and *far* (at least 80 %),
+drawn with a fixed seed from Dijkstra's distances. Timed, interleaved round by round: a whole
+``astar(occ, start, goal)`` plan, and ``dijkstra(graph, indices=start, return_predecessors=True)``
+on a prebuilt graph (no goal: it settles the whole component). Per grid and class: the median
+times, the median ratio A* / Dijkstra and the largest relative cost difference (must be <= 1e-9).
 """
 
 from __future__ import annotations
