@@ -23,7 +23,7 @@ from optsample.world.occupancy import OccupancyGrid
 from optsample.world.rooms import flow_problem, room_defaults, room_geometry
 from optsample.world.transport import inlet_inflow, transport
 
-__all__ = ["run", "run_flow_transport", "run_astar"]
+__all__ = ["run", "run_astar"]
 
 
 def _room(n: int, quick: bool, repeat: int) -> dict:
@@ -71,19 +71,14 @@ def _cavity(n: int, repeat: int) -> dict:
     return {f"cavity_flow_s_n{n}": t}
 
 
-def run_flow_transport(quick: bool = False) -> dict:
-    """The flow and transport part of the section (see the module docstring)."""
+def run(quick: bool = False) -> dict:
+    """``optsample bench --section problem2``: the rooms' flow and transport, the cavity, and A*
+    (see the module docstring); a dict of plain numbers and strings."""
     repeat = 1 if quick else 3
     out: dict = {}
     for n in (1, 2):
         out.update(_room(n, quick, repeat))
     for n in ((16, 32) if quick else (16, 32, 64)):
         out.update(_cavity(n, repeat))
-    return out
-
-
-def run(quick: bool = False) -> dict:
-    """``optsample bench --section problem2``: a dict of plain numbers and strings."""
-    out = run_flow_transport(quick)
     out.update(run_astar(quick))
     return out
