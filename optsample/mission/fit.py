@@ -174,7 +174,7 @@ def _starts(model: PlumeModel, policy: FitPolicy, belief: Belief, noise_std: flo
         # not the current estimate, which may sit in a degenerate basin (e.g. Dyy -> 0 after
         # a fit to the plume's edge) that the search is meant to escape.
         g = global_start(model, q, y, theta_ref=belief.theta_prior, wind=belief.wind,
-                             noise_std=noise_std, **dict(policy.global_start))
+                         noise_std=noise_std, **dict(policy.global_start))
     except SolverError as exc:
         messages.append(f"global start failed: {exc}")
         return starts, True
