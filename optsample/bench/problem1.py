@@ -20,7 +20,7 @@ __all__ = ["run", "profile_shares", "PARTS"]
 #: Profile parts: label -> (function name, path fragment) pairs whose cumulative time counts.
 PARTS: dict[str, tuple[tuple[str, str], ...]] = {
     "global start": (("global_start", "estimation/start.py"),),
-    "local fits": (("fit", "estimation/nls.py"),),
+    "local fits": (("fit", "estimation/estimator.py"),),
     "FIM updates (6.2)": (("fisher_information", "estimation/fisher.py"),
                           ("fim_increment", "estimation/fisher.py")),
     "log det FIM": (("logdet_scaled", "estimation/fisher.py"),),
