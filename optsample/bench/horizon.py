@@ -1,16 +1,12 @@
 """Benchmark section ``horizon``: planning time per receding-horizon step.
 
 A receding-horizon loop on the Problem 1 plume (Table 7.1 truth as the estimate), 4 agents in a
-10 m square, ``Ts = 5 s``, 20 past steps of samples near the plume: at every step the planner
-solves (warm-started from its previous plan shifted by one step), the first step is applied and
-its samples' FIM is added. Reported per solver and N: the median and 95th percentile of the
-planning time per step (the whole :meth:`HorizonPlanner.plan`), solver iterations, the share of
-converged solves (first try, no "accepted"/"retried"), of sqpmethod solves retried with the
-regularised Hessian and of steps that fell back to greedy, the log det the loop reached, the
-one-off build time of the NLP, and for sqpmethod the gap of each step's objective (log det minus
-effort) to Ipopt's on the same NLP from the same start (median, min, max; positive: sqpmethod
-higher; a large gap either way is a different local optimum). The target is a median of at most
-100 ms at N = 10 with Ipopt.
+10 m square, ``Ts = 5 s``, 20 past steps of samples: at every step the planner solves
+(warm-started), the first step is applied and its samples' FIM added. Per solver and N: the median
+and 95th percentile of the time of :meth:`HorizonPlanner.plan`, iterations, the shares of
+converged, retried and fallen-back steps, the log det reached, the NLP's build time, and for
+sqpmethod each step's objective gap to Ipopt's on the same NLP from the same start (positive:
+sqpmethod higher). The target: a median of at most 100 ms at N = 10 with Ipopt.
 """
 
 from __future__ import annotations
@@ -19,9 +15,10 @@ import time
 
 import numpy as np
 
+from optsample.bench.estimation import TRUTH
+
 __all__ = ["run"]
 
-_TRUTH = np.array([0.07, 0.07, -0.01, 5.0e6, 80.0, 80.0, 30.0])
 _NOISE = 1.0e-3
 _TS = 5.0
 
@@ -35,7 +32,7 @@ def _context(form, centre, t, F):
     fleet = FleetState(np.column_stack([sensors, np.zeros(n)]),
                        np.tile([centre[0], centre[1], 0.0], (n, 1)), t)
     return PlanContext(t=t, step=0, centre=np.asarray(centre, float), heading=0.0, fleet=fleet,
-                       sensor_xy=sensors, q=np.zeros((0, 3)), y=np.zeros(0), theta_hat=_TRUTH,
+                       sensor_xy=sensors, q=np.zeros((0, 3)), y=np.zeros(0), theta_hat=TRUTH,
                        estimate=None, fim=F, wind_at_agents=np.zeros((n, 2)),
                        concentration_at_agents=np.zeros(n))
 
@@ -53,7 +50,7 @@ def _loop(model, form, horizon: int, solver: str, steps: int) -> dict:
     for k in range(20):
         for p in form.positions(np.array([55.0 + 1.0 * k, 60.0]), 0.0):
             q.append([p[0], p[1], t - (20 - k) * _TS])
-    F = fisher_information(model, np.array(q), _TRUTH, noise_std=_NOISE)
+    F = fisher_information(model, np.array(q), TRUTH, noise_std=_NOISE)
     centre = np.array([75.0, 60.0])
     hp.reset()
     times, iters, conv, fb, retry, gaps = [], [], 0, 0, 0, []
@@ -63,7 +60,7 @@ def _loop(model, form, horizon: int, solver: str, steps: int) -> dict:
         if solver != "ipopt":
             # Ipopt on the same NLP from the same start (solve() leaves the warm start alone)
             psi = 0.0 if hp.heading is None else hp.heading
-            ref = hp.solve(np.array([centre[0], centre[1], psi]), t, _TRUTH, F,
+            ref = hp.solve(np.array([centre[0], centre[1], psi]), t, TRUTH, F,
                            formation_heading=0.0, solver="ipopt")
         tic = time.perf_counter()
         dec = hp.plan(ctx)
@@ -80,9 +77,9 @@ def _loop(model, form, horizon: int, solver: str, steps: int) -> dict:
         centre = centre + _TS * np.asarray(dec.velocity)
         t += _TS
         pts = form.positions(centre, 0.0)
-        F = F + fisher_information(model, np.column_stack([pts, np.full(len(pts), t)]), _TRUTH,
+        F = F + fisher_information(model, np.column_stack([pts, np.full(len(pts), t)]), TRUTH,
                                    noise_std=_NOISE)
-    ld = logdet_spd(scale_fim(F, parameter_scale(model, _TRUTH)))[0]
+    ld = logdet_spd(scale_fim(F, parameter_scale(model, TRUTH)))[0]
     ms = np.array(times) * 1e3
     extra = {}
     if solver != "ipopt":

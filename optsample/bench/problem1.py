@@ -2,15 +2,10 @@
 ``studies/problem1_table72.yaml`` from (20, 20), seed 0; 500 steps in quick form) as the study runs
 it, and where its time goes.
 
-Reported: medians over rounds (1 in quick form, 3 otherwise) of the mission's wall time and of
-the process's CPU time (``time.process_time``: on a shared machine the wall time also counts the
-other processes' turns, the CPU time much less), after one untimed mission so that the one-off JIT
-compilations (about 1-2 s per process) are not in them; the mission's fits and first trusted step;
-and the share of its CPU time per part (a ``cProfile`` run with the CPU clock; the profiler's own
-overhead inflates the parts made of many small calls, so the shares are a guide, the timed rounds
-are the measurement).
-
-Never pass/fail: the machine is shared and noisy.
+Reported: medians over rounds (1 in quick form, 3 otherwise) of the mission's wall time and of the
+process's CPU time, after one untimed mission that does the one-off JIT compilations; its fits and
+first trusted step; and the share of its CPU time per part, from a ``cProfile`` run with the CPU
+clock (the profiler inflates parts made of many small calls: the shares are a guide).
 """
 
 from __future__ import annotations
@@ -25,14 +20,14 @@ __all__ = ["run", "profile_shares", "PARTS"]
 #: Profile parts: label -> (function name, path fragment) pairs whose cumulative time counts.
 PARTS: dict[str, tuple[tuple[str, str], ...]] = {
     "global start": (("global_start", "estimation/start.py"),),
-    "local fits": (("fit", "estimation/nls.py"),),
+    "local fits": (("fit", "estimation/estimator.py"),),
     "FIM updates (6.2)": (("fisher_information", "estimation/fisher.py"),
                           ("fim_increment", "estimation/fisher.py")),
     "log det FIM": (("logdet_scaled", "estimation/fisher.py"),),
-    "planning": (("plan_step", "optsample/mission.py"),),
-    "controller (4.1)/(4.8)/(5.6)": (("move_fleet", "optsample/mission.py"),),
-    "sampling (truth + noise)": (("take_sample", "optsample/mission.py"),),
-    "region projection": (("move_centre", "optsample/mission.py"),),
+    "planning": (("plan_step", "mission/steps.py"),),
+    "controller (4.1)/(4.8)/(5.6)": (("move_fleet", "mission/steps.py"),),
+    "sampling (truth + noise)": (("take_sample", "mission/steps.py"),),
+    "region projection": (("move_centre", "mission/steps.py"),),
 }
 
 

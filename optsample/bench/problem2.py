@@ -1,6 +1,5 @@
-"""Benchmark section ``problem2``: the truth of the ventilated rooms, and A* (:func:`run_astar`).
-
-Flow and transport (world engineer):
+"""Benchmark section ``problem2``: the truth of the ventilated rooms, and A* against scipy's
+Dijkstra (:mod:`optsample.bench.problem2_astar`).
 
 * ``room{n}_flow_s``: median wall time of the steady Navier–Stokes solve (Picard iterations, each a
   coupled sparse direct solve) of room ``n`` on its default grid, with the grid size, the number of
@@ -10,8 +9,7 @@ Flow and transport (world engineer):
 * ``cavity_flow_s_n{n}``: the lid-driven cavity (Re = 100) at ``n x n`` cells, to show how the
   coupled direct solve scales with the grid.
 
-Timings are medians on a shared machine; never pass/fail. Nothing is cached here (the cache would
-time a file read).
+Nothing is cached here (the cache would time a file read).
 """
 
 from __future__ import annotations
@@ -19,12 +17,13 @@ from __future__ import annotations
 import numpy as np
 
 from optsample.bench import median_time
+from optsample.bench.problem2_astar import run as run_astar
 from optsample.world.flow import FlowProblem, MovingWall, _System, solve_flow
 from optsample.world.occupancy import OccupancyGrid
 from optsample.world.rooms import flow_problem, room_defaults, room_geometry
 from optsample.world.transport import inlet_inflow, transport
 
-__all__ = ["run", "run_flow_transport", "run_astar"]
+__all__ = ["run", "run_astar"]
 
 
 def _room(n: int, quick: bool, repeat: int) -> dict:
@@ -72,28 +71,14 @@ def _cavity(n: int, repeat: int) -> dict:
     return {f"cavity_flow_s_n{n}": t}
 
 
-def run_flow_transport(quick: bool = False) -> dict:
-    """The flow and transport part of the section (see the module docstring)."""
+def run(quick: bool = False) -> dict:
+    """``optsample bench --section problem2``: the rooms' flow and transport, the cavity, and A*
+    (see the module docstring); a dict of plain numbers and strings."""
     repeat = 1 if quick else 3
     out: dict = {}
     for n in (1, 2):
         out.update(_room(n, quick, repeat))
     for n in ((16, 32) if quick else (16, 32, 64)):
         out.update(_cavity(n, repeat))
-    return out
-
-
-def run(quick: bool = False) -> dict:
-    """``optsample bench --section problem2``: a dict of plain numbers and strings."""
-    out = run_flow_transport(quick)
     out.update(run_astar(quick))
     return out
-
-
-def run_astar(quick: bool = False) -> dict:
-    """A* (Problem 2 engineer) against ``scipy.sparse.csgraph.dijkstra`` on the same graph, on a
-    500 x 500 maze (200 x 200 with ``--quick``) and at the studies' size; see
-    :mod:`optsample.bench.problem2_astar`."""
-    from optsample.bench.problem2_astar import run
-
-    return run(quick)
