@@ -104,3 +104,20 @@ def test_world_never_imports_models():
         offenders += [f"{path.name}: {n}" for n in bad(_imported(path.read_text(encoding="utf-8"),
                                                                 package))]
     assert offenders == []
+
+
+def test_every_subpackage_is_listed_for_the_wheel():
+    """Oracle: the source tree. pyproject.toml lists the packages explicitly (the bundled studies
+    are mapped in from studies/), so a subpackage missing from the list would be left out of a
+    non-editable install: every folder of optsample/ with an __init__.py must be listed."""
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    if not (root / "pyproject.toml").is_file():
+        import pytest
+
+        pytest.skip("no source tree beside the tests")
+    listed = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(root).parts) for p in (root / "optsample").rglob("__init__.py")}
+    assert found <= listed, f"packages missing from pyproject.toml: {sorted(found - listed)}"
