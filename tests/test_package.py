@@ -110,13 +110,13 @@ def test_every_subpackage_is_listed_for_the_wheel():
     """Oracle: the source tree. pyproject.toml lists the packages explicitly (the bundled studies
     are mapped in from studies/), so a subpackage missing from the list would be left out of a
     non-editable install: every folder of optsample/ with an __init__.py must be listed."""
-    import tomllib
     from pathlib import Path
 
+    import pytest
+
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
     root = Path(__file__).resolve().parent.parent
     if not (root / "pyproject.toml").is_file():
-        import pytest
-
         pytest.skip("no source tree beside the tests")
     listed = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
     found = {".".join(p.parent.relative_to(root).parts) for p in (root / "optsample").rglob("__init__.py")}
