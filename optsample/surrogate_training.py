@@ -7,15 +7,10 @@ squares, eqs. (8.11)-(8.12). The result is the small coefficient file the model 
 (``optsample/data/surrogate_jet.json``); ``python -m optsample.surrogate_training`` rewrites it.
 See ``docs/surrogate.md`` for the set-up, its reasons and the measured errors.
 
-The canonical jet
------------------
-The training runs are :mod:`optsample.world.jet`'s canonical inlet jet (its module notes: the box
-scaled with the inlet width ``d``, sampled at the stated time ``t = TAU d / V``). ``TAU`` is
-about the age of the rooms' plumes when their missions begin. The far walls stay outside the region
-the surrogate describes (``x / d`` in ``REGION_X``, ``y / d`` in ``REGION_Y``) by at least three
-inlet widths.
-
-The rooms of the studies are never part of the training set: only this box is computed here.
+The training runs are :mod:`optsample.world.jet`'s canonical inlet jet, sampled at ``t = TAU d / V``
+(about the age of the rooms' plumes when their missions begin); the far walls stay at least three
+inlet widths outside the region the surrogate describes (``REGION_X``, ``REGION_Y``, in inlet
+widths). The rooms of the studies are never part of the training set.
 """
 
 from __future__ import annotations
@@ -277,6 +272,45 @@ def wall_fit(wall_model, q: np.ndarray, c: np.ndarray, s_grid: np.ndarray, *,
     return full(r.x), float(np.linalg.norm(r.fun) / np.linalg.norm(c))
 
 
+def _room(study_path: str, cache_dir):
+    """A Problem 2 study's built room, its cell centres' mesh, the cells the sensors reach (the
+    free cells outside the no-fly margin less the formation's half size), its rectangular outline
+    and the study's surrogate options without ``boundary``."""
+    from optsample.config import load_yaml
+    from optsample.world.rooms import build_room
+
+    cfg = load_yaml(study_path)
+    built = build_room(cfg["room"], cache_dir=cache_dir)
+    occ = built.walls
+    margin = float(cfg.get("no_fly", {}).get("margin_m", 8.0))
+    size = float(cfg.get("formation", {}).get("size", 8.0))
+    reach = occ.inflate(max(margin - 0.5 * size, 0.0))
+    xc, yc = occ.cell_centres()
+    x0r, x1r, y0r, y1r = (float(v) for v in occ.extent)
+    outline = ((x0r, y0r), (x1r, y0r), (x1r, y1r), (x0r, y1r))
+    opts = {k: v for k, v in dict(cfg["models"]["surrogate"]["options"]).items() if k != "boundary"}
+    return built, xc, yc, np.meshgrid(xc, yc), ~reach.blocked, outline, opts
+
+
+def _free_fit(free_m, q: np.ndarray, c: np.ndarray, outline):
+    """The best of Levenberg-Marquardt fits of the free surrogate to ``c`` from a 3 x 3 grid of
+    starts over the rectangle ``outline``, each pointing to its centre: scipy's result."""
+    from scipy.optimize import least_squares
+
+    (x0r, y0r), (x1r, y1r) = outline[0], outline[2]
+    cx, cy = 0.5 * (x0r + x1r), 0.5 * (y0r + y1r)
+    best = None
+    for gx in np.linspace(x0r, x1r, 3):
+        for gy in np.linspace(y0r, y1r, 3):
+            # towards the room's centre (+x from the centre itself)
+            psi = float(np.arctan2(cy - gy, cx - gx)) if (gx, gy) != (cx, cy) else 0.0
+            r = least_squares(lambda th: free_m.value(q, th) - c, [gx, gy, psi, 100.0],
+                              method="lm", jac=lambda th: free_m.jacobian(q, th), max_nfev=100)
+            if best is None or r.cost < best.cost:
+                best = r
+    return best
+
+
 def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), *,
                     near_d: float = 3.0, cache_dir=None) -> list[dict]:
     """How well the surrogate describes a Problem 2 room's computed plume, free and on the wall.
@@ -296,24 +330,11 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
     inlet position (m) and its distance from the true inlet's centre (m), the constant field's
     error for scale.
     """
-    from scipy.optimize import least_squares
-
-    from optsample.config import load_yaml
     from optsample.models import plume_model
     from optsample.models.surrogate import Boundary, boundary_point
-    from optsample.world.rooms import build_room
 
-    cfg = load_yaml(study_path)
-    built = build_room(cfg["room"], cache_dir=cache_dir)
-    fld, occ = built.field, built.walls
-    margin = float(cfg.get("no_fly", {}).get("margin_m", 8.0))
-    size = float(cfg.get("formation", {}).get("size", 8.0))
-    reach = occ.inflate(max(margin - 0.5 * size, 0.0))
-    xc, yc = occ.cell_centres()
-    X, Y = np.meshgrid(xc, yc)
-    x0r, x1r, y0r, y1r = (float(v) for v in occ.extent)
-    outline = ((x0r, y0r), (x1r, y0r), (x1r, y1r), (x0r, y1r))
-    opts = {k: v for k, v in dict(cfg["models"]["surrogate"]["options"]).items() if k != "boundary"}
+    built, _, _, (X, Y), sampled, outline, opts = _room(study_path, cache_dir)
+    fld = built.field
     free_m = plume_model("surrogate", **opts)
     wall_m = plume_model("surrogate", **opts, boundary=outline)
     wall = Boundary.of(outline)
@@ -323,7 +344,7 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
     out = []
     for t in times:
         for region in ("sampled", "near"):
-            keep = ~reach.blocked
+            keep = sampled.copy()
             if region == "near":
                 keep &= np.hypot(X - inlet[0], Y - inlet[1]) <= near_d * d
             xy = np.column_stack([X[keep], Y[keep]])
@@ -331,17 +352,7 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
             c = np.asarray(fld.concentration(xy, float(t)), dtype=float)
             norm = float(np.linalg.norm(c))
             const = float(np.linalg.norm(c - c.mean()) / norm)
-            best = None
-            cx, cy = 0.5 * (x0r + x1r), 0.5 * (y0r + y1r)
-            for gx in np.linspace(x0r, x1r, 3):
-                for gy in np.linspace(y0r, y1r, 3):
-                    # towards the room's centre (+x from the centre itself)
-                    psi = float(np.arctan2(cy - gy, cx - gx)) if (gx, gy) != (cx, cy) else 0.0
-                    r = least_squares(lambda th, q=q, c=c: free_m.value(q, th) - c,
-                                      [gx, gy, psi, 100.0], method="lm",
-                                      jac=lambda th, q=q: free_m.jacobian(q, th), max_nfev=100)
-                    if best is None or r.cost < best.cost:
-                        best = r
+            best = _free_fit(free_m, q, c, outline)
             rows = [("free", float(np.linalg.norm(best.fun) / norm), best.x[:2])]
             for label, with_bg in (("wall", False), ("wall + bg", True)):
                 th, err = wall_fit(wall_m, q, c, s_grid, background=with_bg)
@@ -360,28 +371,16 @@ def room_figure(study_paths: Sequence[str], path: str, t: float = 1200.0, *, cac
     a background fitted to it over the sampled region (:func:`room_fit_errors`), and their
     difference, walls at 0 (plotting imported here)."""
     from optsample import plotting
-    from optsample.config import load_yaml
     from optsample.models import plume_model
     from optsample.models.surrogate import Boundary, boundary_point
     from optsample.plotting.surrogate import plot_surrogate_vs_computed
-    from optsample.world.rooms import build_room
 
     fig, axes = plotting.subplots(len(study_paths), 3, figsize=(14, 4.2 * len(study_paths)),
                                   squeeze=False)
     for row, study in zip(axes, study_paths):
-        cfg = load_yaml(study)
-        built = build_room(cfg["room"], cache_dir=cache_dir)
+        built, xc, yc, (X, Y), keep, outline, opts = _room(study, cache_dir)
         fld, occ = built.field, built.walls
-        reach = occ.inflate(max(float(cfg["no_fly"]["margin_m"])
-                                - 0.5 * float(cfg["formation"]["size"]), 0.0))
-        xc, yc = occ.cell_centres()
-        X, Y = np.meshgrid(xc, yc)
-        x0r, x1r, y0r, y1r = (float(v) for v in occ.extent)
-        outline = ((x0r, y0r), (x1r, y0r), (x1r, y1r), (x0r, y1r))
-        opts = {k: v for k, v in dict(cfg["models"]["surrogate"]["options"]).items()
-                if k != "boundary"}
         model = plume_model("surrogate", **opts, boundary=outline)
-        keep = ~reach.blocked
         q = np.column_stack([X[keep], Y[keep], np.full(int(keep.sum()), t)])
         th, err = wall_fit(model, q, np.asarray(fld.concentration(q[:, :2], t)),
                            np.arange(0.0, Boundary.of(outline).perimeter, 4.0))

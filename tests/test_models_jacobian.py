@@ -1,7 +1,7 @@
 """Exact (AD) sensitivities of the plume models against two independent oracles.
 
 1. Central differences of ``model.value`` at >= 200 random admissible points per model.
-2. The thesis Appendix's hand-derived sensitivities (corrected, ``optsample.models.appendix``) for
+2. The thesis Appendix's hand-derived sensitivities (corrected, ``tests/_appendix.py``) for
    the 2-D advection-diffusion impulse response (3.7).
 
 How the points are drawn (so that the plume is not vanishingly small there): the parameters are
@@ -30,9 +30,9 @@ import zlib
 
 import numpy as np
 import pytest
+from _appendix import appendix_sensitivities, appendix_value
 
 from optsample.models import plume_model
-from optsample.models.appendix import appendix_sensitivities, appendix_value
 
 N_POINTS = 200
 # h_j = FD_REL * L_j. Truncation error ~ (h/L)^2, rounding ~ eps / (h/L). A sweep over 1e-3..1e-6
@@ -179,7 +179,7 @@ def _appendix_points(rng, n):
 @pytest.mark.parametrize("normalisation", ["thesis", "physical"])
 def test_ad_matches_corrected_appendix_sensitivities(normalisation):
     """Oracle: the Appendix's hand-derived sensitivities (2)-(7), corrected as docs/thesis-notes.md says
-    (optsample.models.appendix, plain numpy), at 200 random points; value against Appendix (1).
+    (tests/_appendix.py, plain numpy), at 200 random points; value against Appendix (1).
 
     Target: relative error <= 1e-10 (entrywise, floored at 1e-3 of the scaled row). The
     thesis's normalisation is the Appendix's own; the physical one changes only the prefactor's

@@ -213,7 +213,7 @@ def test_registered_model_reads_the_bundled_coefficients():
 @pytest.mark.parametrize("opts,expected", [
     ({"inlet_speed": 5.0}, "Reynolds"),
     ({"diffusivity": 0.01}, "Schmidt"),
-    ({"inlet_width": -1.0}, "inlet_width must be a number > 0"),
+    ({"inlet_width": -1.0}, "inlet_width must be > 0, got -1.0"),
     ({"coefficients": "nope.json"}, "coefficients must name a file"),
 ])
 def test_bad_options_are_config_errors(opts, expected):

@@ -35,6 +35,7 @@ from optsample.design.criteria import (
     check_weights,
     design_value,
     information,
+    sensitivity,
 )
 from optsample.errors import ConfigError
 from optsample.estimation import logdet_expression, logdet_spd
@@ -85,26 +86,20 @@ class ApproximateDesign:
 
 # ------------------------------------------------------------------------- multiplicative
 def _multiplicative(M: np.ndarray, w: np.ndarray, kind: str, tol: float, max_iter: int):
-    S, m, p, _ = M.shape
     for it in range(1, max_iter + 1):
         F = information(M, w)
         try:
             Finv = np.linalg.inv(F)
         except np.linalg.LinAlgError:
             return w, it, False, "the information matrix is singular at the start weights"
+        d, bound = sensitivity(M, Finv, kind)
+        gap = float(d.max() - bound)
+        if gap <= tol * bound:
+            return w, it, True, f"equivalence gap {gap:.3g} <= tol"
         if kind == "D":
-            d = np.einsum("sab,smba->m", Finv, M) / S  # trace(F^-1 M_i), averaged
-            gap = float(d.max() - p)
-            if gap <= tol * p:
-                return w, it, True, f"equivalence gap {gap:.3g} <= tol"
-            w = w * d / p
-        else:  # A
-            F2 = Finv @ Finv
-            g = np.einsum("sab,smba->m", F2, M) / S
-            bound = float(np.trace(Finv, axis1=1, axis2=2).mean())
-            if g.max() - bound <= tol * bound:
-                return w, it, True, "equivalence gap <= tol"
-            r = np.sqrt(np.maximum(g, 0.0))
+            w = w * d / bound
+        else:
+            r = np.sqrt(np.maximum(d, 0.0))
             w = w * r / float(w @ r)
         w = w / w.sum()
     return w, max_iter, False, f"no convergence in {max_iter} multiplicative steps"

@@ -61,16 +61,7 @@ def point_information(model, q, theta, *, noise_std, wind=None, scale=None) -> n
     (m, p, p) array, or (S, m, p, p) when ``theta`` is (S, p)
         ``s J_i^T J_i s / sigma^2`` per candidate (rank one).
     """
-    ths = _thetas(model, theta)
-    q = model._q_array(q)
-    w = float(noise_weights(noise_std, 1)[0])
-    s = parameter_scale(model, ths[0]) if scale is None else np.asarray(scale, float).reshape(-1)
-    out = []
-    for th in ths:
-        J = model.jacobian(q, th, wind) * s[None, :]
-        out.append(w * J[:, :, None] * J[:, None, :])
-    M = np.array(out)
-    return M[0] if np.ndim(theta) == 1 or isinstance(theta, dict) else M
+    return _information(model, model._q_array(q), 1, theta, noise_std, wind, scale)
 
 
 def sensor_information(model, xy, times, theta, *, noise_std, wind=None, scale=None) -> np.ndarray:
@@ -91,20 +82,24 @@ def sensor_information(model, xy, times, theta, *, noise_std, wind=None, scale=N
     (m, p, p) array, or (S, m, p, p)
         ``sum_k s J(x_i, y_i, t_k)^T J(x_i, y_i, t_k) s / sigma^2`` per sensor.
     """
-    ths = _thetas(model, theta)
     xy = np.asarray(xy, dtype=float)
     if xy.ndim != 2 or xy.shape[1] != 2:
         raise ConfigError(f"xy must be an (m, 2) array of sensor positions, got shape {xy.shape}")
     times = np.asarray(times, dtype=float).reshape(-1)
     if times.size == 0:
         raise ConfigError("times must hold at least one sampling time, got none")
-    m, K = xy.shape[0], times.size
-    q = np.column_stack([np.repeat(xy, K, axis=0), np.tile(times, m)])
+    q = np.column_stack([np.repeat(xy, times.size, axis=0), np.tile(times, xy.shape[0])])
+    return _information(model, q, times.size, theta, noise_std, wind, scale)
+
+
+def _information(model, q, per: int, theta, noise_std, wind, scale) -> np.ndarray:
+    """``sum_k s J_k^T J_k s / sigma^2`` over each run of ``per`` consecutive rows of ``q``."""
+    ths = _thetas(model, theta)
     w = float(noise_weights(noise_std, 1)[0])
     s = parameter_scale(model, ths[0]) if scale is None else np.asarray(scale, float).reshape(-1)
     out = []
     for th in ths:
-        J = (model.jacobian(q, th, wind) * s[None, :]).reshape(m, K, -1)
+        J = (model.jacobian(q, th, wind) * s[None, :]).reshape(-1, per, model.n_params)
         out.append(w * np.einsum("mka,mkb->mab", J, J))
     M = np.array(out)
     return M[0] if np.ndim(theta) == 1 or isinstance(theta, dict) else M

@@ -64,6 +64,17 @@ def information(M: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.einsum("smab,m->sab", M, w)
 
 
+def sensitivity(M: np.ndarray, Finv: np.ndarray, kind: str) -> tuple[np.ndarray, float]:
+    """The equivalence theorem's sensitivity per candidate, averaged over the samples, and its
+    bound at the optimum: ``trace(F^-1 M_i)`` and ``p`` (D), ``trace(F^-1 M_i F^-1)`` and
+    ``trace(F^-1)`` (A); ``M (S, m, p, p)``, ``Finv (S, p, p)``."""
+    S, _, p, _ = M.shape
+    if kind == "D":
+        return np.einsum("sab,smba->m", Finv, M) / S, float(p)
+    bound = float(np.trace(Finv, axis1=1, axis2=2).mean())
+    return np.einsum("sab,smba->m", Finv @ Finv, M) / S, bound
+
+
 def _batch(F: np.ndarray, kind: str) -> np.ndarray:
     """Criterion of each matrix in ``F (..., p, p)``; singular: -inf (D), inf (A), <= 0 (E).
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optsample.design.criteria import as_stack, check_criterion, check_weights, information
+from optsample.design.criteria import as_stack, check_criterion, check_weights, information, sensitivity
 from optsample.errors import ConfigError
 
 __all__ = ["Equivalence", "equivalence_check"]
@@ -85,18 +85,11 @@ def equivalence_check(M, weights, criterion: str = "D") -> Equivalence:
     kind = check_criterion(criterion)
     if kind == "E":
         raise ConfigError("equivalence_check supports criteria 'D' and 'A', got 'E'")
-    S, m, p, _ = A.shape
-    w = check_weights(weights, m)
+    w = check_weights(weights, A.shape[1])
     F = information(A, w)
     if np.any(np.linalg.eigvalsh(F)[:, 0] <= 0):
         raise ConfigError("the design's information matrix is singular: no equivalence check")
-    Finv = np.linalg.inv(F)
-    if kind == "D":
-        d = np.einsum("sab,smba->m", Finv, A) / S
-        bound = float(p)
-    else:
-        d = np.einsum("sab,smba->m", Finv @ Finv, A) / S
-        bound = float(np.trace(Finv, axis1=1, axis2=2).mean())
+    d, bound = sensitivity(A, np.linalg.inv(F), kind)
     i = int(np.argmax(d))
     mx = float(d[i])
     return Equivalence(sensitivity=d, bound=bound, max_sensitivity=mx, argmax=i, gap=mx - bound,

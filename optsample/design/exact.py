@@ -13,6 +13,7 @@ Every accepted swap improves the criterion, so the result is never worse than th
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -208,15 +209,10 @@ def exact_design(M, n: int, criterion: str = "D", *, allowed=None, distinct: boo
     if start is None:
         sub = np.flatnonzero(ok)
         w_sub = None if w0 is None else np.asarray(w0, dtype=float).reshape(-1)[sub]
-        approx_sub = approximate_design(A[:, sub], kind, w0=w_sub, method=method)
+        approx = approximate_design(A[:, sub], kind, w0=w_sub, method=method)
         w = np.zeros(m)
-        w[sub] = approx_sub.weights
-        approx = ApproximateDesign(
-            weights=w, criterion=kind, value=approx_sub.value, information=approx_sub.information,
-            method=approx_sub.method, n_iter=approx_sub.n_iter, success=approx_sub.success,
-            message=approx_sub.message)
+        w[sub] = approx.weights
+        approx = dataclasses.replace(approx, weights=w)
         start = round_design(w, n, distinct=distinct)
     res = exchange(A, start, kind, allowed=ok, distinct=distinct, ridge=ridge)
-    return ExactDesign(indices=res.indices, criterion=kind, value=res.value,
-                       start_indices=res.start_indices, start_value=res.start_value,
-                       n_exchanges=res.n_exchanges, approximate=approx)
+    return dataclasses.replace(res, approximate=approx)

@@ -18,11 +18,11 @@ time s. Every form is singular at the source (``d = 0``); a core radius ``r_c`` 
 from __future__ import annotations
 
 import math
-import numbers
 
 import casadi as ca
 import numpy as np
 
+from optsample.checks import positive
 from optsample.errors import ConfigError
 from optsample.models.base import PlumeModel, build_model, did_you_mean
 from optsample.models.impulse import DT_MIN
@@ -72,13 +72,11 @@ def continuous_source(form: str = "line-2d", core_radius: float = 0.5) -> PlumeM
     if form not in CONTINUOUS_FORMS:
         raise ConfigError(f"form must be one of {list(CONTINUOUS_FORMS)}, got {form!r}"
                           f"{did_you_mean(form, CONTINUOUS_FORMS)}")
-    if not (isinstance(core_radius, numbers.Real) and not isinstance(core_radius, bool)
-            and math.isfinite(core_radius) and core_radius > 0):
-        raise ConfigError(f"core_radius must be a finite number > 0 (m), got {core_radius!r}")
+    core_radius = positive("core_radius", core_radius)
     return build_model(
         name="continuous-source", param_names=PARAMS_CONTINUOUS, q_names=("x", "y", "t"),
-        wind_names=("Vx", "Vy"), expression=_body(form, float(core_radius)),
+        wind_names=("Vx", "Vy"), expression=_body(form, core_radius),
         equation="(6.7)" if form == "thesis" else f"(6.7), consistent {form} form",
         typical_scale=(0.1, 1.0, 10.0, 10.0, 10.0),
-        options={"form": form, "core_radius": float(core_radius)}, check=_check,
+        options={"form": form, "core_radius": core_radius}, check=_check,
         description=f"continuous-source isotropic diffusion, {form} form")

@@ -68,23 +68,13 @@ def plume_model(name: str, **options) -> PlumeModel:
         raise ConfigError(f"model must be one of {list(MODELS)}, got {name!r}"
                           f"{did_you_mean(name, list(MODELS))}")
     allowed = list(inspect.signature(MODELS[name]).parameters)
-    for key in options:
+    for key, value in options.items():
         if key not in allowed:
             raise ConfigError(f"model {name!r} has no option {key!r}; options are {allowed}"
                               f"{did_you_mean(key, allowed)}")
-    key = tuple(sorted(options.items()))
-    try:
-        hash(key)
-    except TypeError:
-        bad = next(k for k, v in options.items() if not _hashable(v))
-        raise ConfigError(f"model {name!r} option {bad!r} must be a plain value (a string or a "
-                          f"number), got {options[bad]!r}") from None
-    return _cached(name, key)
-
-
-def _hashable(value: object) -> bool:
-    try:
-        hash(value)
-    except TypeError:
-        return False
-    return True
+        try:
+            hash(value)
+        except TypeError:
+            raise ConfigError(f"model {name!r} option {key!r} must be a plain value (a string or a "
+                              f"number), got {value!r}") from None
+    return _cached(name, tuple(sorted(options.items())))

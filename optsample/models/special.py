@@ -14,8 +14,7 @@ __all__ = ["erfc", "exp1"]
 
 _EULER_GAMMA = 0.57721566490153286061
 # E1: series below, continued fraction above. At 2 the series loses ~1 digit to cancellation
-# (relative error ~2e-15) and the 60-deep continued fraction has converged to ~1e-16; the old
-# switch at 4 cost ~1e-13 (series cancellation), which central differences amplified to 7e-7.
+# (relative error ~2e-15) and the 60-deep continued fraction has converged to ~1e-16.
 _SWITCH = 2.0
 _N_SERIES = 40
 _N_CF = 60
@@ -29,9 +28,8 @@ def erfc(z):
 
     ``1 - erf(z)`` for ``z <= 2`` and, above, the continued fraction (A&S 7.1.14)
     ``erfc(z) = exp(-z^2) / sqrt(pi) / (z + (1/2) / (z + 1 / (z + (3/2) / (z + ...))))``
-    evaluated backward to a fixed depth. (``1 - erf(z)`` alone loses all relative accuracy for
-    ``z > 5`` and is exactly 0 from ``z ~ 6``, which made the far field of the continuous-source
-    models, and finite differences of it, meaningless.)
+    evaluated backward to a fixed depth (``1 - erf(z)`` alone loses all relative accuracy for
+    ``z > 5``).
     """
     in_direct = z <= _ERFC_SWITCH
     zd = ca.if_else(in_direct, z, _ERFC_SWITCH)

@@ -36,31 +36,21 @@ inward normal of the inlet, from the room's +x axis):
 What is estimated and what is fixed
 -----------------------------------
 ``theta = (x0, y0, direction, q0)`` (``x0, y0`` the ``X0, Y0`` of (8.13)) are estimated: the
-inlet's position is what the robots look for; its direction is unknown until it is found (the
-measured wind near a wall or a corner of a room need not point along the jet); the release rate
-is unknown and enters linearly (cheap to estimate; it absorbs the plume's overall level).
-``d``, ``V``, ``nu`` and ``D`` are options (fixed): ``V d / nu`` and ``nu / D`` only change the
-jet's spread and decay length, which a few concentration samples cannot separate from ``q0`` and
-the position (more nearly collinear sensitivities), and an estimate could leave the training
-range, where the RBF sum means nothing. Their defaults are the centre of the training grid; a
-study that uses the model must set them with its own reason (a room's supply diffusers are
-usually known from its drawings; the viscosity and diffusivity are the eddy values of the flow
-model). Their groups must lie inside the training range (ConfigError otherwise).
+inlet's position is what the robots look for, its direction is unknown until it is found, and the
+release rate enters linearly. ``d``, ``V``, ``nu`` and ``D`` are fixed options: they only change the
+jet's spread and decay length, which a few samples cannot separate from ``q0`` and the position,
+and an estimate could leave the training range, where the RBF sum means nothing. Their groups must
+lie inside the training range (ConfigError otherwise).
 
 On the room's boundary (option ``boundary``)
 --------------------------------------------
-Fitted freely to a room's plume, ``(x0, y0)`` leave the room: a far, wide jet behind a wall explains
-a room that has filled best. The robots know the room's geometry and that a supply lies in its outer
-wall and blows into the room, so with ``boundary`` (the room's outer wall as a polygon) the model is
-written on the wall instead (:func:`boundary_point`): ``theta = (s, q0, background)``, where ``s``
-(m) is the arc length along the polygon from its first vertex, counter-clockwise (taken modulo the
-perimeter, so any real ``s`` is a point of the wall), the inlet centre is ``(X0, Y0) = B(s)`` and the
-jet's direction the wall's inward normal there; ``background`` (concentration units) is a uniform
-level added to the jet, the air of the room that has already been contaminated (the canonical jet
-is the plume in a fresh box). Both ``q0`` and ``background`` enter linearly. The inlet position then
-never leaves the wall (a property test checks it), the direction is no longer estimated (a supply
-blows along its wall's normal), and a one-dimensional search along the wall is cheap
-(``docs/surrogate.md`` gives the fit errors against the rooms' plumes, with and without).
+Fitted freely to a room's plume, ``(x0, y0)`` leave the room. With ``boundary`` (the room's outer
+wall as a polygon) the inlet is put on the wall (:func:`boundary_point`): ``theta = (s, q0,
+background)``, ``s`` (m) the arc length along the polygon from its first vertex, counter-clockwise
+(modulo the perimeter), the inlet centre ``B(s)`` and the jet's direction the wall's inward normal
+there; ``background`` (concentration units) is a uniform level added to the jet (the room's air
+already contaminated). ``q0`` and ``background`` enter linearly (``docs/surrogate.md`` gives the fit
+errors against the rooms' plumes, with and without).
 """
 
 from __future__ import annotations
@@ -68,7 +58,6 @@ from __future__ import annotations
 import importlib.resources
 import json
 import math
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -77,6 +66,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from optsample.checks import positive
 from optsample.errors import ConfigError
 from optsample.models.base import PlumeModel, build_model
 from optsample.models.rbf import GaussianGrid
@@ -304,11 +294,9 @@ def load_coefficients(name: str = COEFFICIENT_FILE) -> SurrogateCoefficients:
     return SurrogateCoefficients.from_dict(json.loads(text), where=str(name))
 
 
-def _positive(value, name: str) -> float:
-    if (isinstance(value, bool) or not isinstance(value, numbers.Real)
-            or not math.isfinite(value) or value <= 0):
-        raise ConfigError(f"{name} must be a number > 0, got {value!r}")
-    return float(value)
+def _jet_table(coefficients: SurrogateCoefficients, re: float, sc: float) -> np.ndarray:
+    """The RBF coefficients with the fixed flow groups summed out: ``(n_x, n_y)``."""
+    return coefficients.grid.contract(coefficients.theta, {2: math.log(re), 3: math.log(sc)})
 
 
 def surrogate_model(coefficients: SurrogateCoefficients, *, inlet_width: float = 16.0,
@@ -338,10 +326,10 @@ def surrogate_model(coefficients: SurrogateCoefficients, *, inlet_width: float =
     ConfigError
         A value that is not > 0, or ``V d / nu`` or ``nu / D`` outside the training range.
     """
-    d = _positive(inlet_width, "inlet_width")
-    v = _positive(inlet_speed, "inlet_speed")
-    nu = _positive(viscosity, "viscosity")
-    k = _positive(diffusivity, "diffusivity")
+    d = positive("inlet_width", inlet_width)
+    v = positive("inlet_speed", inlet_speed)
+    nu = positive("viscosity", viscosity)
+    k = positive("diffusivity", diffusivity)
     re, sc = v * d / nu, nu / k
     for label, val, (lo, hi) in (("inlet Reynolds number V d / nu", re, coefficients.reynolds_range),
                                  ("Schmidt number nu / D", sc, coefficients.schmidt_range)):
@@ -350,9 +338,7 @@ def surrogate_model(coefficients: SurrogateCoefficients, *, inlet_width: float =
                               f"[{lo:g}, {hi:g}]; change inlet_width, inlet_speed, viscosity or "
                               "diffusivity, or train on a wider grid")
     grid = coefficients.grid
-    # the flow groups are fixed: sum them out numerically once, leaving an (n_x, n_y) matrix
-    table = grid.contract(coefficients.theta, {2: math.log(re), 3: math.log(sc)})
-    table_dm = ca.DM(table)
+    table_dm = ca.DM(_jet_table(coefficients, re, sc))
     scale = 1.0 / (d * nu)
 
     def jet(x, y):
@@ -407,13 +393,6 @@ def surrogate(inlet_width: float = 16.0, inlet_speed: float = 0.5, viscosity: fl
                            options={"coefficients": str(coefficients)})
 
 
-@lru_cache(maxsize=16)
-def _table(coefficients: str, d: float, v: float, nu: float, k: float) -> tuple:
-    coeffs = load_coefficients(coefficients)
-    grid = coeffs.grid
-    return grid, grid.contract(coeffs.theta, {2: math.log(v * d / nu), 3: math.log(nu / k)})
-
-
 def wall_jet_profiles(model: PlumeModel, xy, s_values) -> np.ndarray:
     """The unit-rate jet of a model on the room's wall at many inlet positions, in numpy.
 
@@ -427,8 +406,10 @@ def wall_jet_profiles(model: PlumeModel, xy, s_values) -> np.ndarray:
         raise ConfigError(f"wall_jet_profiles needs a model on the room's wall (option boundary), "
                           f"got {model!r}")
     d, nu = float(opts["inlet_width"]), float(opts["viscosity"])
-    grid, table = _table(str(opts.get("coefficients", COEFFICIENT_FILE)), d,
-                         float(opts["inlet_speed"]), nu, float(opts["diffusivity"]))
+    coefficients = load_coefficients(str(opts.get("coefficients", COEFFICIENT_FILE)))
+    grid = coefficients.grid
+    table = _jet_table(coefficients, float(opts["inlet_speed"]) * d / nu,
+                       nu / float(opts["diffusivity"]))
     wall = Boundary.of(opts["boundary"])
     pts, normals = boundary_point(wall, np.asarray(s_values, dtype=float).reshape(-1))
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)

@@ -1,4 +1,4 @@
-"""The thesis Appendix's hand-derived sensitivities of (3.7), in plain numpy: an independent oracle.
+"""The thesis Appendix's hand-derived sensitivities of (3.7), in plain numpy: an independent test oracle.
 
 The Appendix ("Sensitivity Coefficients", eqs. (1)-(7)) differentiates the 2-D impulse response by
 hand. Three of its formulas carry typesetting errors (docs/thesis-notes.md, checked here by re-deriving
