@@ -161,7 +161,8 @@ def _grid_integral_2d(model, theta, wind, t, *, n_sigma=10.0, per_sigma=2.0):
 def test_2d_plane_integral(normalisation):
     """Oracle: analytic mass. The physical response integrates to C0 over the plane; the thesis's to
     C0 / sqrt(4 pi (t - t0)) (its prefactor carries an extra sqrt(4 pi dt)). Fine-grid sums at 5
-    random plumes, relative 1e-10; one case also by scipy.integrate.dblquad (relative 1e-7).
+    random plumes, relative 1e-10; one case also by adaptive cubature (scipy.integrate.cubature,
+    Genz-Malik, vectorised), relative 1e-9.
     """
     model = plume_model("advection-diffusion-2d", normalisation=normalisation)
     rng = np.random.default_rng(6)
@@ -181,12 +182,15 @@ def test_2d_plane_integral(normalisation):
     cx, cy = theta[4:6] + wind * dt
     span = 12 * math.sqrt(2 * 0.08 * dt)
 
-    def f(y, x):
-        return float(model.value(np.array([[x, y, t]]), theta, wind)[0]) / mass
+    def f(xy):
+        return model.value(np.column_stack([xy, np.full(len(xy), t)]), theta, wind) / mass
 
-    val, _ = integrate.dblquad(f, cx - span, cx + span, cy - span, cy + span, epsabs=1e-10,
-                               epsrel=1e-10)
-    assert abs(val - 1) <= 1e-7
+    # requested rtol 1e-10 (the cubature's own error estimate, measured 6e-12, stays below it);
+    # +-12 sigma_max truncates exp(-72); asserted at 10x the requested tolerance
+    res = integrate.cubature(f, [cx - span, cy - span], [cx + span, cy + span], rtol=1e-10,
+                             atol=1e-12)
+    assert res.status == "converged"
+    assert abs(res.estimate - 1) <= 1e-9
 
 
 def test_3d_solves_pde_and_integrates_to_c0():

@@ -228,11 +228,12 @@ def test_bad_options_are_config_errors(opts, expected):
 def test_small_training_set_held_out_error_and_similarity(tmp_path):
     """Oracles: (1) the dimensional analysis (8.8): two canonical jets with different V and d but
     the same V d / nu and nu / D, computed by the world's flow and transport solvers, give the same
-    Pi1 field in units of d (to round-off: measured 8e-15 relative); (2) held-out runs: a fit on a
-    small set (3 speeds x 2 diffusivities, coarse 12 d x 12 d box, 2 cells per d) predicts a run it
-    never saw (V d / nu = 12.8, nu / D = 1, inside the set's range) with a relative L2 error of Pi1
-    over the region x/d in [0, 6], |y/d| <= 3 below 8 % (measured 5.2 %), and better than the
-    mean of the training fields (measured 8.7 %)."""
+    Pi1 field in units of d (to round-off); (2) held-out runs: a fit on a small set (3 speeds x 2
+    diffusivities, coarse 10 d x 10 d box, 2 cells per d) predicts a run it never saw
+    (V d / nu = 12.8, nu / D = 1, inside the set's range) with a relative L2 error of Pi1 over the
+    region x/d in [0, 6], |y/d| <= 3 below 8 % (measured 4.9 %), and better than the mean of the
+    training fields (measured 9.7 %). Two speeds are too few: the mean of two neighbouring fields
+    is then within 3 % of the held-out run, which no longer tests the fit."""
     from optsample.surrogate_training import (
         fit_surrogate,
         jet_config,
@@ -241,13 +242,14 @@ def test_small_training_set_held_out_error_and_similarity(tmp_path):
         training_runs,
     )
 
-    box = {"cells_per_d": 2, "box_length": 12.0, "box_half_width": 6.0}
+    box = {"cells_per_d": 2, "box_length": 10.0, "box_half_width": 5.0}
     region = ((0.0, 6.0), (-3.0, 3.0))
     runs = training_runs([0.3, 0.5, 0.8], [16.0], [0.35, 0.7], 0.5, cache_dir=tmp_path, **box)
     held = jet_field(jet_config(0.4, 16.0, 0.5, 0.5, **box), cache_dir=tmp_path)
-    twin_a = jet_field(jet_config(0.8, 10.0, 0.5, 0.5, **box), cache_dir=tmp_path)
-    twin_b = jet_field(jet_config(0.5, 16.0, 0.5, 0.5, **box), cache_dir=tmp_path)
-    a, b = region_samples(twin_a, region)[2], region_samples(twin_b, region)[2]
+    # the twin of the training run V = 0.5, d = 16, D = 0.35 (runs[2]): V d / nu = 16, nu / D = 10/7
+    twin = jet_field(jet_config(0.8, 10.0, 0.35, 0.5, **box), cache_dir=tmp_path)
+    assert runs[2].config["speed"] == 0.5 and runs[2].config["diffusivity"] == 0.35
+    a, b = region_samples(twin, region)[2], region_samples(runs[2], region)[2]
     assert np.abs(a - b).max() <= 1e-10 * np.abs(a).max()
 
     tr = fit_surrogate(runs, [held], n_re=3, n_sc=2, region=region,
