@@ -1,13 +1,9 @@
 """The built-in fit demo: Table 7.1's plume, noisy samples on a fixed design, a fit, the CRLB.
 
-``optsample demo`` (and ``optsample run`` while no default study is bundled) prints
-:func:`fit_demo`. It uses the thesis's normalisation of (3.7), which is what makes Table 7.1's
-``C0 = 5.0e6`` meaningful (docs/thesis-notes.md).
-
-The truth is :class:`optsample.world.analytic.ImpulsePlumeField`, an independent numpy
-implementation of (3.7), not the model that is fitted. The start is Table 7.1's a-priori values;
-their source position (1, 1) is about 110 m from the truth, so a coarse global search over
-``(x0, y0, t0)`` (closed-form ``C0``) precedes the local Gauss–Newton fit.
+``optsample demo`` prints :func:`fit_demo`, with the thesis's normalisation of (3.7) (what makes
+Table 7.1's ``C0 = 5.0e6`` meaningful). The truth is :class:`optsample.world.analytic.ImpulsePlumeField`,
+an independent numpy implementation of (3.7); Table 7.1's a-priori source position is about 110 m
+from the truth, so a coarse global search over ``(x0, y0, t0)`` precedes the Gauss–Newton fit.
 """
 
 from __future__ import annotations

@@ -78,9 +78,8 @@ def training_runs(speeds: Sequence[float], widths: Sequence[float], diffusivitie
 # ------------------------------------------------------------------------------- the fit
 
 #: The training grid of the bundled coefficients: inlet speeds (m/s), inlet widths (m), diffusivities
-#: (m^2/s) and the one viscosity (m^2/s). 3 x 3 x 3 (the thesis used 5 x 5 x 5; this computes in a
-#: few minutes on two cores). The widths are not a geometric progression, so the nine (V, d) pairs
-#: give nine distinct Reynolds numbers V d / nu from 5 to 44; nu / D spans 0.5 to 2.
+#: (m^2/s) and the one viscosity (m^2/s), 3 x 3 x 3 (the thesis used 5 x 5 x 5). The widths are not
+#: a geometric progression, so the nine (V, d) pairs give nine distinct V d / nu from 5 to 44.
 SPEEDS = (0.25, 0.5, 1.0)
 WIDTHS = (10.0, 16.0, 22.0)
 DIFFUSIVITIES = (0.25, 0.5, 1.0)
@@ -89,18 +88,14 @@ VISCOSITY = 0.5
 #: outer Schmidt numbers, chosen before any fit was made.
 HELD_OUT = ((0.5, 16.0, 0.5), (0.25, 16.0, 1.0), (1.0, 10.0, 0.25))
 #: Centres: one per inlet width in x / d and y / d, one inlet width beyond the region on each side;
-#: 9 in ln(V d / nu) (as many as training Reynolds numbers) and 3 in ln(nu / D) over the training
-#: range; sigma one centre spacing; normalised Gaussians (a partition of unity). Of the settings
-#: tried (4 or 9 Reynolds centres, sigma 0.7 or 1, plain or normalised) this one has the smallest
-#: training error; docs/surrogate.md lists the held-out errors of all of them.
+#: 9 in ln(V d / nu) and 3 in ln(nu / D) over the training range; sigma one centre spacing;
+#: normalised Gaussians. The settings with the smallest training error (docs/surrogate.md).
 CENTRES_XY = ((-1.0, 11.0, 13), (-6.0, 6.0, 13))
 N_RE, N_SC = 9, 3
 SIGMA = 1.0
 NORMALISED = True
-#: Tikhonov term relative to the mean diagonal of Phi^T Phi. The normal equations of the bundled
-#: grid are singular to round-off (Gaussians one spacing wide overlap strongly, and the centres one
-#: width outside the region see few data), so the plain (8.12) has no unique solution; 1e-9 picks
-#: the small-coefficient one (condition number with it: 5e10, recorded in the file).
+#: Tikhonov term relative to the mean diagonal of Phi^T Phi: the bundled grid's normal equations are
+#: singular to round-off, so the plain (8.12) has no unique solution; 1e-9 picks the small one.
 RIDGE = 1e-9
 
 

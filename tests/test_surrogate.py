@@ -137,6 +137,17 @@ OPTS = {"inlet_width": 12.0, "inlet_speed": 0.7, "viscosity": 0.5, "diffusivity"
 THETA = np.array([3.0, 70.0, 0.4, 120.0])  # X0, Y0 m, direction rad, q0
 
 
+def _direct_sum(grid: GaussianGrid, lam: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """``f(lambda)`` by the plain sum (8.9)-(8.10) over all centres: ``(N,)``. Written from the
+    definition (a distance to every centre), not from the factorisation the model uses."""
+    u = (lam - np.array(grid.lo)) / grid.spacing
+    kappa = (grid.centres() - np.array(grid.lo)) / grid.spacing
+    phi = np.exp(-((u[:, None, :] - kappa[None, :, :]) ** 2).sum(axis=-1) / grid.sigma**2)
+    if grid.normalised:
+        phi = phi / phi.sum(axis=1, keepdims=True)
+    return phi @ theta
+
+
 def _points(n=40, seed=4):
     rng = np.random.default_rng(seed)
     return np.column_stack([rng.uniform(0, 60, n), rng.uniform(40, 110, n), rng.uniform(0, 900, n)])
@@ -154,7 +165,7 @@ def test_casadi_surrogate_equals_numpy_sum(normalised):
     d, v, nu, k = (OPTS[n] for n in ("inlet_width", "inlet_speed", "viscosity", "diffusivity"))
     lam = np.column_stack([x / d, y / d, np.full(len(q), math.log(v * d / nu)),
                            np.full(len(q), math.log(nu / k))])
-    ref = THETA[3] / (d * nu) * co.grid.direct_sum(lam, co.theta)
+    ref = THETA[3] / (d * nu) * _direct_sum(co.grid, lam, co.theta)
     np.testing.assert_allclose(model.value(q, THETA), ref, rtol=1e-10, atol=1e-12 * np.abs(ref).max())
 
 

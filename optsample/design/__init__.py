@@ -1,16 +1,8 @@
 """Static optimal designs: where fixed sensors (or samples) should be, from the Fisher information.
 
-* :func:`point_information`, :func:`sensor_information`: the candidates' elementary information
-  matrices (6.2) in scaled parameters, at one parameter value or over parameter samples (ED);
-* :func:`approximate_design`: weights on the candidates, D / A / E (convex; multiplicative
-  algorithm or CasADi Ipopt; warm-startable) -> :class:`ApproximateDesign`;
-* :func:`equivalence_check`: the Kiefer-Wolfowitz check of a D (or A) design and its gap ->
-  :class:`Equivalence`;
-* :func:`exact_design`, :func:`round_design`, :func:`exchange`: ``n``-point designs (efficient
-  rounding, Fedorov exchange, optionally restricted to :func:`reachable` points) ->
-  :class:`ExactDesign`.
-
-See ``docs/static_designs.md`` for the formulation.
+Candidates' information (:mod:`~optsample.design.candidates`), approximate designs (weights, D / A
+/ E), their equivalence check, and exact ``n``-point designs; ``docs/static_designs.md`` gives the
+formulation.
 """
 
 from optsample.design.approximate import METHODS, ApproximateDesign, approximate_design

@@ -23,6 +23,7 @@ E uses Ipopt. Every solve can be warm-started with ``w0`` (e.g. the previous res
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -84,7 +85,6 @@ class ApproximateDesign:
         return np.flatnonzero(self.weights > tol * float(self.weights.max()))
 
 
-# ------------------------------------------------------------------------- multiplicative
 def _multiplicative(M: np.ndarray, w: np.ndarray, kind: str, tol: float, max_iter: int):
     for it in range(1, max_iter + 1):
         F = information(M, w)
@@ -103,10 +103,6 @@ def _multiplicative(M: np.ndarray, w: np.ndarray, kind: str, tol: float, max_ite
             w = w * r / float(w @ r)
         w = w / w.sum()
     return w, max_iter, False, f"no convergence in {max_iter} multiplicative steps"
-
-
-# ---------------------------------------------------------------------------------- ipopt
-_SOLVERS: dict = {}
 
 
 def _inner(kind: str, p: int) -> ca.Function:
@@ -130,11 +126,9 @@ def _inner(kind: str, p: int) -> ca.Function:
     return ca.Function("e_residual", [Fv, t, Lv], [res], ["F", "t", "L"], ["r"])
 
 
+@functools.cache
 def _ipopt_solver(kind: str, S: int, m: int, p: int, tol: float, max_iter: int):
     """The NLP of one criterion and size, built once per process (parameter: the stack)."""
-    key = (kind, S, m, p, tol, max_iter)
-    if key in _SOLVERS:
-        return _SOLVERS[key]
     w = ca.MX.sym("w", m)
     P = ca.MX.sym("M", p * p, S * m)  # column s*m + i: vec(M_si)
     Fs = [ca.mtimes(P[:, s * m:(s + 1) * m], w) for s in range(S)]
@@ -153,9 +147,7 @@ def _ipopt_solver(kind: str, S: int, m: int, p: int, tol: float, max_iter: int):
     nlp = {"x": ca.vertcat(*x), "p": ca.vec(P), "f": f, "g": ca.vertcat(*g)}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.tol": tol, "ipopt.max_iter": max_iter}
-    solver = ca.nlpsol(f"design_{kind}", "ipopt", nlp, opts)
-    _SOLVERS[key] = solver
-    return solver
+    return ca.nlpsol(f"design_{kind}", "ipopt", nlp, opts)
 
 
 def _ipopt(M: np.ndarray, w0: np.ndarray, kind: str, tol: float, max_iter: int):

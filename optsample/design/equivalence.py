@@ -54,10 +54,6 @@ class Equivalence:
     relative_gap: float
     efficiency_bound: float
 
-    def is_optimal(self, tol: float = 1e-6) -> bool:
-        """Whether the relative gap is at most ``tol``."""
-        return bool(self.relative_gap <= tol)
-
 
 def equivalence_check(M, weights, criterion: str = "D") -> Equivalence:
     """The Kiefer-Wolfowitz check of ``weights`` on candidates ``M``.

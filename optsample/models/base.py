@@ -23,6 +23,7 @@ from optsample.errors import ConfigError
 
 __all__ = ["PlumeModel", "build_model", "did_you_mean"]
 
+
 def did_you_mean(value: object, choices: Sequence[str]) -> str:
     """``"; did you mean 'x'?"`` for the closest of ``choices`` to ``value``, or ``""``."""
     close = difflib.get_close_matches(str(value), list(choices), n=1, cutoff=0.5)
@@ -75,9 +76,7 @@ class PlumeModel:
     typical_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
     description: str = ""
     _check: ThetaCheck | None = field(default=None, repr=False)
-    expression: Expression | None = field(default=None, repr=False)
 
-    # ------------------------------------------------------------------ sizes
     @property
     def n_params(self) -> int:
         """Number of parameters."""
@@ -93,7 +92,6 @@ class PlumeModel:
         """Components of the known wind."""
         return len(self.wind_names)
 
-    # ------------------------------------------------------------ validation
     def theta_array(self, theta: np.ndarray | Mapping[str, float], *, name: str = "theta"
                     ) -> np.ndarray:
         """``theta`` as a float array in ``param_names`` order; a dict is keyed by name.
@@ -170,7 +168,6 @@ class PlumeModel:
             raise ConfigError(f"wind must be finite, got {arr.tolist()}")
         return arr
 
-    # ------------------------------------------------------------- numerics
     def value(self, q: np.ndarray, theta: np.ndarray | Mapping[str, float],
               wind: np.ndarray | None = None) -> np.ndarray:
         """Concentration at the sample points.
@@ -236,4 +233,4 @@ def build_model(*, name: str, param_names: Sequence[str], q_names: Sequence[str]
         name=name, param_names=tuple(param_names), q_names=tuple(q_names),
         wind_names=tuple(wind_names), function=fn, jacobian_function=jac, equation=equation,
         options=dict(options or {}), typical_scale=np.asarray(typical_scale, dtype=float),
-        description=description, _check=check, expression=expression)
+        description=description, _check=check)

@@ -86,14 +86,19 @@ def _impulse_2d_body(normalisation: str, use_wind: bool):
     return body
 
 
-def _check_normalisation(normalisation: str) -> str:
+_SCALE_2D = (0.1, 0.1, 0.1, 1.0, 10.0, 10.0, 10.0)
+
+
+def _model_2d(name: str, normalisation: str, use_wind: bool, equation: str,
+              description: str) -> PlumeModel:
     if normalisation not in NORMALISATIONS:
         raise ConfigError(f"normalisation must be one of {list(NORMALISATIONS)}, "
                           f"got {normalisation!r}{did_you_mean(normalisation, NORMALISATIONS)}")
-    return normalisation
-
-
-_SCALE_2D = (0.1, 0.1, 0.1, 1.0, 10.0, 10.0, 10.0)
+    return build_model(
+        name=name, param_names=PARAMS_2D, q_names=("x", "y", "t"), wind_names=("Vx", "Vy"),
+        expression=_impulse_2d_body(normalisation, use_wind), equation=equation,
+        typical_scale=_SCALE_2D, options={"normalisation": normalisation}, check=_check_2d,
+        description=f"{description}, {normalisation} normalisation")
 
 
 def advection_diffusion_2d(normalisation: str = "thesis") -> PlumeModel:
@@ -105,13 +110,8 @@ def advection_diffusion_2d(normalisation: str = "thesis") -> PlumeModel:
     ``q = (x, y, t)`` (eq. (3.10)) and known wind ``(Vx, Vy)`` in m/s. ``N`` is the thesis's
     ``sqrt((4 pi)^3 dt^3 det D)`` or the physical ``4 pi dt sqrt(det D)``.
     """
-    normalisation = _check_normalisation(normalisation)
-    return build_model(
-        name="advection-diffusion-2d", param_names=PARAMS_2D, q_names=("x", "y", "t"),
-        wind_names=("Vx", "Vy"), expression=_impulse_2d_body(normalisation, use_wind=True),
-        equation="(3.7)", typical_scale=_SCALE_2D, options={"normalisation": normalisation},
-        check=_check_2d,
-        description=f"2-D advection-diffusion impulse response, {normalisation} normalisation")
+    return _model_2d("advection-diffusion-2d", normalisation, True, "(3.7)",
+                     "2-D advection-diffusion impulse response")
 
 
 def diffusion_2d(normalisation: str = "thesis") -> PlumeModel:
@@ -120,13 +120,8 @@ def diffusion_2d(normalisation: str = "thesis") -> PlumeModel:
     Same parameters as :func:`advection_diffusion_2d`; the wind input is accepted and ignored, so
     every model has the same call signature.
     """
-    normalisation = _check_normalisation(normalisation)
-    return build_model(
-        name="diffusion-2d", param_names=PARAMS_2D, q_names=("x", "y", "t"),
-        wind_names=("Vx", "Vy"), expression=_impulse_2d_body(normalisation, use_wind=False),
-        equation="(3.7) with V = 0", typical_scale=_SCALE_2D,
-        options={"normalisation": normalisation}, check=_check_2d,
-        description=f"2-D diffusion impulse response (no wind), {normalisation} normalisation")
+    return _model_2d("diffusion-2d", normalisation, False, "(3.7) with V = 0",
+                     "2-D diffusion impulse response (no wind)")
 
 
 def _impulse_3d_body(q, theta, wind):

@@ -124,21 +124,6 @@ class GaussianGrid:
             out = (out[:, :, None] * g[:, None, :]).reshape(lam.shape[0], -1)
         return out
 
-    def direct_sum(self, lam: np.ndarray, theta: np.ndarray) -> np.ndarray:
-        """``f(lambda)`` by the plain sum (8.9)-(8.10) over all centres: ``(N,)``.
-
-        Written from the definition (a distance to every centre), not from the factorisation, so
-        it checks :meth:`contract` and the CasADi expression independently.
-        """
-        lam = np.asarray(lam, dtype=float).reshape(-1, self.dim)
-        u = (lam - np.array(self.lo)) / self.spacing
-        kappa = (self.centres() - np.array(self.lo)) / self.spacing
-        r2 = ((u[:, None, :] - kappa[None, :, :]) ** 2).sum(axis=-1)
-        phi = np.exp(-r2 / self.sigma**2)
-        if self.normalised:
-            phi = phi / phi.sum(axis=1, keepdims=True)
-        return phi @ np.asarray(theta, dtype=float).reshape(-1)
-
     def contract(self, theta: np.ndarray, fixed: dict[int, float]) -> np.ndarray:
         """Sum the coordinates in ``fixed`` (index -> value) out of ``theta``, numerically.
 

@@ -1,6 +1,4 @@
-"""Where a model's parameters put the source (:class:`SourceMap`): ``x0, y0`` themselves, or for a
-model on the room's wall (:mod:`optsample.models.surrogate`) the wall's point ``B(s)``, with its
-CRLB carried over by the delta method."""
+"""Where a model's parameters put the source: :class:`SourceMap`."""
 
 from __future__ import annotations
 
@@ -53,11 +51,7 @@ class SourceMap:
         cov = np.asarray(covariance, dtype=float)
         if self.identity:
             return th, cov
-        s_ = th[self._is]
-        u = np.mod(s_, self.wall.perimeter)
-        u = u - self.wall.perimeter if u >= self.wall.perimeter else u  # as boundary_point
-        k = int(np.clip(np.searchsorted(self.wall.lengths, u, side="right") - 1, 0,
-                        len(self.wall.tangents) - 1))
+        k = int(self.wall.locate(th[self._is])[1])
         J = np.zeros((len(self.names), len(th)))
         J[:2, self._is] = self.wall.tangents[k]
         for row, i in enumerate(self._rest, start=2):

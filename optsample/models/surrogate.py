@@ -195,6 +195,13 @@ class Boundary:
         """The polygon's length, m."""
         return float(self.lengths[-1])
 
+    def locate(self, s) -> tuple[np.ndarray, np.ndarray]:
+        """Arc lengths ``s`` (m) taken modulo the perimeter, and the edge each falls on."""
+        u = np.mod(np.asarray(s, dtype=float), self.perimeter)
+        u = np.where(u >= self.perimeter, u - self.perimeter, u)  # np.mod of a tiny negative s
+        return u, np.clip(np.searchsorted(self.lengths, u, side="right") - 1, 0,
+                          len(self.vertices) - 1)
+
 
 def boundary_point(boundary: Boundary, s):
     """The point of the wall at arc length ``s`` and the inward normal there.
@@ -217,9 +224,7 @@ def boundary_point(boundary: Boundary, s):
             nx = nx + ind * N[k, 0]
             ny = ny + ind * N[k, 1]
         return X0, Y0, nx, ny
-    u = np.mod(np.asarray(s, dtype=float), per)
-    u = np.where(u >= per, u - per, u)  # np.mod of a tiny negative s rounds to per
-    k = np.clip(np.searchsorted(L, u, side="right") - 1, 0, len(P) - 1)
+    u, k = boundary.locate(s)
     pts = P[k] + (u - L[k])[..., None] * T[k]
     return pts, N[k]
 
