@@ -144,6 +144,16 @@ def _label(run: JetRun) -> str:
     return f"V={c['speed']:g},d={c['width']:g},D={c['diffusivity']:g}"
 
 
+def _prediction(coefficients, run: JetRun, region=(REGION_X, REGION_Y)):
+    """The run's ``Pi1`` on the region's cell centres and the surrogate's, both ``(nx, ny)``."""
+    from optsample.models.surrogate import lambda_coordinates
+
+    x, y, pi1 = region_samples(run, region)
+    mx, my = np.meshgrid(x, y, indexing="ij")
+    lam = lambda_coordinates(mx.ravel(), my.ravel(), *run_groups(run))
+    return pi1, (coefficients.grid.design_matrix(lam) @ coefficients.theta).reshape(pi1.shape)
+
+
 def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
                   centres_xy=CENTRES_XY, n_re: int = N_RE, n_sc: int = N_SC, sigma: float = SIGMA,
                   normalised: bool = NORMALISED, ridge: float = RIDGE,
@@ -156,7 +166,7 @@ def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
     ``((x_lo, x_hi), (y_lo, y_hi))``) is where the data are taken and the errors measured.
     """
     from optsample.models.rbf import GaussianGrid, fit_gridded
-    from optsample.models.surrogate import SurrogateCoefficients, lambda_coordinates
+    from optsample.models.surrogate import SurrogateCoefficients
 
     runs = list(runs)
     groups = np.array([run_groups(r) for r in runs])
@@ -179,12 +189,8 @@ def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
     def errors(group):
         out = {}
         for r in group:
-            x, y, pi1 = region_samples(r, region)
-            re, sc = run_groups(r)
-            mx, my = np.meshgrid(x, y, indexing="ij")
-            lam = lambda_coordinates(mx.ravel(), my.ravel(), re, sc)
-            pred = grid.design_matrix(lam) @ fit.theta
-            out[_label(r)] = float(np.linalg.norm(pred - pi1.ravel()) / np.linalg.norm(pi1))
+            pi1, pred = _prediction(coeffs, r, region)
+            out[_label(r)] = float(np.linalg.norm(pred - pi1) / np.linalg.norm(pi1))
         return out
 
     return SurrogateTraining(coefficients=coeffs, fit=fit, train_errors=errors(runs),
@@ -315,11 +321,9 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
     no-fly margin less the formation's half size (``region "sampled"``) and those of them within
     ``near_d`` inlet widths of the contaminated inlet (``"near"``). On each region the study's
     surrogate is fitted by least squares to the noise-free plume: **free**,
-    ``(x0, y0, direction, q0)`` (the best of Levenberg-Marquardt from 9 starts: a 3 x 3 grid over
-    the room, each pointing to the room's centre); **wall**, ``(s, q0)`` on the room's outline
-    with no background; **wall + bg**, ``(s, q0, background)`` (the search along the wall at
-    4 m, then a bounded trust-region least squares). These fits use the truth: they measure the
-    models, they are no strategy's setting.
+    ``(x0, y0, direction, q0)`` (:func:`_free_fit`); **wall**, ``(s, q0)`` on the room's outline
+    with no background; **wall + bg**, ``(s, q0, background)`` (:func:`wall_fit` from a search
+    every 4 m). These fits use the truth: they measure the models, no strategy's setting.
 
     Returns one dict per (time, region, fit): relative L2 error of the concentration, the fitted
     inlet position (m) and its distance from the true inlet's centre (m), the constant field's
@@ -457,17 +461,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _figure(coefficients, path: str, cache_dir) -> None:
     """The surrogate against the first held-out run, around the inlet (plotting imported here)."""
     from optsample import plotting
-    from optsample.models.surrogate import lambda_coordinates
     from optsample.plotting.surrogate import plot_surrogate_vs_computed
 
     v, d, k = HELD_OUT[0]
     run = jet_field(jet_config(v, d, k, VISCOSITY), cache_dir=cache_dir)
-    x, y, pi1 = region_samples(run)
+    x, y, _ = region_samples(run)
     re, sc = run_groups(run)
-    mx, my = np.meshgrid(x, y, indexing="ij")
-    grid = coefficients.grid
-    pred = grid.design_matrix(lambda_coordinates(mx.ravel(), my.ravel(), re, sc))
-    pred = (pred @ coefficients.theta).reshape(pi1.shape)
+    pi1, pred = _prediction(coefficients, run)
     fig, axes = plotting.subplots(1, 3, figsize=(13, 4), sharey=True)
     plot_surrogate_vs_computed(x, y, (pi1 * re).T, (pred * re).T, axes,
                                title=f"held-out canonical jet V={v:g} m/s, d={d:g} m, D={k:g} m^2/s"

@@ -203,8 +203,7 @@ def approximate_design(M, criterion: str = "D", *, w0=None, method: str = "auto"
         Start weights (warm start, e.g. a previous result's ``weights``); default uniform.
         Candidates with zero start weight stay at zero under the multiplicative algorithm.
     method : {"auto", "multiplicative", "ipopt"}
-        See the module notes. ``"auto"``: the multiplicative algorithm, Ipopt when it does not
-        converge (D, A); Ipopt for E.
+        See the module notes.
     tol : float
         Stopping tolerance: the relative equivalence gap (multiplicative), Ipopt's ``tol``.
     max_iter : int
@@ -249,7 +248,6 @@ def approximate_design(M, criterion: str = "D", *, w0=None, method: str = "auto"
     if kind != "E" and not (np.all(np.isfinite(_batch(F0, "D"))) and all(logdet_spd(F)[1] for F in F0)):
         raise ConfigError(f"the start design's information is singular: the candidates (or the "
                           f"start weights) do not identify all {p} parameters")
-    n_iter = 0
     if method == "multiplicative":
         w, n_iter, ok, msg = _multiplicative(A, w, kind, tol, max_iter)
         used = "multiplicative"

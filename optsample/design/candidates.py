@@ -1,14 +1,9 @@
 """Candidate information matrices of a static design, in scaled parameters.
 
-A design chooses among ``m`` candidates; candidate ``i`` contributes an elementary information
-matrix ``M_i`` (``(p, p)``, positive semi-definite) and a design's information is
-``F(w) = sum_i w_i M_i`` (6.2). Two kinds of candidate:
-
-* a sample point ``q_i = (x, y, t)``: ``M_i = s J_i^T J_i s / sigma^2`` (rank one);
-* a fixed sensor at ``(x_i, y_i)`` that samples at every time ``t_1 .. t_K`` of a mission:
-  ``M_i = sum_k s J(x_i, y_i, t_k)^T J(x_i, y_i, t_k) s / sigma^2``.
-
-Here ``s`` is the parameter scale (:func:`optsample.estimation.parameter_scale`): with ``C0 ~ 1e6``
+A design chooses among ``m`` candidates (sample points, or fixed sensors sampling at every time of
+a mission); candidate ``i`` contributes an elementary information matrix ``M_i`` (``(p, p)``,
+positive semi-definite) and a design's information is ``F(w) = sum_i w_i M_i`` (6.2).
+``s`` is the parameter scale (:func:`optsample.estimation.parameter_scale`): with ``C0 ~ 1e6``
 beside ``D ~ 0.07`` only the scaled matrix can be factorised in floating point. Criteria (D, A, E)
 are taken of the scaled matrix; log det differs from the unscaled one by ``2 sum(log s)``.
 

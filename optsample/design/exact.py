@@ -2,13 +2,10 @@
 
 An exact design picks ``n`` candidates (with repeats unless ``distinct``); its information is the
 sum ``F = sum_{j<n} M_{i_j}`` (a static network of ``n`` sensors, ``n`` samples). The search
-(a combinatorial problem) starts from the efficient rounding (Pukelsheim & Rieder 1992) of the
-approximate design's weights, ``n_i = ceil((n - l/2) w_i)`` on its ``l`` support points adjusted
-to sum ``n``, and improves it by Fedorov's exchange (Fedorov 1972; Wynn 1970): repeatedly replace
-the design point and candidate pair that improves the criterion most, until no swap improves it.
-Every accepted swap improves the criterion, so the result is never worse than the start. An
-``allowed`` mask restricts both steps to a subset of candidates (points a formation can reach:
-:func:`optsample.design.reachable`).
+starts from the efficient rounding of the approximate design's weights (:func:`round_design`) and
+improves it by Fedorov's exchange (Fedorov 1972; Wynn 1970): repeatedly make the swap of a design
+point for a candidate that improves the criterion most, until none does. An ``allowed`` mask
+restricts both steps to the points a formation can reach (:func:`optsample.design.reachable`).
 """
 
 from __future__ import annotations
@@ -162,21 +159,16 @@ def exact_design(M, n: int, criterion: str = "D", *, allowed=None, distinct: boo
 
     Parameters
     ----------
-    M : (m, p, p) or (S, m, p, p) array
-        Candidate information (scaled parameters), per parameter sample for an ED design.
+    M, criterion, distinct, ridge
+        As in :func:`exchange` (``M`` per parameter sample for an ED design).
     n : int
         Points (sensors, samples) in the design.
-    criterion : {"D", "A", "E"}
     allowed : (m,) bool array, optional
         Only these candidates may be used (e.g. :func:`~optsample.design.reachable`).
-    distinct : bool
-        No candidate twice (one sensor per place).
     start : (n,) int array, optional
         Start of the exchange instead of the rounded approximate design.
     w0, method
         Warm start and solver of the approximate design (:func:`approximate_design`).
-    ridge : float
-        Added to the information's diagonal in the exchange (see :func:`exchange`).
 
     Returns
     -------

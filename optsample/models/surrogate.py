@@ -18,12 +18,9 @@ carrying the release concentration ``c_in`` is counted over a depth ``d`` as wel
 The RBF approximation, eqs. (8.9)-(8.12)
 ----------------------------------------
 ``f`` is a sum of Gaussians (:mod:`optsample.models.rbf`) on a uniform grid of centres in the 4-D
-space ``lambda = (x / d, y / d, ln(V d / nu), ln(nu / D))`` (the two flow groups on a log scale:
-the training runs are spread geometrically over them). The coefficients come from a small data
-file, written by :mod:`optsample.surrogate_training` from canonical jets computed with this
-project's own flow and transport solvers (``docs/surrogate.md`` says how, and the held-out error).
-The canonical field is the jet at the stated dimensionless time ``t V / d = tau`` (the file's
-``tau``); the model does not depend on ``t``.
+space ``lambda = (x / d, y / d, ln(V d / nu), ln(nu / D))``, with coefficients from a data file
+written by :mod:`optsample.surrogate_training`. The canonical field is the jet at the stated
+dimensionless time ``t V / d = tau`` (the file's ``tau``); the model does not depend on ``t``.
 
 The similarity transform, eqs. (8.13)-(8.15)
 --------------------------------------------
@@ -312,19 +309,17 @@ def surrogate_model(coefficients: SurrogateCoefficients, *, inlet_width: float =
 
     ``C(X, Y) = q0 / (d nu) f(x / d, y / d, V d / nu, nu / D)`` with ``(x, y)`` from the similarity
     transform (8.15), parameters ``theta = (x0, y0, direction, q0)`` in m, m, rad,
-    (concentration unit) m^3/s; sample points ``q = (X, Y, t)`` (``t`` unused: the canonical
-    field is the one at ``t V / d = tau``); the wind input is accepted and ignored.
+    (concentration unit) m^3/s; sample points ``q = (X, Y, t)`` (``t`` unused); the wind input is
+    accepted and ignored.
 
     Parameters
     ----------
     coefficients : SurrogateCoefficients
     inlet_width, inlet_speed, viscosity, diffusivity : float
-        ``d`` m, ``V`` m/s, ``nu`` m^2/s, ``D`` m^2/s (fixed, see the module docstring).
+        ``d`` m, ``V`` m/s, ``nu`` m^2/s, ``D`` m^2/s (fixed).
     boundary : sequence of [x, y], optional
-        The room's outer wall (m, see "On the room's boundary" in the module docstring): the
-        parameters become ``(s, q0, background)`` in m, (concentration unit) m^3/s, concentration
-        unit, and ``C = q0 / (d nu) f(...) + background`` with the inlet at ``B(s)`` blowing
-        along the wall's inward normal.
+        The room's outer wall (m): the parameters become ``(s, q0, background)`` in m,
+        (concentration unit) m^3/s, concentration unit, ``C = q0 / (d nu) f(...) + background``.
 
     Raises
     ------
