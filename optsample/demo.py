@@ -83,7 +83,3 @@ def fit_demo(seed: int = 0) -> str:
         f"time {elapsed:.2f} s",
     ]
     return "\n".join(lines)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    print(fit_demo())

@@ -25,6 +25,17 @@ from pathlib import Path
 
 import numpy as np
 
+from optsample.estimation.windowed import WallSearchEstimator
+from optsample.models import plume_model
+from optsample.models.rbf import GaussianGrid, RbfFit, fit_gridded
+from optsample.models.surrogate import (
+    Boundary,
+    SurrogateCoefficients,
+    boundary_point,
+    lambda_coordinates,
+    load_coefficients,
+    wall_jet_profiles,
+)
 from optsample.runner import map_runs
 from optsample.world.jet import (
     BOX_HALF_WIDTH,
@@ -34,13 +45,12 @@ from optsample.world.jet import (
     TAU,
     JetRun,
     cache_version,
-    compute_jet,
     jet_config,
     jet_field,
 )
 
-__all__ = ["BOX_LENGTH", "BOX_HALF_WIDTH", "OUTLET_WIDTH", "CELLS_PER_D", "TAU", "REGION_X",
-           "REGION_Y", "jet_config", "compute_jet", "jet_field", "JetRun", "cache_version"]
+__all__ = ["REGION_X", "REGION_Y", "training_runs", "region_samples", "fit_surrogate", "train_bundled",
+           "wall_fit", "room_fit_errors", "room_figure"]
 
 #: The region the surrogate describes, in inlet widths: along the jet from the inlet's wall ...
 REGION_X = (0.0, 10.0)
@@ -60,7 +70,7 @@ def training_runs(speeds: Sequence[float], widths: Sequence[float], diffusivitie
                   progress: bool = False, **box) -> list[JetRun]:
     """The canonical jets over the full grid ``speeds x widths x diffusivities`` at one viscosity.
 
-    Runs through :func:`optsample.study.map_runs` (``workers`` processes), one task per
+    Runs through :func:`optsample.runner.map_runs` (``workers`` processes), one task per
     ``(V, d)`` pair, whose flow is solved once and shared by its diffusivities. Returns the runs in
     the order speed, width, diffusivity (the last fastest). ``box``: ``box_length``,
     ``box_half_width`` for :func:`jet_config`.
@@ -133,21 +143,23 @@ class SurrogateTraining:
         Relative L2 error of ``Pi1`` over the region, per run ``"V=..,d=..,D=.."``.
     """
 
-    coefficients: object
-    fit: object
+    coefficients: SurrogateCoefficients
+    fit: RbfFit
     train_errors: dict
     held_out_errors: dict
 
 
-def _label(run: JetRun) -> str:
+def _key(run: JetRun) -> tuple[float, float, float]:
     c = run.config
-    return f"V={c['speed']:g},d={c['width']:g},D={c['diffusivity']:g}"
+    return (c["speed"], c["width"], c["diffusivity"])
+
+
+def _label(run: JetRun) -> str:
+    return "V={:g},d={:g},D={:g}".format(*_key(run))
 
 
 def _prediction(coefficients, run: JetRun, region=(REGION_X, REGION_Y)):
     """The run's ``Pi1`` on the region's cell centres and the surrogate's, both ``(nx, ny)``."""
-    from optsample.models.surrogate import lambda_coordinates
-
     x, y, pi1 = region_samples(run, region)
     mx, my = np.meshgrid(x, y, indexing="ij")
     lam = lambda_coordinates(mx.ravel(), my.ravel(), *run_groups(run))
@@ -157,7 +169,7 @@ def _prediction(coefficients, run: JetRun, region=(REGION_X, REGION_Y)):
 def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
                   centres_xy=CENTRES_XY, n_re: int = N_RE, n_sc: int = N_SC, sigma: float = SIGMA,
                   normalised: bool = NORMALISED, ridge: float = RIDGE,
-                  region=(REGION_X, REGION_Y), meta: dict | None = None) -> SurrogateTraining:
+                  region=(REGION_X, REGION_Y)) -> SurrogateTraining:
     """RBF coefficients of ``Pi1`` by least squares (8.11)-(8.12) on ``runs``; errors on both sets.
 
     Every run is sampled on the same cell centres in units of ``d`` (the box scales with ``d``), so
@@ -165,9 +177,6 @@ def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
     ranges of the flow groups' centres are the training runs' ranges; ``region`` (in inlet widths,
     ``((x_lo, x_hi), (y_lo, y_hi))``) is where the data are taken and the errors measured.
     """
-    from optsample.models.rbf import GaussianGrid, fit_gridded
-    from optsample.models.surrogate import SurrogateCoefficients
-
     runs = list(runs)
     groups = np.array([run_groups(r) for r in runs])
     re_lo, re_hi = float(groups[:, 0].min()), float(groups[:, 0].max())
@@ -183,8 +192,7 @@ def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
             raise ValueError("training runs must share one grid in units of d (same cells_per_d)")
     fit = fit_gridded(grid, [xd, yd], [s[2] for s in samples], np.log(groups), ridge=ridge)
     coeffs = SurrogateCoefficients(grid=grid, theta=fit.theta, tau=float(runs[0].config["tau"]),
-                                   reynolds_range=(re_lo, re_hi), schmidt_range=(sc_lo, sc_hi),
-                                   meta=dict(meta or {}))
+                                   reynolds_range=(re_lo, re_hi), schmidt_range=(sc_lo, sc_hi))
 
     def errors(group):
         out = {}
@@ -195,11 +203,6 @@ def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
 
     return SurrogateTraining(coefficients=coeffs, fit=fit, train_errors=errors(runs),
                              held_out_errors=errors(held_out))
-
-
-def _key(run: JetRun) -> tuple[float, float, float]:
-    c = run.config
-    return (c["speed"], c["width"], c["diffusivity"])
 
 
 def train_bundled(*, workers: int = 1, cache_dir=None, progress: bool = False) -> SurrogateTraining:
@@ -244,9 +247,6 @@ def wall_fit(wall_model, q: np.ndarray, c: np.ndarray, s_grid: np.ndarray, *,
     background)`` (background 0 when not fitted) and the relative L2 error."""
     from scipy.optimize import least_squares
 
-    from optsample.estimation.windowed import WallSearchEstimator
-    from optsample.models.surrogate import wall_jet_profiles
-
     G = wall_jet_profiles(wall_model, q[:, :2], s_grid)
     if background:
         q0, b, rss = WallSearchEstimator.linear(G, c)
@@ -274,9 +274,8 @@ def wall_fit(wall_model, q: np.ndarray, c: np.ndarray, s_grid: np.ndarray, *,
 
 
 def _room(study_path: str, cache_dir):
-    """A Problem 2 study's built room, its cell centres' mesh, the cells the sensors reach (the
-    free cells outside the no-fly margin less the formation's half size), its rectangular outline
-    and the study's surrogate options without ``boundary``."""
+    """A Problem 2 study's built room, cell centres and their mesh, the cells the sensors reach (free,
+    outside the no-fly margin less half the formation), its outline, its surrogate's options."""
     from optsample.config import load_yaml
     from optsample.world.rooms import build_room
 
@@ -329,9 +328,6 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
     inlet position (m) and its distance from the true inlet's centre (m), the constant field's
     error for scale.
     """
-    from optsample.models import plume_model
-    from optsample.models.surrogate import Boundary, boundary_point
-
     built, _, _, (X, Y), sampled, outline, opts = _room(study_path, cache_dir)
     fld = built.field
     free_m = plume_model("surrogate", **opts)
@@ -370,8 +366,6 @@ def room_figure(study_paths: Sequence[str], path: str, t: float = 1200.0, *, cac
     a background fitted to it over the sampled region (:func:`room_fit_errors`), and their
     difference, walls at 0 (plotting imported here)."""
     from optsample import plotting
-    from optsample.models import plume_model
-    from optsample.models.surrogate import Boundary, boundary_point
     from optsample.plotting.surrogate import plot_surrogate_vs_computed
 
     fig, axes = plotting.subplots(len(study_paths), 3, figsize=(14, 4.2 * len(study_paths)),
@@ -438,8 +432,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.figure_only:
         if not args.figure:
             parser.error("--figure-only needs --figure PNG")
-        from optsample.models.surrogate import load_coefficients
-
         _figure(load_coefficients(args.out), args.figure, args.cache_dir)
         print(f"wrote {args.figure}")
         return 0

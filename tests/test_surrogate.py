@@ -245,13 +245,8 @@ def test_small_training_set_held_out_error_and_similarity(tmp_path):
     region x/d in [0, 6], |y/d| <= 3 below 8 % (measured 4.9 %), and better than the mean of the
     training fields (measured 9.7 %). Two speeds are too few: the mean of two neighbouring fields
     is then within 3 % of the held-out run, which no longer tests the fit."""
-    from optsample.surrogate_training import (
-        fit_surrogate,
-        jet_config,
-        jet_field,
-        region_samples,
-        training_runs,
-    )
+    from optsample.surrogate_training import fit_surrogate, region_samples, training_runs
+    from optsample.world.jet import jet_config, jet_field
 
     box = {"cells_per_d": 2, "box_length": 10.0, "box_half_width": 5.0}
     region = ((0.0, 6.0), (-3.0, 3.0))

@@ -11,20 +11,6 @@ from optsample.design.criteria import DESIGN_CRITERIA, design_value
 from optsample.design.equivalence import Equivalence, equivalence_check
 from optsample.design.exact import ExactDesign, exact_design, exchange, round_design
 
-__all__ = [
-    "METHODS",
-    "DESIGN_CRITERIA",
-    "ApproximateDesign",
-    "ExactDesign",
-    "Equivalence",
-    "approximate_design",
-    "exact_design",
-    "exchange",
-    "round_design",
-    "equivalence_check",
-    "design_value",
-    "point_information",
-    "sensor_information",
-    "grid_points",
-    "reachable",
-]
+__all__ = ["METHODS", "DESIGN_CRITERIA", "ApproximateDesign", "ExactDesign", "Equivalence",
+           "approximate_design", "exact_design", "exchange", "round_design", "equivalence_check",
+           "design_value", "point_information", "sensor_information", "grid_points", "reachable"]

@@ -15,10 +15,9 @@ found by either
   triangular, a Cholesky factor: the feasible ``(w, t)`` set is the convex set
   ``lambda_min(F(w)) >= t``). Converges to the tolerance in tens of iterations.
 
-``method="auto"`` (the default, D and A) runs up to 1000 multiplicative steps and, when they do not
-reach the tolerance, Ipopt from where they stopped, then up to 200 multiplicative steps more (they
-remove Ipopt's barrier residue on the zero weights);
-E uses Ipopt. Every solve can be warm-started with ``w0`` (e.g. the previous result's weights).
+``method="auto"`` (the default) runs up to 1000 multiplicative steps and, short of the tolerance,
+Ipopt from there, then up to 200 multiplicative steps more (they remove Ipopt's barrier residue on
+the zero weights); E uses Ipopt. Every solve can be warm-started with ``w0``.
 """
 
 from __future__ import annotations
@@ -29,6 +28,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from optsample.checks import positive
 from optsample.design.criteria import (
     _batch,
     as_stack,
@@ -239,8 +239,7 @@ def approximate_design(M, criterion: str = "D", *, w0=None, method: str = "auto"
         raise ConfigError("method 'multiplicative' solves D and A designs only; use 'ipopt' for E")
     if not (isinstance(max_iter, int) and max_iter >= 1):
         raise ConfigError(f"max_iter must be an integer >= 1, got {max_iter!r}")
-    if not (np.isfinite(tol) and tol > 0):
-        raise ConfigError(f"tol must be > 0, got {tol!r}")
+    positive("tol", tol)
     S, m, p, _ = A.shape
     w = np.full(m, 1.0 / m) if w0 is None else check_weights(w0, m, "w0")
     F0 = information(A, w)
@@ -259,7 +258,6 @@ def approximate_design(M, criterion: str = "D", *, w0=None, method: str = "auto"
         used = "multiplicative"
         if not ok:
             w, n2, ok, msg = _ipopt(A, w, kind, tol, 500)
-            # monotone multiplicative steps remove Ipopt's barrier residue on the zero weights
             w, n3, ok3, msg3 = _multiplicative(A, w, kind, tol, 200)
             ok, msg = ok or ok3, msg if not ok3 else msg3
             n_iter, used = n_iter + n2 + n3, "multiplicative+ipopt"

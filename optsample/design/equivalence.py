@@ -31,8 +31,7 @@ class Equivalence:
     Attributes
     ----------
     sensitivity : (m,) array
-        ``d_i = trace(F^-1 M_i)`` (D) or ``trace(F^-1 M_i F^-1)`` (A) per candidate (scaled
-        parameters), averaged over parameter samples.
+        ``d_i`` per candidate (scaled parameters), averaged over parameter samples.
     bound : float
         ``p`` (D) or ``trace(F^-1)`` (A): the maximum of the sensitivity at the optimum.
     max_sensitivity : float

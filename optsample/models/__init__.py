@@ -11,16 +11,6 @@ from optsample.models.impulse import (
 from optsample.models.registry import MODELS, plume_model
 from optsample.models.surrogate import surrogate_model
 
-__all__ = [
-    "PlumeModel",
-    "build_model",
-    "plume_model",
-    "MODELS",
-    "NORMALISATIONS",
-    "CONTINUOUS_FORMS",
-    "advection_diffusion_2d",
-    "advection_diffusion_3d",
-    "diffusion_2d",
-    "continuous_source",
-    "surrogate_model",
-]
+__all__ = ["PlumeModel", "build_model", "plume_model", "MODELS", "NORMALISATIONS",
+           "CONTINUOUS_FORMS", "advection_diffusion_2d", "advection_diffusion_3d", "diffusion_2d",
+           "continuous_source", "surrogate_model"]

@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
+from optsample.checks import positive
 from optsample.errors import ConfigError
 
 __all__ = ["GaussianGrid", "RbfFit", "fit_lstsq", "fit_gridded"]
@@ -65,12 +66,10 @@ class GaussianGrid:
             if n[i] < 2 or not hi[i] > lo[i]:
                 raise ConfigError(f"RBF grid coordinate {i}: expected n >= 2 and hi > lo, got "
                                   f"n={n[i]}, lo={lo[i]}, hi={hi[i]}")
-        if not (math.isfinite(self.sigma) and self.sigma > 0):
-            raise ConfigError(f"RBF grid sigma must be > 0 (centre spacings), got {self.sigma}")
         object.__setattr__(self, "lo", lo)
         object.__setattr__(self, "hi", hi)
         object.__setattr__(self, "n", n)
-        object.__setattr__(self, "sigma", float(self.sigma))
+        object.__setattr__(self, "sigma", positive("RBF grid sigma (centre spacings)", self.sigma))
 
     @property
     def dim(self) -> int:
@@ -87,13 +86,10 @@ class GaussianGrid:
         """Centre spacing of each coordinate, ``(dim,)``."""
         return (np.array(self.hi) - np.array(self.lo)) / (np.array(self.n) - 1)
 
-    def axis(self, i: int) -> np.ndarray:
-        """The centres of coordinate ``i``, ``(n_i,)``."""
-        return np.linspace(self.lo[i], self.hi[i], self.n[i])
-
     def centres(self) -> np.ndarray:
         """All centres ``kappa_j``, ``(m, dim)``, C order."""
-        mesh = np.meshgrid(*[self.axis(i) for i in range(self.dim)], indexing="ij")
+        axes = [np.linspace(self.lo[i], self.hi[i], self.n[i]) for i in range(self.dim)]
+        mesh = np.meshgrid(*axes, indexing="ij")
         return np.column_stack([g.ravel() for g in mesh])
 
     def factor(self, i: int, values):

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from optsample.models.surrogate import Boundary, boundary_point
+
 __all__ = ["SourceMap"]
 
 
@@ -21,8 +23,6 @@ class SourceMap:
         names = tuple(model.param_names)
         self.wall = None
         if "boundary" in (model.options or {}) and "s" in names:
-            from optsample.models.surrogate import Boundary
-
             self.wall = Boundary.of(model.options["boundary"])
             self._is = names.index("s")
             rest = tuple(n for n in names if n != "s")
@@ -41,8 +41,6 @@ class SourceMap:
         th = np.asarray(theta, dtype=float).reshape(-1)
         if self.identity:
             return np.array([th[self.names.index("x0")], th[self.names.index("y0")]])
-        from optsample.models.surrogate import boundary_point
-
         return boundary_point(self.wall, np.array([th[self._is]]))[0][0]
 
     def transform(self, theta, covariance) -> tuple[np.ndarray, np.ndarray]:

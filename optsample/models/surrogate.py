@@ -97,8 +97,7 @@ PI_GROUPS: dict[str, dict[str, int]] = {
     "Pi4": {"V": 1, "d": 1, "nu": -1},           # (8.6), the inlet Reynolds number
     "Pi5": {"D": 1, "nu": -1},                   # (8.7), the inverse Schmidt number
 }
-#: ``(X0, Y0)`` of (8.13) are named ``x0, y0`` as every model's source position (the source seeker
-#: and the studies look them up by these names).
+#: ``(X0, Y0)`` of (8.13) are named ``x0, y0``, every model's source position (seekers look them up).
 PARAMS_SURROGATE = ("x0", "y0", "direction", "q0")
 #: The parameters of the model on the room's boundary (``boundary`` given).
 PARAMS_BOUNDARY = ("s", "q0", "background")
@@ -117,13 +116,8 @@ def group_dimension(group: Mapping[str, int]) -> np.ndarray:
 def pi_groups(*, C, x, y, d, q0, D, V, nu) -> dict[str, object]:
     """The five pi groups (8.3)-(8.7) of the given variables (numbers, arrays or CasADi symbols)."""
     values = {"C": C, "x": x, "y": y, "d": d, "q0": q0, "D": D, "V": V, "nu": nu}
-    out = {}
-    for name, powers in PI_GROUPS.items():
-        prod = 1
-        for var, p in powers.items():
-            prod = prod * values[var] ** p
-        out[name] = prod
-    return out
+    return {name: math.prod(values[var] ** p for var, p in powers.items())
+            for name, powers in PI_GROUPS.items()}
 
 
 def lambda_coordinates(x_over_d, y_over_d, reynolds, schmidt):
