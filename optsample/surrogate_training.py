@@ -7,15 +7,10 @@ squares, eqs. (8.11)-(8.12). The result is the small coefficient file the model 
 (``optsample/data/surrogate_jet.json``); ``python -m optsample.surrogate_training`` rewrites it.
 See ``docs/surrogate.md`` for the set-up, its reasons and the measured errors.
 
-The canonical jet
------------------
-The training runs are :mod:`optsample.world.jet`'s canonical inlet jet (its module notes: the box
-scaled with the inlet width ``d``, sampled at the stated time ``t = TAU d / V``). ``TAU`` is
-about the age of the rooms' plumes when their missions begin. The far walls stay outside the region
-the surrogate describes (``x / d`` in ``REGION_X``, ``y / d`` in ``REGION_Y``) by at least three
-inlet widths.
-
-The rooms of the studies are never part of the training set: only this box is computed here.
+The training runs are :mod:`optsample.world.jet`'s canonical inlet jet, sampled at ``t = TAU d / V``
+(about the age of the rooms' plumes when their missions begin); the far walls stay at least three
+inlet widths outside the region the surrogate describes (``REGION_X``, ``REGION_Y``, in inlet
+widths). The rooms of the studies are never part of the training set.
 """
 
 from __future__ import annotations
@@ -30,6 +25,17 @@ from pathlib import Path
 
 import numpy as np
 
+from optsample.estimation.windowed import WallSearchEstimator
+from optsample.models import plume_model
+from optsample.models.rbf import GaussianGrid, RbfFit, fit_gridded
+from optsample.models.surrogate import (
+    Boundary,
+    SurrogateCoefficients,
+    boundary_point,
+    lambda_coordinates,
+    load_coefficients,
+    wall_jet_profiles,
+)
 from optsample.runner import map_runs
 from optsample.world.jet import (
     BOX_HALF_WIDTH,
@@ -39,13 +45,12 @@ from optsample.world.jet import (
     TAU,
     JetRun,
     cache_version,
-    compute_jet,
     jet_config,
     jet_field,
 )
 
-__all__ = ["BOX_LENGTH", "BOX_HALF_WIDTH", "OUTLET_WIDTH", "CELLS_PER_D", "TAU", "REGION_X",
-           "REGION_Y", "jet_config", "compute_jet", "jet_field", "JetRun", "cache_version"]
+__all__ = ["REGION_X", "REGION_Y", "training_runs", "region_samples", "fit_surrogate", "train_bundled",
+           "wall_fit", "room_fit_errors", "room_figure"]
 
 #: The region the surrogate describes, in inlet widths: along the jet from the inlet's wall ...
 REGION_X = (0.0, 10.0)
@@ -65,7 +70,7 @@ def training_runs(speeds: Sequence[float], widths: Sequence[float], diffusivitie
                   progress: bool = False, **box) -> list[JetRun]:
     """The canonical jets over the full grid ``speeds x widths x diffusivities`` at one viscosity.
 
-    Runs through :func:`optsample.study.map_runs` (``workers`` processes), one task per
+    Runs through :func:`optsample.runner.map_runs` (``workers`` processes), one task per
     ``(V, d)`` pair, whose flow is solved once and shared by its diffusivities. Returns the runs in
     the order speed, width, diffusivity (the last fastest). ``box``: ``box_length``,
     ``box_half_width`` for :func:`jet_config`.
@@ -83,9 +88,8 @@ def training_runs(speeds: Sequence[float], widths: Sequence[float], diffusivitie
 # ------------------------------------------------------------------------------- the fit
 
 #: The training grid of the bundled coefficients: inlet speeds (m/s), inlet widths (m), diffusivities
-#: (m^2/s) and the one viscosity (m^2/s). 3 x 3 x 3 (the thesis used 5 x 5 x 5; this computes in a
-#: few minutes on two cores). The widths are not a geometric progression, so the nine (V, d) pairs
-#: give nine distinct Reynolds numbers V d / nu from 5 to 44; nu / D spans 0.5 to 2.
+#: (m^2/s) and the one viscosity (m^2/s), 3 x 3 x 3 (the thesis used 5 x 5 x 5). The widths are not
+#: a geometric progression, so the nine (V, d) pairs give nine distinct V d / nu from 5 to 44.
 SPEEDS = (0.25, 0.5, 1.0)
 WIDTHS = (10.0, 16.0, 22.0)
 DIFFUSIVITIES = (0.25, 0.5, 1.0)
@@ -94,18 +98,14 @@ VISCOSITY = 0.5
 #: outer Schmidt numbers, chosen before any fit was made.
 HELD_OUT = ((0.5, 16.0, 0.5), (0.25, 16.0, 1.0), (1.0, 10.0, 0.25))
 #: Centres: one per inlet width in x / d and y / d, one inlet width beyond the region on each side;
-#: 9 in ln(V d / nu) (as many as training Reynolds numbers) and 3 in ln(nu / D) over the training
-#: range; sigma one centre spacing; normalised Gaussians (a partition of unity). Of the settings
-#: tried (4 or 9 Reynolds centres, sigma 0.7 or 1, plain or normalised) this one has the smallest
-#: training error; docs/surrogate.md lists the held-out errors of all of them.
+#: 9 in ln(V d / nu) and 3 in ln(nu / D) over the training range; sigma one centre spacing;
+#: normalised Gaussians. The settings with the smallest training error (docs/surrogate.md).
 CENTRES_XY = ((-1.0, 11.0, 13), (-6.0, 6.0, 13))
 N_RE, N_SC = 9, 3
 SIGMA = 1.0
 NORMALISED = True
-#: Tikhonov term relative to the mean diagonal of Phi^T Phi. The normal equations of the bundled
-#: grid are singular to round-off (Gaussians one spacing wide overlap strongly, and the centres one
-#: width outside the region see few data), so the plain (8.12) has no unique solution; 1e-9 picks
-#: the small-coefficient one (condition number with it: 5e10, recorded in the file).
+#: Tikhonov term relative to the mean diagonal of Phi^T Phi: the bundled grid's normal equations are
+#: singular to round-off, so the plain (8.12) has no unique solution; 1e-9 picks the small one.
 RIDGE = 1e-9
 
 
@@ -143,21 +143,33 @@ class SurrogateTraining:
         Relative L2 error of ``Pi1`` over the region, per run ``"V=..,d=..,D=.."``.
     """
 
-    coefficients: object
-    fit: object
+    coefficients: SurrogateCoefficients
+    fit: RbfFit
     train_errors: dict
     held_out_errors: dict
 
 
-def _label(run: JetRun) -> str:
+def _key(run: JetRun) -> tuple[float, float, float]:
     c = run.config
-    return f"V={c['speed']:g},d={c['width']:g},D={c['diffusivity']:g}"
+    return (c["speed"], c["width"], c["diffusivity"])
+
+
+def _label(run: JetRun) -> str:
+    return "V={:g},d={:g},D={:g}".format(*_key(run))
+
+
+def _prediction(coefficients, run: JetRun, region=(REGION_X, REGION_Y)):
+    """The run's ``Pi1`` on the region's cell centres and the surrogate's, both ``(nx, ny)``."""
+    x, y, pi1 = region_samples(run, region)
+    mx, my = np.meshgrid(x, y, indexing="ij")
+    lam = lambda_coordinates(mx.ravel(), my.ravel(), *run_groups(run))
+    return pi1, (coefficients.grid.design_matrix(lam) @ coefficients.theta).reshape(pi1.shape)
 
 
 def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
                   centres_xy=CENTRES_XY, n_re: int = N_RE, n_sc: int = N_SC, sigma: float = SIGMA,
                   normalised: bool = NORMALISED, ridge: float = RIDGE,
-                  region=(REGION_X, REGION_Y), meta: dict | None = None) -> SurrogateTraining:
+                  region=(REGION_X, REGION_Y)) -> SurrogateTraining:
     """RBF coefficients of ``Pi1`` by least squares (8.11)-(8.12) on ``runs``; errors on both sets.
 
     Every run is sampled on the same cell centres in units of ``d`` (the box scales with ``d``), so
@@ -165,9 +177,6 @@ def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
     ranges of the flow groups' centres are the training runs' ranges; ``region`` (in inlet widths,
     ``((x_lo, x_hi), (y_lo, y_hi))``) is where the data are taken and the errors measured.
     """
-    from optsample.models.rbf import GaussianGrid, fit_gridded
-    from optsample.models.surrogate import SurrogateCoefficients, lambda_coordinates
-
     runs = list(runs)
     groups = np.array([run_groups(r) for r in runs])
     re_lo, re_hi = float(groups[:, 0].min()), float(groups[:, 0].max())
@@ -183,27 +192,17 @@ def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
             raise ValueError("training runs must share one grid in units of d (same cells_per_d)")
     fit = fit_gridded(grid, [xd, yd], [s[2] for s in samples], np.log(groups), ridge=ridge)
     coeffs = SurrogateCoefficients(grid=grid, theta=fit.theta, tau=float(runs[0].config["tau"]),
-                                   reynolds_range=(re_lo, re_hi), schmidt_range=(sc_lo, sc_hi),
-                                   meta=dict(meta or {}))
+                                   reynolds_range=(re_lo, re_hi), schmidt_range=(sc_lo, sc_hi))
 
     def errors(group):
         out = {}
         for r in group:
-            x, y, pi1 = region_samples(r, region)
-            re, sc = run_groups(r)
-            mx, my = np.meshgrid(x, y, indexing="ij")
-            lam = lambda_coordinates(mx.ravel(), my.ravel(), re, sc)
-            pred = grid.design_matrix(lam) @ fit.theta
-            out[_label(r)] = float(np.linalg.norm(pred - pi1.ravel()) / np.linalg.norm(pi1))
+            pi1, pred = _prediction(coeffs, r, region)
+            out[_label(r)] = float(np.linalg.norm(pred - pi1) / np.linalg.norm(pi1))
         return out
 
     return SurrogateTraining(coefficients=coeffs, fit=fit, train_errors=errors(runs),
                              held_out_errors=errors(held_out))
-
-
-def _key(run: JetRun) -> tuple[float, float, float]:
-    c = run.config
-    return (c["speed"], c["width"], c["diffusivity"])
 
 
 def train_bundled(*, workers: int = 1, cache_dir=None, progress: bool = False) -> SurrogateTraining:
@@ -248,9 +247,6 @@ def wall_fit(wall_model, q: np.ndarray, c: np.ndarray, s_grid: np.ndarray, *,
     background)`` (background 0 when not fitted) and the relative L2 error."""
     from scipy.optimize import least_squares
 
-    from optsample.estimation.windowed import WallSearchEstimator
-    from optsample.models.surrogate import wall_jet_profiles
-
     G = wall_jet_profiles(wall_model, q[:, :2], s_grid)
     if background:
         q0, b, rss = WallSearchEstimator.linear(G, c)
@@ -277,6 +273,44 @@ def wall_fit(wall_model, q: np.ndarray, c: np.ndarray, s_grid: np.ndarray, *,
     return full(r.x), float(np.linalg.norm(r.fun) / np.linalg.norm(c))
 
 
+def _room(study_path: str, cache_dir):
+    """A Problem 2 study's built room, cell centres and their mesh, the cells the sensors reach (free,
+    outside the no-fly margin less half the formation), its outline, its surrogate's options."""
+    from optsample.config import load_yaml
+    from optsample.world.rooms import build_room
+
+    cfg = load_yaml(study_path)
+    built = build_room(cfg["room"], cache_dir=cache_dir)
+    occ = built.walls
+    margin = float(cfg.get("no_fly", {}).get("margin_m", 8.0))
+    size = float(cfg.get("formation", {}).get("size", 8.0))
+    reach = occ.inflate(max(margin - 0.5 * size, 0.0))
+    xc, yc = occ.cell_centres()
+    x0r, x1r, y0r, y1r = (float(v) for v in occ.extent)
+    outline = ((x0r, y0r), (x1r, y0r), (x1r, y1r), (x0r, y1r))
+    opts = {k: v for k, v in dict(cfg["models"]["surrogate"]["options"]).items() if k != "boundary"}
+    return built, xc, yc, np.meshgrid(xc, yc), ~reach.blocked, outline, opts
+
+
+def _free_fit(free_m, q: np.ndarray, c: np.ndarray, outline):
+    """The best of Levenberg-Marquardt fits of the free surrogate to ``c`` from a 3 x 3 grid of
+    starts over the rectangle ``outline``, each pointing to its centre: scipy's result."""
+    from scipy.optimize import least_squares
+
+    (x0r, y0r), (x1r, y1r) = outline[0], outline[2]
+    cx, cy = 0.5 * (x0r + x1r), 0.5 * (y0r + y1r)
+    best = None
+    for gx in np.linspace(x0r, x1r, 3):
+        for gy in np.linspace(y0r, y1r, 3):
+            # towards the room's centre (+x from the centre itself)
+            psi = float(np.arctan2(cy - gy, cx - gx)) if (gx, gy) != (cx, cy) else 0.0
+            r = least_squares(lambda th: free_m.value(q, th) - c, [gx, gy, psi, 100.0],
+                              method="lm", jac=lambda th: free_m.jacobian(q, th), max_nfev=100)
+            if best is None or r.cost < best.cost:
+                best = r
+    return best
+
+
 def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), *,
                     near_d: float = 3.0, cache_dir=None) -> list[dict]:
     """How well the surrogate describes a Problem 2 room's computed plume, free and on the wall.
@@ -286,34 +320,16 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
     no-fly margin less the formation's half size (``region "sampled"``) and those of them within
     ``near_d`` inlet widths of the contaminated inlet (``"near"``). On each region the study's
     surrogate is fitted by least squares to the noise-free plume: **free**,
-    ``(x0, y0, direction, q0)`` (the best of Levenberg-Marquardt from 9 starts: a 3 x 3 grid over
-    the room, each pointing to the room's centre); **wall**, ``(s, q0)`` on the room's outline
-    with no background; **wall + bg**, ``(s, q0, background)`` (the search along the wall at
-    4 m, then a bounded trust-region least squares). These fits use the truth: they measure the
-    models, they are no strategy's setting.
+    ``(x0, y0, direction, q0)`` (:func:`_free_fit`); **wall**, ``(s, q0)`` on the room's outline
+    with no background; **wall + bg**, ``(s, q0, background)`` (:func:`wall_fit` from a search
+    every 4 m). These fits use the truth: they measure the models, no strategy's setting.
 
     Returns one dict per (time, region, fit): relative L2 error of the concentration, the fitted
     inlet position (m) and its distance from the true inlet's centre (m), the constant field's
     error for scale.
     """
-    from scipy.optimize import least_squares
-
-    from optsample.config import load_yaml
-    from optsample.models import plume_model
-    from optsample.models.surrogate import Boundary, boundary_point
-    from optsample.world.rooms import build_room
-
-    cfg = load_yaml(study_path)
-    built = build_room(cfg["room"], cache_dir=cache_dir)
-    fld, occ = built.field, built.walls
-    margin = float(cfg.get("no_fly", {}).get("margin_m", 8.0))
-    size = float(cfg.get("formation", {}).get("size", 8.0))
-    reach = occ.inflate(max(margin - 0.5 * size, 0.0))
-    xc, yc = occ.cell_centres()
-    X, Y = np.meshgrid(xc, yc)
-    x0r, x1r, y0r, y1r = (float(v) for v in occ.extent)
-    outline = ((x0r, y0r), (x1r, y0r), (x1r, y1r), (x0r, y1r))
-    opts = {k: v for k, v in dict(cfg["models"]["surrogate"]["options"]).items() if k != "boundary"}
+    built, _, _, (X, Y), sampled, outline, opts = _room(study_path, cache_dir)
+    fld = built.field
     free_m = plume_model("surrogate", **opts)
     wall_m = plume_model("surrogate", **opts, boundary=outline)
     wall = Boundary.of(outline)
@@ -323,7 +339,7 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
     out = []
     for t in times:
         for region in ("sampled", "near"):
-            keep = ~reach.blocked
+            keep = sampled.copy()
             if region == "near":
                 keep &= np.hypot(X - inlet[0], Y - inlet[1]) <= near_d * d
             xy = np.column_stack([X[keep], Y[keep]])
@@ -331,17 +347,7 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
             c = np.asarray(fld.concentration(xy, float(t)), dtype=float)
             norm = float(np.linalg.norm(c))
             const = float(np.linalg.norm(c - c.mean()) / norm)
-            best = None
-            cx, cy = 0.5 * (x0r + x1r), 0.5 * (y0r + y1r)
-            for gx in np.linspace(x0r, x1r, 3):
-                for gy in np.linspace(y0r, y1r, 3):
-                    # towards the room's centre (+x from the centre itself)
-                    psi = float(np.arctan2(cy - gy, cx - gx)) if (gx, gy) != (cx, cy) else 0.0
-                    r = least_squares(lambda th, q=q, c=c: free_m.value(q, th) - c,
-                                      [gx, gy, psi, 100.0], method="lm",
-                                      jac=lambda th, q=q: free_m.jacobian(q, th), max_nfev=100)
-                    if best is None or r.cost < best.cost:
-                        best = r
+            best = _free_fit(free_m, q, c, outline)
             rows = [("free", float(np.linalg.norm(best.fun) / norm), best.x[:2])]
             for label, with_bg in (("wall", False), ("wall + bg", True)):
                 th, err = wall_fit(wall_m, q, c, s_grid, background=with_bg)
@@ -360,28 +366,14 @@ def room_figure(study_paths: Sequence[str], path: str, t: float = 1200.0, *, cac
     a background fitted to it over the sampled region (:func:`room_fit_errors`), and their
     difference, walls at 0 (plotting imported here)."""
     from optsample import plotting
-    from optsample.config import load_yaml
-    from optsample.models import plume_model
-    from optsample.models.surrogate import Boundary, boundary_point
     from optsample.plotting.surrogate import plot_surrogate_vs_computed
-    from optsample.world.rooms import build_room
 
     fig, axes = plotting.subplots(len(study_paths), 3, figsize=(14, 4.2 * len(study_paths)),
                                   squeeze=False)
     for row, study in zip(axes, study_paths):
-        cfg = load_yaml(study)
-        built = build_room(cfg["room"], cache_dir=cache_dir)
+        built, xc, yc, (X, Y), keep, outline, opts = _room(study, cache_dir)
         fld, occ = built.field, built.walls
-        reach = occ.inflate(max(float(cfg["no_fly"]["margin_m"])
-                                - 0.5 * float(cfg["formation"]["size"]), 0.0))
-        xc, yc = occ.cell_centres()
-        X, Y = np.meshgrid(xc, yc)
-        x0r, x1r, y0r, y1r = (float(v) for v in occ.extent)
-        outline = ((x0r, y0r), (x1r, y0r), (x1r, y1r), (x0r, y1r))
-        opts = {k: v for k, v in dict(cfg["models"]["surrogate"]["options"]).items()
-                if k != "boundary"}
         model = plume_model("surrogate", **opts, boundary=outline)
-        keep = ~reach.blocked
         q = np.column_stack([X[keep], Y[keep], np.full(int(keep.sum()), t)])
         th, err = wall_fit(model, q, np.asarray(fld.concentration(q[:, :2], t)),
                            np.arange(0.0, Boundary.of(outline).perimeter, 4.0))
@@ -440,8 +432,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.figure_only:
         if not args.figure:
             parser.error("--figure-only needs --figure PNG")
-        from optsample.models.surrogate import load_coefficients
-
         _figure(load_coefficients(args.out), args.figure, args.cache_dir)
         print(f"wrote {args.figure}")
         return 0
@@ -463,17 +453,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _figure(coefficients, path: str, cache_dir) -> None:
     """The surrogate against the first held-out run, around the inlet (plotting imported here)."""
     from optsample import plotting
-    from optsample.models.surrogate import lambda_coordinates
     from optsample.plotting.surrogate import plot_surrogate_vs_computed
 
     v, d, k = HELD_OUT[0]
     run = jet_field(jet_config(v, d, k, VISCOSITY), cache_dir=cache_dir)
-    x, y, pi1 = region_samples(run)
+    x, y, _ = region_samples(run)
     re, sc = run_groups(run)
-    mx, my = np.meshgrid(x, y, indexing="ij")
-    grid = coefficients.grid
-    pred = grid.design_matrix(lambda_coordinates(mx.ravel(), my.ravel(), re, sc))
-    pred = (pred @ coefficients.theta).reshape(pi1.shape)
+    pi1, pred = _prediction(coefficients, run)
     fig, axes = plotting.subplots(1, 3, figsize=(13, 4), sharey=True)
     plot_surrogate_vs_computed(x, y, (pi1 * re).T, (pred * re).T, axes,
                                title=f"held-out canonical jet V={v:g} m/s, d={d:g} m, D={k:g} m^2/s"

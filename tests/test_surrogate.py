@@ -137,6 +137,17 @@ OPTS = {"inlet_width": 12.0, "inlet_speed": 0.7, "viscosity": 0.5, "diffusivity"
 THETA = np.array([3.0, 70.0, 0.4, 120.0])  # X0, Y0 m, direction rad, q0
 
 
+def _direct_sum(grid: GaussianGrid, lam: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """``f(lambda)`` by the plain sum (8.9)-(8.10) over all centres: ``(N,)``. Written from the
+    definition (a distance to every centre), not from the factorisation the model uses."""
+    u = (lam - np.array(grid.lo)) / grid.spacing
+    kappa = (grid.centres() - np.array(grid.lo)) / grid.spacing
+    phi = np.exp(-((u[:, None, :] - kappa[None, :, :]) ** 2).sum(axis=-1) / grid.sigma**2)
+    if grid.normalised:
+        phi = phi / phi.sum(axis=1, keepdims=True)
+    return phi @ theta
+
+
 def _points(n=40, seed=4):
     rng = np.random.default_rng(seed)
     return np.column_stack([rng.uniform(0, 60, n), rng.uniform(40, 110, n), rng.uniform(0, 900, n)])
@@ -154,7 +165,7 @@ def test_casadi_surrogate_equals_numpy_sum(normalised):
     d, v, nu, k = (OPTS[n] for n in ("inlet_width", "inlet_speed", "viscosity", "diffusivity"))
     lam = np.column_stack([x / d, y / d, np.full(len(q), math.log(v * d / nu)),
                            np.full(len(q), math.log(nu / k))])
-    ref = THETA[3] / (d * nu) * co.grid.direct_sum(lam, co.theta)
+    ref = THETA[3] / (d * nu) * _direct_sum(co.grid, lam, co.theta)
     np.testing.assert_allclose(model.value(q, THETA), ref, rtol=1e-10, atol=1e-12 * np.abs(ref).max())
 
 
@@ -213,7 +224,7 @@ def test_registered_model_reads_the_bundled_coefficients():
 @pytest.mark.parametrize("opts,expected", [
     ({"inlet_speed": 5.0}, "Reynolds"),
     ({"diffusivity": 0.01}, "Schmidt"),
-    ({"inlet_width": -1.0}, "inlet_width must be a number > 0"),
+    ({"inlet_width": -1.0}, "inlet_width must be > 0, got -1.0"),
     ({"coefficients": "nope.json"}, "coefficients must name a file"),
 ])
 def test_bad_options_are_config_errors(opts, expected):
@@ -228,26 +239,23 @@ def test_bad_options_are_config_errors(opts, expected):
 def test_small_training_set_held_out_error_and_similarity(tmp_path):
     """Oracles: (1) the dimensional analysis (8.8): two canonical jets with different V and d but
     the same V d / nu and nu / D, computed by the world's flow and transport solvers, give the same
-    Pi1 field in units of d (to round-off: measured 8e-15 relative); (2) held-out runs: a fit on a
-    small set (3 speeds x 2 diffusivities, coarse 12 d x 12 d box, 2 cells per d) predicts a run it
-    never saw (V d / nu = 12.8, nu / D = 1, inside the set's range) with a relative L2 error of Pi1
-    over the region x/d in [0, 6], |y/d| <= 3 below 8 % (measured 5.2 %), and better than the
-    mean of the training fields (measured 8.7 %)."""
-    from optsample.surrogate_training import (
-        fit_surrogate,
-        jet_config,
-        jet_field,
-        region_samples,
-        training_runs,
-    )
+    Pi1 field in units of d (to round-off); (2) held-out runs: a fit on a small set (3 speeds x 2
+    diffusivities, coarse 10 d x 10 d box, 2 cells per d) predicts a run it never saw
+    (V d / nu = 12.8, nu / D = 1, inside the set's range) with a relative L2 error of Pi1 over the
+    region x/d in [0, 6], |y/d| <= 3 below 8 % (measured 4.9 %), and better than the mean of the
+    training fields (measured 9.7 %). Two speeds are too few: the mean of two neighbouring fields
+    is then within 3 % of the held-out run, which no longer tests the fit."""
+    from optsample.surrogate_training import fit_surrogate, region_samples, training_runs
+    from optsample.world.jet import jet_config, jet_field
 
-    box = {"cells_per_d": 2, "box_length": 12.0, "box_half_width": 6.0}
+    box = {"cells_per_d": 2, "box_length": 10.0, "box_half_width": 5.0}
     region = ((0.0, 6.0), (-3.0, 3.0))
     runs = training_runs([0.3, 0.5, 0.8], [16.0], [0.35, 0.7], 0.5, cache_dir=tmp_path, **box)
     held = jet_field(jet_config(0.4, 16.0, 0.5, 0.5, **box), cache_dir=tmp_path)
-    twin_a = jet_field(jet_config(0.8, 10.0, 0.5, 0.5, **box), cache_dir=tmp_path)
-    twin_b = jet_field(jet_config(0.5, 16.0, 0.5, 0.5, **box), cache_dir=tmp_path)
-    a, b = region_samples(twin_a, region)[2], region_samples(twin_b, region)[2]
+    # the twin of the training run V = 0.5, d = 16, D = 0.35 (runs[2]): V d / nu = 16, nu / D = 10/7
+    twin = jet_field(jet_config(0.8, 10.0, 0.35, 0.5, **box), cache_dir=tmp_path)
+    assert runs[2].config["speed"] == 0.5 and runs[2].config["diffusivity"] == 0.35
+    a, b = region_samples(twin, region)[2], region_samples(runs[2], region)[2]
     assert np.abs(a - b).max() <= 1e-10 * np.abs(a).max()
 
     tr = fit_surrogate(runs, [held], n_re=3, n_sc=2, region=region,

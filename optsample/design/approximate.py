@@ -15,19 +15,20 @@ found by either
   triangular, a Cholesky factor: the feasible ``(w, t)`` set is the convex set
   ``lambda_min(F(w)) >= t``). Converges to the tolerance in tens of iterations.
 
-``method="auto"`` (the default, D and A) runs up to 1000 multiplicative steps and, when they do not
-reach the tolerance, Ipopt from where they stopped, then up to 200 multiplicative steps more (they
-remove Ipopt's barrier residue on the zero weights);
-E uses Ipopt. Every solve can be warm-started with ``w0`` (e.g. the previous result's weights).
+``method="auto"`` (the default) runs up to 1000 multiplicative steps and, short of the tolerance,
+Ipopt from there, then up to 200 multiplicative steps more (they remove Ipopt's barrier residue on
+the zero weights); E uses Ipopt. Every solve can be warm-started with ``w0``.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from optsample.checks import positive
 from optsample.design.criteria import (
     _batch,
     as_stack,
@@ -35,6 +36,7 @@ from optsample.design.criteria import (
     check_weights,
     design_value,
     information,
+    sensitivity,
 )
 from optsample.errors import ConfigError
 from optsample.estimation import logdet_expression, logdet_spd
@@ -83,35 +85,24 @@ class ApproximateDesign:
         return np.flatnonzero(self.weights > tol * float(self.weights.max()))
 
 
-# ------------------------------------------------------------------------- multiplicative
 def _multiplicative(M: np.ndarray, w: np.ndarray, kind: str, tol: float, max_iter: int):
-    S, m, p, _ = M.shape
     for it in range(1, max_iter + 1):
         F = information(M, w)
         try:
             Finv = np.linalg.inv(F)
         except np.linalg.LinAlgError:
             return w, it, False, "the information matrix is singular at the start weights"
+        d, bound = sensitivity(M, Finv, kind)
+        gap = float(d.max() - bound)
+        if gap <= tol * bound:
+            return w, it, True, f"equivalence gap {gap:.3g} <= tol"
         if kind == "D":
-            d = np.einsum("sab,smba->m", Finv, M) / S  # trace(F^-1 M_i), averaged
-            gap = float(d.max() - p)
-            if gap <= tol * p:
-                return w, it, True, f"equivalence gap {gap:.3g} <= tol"
-            w = w * d / p
-        else:  # A
-            F2 = Finv @ Finv
-            g = np.einsum("sab,smba->m", F2, M) / S
-            bound = float(np.trace(Finv, axis1=1, axis2=2).mean())
-            if g.max() - bound <= tol * bound:
-                return w, it, True, "equivalence gap <= tol"
-            r = np.sqrt(np.maximum(g, 0.0))
+            w = w * d / bound
+        else:
+            r = np.sqrt(np.maximum(d, 0.0))
             w = w * r / float(w @ r)
         w = w / w.sum()
     return w, max_iter, False, f"no convergence in {max_iter} multiplicative steps"
-
-
-# ---------------------------------------------------------------------------------- ipopt
-_SOLVERS: dict = {}
 
 
 def _inner(kind: str, p: int) -> ca.Function:
@@ -135,11 +126,9 @@ def _inner(kind: str, p: int) -> ca.Function:
     return ca.Function("e_residual", [Fv, t, Lv], [res], ["F", "t", "L"], ["r"])
 
 
+@functools.cache
 def _ipopt_solver(kind: str, S: int, m: int, p: int, tol: float, max_iter: int):
     """The NLP of one criterion and size, built once per process (parameter: the stack)."""
-    key = (kind, S, m, p, tol, max_iter)
-    if key in _SOLVERS:
-        return _SOLVERS[key]
     w = ca.MX.sym("w", m)
     P = ca.MX.sym("M", p * p, S * m)  # column s*m + i: vec(M_si)
     Fs = [ca.mtimes(P[:, s * m:(s + 1) * m], w) for s in range(S)]
@@ -158,9 +147,7 @@ def _ipopt_solver(kind: str, S: int, m: int, p: int, tol: float, max_iter: int):
     nlp = {"x": ca.vertcat(*x), "p": ca.vec(P), "f": f, "g": ca.vertcat(*g)}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.tol": tol, "ipopt.max_iter": max_iter}
-    solver = ca.nlpsol(f"design_{kind}", "ipopt", nlp, opts)
-    _SOLVERS[key] = solver
-    return solver
+    return ca.nlpsol(f"design_{kind}", "ipopt", nlp, opts)
 
 
 def _ipopt(M: np.ndarray, w0: np.ndarray, kind: str, tol: float, max_iter: int):
@@ -216,8 +203,7 @@ def approximate_design(M, criterion: str = "D", *, w0=None, method: str = "auto"
         Start weights (warm start, e.g. a previous result's ``weights``); default uniform.
         Candidates with zero start weight stay at zero under the multiplicative algorithm.
     method : {"auto", "multiplicative", "ipopt"}
-        See the module notes. ``"auto"``: the multiplicative algorithm, Ipopt when it does not
-        converge (D, A); Ipopt for E.
+        See the module notes.
     tol : float
         Stopping tolerance: the relative equivalence gap (multiplicative), Ipopt's ``tol``.
     max_iter : int
@@ -253,8 +239,7 @@ def approximate_design(M, criterion: str = "D", *, w0=None, method: str = "auto"
         raise ConfigError("method 'multiplicative' solves D and A designs only; use 'ipopt' for E")
     if not (isinstance(max_iter, int) and max_iter >= 1):
         raise ConfigError(f"max_iter must be an integer >= 1, got {max_iter!r}")
-    if not (np.isfinite(tol) and tol > 0):
-        raise ConfigError(f"tol must be > 0, got {tol!r}")
+    positive("tol", tol)
     S, m, p, _ = A.shape
     w = np.full(m, 1.0 / m) if w0 is None else check_weights(w0, m, "w0")
     F0 = information(A, w)
@@ -262,7 +247,6 @@ def approximate_design(M, criterion: str = "D", *, w0=None, method: str = "auto"
     if kind != "E" and not (np.all(np.isfinite(_batch(F0, "D"))) and all(logdet_spd(F)[1] for F in F0)):
         raise ConfigError(f"the start design's information is singular: the candidates (or the "
                           f"start weights) do not identify all {p} parameters")
-    n_iter = 0
     if method == "multiplicative":
         w, n_iter, ok, msg = _multiplicative(A, w, kind, tol, max_iter)
         used = "multiplicative"
@@ -274,7 +258,6 @@ def approximate_design(M, criterion: str = "D", *, w0=None, method: str = "auto"
         used = "multiplicative"
         if not ok:
             w, n2, ok, msg = _ipopt(A, w, kind, tol, 500)
-            # monotone multiplicative steps remove Ipopt's barrier residue on the zero weights
             w, n3, ok3, msg3 = _multiplicative(A, w, kind, tol, 200)
             ok, msg = ok or ok3, msg if not ok3 else msg3
             n_iter, used = n_iter + n2 + n3, "multiplicative+ipopt"

@@ -2,17 +2,15 @@
 
 An exact design picks ``n`` candidates (with repeats unless ``distinct``); its information is the
 sum ``F = sum_{j<n} M_{i_j}`` (a static network of ``n`` sensors, ``n`` samples). The search
-(a combinatorial problem) starts from the efficient rounding (Pukelsheim & Rieder 1992) of the
-approximate design's weights, ``n_i = ceil((n - l/2) w_i)`` on its ``l`` support points adjusted
-to sum ``n``, and improves it by Fedorov's exchange (Fedorov 1972; Wynn 1970): repeatedly replace
-the design point and candidate pair that improves the criterion most, until no swap improves it.
-Every accepted swap improves the criterion, so the result is never worse than the start. An
-``allowed`` mask restricts both steps to a subset of candidates (points a formation can reach:
-:func:`optsample.design.reachable`).
+starts from the efficient rounding of the approximate design's weights (:func:`round_design`) and
+improves it by Fedorov's exchange (Fedorov 1972; Wynn 1970): repeatedly make the swap of a design
+point for a candidate that improves the criterion most, until none does. An ``allowed`` mask
+restricts both steps to the points a formation can reach (:func:`optsample.design.reachable`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -161,21 +159,16 @@ def exact_design(M, n: int, criterion: str = "D", *, allowed=None, distinct: boo
 
     Parameters
     ----------
-    M : (m, p, p) or (S, m, p, p) array
-        Candidate information (scaled parameters), per parameter sample for an ED design.
+    M, criterion, distinct, ridge
+        As in :func:`exchange` (``M`` per parameter sample for an ED design).
     n : int
         Points (sensors, samples) in the design.
-    criterion : {"D", "A", "E"}
     allowed : (m,) bool array, optional
         Only these candidates may be used (e.g. :func:`~optsample.design.reachable`).
-    distinct : bool
-        No candidate twice (one sensor per place).
     start : (n,) int array, optional
         Start of the exchange instead of the rounded approximate design.
     w0, method
         Warm start and solver of the approximate design (:func:`approximate_design`).
-    ridge : float
-        Added to the information's diagonal in the exchange (see :func:`exchange`).
 
     Returns
     -------
@@ -208,15 +201,10 @@ def exact_design(M, n: int, criterion: str = "D", *, allowed=None, distinct: boo
     if start is None:
         sub = np.flatnonzero(ok)
         w_sub = None if w0 is None else np.asarray(w0, dtype=float).reshape(-1)[sub]
-        approx_sub = approximate_design(A[:, sub], kind, w0=w_sub, method=method)
+        approx = approximate_design(A[:, sub], kind, w0=w_sub, method=method)
         w = np.zeros(m)
-        w[sub] = approx_sub.weights
-        approx = ApproximateDesign(
-            weights=w, criterion=kind, value=approx_sub.value, information=approx_sub.information,
-            method=approx_sub.method, n_iter=approx_sub.n_iter, success=approx_sub.success,
-            message=approx_sub.message)
+        w[sub] = approx.weights
+        approx = dataclasses.replace(approx, weights=w)
         start = round_design(w, n, distinct=distinct)
     res = exchange(A, start, kind, allowed=ok, distinct=distinct, ridge=ridge)
-    return ExactDesign(indices=res.indices, criterion=kind, value=res.value,
-                       start_indices=res.start_indices, start_value=res.start_value,
-                       n_exchanges=res.n_exchanges, approximate=approx)
+    return dataclasses.replace(res, approximate=approx)

@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
+from optsample.checks import positive
 from optsample.errors import ConfigError
 
 __all__ = ["GaussianGrid", "RbfFit", "fit_lstsq", "fit_gridded"]
@@ -65,12 +66,10 @@ class GaussianGrid:
             if n[i] < 2 or not hi[i] > lo[i]:
                 raise ConfigError(f"RBF grid coordinate {i}: expected n >= 2 and hi > lo, got "
                                   f"n={n[i]}, lo={lo[i]}, hi={hi[i]}")
-        if not (math.isfinite(self.sigma) and self.sigma > 0):
-            raise ConfigError(f"RBF grid sigma must be > 0 (centre spacings), got {self.sigma}")
         object.__setattr__(self, "lo", lo)
         object.__setattr__(self, "hi", hi)
         object.__setattr__(self, "n", n)
-        object.__setattr__(self, "sigma", float(self.sigma))
+        object.__setattr__(self, "sigma", positive("RBF grid sigma (centre spacings)", self.sigma))
 
     @property
     def dim(self) -> int:
@@ -87,13 +86,10 @@ class GaussianGrid:
         """Centre spacing of each coordinate, ``(dim,)``."""
         return (np.array(self.hi) - np.array(self.lo)) / (np.array(self.n) - 1)
 
-    def axis(self, i: int) -> np.ndarray:
-        """The centres of coordinate ``i``, ``(n_i,)``."""
-        return np.linspace(self.lo[i], self.hi[i], self.n[i])
-
     def centres(self) -> np.ndarray:
         """All centres ``kappa_j``, ``(m, dim)``, C order."""
-        mesh = np.meshgrid(*[self.axis(i) for i in range(self.dim)], indexing="ij")
+        axes = [np.linspace(self.lo[i], self.hi[i], self.n[i]) for i in range(self.dim)]
+        mesh = np.meshgrid(*axes, indexing="ij")
         return np.column_stack([g.ravel() for g in mesh])
 
     def factor(self, i: int, values):
@@ -123,21 +119,6 @@ class GaussianGrid:
             g = self.factor(i, lam[:, i])
             out = (out[:, :, None] * g[:, None, :]).reshape(lam.shape[0], -1)
         return out
-
-    def direct_sum(self, lam: np.ndarray, theta: np.ndarray) -> np.ndarray:
-        """``f(lambda)`` by the plain sum (8.9)-(8.10) over all centres: ``(N,)``.
-
-        Written from the definition (a distance to every centre), not from the factorisation, so
-        it checks :meth:`contract` and the CasADi expression independently.
-        """
-        lam = np.asarray(lam, dtype=float).reshape(-1, self.dim)
-        u = (lam - np.array(self.lo)) / self.spacing
-        kappa = (self.centres() - np.array(self.lo)) / self.spacing
-        r2 = ((u[:, None, :] - kappa[None, :, :]) ** 2).sum(axis=-1)
-        phi = np.exp(-r2 / self.sigma**2)
-        if self.normalised:
-            phi = phi / phi.sum(axis=1, keepdims=True)
-        return phi @ np.asarray(theta, dtype=float).reshape(-1)
 
     def contract(self, theta: np.ndarray, fixed: dict[int, float]) -> np.ndarray:
         """Sum the coordinates in ``fixed`` (index -> value) out of ``theta``, numerically.

@@ -1,10 +1,10 @@
-"""Where a model's parameters put the source (:class:`SourceMap`): ``x0, y0`` themselves, or for a
-model on the room's wall (:mod:`optsample.models.surrogate`) the wall's point ``B(s)``, with its
-CRLB carried over by the delta method."""
+"""Where a model's parameters put the source: :class:`SourceMap`."""
 
 from __future__ import annotations
 
 import numpy as np
+
+from optsample.models.surrogate import Boundary, boundary_point
 
 __all__ = ["SourceMap"]
 
@@ -23,8 +23,6 @@ class SourceMap:
         names = tuple(model.param_names)
         self.wall = None
         if "boundary" in (model.options or {}) and "s" in names:
-            from optsample.models.surrogate import Boundary
-
             self.wall = Boundary.of(model.options["boundary"])
             self._is = names.index("s")
             rest = tuple(n for n in names if n != "s")
@@ -43,8 +41,6 @@ class SourceMap:
         th = np.asarray(theta, dtype=float).reshape(-1)
         if self.identity:
             return np.array([th[self.names.index("x0")], th[self.names.index("y0")]])
-        from optsample.models.surrogate import boundary_point
-
         return boundary_point(self.wall, np.array([th[self._is]]))[0][0]
 
     def transform(self, theta, covariance) -> tuple[np.ndarray, np.ndarray]:
@@ -53,11 +49,7 @@ class SourceMap:
         cov = np.asarray(covariance, dtype=float)
         if self.identity:
             return th, cov
-        s_ = th[self._is]
-        u = np.mod(s_, self.wall.perimeter)
-        u = u - self.wall.perimeter if u >= self.wall.perimeter else u  # as boundary_point
-        k = int(np.clip(np.searchsorted(self.wall.lengths, u, side="right") - 1, 0,
-                        len(self.wall.tangents) - 1))
+        k = int(self.wall.locate(th[self._is])[1])
         J = np.zeros((len(self.names), len(th)))
         J[:2, self._is] = self.wall.tangents[k]
         for row, i in enumerate(self._rest, start=2):

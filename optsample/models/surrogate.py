@@ -18,12 +18,9 @@ carrying the release concentration ``c_in`` is counted over a depth ``d`` as wel
 The RBF approximation, eqs. (8.9)-(8.12)
 ----------------------------------------
 ``f`` is a sum of Gaussians (:mod:`optsample.models.rbf`) on a uniform grid of centres in the 4-D
-space ``lambda = (x / d, y / d, ln(V d / nu), ln(nu / D))`` (the two flow groups on a log scale:
-the training runs are spread geometrically over them). The coefficients come from a small data
-file, written by :mod:`optsample.surrogate_training` from canonical jets computed with this
-project's own flow and transport solvers (``docs/surrogate.md`` says how, and the held-out error).
-The canonical field is the jet at the stated dimensionless time ``t V / d = tau`` (the file's
-``tau``); the model does not depend on ``t``.
+space ``lambda = (x / d, y / d, ln(V d / nu), ln(nu / D))``, with coefficients from a data file
+written by :mod:`optsample.surrogate_training`. The canonical field is the jet at the stated
+dimensionless time ``t V / d = tau`` (the file's ``tau``); the model does not depend on ``t``.
 
 The similarity transform, eqs. (8.13)-(8.15)
 --------------------------------------------
@@ -36,31 +33,21 @@ inward normal of the inlet, from the room's +x axis):
 What is estimated and what is fixed
 -----------------------------------
 ``theta = (x0, y0, direction, q0)`` (``x0, y0`` the ``X0, Y0`` of (8.13)) are estimated: the
-inlet's position is what the robots look for; its direction is unknown until it is found (the
-measured wind near a wall or a corner of a room need not point along the jet); the release rate
-is unknown and enters linearly (cheap to estimate; it absorbs the plume's overall level).
-``d``, ``V``, ``nu`` and ``D`` are options (fixed): ``V d / nu`` and ``nu / D`` only change the
-jet's spread and decay length, which a few concentration samples cannot separate from ``q0`` and
-the position (more nearly collinear sensitivities), and an estimate could leave the training
-range, where the RBF sum means nothing. Their defaults are the centre of the training grid; a
-study that uses the model must set them with its own reason (a room's supply diffusers are
-usually known from its drawings; the viscosity and diffusivity are the eddy values of the flow
-model). Their groups must lie inside the training range (ConfigError otherwise).
+inlet's position is what the robots look for, its direction is unknown until it is found, and the
+release rate enters linearly. ``d``, ``V``, ``nu`` and ``D`` are fixed options: they only change the
+jet's spread and decay length, which a few samples cannot separate from ``q0`` and the position,
+and an estimate could leave the training range, where the RBF sum means nothing. Their groups must
+lie inside the training range (ConfigError otherwise).
 
 On the room's boundary (option ``boundary``)
 --------------------------------------------
-Fitted freely to a room's plume, ``(x0, y0)`` leave the room: a far, wide jet behind a wall explains
-a room that has filled best. The robots know the room's geometry and that a supply lies in its outer
-wall and blows into the room, so with ``boundary`` (the room's outer wall as a polygon) the model is
-written on the wall instead (:func:`boundary_point`): ``theta = (s, q0, background)``, where ``s``
-(m) is the arc length along the polygon from its first vertex, counter-clockwise (taken modulo the
-perimeter, so any real ``s`` is a point of the wall), the inlet centre is ``(X0, Y0) = B(s)`` and the
-jet's direction the wall's inward normal there; ``background`` (concentration units) is a uniform
-level added to the jet, the air of the room that has already been contaminated (the canonical jet
-is the plume in a fresh box). Both ``q0`` and ``background`` enter linearly. The inlet position then
-never leaves the wall (a property test checks it), the direction is no longer estimated (a supply
-blows along its wall's normal), and a one-dimensional search along the wall is cheap
-(``docs/surrogate.md`` gives the fit errors against the rooms' plumes, with and without).
+Fitted freely to a room's plume, ``(x0, y0)`` leave the room. With ``boundary`` (the room's outer
+wall as a polygon) the inlet is put on the wall (:func:`boundary_point`): ``theta = (s, q0,
+background)``, ``s`` (m) the arc length along the polygon from its first vertex, counter-clockwise
+(modulo the perimeter), the inlet centre ``B(s)`` and the jet's direction the wall's inward normal
+there; ``background`` (concentration units) is a uniform level added to the jet (the room's air
+already contaminated). ``q0`` and ``background`` enter linearly (``docs/surrogate.md`` gives the fit
+errors against the rooms' plumes, with and without).
 """
 
 from __future__ import annotations
@@ -68,7 +55,6 @@ from __future__ import annotations
 import importlib.resources
 import json
 import math
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -77,6 +63,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from optsample.checks import positive
 from optsample.errors import ConfigError
 from optsample.models.base import PlumeModel, build_model
 from optsample.models.rbf import GaussianGrid
@@ -110,8 +97,7 @@ PI_GROUPS: dict[str, dict[str, int]] = {
     "Pi4": {"V": 1, "d": 1, "nu": -1},           # (8.6), the inlet Reynolds number
     "Pi5": {"D": 1, "nu": -1},                   # (8.7), the inverse Schmidt number
 }
-#: ``(X0, Y0)`` of (8.13) are named ``x0, y0`` as every model's source position (the source seeker
-#: and the studies look them up by these names).
+#: ``(X0, Y0)`` of (8.13) are named ``x0, y0``, every model's source position (seekers look them up).
 PARAMS_SURROGATE = ("x0", "y0", "direction", "q0")
 #: The parameters of the model on the room's boundary (``boundary`` given).
 PARAMS_BOUNDARY = ("s", "q0", "background")
@@ -130,13 +116,8 @@ def group_dimension(group: Mapping[str, int]) -> np.ndarray:
 def pi_groups(*, C, x, y, d, q0, D, V, nu) -> dict[str, object]:
     """The five pi groups (8.3)-(8.7) of the given variables (numbers, arrays or CasADi symbols)."""
     values = {"C": C, "x": x, "y": y, "d": d, "q0": q0, "D": D, "V": V, "nu": nu}
-    out = {}
-    for name, powers in PI_GROUPS.items():
-        prod = 1
-        for var, p in powers.items():
-            prod = prod * values[var] ** p
-        out[name] = prod
-    return out
+    return {name: math.prod(values[var] ** p for var, p in powers.items())
+            for name, powers in PI_GROUPS.items()}
 
 
 def lambda_coordinates(x_over_d, y_over_d, reynolds, schmidt):
@@ -205,6 +186,13 @@ class Boundary:
         """The polygon's length, m."""
         return float(self.lengths[-1])
 
+    def locate(self, s) -> tuple[np.ndarray, np.ndarray]:
+        """Arc lengths ``s`` (m) taken modulo the perimeter, and the edge each falls on."""
+        u = np.mod(np.asarray(s, dtype=float), self.perimeter)
+        u = np.where(u >= self.perimeter, u - self.perimeter, u)  # np.mod of a tiny negative s
+        return u, np.clip(np.searchsorted(self.lengths, u, side="right") - 1, 0,
+                          len(self.vertices) - 1)
+
 
 def boundary_point(boundary: Boundary, s):
     """The point of the wall at arc length ``s`` and the inward normal there.
@@ -227,9 +215,7 @@ def boundary_point(boundary: Boundary, s):
             nx = nx + ind * N[k, 0]
             ny = ny + ind * N[k, 1]
         return X0, Y0, nx, ny
-    u = np.mod(np.asarray(s, dtype=float), per)
-    u = np.where(u >= per, u - per, u)  # np.mod of a tiny negative s rounds to per
-    k = np.clip(np.searchsorted(L, u, side="right") - 1, 0, len(P) - 1)
+    u, k = boundary.locate(s)
     pts = P[k] + (u - L[k])[..., None] * T[k]
     return pts, N[k]
 
@@ -304,11 +290,9 @@ def load_coefficients(name: str = COEFFICIENT_FILE) -> SurrogateCoefficients:
     return SurrogateCoefficients.from_dict(json.loads(text), where=str(name))
 
 
-def _positive(value, name: str) -> float:
-    if (isinstance(value, bool) or not isinstance(value, numbers.Real)
-            or not math.isfinite(value) or value <= 0):
-        raise ConfigError(f"{name} must be a number > 0, got {value!r}")
-    return float(value)
+def _jet_table(coefficients: SurrogateCoefficients, re: float, sc: float) -> np.ndarray:
+    """The RBF coefficients with the fixed flow groups summed out: ``(n_x, n_y)``."""
+    return coefficients.grid.contract(coefficients.theta, {2: math.log(re), 3: math.log(sc)})
 
 
 def surrogate_model(coefficients: SurrogateCoefficients, *, inlet_width: float = 16.0,
@@ -319,29 +303,27 @@ def surrogate_model(coefficients: SurrogateCoefficients, *, inlet_width: float =
 
     ``C(X, Y) = q0 / (d nu) f(x / d, y / d, V d / nu, nu / D)`` with ``(x, y)`` from the similarity
     transform (8.15), parameters ``theta = (x0, y0, direction, q0)`` in m, m, rad,
-    (concentration unit) m^3/s; sample points ``q = (X, Y, t)`` (``t`` unused: the canonical
-    field is the one at ``t V / d = tau``); the wind input is accepted and ignored.
+    (concentration unit) m^3/s; sample points ``q = (X, Y, t)`` (``t`` unused); the wind input is
+    accepted and ignored.
 
     Parameters
     ----------
     coefficients : SurrogateCoefficients
     inlet_width, inlet_speed, viscosity, diffusivity : float
-        ``d`` m, ``V`` m/s, ``nu`` m^2/s, ``D`` m^2/s (fixed, see the module docstring).
+        ``d`` m, ``V`` m/s, ``nu`` m^2/s, ``D`` m^2/s (fixed).
     boundary : sequence of [x, y], optional
-        The room's outer wall (m, see "On the room's boundary" in the module docstring): the
-        parameters become ``(s, q0, background)`` in m, (concentration unit) m^3/s, concentration
-        unit, and ``C = q0 / (d nu) f(...) + background`` with the inlet at ``B(s)`` blowing
-        along the wall's inward normal.
+        The room's outer wall (m): the parameters become ``(s, q0, background)`` in m,
+        (concentration unit) m^3/s, concentration unit, ``C = q0 / (d nu) f(...) + background``.
 
     Raises
     ------
     ConfigError
         A value that is not > 0, or ``V d / nu`` or ``nu / D`` outside the training range.
     """
-    d = _positive(inlet_width, "inlet_width")
-    v = _positive(inlet_speed, "inlet_speed")
-    nu = _positive(viscosity, "viscosity")
-    k = _positive(diffusivity, "diffusivity")
+    d = positive("inlet_width", inlet_width)
+    v = positive("inlet_speed", inlet_speed)
+    nu = positive("viscosity", viscosity)
+    k = positive("diffusivity", diffusivity)
     re, sc = v * d / nu, nu / k
     for label, val, (lo, hi) in (("inlet Reynolds number V d / nu", re, coefficients.reynolds_range),
                                  ("Schmidt number nu / D", sc, coefficients.schmidt_range)):
@@ -350,9 +332,7 @@ def surrogate_model(coefficients: SurrogateCoefficients, *, inlet_width: float =
                               f"[{lo:g}, {hi:g}]; change inlet_width, inlet_speed, viscosity or "
                               "diffusivity, or train on a wider grid")
     grid = coefficients.grid
-    # the flow groups are fixed: sum them out numerically once, leaving an (n_x, n_y) matrix
-    table = grid.contract(coefficients.theta, {2: math.log(re), 3: math.log(sc)})
-    table_dm = ca.DM(table)
+    table_dm = ca.DM(_jet_table(coefficients, re, sc))
     scale = 1.0 / (d * nu)
 
     def jet(x, y):
@@ -407,13 +387,6 @@ def surrogate(inlet_width: float = 16.0, inlet_speed: float = 0.5, viscosity: fl
                            options={"coefficients": str(coefficients)})
 
 
-@lru_cache(maxsize=16)
-def _table(coefficients: str, d: float, v: float, nu: float, k: float) -> tuple:
-    coeffs = load_coefficients(coefficients)
-    grid = coeffs.grid
-    return grid, grid.contract(coeffs.theta, {2: math.log(v * d / nu), 3: math.log(nu / k)})
-
-
 def wall_jet_profiles(model: PlumeModel, xy, s_values) -> np.ndarray:
     """The unit-rate jet of a model on the room's wall at many inlet positions, in numpy.
 
@@ -427,8 +400,10 @@ def wall_jet_profiles(model: PlumeModel, xy, s_values) -> np.ndarray:
         raise ConfigError(f"wall_jet_profiles needs a model on the room's wall (option boundary), "
                           f"got {model!r}")
     d, nu = float(opts["inlet_width"]), float(opts["viscosity"])
-    grid, table = _table(str(opts.get("coefficients", COEFFICIENT_FILE)), d,
-                         float(opts["inlet_speed"]), nu, float(opts["diffusivity"]))
+    coefficients = load_coefficients(str(opts.get("coefficients", COEFFICIENT_FILE)))
+    grid = coefficients.grid
+    table = _jet_table(coefficients, float(opts["inlet_speed"]) * d / nu,
+                       nu / float(opts["diffusivity"]))
     wall = Boundary.of(opts["boundary"])
     pts, normals = boundary_point(wall, np.asarray(s_values, dtype=float).reshape(-1))
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
