@@ -63,8 +63,7 @@ def test_presets_resolve_as_documented():
                                                               0.05, math.inf)
     from optsample.experiments.baselines import realistic_sensor
     cfg = load_study(P2, ["sensor.preset=realistic"]).config
-    from optsample.experiments.problem2 import _room_realistic
-    assert sensing.sensor_settings(cfg, _room_realistic) == realistic_sensor(0.01)
+    assert sensing.sensor_settings(cfg, realistic_sensor) == realistic_sensor(0.01)
 
 
 def test_estimator_follows_the_loss():

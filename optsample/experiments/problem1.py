@@ -35,18 +35,16 @@ from pathlib import Path
 
 import numpy as np
 
-from optsample.config import Field, Renamed, defaults_of, validate_config
 from optsample.errors import ConfigError
-from optsample.experiments import sensing
-from optsample.experiments.baselines import PROBLEM1_INFOTAXIS, PROBLEM1_STE
-from optsample.experiments.common import analytic_plume, controller, rate_grid, seek_metrics, t0_window
+from optsample.experiments import problem1_schema, sensing
+from optsample.experiments.common import analytic_plume, controller, seek_metrics, t0_window
 from optsample.experiments.common import formation as _formation
 from optsample.experiments.common import region as _region
+from optsample.experiments.problem1_report import stats, summary
+from optsample.experiments.problem1_schema import CHECKS, PARAMS, SCHEMA, defaults, quick, validate
 
 __all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
            "build", "simulate", "run_one", "mission_figures"]
-
-PARAMS = ("Dxx", "Dyy", "Dxy", "C0", "x0", "y0", "t0")
 
 #: Table 7.2 of the thesis: estimates per start.
 THESIS_TABLE72 = {
@@ -58,271 +56,8 @@ THESIS_TABLE72 = {
                "y0": 79.95, "t0": 29.4507},
 }
 
-STRATEGIES = ("greedy", "static", "lawnmower", "infotaxis", "ste")
-
-
-def _theta_fields(values: dict, what: str) -> dict:
-    """The seven parameters of (3.7) as fields: D's diagonal and C0 > 0, the rest finite."""
-    units = {"Dxx": "m^2/s", "Dyy": "m^2/s", "Dxy": "m^2/s", "C0": "", "x0": "m", "y0": "m",
-             "t0": "s"}
-    out = {}
-    for name in PARAMS:
-        positive = {"gt": 0.0} if name in ("Dxx", "Dyy", "C0") else {}
-        out[name] = Field(float(values[name]), unit=units[name], doc=f"{what} {name}", **positive)
-    return out
-
-
-_PAIR = Field([0.0, 0.0], length=2, items=Field(0.0), expect="a pair [x, y] of finite numbers")
-
-#: The problem1 schema: every key, its default (the values of the Table 7.2 study, each with its
-#: reason), its type and range. studies/problem1_table72.yaml sets nothing else.
-SCHEMA = {
-    "seed": Field(0, ge=0, doc="base of every run's noise seed (seed + i for the i-th MC seed)"),
-    "plume": {
-        "model": Field("advection-diffusion-2d", choices=("advection-diffusion-2d", "diffusion-2d"),
-                       doc="the thesis's impulse-response model (3.7); the truth has the same form "
-                           "(inverse crime, Sec. 7.1)"),
-        "normalisation": Field("thesis", choices=("thesis", "physical"),
-                               doc="(3.7) as printed: Table 7.1's C0 = 5e6 only makes sense with it"),
-        "truth": _theta_fields({"Dxx": 0.07, "Dyy": 0.07, "Dxy": -0.01, "C0": 5.0e6, "x0": 80.0,
-                                "y0": 80.0, "t0": 30.0}, "Table 7.1 true value of"),
-        "prior": _theta_fields({"Dxx": 0.084, "Dyy": 0.084, "Dxy": -0.012, "C0": 6.0e6, "x0": 1.0,
-                                "y0": 1.0, "t0": 36.0}, "Table 7.1 a-priori value of"),
-        "wind": Field([0.0, 0.0], length=2, items=Field(0.0), unit="m/s",
-                      expect="a pair [x, y] of finite numbers",
-                      doc="m/s; the thesis gives no wind for Problem 1: pure diffusion, known zero"),
-    },
-    "region": {
-        "x_min": Field(0.0, unit="m", doc="the thesis's figures span about 0-160 m"),
-        "y_min": Field(0.0, unit="m", doc="as x_min"),
-        "x_max": Field(160.0, unit="m", doc="as x_min"),
-        "y_max": Field(160.0, unit="m", doc="as x_min"),
-    },
-    "starts": Field([[20.0, 20.0], [120.0, 20.0], [20.0, 120.0]], min_length=1, items=_PAIR,
-                    expect="[x, y] pairs", doc="Table 7.2's three starts (virtual centre, m)"),
-    "measurement": {
-        "noise_std": Field(0.1, gt=0.0, doc="not in the thesis; 0.1 kg/m^3 is 0.2-1 % of the "
-                                            "plume's peak over the mission"),
-    },
-    "sensor": sensing.sensor_schema("realistic: a 5-std detection limit, a 2 s lag, 1 % outliers "
-                                    "of 50 stds, 5 % dropouts (sensing.realistic_problem1)"),
-    "mission": {
-        "steps": Field(1000, ge=1, doc="samples per agent (4000 in all): the sweep finds the plume "
-                                       "by ~500 s, then >= 400 greedy steps"),
-        "Ts": Field(1.0, gt=0.0, unit="s", doc="sampling time; not in the thesis; 1 m between "
-                                                "samples at 1 m/s"),
-        "dt": Renamed("mission.Ts"),
-        "t_start": Field(0.0, ge=0.0, unit="s", doc="sampling starts at t = 0, 30 s before the "
-                                                     "release (Table 7.1's t0 = 30 s)"),
-        "substeps": Field(5, ge=1, doc="control period Ts/5 = 0.2 s: short beside 1/alpha = 1 s, "
-                                       "so the held feedback does not oscillate"),
-        "heading": Field(0.0, unit="rad", doc="the formation keeps its orientation (no "
-                                              "re-arranging when the gradient turns)"),
-        "dropouts": Field([], items=Field([0, 0.0], type=list, length=2,
-                                          expect="a pair [agent index, time in s]"),
-                          doc="agents that stop mid-mission, [agent, t_s] each (none in the thesis)"),
-    },
-    "formation": {
-        "shape": Field("square", choices=("square", "triangle", "polygon", "line"),
-                       doc="4 agents on a square: the simplest 2-D control volume (Fig. 4.1)"),
-        "size": Field(6.0, gt=0.0, unit="m", doc="side: a fraction of the plume's 1/e radius "
-                                                  "(~10-17 m over the mission)"),
-        "n_agents": Field(4, ge=1, doc="used by the polygon and line shapes only; the square has 4"),
-        "graph": Field("ring", choices=("ring", "complete", "chain", "star"),
-                       doc="directed ring with agent 0 the leader: a spanning tree, each agent "
-                           "hears one other"),
-    },
-    "controller": {
-        "gamma": Field(1.0, gt=0.0, unit="1/s", doc="(4.1) consensus gain: estimates converge in "
-                                                     "~1 s"),
-        "alpha": Field(1.0, gt=0.0, unit="1/s", doc="(4.8) tracking gain"),
-        "k": Field(0.5, gt=0.0, unit="1/s", doc="(4.8) coupling gain: formation errors shared, "
-                                                 "half the tracking gain"),
-        "d": Field(0.5, gt=0.0, unit="m", doc="(5.2) sensor offset ahead of the axle: keeps "
-                                               "omega = u/d moderate"),
-        "v_max": Field(2.0, gt=0.0, unit="m/s", doc="unicycle speed limit: twice the centre's "
-                                                     "speed, headroom for corrections"),
-        "omega_max": Field(3.0, gt=0.0, unit="rad/s", doc="turn-rate limit"),
-    },
-    "fit": {
-        "every": Field(10, ge=1, doc="estimator period p (6.1): a fit every 10 samples per agent"),
-        "method": Field("gauss-newton", choices=("gauss-newton", "levenberg-marquardt", "ipopt"),
-                        doc="trust-region Gauss-Newton with the exact Jacobian (the thesis "
-                            "suggests LM; same family)"),
-        "min_samples": Field(8, ge=1, doc="more samples than the 7 parameters"),
-        "detect_sigma": Field(5.0, ge=0.0, doc="no fit until a sample exceeds 5 noise stds: "
-                                               "before that the data are noise"),
-        "trust_rel_std": Field(0.1, gt=0.0, doc="rule relative-std only: trusted once every CRLB "
-                                                "std < 10 % of the parameter's scale"),
-        "trust": {
-            "rule": Field("localised", choices=("localised", "relative-std"),
-                          doc="hand-over rule (docs/robust.md): source localised to the formation's "
-                              "size and a chi-square residual test; no plume numbers in it"),
-            "length_m": Field(None, type=float, nullable=True, gt=0.0, unit="m",
-                              doc="localised: bound on the x0, y0 CRLB std; null: the formation's "
-                                  "size (largest distance between two agents)"),
-            "alpha": Field(1.0e-3, gt=0.0, lt=1.0, doc="localised: level of the chi-square test "
-                                                       "(a good fit fails it 1 time in 1000)"),
-        },
-        "global_every": Field(5, ge=1, doc="while untrusted, a global start at the first fit "
-                                           "after detection and every 5th fit"),
-        "warm_from_prior": Field(False, doc="before the first accepted fit, local fits from "
-                                            "the a-priori values too (false: only from the "
-                                            "global searches' starts, in their rounds; "
-                                            "docs/performance.md)"),
-        "every_trusted": Field(50, ge=1, nullable=True,
-                               doc="once trusted, a fit every 50 samples per agent and after the "
-                                   "last: the estimate then moves by a fraction of its CRLB std "
-                                   "between fits, and the greedy step uses it only through the "
-                                   "FIM (null: every fit.every throughout; docs/performance.md)"),
-        "global_start": {
-            "enabled": Field(True, doc="a global start over (x0, y0, t0) while the fit is not "
-                                       "trusted (the thesis's warm starts alone miss the plume)"),
-            "n_xy": Field(11, ge=2, doc="coarse grid over the region (16 m spacing), refined: "
-                                        "~2 s per search"),
-            "n_t0": Field(4, ge=2, doc="release-time grid points"),
-            "refine": Field(3, ge=0, doc="refinement rounds of the search"),
-            "t0_min": Field(None, type=float, nullable=True, unit="s",
-                            doc="earliest release searched; null: the start of sampling "
-                                "(mission.t_start)"),
-            "t0_max": Field(None, type=float, nullable=True, unit="s",
-                            doc="latest release searched; null: the end of the mission (the search "
-                                "also cuts t0 at the first detection)"),
-        },
-        "global": Renamed("fit.global_start"),
-        **sensing.fit_loss_fields(),
-        **sensing.sensor_lag_field(),
-    },
-    "greedy": {
-        "epsilon": Field(1.0, gt=0.0, doc="gain of (6.6), m/s per unit of dJ/dchi (1/m); "
-                                          "|grad J| ~ 1/m near the plume, so ~ v_sat"),
-        "v_sat": Field(1.0, gt=0.0, unit="m/s", doc="(6.6) saturation speed of the centre: half "
-                                                     "the unicycles' v_max"),
-        "regularisation": Field(1.0e-6, gt=0.0, doc="delta added to the scaled FIM so log det "
-                                                    "stays finite before the plume is seen"),
-        "ridge": Renamed("greedy.regularisation"),
-    },
-    "sweep": {
-        "lane_spacing": Field(30.0, gt=0.0, unit="m", doc="lawnmower lanes: the plume is seen "
-                                                           "~15 m from its centre within ~400 s"),
-        "speed": Field(1.0, gt=0.0, unit="m/s", doc="the greedy's v_sat, so both cover ground "
-                                                     "equally fast"),
-        "margin": Field(10.0, ge=0.0, unit="m", doc="lanes stay inside the region (the "
-                                                     "formation's half-size plus room)"),
-    },
-    "monte_carlo": {"seeds": Field(20, ge=1, doc="noise seeds per start (>= 20 for the RMSE)")},
-    "baselines": {
-        "static": Field(True, doc="the formation stays at its start for the whole mission"),
-        "lawnmower": Field(True, doc="the sweep for the whole mission (same samples as greedy)"),
-        "infotaxis": Field(False, doc="infotaxis (section infotaxis) for the whole mission, the "
-                                      "fits as the others'; off by default (run time)"),
-        "ste": Field(False, doc="Bayesian source-term estimation on the analytic plume (section "
-                                "ste) for the whole mission, the fits as the others'; off by "
-                                "default (run time)"),
-        "seeds": Field(10, ge=1, doc="baseline seeds per start (the first Monte-Carlo seeds): "
-                                     "bounds the run time"),
-    },
-    "infotaxis": PROBLEM1_INFOTAXIS,  # the field's baseline (docs/sensors-and-baselines.md)
-    "ste": PROBLEM1_STE,  # Bayesian STE on the analytic plume (docs/sensors-and-baselines.md)
-    "targets": {  # relative for D and C0, absolute (m, s) for x0, y0, t0
-        "Dxx": Field(0.02, gt=0.0, doc="relative error target (2 %)"),
-        "Dyy": Field(0.02, gt=0.0, doc="relative error target (2 %)"),
-        "Dxy": Field(0.10, gt=0.0, doc="relative error target (10 %: Dxy is small, -0.01)"),
-        "C0": Field(0.02, gt=0.0, doc="relative error target (2 %)"),
-        "x0": Field(0.5, gt=0.0, unit="m", doc="absolute error target"),
-        "y0": Field(0.5, gt=0.0, unit="m", doc="absolute error target"),
-        "t0": Field(2.0, gt=0.0, unit="s", doc="absolute error target (the thesis missed by "
-                                                "5.7 s from (20, 20))"),
-    },
-    "output": {
-        "figures": Field(True, doc="trajectories, estimates with CRLB bands, true vs estimated "
-                                   "plume, log det"),
-        "logs": Field(True, doc="the first seed's mission logs as .npz"),
-        "animation": Field(False, doc="one GIF per start of the greedy mission (first seed; "
-                                      "optsample.plotting.animation)"),
-    },
-}
-
-
-def defaults() -> dict:
-    """Every key of a problem1 study with its default (:data:`SCHEMA`'s defaults)."""
-    return defaults_of(SCHEMA)
-
-
 #: Targets: relative for D and C0, absolute (m, s) for x0, y0, t0.
 _RELATIVE_TARGETS = ("Dxx", "Dyy", "Dxy", "C0")
-
-
-def _check_diffusion(cfg: dict) -> None:
-    """det D > 0 for the truth and the prior (D positive definite)."""
-    for which in ("truth", "prior"):
-        th = cfg["plume"][which]
-        det = th["Dxx"] * th["Dyy"] - th["Dxy"] ** 2
-        if not det > 0:
-            raise ConfigError(f"plume.{which}: det D = Dxx*Dyy - Dxy^2 must be > 0, got {det:g} "
-                              f"(Dxx={th['Dxx']}, Dyy={th['Dyy']}, Dxy={th['Dxy']})")
-
-
-def _check_region(cfg: dict) -> None:
-    r = cfg["region"]
-    if not (r["x_max"] > r["x_min"] and r["y_max"] > r["y_min"]):
-        raise ConfigError(f"region must have x_max > x_min and y_max > y_min, got {r}")
-
-
-def _check_t0_range(cfg: dict) -> None:
-    lo, hi = t0_window(cfg)
-    if not hi > lo:
-        raise ConfigError(f"fit.global_start.t0_max must be > fit.global_start.t0_min, got "
-                          f"{lo}..{hi}")
-
-
-def _check_starts_inside(cfg: dict) -> None:
-    """The whole formation inside the region at every start."""
-    r = cfg["region"]
-    form = _formation(cfg)
-    region = _region(cfg)
-    for i, s in enumerate(cfg["starts"]):
-        pos = form.positions(np.array(s, dtype=float), float(cfg["mission"]["heading"]))
-        if not region.contains(pos).all():
-            raise ConfigError(f"starts[{i}] = {list(s)} puts the formation outside the region "
-                              f"[{r['x_min']}, {r['x_max']}] x [{r['y_min']}, {r['y_max']}]")
-
-
-def _check_dropouts(cfg: dict) -> None:
-    """``mission.dropouts``: a list of ``[agent, t_s]``; every drop must leave each remaining agent
-    a directed path from a leader (:func:`optsample.mission.check_dropouts`)."""
-    from optsample.mission import check_dropouts
-    from optsample.robots import CommunicationGraph
-
-    n = _formation(cfg).n_agents
-    graph = getattr(CommunicationGraph, cfg["formation"]["graph"])(n)
-    check_dropouts(cfg["mission"].get("dropouts") or [], graph, name="mission.dropouts")
-
-
-def _check_ste(cfg: dict) -> None:
-    """``ste.amounts``: a log-spaced grid ``[lowest, highest, count]`` with 0 < lowest <= highest."""
-    rate_grid(cfg["ste"]["amounts"], "ste.amounts")
-
-
-#: Cross-field rules, run after the schema's own checks.
-CHECKS = (_check_diffusion, _check_region, _check_t0_range, _check_starts_inside, _check_dropouts,
-          sensing.check_sensor(sensing.realistic_problem1), _check_ste)
-
-
-def validate(cfg: dict) -> None:
-    """The schema's checks, then :data:`CHECKS`; ConfigError names the field, the value and what
-    was expected."""
-    validate_config(SCHEMA, cfg, CHECKS)
-
-
-def quick(cfg: dict) -> dict:
-    """The --quick form: the first start only, 500 steps, one seed, one baseline seed."""
-    out = copy.deepcopy(cfg)
-    out["starts"] = [list(cfg["starts"][0])]
-    out["mission"]["steps"] = min(int(cfg["mission"]["steps"]), 500)
-    out["monte_carlo"]["seeds"] = 1
-    out["baselines"]["seeds"] = 1
-    return out
 
 
 # ------------------------------------------------------------------------------------ building
@@ -370,7 +105,7 @@ def build(cfg: dict, strategy: str) -> dict:
 
         planner = problem1_ste(cfg)
     else:
-        raise ConfigError(f"strategy must be one of {list(STRATEGIES)}, got {strategy!r}")
+        raise ConfigError(f"strategy must be one of {list(problem1_schema.STRATEGIES)}, got {strategy!r}")
     f = cfg["fit"]
     gl = f["global_start"]
     policy = FitPolicy(
@@ -510,23 +245,15 @@ def run_one(task: dict) -> dict:
 def _mission_record(task: dict, simulated: tuple | None = None) -> dict:
     """:func:`run_one`'s record of one mission; ``simulated``: its ``(built, log)`` when it has
     run already."""
-    from optsample.estimation import crlb, fisher_information, logdet_spd, parameter_scale, scale_fim
-
     cfg, strategy, start, seed = task["cfg"], task["strategy"], task["start"], task["seed"]
     t0 = time.perf_counter()
     b, log = simulated or simulate(cfg, strategy, start, seed)
-    model = b["model"]
     truth = _theta(cfg, "truth")
     theta = np.asarray(log.final_theta, dtype=float)
     est = log.final_estimate
     std = (np.sqrt(np.maximum(np.diag(np.asarray(est.covariance)), 0.0)) if est is not None
            else np.full(len(PARAMS), np.inf))
-    # the design's information at the truth: what the samples could give at best (6.3); with a
-    # sensor model, of the readings that carry it (neither dropped nor censored)
-    q_info = log.q if b.get("sensor") is None else log.q[~(log.sensor_dropped | log.sensor_censored)]
-    F_true = fisher_information(model, q_info, truth, noise_std=b["noise_std"], wind=b["wind"])
-    std_truth = np.sqrt(np.maximum(np.diag(crlb(F_true)), 0.0))
-    logdet_true = logdet_spd(scale_fim(F_true, parameter_scale(model, truth)))[0]
+    std_truth, logdet_true = _information_at_truth(b, log, truth)
     err = _errors(theta, truth)
     targets = cfg["targets"]
     within = {k: bool(abs(err[k]) <= targets[k]) for k in PARAMS}
@@ -560,6 +287,26 @@ def _mission_record(task: dict, simulated: tuple | None = None) -> dict:
         # the planner's and the fits' statuses (MissionLog.status_counts)
         **log.status_counts(),
     }
+    return _with_extras(rec, task, b, log, truth)
+
+
+def _information_at_truth(b: dict, log, truth: np.ndarray) -> tuple[np.ndarray, float]:
+    """The design's information at the truth, what the samples could give at best (6.3): the
+    (7,) CRLB std per parameter and the log det of the scaled FIM. With a sensor model, of the
+    readings that carry information (neither dropped nor censored)."""
+    from optsample.estimation import crlb, fisher_information, logdet_spd, parameter_scale, scale_fim
+
+    q_info = log.q if b.get("sensor") is None else log.q[~(log.sensor_dropped | log.sensor_censored)]
+    F_true = fisher_information(b["model"], q_info, truth, noise_std=b["noise_std"], wind=b["wind"])
+    std_truth = np.sqrt(np.maximum(np.diag(crlb(F_true)), 0.0))
+    return std_truth, logdet_spd(scale_fim(F_true, parameter_scale(b["model"], truth)))[0]
+
+
+def _with_extras(rec: dict, task: dict, b: dict, log, truth: np.ndarray) -> dict:
+    """``rec`` with the STE's estimate, the sensor's counts and, with ``keep_log``, the log, its
+    log det curve at the truth and the mission's figures."""
+    cfg, strategy, start = task["cfg"], task["strategy"], task["start"]
+    model = b["model"]
     if strategy == "ste":  # the STE's own estimate of the release (truth for reporting only)
         rec["ste_estimate"] = _ste_estimate(b["planner"], truth)
     if b.get("sensor") is not None:  # what the sensor model did (the outliers: simulator's truth)
@@ -611,40 +358,6 @@ def logdet_curve(model, log, theta, noise_std: float, wind) -> np.ndarray:
     return np.where(sign > 0, val, -np.inf)
 
 
-# ------------------------------------------------------------------------------------ the study
-def _stats(records: list[dict], targets: dict) -> dict:
-    """RMSE per parameter (over all runs, and over the converged ones) beside the RMS CRLB std
-    (at the estimate and at the truth), the median absolute error, the bias, and the success
-    rate (every parameter within its target)."""
-    if not records:
-        return {}
-    est = np.array([[r["estimate"][k] for k in PARAMS] for r in records])
-    tru = np.array([[r["truth"][k] for k in PARAMS] for r in records])
-    std = np.array([[r["crlb_std"][k] for k in PARAMS] for r in records])
-    std_t = np.array([[r["crlb_std_at_truth"][k] for k in PARAMS] for r in records])
-    rmse = np.sqrt(np.mean((est - tru) ** 2, axis=0))
-    with np.errstate(invalid="ignore"):
-        mean_std = np.sqrt(np.mean(std ** 2, axis=0))
-        mean_std_t = np.sqrt(np.mean(std_t ** 2, axis=0))
-    conv = np.array([bool(r["converged"]) for r in records])
-    rmse_conv = (np.sqrt(np.mean((est[conv] - tru[conv]) ** 2, axis=0)) if conv.any()
-                 else np.full(len(PARAMS), np.nan))
-    return {
-        "n_runs": len(records),
-        "rmse": dict(zip(PARAMS, rmse.tolist())),
-        "rmse_converged": dict(zip(PARAMS, rmse_conv.tolist())),
-        "median_abs_error": dict(zip(PARAMS, np.median(np.abs(est - tru), axis=0).tolist())),
-        "crlb_std_rms": dict(zip(PARAMS, mean_std.tolist())),
-        "crlb_std_at_truth_rms": dict(zip(PARAMS, mean_std_t.tolist())),
-        "bias": dict(zip(PARAMS, np.mean(est - tru, axis=0).tolist())),
-        "success_rate": float(np.mean([r["success"] for r in records])),
-        "converged_rate": float(np.mean([r["converged"] for r in records])),
-        "within_target_rate": {k: float(np.mean([r["within_target"][k] for r in records]))
-                               for k in PARAMS},
-        "median_wall_time_s": float(np.median([r["wall_time_s"] for r in records])),
-    }
-
-
 def _with_failed(stats: dict, failed: list[dict], strategy: str, key: str, seeds) -> dict:
     """``stats`` (over the runs that finished) with ``n_failed``, the group's runs that raised,
     when there are any (they enter no statistic)."""
@@ -659,28 +372,18 @@ def run(cfg: dict, ctx) -> dict:
 
     seed0 = int(cfg["seed"])
     n_mc = int(cfg["monte_carlo"]["seeds"])
-    n_base = min(int(cfg["baselines"]["seeds"]), n_mc)
     seeds = [seed0 + i for i in range(n_mc)]
+    base_seeds = seeds[:min(int(cfg["baselines"]["seeds"]), n_mc)]
     strategies = ["greedy"] + [s for s in ("static", "lawnmower", "infotaxis", "ste")
                                if cfg["baselines"][s]]
-    keep = bool(cfg["output"]["figures"] or cfg["output"]["logs"] or cfg["output"]["animation"])
-    figures_out = str(ctx.out) if cfg["output"]["figures"] else None
-    tasks = []
-    for start in cfg["starts"]:
-        for strategy in strategies:
-            for i, seed in enumerate(seeds if strategy == "greedy" else seeds[:n_base]):
-                task = {"cfg": cfg, "strategy": strategy, "start": list(start),
-                        "seed": seed, "keep_log": keep and i == 0}
-                if task["keep_log"] and figures_out is not None:
-                    task["figures_out"] = figures_out  # not part of the run's identity ("out")
-                tasks.append(task)
+    tasks = _tasks(cfg, ctx, strategies, seeds, base_seeds)
     # The lawnmower's and greedy's missions on the same seed share their sweep until greedy's
     # fit is trusted: one task runs both (simulate_shared_sweep, the same numbers as two full
     # runs). Those tasks go first (the longest), the records come back in the tasks' order below.
     pairs = "lawnmower" in strategies
     todo = [dict(t, strategy=SHARED_SWEEP) if pairs and t["strategy"] == "lawnmower" else t
             for t in tasks
-            if not (pairs and t["strategy"] == "greedy" and t["seed"] in seeds[:n_base])]
+            if not (pairs and t["strategy"] == "greedy" and t["seed"] in base_seeds)]
     rank = {SHARED_SWEEP: 0, "greedy": 1}
     todo.sort(key=lambda t: rank.get(t["strategy"], 2))
     t0 = time.perf_counter()
@@ -692,6 +395,41 @@ def run(cfg: dict, ctx) -> dict:
     wall = time.perf_counter() - t0
     position = {(t["strategy"], _start_key(t["start"]), t["seed"]): i for i, t in enumerate(tasks)}
     records = sorted(ran, key=lambda r: position[(r["strategy"], _start_key(r["start"]), r["seed"])])
+    files = _write_outputs(cfg, records, Path(ctx.out))
+    table, mc, base = _tables(cfg, records, failed, strategies, seeds, base_seeds)
+    return {
+        "runs": records,
+        "table72": table,
+        "monte_carlo": mc,
+        "baselines": base,
+        "targets": cfg["targets"],
+        "truth": cfg["plume"]["truth"],
+        "n_missions": len(records),
+        "missions_wall_time_s": wall,
+        "files": files,
+    }
+
+
+def _tasks(cfg: dict, ctx, strategies: list[str], seeds: list[int], base_seeds: list[int]) -> list[dict]:
+    """One task per start, strategy and seed (greedy on every Monte-Carlo seed, the baselines on
+    ``base_seeds``); the first seed's missions keep their logs when the study writes any."""
+    keep = bool(cfg["output"]["figures"] or cfg["output"]["logs"] or cfg["output"]["animation"])
+    figures_out = str(ctx.out) if cfg["output"]["figures"] else None
+    tasks = []
+    for start in cfg["starts"]:
+        for strategy in strategies:
+            for i, seed in enumerate(seeds if strategy == "greedy" else base_seeds):
+                task = {"cfg": cfg, "strategy": strategy, "start": list(start),
+                        "seed": seed, "keep_log": keep and i == 0}
+                if task["keep_log"] and figures_out is not None:
+                    task["figures_out"] = figures_out  # not part of the run's identity ("out")
+                tasks.append(task)
+    return tasks
+
+
+def _write_outputs(cfg: dict, records: list[dict], out: Path) -> list[str]:
+    """Take the kept logs, curves and figures' names out of ``records``; write the logs (.npz),
+    the figures and the animations the study asks for into ``out``. Returns the files' names."""
     logs = {}
     curves = {}
     mission_files = {}
@@ -704,8 +442,6 @@ def run(cfg: dict, ctx) -> dict:
             curves[(rec["strategy"], _start_key(rec["start"]))] = curve
             if drawn is not None:
                 mission_files[(rec["strategy"], _start_key(rec["start"]))] = drawn
-
-    out = Path(ctx.out)
     files = []
     if cfg["output"]["logs"]:
         for (strategy, key), log in logs.items():
@@ -716,7 +452,13 @@ def run(cfg: dict, ctx) -> dict:
         files += _figures(cfg, logs, curves, out, drawn=mission_files)
     if cfg["output"]["animation"]:
         files += _animations(cfg, logs, out)
+    return files
 
+
+def _tables(cfg: dict, records: list[dict], failed: list[dict], strategies: list[str],
+            seeds: list[int], base_seeds: list[int]) -> tuple[dict, dict, dict]:
+    """Per start: the first seed's greedy estimates beside the thesis's (Table 7.2), the greedy
+    Monte-Carlo statistics, and each strategy's statistics on the baseline seeds."""
     targets = cfg["targets"]
     table = {}
     mc = {}
@@ -724,29 +466,19 @@ def run(cfg: dict, ctx) -> dict:
     for start in cfg["starts"]:
         key = _start_key(start)
         greedy = [r for r in records if r["strategy"] == "greedy" and _start_key(r["start"]) == key]
-        first = next((r for r in greedy if r["seed"] == seed0), None)
+        first = next((r for r in greedy if r["seed"] == int(cfg["seed"])), None)
         table[key] = None if first is None else {  # None: that run failed
             "estimate": first["estimate"], "error": first["error"],
             "within_target": first["within_target"], "crlb_std": first["crlb_std"],
             "thesis": THESIS_TABLE72.get(key)}
-        mc[key] = _with_failed(_stats(greedy, targets), failed, "greedy", key, seeds)
+        mc[key] = _with_failed(stats(greedy, targets), failed, "greedy", key, seeds)
         base[key] = {}
         for strategy in strategies:
             rs = [r for r in records if r["strategy"] == strategy
-                  and _start_key(r["start"]) == key and r["seed"] in seeds[:n_base]]
-            base[key][strategy] = _with_failed(_stats(rs, targets), failed, strategy, key,
-                                               seeds[:n_base])
-    return {
-        "runs": records,
-        "table72": table,
-        "monte_carlo": mc,
-        "baselines": base,
-        "targets": targets,
-        "truth": cfg["plume"]["truth"],
-        "n_missions": len(records),
-        "missions_wall_time_s": wall,
-        "files": files,
-    }
+                  and _start_key(r["start"]) == key and r["seed"] in base_seeds]
+            base[key][strategy] = _with_failed(stats(rs, targets), failed, strategy, key,
+                                               base_seeds)
+    return table, mc, base
 
 
 def mission_figures(cfg: dict, strategy: str, key: str, log, out: Path, *, model=None) -> list[str]:
@@ -817,48 +549,3 @@ def _animations(cfg: dict, logs: dict, out: Path) -> list[str]:
                         title=f"{strategy}, start ({key})")
         files.append(name)
     return files
-
-
-def summary(results: dict) -> str:
-    """A short table: the first seed's greedy estimates per start against the truth and thesis,
-    then the Monte-Carlo RMSE beside the CRLB std, and the baselines' RMSE."""
-    lines = []
-    truth = results["truth"]
-    table = results["table72"]
-    keys = [k for k in table if table[k] is not None]  # None: the first seed's run failed
-    head = f"{'param':<6}{'truth':>12}" + "".join(f"{'(' + k + ')':>14}" for k in keys)
-    lines.append("Table 7.2, greedy D-optimal, first seed")
-    lines.append(head)
-    for p in PARAMS:
-        row = f"{p:<6}{truth[p]:>12.5g}" + "".join(
-            f"{table[k]['estimate'][p]:>14.6g}" for k in keys)
-        lines.append(row)
-    lines.append("within target: " + ", ".join(
-        f"({k}) {sum(table[k]['within_target'].values())}/{len(PARAMS)}" for k in keys))
-    lines.append("")
-    for k in results["monte_carlo"]:
-        mc = results["monte_carlo"][k]
-        if not mc.get("n_runs"):  # every greedy run of this start failed (or none ran)
-            lines.append(f"Monte-Carlo start ({k}): no finished run ({mc.get('n_failed', 0)} failed)")
-            continue
-        lines.append(f"Monte-Carlo start ({k}): {mc['n_runs']} seeds, success "
-                     f"{100 * mc['success_rate']:.0f}%, converged {100 * mc['converged_rate']:.0f}%")
-        lines.append(f"  {'param':<6}{'RMSE':>12}{'RMSE conv.':>12}{'CRLB std':>12}" + "".join(
-            f"{s + ' RMSE':>16}" for s in results["baselines"][k] if s != "greedy"))
-        for p in PARAMS:
-            row = (f"  {p:<6}{_fmt(mc['rmse'][p]):>12}{_fmt(mc['rmse_converged'][p]):>12}"
-                   f"{_fmt(mc['crlb_std_rms'][p]):>12}")
-            for s, st in results["baselines"][k].items():
-                if s != "greedy":
-                    row += f"{_fmt(st['rmse'][p]) if st.get('n_runs') else '-':>16}"
-            lines.append(row)
-        rates = ", ".join(f"{s} {100 * st['success_rate']:.0f}%"
-                          for s, st in results["baselines"][k].items() if st.get("n_runs"))
-        lines.append(f"  success rate on the baseline seeds: {rates}")
-    return "\n".join(lines)
-
-
-def _fmt(v) -> str:
-    if v is None:
-        return "nan"
-    return f"{v:.4g}"
