@@ -39,26 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"optsample {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    run = sub.add_parser("run", help="run a study (default: the Problem 1 Table 7.2 study)")
-    run.add_argument("study", nargs="?", default=None,
-                     help="a study YAML file or the name of a bundled study")
-    run.add_argument("--out", default=None, help="output folder (default: results/<study name>)")
-    run.add_argument("--seed", type=int, default=None, help="override the study's seed")
-    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                     help="override a dotted key; the value is parsed as YAML")
-    run.add_argument("--quick", action="store_true", help="a small, fast version of the study")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
-    run.add_argument("--workers", type=int, default=None,
-                     help="worker processes, of the pool or of the local Dask cluster (default: cores)")
-    run.add_argument("--executor", choices=("process", "dask"), default=None,
-                     help="where the runs execute: a process pool (default) or a dask.distributed "
-                     "cluster (needs the optional dask extra)")
-    run.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                     help="run on an existing Dask cluster (implies --executor dask; default: the "
-                     "environment variable OPTSAMPLE_DASK_SCHEDULER, else a local cluster)")
-    run.add_argument("--resume", action="store_true",
-                     help="keep the runs already in OUT/runs.jsonl (same configuration) and run the rest")
-
+    _add_run(sub)
     check = sub.add_parser("check", help="validate a study without running it")
     check.add_argument("study", help="a study YAML file or the name of a bundled study")
     check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
@@ -85,6 +66,36 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="the small built-in fit demo")
     demo.add_argument("--seed", type=int, default=0)
 
+    _add_bench(sub)
+    _add_codegen(sub)
+    return parser
+
+
+def _add_run(sub) -> None:
+    """The ``run`` command's arguments."""
+    run = sub.add_parser("run", help="run a study (default: the Problem 1 Table 7.2 study)")
+    run.add_argument("study", nargs="?", default=None,
+                     help="a study YAML file or the name of a bundled study")
+    run.add_argument("--out", default=None, help="output folder (default: results/<study name>)")
+    run.add_argument("--seed", type=int, default=None, help="override the study's seed")
+    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a dotted key; the value is parsed as YAML")
+    run.add_argument("--quick", action="store_true", help="a small, fast version of the study")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--workers", type=int, default=None,
+                     help="worker processes, of the pool or of the local Dask cluster (default: cores)")
+    run.add_argument("--executor", choices=("process", "dask"), default=None,
+                     help="where the runs execute: a process pool (default) or a dask.distributed "
+                     "cluster (needs the optional dask extra)")
+    run.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                     help="run on an existing Dask cluster (implies --executor dask; default: the "
+                     "environment variable OPTSAMPLE_DASK_SCHEDULER, else a local cluster)")
+    run.add_argument("--resume", action="store_true",
+                     help="keep the runs already in OUT/runs.jsonl (same configuration) and run the rest")
+
+
+def _add_bench(sub) -> None:
+    """The ``bench`` command's arguments."""
     bench = sub.add_parser("bench", help="benchmarks (medians, and ratios against a baseline)")
     bench.add_argument("--quick", action="store_true", help="fewer repetitions, smaller problems")
     bench.add_argument("--json", default=None, metavar="FILE", help="also write the results as JSON")
@@ -94,6 +105,9 @@ def build_parser() -> argparse.ArgumentParser:
                        metavar="FILE", help="also write the results as Markdown with the date and "
                        "the machine (default file: docs/benchmarks.md)")
 
+
+def _add_codegen(sub) -> None:
+    """The ``codegen`` command's arguments."""
     codegen = sub.add_parser("codegen", help="export the symbolic functions and solvers as C")
     codegen.add_argument("--out", default="codegen_out", help="output folder")
     codegen.add_argument("--compile", action="store_true", help="build liboptsample_gen.so with gcc")
@@ -105,7 +119,6 @@ def build_parser() -> argparse.ArgumentParser:
     codegen.add_argument("--rhc-horizon", type=int, default=None, metavar="N",
                          help="horizon of the exported receding-horizon solver osm_rhc")
     codegen.add_argument("--no-rhc", action="store_true", help="do not export osm_rhc (faster build)")
-    return parser
 
 
 def _animate(args: argparse.Namespace) -> int:

@@ -81,7 +81,6 @@ def animate_mission(arrays, *, model, truth_theta, truth_field, wind, extent, ou
     """
     import matplotlib.pyplot as plt
     from matplotlib import animation
-    from matplotlib.ticker import NullLocator
 
     if not (isinstance(n_frames, int) and n_frames >= 1):
         raise ConfigError(f"frames must be an integer >= 1, got {n_frames!r}")
@@ -117,35 +116,11 @@ def animate_mission(arrays, *, model, truth_theta, truth_field, wind, extent, ou
     gs = fig.add_gridspec(2, 2, height_ratios=[1.3, 1.0])
     ax_t, ax_e = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1])
     ax_l, ax_r = fig.add_subplot(gs[1, 0]), fig.add_subplot(gs[1, 1])
-    c_true, c_est = fields(int(steps[0]))
-    ims, paths, dots = [], [], []
-    for ax, c, label in ((ax_t, c_true, "truth"), (ax_e, c_est, "estimate")):
-        ims.append(ax.imshow(c, origin="lower", extent=extent, cmap="viridis", aspect="equal"))
-        ax.set_title(label)
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ps = [ax.plot([], [], lw=0.8, color="w")[0] for _ in range(sxy.shape[1])]
-        paths.append(ps)
-        dots.append(ax.plot([], [], "o", ms=4, color="r")[0])
-    ax_e.plot([truth[names.index("x0")]] if "x0" in names else [], [truth[names.index("y0")]]
-              if "y0" in names else [], "x", color="w", ms=8)
     tt = t[:m] - t[0]
-    ax_l.plot(tt, np.where(np.isfinite(ld), ld, np.nan), lw=1.0, label="at the estimate (mission)")
-    ax_l.plot(tt, ld_truth, lw=1.0, ls="--", label="at the truth")
-    fin = np.concatenate([ld[np.isfinite(ld)], ld_truth[np.isfinite(ld_truth)]])
-    if fin.size:  # the curves start far below zero while the plume is unseen: show the end
-        ax_l.set_ylim(max(float(fin.min()), float(fin.max()) - 150.0) - 5.0, float(fin.max()) + 5.0)
-    ax_l.set_xlabel("time (s)")
-    ax_l.set_ylabel("log det FIM (scaled)")
-    ax_l.legend(fontsize=7, loc="lower right")
-    vl = ax_l.axvline(tt[steps[0]], color="0.4", lw=0.8)
-    for i, n in enumerate(names):
-        ax_r.semilogy(tt, np.maximum(rel[:, i], 1e-8), lw=0.9, label=n)
-    ax_r.yaxis.set_minor_locator(NullLocator())  # minor log ticks cost most of a frame's drawing
-    ax_r.set_xlabel("time (s)")
-    ax_r.set_ylabel("relative error")
-    ax_r.legend(fontsize=7, ncol=4, loc="lower left")
-    vr = ax_r.axvline(tt[steps[0]], color="0.4", lw=0.8)
+    ims, paths, dots = _field_axes((ax_t, ax_e), fields(int(steps[0])), extent, sxy.shape[1],
+                                   truth, names)
+    vl = _logdet_axes(ax_l, tt, ld, ld_truth, tt[steps[0]])
+    vr = _error_axes(ax_r, tt, rel, names, tt[steps[0]])
     head = fig.suptitle(title)
     fig.tight_layout()
 
@@ -171,6 +146,51 @@ def animate_mission(arrays, *, model, truth_theta, truth_field, wind, extent, ou
     finally:
         plt.close(fig)
     return Animation(path=out, n_frames=int(len(steps)), writer=wname, log="")
+
+
+def _field_axes(axes, fields, extent, n_agents: int, truth: np.ndarray, names: list[str]):
+    """The true and the estimated field (``fields``: two (grid, grid) arrays) on ``axes``, each
+    with one empty path per agent and the agents' dots; the true source's cross on the
+    estimate. Returns ``(images, paths, dots)``."""
+    ims, paths, dots = [], [], []
+    for ax, c, label in zip(axes, fields, ("truth", "estimate")):
+        ims.append(ax.imshow(c, origin="lower", extent=extent, cmap="viridis", aspect="equal"))
+        ax.set_title(label)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        paths.append([ax.plot([], [], lw=0.8, color="w")[0] for _ in range(n_agents)])
+        dots.append(ax.plot([], [], "o", ms=4, color="r")[0])
+    axes[1].plot([truth[names.index("x0")]] if "x0" in names else [], [truth[names.index("y0")]]
+                 if "y0" in names else [], "x", color="w", ms=8)
+    return ims, paths, dots
+
+
+def _logdet_axes(ax, tt: np.ndarray, ld: np.ndarray, ld_truth: np.ndarray, t_first: float):
+    """The mission's log det FIM and the one at the truth against time ``tt`` (s); returns the
+    moving time marker."""
+    ax.plot(tt, np.where(np.isfinite(ld), ld, np.nan), lw=1.0, label="at the estimate (mission)")
+    ax.plot(tt, ld_truth, lw=1.0, ls="--", label="at the truth")
+    fin = np.concatenate([ld[np.isfinite(ld)], ld_truth[np.isfinite(ld_truth)]])
+    if fin.size:  # the curves start far below zero while the plume is unseen: show the end
+        ax.set_ylim(max(float(fin.min()), float(fin.max()) - 150.0) - 5.0, float(fin.max()) + 5.0)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("log det FIM (scaled)")
+    ax.legend(fontsize=7, loc="lower right")
+    return ax.axvline(t_first, color="0.4", lw=0.8)
+
+
+def _error_axes(ax, tt: np.ndarray, rel: np.ndarray, names: list[str], t_first: float):
+    """The (m, p) relative errors of the estimates against time ``tt`` (s), log scale; returns
+    the moving time marker."""
+    from matplotlib.ticker import NullLocator
+
+    for i, n in enumerate(names):
+        ax.semilogy(tt, np.maximum(rel[:, i], 1e-8), lw=0.9, label=n)
+    ax.yaxis.set_minor_locator(NullLocator())  # minor log ticks cost most of a frame's drawing
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("relative error")
+    ax.legend(fontsize=7, ncol=4, loc="lower left")
+    return ax.axvline(t_first, color="0.4", lw=0.8)
 
 
 def mission_logs(results_dir) -> list[Path]:

@@ -160,7 +160,7 @@ def map_runs(fn: Callable[[Any], Any], tasks: Iterable[Any], *, ctx: Any = None,
     results: dict[int, Any] = {}
     failed: list[dict] = []
     pending = []
-    for i, rid in enumerate(ids):
+    for i, rid in enumerate(ids):  # the runs the store holds are reloaded, the others run
         if store is not None and store.finished(rid):
             results[i] = store.load(rid)
         else:
@@ -188,20 +188,7 @@ def map_runs(fn: Callable[[Any], Any], tasks: Iterable[Any], *, ctx: Any = None,
             bar.update(1)
 
     try:
-        with open_executor(executor, workers, scheduler=scheduler, n_tasks=len(pending)) as ex:
-            if ex is None:
-                for i in pending:
-                    finish(i, _execute(fn, tasks[i]))
-            elif pending:
-                futures = {ex.submit(_execute, fn, tasks[i]): i for i in pending}
-                lost = _lost_run_errors()
-                for fut in as_completed(futures):
-                    try:
-                        out = fut.result()
-                    except lost as exc:  # the executor lost the run (a worker died, ...)
-                        out = {"ok": False, "error": _one_line(exc), "traceback": None,
-                               "wall_time_s": 0.0}
-                    finish(futures[fut], out)
+        _run_pending(fn, tasks, pending, finish, executor, workers, scheduler)
     finally:
         if bar is not None:
             bar.close()
@@ -211,3 +198,24 @@ def map_runs(fn: Callable[[Any], Any], tasks: Iterable[Any], *, ctx: Any = None,
                         failed)
     return RunList((results[i] for i in range(len(tasks)) if i in results),
                    [{k: v for k, v in f.items() if k != "traceback"} for f in failed])
+
+
+def _run_pending(fn, tasks: list, pending: list[int], finish: Callable[[int, dict], None],
+                 executor: str, workers: int, scheduler: str | None) -> None:
+    """Run ``fn`` on the tasks at the indices ``pending`` on the executor, handing each outcome
+    (:func:`_execute`'s dict) to ``finish(index, outcome)`` as it ends; a run the executor lost
+    (a worker died, ...) is a failed run."""
+    with open_executor(executor, workers, scheduler=scheduler, n_tasks=len(pending)) as ex:
+        if ex is None:
+            for i in pending:
+                finish(i, _execute(fn, tasks[i]))
+        elif pending:
+            futures = {ex.submit(_execute, fn, tasks[i]): i for i in pending}
+            lost = _lost_run_errors()
+            for fut in as_completed(futures):
+                try:
+                    out = fut.result()
+                except lost as exc:
+                    out = {"ok": False, "error": _one_line(exc), "traceback": None,
+                           "wall_time_s": 0.0}
+                finish(futures[fut], out)
