@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _quick_studies import quick_study
 
 from optsample import study as study_mod
 from optsample.errors import ConfigError
@@ -28,10 +29,9 @@ LOGDET_MARGIN = 3.0
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
-    out = tmp_path_factory.mktemp("gvh")
-    st = study_mod.load_study(str(STUDY), quick=True)
-    res = study_mod.run_study(st, out, workers=1, quick=True)
-    return res, out, st.config
+    """The quick study, run once per test session (tests/_quick_studies.py)."""
+    cfg, out, res = quick_study(tmp_path_factory, "greedy_vs_horizon")
+    return res, out, cfg
 
 
 @pytest.mark.slow
