@@ -399,34 +399,30 @@ def _type_name(value: Any) -> str:
             list: "a list", dict: "a mapping", type(None): "null"}.get(type(value), type(value).__name__)
 
 
+#: ``Field.type`` -> (whether a value is of it, its name in messages); a bool is neither a number
+#: nor an integer.
+_TYPE_RULES: dict[type, tuple[Callable[[Any], bool], str]] = {
+    float: (lambda v: isinstance(v, (int, float)) and not isinstance(v, bool), "a number"),
+    int: (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
+    str: (lambda v: isinstance(v, str), "a string"),
+    list: (lambda v: isinstance(v, (list, tuple)), "a list"),
+    dict: (lambda v: isinstance(v, Mapping), "a mapping"),
+}
+
+
 def _coerce_type(kind: type | None, value: Any, dotted: str) -> Any:
-    if kind is None:
-        return value
     if kind is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{dotted} must be true or false, got {value!r}")
         return value
+    if kind not in _TYPE_RULES:
+        return value
+    accepts, name = _TYPE_RULES[kind]
+    if not accepts(value):
+        raise ConfigError(f"{dotted} must be {name}, got {value!r} ({_type_name(value)})")
     if kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{dotted} must be a number, got {value!r} ({_type_name(value)})")
         return float(value)
-    if kind is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{dotted} must be an integer, got {value!r} ({_type_name(value)})")
-        return value
-    if kind is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{dotted} must be a string, got {value!r} ({_type_name(value)})")
-        return value
-    if kind is list:
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{dotted} must be a list, got {value!r} ({_type_name(value)})")
-        return list(value)
-    if kind is dict:
-        if not isinstance(value, Mapping):
-            raise ConfigError(f"{dotted} must be a mapping, got {value!r} ({_type_name(value)})")
-        return value
-    return value
+    return list(value) if kind is list else value
 
 
 def _merge(schema: Mapping, user: Mapping, prefix: str, all_keys: list[str]) -> dict:

@@ -116,19 +116,15 @@ def bundled_studies() -> list[str]:
     return sorted(e.name[:-5] for e in entries if e.name.endswith(".yaml"))
 
 
-def _kind_available(kind: str) -> bool:
-    try:
-        importlib.import_module(KINDS[kind])
-    except ModuleNotFoundError as exc:
-        if exc.name == KINDS[kind]:
-            return False
-        raise
-    return True
-
-
 def has_default_study() -> bool:
     """Whether the default study and its experiment are part of this installation."""
-    return DEFAULT_STUDY in bundled_studies() and _kind_available("problem1")
+    if DEFAULT_STUDY not in bundled_studies():
+        return False
+    try:
+        _experiment("problem1")
+    except ConfigError:  # the experiment's module is not installed
+        return False
+    return True
 
 
 def _read_study(study: str) -> tuple[dict, str, str]:

@@ -113,9 +113,6 @@ def table_run(cfg: dict, strategy: str, start, start_index: int, seed: int, sens
                             sensor=None if sensor == "gaussian" else realistic_sensor(noise))
     c = copy.deepcopy(cfg)
     if sensor != "gaussian":
-        if "sensor" not in p2.SCHEMA:
-            raise ConfigError("the realistic sensor for fitting strategies needs problem2's "
-                              "'sensor' section (not in this version)")
         # the study's realistic preset: realistic_sensor at the study's noise (problem2's)
         c["sensor"] = {**c.get("sensor", {}), "preset": "realistic"}
     r = p2.run_one({"cfg": c, "strategy": strategy, "start": start, "start_index": start_index,

@@ -41,7 +41,6 @@ __all__ = ["BASELINES", "SETTINGS_SCHEMA", "baseline_defaults", "realistic_senso
 BASELINES = ("infotaxis", "ste")
 
 
-
 #: The ``infotaxis`` and ``ste`` sections of a problem2 study (the defaults, with the reason for
 #: each; set once from the rooms' scales, never from an outcome in a room).
 SETTINGS_SCHEMA = {

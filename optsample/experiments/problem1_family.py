@@ -381,8 +381,7 @@ def run(cfg: dict, ctx) -> dict:
     if cfg["figures"] and records:
         files += _figures(cfg, records, Path(ctx.out))
     return {"runs": records, "groups": groups, "versus_lawnmower": versus_baseline(records),
-            "plumes": [draw_plume(cfg, i) for i in
-                                                         range(int(cfg["family"]["n_plumes"]))],
+            "plumes": [draw_plume(cfg, i) for i in range(int(cfg["family"]["n_plumes"]))],
             "n_missions": len(records), "missions_wall_time_s": wall, "files": files}
 
 

@@ -206,8 +206,6 @@ def formation_size(cfg: dict) -> float:
     return float(np.max(np.hypot(*(off[:, None, :] - off[None, :, :]).transpose(2, 0, 1))))
 
 
-
-
 def _group(mode: str) -> str:
     return "seek" if mode in ("seek", "arrived") else mode
 

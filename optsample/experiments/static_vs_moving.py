@@ -238,7 +238,7 @@ def _static_run(task: dict) -> dict:
 
     cfg, name, seed, pos = task["cfg"], task["strategy"], int(task["seed"]), np.asarray(task["positions"])
     t_wall = time.perf_counter()
-    b = problem1.build(problem1_cfg(cfg), "static")
+    b = problem1.build(gvh._problem1_cfg(cfg), "static")
     model, est, policy = b["model"], b["estimator"], b["policy"]
     rng = np.random.default_rng([seed, 15, 1])
     times = _times(cfg)
@@ -266,11 +266,6 @@ def _static_run(task: dict) -> dict:
             **_at_truth(cfg, model, q, b["noise_std"], b["wind"]), "n_samples": int(len(y)),
             "converged": bool(best is not None and best.success),
             "wall_time_s": time.perf_counter() - t_wall}
-
-
-def problem1_cfg(cfg: dict) -> dict:
-    """A complete problem1 configuration with this study's Problem 1 sections."""
-    return gvh._problem1_cfg(cfg)
 
 
 def _moving_run(task: dict) -> dict:
