@@ -2,7 +2,8 @@
 estimated plume, estimates over time with +-2 Cramér–Rao bands, log det FIM over time.
 
 Each ``plot_*`` function takes a log (:class:`optsample.mission.MissionLog`) and an optional
-``ax`` and returns the Axes; the ``*_figure`` functions lay several out and return the Figure.
+``ax`` and returns the Axes; the ``*_figure`` functions lay several out and return the Figure,
+with fixed margins (``tight_layout`` draws every figure twice to measure its labels).
 """
 
 from __future__ import annotations
@@ -13,15 +14,6 @@ import numpy as np
 __all__ = ["plot_field", "plot_trajectories", "trajectory_figure", "plot_estimates",
            "estimates_figure", "plume_comparison_figure", "plot_logdet", "plot_logdet_curves",
            "logdet_figure"]
-
-PARAMS = ("Dxx", "Dyy", "Dxy", "C0", "x0", "y0", "t0")
-
-
-def _margins(fig, **kw) -> None:
-    """Fixed margins (fractions of the figure) instead of ``tight_layout``, which draws every
-    figure twice to measure its labels: half of a study's figure time."""
-    fig.subplots_adjust(**kw)
-
 
 def _grid(model, theta, wind, extent, t, n=161):
     xs = np.linspace(extent[0], extent[1], n)
@@ -66,7 +58,7 @@ def trajectory_figure(log, model, truth, wind, extent, title=""):
     plot_field(model, truth, wind, extent, float(log.t[-1]), ax=ax)
     plot_trajectories(log, ax=ax)
     ax.set_title(title)
-    _margins(fig, left=0.13, right=0.97, bottom=0.1, top=0.93)
+    fig.subplots_adjust(left=0.13, right=0.97, bottom=0.1, top=0.93)
     return fig
 
 
@@ -102,7 +94,7 @@ def estimates_figure(log, truth, title=""):
     for ax in axes[-1]:
         ax.set_xlabel("t (s)")
     fig.suptitle(title)
-    _margins(fig, left=0.1, right=0.98, bottom=0.06, top=0.94, wspace=0.3, hspace=0.15)
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.06, top=0.94, wspace=0.3, hspace=0.15)
     return fig
 
 
@@ -169,5 +161,5 @@ def logdet_figure(logs, at_truth=None, title=""):
         fig, ax = plt.subplots(figsize=(6, 4))
         plot_logdet(logs, ax=ax)
         ax.set_title(title)
-    _margins(fig, left=0.08, right=0.98, bottom=0.12, top=0.86, wspace=0.25)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.12, top=0.86, wspace=0.25)
     return fig
