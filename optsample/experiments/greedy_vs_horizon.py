@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import copy
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -262,12 +263,9 @@ def _curve_bands(curves: list[np.ndarray]) -> dict:
     n = min(len(c) for c in curves)
     A = np.array([np.asarray(c[:n], dtype=float) for c in curves])
     A[~np.isfinite(A)] = np.nan
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            q = np.nanpercentile(A, [25, 50, 75], axis=0)
+    with warnings.catch_warnings():  # a step where every run is missing is NaN, quietly
+        warnings.simplefilter("ignore", RuntimeWarning)
+        q = np.nanpercentile(A, [25, 50, 75], axis=0)
     return {"q25": q[0].tolist(), "median": q[1].tolist(), "q75": q[2].tolist()}
 
 

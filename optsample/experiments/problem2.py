@@ -80,6 +80,7 @@ from optsample.experiments.problem2_schema import (
     strategy_parts,
     validate,
 )
+from optsample.memo import per_object
 from optsample.models.source_map import SourceMap
 from optsample.planning.trust_seek import MappedSeeker, TrustSeeker
 
@@ -111,17 +112,10 @@ class RoomTruth:
         return _raster_cached(self.region, float(spacing))
 
 
-_RASTERS: dict = {}
-
-
+@per_object
 def _raster_cached(region, spacing: float):
-    # the region is kept with its raster: an id is unique only while its object lives (a region
-    # collected and another made at the same address got the first one's raster)
-    key = (id(region), spacing)
-    hit = _RASTERS.get(key)
-    if hit is None or hit[0] is not region:
-        _RASTERS[key] = hit = (region, region.rasterise(spacing))
-    return hit[1]
+    """``region.rasterise(spacing)``, built once per region (a Region compares by identity)."""
+    return region.rasterise(spacing)
 
 
 @lru_cache(maxsize=4)

@@ -98,20 +98,7 @@ def animate_mission(arrays, *, model, truth_theta, truth_field, wind, extent, ou
         rel = np.abs(th - truth[None]) / np.abs(truth)[None]
     ld_truth = np.where(np.isfinite(logdet_truth), logdet_truth, np.nan)
 
-    x0, x1, y0, y1 = extent
-    X, Y = np.meshgrid(np.linspace(x0, x1, grid), np.linspace(y0, y1, grid))
-    XY = np.column_stack([X.ravel(), Y.ravel()])
-
-    def fields(k):
-        tk = float(t[k])
-        c_true = np.asarray(truth_field.concentration(XY, tk), dtype=float).reshape(X.shape)
-        qk = np.column_stack([XY, np.full(len(XY), tk)])
-        try:
-            c_est = model.value(qk, th[k], wind).reshape(X.shape)
-        except ConfigError:  # an inadmissible estimate: nothing to draw
-            c_est = np.zeros_like(X)
-        return c_true, c_est
-
+    fields = _fields_at(model, truth_field, th, t, wind, extent, grid)
     fig = plt.figure(figsize=(9, 6.5))
     gs = fig.add_gridspec(2, 2, height_ratios=[1.3, 1.0])
     ax_t, ax_e = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1])
@@ -146,6 +133,27 @@ def animate_mission(arrays, *, model, truth_theta, truth_field, wind, extent, ou
     finally:
         plt.close(fig)
     return Animation(path=out, n_frames=int(len(steps)), writer=wname, log="")
+
+
+def _fields_at(model, truth_field, th: np.ndarray, t: np.ndarray, wind, extent, grid: int):
+    """A function of the step ``k``: the true field and the model's at the estimate ``th[k]``
+    at time ``t[k]`` (s), two (grid, grid) arrays over ``extent`` (zeros for an inadmissible
+    estimate)."""
+    x0, x1, y0, y1 = extent
+    X, Y = np.meshgrid(np.linspace(x0, x1, grid), np.linspace(y0, y1, grid))
+    XY = np.column_stack([X.ravel(), Y.ravel()])
+
+    def fields(k: int) -> tuple[np.ndarray, np.ndarray]:
+        tk = float(t[k])
+        c_true = np.asarray(truth_field.concentration(XY, tk), dtype=float).reshape(X.shape)
+        qk = np.column_stack([XY, np.full(len(XY), tk)])
+        try:
+            c_est = model.value(qk, th[k], wind).reshape(X.shape)
+        except ConfigError:  # an inadmissible estimate: nothing to draw
+            c_est = np.zeros_like(X)
+        return c_true, c_est
+
+    return fields
 
 
 def _field_axes(axes, fields, extent, n_agents: int, truth: np.ndarray, names: list[str]):
