@@ -19,11 +19,11 @@ __all__ = ["main", "build_parser"]
 
 
 def _version() -> str:
-    try:
-        from importlib.metadata import version
+    from importlib.metadata import PackageNotFoundError, version
 
+    try:
         return version("optsample")
-    except Exception:  # pragma: no cover - only when run from an uninstalled tree
+    except PackageNotFoundError:  # pragma: no cover - only when run from an uninstalled tree
         from optsample import __version__
 
         return __version__
