@@ -9,8 +9,7 @@ release), see :mod:`optsample.planning.ste`. :func:`study_planner` is what
 :mod:`optsample.experiments.baseline_table` runs the baselines' table.
 
 Settings (:data:`SETTINGS_SCHEMA`, :data:`PROBLEM1_INFOTAXIS`) are argued from the problems'
-scales beside each. Infotaxis's in the rooms were revised after a diagnosis on room 1's starts
-4-7 (not those of the table), see docs/sensors-and-baselines.md.
+scales beside each (docs/sensors-and-baselines.md).
 """
 
 from __future__ import annotations

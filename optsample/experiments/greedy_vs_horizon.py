@@ -10,9 +10,7 @@ horizon N (Problem 1's greedy planner is its fallback). The sweep is shared beca
 the source nothing but noise is measured and no D-optimal step at the a-priori estimate leads
 anywhere (docs/thesis-notes.md); the comparison is about what the planners do with an estimate.
 
-Every key of Problem 1's shared sections exists here with the same meaning and default (the
-same schema fields, ``--set`` works the same); the study file sets which values differ from
-Problem 1's and why. Strategies share the noise:
+Problem 1's sections in :data:`SHARED` are its schema's own fields. Strategies share the noise:
 the stream of a run depends on its seed and start only.
 
 Per run: the final relative error per parameter, log det of the FIM over time (of the samples so

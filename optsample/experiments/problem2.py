@@ -16,29 +16,20 @@ Chapter 8 surrogate of an inlet jet, :mod:`optsample.models.surrogate`).
 
 The switch
 ----------
-``switch.rule`` decides when a switching strategy seeks its estimate. The default,
-``"localised"``, uses only what the robots have: the latest accepted fit's own Cramer-Rao bound
-and residuals, and the noise level they were given (:class:`optsample.estimation.trust.TrustRule`):
-seek while the CRLB std of ``x0`` and of ``y0`` is below ``switch.length_m`` (null: the
-formation's size, the largest distance between two agents) *and* the weighted residuals pass a
-chi-square test at level ``switch.alpha``; anemotaxis otherwise. The test allows for the local
-model's error: each residual's variance is ``noise_std^2 + (kappa C)^2``, ``C`` the fit's
-prediction at the sample and ``kappa = switch.model_error`` a relative model error
-(:func:`optsample.estimation.trust.model_error_chi2`; 0 is the test against the stated noise
-alone). ``kappa = 0.2`` was calibrated on room 1 only and is the same in every room
-(``docs/problem2.md``, "The model error"). The same rule, re-evaluated at every fit, switches
-back: a fit that fails it (or a mission with no accepted fit yet) returns the formation to
-anemotaxis. One setting serves every room.
+``switch.rule: localised`` (the default) seeks while the latest accepted fit localises the source
+(the CRLB std of ``x0`` and ``y0`` below ``switch.length_m``) and its residuals pass a chi-square
+test at level ``switch.alpha`` with a relative model error ``switch.model_error``
+(:class:`optsample.estimation.trust.TrustRule`), anemotaxis otherwise; re-evaluated at every fit,
+so a failed fit switches back. It uses only what the robots have, and one setting serves every
+room (``docs/problem2.md``, "The switch" and "The model error").
 
 A model on the room's wall (the surrogate with ``options.boundary: room``, parameters ``s, q0,
 background``) has no ``x0, y0`` of its own: :class:`SourceMap` gives the seekers and the rule the
 wall's point ``B(s)`` and its CRLB by the delta method, and :class:`WallSearchEstimator` starts
 every fit from a search along the wall (``models.<model>.wall_search_m``); ``docs/problem2.md``.
 
-``"thesis-calibrated"`` keeps the earlier reproduction's rule, seek while ``log det FIM >=
-models.<model>.j_min``. Those thresholds were calibrated on the true source (the J at which the
-anemotaxis path first came within ``success.radius_m`` of the field's maximum), so the option is
-for reproducing those numbers only; no bundled study uses it.
+``switch.rule: thesis-calibrated`` seeks while ``log det FIM >= models.<model>.j_min``, thresholds
+calibrated on the true source: for reproducing the thesis's numbers only (no bundled study uses it).
 
 Outcomes over runs are reported as rates with 95 % Wilson score intervals
 (:func:`wilson_interval`), with the median time to source and the median path length over the A*

@@ -198,10 +198,8 @@ def design_networks(cfg: dict, model) -> dict:
             # the release-time window of the global start (derived from the mission unless set)
             thetas[:, PARAMS.index("t0")] = rng.uniform(*common.t0_window(cfg), S)
         M = sensor_information(model, xy, times, thetas, noise_std=noise, wind=wind, scale=s)
-        # n sensors may not identify every parameter (4 fixed sensors cannot: each one's time
-        # series gives the amount, t0 and one quadratic form r^T D^-1 r, so 2 + n quantities for
-        # 7 parameters), nor may a short mission's candidates: every candidate carries the
-        # planners' ridge, so that the designs maximise log det(F + ridge I)
+        # n sensors may not identify every parameter (module notes), nor may a short mission's
+        # candidates: every candidate carries the ridge, the designs maximise log det(F + ridge I)
         M = M + _ridge(cfg) * np.eye(model.n_params)
         approx = approximate_design(M, st["criterion"])
         gap = (equivalence_check(M, approx.weights, st["criterion"]).relative_gap
