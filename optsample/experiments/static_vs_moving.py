@@ -198,10 +198,8 @@ def design_networks(cfg: dict, model) -> dict:
             # the release-time window of the global start (derived from the mission unless set)
             thetas[:, PARAMS.index("t0")] = rng.uniform(*common.t0_window(cfg), S)
         M = sensor_information(model, xy, times, thetas, noise_std=noise, wind=wind, scale=s)
-        # n sensors may not identify every parameter (4 fixed sensors cannot: each one's time
-        # series gives the amount, t0 and one quadratic form r^T D^-1 r, so 2 + n quantities for
-        # 7 parameters), nor may a short mission's candidates: every candidate carries the
-        # planners' ridge, so that the designs maximise log det(F + ridge I)
+        # n sensors may not identify every parameter (module notes), nor may a short mission's
+        # candidates: every candidate carries the ridge, the designs maximise log det(F + ridge I)
         M = M + _ridge(cfg) * np.eye(model.n_params)
         approx = approximate_design(M, st["criterion"])
         gap = (equivalence_check(M, approx.weights, st["criterion"]).relative_gap
@@ -238,7 +236,7 @@ def _static_run(task: dict) -> dict:
 
     cfg, name, seed, pos = task["cfg"], task["strategy"], int(task["seed"]), np.asarray(task["positions"])
     t_wall = time.perf_counter()
-    b = problem1.build(problem1_cfg(cfg), "static")
+    b = problem1.build(gvh._problem1_cfg(cfg), "static")
     model, est, policy = b["model"], b["estimator"], b["policy"]
     rng = np.random.default_rng([seed, 15, 1])
     times = _times(cfg)
@@ -266,11 +264,6 @@ def _static_run(task: dict) -> dict:
             **_at_truth(cfg, model, q, b["noise_std"], b["wind"]), "n_samples": int(len(y)),
             "converged": bool(best is not None and best.success),
             "wall_time_s": time.perf_counter() - t_wall}
-
-
-def problem1_cfg(cfg: dict) -> dict:
-    """A complete problem1 configuration with this study's Problem 1 sections."""
-    return gvh._problem1_cfg(cfg)
 
 
 def _moving_run(task: dict) -> dict:
