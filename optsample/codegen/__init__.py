@@ -10,8 +10,7 @@
   unit, built with ``-O1`` (:data:`RHC_CFLAGS`) into the same library. It comes from the
   planner's NLP written with MX (``HorizonPlanner.solver_function(graph="mx")``): the model's
   Jacobian and the 7 x 7 log det stay functions, so their derivatives are small functions called
-  in loops (about 0.9 MB of C at N = 5 and 1.8 MB at N = 10, where the fully inlined SX graph
-  gave 3.4 and 10.5 MB);
+  in loops (about 0.9 MB of C at N = 5, 1.8 MB at N = 10);
 * ``Makefile`` -- builds ``liboptsample_gen.so`` and the example program ``example_fit``;
 * ``example_fit.c`` -- reads samples from a CSV file and fits them by iterating ``osm_gn_step``
   (summing ``osm_gn_normal`` over batches when there are more than ``N`` samples).

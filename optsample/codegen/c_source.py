@@ -16,8 +16,7 @@ from optsample.codegen.functions import RHC_DEFAULTS, ExportedFunctions
 #: Flags of the library build; the tests use the same ones.
 CFLAGS = ("-std=c99", "-O2", "-Wall", "-fPIC")
 #: Flags of the separate ``osm_rhc`` translation unit: about a megabyte of generated derivatives,
-#: which -O1 builds in a fraction of -O2's time (measured on the inlined SX graph of an earlier
-#: version, horizon 5: 80 s against 45 s).
+#: which -O1 builds in a fraction of -O2's time.
 RHC_CFLAGS = ("-std=c99", "-O1", "-Wall", "-fPIC")
 RHC_SOURCE = "optsample_gen_rhc"
 LIB_NAME = "liboptsample_gen.so"
@@ -50,58 +49,68 @@ def _io_table(f: ca.Function, notes: Mapping[str, str]) -> str:
     return "\n".join(lines)
 
 
-def _doc_block(name: str, f: ca.Function, ex: ExportedFunctions) -> str:
-    mdl = ex.model
+#: What each input or output of an exported function is, for the header's tables (the model's
+#: own ``q``, ``theta`` and ``wind`` come from :func:`_io_notes`).
+_NOTES = {
+    "c": "concentration (C0's unit); exactly 0 for t <= t0 (not released yet)",
+    "dc_dtheta": "dc/dtheta_j, j in OSM_PARAM_NAMES order (exact AD)",
+    "noise_std": "measurement noise standard deviation sigma (concentration unit), > 0",
+    "scale": "parameter scale s (theta's units), > 0; all ones gives the unscaled FIM",
+    "weight": "per-sample weight w_i >= 0; 0 masks a padded row",
+    "fim": "sum_i w_i diag(s) C'_i C'_i^T diag(s) / sigma^2, eq. (6.2), symmetric",
+    "centre": "the formation's virtual centre chi = [x, y] in m",
+    "offsets": "sensor points relative to chi in the world frame (already rotated), rows of "
+               "[dx, dy] in m",
+    "t": "time of the next samples in s",
+    "fim_past": "FIM of the samples so far in the same scaled parameters (lower triangle "
+                "read); zeros when none",
+    "logdet": "log det(fim_past + FIM of the A new samples); -INFINITY if not positive definite",
+    "grad_centre": "d logdet / d chi in 1/m (zeros when logdet = -INFINITY)",
+    "ok": "1.0 when the Cholesky factor exists (matrix positive definite), else 0.0",
+    "y": "measured concentrations",
+    "damping": "Marquardt damping mu >= 0: solves (A + mu diag(A)) dz = -g; mu = 0 is pure "
+               "Gauss-Newton",
+    "theta_next": "theta + s .* dz (unchanged when ok = 0)",
+    "cost": "0.5 sum_i w_i (c(q_i, theta) - y_i)^2 at the INPUT theta",
+    "gradient": "g = J_s^T W r at the input theta, J_s = dC/dtheta diag(s) (scaled)",
+    "normal": "A = J_s^T W J_s, the scaled Gauss-Newton matrix (sum it over batches)",
+    "x0": "initial guess of the controls [v_1, omega_1, ..., v_N, omega_N] (m/s, rad/s)",
+    "p": "parameters, layout below (OSM_RHC_P_*)",
+    "lbx": "lower bounds of the controls: [-v_max, -omega_max] repeated N times",
+    "ubx": "upper bounds of the controls: [v_max, omega_max] repeated N times",
+    "lbg": "lower bounds of g: [x_min + M, y_min + M] per step, M = OSM_RHC_REGION_MARGIN"
+           " (the formation's radius: every agent stays inside the region)",
+    "ubg": "upper bounds of g: [x_max - M, y_max - M] per step. A bound that step k cannot"
+           " reach (farther than k v_max Ts from the current centre) may be given as"
+           " -inf/+inf: the feasible set is the same and qrqp converges far more reliably"
+           " (HorizonPlanner.constraint_bounds does this on the Python side)",
+    "lam_x0": "initial multipliers of the control bounds (zeros)",
+    "lam_g0": "initial multipliers of the constraints (zeros)",
+    "x": "the optimal controls, same layout as x0; apply the first [v_1, omega_1]",
+    "f": "-(log det(F_past + delta I + sum_k F_k) - effort), the minimised objective",
+    "g": "the planned centre positions [X_1, Y_1, ..., X_N, Y_N] in m",
+    "lam_x": "multipliers of the control bounds",
+    "lam_g": "multipliers of the constraints",
+    "lam_p": "not computed (NaN): the solver is built with calc_lam_p off, which would "
+             "add the gradient with respect to all of p to the C",
+}
+
+
+def _io_notes(mdl) -> dict[str, str]:
     qn = ", ".join(f"{k} ({_UNITS.get(k, '-')})" for k in mdl.q_names)
     tn = ", ".join(mdl.param_names)
     wn = ", ".join(mdl.wind_names)
-    notes = {
+    return {
         "q": f"sample point(s), rows of [{qn}]",
         "theta": f"parameters [{tn}] (units: see OSM_PARAM_UNITS)",
         "wind": f"known mean wind [{wn}] in m/s",
-        "c": "concentration (C0's unit); exactly 0 for t <= t0 (not released yet)",
-        "dc_dtheta": "dc/dtheta_j, j in OSM_PARAM_NAMES order (exact AD)",
-        "noise_std": "measurement noise standard deviation sigma (concentration unit), > 0",
-        "scale": "parameter scale s (theta's units), > 0; all ones gives the unscaled FIM",
-        "weight": "per-sample weight w_i >= 0; 0 masks a padded row",
-        "fim": "sum_i w_i diag(s) C'_i C'_i^T diag(s) / sigma^2, eq. (6.2), symmetric",
-        "centre": "the formation's virtual centre chi = [x, y] in m",
-        "offsets": "sensor points relative to chi in the world frame (already rotated), rows of "
-                   "[dx, dy] in m",
-        "t": "time of the next samples in s",
-        "fim_past": "FIM of the samples so far in the same scaled parameters (lower triangle "
-                    "read); zeros when none",
-        "logdet": "log det(fim_past + FIM of the A new samples); -INFINITY if not positive definite",
-        "grad_centre": "d logdet / d chi in 1/m (zeros when logdet = -INFINITY)",
-        "ok": "1.0 when the Cholesky factor exists (matrix positive definite), else 0.0",
-        "y": "measured concentrations",
-        "damping": "Marquardt damping mu >= 0: solves (A + mu diag(A)) dz = -g; mu = 0 is pure "
-                   "Gauss-Newton",
-        "theta_next": "theta + s .* dz (unchanged when ok = 0)",
-        "cost": "0.5 sum_i w_i (c(q_i, theta) - y_i)^2 at the INPUT theta",
-        "gradient": "g = J_s^T W r at the input theta, J_s = dC/dtheta diag(s) (scaled)",
-        "normal": "A = J_s^T W J_s, the scaled Gauss-Newton matrix (sum it over batches)",
-        "x0": "initial guess of the controls [v_1, omega_1, ..., v_N, omega_N] (m/s, rad/s)",
-        "p": "parameters, layout below (OSM_RHC_P_*)",
-        "lbx": "lower bounds of the controls: [-v_max, -omega_max] repeated N times",
-        "ubx": "upper bounds of the controls: [v_max, omega_max] repeated N times",
-        "lbg": "lower bounds of g: [x_min + M, y_min + M] per step, M = OSM_RHC_REGION_MARGIN"
-               " (the formation's radius: every agent stays inside the region)",
-        "ubg": "upper bounds of g: [x_max - M, y_max - M] per step. A bound that step k cannot"
-               " reach (farther than k v_max Ts from the current centre) may be given as"
-               " -inf/+inf: the feasible set is the same and qrqp converges far more reliably"
-               " (HorizonPlanner.constraint_bounds does this on the Python side)",
-        "lam_x0": "initial multipliers of the control bounds (zeros)",
-        "lam_g0": "initial multipliers of the constraints (zeros)",
-        "x": "the optimal controls, same layout as x0; apply the first [v_1, omega_1]",
-        "f": "-(log det(F_past + delta I + sum_k F_k) - effort), the minimised objective",
-        "g": "the planned centre positions [X_1, Y_1, ..., X_N, Y_N] in m",
-        "lam_x": "multipliers of the control bounds",
-        "lam_g": "multipliers of the constraints",
-        "lam_p": "not computed (NaN): the solver is built with calc_lam_p off, which would "
-                 "add the gradient with respect to all of p to the C",
+        **_NOTES,
     }
-    head = {
+
+
+def _function_head(name: str, ex: ExportedFunctions) -> str:
+    mdl = ex.model
+    return {
         "osm_plume": "The plume model " + mdl.equation + " at one sample point.",
         "osm_plume_jac": "The plume model and its exact Jacobian with respect to theta at one "
                          "sample point.",
@@ -128,9 +137,13 @@ def _doc_block(name: str, f: ca.Function, ex: ExportedFunctions) -> str:
                           "= -g yourself for more than N samples (example_fit.c does)."),
         "osm_rhc": _rhc_head(ex),
     }[name]
+
+
+def _doc_block(name: str, f: ca.Function, ex: ExportedFunctions) -> str:
     wrap = _wrapper_signature(name, f)
     return (f"/* ---- {name} " + "-" * max(0, 84 - len(name)) + "\n"
-            + _wrap_comment(head) + "\n *\n" + _io_table(f, notes) + "\n *\n"
+            + _wrap_comment(_function_head(name, ex)) + "\n *\n" + _io_table(f, _io_notes(ex.model))
+            + "\n *\n"
             + " *   CasADi calling convention: " + name + "(arg, res, iw, w, mem); work sizes "
             + name + "_SZ_ARG/_SZ_RES/_SZ_IW/_SZ_W.\n"
             + " *   Plain-array wrapper (returns 0 on success):\n *     " + wrap + "\n */\n")
@@ -243,23 +256,15 @@ def _c_double_list(values) -> str:
     return "{" + ", ".join(repr(float(v)) for v in values) + "}"
 
 
-def header_text(ex: ExportedFunctions, casadi_header: str) -> str:
+def _header_banner(ex: ExportedFunctions) -> str:
+    """The header's opening comment: the model, the functions, the conventions, the build."""
     mdl = ex.model
-    p, d, m = mdl.n_params, mdl.q_dim, mdl.wind_dim
-    names = list(ex.functions)
-    body = casadi_header
-    # drop CasADi's own banner and C++ guard: ours wraps the whole file
-    body = re.sub(r"/\* This file was automatically generated.*?\*/\s*", "", body, flags=re.S)
-    body = body.replace('#ifdef __cplusplus\nextern "C" {\n#endif\n', "")
-    body = body.replace('#ifdef __cplusplus\n} /* extern "C" */\n#endif\n', "")
     skipped = "".join(f" *   {k}: not exported -- {v}\n" for k, v in ex.skipped.items())
-    docs = "".join(_doc_block(k, ex.functions[k], ex) + "\n" for k in names)
-    wrappers = "".join(_wrapper_signature(k, ex.functions[k]) + "\n" for k in names)
     return f"""/* optsample_gen.h -- C export of optsample's plume model, fit and criterion.
  *
  * Generated by `optsample codegen` for the model "{mdl.name}" ({mdl.description}),
  * eq. {mdl.equation} of the thesis; options {dict(mdl.options)}.
- * Functions: {", ".join(names)}.
+ * Functions: {", ".join(ex.functions)}.
 {skipped} *
  * Conventions
  *   - Every array is double, dense and COLUMN-MAJOR (CasADi's order). A [r x c] input whose
@@ -277,18 +282,17 @@ def header_text(ex: ExportedFunctions, casadi_header: str) -> str:
  *
  * Build: make (see the Makefile) or
 {_build_lines(ex)} */
-#ifndef OPTSAMPLE_GEN_H
-#define OPTSAMPLE_GEN_H
+"""
 
-#ifdef __cplusplus
-extern "C" {{
-#endif
 
-/* ---- model sizes and names ------------------------------------------------------------- */
+def _model_macros(ex: ExportedFunctions) -> str:
+    """The ``OSM_*`` macros: the model's sizes and names, the batch, the agents, ``osm_rhc``'s."""
+    mdl = ex.model
+    return f"""/* ---- model sizes and names ------------------------------------------------------------- */
 #define OSM_MODEL_NAME "{mdl.name}"
-#define OSM_N_PARAMS {p}
-#define OSM_Q_DIM {d}
-#define OSM_WIND_DIM {m}
+#define OSM_N_PARAMS {mdl.n_params}
+#define OSM_Q_DIM {mdl.q_dim}
+#define OSM_WIND_DIM {mdl.wind_dim}
 #define OSM_BATCH_SIZE {ex.batch_size}
 #define OSM_N_AGENTS {ex.n_agents}
 #define OSM_HAS_LOGDET_FIM_GRAD {int("osm_logdet_fim_grad" in ex.functions)}
@@ -300,7 +304,26 @@ extern "C" {{
 #define OSM_WIND_NAMES {_c_string_list(mdl.wind_names)}
 /* typical parameter magnitudes (theta's units): a floor for the scale s */
 #define OSM_TYPICAL_SCALE {_c_double_list(mdl.typical_scale)}
+"""
 
+
+def header_text(ex: ExportedFunctions, casadi_header: str) -> str:
+    """``optsample_gen.h``: the banner, the macros, every function's documentation and wrapper
+    declaration, then CasADi's declarations (``casadi_header``) without its banner and guard."""
+    body = re.sub(r"/\* This file was automatically generated.*?\*/\s*", "", casadi_header,
+                  flags=re.S)
+    body = body.replace('#ifdef __cplusplus\nextern "C" {\n#endif\n', "")
+    body = body.replace('#ifdef __cplusplus\n} /* extern "C" */\n#endif\n', "")
+    docs = "".join(_doc_block(k, f, ex) + "\n" for k, f in ex.functions.items())
+    wrappers = "".join(_wrapper_signature(k, f) + "\n" for k, f in ex.functions.items())
+    return f"""{_header_banner(ex)}#ifndef OPTSAMPLE_GEN_H
+#define OPTSAMPLE_GEN_H
+
+#ifdef __cplusplus
+extern "C" {{
+#endif
+
+{_model_macros(ex)}
 {docs}/* ---- plain-array wrappers -------------------------------------------------------------- */
 {wrappers}/* osm_plume_jac over n points: q double[n][OSM_Q_DIM], c double[n],
  * dc_dtheta double[n][OSM_N_PARAMS] (row i = dc_i/dtheta); returns 0 on success. */

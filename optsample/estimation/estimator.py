@@ -9,10 +9,10 @@ Methods
 -------
 ``"gauss-newton"``, ``"levenberg-marquardt"``
     :func:`optsample.estimation.solver.least_squares` on the exact (AD) Jacobian with ``J^T J``
-    as the Hessian: a trust region in the scaled parameters, or Levenberg damping. A plain line
-    search diverges from the Table 7.1 start 20% off (measured: D grows without bound). Every
-    trial point is projected into the box bounds and rejected when the dispersion tensor is not
-    positive definite, so every iterate is admissible.
+    as the Hessian: a trust region in the scaled parameters, or Levenberg damping (a plain line
+    search diverges from the Table 7.1 start 20% off). Every trial point is projected into the
+    box bounds and rejected when the dispersion tensor is not positive definite, so every iterate
+    is admissible.
 ``"ipopt"``
     CasADi ``nlpsol`` with IPOPT, box bounds and the positive-definiteness of D as constraints,
     with the Gauss–Newton Hessian (``hessian="gauss-newton"``, default) or the exact Hessian of
@@ -20,8 +20,7 @@ Methods
     (IPOPT keeps bounds, not general constraints, feasible at every iterate), the leading minors
     constraints; only ``Solve_Succeeded`` counts as success (``Solved_To_Acceptable_Level`` is an
     unconverged stop, the rule of :mod:`optsample.solver_status`). Less robust than the trust-region
-    methods from a poor start: on the 3-D model with the Gauss–Newton Hessian it was seen to
-    wander off (it then reports failure).
+    methods from a poor start (it then reports failure).
 
 All work in scaled parameters ``z = theta / s`` (:func:`parameter_scale` of the start, or the
 ``scale`` given), so ``C0 ~ 1e6`` beside ``D ~ 0.07`` does not ruin the conditioning.
@@ -109,7 +108,7 @@ class Estimator:
         Extra IPOPT options (``{"tol": 1e-12}``); output is silenced regardless.
     jit : bool, optional
         Compile the per-sample residual/Jacobian terms to C (CasADi JIT with the system's C
-        compiler; about 3x faster than CasADi's virtual machine). ``None`` (default): try, and
+        compiler, :func:`optsample.jitcache.jit_or_vm`). ``None`` (default): try, and
         fall back to the virtual machine when no compiler works; ``False``: never. Compiled once
         per model and process, shared by all estimators. ``compiled`` says which one is used.
     """

@@ -4,9 +4,8 @@ samples, and its least-squares terms summed over blocks of samples.
 Every kernel is built once per model and process (:func:`optsample.memo.per_object`: forgotten
 with the model) and JIT-compiled to C when a compiler works (:func:`optsample.jitcache.jit_or_vm`;
 CasADi's virtual machine otherwise, one sample per block). Evaluation goes through a CasADi
-``FunctionBuffer`` bound to numpy memory once, so a call is one C call with no DM conversion (a
-``Function`` call with DM arguments costs about 0.1 ms of Python/SWIG overhead, as much as a
-600-sample evaluation itself).
+``FunctionBuffer`` bound to numpy memory once, so a call is one C call with no DM conversion (whose
+Python/SWIG overhead is as large as a 600-sample evaluation).
 
 The least-squares terms of one sample, with ``d = [q; y; 1 / sigma]``, scaled parameters ``z``,
 scale ``s`` and ``r = (y - C(q, z s)) / sigma``, are ``[0.5 r^2; vec((dr/dz)^T (dr/dz));
@@ -32,8 +31,7 @@ __all__ = ["BLOCK", "UNROLL_MAX_INSTRUCTIONS", "block_sum", "one_sample", "sampl
 #: Samples per compiled block: the JIT-compiled function loops over this many samples in C
 #: (and sums their terms); CasADi's map then runs over the blocks. Compiling the loop, rather
 #: than mapping the one-sample function in CasADi's virtual machine, halves the evaluation time
-#: (measured on the 600-sample benchmark: 85 us against 195 us, optsample bench); padding wastes
-#: at most one block.
+#: (docs/performance.md); padding wastes at most one block.
 BLOCK = 32
 
 #: A block's per-sample terms are written out one after the other (no per-sample call) when the

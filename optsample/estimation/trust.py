@@ -22,26 +22,15 @@ at 20 s and 10 s of one at 100 s). Two rules:
   - with a model error ``model_error = kappa > 0`` (:func:`model_error_chi2`), the residual of
     sample ``i`` is taken to have the variance ``sigma^2 + (kappa C_i)^2``, ``C_i`` the fit's
     prediction there, and the test reads ``sum((y - C)^2 / (sigma^2 + (kappa C)^2))`` against the
-    same quantile. ``kappa = 0`` is the test above, computed from the cost as before.
+    same quantile. ``kappa = 0`` is the test above.
 
-* ``"relative-std"``: the previous rule: every Cramér–Rao std below ``rel_std`` times the
-  parameter's scale. Kept for reproducing earlier results.
+* ``"relative-std"``: every Cramér–Rao std below ``rel_std`` times the parameter's scale.
 
-Why a relative model error. A local model that is not the truth (the Chapter 8 surrogate in a
-room: an inlet jet learnt in an open box) misses the data by much more than the sensor noise,
-and a test against the noise alone rejects it everywhere, also where it puts the source right.
-The surrogate's error is measured, and stated, as a *relative* error (relative L2 over a region,
-docs/surrogate.md), so the simplest model of it is a residual proportional to the concentration
-the model predicts: ``y_i = C_i (1 + kappa eta_i) + sigma eps_i`` with ``eta, eps`` independent
-standard normals, i.e. the variance ``sigma^2 + kappa^2 C_i^2``. It needs only the fit's own
-prediction at the robots' samples and the stated noise (no truth), reduces to the noise-only test
-at ``kappa = 0``, and weights each residual by what the model can be expected to get right there:
-a miss of 0.1 where the fit predicts 0.5 is a 20 % model error, the same miss where it predicts
-0.01 (a model that says "clean air" where the air is not) is not forgiven. The prediction, not
-the reading, sets the variance (Pearson's form of the statistic), so a noisy reading cannot widen
-its own tolerance. The errors of a smooth model are correlated in space, not independent, so
-``kappa`` is an effective value to be calibrated on a case (it is not the surrogate's measured
-L2 error) and then kept unchanged. The CRLB of the localisation test keeps the stated noise.
+The model error is relative because the surrogate's error is stated as a relative L2 error: the
+model ``y_i = C_i (1 + kappa eta_i) + sigma eps_i`` (``eta, eps`` standard normal) needs only the
+fit's prediction and the stated noise, and the prediction, not the reading, sets the variance
+(Pearson's form), so a noisy reading cannot widen its own tolerance. ``kappa`` is an effective
+value calibrated on a case, not the surrogate's measured L2 error.
 
 See docs/robust.md (the hand-over rule) and docs/problem2.md (the model error of the switch).
 """

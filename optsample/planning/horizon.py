@@ -69,30 +69,21 @@ choosing between them costs only objective evaluations.
 
 Solvers: ``"ipopt"`` (default, exact Hessian, ``mu_init = 1e-3`` since every solve is
 warm-started) or ``"sqpmethod"`` with the ``qrqp`` QP solver; :meth:`HorizonPlanner.solver_function`
-returns either as a CasADi Function (nlpsol signature), the C export's ``osm_rhc``. The maximised
-log det is not concave in the controls, so sqpmethod must convexify the exact Hessian
-(``sqp_hessian``): ``"eigen-reflect"`` (``"auto"`` for N <= 10: negative eigenvalues mirrored,
-Newton-like steps), ``"regularize"`` (``"auto"`` beyond: ``H + c I`` with Gershgorin's ``c``, far
-too large here, so the SQP creeps, but qrqp always solves its QPs), ``"eigen-clip"``,
-``"gauss-newton"`` (the PSD Fisher-metric part ``tr(F^-1 dF_i F^-1 dF_j)`` of
-:func:`gauss_newton_logdet_hessian` plus the effort; converged on few bench steps, the left-out
-``tr(F^-1 d2F_ij)`` is not small here) or ``"limited-memory"`` (BFGS); docs/solver-notes.md.
+returns either as a CasADi Function (nlpsol signature), the C export's ``osm_rhc``. The log det is
+not concave in the controls, so sqpmethod convexifies the exact Hessian (``sqp_hessian``):
+``"eigen-reflect"`` (``"auto"`` for N <= 10: negative eigenvalues mirrored), ``"regularize"``
+(``"auto"`` beyond: ``H + c I`` with Gershgorin's ``c``; slow, but qrqp always solves its QPs),
+``"eigen-clip"``, ``"gauss-newton"`` (the PSD part ``tr(F^-1 dF_i F^-1 dF_j)`` of
+:func:`gauss_newton_logdet_hessian` plus the effort) or ``"limited-memory"`` (BFGS).
 
-Two things make eigen-reflect usable. (1) ``qrqp`` cycles on region rows nowhere near active, so
-:meth:`~optsample.planning.horizon_problem.HorizonProblem.constraint_bounds` returns
-``-inf``/``+inf`` for every region / no-fly bound of step ``k`` further from the start than
-``k v_max Ts`` (unreachable: the same feasible set). (2) A failed eigen-reflect solve (a cycling
-QP, an infeasible iterate, casadi 3.8.2's sqpmethod aborting) is retried once from the same start
-with ``"regularize"`` and all bounds finite (``sqp_retry``; the status says "retried"). In casadi
-3.8.2 the eigen-* strategies at N = 20 abort on nearly every solve, hence ``"auto"``. The C export
-carries the one sqpmethod Function, not the retry, built from the NLP written with MX
-(``graph="mx"``: the model's Jacobian and the log det stay functions, so the generated Hessian is
-small functions called in loops rather than megabytes of inlined code); from Python the SX graph
-is the faster one. sqpmethod is built with ``calc_lam_p`` off.
-
-Timings, iterations and objective gaps of each solver are measured by ``optsample bench
---section horizon`` (docs/benchmarks.md); the measurements behind the choices above are in
-docs/solver-notes.md.
+``qrqp`` cycles on region rows nowhere near active, so
+:meth:`~optsample.planning.horizon_problem.HorizonProblem.constraint_bounds` gives ``-inf``/``+inf``
+for every bound of step ``k`` further from the start than ``k v_max Ts`` (the same feasible set);
+a failed eigen-reflect solve is retried once from the same start with ``"regularize"`` and all
+bounds finite (``sqp_retry``; the status says "retried"). The C export carries the one sqpmethod
+Function, not the retry, built from the NLP written with MX (``graph="mx"``: the Jacobian and the
+log det stay functions, so the generated Hessian is small); from Python the SX graph is faster.
+The measurements behind these choices are in docs/solver-notes.md.
 """
 
 from __future__ import annotations
@@ -217,9 +208,8 @@ class HorizonPlanner:
     solver_options : dict, optional
         ``{"ipopt": {...}, "sqpmethod": {...}}`` extra nlpsol options per solver.
     jit : bool
-        Compile the NLP's functions to C with the system compiler (``gcc``) when the solver is
-        built (seconds once; then each Hessian evaluation is several times faster than CasADi's
-        virtual machine). Needs a working C compiler.
+        Compile the NLP's functions to C with the system compiler when the solver is built
+        (seconds once; faster evaluations after). Needs a working C compiler.
     sqp_hessian : {"auto", "eigen-reflect", "eigen-clip", "regularize", "gauss-newton",
         "limited-memory"}
         sqpmethod's Hessian (module notes); "auto": eigen-reflect for N <= 10, else regularize.
