@@ -5,8 +5,7 @@ same function compiled to C and loaded with ``casadi.external``. The shared obje
 cache folder (the ``jit`` subfolder of :func:`user_cache_dir`) under a key that hashes everything
 the binary depends on: the generated C source, the compiler's path and version, the flags,
 CasADi's version and the platform. A second process (a study's worker, the next study) that
-builds the same graph loads the binary instead of compiling it again (about 0.5-1.7 s per
-function saved, docs/performance.md).
+builds the same graph loads the binary instead of compiling it again.
 
 Entries are written to a temporary file in the cache folder and renamed, so concurrent workers
 never load a half-written object; each ``.so`` has a ``.sha256`` beside it, checked before loading,
@@ -71,10 +70,9 @@ def cache_folder(path: str | os.PathLike | None = None) -> Path:
 def jit_or_vm(name: str, args: list, outs: list, names_in: list[str], names_out: list[str],
               jit: bool | None) -> tuple[ca.Function, bool]:
     """``(function, compiled)``: the Function compiled to C (when ``jit`` is not False and a C
-    compiler works), else CasADi's SX virtual machine. Compiled evaluation is about 3x faster
-    (optsample bench). The compiled object comes from this module's disk cache when another
-    process built the same function before. ``jit=True`` raises :class:`JitError` when the build
-    fails; None falls back to the virtual machine."""
+    compiler works), else CasADi's SX virtual machine. The compiled object comes from this
+    module's disk cache when another process built the same function before. ``jit=True``
+    raises :class:`JitError` when the build fails; None falls back to the virtual machine."""
     vm = ca.Function(name, args, outs, names_in, names_out)
     if jit is not False:
         try:
@@ -189,15 +187,12 @@ def compile_function(fn: ca.Function, *, flags=("-O2",), folder: str | os.PathLi
     JitError
         No working compiler, or the build failed.
     """
-    name = fn.name()
+    name, source = fn.name(), _source(fn)
     names_in, names_out = list(fn.name_in()), list(fn.name_out())
-    return _cached_build(_source(fn), name, flags, folder, max_entries,
-                         lambda so: _load(name, so, names_in, names_out))
 
+    def load(so: Path) -> ca.Function:
+        return _load(name, so, names_in, names_out)
 
-def _cached_build(source: str, name: str, flags, folder, max_entries: int, load):
-    """``load(path)`` of ``source`` compiled, from the cache folder when an intact entry is
-    there (module notes)."""
     flags = tuple(str(f) for f in flags)
     cc = _compiler()
     key = entry_key(source, flags, _compiler_id(cc))

@@ -110,13 +110,11 @@ def test_least_recently_used_entries_are_pruned(tmp_path):
 
 
 def test_no_compiler_is_a_jit_error(tmp_path, monkeypatch):
-    """Oracle: property (without a compiler the caller gets JitError, which the estimation code
-    turns into its virtual-machine fallback)."""
+    """Oracle: property (without a compiler the caller gets JitError, which jit_or_vm turns into
+    its virtual-machine fallback)."""
     monkeypatch.setenv("CC", "no-such-compiler-optsample")
     with pytest.raises(jitcache.JitError, match="no C compiler"):
         jitcache.compile_function(_function(), folder=tmp_path)
-    from optsample.estimation.nls import _jit_or_vm
-
     x = ca.SX.sym("x")
-    fn, compiled = _jit_or_vm("jc_vm", [x], [2 * x], ["x"], ["y"], None)
+    fn, compiled = jitcache.jit_or_vm("jc_vm", [x], [2 * x], ["x"], ["y"], None)
     assert compiled is False and float(fn(3.0)) == 6.0

@@ -15,9 +15,6 @@ Conventions
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping
-
 import casadi as ca
 import numpy as np
 
@@ -150,42 +147,10 @@ def fim_increment(model, q: np.ndarray, theta: np.ndarray, sqrt_w: np.ndarray,
     return 0.5 * (F + F.T)
 
 
-try:  # numpy's own Cholesky gufunc: np.linalg.cholesky's numbers without its wrapper's checks
-    from numpy.linalg import _umath_linalg as _ul
-
-    def _cholesky(a: np.ndarray) -> np.ndarray:
-        """Lower Cholesky factor of a (p, p) float array; NaN where it is not positive
-        definite (np.linalg.cholesky raises LinAlgError there)."""
-        with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
-            return _ul.cholesky_lo(a, signature="d->d")
-except (ImportError, AttributeError):  # pragma: no cover - another numpy layout
-    _cholesky = np.linalg.cholesky
-
-
 def logdet_scaled(F: np.ndarray, s: np.ndarray) -> float:
-    """``logdet_spd(scale_fim(F, s))[0]`` for a symmetric float ``F`` (p, p) and scale ``s`` (p,):
-    the same operations, hence the same number, with fewer NumPy calls (a mission evaluates it
-    at every step). ``-inf`` when the scaled matrix is not positive definite."""
-    S = s[:, None] * F * s[None, :]
-    S = 0.5 * (S + S.T)
-    if S.shape[0] == 0:
-        return 0.0
-    diag = S.diagonal()
-    # every entry finite and the diagonal > 0 (NaN fails the comparison): two reductions
-    if not (math.isfinite(float(S.sum())) and diag.min() > 0):
-        if not np.isfinite(S).all() or (diag <= 0).any():
-            return -np.inf
-    d = 1.0 / np.sqrt(diag)
-    try:
-        L = _cholesky(d[:, None] * S * d[None, :])
-    except np.linalg.LinAlgError:
-        return -np.inf
-    piv = L.diagonal()
-    # positive definite: every pivot > 0 (NaN fails the comparison; a unit-diagonal matrix has
-    # pivots <= 1, so none is infinite)
-    if not piv.min() > 0:
-        return -np.inf
-    return float(2.0 * np.log(piv).sum() + np.log(diag).sum())
+    """``log det`` of ``F`` (p, p) in the parameters scaled by ``s`` (p,):
+    ``logdet_spd(scale_fim(F, s))[0]``, ``-inf`` when that matrix is not positive definite."""
+    return logdet_spd(scale_fim(F, s))[0]
 
 
 def _as_square(F, name: str = "F") -> np.ndarray:
@@ -430,8 +395,6 @@ def logdet_expression(F_sym, *, floor: float | None = None):
     -------
     casadi SX/MX scalar
     """
-    if isinstance(F_sym, Mapping):  # pragma: no cover - defensive
-        raise ConfigError("F_sym must be a casadi matrix")
     if isinstance(F_sym, np.ndarray):
         F_sym = ca.DM(F_sym)
     p = int(F_sym.shape[0])

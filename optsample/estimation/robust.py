@@ -16,9 +16,8 @@ soft_l1     2 (sqrt(1 + u) - 1)              (1 + u)^-1/2
 cauchy      log(1 + u)                       1 / (1 + u)
 =========== ================================ ==========================
 
-(scipy's bounded ``"arctan"`` loss is not offered: from a start 5 % off the Table 7.1 plume the
-reweighted iteration stopped at a cost four times scipy's, in a flat region where the weights of
-almost every sample vanish.)
+(scipy's bounded ``"arctan"`` loss is not offered: its weights vanish for almost every sample far
+from the minimiser, and the reweighted iteration stalls there.)
 
 Algorithm: iteratively reweighted least squares (IRLS), each weighted problem solved by the
 plain fit's own solver, :class:`optsample.estimation.estimator.Estimator` on the weighted data (its
@@ -119,14 +118,12 @@ class RobustEstimator:
         Reweightings at most, and the relative decrease of the robust cost below which they stop
         (with a small step).
     method : {"gauss-newton", "levenberg-marquardt"}
-        The plain fit's solver for each weighted problem (the trust-region Gauss–Newton needed
-        half the time of Levenberg–Marquardt on 4000 Problem 1 samples: LM restarts its damping
-        at every reweighting); ``inner_max_iter`` its iterations.
+        The plain fit's solver for each weighted problem (Gauss–Newton is the faster: LM
+        restarts its damping at every reweighting); ``inner_max_iter`` its iterations.
     plume_threshold : float or None
         As for the Estimator, but off by default: the bound ``t0 <= first reading above the
-        threshold`` rests on a single reading, and one gross outlier before the plume arrives
-        then fixes the release time (seen with 1 % outliers on Problem 1: the bound fell to
-        6-51 s after the release instead of 381 s, and the fit ended at the bound).
+        threshold`` rests on a single reading, so one gross outlier before the plume arrives
+        would fix the release time.
     censored_mode : {"drop", "bound"}
         What to do with censored and saturated readings (module docstring).
     """

@@ -236,9 +236,7 @@ def consensus_step_matrices(
     g0 : (n,) ``int_0^dt expm(K (dt - s)) ds a``, s.
     g1 : (n,) ``int_0^dt expm(K (dt - s)) s ds a``, s^2.
     """
-    dt = float(dt)
-    if not (np.isfinite(dt) and dt > 0):
-        raise ConfigError(f"dt must be > 0, got {dt}")
+    dt = positive("dt", dt)
     K, a = consensus_linear_map(graph, gamma)
     n = graph.n_agents
     big = np.zeros((3 * n, 3 * n))

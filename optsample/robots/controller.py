@@ -336,10 +336,7 @@ class FormationController:
     def _checked(self, state: FleetState, dt) -> float:
         if state.n_agents != self.n_agents:
             raise ConfigError(f"state must have {self.n_agents} agents, got {state.n_agents}")
-        dt = float(dt)
-        if not (dt > 0 and dt < np.inf):
-            raise ConfigError(f"dt must be > 0, got {dt}")
-        return dt
+        return positive("dt", dt)
 
     def step(self, state: FleetState, q_d, qdot_d, dt: float) -> tuple[FleetState, StepInfo]:
         """Advance the fleet by ``dt`` s towards the reference: one evaluation of
