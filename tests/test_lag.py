@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _central import central
 
 from optsample.errors import ConfigError
 from optsample.estimation import Estimator
@@ -77,13 +78,10 @@ def test_lagged_jacobian_central_differences(model):
     L = lag_operator(agent, q[:, 2], TAU)
     _c, jac = model.value_and_jacobian(q, TRUTH)
     lj = L.apply(jac)
-    for i in range(TRUTH.size):
-        h = 1e-6 * abs(TRUTH[i])
-        tp, tm = TRUTH.copy(), TRUTH.copy()
-        tp[i] += h
-        tm[i] -= h
-        fd = (L.apply(model.value(q, tp)) - L.apply(model.value(q, tm))) / (2 * h)
-        np.testing.assert_allclose(lj[:, i], fd, rtol=1e-5, atol=1e-7 * np.abs(fd).max())
+    # tolerance per parameter: 10 (truncation by Richardson + rounding eps max|L C| / h),
+    # tests/_central.py (observed: 0.4 to 1.4 times the sum of the two estimates)
+    fd, tol = central(lambda th: L.apply(model.value(q, th)), TRUTH, 1e-6 * np.abs(TRUTH))
+    assert np.all(np.abs(lj - fd) <= tol[None, :]), np.abs(lj - fd).max(axis=0) / tol
 
 
 def _lagged_data(model, drop_rate=0.05):
@@ -134,17 +132,22 @@ def test_fim_of_lagged_readings_by_finite_differences(model):
     q, _agent, L, y, dropped = _lagged_data(model)
     keep = ~dropped
     F = lagged_fisher_information(model, q, TRUTH, L, keep, noise_std=NOISE)
-    G = np.empty((keep.sum(), TRUTH.size))
-    for i in range(TRUTH.size):
-        h = 1e-6 * abs(TRUTH[i])
-        tp, tm = TRUTH.copy(), TRUTH.copy()
-        tp[i] += h
-        tm[i] -= h
-        G[:, i] = ((L.apply(model.value(q, tp)) - L.apply(model.value(q, tm))) / (2 * h))[keep]
+    fd, tol = central(lambda th: L.apply(model.value(q, th)), TRUTH, 1e-6 * np.abs(TRUTH))
+    G = fd[keep]
     F_fd = G.T @ G / NOISE**2
-    np.testing.assert_allclose(F, F_fd, rtol=1e-5, atol=1e-9 * np.abs(F_fd).max())
+    # every entry of column j of G is within tol_j (tests/_central.py), so its norm within
+    # r_j = sqrt(n) tol_j, and |dF_ij| <= (|G_i| r_j + r_i |G_j| + r_i r_j) / sigma^2 (Cauchy-Schwarz)
+    r = np.sqrt(keep.sum()) * tol
+    g = np.linalg.norm(G, axis=0)
+    bound = (np.outer(g, r) + np.outer(r, g) + np.outer(r, r)) / NOISE**2
+    assert np.all(np.abs(F - F_fd) <= bound), np.abs(F - F_fd) / bound
     e = Estimator(model, noise_std=NOISE).fit(q, y, TRUTH, lag=L)
-    np.testing.assert_allclose(e.fim, F, rtol=1e-6, atol=1e-9 * np.abs(F).max())
+    # started at the truth on noiseless readings, the fit stays there (gradient zero), so the two
+    # FIMs are one sum of n products G_ki G_kj / sigma^2 in two orders: each within
+    # n eps sum_k |G_ki G_kj| / sigma^2 <= n eps sqrt(F_ii F_jj) (Cauchy-Schwarz) of the exact sum
+    assert np.array_equal(e.theta, TRUTH), e.message
+    d = np.sqrt(np.diag(F))
+    assert np.all(np.abs(e.fim - F) <= 2 * keep.sum() * np.finfo(float).eps * np.outer(d, d))
 
 
 def test_lag_argument_checked(model):

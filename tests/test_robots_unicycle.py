@@ -5,6 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from _central import central
 from scipy.integrate import solve_ivp
 
 from optsample.errors import ConfigError
@@ -60,7 +61,8 @@ def test_rk4_step_is_fourth_order():
 
 @pytest.mark.parametrize("omega", [0.0, 1e-12, 1e-3, 0.9])
 def test_exact_step_jacobian_finite_and_matches_differences(omega):
-    """Oracle: second method, CasADi AD Jacobian against central differences; finite at omega=0."""
+    """Oracle: second method, CasADi AD Jacobian against central differences, to their own error
+    (truncation by Richardson, rounding eps |x| / h; tests/_central.py); finite at omega=0."""
     x = ca.SX.sym("x", 3)
     u = ca.SX.sym("u", 2)
     dt = ca.SX.sym("dt")
@@ -69,15 +71,8 @@ def test_exact_step_jacobian_finite_and_matches_differences(omega):
     z0 = np.array([0.5, -1.0, 0.8, 1.1, omega, 0.6])
     J = np.asarray(jac(z0[:3], z0[3:5], z0[5]))
     assert np.all(np.isfinite(J))
-    h = 1e-6
-    J_fd = np.zeros((3, 6))
-    for c in range(6):
-        zp, zm = z0.copy(), z0.copy()
-        zp[c] += h
-        zm[c] -= h
-        J_fd[:, c] = (np.asarray(unicycle_step(zp[:3], zp[3:5], zp[5])).ravel()
-                      - np.asarray(unicycle_step(zm[:3], zm[3:5], zm[5])).ravel()) / (2 * h)
-    np.testing.assert_allclose(J, J_fd, atol=1e-8)
+    J_fd, tol = central(lambda z: np.asarray(unicycle_step(z[:3], z[3:5], z[5])).ravel(), z0, 1e-6)
+    assert np.all(np.abs(J - J_fd) <= tol[None, :]), np.abs(J - J_fd).max(axis=0) / tol
 
 
 def test_step_usable_with_sx_and_mx():

@@ -123,12 +123,19 @@ def test_censored_bound_matches_scipy_one_sided(model, data):
 
 @pytest.mark.parametrize("loss", LOSSES)
 def test_rho_derivative(loss):
-    """Oracle: central differences of rho against rho' (rel. 1e-6), on u in [0.01, 20]."""
+    """Oracle: central differences of rho against rho', on u in [0.01, 20] away from huber's
+    kink at u = 1 (further than 2 h), to the differences' own error."""
     u = np.linspace(0.01, 20, 57)
     u = u[np.abs(u - 1) > 1e-3]
     h = 1e-6
-    d = (loss_rho(loss, u + h)[0] - loss_rho(loss, u - h)[0]) / (2 * h)
-    np.testing.assert_allclose(loss_rho(loss, u)[1], d, rtol=1e-6)
+
+    def d(step):
+        return (loss_rho(loss, u + step)[0] - loss_rho(loss, u - step)[0]) / (2 * step)
+
+    # rho acts elementwise, so each u is its own one-dimensional difference: truncation by
+    # Richardson |D(2h) - D(h)| / 3, rounding eps |rho| / h, 10 times their sum (tests/_central.py)
+    tol = 10 * (np.abs(d(2 * h) - d(h)) / 3 + np.finfo(float).eps * np.abs(loss_rho(loss, u)[0]) / h)
+    assert np.all(np.abs(loss_rho(loss, u)[1] - d(h)) <= tol)
 
 
 def test_bad_input(model, data):

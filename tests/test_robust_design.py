@@ -6,6 +6,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from _central import central
 
 from optsample import plume_model
 from optsample.errors import ConfigError
@@ -128,7 +129,8 @@ def _ctx(q, theta, cov, fim, centre, t):
 
 def test_robust_greedy_gradient_matches_central_differences(model):
     """Oracle: second method, central differences (h = 1e-4 m) of the robust criterion J(chi)
-    against the AD gradient, ED and smoothed maximin, to 1e-5 relative."""
+    against the AD gradient, ED and smoothed maximin, to the differences' own error
+    (truncation by Richardson, rounding eps |J| / h; tests/_central.py)."""
     rng = np.random.default_rng(4)
     q = _design(rng)
     F = fisher_information(model, q, THETA, noise_std=0.1, wind=[0, 0])
@@ -143,11 +145,9 @@ def test_robust_greedy_gradient_matches_central_differences(model):
         s = parameter_scale(model, THETA)
         chi = np.array([88.0, 74.0])
         J, g, _ = pl.objective(chi, 0.0, thetas, Fp, s, 950.0)
-        h = 1e-4
-        fd = np.array([(pl.objective(chi + h * e, 0.0, thetas, Fp, s, 950.0)[0]
-                        - pl.objective(chi - h * e, 0.0, thetas, Fp, s, 950.0)[0]) / (2 * h)
-                       for e in np.eye(2)])
-        np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-9 * max(1.0, abs(J)))
+        fd, tol = central(lambda c, pl=pl, th=thetas, Fp=Fp, s=s: pl.objective(
+            c, 0.0, th, Fp, s, 950.0)[0], chi, 1e-4, scale=abs(J))
+        assert np.all(np.abs(g - fd) <= tol), (kind, g, fd, tol)
 
 
 def test_robust_greedy_local_equals_the_greedy_planner(model):
