@@ -8,10 +8,21 @@ import the configuration layer.
 from __future__ import annotations
 
 import math
+import numbers
 
 from optsample.errors import ConfigError
 
-__all__ = ["positive"]
+__all__ = ["integer", "positive"]
+
+
+def integer(name: str, value, low: int) -> int:
+    """``value`` as an int if it is a whole number >= ``low`` (an integral float counts, a bool
+    does not); else ConfigError ``"<name> must be an integer >= <low>, got <value>"``."""
+    whole = (isinstance(value, numbers.Real) and not isinstance(value, bool)
+             and float(value).is_integer())
+    if not (whole and value >= low):
+        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
 
 
 def positive(name: str, value, *, allow_inf: bool = False) -> float:

@@ -33,9 +33,6 @@ from optsample.errors import OptsampleError
 from optsample.models import PlumeModel
 
 
-# ---------------------------------------------------------------------------------------------
-# generate, compile, CLI
-# ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class CodegenResult:
     """What :func:`generate` wrote.

@@ -21,6 +21,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from optsample.checks import integer
 from optsample.errors import ConfigError
 from optsample.estimation.ldl import ldl
 from optsample.models import PlumeModel, plume_model
@@ -310,12 +311,6 @@ def _renamed(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
 
 
-def _positive_int(name: str, value: object, low: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) < low:
-        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
-    return int(value)
-
-
 def rhc_planner(model: PlumeModel, n_agents: int = DEFAULT_N_AGENTS,
                 rhc_options: Mapping[str, float] | None = None):
     """The :class:`optsample.planning.horizon.HorizonPlanner` whose sqpmethod solver ``osm_rhc`` is.
@@ -347,16 +342,16 @@ def rhc_planner(model: PlumeModel, n_agents: int = DEFAULT_N_AGENTS,
     from optsample.planning.horizon import HorizonPlanner
     from optsample.robots import Formation
 
-    n_ag = _positive_int("n_agents", n_agents)
+    n_ag = integer("n_agents", n_agents, 1)
     radius = float(opts["formation_radius"])
     formation = (Formation.polygon(n_ag, radius) if n_ag >= 3
                  else Formation.line(n_ag, radius))
     planner = HorizonPlanner(
-        model, formation, horizon=_positive_int("rhc horizon", opts["horizon"]), Ts=opts["Ts"],
+        model, formation, horizon=integer("rhc horizon", opts["horizon"], 1), Ts=opts["Ts"],
         noise_std=opts["noise_std"], v_max=opts["v_max"], omega_max=opts["omega_max"],
         region=(-1e6, -1e6, 1e6, 1e6), effort_weight=opts["effort_weight"],
         regularisation=opts["regularisation"], solver="sqpmethod",
-        max_iter=_positive_int("rhc max_iter", opts["max_iter"]))
+        max_iter=integer("rhc max_iter", opts["max_iter"], 1))
     return planner, opts
 
 
@@ -393,9 +388,9 @@ def export_functions(model: str | PlumeModel = "advection-diffusion-2d", *,
         model = plume_model(model, **dict(model_options or {}))
     elif not isinstance(model, PlumeModel):
         raise ConfigError(f"model must be a model name or a PlumeModel, got {model!r}")
-    b = _Build(model=model, batch_size=_positive_int("batch_size", batch_size),
-               n_agents=_positive_int("n_agents", n_agents),
-               robust_samples=_positive_int("robust_samples", robust_samples),
+    b = _Build(model=model, batch_size=integer("batch_size", batch_size, 1),
+               n_agents=integer("n_agents", n_agents, 1),
+               robust_samples=integer("robust_samples", robust_samples, 1),
                include_rhc=bool(include_rhc), rhc_options=rhc_options)
     funcs: dict[str, ca.Function] = {}
     skipped: dict[str, str] = {}

@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from optsample.checks import integer
 from optsample.errors import ConfigError, DataError
 from optsample.estimation.fisher import noise_weights
 
@@ -130,8 +131,7 @@ class FitData:
 def check_settings(noise_std, max_iter, tol) -> np.ndarray:
     """Validate an estimator's iteration settings (``max_iter`` an integer >= 1, ``tol`` > 0) and
     return ``noise_std`` as a float array (a scalar or one entry per sample, each > 0, finite)."""
-    if not (isinstance(max_iter, int | np.integer) and max_iter >= 1):
-        raise ConfigError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+    integer("max_iter", max_iter, 1)
     if not (np.isfinite(tol) and tol > 0):
         raise ConfigError(f"tol must be > 0, got {tol!r}")
     sig = np.asarray(noise_std, dtype=float)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from optsample.checks import integer
 from optsample.errors import ConfigError, DataError
 from optsample.estimation.data import t0_upper_bound
 from optsample.estimation.fisher import noise_weights
@@ -251,11 +252,8 @@ def global_start(model, q, y, *, theta_ref, wind=None, noise_std, x_range, y_ran
         # no samples at all is bad input; none finite among them is a condition of the data
         raise (ConfigError if keep.size == 0 else DataError)(
             "global_start needs at least one finite sample, got none")
-    for name, val in (("n_xy", n_xy), ("n_t0", n_t0)):
-        if not (isinstance(val, int | np.integer) and val >= 2):
-            raise ConfigError(f"{name} must be an integer >= 2, got {val!r}")
-    if not (isinstance(refine, int | np.integer) and refine >= 0):
-        raise ConfigError(f"refine must be an integer >= 0, got {refine!r}")
+    n_xy, n_t0 = integer("n_xy", n_xy, 2), integer("n_t0", n_t0, 2)
+    refine = integer("refine", refine, 0)
     xr, yr, tr = _range("x_range", x_range), _range("y_range", y_range), _range("t0_range", t0_range)
     t_hi = min(tr[1], t0_upper_bound(q, y, 1.0 / np.sqrt(w), threshold=plume_threshold))
     if t_hi < tr[0]:
@@ -278,7 +276,7 @@ def global_start(model, q, y, *, theta_ref, wind=None, noise_std, x_range, y_ran
     ts = np.linspace(*tr, n_t0)
     best = search(xs, ys, ts)
     hx, hy, ht = xs[1] - xs[0], ys[1] - ys[0], ts[1] - ts[0]
-    for _ in range(int(refine)):
+    for _ in range(refine):
         bx, by, bt, _a = best
         xs = np.clip(np.linspace(bx - hx, bx + hx, 7), *xr)
         ys = np.clip(np.linspace(by - hy, by + hy, 7), *yr)

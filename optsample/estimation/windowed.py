@@ -50,7 +50,6 @@ class WallSearchEstimator:
         n = max(int(math.ceil(self.wall.perimeter / float(step))), 1)
         self.grid = np.arange(n) * (self.wall.perimeter / n)
         self.max_samples = int(max_samples)
-        self.n_searches = 0
 
     @staticmethod
     def linear(G: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -91,7 +90,6 @@ class WallSearchEstimator:
         qs, ys = q[::stride], y[::stride]
         q0, b, rss = self.linear(wall_jet_profiles(self.model, qs[:, :2], self.grid), ys)
         k = int(np.argmin(rss))
-        self.n_searches += 1
         return np.array([self.grid[k], q0[k], b[k]])
 
     def fit(self, q, y, theta0):

@@ -383,9 +383,7 @@ class HorizonProblem:
         cx, cy = float(state[0]), float(state[1])
         lo = np.array([min(x0 + m, cx), min(y0 + m, cy)])
         hi = np.array([max(x1 - m, cx), max(y1 - m, cy)])
-        # |centre_k - centre_0| <= k v_max Ts (exact step and RK4 alike): a bound further away
-        # than that cannot be active, so it is dropped (+-inf: the same feasible set), which
-        # keeps qrqp from cycling on far, irrelevant rows (module notes)
+        # |centre_k - centre_0| <= k v_max Ts, for the exact step and RK4 alike
         reach = (np.arange(1, N + 1) * st.v_max * st.Ts * (1.0 + _REACH_SLACK)
                  + _REACH_SLACK)[:, None]
         c = np.array([cx, cy])

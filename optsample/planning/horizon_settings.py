@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from optsample.checks import positive
+from optsample.checks import integer, positive
 from optsample.errors import ConfigError
 
 __all__ = ["HorizonSettings", "NoFlyZone", "rectangle_bounds"]
@@ -105,12 +105,6 @@ def _non_negative(name: str, value) -> float:
     return v
 
 
-def _integer(name: str, value, low: int) -> int:
-    if int(value) != value or int(value) < low:
-        raise ConfigError(f"{name} must be an integer >= {low}, got {value}")
-    return int(value)
-
-
 @dataclass(frozen=True, eq=False)  # eq=False: wind and prior_samples are arrays
 class HorizonSettings:
     """What the receding-horizon planner is configured with (see ``HorizonPlanner``).
@@ -154,14 +148,14 @@ class HorizonSettings:
         def put(name, value):
             object.__setattr__(self, name, value)
 
-        put("horizon", _integer("horizon", self.horizon, 1))
+        put("horizon", integer("horizon", self.horizon, 1))
         for name, choices in (("solver", SOLVERS), ("discretisation", DISCRETISATIONS),
                               ("formation_rotation", ROTATIONS), ("sqp_hessian", SQP_HESSIANS),
                               ("criterion", CRITERIA)):
             if getattr(self, name) not in choices:
                 raise ConfigError(f"{name} must be one of {list(choices)}, got "
                                   f"{getattr(self, name)!r}")
-        put("max_iter", _integer("max_iter", self.max_iter, 1))
+        put("max_iter", integer("max_iter", self.max_iter, 1))
         for name in ("Ts", "noise_std", "v_max", "omega_max", "regularisation",
                      "fallback_epsilon", "smoothing", "max_rel_std"):
             put(name, positive(name, getattr(self, name)))

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from optsample.checks import positive
+from optsample.checks import integer, positive
 from optsample.errors import ConfigError
 from optsample.memo import per_object
 from optsample.robots.consensus import (
@@ -387,12 +387,11 @@ class FormationController:
         (FleetState after ``substeps * dt``, PeriodInfo)
         """
         dt = self._checked(state, dt)
-        if int(substeps) != substeps or substeps < 1:
-            raise ConfigError(f"substeps must be an integer >= 1, got {substeps}")
+        substeps = integer("substeps", substeps, 1)
         n = self.n_agents
-        y = _evaluate(self, state, dt, int(substeps), [*centre, *velocity, heading])
+        y = _evaluate(self, state, dt, substeps, [*centre, *velocity, heading])
         t = state.t
-        for _ in range(int(substeps)):  # the same sum as the step-by-step clock
+        for _ in range(substeps):  # the same sum as the step-by-step clock
             t = t + dt
         v, omega, saturated, tracking_error = y[6 * n:].reshape(4, n)
         poses, vc = y[:6 * n].reshape(2, n, 3)
