@@ -6,16 +6,10 @@ unknown after an eigenvalue convexification) **and** the status is not one of Ip
 :data:`IPOPT_LAX_STOPS`. Ipopt's ``"Solved_To_Acceptable_Level"`` means it met only the loose
 ``acceptable_*`` tolerances (dual infeasibility up to 1e10 by default) for a few iterations; on the
 3-D plume model it was seen at a cost 1e4 times the minimum. So it is treated exactly like any
-other unconverged stop (an iteration limit), everywhere:
-
-* the estimator (:mod:`optsample.estimation.nls`, ``method="ipopt"``) reports ``success=False``
-  with the status in the message; inside a mission the fit keeps the previous estimate;
-* the horizon planner (:mod:`optsample.planning.horizon`) uses the plan only when it passes the
-  check applied to every unconverged stop (feasible and strictly better than its feasible start;
-  its status then ends in "(accepted: feasible improvement)"), and otherwise falls back.
-
-The status itself is always kept (``Estimate.message``, ``HorizonSolution.status``,
-``MissionLog.plan_status``), so a study's ``results.json`` counts how often it happened.
+other unconverged stop (an iteration limit): the estimator reports ``success=False``, the horizon
+planner uses the plan only as a feasible improvement, else falls back. The status itself is
+always kept (``Estimate.message``, ``HorizonSolution.status``, ``MissionLog.plan_status``), so a
+study's ``results.json`` counts how often it happened.
 """
 
 from __future__ import annotations

@@ -59,17 +59,32 @@ def test_methods_recover_truth(fits, method):
 
 @pytest.mark.parametrize("method", METHODS[1:])
 def test_methods_agree_with_gauss_newton(fits, method):
-    """Oracle: second method. All methods minimise the same cost: estimates agree with
-    Gauss–Newton to 1e-6 relative (positions relative to their scale) and costs to 1e-9."""
-    a, b = fits["gauss-newton"], fits[method]
-    np.testing.assert_allclose(b.theta, a.theta, rtol=1e-6, atol=0)
-    assert b.cost == pytest.approx(a.cost, rel=1e-9)
+    """Oracle: second method. All methods minimise the same cost: estimate and cost agree with
+    Gauss–Newton to the bound the solvers' stopping rule gives (_assert_same_minimum)."""
+    _assert_same_minimum(fits["gauss-newton"], fits[method].theta, fits[method].cost)
+
+
+#: The estimators' stopping tolerance (Estimator's default ``tol``): the relative cost change
+#: below which they stop; IPOPT (tol 1e-12) and scipy (ftol 1e-15) stop tighter.
+TOL = 1e-10
+
+
+def _assert_same_minimum(a, theta, cost):
+    """Near the minimum the cost is ``c* + 0.5 d^T F d`` (F the Gauss-Newton Hessian of the
+    noise-normalised residuals, the FIM), and a solver stopping on a relative cost change below
+    TOL (converging fast, Gauss-Newton on a small-residual problem) stops with an excess cost of
+    at most TOL c*. So two stops differ in cost by at most 2 TOL c* and in the parameters by
+    a Mahalanobis distance sqrt(d^T F d) of at most 2 sqrt(2 TOL c*) (about 3e-4 here; observed
+    4e-7 at the most)."""
+    d = np.asarray(theta) - a.theta
+    assert np.sqrt(d @ a.fim @ d) <= 2 * np.sqrt(2 * TOL * a.cost), d / a.std
+    assert abs(cost - a.cost) <= 2 * TOL * a.cost, cost - a.cost
 
 
 def test_gauss_newton_agrees_with_scipy_least_squares(model, data, fits):
     """Oracle: second method. scipy.optimize.least_squares (trf, finite differences, tight
     tolerances, x_scale = |start|) on the same residuals (y - C) / sigma from the same start:
-    same minimiser to 1e-6 relative, same cost (scipy's 0.5 sum r^2) to 1e-9."""
+    the same minimum (scipy's cost is also 0.5 sum r^2), to the bound of _assert_same_minimum."""
     q, y = data
     qT = q.T.copy()
 
@@ -78,9 +93,7 @@ def test_gauss_newton_agrees_with_scipy_least_squares(model, data, fits):
 
     start = _start()
     sol = least_squares(residual, start, x_scale=np.abs(start), xtol=1e-15, ftol=1e-15, gtol=1e-15)
-    est = fits["gauss-newton"]
-    np.testing.assert_allclose(est.theta, sol.x, rtol=1e-6, atol=0)
-    assert est.cost == pytest.approx(sol.cost, rel=1e-9)
+    _assert_same_minimum(fits["gauss-newton"], sol.x, sol.cost)
 
 
 def test_covariance_is_inverse_fim_at_estimate(model, data, fits):

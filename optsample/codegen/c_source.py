@@ -80,10 +80,8 @@ _NOTES = {
     "ubx": "upper bounds of the controls: [v_max, omega_max] repeated N times",
     "lbg": "lower bounds of g: [x_min + M, y_min + M] per step, M = OSM_RHC_REGION_MARGIN"
            " (the formation's radius: every agent stays inside the region)",
-    "ubg": "upper bounds of g: [x_max - M, y_max - M] per step. A bound that step k cannot"
-           " reach (farther than k v_max Ts from the current centre) may be given as"
-           " -inf/+inf: the feasible set is the same and qrqp converges far more reliably"
-           " (HorizonPlanner.constraint_bounds does this on the Python side)",
+    "ubg": "upper bounds of g: [x_max - M, y_max - M] per step; a row step k cannot reach"
+           " as -inf/+inf (see above)",
     "lam_x0": "initial multipliers of the control bounds (zeros)",
     "lam_g0": "initial multipliers of the constraints (zeros)",
     "x": "the optimal controls, same layout as x0; apply the first [v_1, omega_1]",

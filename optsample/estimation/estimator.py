@@ -370,9 +370,7 @@ class Estimator:
         stats = solver.stats()
         z = np.asarray(sol["x"]).reshape(-1)
         msg = str(stats.get("return_status", ""))
-        # one rule for every solve (optsample.solver_status): "Solved_To_Acceptable_Level" is an
-        # unconverged stop, a failed fit with the status in the message
-        ok = solve_converged(stats)
+        ok = solve_converged(stats)  # the one rule of optsample.solver_status
         if not self.model.is_admissible(z * s):
             return z0, int(stats.get("iter_count", 0)), False, f"ipopt ended inadmissible ({msg})"
         return z, int(stats.get("iter_count", 0)), ok, msg

@@ -216,13 +216,10 @@ class HorizonPlanner:
     sqp_retry : bool
         Retry a failed sqpmethod solve once with the "regularize" Hessian (module notes).
     criterion : {"local", "ED", "maximin"}
-        "local" (default): the log det at the estimate, as above. "ED" / "maximin": the robust
-        criterion of :mod:`optsample.estimation.robust_design` over ``n_samples`` parameter
-        samples (Laplace samples of the fit's covariance, or ``prior_samples``): the mean, or the
-        smoothed minimum with ``smoothing``, of the log dets ``log det(F_past(theta_k) + delta I +
-        sum_k F_k(x_k; theta_k))``. The samples and their past FIMs are NLP parameters (the
-        ``theta`` and ``fim_past`` slices hold all S of them), so the NLP is still built once.
-        See docs/robust.md. The fallback stays the local greedy step.
+        "local" (default): the log det at the estimate, as above. "ED" / "maximin": the mean, or
+        the smoothed minimum with ``smoothing``, of the log dets at ``n_samples`` parameter
+        samples (:mod:`optsample.estimation.robust_design`, docs/robust.md); the samples and their
+        past FIMs are NLP parameters, so the NLP is still built once. The fallback stays local.
     n_samples, smoothing, robust_seed, max_rel_std, prior_samples
         The robust criterion's samples (see :class:`~optsample.planning.robust_greedy.RobustGreedyDOptimal`).
 
@@ -353,11 +350,7 @@ class HorizonPlanner:
             except RuntimeError:  # casadi 3.8 sqpmethod: stats() can fail after an eigen-clip solve
                 stats = {"return_status": "unknown (no solver stats)", "success": False}
             status = str(stats.get("return_status", ""))
-            # one rule for every solve (optsample.solver_status): Ipopt's
-            # "Solved_To_Acceptable_Level" is an unconverged stop, used below only as a feasible
-            # improvement like any other; sqpmethod's "Solve_Succeeded" with success False
-            # (casadi 3.8.2 after an eigen-* convexification) has converged
-            converged = solve_converged(stats)
+            converged = solve_converged(stats)  # the one rule of optsample.solver_status
             n_iter = int(stats.get("iter_count", stats.get("n_iter", -1)))
         elapsed = time.perf_counter() - tic
         u = np.clip(u, lbx, ubx)  # solvers may overshoot bounds by their tolerance
