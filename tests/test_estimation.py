@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+from _bounds import assert_same_minimum
 from scipy.optimize import least_squares
 
 from optsample.errors import ConfigError, DataError, SolverError
@@ -65,20 +66,13 @@ def test_methods_agree_with_gauss_newton(fits, method):
 
 
 #: The estimators' stopping tolerance (Estimator's default ``tol``): the relative cost change
-#: below which they stop; IPOPT (tol 1e-12) and scipy (ftol 1e-15) stop tighter.
+#: below which they stop; IPOPT (tol 1e-12) and scipy (ftol 1e-15) stop tighter. The bound it
+#: gives (tests/_bounds.py) is a Mahalanobis distance of 3e-4 here; observed: 4e-7 at the most.
 TOL = 1e-10
 
 
 def _assert_same_minimum(a, theta, cost):
-    """Near the minimum the cost is ``c* + 0.5 d^T F d`` (F the Gauss-Newton Hessian of the
-    noise-normalised residuals, the FIM), and a solver stopping on a relative cost change below
-    TOL (converging fast, Gauss-Newton on a small-residual problem) stops with an excess cost of
-    at most TOL c*. So two stops differ in cost by at most 2 TOL c* and in the parameters by
-    a Mahalanobis distance sqrt(d^T F d) of at most 2 sqrt(2 TOL c*) (about 3e-4 here; observed
-    4e-7 at the most)."""
-    d = np.asarray(theta) - a.theta
-    assert np.sqrt(d @ a.fim @ d) <= 2 * np.sqrt(2 * TOL * a.cost), d / a.std
-    assert abs(cost - a.cost) <= 2 * TOL * a.cost, cost - a.cost
+    assert_same_minimum(a.theta, a.fim, a.cost, theta, cost, TOL)
 
 
 def test_gauss_newton_agrees_with_scipy_least_squares(model, data, fits):

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _central import central
+from _bounds import central
 
 from optsample.errors import ConfigError
 from optsample.estimation import Estimator
@@ -79,7 +79,7 @@ def test_lagged_jacobian_central_differences(model):
     _c, jac = model.value_and_jacobian(q, TRUTH)
     lj = L.apply(jac)
     # tolerance per parameter: 10 (truncation by Richardson + rounding eps max|L C| / h),
-    # tests/_central.py (observed: 0.4 to 1.4 times the sum of the two estimates)
+    # tests/_bounds.py (observed: 0.4 to 1.4 times the sum of the two estimates)
     fd, tol = central(lambda th: L.apply(model.value(q, th)), TRUTH, 1e-6 * np.abs(TRUTH))
     assert np.all(np.abs(lj - fd) <= tol[None, :]), np.abs(lj - fd).max(axis=0) / tol
 
@@ -135,7 +135,7 @@ def test_fim_of_lagged_readings_by_finite_differences(model):
     fd, tol = central(lambda th: L.apply(model.value(q, th)), TRUTH, 1e-6 * np.abs(TRUTH))
     G = fd[keep]
     F_fd = G.T @ G / NOISE**2
-    # every entry of column j of G is within tol_j (tests/_central.py), so its norm within
+    # every entry of column j of G is within tol_j (tests/_bounds.py), so its norm within
     # r_j = sqrt(n) tol_j, and |dF_ij| <= (|G_i| r_j + r_i |G_j| + r_i r_j) / sigma^2 (Cauchy-Schwarz)
     r = np.sqrt(keep.sum()) * tol
     g = np.linalg.norm(G, axis=0)

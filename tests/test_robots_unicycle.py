@@ -5,7 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
-from _central import central
+from _bounds import central
 from scipy.integrate import solve_ivp
 
 from optsample.errors import ConfigError
@@ -62,7 +62,7 @@ def test_rk4_step_is_fourth_order():
 @pytest.mark.parametrize("omega", [0.0, 1e-12, 1e-3, 0.9])
 def test_exact_step_jacobian_finite_and_matches_differences(omega):
     """Oracle: second method, CasADi AD Jacobian against central differences, to their own error
-    (truncation by Richardson, rounding eps |x| / h; tests/_central.py); finite at omega=0."""
+    (truncation by Richardson, rounding eps |x| / h; tests/_bounds.py); finite at omega=0."""
     x = ca.SX.sym("x", 3)
     u = ca.SX.sym("u", 2)
     dt = ca.SX.sym("dt")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _bounds import assert_same_minimum
 from scipy.optimize import least_squares
 
 from optsample.errors import ConfigError
@@ -58,24 +59,25 @@ def _scipy(model, q, y, start, loss, f_scale, *, censored=None):
 @pytest.mark.parametrize("loss", ["linear", "huber", "soft_l1", "cauchy"])
 def test_same_minimiser_as_scipy(model, data, loss):
     """Oracle: second method. scipy.optimize.least_squares with the same loss and f_scale on the
-    same data from the same start: same minimiser to 1e-6 relative, same cost to 1e-8."""
+    same data from the same start: the same minimum, within the bound of the looser stopping
+    tolerance, the estimator's 1e-12 (tests/_bounds.py; observed: 1e-2 to 1e-3 of it)."""
     q, y, _ = data
     start = TRUTH * 1.05
     est = fit(model, q, y, start, noise_std=NOISE, loss=loss, f_scale=2.0) if loss != "linear" else \
         RobustEstimator(model, noise_std=NOISE, loss="linear").fit(q, y, start)
     sol = _scipy(model, q, y, start, loss, 2.0)
     assert est.success, est.message
-    np.testing.assert_allclose(est.theta, sol.x, rtol=1e-6, atol=0)
-    assert est.cost == pytest.approx(sol.cost, rel=1e-8)
+    assert_same_minimum(est.theta, est.fim, est.cost, sol.x, sol.cost, 1e-12)
 
 
 def test_linear_loss_matches_the_plain_fit(model, data):
     """Oracle: second method. The linear loss is (6.1): the same minimiser and FIM as the
-    trust-region Gauss-Newton of estimation.nls (1e-6 relative)."""
+    trust-region Gauss-Newton of estimation.nls: the same minimum within the bound of the plain
+    fit's stopping tolerance 1e-10 (tests/_bounds.py), the FIM to 1e-5 relative."""
     q, y, _ = data
     a = fit(model, q, y, TRUTH * 1.05, noise_std=NOISE)
     b = RobustEstimator(model, noise_std=NOISE, loss="linear").fit(q, y, TRUTH * 1.05)
-    np.testing.assert_allclose(b.theta, a.theta, rtol=1e-6)
+    assert_same_minimum(a.theta, a.fim, a.cost, b.theta, b.cost, 1e-10)
     np.testing.assert_allclose(b.fim, a.fim, rtol=1e-5, atol=1e-9 * np.abs(a.fim).max())
 
 
@@ -94,14 +96,16 @@ def test_robust_loss_resists_outliers(model, data):
 
 def test_fim_is_weighted_at_solution(model, data):
     """Definition: fim = J^T diag(rho'(u)) J at the estimate (J of the residuals (y - C) / sigma),
-    computed here from the model's Jacobian directly."""
+    computed here from the model's Jacobian directly: one sum of n products in two orders, each
+    within n eps sqrt(F_ii F_jj) of the exact sum (Cauchy-Schwarz on sum |J_ki w_k J_kj|)."""
     q, y, _ = data
     est = fit(model, q, y, TRUTH * 1.05, noise_std=NOISE, loss="cauchy", f_scale=2.0)
     c, J = model.value_and_jacobian(q, est.theta)
     f = (y - c) / NOISE
     _, w = loss_rho("cauchy", (f / 2.0) ** 2)
     F = (J / NOISE).T @ (w[:, None] * J / NOISE)
-    np.testing.assert_allclose(est.fim, F, rtol=1e-6, atol=1e-9 * np.abs(F).max())
+    d = np.sqrt(np.diag(F))
+    assert np.all(np.abs(est.fim - F) <= 2 * len(y) * np.finfo(float).eps * np.outer(d, d))
 
 
 def test_censored_bound_matches_scipy_one_sided(model, data):
@@ -133,7 +137,7 @@ def test_rho_derivative(loss):
         return (loss_rho(loss, u + step)[0] - loss_rho(loss, u - step)[0]) / (2 * step)
 
     # rho acts elementwise, so each u is its own one-dimensional difference: truncation by
-    # Richardson |D(2h) - D(h)| / 3, rounding eps |rho| / h, 10 times their sum (tests/_central.py)
+    # Richardson |D(2h) - D(h)| / 3, rounding eps |rho| / h, 10 times their sum (tests/_bounds.py)
     tol = 10 * (np.abs(d(2 * h) - d(h)) / 3 + np.finfo(float).eps * np.abs(loss_rho(loss, u)[0]) / h)
     assert np.all(np.abs(loss_rho(loss, u)[1] - d(h)) <= tol)
 

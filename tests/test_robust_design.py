@@ -6,7 +6,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
-from _central import central
+from _bounds import central
 
 from optsample import plume_model
 from optsample.errors import ConfigError
@@ -130,7 +130,7 @@ def _ctx(q, theta, cov, fim, centre, t):
 def test_robust_greedy_gradient_matches_central_differences(model):
     """Oracle: second method, central differences (h = 1e-4 m) of the robust criterion J(chi)
     against the AD gradient, ED and smoothed maximin, to the differences' own error
-    (truncation by Richardson, rounding eps |J| / h; tests/_central.py)."""
+    (truncation by Richardson, rounding eps |J| / h; tests/_bounds.py)."""
     rng = np.random.default_rng(4)
     q = _design(rng)
     F = fisher_information(model, q, THETA, noise_std=0.1, wind=[0, 0])

@@ -6,7 +6,7 @@ import ctypes
 
 import numpy as np
 import pytest
-from _central import central
+from _bounds import central
 
 import optsample
 from optsample.codegen import compile_library, export_functions, find_compiler, write_sources
@@ -79,7 +79,7 @@ def test_greedy_planner_gradient_with_the_surrogate():
     """Oracle: a second method. The greedy D-optimal planner (6.5) built on the surrogate gives
     the log det of the numpy FIM (6.2) of the formation's next samples (scaled, plus the ridge),
     and its CasADi gradient equals central differences of that numpy criterion (h = 1e-4 m), to a
-    tolerance derived from the difference's truncation and rounding (tests/_central.py)."""
+    tolerance derived from the difference's truncation and rounding (tests/_bounds.py)."""
     from optsample.estimation import logdet_spd, parameter_scale, scale_fim
     from optsample.planning.greedy import GreedyDOptimal
     from optsample.robots import Formation
@@ -101,7 +101,7 @@ def test_greedy_planner_gradient_with_the_surrogate():
     chi = np.array([40.0, 90.0])
     J, grad = planner.objective(chi, 0.3, THETA, f_past, 0.0)
     assert J == pytest.approx(j_numpy(chi), rel=1e-10)
-    # tolerance: 10 (truncation by Richardson + rounding eps |J| / h), tests/_central.py; at
+    # tolerance: 10 (truncation by Richardson + rounding eps |J| / h), tests/_bounds.py; at
     # h = 1e-4 m they are 6e-12 and 9e-11 (|J| ~ 41), the observed gap 2e-11
     fd, tol = central(j_numpy, chi, 1e-4, scale=abs(J))
     assert np.all(np.abs(grad - fd) <= tol), (grad, fd, tol)

@@ -1,6 +1,6 @@
-"""Central differences with a tolerance derived from their own error, for the gradient tests.
+"""Error bounds of the oracle tests, derived once: central differences and two solvers' minima.
 
-``D(h) = (f(x + h e) - f(x - h e)) / (2 h)`` differs from ``f'`` by
+:func:`central`: ``D(h) = (f(x + h e) - f(x - h e)) / (2 h)`` differs from ``f'`` by
 
 * truncation ``h^2 f''' / 6 + O(h^4)``, estimated from the data with a second step (Richardson):
   ``D(2h) - D(h) = 3 h^2 f''' / 6 + O(h^4)``, so ``|D(2h) - D(h)| / 3``; this estimate also holds
@@ -11,6 +11,13 @@
 :func:`central` returns ``D(h)`` and ``10 (truncation + rounding)``: a factor 10 over the sum of
 the two estimates, since the rounding of ``f`` is a few ``eps |f|``, not exactly one. The exact
 (AD) derivative it is compared with is accurate to its own rounding, far below that.
+
+:func:`assert_same_minimum`: near a minimum of a least-squares cost ``c`` the cost is
+``c* + 0.5 d^T F d`` (``F`` its Gauss-Newton Hessian, the FIM of the noise-normalised residuals),
+and a solver that stops on a relative cost change below ``tol`` (converging fast: Gauss-Newton on
+a small-residual problem) stops with an excess cost of at most ``tol c*``. Two such stops differ
+in cost by at most ``2 tol c*`` and in the parameters by a Mahalanobis distance
+``sqrt(d^T F d) <= 2 sqrt(2 tol c*)``.
 """
 
 from __future__ import annotations
@@ -51,3 +58,11 @@ def central(f, x, h, *, scale=None):
         cols.append(d1)
         tol.append(10 * (float(np.abs(d2 - d1).max()) / 3 + EPS * size / h[j]))
     return np.stack(cols, axis=-1), np.array(tol)
+
+
+def assert_same_minimum(theta_a, fim_a, cost_a, theta_b, cost_b, tol):
+    """Two solvers' stops ``(theta (p,), cost)`` at one minimum, within the bound of the module
+    notes for the looser stopping tolerance ``tol``; ``fim_a`` (p, p) the FIM at ``theta_a``."""
+    d = np.asarray(theta_b, dtype=float) - np.asarray(theta_a, dtype=float)
+    assert np.sqrt(d @ fim_a @ d) <= 2 * np.sqrt(2 * tol * cost_a), d
+    assert abs(cost_b - cost_a) <= 2 * tol * cost_a, cost_b - cost_a
