@@ -27,6 +27,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from optsample.checks import positive
 from optsample.errors import ConfigError
 from optsample.estimation.fisher import logdet_expression, logdet_spd, parameter_scale
 
@@ -91,8 +92,7 @@ def laplace_samples(model, theta, covariance, draws: np.ndarray, *, scale=None,
     z = np.asarray(draws, dtype=float)
     if z.ndim != 2 or z.shape[1] != p:
         raise ConfigError(f"draws must be (S, {p}), got shape {z.shape}")
-    if not (np.isfinite(max_rel_std) and max_rel_std > 0):
-        raise ConfigError(f"max_rel_std must be > 0, got {max_rel_std}")
+    positive("max_rel_std", max_rel_std)
     s = parameter_scale(model, th) if scale is None else np.asarray(scale, dtype=float).reshape(p)
     cov = np.asarray(covariance, dtype=float).reshape(p, p)
     cs = cov / np.outer(s, s)
@@ -119,8 +119,7 @@ def softmin(values, beta: float) -> float:
     v = np.asarray(values, dtype=float).reshape(-1)
     if v.size == 0:
         raise ConfigError("softmin needs at least one value")
-    if not (np.isfinite(beta) and beta > 0):
-        raise ConfigError(f"smoothing must be > 0, got {beta}")
+    positive("smoothing", beta)
     m = float(np.min(v))
     if not np.isfinite(m):
         return m
@@ -186,8 +185,7 @@ def robust_expression(F_samples: list, kind: str, *, smoothing: float = 10.0,
         return lds[0], lds
     if kind == "ED":
         return sum(lds) / S, lds
-    if not (np.isfinite(smoothing) and smoothing > 0):
-        raise ConfigError(f"smoothing must be > 0, got {smoothing}")
+    positive("smoothing", smoothing)
     # stable form: shift by the estimate's log det (any shift gives the same value)
     ref = lds[0]
     acc = sum(ca.exp(-smoothing * (ld - ref)) for ld in lds) / S
