@@ -10,9 +10,11 @@ from __future__ import annotations
 import math
 import numbers
 
+import numpy as np
+
 from optsample.errors import ConfigError
 
-__all__ = ["integer", "positive"]
+__all__ = ["integer", "positive", "positive_array"]
 
 
 def integer(name: str, value, low: int) -> int:
@@ -37,3 +39,19 @@ def positive(name: str, value, *, allow_inf: bool = False) -> float:
     if not allow_inf and not math.isfinite(v):
         raise ConfigError(f"{name} must be finite and > 0, got {v}")
     return v
+
+
+def positive_array(name: str, value, n: int, *, why: str = "") -> np.ndarray:
+    """``value`` as a new (n,) float array (a scalar broadcast) of finite numbers > 0; else
+    ConfigError ``"<name>[i] must be > 0<why>, got <value>"`` (no index for a scalar)."""
+    a = np.array(value, dtype=float)
+    scalar = a.ndim == 0
+    if scalar:
+        a = np.full(n, float(a))
+    if a.shape != (n,):
+        raise ConfigError(f"{name} must be a float or have shape ({n},), got shape {a.shape}")
+    bad = np.flatnonzero(~(np.isfinite(a) & (a > 0)))
+    if bad.size:
+        label = name if scalar else f"{name}[{bad[0]}]"
+        raise ConfigError(f"{label} must be > 0{why}, got {a[bad[0]]}")
+    return a

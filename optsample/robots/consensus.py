@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from optsample.checks import positive
+from optsample.checks import positive, positive_array
 from optsample.errors import ConfigError
 from optsample.robots.graph import CommunicationGraph
 
@@ -52,17 +52,7 @@ def check_gamma(gamma: float) -> float:
 
 def check_alpha(alpha, n: int) -> np.ndarray:
     """alpha_i of (4.8) as an (n,) array; scalar broadcast; ConfigError unless finite and > 0."""
-    a = np.asarray(alpha, dtype=float)
-    if a.ndim == 0:
-        if not (np.isfinite(a) and a > 0):
-            raise ConfigError(f"alpha must be > 0, got {float(a)}")
-        a = np.full(n, float(a))
-    if a.shape != (n,):
-        raise ConfigError(f"alpha must be a float or have shape ({n},), got shape {a.shape}")
-    bad = np.flatnonzero(~(np.isfinite(a) & (a > 0)))
-    if bad.size:
-        raise ConfigError(f"alpha[{bad[0]}] must be > 0, got {a[bad[0]]}")
-    return a
+    return positive_array("alpha", alpha, n)
 
 
 def check_k(k, n: int, adjacency: np.ndarray | None = None) -> np.ndarray:

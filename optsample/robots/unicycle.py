@@ -14,6 +14,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from optsample.checks import positive_array
 from optsample.errors import ConfigError
 
 __all__ = [
@@ -124,16 +125,7 @@ def unicycle_step_numpy(poses: np.ndarray, controls: np.ndarray, dt: float) -> n
 def check_d(d, n: int) -> np.ndarray:
     """The sensor offsets d of (5.2) as an (n,) array (a copy); scalar broadcast; ConfigError
     unless finite and > 0."""
-    d_arr = np.array(d, dtype=float)
-    if d_arr.ndim == 0:
-        d_arr = np.full(n, float(d_arr))
-    if d_arr.shape != (n,):
-        raise ConfigError(f"d must be a float or have shape ({n},), got shape {d_arr.shape}")
-    if not np.all(np.isfinite(d_arr)) or np.any(d_arr <= 0):
-        bad = d_arr[~(np.isfinite(d_arr) & (d_arr > 0))][0]
-        raise ConfigError(
-            f"d must be > 0 (the feedback linearisation (5.6) is singular at d = 0), got {bad}")
-    return d_arr
+    return positive_array("d", d, n, why=" (the feedback linearisation (5.6) is singular at d = 0)")
 
 
 def _check_poses(poses) -> np.ndarray:
