@@ -14,7 +14,7 @@ import numpy as np
 
 from optsample.errors import ConfigError
 
-__all__ = ["integer", "positive", "positive_array"]
+__all__ = ["integer", "non_negative", "positive", "positive_array"]
 
 
 def integer(name: str, value, low: int) -> int:
@@ -38,6 +38,15 @@ def positive(name: str, value, *, allow_inf: bool = False) -> float:
         raise ConfigError(f"{name} must be > 0, got {v}")
     if not allow_inf and not math.isfinite(v):
         raise ConfigError(f"{name} must be finite and > 0, got {v}")
+    return v
+
+
+def non_negative(name: str, value) -> float:
+    """``value`` as a float if it is finite and >= 0; else ConfigError
+    ``"<name> must be >= 0 and finite, got <value>"``."""
+    v = float(value)
+    if not (math.isfinite(v) and v >= 0):
+        raise ConfigError(f"{name} must be >= 0 and finite, got {v}")
     return v
 
 

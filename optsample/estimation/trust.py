@@ -42,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from optsample.checks import positive
 from optsample.errors import ConfigError
 
 __all__ = ["TRUST_RULES", "TrustRule", "TrustDecision", "chi2_upper", "model_error_chi2"]
@@ -122,8 +123,7 @@ class TrustRule:
                               f"got {self.length}")
         if not (0 < self.alpha < 1):
             raise ConfigError(f"fit.trust.alpha must be in (0, 1), got {self.alpha}")
-        if not (math.isfinite(self.rel_std) and self.rel_std > 0):
-            raise ConfigError(f"fit.trust.rel_std must be > 0, got {self.rel_std}")
+        positive("fit.trust.rel_std", self.rel_std)
         try:
             kappa = float(self.model_error)
         except (TypeError, ValueError):

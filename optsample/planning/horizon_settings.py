@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from optsample.checks import integer, positive
+from optsample.checks import integer, non_negative, positive
 from optsample.errors import ConfigError
 
 __all__ = ["HorizonSettings", "NoFlyZone", "rectangle_bounds"]
@@ -98,13 +98,6 @@ def _zones(no_fly) -> tuple[NoFlyZone, ...]:
     return tuple(zones)
 
 
-def _non_negative(name: str, value) -> float:
-    v = float(value)
-    if not (np.isfinite(v) and v >= 0):
-        raise ConfigError(f"{name} must be >= 0 and finite, got {v}")
-    return v
-
-
 @dataclass(frozen=True, eq=False)  # eq=False: wind and prior_samples are arrays
 class HorizonSettings:
     """What the receding-horizon planner is configured with (see ``HorizonPlanner``).
@@ -162,8 +155,8 @@ class HorizonSettings:
         for name in ("accel_max", "omega_accel_max"):
             if getattr(self, name) is not None:
                 put(name, positive(name, getattr(self, name)))
-        put("effort_weight", _non_negative("effort_weight", self.effort_weight))
-        put("margin", _non_negative("margin", self.margin))
+        put("effort_weight", non_negative("effort_weight", self.effort_weight))
+        put("margin", non_negative("margin", self.margin))
         put("region", rectangle_bounds(self.region))
         put("no_fly", _zones(self.no_fly))
         if self.wind is not None:
