@@ -57,12 +57,8 @@ The settings are one frozen, validated :class:`~optsample.planning.horizon_setti
 (``HorizonPlanner(...)`` takes them as keywords, or ``HorizonPlanner.from_settings``). The NLP is
 built ONCE, by :class:`~optsample.planning.horizon_problem.HorizonProblem`, with
 :func:`casadi.nlpsol`; everything that changes between steps is a parameter (the layout is
-:meth:`HorizonPlanner.parameter_layout`):
-
-    p = [theta_hat (p), scale s (p), F_past scaled, column-major (p*p), centre state
-         [X, Y, psi] (3), time t (1), wind (2), previous control [v, omega] (2)]
-
-and the region / no-fly bounds enter as ``lbg``/``ubg``. Each solve starts from the previous
+:meth:`HorizonPlanner.parameter_layout`) and the region / no-fly bounds enter as ``lbg``/``ubg``.
+Each solve starts from the previous
 solution shifted by one step (last control repeated), or, when that is not better, from the best
 of a few constant-control primitives (straight ahead, straight back, arcs left and right, stop);
 choosing between them costs only objective evaluations.
