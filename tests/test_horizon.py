@@ -73,15 +73,21 @@ def test_one_parameter_known_optimum():
                         omega_max=0.3, effort_weight=0.0,
                         solver_options={"ipopt": {"ipopt.tol": 1e-10}})  # tight: test the optimum
     sol = hp.solve(np.array([start[0], start[1], heading]), 0.0, np.array([2.0]), np.zeros((1, 1)))
-    assert sol.success, sol.status
+    assert sol.status == "Solve_Succeeded", sol.status  # converged to tol, not an acceptable stop
     k = np.arange(1, N + 1)
     dist = np.maximum(L - k * v_max * TS, 0.0)
     expected = peak[None, :] - dist[:, None] * np.array([np.cos(heading), np.sin(heading)])
-    np.testing.assert_allclose(sol.sensor_xy[:, 0, :], expected, atol=2e-3)
     g2 = np.exp(-dist**2 / width**2)
+    # Ipopt stops with a KKT error below tol = 1e-10 after scaling the dual infeasibility by at
+    # most s_max = 100, so the objective's gradient is below 1e-8. The steps at bounds (full
+    # speed) are exact; the samples stopped on the peak sit at a maximum of J of curvature
+    # 2 / (w^2 sum g^2) = 1.7e-3 per m^2 (sum g^2 = 8), so within 1e-8 / 1.7e-3 = 6e-6 m of it
+    # (observed 1e-7 m; the chain rule through the controls only tightens this), and J within
+    # 0.5 * 1.7e-3 * (6e-6)^2 < 1e-13 of its maximum, plus its rounding.
+    np.testing.assert_allclose(sol.sensor_xy[:, 0, :], expected, rtol=0, atol=6e-6)
     s = parameter_scale(bump, np.array([2.0]))[0]
     best = np.log(hp.regularisation + s**2 * np.sum(g2) / NOISE**2)
-    assert sol.logdet == pytest.approx(best, rel=1e-7, abs=1e-7)
+    assert abs(sol.logdet - best) <= 1e-13 + 10 * np.finfo(float).eps * abs(best)
 
 
 @pytest.mark.parametrize("solver", ["ipopt", "sqpmethod"])
