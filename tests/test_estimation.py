@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+from _bounds import assert_same_minimum
 from scipy.optimize import least_squares
 
 from optsample.errors import ConfigError, DataError, SolverError
@@ -59,17 +60,25 @@ def test_methods_recover_truth(fits, method):
 
 @pytest.mark.parametrize("method", METHODS[1:])
 def test_methods_agree_with_gauss_newton(fits, method):
-    """Oracle: second method. All methods minimise the same cost: estimates agree with
-    Gauss–Newton to 1e-6 relative (positions relative to their scale) and costs to 1e-9."""
-    a, b = fits["gauss-newton"], fits[method]
-    np.testing.assert_allclose(b.theta, a.theta, rtol=1e-6, atol=0)
-    assert b.cost == pytest.approx(a.cost, rel=1e-9)
+    """Oracle: second method. All methods minimise the same cost: estimate and cost agree with
+    Gauss–Newton to the bound the solvers' stopping rule gives (_assert_same_minimum)."""
+    _assert_same_minimum(fits["gauss-newton"], fits[method].theta, fits[method].cost)
+
+
+#: The estimators' stopping tolerance (Estimator's default ``tol``): the relative cost change
+#: below which they stop; IPOPT (tol 1e-12) and scipy (ftol 1e-15) stop tighter. The bound it
+#: gives (tests/_bounds.py) is a Mahalanobis distance of 3e-4 here; observed: 4e-7 at the most.
+TOL = 1e-10
+
+
+def _assert_same_minimum(a, theta, cost):
+    assert_same_minimum(a.theta, a.fim, a.cost, theta, cost, TOL)
 
 
 def test_gauss_newton_agrees_with_scipy_least_squares(model, data, fits):
     """Oracle: second method. scipy.optimize.least_squares (trf, finite differences, tight
     tolerances, x_scale = |start|) on the same residuals (y - C) / sigma from the same start:
-    same minimiser to 1e-6 relative, same cost (scipy's 0.5 sum r^2) to 1e-9."""
+    the same minimum (scipy's cost is also 0.5 sum r^2), to the bound of _assert_same_minimum."""
     q, y = data
     qT = q.T.copy()
 
@@ -78,9 +87,7 @@ def test_gauss_newton_agrees_with_scipy_least_squares(model, data, fits):
 
     start = _start()
     sol = least_squares(residual, start, x_scale=np.abs(start), xtol=1e-15, ftol=1e-15, gtol=1e-15)
-    est = fits["gauss-newton"]
-    np.testing.assert_allclose(est.theta, sol.x, rtol=1e-6, atol=0)
-    assert est.cost == pytest.approx(sol.cost, rel=1e-9)
+    _assert_same_minimum(fits["gauss-newton"], sol.x, sol.cost)
 
 
 def test_covariance_is_inverse_fim_at_estimate(model, data, fits):

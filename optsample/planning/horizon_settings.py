@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from optsample.checks import positive
+from optsample.checks import integer, non_negative, positive
 from optsample.errors import ConfigError
 
 __all__ = ["HorizonSettings", "NoFlyZone", "rectangle_bounds"]
@@ -98,19 +98,6 @@ def _zones(no_fly) -> tuple[NoFlyZone, ...]:
     return tuple(zones)
 
 
-def _non_negative(name: str, value) -> float:
-    v = float(value)
-    if not (np.isfinite(v) and v >= 0):
-        raise ConfigError(f"{name} must be >= 0 and finite, got {v}")
-    return v
-
-
-def _integer(name: str, value, low: int) -> int:
-    if int(value) != value or int(value) < low:
-        raise ConfigError(f"{name} must be an integer >= {low}, got {value}")
-    return int(value)
-
-
 @dataclass(frozen=True, eq=False)  # eq=False: wind and prior_samples are arrays
 class HorizonSettings:
     """What the receding-horizon planner is configured with (see ``HorizonPlanner``).
@@ -154,22 +141,22 @@ class HorizonSettings:
         def put(name, value):
             object.__setattr__(self, name, value)
 
-        put("horizon", _integer("horizon", self.horizon, 1))
+        put("horizon", integer("horizon", self.horizon, 1))
         for name, choices in (("solver", SOLVERS), ("discretisation", DISCRETISATIONS),
                               ("formation_rotation", ROTATIONS), ("sqp_hessian", SQP_HESSIANS),
                               ("criterion", CRITERIA)):
             if getattr(self, name) not in choices:
                 raise ConfigError(f"{name} must be one of {list(choices)}, got "
                                   f"{getattr(self, name)!r}")
-        put("max_iter", _integer("max_iter", self.max_iter, 1))
+        put("max_iter", integer("max_iter", self.max_iter, 1))
         for name in ("Ts", "noise_std", "v_max", "omega_max", "regularisation",
                      "fallback_epsilon", "smoothing", "max_rel_std"):
             put(name, positive(name, getattr(self, name)))
         for name in ("accel_max", "omega_accel_max"):
             if getattr(self, name) is not None:
                 put(name, positive(name, getattr(self, name)))
-        put("effort_weight", _non_negative("effort_weight", self.effort_weight))
-        put("margin", _non_negative("margin", self.margin))
+        put("effort_weight", non_negative("effort_weight", self.effort_weight))
+        put("margin", non_negative("margin", self.margin))
         put("region", rectangle_bounds(self.region))
         put("no_fly", _zones(self.no_fly))
         if self.wind is not None:
