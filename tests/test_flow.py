@@ -23,11 +23,11 @@ GHIA_U_RE100 = np.array([1.00000, 0.84123, 0.78871, 0.73722, 0.68717, 0.23151, 0
 
 
 @functools.cache
-def _cavity(n: int, scheme: str = "central"):
+def _cavity(n: int, scheme: str = "central", tol: float = 1e-9):
     grid = OccupancyGrid((0.0, 0.0), 1.0 / n, np.zeros((n, n), dtype=bool))
     problem = FlowProblem(grid, viscosity=1.0 / 100.0, scheme=scheme,
                           moving_walls=(MovingWall((0.0, 1.0), (1.0, 1.0), 1.0, name="lid"),))
-    return solve_flow(problem)
+    return solve_flow(problem, tol=tol)
 
 
 def _centreline_u(sol, n: int) -> np.ndarray:
@@ -56,7 +56,12 @@ def test_cavity_converges_at_second_order():
     scheme is second order). Ghia's table cannot serve here: its own error is about 0.003 (its
     u_min -0.2109 against about -0.214 from later spectral solutions), and the 64 x 64 and
     128 x 128 solutions sit 0.004 and 0.005 from it, converging to those values instead."""
-    u = {n: _centreline_u(_cavity(n), n) for n in (16, 32, 64)}
+    # The 64 x 64 grid (the cost of this test) stops its Picard iteration at a relative change of
+    # 1e-6 (11 iterations instead of 16): an iteration error of order 1e-6 of the lid speed moves
+    # |u32 - u64| (about 1e-3) by about 1e-3 relative, the order by about 1e-3 / ln 2 ~ 1.4e-3,
+    # far inside the margin 1.9 - 1.5 (the order moves by 5e-7: 1.9046349 against 1.9046354).
+    u = {n: _centreline_u(_cavity(n), n) for n in (16, 32)}
+    u[64] = _centreline_u(_cavity(64, tol=1e-6), 64)
     d1 = np.abs(u[16] - u[32]).max()
     d2 = np.abs(u[32] - u[64]).max()
     assert np.log2(d1 / d2) >= 1.5, (d1, d2)

@@ -30,17 +30,14 @@ Convection schemes: ``"central"`` (second order; used for the Ghia et al. verifi
 ``|F| / D <= 2``, upwind without diffusion elsewhere; robust at high cell Reynolds numbers).
 
 Verification (tests/test_flow.py): the lid-driven cavity at Re = 100 with ``"central"`` matches
-Ghia, Ghia & Shin (1982) on the vertical centreline to 0.0188 on 16 x 16 cells (the coarsest even
-grid within 0.02), 0.0020 on 32 x 32, 0.0038 on 64 x 64 and 0.0049 on 128 x 128 (Ghia's table
-itself is off by a few 1e-3); self-convergence order 1.9; discrete divergence ~1e-15 relative.
-Cost: the coupled direct solve dominates; the cavity takes about 0.1 s, 0.6 s, 4.5 s and 23 s on
-16, 32, 64 and 128 cells a side (16 Picard iterations), a 40 x 40 room about 0.5-1 s.
+Ghia, Ghia & Shin (1982) on the vertical centreline to 0.02 on 16 x 16 cells; self-convergence
+order 1.9; discrete divergence ~1e-15 relative.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -50,19 +47,10 @@ from scipy import ndimage
 from optsample.errors import ConfigError, SolverError
 from optsample.world.occupancy import OccupancyGrid
 
-__all__ = [
-    "Inlet",
-    "Outlet",
-    "MovingWall",
-    "FlowProblem",
-    "FlowSolution",
-    "solve_flow",
-    "boundary_segment",
-    "SCHEMES",
-]
+__all__ = ["Inlet", "Outlet", "MovingWall", "FlowProblem", "FlowSolution", "solve_flow",
+           "boundary_segment", "SCHEMES"]
 
 SCHEMES = ("central", "upwind", "hybrid")
-SIDES = ("left", "right", "bottom", "top")
 
 # Cell type codes on the padded grid (one ring of ghost cells around the domain).
 _FLUID, _SOLID, _INLET, _OUTLET = 0, 1, 2, 3
@@ -70,7 +58,6 @@ _FLUID, _SOLID, _INLET, _OUTLET = 0, 1, 2, 3
 _REG, _ZG, _WALL = 0, 1, 2
 
 
-# ---------------------------------------------------------------------------------- boundaries
 @dataclass(frozen=True)
 class Inlet:
     """A velocity inlet on the outer edge of the grid.
@@ -318,7 +305,6 @@ class FlowSolution:
         return np.where(self.problem.grid.blocked, 0.0, d)
 
 
-# ---------------------------------------------------------------------------------- assembly
 def _face_status(T: np.ndarray, bu: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Status of the x-faces of the padded grid, shape ``(NY, NX - 1)``.
 
@@ -340,8 +326,8 @@ def _face_status(T: np.ndarray, bu: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return unk, fix_R | fix_L, val
 
 
-def _weights(F: np.ndarray, D: np.ndarray, scheme: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Interpolation weights (on P, on the neighbour) and the effective conductance."""
+def _weights(F: np.ndarray, D: float, scheme: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Interpolation weights (on P, on the neighbour) and the effective conductance ``D`` (m^2/s)."""
     if scheme == "central":
         return np.full_like(F, 0.5), np.full_like(F, 0.5), D
     up = (F > 0).astype(float)
@@ -352,85 +338,105 @@ def _weights(F: np.ndarray, D: np.ndarray, scheme: str) -> tuple[np.ndarray, np.
     return wP, 1.0 - wP, np.where(high, 0.0, D)
 
 
-def _momentum(T, bu, pout, U, V, uidx, pidx, h, nu, scheme):
-    """Triplets of the x-momentum rows (in the x-face layout; transpose the inputs for y).
+class _Triplets:
+    """Sparse-matrix triplets (rows, cols, vals) and right-hand-side pairs (rhs rows, rhs vals)."""
+
+    def __init__(self) -> None:
+        self.rows, self.cols, self.vals, self.rhs_rows, self.rhs_vals = [], [], [], [], []
+
+    def add(self, rows, cols, vals) -> None:
+        self.rows.append(rows)
+        self.cols.append(cols)
+        self.vals.append(vals)
+
+    def add_rhs(self, rows, vals) -> None:
+        self.rhs_rows.append(rows)
+        self.rhs_vals.append(vals)
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """rows, cols, vals, rhs_rows, rhs_vals, each concatenated."""
+        return tuple(np.concatenate(x) for x in (self.rows, self.cols, self.vals, self.rhs_rows,
+                                                 self.rhs_vals))
+
+
+class _Momentum:
+    """The x-momentum rows (in the x-face layout; transpose the inputs for y).
 
     T, bu, pout : (NY, NX) padded cell arrays; U : (NY, NX - 1) x-face values (fixed values and the
     current iterate); V : (NY - 1, NX) y-face values; uidx : (NY, NX - 1) global unknown index of
-    x-faces (-1 if not unknown); pidx : (NY, NX) global pressure index (-1 if not fluid).
-    Returns rows, cols, vals, rhs_rows, rhs_vals.
+    x-faces (-1 if not unknown); fixed : (NY, NX - 1) fixed x-faces; pidx : (NY, NX) global
+    pressure index (-1 if not fluid).
     """
-    unk = uidx >= 0
-    I, K = np.nonzero(unk)
-    row = uidx[I, K]
-    NY, NXm1 = U.shape
-    rows, cols, vals, rr, rv = [], [], [], [], []
-    uP = U[I, K]
-    aP = np.zeros(I.size)
-    status_active = (uidx >= 0) | _fixed_mask(T, bu)
 
-    def add_regular(mask, F, D, nI, nK):
-        wP, wN, De = _weights(F, D, scheme)
-        aP[mask] += F * wP + De
+    def __init__(self, T, bu, pout, U, V, uidx, fixed, pidx, h, nu, scheme) -> None:
+        self.T, self.bu, self.pout, self.U, self.V = T, bu, pout, U, V
+        self.uidx, self.pidx, self.h, self.nu, self.scheme = uidx, pidx, h, nu, scheme
+        self.I, self.K = np.nonzero(uidx >= 0)
+        self.row = uidx[self.I, self.K]
+        self.uP = U[self.I, self.K]
+        self.aP = np.zeros(self.I.size)
+        self.active = (uidx >= 0) | fixed
+        self.out = _Triplets()
+
+    def triplets(self) -> tuple[np.ndarray, ...]:
+        """rows, cols, vals, rhs_rows, rhs_vals of every x-momentum row."""
+        self._along()
+        self._across()
+        self.out.add(self.row, self.row, self.aP)
+        self._pressure_gradient()
+        return self.out.arrays()
+
+    def _neighbour(self, mask, F, nI, nK) -> None:
+        """Convection and diffusion between the faces of ``mask`` and their neighbours."""
+        wP, wN, De = _weights(F, self.nu, self.scheme)
+        self.aP[mask] += F * wP + De
         cN = F * wN - De
-        nidx = uidx[nI, nK]
+        nidx = self.uidx[nI, nK]
         m_unk = nidx >= 0
         sel = np.flatnonzero(mask)
-        rows.append(row[sel[m_unk]])
-        cols.append(nidx[m_unk])
-        vals.append(cN[m_unk])
-        rr.append(row[sel[~m_unk]])
-        rv.append(-cN[~m_unk] * U[nI[~m_unk], nK[~m_unk]])
+        self.out.add(self.row[sel[m_unk]], nidx[m_unk], cN[m_unk])
+        self.out.add_rhs(self.row[sel[~m_unk]], -cN[~m_unk] * self.U[nI[~m_unk], nK[~m_unk]])
 
-    # --- east / west (neighbours along the flow direction of this component)
-    for dk, sign in ((1, 1.0), (-1, -1.0)):
-        nK = K + dk
-        inside = (nK >= 0) & (nK < NXm1)
-        nKc = np.clip(nK, 0, NXm1 - 1)
-        active = inside & status_active[I, nKc]
-        F_reg = sign * h * 0.5 * (uP + U[I, nKc])
-        m = active
-        if m.any():
-            add_regular(m, F_reg[m], np.full(m.sum(), nu), I[m], nKc[m])
-        zg = ~active  # outlet face: zero normal gradient, outflow at the face's own velocity
-        aP[zg] += sign * h * uP[zg]
+    def _along(self) -> None:
+        """East / west: the neighbours along the flow direction of this component."""
+        I, K, h, uP = self.I, self.K, self.h, self.uP
+        n_faces = self.U.shape[1]
+        for dk, sign in ((1, 1.0), (-1, -1.0)):
+            nK = K + dk
+            nKc = np.clip(nK, 0, n_faces - 1)
+            m = (nK >= 0) & (nK < n_faces) & self.active[I, nKc]
+            F_reg = sign * h * 0.5 * (uP + self.U[I, nKc])
+            if m.any():
+                self._neighbour(m, F_reg[m], I[m], nKc[m])
+            zg = ~m  # outlet face: zero normal gradient, outflow at the face's own velocity
+            self.aP[zg] += sign * h * uP[zg]
 
-    # --- north / south (tangential neighbours)
-    for di, sign in ((1, 1.0), (-1, -1.0)):
-        nI = I + di
-        vrow = I if di == 1 else I - 1
-        F = sign * h * 0.5 * (V[vrow, K] + V[vrow, K + 1])
-        active = status_active[nI, K]
-        if active.any():
-            add_regular(active, F[active], np.full(active.sum(), nu), nI[active], K[active])
-        c1, c2 = T[nI, K], T[nI, K + 1]
-        zg = ~active & (c1 == _OUTLET) & (c2 == _OUTLET)
-        aP[zg] += F[zg]
-        wall = ~active & ~zg
-        # wall half a cell away: flux = F u_w - 2 nu (u_w - u_P)
-        uw = 0.5 * (bu[nI, K] + bu[nI, K + 1])
-        aP[wall] += 2.0 * nu
-        rr.append(row[wall])
-        rv.append((2.0 * nu - F[wall]) * uw[wall])
+    def _across(self) -> None:
+        """North / south: the tangential neighbours, or a wall half a cell away."""
+        I, K, h, T, nu = self.I, self.K, self.h, self.T, self.nu
+        for di, sign in ((1, 1.0), (-1, -1.0)):
+            nI = I + di
+            vrow = I if di == 1 else I - 1
+            F = sign * h * 0.5 * (self.V[vrow, K] + self.V[vrow, K + 1])
+            active = self.active[nI, K]
+            if active.any():
+                self._neighbour(active, F[active], nI[active], K[active])
+            zg = ~active & (T[nI, K] == _OUTLET) & (T[nI, K + 1] == _OUTLET)
+            self.aP[zg] += F[zg]
+            wall = ~active & ~zg
+            # wall half a cell away: flux = F u_w - 2 nu (u_w - u_P)
+            uw = 0.5 * (self.bu[nI, K] + self.bu[nI, K + 1])
+            self.aP[wall] += 2.0 * nu
+            self.out.add_rhs(self.row[wall], (2.0 * nu - F[wall]) * uw[wall])
 
-    rows.append(row)
-    cols.append(row)
-    vals.append(aP)
-    # --- pressure gradient h (p_R - p_L)
-    for dk, sign in ((0, -1.0), (1, 1.0)):
-        pc = pidx[I, K + dk]
-        fl = pc >= 0
-        rows.append(row[fl])
-        cols.append(pc[fl])
-        vals.append(np.full(fl.sum(), sign * h))
-        rr.append(row[~fl])
-        rv.append(-sign * h * pout[I[~fl], K[~fl] + dk])
-    return (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals),
-            np.concatenate(rr), np.concatenate(rv))
-
-
-def _fixed_mask(T, bu):
-    return _face_status(T, bu)[1]
+    def _pressure_gradient(self) -> None:
+        """The term h (p_R - p_L); an outlet ghost's fixed pressure goes to the right-hand side."""
+        I, K, h = self.I, self.K, self.h
+        for dk, sign in ((0, -1.0), (1, 1.0)):
+            pc = self.pidx[I, K + dk]
+            fl = pc >= 0
+            self.out.add(self.row[fl], pc[fl], np.full(fl.sum(), sign * h))
+            self.out.add_rhs(self.row[~fl], -sign * h * self.pout[I[~fl], K[~fl] + dk])
 
 
 class _System:
@@ -457,11 +463,9 @@ class _System:
         self.pidx = np.full(T.shape, -1)
         self.pidx[fluid] = nu_ + nv_ + np.arange(n_p)
         self.n_u, self.n_v, self.n_p = nu_, nv_, n_p
-        # Pressure is fixed by an outlet; a fluid component without one needs a gauge, and the
-        # fixed faces must bring no net inflow into it. The gauge pins one cell's pressure through
-        # a multiplier that enters only that cell's continuity row (a mean-zero row would couple
-        # every pressure and ruin the sparse factorisation's fill); since the component's
-        # continuity rows sum to its net inflow, 0, the multiplier is 0 and continuity exact.
+        # A fluid component without an outlet needs a pressure gauge and no net inflow. The gauge
+        # pins one cell's pressure through a multiplier in that cell's continuity row only (a
+        # mean-zero row would ruin the factorisation's fill); with no net inflow it is 0.
         labels, n_comp = ndimage.label(fluid)
         outlet_adj = ndimage.binary_dilation(T == _OUTLET, structure=ndimage.generate_binary_structure(2, 1))
         self.gauges = []
@@ -477,13 +481,14 @@ class _System:
                     " m^2/s; expected an outlet in every part that has an inlet")
             self.gauges.append(self.pidx[comp])  # all members; the first is pinned
         self.n = nu_ + nv_ + n_p + len(self.gauges)
+        self._cont = self.continuity()
 
     def _net_inflow(self, comp: np.ndarray) -> float:
-        # inflow through fixed faces of the cells in comp
+        """Inflow (m^2/s) through the fixed faces of the cells in ``comp``: (west - east) +
+        (south - north) face velocities times ``h``."""
         h = self.h
         U = np.where(self.u_fix, self.u_val, 0.0)
         V = np.where(self.v_fix, self.v_val, 0.0)
-        # sum over the cells of (west - east) + (south - north) face velocities
         net = h * (U[comp[:, 1:]].sum() - U[comp[:, :-1]].sum())
         net += h * (V[comp[1:, :]].sum() - V[comp[:-1, :]].sum())
         return float(net)
@@ -501,7 +506,7 @@ class _System:
         fluid = self.T == _FLUID
         I, J = np.nonzero(fluid)
         prow = self.pidx[I, J]
-        rows, cols, vals, rr, rv = [], [], [], [], []
+        out = _Triplets()
         faces = ((self.uidx, self.u_fix, self.u_val, I, J, -1.0),      # east face: -h u
                  (self.uidx, self.u_fix, self.u_val, I, J - 1, 1.0),   # west face: +h u
                  (self.vidx, self.v_fix, self.v_val, I, J, -1.0),
@@ -509,28 +514,24 @@ class _System:
         for idx, fix, val, fi, fj, s in faces:
             ix = idx[fi, fj]
             m = ix >= 0
-            rows.append(prow[m])
-            cols.append(ix[m])
-            vals.append(np.full(m.sum(), s * h))
+            out.add(prow[m], ix[m], np.full(m.sum(), s * h))
             f = fix[fi, fj]
-            rr.append(prow[f])
-            rv.append(-s * h * val[fi, fj][f])
+            out.add_rhs(prow[f], -s * h * val[fi, fj][f])
         for g, members in enumerate(self.gauges):
-            lam = self.n_u + self.n_v + self.n_p + g
+            lam = np.full(1, self.n_u + self.n_v + self.n_p + g)
             ref = members[:1]
-            rows += [ref, np.full(1, lam)]
-            cols += [np.full(1, lam), ref]
-            vals += [np.ones(1), np.ones(1)]
-        return (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals),
-                np.concatenate(rr), np.concatenate(rv))
+            out.add(ref, lam, np.ones(1))
+            out.add(lam, ref, np.ones(1))
+        return out.arrays()
 
     def matrix(self, U: np.ndarray, V: np.ndarray):
         pb = self.problem
         h, nu = self.h, pb.viscosity
         parts = [
-            _momentum(self.T, self.bu, self.pout, U, V, self.uidx, self.pidx, h, nu, pb.scheme),
-            _momentum(self.T.T, self.bv.T, self.pout.T, V.T, U.T, self.vidx.T, self.pidx.T, h, nu,
-                      pb.scheme),
+            _Momentum(self.T, self.bu, self.pout, U, V, self.uidx, self.u_fix, self.pidx, h, nu,
+                      pb.scheme).triplets(),
+            _Momentum(self.T.T, self.bv.T, self.pout.T, V.T, U.T, self.vidx.T, self.v_fix.T,
+                      self.pidx.T, h, nu, pb.scheme).triplets(),
             self._cont,
         ]
         r = np.concatenate([q[0] for q in parts])
@@ -543,15 +544,8 @@ class _System:
         return A, b
 
 
-def solve_flow(
-    problem: FlowProblem,
-    *,
-    tol: float = 1e-9,
-    max_iter: int = 300,
-    relaxation: float = 1.0,
-    initial: FlowSolution | None = None,
-) -> FlowSolution:
-    """Solve the steady Navier–Stokes equations of ``problem`` by Picard iteration.
+def solve_flow(problem: FlowProblem, *, tol: float = 1e-9, max_iter: int = 300) -> FlowSolution:
+    """Solve the steady Navier–Stokes equations of ``problem`` by Picard iteration from rest.
 
     Parameters
     ----------
@@ -560,23 +554,13 @@ def solve_flow(
         Stop when ``max |vel_k+1 - vel_k| <= tol * max |vel_k+1|``.
     max_iter : int
         Raise :class:`~optsample.errors.SolverError` if not converged by then.
-    relaxation : float
-        Under-relaxation of the velocity between Picard iterates, in (0, 1].
-    initial : FlowSolution, optional
-        A start (e.g. a solution at a lower Reynolds number on the same grid).
 
     Returns
     -------
     FlowSolution
     """
-    if not 0 < relaxation <= 1:
-        raise ConfigError(f"relaxation must be in (0, 1], got {relaxation}")
     s = _System(problem)
-    s._cont = s.continuity()
     x = np.zeros(s.n)
-    if initial is not None:
-        x[: s.n_u] = _pick(initial.u, s.u_unk)
-        x[s.n_u: s.n_u + s.n_v] = _pick(initial.v, s.v_unk)
     ref = max(1e-300, float(np.abs(s.u_val).max(initial=0) + np.abs(s.v_val).max(initial=0)),
               float(np.abs(s.bu).max() + np.abs(s.bv).max()))
     change = np.inf
@@ -591,11 +575,8 @@ def solve_flow(
             raise SolverError(f"flow: sparse solve failed at Picard iteration {it}: {exc}") from exc
         if not np.isfinite(x_new).all():
             raise SolverError(f"flow: non-finite solution at Picard iteration {it}")
-        dv = x_new[:nvel] - x[:nvel]
         scale = max(ref, float(np.abs(x_new[:nvel]).max(initial=0)))
-        change = float(np.abs(dv).max(initial=0)) / scale
-        if relaxation < 1:
-            x_new[:nvel] = x[:nvel] + relaxation * dv
+        change = float(np.abs(x_new[:nvel] - x[:nvel]).max(initial=0)) / scale
         x = x_new
         if change <= tol:
             break
@@ -605,24 +586,13 @@ def solve_flow(
             f" {change:.3g} > tol {tol:g}); lower the Reynolds number, refine the grid or use"
             " scheme 'hybrid'")
     U, V = s.fields(x)
-    u, v = U[1:-1, :], V[:, 1:-1]
+    u, v = U[1:-1, :].copy(), V[:, 1:-1].copy()
+    for members in s.gauges:  # report closed components' pressure with mean zero
+        x[members] -= x[members].mean()
     p = np.full(problem.grid.shape, np.nan)
     fl = s.pidx[1:-1, 1:-1] >= 0
     p[fl] = x[s.pidx[1:-1, 1:-1][fl]]
-    for members in s.gauges:  # report closed components' pressure with mean zero
-        x[members] -= x[members].mean()
-    p[fl] = x[s.pidx[1:-1, 1:-1][fl]]
-    sol = FlowSolution(problem, u.copy(), v.copy(), p, it, change, 0.0)
+    sol = FlowSolution(problem, u, v, p, it, change, 0.0)
     vmax = max(float(np.abs(u).max()), float(np.abs(v).max()), 1e-300)
     div = float(np.abs(sol.cell_divergence()).max()) / (vmax * problem.grid.spacing)
-    return FlowSolution(problem, sol.u, sol.v, p, it, change, div)
-
-
-def _pick(arr: np.ndarray, unk_padded: np.ndarray) -> np.ndarray:
-    """Values of an unpadded face array at the unknown faces of the padded layout."""
-    full = np.zeros(unk_padded.shape)
-    if unk_padded.shape[0] == arr.shape[0] + 2:  # x-faces: padded rows
-        full[1:-1, :] = arr
-    else:  # y-faces: padded columns
-        full[:, 1:-1] = arr
-    return full[unk_padded]
+    return replace(sol, divergence=div)
