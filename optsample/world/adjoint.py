@@ -118,6 +118,16 @@ def adjoint_transient(grid: OccupancyGrid, u, v, diffusivity: float, t_end: floa
     return L.T.reshape(len(rc), ny, nx)
 
 
+def _source_xy(grid: OccupancyGrid, cells: np.ndarray, openings: Mapping,
+               opening_xy: Mapping[str, np.ndarray] | None) -> np.ndarray:
+    """(n_cells + n_openings, 2) m: the centres of the flat cell indices ``cells``, then the
+    openings' positions from ``opening_xy`` (NaN where not given)."""
+    xy = grid.cell_to_world(np.column_stack(np.divmod(cells, grid.shape[1])))
+    extra = np.array([np.asarray((opening_xy or {}).get(k, (np.nan, np.nan)), dtype=float)
+                      for k in openings]).reshape(-1, 2)
+    return np.vstack([xy, extra])
+
+
 class SourceReceptor:
     """Steady source-receptor map of a ventilated room's computed flow (module docstring).
 
@@ -158,12 +168,7 @@ class SourceReceptor:
     def source_xy(self, opening_xy: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
         """(n_sources, 2) positions (m) of the candidates: cell centres, then the openings'
         centres from ``opening_xy`` (NaN where not given)."""
-        ny, nx = self.grid.shape
-        cells = np.column_stack(np.divmod(self.fluid, nx))
-        xy = self.grid.cell_to_world(cells)
-        extra = np.array([np.asarray((opening_xy or {}).get(k, (np.nan, np.nan)), dtype=float)
-                          for k in self.openings]).reshape(-1, 2)
-        return np.vstack([xy, extra])
+        return _source_xy(self.grid, self.fluid, self.openings, opening_xy)
 
     def adjoint(self, cell) -> np.ndarray:
         """``lambda = A^{-T} e_r`` on the fluid cells for receptor cell ``[i, j]`` (cached)."""
@@ -258,11 +263,7 @@ class TransientSourceReceptor:
 
     def source_xy(self, opening_xy: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
         """(n_sources, 2) positions (m): candidate cell centres, then the openings' centres."""
-        nx = self.grid.shape[1]
-        xy = self.grid.cell_to_world(np.column_stack(np.divmod(self.cells, nx)))
-        extra = np.array([np.asarray((opening_xy or {}).get(k, (np.nan, np.nan)), dtype=float)
-                          for k in self.openings]).reshape(-1, 2)
-        return np.vstack([xy, extra])
+        return _source_xy(self.grid, self.cells, self.openings, opening_xy)
 
     def _run(self, keys: list[int]) -> None:
         n = self._AT.shape[0]

@@ -63,50 +63,21 @@ class ImpulsePlumeField:
         """Concentration ``(n,)`` at points ``xy`` ``(n, 2)`` (m) and time(s) ``t`` (s)."""
         xy = np.atleast_2d(np.asarray(xy, dtype=float))
         n = xy.shape[0]
-        if type(t) is float or (isinstance(t, float | int) and not isinstance(t, bool)):
-            # one time for every point (a mission's step): the same IEEE operations as below,
-            # element by element, those that depend on the time alone done once on the scalar
-            # (the same number at every point: + - * / and sqrt are correctly rounded), no masks
-            d = t - self.t0
-            if not d > 1e-6:
-                return np.zeros(n)
-            d = float(d)
-            det = self.Dxx * self.Dyy - self.Dxy**2
-            # the exponent point by point in Python floats: the same operations in the same
-            # order as the array code below (numpy's x**2 is x * x), a few points a step
-            vxd, vyd, k2, d4 = self.velocity[0] * d, self.velocity[1] * d, 2 * self.Dxy, 4 * d
-            x0, y0, dxx, dyy = self.x0, self.y0, self.Dxx, self.Dyy
-            arg = []
-            for px, py in xy.tolist():
-                rx = px - x0 - vxd
-                ry = py - y0 - vyd
-                arg.append(-((dyy * (rx * rx) - k2 * rx * ry + dxx * (ry * ry)) / det) / d4)
-            if self.normalisation == "thesis":  # numpy's power on the (n,) array, as below: its
-                # SIMD pow differs from Python's float ** in the last bit for some d
-                norm = np.sqrt((4 * math.pi) ** 3 * np.full(n, d) ** 3 * det)
-            else:
-                norm = 4 * math.pi * d * math.sqrt(det)
-            return self.C0 / norm * np.exp(np.array(arg))
-        else:
-            dt = np.broadcast_to(np.asarray(t, dtype=float), (n,)) - self.t0
-            live = dt > 1e-6
-            if not live.any():
-                return np.zeros(n)
-            d = dt[live]
-            rx, ry = xy[live, 0], xy[live, 1]
+        dt = np.broadcast_to(np.asarray(t, dtype=float), (n,)) - self.t0
+        live = dt > 1e-6
+        if not live.any():
+            return np.zeros(n)
+        d = dt[live]
         det = self.Dxx * self.Dyy - self.Dxy**2
-        rx = rx - self.x0 - self.velocity[0] * d
-        ry = ry - self.y0 - self.velocity[1] * d
+        rx = xy[live, 0] - self.x0 - self.velocity[0] * d
+        ry = xy[live, 1] - self.y0 - self.velocity[1] * d
         quad = (self.Dyy * rx**2 - 2 * self.Dxy * rx * ry + self.Dxx * ry**2) / det
         if self.normalisation == "thesis":
             norm = np.sqrt((4 * math.pi) ** 3 * d**3 * det)
         else:
             norm = 4 * math.pi * d * math.sqrt(det)
-        c = self.C0 / norm * np.exp(-quad / (4 * d))
-        if live is None:
-            return c
         out = np.zeros(n)
-        out[live] = c
+        out[live] = self.C0 / norm * np.exp(-quad / (4 * d))
         return out
 
     def wind(self, xy: np.ndarray, t: float) -> np.ndarray:

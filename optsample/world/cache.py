@@ -1,15 +1,12 @@
 """An on-disk cache of computed fields (``.npz``) keyed by a hash of their configuration and of the
 code that computes them.
 
-A study computes the flow and plume of a room once; every later run (and every worker process) with
-the same configuration and the same numerics loads it. The key is ``(kind, version, cfg)``: ``cfg``
-is everything the field depends on (the resolved room), ``version`` the numerics' version; use
-:func:`source_version` of the modules that compute the field, so that any change of their source
-(or of the numpy / scipy versions) gives a new key and a recomputation, with no version to bump by
-hand. The directory is :func:`optsample.jitcache.user_cache_dir` (``$OPTSAMPLE_CACHE``, else
-``$XDG_CACHE_HOME/optsample``, else ``~/.cache/optsample``). Files are written to a
-temporary name and renamed, so concurrent workers never read a half-written file; a file that
-cannot be read, or whose stored configuration differs from the requested one, is recomputed.
+The key is ``(kind, version, cfg)``: ``cfg`` everything the field depends on (the resolved room),
+``version`` the numerics' :func:`source_version`, so that an edit of their source or a numpy /
+scipy upgrade recomputes, with no version to bump by hand. The directory is
+:func:`optsample.jitcache.user_cache_dir`. Files are written to a temporary name and renamed, so
+concurrent workers never read a half-written file; a file that cannot be read, or whose stored
+configuration differs from the requested one, is recomputed.
 """
 
 from __future__ import annotations
@@ -28,7 +25,6 @@ from optsample.errors import ConfigError
 from optsample.jitcache import ENV_VAR, user_cache_dir
 
 __all__ = ["cache_dir", "config_key", "load_or_compute", "source_version", "ENV_VAR"]
-
 
 
 def cache_dir(path: str | os.PathLike | None = None) -> Path:

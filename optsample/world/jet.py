@@ -10,10 +10,8 @@ time ``t V / d`` (eq. (8.8) plus the time): every run is sampled at the same sta
 its air came from the inlet), so "steady" would say nothing; a stated time while the plume is still
 growing is the meaningful canonical field (``docs/surrogate.md``).
 
-The flow (:mod:`optsample.world.flow`) and plume (:mod:`optsample.world.transport`) are cached on
-disk like the rooms' (:mod:`optsample.world.cache`), keyed by the configuration and by a hash of the
-source of :data:`NUMERICS_MODULES`, so a change of the solvers or of this module recomputes them
-while the training code (:mod:`optsample.surrogate_training`) can change without it.
+The flow and plume are cached on disk like the rooms' (:mod:`optsample.world.cache`), keyed by the
+configuration and by :func:`cache_version`.
 """
 
 from __future__ import annotations
@@ -42,19 +40,16 @@ OUTLET_WIDTH = 4.0
 CELLS_PER_D = 4
 #: Stated dimensionless time ``t V / d`` of the training field.
 TAU = 25.0
-#: The modules whose code determines a jet's cached arrays: the cache key's numerics version is a
-#: hash of their source (:func:`cache_version`), as the rooms' (:mod:`optsample.world.rooms`). A
-#: test checks that every optsample module they import is listed.
+#: The modules whose source the cache key hashes (:func:`cache_version`); a test checks that every
+#: optsample module they import is listed.
 NUMERICS_MODULES = ("optsample.world.jet", "optsample.world.flow", "optsample.world.transport",
                     "optsample.world.occupancy", "optsample.world.region")
 
 
 @functools.cache
 def cache_version() -> str:
-    """The numerics' version in a jet's cache key: ``"jet-"`` and a hash of the source of
-    :data:`NUMERICS_MODULES` and of the numpy and scipy versions
-    (:func:`optsample.world.cache.source_version`); computed once per process. Any edit of those
-    files gives new keys, so jets of older code are recomputed."""
+    """``"jet-"`` and :func:`~optsample.world.cache.source_version` of :data:`NUMERICS_MODULES`
+    (computed once per process): the numerics' version in a jet's cache key."""
     return "jet-" + source_version(NUMERICS_MODULES)
 
 

@@ -76,14 +76,8 @@ def _inside_polygon(pts: np.ndarray, poly: np.ndarray, edges=None) -> np.ndarray
 
 def _box_of(poly: np.ndarray) -> tuple[float, float, float, float] | None:
     """``(x0, y0, x1, y1)`` when ``poly`` is :func:`rectangle_polygon`'s axis-aligned rectangle
-    (that vertex order), else None.
-
-    For that polygon :func:`_inside_polygon`'s even-odd test reduces to
-    ``x0 <= x < x1 and y0 <= y < y1``: the two horizontal edges never cross the ray, the vertical
-    ones cross it exactly when ``y0 <= y < y1``, at ``x = x1`` and ``x = x0`` (the interpolation
-    adds an exact zero), so a point has one crossing when ``x0 <= x < x1``, two left of the box
-    and none right of it; NaN coordinates cross nothing. The same booleans, four comparisons
-    (a mission tests its formation against the region at every step)."""
+    (that vertex order), else None. For it :func:`_inside_polygon`'s even-odd test gives exactly
+    ``x0 <= x < x1 and y0 <= y < y1`` (only the vertical edges cross the ray, at ``x0`` and ``x1``)."""
     if poly.shape != (4, 2):
         return None
     (a, b), (c, d), (e, f), (g, h) = poly.tolist()

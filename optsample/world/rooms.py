@@ -42,14 +42,6 @@ Room 2 (Fig. 7.6): room 1 plus a contaminant-free inlet ``A`` just below the con
 as fast, and a second outlet ``B`` in the floor of the left bay. Most of the air in the left bay now
 comes from ``A``, so upwind no longer points at the contaminated inlet everywhere.
 
-Measured on the default grids (streamlines traced upstream from a 20 m lattice of starts): in room 1
-they end at the contaminated inlet from the main stream (the left bay's upper half, the middle
-corridor, the lower right bay), and stall in the slow recirculation of the lower left bay (below
-y ~ 90 m, x < 50 m) and of the upper right bay; in room 2 they end at ``A`` from most of the left
-bay and from along the floor of the right bay, at the contaminated inlet from the corridor. The
-plume takes ~600 s to fill the left bay and the corridor; at one hour much of the room is above
-half the release concentration (with one source the steady state is uniform).
-
 Use :func:`room_field` to get the :class:`~optsample.world.room_field.RoomField` (computed once per
 configuration and cached on disk, see :mod:`optsample.world.cache`), or :func:`build_room`, which
 also accepts a short form for study files:
@@ -87,18 +79,16 @@ __all__ = ["room_defaults", "validate_room", "room_geometry", "flow_problem", "c
 #: ``t_end`` (s) of a room in its ``quick`` form.
 QUICK_T_END = 900.0
 
-#: The modules whose code determines a room's cached arrays (geometry, flow, transport): the cache
-#: key's numerics version is a hash of their source (:func:`cache_version`). A test checks that
-#: every optsample module they import is listed.
+#: The modules whose source the cache key hashes (:func:`cache_version`); a test checks that every
+#: optsample module they import is listed.
 NUMERICS_MODULES = ("optsample.world.rooms", "optsample.world.flow", "optsample.world.transport",
                     "optsample.world.occupancy", "optsample.world.region")
 
 
 @functools.cache
 def cache_version() -> str:
-    """The numerics' version in a room's cache key: ``"room-"`` and a hash of the source of
-    :data:`NUMERICS_MODULES` and of the numpy and scipy versions
-    (:func:`optsample.world.cache.source_version`); computed once per process."""
+    """``"room-"`` and :func:`~optsample.world.cache.source_version` of :data:`NUMERICS_MODULES`
+    (computed once per process): the numerics' version in a room's cache key."""
     return "room-" + source_version(NUMERICS_MODULES)
 
 _ROOM1 = {
@@ -177,20 +167,25 @@ def _point(p, where) -> tuple[float, float]:
     return float(p[0]), float(p[1])
 
 
+def _check_keys(item, keys, where: str, kind: str) -> None:
+    """ConfigError unless ``item`` is a mapping with exactly the keys ``keys`` (of a ``kind``)."""
+    if not isinstance(item, Mapping):
+        raise ConfigError(f"{where} must be a mapping, got {type(item).__name__}")
+    for key in item:
+        if key not in keys:
+            raise ConfigError(f"{where}.{key} is not {kind} key; expected one of {sorted(keys)}")
+    for key in keys:
+        if key not in item:
+            raise ConfigError(f"{where}.{key} is missing")
+
+
 def validate_room(cfg: Mapping, where: str = "room") -> None:
     """Check a room configuration; raise ConfigError naming the first bad field.
 
     Geometry that only the grid can judge (an opening narrower than the grid resolves, an inlet
     that does not lie on the outer edge) is checked when the room is built.
     """
-    if not isinstance(cfg, Mapping):
-        raise ConfigError(f"{where} must be a mapping, got {type(cfg).__name__}")
-    for key in cfg:
-        if key not in _KEYS:
-            raise ConfigError(f"{where}.{key} is not a room key; expected one of {sorted(_KEYS)}")
-    for key in _KEYS:
-        if key not in cfg:
-            raise ConfigError(f"{where}.{key} is missing")
+    _check_keys(cfg, _KEYS, where, "a room")
     for key in ("width", "height", "spacing", "viscosity", "t_end", "snapshot_dt"):
         _num(cfg, key, where)
     _num(cfg, "diffusivity", where, allow_zero=True)
@@ -214,14 +209,7 @@ def validate_room(cfg: Mapping, where: str = "room") -> None:
                         ("outlets", ("name", "p0", "p1", "pressure"))):
         for k, item in enumerate(cfg[group]):
             w = f"{where}.{group}[{k}]"
-            if not isinstance(item, Mapping):
-                raise ConfigError(f"{w} must be a mapping with keys {keys}, got {item!r}")
-            for key in item:
-                if key not in keys:
-                    raise ConfigError(f"{w}.{key} is not a valid key; expected one of {keys}")
-            for key in keys:
-                if key not in item:
-                    raise ConfigError(f"{w}.{key} is missing")
+            _check_keys(item, keys, w, "an inlet" if group == "inlets" else "an outlet")
             _point(item["p0"], f"{w}.p0")
             _point(item["p1"], f"{w}.p1")
             if group == "inlets":

@@ -30,6 +30,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 
 from optsample.errors import ConfigError
 from optsample.world.flow import FlowProblem, boundary_segment
@@ -105,7 +106,7 @@ class _Operator:
             self.tvd_x = (self.int_x & LLx, self.int_x & RRx)
             self.tvd_y = (self.int_y & LLy, self.int_y & RRy)
 
-    def _face_values(self, Cp, vel, interior, tvd, axis):
+    def _face_values(self, Cp, vel, tvd, axis):
         """Advective face values on interior faces along one axis."""
         n = Cp.shape[axis] - 4
         sl = [slice(None), slice(None)]
@@ -136,15 +137,13 @@ class _Operator:
         Cy[2:ny + 2, :] = C
         u, v = self.u, self.v
         # x-faces (ny, nx + 1)
-        cf = self._face_values(Cx, u, self.int_x, getattr(self, "tvd_x", None), 1)
+        cf = self._face_values(Cx, u, getattr(self, "tvd_x", None), 1)
         L, R = Cx[:, 1:nx + 2], Cx[:, 2:nx + 3]
         fx = np.where(self.int_x, h * u * cf - K * (R - L), 0.0)
         # boundary x-faces: outflow carries the fluid cell's value, inflow the inflow value
-        bL = self.bx_L
-        fx = np.where(bL, h * u * np.where(u > 0, L, self.inflow_u), fx)
-        bR = self.bx_R
-        fx = np.where(bR, h * u * np.where(u < 0, R, self.inflow_u), fx)
-        cf = self._face_values(Cy, v, self.int_y, getattr(self, "tvd_y", None), 0)
+        fx = np.where(self.bx_L, h * u * np.where(u > 0, L, self.inflow_u), fx)
+        fx = np.where(self.bx_R, h * u * np.where(u < 0, R, self.inflow_u), fx)
+        cf = self._face_values(Cy, v, getattr(self, "tvd_y", None), 0)
         B, T = Cy[1:ny + 2, :], Cy[2:ny + 3, :]
         fy = np.where(self.int_y, h * v * cf - K * (T - B), 0.0)
         fy = np.where(self.by_L, h * v * np.where(v > 0, B, self.inflow_v), fy)
@@ -158,8 +157,6 @@ class _Operator:
         release (concentration/s). Built from the faces :meth:`__call__` uses, each face flux
         ``F = a_first c_first + a_second c_second + f_in`` (first = left or lower cell) taken out
         of its first cell and into its second; the adjoint of the scheme is ``A^T``."""
-        from scipy import sparse
-
         h, K = self.h, self.K
         ny, nx = self.fluid.shape
         n = ny * nx
@@ -242,7 +239,7 @@ def transport(
     TransportResult
     """
     ny, nx = grid.shape
-    u, v = _check_flow(grid, u, v, diffusivity)
+    u, v, iu, iv = _check_flow(grid, u, v, diffusivity, inflow_u, inflow_v)
     if limiter not in LIMITERS:
         raise ConfigError(f"limiter must be one of {LIMITERS}, got {limiter!r}")
     if not 0 < cfl <= 1:
@@ -250,10 +247,6 @@ def transport(
     times = np.asarray(times, dtype=float).reshape(-1)
     if times.size == 0 or times[0] < 0 or np.any(np.diff(times) < 0):
         raise ConfigError(f"times must be a non-empty increasing sequence >= 0, got {times[:5]}...")
-    iu = np.zeros_like(u) if inflow_u is None else np.asarray(inflow_u, dtype=float)
-    iv = np.zeros_like(v) if inflow_v is None else np.asarray(inflow_v, dtype=float)
-    if iu.shape != u.shape or iv.shape != v.shape:
-        raise ConfigError("inflow_u, inflow_v must have the shapes of u and v")
     C = np.zeros((ny, nx)) if c0 is None else np.array(c0, dtype=float)
     if C.shape != (ny, nx):
         raise ConfigError(f"c0 must have shape {(ny, nx)}, got {C.shape}")
@@ -286,8 +279,9 @@ def transport(
     return TransportResult(times, out, mass, float(dt_max), n_steps, limiter)
 
 
-def _check_flow(grid: OccupancyGrid, u, v, diffusivity: float) -> tuple[np.ndarray, np.ndarray]:
-    """``u, v`` as float arrays, after checking their shapes and the diffusivity."""
+def _check_flow(grid: OccupancyGrid, u, v, diffusivity: float, inflow_u, inflow_v) -> tuple:
+    """``u, v, inflow_u, inflow_v`` as float arrays (inflows 0 by default), after checking their
+    shapes and the diffusivity."""
     ny, nx = grid.shape
     u = np.asarray(u, dtype=float)
     v = np.asarray(v, dtype=float)
@@ -296,7 +290,11 @@ def _check_flow(grid: OccupancyGrid, u, v, diffusivity: float) -> tuple[np.ndarr
                           f" {v.shape}")
     if not (np.isfinite(diffusivity) and diffusivity >= 0):
         raise ConfigError(f"diffusivity must be >= 0 m^2/s, got {diffusivity}")
-    return u, v
+    iu = np.zeros_like(u) if inflow_u is None else np.asarray(inflow_u, dtype=float)
+    iv = np.zeros_like(v) if inflow_v is None else np.asarray(inflow_v, dtype=float)
+    if iu.shape != u.shape or iv.shape != v.shape:
+        raise ConfigError("inflow_u, inflow_v must have the shapes of u and v")
+    return u, v, iu, iv
 
 
 def n_steps_for(span: float, dt_max: float) -> int:
@@ -309,11 +307,7 @@ def upwind_operator(grid: OccupancyGrid, u, v, diffusivity: float, inflow_u=None
     """The semi-discrete operator :func:`transport` steps with ``limiter="upwind"``; its
     ``upwind_terms()`` is ``(A, b)`` of ``dc/dt = A c + b`` and ``stable_dt(cfl)`` its step
     bound. Arguments as for :func:`transport` (``inflow_u, inflow_v``: 0 by default)."""
-    u, v = _check_flow(grid, u, v, diffusivity)
-    iu = np.zeros_like(u) if inflow_u is None else np.asarray(inflow_u, dtype=float)
-    iv = np.zeros_like(v) if inflow_v is None else np.asarray(inflow_v, dtype=float)
-    if iu.shape != u.shape or iv.shape != v.shape:
-        raise ConfigError("inflow_u, inflow_v must have the shapes of u and v")
+    u, v, iu, iv = _check_flow(grid, u, v, diffusivity, inflow_u, inflow_v)
     return _Operator(grid, u, v, float(diffusivity), iu, iv, "upwind")
 
 
