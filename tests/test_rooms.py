@@ -11,6 +11,7 @@ from optsample.world.field import Field
 from optsample.world.rooms import (
     QUICK_T_END,
     build_room,
+    cache_version,
     compute_room,
     resolve_room,
     room_defaults,
@@ -25,11 +26,16 @@ def _short(n: int) -> dict:
     return cfg
 
 
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    """One cache folder for the module: each short room is computed once, then loaded."""
+    return tmp_path_factory.mktemp("rooms")
+
+
 @pytest.fixture(scope="module", params=[1, 2])
-def room(request, tmp_path_factory):
+def room(request, cache):
     cfg = _short(request.param)
-    field = room_field(cfg, cache_dir=tmp_path_factory.mktemp(f"cache{request.param}"))
-    return request.param, cfg, field
+    return request.param, cfg, room_field(cfg, cache_dir=cache)
 
 
 def test_room_defaults_are_valid_and_share_keys():
@@ -44,12 +50,15 @@ def test_room_defaults_are_valid_and_share_keys():
     assert r2["walls"] == r1["walls"]
 
 
-def test_room_flow_is_divergence_free_and_conserves_mass(room):
+def test_room_flow_is_divergence_free_and_conserves_mass(room, cache):
     """Oracle: incompressibility (discrete divergence < 1e-8 relative) and the flow's mass balance:
     the volume flux out of the outlets equals the inlets' speed x width (exact for the solver)."""
     n, cfg, field = room
     assert field.info["divergence"] < 1e-8
-    arrays = compute_room(dict(cfg, t_end=60.0, snapshot_dt=60.0))
+    # the face velocities compute_room stored for the fixture's field
+    arrays, hit = load_or_compute("room", cfg, lambda: compute_room(cfg), version=cache_version(),
+                                  directory=cache)
+    assert hit
     u, v, h = arrays["u"], arrays["v"], cfg["spacing"]
     inflow = sum(i["speed"] * abs(i["p1"][1] - i["p0"][1] + i["p1"][0] - i["p0"][0])
                  for i in cfg["inlets"])
@@ -120,12 +129,12 @@ def _trace_upwind(field, start, step=1.0, n_max=3000):
     return None
 
 
-def test_upwind_leads_to_the_source_in_room1_and_to_clean_inlet_in_room2():
+def test_upwind_leads_to_the_source_in_room1_and_to_clean_inlet_in_room2(cache):
     """Oracle: the rooms' purpose (Sec. 7.2): in room 1 anemotaxis from the outlet side traces
     back to the contaminated inlet; in room 2 (Fig. 7.6), from the lower left bay, it leads to the
     clean inlet A instead. A property of the computed wind, traced as a streamline upstream."""
-    f1 = room_field(_short(1), use_cache=False)
-    f2 = room_field(_short(2), use_cache=False)
+    f1 = room_field(_short(1), cache_dir=cache)
+    f2 = room_field(_short(2), cache_dir=cache)
     assert _trace_upwind(f1, (130.0, 30.0)) == "contaminated"
     assert _trace_upwind(f2, (130.0, 30.0)) == "contaminated"
     assert _trace_upwind(f2, (24.0, 40.0)) == "A"

@@ -118,17 +118,29 @@ def adjoint_transient(grid: OccupancyGrid, u, v, diffusivity: float, t_end: floa
     return L.T.reshape(len(rc), ny, nx)
 
 
-def _source_xy(grid: OccupancyGrid, cells: np.ndarray, openings: Mapping,
-               opening_xy: Mapping[str, np.ndarray] | None) -> np.ndarray:
-    """(n_cells + n_openings, 2) m: the centres of the flat cell indices ``cells``, then the
-    openings' positions from ``opening_xy`` (NaN where not given)."""
-    xy = grid.cell_to_world(np.column_stack(np.divmod(cells, grid.shape[1])))
-    extra = np.array([np.asarray((opening_xy or {}).get(k, (np.nan, np.nan)), dtype=float)
-                      for k in openings]).reshape(-1, 2)
-    return np.vstack([xy, extra])
+class _Candidates:
+    """The candidate sources of a map: point sources in the cells :attr:`fluid` (flat indices
+    ``i nx + j``), then the :attr:`openings` (name -> inflow term)."""
+
+    grid: OccupancyGrid
+    fluid: np.ndarray
+    openings: dict
+
+    @property
+    def n_sources(self) -> int:
+        """Candidate sources: the cells, then the openings."""
+        return self.fluid.size + len(self.openings)
+
+    def source_xy(self, opening_xy: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
+        """(n_sources, 2) positions (m) of the candidates: cell centres, then the openings'
+        centres from ``opening_xy`` (NaN where not given)."""
+        xy = self.grid.cell_to_world(np.column_stack(np.divmod(self.fluid, self.grid.shape[1])))
+        extra = np.array([np.asarray((opening_xy or {}).get(k, (np.nan, np.nan)), dtype=float)
+                          for k in self.openings]).reshape(-1, 2)
+        return np.vstack([xy, extra])
 
 
-class SourceReceptor:
+class SourceReceptor(_Candidates):
     """Steady source-receptor map of a ventilated room's computed flow (module docstring).
 
     One sparse LU factorisation of ``A^T`` on the fluid cells; each receptor cell then costs one
@@ -160,16 +172,6 @@ class SourceReceptor:
         self._cache: dict[int, np.ndarray] = {}
         self._h2 = grid.spacing ** 2
 
-    @property
-    def n_sources(self) -> int:
-        """Candidate sources: the fluid cells, then the openings."""
-        return self.fluid.size + len(self.openings)
-
-    def source_xy(self, opening_xy: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
-        """(n_sources, 2) positions (m) of the candidates: cell centres, then the openings'
-        centres from ``opening_xy`` (NaN where not given)."""
-        return _source_xy(self.grid, self.fluid, self.openings, opening_xy)
-
     def adjoint(self, cell) -> np.ndarray:
         """``lambda = A^{-T} e_r`` on the fluid cells for receptor cell ``[i, j]`` (cached)."""
         i, j = (int(c) for c in np.asarray(cell).reshape(2))
@@ -198,7 +200,7 @@ class SourceReceptor:
         return np.concatenate(out)
 
 
-class TransientSourceReceptor:
+class TransientSourceReceptor(_Candidates):
     """Sensitivities of readings to releases that start at ``t = 0`` and are then held (module
     docstring), from backward runs of the discrete adjoint, one per receptor cell (cached).
 
@@ -256,14 +258,6 @@ class TransientSourceReceptor:
             cols.append(sparse.csr_matrix(np.column_stack(list(self.openings.values()))))
         self._BT = sparse.hstack(cols).T.tocsr()
         self._cache: dict[int, np.ndarray] = {}
-
-    @property
-    def n_sources(self) -> int:
-        return self.cells.size + len(self.openings)
-
-    def source_xy(self, opening_xy: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
-        """(n_sources, 2) positions (m): candidate cell centres, then the openings' centres."""
-        return _source_xy(self.grid, self.cells, self.openings, opening_xy)
 
     def _run(self, keys: list[int]) -> None:
         n = self._AT.shape[0]

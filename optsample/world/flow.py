@@ -149,17 +149,13 @@ def boundary_segment(
             f" y = {y0:g} or {y1:g}), got the segment {a.tolist()} -> {b.tolist()}"
         )
     side = sides[0]
-    ny, nx = grid.shape
+    xc, yc = grid.cell_centres()
     if side in ("left", "right"):
         lo, hi = sorted((a[1], b[1]))
-        centres = y0 + (np.arange(ny) + 0.5) * h
-        col = 0 if side == "left" else nx - 1
-        free = ~grid.blocked[:, col]
+        centres, free = yc, ~grid.blocked[:, 0 if side == "left" else -1]
     else:
         lo, hi = sorted((a[0], b[0]))
-        centres = x0 + (np.arange(nx) + 0.5) * h
-        row = 0 if side == "bottom" else ny - 1
-        free = ~grid.blocked[row, :]
+        centres, free = xc, ~grid.blocked[0 if side == "bottom" else -1, :]
     if hi - lo <= 0:
         raise ConfigError(f"{name} must have a positive length, got {a.tolist()} -> {b.tolist()}")
     cells = np.flatnonzero((centres > lo) & (centres < hi) & free)

@@ -113,12 +113,8 @@ def compute_jet(cfg, *, cache_dir=None, use_cache: bool = True) -> dict[str, np.
     res = transport(problem.grid, arrays["u"], arrays["v"], cfg["diffusivity"], [t_out], inflow_u=iu,
                     inflow_v=iv, limiter=cfg["limiter"])
     t2 = time.perf_counter()
-    grid = problem.grid
-    x0, x1, y0, y1 = grid.extent
-    h = grid.spacing
-    ny, nx = grid.shape
-    return {"c": res.c[-1], "x": x0 + (np.arange(nx) + 0.5) * h, "y": y0 + (np.arange(ny) + 0.5) * h,
-            "velocity": arrays["velocity"], "flow_seconds": np.array(t1 - t0),
+    x, y = problem.grid.cell_centres()
+    return {"c": res.c[-1], "x": x, "y": y, "velocity": arrays["velocity"], "flow_seconds": np.array(t1 - t0),
             "transport_seconds": np.array(t2 - t1), "picard_iterations": arrays["picard_iterations"]}
 
 

@@ -7,8 +7,7 @@ A :class:`SensorModel` is a chain of stages applied in a fixed, physical order (
    for an input held constant over each sampling interval (zero-order hold):
    ``y_k = y_{k-1} + (1 - exp(-dt / tau)) (u_k - y_{k-1})``. The state starts at the first input
    (the sensor has settled in the air it starts in).
-2. ``noise`` — additive Gaussian noise, standard deviation ``noise_std + noise_rel * |x|``
-   (``noise_rel`` = 0 gives today's constant noise).
+2. ``noise`` — additive Gaussian noise, standard deviation ``noise_std + noise_rel * |x|``.
 3. ``outliers`` — with probability ``outlier_rate`` per reading, independently, the reading is
    moved by ``+size`` or ``-size`` (equal chances): a gross error of a known size.
 4. ``saturation`` — readings above ``saturation`` report ``saturation`` (flag ``saturated``).
@@ -52,6 +51,7 @@ SENSOR_KEYS = {
     "dropout_rate": 0.0,
 }
 _BELOW = ("limit", "zero")
+_FIELDS = ("values", "censored", "saturated", "dropped", "outlier")
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,7 +79,7 @@ class SensorReading:
     outlier: np.ndarray
 
     def __post_init__(self) -> None:
-        for name in ("values", "censored", "saturated", "dropped", "outlier"):
+        for name in _FIELDS:
             arr = np.array(getattr(self, name), dtype=float if name == "values" else bool)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
@@ -234,12 +234,11 @@ class SensorModel:
         for uk in u:
             r, state = self.read(np.array([uk]), rng, dt=dt, state=state)
             parts.append(r)
-        return SensorReading(**{k: np.concatenate([getattr(p, k) for p in parts])
-                                for k in ("values", "censored", "saturated", "dropped", "outlier")})
+        return SensorReading(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in _FIELDS})
 
     @property
     def is_gaussian(self) -> bool:
-        """True when the model is plain additive Gaussian noise (today's sensor)."""
+        """True when the model is plain additive Gaussian noise."""
         return (self.noise_rel == 0 and self.lag_tau == 0 and self.outlier_rate == 0
                 and math.isinf(self.saturation) and math.isinf(self.detection_limit)
                 and self.dropout_rate == 0)
@@ -267,7 +266,7 @@ def sensor_from_config(cfg: Mapping | None, where: str = "sensor") -> SensorMode
 
 
 def gaussian_sensor(noise_std: float) -> SensorModel:
-    """Today's sensor: additive Gaussian noise of standard deviation ``noise_std`` only."""
+    """The plain sensor: additive Gaussian noise of standard deviation ``noise_std`` only."""
     return SensorModel(noise_std=noise_std)
 
 
@@ -363,5 +362,4 @@ class SensedField:
 
     def flags(self) -> dict[str, np.ndarray]:
         """The recorded readings and flags stacked over the calls: each (n_calls, n_agents)."""
-        keys = ("values", "censored", "saturated", "dropped", "outlier")
-        return {k: np.array([getattr(r, k) for r in self.readings]) for k in keys}
+        return {k: np.array([getattr(r, k) for r in self.readings]) for k in _FIELDS}
