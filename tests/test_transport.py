@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -54,8 +56,10 @@ def test_gaussian_puff_observed_order(limiter, low, high):
     assert low <= p[-1] <= high, f"observed orders {p}"
 
 
+@functools.cache
 def _closed_box_flow():
-    """Lid-driven flow in a closed 20 m box with a solid block: no opening anywhere."""
+    """Lid-driven flow in a closed 20 m box with a solid block: no opening anywhere (solved once
+    for the three limiters)."""
     n, h = 20, 1.0
     blocked = np.zeros((n, n), dtype=bool)
     blocked[6:10, 8:14] = True

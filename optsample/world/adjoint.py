@@ -43,7 +43,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-from scipy import sparse
+from scipy import ndimage, sparse
 from scipy.sparse import linalg as splinalg
 
 from optsample.errors import ConfigError, SolverError
@@ -296,15 +296,12 @@ class TransientSourceReceptor(_Candidates):
             raise ConfigError(f"receptor cells must be fluid cells of the grid, got {c.tolist()}")
         keys = (c[:, 0] * nx + c[:, 1]).tolist()
         new = {k for k in keys if k not in self._cache}
-        if new and self.prefetch:
-            ny = self.grid.shape[0]
-            p = self.prefetch
-            for k in list(new):
-                i, j = divmod(k, nx)
-                for a in range(max(i - p, 0), min(i + p + 1, ny)):
-                    for b in range(max(j - p, 0), min(j + p + 1, nx)):
-                        if not self.grid.blocked[a, b] and (a * nx + b) not in self._cache:
-                            new.add(a * nx + b)
+        if new and self.prefetch:  # the fluid cells within `prefetch` cells (Chebyshev) of each
+            seed = np.zeros(self.grid.shape, dtype=bool)
+            seed.flat[sorted(new)] = True
+            near = ndimage.binary_dilation(seed, np.ones((2 * self.prefetch + 1,) * 2, dtype=bool))
+            new |= {k for k in np.flatnonzero(near & ~self.grid.blocked).tolist()
+                    if k not in self._cache}
         if new:
             self._run(sorted(new))
         f = np.clip(t / self.snapshot_dt, 0.0, float(self.n_snap))

@@ -91,14 +91,13 @@ class SensorReading:
         return ~(self.censored | self.dropped)
 
 
-def _nonneg(name: str, value, *, allow_inf: bool = False) -> float:
+def _nonneg(name: str, value) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
         raise ConfigError(f"sensor.{name} must be a number >= 0, got {value!r}") from None
-    if math.isnan(v) or v < 0 or (math.isinf(v) and not allow_inf):
-        raise ConfigError(f"sensor.{name} must be a {'' if allow_inf else 'finite '}number >= 0,"
-                          f" got {value!r}")
+    if not (math.isfinite(v) and v >= 0):
+        raise ConfigError(f"sensor.{name} must be a finite number >= 0, got {value!r}")
     return v
 
 
