@@ -201,9 +201,8 @@ class FlowProblem:
         for k, inlet in enumerate(self.inlets):
             if not (np.isfinite(inlet.speed) and inlet.speed > 0):
                 raise ConfigError(f"inlets[{k}].speed must be > 0 m/s, got {inlet.speed}")
-        object.__setattr__(self, "inlets", tuple(self.inlets))
-        object.__setattr__(self, "outlets", tuple(self.outlets))
-        object.__setattr__(self, "moving_walls", tuple(self.moving_walls))
+        for name in ("inlets", "outlets", "moving_walls"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
 
     def padded_types(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Cell types, boundary velocity (bu, bv) and outlet pressure on the padded grid.

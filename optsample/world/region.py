@@ -56,17 +56,11 @@ def _check_polygon(poly: np.ndarray, name: str) -> np.ndarray:
     return p
 
 
-def _polygon_edges(poly: np.ndarray) -> tuple[np.ndarray, ...]:
-    """(x1, y1, x2, y2), each (1, k): the edges' start and end coordinates, for _inside_polygon."""
-    return (poly[:, 0][None, :], poly[:, 1][None, :], np.roll(poly[:, 0], -1)[None, :],
-            np.roll(poly[:, 1], -1)[None, :])
-
-
-def _inside_polygon(pts: np.ndarray, poly: np.ndarray, edges=None) -> np.ndarray:
-    """Even-odd ray casting; points on an edge may go either way. (n, 2), (k, 2) -> (n,) bool.
-    ``edges``: :func:`_polygon_edges` of ``poly`` when already computed."""
+def _inside_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Even-odd ray casting; points on an edge may go either way. (n, 2), (k, 2) -> (n,) bool."""
     x, y = pts[:, 0][:, None], pts[:, 1][:, None]
-    x1, y1, x2, y2 = _polygon_edges(poly) if edges is None else edges
+    x1, y1 = poly[:, 0][None, :], poly[:, 1][None, :]
+    x2, y2 = np.roll(poly[:, 0], -1)[None, :], np.roll(poly[:, 1], -1)[None, :]
     crosses = (y1 > y) != (y2 > y)
     with np.errstate(divide="ignore", invalid="ignore"):
         x_int = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
@@ -117,9 +111,6 @@ class Region:
         object.__setattr__(self, "outer", _check_polygon(self.outer, "region.outer"))
         walls = tuple(_check_polygon(w, f"region.walls[{k}]") for k, w in enumerate(self.walls))
         object.__setattr__(self, "walls", walls)
-        # the edges of every polygon, once: contains() runs at every step of a mission
-        object.__setattr__(self, "_edges", (_polygon_edges(self.outer),
-                                            tuple(_polygon_edges(w) for w in walls)))
         object.__setattr__(self, "_box", _box_of(self.outer) if not walls else None)
 
     @classmethod
@@ -145,10 +136,9 @@ class Region:
             x0, y0, x1, y1 = self._box
             x, y = pts[:, 0], pts[:, 1]
             return (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
-        outer_edges, wall_edges = self._edges
-        inside = _inside_polygon(pts, self.outer, outer_edges)
-        for w, e in zip(self.walls, wall_edges):
-            inside &= ~_inside_polygon(pts, w, e)
+        inside = _inside_polygon(pts, self.outer)
+        for w in self.walls:
+            inside &= ~_inside_polygon(pts, w)
         return inside
 
     def signed_distance(self, xy: np.ndarray) -> np.ndarray:
