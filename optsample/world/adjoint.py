@@ -6,11 +6,9 @@ is linear and affine in the release:
     dc/dt = A c + b,
 
 ``A`` the (n_cells, n_cells) upwind advection–diffusion operator of a flow (zero rows and columns
-in solid cells) and ``b`` the inflow term of the openings' release concentrations. Both come from
-the transport module itself (:func:`~optsample.world.transport.upwind_operator`, assembled from
-the faces of its operator), and the forward upwind runs step with this very ``A``: the adjoint
-runs below use its transpose, so they are the discrete adjoint of exactly what a forward run
-computes.
+in solid cells) and ``b`` the inflow term of the openings' release concentrations, both from
+:func:`~optsample.world.transport.upwind_operator`. Forward upwind runs step with this very ``A``,
+so the runs below, with its transpose, are the discrete adjoint of what a forward run computes.
 
 The concentration at a receptor cell ``r`` is linear in the source term, so one solve of the
 adjoint (transposed) problem for ``r`` gives the sensitivity of that reading to every candidate
