@@ -6,11 +6,9 @@ is linear and affine in the release:
     dc/dt = A c + b,
 
 ``A`` the (n_cells, n_cells) upwind advection–diffusion operator of a flow (zero rows and columns
-in solid cells) and ``b`` the inflow term of the openings' release concentrations. Both come from
-the transport module itself (:func:`~optsample.world.transport.upwind_operator`, assembled from
-the faces of its operator), and the forward upwind runs step with this very ``A``: the adjoint
-runs below use its transpose, so they are the discrete adjoint of exactly what a forward run
-computes.
+in solid cells) and ``b`` the inflow term of the openings' release concentrations, both from
+:func:`~optsample.world.transport.upwind_operator`. Forward upwind runs step with this very ``A``,
+so the runs below, with its transpose, are the discrete adjoint of what a forward run computes.
 
 The concentration at a receptor cell ``r`` is linear in the source term, so one solve of the
 adjoint (transposed) problem for ``r`` gives the sensitivity of that reading to every candidate
@@ -43,7 +41,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-from scipy import sparse
+from scipy import ndimage, sparse
 from scipy.sparse import linalg as splinalg
 
 from optsample.errors import ConfigError, SolverError
@@ -118,7 +116,29 @@ def adjoint_transient(grid: OccupancyGrid, u, v, diffusivity: float, t_end: floa
     return L.T.reshape(len(rc), ny, nx)
 
 
-class SourceReceptor:
+class _Candidates:
+    """The candidate sources of a map: point sources in the cells :attr:`fluid` (flat indices
+    ``i nx + j``), then the :attr:`openings` (name -> inflow term)."""
+
+    grid: OccupancyGrid
+    fluid: np.ndarray
+    openings: dict
+
+    @property
+    def n_sources(self) -> int:
+        """Candidate sources: the cells, then the openings."""
+        return self.fluid.size + len(self.openings)
+
+    def source_xy(self, opening_xy: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
+        """(n_sources, 2) positions (m) of the candidates: cell centres, then the openings'
+        centres from ``opening_xy`` (NaN where not given)."""
+        xy = self.grid.cell_to_world(np.column_stack(np.divmod(self.fluid, self.grid.shape[1])))
+        extra = np.array([np.asarray((opening_xy or {}).get(k, (np.nan, np.nan)), dtype=float)
+                          for k in self.openings]).reshape(-1, 2)
+        return np.vstack([xy, extra])
+
+
+class SourceReceptor(_Candidates):
     """Steady source-receptor map of a ventilated room's computed flow (module docstring).
 
     One sparse LU factorisation of ``A^T`` on the fluid cells; each receptor cell then costs one
@@ -150,21 +170,6 @@ class SourceReceptor:
         self._cache: dict[int, np.ndarray] = {}
         self._h2 = grid.spacing ** 2
 
-    @property
-    def n_sources(self) -> int:
-        """Candidate sources: the fluid cells, then the openings."""
-        return self.fluid.size + len(self.openings)
-
-    def source_xy(self, opening_xy: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
-        """(n_sources, 2) positions (m) of the candidates: cell centres, then the openings'
-        centres from ``opening_xy`` (NaN where not given)."""
-        ny, nx = self.grid.shape
-        cells = np.column_stack(np.divmod(self.fluid, nx))
-        xy = self.grid.cell_to_world(cells)
-        extra = np.array([np.asarray((opening_xy or {}).get(k, (np.nan, np.nan)), dtype=float)
-                          for k in self.openings]).reshape(-1, 2)
-        return np.vstack([xy, extra])
-
     def adjoint(self, cell) -> np.ndarray:
         """``lambda = A^{-T} e_r`` on the fluid cells for receptor cell ``[i, j]`` (cached)."""
         i, j = (int(c) for c in np.asarray(cell).reshape(2))
@@ -193,7 +198,7 @@ class SourceReceptor:
         return np.concatenate(out)
 
 
-class TransientSourceReceptor:
+class TransientSourceReceptor(_Candidates):
     """Sensitivities of readings to releases that start at ``t = 0`` and are then held (module
     docstring), from backward runs of the discrete adjoint, one per receptor cell (cached).
 
@@ -252,18 +257,6 @@ class TransientSourceReceptor:
         self._BT = sparse.hstack(cols).T.tocsr()
         self._cache: dict[int, np.ndarray] = {}
 
-    @property
-    def n_sources(self) -> int:
-        return self.cells.size + len(self.openings)
-
-    def source_xy(self, opening_xy: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
-        """(n_sources, 2) positions (m): candidate cell centres, then the openings' centres."""
-        nx = self.grid.shape[1]
-        xy = self.grid.cell_to_world(np.column_stack(np.divmod(self.cells, nx)))
-        extra = np.array([np.asarray((opening_xy or {}).get(k, (np.nan, np.nan)), dtype=float)
-                          for k in self.openings]).reshape(-1, 2)
-        return np.vstack([xy, extra])
-
     def _run(self, keys: list[int]) -> None:
         n = self._AT.shape[0]
         k = len(keys)
@@ -301,15 +294,12 @@ class TransientSourceReceptor:
             raise ConfigError(f"receptor cells must be fluid cells of the grid, got {c.tolist()}")
         keys = (c[:, 0] * nx + c[:, 1]).tolist()
         new = {k for k in keys if k not in self._cache}
-        if new and self.prefetch:
-            ny = self.grid.shape[0]
-            p = self.prefetch
-            for k in list(new):
-                i, j = divmod(k, nx)
-                for a in range(max(i - p, 0), min(i + p + 1, ny)):
-                    for b in range(max(j - p, 0), min(j + p + 1, nx)):
-                        if not self.grid.blocked[a, b] and (a * nx + b) not in self._cache:
-                            new.add(a * nx + b)
+        if new and self.prefetch:  # the fluid cells within `prefetch` cells (Chebyshev) of each
+            seed = np.zeros(self.grid.shape, dtype=bool)
+            seed.flat[sorted(new)] = True
+            near = ndimage.binary_dilation(seed, np.ones((2 * self.prefetch + 1,) * 2, dtype=bool))
+            new |= {k for k in np.flatnonzero(near & ~self.grid.blocked).tolist()
+                    if k not in self._cache}
         if new:
             self._run(sorted(new))
         f = np.clip(t / self.snapshot_dt, 0.0, float(self.n_snap))
