@@ -1,9 +1,8 @@
-"""The built-in fit demo: Table 7.1's plume, noisy samples on a fixed design, a fit, the CRLB.
+"""The built-in fit demo (``optsample demo``): Table 7.1's plume, noisy samples, a fit, the CRLB.
 
-``optsample demo`` prints :func:`fit_demo`, with the thesis's normalisation of (3.7) (what makes
-Table 7.1's ``C0 = 5.0e6`` meaningful). The truth is :class:`optsample.world.analytic.ImpulsePlumeField`,
-an independent numpy implementation of (3.7); Table 7.1's a-priori source position is about 110 m
-from the truth, so a coarse global search over ``(x0, y0, t0)`` precedes the Gauss–Newton fit.
+The truth is :class:`optsample.world.analytic.ImpulsePlumeField` (an independent numpy (3.7),
+thesis normalisation); Table 7.1's prior source is ~110 m off, so a coarse global search over
+``(x0, y0, t0)`` precedes the Gauss–Newton fit.
 """
 
 from __future__ import annotations

@@ -1,16 +1,11 @@
 """Training of the Chapter 8 surrogate: canonical inlet jets through the world's solvers, fitted by RBFs.
 
-This module sits above ``models`` and ``world`` (it needs both): it computes the training set with
-the project's own flow (:mod:`optsample.world.flow`) and transport (:mod:`optsample.world.transport`)
-solvers and fits the Gaussian RBF coefficients of :mod:`optsample.models.surrogate` by linear least
-squares, eqs. (8.11)-(8.12). The result is the small coefficient file the model reads
-(``optsample/data/surrogate_jet.json``); ``python -m optsample.surrogate_training`` rewrites it.
-See ``docs/surrogate.md`` for the set-up, its reasons and the measured errors.
-
-The training runs are :mod:`optsample.world.jet`'s canonical inlet jet, sampled at ``t = TAU d / V``
-(about the age of the rooms' plumes when their missions begin); the far walls stay at least three
-inlet widths outside the region the surrogate describes (``REGION_X``, ``REGION_Y``, in inlet
-widths). The rooms of the studies are never part of the training set.
+Computes :mod:`optsample.world.jet`'s canonical jets at ``t = TAU d / V`` with the project's flow
+and transport solvers, fits the RBF coefficients of :mod:`optsample.models.surrogate` by least
+squares (8.11)-(8.12) on the region ``REGION_X x REGION_Y`` (inlet widths) and writes
+``optsample/data/surrogate_jet.json`` (``python -m optsample.surrogate_training``); also measures
+the surrogate against the Problem 2 rooms' plumes (:func:`room_fit_errors`). Set-up, reasons and
+errors: ``docs/surrogate.md``.
 """
 
 from __future__ import annotations
@@ -87,25 +82,21 @@ def training_runs(speeds: Sequence[float], widths: Sequence[float], diffusivitie
 
 # ------------------------------------------------------------------------------- the fit
 
-#: The training grid of the bundled coefficients: inlet speeds (m/s), inlet widths (m), diffusivities
-#: (m^2/s) and the one viscosity (m^2/s), 3 x 3 x 3 (the thesis used 5 x 5 x 5). The widths are not
-#: a geometric progression, so the nine (V, d) pairs give nine distinct V d / nu from 5 to 44.
+#: The bundled training grid: inlet speeds (m/s), widths (m), diffusivities (m^2/s), the viscosity
+#: (m^2/s); the widths are not geometric, so the nine (V, d) pairs give nine distinct V d / nu.
 SPEEDS = (0.25, 0.5, 1.0)
 WIDTHS = (10.0, 16.0, 22.0)
 DIFFUSIVITIES = (0.25, 0.5, 1.0)
 VISCOSITY = 0.5
-#: Runs left out of the fit, (V, d, D): the grid's centre and two interior Reynolds numbers at the
-#: outer Schmidt numbers, chosen before any fit was made.
+#: Runs left out of the fit, (V, d, D), chosen before any fit.
 HELD_OUT = ((0.5, 16.0, 0.5), (0.25, 16.0, 1.0), (1.0, 10.0, 0.25))
-#: Centres: one per inlet width in x / d and y / d, one inlet width beyond the region on each side;
-#: 9 in ln(V d / nu) and 3 in ln(nu / D) over the training range; sigma one centre spacing;
-#: normalised Gaussians. The settings with the smallest training error (docs/surrogate.md).
+#: Centres (x / d and y / d: lo, hi, n), counts in ln(V d / nu) and ln(nu / D), width, bases:
+#: the settings with the smallest training error (docs/surrogate.md).
 CENTRES_XY = ((-1.0, 11.0, 13), (-6.0, 6.0, 13))
 N_RE, N_SC = 9, 3
 SIGMA = 1.0
 NORMALISED = True
-#: Tikhonov term relative to the mean diagonal of Phi^T Phi: the bundled grid's normal equations are
-#: singular to round-off, so the plain (8.12) has no unique solution; 1e-9 picks the small one.
+#: Tikhonov term relative to the mean diagonal of Phi^T Phi (singular to round-off without it).
 RIDGE = 1e-9
 
 
@@ -315,18 +306,13 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
                     near_d: float = 3.0, cache_dir=None) -> list[dict]:
     """How well the surrogate describes a Problem 2 room's computed plume, free and on the wall.
 
-    The study's room is built (from the cache) and its plume taken at each time in ``times`` (s)
-    on the cell centres where the formation's sensors go: the free cells outside the study's
-    no-fly margin less the formation's half size (``region "sampled"``) and those of them within
-    ``near_d`` inlet widths of the contaminated inlet (``"near"``). On each region the study's
-    surrogate is fitted by least squares to the noise-free plume: **free**,
-    ``(x0, y0, direction, q0)`` (:func:`_free_fit`); **wall**, ``(s, q0)`` on the room's outline
-    with no background; **wall + bg**, ``(s, q0, background)`` (:func:`wall_fit` from a search
-    every 4 m). These fits use the truth: they measure the models, no strategy's setting.
+    Fits ``free`` ``(x0, y0, direction, q0)``, ``wall`` ``(s, q0)`` and ``wall + bg`` ``(s, q0,
+    background)`` to the noise-free plume at each of ``times`` (s) on two regions: ``"sampled"``
+    (cells the sensors reach) and ``"near"`` (within ``near_d`` inlet widths of the inlet); the
+    regions and fits are described in ``docs/surrogate.md``.
 
-    Returns one dict per (time, region, fit): relative L2 error of the concentration, the fitted
-    inlet position (m) and its distance from the true inlet's centre (m), the constant field's
-    error for scale.
+    Returns one dict per (time, region, fit): relative L2 error, fitted inlet position (m), its
+    distance from the true inlet (m), and a constant field's error for scale.
     """
     built, _, _, (X, Y), sampled, outline, opts = _room(study_path, cache_dir)
     fld = built.field

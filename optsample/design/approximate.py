@@ -1,23 +1,12 @@
 """Approximate (continuous) optimal designs: weights on candidates, D / A / E, local or ED.
 
-The problem: ``maximise Phi(F(w))`` over the simplex ``w_i >= 0, sum w_i = 1``, with
-``F(w) = sum_i w_i M_i`` linear in ``w`` and ``Phi`` one of the criteria of
-:mod:`optsample.design.criteria` (log det and ``lambda_min`` are concave, ``-trace(F^-1)`` is
-concave): a convex problem with one optimal information matrix (D, A: strictly concave in ``F``),
-found by either
-
-* ``method="multiplicative"`` (D and A): ``w_i <- w_i d_i(w) / p`` for D (Titterington 1976), with
-  ``d_i = trace(F^-1 M_i)``; ``w_i <- w_i g_i^(1/2) / sum_j w_j g_j^(1/2)`` for A (Silvey,
-  Titterington & Torsney 1978), ``g_i = trace(F^-1 M_i F^-1)``. Averages over the parameter
-  samples for ED. Monotone, cheap per iteration, slow (sub-linear) near the optimum; or
-* ``method="ipopt"`` (D, A, E): CasADi's Ipopt on the same problem with exact derivatives. The
-  E-design is written smoothly as ``maximise t`` subject to ``F(w) - t I = L L^T`` (``L`` lower
-  triangular, a Cholesky factor: the feasible ``(w, t)`` set is the convex set
-  ``lambda_min(F(w)) >= t``). Converges to the tolerance in tens of iterations.
-
-``method="auto"`` (the default) runs up to 1000 multiplicative steps and, short of the tolerance,
-Ipopt from there, then up to 200 multiplicative steps more (they remove Ipopt's barrier residue on
-the zero weights); E uses Ipopt. Every solve can be warm-started with ``w0``.
+Maximise ``Phi(F(w))``, ``F(w) = sum_i w_i M_i``, over the simplex, ``Phi`` a criterion of
+:mod:`optsample.design.criteria` (a convex problem). ``method="multiplicative"`` (D, A:
+Titterington 1976; Silvey, Titterington & Torsney 1978), ``"ipopt"`` (D, A, E; E as
+``maximise t`` with ``F(w) - t I = L L^T``) or ``"auto"``: up to 1000 multiplicative steps, then
+Ipopt if short of the tolerance and 200 multiplicative steps more to clear Ipopt's barrier residue
+on the zero weights (E: Ipopt). Main names: :func:`approximate_design`, :class:`ApproximateDesign`.
+Update rules and discussion: ``docs/static_designs.md``.
 """
 
 from __future__ import annotations

@@ -1,14 +1,8 @@
-"""Candidate information matrices of a static design, in scaled parameters.
+"""Candidate information matrices ``M_i`` of a static design, eq. (6.2), in scaled parameters.
 
-A design chooses among ``m`` candidates (sample points, or fixed sensors sampling at every time of
-a mission); candidate ``i`` contributes an elementary information matrix ``M_i`` (``(p, p)``,
-positive semi-definite) and a design's information is ``F(w) = sum_i w_i M_i`` (6.2).
-``s`` is the parameter scale (:func:`optsample.estimation.parameter_scale`): with ``C0 ~ 1e6``
-beside ``D ~ 0.07`` only the scaled matrix can be factorised in floating point. Criteria (D, A, E)
-are taken of the scaled matrix; log det differs from the unscaled one by ``2 sum(log s)``.
-
-Parameter samples (ED designs, averaged over a prior) give one stack per sample, with one common
-scale, so ``(S, m, p, p)``.
+:func:`point_information` (sample points), :func:`sensor_information` (fixed sensors sampling at
+every time), ``(m, p, p)`` or, for ``S`` parameter samples (ED), ``(S, m, p, p)`` with one common
+scale ``s`` (:func:`optsample.estimation.parameter_scale`). Why scaled: ``docs/static_designs.md``.
 """
 
 from __future__ import annotations

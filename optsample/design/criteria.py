@@ -1,14 +1,9 @@
 """Design criteria of weighted information matrices, averaged over parameter samples.
 
-``M`` is always an ``(S, m, p, p)`` stack: ``S`` parameter samples (``S = 1``: a local design),
-``m`` candidates, scaled parameters (:mod:`optsample.design.candidates`). A design's information
-under sample ``s`` is ``F_s(w) = sum_i w_i M_si`` and its criterion the average over the samples:
-
-* ``"D"``: ``mean_s log det F_s`` (maximise; the ED criterion for ``S > 1``);
-* ``"A"``: ``mean_s trace(F_s^-1)`` (minimise);
-* ``"E"``: ``mean_s lambda_min(F_s)`` (maximise).
-
-All three are concave (D, E) or convex (A) in ``w``: the approximate design problems are convex.
+``M`` is an ``(S, m, p, p)`` stack (``S`` parameter samples, ``S = 1`` a local design; ``m``
+candidates; scaled parameters) and ``F_s(w) = sum_i w_i M_si``. ``"D"``: ``mean_s log det F_s``
+(maximise); ``"A"``: ``mean_s trace(F_s^-1)`` (minimise); ``"E"``: ``mean_s lambda_min(F_s)``
+(maximise). All three make the approximate design problem convex.
 """
 
 from __future__ import annotations

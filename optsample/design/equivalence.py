@@ -1,15 +1,8 @@
-"""The Kiefer-Wolfowitz equivalence check of an approximate design.
+"""The Kiefer-Wolfowitz equivalence check of an approximate design (D and A).
 
-For D-optimality (Kiefer & Wolfowitz 1960): ``w`` maximises ``log det F(w)`` over the simplex if
-and only if ``max_i trace(F(w)^-1 M_i) = p``, the number of parameters (for rank-one candidates
-``M_i = f_i f_i^T`` the sensitivity is the variance function ``f_i^T F^-1 f_i``); at the optimum the
-maximum is reached on the support. For an ED design (averaged over parameter samples) the
-sensitivity is the average of the samples' ones, and the bound is still ``p``. For A-optimality
-the condition is ``max_i trace(F^-1 M_i F^-1) = trace(F^-1)``.
-
-Since ``sum_i w_i d_i(w) = p`` for every ``w``, the maximum is never below the bound; its excess
-(the gap) measures how far ``w`` is from optimal: the D-efficiency of ``w`` is at least
-``p / max_i d_i(w)``.
+D: ``w`` is optimal iff ``max_i trace(F(w)^-1 M_i) = p`` (Kiefer & Wolfowitz 1960), and
+``p / max_i`` bounds its D-efficiency from below; A: ``max_i trace(F^-1 M_i F^-1) = trace F^-1``.
+ED designs average the sensitivities over the samples. See ``docs/static_designs.md``.
 """
 
 from __future__ import annotations

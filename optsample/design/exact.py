@@ -1,11 +1,8 @@
 """Exact designs of ``n`` points: rounding of an approximate design, then Fedorov exchange.
 
-An exact design picks ``n`` candidates (with repeats unless ``distinct``); its information is the
-sum ``F = sum_{j<n} M_{i_j}`` (a static network of ``n`` sensors, ``n`` samples). The search
-starts from the efficient rounding of the approximate design's weights (:func:`round_design`) and
-improves it by Fedorov's exchange (Fedorov 1972; Wynn 1970): repeatedly make the swap of a design
-point for a candidate that improves the criterion most, until none does. An ``allowed`` mask
-restricts both steps to the points a formation can reach (:func:`optsample.design.reachable`).
+``F = sum_{j<n} M_{i_j}`` (a static network of ``n`` sensors). :func:`exact_design` rounds
+(:func:`round_design`, Pukelsheim & Rieder 1992) and improves by :func:`exchange` (Fedorov 1972;
+Wynn 1970); ``allowed`` restricts both to reachable points. See ``docs/static_designs.md``.
 """
 
 from __future__ import annotations

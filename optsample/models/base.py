@@ -1,13 +1,8 @@
 """The plume-model object: a symbolic CasADi expression with exact sensitivities.
 
-A :class:`PlumeModel` holds two CasADi functions, built once when the model is made:
-
-* ``function``: ``plume(q, theta, wind) -> c``, one sample point;
-* ``jacobian_function``: ``plume_jac(q, theta, wind) -> (c, dc_dtheta)``.
-
-Both are SX functions, so they can be called numerically (several points at once: CasADi maps a
-function over horizontally stacked columns), symbolically inside an MX or SX graph (planners embed
-them), and exported as C.
+A :class:`PlumeModel` holds two SX functions built once by :func:`build_model`, ``plume(q, theta,
+wind) -> c`` and ``plume_jac(q, theta, wind) -> (c, dc_dtheta)``: callable numerically (mapped
+over stacked columns), embedded in MX or SX graphs by the planners, and exported as C.
 """
 
 from __future__ import annotations

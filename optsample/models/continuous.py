@@ -1,18 +1,10 @@
 """Continuous-source isotropic diffusion models, eq. (6.7) and its dimensionally consistent forms.
 
-Three forms, named for what they are (docs/thesis-notes.md, note on (6.7)):
-
-* ``"thesis"``: ``q0 (t - t0) / (2 pi K d) erfc(d / (2 sqrt(K (t - t0))))``, as printed in (6.7).
-  Not dimensionally consistent; offered only to reproduce the thesis.
-* ``"point-3d"``: the classical 3-D continuous point source ``q0 / (4 pi K d) erfc(...)``, seen in
-  the plane of the source (Carslaw & Jaeger 10.4).
-* ``"line-2d"``: the 2-D continuous line source ``q0 / (4 pi K) E1(d^2 / (4 K (t - t0)))``
-  (Carslaw & Jaeger 10.4), the consistent form for a planar plume.
-
-Parameters ``(K, q0, x0, y0, t0)``: diffusivity m^2/s, source rate, source position m, m, release
-time s. Every form is singular at the source (``d = 0``); a core radius ``r_c`` (option
-``core_radius``, default 0.5 m, about a sensor's footprint) regularises the distance as
-``d = sqrt(|chi - chi'|^2 + r_c^2)`` so that no value or sensitivity is infinite.
+Parameters ``(K, q0, x0, y0, t0)`` (m^2/s, source rate, m, m, s); forms (Carslaw & Jaeger 10.4):
+``"thesis"`` ``q0 (t - t0) / (2 pi K d) erfc(d / (2 sqrt(K (t - t0))))`` as printed (not
+dimensionally consistent), ``"point-3d"`` ``q0 / (4 pi K d) erfc(...)`` and ``"line-2d"``
+``q0 / (4 pi K) E1(d^2 / (4 K (t - t0)))``. ``d = sqrt(|chi - chi'|^2 + r_c^2)``: the core
+radius ``r_c`` keeps values and sensitivities finite at the source. See ``docs/models.md``.
 """
 
 from __future__ import annotations
@@ -65,7 +57,7 @@ def continuous_source(form: str = "line-2d", core_radius: float = 0.5) -> PlumeM
     Parameters
     ----------
     form : {"thesis", "point-3d", "line-2d"}
-        Which form (see the module docstring); ``"thesis"`` reproduces (6.7) as printed.
+        Which form (module docstring); ``"thesis"`` reproduces (6.7) as printed.
     core_radius : float
         Regularising radius ``r_c`` in m, > 0.
     """

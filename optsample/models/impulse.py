@@ -1,14 +1,9 @@
 """Impulse responses of the averaged advection–diffusion equation (3.3): eqs. (3.6) and (3.7).
 
-The 2-D response comes with two normalisations (docs/thesis-notes.md, note on (3.7)):
-
-* ``"thesis"`` (default): the prefactor ``C0 / sqrt((4 pi)^3 (t - t0)^3 det D)`` printed in (3.7).
-  Table 7.1's ``C0 = 5.0e6`` only makes sense with it, so the reproduction studies use it. It does
-  not solve the 2-D equation (3.5): the residual is ``-C / (2 (t - t0))``.
-* ``"physical"``: ``C0 / (4 pi (t - t0) sqrt(det D))``, the true 2-D Green's function, which solves
-  (3.5) and integrates to ``C0`` over the plane.
-
-Before the release (``t - t0 <= DT_MIN``) the concentration is exactly zero and so is its Jacobian.
+2-D normalisations (docs/thesis-notes.md, note on (3.7)): ``"thesis"`` (default, what Table 7.1's
+``C0 = 5.0e6`` needs) ``C0 / sqrt((4 pi)^3 (t - t0)^3 det D)``, which does not solve (3.5), and
+``"physical"`` ``C0 / (4 pi (t - t0) sqrt(det D))``, the 2-D Green's function. Before the release
+(``t - t0 <= DT_MIN``) the concentration and its Jacobian are exactly zero.
 """
 
 from __future__ import annotations

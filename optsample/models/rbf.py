@@ -1,19 +1,10 @@
 """Gaussian radial basis functions on a uniform grid of centres, eqs. (8.9)-(8.12).
 
-The thesis approximates a function of the pi groups by ``f(lambda) = phi(lambda)^T Theta`` (8.9)
-with Gaussian bases (8.10)
-
-    phi_j(lambda) = 1 / Gamma_j exp(-sum_i |lambda_i - kappa_ij|^2 / sigma_j^2),
-
-centres ``kappa_j`` uniformly distributed, ``m = n_1 x ... x n_p`` of them, and fits ``Theta`` by
-linear least squares (8.11)-(8.12). Here every coordinate is measured in units of its own centre
-spacing (``u_i = (lambda_i - lo_i) / h_i``), so one width ``sigma`` (in spacings) serves every
-basis, and ``Gamma_j = 1`` (a common normalising constant is absorbed in ``Theta``). A Gaussian of
-a sum is a product of Gaussians, so ``phi(lambda)`` is the Kronecker product of one short factor
-vector per coordinate: that makes the design matrix of gridded data, the normal equations and a
-CasADi expression cheap (:meth:`GaussianGrid.contract`).
-
-Coefficient order: C order over the grid (the first coordinate slowest), as ``np.kron``.
+``f(lambda) = phi(lambda)^T Theta`` (8.9) with Gaussian bases (8.10) on a tensor grid of centres,
+each coordinate measured in its own centre spacing (one width ``sigma`` for all), fitted by linear
+least squares (8.11)-(8.12). ``phi`` is a Kronecker product of one factor per coordinate, which
+keeps gridded fits and CasADi expressions cheap. Coefficients in C order (as ``np.kron``).
+Main names: :class:`GaussianGrid`, :func:`fit_lstsq`, :func:`fit_gridded`; see ``docs/models.md``.
 """
 
 from __future__ import annotations
@@ -45,10 +36,8 @@ class GaussianGrid:
     sigma : float
         Width of every Gaussian in units of the centre spacing (> 0).
     normalised : bool
-        False: ``Gamma_j = 1``. True: ``Gamma = sum_k exp(-|u - kappa_k|^2 / sigma^2)``, the sum of
-        all the Gaussians at ``lambda`` (normalised Gaussian RBFs, a partition of unity: between
-        two centres the sum interpolates their coefficients instead of sagging). On a tensor grid
-        the sum is the product of one sum per coordinate, so each factor is normalised by its own.
+        False: ``Gamma_j = 1``. True: ``Gamma`` the sum of all the Gaussians at ``lambda`` (a
+        partition of unity, each factor normalised by its own sum; ``docs/models.md``).
     """
 
     lo: tuple[float, ...]
@@ -204,10 +193,8 @@ def fit_gridded(grid: GaussianGrid, axes: Sequence[np.ndarray], fields: Sequence
                 weights: Sequence[float] | None = None) -> RbfFit:
     """Least-squares coefficients (8.12) for runs sampled on one common grid of the first coordinates.
 
-    Each run ``r`` has fixed values ``params[r]`` of the last ``dim - len(axes)`` coordinates and a
-    field ``fields[r]`` on the tensor grid ``axes`` of the first coordinates. The design matrix is
-    then a Kronecker product per run, so ``Phi^T Phi`` and ``Phi^T Y`` are assembled without forming
-    ``Phi``: the same normal equations as :func:`fit_lstsq` on all the points, in far less memory.
+    The same normal equations as :func:`fit_lstsq` on all the points, assembled per run as
+    Kronecker products without forming ``Phi``.
 
     Parameters
     ----------

@@ -34,16 +34,10 @@ def plume_model(name: str, **options) -> PlumeModel:
 
     Parameters
     ----------
-    name : {"advection-diffusion-2d", "advection-diffusion-3d", "diffusion-2d", "continuous-source",
-            "surrogate"}
-        ``"advection-diffusion-2d"`` is eq. (3.7) (``normalisation="thesis"`` by default, or
-        ``"physical"``); ``"advection-diffusion-3d"`` eq. (3.6); ``"diffusion-2d"`` (3.7) with no
-        wind; ``"continuous-source"`` eq. (6.7) (``form="thesis" | "point-3d" | "line-2d"``);
-        ``"surrogate"`` the Chapter 8 RBF surrogate of an inlet jet, (8.8)-(8.15) (options
-        ``inlet_width``, ``inlet_speed``, ``viscosity``, ``diffusivity``, ``coefficients``, and
-        ``boundary``, the room's outline, to put the inlet on it).
+    name : str
+        A key of :data:`MODELS`: eqs. (3.7), (3.6), (3.7) without wind, (6.7), (8.8)-(8.15).
     **options
-        Passed to the model's factory.
+        Passed to the model's factory (its keyword arguments; ``docs/models.md`` lists them).
 
     Raises
     ------

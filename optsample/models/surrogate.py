@@ -1,53 +1,16 @@
 """The Chapter 8 surrogate of an inlet plume: pi groups, Gaussian RBFs, similarity transform.
 
-Dimensional analysis, eqs. (8.1)-(8.8)
---------------------------------------
-The concentration ``C`` of an inlet jet depends on ``(x, y, d, q0, D, V, nu)`` (8.1): position,
-inlet width, inlet rate, isotropic diffusivity, inlet speed and kinematic viscosity. Three base
-dimensions (m, s, kg) and eight variables leave five pi groups (8.2); with the repeating variables
-``d, q0, nu`` they are (8.3)-(8.7), and (8.8) is
+``Pi1 = C d nu / q0 = f(x / d, y / d, V d / nu, nu / D)`` (8.8), from the pi groups (8.1)-(8.7)
+(:data:`DIMENSIONS`, :data:`PI_GROUPS`, exponent vectors of m, s, kg); ``f`` a sum of Gaussian RBFs
+(:mod:`optsample.models.rbf`, (8.9)-(8.12)) with coefficients from the file
+:mod:`optsample.surrogate_training` writes; room coordinates to the jet's by the similarity
+transform (8.13)-(8.15) (:func:`to_local`). Planar inlet rate ``q0 = c_in V d^2``.
 
-    Pi1 = C d nu / q0 = f(x / d, y / d, V d / nu, nu / D).
-
-:data:`DIMENSIONS` and :data:`PI_GROUPS` keep these in code as exponent vectors, so a test checks
-that every group is dimensionless. In a planar (2-D) field the inlet rate of a slot of width ``d``
-carrying the release concentration ``c_in`` is counted over a depth ``d`` as well,
-``q0 = c_in V d^2`` (kg/s when ``c_in`` is in kg/m^3), which keeps the thesis's units; then
-``Pi1 = (C / c_in) / (V d / nu)``.
-
-The RBF approximation, eqs. (8.9)-(8.12)
-----------------------------------------
-``f`` is a sum of Gaussians (:mod:`optsample.models.rbf`) on a uniform grid of centres in the 4-D
-space ``lambda = (x / d, y / d, ln(V d / nu), ln(nu / D))``, with coefficients from a data file
-written by :mod:`optsample.surrogate_training`. The canonical field is the jet at the stated
-dimensionless time ``t V / d = tau`` (the file's ``tau``); the model does not depend on ``t``.
-
-The similarity transform, eqs. (8.13)-(8.15)
---------------------------------------------
-Room coordinates ``(X, Y)`` become the jet's local coordinates by a translation to the inlet
-centre ``(X0, Y0)`` and a rotation by the inlet's direction ``psi`` (the angle of the jet axis, the
-inward normal of the inlet, from the room's +x axis):
-
-    x = (X - X0) cos psi + (Y - Y0) sin psi,    y = -(X - X0) sin psi + (Y - Y0) cos psi.
-
-What is estimated and what is fixed
------------------------------------
-``theta = (x0, y0, direction, q0)`` (``x0, y0`` the ``X0, Y0`` of (8.13)) are estimated: the
-inlet's position is what the robots look for, its direction is unknown until it is found, and the
-release rate enters linearly. ``d``, ``V``, ``nu`` and ``D`` are fixed options: they only change the
-jet's spread and decay length, which a few samples cannot separate from ``q0`` and the position,
-and an estimate could leave the training range, where the RBF sum means nothing. Their groups must
-lie inside the training range (ConfigError otherwise).
-
-On the room's boundary (option ``boundary``)
---------------------------------------------
-Fitted freely to a room's plume, ``(x0, y0)`` leave the room. With ``boundary`` (the room's outer
-wall as a polygon) the inlet is put on the wall (:func:`boundary_point`): ``theta = (s, q0,
-background)``, ``s`` (m) the arc length along the polygon from its first vertex, counter-clockwise
-(modulo the perimeter), the inlet centre ``B(s)`` and the jet's direction the wall's inward normal
-there; ``background`` (concentration units) is a uniform level added to the jet (the room's air
-already contaminated). ``q0`` and ``background`` enter linearly (``docs/surrogate.md`` gives the fit
-errors against the rooms' plumes, with and without).
+``theta = (x0, y0, direction, q0)``; ``d, V, nu, D`` are fixed options inside the training range.
+With ``boundary`` (the room's outline) the inlet sits on the wall: ``theta = (s, q0, background)``
+(:class:`Boundary`, :func:`boundary_point`). Main names: :func:`surrogate_model`,
+:func:`surrogate` (the registered ``"surrogate"``), :func:`wall_jet_profiles`. Why these choices,
+and the measured errors: ``docs/surrogate.md`` and ``docs/models.md``.
 """
 
 from __future__ import annotations
@@ -299,12 +262,11 @@ def surrogate_model(coefficients: SurrogateCoefficients, *, inlet_width: float =
                     inlet_speed: float = 0.5, viscosity: float = 0.5, diffusivity: float = 0.5,
                     boundary=None, name: str = "surrogate",
                     options: Mapping | None = None) -> PlumeModel:
-    """The surrogate plume model of given coefficients (see the module docstring).
+    """The surrogate plume model of given coefficients.
 
-    ``C(X, Y) = q0 / (d nu) f(x / d, y / d, V d / nu, nu / D)`` with ``(x, y)`` from the similarity
-    transform (8.15), parameters ``theta = (x0, y0, direction, q0)`` in m, m, rad,
-    (concentration unit) m^3/s; sample points ``q = (X, Y, t)`` (``t`` unused); the wind input is
-    accepted and ignored.
+    ``C(X, Y) = q0 / (d nu) f(x / d, y / d, V d / nu, nu / D)``, ``(x, y)`` by (8.15), ``theta =
+    (x0, y0, direction, q0)`` in m, m, rad, (concentration unit) m^3/s; ``q = (X, Y, t)`` (``t``
+    and the wind unused).
 
     Parameters
     ----------
@@ -390,10 +352,8 @@ def surrogate(inlet_width: float = 16.0, inlet_speed: float = 0.5, viscosity: fl
 def wall_jet_profiles(model: PlumeModel, xy, s_values) -> np.ndarray:
     """The unit-rate jet of a model on the room's wall at many inlet positions, in numpy.
 
-    ``C(X, Y; s, q0, background) = q0 G(X, Y; s) + background``; this returns ``G`` for every
-    ``s`` of ``s_values`` (K,) m at the points ``xy`` (n, 2) m: ``(K, n)``. It is
-    :func:`surrogate_model`'s expression evaluated without CasADi (a search along the wall
-    evaluates it many times; a test checks it against ``model.value``).
+    ``C(X, Y; s, q0, background) = q0 G(X, Y; s) + background``: ``G`` for every ``s`` of
+    ``s_values`` (K,) m at ``xy`` (n, 2) m, ``(K, n)``, in numpy (a wall search calls it often).
     """
     opts = model.options
     if "boundary" not in opts:
