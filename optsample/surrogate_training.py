@@ -63,12 +63,11 @@ def training_runs(speeds: Sequence[float], widths: Sequence[float], diffusivitie
                   viscosity: float, *, cells_per_d: int = CELLS_PER_D, tau: float = TAU,
                   workers: int = 1, cache_dir=None, use_cache: bool = True,
                   progress: bool = False, **box) -> list[JetRun]:
-    """The canonical jets over the full grid ``speeds x widths x diffusivities`` at one viscosity.
+    """The canonical jets over ``speeds x widths x diffusivities`` at one viscosity.
 
-    Runs through :func:`optsample.runner.map_runs` (``workers`` processes), one task per
-    ``(V, d)`` pair, whose flow is solved once and shared by its diffusivities. Returns the runs in
-    the order speed, width, diffusivity (the last fastest). ``box``: ``box_length``,
-    ``box_half_width`` for :func:`jet_config`.
+    One :func:`optsample.runner.map_runs` task per ``(V, d)`` pair (one flow for its
+    diffusivities); runs ordered speed, width, diffusivity (the last fastest). ``box``:
+    ``box_length``, ``box_half_width`` for :func:`jet_config`.
     """
     tasks = []
     for v in speeds:
@@ -163,10 +162,9 @@ def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
                   region=(REGION_X, REGION_Y)) -> SurrogateTraining:
     """RBF coefficients of ``Pi1`` by least squares (8.11)-(8.12) on ``runs``; errors on both sets.
 
-    Every run is sampled on the same cell centres in units of ``d`` (the box scales with ``d``), so
-    the normal equations are assembled per run by :func:`optsample.models.rbf.fit_gridded`. The
-    ranges of the flow groups' centres are the training runs' ranges; ``region`` (in inlet widths,
-    ``((x_lo, x_hi), (y_lo, y_hi))``) is where the data are taken and the errors measured.
+    The runs share one grid in units of ``d`` (:func:`~optsample.models.rbf.fit_gridded`); the flow
+    groups' centres span the training runs; ``region`` (inlet widths, ``((x_lo, x_hi), (y_lo,
+    y_hi))``) is where the data are taken and the errors measured.
     """
     runs = list(runs)
     groups = np.array([run_groups(r) for r in runs])
@@ -197,10 +195,7 @@ def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
 
 
 def train_bundled(*, workers: int = 1, cache_dir=None, progress: bool = False) -> SurrogateTraining:
-    """Compute the bundled training grid and fit it, leaving :data:`HELD_OUT` out of the fit.
-
-    The returned coefficients carry in ``meta`` how they were made and every error measured.
-    """
+    """Compute and fit the bundled training grid without :data:`HELD_OUT`; ``meta`` records how."""
     runs = training_runs(SPEEDS, WIDTHS, DIFFUSIVITIES, VISCOSITY, workers=workers,
                          cache_dir=cache_dir, progress=progress)
     held_keys = {tuple(map(float, h)) for h in HELD_OUT}
@@ -232,10 +227,8 @@ def train_bundled(*, workers: int = 1, cache_dir=None, progress: bool = False) -
 # ----------------------------------------------------------------- against the rooms' plumes
 def wall_fit(wall_model, q: np.ndarray, c: np.ndarray, s_grid: np.ndarray, *,
              background: bool = True) -> tuple[np.ndarray, float]:
-    """Least-squares fit of a model on the room's wall to concentrations ``c`` (n,) at ``q``
-    (n, 3): the best ``s`` of ``s_grid`` (m) with ``q0`` (and ``background``) >= 0 solved
-    linearly, then a bounded trust-region least squares from there. Returns ``(s, q0,
-    background)`` (background 0 when not fitted) and the relative L2 error."""
+    """Fit a wall model to ``c`` (n,) at ``q`` (n, 3): best ``s`` of ``s_grid`` (m) with linear
+    ``q0, background >= 0``, then bounded least squares; ``((s, q0, background), rel. L2 error)``."""
     from scipy.optimize import least_squares
 
     G = wall_jet_profiles(wall_model, q[:, :2], s_grid)
@@ -265,8 +258,8 @@ def wall_fit(wall_model, q: np.ndarray, c: np.ndarray, s_grid: np.ndarray, *,
 
 
 def _room(study_path: str, cache_dir):
-    """A Problem 2 study's built room, cell centres and their mesh, the cells the sensors reach (free,
-    outside the no-fly margin less half the formation), its outline, its surrogate's options."""
+    """A Problem 2 study's room, cell centres, their mesh, the cells the sensors reach, the outline
+    and the surrogate's options."""
     from optsample.config import load_yaml
     from optsample.world.rooms import build_room
 
@@ -293,7 +286,6 @@ def _free_fit(free_m, q: np.ndarray, c: np.ndarray, outline):
     best = None
     for gx in np.linspace(x0r, x1r, 3):
         for gy in np.linspace(y0r, y1r, 3):
-            # towards the room's centre (+x from the centre itself)
             psi = float(np.arctan2(cy - gy, cx - gx)) if (gx, gy) != (cx, cy) else 0.0
             r = least_squares(lambda th: free_m.value(q, th) - c, [gx, gy, psi, 100.0],
                               method="lm", jac=lambda th: free_m.jacobian(q, th), max_nfev=100)
@@ -348,9 +340,8 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
 
 
 def room_figure(study_paths: Sequence[str], path: str, t: float = 1200.0, *, cache_dir=None) -> None:
-    """One row per study: its room's computed plume at ``t`` (s), the surrogate on the wall with
-    a background fitted to it over the sampled region (:func:`room_fit_errors`), and their
-    difference, walls at 0 (plotting imported here)."""
+    """Per study: the room's plume at ``t`` (s), the wall + background fit over the sampled cells
+    and their difference (plotting imported here)."""
     from optsample import plotting
     from optsample.plotting.surrogate import plot_surrogate_vs_computed
 

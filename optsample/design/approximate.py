@@ -46,13 +46,11 @@ class ApproximateDesign:
         ``w_i >= 0``, ``sum w_i = 1``.
     criterion : {"D", "A", "E"}
     value : float
-        The criterion at ``weights``, averaged over the parameter samples (scaled parameters):
-        ``mean log det F`` (D), ``mean trace F^-1`` (A), ``mean lambda_min F`` (E).
+        The criterion at ``weights`` (:func:`~optsample.design.design_value`, scaled parameters).
     information : (S, p, p) array
         ``F_s(w)`` per parameter sample (scaled parameters).
-    method : str
-        The solver that produced the weights (``"multiplicative"``, ``"ipopt"`` or
-        ``"multiplicative+ipopt"``).
+    method : {"multiplicative", "ipopt", "multiplicative+ipopt"}
+        The solver that produced the weights.
     n_iter : int
         Iterations (multiplicative steps plus Ipopt iterations).
     success : bool
@@ -182,17 +180,15 @@ def approximate_design(M, criterion: str = "D", *, w0=None, method: str = "auto"
     Parameters
     ----------
     M : (m, p, p) or (S, m, p, p) array
-        Elementary information matrices of the candidates (scaled parameters,
-        :func:`~optsample.design.point_information`, :func:`~optsample.design.sensor_information`),
+        Candidate information (scaled parameters, :func:`~optsample.design.point_information`),
         per parameter sample for an ED design (criterion averaged over the samples).
     criterion : {"D", "A", "E"}
-        Maximise ``log det F`` (D), minimise ``trace F^-1`` (A), maximise ``lambda_min F`` (E);
-        eq. (6.4) for D, as a log.
+        Maximise ``log det F`` (D, eq. (6.4) as a log), minimise ``trace F^-1`` (A), maximise
+        ``lambda_min F`` (E).
     w0 : (m,) array, optional
-        Start weights (warm start, e.g. a previous result's ``weights``); default uniform.
-        Candidates with zero start weight stay at zero under the multiplicative algorithm.
+        Start weights (warm start); default uniform. Zero weights stay zero (multiplicative).
     method : {"auto", "multiplicative", "ipopt"}
-        See the module notes.
+        See the module docstring.
     tol : float
         Stopping tolerance: the relative equivalence gap (multiplicative), Ipopt's ``tol``.
     max_iter : int

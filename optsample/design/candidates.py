@@ -35,15 +35,14 @@ def point_information(model, q, theta, *, noise_std, wind=None, scale=None) -> n
     q : (m, q_dim) array
         Candidate sample points ``[x, y, t]`` (m, m, s).
     theta : (p,) array or dict, or (S, p) array
-        Parameters at which the information is evaluated (local design), or ``S`` parameter
-        samples (an ED design averages the criterion over them).
+        Parameters of a local design, or ``S`` parameter samples (ED design).
     noise_std : float
         Measurement noise standard deviation (> 0).
     wind : (2,) array, optional
         Known wind (m/s).
     scale : (p,) array, optional
-        Parameter scale ``s``; default :func:`~optsample.estimation.parameter_scale` at the first
-        (or only) ``theta``.
+        Parameter scale ``s``; default :func:`~optsample.estimation.parameter_scale` at the
+        (first) ``theta``.
 
     Returns
     -------

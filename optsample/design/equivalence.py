@@ -66,8 +66,7 @@ def equivalence_check(M, weights, criterion: str = "D") -> Equivalence:
     Raises
     ------
     ConfigError
-        On bad shapes, a singular design, or criterion E (its condition involves the
-        eigenvectors of the smallest eigenvalue and has no single-number form here).
+        On bad shapes, a singular design, or criterion E (no single-number condition).
     """
     A = as_stack(M)
     kind = check_criterion(criterion)

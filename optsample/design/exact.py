@@ -93,9 +93,8 @@ def exchange(M, start, criterion: str = "D", *, allowed=None, distinct: bool = F
     distinct : bool
         Never hold a candidate twice.
     ridge : float
-        ``delta >= 0`` added to the diagonal of the (scaled) information before the criterion is
-        taken: with fewer points than parameters, or a model that ``n`` points cannot identify,
-        every ``n``-point design is singular and only ``log det(F + delta I)`` ranks them.
+        ``delta >= 0`` added to the diagonal of the (scaled) information: ranks designs that are
+        all singular (fewer points than parameters) by ``log det(F + delta I)``.
     max_iter : int
         Swap limit.
 

@@ -40,13 +40,11 @@ class PlumeModel:
     name : str
         Registry name, e.g. ``"advection-diffusion-2d"``.
     param_names : tuple of str
-        Names of theta's entries, in order (for the 2-D impulse response exactly
-        ``("Dxx", "Dyy", "Dxy", "C0", "x0", "y0", "t0")``, eq. (3.9)).
+        Names of theta's entries, in order (2-D impulse response: eq. (3.9)).
     q_names : tuple of str
         Names of a sample point's coordinates, ``("x", "y", "t")`` in 2-D (eq. (3.10)).
     wind_names : tuple of str
-        Names of the known wind's components, ``("Vx", "Vy")``. Models without advection still
-        take a wind input (ignored) so that every model has the same call signature.
+        Names of the known wind's components, ``("Vx", "Vy")`` (ignored by models without wind).
     function : casadi.Function
         ``plume(q, theta, wind) -> c``.
     jacobian_function : casadi.Function
@@ -56,8 +54,7 @@ class PlumeModel:
     options : mapping
         The options the model was built with (e.g. ``{"normalisation": "thesis"}``).
     typical_scale : (n_params,) array
-        Typical magnitudes of the parameters, used to scale them inside solvers when no better
-        reference is given.
+        Typical magnitudes of the parameters (solver scaling when no better reference is given).
     """
 
     name: str

@@ -26,10 +26,8 @@ _INV_SQRT_PI = 1 / math.sqrt(math.pi)
 def erfc(z):
     """Complementary error function ``1 - erf(z)``, to full relative accuracy in the tail.
 
-    ``1 - erf(z)`` for ``z <= 2`` and, above, the continued fraction (A&S 7.1.14)
-    ``erfc(z) = exp(-z^2) / sqrt(pi) / (z + (1/2) / (z + 1 / (z + (3/2) / (z + ...))))``
-    evaluated backward to a fixed depth (``1 - erf(z)`` alone loses all relative accuracy for
-    ``z > 5``).
+    ``1 - erf(z)`` for ``z <= 2``, above it the continued fraction (A&S 7.1.14)
+    ``exp(-z^2) / sqrt(pi) / (z + (1/2) / (z + 1 / (z + (3/2) / (z + ...))))`` to a fixed depth.
     """
     in_direct = z <= _ERFC_SWITCH
     zd = ca.if_else(in_direct, z, _ERFC_SWITCH)
@@ -44,12 +42,10 @@ def erfc(z):
 def exp1(x):
     """Exponential integral ``E1(x) = int_1^inf exp(-x s) / s ds`` for ``x > 0``.
 
-    Power series (A&S 5.1.11) for ``x <= 2`` and the continued fraction (A&S 5.1.22, evaluated
-    backward to a fixed depth) above; each branch sees only its own range, so no branch produces
-    NaN or inf for ``x > 0``.
+    Power series (A&S 5.1.11) for ``x <= 2``, the continued fraction (A&S 5.1.22) above; each
+    branch sees only its own range, so neither gives NaN or inf for ``x > 0``.
     """
-    # Clamp each branch to its own range with if_else, not fmin/fmax: their derivative at a tie
-    # is 1/2, which would halve the gradient exactly at the switch point.
+    # if_else, not fmin/fmax: their derivative at a tie (1/2) would halve the gradient at the switch
     in_series = x <= _SWITCH
     xs = ca.if_else(in_series, ca.if_else(x > 1e-300, x, 1e-300), _SWITCH)
     series = -_EULER_GAMMA - ca.log(xs)

@@ -95,8 +95,7 @@ def lambda_coordinates(x_over_d, y_over_d, reynolds, schmidt):
 def to_local(X, Y, X0, Y0, direction):
     """The similarity transform (8.13)-(8.15): room coordinates to the jet's local ``(x, y)``.
 
-    Works on numpy arrays and CasADi expressions alike. ``direction`` is the jet axis's angle
-    from the room's +x axis, rad.
+    numpy or CasADi; ``direction`` the jet axis's angle from the room's +x axis, rad.
     """
     cos, sin = (ca.cos, ca.sin) if isinstance(direction, (ca.SX, ca.MX)) else (np.cos, np.sin)
     dx, dy = X - X0, Y - Y0
@@ -160,9 +159,8 @@ class Boundary:
 def boundary_point(boundary: Boundary, s):
     """The point of the wall at arc length ``s`` and the inward normal there.
 
-    ``s`` (m) is taken modulo the perimeter. Works on numpy arrays ``(n,)`` (returns ``(n, 2)``
-    points and normals) and on CasADi scalars (returns ``(X0, Y0, nx, ny)`` expressions, piecewise
-    linear in ``s``: the derivative along an edge is its tangent; the normal jumps at a corner).
+    ``s`` (m) modulo the perimeter: numpy ``(n,)`` gives ``(n, 2)`` points and normals; a CasADi
+    scalar gives ``(X0, Y0, nx, ny)`` expressions, piecewise linear in ``s``.
     """
     P, L, T, N = boundary.vertices, boundary.lengths, boundary.tangents, boundary.normals
     per = float(L[-1])
@@ -338,8 +336,7 @@ def surrogate(inlet_width: float = 16.0, inlet_speed: float = 0.5, viscosity: fl
     Parameters
     ----------
     inlet_width, inlet_speed, viscosity, diffusivity, boundary
-        See :func:`surrogate_model` (``boundary`` a tuple of ``(x, y)`` corners: the registry
-        caches models by their options, which must be hashable).
+        See :func:`surrogate_model` (``boundary`` a tuple of ``(x, y)`` corners: hashable).
     coefficients : str
         A file name in ``optsample/data`` (default the bundled one) or a path.
     """
