@@ -102,8 +102,7 @@ def advection_diffusion_2d(normalisation: str = "thesis") -> PlumeModel:
     ``C(x, y, t) = C0 / N(t - t0, det D) * exp(-r^T D^-1 r / (4 (t - t0)))`` with
     ``r = chi - chi0 - V (t - t0)``, parameters ``theta = (Dxx, Dyy, Dxy, C0, x0, y0, t0)`` in
     m^2/s, m^2/s, m^2/s, kg/m^3 (thesis's units), m, m, s (eq. (3.9)), sample points
-    ``q = (x, y, t)`` (eq. (3.10)) and known wind ``(Vx, Vy)`` in m/s. ``N`` is the thesis's
-    ``sqrt((4 pi)^3 dt^3 det D)`` or the physical ``4 pi dt sqrt(det D)``.
+    ``q = (x, y, t)`` (eq. (3.10)), known wind ``(Vx, Vy)`` in m/s, ``N`` the module's normalisation.
     """
     return _model_2d("advection-diffusion-2d", normalisation, True, "(3.7)",
                      "2-D advection-diffusion impulse response")

@@ -12,10 +12,9 @@ __all__ = ["SourceMap"]
 class SourceMap:
     """Where a model's parameters put the source, for the seekers and the trust rule.
 
-    A model with parameters ``x0, y0`` maps to itself. A model on the room's wall (parameters
-    ``(s, q0, background)``) puts it at the wall's point ``B(s)``; its CRLB carries over by the
-    delta method, ``cov(x0, y0) = t cov(s) t^T`` with ``t`` the wall's unit tangent (``dB/ds``).
-    ``names`` are the parameters as the seekers see them (``x0, y0`` and the rest).
+    ``x0, y0`` map to themselves; a model on the wall puts the source at ``B(s)`` with
+    ``cov(x0, y0) = t cov(s) t^T`` (delta method, ``t = dB/ds``). ``names``: the parameters as the
+    seekers see them (``x0, y0`` and the rest).
     """
 
     def __init__(self, model) -> None:
