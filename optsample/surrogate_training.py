@@ -1,16 +1,11 @@
 """Training of the Chapter 8 surrogate: canonical inlet jets through the world's solvers, fitted by RBFs.
 
-This module sits above ``models`` and ``world`` (it needs both): it computes the training set with
-the project's own flow (:mod:`optsample.world.flow`) and transport (:mod:`optsample.world.transport`)
-solvers and fits the Gaussian RBF coefficients of :mod:`optsample.models.surrogate` by linear least
-squares, eqs. (8.11)-(8.12). The result is the small coefficient file the model reads
-(``optsample/data/surrogate_jet.json``); ``python -m optsample.surrogate_training`` rewrites it.
-See ``docs/surrogate.md`` for the set-up, its reasons and the measured errors.
-
-The training runs are :mod:`optsample.world.jet`'s canonical inlet jet, sampled at ``t = TAU d / V``
-(about the age of the rooms' plumes when their missions begin); the far walls stay at least three
-inlet widths outside the region the surrogate describes (``REGION_X``, ``REGION_Y``, in inlet
-widths). The rooms of the studies are never part of the training set.
+Computes :mod:`optsample.world.jet`'s canonical jets at ``t = TAU d / V`` with the project's flow
+and transport solvers, fits the RBF coefficients of :mod:`optsample.models.surrogate` by least
+squares (8.11)-(8.12) on the region ``REGION_X x REGION_Y`` (inlet widths) and writes
+``optsample/data/surrogate_jet.json`` (``python -m optsample.surrogate_training``); also measures
+the surrogate against the Problem 2 rooms' plumes (:func:`room_fit_errors`). Set-up, reasons and
+errors: ``docs/surrogate.md``.
 """
 
 from __future__ import annotations
@@ -68,12 +63,11 @@ def training_runs(speeds: Sequence[float], widths: Sequence[float], diffusivitie
                   viscosity: float, *, cells_per_d: int = CELLS_PER_D, tau: float = TAU,
                   workers: int = 1, cache_dir=None, use_cache: bool = True,
                   progress: bool = False, **box) -> list[JetRun]:
-    """The canonical jets over the full grid ``speeds x widths x diffusivities`` at one viscosity.
+    """The canonical jets over ``speeds x widths x diffusivities`` at one viscosity.
 
-    Runs through :func:`optsample.runner.map_runs` (``workers`` processes), one task per
-    ``(V, d)`` pair, whose flow is solved once and shared by its diffusivities. Returns the runs in
-    the order speed, width, diffusivity (the last fastest). ``box``: ``box_length``,
-    ``box_half_width`` for :func:`jet_config`.
+    One :func:`optsample.runner.map_runs` task per ``(V, d)`` pair (one flow for its
+    diffusivities); runs ordered speed, width, diffusivity (the last fastest). ``box``:
+    ``box_length``, ``box_half_width`` for :func:`jet_config`.
     """
     tasks = []
     for v in speeds:
@@ -87,25 +81,21 @@ def training_runs(speeds: Sequence[float], widths: Sequence[float], diffusivitie
 
 # ------------------------------------------------------------------------------- the fit
 
-#: The training grid of the bundled coefficients: inlet speeds (m/s), inlet widths (m), diffusivities
-#: (m^2/s) and the one viscosity (m^2/s), 3 x 3 x 3 (the thesis used 5 x 5 x 5). The widths are not
-#: a geometric progression, so the nine (V, d) pairs give nine distinct V d / nu from 5 to 44.
+#: The bundled training grid: inlet speeds (m/s), widths (m), diffusivities (m^2/s), the viscosity
+#: (m^2/s); the widths are not geometric, so the nine (V, d) pairs give nine distinct V d / nu.
 SPEEDS = (0.25, 0.5, 1.0)
 WIDTHS = (10.0, 16.0, 22.0)
 DIFFUSIVITIES = (0.25, 0.5, 1.0)
 VISCOSITY = 0.5
-#: Runs left out of the fit, (V, d, D): the grid's centre and two interior Reynolds numbers at the
-#: outer Schmidt numbers, chosen before any fit was made.
+#: Runs left out of the fit, (V, d, D), chosen before any fit.
 HELD_OUT = ((0.5, 16.0, 0.5), (0.25, 16.0, 1.0), (1.0, 10.0, 0.25))
-#: Centres: one per inlet width in x / d and y / d, one inlet width beyond the region on each side;
-#: 9 in ln(V d / nu) and 3 in ln(nu / D) over the training range; sigma one centre spacing;
-#: normalised Gaussians. The settings with the smallest training error (docs/surrogate.md).
+#: Centres (x / d and y / d: lo, hi, n), counts in ln(V d / nu) and ln(nu / D), width, bases:
+#: the settings with the smallest training error (docs/surrogate.md).
 CENTRES_XY = ((-1.0, 11.0, 13), (-6.0, 6.0, 13))
 N_RE, N_SC = 9, 3
 SIGMA = 1.0
 NORMALISED = True
-#: Tikhonov term relative to the mean diagonal of Phi^T Phi: the bundled grid's normal equations are
-#: singular to round-off, so the plain (8.12) has no unique solution; 1e-9 picks the small one.
+#: Tikhonov term relative to the mean diagonal of Phi^T Phi (singular to round-off without it).
 RIDGE = 1e-9
 
 
@@ -172,10 +162,9 @@ def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
                   region=(REGION_X, REGION_Y)) -> SurrogateTraining:
     """RBF coefficients of ``Pi1`` by least squares (8.11)-(8.12) on ``runs``; errors on both sets.
 
-    Every run is sampled on the same cell centres in units of ``d`` (the box scales with ``d``), so
-    the normal equations are assembled per run by :func:`optsample.models.rbf.fit_gridded`. The
-    ranges of the flow groups' centres are the training runs' ranges; ``region`` (in inlet widths,
-    ``((x_lo, x_hi), (y_lo, y_hi))``) is where the data are taken and the errors measured.
+    The runs share one grid in units of ``d`` (:func:`~optsample.models.rbf.fit_gridded`); the flow
+    groups' centres span the training runs; ``region`` (inlet widths, ``((x_lo, x_hi), (y_lo,
+    y_hi))``) is where the data are taken and the errors measured.
     """
     runs = list(runs)
     groups = np.array([run_groups(r) for r in runs])
@@ -206,10 +195,7 @@ def fit_surrogate(runs: Sequence[JetRun], held_out: Sequence[JetRun] = (), *,
 
 
 def train_bundled(*, workers: int = 1, cache_dir=None, progress: bool = False) -> SurrogateTraining:
-    """Compute the bundled training grid and fit it, leaving :data:`HELD_OUT` out of the fit.
-
-    The returned coefficients carry in ``meta`` how they were made and every error measured.
-    """
+    """Compute and fit the bundled training grid without :data:`HELD_OUT`; ``meta`` records how."""
     runs = training_runs(SPEEDS, WIDTHS, DIFFUSIVITIES, VISCOSITY, workers=workers,
                          cache_dir=cache_dir, progress=progress)
     held_keys = {tuple(map(float, h)) for h in HELD_OUT}
@@ -241,10 +227,8 @@ def train_bundled(*, workers: int = 1, cache_dir=None, progress: bool = False) -
 # ----------------------------------------------------------------- against the rooms' plumes
 def wall_fit(wall_model, q: np.ndarray, c: np.ndarray, s_grid: np.ndarray, *,
              background: bool = True) -> tuple[np.ndarray, float]:
-    """Least-squares fit of a model on the room's wall to concentrations ``c`` (n,) at ``q``
-    (n, 3): the best ``s`` of ``s_grid`` (m) with ``q0`` (and ``background``) >= 0 solved
-    linearly, then a bounded trust-region least squares from there. Returns ``(s, q0,
-    background)`` (background 0 when not fitted) and the relative L2 error."""
+    """Fit a wall model to ``c`` (n,) at ``q`` (n, 3): best ``s`` of ``s_grid`` (m) with linear
+    ``q0, background >= 0``, then bounded least squares; ``((s, q0, background), rel. L2 error)``."""
     from scipy.optimize import least_squares
 
     G = wall_jet_profiles(wall_model, q[:, :2], s_grid)
@@ -274,8 +258,8 @@ def wall_fit(wall_model, q: np.ndarray, c: np.ndarray, s_grid: np.ndarray, *,
 
 
 def _room(study_path: str, cache_dir):
-    """A Problem 2 study's built room, cell centres and their mesh, the cells the sensors reach (free,
-    outside the no-fly margin less half the formation), its outline, its surrogate's options."""
+    """A Problem 2 study's room, cell centres, their mesh, the cells the sensors reach, the outline
+    and the surrogate's options."""
     from optsample.config import load_yaml
     from optsample.world.rooms import build_room
 
@@ -302,7 +286,6 @@ def _free_fit(free_m, q: np.ndarray, c: np.ndarray, outline):
     best = None
     for gx in np.linspace(x0r, x1r, 3):
         for gy in np.linspace(y0r, y1r, 3):
-            # towards the room's centre (+x from the centre itself)
             psi = float(np.arctan2(cy - gy, cx - gx)) if (gx, gy) != (cx, cy) else 0.0
             r = least_squares(lambda th: free_m.value(q, th) - c, [gx, gy, psi, 100.0],
                               method="lm", jac=lambda th: free_m.jacobian(q, th), max_nfev=100)
@@ -315,18 +298,13 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
                     near_d: float = 3.0, cache_dir=None) -> list[dict]:
     """How well the surrogate describes a Problem 2 room's computed plume, free and on the wall.
 
-    The study's room is built (from the cache) and its plume taken at each time in ``times`` (s)
-    on the cell centres where the formation's sensors go: the free cells outside the study's
-    no-fly margin less the formation's half size (``region "sampled"``) and those of them within
-    ``near_d`` inlet widths of the contaminated inlet (``"near"``). On each region the study's
-    surrogate is fitted by least squares to the noise-free plume: **free**,
-    ``(x0, y0, direction, q0)`` (:func:`_free_fit`); **wall**, ``(s, q0)`` on the room's outline
-    with no background; **wall + bg**, ``(s, q0, background)`` (:func:`wall_fit` from a search
-    every 4 m). These fits use the truth: they measure the models, no strategy's setting.
+    Fits ``free`` ``(x0, y0, direction, q0)``, ``wall`` ``(s, q0)`` and ``wall + bg`` ``(s, q0,
+    background)`` to the noise-free plume at each of ``times`` (s) on two regions: ``"sampled"``
+    (cells the sensors reach) and ``"near"`` (within ``near_d`` inlet widths of the inlet); the
+    regions and fits are described in ``docs/surrogate.md``.
 
-    Returns one dict per (time, region, fit): relative L2 error of the concentration, the fitted
-    inlet position (m) and its distance from the true inlet's centre (m), the constant field's
-    error for scale.
+    Returns one dict per (time, region, fit): relative L2 error, fitted inlet position (m), its
+    distance from the true inlet (m), and a constant field's error for scale.
     """
     built, _, _, (X, Y), sampled, outline, opts = _room(study_path, cache_dir)
     fld = built.field
@@ -362,9 +340,8 @@ def room_fit_errors(study_path: str, times: Sequence[float] = (1200.0, 2400.0), 
 
 
 def room_figure(study_paths: Sequence[str], path: str, t: float = 1200.0, *, cache_dir=None) -> None:
-    """One row per study: its room's computed plume at ``t`` (s), the surrogate on the wall with
-    a background fitted to it over the sampled region (:func:`room_fit_errors`), and their
-    difference, walls at 0 (plotting imported here)."""
+    """Per study: the room's plume at ``t`` (s), the wall + background fit over the sampled cells
+    and their difference (plotting imported here)."""
     from optsample import plotting
     from optsample.plotting.surrogate import plot_surrogate_vs_computed
 

@@ -1,11 +1,8 @@
 """Exact designs of ``n`` points: rounding of an approximate design, then Fedorov exchange.
 
-An exact design picks ``n`` candidates (with repeats unless ``distinct``); its information is the
-sum ``F = sum_{j<n} M_{i_j}`` (a static network of ``n`` sensors, ``n`` samples). The search
-starts from the efficient rounding of the approximate design's weights (:func:`round_design`) and
-improves it by Fedorov's exchange (Fedorov 1972; Wynn 1970): repeatedly make the swap of a design
-point for a candidate that improves the criterion most, until none does. An ``allowed`` mask
-restricts both steps to the points a formation can reach (:func:`optsample.design.reachable`).
+``F = sum_{j<n} M_{i_j}`` (a static network of ``n`` sensors). :func:`exact_design` rounds
+(:func:`round_design`, Pukelsheim & Rieder 1992) and improves by :func:`exchange` (Fedorov 1972;
+Wynn 1970); ``allowed`` restricts both to reachable points. See ``docs/static_designs.md``.
 """
 
 from __future__ import annotations
@@ -96,9 +93,8 @@ def exchange(M, start, criterion: str = "D", *, allowed=None, distinct: bool = F
     distinct : bool
         Never hold a candidate twice.
     ridge : float
-        ``delta >= 0`` added to the diagonal of the (scaled) information before the criterion is
-        taken: with fewer points than parameters, or a model that ``n`` points cannot identify,
-        every ``n``-point design is singular and only ``log det(F + delta I)`` ranks them.
+        ``delta >= 0`` added to the diagonal of the (scaled) information: ranks designs that are
+        all singular (fewer points than parameters) by ``log det(F + delta I)``.
     max_iter : int
         Swap limit.
 

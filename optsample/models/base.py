@@ -1,13 +1,8 @@
 """The plume-model object: a symbolic CasADi expression with exact sensitivities.
 
-A :class:`PlumeModel` holds two CasADi functions, built once when the model is made:
-
-* ``function``: ``plume(q, theta, wind) -> c``, one sample point;
-* ``jacobian_function``: ``plume_jac(q, theta, wind) -> (c, dc_dtheta)``.
-
-Both are SX functions, so they can be called numerically (several points at once: CasADi maps a
-function over horizontally stacked columns), symbolically inside an MX or SX graph (planners embed
-them), and exported as C.
+A :class:`PlumeModel` holds two SX functions built once by :func:`build_model`, ``plume(q, theta,
+wind) -> c`` and ``plume_jac(q, theta, wind) -> (c, dc_dtheta)``: callable numerically (mapped
+over stacked columns), embedded in MX or SX graphs by the planners, and exported as C.
 """
 
 from __future__ import annotations
@@ -45,13 +40,11 @@ class PlumeModel:
     name : str
         Registry name, e.g. ``"advection-diffusion-2d"``.
     param_names : tuple of str
-        Names of theta's entries, in order (for the 2-D impulse response exactly
-        ``("Dxx", "Dyy", "Dxy", "C0", "x0", "y0", "t0")``, eq. (3.9)).
+        Names of theta's entries, in order (2-D impulse response: eq. (3.9)).
     q_names : tuple of str
         Names of a sample point's coordinates, ``("x", "y", "t")`` in 2-D (eq. (3.10)).
     wind_names : tuple of str
-        Names of the known wind's components, ``("Vx", "Vy")``. Models without advection still
-        take a wind input (ignored) so that every model has the same call signature.
+        Names of the known wind's components, ``("Vx", "Vy")`` (ignored by models without wind).
     function : casadi.Function
         ``plume(q, theta, wind) -> c``.
     jacobian_function : casadi.Function
@@ -61,8 +54,7 @@ class PlumeModel:
     options : mapping
         The options the model was built with (e.g. ``{"normalisation": "thesis"}``).
     typical_scale : (n_params,) array
-        Typical magnitudes of the parameters, used to scale them inside solvers when no better
-        reference is given.
+        Typical magnitudes of the parameters (solver scaling when no better reference is given).
     """
 
     name: str

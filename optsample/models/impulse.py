@@ -1,14 +1,9 @@
 """Impulse responses of the averaged advection–diffusion equation (3.3): eqs. (3.6) and (3.7).
 
-The 2-D response comes with two normalisations (docs/thesis-notes.md, note on (3.7)):
-
-* ``"thesis"`` (default): the prefactor ``C0 / sqrt((4 pi)^3 (t - t0)^3 det D)`` printed in (3.7).
-  Table 7.1's ``C0 = 5.0e6`` only makes sense with it, so the reproduction studies use it. It does
-  not solve the 2-D equation (3.5): the residual is ``-C / (2 (t - t0))``.
-* ``"physical"``: ``C0 / (4 pi (t - t0) sqrt(det D))``, the true 2-D Green's function, which solves
-  (3.5) and integrates to ``C0`` over the plane.
-
-Before the release (``t - t0 <= DT_MIN``) the concentration is exactly zero and so is its Jacobian.
+2-D normalisations (docs/thesis-notes.md, note on (3.7)): ``"thesis"`` (default, what Table 7.1's
+``C0 = 5.0e6`` needs) ``C0 / sqrt((4 pi)^3 (t - t0)^3 det D)``, which does not solve (3.5), and
+``"physical"`` ``C0 / (4 pi (t - t0) sqrt(det D))``, the 2-D Green's function. Before the release
+(``t - t0 <= DT_MIN``) the concentration and its Jacobian are exactly zero.
 """
 
 from __future__ import annotations
@@ -107,8 +102,7 @@ def advection_diffusion_2d(normalisation: str = "thesis") -> PlumeModel:
     ``C(x, y, t) = C0 / N(t - t0, det D) * exp(-r^T D^-1 r / (4 (t - t0)))`` with
     ``r = chi - chi0 - V (t - t0)``, parameters ``theta = (Dxx, Dyy, Dxy, C0, x0, y0, t0)`` in
     m^2/s, m^2/s, m^2/s, kg/m^3 (thesis's units), m, m, s (eq. (3.9)), sample points
-    ``q = (x, y, t)`` (eq. (3.10)) and known wind ``(Vx, Vy)`` in m/s. ``N`` is the thesis's
-    ``sqrt((4 pi)^3 dt^3 det D)`` or the physical ``4 pi dt sqrt(det D)``.
+    ``q = (x, y, t)`` (eq. (3.10)), known wind ``(Vx, Vy)`` in m/s, ``N`` the module's normalisation.
     """
     return _model_2d("advection-diffusion-2d", normalisation, True, "(3.7)",
                      "2-D advection-diffusion impulse response")
