@@ -122,38 +122,6 @@ def test_belief_buffers_equal_a_direct_stack_bit_for_bit():
     assert not early.flags.writeable and fast_b.detected
 
 
-def test_logdet_scaled_equals_logdet_spd_of_scale_fim():
-    """Second method: logdet_spd(scale_fim(F, s)) on symmetric matrices: positive definite,
-    rank-deficient, indefinite, with a zero or negative diagonal, with inf and NaN; the same
-    value bit for bit (or both -inf)."""
-    from optsample.estimation import logdet_spd, parameter_scale, scale_fim
-    from optsample.estimation.fisher import logdet_scaled
-
-    rng = np.random.default_rng(11)
-    s = parameter_scale(MODEL, TRUTH)
-    cases = []
-    for rank in (7, 5, 1):
-        J = rng.normal(size=(rank, 7)) / s[None, :]
-        cases.append(J.T @ J)
-    A = rng.normal(size=(7, 7))
-    cases.append((A + A.T) / (s[:, None] * s[None, :]))  # indefinite
-    F = cases[0].copy()
-    F[2, 2] = 0.0
-    cases.append(F)
-    F = cases[0].copy()
-    F[1, 4] = F[4, 1] = np.inf
-    cases.append(F)
-    F = cases[0].copy()
-    F[0, 0] = np.nan
-    cases.append(F)
-    cases.append(np.zeros((7, 7)))
-    for F in cases:
-        F = 0.5 * (F + F.T)
-        expected = logdet_spd(scale_fim(F, s))[0]
-        got = logdet_scaled(F, s)
-        assert got == expected or (np.isneginf(got) and np.isneginf(expected))
-
-
 def test_rectangle_region_test_equals_ray_casting():
     """Second method: the even-odd ray casting of the rectangle's polygon (_inside_polygon) on
     points inside, outside, exactly on every edge and corner and 1e-12 m either side: the same

@@ -1,34 +1,11 @@
 """The plain nonlinear least-squares estimator of eq. (6.1), reusable: :class:`Estimator`.
 
 The cost is ``0.5 sum_i ((y_i - C(Q_i, theta)) / sigma_i)^2`` plus, with a :class:`Prior`,
-``0.5 (theta - m)^T P (theta - m)``. Its minimiser is the maximum-likelihood (or MAP) estimate
-under independent Gaussian noise, and the inverse Fisher information (6.2) at the minimiser is its
-Cramér–Rao covariance (6.3).
-
-Methods
--------
-``"gauss-newton"``, ``"levenberg-marquardt"``
-    :func:`optsample.estimation.solver.least_squares` on the exact (AD) Jacobian with ``J^T J``
-    as the Hessian: a trust region in the scaled parameters, or Levenberg damping (a plain line
-    search diverges from the Table 7.1 start 20% off). Every trial point is projected into the
-    box bounds and rejected when the dispersion tensor is not positive definite, so every iterate
-    is admissible.
-``"ipopt"``
-    CasADi ``nlpsol`` with IPOPT, box bounds and the positive-definiteness of D as constraints,
-    with the Gauss–Newton Hessian (``hessian="gauss-newton"``, default) or the exact Hessian of
-    the Lagrangian (``hessian="exact"``). Silent. Positive diagonal entries of D are bounds
-    (IPOPT keeps bounds, not general constraints, feasible at every iterate), the leading minors
-    constraints; only ``Solve_Succeeded`` counts as success (``Solved_To_Acceptable_Level`` is an
-    unconverged stop, the rule of :mod:`optsample.solver_status`). Less robust than the trust-region
-    methods from a poor start (it then reports failure).
-
-All work in scaled parameters ``z = theta / s`` (:func:`parameter_scale` of the start, or the
-``scale`` given), so ``C0 ~ 1e6`` beside ``D ~ 0.07`` does not ruin the conditioning.
-
-The summed per-sample terms come from :mod:`optsample.estimation.kernels` (compiled once per model
-and process). The IPOPT solver is built once per capacity (samples are padded with zero
-weight to the next power of two, so a mission that adds samples every few steps rebuilds it only
-``log2(n)`` times).
+``0.5 (theta - m)^T P (theta - m)``; the inverse FIM (6.2) at its minimiser is the Cramér–Rao
+covariance (6.3). Methods ``"gauss-newton"`` and ``"levenberg-marquardt"``
+(:func:`optsample.estimation.solver.least_squares`) or ``"ipopt"`` (CasADi ``nlpsol``), all in
+scaled parameters ``z = theta / s``. The methods, admissibility and the IPOPT capacity padding
+are discussed in docs/estimation.md.
 """
 
 from __future__ import annotations

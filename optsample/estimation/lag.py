@@ -1,24 +1,10 @@
 """The sensor's first-order lag as a linear operator on the plume model's values (lag-aware fit).
 
-A sensor with a first-order lag of time constant ``tau`` (s) reports, along one agent's own
-sequence of samples ``k = 0, 1, ...`` at times ``t_k`` (the exact zero-order-hold step of
-``tau dy/dt = u - y``, :mod:`optsample.world.sensors`)::
-
-    y_0 = u_0,     y_k = y_{k-1} + a_k (u_k - y_{k-1}),     a_k = 1 - exp(-(t_k - t_{k-1}) / tau)
-
-with ``u_k`` the concentration at the sensor. The map ``u -> y`` is linear: ``y = L u`` with ``L``
-block lower triangular (one block per agent, in each agent's time order). The predicted reading
-of the fit (6.1) is then ``L C(Q, theta)``: the residual ``r = y - L C(theta)``, its Jacobian
-``L J(theta)`` (the model's exact sensitivities, filtered), and the Fisher information (6.2)
-``(L J)^T W (L J)`` of the rows that carry a reading. A dropped reading (no value) still advances
-the lag state: its row stays in ``C`` (its position and time are known), only its residual is
-absent. A censored reading is judged, by the fit's censoring rule, on its lagged prediction.
-
-``L`` is never formed in a fit: :meth:`LagOperator.apply` runs the recursion along each agent's
-sequence as a first-order filter (``scipy.signal.lfilter``, one per run of equal sampling
-interval), ``O(N p)`` per evaluation; the model's values and sensitivities at every sample come
-from one compiled CasADi function (:class:`~optsample.estimation.kernels.ValueJacobian`).
-:meth:`LagOperator.matrix` gives the dense ``L`` for checks. See docs/sensors-and-baselines.md.
+Along each agent's samples, ``y_0 = u_0``, ``y_k = y_{k-1} + a_k (u_k - y_{k-1})`` with
+``a_k = 1 - exp(-(t_k - t_{k-1}) / tau)``: ``y = L u``, ``L`` block lower triangular.
+:class:`LagOperator` applies ``L`` as a filter (:meth:`LagOperator.apply`) without forming it
+(:meth:`LagOperator.matrix` gives the dense ``L`` for checks). The lag-aware residual, Jacobian,
+FIM and the treatment of dropped and censored readings: docs/estimation.md.
 """
 
 from __future__ import annotations

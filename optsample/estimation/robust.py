@@ -1,55 +1,12 @@
 """Robust nonlinear least squares: the fit (6.1) with a robust loss, and censored readings.
 
-The cost, in the noise-normalised residuals ``f_i = (y_i - C(Q_i, theta)) / sigma_i``, is
-
-    cost = 0.5 f_scale^2 sum_i rho((f_i / f_scale)^2)  [+ 0.5 (theta - m)^T P (theta - m)]
-
-with the losses named as in ``scipy.optimize.least_squares`` (``f_scale`` in noise standard
-deviations, ``u = (f / f_scale)^2``):
-
-=========== ================================ ==========================
-loss        rho(u)                           rho'(u)
-=========== ================================ ==========================
-linear      u                                1
-huber       u if u <= 1 else 2 sqrt(u) - 1   1 if u <= 1 else u^-1/2
-soft_l1     2 (sqrt(1 + u) - 1)              (1 + u)^-1/2
-cauchy      log(1 + u)                       1 / (1 + u)
-=========== ================================ ==========================
-
-(scipy's bounded ``"arctan"`` loss is not offered: its weights vanish for almost every sample far
-from the minimiser, and the reweighted iteration stalls there.)
-
-Algorithm: iteratively reweighted least squares (IRLS), each weighted problem solved by the
-plain fit's own solver, :class:`optsample.estimation.estimator.Estimator` on the weighted data (its
-trust-region Gauss–Newton or Levenberg–Marquardt in scaled parameters ``z = theta / s`` on the exact
-AD Jacobian). At the iterate ``theta_k`` the weights ``w_i = rho'(u_i)`` define the surrogate
-``0.5 f_scale^2 sum_i [rho(u_i^k) + w_i (u_i - u_i^k)]``, which touches the robust cost at
-``theta_k`` with the same gradient ``J^T W f`` and, every ``rho`` here being concave in ``u``, lies
-above it (a majorise–minimise step: the robust cost cannot increase). The weighted fit minimises
-the surrogate; a step whose robust cost does not decrease (possible only through the one-sided
-residuals below) is halved along the segment (the admissible set is convex). A fixed point has
-``J^T W f = 0``: the stationarity condition that ``scipy.optimize.least_squares`` solves with the same
-loss (its rescaling trick changes the Hessian model, not the gradient), so both find the same
-minimiser from the same start.
-
-Censored readings (below a detection limit, ``censored=``; at a saturation, ``saturated=``):
-
-* ``censored_mode="drop"``: they are left out (simple; loses the information that the plume was
-  weak there, and biases the fit towards the plume's strong part).
-* ``censored_mode="bound"``: each is an inequality, kept as a one-sided residual. A censored
-  reading ``y_i`` (the limit ``L``) says ``C_i <= L``: its residual is ``min(f_i, 0)``, zero while
-  the model predicts below the limit and quadratic (through the loss) beyond it. A saturated
-  reading says ``C_i >= y_i``: its residual is ``max(f_i, 0)``. This is the limit of a censored
-  (Tobit) likelihood for small noise, kept in least-squares form so the same solver and Fisher
-  information apply. With ``below_limit="zero"`` sensors the caller must pass the limit as ``y``.
-
-Fisher information of a robust fit (stated, used for the covariance and for planning): the
-IRLS weights at the solution, ``F = J^T diag(rho'(u_i)) J`` (+ prior), in parameter units, with
-the one-sided residuals of inactive bounds contributing nothing. For the linear loss this is
-(6.2). It is the information of a Gaussian fit that down-weights each sample as the loss does;
-it does not include the sandwich correction ``H^-1 (J^T diag(rho'^2 f^2) J) H^-1``.
-
-See docs/sensors-and-baselines.md.
+:class:`RobustEstimator` minimises ``0.5 f_scale^2 sum_i rho((f_i / f_scale)^2)`` (+ prior) in the
+noise-normalised residuals ``f_i``, with scipy's losses ``linear``, ``huber``, ``soft_l1``,
+``cauchy``, by iteratively reweighted least squares on :class:`~optsample.estimation.estimator.Estimator`.
+Censored / saturated readings are dropped or kept as one-sided residuals (``censored_mode``). Its
+FIM is ``J^T diag(rho'(u_i)) J`` (+ prior). The losses' table, the majorise–minimise argument,
+the censoring model and the FIM's limits are in docs/estimation.md; see also
+docs/sensors-and-baselines.md.
 """
 
 from __future__ import annotations

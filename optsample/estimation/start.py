@@ -1,20 +1,9 @@
 """A global start for the fit: coarse search over the release point and time.
 
-A local least-squares solve started from the thesis's a-priori source (1, 1), about 110 m from the
-truth, stays there: samples that see the plume carry no gradient towards a source whose predicted
-plume does not overlap them (docs/thesis-notes.md). The amount released (``C0``, or ``q0`` for the
-continuous source) enters the model linearly, so for every candidate ``(x0, y0, t0)`` on a grid
-its best value is the closed-form weighted projection
-
-    ``C0* = max(0, sum_i w_i g_i y_i / sum_i w_i g_i^2)``,  ``g_i = C(Q_i; C0 = 1, ...)``,
-
-and the candidate's cost is ``0.5 sum_i w_i (y_i - C0* g_i)^2``. The best grid point is refined on
-finer grids around it. The other parameters are taken from ``theta_ref`` (e.g. the prior).
-
-Evaluation: the two sums ``sum_i w_i g_i y_i`` and ``sum_i w_i g_i^2`` of every grid point come
-from one CasADi function evaluated over the whole grid, its per-sample part JIT-compiled to C as a
-loop over blocks of samples and summed there (compiled once per model and process, like the fit's
-terms), so no ``(n, K)`` matrix of basis values is ever formed or converted.
+:func:`global_start` searches a grid of ``(x0, y0, t0)``, the linearly entering amount (``C0``
+or ``q0``) in closed form, ``C0* = max(0, sum_i w_i g_i y_i / sum_i w_i g_i^2)``, and refines
+around the best point. Why a local solve needs it and how the sums are evaluated:
+docs/estimation.md.
 """
 
 from __future__ import annotations

@@ -1,38 +1,12 @@
 """When is a fit good enough to steer by? Trust rules for the hand-over from exploring to D-optimal
 ascent.
 
-A mission explores (a lawnmower sweep) until its fit is *trusted*, then ascends the D-optimal
-criterion. The rule that decides must not depend on the plume's numbers: the ascent is what buys
-information on D, C0 and t0, so it must start as soon as the fit can steer it, not when every
-parameter is already known to a fixed percentage (a rule that asks t0 to 10 % asks 2 s of a release
-at 20 s and 10 s of one at 100 s). Two rules:
-
-* ``"localised"`` (the default): the source is localised and the fit is consistent with the data:
-
-  - the Cramér–Rao std of ``x0`` and of ``y0`` is below ``length`` (m): a length the formation
-    can resolve, by default its size (the largest distance between two agents). The formation
-    then knows where the plume is to within its own extent, so the gradient of the criterion
-    points somewhere meaningful;
-  - every parameter is identified (a finite std);
-  - the weighted residuals pass a chi-square test: ``2 cost = sum((y - C) / sigma)^2`` is below
-    the ``1 - alpha`` quantile of the chi-square distribution with ``n - p`` degrees of freedom.
-    With Gaussian noise of the stated std and a model that fits, this fails with probability
-    ``alpha``; a fit to the noise alone, or to the wrong basin, fails it. It uses only the
-    noise level the robots were given, not the truth.
-  - with a model error ``model_error = kappa > 0`` (:func:`model_error_chi2`), the residual of
-    sample ``i`` is taken to have the variance ``sigma^2 + (kappa C_i)^2``, ``C_i`` the fit's
-    prediction there, and the test reads ``sum((y - C)^2 / (sigma^2 + (kappa C)^2))`` against the
-    same quantile. ``kappa = 0`` is the test above.
-
-* ``"relative-std"``: every Cramér–Rao std below ``rel_std`` times the parameter's scale.
-
-The model error is relative because the surrogate's error is stated as a relative L2 error: the
-model ``y_i = C_i (1 + kappa eta_i) + sigma eps_i`` (``eta, eps`` standard normal) needs only the
-fit's prediction and the stated noise, and the prediction, not the reading, sets the variance
-(Pearson's form), so a noisy reading cannot widen its own tolerance. ``kappa`` is an effective
-value calibrated on a case, not the surrogate's measured L2 error.
-
-See docs/robust.md (the hand-over rule) and docs/problem2.md (the model error of the switch).
+:class:`TrustRule` decides (:class:`TrustDecision`): ``"localised"`` (default: Cramér–Rao std of
+``x0`` and ``y0`` below ``length``, every parameter identified, and a chi-square test of the
+weighted residuals, :func:`chi2_upper`, optionally with a relative model error,
+:func:`model_error_chi2`) or ``"relative-std"`` (every std below ``rel_std`` times its scale).
+Why these rules and the model-error form: docs/estimation.md; the hand-over in docs/robust.md,
+the switch's model error in docs/problem2.md.
 """
 
 from __future__ import annotations

@@ -1,85 +1,17 @@
 """Receding-horizon D-optimal planning of the virtual centre as a unicycle.
 
-At every planning step the planner solves one nonlinear programme (NLP)
+At every step :class:`HorizonPlanner` solves one NLP over the controls ``u_k = (v_k, omega_k)``,
+k = 1..N: maximise ``log det(F_past + delta I + sum_k F_k) - rho / N * sum_k [(v_k / v_max)^2 +
+(omega_k / omega_max)^2]`` subject to the unicycle (5.1), speed and optional acceleration
+limits, a rectangular region and circular no-fly zones. ``F_k`` is the FIM (6.2) of the
+formation's samples (4.8) at ``t + k Ts``, in scaled parameters ``theta / s``. The NLP is
+:class:`~optsample.planning.horizon_problem.HorizonProblem`, built once; the settings are
+:class:`~optsample.planning.horizon_settings.HorizonSettings`. Each solve is warm-started from
+the shifted previous plan or the best constant-control primitive; a failed solve takes the
+``fallback`` planner's step.
 
-    maximise over u = (v_k, omega_k), k = 1..N:
-
-        J(u) = log det( F_past + delta I + sum_{k=1..N} F_k(x_k; theta_hat) )
-               - rho / N * sum_k [ (v_k / v_max)^2 + (omega_k / omega_max)^2 ]
-
-    subject to   x_k = Phi(x_{k-1}, u_k, Ts)                 unicycle (5.1), exact step
-                 |v_k| <= v_max,  |omega_k| <= omega_max
-                 |v_k - v_{k-1}| <= a_max Ts, |omega_k - omega_{k-1}| <= alpha_max Ts  (optional)
-                 x_min + m <= X_k <= x_max - m, same for Y_k          (rectangular region)
-                 |(X_k, Y_k) - z_j|^2 >= (r_j + m)^2                  (circular no-fly zones)
-
-* ``x_k = (X_k, Y_k, psi_k)`` is the **virtual centre** of the formation, moved as a unicycle
-  (5.1). ``F_k`` is the Fisher information (6.2) of the samples the formation takes at
-  ``t + k Ts``: one per agent, at the formation position ``(X_k, Y_k) + R(psi_k) o_i`` of (4.8)
-  (offsets ``o_i`` rotated by the centre's heading), evaluated at the current estimate
-  ``theta_hat``.
-* Everything is in **scaled parameters** ``z = theta / s`` with ``s = parameter_scale(model,
-  theta_hat)``: ``F`` there is ``diag(s) F diag(s)`` (C0 ~ 1e6 beside D ~ 0.07 would make the
-  unscaled FIM useless), and ``log det`` is taken through the unrolled symbolic Cholesky
-  (:func:`optsample.estimation.logdet_expression`), never a cofactor ``det``.
-* ``delta I`` (``regularisation``, default 1e-6 in scaled units) keeps the matrix positive
-  definite before the first samples see the plume, so the Cholesky pivots are positive for every
-  control sequence and the objective is smooth everywhere. It shifts the log det by at most
-  ``p delta / lambda_min``, negligible once the samples carry information.
-* The control-effort term, weight ``rho`` (``effort_weight``, default 1e-3), only breaks ties
-  where the information is flat (far from the plume, or once the samples saturate it); it is
-  bounded by ``rho`` for any admissible controls, so it can change the log det of the plan by no
-  more than that.
-* The region constraint is on the centre with margin ``m = margin + max_i |o_i|``: then every
-  sensor point of the formation is inside the rectangle whatever the heading. A start inside the
-  margin band (or inside a no-fly zone's margin) relaxes that bound to the start's own value, so the
-  NLP stays feasible and the plan cannot go further out.
-
-Why the virtual centre and not every agent
-------------------------------------------
-The mission (:mod:`optsample.mission`) takes one virtual-centre velocity per step and holds the
-formation's orientation fixed; the consensus / feedback-linearisation controller keeps the agents
-at their offsets (Chapter 4). Then every agent's path is the centre's translated by its offset:
-**a unicycle-feasible path of the centre is, for every agent, a unicycle-feasible path with the
-same controls** at constant distances, so planning the centre is planning every agent, at ``2 N``
-unknowns whatever the number of agents (the FIM, not the dynamics, grows with them). The
-unicycle's heading ``psi`` is the centre's direction of travel, kept by the planner between steps
-(the context's ``heading`` is the formation's orientation); ``formation_rotation="heading"``
-instead turns the offsets with ``psi``.
-
-Dynamics are plain CasADi expressions (single shooting): the exact solution of (5.1) for inputs
-held constant over ``Ts`` (:data:`optsample.robots.unicycle_step`, sinc form) by default, or one
-RK4 step. No integrator plug-in, so ``sqpmethod`` + ``qrqp`` can be exported to C whole.
-
-Building and warm starts
-------------------------
-The settings are one frozen, validated :class:`~optsample.planning.horizon_settings.HorizonSettings`
-(``HorizonPlanner(...)`` takes them as keywords, or ``HorizonPlanner.from_settings``). The NLP is
-built ONCE, by :class:`~optsample.planning.horizon_problem.HorizonProblem`, with
-:func:`casadi.nlpsol`; everything that changes between steps is a parameter (the layout is
-:meth:`HorizonPlanner.parameter_layout`) and the region / no-fly bounds enter as ``lbg``/``ubg``.
-Each solve starts from the previous
-solution shifted by one step (last control repeated), or, when that is not better, from the best
-of a few constant-control primitives (straight ahead, straight back, arcs left and right, stop);
-choosing between them costs only objective evaluations.
-
-Solvers: ``"ipopt"`` (default, exact Hessian, ``mu_init = 1e-3`` since every solve is
-warm-started) or ``"sqpmethod"`` with the ``qrqp`` QP solver; :meth:`HorizonPlanner.solver_function`
-returns either as a CasADi Function (nlpsol signature), the C export's ``osm_rhc``. The log det is
-not concave in the controls, so sqpmethod convexifies the exact Hessian (``sqp_hessian``):
-``"eigen-reflect"`` (``"auto"`` for N <= 10: negative eigenvalues mirrored), ``"regularize"``
-(``"auto"`` beyond: ``H + c I`` with Gershgorin's ``c``; slow, but qrqp always solves its QPs),
-``"eigen-clip"``, ``"gauss-newton"`` (the PSD part ``tr(F^-1 dF_i F^-1 dF_j)`` of
-:func:`gauss_newton_logdet_hessian` plus the effort) or ``"limited-memory"`` (BFGS).
-
-``qrqp`` cycles on region rows nowhere near active, so
-:meth:`~optsample.planning.horizon_problem.HorizonProblem.constraint_bounds` gives ``-inf``/``+inf``
-for every bound of step ``k`` further from the start than ``k v_max Ts`` (the same feasible set);
-a failed eigen-reflect solve is retried once from the same start with ``"regularize"`` and all
-bounds finite (``sqp_retry``; the status says "retried"). The C export carries the one sqpmethod
-Function, not the retry, built from the NLP written with MX (``graph="mx"``: the Jacobian and the
-log det stay functions, so the generated Hessian is small); from Python the SX graph is faster.
-The measurements behind these choices are in docs/solver-notes.md.
+The full discussion (why the centre, scaling, regularisation, solvers and sqpmethod's Hessians,
+dropped far bounds, the C export) is in docs/horizon.md; measurements in docs/solver-notes.md.
 """
 
 from __future__ import annotations
@@ -151,11 +83,8 @@ class HorizonSolution:
 class HorizonPlanner:
     """Receding-horizon D-optimal planner of the virtual centre (Planner protocol).
 
-    Every keyword but ``fallback`` is a field of the planner's :class:`HorizonSettings`
-    (``planner.settings``, validated when made); the NLP is its :class:`HorizonProblem`
-    (``planner.problem``). What the planner does not hold itself (warm start, tracked heading,
-    fallback) it reads from its problem, then its settings: ``planner.v_max``,
-    ``planner.parameters(...)``, ``planner.constraint_bounds(...)``.
+    Every keyword but ``fallback`` is a field of ``planner.settings`` (a :class:`HorizonSettings`);
+    the NLP is ``planner.problem`` (a :class:`HorizonProblem`). Notes: docs/horizon.md.
 
     Parameters
     ----------
@@ -194,9 +123,7 @@ class HorizonPlanner:
         "fixed" (default, the mission's convention): the offsets keep the orientation given by the
         context's ``heading``; "heading": they turn with the planned heading ``psi_k``.
     fallback : Planner, optional
-        Planner whose step is taken when a solve fails. Default: the greedy D-optimal ascent
-        (:class:`optsample.planning.greedy.GreedyDOptimal`) with the same model, formation, noise
-        and regularisation, ``v_sat = v_max`` and ``epsilon = fallback_epsilon``.
+        Planner whose step is taken when a solve fails; default the greedy ascent (6.5)-(6.6).
     fallback_epsilon : float
         The default fallback's gain epsilon of (6.6), > 0.
     name : str
@@ -204,26 +131,21 @@ class HorizonPlanner:
     solver_options : dict, optional
         ``{"ipopt": {...}, "sqpmethod": {...}}`` extra nlpsol options per solver.
     jit : bool
-        Compile the NLP's functions to C with the system compiler when the solver is built
-        (seconds once; faster evaluations after). Needs a working C compiler.
+        Compile the NLP's functions to C when the solver is built (needs a C compiler).
     sqp_hessian : {"auto", "eigen-reflect", "eigen-clip", "regularize", "gauss-newton",
         "limited-memory"}
-        sqpmethod's Hessian (module notes); "auto": eigen-reflect for N <= 10, else regularize.
+        sqpmethod's Hessian; "auto": eigen-reflect for N <= 10, else regularize.
     sqp_retry : bool
-        Retry a failed sqpmethod solve once with the "regularize" Hessian (module notes).
+        Retry a failed sqpmethod solve once with the "regularize" Hessian.
     criterion : {"local", "ED", "maximin"}
-        "local" (default): the log det at the estimate, as above. "ED" / "maximin": the mean, or
-        the smoothed minimum with ``smoothing``, of the log dets at ``n_samples`` parameter
-        samples (:mod:`optsample.estimation.robust_design`, docs/robust.md); the samples and their
-        past FIMs are NLP parameters, so the NLP is still built once. The fallback stays local.
+        The log det at the estimate, or the mean / smoothed minimum of the log dets at
+        ``n_samples`` parameter samples (docs/robust.md).
     n_samples, smoothing, robust_seed, max_rel_std, prior_samples
         The robust criterion's samples (see :class:`~optsample.planning.robust_greedy.RobustGreedyDOptimal`).
 
     Examples
     --------
-    Five steps of 5 s from 20 m west of the source, before any sample: the plan respects the
-    speed limit and ends with far more information than the start's (the prior-free, regularised
-    FIM).
+    Five steps of 5 s from 20 m west of the source, before any sample:
 
     >>> import numpy as np
     >>> from optsample.models import plume_model
