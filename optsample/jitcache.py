@@ -1,21 +1,10 @@
 """Compiled CasADi functions cached on disk: C code generated once, compiled once per machine.
 
-:func:`compile_function` turns a CasADi ``Function`` (built on CasADi's virtual machine) into the
-same function compiled to C and loaded with ``casadi.external``. The shared object is kept in the
-cache folder (the ``jit`` subfolder of :func:`user_cache_dir`) under a key that hashes everything
-the binary depends on: the generated C source, the compiler's path and version, the flags,
-CasADi's version and the platform. A second process (a study's worker, the next study) that
-builds the same graph loads the binary instead of compiling it again.
-
-Entries are written to a temporary file in the cache folder and renamed, so concurrent workers
-never load a half-written object; each ``.so`` has a ``.sha256`` beside it, checked before loading,
-so an entry that was truncated or altered is compiled again. Build folders are temporary and
-removed after the build; the folder keeps at most :data:`MAX_ENTRIES` objects (the least recently
-used go first). When the cache folder cannot be written, the function is compiled in a temporary
-folder that is removed once the object is loaded (a loaded object stays mapped).
-
-Raises :class:`JitError` when no compiler works or the build fails; callers fall back to the
-virtual machine (:func:`jit_or_vm`).
+:func:`compile_function` compiles a CasADi ``Function`` to C and loads it with
+``casadi.external``, keeping the shared object under the ``jit`` subfolder of
+:func:`user_cache_dir`, keyed by a hash of the C source, compiler, flags, CasADi version and
+platform; :func:`jit_or_vm` falls back to the virtual machine when :class:`JitError` is raised
+(no compiler, failed build). How entries are written, checked and evicted: docs/codegen.md.
 """
 
 from __future__ import annotations

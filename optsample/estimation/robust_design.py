@@ -1,25 +1,11 @@
 """Robust D-optimal criteria over a set of parameter samples: ED (expected) and maximin.
 
-Local D-optimality (6.4)-(6.5) evaluates the Fisher information at the current estimate, which is
-least reliable exactly when the plan matters most. The robust criteria evaluate it at ``S``
-parameter samples ``theta_1 .. theta_S`` and combine the log-determinants:
-
-* **ED** (expected D, Bayesian): ``J = (1/S) sum_k log det F(theta_k)``, the sample mean of log det,
-  a Monte-Carlo estimate of ``E_theta[log det F(theta)]``;
-* **maximin** (worst case, Pronzato & Walter 1988): ``J = min_k log det F(theta_k)``. Inside a
-  gradient method the minimum is smoothed, ``J_beta = -(1/beta) log((1/S) sum_k exp(-beta l_k))``,
-  which lies between ``min_k l_k`` and ``min_k l_k + log(S) / beta`` (and is at most the mean);
-  inside an NLP the exact minimum is an epigraph variable.
-
-Every log det is of the FIM in the *same* scaled parameters (the scale ``s`` of the current estimate,
-:func:`~optsample.estimation.parameter_scale`), so the samples' values are comparable.
-
-Samples come from the fit's covariance (Laplace approximation of the posterior): ``theta_k = theta_hat
-+/- s * (L z_k)`` with ``L L^T`` the covariance in scaled parameters, ``z_k`` fixed standard-normal
-draws (common random numbers: the sample set moves smoothly with the estimate, and two planners with
-the same seed see the same draws), in antithetic pairs so the sample mean is ``theta_hat`` exactly;
-the first sample is ``theta_hat`` itself. A user's prior is given as an array of samples instead.
-See docs/robust.md.
+The robust criteria evaluate the FIM (6.2) at ``S`` parameter samples ``theta_1 .. theta_S`` (the
+first the estimate) and combine the log dets, all in the scale of the current estimate: ED, their
+mean (:func:`robust_value`, :func:`robust_expression`), or maximin, their minimum (smoothed,
+:func:`softmin`, inside gradient methods). Samples come from the fit's covariance
+(:func:`laplace_samples` of fixed :func:`standard_draws`, antithetic pairs) or a user's prior.
+The discussion is in docs/robust.md.
 """
 
 from __future__ import annotations

@@ -1,20 +1,10 @@
 """Virtual-centre consensus (4.1) and the extended consensus of the agents (4.8), with their error
 matrices F of (4.6) and J of (4.9), so that a design can be checked before it runs.
 
-Two facts worth knowing:
-
-* ``A`` of (4.6) equals ``-gamma (I - B)`` (its diagonal is ``-gamma``, its off-diagonal entries
-  ``gamma B_ij``), so whenever ``I - B`` is invertible ``F = (I - B)^-1 A = -gamma I``: every estimate
-  error decays at exactly the rate ``gamma``, whatever the graph, as long as every agent is reachable
-  from a leader. :func:`consensus_matrices` computes F numerically all the same.
-* The diagonal of J is ``-alpha_i - sum_j g_ij k_ij`` (docs/thesis-notes.md: the thesis prints ``+``).
-  With it J is diagonally dominant with a negative diagonal, so by Gershgorin every eigenvalue has
-  real part ``<= -min(alpha)``.
-
-(4.1) is implicit (``qdot_j`` on its right-hand side). :func:`consensus_linear_map` solves it
-once as ``qdot = K q + a (qdot_d + gamma q_d)`` (:func:`consensus_derivative` evaluates it) and
-:func:`consensus_step_matrices` gives its exact step, which the controller uses.
-:func:`design_report` gathers the eigenvalues, reachability and a sound step size.
+:func:`consensus_matrices` (B, A, F), :func:`extended_consensus_matrix` (J),
+:func:`consensus_linear_map` ((4.1) solved as ``qdot = K q + a (qdot_d + gamma q_d)``),
+:func:`consensus_step_matrices` (its exact step) and :func:`design_report` (eigenvalues,
+reachability, a sound step size). Why ``F = -gamma I`` and J's sign: docs/horizon.md.
 """
 
 from __future__ import annotations

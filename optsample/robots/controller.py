@@ -1,25 +1,11 @@
 """Formation controller: virtual-centre consensus (4.1), extended consensus (4.8), feedback
 linearisation (5.6), speed limits, and the exact unicycle step under a zero-order hold.
 
-One :meth:`FormationController.step` over ``dt`` does, for every agent i:
-
-1. ``qdot_i`` from (4.1), written once as the linear system ``qdot = K q + a (qdot_d + gamma q_d)``
-   (:func:`~optsample.robots.consensus.consensus_linear_map`);
-2. ``r_i^d`` from its own estimate ``q_i`` and its offset (4.8), and ``rdot_i^d`` from ``qdot_i``;
-3. the desired sensor velocity ``u_i = rdot_i^d + J (r - r^d)_i`` of (4.8)/(4.9);
-4. ``(v_i, omega_i)`` from (5.6), scaled down to respect ``v_max`` and ``omega_max``;
-5. the exact unicycle step with ``(v_i, omega_i)`` held over ``dt`` (zero-order hold), and the exact
-   step of the linear system (4.1) with the reference moving as ``q_d + s qdot_d``, ``0 <= s <= dt``
-   (matrix exponential, computed once per controller and ``dt``).
-
-The law is written once, in :mod:`optsample.robots.law`: :meth:`~FormationController.step`
-evaluates it for one step, :meth:`~FormationController.advance` runs a mission's sampling period
-(its substeps) through the compiled chain of the same law. All matrices are built when the
-controller is.
-
-Saturation is logged in :class:`StepInfo` (``saturated``, ``u_desired`` against ``u_achieved``, and
-``saturation_error``: how far the step's end lies from where the unsaturated controls would have
-put the sensor) and its effect shows in ``tracking_error``; nothing hides it.
+:class:`FormationController` evaluates the one law of :mod:`optsample.robots.law`:
+:meth:`~FormationController.step` for one step, :meth:`~FormationController.advance` for a
+mission's sampling period (its substeps). Saturation is logged in :class:`StepInfo`
+(``saturated``, ``u_desired`` against ``u_achieved``, ``saturation_error``) and shows in
+``tracking_error``. The steps of the law: docs/horizon.md.
 """
 
 from __future__ import annotations
