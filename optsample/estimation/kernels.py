@@ -1,16 +1,11 @@
 """The compiled kernels of the estimation layer: a plume model's value and Jacobian at many
 samples, and its least-squares terms summed over blocks of samples.
 
-Every kernel is built once per model and process (:func:`optsample.memo.per_object`: forgotten
-with the model) and JIT-compiled to C when a compiler works (:func:`optsample.jitcache.jit_or_vm`;
-CasADi's virtual machine otherwise, one sample per block). Evaluation goes through a CasADi
-``FunctionBuffer`` bound to numpy memory once, so a call is one C call with no DM conversion (whose
-Python/SWIG overhead is as large as a 600-sample evaluation).
-
-The least-squares terms of one sample, with ``d = [q; y; 1 / sigma]``, scaled parameters ``z``,
-scale ``s`` and ``r = (y - C(q, z s)) / sigma``, are ``[0.5 r^2; vec((dr/dz)^T (dr/dz));
-(dr/dz)^T r; (C / sigma)^2]`` (cost, Gauss–Newton Hessian, gradient, signal). Nothing here knows
-about solvers or estimates.
+The terms of one sample, with ``d = [q; y; 1 / sigma]``, scaled parameters ``z``, scale ``s`` and
+``r = (y - C(q, z s)) / sigma``, are ``[0.5 r^2; vec((dr/dz)^T (dr/dz)); (dr/dz)^T r;
+(C / sigma)^2]`` (cost, Gauss–Newton Hessian, gradient, signal). Every kernel is built once per
+model (:func:`optsample.memo.per_object`) and compiled with :func:`optsample.jitcache.jit_or_vm`.
+How blocks, unrolling and buffers are chosen: docs/estimation.md.
 """
 
 from __future__ import annotations
@@ -28,15 +23,11 @@ from optsample.memo import per_object
 __all__ = ["BLOCK", "UNROLL_MAX_INSTRUCTIONS", "block_sum", "one_sample", "sample_terms",
            "mapped_terms", "BoundTerms", "fim_sum", "ValueJacobian"]
 
-#: Samples per compiled block: the JIT-compiled function loops over this many samples in C
-#: (and sums their terms); CasADi's map then runs over the blocks. Compiling the loop, rather
-#: than mapping the one-sample function in CasADi's virtual machine, halves the evaluation time
-#: (docs/performance.md); padding wastes at most one block.
+#: Samples per compiled block: the compiled function loops over them in C (docs/estimation.md).
 BLOCK = 32
 
-#: A block's per-sample terms are written out one after the other (no per-sample call) when the
-#: written-out expression has at most this many instructions; above it the generated C would
-#: take too long to compile, and the block maps the one-sample function instead.
+#: Largest written-out block expression, in instructions (beyond it the C compiles too slowly
+#: and the block maps the one-sample function).
 UNROLL_MAX_INSTRUCTIONS = 12000
 
 
@@ -46,9 +37,8 @@ def block_sum(one: ca.Function, block: int) -> tuple[list, list]:
 
     Written out one sample after the other as one SX expression, with the subexpressions of
     ``rest`` alone computed once (``casadi.cse``), when that stays at most
-    ``UNROLL_MAX_INSTRUCTIONS``: the same operations as a map of ``one``, so the same numbers,
-    about twice as fast compiled (docs/performance.md). A larger expression (its C would take
-    minutes to compile) is CasADi's map of ``one``."""
+    ``UNROLL_MAX_INSTRUCTIONS`` (the same operations as a map of ``one``, so the same numbers);
+    a larger expression is CasADi's map of ``one``."""
     rest = range(1, one.n_in())
     if one.n_instructions() * block <= UNROLL_MAX_INSTRUCTIONS:
         d = ca.SX.sym(one.name_in(0), one.size1_in(0), block)

@@ -57,7 +57,7 @@ def loss_rho(loss: str, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class RobustEstimator:
-    """A robust (and censoring-aware) nonlinear least-squares estimator, see the module docstring.
+    """A robust (and censoring-aware) nonlinear least-squares estimator (docs/estimation.md).
 
     Parameters
     ----------
@@ -82,7 +82,7 @@ class RobustEstimator:
         threshold`` rests on a single reading, so one gross outlier before the plume arrives
         would fix the release time.
     censored_mode : {"drop", "bound"}
-        What to do with censored and saturated readings (module docstring).
+        What to do with censored and saturated readings (docs/estimation.md).
     """
 
     def __init__(self, model, *, wind=None, noise_std, loss: str = "huber", f_scale: float = 1.0,
@@ -143,7 +143,7 @@ class RobustEstimator:
         return f, active, np.where(active, w, 0.0), c_data, 0.5 * float(dm @ self._P @ dm)
 
     def _solve(self, theta, s, lo, hi, data: FitData, lagged):
-        """IRLS from ``theta`` (module docstring). Returns ``(theta, n_iter, success, message,
+        """IRLS from ``theta`` (docs/estimation.md). Returns ``(theta, n_iter, success, message,
         terms at theta)``."""
         cur = self._terms(theta, data, lagged)
         cost = cur[3] + cur[4]
@@ -203,7 +203,7 @@ class RobustEstimator:
         -------
         Estimate
             ``method`` is ``"irls-lm/<loss>"``; ``fim`` and ``covariance`` from the weights at the
-            solution (module docstring); ``cost`` the robust cost.
+            solution (docs/estimation.md); ``cost`` the robust cost.
         """
         m = self.model
         p = m.n_params
@@ -235,7 +235,7 @@ class RobustEstimator:
 def robust_fit(model, q, y, theta0, *, wind=None, noise_std, loss: str = "huber",
                f_scale: float = 1.0, censored=None, saturated=None, censored_mode: str = "bound",
                **options) -> Estimate:
-    """One-off form of :class:`RobustEstimator` (see the module docstring)."""
+    """One-off form of :class:`RobustEstimator`."""
     est = RobustEstimator(model, wind=wind, noise_std=noise_std, loss=loss, f_scale=f_scale,
                           censored_mode=censored_mode, **options)
     return est.fit(q, y, theta0, censored=censored, saturated=saturated)

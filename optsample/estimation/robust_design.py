@@ -151,7 +151,7 @@ def robust_expression(F_samples: list, kind: str, *, smoothing: float = 10.0,
     F_samples : list of casadi SX/MX (p, p)
         Scaled FIMs at the samples; the first is at the estimate.
     kind : {"local", "ED", "maximin"}
-        "maximin" is the smoothed minimum with ``smoothing`` beta (module notes); an NLP wanting the
+        "maximin" is the smoothed minimum with ``smoothing`` beta (docs/robust.md); an NLP wanting the
         exact minimum uses the per-sample log dets (``robust_expression(..., "ED")`` is their mean)
         with an epigraph variable instead.
     floor : float, optional

@@ -33,7 +33,7 @@ def chi2_upper(dof: int, alpha: float) -> float:
 
 
 def model_error_chi2(residuals, predicted, noise_std: float, kappa: float) -> float:
-    """The residuals' chi-square statistic with a relative model error (module notes).
+    """The residuals' chi-square statistic with a relative model error (docs/estimation.md).
 
     ``sum(r_i^2 / (sigma^2 + (kappa C_i)^2))``: with ``kappa = 0`` it is ``sum((r / sigma)^2)``,
     twice the plain fit's cost (6.1).
@@ -65,7 +65,7 @@ class TrustDecision:
 
 @dataclass(frozen=True)
 class TrustRule:
-    """A documented hand-over rule (module notes).
+    """A documented hand-over rule (docs/estimation.md).
 
     Parameters
     ----------
@@ -78,8 +78,8 @@ class TrustRule:
     rel_std : float
         ``"relative-std"``: the bound on each CRLB std relative to the parameter's scale.
     model_error : float
-        ``"localised"``: the relative model error ``kappa`` (>= 0) of the chi-square test (module
-        notes); 0, the default, is the test against the stated noise alone. Above 0,
+        ``"localised"``: the relative model error ``kappa`` (>= 0) of the chi-square test
+        (docs/estimation.md); 0, the default, is the test against the stated noise alone. Above 0,
         :meth:`decide` needs the fit's ``residuals``, ``predicted`` and ``noise_std``.
     """
 

@@ -370,10 +370,10 @@ class HorizonProblem:
                           ) -> tuple[np.ndarray, np.ndarray]:
         """``(lbg, ubg)`` of the region, no-fly and acceleration constraints for a start ``state``.
 
-        A bound the start itself violates is relaxed to the start's value (see module notes). A
+        A bound the start itself violates is relaxed to the start's value (docs/horizon.md). A
         region or no-fly bound of step ``k`` further from the start than ``k v_max Ts`` (the most
         the centre can travel) is returned as ``-inf``/``+inf``: it cannot be active, and
-        ``qrqp`` cycles on such far rows (see module notes). ``drop_unreachable=False`` keeps
+        ``qrqp`` cycles on such far rows (docs/horizon.md). ``drop_unreachable=False`` keeps
         every bound finite (the bounds the ``regularize`` retry is given).
         """
         st = self.settings

@@ -165,7 +165,7 @@ class HorizonSettings:
         put("solver_options", dict(self.solver_options or {}))
         put("jit", bool(self.jit))
         put("sqp_retry", bool(self.sqp_retry))
-        if self.sqp_hessian == "auto":  # measured, see the module notes of planning.horizon
+        if self.sqp_hessian == "auto":  # measured: docs/solver-notes.md
             put("sqp_hessian", "eigen-reflect" if self.horizon <= REFLECT_MAX_HORIZON
                 else "regularize")
         if self.criterion != "local" and self.sqp_hessian == "gauss-newton":
