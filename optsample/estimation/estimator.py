@@ -84,10 +84,8 @@ class Estimator:
     ipopt_options : dict, optional
         Extra IPOPT options (``{"tol": 1e-12}``); output is silenced regardless.
     jit : bool, optional
-        Compile the per-sample residual/Jacobian terms to C (CasADi JIT with the system's C
-        compiler, :func:`optsample.jitcache.jit_or_vm`). ``None`` (default): try, and
-        fall back to the virtual machine when no compiler works; ``False``: never. Compiled once
-        per model and process, shared by all estimators. ``compiled`` says which one is used.
+        Compile the per-sample terms to C (:func:`optsample.jitcache.jit_or_vm`). ``None``
+        (default): try, else the virtual machine; ``False``: never. ``compiled`` says which.
     """
 
     def __init__(self, model, *, wind=None, noise_std, method: str = "gauss-newton", bounds=None,

@@ -91,9 +91,8 @@ def fisher_information(model, q, theta, *, noise_std, wind=None, prior=None) -> 
     -------
     (p, p) array
         ``F = J^T W J + prior``, ``J = dC/dtheta`` ``(n, p)``, ``W = diag(1 / noise_std^2)``;
-        symmetric positive semi-definite, in units of ``1 / (theta_i theta_j)``. Summed from
-        the fit's per-sample terms (:func:`optsample.estimation.kernels.fim_sum`: one C call per
-        block of 32 samples, no Jacobian matrix formed).
+        symmetric positive semi-definite, in units of ``1 / (theta_i theta_j)``
+        (:func:`optsample.estimation.kernels.fim_sum`).
 
     Examples
     --------

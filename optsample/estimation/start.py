@@ -32,10 +32,8 @@ def _range(name: str, value) -> tuple[float, float]:
     return lo, hi
 
 
-#: Samples and grid points per compiled call: the compiled function loops over a block of this
-#: many samples at this many grid points (samples padded with zero weight, the grid with copies
-#: of its last point). Large blocks keep the Python calls few (about 300 for 2300 samples on the
-#: 484-point coarse grid); the padding wastes under 7 % on the default grids.
+#: Samples and grid points per compiled call (samples padded with zero weight, the grid with
+#: copies of its last point); large blocks keep the Python calls few.
 _BLOCK = 128
 _GRID_BLOCK = 32
 

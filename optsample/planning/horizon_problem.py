@@ -35,15 +35,8 @@ _MAX_ITER_EIG = 2000
 def gauss_newton_logdet_hessian(F, u):
     """Gauss--Newton (Fisher-metric) Hessian of ``-log det F(u)``: PSD by construction.
 
-    The exact Hessian of ``-log det F`` is
-    ``tr(F^-1 dF_i F^-1 dF_j) - tr(F^-1 d2F_ij)``; the first term is the curvature of the convex
-    ``-log det`` along the linearisation of ``F(u)``, the Gram matrix of
-    ``B_i = M dF_i M^T`` with ``M F M^T = I`` (``M = D^-1/2 L^-1`` from ``F = L D L^T``):
-
-        H_ij = tr(B_i B_j) = C_i . C_j,   C_i = lower triangle of B_i, off-diagonals * sqrt(2),
-
-    so ``H = C^T C``. The second term (the curvature of ``F`` itself, third derivatives of the
-    model) is left out. Needs only ``dF/du`` (second derivatives of the model).
+    ``H_ij = tr(F^-1 dF_i F^-1 dF_j)`` written as ``C^T C`` (derivation in docs/horizon.md); the
+    term ``-tr(F^-1 d2F_ij)`` of the exact Hessian is left out.
 
     Parameters
     ----------
@@ -235,11 +228,9 @@ class HorizonProblem:
         name : str, optional
             The Function's name (default ``"rhc_ipopt"`` / ``"rhc_sqp"``).
         graph : {"sx", "mx"}
-            The NLP's expressions: ``"sx"`` (default) inlines every operation (fastest from
-            Python); ``"mx"`` keeps the model's Jacobian as one Function mapped over the samples,
-            so the Hessian CasADi derives is a few small functions called in loops instead of
-            megabytes of unrolled code: what the C export (``osm_rhc``) uses. The same NLP: the
-            solvers take the same steps up to rounding.
+            ``"sx"`` (default, fastest from Python) inlines every operation; ``"mx"`` keeps the
+            model's Jacobian as one mapped Function, for a small generated Hessian (the C
+            export's ``osm_rhc``). The same NLP up to rounding.
         hessian : str, optional
             sqpmethod's Hessian strategy (default the settings' ``sqp_hessian``).
 

@@ -1,14 +1,11 @@
 """The formation control law, written once as CasADi functions.
 
-:func:`step_law` is one control period of the controller for ``n`` agents: the consensus (4.1)
-and its exact step, the extended consensus (4.8)/(4.9), the feedback linearisation (5.6) with the
-speed limits, and the exact unicycle step (5.1) under a zero-order hold. Plane rotations are
-written in real arithmetic (``cos``, ``sin``). :func:`period_law` chains ``substeps`` calls of the
-same law along a straight reference (a sampling period of a mission) and compiles the chain to C
-with :func:`optsample.jitcache.jit_or_vm` (CasADi's virtual machine, the same function, without a
-C compiler); :func:`flat_step_law` is the law on flat arrays, for a single step. The controller's
-matrices are inputs, so one function serves every controller with the same ``n`` (and
-``substeps``); each is built once per process.
+:func:`step_law` is one control period for ``n`` agents: the consensus (4.1) and its exact
+step, the extended consensus (4.8)/(4.9), the feedback linearisation (5.6) with the speed limits,
+and the exact unicycle step (5.1) under a zero-order hold. :func:`period_law` chains
+``substeps`` of it along a straight reference (compiled by :func:`optsample.jitcache.jit_or_vm`);
+:func:`flat_step_law` is the law on flat arrays. The matrices are inputs, so one function serves
+every controller with the same ``n``.
 
 Inputs of :func:`step_law`
 --------------------------
