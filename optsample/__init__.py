@@ -25,22 +25,7 @@ from optsample.models import PlumeModel, plume_model
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "__version__",
-    "OptsampleError",
-    "ConfigError",
-    "SolverError",
-    "PlumeModel",
-    "plume_model",
-    "fit",
-    "Estimate",
-    "Estimator",
-    "Prior",
-    "global_start",
-    "fisher_information",
-    "crlb",
-    "criterion",
-    "logdet_spd",
-    "fim_expression",
-    "logdet_expression",
-]
+__all__ = ["__version__", "OptsampleError", "ConfigError", "SolverError", "PlumeModel",
+           "plume_model", "fit", "Estimate", "Estimator", "Prior", "global_start",
+           "fisher_information", "crlb", "criterion", "logdet_spd", "fim_expression",
+           "logdet_expression"]

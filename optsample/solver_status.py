@@ -1,15 +1,10 @@
 """When a CasADi solve counts as converged: one rule for every solver call in optsample.
 
-The rule: a solve has converged when CasADi reports ``success`` (or, for ``sqpmethod``, the return
-status ``"Solve_Succeeded"``: casadi 3.8.2 can pass its KKT test yet leave the unified status
-unknown after an eigenvalue convexification) **and** the status is not one of Ipopt's lax stops,
-:data:`IPOPT_LAX_STOPS`. Ipopt's ``"Solved_To_Acceptable_Level"`` means it met only the loose
-``acceptable_*`` tolerances (dual infeasibility up to 1e10 by default) for a few iterations; on the
-3-D plume model it was seen at a cost 1e4 times the minimum. So it is treated exactly like any
-other unconverged stop (an iteration limit): the estimator reports ``success=False``, the horizon
-planner uses the plan only as a feasible improvement, else falls back. The status itself is
-always kept (``Estimate.message``, ``HorizonSolution.status``, ``MissionLog.plan_status``), so a
-study's ``results.json`` counts how often it happened.
+A solve has converged when CasADi reports ``success`` (for ``sqpmethod`` also the return status
+``"Solve_Succeeded"``) and the status is not one of Ipopt's lax stops, :data:`IPOPT_LAX_STOPS`
+(``"Solved_To_Acceptable_Level"`` is treated as any unconverged stop). The status itself is
+always kept (``Estimate.message``, ``HorizonSolution.status``, ``MissionLog.plan_status``). Why:
+docs/solver-notes.md.
 """
 
 from __future__ import annotations

@@ -35,26 +35,8 @@ from optsample.codegen.functions import (
     rhc_planner,
 )
 
-__all__ = [
-    "BUILDERS",
-    "CFLAGS",
-    "DEFAULT_BATCH_SIZE",
-    "DEFAULT_N_AGENTS",
-    "DEFAULT_ROBUST_SAMPLES",
-    "EXAMPLE_NAME",
-    "FUNCTION_NAMES",
-    "LIB_NAME",
-    "RHC_CFLAGS",
-    "RHC_DEFAULTS",
-    "RHC_SOURCE",
-    "CodegenResult",
-    "ExportedFunctions",
-    "cli_codegen",
-    "compile_example",
-    "compile_library",
-    "export_functions",
-    "find_compiler",
-    "generate",
-    "rhc_planner",
-    "write_sources",
-]
+__all__ = ["BUILDERS", "CFLAGS", "DEFAULT_BATCH_SIZE", "DEFAULT_N_AGENTS", "DEFAULT_ROBUST_SAMPLES",
+           "EXAMPLE_NAME", "FUNCTION_NAMES", "LIB_NAME", "RHC_CFLAGS", "RHC_DEFAULTS", "RHC_SOURCE",
+           "CodegenResult", "ExportedFunctions", "cli_codegen", "compile_example",
+           "compile_library", "export_functions", "find_compiler", "generate", "rhc_planner",
+           "write_sources"]

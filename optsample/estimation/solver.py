@@ -1,18 +1,11 @@
 """Trust-region Gauss–Newton and Levenberg–Marquardt for a box-bounded least-squares objective.
 
-Objective in, result record out (the shape of ``scipy.optimize``): the solver sees a function
-``z -> Evaluation(cost, hessian, gradient, info)`` with ``hessian`` the Gauss–Newton ``J^T J``
-(a prior's information included), box bounds and an admissibility test, and knows nothing of
-what the objective models.
-
-``"gauss-newton"``
-    The step minimises the linearised cost within a radius (from an eigendecomposition of
-    ``J^T J``); the radius follows the ratio of actual to predicted decrease.
-``"levenberg-marquardt"``
-    Levenberg damping ``lambda I``, ``lambda`` updated by Nielsen's gain-ratio rule.
-
-Every trial point is projected into the box and rejected when not admissible, so every iterate
-is admissible. Work in scaled variables (all of order one): the damping and the radius assume it.
+Objective in, result record out (the shape of ``scipy.optimize``): :func:`least_squares` sees
+``z -> Evaluation(cost, hessian, gradient, info)`` with ``hessian`` the Gauss–Newton ``J^T J``,
+box bounds and an admissibility test, and returns an :class:`LsqResult`. Methods
+``"gauss-newton"`` (trust region, :func:`trust_region_step`) and ``"levenberg-marquardt"``
+(Nielsen's damping update); details in docs/estimation.md. Work in scaled variables (all of
+order one): the damping and the radius assume it.
 """
 
 from __future__ import annotations
