@@ -3,8 +3,7 @@
 :func:`per_object` memoises ``fn(obj, *key)`` in a table weakly keyed by ``obj``: the entries go
 when ``obj`` goes, so a study that builds many models does not keep them alive, and two equal
 objects share one entry (keys compare by ``==``, as in a dict). ``key`` holds the other,
-hashable arguments. Thread-safe: a value is built at most once per key (a lock per table; the
-builds here are CasADi graph constructions, not worth running twice in parallel).
+hashable arguments. Thread-safe: a value is built at most once per key (a lock per table).
 """
 
 from __future__ import annotations

@@ -4,11 +4,9 @@ Each builder takes a :class:`_Build` (the model, the batch size ``N``, the agent
 returns one ``casadi.Function`` under its public name, or raises :class:`_Skip` with the reason
 it cannot be exported for this model. :func:`export_functions` runs them in order.
 
-Everything is built from the model's own CasADi functions, once, as MX graphs that ``map`` the
-single-point Jacobian over the batch (a loop in C, so the code stays small and compiles in about a
-second); the small ``p x p`` linear algebra (log det, solve) goes through the one symbolic LDL^T
-(:func:`optsample.estimation.ldl.ldl`) with a positivity flag, so a singular FIM gives ``-inf``
-(and a zero gradient), never NaN.
+Builders ``map`` the model's single-point Jacobian over the batch (a loop in C); the ``p x p``
+log det and solve use :func:`optsample.estimation.ldl.ldl` with a positivity flag, so a singular
+FIM gives ``-inf`` (and a zero gradient), never NaN. Notes: docs/codegen.md.
 """
 
 from __future__ import annotations

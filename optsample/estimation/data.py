@@ -23,9 +23,8 @@ def t0_upper_bound(q: np.ndarray, y: np.ndarray, noise_std, *, threshold: float 
                    margin: float = 1e-3) -> float:
     """Latest admissible release time: just before the first sample that sees the plume.
 
-    A sample "sees the plume" when ``y > threshold * noise_std`` (5 sigma by default: a false
-    alarm has probability 3e-7 per sample, so noise alone practically never moves the bound).
-    Nothing can have been measured before the release, so ``t0 <= t_seen - margin``.
+    A sample "sees the plume" when ``y > threshold * noise_std`` (5 sigma: a false alarm has
+    probability 3e-7 per sample); nothing is measured before the release: ``t0 <= t_seen - margin``.
 
     Parameters
     ----------

@@ -78,9 +78,8 @@ class RobustEstimator:
         The plain fit's solver for each weighted problem (Gauss–Newton is the faster: LM
         restarts its damping at every reweighting); ``inner_max_iter`` its iterations.
     plume_threshold : float or None
-        As for the Estimator, but off by default: the bound ``t0 <= first reading above the
-        threshold`` rests on a single reading, so one gross outlier before the plume arrives
-        would fix the release time.
+        As for the Estimator, but off by default: one gross outlier before the plume arrives
+        would fix the ``t0`` bound.
     censored_mode : {"drop", "bound"}
         What to do with censored and saturated readings (docs/estimation.md).
     """

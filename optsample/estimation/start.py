@@ -73,11 +73,8 @@ def _grid_block(model):
 
 class _BlockSums:
     """The per-block sums of grid points already evaluated, for samples that are a prefix of
-    the next call's (a mission appends samples, and its coarse grid is the same at every global
-    search). A sum is only reused for a full block of samples bit-for-bit equal to the one it
-    was computed on, at the same grid point and wind, so the totals are the same numbers a
-    fresh evaluation gives (the same compiled function on the same inputs, added in the same
-    order)."""
+    the next call's (a mission appends samples). A sum is reused only for a full block
+    bit-for-bit equal, at the same grid point and wind, so the totals equal a fresh evaluation's."""
 
     #: Grid points kept (about 16 bytes per point and block); beyond it the cache restarts.
     MAX_POINTS = 20000

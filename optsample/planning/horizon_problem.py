@@ -1,11 +1,10 @@
 """The receding-horizon NLP, built once: CasADi graph, parameter layout, bounds, solvers.
 
-:class:`HorizonProblem` is what :class:`~optsample.planning.horizon.HorizonPlanner` solves at
-every step (the NLP and its notes are in :mod:`optsample.planning.horizon`). Everything that
-changes between steps is a parameter (:meth:`HorizonProblem.parameter_layout`, filled by
-:meth:`HorizonProblem.parameters`); the region / no-fly / acceleration bounds enter as
-``lbg``/``ubg`` (:meth:`HorizonProblem.constraint_bounds`). The graph has named inputs and
-outputs: ``rhc_eval(u, p) -> (logdet, effort, g, states, q)`` and the ``nlpsol`` Functions.
+:class:`HorizonProblem` is what :class:`~optsample.planning.horizon.HorizonPlanner` solves
+(the NLP: docs/horizon.md). What changes between steps is a parameter
+(:meth:`HorizonProblem.parameter_layout`, :meth:`HorizonProblem.parameters`); the bounds enter as
+``lbg``/``ubg`` (:meth:`HorizonProblem.constraint_bounds`). Named graphs: ``rhc_eval(u, p) ->
+(logdet, effort, g, states, q)`` and the ``nlpsol`` Functions.
 """
 
 from __future__ import annotations
@@ -276,10 +275,7 @@ class HorizonProblem:
             else:
                 opts.update({"convexify_strategy": hessian,
                              "convexify_margin": _CONVEXIFY_MARGIN,
-                             # the eigen-decomposition's QR sweeps: the default 200 runs out on
-                             # the N = 10 Hessian (20 x 20, eigenvalues clustered near the
-                             # effort's curvature); CasADi's own sqpmethod then goes on with a
-                             # half-transformed matrix, the generated C returns an error
+                             # the default 200 QR sweeps run out at N = 10 (docs/horizon.md)
                              "max_iter_eig": _MAX_ITER_EIG})
         if st.jit:
             # compile the NLP's functions (the Hessian of the Lagrangian dominates a solve) to C

@@ -1,10 +1,8 @@
 """The receding-horizon planner's settings: one frozen dataclass that validates its fields.
 
-:class:`HorizonSettings` holds everything :class:`~optsample.planning.horizon.HorizonPlanner`
-is configured with except the model and the formation (the meaning of each field is in the
-planner's docstring). Bad values raise :class:`~optsample.errors.ConfigError` with a one-line
-message naming the field, the value and what was expected; changed copies come from
-``dataclasses.replace`` (validated again).
+:class:`HorizonSettings`: the fields of :class:`~optsample.planning.horizon.HorizonPlanner`
+(documented there) but the model and formation; bad values raise
+:class:`~optsample.errors.ConfigError`; ``dataclasses.replace`` copies are validated again.
 """
 
 from __future__ import annotations

@@ -219,9 +219,8 @@ class FormationController:
     v_max : limit on |v|, m/s, > 0 (inf for none).
     omega_max : limit on |omega|, rad/s, > 0 (inf for none).
 
-    A graph in which some agent is unreachable from every leader is accepted (its estimate then
-    does not converge to ``q_d``, which tests and studies may want to show); check
-    ``graph.unreachable()`` or call :func:`consensus_matrices` to reject such a design.
+    A graph with an agent unreachable from every leader is accepted (its estimate does not
+    converge); :func:`consensus_matrices` rejects such a design.
     """
 
     formation: Formation

@@ -4,11 +4,10 @@ Chapter 4 of the thesis. ``adjacency[i, j] = 1`` when agent ``i`` receives agent
 thesis's ``g_ij``), so information flows along the directed edge ``j -> i``. Leaders (``l_i = 1`` in
 (4.1)) receive the reference ``q_d`` directly.
 
-The consensus (4.1) drives every estimate to ``q_d`` exactly when every agent has a directed path
-from some leader: then ``I - B`` of (4.6) is invertible. :meth:`CommunicationGraph.unreachable` names
-the agents that violate this; :meth:`CommunicationGraph.has_spanning_tree` and
-:meth:`CommunicationGraph.roots` answer the graph-theoretic question (is there a directed spanning
-tree, and which agents can be its root) regardless of where the leaders are.
+The consensus (4.1) converges exactly when every agent has a directed path from some leader
+(``I - B`` of (4.6) invertible): :meth:`CommunicationGraph.unreachable` names the agents that have
+none; :meth:`~CommunicationGraph.has_spanning_tree` and :meth:`~CommunicationGraph.roots` ignore
+the leaders.
 """
 
 from __future__ import annotations

@@ -5,8 +5,7 @@ and its control is ``[v, omega]`` (m/s, rad/s), eq. (5.1). The sensor sits a dis
 of the wheel axis, eq. (5.2); the map from ``(v, omega)`` to the sensor's velocity (5.5) is invertible
 exactly when ``d != 0``, and its inverse (5.6) makes the sensor a single integrator (5.7).
 
-The CasADi functions are built once at import, from SX, with named inputs and outputs, and contain only
-plain expressions (no integrator plug-ins), so planners can embed them and the C export can carry them.
+The CasADi functions (built once, SX, plain expressions) can be embedded and exported to C.
 """
 
 from __future__ import annotations
