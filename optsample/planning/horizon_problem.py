@@ -1,11 +1,10 @@
 """The receding-horizon NLP, built once: CasADi graph, parameter layout, bounds, solvers.
 
-:class:`HorizonProblem` is what :class:`~optsample.planning.horizon.HorizonPlanner` solves at
-every step (the NLP and its notes are in :mod:`optsample.planning.horizon`). Everything that
-changes between steps is a parameter (:meth:`HorizonProblem.parameter_layout`, filled by
-:meth:`HorizonProblem.parameters`); the region / no-fly / acceleration bounds enter as
-``lbg``/``ubg`` (:meth:`HorizonProblem.constraint_bounds`). The graph has named inputs and
-outputs: ``rhc_eval(u, p) -> (logdet, effort, g, states, q)`` and the ``nlpsol`` Functions.
+:class:`HorizonProblem` is what :class:`~optsample.planning.horizon.HorizonPlanner` solves
+(the NLP: docs/horizon.md). What changes between steps is a parameter
+(:meth:`HorizonProblem.parameter_layout`, :meth:`HorizonProblem.parameters`); the bounds enter as
+``lbg``/``ubg`` (:meth:`HorizonProblem.constraint_bounds`). Named graphs: ``rhc_eval(u, p) ->
+(logdet, effort, g, states, q)`` and the ``nlpsol`` Functions.
 """
 
 from __future__ import annotations
@@ -35,15 +34,8 @@ _MAX_ITER_EIG = 2000
 def gauss_newton_logdet_hessian(F, u):
     """Gauss--Newton (Fisher-metric) Hessian of ``-log det F(u)``: PSD by construction.
 
-    The exact Hessian of ``-log det F`` is
-    ``tr(F^-1 dF_i F^-1 dF_j) - tr(F^-1 d2F_ij)``; the first term is the curvature of the convex
-    ``-log det`` along the linearisation of ``F(u)``, the Gram matrix of
-    ``B_i = M dF_i M^T`` with ``M F M^T = I`` (``M = D^-1/2 L^-1`` from ``F = L D L^T``):
-
-        H_ij = tr(B_i B_j) = C_i . C_j,   C_i = lower triangle of B_i, off-diagonals * sqrt(2),
-
-    so ``H = C^T C``. The second term (the curvature of ``F`` itself, third derivatives of the
-    model) is left out. Needs only ``dF/du`` (second derivatives of the model).
+    ``H_ij = tr(F^-1 dF_i F^-1 dF_j)`` written as ``C^T C`` (derivation in docs/horizon.md); the
+    term ``-tr(F^-1 d2F_ij)`` of the exact Hessian is left out.
 
     Parameters
     ----------
@@ -235,11 +227,9 @@ class HorizonProblem:
         name : str, optional
             The Function's name (default ``"rhc_ipopt"`` / ``"rhc_sqp"``).
         graph : {"sx", "mx"}
-            The NLP's expressions: ``"sx"`` (default) inlines every operation (fastest from
-            Python); ``"mx"`` keeps the model's Jacobian as one Function mapped over the samples,
-            so the Hessian CasADi derives is a few small functions called in loops instead of
-            megabytes of unrolled code: what the C export (``osm_rhc``) uses. The same NLP: the
-            solvers take the same steps up to rounding.
+            ``"sx"`` (default, fastest from Python) inlines every operation; ``"mx"`` keeps the
+            model's Jacobian as one mapped Function, for a small generated Hessian (the C
+            export's ``osm_rhc``). The same NLP up to rounding.
         hessian : str, optional
             sqpmethod's Hessian strategy (default the settings' ``sqp_hessian``).
 
@@ -285,10 +275,7 @@ class HorizonProblem:
             else:
                 opts.update({"convexify_strategy": hessian,
                              "convexify_margin": _CONVEXIFY_MARGIN,
-                             # the eigen-decomposition's QR sweeps: the default 200 runs out on
-                             # the N = 10 Hessian (20 x 20, eigenvalues clustered near the
-                             # effort's curvature); CasADi's own sqpmethod then goes on with a
-                             # half-transformed matrix, the generated C returns an error
+                             # the default 200 QR sweeps run out at N = 10 (docs/horizon.md)
                              "max_iter_eig": _MAX_ITER_EIG})
         if st.jit:
             # compile the NLP's functions (the Hessian of the Lagrangian dominates a solve) to C
@@ -370,10 +357,10 @@ class HorizonProblem:
                           ) -> tuple[np.ndarray, np.ndarray]:
         """``(lbg, ubg)`` of the region, no-fly and acceleration constraints for a start ``state``.
 
-        A bound the start itself violates is relaxed to the start's value (see module notes). A
+        A bound the start itself violates is relaxed to the start's value (docs/horizon.md). A
         region or no-fly bound of step ``k`` further from the start than ``k v_max Ts`` (the most
         the centre can travel) is returned as ``-inf``/``+inf``: it cannot be active, and
-        ``qrqp`` cycles on such far rows (see module notes). ``drop_unreachable=False`` keeps
+        ``qrqp`` cycles on such far rows (docs/horizon.md). ``drop_unreachable=False`` keeps
         every bound finite (the bounds the ``regularize`` retry is given).
         """
         st = self.settings

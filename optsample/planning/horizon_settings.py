@@ -1,10 +1,8 @@
 """The receding-horizon planner's settings: one frozen dataclass that validates its fields.
 
-:class:`HorizonSettings` holds everything :class:`~optsample.planning.horizon.HorizonPlanner`
-is configured with except the model and the formation (the meaning of each field is in the
-planner's docstring). Bad values raise :class:`~optsample.errors.ConfigError` with a one-line
-message naming the field, the value and what was expected; changed copies come from
-``dataclasses.replace`` (validated again).
+:class:`HorizonSettings`: the fields of :class:`~optsample.planning.horizon.HorizonPlanner`
+(documented there) but the model and formation; bad values raise
+:class:`~optsample.errors.ConfigError`; ``dataclasses.replace`` copies are validated again.
 """
 
 from __future__ import annotations
@@ -165,7 +163,7 @@ class HorizonSettings:
         put("solver_options", dict(self.solver_options or {}))
         put("jit", bool(self.jit))
         put("sqp_retry", bool(self.sqp_retry))
-        if self.sqp_hessian == "auto":  # measured, see the module notes of planning.horizon
+        if self.sqp_hessian == "auto":  # measured: docs/solver-notes.md
             put("sqp_hessian", "eigen-reflect" if self.horizon <= REFLECT_MAX_HORIZON
                 else "regularize")
         if self.criterion != "local" and self.sqp_hessian == "gauss-newton":
