@@ -1,39 +1,13 @@
 """The linear transport operator, its adjoint, and source-receptor maps on a computed flow.
 
-With the first-order upwind scheme, the semi-discrete transport of :mod:`optsample.world.transport`
-is linear and affine in the release:
-
-    dc/dt = A c + b,
-
-``A`` the (n_cells, n_cells) upwind advection–diffusion operator of a flow (zero rows and columns
-in solid cells) and ``b`` the inflow term of the openings' release concentrations, both from
-:func:`~optsample.world.transport.upwind_operator`. Forward upwind runs step with this very ``A``,
-so the runs below, with its transpose, are the discrete adjoint of what a forward run computes.
-
-The concentration at a receptor cell ``r`` is linear in the source term, so one solve of the
-adjoint (transposed) problem for ``r`` gives the sensitivity of that reading to every candidate
-source at once:
-
-* steady, a point source of ``q`` (concentration m^2/s per unit depth) in cell ``s`` adds
-  ``q / h^2`` to ``dc_s/dt``; the steady state ``c = -A^{-1} e_s q / h^2`` gives
-  ``c_r = q G[r, s]`` with ``G[r, :] = -(A^{-T} e_r) / h^2`` (one sparse solve with ``A^T``);
-  a release concentration ``c_in`` on an opening gives ``c_r = c_in (-(A^{-T} e_r) . b_1)``,
-  ``b_1`` that opening's inflow term per unit concentration (:class:`SourceReceptor`).
-* transient, an initial field ``c(0) = e_s`` evolves as ``c(T) = M^m e_s`` with the transport's
-  Heun step ``M = I + dt A + dt^2 A^2 / 2`` and the same steps ``dt``; so
-  ``c_r(T) = ((M^T)^m e_r)[s]`` for every ``s`` from one backward run
-  (:func:`adjoint_transient`). This is the discrete adjoint: it agrees with forward runs to
-  round-off.
-* transient, a release switched on at ``t = 0`` and held (the affine term ``b`` from then on):
-  with the Heun step, ``c_m = M c_{m-1} + (dt I + dt^2 A / 2) b``, so after ``m`` steps
-  ``c_r = b . (dt I + dt^2 A^T / 2) sum_{k < m} (M^T)^k e_r``: one backward run per receptor cell
-  gives the reading's sensitivity at every snapshot time to every candidate source
-  (:class:`TransientSourceReceptor`; a point source of ``q`` in cell ``s`` is ``b = q e_s / h^2``).
-
-``A`` is non-singular when every fluid cell drains to an outlet (a ventilated room); a closed box
-conserves mass and has no steady state for a source.
-
-See docs/sensors-and-baselines.md.
+With the first-order upwind scheme the transport of :mod:`optsample.world.transport` is
+``dc/dt = A c + b`` (``A`` from :func:`transport_matrix`, ``b`` from :func:`inflow_source`); one
+run of the transposed problem per receptor cell gives that reading's sensitivity to every candidate
+source: steady (:class:`SourceReceptor`, ``G[r, :] = -(A^{-T} e_r) / h^2``), from an initial
+field (:func:`adjoint_transient`), or for a release held from ``t = 0``
+(:class:`TransientSourceReceptor`). Each is the discrete adjoint of the forward upwind runs (they
+agree to round-off). The derivations are in docs/world.md ("The adjoint"); the Bayesian STE that
+uses them in docs/sensors-and-baselines.md.
 """
 
 from __future__ import annotations
@@ -54,7 +28,7 @@ __all__ = ["transport_matrix", "inflow_source", "adjoint_transient", "SourceRece
 
 
 def transport_matrix(grid: OccupancyGrid, u, v, diffusivity: float) -> sparse.csr_matrix:
-    """The upwind transport operator ``A`` (module docstring) as a sparse matrix: the one
+    """The upwind transport operator ``A`` as a sparse matrix: the one
     :func:`~optsample.world.transport.transport` steps with (``limiter="upwind"``).
 
     Parameters
@@ -139,10 +113,8 @@ class _Candidates:
 
 
 class SourceReceptor(_Candidates):
-    """Steady source-receptor map of a ventilated room's computed flow (module docstring).
-
-    One sparse LU factorisation of ``A^T`` on the fluid cells; each receptor cell then costs one
-    pair of triangular solves, cached.
+    """Steady source-receptor map of a ventilated room's computed flow: one sparse LU of ``A^T``
+    on the fluid cells, then a pair of triangular solves per receptor cell (cached).
 
     Parameters
     ----------
@@ -199,13 +171,10 @@ class SourceReceptor(_Candidates):
 
 
 class TransientSourceReceptor(_Candidates):
-    """Sensitivities of readings to releases that start at ``t = 0`` and are then held (module
-    docstring), from backward runs of the discrete adjoint, one per receptor cell (cached).
+    """Sensitivities of readings to releases that start at ``t = 0`` and are then held, from
+    backward runs of the discrete adjoint, one per receptor cell (cached; docs/world.md).
 
-    The runs take the steps :func:`~optsample.world.transport.transport` takes between outputs
-    spaced ``snapshot_dt`` apart (``dt = snapshot_dt / ceil(snapshot_dt / dt_max)``), so at the
-    snapshot times the sensitivities equal forward upwind runs to round-off; between snapshots
-    they are interpolated linearly in time (as the room's field is), and held after ``t_max``.
+    Exact (to round-off) at the snapshot times, linear in time between them, held after ``t_max``.
 
     Parameters
     ----------
@@ -218,9 +187,8 @@ class TransientSourceReceptor(_Candidates):
         Cells that are candidate point sources (default: every fluid cell).
     cfl : float
     prefetch : int
-        When a receptor cell is not cached, the fluid cells within ``prefetch`` cells of it
-        (Chebyshev distance) are computed in the same backward run: a run costs about the same for
-        one column as for dozens, and a moving sensor reads the neighbouring cells next.
+        An uncached receptor's run also computes the fluid cells within ``prefetch`` cells of it
+        (Chebyshev distance): one run costs about the same for dozens of columns as for one.
     """
 
     def __init__(self, grid: OccupancyGrid, u, v, diffusivity: float, *, snapshot_dt: float,

@@ -1,9 +1,7 @@
 """Analytic truth fields: the thesis's Problem 1 plume, written in plain numpy.
 
-This is an independent implementation of eq. (3.7), not a call into ``optsample.models``: Problem 1
-is the one place where the thesis fits the very model that made the data (on purpose, docs/design.md),
-and a second implementation at least makes the model and the truth agree by test, not by
-construction.
+An independent implementation of eq. (3.7), not a call into ``optsample.models``, so that the
+model Problem 1 fits and its truth agree by test, not by construction (docs/design.md).
 """
 
 from __future__ import annotations

@@ -1,12 +1,8 @@
 """An on-disk cache of computed fields (``.npz``) keyed by a hash of their configuration and of the
-code that computes them.
+code that computes them (:func:`source_version`), under :func:`optsample.jitcache.user_cache_dir`.
 
-The key is ``(kind, version, cfg)``: ``cfg`` everything the field depends on (the resolved room),
-``version`` the numerics' :func:`source_version`, so that an edit of their source or a numpy /
-scipy upgrade recomputes, with no version to bump by hand. The directory is
-:func:`optsample.jitcache.user_cache_dir`. Files are written to a temporary name and renamed, so
-concurrent workers never read a half-written file; a file that cannot be read, or whose stored
-configuration differs from the requested one, is recomputed.
+Writes are atomic (temporary name, then rename); an unreadable file, or one whose stored
+configuration differs, is recomputed. See docs/world.md ("The field cache").
 """
 
 from __future__ import annotations
@@ -58,14 +54,11 @@ def _canonical(cfg: Mapping) -> str:
 
 
 def source_version(modules, *, libraries=("numpy", "scipy")) -> str:
-    """A 16-hex-digit version of the numerics: a hash of the source files of ``modules`` (names of
-    importable modules, in the given order, line endings normalised) and of the ``libraries``'
-    version strings.
+    """A 16-hex-digit hash of the source files of ``modules`` (importable names, in order, line
+    endings normalised) and of the ``libraries``' versions: any edit, a comment included, changes it.
 
-    Any edit of those files (a comment included: the key errs on the side of recomputing) or an
-    upgrade of the libraries changes it. Raises ConfigError when a module's source cannot be read
-    (e.g. an installation without ``.py`` files): a cache that cannot see its code must not be
-    trusted.
+    Raises ConfigError when a module's source cannot be read (no ``.py`` file): a cache that cannot
+    see its code must not be trusted.
     """
     h = hashlib.sha256()
     for name in modules:

@@ -1,37 +1,13 @@
 """Steady incompressible laminar Navier–Stokes on a staggered (MAC) finite-volume grid.
 
-The thesis took the ventilated room of Sec. 6.2 / 7.2 from Comsol; this module computes it. The
-equations (kinematic pressure ``p``, density 1, kinematic viscosity ``nu``)
-
-    (u . grad) u = -grad p + nu lap u,      div u = 0
-
-are discretised on the cells of an :class:`~optsample.world.occupancy.OccupancyGrid` (blocked
-cells are solid): pressure at cell centres, ``u`` on vertical faces, ``v`` on horizontal faces.
-Each Picard (Oseen) step freezes the convecting mass fluxes and solves the whole linear
-saddle-point system ``[A G; D 0] [vel; p] = [b; g]`` with a sparse direct solver (SuperLU), so every
-iterate satisfies the discrete continuity equation to round-off.
-
-Boundary conditions
--------------------
-* Solid cells and the grid's outer edge: no-slip (the wall lies half a cell from the nearest
-  tangential velocity node, a ghost-node treatment of second order).
-* Moving walls (e.g. the lid of a cavity): a segment of the outer edge with a tangential velocity.
-* Velocity inlets: a segment of the outer edge with an inward normal speed (tangential velocity 0).
-* Pressure outlets: a segment of the outer edge with a fixed pressure and zero normal gradient of
-  the velocity.
-
-Grid layout (the shared convention of ``occupancy.py``): cell ``[i, j]`` is row ``i`` (y) and
-column ``j`` (x). ``u[i, j]`` (shape ``(ny, nx + 1)``) lives on the face between cells
-``[i, j - 1]`` and ``[i, j]``, ``v[i, j]`` (shape ``(ny + 1, nx)``) on the face between cells
-``[i - 1, j]`` and ``[i, j]``.
-
-Convection schemes: ``"central"`` (second order; used for the Ghia et al. verification),
-``"upwind"`` (first order) and ``"hybrid"`` (Spalding: central where the face Peclet number
-``|F| / D <= 2``, upwind without diffusion elsewhere; robust at high cell Reynolds numbers).
-
-Verification (tests/test_flow.py): the lid-driven cavity at Re = 100 with ``"central"`` matches
-Ghia, Ghia & Shin (1982) on the vertical centreline to 0.02 on 16 x 16 cells; self-convergence
-order 1.9; discrete divergence ~1e-15 relative.
+Computes the ventilated rooms of Sec. 6.2 / 7.2 (the thesis took them from Comsol):
+``(u . grad) u = -grad p + nu lap u``, ``div u = 0`` on the cells of an
+:class:`~optsample.world.occupancy.OccupancyGrid`, solved by :func:`solve_flow` (Picard steps, each
+a sparse direct solve of the saddle-point system) for a :class:`FlowProblem` with no-slip walls,
+:class:`Inlet`, :class:`Outlet` and :class:`MovingWall` segments on the outer edge. ``u`` has shape
+``(ny, nx + 1)`` (vertical faces), ``v`` ``(ny + 1, nx)`` (horizontal faces). The boundary
+conditions, the convection schemes (:data:`SCHEMES`) and the verification against Ghia et al.
+(1982) are in docs/world.md ("The flow").
 """
 
 from __future__ import annotations
@@ -64,12 +40,9 @@ class Inlet:
 
     Parameters
     ----------
-    p0, p1 : (2,) tuples
-        End points (x, y) in m of a segment lying on one side of the grid's outer edge.
-    speed : float
-        Inward normal speed, m/s (> 0).
-    name : str
-        A label (e.g. ``"contaminated"``, ``"A"``).
+    p0, p1 : (2,) tuples, m, end points (x, y) of a segment on one side of the grid's outer edge.
+    speed : float, m/s, the inward normal speed (> 0).
+    name : str, a label (e.g. ``"contaminated"``, ``"A"``).
     """
 
     p0: tuple[float, float]
@@ -458,9 +431,8 @@ class _System:
         self.pidx = np.full(T.shape, -1)
         self.pidx[fluid] = nu_ + nv_ + np.arange(n_p)
         self.n_u, self.n_v, self.n_p = nu_, nv_, n_p
-        # A fluid component without an outlet needs a pressure gauge and no net inflow. The gauge
-        # pins one cell's pressure through a multiplier in that cell's continuity row only (a
-        # mean-zero row would ruin the factorisation's fill); with no net inflow it is 0.
+        # a fluid component without an outlet gets a pressure gauge in one cell's continuity row
+        # (docs/world.md, "The flow"); with no net inflow its multiplier is 0
         labels, n_comp = ndimage.label(fluid)
         outlet_adj = ndimage.binary_dilation(T == _OUTLET, structure=ndimage.generate_binary_structure(2, 1))
         self.gauges = []

@@ -1,17 +1,10 @@
 """The canonical inlet jet of the Chapter 8 surrogate's training set, computed and cached.
 
-An inlet of width ``d`` and speed ``V`` (release concentration 1) in the middle of the left wall of
-a closed rectangular box ``BOX_LENGTH d`` long and ``2 BOX_HALF_WIDTH d`` wide, with an outlet
-``OUTLET_WIDTH d`` wide in the middle of the far wall; ``CELLS_PER_D`` flow cells across the inlet
-(the resolution the rooms have at their 16 m inlets on 4 m cells). The box is scaled with ``d``, so
-the computed field in units of ``d`` depends only on ``V d / nu``, ``nu / D`` and the dimensionless
-time ``t V / d`` (eq. (8.8) plus the time): every run is sampled at the same stated time
-``t = TAU d / V``. A closed box with a single contaminated supply has a uniform steady state (all
-its air came from the inlet), so "steady" would say nothing; a stated time while the plume is still
-growing is the meaningful canonical field (``docs/surrogate.md``).
-
-The flow and plume are cached on disk like the rooms' (:mod:`optsample.world.cache`), keyed by the
-configuration and by :func:`cache_version`.
+An inlet of width ``d`` and speed ``V`` in a closed box scaled with ``d`` (``BOX_LENGTH``,
+``BOX_HALF_WIDTH``, ``OUTLET_WIDTH``, ``CELLS_PER_D``), sampled at ``t = TAU d / V``, so the field
+in units of ``d`` depends only on ``V d / nu``, ``nu / D`` and ``t V / d`` (eq. (8.8) plus the
+time). Cached like the rooms (:mod:`optsample.world.cache`), keyed by the configuration and
+:func:`cache_version`. Why a stated time, not the steady state: docs/world.md, docs/surrogate.md.
 """
 
 from __future__ import annotations
@@ -60,18 +53,10 @@ def jet_config(speed: float, width: float, diffusivity: float, viscosity: float,
 
     Parameters
     ----------
-    speed : float
-        Inlet speed ``V``, m/s.
-    width : float
-        Inlet width ``d``, m.
-    diffusivity : float
-        Isotropic diffusivity ``D``, m^2/s.
-    viscosity : float
-        Kinematic viscosity ``nu``, m^2/s.
-    cells_per_d : int
-        Flow cells across the inlet (>= 2).
-    tau : float
-        Stated dimensionless time ``t V / d`` of the field.
+    speed : float, m/s, the inlet speed ``V``.  width : float, m, the inlet width ``d``.
+    diffusivity : float, m^2/s, isotropic ``D``.  viscosity : float, m^2/s, kinematic ``nu``.
+    cells_per_d : int, flow cells across the inlet (>= 2).
+    tau : float, the stated dimensionless time ``t V / d`` of the field.
     box_length, box_half_width : float
         The box in inlet widths (smaller boxes make the quick training sets of the tests).
     """

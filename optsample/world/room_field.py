@@ -1,15 +1,10 @@
 """A computed room field: concentration snapshots and a steady wind on a cell grid.
 
-:class:`RoomField` follows the :class:`~optsample.world.field.Field` protocol. Values are bilinear
-in space between cell centres and linear in time between snapshots:
-
-* concentration: solid cells take the value of the nearest fluid cell before interpolating, so a
-  point in free space next to a wall is not pulled towards zero by the wall; times before the first
-  snapshot take the first, times after the last take the last (the plume is then close to steady).
-* wind: zero in solid cells (no-slip), steady in time.
-* points off the grid take the values at the nearest grid edge.
-
-Built by :func:`optsample.world.rooms.room_field`, which also caches it on disk.
+:class:`RoomField` follows the :class:`~optsample.world.field.Field` protocol: bilinear in space
+between cell centres, linear in time between snapshots (held before the first and after the last),
+zero wind in solid cells, solid cells' concentration taken from the nearest fluid cell. Built by
+:func:`optsample.world.rooms.room_field`, which also caches it on disk. See docs/world.md
+("The room field").
 """
 
 from __future__ import annotations
@@ -65,10 +60,8 @@ class RoomField:
         Cell-average concentration at ``times`` (release concentration units; 0 in walls).
     velocity : (ny, nx, 2) array
         Steady wind at cell centres, m/s (0 in walls).
-    inlets : dict name -> (2,) array
-        Centres (x, y) in m of the inlets, e.g. ``{"contaminated": ..., "A": ...}``.
-    outlets : dict name -> (2,) array
-        Centres of the outlets.
+    inlets, outlets : dict name -> (2,) array
+        Centres (x, y) in m of the openings, e.g. ``{"contaminated": ..., "A": ...}``.
     release : dict name -> float
         Release concentration per inlet.
     info : dict

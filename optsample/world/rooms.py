@@ -1,57 +1,10 @@
 """The two ventilated rooms of the thesis's Problem 2 (Sec. 6.2, Figs. 6.3/7.5 and 7.6).
 
-The thesis took both fields from Comsol and gives none of its set-up (docs/thesis-notes.md); the values
-here are this project's choices, each with its reason beside it. A room is plain data, a dict that
-a study's YAML sets (``room_defaults(n)`` is the full schema with its defaults):
-
-``name`` : str
-    A label.
-``width``, ``height`` : float, m
-    The room is the rectangle ``[0, width] x [0, height]``; its edge is a wall except at openings.
-``spacing`` : float, m
-    Cell size of the flow and transport grid (the same grid rasterises the walls).
-``walls`` : list of ``[x_min, y_min, x_max, y_max]``, m
-    Interior walls as axis-aligned rectangles (they may touch the outer edge).
-``inlets`` : list of dicts with keys
-    ``name`` (str; ``"contaminated"``, ``"A"``, ...), ``p0``, ``p1`` (``[x, y]`` end points, m, on
-    the outer edge), ``speed`` (inward normal speed, m/s, > 0), ``concentration`` (release
-    concentration carried in, >= 0; 0 for a clean inlet).
-``outlets`` : list of dicts with keys
-    ``name``, ``p0``, ``p1`` (on the outer edge), ``pressure`` (kinematic, m^2/s^2).
-``viscosity`` : float, m^2/s
-    Kinematic (eddy) viscosity of the laminar model.
-``diffusivity`` : float, m^2/s
-    Isotropic diffusivity of the contaminant.
-``scheme`` : str
-    Convection scheme of the flow: ``"central"``, ``"upwind"`` or ``"hybrid"``.
-``limiter`` : str
-    Advection scheme of the transport: ``"upwind"``, ``"minmod"`` or ``"van_leer"``.
-``t_end`` : float, s
-    The release starts at t = 0; snapshots are stored up to ``t_end`` (the field holds the last
-    snapshot after it).
-``snapshot_dt`` : float, s
-    Spacing of the stored snapshots (the field interpolates linearly between them).
-
-Room 1 (Figs. 6.3 / 7.5): a closed 160 m x 160 m area (the thesis's figures span about 0-160 m)
-split by two staggered walls into an S-shaped, non-convex passage; the contaminated inlet high on
-the left edge, the outlet low on the right edge. Air (and contaminant) runs from the inlet over the
-first wall, down the middle corridor, under the second wall and out, so moving upwind from
-anywhere leads back to the source.
-
-Room 2 (Fig. 7.6): room 1 plus a contaminant-free inlet ``A`` just below the contaminated one, twice
-as fast, and a second outlet ``B`` in the floor of the left bay. Most of the air in the left bay now
-comes from ``A``, so upwind no longer points at the contaminated inlet everywhere.
-
-Use :func:`room_field` to get the :class:`~optsample.world.room_field.RoomField` (computed once per
-configuration and cached on disk, see :mod:`optsample.world.cache`), or :func:`build_room`, which
-also accepts a short form for study files:
-
-``preset`` : 1 or 2
-    Start from ``room_defaults(preset)``; every other key given overrides that default (lists are
-    replaced whole).
-``quick`` : bool
-    The ``--quick`` form: ``t_end`` capped at :data:`QUICK_T_END` s (quick missions are short);
-    the geometry and flow are unchanged.
+A room is plain data, a dict that a study's YAML sets: :func:`room_defaults` gives the full
+configuration of room 1 or 2, :func:`validate_room` checks it, :func:`room_field` computes (once,
+cached on disk by :mod:`optsample.world.cache`) its :class:`~optsample.world.room_field.RoomField`,
+and :func:`build_room` accepts a study's short form (``preset``, ``quick``). The room schema, the
+short form and the reasons for each default value are in docs/world.md ("The rooms").
 """
 
 from __future__ import annotations
@@ -91,38 +44,29 @@ def cache_version() -> str:
     (computed once per process): the numerics' version in a room's cache key."""
     return "room-" + source_version(NUMERICS_MODULES)
 
+#: Room 1's configuration; the reason for each value is in docs/world.md ("Room 1").
 _ROOM1 = {
     "name": "room1",
-    "width": 160.0,   # m; the thesis's figures span about 0-160 m
+    "width": 160.0,   # m
     "height": 160.0,  # m
-    # 4 m cells: 40 x 40 grid; walls 2 cells thick, openings 4 cells wide; the flow solves in a
-    # few seconds (the coupled sparse solve grows fast with the grid, see bench problem2)
-    "spacing": 4.0,
+    "spacing": 4.0,   # m: a 40 x 40 grid, walls 2 cells thick, openings 4 cells wide
     "walls": [
         [52.0, 0.0, 60.0, 104.0],    # first wall, from the floor; 56 m gap above it
         [100.0, 56.0, 108.0, 160.0],  # second wall, from the ceiling; 56 m gap below it
     ],
     "inlets": [
-        # 16 m wide (4 cells) supply high on the left; 0.5 m/s is a typical supply-diffuser speed
         {"name": "contaminated", "p0": [0.0, 120.0], "p1": [0.0, 136.0], "speed": 0.5,
          "concentration": 1.0},  # release concentration: the unit of the field
     ],
     "outlets": [
-        # exhaust low on the far (right) edge, so the air crosses the whole S-shaped passage
         {"name": "outlet", "p0": [160.0, 8.0], "p1": [160.0, 24.0], "pressure": 0.0},
     ],
-    # eddy viscosity ~ 0.005 U L (mixing-length scale for a ventilated hall, U = 0.5 m/s,
-    # L = 160 m); inlet Reynolds number U w / nu = 16, cell Reynolds number U h / nu = 4, a
-    # steady laminar flow that the Picard iteration reaches
-    "viscosity": 0.5,
-    # turbulent Schmidt number ~ 1: the contaminant mixes like momentum
-    "diffusivity": 0.5,
-    "scheme": "hybrid",      # central where the cell Peclet number <= 2, upwind elsewhere
-    "limiter": "van_leer",   # second-order TVD transport, no over/undershoots
-    # mean residence time (free area / inflow) is about 2800 s; one hour lets the plume fill
-    # the room
-    "t_end": 3600.0,
-    "snapshot_dt": 30.0,     # s; the plume changes little in 30 s (transit of a cell: ~8 s)
+    "viscosity": 0.5,        # m^2/s, eddy viscosity ~ 0.005 U L
+    "diffusivity": 0.5,      # m^2/s, turbulent Schmidt number ~ 1
+    "scheme": "hybrid",
+    "limiter": "van_leer",
+    "t_end": 3600.0,         # s; the mean residence time is about 2800 s
+    "snapshot_dt": 30.0,     # s
 }
 
 
@@ -133,12 +77,9 @@ def room_defaults(n: int) -> dict:
     cfg = copy.deepcopy(_ROOM1)
     if n == 2:
         cfg["name"] = "room2"
-        # clean inlet A right below the contaminated one, twice as fast: it dominates the
-        # left bay's air, so upwind leads to A rather than to the source
+        # clean inlet A, twice as fast, and outlet B in the left bay (docs/world.md, "Room 2")
         cfg["inlets"].append({"name": "A", "p0": [0.0, 96.0], "p1": [0.0, 112.0], "speed": 1.0,
                               "concentration": 0.0})
-        # outlet B in the floor of the left bay: part of A's air leaves there without passing
-        # the contaminated inlet's plume
         cfg["outlets"].append({"name": "B", "p0": [12.0, 0.0], "p1": [28.0, 0.0], "pressure": 0.0})
     return cfg
 
@@ -180,11 +121,8 @@ def _check_keys(item, keys, where: str, kind: str) -> None:
 
 
 def validate_room(cfg: Mapping, where: str = "room") -> None:
-    """Check a room configuration; raise ConfigError naming the first bad field.
-
-    Geometry that only the grid can judge (an opening narrower than the grid resolves, an inlet
-    that does not lie on the outer edge) is checked when the room is built.
-    """
+    """Check a room configuration; raise ConfigError naming the first bad field (geometry that
+    only the grid can judge is checked when the room is built: docs/world.md)."""
     _check_keys(cfg, _KEYS, where, "a room")
     for key in ("width", "height", "spacing", "viscosity", "t_end", "snapshot_dt"):
         _num(cfg, key, where)
@@ -288,7 +226,7 @@ def room_field(cfg: Mapping, *, cache_dir=None, use_cache: bool = True) -> RoomF
     Parameters
     ----------
     cfg : mapping
-        A room configuration (see the module docstring and :func:`room_defaults`).
+        A room configuration (docs/world.md, :func:`room_defaults`).
     cache_dir : path, optional
         Cache folder (default :func:`optsample.jitcache.user_cache_dir`).
     use_cache : bool
@@ -333,13 +271,7 @@ def resolve_room(cfg: Mapping, where: str = "room") -> dict:
         preset = cfg.pop("preset")
         if isinstance(preset, bool) or preset not in (1, 2):
             raise ConfigError(f"{where}.preset must be 1 or 2, got {preset!r}")
-        full = room_defaults(int(preset))
-        for key, value in cfg.items():
-            if key not in _KEYS:
-                raise ConfigError(f"{where}.{key} is not a room key; expected one of"
-                                  f" {sorted(_KEYS) + ['preset', 'quick']}")
-            full[key] = value
-        cfg = full
+        cfg = room_defaults(int(preset)) | cfg  # validate_room names an unknown key
     elif not cfg:
         raise ConfigError(f"{where} must set preset (1 or 2) or every room key"
                           f" {sorted(_KEYS)}, got an empty section")

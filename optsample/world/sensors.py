@@ -1,31 +1,11 @@
 """Sensor models: what a concentration sensor returns for the true concentration at its inlet.
 
-A :class:`SensorModel` is a chain of stages applied in a fixed, physical order (the order of
-:data:`STAGE_ORDER`), each optional:
-
-1. ``lag`` — first-order sensor dynamics (MOX sensors), ``tau dy/dt = u - y``, discretised exactly
-   for an input held constant over each sampling interval (zero-order hold):
-   ``y_k = y_{k-1} + (1 - exp(-dt / tau)) (u_k - y_{k-1})``. The state starts at the first input
-   (the sensor has settled in the air it starts in).
-2. ``noise`` — additive Gaussian noise, standard deviation ``noise_std + noise_rel * |x|``.
-3. ``outliers`` — with probability ``outlier_rate`` per reading, independently, the reading is
-   moved by ``+size`` or ``-size`` (equal chances): a gross error of a known size.
-4. ``saturation`` — readings above ``saturation`` report ``saturation`` (flag ``saturated``).
-5. ``detection limit`` — readings below ``detection_limit`` report the limit
-   (``below_limit="limit"``) or zero (``below_limit="zero"``) (flag ``censored``). A censored
-   reading says only "the value was below the limit".
-6. ``dropouts`` — with probability ``dropout_rate`` per reading, independently, nothing is
-   returned (the reading is NaN, flag ``dropped``; no other flag is set for it).
-
-Every random draw comes from the ``rng`` passed to :meth:`SensorModel.read`, always in the same
-order and the same number of draws per call whatever the stages' parameters (so two models that
-differ in one rate see the same noise).
-
-A model is built from a plain mapping by :func:`sensor_from_config`, e.g.
-``{"noise_std": 1.0, "detection_limit": 2.0, "lag_tau": 3.0, "outlier_rate": 0.01,
-"outlier_size": 50.0, "dropout_rate": 0.05}``.
-
-See docs/sensors-and-baselines.md.
+A :class:`SensorModel` is a chain of optional stages applied in the order of :data:`STAGE_ORDER`
+(lag, noise, outliers, saturation, detection limit, dropouts); :func:`sensor_from_config` builds
+one from a plain mapping, :class:`SensedField` and :class:`SensorBank` carry its lag from reading
+to reading. Every random draw comes from the ``rng`` passed to :meth:`SensorModel.read`, the same
+number of draws per call whatever the stages' parameters. The stages are described in
+docs/sensors-and-baselines.md ("Sensor models") and docs/world.md ("The sensors").
 """
 
 from __future__ import annotations
@@ -110,7 +90,7 @@ def _rate(name: str, value) -> float:
 
 @dataclass(frozen=True)
 class SensorModel:
-    """A chain of sensor stages (see the module docstring for each stage and their order).
+    """A chain of sensor stages (their order and effects: docs/sensors-and-baselines.md).
 
     Parameters
     ----------
@@ -270,9 +250,8 @@ def gaussian_sensor(noise_std: float) -> SensorModel:
 
 
 class SensorBank:
-    """One :class:`SensorModel` fitted to every agent of a fleet: the lag's state is kept per agent
-    (indexed by the agent's index in the fleet at the start, so agents that leave the fleet do not
-    shift the others' states), with the time of each agent's last reading.
+    """One :class:`SensorModel` fitted to every agent of a fleet: the lag's state and the time of
+    the last reading per agent, indexed by the agent's index in the starting fleet.
 
     Parameters
     ----------
@@ -316,10 +295,9 @@ class SensedField:
     """A truth field seen through a sensor model: :meth:`concentration` returns what the sensors
     report (the chain of a :class:`SensorModel`, NaN for dropouts), :meth:`wind` the field's wind.
 
-    For a mission loop that samples ``field.concentration(xy, t)`` once per step with the same
-    agents in the same order: the lag's state is carried from one call to the next (``dt`` from
-    the calls' times) and every call's :class:`SensorReading` is kept in :attr:`readings`. A loop
-    that adds its own noise should be given a negligible noise level.
+    For a loop that samples the same agents in the same order once per step: the lag's state is
+    carried between calls (``dt`` from their times); every :class:`SensorReading` is kept in
+    :attr:`readings`. A loop that adds its own noise should be given a negligible noise level.
 
     Parameters
     ----------

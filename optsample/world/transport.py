@@ -1,27 +1,11 @@
 """Transient advection–diffusion of a contaminant on the cells of a flow grid.
 
-Solves, in conservative finite-volume form on the fluid cells of an
-:class:`~optsample.world.occupancy.OccupancyGrid`,
-
-    dc/dt + div(u c) = K lap c,
-
-with the face velocities of a MAC flow (:mod:`optsample.world.flow`), so the advective fluxes are
-exactly the flow's mass fluxes and a divergence-free flow transports mass without a source term.
-
-* Advective face values: first-order upwind, or a TVD reconstruction (``"minmod"`` or
-  ``"van_leer"`` limiter; second order in smooth regions, no new extrema). The limiter falls back to
-  upwind where the far upwind cell is a wall.
-* Diffusion: central differences between fluid cells; no diffusive flux through walls or openings.
-* Boundary faces (a fluid cell beside a wall, an inlet, an outlet or the grid edge): the advective
-  flux is ``u_n c_in`` where the flow enters (``c_in`` per face, 0 by default; a constant release is
-  a positive ``c_in`` on the contaminated inlet) and ``u_n c_P`` where it leaves.
-* Time: explicit SSP Runge–Kutta 2 (Heun), step ``dt = cfl * min_cells h^2 / (h sum_f |u_f| + 4 K)``
-  (``cfl <= 0.5`` keeps the TVD schemes positive), shortened to hit every requested output time.
-  The upwind scheme is linear, ``dc/dt = A c + b``: it steps with the sparse matrix ``A`` that
-  :func:`upwind_operator` assembles from the same faces, and :mod:`optsample.world.adjoint`
-  runs its transpose.
-
-Units: m, s, and any concentration unit (the release concentration sets it).
+:func:`transport` solves ``dc/dt + div(u c) = K lap c`` in conservative finite-volume form on the
+fluid cells, with the face velocities of a MAC flow (:mod:`optsample.world.flow`): upwind or TVD
+(:data:`LIMITERS`) advection, central diffusion, Heun (SSP RK2) steps. :func:`inlet_inflow` sets
+the release on the inlets; :func:`upwind_operator` assembles the linear upwind operator that
+:mod:`optsample.world.adjoint` transposes. Units: m, s, and the release's concentration unit. The
+scheme, boundary faces and time step are in docs/world.md ("The transport").
 """
 
 from __future__ import annotations
@@ -217,12 +201,9 @@ def transport(
 
     Parameters
     ----------
-    grid : OccupancyGrid
-        Cells; blocked cells are solid.
-    u : (ny, nx + 1) array
-        x-velocity on vertical faces, m/s (e.g. ``FlowSolution.u``).
-    v : (ny + 1, nx) array
-        y-velocity on horizontal faces, m/s.
+    grid : OccupancyGrid (blocked = solid).
+    u : (ny, nx + 1) array, v : (ny + 1, nx) array
+        Face velocities, m/s (``FlowSolution.u``, ``.v``).
     diffusivity : float
         Isotropic diffusivity ``K``, m^2/s (>= 0).
     times : (nt,) increasing sequence of output times >= 0, s.
