@@ -27,13 +27,20 @@ def integer(name: str, value, low: int) -> int:
     return int(value)
 
 
+def _number(name: str, value, what: str) -> float:
+    """``value`` as a float if it is a real number (a 0-d array counts; a bool or a string does
+    not); else ConfigError ``"<name> must be a number <what>, got <value>"``."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value.item()
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"{name} must be a number {what}, got {value!r}")
+    return float(value)
+
+
 def positive(name: str, value, *, allow_inf: bool = False) -> float:
     """``value`` as a float if it is > 0 (and finite, unless ``allow_inf``); else ConfigError
     ``"<name> must be > 0, got <value>"`` naming the argument."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be a number > 0, got {value!r}") from None
+    v = _number(name, value, "> 0")
     if not v > 0:  # also NaN
         raise ConfigError(f"{name} must be > 0, got {v}")
     if not allow_inf and not math.isfinite(v):
@@ -44,7 +51,7 @@ def positive(name: str, value, *, allow_inf: bool = False) -> float:
 def non_negative(name: str, value) -> float:
     """``value`` as a float if it is finite and >= 0; else ConfigError
     ``"<name> must be >= 0 and finite, got <value>"``."""
-    v = float(value)
+    v = _number(name, value, ">= 0")
     if not (math.isfinite(v) and v >= 0):
         raise ConfigError(f"{name} must be >= 0 and finite, got {v}")
     return v
