@@ -249,7 +249,48 @@ def follow(no_fly: OccupancyGrid, centre, path: list, speed: float, dt: float,
 
 
 @dataclass(eq=False)
-class InfotaxisPlanner:
+class MoveSearch:
+    """The state of a search by moves (:func:`king_moves`) and its step: a move chosen on
+    arrival (within ``arrive_radius``) or when it is given up, then followed (:func:`follow`).
+    A subclass has the fields ``no_fly``, ``step``, ``speed``, ``dt`` and ``arrive_radius``."""
+
+    _target: np.ndarray | None = field(default=None, init=False, repr=False)
+    _path: list = field(default_factory=list, init=False, repr=False)
+    _on_move: int = field(default=0, init=False, repr=False)
+    n_moves: int = field(default=0, init=False)
+
+    def _reset_moves(self) -> None:
+        self._target = None
+        self._path = []
+        self._on_move = 0
+        self.n_moves = 0
+
+    def _move(self, chi: np.ndarray, choose, mode: str, estimate: np.ndarray, info: dict, *,
+              score: tuple[str, object], new: bool = False) -> PlanDecision:
+        """One step towards the current move's target, choosing the next move first when this one
+        is done, given up or ``new``: ``choose()`` returns (target or None, waypoints, scores),
+        ``info[score[0]]`` is ``score[1](scores)``."""
+        self._on_move += 1
+        # a move not done in three times its travel time (held by a wall) is given up
+        stalled = self._on_move > 3 * (1.5 * self.step / (self.speed * self.dt)) + 3
+        if new or self._target is None or stalled or \
+                np.hypot(*(self._target - chi)) <= self.arrive_radius:
+            tgt, path, scores = choose()
+            self._target, self._path, self._on_move = tgt, path, 0
+            if tgt is not None:
+                self.n_moves += 1
+                info[score[0]] = float(score[1](scores))
+        if self._target is None:
+            return PlanDecision(velocity=np.zeros(2), mode="hold", target=estimate, info=info)
+        if not self._path:
+            self._path = [self._target]
+        v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
+        info["n_moves"] = self.n_moves
+        return PlanDecision(velocity=v, mode=mode, target=estimate, info=info)
+
+
+@dataclass(eq=False)
+class InfotaxisPlanner(MoveSearch):
     """Infotaxis as a :class:`~optsample.planning.protocol.Planner` (module docstring).
 
     Parameters
@@ -285,10 +326,6 @@ class InfotaxisPlanner:
     name: str = "infotaxis"
     belief: np.ndarray = field(init=False, repr=False)
     _xy: np.ndarray = field(init=False, repr=False)
-    _target: np.ndarray | None = field(default=None, init=False, repr=False)
-    _path: list = field(default_factory=list, init=False, repr=False)
-    _on_move: int = field(default=0, init=False, repr=False)
-    n_moves: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.cells, OccupancyGrid) or not isinstance(self.no_fly, OccupancyGrid):
@@ -325,10 +362,7 @@ class InfotaxisPlanner:
         """Uniform belief, no move."""
         n = len(self._xy) * len(self.rates)
         self.belief = np.full(n, 1.0 / n)
-        self._target = None
-        self._path = []
-        self._on_move = 0
-        self.n_moves = 0
+        self._reset_moves()
 
     # ------------------------------------------------------------------ belief
     def observe(self, sensor_xy, readings, wind) -> None:
@@ -393,19 +427,5 @@ class InfotaxisPlanner:
         wind = mean_wind(ctx)
         self.observe(sxy, ctx.concentration_at_agents, wind)
         info = {"entropy": entropy(self.position_belief()), "estimate": self.estimate().tolist()}
-        self._on_move += 1
-        # a move not done in three times its travel time (held by a wall) is given up
-        stalled = self._on_move > 3 * (1.5 * self.step / (self.speed * self.dt)) + 3
-        if self._target is None or stalled or np.hypot(*(self._target - chi)) <= self.arrive_radius:
-            tgt, path, scores = self.choose(chi, sxy - chi[None, :], wind)
-            self._target, self._path, self._on_move = tgt, path, 0
-            if tgt is not None:
-                self.n_moves += 1
-                info["expected_entropy"] = float(scores.min())
-        if self._target is None:
-            return PlanDecision(velocity=np.zeros(2), mode="hold", target=self.estimate(), info=info)
-        if not self._path:
-            self._path = [self._target]
-        v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
-        info["n_moves"] = self.n_moves
-        return PlanDecision(velocity=v, mode="infotaxis", target=self.estimate(), info=info)
+        return self._move(chi, lambda: self.choose(chi, sxy - chi[None, :], wind), "infotaxis",
+                          self.estimate(), info, score=("expected_entropy", np.min))

@@ -46,7 +46,7 @@ from scipy import special
 from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
 from optsample.planning.astar import astar
-from optsample.planning.infotaxis import follow, king_moves
+from optsample.planning.infotaxis import MoveSearch, follow, king_moves
 from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.world.occupancy import OccupancyGrid
 
@@ -107,26 +107,22 @@ def information_gains(mu_moves: np.ndarray, noise_std: float, rel_error: float,
 
 
 @dataclass(eq=False)
-class PosteriorSeeker:
-    """What the STE planners share (the base of dataclass planners): the state of the moves,
-    summaries of a grid posterior ``log_post`` whose first axis is the candidate source (at
-    ``source_xy`` (n_sources, 2) m), the checks of the sensing and moving settings, and the
-    :meth:`plan` loop of the module docstring: update, then a move for information or, once
-    the position spread is below ``commit_std``, the A* path to the estimate.
+class PosteriorSeeker(MoveSearch):
+    """What the STE planners share (the base of dataclass planners): summaries of a grid
+    posterior ``log_post`` whose first axis is the candidate source (at ``source_xy``
+    (n_sources, 2) m), the checks of the sensing and moving settings, the choice of the move of
+    largest information gain, and the :meth:`plan` loop of the module docstring.
 
     A subclass has the fields ``no_fly``, ``source_xy``, ``noise_std``, ``speed``, ``dt``,
     ``rng``, ``step``, ``rel_error``, ``outlier_prob``, ``outlier_density``, ``n_draws``,
     ``commit_std``, ``arrive_radius``, and the methods ``_update(ctx)`` (the Bayes update with
-    the context's readings) and ``choose(centre, offsets, t_next, ctx) -> (target, waypoints,
-    gains)``.
+    the context's readings) and ``_predict(sensors, draws, t, ctx)`` (the readings' means
+    (n_moves, n_draws, k) at sensors (n_moves, k, 2) m at time ``t`` s under the posterior
+    draws, :meth:`_draws`).
     """
 
     log_post: np.ndarray = field(init=False, repr=False)
-    _target: np.ndarray | None = field(default=None, init=False, repr=False)
-    _path: list = field(default_factory=list, init=False, repr=False)
-    _on_move: int = field(default=0, init=False, repr=False)
     _mode: str = field(default="ste", init=False, repr=False)
-    n_moves: int = field(default=0, init=False)
 
     def _check_settings(self) -> None:
         """The sensing and Monte-Carlo settings (ConfigError naming the field and the value)."""
@@ -142,13 +138,16 @@ class PosteriorSeeker:
         self.outlier_density = _positive("ste.outlier_density", self.outlier_density)
         if not (isinstance(self.n_draws, int) and self.n_draws >= 2):
             raise ConfigError(f"ste.n_draws must be an integer >= 2, got {self.n_draws!r}")
+        self.step = _positive("ste.step", 2.0 * self.no_fly.spacing if self.step is None
+                              else self.step)
+        self.arrive_radius = _positive("ste.arrive_radius", 0.25 * self.step
+                                       if self.arrive_radius is None else self.arrive_radius)
 
-    def _reset_moves(self) -> None:
-        self._target = None
-        self._path = []
-        self._on_move = 0
+    def _reset(self, shape: tuple[int, ...]) -> None:
+        """A uniform prior of ``shape``; no move."""
+        self.log_post = np.zeros(shape)
         self._mode = "ste"
-        self.n_moves = 0
+        self._reset_moves()
 
     def posterior(self) -> np.ndarray:
         """The posterior probabilities, ``log_post``'s shape."""
@@ -186,6 +185,20 @@ class PosteriorSeeker:
             return []
         return list(grid.cell_to_world(path.corners()))[1:]
 
+    def choose(self, centre, offsets, t_next: float, ctx: PlanContext | None = None
+               ) -> tuple[np.ndarray | None, list, np.ndarray]:
+        """The move with the largest expected information gain; (target, waypoints, gains)."""
+        moves = king_moves(self.no_fly, centre, self.step)
+        if not moves:
+            return None, [], np.zeros(0)
+        draws = self._draws(self.n_draws)
+        z = self.rng.standard_normal((self.n_draws, len(offsets)))  # common random numbers
+        sens = np.stack([tgt[None, :] + offsets for tgt, _ in moves])  # (n_moves, k, 2)
+        gains = information_gains(self._predict(sens, draws, float(t_next), ctx), self.noise_std,
+                                  self.rel_error, z)
+        best = int(np.argmax(gains))
+        return moves[best][0], moves[best][1], gains
+
     def plan(self, ctx: PlanContext) -> PlanDecision:
         """Update the posterior with the latest readings; move for information, or to the
         estimate once the posterior is concentrated."""
@@ -201,23 +214,11 @@ class PosteriorSeeker:
                 self._path = self._path_to(chi, est)
             v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
             return PlanDecision(velocity=v, mode="seek", target=est, info=info)
-        self._on_move += 1
-        stalled = self._on_move > 3 * (1.5 * self.step / (self.speed * self.dt)) + 3
-        if self._mode != "ste" or self._target is None or stalled or \
-                np.hypot(*(self._target - chi)) <= self.arrive_radius:
-            t_next = ctx.t + self.step / self.speed
-            tgt, path, gains = self.choose(chi, sxy - chi[None, :], t_next, ctx)
-            self._mode, self._target, self._path, self._on_move = "ste", tgt, path, 0
-            if tgt is not None:
-                self.n_moves += 1
-                info["information_gain"] = float(gains.max())
-        if self._target is None:
-            return PlanDecision(velocity=np.zeros(2), mode="hold", target=est, info=info)
-        if not self._path:
-            self._path = [self._target]
-        v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
-        info["n_moves"] = self.n_moves
-        return PlanDecision(velocity=v, mode="ste", target=est, info=info)
+        new = self._mode != "ste"
+        self._mode = "ste"
+        t_next = ctx.t + self.step / self.speed
+        return self._move(chi, lambda: self.choose(chi, sxy - chi[None, :], t_next, ctx), "ste",
+                          est, info, score=("information_gain", np.max), new=new)
 
 
 @dataclass(eq=False)
@@ -283,18 +284,13 @@ class FlowSTEPlanner(PosteriorSeeker):
                               f"shape {np.shape(self.rates)}")
         self.rates = np.ascontiguousarray(r)
         self._check_settings()
-        h = self.receptor.grid.spacing
-        self.step = _positive("ste.step", 2.0 * self.no_fly.spacing if self.step is None else self.step)
-        self.commit_std = _positive("ste.commit_std", 2.0 * h if self.commit_std is None
-                                    else self.commit_std)
-        self.arrive_radius = _positive("ste.arrive_radius", 0.25 * self.step
-                                       if self.arrive_radius is None else self.arrive_radius)
+        self.commit_std = _positive("ste.commit_std", 2.0 * self.receptor.grid.spacing
+                                    if self.commit_std is None else self.commit_std)
         self.reset()
 
     def reset(self) -> None:
         """Uniform prior over (source, rate); no move."""
-        self.log_post = np.zeros(self.rates.shape)
-        self._reset_moves()
+        self._reset(self.rates.shape)
 
     # ------------------------------------------------------------------ belief
     def _cells(self, xy) -> np.ndarray:
@@ -322,23 +318,13 @@ class FlowSTEPlanner(PosteriorSeeker):
                                                        self.outlier_density)
         self.log_post -= self.log_post.max()
 
-    # ------------------------------------------------------------------ moves
-    def choose(self, centre, offsets, t_next: float, ctx: PlanContext | None = None
-               ) -> tuple[np.ndarray | None, list, np.ndarray]:
-        """The move with the largest expected information gain; (target, waypoints, gains)."""
-        moves = king_moves(self.no_fly, centre, self.step)
-        if not moves:
-            return None, [], np.zeros(0)
-        src, rate_i = self._draws(self.n_draws)
-        q = self.rates[src, rate_i]
-        n_ag = len(offsets)
-        z = self.rng.standard_normal((self.n_draws, n_ag))  # common random numbers across the moves
-        sens = np.concatenate([tgt[None, :] + offsets for tgt, _ in moves])
-        G = self.receptor.rows(self._cells(sens), np.full(len(sens), float(t_next)))
-        mu = (G[:, src] * q[None, :]).reshape(len(moves), n_ag, -1).transpose(0, 2, 1)
-        gains = information_gains(mu, self.noise_std, self.rel_error, z)
-        best = int(np.argmax(gains))
-        return moves[best][0], moves[best][1], gains
+    def _predict(self, sens, draws, t: float, ctx) -> np.ndarray:
+        src, rate_i = draws
+        n_moves, n_ag = sens.shape[:2]
+        flat = sens.reshape(-1, 2)
+        G = self.receptor.rows(self._cells(flat), np.full(len(flat), t))
+        mu = G[:, src] * self.rates[src, rate_i][None, :]
+        return mu.reshape(n_moves, n_ag, -1).transpose(0, 2, 1)
 
     def _update(self, ctx: PlanContext) -> None:
         self.observe(np.asarray(ctx.sensor_xy, dtype=float).reshape(-1, 2),

@@ -47,9 +47,9 @@ import numpy as np
 
 from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
-from optsample.planning.infotaxis import king_moves, mean_wind
+from optsample.planning.infotaxis import mean_wind
 from optsample.planning.protocol import PlanContext
-from optsample.planning.ste import PosteriorSeeker, information_gains, log_likelihood
+from optsample.planning.ste import PosteriorSeeker, log_likelihood
 from optsample.world.occupancy import OccupancyGrid
 
 __all__ = ["impulse_shape", "PlumeSTEPlanner"]
@@ -167,16 +167,12 @@ class PlumeSTEPlanner(PosteriorSeeker):
         self._check_settings()
         if not (math.isfinite(self.negligible) and self.negligible >= 0):
             raise ConfigError(f"ste.negligible must be >= 0, got {self.negligible!r}")
-        self.step = _positive("ste.step", 2.0 * self.no_fly.spacing if self.step is None else self.step)
         self.commit_std = _positive("ste.commit_std", self.commit_std)
-        self.arrive_radius = _positive("ste.arrive_radius", 0.25 * self.step
-                                       if self.arrive_radius is None else self.arrive_radius)
         self.reset()
 
     def reset(self) -> None:
         """Uniform prior over (source, t0, amount); no move."""
-        self.log_post = np.zeros((len(self.source_xy), len(self.t0), len(self.amounts)))
-        self._reset_moves()
+        self._reset((len(self.source_xy), len(self.t0), len(self.amounts)))
 
     # ------------------------------------------------------------------ belief
     def shape(self, sensor_xy, t, wind) -> np.ndarray:
@@ -220,25 +216,14 @@ class PlumeSTEPlanner(PosteriorSeeker):
                 "C0": float(np.exp(p.sum(axis=(0, 1)) @ np.log(self.amounts))),
                 "spread_m": self.spread()}
 
-    # ------------------------------------------------------------------ moves
-    def choose(self, centre, offsets, t_next: float, ctx: PlanContext | None = None
-               ) -> tuple[np.ndarray | None, list, np.ndarray]:
-        """The move with the largest expected information gain; (target, waypoints, gains)."""
-        moves = king_moves(self.no_fly, centre, self.step)
-        if not moves:
-            return None, [], np.zeros(0)
+    def _predict(self, sens, draws, t: float, ctx) -> np.ndarray:
         wind = np.zeros(2) if ctx is None or not self.advect else mean_wind(ctx)
-        src, ti, ai = self._draws(self.n_draws)
-        z = self.rng.standard_normal((self.n_draws, len(offsets)))  # common random numbers
-        sens = np.stack([tgt[None, :] + offsets for tgt, _ in moves])  # (n_moves, k, 2)
-        age = float(t_next) - self.t0[ti]  # (M,)
+        src, ti, ai = draws
+        age = t - self.t0[ti]  # (M,)
         rx = sens[:, None, :, 0] - self.source_xy[src, 0][None, :, None] - wind[0] * age[None, :, None]
         ry = sens[:, None, :, 1] - self.source_xy[src, 1][None, :, None] - wind[1] * age[None, :, None]
-        mu = self.amounts[ai][None, :, None] * impulse_shape(rx, ry, age[None, :, None],
-                                                             self.dispersion, self.normalisation)
-        gains = information_gains(mu, self.noise_std, self.rel_error, z)
-        best = int(np.argmax(gains))
-        return moves[best][0], moves[best][1], gains
+        return self.amounts[ai][None, :, None] * impulse_shape(rx, ry, age[None, :, None],
+                                                               self.dispersion, self.normalisation)
 
     def _update(self, ctx: PlanContext) -> None:
         self.observe(np.asarray(ctx.sensor_xy, dtype=float).reshape(-1, 2),
