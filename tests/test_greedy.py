@@ -100,7 +100,7 @@ def test_graph_is_built_once(monkeypatch):
     """Property (docs/design.md): the CasADi graph is built when the planner is made, never per
     step, and once for every planner of the same model, formation, noise and regularisation (a
     study makes one per mission)."""
-    greedy_mod._FUNCTIONS.clear()
+    greedy_mod._cached_greedy_function.cache_clear()
     calls = []
     real = greedy_mod.greedy_function
 

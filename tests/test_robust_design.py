@@ -180,7 +180,7 @@ def test_robust_greedy_incremental_past_fim_equals_recomputed(model):
     pl.plan(_ctx(q, THETA, cov, F, [85.0, 70.0], 901.0))
     want = np.array([fisher_information(model, q, th, noise_std=0.1, wind=[0, 0])
                      for th in pl.samples(THETA, cov)])
-    np.testing.assert_allclose(pl._F_past, want, rtol=1e-10)
+    np.testing.assert_allclose(pl._set.F_past, want, rtol=1e-10)
     s = parameter_scale(model, THETA)
     ld = [np.linalg.slogdet(scale_fim(Fk, s))[1] for Fk in want]
     assert np.isfinite(ld).all()

@@ -19,7 +19,7 @@ from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.world.occupancy import OccupancyGrid
 
 __all__ = ["AnemotaxisPlanner", "avoid_walls", "free_segment", "segment_cells", "check_free_start",
-           "no_fly_free", "anemotaxis_mode"]
+           "anemotaxis_mode"]
 
 
 def segment_cells(grid: OccupancyGrid, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -89,11 +89,6 @@ def anemotaxis_mode(velocity: np.ndarray, info: dict) -> str:
     if not np.any(np.asarray(velocity) != 0):
         return "hold"
     return "explore" if info.get("exploring") else "anemotaxis"
-
-
-def no_fly_free(no_fly: OccupancyGrid, xy) -> bool:
-    """True when the point (2,) m lies in a free cell of ``no_fly``."""
-    return bool(no_fly.is_free(np.asarray(xy, dtype=float))[0])
 
 
 def check_free_start(no_fly: OccupancyGrid, walls: OccupancyGrid | None, start, name: str = "start"
@@ -251,7 +246,7 @@ class AnemotaxisPlanner:
                 self._run_dir = v / sp
             return v, {"wind_speed": wn, "turn_deg": turn, "blocked": False, "exploring": True}
         blocked = not math.isfinite(turn) or abs(turn) > self.max_turn_deg + 1e-9
-        if blocked and no_fly_free(self.no_fly, centre):
+        if blocked and self.no_fly.is_free(np.asarray(centre, dtype=float))[0]:
             v = np.zeros(2)
         return v, {"wind_speed": wn, "turn_deg": turn, "blocked": bool(blocked),
                    "exploring": False}

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from optsample.checks import positive
 from optsample.errors import ConfigError
 from optsample.planning.protocol import PlanContext, PlanDecision, Planner
 
@@ -90,10 +91,7 @@ class Lawnmower:
 
     def __post_init__(self) -> None:
         for key in ("spacing", "speed", "Ts"):
-            value = float(getattr(self, key))
-            if not (np.isfinite(value) and value > 0):
-                raise ConfigError(f"lawnmower.{key} must be > 0, got {value}")
-            setattr(self, key, value)
+            setattr(self, key, positive(f"lawnmower.{key}", getattr(self, key)))
         lawnmower_waypoints(self.bounds, self.spacing, (self.bounds[0], self.bounds[1]))
 
     def reset(self) -> None:

@@ -16,8 +16,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
-from optsample.planning.anemotaxis import _positive, avoid_walls
+from optsample.planning.anemotaxis import avoid_walls
 from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.world.occupancy import OccupancyGrid
 

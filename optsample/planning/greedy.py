@@ -20,14 +20,14 @@ function serves every step of every mission.
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
-from optsample.errors import ConfigError
+from optsample.checks import positive
 from optsample.estimation import fim_expression, logdet_expression, parameter_scale
+from optsample.memo import per_object
 from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.robots import Formation
 
@@ -81,25 +81,26 @@ def greedy_function(model, formation: Formation, *, noise_std: float, regularisa
                        ["J", "dJ_dchi"])
 
 
-#: Per model: the ``greedy_dopt`` functions already built, keyed by the formation's offsets, the
-#: noise std and the regularisation (a study builds a planner per mission; the graph is the same).
-_FUNCTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def _cached_greedy_function(model, formation: Formation, noise_std: float,
+@per_object
+def _cached_greedy_function(model, offsets: bytes, n_agents: int, noise_std: float,
                             regularisation: float) -> ca.Function:
-    """:func:`greedy_function`, built once per model, formation, noise std and regularisation."""
-    off = np.ascontiguousarray(formation.offsets, dtype=float)
-    key = (off.shape, off.tobytes(), float(noise_std), float(regularisation))
-    try:
-        per_model = _FUNCTIONS.setdefault(model, {})
-    except TypeError:  # a model that cannot be weakly referenced: no cache
-        return greedy_function(model, formation, noise_std=noise_std, regularisation=regularisation)
-    fn = per_model.get(key)
-    if fn is None:
-        fn = greedy_function(model, formation, noise_std=noise_std, regularisation=regularisation)
-        per_model[key] = fn
-    return fn
+    """:func:`greedy_function` of the formation of ``offsets`` (its (n_agents, 2) float64 bytes),
+    built once per model, formation, noise std and regularisation (a study makes a planner per
+    mission; the graph is the same)."""
+    formation = Formation(np.frombuffer(offsets).reshape(n_agents, 2))
+    return greedy_function(model, formation, noise_std=noise_std, regularisation=regularisation)
+
+
+def ascent_decision(J: float, g: np.ndarray, epsilon: float, v_sat: float,
+                    **info) -> PlanDecision:
+    """The decision of (6.6) for the criterion ``J`` and its gradient ``g`` (2,): ``epsilon g``
+    saturated at ``v_sat`` m/s (mode "greedy"), or a hold when either is not finite."""
+    if not (np.isfinite(J) and np.all(np.isfinite(g))):
+        return PlanDecision(np.zeros(2), mode="hold", info={"J": J, "reason": "non-finite"})
+    v_raw = epsilon * g
+    return PlanDecision(saturate(v_raw, v_sat), mode="greedy",
+                        info={"J": J, "grad_norm": float(np.linalg.norm(g)), **info,
+                              "saturated": bool(np.linalg.norm(v_raw) >= v_sat)})
 
 
 @dataclass(eq=False)
@@ -149,11 +150,9 @@ class GreedyDOptimal:
 
     def __post_init__(self) -> None:
         for key in ("noise_std", "epsilon", "v_sat", "Ts", "regularisation"):
-            value = float(getattr(self, key))
-            if not (np.isfinite(value) and value > 0):
-                raise ConfigError(f"greedy.{key} must be > 0, got {value}")
-            setattr(self, key, value)
-        self._fn = _cached_greedy_function(self.model, self.formation, self.noise_std,
+            setattr(self, key, positive(f"greedy.{key}", getattr(self, key)))
+        off = np.ascontiguousarray(self.formation.offsets, dtype=float)
+        self._fn = _cached_greedy_function(self.model, off.tobytes(), len(off), self.noise_std,
                                            self.regularisation)
 
     @property
@@ -211,10 +210,4 @@ class GreedyDOptimal:
         """Eq. (6.6) at the context's centre, estimate and FIM."""
         J, g = self.objective(ctx.centre, ctx.heading, ctx.theta_hat, ctx.fim, ctx.t + self.Ts,
                               ctx.wind_model)
-        if not (np.isfinite(J) and np.all(np.isfinite(g))):
-            return PlanDecision(np.zeros(2), mode="hold", info={"J": J, "reason": "non-finite"})
-        v_raw = self.epsilon * g
-        v = saturate(v_raw, self.v_sat)
-        return PlanDecision(v, mode="greedy",
-                            info={"J": J, "grad_norm": float(np.linalg.norm(g)),
-                                  "saturated": bool(np.linalg.norm(v_raw) >= self.v_sat)})
+        return ascent_decision(J, g, self.epsilon, self.v_sat)

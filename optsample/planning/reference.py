@@ -106,7 +106,3 @@ class LowPassReference:
     def velocity(self, t: float) -> np.ndarray:
         """qdot_d(t), (2,) m/s."""
         return self.evaluate(t)[1]
-
-    def final_waypoint(self) -> np.ndarray:
-        """The last waypoint (2,) m, which the reference approaches as t -> inf."""
-        return self.waypoints[-1].copy()

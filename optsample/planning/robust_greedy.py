@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from optsample.checks import positive
 from optsample.errors import ConfigError
 from optsample.estimation import fim_expression, fisher_information, parameter_scale
 from optsample.estimation.robust_design import (
@@ -34,7 +35,7 @@ from optsample.estimation.robust_design import (
     robust_expression,
     standard_draws,
 )
-from optsample.planning.greedy import formation_points, saturate
+from optsample.planning.greedy import ascent_decision, formation_points
 from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.robots import Formation
 
@@ -177,10 +178,7 @@ class RobustGreedyDOptimal:
 
     def __post_init__(self) -> None:
         for key in ("noise_std", "epsilon", "v_sat", "Ts", "ridge", "smoothing", "max_rel_std"):
-            value = float(getattr(self, key))
-            if not (np.isfinite(value) and value > 0):
-                raise ConfigError(f"robust.{key} must be > 0, got {value}")
-            setattr(self, key, value)
+            setattr(self, key, positive(f"robust.{key}", getattr(self, key)))
         if self.criterion not in ROBUST_CRITERIA:
             raise ConfigError(f"robust.criterion must be one of {list(ROBUST_CRITERIA)}, "
                               f"got {self.criterion!r}")
@@ -215,14 +213,6 @@ class RobustGreedyDOptimal:
         """(S, p) parameter samples for an estimate and its covariance (or the prior samples)."""
         return self._set.samples(theta_hat, covariance)
 
-    @property
-    def _thetas(self) -> np.ndarray | None:
-        return self._set.thetas
-
-    @property
-    def _F_past(self) -> np.ndarray | None:
-        return self._set.F_past
-
     def objective(self, chi, heading: float, thetas, F_past, scale, t: float, wind=None
                   ) -> tuple[float, np.ndarray, np.ndarray]:
         """``(J, dJ/dchi, per-sample log dets)`` for samples ``thetas`` (S, p) and their unscaled
@@ -240,14 +230,7 @@ class RobustGreedyDOptimal:
         """Eq. (6.6) on the robust criterion at the context's centre."""
         self._set.update(ctx)
         s = parameter_scale(self.model, ctx.theta_hat)
-        J, g, lds = self.objective(ctx.centre, ctx.heading, self._thetas, self._F_past, s,
+        J, g, lds = self.objective(ctx.centre, ctx.heading, self._set.thetas, self._set.F_past, s,
                                    ctx.t + self.Ts, ctx.wind_model)
-        if not (np.isfinite(J) and np.all(np.isfinite(g))):
-            return PlanDecision(np.zeros(2), mode="hold", info={"J": J, "reason": "non-finite"})
-        v_raw = self.epsilon * g
-        v = saturate(v_raw, self.v_sat)
-        return PlanDecision(v, mode="greedy",
-                            info={"J": J, "grad_norm": float(np.linalg.norm(g)),
-                                  "logdet_min": float(np.min(lds)),
-                                  "logdet_mean": float(np.mean(lds)),
-                                  "saturated": bool(np.linalg.norm(v_raw) >= self.v_sat)})
+        return ascent_decision(J, g, self.epsilon, self.v_sat, logdet_min=float(np.min(lds)),
+                               logdet_mean=float(np.mean(lds)))

@@ -27,10 +27,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
 from optsample.planning.anemotaxis import (
     AnemotaxisPlanner,
-    _positive,
     anemotaxis_mode,
     avoid_walls,
 )
