@@ -151,18 +151,12 @@ def avoid_walls(no_fly: OccupancyGrid, centre, velocity, Ts: float, *, lookahead
     turns = [0.0]
     for k in range(1, n_turn + 1):
         turns += [sign * k * step, -sign * k * step]
-    for turn in turns:
-        ang = base + turn
-        u = np.array([math.cos(ang), math.sin(ang)])
-        reach = speed * Ts + lookahead_m
-        if free_segment(no_fly, c, c + u * reach):
-            return u * speed, math.degrees(turn)
     # nothing free with the look-ahead: accept the shortest free step without it
-    for turn in turns:
-        ang = base + turn
-        u = np.array([math.cos(ang), math.sin(ang)])
-        if free_segment(no_fly, c, c + u * speed * Ts):
-            return u * speed, math.degrees(turn)
+    for reach in (speed * Ts + lookahead_m, speed * Ts):
+        for turn in turns:
+            u = np.array([math.cos(base + turn), math.sin(base + turn)])
+            if free_segment(no_fly, c, c + u * reach):
+                return u * speed, math.degrees(turn)
     return np.zeros(2), math.nan
 
 

@@ -5,17 +5,14 @@
 * ``F_past`` the Fisher information (6.2) of the samples taken so far, at the current estimate;
 * ``F_next(chi)`` that of the next samples, one per agent at its formation position about ``chi``
   (rotated by the centre's heading, (4.8)) at the next sampling time;
-* ``S = diag(s)`` the parameter scale (:func:`optsample.estimation.parameter_scale`): the FIM in
-  scaled parameters, since ``C0 ~ 1e6`` beside ``D ~ 0.07`` (docs/thesis-notes.md, note on (6.5));
-* ``log det`` instead of the thesis's ``det``: the same maximiser, and it neither overflows nor
-  vanishes (docs/thesis-notes.md). The ``regularisation`` keeps ``J`` finite while the samples so far do not
-  identify every parameter (before the plume is seen); once the information is much larger than
-  ``regularisation`` it changes nothing.
+* ``S = diag(s)`` the parameter scale (:func:`optsample.estimation.parameter_scale`), since
+  ``C0 ~ 1e6`` beside ``D ~ 0.07``; ``log det`` for the thesis's ``det`` (the same maximiser,
+  without overflow; docs/thesis-notes.md). ``regularisation`` keeps ``J`` finite while the samples
+  do not identify every parameter.
 
-The commanded velocity is ``v = epsilon dJ/dchi`` saturated at ``v_sat`` (6.6). The gradient is
-exact (CasADi AD of the unrolled Cholesky), and the graph is built once, when the planner is made,
-with the estimate, ``F_past``, the scale, the time, the heading and the wind as inputs, so one
-function serves every step of every mission.
+The velocity is ``v = epsilon dJ/dchi`` saturated at ``v_sat`` (6.6), the gradient exact (CasADi
+AD), from one graph per model and formation with the estimate, ``F_past``, the scale, the time,
+the heading and the wind as inputs.
 """
 
 from __future__ import annotations
@@ -59,8 +56,7 @@ def greedy_function(model, formation: Formation, *, noise_std: float, regularisa
 
     Inputs: ``chi`` (2,) m, ``heading`` rad, ``theta`` (p,), ``F_past`` (p, p) unscaled FIM of the
     samples so far, ``scale`` (p,), ``t`` (s) time of the next samples, ``wind`` (2,) m/s.
-    Outputs: ``J`` (log det of the scaled FIM with the next samples, plus regularisation) and ``dJ_dchi``
-    (2,), the gradient of (6.5) with log det.
+    Outputs: ``J`` (module docstring) and ``dJ_dchi`` (2,).
     """
     p = model.n_params
     chi = ca.SX.sym("chi", 2)
@@ -115,7 +111,7 @@ class GreedyDOptimal:
     epsilon : gain of (6.6), m^2/s per unit of J (J is dimensionless), > 0.
     v_sat : saturation speed of the virtual centre (6.6), m/s, > 0.
     Ts : sampling time in s: the next samples are taken at ``ctx.t + Ts``.
-    regularisation : added to the scaled FIM before the log det (see the module doc), > 0.
+    regularisation : added to the scaled FIM before the log det, > 0.
 
     Examples
     --------
@@ -145,7 +141,6 @@ class GreedyDOptimal:
     regularisation: float = 1e-6
     name: str = "greedy"
     _fn: ca.Function = field(init=False, repr=False)
-    #: ``(theta bytes, scale)`` of the last estimate (the scale is kept until the estimate changes)
     _scale_of: tuple | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -175,8 +170,7 @@ class GreedyDOptimal:
         else:
             s = np.asarray(scale, float)
         w = np.zeros(2) if wind is None else np.asarray(wind, dtype=float)
-        # one evaluation through a FunctionBuffer bound to these arrays: the same function on
-        # the same inputs as a Function call, without its DM conversions (~0.1 ms per step)
+        # a FunctionBuffer bound to these arrays: a Function call without its DM conversions
         buf, evaluate, args, J_out, g_out = self._buffer()
         args[0][:] = np.asarray(chi, float).reshape(2)
         args[1][0] = float(heading)

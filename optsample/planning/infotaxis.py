@@ -17,32 +17,23 @@ Observation model
     binary detection: the reading exceeds ``threshold``, with ``P(detect | r0) = 1 - exp(-R dt)``;
     agents are conditionally independent given the source; a missing reading (NaN) says nothing.
 Unknown emission rate
-    The paper takes the source's emission rate as known. With ``rates`` given, the belief is over
-    (cell, rate) pairs, uniform over a grid of rates (the hit rate is linear in the rate), Bayes
-    updates the joint, and the entropy the moves minimise is that of the position's marginal.
-    A single known rate that is too low makes every sustained detection far from the source
-    impossible under the model, so the belief collapses onto the cells next to the agents
-    (docs/sensors-and-baselines.md, "Why infotaxis found nothing in the rooms").
+    The paper takes the emission rate as known. With ``rates`` given, the belief is over (cell,
+    rate) pairs, uniform over a grid of rates (the hit rate is linear in the rate), and the entropy
+    the moves minimise is that of the position's marginal.
 Not finding
-    As in the paper, the search ends when an agent comes within ``found_radius`` of the source; an
-    agent there whose search goes on has learned the source is not there, so the belief of the
+    The search ends when an agent comes within ``found_radius`` of the source, so the belief of the
     cells within ``found_radius`` of every agent is set to zero at each step.
 Move
-    Among the formation's reachable moves (the centre moved by ``step`` m along x, y or both: the
-    8 king moves, to a free cell of the no-fly grid that A* reaches within ``1.5`` times the
-    move's length), the one that minimises
-    the expected entropy after one sample at the new place,
+    Among the formation's reachable king moves (:func:`king_moves`), the one that minimises the
+    expected entropy after one sample at the new place,
 
         E[S'] = (1 - P_found) sum_o p(o | not found) S(b | o, not found)   (the found branch has S = 0),
 
-    summed over all ``2^n_agents`` detection patterns ``o``. The centre then follows the A* path's
-    corners at ``speed``; a new move is chosen on arrival (within ``arrive_radius``), or when a
-    move is not done in three times its travel time (a wall holds the formation).
+    summed over all ``2^n_agents`` detection patterns ``o``; the centre then follows the move's
+    waypoints at ``speed`` (:class:`MoveSearch`).
 
 The model's constants (``rate``, ``D``, ``tau``, ``a``, ``threshold``) are settings of the
-strategy, not properties of the truth: they are chosen once (on one case) and kept.
-
-See docs/sensors-and-baselines.md.
+strategy, chosen once and kept. See docs/sensors-and-baselines.md.
 """
 
 from __future__ import annotations
@@ -291,7 +282,7 @@ class MoveSearch:
 
 @dataclass(eq=False)
 class InfotaxisPlanner(MoveSearch):
-    """Infotaxis as a :class:`~optsample.planning.protocol.Planner` (module docstring).
+    """Infotaxis (module docstring).
 
     Parameters
     ----------
@@ -372,7 +363,7 @@ class InfotaxisPlanner(MoveSearch):
         det = np.where(np.isfinite(r), (r > self.threshold).astype(float), np.nan)
         p = self.detection_probability(s, wind)
         b = bayes_update(self.belief, p, det)
-        b = np.where(np.repeat(self._near(s), len(self.rates)), 0.0, b)
+        b = np.where(np.repeat(self._near_each(s).any(axis=0), len(self.rates)), 0.0, b)
         tot = b.sum()
         self.belief = b / tot if tot > 0 else np.full_like(b, 1.0 / b.size)
 
@@ -388,11 +379,9 @@ class InfotaxisPlanner(MoveSearch):
         return marginal(self.belief, len(self.rates))
 
     def _near_each(self, sensor_xy) -> np.ndarray:
+        """(n, m) bool: candidate cell j within ``found_radius`` of sensor i."""
         d = sensor_xy[:, None, :] - self._xy[None, :, :]
         return (d[..., 0] ** 2 + d[..., 1] ** 2) <= self.found_radius ** 2
-
-    def _near(self, sensor_xy) -> np.ndarray:
-        return self._near_each(sensor_xy).any(axis=0)
 
     def estimate(self) -> np.ndarray:
         """The most probable source cell's centre (2,) m."""

@@ -19,9 +19,6 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["PlanContext", "PlanDecision", "Planner"]
 
 
-# ----------------------------------------------------------------------------------------------
-# planner interface
-# ----------------------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class PlanContext:
     """What a planner sees at one planning step.

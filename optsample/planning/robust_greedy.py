@@ -7,16 +7,9 @@ criterion of :mod:`optsample.estimation.robust_design` over samples ``theta_1 ..
     J(chi) = combine_k  log det( S (F_past(theta_k) + F_next(chi; theta_k)) S + ridge I )
 
 with ``combine`` the mean (ED) or the smoothed minimum (maximin). ``F_past(theta_k)`` is the
-information of the samples taken so far *at the sample* ``theta_k``, not at the estimate: under
-parameter uncertainty the past design is as uncertain as the next one. The graph is built once with
-the samples and their past FIMs as inputs (``(p, S)`` and ``(p, p S)``), so one function serves every
-step; the gradient is exact (CasADi AD).
-
-Samples are redrawn (from the same standard-normal draws, common random numbers) whenever the
-estimate changes; the past FIMs at the samples are then recomputed from all samples so far, and
-between fits only the newest samples' rows are added. Before the first fit, or while the estimate's
-covariance is not finite, the covariance is capped (``max_rel_std``) so that the samples stay finite.
-See docs/robust.md.
+information of the samples taken so far *at the sample* ``theta_k``, not at the estimate (the
+past design is as uncertain as the next one), kept by :class:`SampleSet`. One graph takes the
+samples and their past FIMs as inputs; the gradient is exact (CasADi AD). See docs/robust.md.
 """
 
 from __future__ import annotations
@@ -45,9 +38,10 @@ __all__ = ["RobustGreedyDOptimal", "robust_greedy_function", "SampleSet"]
 class SampleSet:
     """Parameter samples and the past samples' FIM at each, kept up to date along a mission.
 
-    The samples are redrawn (same standard-normal draws) when the estimate or its covariance
-    changes, and the past FIMs are then recomputed from all samples so far; between fits only the
-    new rows are added. Shared by the robust greedy and receding-horizon planners.
+    The samples are redrawn (the same standard-normal draws: common random numbers) when the
+    estimate or its covariance changes, and the past FIMs are then recomputed from all samples so
+    far; between fits only the new rows are added. Before the first fit, or while the covariance
+    is not finite, it is capped (``max_rel_std``). Shared by the robust greedy and horizon planners.
 
     Parameters
     ----------

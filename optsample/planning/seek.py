@@ -34,7 +34,7 @@ from optsample.planning.anemotaxis import (
     anemotaxis_mode,
     avoid_walls,
 )
-from optsample.planning.astar import astar
+from optsample.planning.astar import astar_world
 from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.planning.reference import LowPassReference
 from optsample.world.occupancy import OccupancyGrid
@@ -196,9 +196,7 @@ class SourceSeeker:
         grid = self.no_fly
         c = np.asarray(centre, dtype=float)
         tgt = np.asarray(target, dtype=float)
-        start = grid.world_to_cell(c)[0]
-        goal = grid.world_to_cell(tgt)[0]
-        path = astar(grid.blocked, tuple(start), tuple(goal), spacing=grid.spacing, snap=True)
+        path = astar_world(grid, c, tgt)
         if not path.found:  # the target is projected into the centre's piece: not expected
             return np.array([c, c])
         corners = grid.cell_to_world(path.corners())

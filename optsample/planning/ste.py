@@ -45,7 +45,7 @@ from scipy import special
 
 from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
-from optsample.planning.astar import astar
+from optsample.planning.astar import astar_world
 from optsample.planning.infotaxis import MoveSearch, follow, king_moves
 from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.world.occupancy import OccupancyGrid
@@ -177,13 +177,8 @@ class PosteriorSeeker(MoveSearch):
         return np.unravel_index(idx, p.shape)
 
     def _path_to(self, centre, goal_xy) -> list:
-        grid = self.no_fly
-        start = tuple(grid.world_to_cell(np.asarray(centre, dtype=float))[0])
-        goal = tuple(grid.world_to_cell(np.asarray(goal_xy, dtype=float))[0])
-        path = astar(grid.blocked, start, goal, spacing=grid.spacing, snap=True)
-        if not path.found:
-            return []
-        return list(grid.cell_to_world(path.corners()))[1:]
+        path = astar_world(self.no_fly, centre, goal_xy)
+        return list(self.no_fly.cell_to_world(path.corners()))[1:] if path.found else []
 
     def choose(self, centre, offsets, t_next: float, ctx: PlanContext | None = None
                ) -> tuple[np.ndarray | None, list, np.ndarray]:
@@ -223,7 +218,7 @@ class PosteriorSeeker(MoveSearch):
 
 @dataclass(eq=False)
 class FlowSTEPlanner(PosteriorSeeker):
-    """Bayesian source-term estimation as a :class:`~optsample.planning.protocol.Planner` (module docstring).
+    """Bayesian source-term estimation on the room's flow (module docstring).
 
     Parameters
     ----------

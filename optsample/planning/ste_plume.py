@@ -17,23 +17,16 @@ Model
 Posterior
     On a grid, uniform prior: the source ``(x0, y0)`` at the centres of the region's cells of
     ``cell_spacing``, the release time ``t0`` on a grid over the a-priori window, the amount
-    ``C0`` log-spaced around its a-priori value (a log-uniform prior, as the rooms' STE grids
-    the rate). The dispersion tensor is *fixed* at the study's a-priori values, not gridded: it
-    sets the plume's spread, which the search needs only roughly (the visible radius grows as
-    ``sqrt(D)``, so Table 7.1's 20 % a-priori error moves it by 10 %), each value would multiply
-    the 10^5-10^6 hypotheses, and the fit, run beside the planner as for every strategy,
-    estimates D on the samples; its error is in ``rel_error``. Bayes' rule at every sample;
-    hypotheses whose predicted readings are all below ``negligible`` noise stds are updated as
-    a zero prediction (exactly, up to a constant shared by all: each reading's log-likelihood
-    is taken relative to that of a zero prediction, so those hypotheses' increments are 0; the
-    error is below ``negligible * |y| / noise_std`` a reading).
+    ``C0`` log-spaced around its a-priori value (log-uniform). The dispersion tensor is *fixed* at
+    the study's a-priori values, not gridded: the search needs the plume's spread only roughly
+    (it grows as ``sqrt(D)``), each value would multiply the 10^5-10^6 hypotheses, and the fit
+    beside the planner estimates D; its error is in ``rel_error``. Bayes' rule at every sample;
+    each reading's log-likelihood is taken relative to that of a zero prediction, so hypotheses
+    whose predicted readings are all below ``negligible`` noise stds are left unchanged (an
+    error below ``negligible * |y| / noise_std`` a reading).
 Move
-    As the rooms' STE (:class:`~optsample.planning.ste.PosteriorSeeker`): among the
-    formation's king moves (:func:`~optsample.planning.infotaxis.king_moves`), the one with the
-    largest expected information gain of the agents' readings at the new place one move later
-    (:func:`~optsample.planning.ste.information_gains`, ``n_draws`` posterior draws, common
-    random numbers across the moves); once the position's posterior std is below ``commit_std``
-    m, the formation goes to the estimate (the most probable source position).
+    As the rooms' STE (:class:`~optsample.planning.ste.PosteriorSeeker`), the readings predicted
+    one move later.
 
 See docs/sensors-and-baselines.md ("Bayesian STE in Problem 1").
 """
@@ -81,8 +74,7 @@ def impulse_shape(rx: np.ndarray, ry: np.ndarray, age: np.ndarray, dispersion,
 
 @dataclass(eq=False)
 class PlumeSTEPlanner(PosteriorSeeker):
-    """Bayesian STE on the analytic plume as a :class:`~optsample.planning.protocol.Planner` (module
-    docstring).
+    """Bayesian STE on the analytic plume (module docstring).
 
     Parameters
     ----------
