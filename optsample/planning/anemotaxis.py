@@ -221,10 +221,10 @@ class AnemotaxisPlanner:
         if wn > self.wind_floor:
             self._last_dir = -w / wn
         exploring = self._last_dir is None
+        info = {"wind_speed": wn, "turn_deg": 0.0, "blocked": False, "exploring": False}
         if exploring:
             if self.rng is None:
-                return np.zeros(2), {"wind_speed": wn, "turn_deg": 0.0, "blocked": False,
-                                     "exploring": False}
+                return np.zeros(2), info
             if self._run_dir is None:
                 a = float(self.rng.uniform(0.0, 2.0 * math.pi))
                 self._run_dir = np.array([math.cos(a), math.sin(a)])
@@ -234,16 +234,16 @@ class AnemotaxisPlanner:
                               prefer_sign=self._sign)
         if math.isfinite(turn) and turn != 0.0:
             self._sign = math.copysign(1.0, turn)
+        info["turn_deg"] = turn
         if exploring:  # an exploring run carries on along the wall-deflected direction
             sp = float(np.hypot(*v))
             if sp > 0:
                 self._run_dir = v / sp
-            return v, {"wind_speed": wn, "turn_deg": turn, "blocked": False, "exploring": True}
+            return v, {**info, "exploring": True}
         blocked = not math.isfinite(turn) or abs(turn) > self.max_turn_deg + 1e-9
         if blocked and self.no_fly.is_free(np.asarray(centre, dtype=float))[0]:
             v = np.zeros(2)
-        return v, {"wind_speed": wn, "turn_deg": turn, "blocked": bool(blocked),
-                   "exploring": False}
+        return v, {**info, "blocked": bool(blocked)}
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
         """One anemotaxis step (the :class:`~optsample.planning.protocol.Planner` protocol)."""

@@ -250,6 +250,16 @@ class MoveSearch:
     _on_move: int = field(default=0, init=False, repr=False)
     n_moves: int = field(default=0, init=False)
 
+    def _check_moves(self, prefix: str) -> None:
+        """The moving settings (ConfigError naming the field); ``step`` defaults to two no-fly
+        cells, ``arrive_radius`` to a quarter step."""
+        self.speed = _positive(f"{prefix}.speed", self.speed)
+        self.dt = _positive("dt", self.dt)
+        self.step = _positive(f"{prefix}.step", 2.0 * self.no_fly.spacing if self.step is None
+                              else self.step)
+        self.arrive_radius = _positive(f"{prefix}.arrive_radius", 0.25 * self.step
+                                       if self.arrive_radius is None else self.arrive_radius)
+
     def _reset_moves(self) -> None:
         self._target = None
         self._path = []
@@ -325,14 +335,9 @@ class InfotaxisPlanner(MoveSearch):
             raise ConfigError(f"infotaxis.hits must be a HitModel, got {type(self.hits).__name__}")
         if not math.isfinite(float(self.threshold)):
             raise ConfigError(f"infotaxis.threshold must be a finite number, got {self.threshold!r}")
-        self.speed = _positive("infotaxis.speed", self.speed)
-        self.dt = _positive("dt", self.dt)
-        self.step = _positive("infotaxis.step", 2.0 * self.no_fly.spacing if self.step is None
-                              else self.step)
+        self._check_moves("infotaxis")
         self.found_radius = _positive("infotaxis.found_radius", self.hits.sensor_radius
                                       if self.found_radius is None else self.found_radius)
-        self.arrive_radius = _positive("infotaxis.arrive_radius", 0.25 * self.step
-                                       if self.arrive_radius is None else self.arrive_radius)
         free = np.argwhere(self.cells.free)
         if free.size == 0:
             raise ConfigError("infotaxis.cells has no free cell (no candidate source)")

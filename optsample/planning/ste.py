@@ -1,14 +1,10 @@
 """Bayesian source-term estimation on the room's computed flow (beyond the thesis).
 
 What the robots are assumed to know
-    The room's geometry (walls, openings), the inlets' speeds and the outlets' pressures, the air's
-    viscosity and the contaminant's diffusivity: from these they compute the ventilation flow
-    themselves (:func:`optsample.world.flow.solve_flow`, the same solver the simulation's truth
-    uses, so in simulation their flow is the true flow), and the transport's sensitivities on it
-    by the adjoint (:mod:`optsample.world.adjoint`, first-order upwind, where the truth uses a TVD
-    scheme). They know the release started at ``t = 0`` of the mission clock and has been held
-    since, and their sensors' noise level. They do not know where the source is (a fluid cell,
-    or one of the openings), nor its strength; they never read the truth's concentration field.
+    The room and its ventilation (they compute the flow, :func:`optsample.world.flow.solve_flow`,
+    and the transport's sensitivities, :mod:`optsample.world.adjoint`), that the release started
+    at ``t = 0`` and their sensors' noise; not the source nor its strength
+    (docs/sensors-and-baselines.md).
 
 Model
     A reading at cell ``r`` at time ``t`` is ``y = q G_j(r, t) + e``: linear in the source term
@@ -127,8 +123,7 @@ class PosteriorSeeker(MoveSearch):
     def _check_settings(self) -> None:
         """The sensing and Monte-Carlo settings (ConfigError naming the field and the value)."""
         self.noise_std = _positive("ste.noise_std", self.noise_std)
-        self.speed = _positive("ste.speed", self.speed)
-        self.dt = _positive("dt", self.dt)
+        self._check_moves("ste")
         if not isinstance(self.rng, np.random.Generator):
             raise ConfigError(f"rng must be a numpy Generator, got {type(self.rng).__name__}")
         if not (math.isfinite(self.rel_error) and self.rel_error >= 0):
@@ -138,10 +133,6 @@ class PosteriorSeeker(MoveSearch):
         self.outlier_density = _positive("ste.outlier_density", self.outlier_density)
         if not (isinstance(self.n_draws, int) and self.n_draws >= 2):
             raise ConfigError(f"ste.n_draws must be an integer >= 2, got {self.n_draws!r}")
-        self.step = _positive("ste.step", 2.0 * self.no_fly.spacing if self.step is None
-                              else self.step)
-        self.arrive_radius = _positive("ste.arrive_radius", 0.25 * self.step
-                                       if self.arrive_radius is None else self.arrive_radius)
 
     def _reset(self, shape: tuple[int, ...]) -> None:
         """A uniform prior of ``shape``; no move."""

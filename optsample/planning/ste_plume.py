@@ -1,12 +1,9 @@
 """Bayesian source-term estimation on Problem 1's analytic plume (beyond the thesis).
 
 What the robots are assumed to know
-    The form of the plume, the impulse response (3.7) they also fit (the study's ``plume.model``
-    and ``plume.normalisation``), with the wind they measure (the mean over the agents at each
-    step) as its advection; the region the source lies in; the study's a-priori values (Table
-    7.1's prior: the dispersion tensor and the amount ``C0``) and its a-priori release-time
-    window (the fit's global-start window); their sensors' data sheet (noise std, detection
-    limit, outlier rate). Not the source, the release time, the amount nor the true dispersion.
+    The impulse response (3.7) they also fit, advected by the wind they measure (the mean over
+    the agents); the region; the study's a-priori dispersion, amount and release-time window;
+    their sensors' data sheet. Not the source, the release time, the amount nor the true D.
 
 Model
     A reading at ``(x, y, t)`` is ``y = C0 s(x, y, t; x0, y0, t0) + e``, ``s`` the plume (3.7)
@@ -178,10 +175,6 @@ class PlumeSTEPlanner(PosteriorSeeker):
         ry = s[:, 1, None, None] - self.source_xy[None, :, 1, None] - w[1] * age
         return impulse_shape(rx, ry, age, self.dispersion, self.normalisation)
 
-    def _loglik(self, y, mean) -> np.ndarray:
-        return log_likelihood(y, mean, self.noise_std, self.rel_error, self.detection_limit,
-                              self.outlier_prob, self.outlier_density)
-
     def observe(self, sensor_xy, readings, t: float, wind=(0.0, 0.0)) -> None:
         """Bayes update with the readings (k,) of sensors at ``sensor_xy`` (k, 2) at time ``t``
         with the measured ``wind`` (2,) m/s."""
@@ -195,7 +188,9 @@ class PlumeSTEPlanner(PosteriorSeeker):
         if not active.any():
             return
         mean = S[:, active][:, :, None] * self.amounts[None, None, :]  # (k, n_active, n_amounts)
-        inc = self._loglik(y, mean) - self._loglik(y, np.zeros((len(y), 1)))
+        settings = (self.noise_std, self.rel_error, self.detection_limit, self.outlier_prob,
+                    self.outlier_density)
+        inc = log_likelihood(y, mean, *settings) - log_likelihood(y, np.zeros((len(y), 1)), *settings)
         self.log_post[active] += inc
         self.log_post -= self.log_post.max()
 
