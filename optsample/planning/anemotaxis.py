@@ -23,52 +23,26 @@ __all__ = ["AnemotaxisPlanner", "avoid_walls", "free_segment", "segment_cells", 
 
 
 def segment_cells(grid: OccupancyGrid, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Every cell ``[i, j]`` the closed segment from ``a`` to ``b`` ((2,) m each) touches, by an
-    exact grid traversal (Amanatides & Woo 1987) in which a crossing exactly through a cell
-    corner adds the cells on both sides. (k, 2) int; cells may lie off the grid."""
+    """Every cell ``[i, j]`` the closed segment from ``a`` to ``b`` ((2,) m each) touches, edges and
+    corners included: the closed cells of its bounding box that do not have all four corners
+    strictly on one side of its line (the separating-axis test). (k, 2) int; cells may lie off
+    the grid."""
     h = grid.spacing
     p = (np.asarray(a, dtype=float) - grid.origin) / h  # (x, y) in cell units
     q = (np.asarray(b, dtype=float) - grid.origin) / h
     # within round-off of a grid line is on it (so edge and corner contacts are not lost)
     p = np.where(np.abs(p - np.round(p)) < 1e-9, np.round(p), p)
     q = np.where(np.abs(q - np.round(q)) < 1e-9, np.round(q), q)
-    cell = np.floor(p).astype(int)  # (col, row)
-    end = np.floor(q).astype(int)
+    lo = np.ceil(np.minimum(p, q)).astype(int) - 1  # closed cells [c, c + 1] meeting the box
+    hi = np.floor(np.maximum(p, q)).astype(int)
+    cx, cy = (g.ravel() for g in np.meshgrid(np.arange(lo[0], hi[0] + 1),
+                                             np.arange(lo[1], hi[1] + 1), indexing="ij"))
     d = q - p
-    step = np.where(d > 0, 1, -1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_delta = np.where(d != 0, 1.0 / np.abs(d), np.inf)
-        nxt = np.where(d > 0, cell + 1 - p, p - cell)
-        t_max = np.where(d != 0, nxt * t_delta, np.inf)
-    out = [cell.copy()]
-    eps = 1e-12
-    for _ in range(int(np.abs(end - cell).sum()) + 4):
-        if np.array_equal(cell, end) or min(t_max) > 1.0 + eps:
-            break
-        if abs(t_max[0] - t_max[1]) <= eps:  # through a corner: both side cells are touched
-            out.append(cell + np.array([step[0], 0]))
-            out.append(cell + np.array([0, step[1]]))
-            cell = cell + step
-            t_max = t_max + t_delta
-        else:
-            ax = int(np.argmin(t_max))
-            cell = cell.copy()
-            cell[ax] += step[ax]
-            t_max[ax] += t_delta[ax]
-        out.append(cell.copy())
-    for pt in (p, q):  # an end on a cell edge or corner touches every cell around it
-        lo = np.floor(pt).astype(int)
-        on = pt == np.floor(pt)
-        for dx in ((0, -1) if on[0] else (0,)):
-            for dy in ((0, -1) if on[1] else (0,)):
-                out.append(lo + np.array([dx, dy]))
-    for ax in (0, 1):  # a segment along a grid line touches the cells on both sides of it
-        if d[ax] == 0 and p[ax] == np.floor(p[ax]):
-            shift = np.zeros(2, dtype=int)
-            shift[ax] = -1
-            out += [c + shift for c in list(out)]
-    cells = np.unique(np.array(out), axis=0)
-    return cells[:, ::-1]  # (row i, col j)
+    # each corner's signed distance (cells) from the segment's line, within 1e-9 of it is on it
+    dist = np.stack([d[0] * (cy + oy - p[1]) - d[1] * (cx + ox - p[0])
+                     for ox in (0, 1) for oy in (0, 1)]) / max(float(np.hypot(*d)), 1e-300)
+    touched = ~(np.all(dist > 1e-9, axis=0) | np.all(dist < -1e-9, axis=0))
+    return np.column_stack([cy[touched], cx[touched]])  # (row i, col j)
 
 
 def free_segment(no_fly: OccupancyGrid, a: np.ndarray, b: np.ndarray) -> bool:

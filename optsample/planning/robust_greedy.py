@@ -82,19 +82,20 @@ class SampleSet:
         key = (theta.tobytes(), cov.tobytes())
         q = np.asarray(ctx.q, dtype=float)
         wind = np.asarray(ctx.wind_model, dtype=float)
+
+        def fims(rows):
+            return np.array([fisher_information(self.model, rows, th, noise_std=self.noise_std,
+                                                wind=wind) for th in self.thetas])
+
         if key != self._key:
             self._key = key
             self.thetas = self.samples(theta, cov)
-            self.F_past = np.array([
-                fisher_information(self.model, q, th, noise_std=self.noise_std, wind=wind)
-                for th in self.thetas])
-            self._n_rows = len(q)
+            self.F_past = fims(q)
         elif len(q) > self._n_rows:
-            new = q[self._n_rows:]
-            self.F_past = self.F_past + np.array([
-                fisher_information(self.model, new, th, noise_std=self.noise_std, wind=wind)
-                for th in self.thetas])
-            self._n_rows = len(q)
+            self.F_past = self.F_past + fims(q[self._n_rows:])
+        else:
+            return
+        self._n_rows = len(q)
 
 
 def robust_greedy_function(model, formation: Formation, *, noise_std: float, ridge: float,
