@@ -17,6 +17,7 @@ from optsample.planning.infotaxis import (
     bayes_update,
     entropy,
     expected_entropy,
+    king_moves,
 )
 from optsample.world.occupancy import OccupancyGrid
 
@@ -182,7 +183,7 @@ def test_plan_follows_the_protocol_and_walls():
     grid = OccupancyGrid(np.zeros(2), 1.0, blocked)
     pl = InfotaxisPlanner(grid, grid, HITS, threshold=0.5, speed=1.0, dt=1.0, step=1.0)
     centre = np.array([5.5, 5.5])
-    for tgt, path in pl.candidate_moves(centre):
+    for tgt, path in king_moves(pl.no_fly, centre, pl.step):
         assert grid.is_free(tgt)[0]
         assert all(grid.is_free(w)[0] for w in path)
     ctx = PlanContext(t=0.0, step=0, centre=centre, heading=0.0, fleet=None,

@@ -1,12 +1,5 @@
-"""Simple planners of the :class:`optsample.planning.protocol.Planner` protocol, and a combinator.
-
-* :class:`Hold`: the formation stays where it is (the "static formation" baseline).
-* :class:`Lawnmower`: a boustrophedon sweep of a rectangle at constant speed (the sweep baseline,
-  and the exploration phase before the fit can be trusted).
-* :class:`ExploreThenExploit`: one planner until the mission's fit is trusted, then another for
-  good. Problem 1 needs it because the thesis's a-priori source position (1, 1) is far from the
-  truth (80, 80): the greedy gradient at the prior points at the wrong corner, and 85 m from the
-  source the samples are pure noise (docs/thesis-notes.md), so the plume must be found first.
+"""Simple planners of the :class:`optsample.planning.protocol.Planner` protocol (:class:`Hold`,
+:class:`Lawnmower`, the static and sweep baselines) and a combinator (:class:`ExploreThenExploit`).
 """
 
 from __future__ import annotations
@@ -126,6 +119,9 @@ class ExploreThenExploit:
 
     The switch is one-way, so a fit that briefly loses trust does not send the formation back to
     sweeping. The decision's mode is the sub-planner's, ``info["phase"]`` says which one ran.
+    Problem 1 needs it: 85 m from the source the samples are pure noise, so the greedy gradient at
+    the a-priori source (1, 1) points nowhere useful and the plume must be found first
+    (docs/thesis-notes.md).
     """
 
     explore: Planner

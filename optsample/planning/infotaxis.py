@@ -393,13 +393,9 @@ class InfotaxisPlanner(MoveSearch):
         return self._xy[int(np.argmax(self.position_belief()))].copy()
 
     # ------------------------------------------------------------------ moves
-    def candidate_moves(self, centre) -> list[tuple[np.ndarray, list]]:
-        """Reachable moves from ``centre`` (:func:`king_moves` of :attr:`step`)."""
-        return king_moves(self.no_fly, centre, self.step)
-
     def choose(self, centre, offsets, wind) -> tuple[np.ndarray | None, list, np.ndarray]:
         """The move minimising the expected entropy; returns (target, waypoints, scores)."""
-        moves = self.candidate_moves(centre)
+        moves = king_moves(self.no_fly, centre, self.step)
         if not moves:
             return None, [], np.zeros(0)
         n_ag = len(offsets)
