@@ -142,6 +142,7 @@ class GreedyDOptimal:
     name: str = "greedy"
     _fn: ca.Function = field(init=False, repr=False)
     _scale_of: tuple | None = field(default=None, init=False, repr=False)
+    _buf_slot: tuple | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         for key in ("noise_std", "epsilon", "v_sat", "Ts", "regularisation"):
@@ -161,9 +162,8 @@ class GreedyDOptimal:
         theta = np.asarray(theta, dtype=float)
         if scale is None:  # the estimate changes only at a fit: its scale is kept until then
             key = theta.tobytes()
-            last = self._scale_of
-            if last is not None and last[0] == key:
-                s = last[1]
+            if self._scale_of is not None and self._scale_of[0] == key:
+                s = self._scale_of[1]
             else:
                 s = np.asarray(parameter_scale(self.model, theta), dtype=float)
                 self._scale_of = (key, s)
@@ -186,8 +186,7 @@ class GreedyDOptimal:
 
     def _buffer(self):
         """(FunctionBuffer, evaluate, input arrays, J (1,), dJ_dchi (2,)), made once."""
-        slot = getattr(self, "_buf_slot", None)
-        if slot is None:
+        if self._buf_slot is None:
             fn = self._fn
             args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
             J_out, g_out = np.zeros(1), np.zeros(2)
@@ -196,9 +195,8 @@ class GreedyDOptimal:
                 buf.set_arg(i, memoryview(a))
             buf.set_res(0, memoryview(J_out))
             buf.set_res(1, memoryview(g_out))
-            slot = (buf, evaluate, args, J_out, g_out)  # keeps every bound array alive
-            self._buf_slot = slot
-        return slot
+            self._buf_slot = (buf, evaluate, args, J_out, g_out)  # keeps the bound arrays alive
+        return self._buf_slot
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
         """Eq. (6.6) at the context's centre, estimate and FIM."""

@@ -62,15 +62,12 @@ def log_likelihood(y: np.ndarray, mean: np.ndarray, noise_std: float, rel_error:
     density ``outlier_density`` (1 / the readings' range): the likelihood is the mixture."""
     y = np.asarray(y, dtype=float).reshape((-1,) + (1,) * (mean.ndim - 1))
     var = noise_std ** 2 + (rel_error * mean) ** 2
-    if detection_limit is None:
-        cen = np.zeros(y.shape, dtype=bool)
-    else:
-        cen = y <= detection_limit
     ll_g = -0.5 * (_LOG_2PI + np.log(var) + (y - mean) ** 2 / var)
     if outlier_prob > 0:
         ll_g = np.logaddexp(math.log1p(-outlier_prob) + ll_g,
                             math.log(outlier_prob) + math.log(outlier_density))
-    if detection_limit is not None and cen.any():
+    cen = np.zeros(y.shape, dtype=bool) if detection_limit is None else y <= detection_limit
+    if cen.any():
         ll_c = special.log_ndtr((detection_limit - mean) / np.sqrt(var))
         ll_g = np.where(cen, ll_c, ll_g)
     return ll_g.sum(axis=0)
