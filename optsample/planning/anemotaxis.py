@@ -19,56 +19,30 @@ from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.world.occupancy import OccupancyGrid
 
 __all__ = ["AnemotaxisPlanner", "avoid_walls", "free_segment", "segment_cells", "check_free_start",
-           "no_fly_free", "anemotaxis_mode"]
+           "anemotaxis_mode"]
 
 
 def segment_cells(grid: OccupancyGrid, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Every cell ``[i, j]`` the closed segment from ``a`` to ``b`` ((2,) m each) touches, by an
-    exact grid traversal (Amanatides & Woo 1987) in which a crossing exactly through a cell
-    corner adds the cells on both sides. (k, 2) int; cells may lie off the grid."""
+    """Every cell ``[i, j]`` the closed segment from ``a`` to ``b`` ((2,) m each) touches, edges and
+    corners included: the closed cells of its bounding box that do not have all four corners
+    strictly on one side of its line (the separating-axis test). (k, 2) int; cells may lie off
+    the grid."""
     h = grid.spacing
     p = (np.asarray(a, dtype=float) - grid.origin) / h  # (x, y) in cell units
     q = (np.asarray(b, dtype=float) - grid.origin) / h
     # within round-off of a grid line is on it (so edge and corner contacts are not lost)
     p = np.where(np.abs(p - np.round(p)) < 1e-9, np.round(p), p)
     q = np.where(np.abs(q - np.round(q)) < 1e-9, np.round(q), q)
-    cell = np.floor(p).astype(int)  # (col, row)
-    end = np.floor(q).astype(int)
+    lo = np.ceil(np.minimum(p, q)).astype(int) - 1  # closed cells [c, c + 1] meeting the box
+    hi = np.floor(np.maximum(p, q)).astype(int)
+    cx, cy = (g.ravel() for g in np.meshgrid(np.arange(lo[0], hi[0] + 1),
+                                             np.arange(lo[1], hi[1] + 1), indexing="ij"))
     d = q - p
-    step = np.where(d > 0, 1, -1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_delta = np.where(d != 0, 1.0 / np.abs(d), np.inf)
-        nxt = np.where(d > 0, cell + 1 - p, p - cell)
-        t_max = np.where(d != 0, nxt * t_delta, np.inf)
-    out = [cell.copy()]
-    eps = 1e-12
-    for _ in range(int(np.abs(end - cell).sum()) + 4):
-        if np.array_equal(cell, end) or min(t_max) > 1.0 + eps:
-            break
-        if abs(t_max[0] - t_max[1]) <= eps:  # through a corner: both side cells are touched
-            out.append(cell + np.array([step[0], 0]))
-            out.append(cell + np.array([0, step[1]]))
-            cell = cell + step
-            t_max = t_max + t_delta
-        else:
-            ax = int(np.argmin(t_max))
-            cell = cell.copy()
-            cell[ax] += step[ax]
-            t_max[ax] += t_delta[ax]
-        out.append(cell.copy())
-    for pt in (p, q):  # an end on a cell edge or corner touches every cell around it
-        lo = np.floor(pt).astype(int)
-        on = pt == np.floor(pt)
-        for dx in ((0, -1) if on[0] else (0,)):
-            for dy in ((0, -1) if on[1] else (0,)):
-                out.append(lo + np.array([dx, dy]))
-    for ax in (0, 1):  # a segment along a grid line touches the cells on both sides of it
-        if d[ax] == 0 and p[ax] == np.floor(p[ax]):
-            shift = np.zeros(2, dtype=int)
-            shift[ax] = -1
-            out += [c + shift for c in list(out)]
-    cells = np.unique(np.array(out), axis=0)
-    return cells[:, ::-1]  # (row i, col j)
+    # each corner's signed distance (cells) from the segment's line, within 1e-9 of it is on it
+    dist = np.stack([d[0] * (cy + oy - p[1]) - d[1] * (cx + ox - p[0])
+                     for ox in (0, 1) for oy in (0, 1)]) / max(float(np.hypot(*d)), 1e-300)
+    touched = ~(np.all(dist > 1e-9, axis=0) | np.all(dist < -1e-9, axis=0))
+    return np.column_stack([cy[touched], cx[touched]])  # (row i, col j)
 
 
 def free_segment(no_fly: OccupancyGrid, a: np.ndarray, b: np.ndarray) -> bool:
@@ -89,11 +63,6 @@ def anemotaxis_mode(velocity: np.ndarray, info: dict) -> str:
     if not np.any(np.asarray(velocity) != 0):
         return "hold"
     return "explore" if info.get("exploring") else "anemotaxis"
-
-
-def no_fly_free(no_fly: OccupancyGrid, xy) -> bool:
-    """True when the point (2,) m lies in a free cell of ``no_fly``."""
-    return bool(no_fly.is_free(np.asarray(xy, dtype=float))[0])
 
 
 def check_free_start(no_fly: OccupancyGrid, walls: OccupancyGrid | None, start, name: str = "start"
@@ -156,18 +125,12 @@ def avoid_walls(no_fly: OccupancyGrid, centre, velocity, Ts: float, *, lookahead
     turns = [0.0]
     for k in range(1, n_turn + 1):
         turns += [sign * k * step, -sign * k * step]
-    for turn in turns:
-        ang = base + turn
-        u = np.array([math.cos(ang), math.sin(ang)])
-        reach = speed * Ts + lookahead_m
-        if free_segment(no_fly, c, c + u * reach):
-            return u * speed, math.degrees(turn)
     # nothing free with the look-ahead: accept the shortest free step without it
-    for turn in turns:
-        ang = base + turn
-        u = np.array([math.cos(ang), math.sin(ang)])
-        if free_segment(no_fly, c, c + u * speed * Ts):
-            return u * speed, math.degrees(turn)
+    for reach in (speed * Ts + lookahead_m, speed * Ts):
+        for turn in turns:
+            u = np.array([math.cos(base + turn), math.sin(base + turn)])
+            if free_segment(no_fly, c, c + u * reach):
+                return u * speed, math.degrees(turn)
     return np.zeros(2), math.nan
 
 
@@ -232,10 +195,10 @@ class AnemotaxisPlanner:
         if wn > self.wind_floor:
             self._last_dir = -w / wn
         exploring = self._last_dir is None
+        info = {"wind_speed": wn, "turn_deg": 0.0, "blocked": False, "exploring": False}
         if exploring:
             if self.rng is None:
-                return np.zeros(2), {"wind_speed": wn, "turn_deg": 0.0, "blocked": False,
-                                     "exploring": False}
+                return np.zeros(2), info
             if self._run_dir is None:
                 a = float(self.rng.uniform(0.0, 2.0 * math.pi))
                 self._run_dir = np.array([math.cos(a), math.sin(a)])
@@ -245,16 +208,16 @@ class AnemotaxisPlanner:
                               prefer_sign=self._sign)
         if math.isfinite(turn) and turn != 0.0:
             self._sign = math.copysign(1.0, turn)
+        info["turn_deg"] = turn
         if exploring:  # an exploring run carries on along the wall-deflected direction
             sp = float(np.hypot(*v))
             if sp > 0:
                 self._run_dir = v / sp
-            return v, {"wind_speed": wn, "turn_deg": turn, "blocked": False, "exploring": True}
+            return v, {**info, "exploring": True}
         blocked = not math.isfinite(turn) or abs(turn) > self.max_turn_deg + 1e-9
-        if blocked and no_fly_free(self.no_fly, centre):
+        if blocked and self.no_fly.is_free(np.asarray(centre, dtype=float))[0]:
             v = np.zeros(2)
-        return v, {"wind_speed": wn, "turn_deg": turn, "blocked": bool(blocked),
-                   "exploring": False}
+        return v, {**info, "blocked": bool(blocked)}
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
         """One anemotaxis step (the :class:`~optsample.planning.protocol.Planner` protocol)."""

@@ -1,12 +1,5 @@
-"""Simple planners of the :class:`optsample.planning.protocol.Planner` protocol, and a combinator.
-
-* :class:`Hold`: the formation stays where it is (the "static formation" baseline).
-* :class:`Lawnmower`: a boustrophedon sweep of a rectangle at constant speed (the sweep baseline,
-  and the exploration phase before the fit can be trusted).
-* :class:`ExploreThenExploit`: one planner until the mission's fit is trusted, then another for
-  good. Problem 1 needs it because the thesis's a-priori source position (1, 1) is far from the
-  truth (80, 80): the greedy gradient at the prior points at the wrong corner, and 85 m from the
-  source the samples are pure noise (docs/thesis-notes.md), so the plume must be found first.
+"""Simple planners of the :class:`optsample.planning.protocol.Planner` protocol (:class:`Hold`,
+:class:`Lawnmower`, the static and sweep baselines) and a combinator (:class:`ExploreThenExploit`).
 """
 
 from __future__ import annotations
@@ -15,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from optsample.checks import positive
 from optsample.errors import ConfigError
 from optsample.planning.protocol import PlanContext, PlanDecision, Planner
 
@@ -90,10 +84,7 @@ class Lawnmower:
 
     def __post_init__(self) -> None:
         for key in ("spacing", "speed", "Ts"):
-            value = float(getattr(self, key))
-            if not (np.isfinite(value) and value > 0):
-                raise ConfigError(f"lawnmower.{key} must be > 0, got {value}")
-            setattr(self, key, value)
+            setattr(self, key, positive(f"lawnmower.{key}", getattr(self, key)))
         lawnmower_waypoints(self.bounds, self.spacing, (self.bounds[0], self.bounds[1]))
 
     def reset(self) -> None:
@@ -128,6 +119,9 @@ class ExploreThenExploit:
 
     The switch is one-way, so a fit that briefly loses trust does not send the formation back to
     sweeping. The decision's mode is the sub-planner's, ``info["phase"]`` says which one ran.
+    Problem 1 needs it: 85 m from the source the samples are pure noise, so the greedy gradient at
+    the a-priori source (1, 1) points nowhere useful and the plume must be found first
+    (docs/thesis-notes.md).
     """
 
     explore: Planner

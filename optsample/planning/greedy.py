@@ -5,29 +5,26 @@
 * ``F_past`` the Fisher information (6.2) of the samples taken so far, at the current estimate;
 * ``F_next(chi)`` that of the next samples, one per agent at its formation position about ``chi``
   (rotated by the centre's heading, (4.8)) at the next sampling time;
-* ``S = diag(s)`` the parameter scale (:func:`optsample.estimation.parameter_scale`): the FIM in
-  scaled parameters, since ``C0 ~ 1e6`` beside ``D ~ 0.07`` (docs/thesis-notes.md, note on (6.5));
-* ``log det`` instead of the thesis's ``det``: the same maximiser, and it neither overflows nor
-  vanishes (docs/thesis-notes.md). The ``regularisation`` keeps ``J`` finite while the samples so far do not
-  identify every parameter (before the plume is seen); once the information is much larger than
-  ``regularisation`` it changes nothing.
+* ``S = diag(s)`` the parameter scale (:func:`optsample.estimation.parameter_scale`), since
+  ``C0 ~ 1e6`` beside ``D ~ 0.07``; ``log det`` for the thesis's ``det`` (the same maximiser,
+  without overflow; docs/thesis-notes.md). ``regularisation`` keeps ``J`` finite while the samples
+  do not identify every parameter.
 
-The commanded velocity is ``v = epsilon dJ/dchi`` saturated at ``v_sat`` (6.6). The gradient is
-exact (CasADi AD of the unrolled Cholesky), and the graph is built once, when the planner is made,
-with the estimate, ``F_past``, the scale, the time, the heading and the wind as inputs, so one
-function serves every step of every mission.
+The velocity is ``v = epsilon dJ/dchi`` saturated at ``v_sat`` (6.6), the gradient exact (CasADi
+AD), from one graph per model and formation with the estimate, ``F_past``, the scale, the time,
+the heading and the wind as inputs.
 """
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
-from optsample.errors import ConfigError
+from optsample.checks import positive
 from optsample.estimation import fim_expression, logdet_expression, parameter_scale
+from optsample.memo import per_object
 from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.robots import Formation
 
@@ -59,8 +56,7 @@ def greedy_function(model, formation: Formation, *, noise_std: float, regularisa
 
     Inputs: ``chi`` (2,) m, ``heading`` rad, ``theta`` (p,), ``F_past`` (p, p) unscaled FIM of the
     samples so far, ``scale`` (p,), ``t`` (s) time of the next samples, ``wind`` (2,) m/s.
-    Outputs: ``J`` (log det of the scaled FIM with the next samples, plus regularisation) and ``dJ_dchi``
-    (2,), the gradient of (6.5) with log det.
+    Outputs: ``J`` (module docstring) and ``dJ_dchi`` (2,).
     """
     p = model.n_params
     chi = ca.SX.sym("chi", 2)
@@ -81,25 +77,26 @@ def greedy_function(model, formation: Formation, *, noise_std: float, regularisa
                        ["J", "dJ_dchi"])
 
 
-#: Per model: the ``greedy_dopt`` functions already built, keyed by the formation's offsets, the
-#: noise std and the regularisation (a study builds a planner per mission; the graph is the same).
-_FUNCTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def _cached_greedy_function(model, formation: Formation, noise_std: float,
+@per_object
+def _cached_greedy_function(model, offsets: bytes, n_agents: int, noise_std: float,
                             regularisation: float) -> ca.Function:
-    """:func:`greedy_function`, built once per model, formation, noise std and regularisation."""
-    off = np.ascontiguousarray(formation.offsets, dtype=float)
-    key = (off.shape, off.tobytes(), float(noise_std), float(regularisation))
-    try:
-        per_model = _FUNCTIONS.setdefault(model, {})
-    except TypeError:  # a model that cannot be weakly referenced: no cache
-        return greedy_function(model, formation, noise_std=noise_std, regularisation=regularisation)
-    fn = per_model.get(key)
-    if fn is None:
-        fn = greedy_function(model, formation, noise_std=noise_std, regularisation=regularisation)
-        per_model[key] = fn
-    return fn
+    """:func:`greedy_function` of the formation of ``offsets`` (its (n_agents, 2) float64 bytes),
+    built once per model, formation, noise std and regularisation (a study makes a planner per
+    mission; the graph is the same)."""
+    formation = Formation(np.frombuffer(offsets).reshape(n_agents, 2))
+    return greedy_function(model, formation, noise_std=noise_std, regularisation=regularisation)
+
+
+def ascent_decision(J: float, g: np.ndarray, epsilon: float, v_sat: float,
+                    **info) -> PlanDecision:
+    """The decision of (6.6) for the criterion ``J`` and its gradient ``g`` (2,): ``epsilon g``
+    saturated at ``v_sat`` m/s (mode "greedy"), or a hold when either is not finite."""
+    if not (np.isfinite(J) and np.all(np.isfinite(g))):
+        return PlanDecision(np.zeros(2), mode="hold", info={"J": J, "reason": "non-finite"})
+    v_raw = epsilon * g
+    return PlanDecision(saturate(v_raw, v_sat), mode="greedy",
+                        info={"J": J, "grad_norm": float(np.linalg.norm(g)), **info,
+                              "saturated": bool(np.linalg.norm(v_raw) >= v_sat)})
 
 
 @dataclass(eq=False)
@@ -114,7 +111,7 @@ class GreedyDOptimal:
     epsilon : gain of (6.6), m^2/s per unit of J (J is dimensionless), > 0.
     v_sat : saturation speed of the virtual centre (6.6), m/s, > 0.
     Ts : sampling time in s: the next samples are taken at ``ctx.t + Ts``.
-    regularisation : added to the scaled FIM before the log det (see the module doc), > 0.
+    regularisation : added to the scaled FIM before the log det, > 0.
 
     Examples
     --------
@@ -144,16 +141,14 @@ class GreedyDOptimal:
     regularisation: float = 1e-6
     name: str = "greedy"
     _fn: ca.Function = field(init=False, repr=False)
-    #: ``(theta bytes, scale)`` of the last estimate (the scale is kept until the estimate changes)
     _scale_of: tuple | None = field(default=None, init=False, repr=False)
+    _buf_slot: tuple | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         for key in ("noise_std", "epsilon", "v_sat", "Ts", "regularisation"):
-            value = float(getattr(self, key))
-            if not (np.isfinite(value) and value > 0):
-                raise ConfigError(f"greedy.{key} must be > 0, got {value}")
-            setattr(self, key, value)
-        self._fn = _cached_greedy_function(self.model, self.formation, self.noise_std,
+            setattr(self, key, positive(f"greedy.{key}", getattr(self, key)))
+        off = np.ascontiguousarray(self.formation.offsets, dtype=float)
+        self._fn = _cached_greedy_function(self.model, off.tobytes(), len(off), self.noise_std,
                                            self.regularisation)
 
     @property
@@ -167,17 +162,15 @@ class GreedyDOptimal:
         theta = np.asarray(theta, dtype=float)
         if scale is None:  # the estimate changes only at a fit: its scale is kept until then
             key = theta.tobytes()
-            last = self._scale_of
-            if last is not None and last[0] == key:
-                s = last[1]
+            if self._scale_of is not None and self._scale_of[0] == key:
+                s = self._scale_of[1]
             else:
                 s = np.asarray(parameter_scale(self.model, theta), dtype=float)
                 self._scale_of = (key, s)
         else:
             s = np.asarray(scale, float)
         w = np.zeros(2) if wind is None else np.asarray(wind, dtype=float)
-        # one evaluation through a FunctionBuffer bound to these arrays: the same function on
-        # the same inputs as a Function call, without its DM conversions (~0.1 ms per step)
+        # a FunctionBuffer bound to these arrays: a Function call without its DM conversions
         buf, evaluate, args, J_out, g_out = self._buffer()
         args[0][:] = np.asarray(chi, float).reshape(2)
         args[1][0] = float(heading)
@@ -193,8 +186,7 @@ class GreedyDOptimal:
 
     def _buffer(self):
         """(FunctionBuffer, evaluate, input arrays, J (1,), dJ_dchi (2,)), made once."""
-        slot = getattr(self, "_buf_slot", None)
-        if slot is None:
+        if self._buf_slot is None:
             fn = self._fn
             args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
             J_out, g_out = np.zeros(1), np.zeros(2)
@@ -203,18 +195,11 @@ class GreedyDOptimal:
                 buf.set_arg(i, memoryview(a))
             buf.set_res(0, memoryview(J_out))
             buf.set_res(1, memoryview(g_out))
-            slot = (buf, evaluate, args, J_out, g_out)  # keeps every bound array alive
-            self._buf_slot = slot
-        return slot
+            self._buf_slot = (buf, evaluate, args, J_out, g_out)  # keeps the bound arrays alive
+        return self._buf_slot
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
         """Eq. (6.6) at the context's centre, estimate and FIM."""
         J, g = self.objective(ctx.centre, ctx.heading, ctx.theta_hat, ctx.fim, ctx.t + self.Ts,
                               ctx.wind_model)
-        if not (np.isfinite(J) and np.all(np.isfinite(g))):
-            return PlanDecision(np.zeros(2), mode="hold", info={"J": J, "reason": "non-finite"})
-        v_raw = self.epsilon * g
-        v = saturate(v_raw, self.v_sat)
-        return PlanDecision(v, mode="greedy",
-                            info={"J": J, "grad_norm": float(np.linalg.norm(g)),
-                                  "saturated": bool(np.linalg.norm(v_raw) >= self.v_sat)})
+        return ascent_decision(J, g, self.epsilon, self.v_sat)

@@ -17,32 +17,23 @@ Observation model
     binary detection: the reading exceeds ``threshold``, with ``P(detect | r0) = 1 - exp(-R dt)``;
     agents are conditionally independent given the source; a missing reading (NaN) says nothing.
 Unknown emission rate
-    The paper takes the source's emission rate as known. With ``rates`` given, the belief is over
-    (cell, rate) pairs, uniform over a grid of rates (the hit rate is linear in the rate), Bayes
-    updates the joint, and the entropy the moves minimise is that of the position's marginal.
-    A single known rate that is too low makes every sustained detection far from the source
-    impossible under the model, so the belief collapses onto the cells next to the agents
-    (docs/sensors-and-baselines.md, "Why infotaxis found nothing in the rooms").
+    The paper takes the emission rate as known. With ``rates`` given, the belief is over (cell,
+    rate) pairs, uniform over a grid of rates (the hit rate is linear in the rate), and the entropy
+    the moves minimise is that of the position's marginal.
 Not finding
-    As in the paper, the search ends when an agent comes within ``found_radius`` of the source; an
-    agent there whose search goes on has learned the source is not there, so the belief of the
+    The search ends when an agent comes within ``found_radius`` of the source, so the belief of the
     cells within ``found_radius`` of every agent is set to zero at each step.
 Move
-    Among the formation's reachable moves (the centre moved by ``step`` m along x, y or both: the
-    8 king moves, to a free cell of the no-fly grid that A* reaches within ``1.5`` times the
-    move's length), the one that minimises
-    the expected entropy after one sample at the new place,
+    Among the formation's reachable king moves (:func:`king_moves`), the one that minimises the
+    expected entropy after one sample at the new place,
 
         E[S'] = (1 - P_found) sum_o p(o | not found) S(b | o, not found)   (the found branch has S = 0),
 
-    summed over all ``2^n_agents`` detection patterns ``o``. The centre then follows the A* path's
-    corners at ``speed``; a new move is chosen on arrival (within ``arrive_radius``), or when a
-    move is not done in three times its travel time (a wall holds the formation).
+    summed over all ``2^n_agents`` detection patterns ``o``; the centre then follows the move's
+    waypoints at ``speed`` (:class:`MoveSearch`).
 
 The model's constants (``rate``, ``D``, ``tau``, ``a``, ``threshold``) are settings of the
-strategy, not properties of the truth: they are chosen once (on one case) and kept.
-
-See docs/sensors-and-baselines.md.
+strategy, chosen once and kept. See docs/sensors-and-baselines.md.
 """
 
 from __future__ import annotations
@@ -249,8 +240,59 @@ def follow(no_fly: OccupancyGrid, centre, path: list, speed: float, dt: float,
 
 
 @dataclass(eq=False)
-class InfotaxisPlanner:
-    """Infotaxis as a :class:`~optsample.planning.protocol.Planner` (module docstring).
+class MoveSearch:
+    """The state of a search by moves (:func:`king_moves`) and its step: a move chosen on
+    arrival (within ``arrive_radius``) or when it is given up, then followed (:func:`follow`).
+    A subclass has the fields ``no_fly``, ``step``, ``speed``, ``dt`` and ``arrive_radius``."""
+
+    _target: np.ndarray | None = field(default=None, init=False, repr=False)
+    _path: list = field(default_factory=list, init=False, repr=False)
+    _on_move: int = field(default=0, init=False, repr=False)
+    n_moves: int = field(default=0, init=False)
+
+    def _check_moves(self, prefix: str) -> None:
+        """The moving settings (ConfigError naming the field); ``step`` defaults to two no-fly
+        cells, ``arrive_radius`` to a quarter step."""
+        self.speed = _positive(f"{prefix}.speed", self.speed)
+        self.dt = _positive("dt", self.dt)
+        self.step = _positive(f"{prefix}.step", 2.0 * self.no_fly.spacing if self.step is None
+                              else self.step)
+        self.arrive_radius = _positive(f"{prefix}.arrive_radius", 0.25 * self.step
+                                       if self.arrive_radius is None else self.arrive_radius)
+
+    def _reset_moves(self) -> None:
+        self._target = None
+        self._path = []
+        self._on_move = 0
+        self.n_moves = 0
+
+    def _move(self, chi: np.ndarray, choose, mode: str, estimate: np.ndarray, info: dict, *,
+              score: tuple[str, object], new: bool = False) -> PlanDecision:
+        """One step towards the current move's target, choosing the next move first when this one
+        is done, given up or ``new``: ``choose()`` returns (target or None, waypoints, scores),
+        ``info[score[0]]`` is ``score[1](scores)``."""
+        self._on_move += 1
+        # a move not done in three times its travel time (held by a wall) is given up
+        stalled = self._on_move > 3 * (1.5 * self.step / (self.speed * self.dt)) + 3
+        if new or self._target is None or stalled or \
+                np.hypot(*(self._target - chi)) <= self.arrive_radius:
+            tgt, path, scores = choose()
+            self._target, self._path, self._on_move = tgt, path, 0
+            if tgt is not None:
+                self.n_moves += 1
+                info[score[0]] = float(score[1](scores))
+        if self._target is None:
+            return PlanDecision(velocity=np.zeros(2), mode="hold", target=estimate, info=info)
+        if not self._path:
+            self._path = [self._target]
+        v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
+        info["n_moves"] = self.n_moves
+        return PlanDecision(velocity=v, mode=mode, target=estimate, info=info)
+
+
+@dataclass(eq=False)
+class InfotaxisPlanner(MoveSearch):
+    """Infotaxis (module docstring).
 
     Parameters
     ----------
@@ -285,10 +327,6 @@ class InfotaxisPlanner:
     name: str = "infotaxis"
     belief: np.ndarray = field(init=False, repr=False)
     _xy: np.ndarray = field(init=False, repr=False)
-    _target: np.ndarray | None = field(default=None, init=False, repr=False)
-    _path: list = field(default_factory=list, init=False, repr=False)
-    _on_move: int = field(default=0, init=False, repr=False)
-    n_moves: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.cells, OccupancyGrid) or not isinstance(self.no_fly, OccupancyGrid):
@@ -297,14 +335,9 @@ class InfotaxisPlanner:
             raise ConfigError(f"infotaxis.hits must be a HitModel, got {type(self.hits).__name__}")
         if not math.isfinite(float(self.threshold)):
             raise ConfigError(f"infotaxis.threshold must be a finite number, got {self.threshold!r}")
-        self.speed = _positive("infotaxis.speed", self.speed)
-        self.dt = _positive("dt", self.dt)
-        self.step = _positive("infotaxis.step", 2.0 * self.no_fly.spacing if self.step is None
-                              else self.step)
+        self._check_moves("infotaxis")
         self.found_radius = _positive("infotaxis.found_radius", self.hits.sensor_radius
                                       if self.found_radius is None else self.found_radius)
-        self.arrive_radius = _positive("infotaxis.arrive_radius", 0.25 * self.step
-                                       if self.arrive_radius is None else self.arrive_radius)
         free = np.argwhere(self.cells.free)
         if free.size == 0:
             raise ConfigError("infotaxis.cells has no free cell (no candidate source)")
@@ -325,10 +358,7 @@ class InfotaxisPlanner:
         """Uniform belief, no move."""
         n = len(self._xy) * len(self.rates)
         self.belief = np.full(n, 1.0 / n)
-        self._target = None
-        self._path = []
-        self._on_move = 0
-        self.n_moves = 0
+        self._reset_moves()
 
     # ------------------------------------------------------------------ belief
     def observe(self, sensor_xy, readings, wind) -> None:
@@ -338,7 +368,7 @@ class InfotaxisPlanner:
         det = np.where(np.isfinite(r), (r > self.threshold).astype(float), np.nan)
         p = self.detection_probability(s, wind)
         b = bayes_update(self.belief, p, det)
-        b = np.where(np.repeat(self._near(s), len(self.rates)), 0.0, b)
+        b = np.where(np.repeat(self._near_each(s).any(axis=0), len(self.rates)), 0.0, b)
         tot = b.sum()
         self.belief = b / tot if tot > 0 else np.full_like(b, 1.0 / b.size)
 
@@ -354,24 +384,18 @@ class InfotaxisPlanner:
         return marginal(self.belief, len(self.rates))
 
     def _near_each(self, sensor_xy) -> np.ndarray:
+        """(n, m) bool: candidate cell j within ``found_radius`` of sensor i."""
         d = sensor_xy[:, None, :] - self._xy[None, :, :]
         return (d[..., 0] ** 2 + d[..., 1] ** 2) <= self.found_radius ** 2
-
-    def _near(self, sensor_xy) -> np.ndarray:
-        return self._near_each(sensor_xy).any(axis=0)
 
     def estimate(self) -> np.ndarray:
         """The most probable source cell's centre (2,) m."""
         return self._xy[int(np.argmax(self.position_belief()))].copy()
 
     # ------------------------------------------------------------------ moves
-    def candidate_moves(self, centre) -> list[tuple[np.ndarray, list]]:
-        """Reachable moves from ``centre`` (:func:`king_moves` of :attr:`step`)."""
-        return king_moves(self.no_fly, centre, self.step)
-
     def choose(self, centre, offsets, wind) -> tuple[np.ndarray | None, list, np.ndarray]:
         """The move minimising the expected entropy; returns (target, waypoints, scores)."""
-        moves = self.candidate_moves(centre)
+        moves = king_moves(self.no_fly, centre, self.step)
         if not moves:
             return None, [], np.zeros(0)
         n_ag = len(offsets)
@@ -393,19 +417,5 @@ class InfotaxisPlanner:
         wind = mean_wind(ctx)
         self.observe(sxy, ctx.concentration_at_agents, wind)
         info = {"entropy": entropy(self.position_belief()), "estimate": self.estimate().tolist()}
-        self._on_move += 1
-        # a move not done in three times its travel time (held by a wall) is given up
-        stalled = self._on_move > 3 * (1.5 * self.step / (self.speed * self.dt)) + 3
-        if self._target is None or stalled or np.hypot(*(self._target - chi)) <= self.arrive_radius:
-            tgt, path, scores = self.choose(chi, sxy - chi[None, :], wind)
-            self._target, self._path, self._on_move = tgt, path, 0
-            if tgt is not None:
-                self.n_moves += 1
-                info["expected_entropy"] = float(scores.min())
-        if self._target is None:
-            return PlanDecision(velocity=np.zeros(2), mode="hold", target=self.estimate(), info=info)
-        if not self._path:
-            self._path = [self._target]
-        v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
-        info["n_moves"] = self.n_moves
-        return PlanDecision(velocity=v, mode="infotaxis", target=self.estimate(), info=info)
+        return self._move(chi, lambda: self.choose(chi, sxy - chi[None, :], wind), "infotaxis",
+                          self.estimate(), info, score=("expected_entropy", np.min))

@@ -7,16 +7,9 @@ criterion of :mod:`optsample.estimation.robust_design` over samples ``theta_1 ..
     J(chi) = combine_k  log det( S (F_past(theta_k) + F_next(chi; theta_k)) S + ridge I )
 
 with ``combine`` the mean (ED) or the smoothed minimum (maximin). ``F_past(theta_k)`` is the
-information of the samples taken so far *at the sample* ``theta_k``, not at the estimate: under
-parameter uncertainty the past design is as uncertain as the next one. The graph is built once with
-the samples and their past FIMs as inputs (``(p, S)`` and ``(p, p S)``), so one function serves every
-step; the gradient is exact (CasADi AD).
-
-Samples are redrawn (from the same standard-normal draws, common random numbers) whenever the
-estimate changes; the past FIMs at the samples are then recomputed from all samples so far, and
-between fits only the newest samples' rows are added. Before the first fit, or while the estimate's
-covariance is not finite, the covariance is capped (``max_rel_std``) so that the samples stay finite.
-See docs/robust.md.
+information of the samples taken so far *at the sample* ``theta_k``, not at the estimate (the
+past design is as uncertain as the next one), kept by :class:`SampleSet`. One graph takes the
+samples and their past FIMs as inputs; the gradient is exact (CasADi AD). See docs/robust.md.
 """
 
 from __future__ import annotations
@@ -26,6 +19,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from optsample.checks import positive
 from optsample.errors import ConfigError
 from optsample.estimation import fim_expression, fisher_information, parameter_scale
 from optsample.estimation.robust_design import (
@@ -34,7 +28,7 @@ from optsample.estimation.robust_design import (
     robust_expression,
     standard_draws,
 )
-from optsample.planning.greedy import formation_points, saturate
+from optsample.planning.greedy import ascent_decision, formation_points
 from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.robots import Formation
 
@@ -44,9 +38,10 @@ __all__ = ["RobustGreedyDOptimal", "robust_greedy_function", "SampleSet"]
 class SampleSet:
     """Parameter samples and the past samples' FIM at each, kept up to date along a mission.
 
-    The samples are redrawn (same standard-normal draws) when the estimate or its covariance
-    changes, and the past FIMs are then recomputed from all samples so far; between fits only the
-    new rows are added. Shared by the robust greedy and receding-horizon planners.
+    The samples are redrawn (the same standard-normal draws: common random numbers) when the
+    estimate or its covariance changes, and the past FIMs are then recomputed from all samples so
+    far; between fits only the new rows are added. Before the first fit, or while the covariance
+    is not finite, it is capped (``max_rel_std``). Shared by the robust greedy and horizon planners.
 
     Parameters
     ----------
@@ -87,19 +82,20 @@ class SampleSet:
         key = (theta.tobytes(), cov.tobytes())
         q = np.asarray(ctx.q, dtype=float)
         wind = np.asarray(ctx.wind_model, dtype=float)
+
+        def fims(rows):
+            return np.array([fisher_information(self.model, rows, th, noise_std=self.noise_std,
+                                                wind=wind) for th in self.thetas])
+
         if key != self._key:
             self._key = key
             self.thetas = self.samples(theta, cov)
-            self.F_past = np.array([
-                fisher_information(self.model, q, th, noise_std=self.noise_std, wind=wind)
-                for th in self.thetas])
-            self._n_rows = len(q)
+            self.F_past = fims(q)
         elif len(q) > self._n_rows:
-            new = q[self._n_rows:]
-            self.F_past = self.F_past + np.array([
-                fisher_information(self.model, new, th, noise_std=self.noise_std, wind=wind)
-                for th in self.thetas])
-            self._n_rows = len(q)
+            self.F_past = self.F_past + fims(q[self._n_rows:])
+        else:
+            return
+        self._n_rows = len(q)
 
 
 def robust_greedy_function(model, formation: Formation, *, noise_std: float, ridge: float,
@@ -177,10 +173,7 @@ class RobustGreedyDOptimal:
 
     def __post_init__(self) -> None:
         for key in ("noise_std", "epsilon", "v_sat", "Ts", "ridge", "smoothing", "max_rel_std"):
-            value = float(getattr(self, key))
-            if not (np.isfinite(value) and value > 0):
-                raise ConfigError(f"robust.{key} must be > 0, got {value}")
-            setattr(self, key, value)
+            setattr(self, key, positive(f"robust.{key}", getattr(self, key)))
         if self.criterion not in ROBUST_CRITERIA:
             raise ConfigError(f"robust.criterion must be one of {list(ROBUST_CRITERIA)}, "
                               f"got {self.criterion!r}")
@@ -215,14 +208,6 @@ class RobustGreedyDOptimal:
         """(S, p) parameter samples for an estimate and its covariance (or the prior samples)."""
         return self._set.samples(theta_hat, covariance)
 
-    @property
-    def _thetas(self) -> np.ndarray | None:
-        return self._set.thetas
-
-    @property
-    def _F_past(self) -> np.ndarray | None:
-        return self._set.F_past
-
     def objective(self, chi, heading: float, thetas, F_past, scale, t: float, wind=None
                   ) -> tuple[float, np.ndarray, np.ndarray]:
         """``(J, dJ/dchi, per-sample log dets)`` for samples ``thetas`` (S, p) and their unscaled
@@ -240,14 +225,7 @@ class RobustGreedyDOptimal:
         """Eq. (6.6) on the robust criterion at the context's centre."""
         self._set.update(ctx)
         s = parameter_scale(self.model, ctx.theta_hat)
-        J, g, lds = self.objective(ctx.centre, ctx.heading, self._thetas, self._F_past, s,
+        J, g, lds = self.objective(ctx.centre, ctx.heading, self._set.thetas, self._set.F_past, s,
                                    ctx.t + self.Ts, ctx.wind_model)
-        if not (np.isfinite(J) and np.all(np.isfinite(g))):
-            return PlanDecision(np.zeros(2), mode="hold", info={"J": J, "reason": "non-finite"})
-        v_raw = self.epsilon * g
-        v = saturate(v_raw, self.v_sat)
-        return PlanDecision(v, mode="greedy",
-                            info={"J": J, "grad_norm": float(np.linalg.norm(g)),
-                                  "logdet_min": float(np.min(lds)),
-                                  "logdet_mean": float(np.mean(lds)),
-                                  "saturated": bool(np.linalg.norm(v_raw) >= self.v_sat)})
+        return ascent_decision(J, g, self.epsilon, self.v_sat, logdet_min=float(np.min(lds)),
+                               logdet_mean=float(np.mean(lds)))

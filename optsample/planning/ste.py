@@ -1,14 +1,10 @@
 """Bayesian source-term estimation on the room's computed flow (beyond the thesis).
 
 What the robots are assumed to know
-    The room's geometry (walls, openings), the inlets' speeds and the outlets' pressures, the air's
-    viscosity and the contaminant's diffusivity: from these they compute the ventilation flow
-    themselves (:func:`optsample.world.flow.solve_flow`, the same solver the simulation's truth
-    uses, so in simulation their flow is the true flow), and the transport's sensitivities on it
-    by the adjoint (:mod:`optsample.world.adjoint`, first-order upwind, where the truth uses a TVD
-    scheme). They know the release started at ``t = 0`` of the mission clock and has been held
-    since, and their sensors' noise level. They do not know where the source is (a fluid cell,
-    or one of the openings), nor its strength; they never read the truth's concentration field.
+    The room and its ventilation (they compute the flow, :func:`optsample.world.flow.solve_flow`,
+    and the transport's sensitivities, :mod:`optsample.world.adjoint`), that the release started
+    at ``t = 0`` and their sensors' noise; not the source nor its strength
+    (docs/sensors-and-baselines.md).
 
 Model
     A reading at cell ``r`` at time ``t`` is ``y = q G_j(r, t) + e``: linear in the source term
@@ -45,8 +41,8 @@ from scipy import special
 
 from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
-from optsample.planning.astar import astar
-from optsample.planning.infotaxis import follow, king_moves
+from optsample.planning.astar import astar_world
+from optsample.planning.infotaxis import MoveSearch, follow, king_moves
 from optsample.planning.protocol import PlanContext, PlanDecision
 from optsample.world.occupancy import OccupancyGrid
 
@@ -66,15 +62,12 @@ def log_likelihood(y: np.ndarray, mean: np.ndarray, noise_std: float, rel_error:
     density ``outlier_density`` (1 / the readings' range): the likelihood is the mixture."""
     y = np.asarray(y, dtype=float).reshape((-1,) + (1,) * (mean.ndim - 1))
     var = noise_std ** 2 + (rel_error * mean) ** 2
-    if detection_limit is None:
-        cen = np.zeros(y.shape, dtype=bool)
-    else:
-        cen = y <= detection_limit
     ll_g = -0.5 * (_LOG_2PI + np.log(var) + (y - mean) ** 2 / var)
     if outlier_prob > 0:
         ll_g = np.logaddexp(math.log1p(-outlier_prob) + ll_g,
                             math.log(outlier_prob) + math.log(outlier_density))
-    if detection_limit is not None and cen.any():
+    cen = np.zeros(y.shape, dtype=bool) if detection_limit is None else y <= detection_limit
+    if cen.any():
         ll_c = special.log_ndtr((detection_limit - mean) / np.sqrt(var))
         ll_g = np.where(cen, ll_c, ll_g)
     return ll_g.sum(axis=0)
@@ -107,32 +100,27 @@ def information_gains(mu_moves: np.ndarray, noise_std: float, rel_error: float,
 
 
 @dataclass(eq=False)
-class PosteriorSeeker:
-    """What the STE planners share (the base of dataclass planners): the state of the moves,
-    summaries of a grid posterior ``log_post`` whose first axis is the candidate source (at
-    ``source_xy`` (n_sources, 2) m), the checks of the sensing and moving settings, and the
-    :meth:`plan` loop of the module docstring: update, then a move for information or, once
-    the position spread is below ``commit_std``, the A* path to the estimate.
+class PosteriorSeeker(MoveSearch):
+    """What the STE planners share (the base of dataclass planners): summaries of a grid
+    posterior ``log_post`` whose first axis is the candidate source (at ``source_xy``
+    (n_sources, 2) m), the checks of the sensing and moving settings, the choice of the move of
+    largest information gain, and the :meth:`plan` loop of the module docstring.
 
     A subclass has the fields ``no_fly``, ``source_xy``, ``noise_std``, ``speed``, ``dt``,
     ``rng``, ``step``, ``rel_error``, ``outlier_prob``, ``outlier_density``, ``n_draws``,
     ``commit_std``, ``arrive_radius``, and the methods ``_update(ctx)`` (the Bayes update with
-    the context's readings) and ``choose(centre, offsets, t_next, ctx) -> (target, waypoints,
-    gains)``.
+    the context's readings) and ``_predict(sensors, draws, t, ctx)`` (the readings' means
+    (n_moves, n_draws, k) at sensors (n_moves, k, 2) m at time ``t`` s under the posterior
+    draws, :meth:`_draws`).
     """
 
     log_post: np.ndarray = field(init=False, repr=False)
-    _target: np.ndarray | None = field(default=None, init=False, repr=False)
-    _path: list = field(default_factory=list, init=False, repr=False)
-    _on_move: int = field(default=0, init=False, repr=False)
     _mode: str = field(default="ste", init=False, repr=False)
-    n_moves: int = field(default=0, init=False)
 
     def _check_settings(self) -> None:
         """The sensing and Monte-Carlo settings (ConfigError naming the field and the value)."""
         self.noise_std = _positive("ste.noise_std", self.noise_std)
-        self.speed = _positive("ste.speed", self.speed)
-        self.dt = _positive("dt", self.dt)
+        self._check_moves("ste")
         if not isinstance(self.rng, np.random.Generator):
             raise ConfigError(f"rng must be a numpy Generator, got {type(self.rng).__name__}")
         if not (math.isfinite(self.rel_error) and self.rel_error >= 0):
@@ -143,12 +131,11 @@ class PosteriorSeeker:
         if not (isinstance(self.n_draws, int) and self.n_draws >= 2):
             raise ConfigError(f"ste.n_draws must be an integer >= 2, got {self.n_draws!r}")
 
-    def _reset_moves(self) -> None:
-        self._target = None
-        self._path = []
-        self._on_move = 0
+    def _reset(self, shape: tuple[int, ...]) -> None:
+        """A uniform prior of ``shape``; no move."""
+        self.log_post = np.zeros(shape)
         self._mode = "ste"
-        self.n_moves = 0
+        self._reset_moves()
 
     def posterior(self) -> np.ndarray:
         """The posterior probabilities, ``log_post``'s shape."""
@@ -178,13 +165,22 @@ class PosteriorSeeker:
         return np.unravel_index(idx, p.shape)
 
     def _path_to(self, centre, goal_xy) -> list:
-        grid = self.no_fly
-        start = tuple(grid.world_to_cell(np.asarray(centre, dtype=float))[0])
-        goal = tuple(grid.world_to_cell(np.asarray(goal_xy, dtype=float))[0])
-        path = astar(grid.blocked, start, goal, spacing=grid.spacing, snap=True)
-        if not path.found:
-            return []
-        return list(grid.cell_to_world(path.corners()))[1:]
+        path = astar_world(self.no_fly, centre, goal_xy)
+        return list(self.no_fly.cell_to_world(path.corners()))[1:] if path.found else []
+
+    def choose(self, centre, offsets, t_next: float, ctx: PlanContext | None = None
+               ) -> tuple[np.ndarray | None, list, np.ndarray]:
+        """The move with the largest expected information gain; (target, waypoints, gains)."""
+        moves = king_moves(self.no_fly, centre, self.step)
+        if not moves:
+            return None, [], np.zeros(0)
+        draws = self._draws(self.n_draws)
+        z = self.rng.standard_normal((self.n_draws, len(offsets)))  # common random numbers
+        sens = np.stack([tgt[None, :] + offsets for tgt, _ in moves])  # (n_moves, k, 2)
+        gains = information_gains(self._predict(sens, draws, float(t_next), ctx), self.noise_std,
+                                  self.rel_error, z)
+        best = int(np.argmax(gains))
+        return moves[best][0], moves[best][1], gains
 
     def plan(self, ctx: PlanContext) -> PlanDecision:
         """Update the posterior with the latest readings; move for information, or to the
@@ -201,28 +197,16 @@ class PosteriorSeeker:
                 self._path = self._path_to(chi, est)
             v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
             return PlanDecision(velocity=v, mode="seek", target=est, info=info)
-        self._on_move += 1
-        stalled = self._on_move > 3 * (1.5 * self.step / (self.speed * self.dt)) + 3
-        if self._mode != "ste" or self._target is None or stalled or \
-                np.hypot(*(self._target - chi)) <= self.arrive_radius:
-            t_next = ctx.t + self.step / self.speed
-            tgt, path, gains = self.choose(chi, sxy - chi[None, :], t_next, ctx)
-            self._mode, self._target, self._path, self._on_move = "ste", tgt, path, 0
-            if tgt is not None:
-                self.n_moves += 1
-                info["information_gain"] = float(gains.max())
-        if self._target is None:
-            return PlanDecision(velocity=np.zeros(2), mode="hold", target=est, info=info)
-        if not self._path:
-            self._path = [self._target]
-        v = follow(self.no_fly, chi, self._path, self.speed, self.dt, self.arrive_radius)
-        info["n_moves"] = self.n_moves
-        return PlanDecision(velocity=v, mode="ste", target=est, info=info)
+        new = self._mode != "ste"
+        self._mode = "ste"
+        t_next = ctx.t + self.step / self.speed
+        return self._move(chi, lambda: self.choose(chi, sxy - chi[None, :], t_next, ctx), "ste",
+                          est, info, score=("information_gain", np.max), new=new)
 
 
 @dataclass(eq=False)
 class FlowSTEPlanner(PosteriorSeeker):
-    """Bayesian source-term estimation as a :class:`~optsample.planning.protocol.Planner` (module docstring).
+    """Bayesian source-term estimation on the room's flow (module docstring).
 
     Parameters
     ----------
@@ -283,18 +267,13 @@ class FlowSTEPlanner(PosteriorSeeker):
                               f"shape {np.shape(self.rates)}")
         self.rates = np.ascontiguousarray(r)
         self._check_settings()
-        h = self.receptor.grid.spacing
-        self.step = _positive("ste.step", 2.0 * self.no_fly.spacing if self.step is None else self.step)
-        self.commit_std = _positive("ste.commit_std", 2.0 * h if self.commit_std is None
-                                    else self.commit_std)
-        self.arrive_radius = _positive("ste.arrive_radius", 0.25 * self.step
-                                       if self.arrive_radius is None else self.arrive_radius)
+        self.commit_std = _positive("ste.commit_std", 2.0 * self.receptor.grid.spacing
+                                    if self.commit_std is None else self.commit_std)
         self.reset()
 
     def reset(self) -> None:
         """Uniform prior over (source, rate); no move."""
-        self.log_post = np.zeros(self.rates.shape)
-        self._reset_moves()
+        self._reset(self.rates.shape)
 
     # ------------------------------------------------------------------ belief
     def _cells(self, xy) -> np.ndarray:
@@ -322,23 +301,13 @@ class FlowSTEPlanner(PosteriorSeeker):
                                                        self.outlier_density)
         self.log_post -= self.log_post.max()
 
-    # ------------------------------------------------------------------ moves
-    def choose(self, centre, offsets, t_next: float, ctx: PlanContext | None = None
-               ) -> tuple[np.ndarray | None, list, np.ndarray]:
-        """The move with the largest expected information gain; (target, waypoints, gains)."""
-        moves = king_moves(self.no_fly, centre, self.step)
-        if not moves:
-            return None, [], np.zeros(0)
-        src, rate_i = self._draws(self.n_draws)
-        q = self.rates[src, rate_i]
-        n_ag = len(offsets)
-        z = self.rng.standard_normal((self.n_draws, n_ag))  # common random numbers across the moves
-        sens = np.concatenate([tgt[None, :] + offsets for tgt, _ in moves])
-        G = self.receptor.rows(self._cells(sens), np.full(len(sens), float(t_next)))
-        mu = (G[:, src] * q[None, :]).reshape(len(moves), n_ag, -1).transpose(0, 2, 1)
-        gains = information_gains(mu, self.noise_std, self.rel_error, z)
-        best = int(np.argmax(gains))
-        return moves[best][0], moves[best][1], gains
+    def _predict(self, sens, draws, t: float, ctx) -> np.ndarray:
+        src, rate_i = draws
+        n_moves, n_ag = sens.shape[:2]
+        flat = sens.reshape(-1, 2)
+        G = self.receptor.rows(self._cells(flat), np.full(len(flat), t))
+        mu = G[:, src] * self.rates[src, rate_i][None, :]
+        return mu.reshape(n_moves, n_ag, -1).transpose(0, 2, 1)
 
     def _update(self, ctx: PlanContext) -> None:
         self.observe(np.asarray(ctx.sensor_xy, dtype=float).reshape(-1, 2),

@@ -1,12 +1,9 @@
 """Bayesian source-term estimation on Problem 1's analytic plume (beyond the thesis).
 
 What the robots are assumed to know
-    The form of the plume, the impulse response (3.7) they also fit (the study's ``plume.model``
-    and ``plume.normalisation``), with the wind they measure (the mean over the agents at each
-    step) as its advection; the region the source lies in; the study's a-priori values (Table
-    7.1's prior: the dispersion tensor and the amount ``C0``) and its a-priori release-time
-    window (the fit's global-start window); their sensors' data sheet (noise std, detection
-    limit, outlier rate). Not the source, the release time, the amount nor the true dispersion.
+    The impulse response (3.7) they also fit, advected by the wind they measure (the mean over
+    the agents); the region; the study's a-priori dispersion, amount and release-time window;
+    their sensors' data sheet. Not the source, the release time, the amount nor the true D.
 
 Model
     A reading at ``(x, y, t)`` is ``y = C0 s(x, y, t; x0, y0, t0) + e``, ``s`` the plume (3.7)
@@ -17,23 +14,16 @@ Model
 Posterior
     On a grid, uniform prior: the source ``(x0, y0)`` at the centres of the region's cells of
     ``cell_spacing``, the release time ``t0`` on a grid over the a-priori window, the amount
-    ``C0`` log-spaced around its a-priori value (a log-uniform prior, as the rooms' STE grids
-    the rate). The dispersion tensor is *fixed* at the study's a-priori values, not gridded: it
-    sets the plume's spread, which the search needs only roughly (the visible radius grows as
-    ``sqrt(D)``, so Table 7.1's 20 % a-priori error moves it by 10 %), each value would multiply
-    the 10^5-10^6 hypotheses, and the fit, run beside the planner as for every strategy,
-    estimates D on the samples; its error is in ``rel_error``. Bayes' rule at every sample;
-    hypotheses whose predicted readings are all below ``negligible`` noise stds are updated as
-    a zero prediction (exactly, up to a constant shared by all: each reading's log-likelihood
-    is taken relative to that of a zero prediction, so those hypotheses' increments are 0; the
-    error is below ``negligible * |y| / noise_std`` a reading).
+    ``C0`` log-spaced around its a-priori value (log-uniform). The dispersion tensor is *fixed* at
+    the study's a-priori values, not gridded: the search needs the plume's spread only roughly
+    (it grows as ``sqrt(D)``), each value would multiply the 10^5-10^6 hypotheses, and the fit
+    beside the planner estimates D; its error is in ``rel_error``. Bayes' rule at every sample;
+    each reading's log-likelihood is taken relative to that of a zero prediction, so hypotheses
+    whose predicted readings are all below ``negligible`` noise stds are left unchanged (an
+    error below ``negligible * |y| / noise_std`` a reading).
 Move
-    As the rooms' STE (:class:`~optsample.planning.ste.PosteriorSeeker`): among the
-    formation's king moves (:func:`~optsample.planning.infotaxis.king_moves`), the one with the
-    largest expected information gain of the agents' readings at the new place one move later
-    (:func:`~optsample.planning.ste.information_gains`, ``n_draws`` posterior draws, common
-    random numbers across the moves); once the position's posterior std is below ``commit_std``
-    m, the formation goes to the estimate (the most probable source position).
+    As the rooms' STE (:class:`~optsample.planning.ste.PosteriorSeeker`), the readings predicted
+    one move later.
 
 See docs/sensors-and-baselines.md ("Bayesian STE in Problem 1").
 """
@@ -47,9 +37,9 @@ import numpy as np
 
 from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
-from optsample.planning.infotaxis import king_moves, mean_wind
+from optsample.planning.infotaxis import mean_wind
 from optsample.planning.protocol import PlanContext
-from optsample.planning.ste import PosteriorSeeker, information_gains, log_likelihood
+from optsample.planning.ste import PosteriorSeeker, log_likelihood
 from optsample.world.occupancy import OccupancyGrid
 
 __all__ = ["impulse_shape", "PlumeSTEPlanner"]
@@ -81,8 +71,7 @@ def impulse_shape(rx: np.ndarray, ry: np.ndarray, age: np.ndarray, dispersion,
 
 @dataclass(eq=False)
 class PlumeSTEPlanner(PosteriorSeeker):
-    """Bayesian STE on the analytic plume as a :class:`~optsample.planning.protocol.Planner` (module
-    docstring).
+    """Bayesian STE on the analytic plume (module docstring).
 
     Parameters
     ----------
@@ -167,16 +156,12 @@ class PlumeSTEPlanner(PosteriorSeeker):
         self._check_settings()
         if not (math.isfinite(self.negligible) and self.negligible >= 0):
             raise ConfigError(f"ste.negligible must be >= 0, got {self.negligible!r}")
-        self.step = _positive("ste.step", 2.0 * self.no_fly.spacing if self.step is None else self.step)
         self.commit_std = _positive("ste.commit_std", self.commit_std)
-        self.arrive_radius = _positive("ste.arrive_radius", 0.25 * self.step
-                                       if self.arrive_radius is None else self.arrive_radius)
         self.reset()
 
     def reset(self) -> None:
         """Uniform prior over (source, t0, amount); no move."""
-        self.log_post = np.zeros((len(self.source_xy), len(self.t0), len(self.amounts)))
-        self._reset_moves()
+        self._reset((len(self.source_xy), len(self.t0), len(self.amounts)))
 
     # ------------------------------------------------------------------ belief
     def shape(self, sensor_xy, t, wind) -> np.ndarray:
@@ -189,10 +174,6 @@ class PlumeSTEPlanner(PosteriorSeeker):
         rx = s[:, 0, None, None] - self.source_xy[None, :, 0, None] - w[0] * age
         ry = s[:, 1, None, None] - self.source_xy[None, :, 1, None] - w[1] * age
         return impulse_shape(rx, ry, age, self.dispersion, self.normalisation)
-
-    def _loglik(self, y, mean) -> np.ndarray:
-        return log_likelihood(y, mean, self.noise_std, self.rel_error, self.detection_limit,
-                              self.outlier_prob, self.outlier_density)
 
     def observe(self, sensor_xy, readings, t: float, wind=(0.0, 0.0)) -> None:
         """Bayes update with the readings (k,) of sensors at ``sensor_xy`` (k, 2) at time ``t``
@@ -207,7 +188,9 @@ class PlumeSTEPlanner(PosteriorSeeker):
         if not active.any():
             return
         mean = S[:, active][:, :, None] * self.amounts[None, None, :]  # (k, n_active, n_amounts)
-        inc = self._loglik(y, mean) - self._loglik(y, np.zeros((len(y), 1)))
+        settings = (self.noise_std, self.rel_error, self.detection_limit, self.outlier_prob,
+                    self.outlier_density)
+        inc = log_likelihood(y, mean, *settings) - log_likelihood(y, np.zeros((len(y), 1)), *settings)
         self.log_post[active] += inc
         self.log_post -= self.log_post.max()
 
@@ -220,25 +203,14 @@ class PlumeSTEPlanner(PosteriorSeeker):
                 "C0": float(np.exp(p.sum(axis=(0, 1)) @ np.log(self.amounts))),
                 "spread_m": self.spread()}
 
-    # ------------------------------------------------------------------ moves
-    def choose(self, centre, offsets, t_next: float, ctx: PlanContext | None = None
-               ) -> tuple[np.ndarray | None, list, np.ndarray]:
-        """The move with the largest expected information gain; (target, waypoints, gains)."""
-        moves = king_moves(self.no_fly, centre, self.step)
-        if not moves:
-            return None, [], np.zeros(0)
+    def _predict(self, sens, draws, t: float, ctx) -> np.ndarray:
         wind = np.zeros(2) if ctx is None or not self.advect else mean_wind(ctx)
-        src, ti, ai = self._draws(self.n_draws)
-        z = self.rng.standard_normal((self.n_draws, len(offsets)))  # common random numbers
-        sens = np.stack([tgt[None, :] + offsets for tgt, _ in moves])  # (n_moves, k, 2)
-        age = float(t_next) - self.t0[ti]  # (M,)
+        src, ti, ai = draws
+        age = t - self.t0[ti]  # (M,)
         rx = sens[:, None, :, 0] - self.source_xy[src, 0][None, :, None] - wind[0] * age[None, :, None]
         ry = sens[:, None, :, 1] - self.source_xy[src, 1][None, :, None] - wind[1] * age[None, :, None]
-        mu = self.amounts[ai][None, :, None] * impulse_shape(rx, ry, age[None, :, None],
-                                                             self.dispersion, self.normalisation)
-        gains = information_gains(mu, self.noise_std, self.rel_error, z)
-        best = int(np.argmax(gains))
-        return moves[best][0], moves[best][1], gains
+        return self.amounts[ai][None, :, None] * impulse_shape(rx, ry, age[None, :, None],
+                                                               self.dispersion, self.normalisation)
 
     def _update(self, ctx: PlanContext) -> None:
         self.observe(np.asarray(ctx.sensor_xy, dtype=float).reshape(-1, 2),
