@@ -1,13 +1,6 @@
 """The record of a mission: :class:`FitRecord` (one fit), :class:`MissionLog` (everything a mission
 did, frozen) and :class:`MissionRecorder`, the one object the loop of :func:`optsample.mission.mission`
-writes to.
-
-The recorder keeps one list per step of plain records (state, step) instead of parallel lists per
-quantity, and turns them into the read-only arrays of :class:`MissionLog` once, at the end.
-Agents that drop out (``mission(..., dropouts=...)``) keep their column in every per-agent array:
-it holds NaN (poses, sensors, controls, errors) or False (saturation) from the step they drop, and
-``MissionLog.active`` says who was there. :meth:`MissionLog.status_counts` counts the fits' and
-the planner's statuses for a study's ``results.json``.
+writes to. How the log is laid out (dropouts, sensor flags, statuses) is in docs/mission.md.
 """
 
 from __future__ import annotations
@@ -20,12 +13,9 @@ import numpy as np
 
 __all__ = ["FIT_STATUSES", "FitRecord", "MissionLog", "MissionRecorder"]
 
-#: The statuses of a fit (:attr:`FitRecord.status`).
-#: ``"accepted"``: an attempt converged to an admissible, identifiable estimate, which replaced the
-#: previous one; ``"rejected"``: an attempt converged, but to an inadmissible or unidentifiable
-#: estimate (infinite covariance); ``"failed"``: every attempt ended without convergence (the
-#: solver's status is in the message); ``"error"``: an attempt raised
-#: :class:`~optsample.errors.SolverError` and none was accepted or rejected.
+#: The statuses of a fit (:attr:`FitRecord.status`): the estimate replaced the previous one; the
+#: fit converged to an inadmissible or unidentifiable estimate; no attempt converged; an attempt
+#: raised :class:`~optsample.errors.SolverError` and none was accepted or rejected.
 FIT_STATUSES = ("accepted", "rejected", "failed", "error")
 
 
@@ -94,10 +84,8 @@ class MissionLog:
         q (N, 3) [x, y, t], y (N,) what each sensor reported (NaN for a dropout), sample_step (N,),
         sample_agent (N,) (the agent's index in the original fleet), wind (m, n, 2).
     Sensor flags (N,) bool, per sample (all False for the plain Gaussian sensor)
-        What the robots know: sensor_dropped (no reading), sensor_censored (below the detection
-        limit; ``y`` holds the limit or zero), sensor_saturated (at the saturation value). What
-        only the simulator knows: sim_outlier_injected (a gross error was added to the reading);
-        it is never handed to the belief or the estimator.
+        sensor_dropped, sensor_censored (``y`` holds the limit or zero), sensor_saturated;
+        sim_outlier_injected, the simulator's truth, never handed to the belief.
     Belief (per step, after that step's fit)
         theta_hat (m, p), logdet_fim (m,) log det of the scaled FIM of the samples so far at
         theta_hat, trusted (m,) bool; fits: tuple of FitRecord.
@@ -191,13 +179,9 @@ class MissionLog:
                 "n_outliers_injected": count(self.sim_outlier_injected)}
 
     def status_counts(self) -> dict[str, Any]:
-        """Counts of the planner's and the fits' statuses, plain values for ``results.json``.
-
-        Returns a dict with ``n_plan_fallbacks`` (int), ``plan_status_counts`` ({solver status:
-        steps}, steps without a solver status left out), ``plan_fallback_reasons`` ({reason:
-        steps}) and ``fit_status_counts`` ({status: fits}, see :data:`FIT_STATUSES`); every dict
-        sorted by key. (The modes are counted by the studies that need them.)
-        """
+        """Counts of the planner's and the fits' statuses, plain values for ``results.json``:
+        ``n_plan_fallbacks``, ``plan_status_counts`` (steps with a solver status),
+        ``plan_fallback_reasons`` and ``fit_status_counts``, every dict sorted by key."""
         def counts(values) -> dict[str, int]:
             return {k: int(v) for k, v in sorted(Counter(values).items())}
 

@@ -1,11 +1,7 @@
 """``optsample bench``: benchmarks reported as medians and as ratios against a baseline run in the
-same process. Never pass/fail: the machine is shared and noisy.
-
-Each section is a module ``optsample.bench.<name>`` with ``run(quick: bool) -> dict``; the dict is
-printed and, with ``--json``, written out. A section's dict holds plain numbers and strings.
-
-Measured figures live in one generated file, ``docs/benchmarks.md`` (``optsample bench
---markdown``, with the date, the machine and the command).
+same process, never pass/fail. Each section is a module ``optsample.bench.<name>`` with
+``run(quick: bool) -> dict``; ``--markdown`` writes ``docs/benchmarks.md``. The sections are
+described in docs/performance.md ("Measuring").
 """
 
 from __future__ import annotations

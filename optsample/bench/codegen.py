@@ -1,14 +1,5 @@
-"""Benchmark section ``codegen``: the generated C against CasADi from Python and plain numpy.
-
-* ``osm_plume_jac`` on 10,000 points of the Table 7.1 plume: the compiled C (its batch loop through
-  ctypes, and CasADi's ``external`` of the library mapped over the points), the model's CasADi
-  function from Python (the virtual machine, mapped) and :func:`plume_jac_numpy`, (3.7) and its
-  derivatives written out in numpy: median seconds, points per second, largest disagreement.
-* ``osm_rhc`` (the receding-horizon planner's sqpmethod + qrqp compiled as C, ``-O1``:
-  :data:`optsample.codegen.RHC_CFLAGS`) at N = 5 and 10 (2 and 5 with ``--quick``) against the same
-  NLP solved from Python with Ipopt and with sqpmethod over 20 warm-started steps
-  (:func:`rhc_sequence`): per-step times, the median per-step ratio of C to the faster Python
-  solver, the objective gaps, the C file's size and compile time.
+"""Benchmark section ``codegen``: the generated C (``osm_plume_jac``, ``osm_rhc``) against CasADi
+from Python and plain NumPy (:func:`plume_jac_numpy`, :func:`rhc_sequence`); docs/performance.md.
 """
 
 from __future__ import annotations
@@ -155,15 +146,11 @@ def _plume_jac_section(quick: bool, out: Path) -> dict:
 
 def rhc_sequence(planner, model, solvers: dict, steps: int, *, repeat: int = 3,
                  reference: str = "python_ipopt") -> dict:
-    """The bench's sequence of warm-started receding-horizon steps, solved by every solver.
+    """Warm-started receding-horizon steps near the Table 7.1 plume, each solved by every solver.
 
-    A planning problem near the Table 7.1 plume (the truth as the estimate, the FIM of 12 past
-    samples): at every step each solver in ``solvers`` (``name -> nlpsol-signature Function``)
-    solves the same NLP from the same start, the previous ``reference`` solution shifted by one
-    step (last control repeated; a constant half-speed control at the first step), with the
-    planner's own bounds (:meth:`HorizonPlanner.control_bounds`,
-    :meth:`HorizonPlanner.constraint_bounds`). The reference's first control is applied, its
-    samples' FIM added, and the time advanced by ``Ts``.
+    Each solver in ``solvers`` (``name -> nlpsol-signature Function``) solves the same NLP, with
+    the planner's bounds, from the previous ``reference`` solution shifted by one step; the
+    reference's first control is applied and its samples' FIM added.
 
     Returns
     -------
@@ -279,7 +266,7 @@ def _status_counts(statuses) -> str:
 
 
 def run(quick: bool = False) -> dict:
-    """The ``codegen`` section; see the module docstring. Needs a C compiler (gcc or $CC)."""
+    """The ``codegen`` section. Needs a C compiler (gcc or $CC)."""
     from optsample.codegen import find_compiler
 
     if find_compiler() is None:

@@ -1,18 +1,6 @@
-"""Benchmark section ``estimation``: CasADi Gauss–Newton against scipy's least_squares.
-
-Problem: 600 noisy samples of the Table 7.1 plume (truth field, thesis normalisation; random points
-in a 40 m square around the source, 100..1000 s, noise std 0.5), start 20% above every parameter.
-
-* CasADi: :class:`optsample.estimation.Estimator` (trust-region Gauss–Newton and
-  Levenberg–Marquardt, exact AD Jacobian) built once, timed per fit, with its terms JIT-compiled
-  to C and on CasADi's virtual machine (``jit=False``); and the one-off ``fit()`` call.
-* Baseline: ``scipy.optimize.least_squares`` (trf) on the same residuals ``(y - C) / sigma``, its
-  default 2-point finite-difference Jacobian and tolerances, and ``x_scale = |theta0|`` (without
-  it, it stalls far from the minimum from this start).
-
-Both must reach the same final cost (the issue asks a relative difference <= 1e-6). Also the
-median time to evaluate value and Jacobian at 100,000 points. The choices are argued in
-docs/solver-notes.md.
+"""Benchmark section ``estimation``: CasADi Gauss–Newton against ``scipy.optimize.least_squares``
+on 600 noisy samples of the Table 7.1 plume (:func:`problem`), with the same final cost; the
+problem and the baseline's settings are in docs/performance.md.
 """
 
 from __future__ import annotations

@@ -1,12 +1,6 @@
-"""Benchmark section ``executors``: what one mission costs inside a worker of the process pool
-(``concurrent.futures.ProcessPoolExecutor``) and of optsample's Dask LocalCluster
-(:data:`optsample.runner.executors.LOCAL_WORKER_CONFIG`), 2 workers each, one after the other.
-
-The tasks: Problem 1's default study, greedy from its first start, seeds 0..5, 150 steps
-(``--quick``: seeds 0..3, 60 steps). Each mission is timed inside its worker: wall time, CPU time
-of its thread, of the whole worker process and of its child processes (the C compiler of the JIT).
-The first mission of each worker compiles ("cold"), the others are "warm". On a loaded machine
-compare the CPU times: wall times there mostly measure the load.
+"""Benchmark section ``executors``: what one mission costs inside a worker of the process pool and
+of optsample's Dask LocalCluster (:data:`optsample.runner.executors.LOCAL_WORKER_CONFIG`), cold
+and warm; docs/performance.md.
 """
 
 from __future__ import annotations

@@ -1,12 +1,5 @@
-"""Benchmark section ``horizon``: planning time per receding-horizon step.
-
-A receding-horizon loop on the Problem 1 plume (Table 7.1 truth as the estimate), 4 agents in a
-10 m square, ``Ts = 5 s``, 20 past steps of samples: at every step the planner solves
-(warm-started), the first step is applied and its samples' FIM added. Per solver and N: the median
-and 95th percentile of the time of :meth:`HorizonPlanner.plan`, iterations, the shares of
-converged, retried and fallen-back steps, the log det reached, the NLP's build time, and for
-sqpmethod each step's objective gap to Ipopt's on the same NLP from the same start (positive:
-sqpmethod higher). The target: a median of at most 100 ms at N = 10 with Ipopt.
+"""Benchmark section ``horizon``: planning time per receding-horizon step, Ipopt against
+sqpmethod + qrqp, on a warm-started loop on the Problem 1 plume; docs/performance.md.
 """
 
 from __future__ import annotations

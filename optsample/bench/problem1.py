@@ -1,11 +1,6 @@
-"""Benchmark section ``problem1``: one Problem 1 mission (the greedy strategy of
-``studies/problem1_table72.yaml`` from (20, 20), seed 0; 500 steps in quick form) as the study runs
-it, and where its time goes.
-
-Reported: medians over rounds (1 in quick form, 3 otherwise) of the mission's wall time and of the
-process's CPU time, after one untimed mission that does the one-off JIT compilations; its fits and
-first trusted step; and the share of its CPU time per part, from a ``cProfile`` run with the CPU
-clock (the profiler inflates parts made of many small calls: the shares are a guide).
+"""Benchmark section ``problem1``: one greedy mission of ``studies/problem1_table72.yaml`` as the
+study runs it, its wall and CPU times, and the share of its CPU time per part (:data:`PARTS`,
+from ``cProfile``); docs/performance.md.
 """
 
 from __future__ import annotations

@@ -1,15 +1,6 @@
-"""Benchmark section ``problem2``: the truth of the ventilated rooms, and A* against scipy's
-Dijkstra (:mod:`optsample.bench.problem2_astar`).
-
-* ``room{n}_flow_s``: median wall time of the steady Navier–Stokes solve (Picard iterations, each a
-  coupled sparse direct solve) of room ``n`` on its default grid, with the grid size, the number of
-  unknowns and of Picard iterations, and the discrete divergence reached.
-* ``room{n}_transport_s``: median wall time of the transient plume (van Leer TVD, explicit SSP-RK2)
-  from t = 0 to the room's ``t_end`` (``--quick``: to 600 s), with the step count and time step.
-* ``cavity_flow_s_n{n}``: the lid-driven cavity (Re = 100) at ``n x n`` cells, to show how the
-  coupled direct solve scales with the grid.
-
-Nothing is cached here (the cache would time a file read).
+"""Benchmark section ``problem2``: the ventilated rooms' flow solve and transport, the lid-driven
+cavity's flow solve by grid size, and A* against scipy's Dijkstra
+(:mod:`optsample.bench.problem2_astar`); docs/performance.md.
 """
 
 from __future__ import annotations
@@ -72,8 +63,7 @@ def _cavity(n: int, repeat: int) -> dict:
 
 
 def run(quick: bool = False) -> dict:
-    """``optsample bench --section problem2``: the rooms' flow and transport, the cavity, and A*
-    (see the module docstring); a dict of plain numbers and strings."""
+    """``optsample bench --section problem2``: the rooms' flow and transport, the cavity, and A*."""
     repeat = 1 if quick else 3
     out: dict = {}
     for n in (1, 2):

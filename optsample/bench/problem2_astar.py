@@ -1,13 +1,6 @@
-"""Benchmark: A* (optsample.planning.astar) against ``scipy.sparse.csgraph.dijkstra`` on the same
-8-connected graph, on a 500 x 500 maze (200 x 200 with ``--quick``) and on an 80 x 80 one (the
-studies' size).
-
-Three starts (a corner, the centre, the opposite corner on the same side), each with a goal
-*near* (3-10 % of the start's largest finite cost), *mid* (40-60 %) and *far* (at least 80 %),
-drawn with a fixed seed from Dijkstra's distances. Timed, interleaved round by round: a whole
-``astar(occ, start, goal)`` plan, and ``dijkstra(graph, indices=start, return_predecessors=True)``
-on a prebuilt graph (no goal: it settles the whole component). Per grid and class: the median
-times, the median ratio A* / Dijkstra and the largest relative cost difference (must be <= 1e-9).
+"""Benchmark: A* (:mod:`optsample.planning.astar`) against ``scipy.sparse.csgraph.dijkstra`` on the
+same 8-connected graph, on a large maze and on one of the studies' size (:func:`bench_grid`,
+:func:`bench_pairs`); the design of the timing is in docs/performance.md.
 """
 
 from __future__ import annotations
@@ -39,8 +32,8 @@ def bench_grid(n: int, seed: int = 0) -> np.ndarray:
 
 
 def bench_pairs(occ: np.ndarray, graph, seed: int = 1) -> list[tuple[str, tuple, tuple, float]]:
-    """``(class, start, goal, dijkstra_cost)`` for the three starts and three classes (module
-    notes); the costs are Dijkstra's on ``graph`` (grid steps)."""
+    """``(class, start, goal, dijkstra_cost)`` for the three starts and three classes
+    (docs/performance.md); the costs are Dijkstra's on ``graph`` (grid steps)."""
     from scipy.sparse.csgraph import dijkstra
 
     n = occ.shape[0]
@@ -63,7 +56,7 @@ def bench_pairs(occ: np.ndarray, graph, seed: int = 1) -> list[tuple[str, tuple,
 
 def astar_vs_dijkstra(n: int, repeat: int) -> dict:
     """Median times (s) of A* and of scipy's Dijkstra on the pairs of an ``n x n`` maze, per
-    class, their ratio and the cost agreement (module notes)."""
+    class, their ratio and the cost agreement."""
     from scipy.sparse.csgraph import dijkstra
 
     from optsample.planning.astar import astar, grid_graph

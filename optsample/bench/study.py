@@ -1,18 +1,6 @@
-"""Benchmark section ``study``: the wall time of the quick default study (``optsample run
---quick``: Problem 1 from (20, 20), greedy + static + lawnmower, one seed, 500 steps, figures and
-logs) on the process pool with 1 and 2 workers, with 2 and an empty ``OPTSAMPLE_CACHE`` (every
-worker compiles its C functions again, :mod:`optsample.jitcache`), and on a Dask LocalCluster of 2
-workers when dask is installed. ``--quick`` shortens the missions to 100 steps, without figures.
-
-Each timing is one whole ``optsample run`` in a fresh process (interpreter and worker start-up,
-graph building and C compilation in every worker, figures): what a user waits for; one timing
-each, with the 1-minute load average before and after. Also each run's part spent in missions, and
-``ideal_ratio_2_workers``, ``min(2, total / longest)`` over the missions of the 1-worker run: the
-best 2 workers can do with three missions of unequal length.
-
-``OPTSAMPLE_BENCH_STUDY=full`` times the whole default study (120 missions of 1000 steps) with 2
-workers instead (and with 1 as well when ``OPTSAMPLE_BENCH_STUDY=full1``): the figure of
-docs/performance.md. Minutes, not seconds: opt-in.
+"""Benchmark section ``study``: wall times of whole ``optsample run`` commands of the default study
+in fresh processes, on the process pool with 1 and 2 workers, with an empty JIT cache, and on
+Dask; ``OPTSAMPLE_BENCH_STUDY=full`` (or ``full1``) times the full study. docs/performance.md.
 """
 
 from __future__ import annotations

@@ -1,9 +1,6 @@
 """What the leader of a mission knows (Section 6.1): the samples so far, their Fisher information
-(6.2) at the current estimate, the estimate itself and whether it is trusted.
-
-:class:`Sample` is one sampling step's readings; :class:`Belief` adds them, hands a fitter its data
-(:meth:`Belief.fit_data`) and takes the fit it accepts (:meth:`Belief.accept`). The loop that drives
-them is :mod:`optsample.mission`.
+(6.2) at the current estimate, the estimate itself and whether it is trusted: :class:`Sample`,
+:class:`Belief`. The loop that drives them is :mod:`optsample.mission`; docs/mission.md.
 """
 
 from __future__ import annotations
@@ -35,11 +32,9 @@ class Sample:
     """One step's samples: ``q`` (n_a, 3) rows ``[x, y, t]``, ``y`` (n_a,) the readings the
     sensors reported (NaN for a dropout), ``wind`` (n_a, 2) m/s measured at the sensors.
 
-    With a sensor model, its flags (n_a,) bool each (None: plain Gaussian noise, nothing flagged):
-    ``dropped`` (no reading), ``censored`` (below the detection limit: ``y`` holds the limit or
-    zero), ``saturated`` (at the saturation value), and ``outlier_injected``, the simulator's truth
-    that a gross error was added (for the log only, never for the belief); and ``agent`` (n_a,) int,
-    each row's index in the starting fleet."""
+    With a sensor model, its flags (n_a,) bool each (None: nothing flagged): ``dropped``,
+    ``censored``, ``saturated``, and ``outlier_injected`` (the simulator's truth, for the log
+    only); ``agent`` (n_a,) int, each row's index in the starting fleet."""
 
     q: np.ndarray
     y: np.ndarray
@@ -59,18 +54,10 @@ class Belief:
     ``theta_hat``, the parameter ``scale`` (p,), the model's ``wind`` (2,) m/s, and the fit
     schedule's state (``detected``, ``n_untrusted_fits``).
 
-    Readings of a sensor model (docs/sensors-and-baselines.md): ``y`` holds what the sensors
-    reported, NaN for a dropout, with the masks ``dropped``, ``censored`` and ``saturated`` (N,).
-    Dropouts enter no fit and no FIM; censored readings carry no Fisher information at the
-    estimate and are left out of ``F`` (what a fit does with them is :meth:`fit_data`'s).
-    ``detection_limit`` is the sensor's (-inf: none).
-
-    The sensor's lag, modelled when ``lag_tau`` > 0 (:mod:`optsample.estimation.lag`): ``agent``
-    (N,) holds each row's agent (with the row's time, the lag's sequence), every fit gets the whole
-    sequence with the lag operator, and ``F`` is ``(L J)^T W (L J)`` over the exact rows.
-
-    ``q``, ``y`` and the masks are read-only views of the first N rows of buffers that grow by
-    doubling: a view handed out earlier keeps its rows."""
+    With a sensor model: ``y`` NaN for a dropout, the masks ``dropped``, ``censored``,
+    ``saturated`` (N,) and the sensor's ``detection_limit`` (-inf: none). With the lag modelled
+    (``lag_tau`` > 0): ``agent`` (N,) each row's agent, ``F = (L J)^T W (L J)`` over the exact
+    rows. ``q``, ``y`` and the masks are read-only views (docs/mission.md)."""
 
     theta_hat: np.ndarray
     theta_prior: np.ndarray
@@ -186,16 +173,11 @@ class Belief:
         return self.q[keep], self.y[keep]
 
     def fit_data(self, fitter: Any) -> tuple[np.ndarray, np.ndarray, dict]:
-        """``(q, y, kwargs)`` for ``fitter.fit(q, y, theta0, **kwargs)``: dropouts skipped always.
-        A fitter that takes censoring (one with a ``censored_mode``, such as
-        :class:`~optsample.estimation.robust.RobustEstimator`) gets the censored readings at the
-        detection limit with the ``censored`` and ``saturated`` masks (its ``censored_mode`` then
-        drops them or keeps them as one-sided residuals); any other fitter gets the exact
-        readings only (censored ones dropped, saturated ones at their reported value).
+        """``(q, y, kwargs)`` for ``fitter.fit(q, y, theta0, **kwargs)``, dropouts skipped.
 
-        With the lag modelled (``lag_tau`` > 0): every row, in order, with ``lag`` (the operator)
-        in the kwargs; a row without a residual (a dropout; a censored reading for a fitter
-        without censoring) has a NaN reading and still advances the lag."""
+        A fitter with a ``censored_mode`` gets the censored readings at the detection limit and
+        the ``censored`` / ``saturated`` masks; any other the exact readings only. With the lag
+        modelled: every row, with ``lag`` in the kwargs, NaN where a row has no residual."""
         lag = self.lag_tau > 0
         if not lag and not (self.dropped.any() or self.censored.any() or self.saturated.any()):
             return self.q, self.y, {}

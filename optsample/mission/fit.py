@@ -27,39 +27,29 @@ __all__ = ["FitPolicy", "fit_due", "fit_once", "fit_step"]
 
 @dataclass(frozen=True)
 class FitPolicy:
-    """When and how the leader fits (6.1).
+    """When and how the leader fits (6.1); the reasons are in docs/mission.md.
 
     Parameters
     ----------
     every : int, the estimator period ``p`` in sampling steps (a fit after every p-th sample).
-    min_samples : int, no fit before this many samples (a fit needs more samples than parameters).
+    min_samples : int, no fit before this many exact readings.
     global_start : mapping or None. Keyword arguments of
-        :func:`optsample.estimation.global_start` (``x_range``, ``y_range``, ``t0_range`` and its
-        grid options). While the fit is not trusted, every fit also starts from the global start and
-        the lower-cost successful fit is kept. None: warm starts only (the thesis's (6.1)).
+        :func:`optsample.estimation.global_start` (``x_range``, ``y_range``, ``t0_range``, grid
+        options). While not trusted, fits also start from it; the lower-cost fit is kept. None:
+        warm starts only (the thesis's (6.1)).
     trust_rel_std : float. A fit is trusted once it succeeded and every parameter's Cramér–Rao
-        standard deviation is below ``trust_rel_std`` times the parameter's scale
-        (:func:`optsample.estimation.parameter_scale`). Once trusted, only warm starts are used
-        (the estimate is in the local solver's basin; a global search could only jump to a
-        noise-fitting minimum). Trust is lost again when a fit fails or leaves the threshold.
-    detect_sigma : float. No fit runs until some sample exceeds ``detect_sigma * noise_std``
-        (0: fit from the first period on): before the plume is seen a fit can only fit noise.
+        std is below ``trust_rel_std`` times its scale
+        (:func:`optsample.estimation.parameter_scale`); once trusted, warm starts only.
+    detect_sigma : float. No fit until some sample exceeds ``detect_sigma * noise_std`` (0: fit
+        from the first period on).
     global_every : int. While not trusted, the global search runs at the first fit after the
-        plume is seen and then at every ``global_every``-th fit (warm starts in between).
-    every_trusted : int or None. While the estimate is trusted, a fit after every
-        ``every_trusted``-th sample (counted from the mission's start) and after the last one, so
-        the final estimate uses every sample. None: ``every`` throughout (the thesis's (6.1)).
-        See docs/performance.md.
-    trust : :class:`~optsample.estimation.trust.TrustRule` or None. When given, it decides
-        whether an accepted fit is trusted (docs/robust.md) and ``trust_rel_std`` is not used; a
-        rule without a ``length`` gets the formation's size from the mission. None: the
-        relative-std rule with ``trust_rel_std``.
-    warm_from_prior : bool. Before any fit has been accepted, the warm start is the a-priori
-        value. True: a local fit from it at every fit, beside the global search's start in the
-        search's rounds. False: the fits between the global searches are skipped (the schedule's
-        count goes on) and a search's round fits from the search's start alone (from the
-        a-priori value only when the search fails): a local fit from an a-priori value that does
-        not describe the plume mostly runs out its iterations (docs/performance.md).
+        plume is seen and then at every ``global_every``-th fit.
+    every_trusted : int or None. While trusted, a fit after every ``every_trusted``-th sample and
+        after the last one. None: ``every`` throughout (the thesis's (6.1)).
+    trust : :class:`~optsample.estimation.trust.TrustRule` or None (the relative-std rule). A
+        rule without a ``length`` gets the formation's size.
+    warm_from_prior : bool. False: before a fit is accepted, no local fit from the a-priori
+        value (the fits between global searches are skipped).
     """
 
     every: int = 10
@@ -107,15 +97,12 @@ def _fitter_for(estimator: Any, wind: np.ndarray, measured_wind: bool) -> Any:
 
 def fit_once(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belief, *, step: int,
              t: float, noise_std: float, measured_wind: bool) -> tuple[FitRecord, Any]:
-    """Step 2: one fit of (6.1) from the warm start (the current estimate) and, while the fit is
-    not trusted, at the schedule of ``policy.global_every`` also from a global start; the
-    lower-cost admissible result wins.
+    """Step 2: one fit of (6.1) from the warm start and, on the global search's schedule, from a
+    global start; the lower-cost admissible result wins. Returns (FitRecord, the winning Estimate
+    or None); changes ``belief`` only in its schedule counter.
 
-    Only solver failures are caught: an attempt that returns ``success=False`` or raises
-    :class:`~optsample.errors.SolverError` (also a global start that fails so) is logged in the
-    record's message and status. A ConfigError or any other exception propagates: it is bad input
-    or a bug, not a solver's failure. Does not change ``belief`` except for the schedule counter;
-    returns (FitRecord, the winning Estimate or None).
+    A solver's failure (``success=False`` or :class:`~optsample.errors.SolverError`) is logged in
+    the record; any other exception propagates.
     """
     messages: list[str] = []
     starts, errors = _starts(model, policy, belief, noise_std, messages)
@@ -131,8 +118,7 @@ def fit_once(model: PlumeModel, estimator: Any, policy: FitPolicy, belief: Belie
             errors = True
             messages.append(f"{label}: {type(exc).__name__}: {exc}")
             continue
-        # An estimate whose covariance is infinite is one the data cannot identify (noise
-        # fitted while the plume is out of sight): keep the previous estimate instead.
+        # an infinite covariance: the data cannot identify the estimate (docs/mission.md)
         ok = (bool(e.success) and model.is_admissible(np.asarray(e.theta))
               and bool(np.all(np.isfinite(np.asarray(e.covariance)))))
         if e.success and not ok:
@@ -170,9 +156,7 @@ def _starts(model: PlumeModel, policy: FitPolicy, belief: Belief, noise_std: flo
         return starts, False
     q, y = belief.exact_data()  # dropouts and censored readings: no global search on them
     try:
-        # The search takes every parameter but (x0, y0, t0, C0) from its reference: the prior,
-        # not the current estimate, which may sit in a degenerate basin (e.g. Dyy -> 0 after
-        # a fit to the plume's edge) that the search is meant to escape.
+        # the prior as reference, not the estimate (which may sit in a degenerate basin)
         g = global_start(model, q, y, theta_ref=belief.theta_prior, wind=belief.wind,
                          noise_std=noise_std, **dict(policy.global_start))
     except SolverError as exc:

@@ -51,15 +51,13 @@ class Sensed:
 
 @dataclass(eq=False)
 class MissionState:
-    """Everything of a mission that changes from step to step but the planner's own state and
-    the controller (which a dropout replaces, see :attr:`MissionRun.controller`).
+    """What of a mission changes from step to step, but the planner's state and the controller.
 
-    ``k`` the next step; ``chi`` (2,) m the virtual centre; ``fleet`` the unicycles; ``agents``
-    (n_a,) the original indices of the fleet's rows; ``pending`` the dropouts still to come;
-    ``belief``; ``recorder``; ``rng`` (the caller's Generator, drawn in place); ``sensors`` the
-    sensor bank (None: Gaussian noise); ``sensed`` step ``k``'s :class:`Sensed` between
-    :meth:`MissionRun.sense` and :meth:`MissionRun.act` (None otherwise). A deep copy of it (with
-    one of the planner) is a snapshot a run can go on from (``run.state = copy``)."""
+    ``k`` the next step; ``chi`` (2,) m the virtual centre; ``agents`` (n_a,) the original indices
+    of the fleet's rows; ``pending`` the dropouts to come; ``rng`` drawn in place; ``sensors``
+    None for Gaussian noise; ``sensed`` set between :meth:`MissionRun.sense` and
+    :meth:`MissionRun.act`. A deep copy (with one of the planner) is a snapshot a run can go on
+    from (``run.state = copy``; docs/mission.md)."""
 
     k: int
     chi: np.ndarray
@@ -111,19 +109,16 @@ def _checked_arguments(noise_std: float, Ts: float, n_steps: int, substeps: int,
 
 
 class MissionRun:
-    """One mission of Section 6.1 / Fig. 6.1, one :meth:`step` per sampling step (the shape of
-    do-mpc's ``make_step``): :meth:`sense` (dropouts, sample, fit) then :meth:`act` (plan, move,
-    record). The settings are the run's attributes, what changes is in :attr:`state` (a
-    :class:`MissionState`); :meth:`log` gives the :class:`MissionLog`. :func:`mission` is the
-    plain loop ``while not run.done: run.step()``.
+    """One mission of Section 6.1 / Fig. 6.1, one :meth:`step` per sampling step: :meth:`sense`
+    (dropouts, sample, fit) then :meth:`act` (plan, move, record); :meth:`log` gives the
+    :class:`MissionLog`. What changes is in :attr:`state` (docs/mission.md).
 
     Parameters
     ----------
-    field : the truth (``concentration(xy, t)``, ``wind(xy, t)``); in Problem 1 the same form as
-        the model, the thesis's deliberate "inverse crime".
+    field : the truth (``concentration(xy, t)``, ``wind(xy, t)``).
     model : the plume model the leader fits, e.g. ``plume_model("advection-diffusion-2d")``.
     planner : a :class:`Planner`; its velocity is the virtual centre's ``qdot_d`` (6.6). Its
-        ``reset()``, if it has one, is called here (warm starts must not leak between missions).
+        ``reset()``, if it has one, is called here.
     controller : the formation controller (Chapters 4, 5); its formation gives the agents.
     start : (2,) initial virtual-centre position in m; the fleet starts exactly in formation.
     theta0 : (p,) array or dict, the a-priori estimate (Table 7.1) and the first warm start.
@@ -132,41 +127,29 @@ class MissionRun:
     Ts : sampling time in s, > 0.
     n_steps : number of sampling steps (each agent takes one sample per step), >= 1.
     rng : numpy Generator for the measurement noise (and the sensor model's draws).
-    estimator : anything with ``fit(q, y, theta0) -> Estimate`` (such as an
-        :class:`optsample.estimation.Estimator` shared by many missions), or None to build one for
-        ``model`` and ``noise_std``; with ``wind="measured"`` it must have a ``wind`` attribute.
+    estimator : anything with ``fit(q, y, theta0) -> Estimate``, or None to build an
+        :class:`optsample.estimation.Estimator`; with ``wind="measured"`` it needs ``wind``.
     fit : :class:`FitPolicy` (defaults: p = 10, warm starts only).
     wind : (2,) known wind for the model in m/s; ``"measured"`` to use the mean wind measured at
         the agents over the latest step; None for zero wind.
     region : ``Region``, ``OccupancyGrid`` or None. The centre is projected so that the formation's
         positions stay in it; the start must be inside it.
-    heading : virtual-centre heading in rad, held fixed (the agents need not re-arrange each time
-        the gradient turns).
+    heading : virtual-centre heading in rad, held fixed.
     t_start : time of the first sample in s.
-    substeps : controller steps per sampling step (control period ``Ts / substeps``). The
-        feedback (4.8)/(5.6) is held constant over a control period, so the period must be short
-        beside ``1 / alpha`` and the turning time, or the discrete loop oscillates.
+    substeps : controller steps per sampling step (control period ``Ts / substeps``, short beside
+        ``1 / alpha``: docs/mission.md).
     dropouts : sequence of ``(agent, t_s)`` or None. Agent ``agent`` (index in the starting fleet)
-        drops out before the first sample at or after ``t_s`` s; the others keep their offsets and
-        carry on (:meth:`~optsample.robots.FormationController.drop_agent`). Checked before the
-        first step (:func:`check_dropouts`). Planners keep the formation they were built with.
-    sensor : :class:`~optsample.world.sensors.SensorModel` or None. None: additive Gaussian noise
-        of std ``noise_std`` (the thesis's sensor). Otherwise every agent's readings go through
-        it (its own ``noise_std`` is the truth's noise), drawn from ``rng``, each agent's lag state
-        kept (:class:`~optsample.world.sensors.SensorBank`); what each fit gets is
-        :meth:`Belief.fit_data`'s (docs/sensors-and-baselines.md).
+        drops out before the first sample at or after ``t_s`` s (:func:`check_dropouts`).
+    sensor : :class:`~optsample.world.sensors.SensorModel` or None (additive Gaussian noise of
+        std ``noise_std``). Its own ``noise_std`` is the truth's noise; draws from ``rng``.
     model_lag : bool. True (with a ``sensor`` that has a lag): the belief models the lag
-        (:mod:`optsample.estimation.lag`); the fitter must take ``lag=`` (the Estimator and the
-        RobustEstimator do). False (default): the lag is not modelled.
+        (:mod:`optsample.estimation.lag`); the fitter must take ``lag=``.
 
     Raises
     ------
     ConfigError on bad arguments (a start outside the region, Ts <= 0, n_steps < 1, a dropout that
-    cuts the graph, ``wind="measured"`` with an estimator without ``wind``, ...), also (from
-    :meth:`step`) when an estimator or global start raises it. A solver's failure
-    (``success=False`` or :class:`~optsample.errors.SolverError`) does not raise: the fit is
-    logged and the previous estimate kept. Any other exception from the estimator or the planner
-    propagates.
+    cuts the graph, ...). A solver's failure does not raise: it is logged and the previous
+    estimate kept. Other exceptions from the estimator or the planner propagate.
     """
 
     def __init__(self, *, field: Field, model: PlumeModel, planner: Planner,
@@ -219,10 +202,8 @@ class MissionRun:
         self.act()
 
     def sense(self) -> None:
-        """The first half of step ``k``: the agents whose dropout time has come leave, the fleet's
-        state is recorded, every agent samples (step 1), the belief adds the samples, the leader
-        fits when due (step 2) and the log det of the scaled FIM is taken; ``state.sensed`` holds
-        the result for :meth:`act`."""
+        """The first half of step ``k``: dropouts, the state recorded, sample (step 1), fit when
+        due (step 2), the scaled FIM's log det; the result in ``state.sensed``."""
         s, rec = self.state, self.state.recorder
         if s.sensed is not None or self.done:
             raise RuntimeError(f"sense() at step {s.k}: the step is sensed already or the mission "
@@ -247,9 +228,8 @@ class MissionRun:
                           logdet_fim=s.belief.logdet())
 
     def act(self) -> None:
-        """The second half of step ``k``: the planner decides (step 3), the centre moves,
-        projected into the region (step 4), the formation follows (step 5) and the step is
-        recorded (step 6); then ``k`` moves on."""
+        """The second half of step ``k``: plan (step 3), move the centre (4) and the fleet (5),
+        record (6); then ``k`` moves on."""
         s, b, now = self.state, self.state.belief, self.state.sensed
         if now is None:
             raise RuntimeError(f"act() at step {s.k} before sense()")

@@ -76,9 +76,9 @@ def plan_step(planner: Planner, ctx: PlanContext) -> tuple[PlanDecision, np.ndar
 
 def move_centre(controller: FormationController, region: Any, chi: np.ndarray,
                 chi_new: np.ndarray, heading: float) -> tuple[np.ndarray, bool]:
-    """Step 4, the projection of Sec. 6.1 on the virtual centre: accept ``chi_new`` when every
-    agent's formation position about it is inside the region; else try moving along x only, then
-    y only; else keep ``chi``. Returns (centre (2,) m, projected)."""
+    """Step 4, the projection of Sec. 6.1: ``chi_new`` when the formation about it is inside the
+    region, else the move along x only, then y only, else ``chi``. Returns (centre (2,) m,
+    projected)."""
     if region is None:
         return chi_new, False
     rot = controller.formation.rotated_offsets(heading)  # positions(c) = c + rot
@@ -87,9 +87,7 @@ def move_centre(controller: FormationController, region: Any, chi: np.ndarray,
         lo_x, hi_x, lo_y, hi_y = controller.formation.rotated_extent(heading)
     for cand in (chi_new, np.array([chi_new[0], chi[1]]), np.array([chi[0], chi_new[1]])):
         if box is not None:
-            # Region.contains's box test, without its per-call checks, on the extreme points:
-            # rounding is monotone, so min_i fl(c + r_i) = fl(c + min_i r_i), and the box holds
-            # every point c + r_i exactly when it holds those four sums
+            # Region.contains's box test on the extreme points, bit for bit (docs/mission.md)
             cx, cy = float(cand[0]), float(cand[1])
             x0, x1, y0, y1 = cx + lo_x, cx + hi_x, cy + lo_y, cy + hi_y
             if not (math.isfinite(x0) and math.isfinite(x1) and math.isfinite(y0)
@@ -115,14 +113,10 @@ def move_fleet(controller: FormationController, fleet: FleetState, chi: np.ndarr
 
 def check_dropouts(dropouts, graph: CommunicationGraph, *, name: str = "dropouts"
                    ) -> list[tuple[int, float]]:
-    """The dropouts ``[(agent, t_s), ...]`` sorted by time, checked against the graph.
+    """The dropouts ``[(agent, t_s), ...]`` (indices of the starting fleet) sorted by time.
 
-    An agent drops out before the first sample at or after ``t_s``; indices are those of the fleet
-    at the start. Whether the formation can carry on is known in advance (the graph and the list
-    are given), so it is checked here, before the mission: after every drop, every remaining agent
-    must still have a directed path from a leader (a spanning tree rooted at a leader, which the
-    consensus (4.1) needs to converge to the reference). Raises ConfigError otherwise, naming the
-    agents cut off; ``name`` is the field named in the messages.
+    Raises ConfigError, naming ``name``, on a malformed entry or when after a drop some remaining
+    agent has no directed path from a leader, which the consensus (4.1) needs (docs/mission.md).
     """
     if dropouts is None:
         return []
