@@ -27,23 +27,13 @@ def _frozen(a, dtype=float) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class FitRecord:
-    """One fit inside a mission.
-
-    Attributes
-    ----------
-    step, t : the step index and time (s) after whose sample the fit ran.
-    n_samples : samples used.
-    theta : (p,) the fitted parameters (NaN when every attempt failed).
-    covariance : (p, p) inverse FIM at ``theta`` (NaN when failed).
-    success : the fit converged (and gave an admissible theta).
-    accepted : the fit replaced the estimate.
-    trusted : the estimate after this fit is trusted.
-    message : solver statuses of every attempt ("warm: converged; global: ...").
-    start : which start won: "warm", "global" or "" (none).
-    n_iter, cost : solver iterations and final cost.
-    wall_time_s : time spent in this fit, global start included.
-    status : one of :data:`FIT_STATUSES`.
-    """
+    """One fit inside a mission: ``step`` and ``t`` (s) after whose sample it ran, the
+    ``n_samples`` used, ``theta`` (p,) and ``covariance`` (p, p), the inverse FIM at ``theta``
+    (NaN when every attempt failed); ``success`` (converged to an admissible theta), ``accepted``
+    (replaced the estimate), ``trusted`` (the estimate after it is); ``message``, every attempt's
+    solver status ("warm: converged; global: ..."); ``start`` ("warm", "global" or ""),
+    ``n_iter``, ``cost``, ``wall_time_s`` (global start included) and ``status`` (one of
+    :data:`FIT_STATUSES`)."""
 
     step: int
     t: float
@@ -233,13 +223,8 @@ def _spread(values: np.ndarray, agents: np.ndarray, n: int, fill=np.nan) -> np.n
 
 
 class MissionRecorder:
-    """Collects a mission's states, steps, samples and fits; :meth:`finish` returns the
-    :class:`MissionLog`.
-
-    Parameters
-    ----------
-    n_agents : int, the fleet's size at the start (per-agent arrays keep this width).
-    """
+    """Collects a mission's states, steps, samples and fits of ``n_agents`` agents at the start
+    (the per-agent arrays' width); :meth:`finish` returns the :class:`MissionLog`."""
 
     def __init__(self, n_agents: int) -> None:
         self.n = int(n_agents)
@@ -249,7 +234,6 @@ class MissionRecorder:
         self._dropped = np.full(self.n, -1, dtype=int)
         self._flags: list[tuple] = []  # per step: (n_a,) flags of the sensor model, or None
 
-    # ---- per state / step ---------------------------------------------------------------------
     def state(self, t: float, poses, vc_estimates, sensor_xy, centre, agents) -> None:
         """The fleet before a step's sample (or at the end): poses (n_a, 3), estimates (n_a, 3),
         sensors (n_a, 2), the reference ``chi`` (2,) m, ``agents`` (n_a,) original indices."""
@@ -299,7 +283,6 @@ class MissionRecorder:
             "tracking_error": np.asarray(tracking_error),
         })
 
-    # ---- the log ------------------------------------------------------------------------------
     def _sensor_flags(self, n_samples: int) -> np.ndarray:
         """(4, N) bool: dropped, censored, saturated and outlier-injected per sample."""
         if all(f is None for f in self._flags):

@@ -57,10 +57,7 @@ def run_sections(names: list[str] | None = None, quick: bool = False) -> dict[st
 def _print_section(name: str, result: dict) -> None:
     print(f"[{name}]")
     for key, value in result.items():
-        if isinstance(value, float):
-            print(f"  {key:<44s} {value:.6g}")
-        else:
-            print(f"  {key:<44s} {value}")
+        print(f"  {key:<44s} {value:.6g}" if isinstance(value, float) else f"  {key:<44s} {value}")
 
 
 def machine_description() -> dict[str, str]:
@@ -85,9 +82,7 @@ def machine_description() -> dict[str, str]:
 
 
 def _cell(value) -> str:
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    return str(value).replace("|", "\\|")
+    return f"{value:.4g}" if isinstance(value, float) else str(value).replace("|", "\\|")
 
 
 def markdown_report(results: Mapping[str, Mapping], command: Sequence[str], *,

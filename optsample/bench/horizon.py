@@ -89,11 +89,8 @@ def _loop(model, form, horizon: int, solver: str, steps: int) -> dict:
 
 
 def run(quick: bool = False) -> dict:
-    """Planning time per step for N in {5, 10, 20} (4 agents), Ipopt against sqpmethod+qrqp.
-
-    Returns a flat dict of plain numbers and strings (``<solver>_N<N>_<metric>``), the
-    sqpmethod/Ipopt median ratio per N, and whether the 100 ms target at N = 10 is met.
-    """
+    """Planning time per step for N in {5, 10, 20} (4 agents), Ipopt against sqpmethod+qrqp:
+    ``<solver>_N<N>_<metric>``, the median ratio per N and the 100 ms target at N = 10."""
     from optsample.models import plume_model
     from optsample.robots import Formation
 

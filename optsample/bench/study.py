@@ -35,10 +35,11 @@ def _load() -> float:
         return float("nan")
 
 
-def _time(args: list[str], executor: str, workers: int, *, cache: str | None = None
-          ) -> tuple[float, list[float], float, str]:
-    """(wall time of the whole command in s, the missions' own wall times in s, the missions'
-    part of the study in s, "load before -> after"). ``cache``: the OPTSAMPLE_CACHE to use."""
+def _time(args: list[str], executor: str, workers: int, label: str, *, cache: str | None = None
+          ) -> tuple[dict, list[float]]:
+    """One ``optsample run`` timed: its entries (the whole command's wall time in s, the missions'
+    part in s, the 1-minute load "before -> after"; keys ending in ``label``) and the missions'
+    own wall times in s. ``cache``: the OPTSAMPLE_CACHE to use."""
     with tempfile.TemporaryDirectory(prefix="optsample-bench-") as tmp:
         cmd = [sys.executable, "-m", "optsample", "run", *args, "--out", tmp,
                "--executor", executor, "--workers", str(workers)]
@@ -55,8 +56,14 @@ def _time(args: list[str], executor: str, workers: int, *, cache: str | None = N
             raise OptsampleError(f"bench study: {' '.join(cmd[3:])} exited {proc.returncode}: {tail}")
         with open(Path(tmp) / "results.json", encoding="utf-8") as fh:
             res = json.load(fh)
-    return (wall, [float(r["wall_time_s"]) for r in res.get("runs", [])],
-            float(res.get("missions_wall_time_s", float("nan"))), f"{load0:.1f} -> {load1:.1f}")
+    entries = {f"study_wall_time_s_{label}": wall,
+               f"missions_part_s_{label}": float(res.get("missions_wall_time_s", float("nan"))),
+               f"load_1min_{label}": f"{load0:.1f} -> {load1:.1f}"}
+    return entries, [float(r["wall_time_s"]) for r in res.get("runs", [])]
+
+
+def _ratio(a: float, b: float) -> float:
+    return a / b if b > 0 else float("nan")
 
 
 def run(quick: bool) -> dict:
@@ -69,44 +76,34 @@ def run(quick: bool) -> dict:
     args = _args(quick, full)
     out: dict = {"command": "optsample run " + " ".join(args) + " --executor E --workers N"}
     if full:
-        t2, missions, m2, load2 = _time(args, "process", 2)
-        out.update({"missions": len(missions),
-                    "study_wall_time_s_process_2_workers": t2,
-                    "missions_part_s_2_workers": m2,
-                    "load_1min_2_workers": load2,
-                    "mission_wall_time_s_median": statistics.median(missions) if missions
-                    else float("nan")})
+        two, missions = _time(args, "process", 2, "process_2_workers")
+        out.update({"missions": len(missions), **two, "mission_wall_time_s_median":
+                    statistics.median(missions) if missions else float("nan")})
         if mode == "full1":
-            t1, _, m1, load1 = _time(args, "process", 1)
-            out.update({"study_wall_time_s_process_1_worker": t1, "missions_part_s_1_worker": m1,
-                        "load_1min_1_worker": load1,
-                        "ratio_1_over_2_workers": t1 / t2 if t2 > 0 else float("nan")})
+            one, _ = _time(args, "process", 1, "process_1_worker")
+            out["ratio_1_over_2_workers"] = _ratio(one["study_wall_time_s_process_1_worker"],
+                                                   two["study_wall_time_s_process_2_workers"])
+            out.update(one)
         return out
-    t1, missions, m1, load1 = _time(args, "process", 1)
-    t2, _, m2, load2 = _time(args, "process", 2)
+    one, missions = _time(args, "process", 1, "process_1_worker")
+    two, _ = _time(args, "process", 2, "process_2_workers")
+    t1, t2 = one["study_wall_time_s_process_1_worker"], two["study_wall_time_s_process_2_workers"]
     with tempfile.TemporaryDirectory(prefix="optsample-bench-cache-") as cold:
-        t2c, _, _, load2c = _time(args, "process", 2, cache=cold)
+        empty, _ = _time(args, "process", 2, "process_2_workers_empty_cache", cache=cold)
     total, longest = sum(missions), max(missions) if missions else 0.0
     out.update({
         "missions": len(missions),
-        "mission_wall_times_s (1 worker)": ", ".join(f"{m:.2f}" for m in missions),
-        "study_wall_time_s_process_1_worker": t1,
-        "missions_part_s_1_worker": m1,
-        "load_1min_1_worker": load1,
-        "study_wall_time_s_process_2_workers": t2,
-        "missions_part_s_2_workers": m2,
-        "load_1min_2_workers": load2,
-        "study_wall_time_s_2_workers_empty_cache": t2c,
-        "load_1min_2_workers_empty_cache": load2c,
-        "compile time saved by the JIT cache (s)": t2c - t2,
-        "ratio_1_over_2_workers": t1 / t2 if t2 > 0 else float("nan"),
+        "mission_wall_times_s (1 worker)": ", ".join(f"{m:.2f}" for m in missions), **one, **two,
+        **empty,
+        "compile time saved by the JIT cache (s)":
+            empty["study_wall_time_s_process_2_workers_empty_cache"] - t2,
+        "ratio_1_over_2_workers": _ratio(t1, t2),
         "ideal_ratio_2_workers": min(2.0, total / longest) if longest > 0 else float("nan"),
     })
     if dask_available():
-        td, _, _, loadd = _time(args, "dask", 2)
-        out["study_wall_time_s_dask_2_workers"] = td
-        out["load_1min_dask_2_workers"] = loadd
-        out["ratio_process_1_over_dask_2_workers"] = t1 / td if td > 0 else float("nan")
+        dask, _ = _time(args, "dask", 2, "dask_2_workers")
+        out.update({**dask, "ratio_process_1_over_dask_2_workers": _ratio(
+            t1, dask["study_wall_time_s_dask_2_workers"])})
     else:
         out["dask"] = "not installed (pip install 'optsample[dask]')"
     return out
