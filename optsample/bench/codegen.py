@@ -84,16 +84,23 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), np.finfo(float).tiny))
 
 
-def _plume_jac_library(model, out: Path):
-    """The export of ``model`` without the planner, compiled in ``out``: (the export, library
-    path, compile time s, the library with ``osm_plume_jac_batch``'s ctypes signature set)."""
-    from optsample.codegen import compile_library, export_functions, write_sources
+def _compiled(ex, out: Path) -> tuple[Path, float]:
+    """The export ``ex`` written and compiled in ``out``: (library path, compile time s)."""
+    from optsample.codegen import compile_library, write_sources
 
-    ex = export_functions(model, batch_size=8, include_rhc=False)
     write_sources(ex, out)
     tic = time.perf_counter()
     lib_path, _ = compile_library(out)
-    compile_s = time.perf_counter() - tic
+    return lib_path, time.perf_counter() - tic
+
+
+def _plume_jac_library(model, out: Path):
+    """The export of ``model`` without the planner, compiled in ``out``: (the export, library
+    path, compile time s, the library with ``osm_plume_jac_batch``'s ctypes signature set)."""
+    from optsample.codegen import export_functions
+
+    ex = export_functions(model, batch_size=8, include_rhc=False)
+    lib_path, compile_s = _compiled(ex, out)
     lib = ctypes.CDLL(str(lib_path))
     dptr = ctypes.POINTER(ctypes.c_double)
     lib.osm_plume_jac_batch.argtypes = [ctypes.c_int, dptr, dptr, dptr, dptr, dptr]
@@ -215,13 +222,7 @@ def _rhc_section(quick: bool, out: Path) -> dict:
 
 
 def _rhc_horizon(horizon: int, steps: int, out: Path) -> dict:
-    from optsample.codegen import (
-        RHC_SOURCE,
-        compile_library,
-        export_functions,
-        rhc_planner,
-        write_sources,
-    )
+    from optsample.codegen import RHC_SOURCE, export_functions, rhc_planner
     from optsample.models import plume_model
 
     model = plume_model("advection-diffusion-2d")
@@ -232,10 +233,7 @@ def _rhc_horizon(horizon: int, steps: int, out: Path) -> dict:
     if "osm_rhc" not in ex.functions:
         return {f"{tag}_status": f"not exported: {ex.skipped.get('osm_rhc')}"}
     planner, _ = rhc_planner(model, ex.n_agents, {"horizon": horizon})
-    write_sources(ex, out)
-    tic = time.perf_counter()
-    lib_path, _ = compile_library(out)
-    compile_s = time.perf_counter() - tic
+    lib_path, compile_s = _compiled(ex, out)
     solvers = {"c_sqpmethod": ca.external("osm_rhc", str(lib_path)),
                "python_sqpmethod": planner.solver_function("sqpmethod"),
                "python_ipopt": planner.solver_function("ipopt")}
