@@ -1,13 +1,6 @@
 """The record of a mission: :class:`FitRecord` (one fit), :class:`MissionLog` (everything a mission
 did, frozen) and :class:`MissionRecorder`, the one object the loop of :func:`optsample.mission.mission`
-writes to.
-
-The recorder keeps one list per step of plain records (state, step) instead of parallel lists per
-quantity, and turns them into the read-only arrays of :class:`MissionLog` once, at the end.
-Agents that drop out (``mission(..., dropouts=...)``) keep their column in every per-agent array:
-it holds NaN (poses, sensors, controls, errors) or False (saturation) from the step they drop, and
-``MissionLog.active`` says who was there. :meth:`MissionLog.status_counts` counts the fits' and
-the planner's statuses for a study's ``results.json``.
+writes to. How the log is laid out (dropouts, sensor flags, statuses) is in docs/mission.md.
 """
 
 from __future__ import annotations
@@ -20,12 +13,9 @@ import numpy as np
 
 __all__ = ["FIT_STATUSES", "FitRecord", "MissionLog", "MissionRecorder"]
 
-#: The statuses of a fit (:attr:`FitRecord.status`).
-#: ``"accepted"``: an attempt converged to an admissible, identifiable estimate, which replaced the
-#: previous one; ``"rejected"``: an attempt converged, but to an inadmissible or unidentifiable
-#: estimate (infinite covariance); ``"failed"``: every attempt ended without convergence (the
-#: solver's status is in the message); ``"error"``: an attempt raised
-#: :class:`~optsample.errors.SolverError` and none was accepted or rejected.
+#: The statuses of a fit (:attr:`FitRecord.status`): the estimate replaced the previous one; the
+#: fit converged to an inadmissible or unidentifiable estimate; no attempt converged; an attempt
+#: raised :class:`~optsample.errors.SolverError` and none was accepted or rejected.
 FIT_STATUSES = ("accepted", "rejected", "failed", "error")
 
 
@@ -37,23 +27,13 @@ def _frozen(a, dtype=float) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class FitRecord:
-    """One fit inside a mission.
-
-    Attributes
-    ----------
-    step, t : the step index and time (s) after whose sample the fit ran.
-    n_samples : samples used.
-    theta : (p,) the fitted parameters (NaN when every attempt failed).
-    covariance : (p, p) inverse FIM at ``theta`` (NaN when failed).
-    success : the fit converged (and gave an admissible theta).
-    accepted : the fit replaced the estimate.
-    trusted : the estimate after this fit is trusted.
-    message : solver statuses of every attempt ("warm: converged; global: ...").
-    start : which start won: "warm", "global" or "" (none).
-    n_iter, cost : solver iterations and final cost.
-    wall_time_s : time spent in this fit, global start included.
-    status : one of :data:`FIT_STATUSES`.
-    """
+    """One fit inside a mission: ``step`` and ``t`` (s) after whose sample it ran, the
+    ``n_samples`` used, ``theta`` (p,) and ``covariance`` (p, p), the inverse FIM at ``theta``
+    (NaN when every attempt failed); ``success`` (converged to an admissible theta), ``accepted``
+    (replaced the estimate), ``trusted`` (the estimate after it is); ``message``, every attempt's
+    solver status ("warm: converged; global: ..."); ``start`` ("warm", "global" or ""),
+    ``n_iter``, ``cost``, ``wall_time_s`` (global start included) and ``status`` (one of
+    :data:`FIT_STATUSES`)."""
 
     step: int
     t: float
@@ -94,10 +74,8 @@ class MissionLog:
         q (N, 3) [x, y, t], y (N,) what each sensor reported (NaN for a dropout), sample_step (N,),
         sample_agent (N,) (the agent's index in the original fleet), wind (m, n, 2).
     Sensor flags (N,) bool, per sample (all False for the plain Gaussian sensor)
-        What the robots know: sensor_dropped (no reading), sensor_censored (below the detection
-        limit; ``y`` holds the limit or zero), sensor_saturated (at the saturation value). What
-        only the simulator knows: sim_outlier_injected (a gross error was added to the reading);
-        it is never handed to the belief or the estimator.
+        sensor_dropped, sensor_censored (``y`` holds the limit or zero), sensor_saturated;
+        sim_outlier_injected, the simulator's truth, never handed to the belief.
     Belief (per step, after that step's fit)
         theta_hat (m, p), logdet_fim (m,) log det of the scaled FIM of the samples so far at
         theta_hat, trusted (m,) bool; fits: tuple of FitRecord.
@@ -191,13 +169,9 @@ class MissionLog:
                 "n_outliers_injected": count(self.sim_outlier_injected)}
 
     def status_counts(self) -> dict[str, Any]:
-        """Counts of the planner's and the fits' statuses, plain values for ``results.json``.
-
-        Returns a dict with ``n_plan_fallbacks`` (int), ``plan_status_counts`` ({solver status:
-        steps}, steps without a solver status left out), ``plan_fallback_reasons`` ({reason:
-        steps}) and ``fit_status_counts`` ({status: fits}, see :data:`FIT_STATUSES`); every dict
-        sorted by key. (The modes are counted by the studies that need them.)
-        """
+        """Counts of the planner's and the fits' statuses, plain values for ``results.json``:
+        ``n_plan_fallbacks``, ``plan_status_counts`` (steps with a solver status),
+        ``plan_fallback_reasons`` and ``fit_status_counts``, every dict sorted by key."""
         def counts(values) -> dict[str, int]:
             return {k: int(v) for k, v in sorted(Counter(values).items())}
 
@@ -249,13 +223,8 @@ def _spread(values: np.ndarray, agents: np.ndarray, n: int, fill=np.nan) -> np.n
 
 
 class MissionRecorder:
-    """Collects a mission's states, steps, samples and fits; :meth:`finish` returns the
-    :class:`MissionLog`.
-
-    Parameters
-    ----------
-    n_agents : int, the fleet's size at the start (per-agent arrays keep this width).
-    """
+    """Collects a mission's states, steps, samples and fits of ``n_agents`` agents at the start
+    (the per-agent arrays' width); :meth:`finish` returns the :class:`MissionLog`."""
 
     def __init__(self, n_agents: int) -> None:
         self.n = int(n_agents)
@@ -265,7 +234,6 @@ class MissionRecorder:
         self._dropped = np.full(self.n, -1, dtype=int)
         self._flags: list[tuple] = []  # per step: (n_a,) flags of the sensor model, or None
 
-    # ---- per state / step ---------------------------------------------------------------------
     def state(self, t: float, poses, vc_estimates, sensor_xy, centre, agents) -> None:
         """The fleet before a step's sample (or at the end): poses (n_a, 3), estimates (n_a, 3),
         sensors (n_a, 2), the reference ``chi`` (2,) m, ``agents`` (n_a,) original indices."""
@@ -315,7 +283,6 @@ class MissionRecorder:
             "tracking_error": np.asarray(tracking_error),
         })
 
-    # ---- the log ------------------------------------------------------------------------------
     def _sensor_flags(self, n_samples: int) -> np.ndarray:
         """(4, N) bool: dropped, censored, saturated and outlier-injected per sample."""
         if all(f is None for f in self._flags):

@@ -1,11 +1,7 @@
 """``optsample bench``: benchmarks reported as medians and as ratios against a baseline run in the
-same process. Never pass/fail: the machine is shared and noisy.
-
-Each section is a module ``optsample.bench.<name>`` with ``run(quick: bool) -> dict``; the dict is
-printed and, with ``--json``, written out. A section's dict holds plain numbers and strings.
-
-Measured figures live in one generated file, ``docs/benchmarks.md`` (``optsample bench
---markdown``, with the date, the machine and the command).
+same process, never pass/fail. Each section is a module ``optsample.bench.<name>`` with
+``run(quick: bool) -> dict``; ``--markdown`` writes ``docs/benchmarks.md``. The sections are
+described in docs/performance.md ("Measuring").
 """
 
 from __future__ import annotations
@@ -61,10 +57,7 @@ def run_sections(names: list[str] | None = None, quick: bool = False) -> dict[st
 def _print_section(name: str, result: dict) -> None:
     print(f"[{name}]")
     for key, value in result.items():
-        if isinstance(value, float):
-            print(f"  {key:<44s} {value:.6g}")
-        else:
-            print(f"  {key:<44s} {value}")
+        print(f"  {key:<44s} {value:.6g}" if isinstance(value, float) else f"  {key:<44s} {value}")
 
 
 def machine_description() -> dict[str, str]:
@@ -89,9 +82,7 @@ def machine_description() -> dict[str, str]:
 
 
 def _cell(value) -> str:
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    return str(value).replace("|", "\\|")
+    return f"{value:.4g}" if isinstance(value, float) else str(value).replace("|", "\\|")
 
 
 def markdown_report(results: Mapping[str, Mapping], command: Sequence[str], *,

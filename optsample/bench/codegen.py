@@ -1,14 +1,5 @@
-"""Benchmark section ``codegen``: the generated C against CasADi from Python and plain numpy.
-
-* ``osm_plume_jac`` on 10,000 points of the Table 7.1 plume: the compiled C (its batch loop through
-  ctypes, and CasADi's ``external`` of the library mapped over the points), the model's CasADi
-  function from Python (the virtual machine, mapped) and :func:`plume_jac_numpy`, (3.7) and its
-  derivatives written out in numpy: median seconds, points per second, largest disagreement.
-* ``osm_rhc`` (the receding-horizon planner's sqpmethod + qrqp compiled as C, ``-O1``:
-  :data:`optsample.codegen.RHC_CFLAGS`) at N = 5 and 10 (2 and 5 with ``--quick``) against the same
-  NLP solved from Python with Ipopt and with sqpmethod over 20 warm-started steps
-  (:func:`rhc_sequence`): per-step times, the median per-step ratio of C to the faster Python
-  solver, the objective gaps, the C file's size and compile time.
+"""Benchmark section ``codegen``: the generated C (``osm_plume_jac``, ``osm_rhc``) against CasADi
+from Python and plain NumPy (:func:`plume_jac_numpy`, :func:`rhc_sequence`); docs/performance.md.
 """
 
 from __future__ import annotations
@@ -93,16 +84,23 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), np.finfo(float).tiny))
 
 
-def _plume_jac_library(model, out: Path):
-    """The export of ``model`` without the planner, compiled in ``out``: (the export, library
-    path, compile time s, the library with ``osm_plume_jac_batch``'s ctypes signature set)."""
-    from optsample.codegen import compile_library, export_functions, write_sources
+def _compiled(ex, out: Path) -> tuple[Path, float]:
+    """The export ``ex`` written and compiled in ``out``: (library path, compile time s)."""
+    from optsample.codegen import compile_library, write_sources
 
-    ex = export_functions(model, batch_size=8, include_rhc=False)
     write_sources(ex, out)
     tic = time.perf_counter()
     lib_path, _ = compile_library(out)
-    compile_s = time.perf_counter() - tic
+    return lib_path, time.perf_counter() - tic
+
+
+def _plume_jac_library(model, out: Path):
+    """The export of ``model`` without the planner, compiled in ``out``: (the export, library
+    path, compile time s, the library with ``osm_plume_jac_batch``'s ctypes signature set)."""
+    from optsample.codegen import export_functions
+
+    ex = export_functions(model, batch_size=8, include_rhc=False)
+    lib_path, compile_s = _compiled(ex, out)
     lib = ctypes.CDLL(str(lib_path))
     dptr = ctypes.POINTER(ctypes.c_double)
     lib.osm_plume_jac_batch.argtypes = [ctypes.c_int, dptr, dptr, dptr, dptr, dptr]
@@ -155,15 +153,11 @@ def _plume_jac_section(quick: bool, out: Path) -> dict:
 
 def rhc_sequence(planner, model, solvers: dict, steps: int, *, repeat: int = 3,
                  reference: str = "python_ipopt") -> dict:
-    """The bench's sequence of warm-started receding-horizon steps, solved by every solver.
+    """Warm-started receding-horizon steps near the Table 7.1 plume, each solved by every solver.
 
-    A planning problem near the Table 7.1 plume (the truth as the estimate, the FIM of 12 past
-    samples): at every step each solver in ``solvers`` (``name -> nlpsol-signature Function``)
-    solves the same NLP from the same start, the previous ``reference`` solution shifted by one
-    step (last control repeated; a constant half-speed control at the first step), with the
-    planner's own bounds (:meth:`HorizonPlanner.control_bounds`,
-    :meth:`HorizonPlanner.constraint_bounds`). The reference's first control is applied, its
-    samples' FIM added, and the time advanced by ``Ts``.
+    Each solver in ``solvers`` (``name -> nlpsol-signature Function``) solves the same NLP, with
+    the planner's bounds, from the previous ``reference`` solution shifted by one step; the
+    reference's first control is applied and its samples' FIM added.
 
     Returns
     -------
@@ -228,13 +222,7 @@ def _rhc_section(quick: bool, out: Path) -> dict:
 
 
 def _rhc_horizon(horizon: int, steps: int, out: Path) -> dict:
-    from optsample.codegen import (
-        RHC_SOURCE,
-        compile_library,
-        export_functions,
-        rhc_planner,
-        write_sources,
-    )
+    from optsample.codegen import RHC_SOURCE, export_functions, rhc_planner
     from optsample.models import plume_model
 
     model = plume_model("advection-diffusion-2d")
@@ -245,10 +233,7 @@ def _rhc_horizon(horizon: int, steps: int, out: Path) -> dict:
     if "osm_rhc" not in ex.functions:
         return {f"{tag}_status": f"not exported: {ex.skipped.get('osm_rhc')}"}
     planner, _ = rhc_planner(model, ex.n_agents, {"horizon": horizon})
-    write_sources(ex, out)
-    tic = time.perf_counter()
-    lib_path, _ = compile_library(out)
-    compile_s = time.perf_counter() - tic
+    lib_path, compile_s = _compiled(ex, out)
     solvers = {"c_sqpmethod": ca.external("osm_rhc", str(lib_path)),
                "python_sqpmethod": planner.solver_function("sqpmethod"),
                "python_ipopt": planner.solver_function("ipopt")}
@@ -279,7 +264,7 @@ def _status_counts(statuses) -> str:
 
 
 def run(quick: bool = False) -> dict:
-    """The ``codegen`` section; see the module docstring. Needs a C compiler (gcc or $CC)."""
+    """The ``codegen`` section. Needs a C compiler (gcc or $CC)."""
     from optsample.codegen import find_compiler
 
     if find_compiler() is None:
