@@ -26,15 +26,20 @@ from optsample.robots import (
 
 
 def _fine_rk4(state, control, dt, n_sub=2000):
-    """Reference solution: n_sub RK4 substeps of (5.1) through the CasADi RHS."""
-    f = unicycle_function
+    """Reference solution: n_sub RK4 substeps of (5.1), xdot = (v cos th, v sin th, omega), written
+    out here in NumPy (independent of the package's CasADi right-hand side)."""
+    v, omega = float(control[0]), float(control[1])
+
+    def f(x):
+        return np.array([v * np.cos(x[2]), v * np.sin(x[2]), omega])
+
     x = np.asarray(state, dtype=float)
     h = dt / n_sub
     for _ in range(n_sub):
-        k1 = np.asarray(f(x, control)).ravel()
-        k2 = np.asarray(f(x + h / 2 * k1, control)).ravel()
-        k3 = np.asarray(f(x + h / 2 * k2, control)).ravel()
-        k4 = np.asarray(f(x + h * k3, control)).ravel()
+        k1 = f(x)
+        k2 = f(x + h / 2 * k1)
+        k3 = f(x + h / 2 * k2)
+        k4 = f(x + h * k3)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return x
 
