@@ -2,8 +2,8 @@
 
 A study file names its experiment with ``kind:``; :data:`KINDS` maps each kind to the module
 ``optsample.experiments.<kind>``, which provides ``SCHEMA`` (its keys declared once, see
-:mod:`optsample.config`), ``defaults()``, ``validate(cfg)``, ``quick(cfg)``, ``run(cfg, ctx)`` and
-``summary(results)``. A study is named by its ``name:`` key, else after its file.
+:mod:`optsample.config`), ``CHECKS`` (its cross-field rules), ``quick(cfg)``, ``run(cfg, ctx)``
+and ``summary(results)``. A study is named by its ``name:`` key, else after its file.
 This module resolves the configuration (strict keys, typed
 values, ``--set`` overrides, ``--seed``), writes the resolved ``config.yaml`` before the run and
 ``results.json`` after it, and offers :func:`map_runs` (from :mod:`optsample.runner`), which runs an
@@ -180,17 +180,17 @@ def load_study(study: str | None = None, overrides: Sequence[str] = (), *, seed:
     if "kind" not in user:
         raise ConfigError(f"{source}: missing key 'kind' (one of {sorted(KINDS)})")
     module = _experiment(user["kind"])
-    cfg = config_mod.resolve(getattr(module, "SCHEMA", None) or module.defaults(), user, overrides)
+    cfg = config_mod.resolve(module.SCHEMA, user, overrides)
     if seed is not None:
         if "seed" not in cfg:
             raise ConfigError(f"study kind {user['kind']!r} has no seed to override")
         cfg["seed"] = int(seed)
     if not cfg.get("name"):  # named after its file (or the bundled study), never a default
         cfg["name"] = name
-    module.validate(cfg)
+    config_mod.validate_config(module.SCHEMA, cfg, module.CHECKS)
     if quick:
         cfg = module.quick(cfg)
-        module.validate(cfg)
+        config_mod.validate_config(module.SCHEMA, cfg, module.CHECKS)
     return Study(name=str(cfg["name"]), kind=user["kind"], module=module, config=cfg, source=source)
 
 

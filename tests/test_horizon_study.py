@@ -15,6 +15,7 @@ import pytest
 from _quick_studies import quick_study
 
 from optsample import study as study_mod
+from optsample.config import validate_config
 from optsample.errors import ConfigError
 from optsample.experiments import greedy_vs_horizon as gvh
 
@@ -123,7 +124,7 @@ def test_quick_form_is_smaller():
     assert len(q["starts"]) < len(st.config["starts"])
     assert q["seeds"] == 1 and q["mission"]["steps"] <= st.config["mission"]["steps"]
     assert all(h <= 10 for h in q["horizons"]) and q["horizons"]
-    gvh.validate(q)
+    validate_config(gvh.SCHEMA, q, gvh.CHECKS)
 
 
 def test_time_to_tolerance_definitions():

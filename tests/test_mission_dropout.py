@@ -10,6 +10,7 @@ import copy
 import numpy as np
 import pytest
 
+from optsample.config import defaults_of, validate_config
 from optsample.errors import ConfigError
 from optsample.experiments import problem1
 from optsample.mission import PlanDecision, check_dropouts, mission
@@ -92,13 +93,13 @@ def test_bad_dropouts(dropouts, match):
 def test_problem1_study_key_reaches_the_mission():
     """Oracle: wiring. ``mission.dropouts`` of a problem1 study is validated (message naming the
     key) and passed to the mission by simulate()."""
-    cfg = problem1.defaults()
+    cfg = defaults_of(problem1.SCHEMA)
     cfg["mission"]["steps"] = 12
     cfg["mission"]["dropouts"] = [[3, 5.0]]
-    problem1.validate(cfg)
+    validate_config(problem1.SCHEMA, cfg, problem1.CHECKS)
     _, log = problem1.simulate(cfg, "static", cfg["starts"][0], 0)
     np.testing.assert_array_equal(log.dropped_step, [-1, -1, -1, 5])
     bad = copy.deepcopy(cfg)
     bad["mission"]["dropouts"] = [[1, 5.0]]  # the default ring: agents 2, 3 cut off
     with pytest.raises(ConfigError, match=r"mission.dropouts: after agent 1 drops out"):
-        problem1.validate(bad)
+        validate_config(problem1.SCHEMA, bad, problem1.CHECKS)

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from optsample import config as config_mod
+from optsample.config import defaults_of, validate_config
 from optsample.errors import ConfigError
 from optsample.experiments import problem2
 from optsample.planning.astar import astar
@@ -53,7 +54,7 @@ def truth():
 
 
 def _cfg(**over) -> dict:
-    cfg = config_mod.resolve(problem2.defaults(), {
+    cfg = config_mod.resolve(defaults_of(problem2.SCHEMA), {
         "starts": [[50.0, 10.0], [10.0, 10.0]],
         "strategies": ["estimation-diffusion", "switching-continuous", "anemotaxis", "chemotaxis"],
         "mission": {"steps": 200, "t_start": 50.0},
@@ -81,7 +82,7 @@ def test_quick_study_runs_and_reports_consistent_numbers(truth, tmp_path, monkey
     no-fly zone; the results are JSON-serialisable and a figure is written per start."""
     monkeypatch.setattr(problem2, "room_truth", lambda room: truth)
     cfg = problem2.quick(_cfg(**{"switch.model_error": 0.0}))
-    problem2.validate(cfg)
+    validate_config(problem2.SCHEMA, cfg, problem2.CHECKS)
     assert len(cfg["starts"]) == 1 and cfg["mission"]["steps"] == 120
     res = problem2.run(cfg, RunContext(out=tmp_path, workers=1, quick=True))
     json.dumps(to_jsonable(res), allow_nan=False)
@@ -144,7 +145,7 @@ def test_bad_configuration_is_one_line_config_error(truth, monkeypatch, key, val
     monkeypatch.setattr(problem2, "room_truth", lambda room: truth)
     cfg = _cfg(**{key: value})
     with pytest.raises(ConfigError, match=match) as info:
-        problem2.validate(cfg)
+        validate_config(problem2.SCHEMA, cfg, problem2.CHECKS)
         for i, s in enumerate(cfg["starts"]):
             problem2.run_one({"cfg": cfg, "strategy": "anemotaxis", "start": s, "start_index": i,
                               "seed": 0, "out": None, "truth": truth})
@@ -154,7 +155,7 @@ def test_bad_configuration_is_one_line_config_error(truth, monkeypatch, key, val
 def test_unknown_key_suggests_the_closest():
     """Oracle: property of optsample.config.resolve with this schema."""
     with pytest.raises(ConfigError, match="margin_m"):
-        config_mod.resolve(problem2.defaults(), {"no_fly": {"margin": 3.0}})
+        config_mod.resolve(defaults_of(problem2.SCHEMA), {"no_fly": {"margin": 3.0}})
 
 
 def test_quick_does_not_touch_its_input():

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from _reachable import reachable
 
+from optsample.config import defaults_of, validate_config
 from optsample.estimation.trust import TrustRule
 from optsample.experiments import problem2
 from optsample.models import plume_model
@@ -132,7 +133,7 @@ def test_bundled_studies_follow_the_protocol(name):
     cfg = load_study(name).config
     # the model error of the residual test: calibrated on room 1 (docs/problem2.md), the schema's
     # default, written out in every study
-    kappa = problem2.defaults()["switch"]["model_error"]
+    kappa = defaults_of(problem2.SCHEMA)["switch"]["model_error"]
     assert re.search(r"^\s*model_error:", text, re.MULTILINE)
     assert cfg["switch"] == {"rule": "localised", "length_m": None, "alpha": 0.001,
                              "model_error": kappa}
@@ -241,5 +242,5 @@ def test_bad_switch_is_one_line_config_error(key, value):
     cfg = load_study("problem2_room1", quick=True).config
     cfg["switch"][key] = value
     with pytest.raises(ConfigError, match=f"switch.{key}") as info:
-        problem2.validate(cfg)
+        validate_config(problem2.SCHEMA, cfg, problem2.CHECKS)
     assert "\n" not in str(info.value)

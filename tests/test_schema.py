@@ -98,16 +98,15 @@ def _fields(schema, prefix=""):
 @pytest.mark.parametrize("kind", sorted(EXPERIMENTS))
 def test_every_key_is_declared_with_a_doc_and_valid_defaults(kind):
     """Property: every key of every experiment's schema is a Field with a one-line doc; the
-    defaults pass the schema's own checks (and the experiment's cross-field ones); defaults()
-    is the schema's defaults; describe() lists every field."""
+    defaults pass the schema's own checks (and the experiment's cross-field ones); describe()
+    lists every field."""
     mod = EXPERIMENTS[kind]
     fields = list(_fields(mod.SCHEMA))
     for dotted, node in fields:
         assert isinstance(node, Field), dotted
         assert node.doc.strip() and "\n" not in node.doc, dotted
-    assert mod.defaults() == defaults_of(mod.SCHEMA)
     if kind != "problem2":  # problem2's default room is empty: its checks need a model only
-        mod.validate(mod.defaults())
+        validate_config(mod.SCHEMA, defaults_of(mod.SCHEMA), mod.CHECKS)
     assert len(describe(mod.SCHEMA)) >= len(fields)
 
 
@@ -120,7 +119,7 @@ def test_problem1_defaults_are_the_table72_study():
     assert set(user) <= {"kind", "description", "fit"}
     assert user["fit"] == {"trust": {"rule": "relative-std"}}
     cfg = load_study("problem1_table72").config
-    want = problem1.defaults()
+    want = defaults_of(problem1.SCHEMA)
     want["fit"]["trust"]["rule"] = "relative-std"
     assert {k: v for k, v in cfg.items() if k not in config.COMMON_KEYS} == want
 
@@ -131,7 +130,7 @@ def test_greedy_vs_horizon_shares_problem1_sections():
     for key in greedy_vs_horizon.SHARED:
         assert greedy_vs_horizon.SCHEMA[key] is problem1.SCHEMA[key]
     user = config.load_yaml(STUDIES / "greedy_vs_horizon.yaml")
-    d = greedy_vs_horizon.defaults()
+    d = defaults_of(greedy_vs_horizon.SCHEMA)
 
     def leaves(tree, prefix=""):
         for k, v in tree.items():
@@ -178,7 +177,7 @@ def test_old_key_names_suggest_the_new_ones(study, override, new):
 def test_new_names_are_used():
     """Oracle: the rename (one name each): Problem 1's and Problem 2's global start is the same
     section, greedy and horizon share 'regularisation', the sampling time is Ts everywhere."""
-    p1, p2, gvh = problem1.defaults(), problem2.defaults(), greedy_vs_horizon.defaults()
+    p1, p2, gvh = (defaults_of(m.SCHEMA) for m in (problem1, problem2, greedy_vs_horizon))
     assert set(p1["fit"]["global_start"]) == set(p2["fit"]["global_start"])
     assert "regularisation" in gvh["greedy"] and "regularisation" in gvh["horizon"]
     assert all("Ts" in d["mission"] and "dt" not in d["mission"] for d in (p1, p2, gvh))

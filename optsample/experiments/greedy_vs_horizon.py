@@ -33,11 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
-from optsample.config import Field, defaults_of, validate_config
+from optsample.config import Field, defaults_of
 from optsample.errors import ConfigError
 from optsample.experiments import problem1
 
-__all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "run_one", "build",
+__all__ = ["SCHEMA", "CHECKS", "quick", "run", "summary", "run_one", "build",
            "strategies", "PARAMS"]
 
 PARAMS = problem1.PARAMS
@@ -88,14 +88,9 @@ SCHEMA = {
 }
 
 
-def defaults() -> dict:
-    """Every key of a greedy_vs_horizon study with its default (:data:`SCHEMA`'s)."""
-    return defaults_of(SCHEMA)
-
-
 def _problem1_cfg(cfg: dict) -> dict:
     """A complete problem1 configuration with this study's shared sections."""
-    p1 = problem1.defaults()
+    p1 = defaults_of(problem1.SCHEMA)
     p1.update({k: copy.deepcopy(cfg[k]) for k in SHARED})
     return p1
 
@@ -109,12 +104,6 @@ def _check_problem1(cfg: dict) -> None:
 
 #: Cross-field rules, run after the schema's own checks.
 CHECKS = (_check_problem1,)
-
-
-def validate(cfg: dict) -> None:
-    """The schema's checks, then :data:`CHECKS`; ConfigError names the field, the value and what
-    was expected."""
-    validate_config(SCHEMA, cfg, CHECKS)
 
 
 def quick(cfg: dict) -> dict:

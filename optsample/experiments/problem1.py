@@ -41,9 +41,9 @@ from optsample.experiments.common import analytic_plume, controller, seek_metric
 from optsample.experiments.common import formation as _formation
 from optsample.experiments.common import region as _region
 from optsample.experiments.problem1_report import stats, summary
-from optsample.experiments.problem1_schema import CHECKS, PARAMS, SCHEMA, defaults, quick, validate
+from optsample.experiments.problem1_schema import CHECKS, PARAMS, SCHEMA, quick
 
-__all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
+__all__ = ["SCHEMA", "CHECKS", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
            "build", "simulate", "run_one", "mission_figures"]
 
 #: Table 7.2 of the thesis: estimates per start.

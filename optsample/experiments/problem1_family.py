@@ -33,11 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
-from optsample.config import Field, defaults_of, validate_config
+from optsample.config import Field, defaults_of
 from optsample.errors import ConfigError
 from optsample.experiments import problem1
 
-__all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "run_one",
+__all__ = ["SCHEMA", "CHECKS", "quick", "run", "summary", "run_one",
            "draw_plume", "normalised_errors", "group_stats", "versus_baseline", "STRATEGIES",
            "PARAMS"]
 
@@ -108,11 +108,6 @@ SCHEMA = {
 }
 
 
-def defaults() -> dict:
-    """Every key of a problem1_family study with its default (:data:`SCHEMA`'s)."""
-    return defaults_of(SCHEMA)
-
-
 def _check_ranges(cfg: dict) -> None:
     fam = cfg["family"]
     for key in ("Dxx", "Dyy", "C0", "t0_after_start"):
@@ -142,11 +137,6 @@ def _check_problem1(cfg: dict) -> None:
 
 
 CHECKS = (_check_ranges, _check_room_for_sources, _check_problem1)
-
-
-def validate(cfg: dict) -> None:
-    """The schema's checks, then :data:`CHECKS`."""
-    validate_config(SCHEMA, cfg, CHECKS)
 
 
 def quick(cfg: dict) -> dict:
@@ -197,7 +187,7 @@ def draw_plume(cfg: dict, index: int) -> dict:
 def _problem1_cfg(cfg: dict, *, theta_truth: dict | None, wind, noise: float,
                   prior: dict | None = None) -> dict:
     """A complete problem1 configuration for one plume and noise level."""
-    p1 = problem1.defaults()
+    p1 = defaults_of(problem1.SCHEMA)
     p1.update({k: copy.deepcopy(cfg[k]) for k in SHARED})
     p1["plume"]["model"] = cfg["plume"]["model"]
     p1["plume"]["normalisation"] = cfg["plume"]["normalisation"]

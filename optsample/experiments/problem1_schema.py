@@ -9,7 +9,7 @@ import copy
 
 import numpy as np
 
-from optsample.config import Field, Renamed, defaults_of, validate_config
+from optsample.config import Field, Renamed
 from optsample.errors import ConfigError
 from optsample.experiments import sensing
 from optsample.experiments.baselines import PROBLEM1_INFOTAXIS, PROBLEM1_STE
@@ -17,7 +17,7 @@ from optsample.experiments.common import formation as _formation
 from optsample.experiments.common import rate_grid, t0_window
 from optsample.experiments.common import region as _region
 
-__all__ = ["PARAMS", "STRATEGIES", "SCHEMA", "CHECKS", "defaults", "validate", "quick"]
+__all__ = ["PARAMS", "STRATEGIES", "SCHEMA", "CHECKS", "quick"]
 
 PARAMS = ("Dxx", "Dyy", "Dxy", "C0", "x0", "y0", "t0")
 
@@ -208,11 +208,6 @@ SCHEMA = {
 }
 
 
-def defaults() -> dict:
-    """Every key of a problem1 study with its default (:data:`SCHEMA`'s defaults)."""
-    return defaults_of(SCHEMA)
-
-
 def _check_diffusion(cfg: dict) -> None:
     """det D > 0 for the truth and the prior (D positive definite)."""
     for which in ("truth", "prior"):
@@ -267,12 +262,6 @@ def _check_ste(cfg: dict) -> None:
 #: Cross-field rules, run after the schema's own checks.
 CHECKS = (_check_diffusion, _check_region, _check_t0_range, _check_starts_inside, _check_dropouts,
           sensing.check_sensor(sensing.realistic_problem1), _check_ste)
-
-
-def validate(cfg: dict) -> None:
-    """The schema's checks, then :data:`CHECKS`; ConfigError names the field, the value and what
-    was expected."""
-    validate_config(SCHEMA, cfg, CHECKS)
 
 
 def quick(cfg: dict) -> dict:

@@ -65,17 +65,15 @@ from optsample.experiments.problem2_schema import (
     SCHEMA,
     SWITCH_RULES,
     VARIANTS,
-    defaults,
     model_options,
     quick,
     strategy_parts,
-    validate,
 )
 from optsample.memo import per_object
 from optsample.models.source_map import SourceMap
 from optsample.planning.trust_seek import MappedSeeker, TrustSeeker
 
-__all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "BASELINES", "VARIANTS",
+__all__ = ["SCHEMA", "CHECKS", "quick", "run", "summary", "BASELINES", "VARIANTS",
            "SWITCH_RULES", "run_one", "room_truth", "RoomTruth", "WindowedEstimator", "TrustSeeker",
            "WallSearchEstimator", "SourceMap", "MappedSeeker", "model_options",
            "mission_metrics", "wilson_interval", "formation_size"]

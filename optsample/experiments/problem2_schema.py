@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import copy
 
-from optsample.config import Field, Renamed, defaults_of, validate_config
+from optsample.config import Field, Renamed
 from optsample.errors import ConfigError
 from optsample.experiments import sensing
 from optsample.experiments.baselines import SETTINGS_SCHEMA as _BASELINE_SETTINGS
 from optsample.experiments.common import realistic_sensor
 
-__all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "BASELINES", "VARIANTS", "SWITCH_RULES",
+__all__ = ["SCHEMA", "CHECKS", "quick", "BASELINES", "VARIANTS", "SWITCH_RULES",
            "model_options", "strategy_parts"]
 
 BASELINES = ("anemotaxis", "chemotaxis", "infotaxis", "ste")
@@ -187,11 +187,6 @@ SCHEMA = {
 }
 
 
-def defaults() -> dict:
-    """Every key of a problem2 study with its default (:data:`SCHEMA`'s)."""
-    return defaults_of(SCHEMA)
-
-
 def strategy_parts(name: str, models: dict) -> tuple[str, str | None]:
     if name in BASELINES:
         return name, None
@@ -274,12 +269,6 @@ def _check_strategies(cfg: dict) -> None:
 #: Cross-field rules, run after the schema's own checks.
 CHECKS = (_check_seek, _check_t0_range, _check_models, _check_strategies,
           sensing.check_sensor(realistic_sensor))
-
-
-def validate(cfg: dict) -> None:
-    """The schema's checks, then :data:`CHECKS`; ConfigError names the field, the value and what
-    was expected."""
-    validate_config(SCHEMA, cfg, CHECKS)
 
 
 def quick(cfg: dict) -> dict:

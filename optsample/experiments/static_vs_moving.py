@@ -40,12 +40,12 @@ from pathlib import Path
 
 import numpy as np
 
-from optsample.config import Field, defaults_of, validate_config
+from optsample.config import Field, defaults_of
 from optsample.errors import ConfigError
 from optsample.experiments import common, problem1
 from optsample.experiments import greedy_vs_horizon as gvh
 
-__all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "design_networks",
+__all__ = ["SCHEMA", "CHECKS", "quick", "run", "summary", "design_networks",
            "strategies", "PARAMS"]
 
 PARAMS = problem1.PARAMS
@@ -81,14 +81,9 @@ SCHEMA = {
 }
 
 
-def defaults() -> dict:
-    """Every key of a static_vs_moving study with its default (:data:`SCHEMA`'s)."""
-    return defaults_of(SCHEMA)
-
-
 def _gvh_cfg(cfg: dict) -> dict:
     """A complete greedy_vs_horizon configuration with this study's shared sections."""
-    g = gvh.defaults()
+    g = defaults_of(gvh.SCHEMA)
     g.update({k: copy.deepcopy(cfg[k]) for k in SHARED})
     g["figures"] = False
     g["logs"] = False
@@ -113,12 +108,6 @@ def _check_margin(cfg: dict) -> None:
 
 #: Cross-field rules, run after the schema's own checks.
 CHECKS = (_check_shared, _check_margin)
-
-
-def validate(cfg: dict) -> None:
-    """The schema's checks, then :data:`CHECKS`; ConfigError names the field, the value and what
-    was expected."""
-    validate_config(SCHEMA, cfg, CHECKS)
 
 
 def quick(cfg: dict) -> dict:
