@@ -1,10 +1,8 @@
-"""Compare two studies' ``results.json``, timings aside.
+"""Compare two studies' ``results.json``, timings aside (``optsample compare A B``).
 
-A study's results are reproducible for a seed except for the wall-clock measurements in them. This
-module names those (:data:`TIMING_KEYS`), strips them, and lists where two results differ, so that
-"the refactor changes no result", "the Dask backend gives the process pool's results" and "a resumed
-study equals an uninterrupted one" are checks, not impressions. ``optsample compare A B`` is its
-command-line form.
+The wall-clock measurements (:data:`TIMING_KEYS`) are stripped; every other difference is listed,
+so that "a refactor changes no result", "Dask gives the process pool's results" and "a resumed
+study equals an uninterrupted one" are checks.
 """
 
 from __future__ import annotations

@@ -1,62 +1,13 @@
 """Study configuration: one declared schema per experiment, YAML in and out, dotted overrides.
 
-This is the only module of optsample that imports ``yaml``.
-
-Declaring an experiment's schema
---------------------------------
-An experiment module (``optsample.experiments.<kind>``) declares its keys once, as a nested dict
-``SCHEMA`` whose sections are dicts and whose leaves are :class:`Field` objects::
-
-    from optsample.config import Field, Renamed, defaults_of, validate_config
-
-    SCHEMA = {
-        "seed": Field(0, ge=0, doc="base of every run's noise seed"),
-        "mission": {
-            "steps": Field(1000, ge=1, doc="samples per agent"),
-            "Ts": Field(1.0, gt=0, unit="s", doc="sampling time"),
-            "dt": Renamed("mission.Ts"),          # an old name: refused, the new one suggested
-        },
-        "solver": Field("ipopt", choices=("ipopt", "sqpmethod"), doc="NLP solver"),
-        "starts": Field([[20.0, 20.0]], min_length=1, doc="virtual-centre starts, m",
-                        items=Field([0.0, 0.0], length=2, items=Field(0.0), expect="[x, y] in m")),
-        "room": Field({}, doc="free-form mapping, checked by the room builder"),
-    }
-
-    def _starts_inside(cfg): ...                  # cross-field rules only, one small function each
-
-    CHECKS = (_starts_inside,)
-
-    def defaults() -> dict:
-        return defaults_of(SCHEMA)
-
-    def validate(cfg: dict) -> None:
-        validate_config(SCHEMA, cfg, CHECKS)
-
-Register the kind in ``optsample.study.KINDS``; ``load_study`` resolves a study against the
-module's ``SCHEMA`` and then calls its ``validate``. A cross-field check receives the whole
-configuration after every field passed, and raises ConfigError naming the keys involved. Sections
-shared with another experiment are taken by reference (``greedy_vs_horizon`` uses Problem 1's
-fields: ``{k: problem1.SCHEMA[k] for k in SHARED}``), so they stay declared once.
-
-The default of each field is the single source of that value: a study file sets only what differs,
-each with its reason in a comment. Every field carries a one-line ``doc`` (what it is, or why the
-default). :func:`resolve` merges a study into the schema (strict keys: an unknown key is an error
-suggesting the closest valid one, or the new name of a :class:`Renamed` key; types coerced) and
-:func:`validate_config` checks every field's type, range, choices and list shape, then runs the
-experiment's cross-field ``checks``. Each error is one :class:`~optsample.errors.ConfigError` line
-naming the key, the value and what was expected.
-
-Type rules, by ``Field.type`` (inferred from the default when not given):
-
-* ``float``: an int or a float (a bool is refused); stored as float; finite unless ``finite=False``;
-* ``int``: an int (a bool, or a float, is refused);
-* ``bool``, ``str``: exactly that type;
-* ``list``: a list; ``length``/``min_length``/``unique`` and ``items`` (a Field each entry obeys);
-* ``dict``: a free-form mapping, taken as given (a section with keys is a nested dict instead);
-* a default of ``None`` with no type: anything; ``nullable=True``: ``None`` or the type.
-
-Ranges: ``gt``, ``ge``, ``lt``, ``le`` (numbers); ``choices`` (any type, the closest suggested).
-A plain value in place of a Field (``{"steps": 10}``) is ``Field(10)``: type only.
+An experiment declares its keys once, as a nested dict ``SCHEMA`` of sections whose leaves are
+:class:`Field` objects (default, type, range or choices, unit, a one-line ``doc``), and its
+cross-field rules as ``CHECKS``. :func:`defaults_of` gives the complete configuration,
+:func:`resolve` merges a study and ``--set`` overrides into it (strict keys, types coerced,
+:class:`Renamed` keys refused with the new name), :func:`validate_config` checks every field and
+then the rules; each error is one :class:`~optsample.errors.ConfigError` line naming the key, the
+value and what was expected. This is the only module of optsample that imports ``yaml``. The type
+rules and how to declare a schema: ``docs/experiments.md``, "The schema".
 """
 
 from __future__ import annotations

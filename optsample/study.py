@@ -1,15 +1,10 @@
 """Studies: a YAML file -> an experiment run -> ``results.json``, ``config.yaml``, figures and logs.
 
-A study file names its experiment with ``kind:``; :data:`KINDS` maps each kind to the module
-``optsample.experiments.<kind>``, which provides ``SCHEMA`` (its keys declared once, see
-:mod:`optsample.config`), ``CHECKS`` (its cross-field rules), ``quick(cfg)``, ``run(cfg, ctx)``
-and ``summary(results)``. A study is named by its ``name:`` key, else after its file.
-This module resolves the configuration (strict keys, typed
-values, ``--set`` overrides, ``--seed``), writes the resolved ``config.yaml`` before the run and
-``results.json`` after it, and offers :func:`map_runs` (from :mod:`optsample.runner`), which runs an
-experiment's independent tasks on the chosen executor (this process, a process pool, a Dask cluster)
-and records each finished run in ``DIR/runs.jsonl`` so that ``--resume`` can skip it; see
-``docs/runner.md``.
+:data:`KINDS` maps a study's ``kind:`` to ``optsample.experiments.<kind>``, which provides
+``SCHEMA``, ``CHECKS``, ``quick(cfg)``, ``run(cfg, ctx)`` and ``summary(results)``.
+:func:`load_study` resolves and validates a study (``--set``, ``--seed``, ``--quick``);
+:func:`run_study` writes ``config.yaml`` before the run and ``results.json`` after it; the
+experiment's runs go through :func:`map_runs` (docs/runner.md). See ``docs/experiments.md``.
 """
 
 from __future__ import annotations

@@ -1,15 +1,10 @@
 """The field's baselines: infotaxis and Bayesian source-term estimation (STE) on the robots'
 own computation of the room's flow (Problem 2), infotaxis over the open region (Problem 1).
 
-This module builds the planners (it sits above ``world`` and ``planning``) from what the robots
-are assumed to know (:func:`robot_room`: the room's geometry, inlet speeds, outlet pressures,
-viscosity and diffusivity; never the truth's concentration field, nor which inlet carries the
-release), see :mod:`optsample.planning.ste`. :func:`study_planner` is what
-:mod:`optsample.experiments.problem2` calls for the strategies ``"infotaxis"`` and ``"ste"``;
-:mod:`optsample.experiments.baseline_table` runs the baselines' table.
-
-Settings (:data:`SETTINGS_SCHEMA`, :data:`PROBLEM1_INFOTAXIS`) are argued from the problems'
-scales beside each (docs/sensors-and-baselines.md).
+The planners are built from what the robots are assumed to know (:func:`robot_room`; never the
+truth's concentration field); :func:`study_planner` is what Problem 2 calls for ``"infotaxis"``
+and ``"ste"``. Settings (:data:`SETTINGS_SCHEMA`, :data:`PROBLEM1_INFOTAXIS`) are argued in
+docs/sensors-and-baselines.md; see also ``docs/experiments.md``, "The field's baselines".
 """
 
 from __future__ import annotations

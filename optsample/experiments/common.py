@@ -1,14 +1,8 @@
 """What the experiments share: small builders from a study's sections, and their statistics.
 
-* :func:`rate_grid`: a log-spaced grid from ``[lowest, highest, count]`` (the baselines' rates);
-* :func:`wilson_interval`: the 95 % interval of a success rate;
-* :func:`region`, :func:`formation`, :func:`controller`: the objects of Problem 1's ``region``,
-  ``formation`` and ``controller`` sections (problem1, greedy_vs_horizon, static_vs_moving,
-  problem1_family);
-* :func:`t0_window`, :func:`mission_end`: times a study's ``mission`` and ``fit`` sections give;
-* :func:`analytic_plume`: the truth, model, wind and extent of a study with Problem 1's plume (the
-  figures, the animations);
-* :func:`seek_metrics`: how a path reached the source; :func:`realistic_sensor`: the rooms' sensor.
+:func:`rate_grid`, :func:`wilson_interval`, :func:`region`, :func:`formation`, :func:`controller`,
+:func:`t0_window`, :func:`mission_end`, :func:`analytic_plume`, :func:`seek_metrics`,
+:func:`realistic_sensor` (``docs/experiments.md``, "Shared helpers").
 """
 
 from __future__ import annotations

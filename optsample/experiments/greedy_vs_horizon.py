@@ -1,27 +1,12 @@
 """Greedy D-optimal ascent (6.5)-(6.6) against receding-horizon D-optimal plans.
 
-The Problem 1 scenario (thesis Secs. 6.1, 7.1), built by the Problem 1 experiment's own builders
-(:func:`optsample.experiments.problem1.build`): Table 7.1's plume as the truth, its a-priori
-values as the prior, Table 7.2's starts, the same formation, controller, fit policy (warm starts
-plus a global start while untrusted) and lawnmower search. Strategies: ``greedy`` (Problem 1's
-planner: sweep until the fit is trusted, then (6.5)-(6.6)) and ``horizon-N`` for every N in
-``horizons``: the same sweep, then :class:`~optsample.planning.horizon.HorizonPlanner` with
-horizon N (Problem 1's greedy planner is its fallback). The sweep is shared because 60-85 m from
-the source nothing but noise is measured and no D-optimal step at the a-priori estimate leads
-anywhere (docs/thesis-notes.md); the comparison is about what the planners do with an estimate.
-
-Problem 1's sections in :data:`SHARED` are its schema's own fields. Strategies share the noise:
-the stream of a run depends on its seed and start only.
-
-Per run: the final relative error per parameter, log det of the FIM over time (of the samples so
-far, at the TRUE parameters, in the truth's parameter scale, so that curves compare designs rather
-than estimates; the mission's own log det at its estimate is kept in the log), the time until every
-parameter is within ``tolerance_rel`` of the truth (the first time, and the time from which it stays
-so to the end, both from the mission's start), and the
-planning time per step of the strategy's own planner (sweep steps excluded). ``results.json``
-summarises them per strategy (median, interquartile range, 95th percentile).
-
-What the study measured, with its command: docs/results.md.
+The Problem 1 scenario (Secs. 6.1, 7.1) built by :func:`optsample.experiments.problem1.build`;
+strategies ``greedy`` and ``horizon-N`` for every N in ``horizons``
+(:class:`~optsample.planning.horizon.HorizonPlanner` after the same sweep). Problem 1's sections in
+:data:`SHARED` are its schema's own fields. Per run: final relative errors, log det of the FIM at
+the truth over time, times to tolerance and planning time per step, summarised per strategy. The
+design of the comparison: ``docs/experiments.md``, "Greedy against receding horizon"; what it
+measured: docs/results.md.
 """
 
 from __future__ import annotations

@@ -1,30 +1,12 @@
 """Problem 1 (Sections 6.1, 7.1): estimate the Table 7.1 plume with a formation of unicycles, and
 reproduce Table 7.2 from the starts (20, 20), (120, 20), (20, 120).
 
-The truth is :class:`~optsample.world.analytic.ImpulsePlumeField`, the same form (3.7) as the model
-the leader fits: this is the thesis's deliberate "inverse crime" (docs/design.md). The field is a second,
-independent numpy implementation, so model and truth agree by test, not by construction; but a
-perfect model means the estimates here say nothing about model mismatch (Problem 2 does).
-
-Strategies, all with the same samples per mission (``mission.steps`` per agent):
-
-* ``greedy``: the plume is unseen from the starts (85 m away the samples are noise,
-  docs/thesis-notes.md), so the centre first sweeps the region (lawnmower) until the fit is trusted
-  (:class:`~optsample.mission.FitPolicy`), then ascends log det FIM, (6.5)-(6.6), for good;
-* ``static``: the formation stays at its start (baseline);
-* ``lawnmower``: the sweep for the whole mission (baseline);
-* ``infotaxis`` and ``ste`` (off by default, ``baselines.infotaxis`` / ``baselines.ste``): the
-  field's baselines, infotaxis over the region and Bayesian source-term estimation on the
-  analytic plume (:func:`~optsample.experiments.baselines.problem1_ste`;
-  docs/sensors-and-baselines.md).
-
-Every fit is the same: warm start (6.1), plus a global start over ``(x0, y0, t0)`` while the fit is
-not trusted. ``results.json``: ``runs`` (one record per strategy, start and seed), ``table72``
-(the first seed's greedy estimates per start, beside the thesis's), ``monte_carlo`` (RMSE beside
-the mean Cramér–Rao std per parameter, success rate) and ``baselines`` (their errors beside the
-greedy ones on the same seeds).
-
-What the study measured, with its command: docs/results.md.
+Strategies ``greedy`` (lawnmower sweep until the fit is trusted, then the ascent (6.5)-(6.6)),
+``static``, ``lawnmower``, and the baselines ``infotaxis`` and ``ste``; every fit is (6.1) with a
+warm start. :func:`build` makes a run's objects, :func:`run_one` runs one mission, :func:`run` the
+study. The schema is :mod:`~optsample.experiments.problem1_schema`, the statistics
+:mod:`~optsample.experiments.problem1_report` (both re-exported). The truth, the strategies and
+``results.json``: ``docs/experiments.md``, "Problem 1"; what the study measured: docs/results.md.
 """
 
 from __future__ import annotations

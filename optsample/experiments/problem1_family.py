@@ -1,27 +1,11 @@
 """Problem 1 on a family of plumes nobody tuned for: one set of strategy settings for all.
 
-Problem 1 (Secs. 6.1, 7.1) reproduces Table 7.2 on the thesis's own plume. Here the plumes are drawn
-at random by the study's seed from a stated family (``family`` section): dispersion tensor, amount,
-source position (anywhere in the region more than ``source_min_distance_m`` from every start),
-release time (after the start of sampling) and a light known wind. The prior is off as in Table
-7.1: D and C0 by ``prior_rel_offset``, the source at the region's corner, the release time in the
-middle of the family's window. Every plume is run at each noise level in ``noise_levels`` with the
-same strategy settings (the Problem 1 sections, shared with :mod:`optsample.experiments.problem1`):
-
-* ``greedy``: lawnmower sweep until the hand-over rule trusts the fit (``fit.trust``,
-  docs/robust.md), then the local greedy D-optimal ascent (6.5)-(6.6);
-* ``robust-greedy``: the same sweep, then the greedy ascent of the robust criterion
-  (``robust`` section: ED or maximin over Laplace samples of the fit's covariance);
-* ``horizon``: the same sweep, then the receding-horizon D-optimal planner (``horizon`` section);
-* ``robust-horizon``: the same, on the robust criterion (``robust`` section);
-* ``lawnmower``: the sweep for the whole mission: the baseline with the same number of samples.
-
-The truth has the model's form (the inverse crime of Problem 1, docs/design.md). Reported per
-strategy and noise level: the share of missions whose D-optimal phase engaged, the share whose
-every parameter error is within ``within_std`` Cramér–Rao stds at the truth (the CRLB of the
-mission's own samples at the true parameters, (6.3)), the median normalised error (error / that
-std) per parameter, the median time until the source was localised (the first trusted fit, from
-the start of sampling), and the median final log det at the truth.
+Plumes drawn by the study's seed from the ``family`` section (:func:`draw_plume`), each run at
+every noise level with the strategies ``greedy``, ``robust-greedy``, ``horizon``,
+``robust-horizon`` and ``lawnmower`` (:data:`STRATEGIES`) and Problem 1's sections; reported per
+strategy and noise level: the share engaged, the share within ``within_std`` Cramér-Rao stds (6.3),
+median normalised errors (:func:`normalised_errors`, :func:`group_stats`). The family, the
+strategies and the statistics: ``docs/experiments.md``, "Problem 1 on a family of plumes".
 """
 
 from __future__ import annotations

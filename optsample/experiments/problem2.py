@@ -1,49 +1,13 @@
 """Problem 2 (thesis Secs. 6.2, 7.2): find the contaminated inlet of a ventilated walled room.
 
-Strategies, each named ``<variant>-<model>`` or a baseline:
-
-* ``estimation-<model>``: after each fit the formation goes to the estimated source along A*
-  paths, whatever the fit's quality (Fig. 7.5a);
-* ``switching-<model>``: the same while the latest fit is *trusted*, anemotaxis otherwise
-  (Fig. 7.5b); see "The switch" below;
-* ``anemotaxis``: upwind only; ``chemotaxis``: gradient climbing on the formation's samples;
-  ``infotaxis`` and ``ste`` (Bayesian source-term estimation on the robots' own computation of
-  the room's flow): the field's baselines, :mod:`optsample.experiments.baselines`.
-
-``<model>`` is a key of the ``models`` section (the study files use ``diffusion``, ``advection``,
-``continuous``, ``surrogate``: (3.7) with V = 0, (3.7) with the measured wind, (6.7), and the
-Chapter 8 surrogate of an inlet jet, :mod:`optsample.models.surrogate`).
-
-The switch
-----------
-``switch.rule: localised`` (the default) seeks while the latest accepted fit localises the source
-(the CRLB std of ``x0`` and ``y0`` below ``switch.length_m``) and its residuals pass a chi-square
-test at level ``switch.alpha`` with a relative model error ``switch.model_error``
-(:class:`optsample.estimation.trust.TrustRule`), anemotaxis otherwise; re-evaluated at every fit,
-so a failed fit switches back. It uses only what the robots have, and one setting serves every
-room (``docs/problem2.md``, "The switch" and "The model error").
-
-A model on the room's wall (the surrogate with ``options.boundary: room``, parameters ``s, q0,
-background``) has no ``x0, y0`` of its own: :class:`SourceMap` gives the seekers and the rule the
-wall's point ``B(s)`` and its CRLB by the delta method, and :class:`WallSearchEstimator` starts
-every fit from a search along the wall (``models.<model>.wall_search_m``); ``docs/problem2.md``.
-
-``switch.rule: thesis-calibrated`` seeks while ``log det FIM >= models.<model>.j_min``, thresholds
-calibrated on the true source: for reproducing the thesis's numbers only (no bundled study uses it).
-
-Outcomes over runs are reported as rates with 95 % Wilson score intervals
-(:func:`wilson_interval`), with the median time to source and the median path length over the A*
-length from the start (runs that reached the source).
-
-Per run, ``results.json`` holds ``success`` (the virtual centre ends within ``success.radius_m`` of
-the field's maximum), ``time_to_source_s`` (first time within that radius, from the mission's
-start; None if never), ``path_length_m`` (the centre's path up to then, or to the end),
-``path_ratio`` (that length over the A* length from the start to the maximum moved into the
-no-fly grid's free space), ``final_distance_m``, ``n_switches`` (changes between seeking and
-anemotaxis), ``fits_failed`` and ``n_fits``.
-
-The truth field comes from :mod:`optsample.world.rooms` (computed flow and transport, cached on
-disk); the section ``room`` of the study is handed to it unchanged.
+Strategies ``estimation-<model>`` (Fig. 7.5a), ``switching-<model>`` (Fig. 7.5b; the switch is
+:class:`~optsample.estimation.trust.TrustRule` under ``switch.rule: localised``), and the
+baselines ``anemotaxis``, ``chemotaxis``, ``infotaxis``, ``ste``; ``<model>`` is a key of the
+``models`` section. The truth is :func:`room_truth` (:mod:`optsample.world.rooms`); a model on the
+room's wall is mapped to ``x0, y0`` by :class:`SourceMap`. Per run :func:`mission_metrics`
+(success, time to source, path ratio, switches); over runs, rates with Wilson intervals
+(:func:`wilson_interval`). The strategies, the switch and the record: ``docs/experiments.md``,
+"Problem 2", and ``docs/problem2.md``.
 """
 
 from __future__ import annotations

@@ -1,19 +1,12 @@
 """The ``sensor`` section and the robust-fit keys of the Problem 1 and Problem 2 schemas.
 
-A study chooses its sensor with ``sensor.preset`` and may override any of its settings
-(:data:`optsample.world.sensors.SENSOR_KEYS`), each ``null`` by default (the preset's value):
-
-* ``gaussian`` (default): today's additive Gaussian noise at ``measurement.noise_std``; with no
-  override the mission takes its plain Gaussian path (``mission(sensor=None)``), so results are
-  bit-identical to a study without the section;
-* ``realistic``: a detection limit, a first-order lag, 1 % gross outliers and 5 % dropouts, scaled
-  for each problem (:func:`realistic_problem1`; Problem 2 uses the rooms' sensor of
-  :func:`optsample.experiments.common.realistic_sensor`).
-
-``fit.loss`` / ``fit.loss_scale`` choose the fit's loss (:mod:`optsample.estimation.robust`) and
-``fit.censored`` what it does with censored readings; :func:`estimator_for` builds the estimator.
-``fit.sensor_lag`` (Problem 1) whether the fit models the sensor's lag (:func:`model_lag`).
-See docs/sensors-and-baselines.md.
+``sensor.preset`` is ``gaussian`` (default: the plain Gaussian path, ``mission(sensor=None)``) or
+``realistic`` (:func:`realistic_problem1`; Problem 2 uses
+:func:`optsample.experiments.common.realistic_sensor`); each setting of
+:data:`optsample.world.sensors.SENSOR_KEYS` may be overridden. ``fit.loss``, ``fit.loss_scale``,
+``fit.censored`` choose the estimator (:func:`estimator_for`), ``fit.sensor_lag`` whether it models
+the lag (:func:`model_lag`). See ``docs/experiments.md``, "The sensor section", and
+docs/sensors-and-baselines.md.
 """
 
 from __future__ import annotations

@@ -1,18 +1,6 @@
 """Problem 1 with a realistic sensor: the plain fit against the robust, censoring-aware fit on the
-samples the thesis's greedy strategy takes.
-
-The design (where and when the formation samples) comes from one greedy mission of a Problem 1
-study with today's Gaussian sensor; the sensor model is then applied to the truth at those samples
-(each agent's samples in time order, so the lag runs along its path), for several seeds, and both
-fits start from that mission's final estimate:
-
-* ``plain``: today's fit (6.1), dropouts (NaN) left out, censored readings taken at face value;
-* ``robust``: :mod:`optsample.estimation.robust` with ``loss`` and ``f_scale``, censored readings as
-  one-sided residuals at the detection limit (a sensor that reports zero below the limit is known
-  to have been below it).
-
-This checks the estimator on a fixed design (the design does not react to the sensor); the closed
-loop with the sensor is ``mission(sensor=...)``, run by studies/problem1_sensors.yaml.
+samples the thesis's greedy strategy takes (a fixed design; the closed loop with the sensor is
+studies/problem1_sensors.yaml). See ``docs/experiments.md``, "The sensor check".
 """
 
 from __future__ import annotations

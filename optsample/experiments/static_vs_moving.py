@@ -1,35 +1,12 @@
 """The best static sensor network against moving formations, on the Problem 1 plume.
 
-Beyond the thesis: a user of optimal experiment design asks first "where should my sensors be?",
-then "should they move?". Here ``n`` fixed sensors (``n`` = the formation's agents) sample at their
-points at every step of the mission (the mission's times ``t_start + k Ts``, ``k < steps``, shared by
-all sensors), against Problem 1's moving formations (:mod:`optsample.experiments.greedy_vs_horizon`:
-the same builder, the same sweep, the greedy ascent (6.5)-(6.6) and the receding-horizon plan) with
-the same number of samples. The static networks are exact D-optimal designs
-(:func:`optsample.design.exact_design`: the approximate design over a grid of candidate positions,
-rounded and improved by Fedorov exchange, one sensor per position), placed with
-
-* ``static-prior``: the information at the a-priori values (the only local design a user has);
-* ``static-ed``: the ED criterion (mean log det) over ``static.ed_samples`` parameter samples,
-  the source uniform over the region (inside ``static.margin``) and released uniformly in
-  ``fit.global_start.t0_min .. t0_max``, the other parameters at their a-priori values: a network
-  that does not trust the a-priori source position;
-* ``static-truth``: the information at the true parameters: a bound no static network can beat
-  (it knows the answer; it is reported as a bound, never as a strategy).
-
-Per run: log det of the scaled FIM at the truth of all samples (the truth's parameter scale, as in
-greedy_vs_horizon), also with the planners' ridge (Problem 1's ``greedy`` regularisation) added,
-the FIM's numerical rank, and the final estimate's relative error per parameter. Four fixed sensors
-cannot identify the seven parameters of (3.7) whatever their places: a sensor's time series depends
-on the parameters only through the amount, ``t0`` and one quadratic form ``r^T D^-1 r`` of its
-offset ``r`` from the source, so ``n`` sensors see ``2 + n`` quantities, and their FIM has rank at
-most 6 for ``n = 4`` (log det ``-inf``); the exchange then ranks networks by ``log det(F + ridge
-I)``. The static networks' samples are fitted once at the end, from the better (lower cost) of the
-a-priori values and a global start over ``(x0, y0, t0)`` (Problem 1's fit settings and estimator).
-Their noise stream depends on the seed only; the moving runs use Problem 1's stream per (seed,
-start).
-
-What the study measured, with its command: docs/results.md.
+``n`` fixed sensors (one per agent) placed by exact D-optimal design
+(:func:`optsample.design.exact_design`) at the prior (``static-prior``), by the ED criterion
+(``static-ed``) or at the truth (``static-truth``, a bound), against greedy_vs_horizon's moving
+strategies with the same number of samples (:func:`design_networks`). Four fixed sensors cannot
+identify the seven parameters of (3.7), so networks are ranked by ``log det(F + ridge I)``. The
+networks, the reason for the ridge and the per-run record: ``docs/experiments.md``, "Static
+sensors against moving formations"; what the study measured: docs/results.md.
 """
 
 from __future__ import annotations

@@ -1,11 +1,8 @@
-"""Animations of a mission from its saved log: the field (the truth and the current estimate side by
-side), the agents and their paths, and log det of the FIM and the parameter errors over time.
+"""Animations of a mission from its saved log (:func:`animate_mission`): the field (truth and
+estimate side by side), the agents and their paths, log det of the FIM and the parameter errors.
 
-The log is a mission's arrays (:meth:`optsample.recorder.MissionLog.as_arrays`, or the ``.npz`` a
-study writes); the caller hands over the objects to draw beside it (the model, the true field and
-parameters, the wind, the region's extent): the experiment that ran the mission, or ``optsample
-animate``, which builds them from a results folder's ``config.yaml``. A ``.gif`` is written with
-matplotlib's Pillow writer (no ffmpeg); an ``.mp4`` needs ffmpeg on the path.
+The caller hands over the objects to draw (the experiment, or ``optsample animate``). A ``.gif``
+needs only Pillow; an ``.mp4`` needs ffmpeg on the path.
 """
 
 from __future__ import annotations

@@ -1,21 +1,12 @@
 """Where a study's runs execute: this process, a process pool, or a ``dask.distributed`` cluster.
 
-:func:`open_executor` is a context manager that yields ``None`` (run the tasks here, one after the
-other: what tests and debuggers want) or an object with the ``concurrent.futures.Executor``
-``submit`` method, and shuts it down afterwards (without waiting for the runs left when the study
-is interrupted: the finished ones are already on disk).
-
-* ``process``: :class:`concurrent.futures.ProcessPoolExecutor` of ``workers`` processes
-  (``workers <= 1``: this process).
-* ``dask``: ``Client.get_executor(pure=False)`` on a ``LocalCluster`` of ``workers`` worker
-  processes with one thread each (configured by :data:`LOCAL_WORKER_CONFIG`), or on the existing
-  cluster whose scheduler address is given (``--scheduler tcp://HOST:8786`` or the environment
-  variable :data:`SCHEDULER_ENV`). Every
-  worker must be able to import the same version of optsample. dask is an optional dependency
-  (``pip install 'optsample[dask]'``); without it, asking for this executor is a ConfigError.
-
-The executor never decides a run's randomness: every run draws from its own seed, so the records
-do not depend on which worker ran what, or in which order.
+:func:`open_executor` yields ``None`` (run the tasks here, one after the other) or an object with
+the ``concurrent.futures.Executor`` ``submit`` method (``process``: a process pool of ``workers``;
+``dask``: ``Client.get_executor(pure=False)`` on a ``LocalCluster`` configured by
+:data:`LOCAL_WORKER_CONFIG`, or on the scheduler given by ``--scheduler`` or
+:data:`SCHEDULER_ENV`), and shuts it down afterwards. dask is optional; asking for it without it is
+a ConfigError. Runs draw from their own seeds, so records do not depend on the executor
+(``docs/runner.md``, "Executors").
 """
 
 from __future__ import annotations

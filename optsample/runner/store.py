@@ -1,30 +1,12 @@
 """The on-disk record of a study's runs: ``DIR/runs.jsonl`` and ``DIR/runs/<id>.json`` + ``.npz``.
 
-Every finished run (ok or failed) is one JSON line, appended and flushed as soon as the run
-finishes::
-
-    {"id": "9f2c...", "key": {"fn": "...", "strategy": "greedy", "start": [20.0, 20.0], "seed": 0},
-     "config_hash": "41ab...", "status": "ok", "error": null, "blob": "runs/9f2c....json",
-     "record": {...the record's plain fields...}, "wall_time_s": 7.1, "finished": "2026-...Z"}
-
-``key`` is the run's identity inside its study (the function that ran it and the task fields the
-experiment names: strategy, start, seed, ...); ``id`` is a hash of it. ``config_hash`` is a hash of
-the study's resolved configuration: a resume into a folder whose runs were made with another
-configuration is refused. The line's ``record`` is for people and tools reading the folder (plain
-JSON: NaN and infinities become null, arrays and logs are left out).
-
-The record exactly as the run returned it is written *before* the line, as data only: its tree as
-JSON in ``blob`` (floats exact, NaN and infinities kept, tuples tagged) and its arrays in the
-``.npz`` beside it (read with ``allow_pickle=False``). Besides plain values, lists, tuples, dicts
-with string keys and numpy arrays, a record may hold the package's own records
-(:data:`RECORD_TYPES`: a :class:`~optsample.recorder.MissionLog`, its fits, an
-:class:`~optsample.estimation.Estimate`), stored field by field. A resume rebuilds the record from
-these files, which is why a resumed study's results equal an uninterrupted one's; nothing read back
-can run code. A record holding anything else is kept in memory only (a resume runs it again).
-
-A study killed mid-write leaves at most a partial last line; it is dropped when the store is opened
-again. Failed runs are recorded (``status: "failed"``, the error's one-line message and its
-traceback) and run again on resume; the last line of an id wins.
+Every finished run (ok or failed) is one JSON line of ``runs.jsonl``, appended as soon as it
+finishes: its ``key`` (identity in the study; ``id`` is its hash, :func:`run_id`), the study's
+:func:`config_hash`, ``status``, the record's plain fields, and ``blob``, the record as data only
+(JSON and ``.npz``, :func:`encode_record` / :func:`decode_record`, :data:`RECORD_TYPES`), from
+which a resume rebuilds it; nothing read back can run code. A partial last line (a study killed
+mid-write) is dropped on reopening; the last line of an id wins. The line format:
+``docs/runner.md``, "The run record".
 """
 
 from __future__ import annotations
