@@ -28,9 +28,9 @@ DEFAULTS = {
 
 def _toy_module():
     mod = types.ModuleType("toy_experiment")
-    mod.defaults = lambda: DEFAULTS
+    mod.SCHEMA = DEFAULTS  # plain values: each one a Field of its type
 
-    def validate(cfg):
+    def check_steps(cfg):
         if cfg["mission"]["steps"] <= 0:
             raise ConfigError(f"mission.steps must be > 0, got {cfg['mission']['steps']}")
 
@@ -40,7 +40,7 @@ def _toy_module():
         rng = np.random.default_rng(cfg["seed"])
         return {"value": float(rng.normal()), "steps": cfg["mission"]["steps"], "inf": float("inf")}
 
-    mod.validate = validate
+    mod.CHECKS = (check_steps,)
     mod.quick = lambda cfg: {**cfg, "mission": {**cfg["mission"], "steps": 2}}
     mod.run = run
     mod.summary = lambda results: f"value {results['value']:.3f}"

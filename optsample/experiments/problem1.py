@@ -208,11 +208,9 @@ def run_one(task: dict) -> dict:
     """One mission (top-level so that the process pool can pickle it).
 
     ``task``: cfg, strategy, start, seed, keep_log, and optionally ``figures_out``: a folder
-    where this mission's own figures are written (:func:`mission_figures`; the study asks for
-    them with the kept logs, so that the figures are drawn by the workers, beside the other
-    missions, instead of one after the other at the end). Returns the run record (plain values)
-    and, with keep_log, the MissionLog under ``"log"`` (and the figures' names under
-    ``"figure_files"``).
+    where this mission's own figures are written (:func:`mission_figures`; drawn by the workers,
+    beside the other missions). Returns the run record (plain values) and, with keep_log, the
+    MissionLog under ``"log"`` (and the figures' names under ``"figure_files"``).
 
     The strategy :data:`SHARED_SWEEP` is the lawnmower's and greedy's missions
     (:func:`simulate_shared_sweep`): their two records under ``"runs"``.
@@ -359,9 +357,7 @@ def run(cfg: dict, ctx) -> dict:
     strategies = ["greedy"] + [s for s in ("static", "lawnmower", "infotaxis", "ste")
                                if cfg["baselines"][s]]
     tasks = _tasks(cfg, ctx, strategies, seeds, base_seeds)
-    # The lawnmower's and greedy's missions on the same seed share their sweep until greedy's
-    # fit is trusted: one task runs both (simulate_shared_sweep, the same numbers as two full
-    # runs). Those tasks go first (the longest), the records come back in the tasks' order below.
+    # the SHARED_SWEEP tasks go first (the longest); records come back in the tasks' order
     pairs = "lawnmower" in strategies
     todo = [dict(t, strategy=SHARED_SWEEP) if pairs and t["strategy"] == "lawnmower" else t
             for t in tasks

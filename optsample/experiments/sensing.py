@@ -24,25 +24,9 @@ PRESETS = ("gaussian", "realistic")
 
 
 def realistic_problem1(noise_std: float) -> dict:
-    """A realistic sensor for Problem 1's plume, each number argued from the problem (not from
-    results):
-
-    * ``noise_std``: the study's ``measurement.noise_std`` (the noise the fits assume);
-    * ``detection_limit`` 5 noise stds, reported as zero: a limit of detection is conventionally
-      3 blank standard deviations; 5 matches the study's own detection threshold
-      (``fit.detect_sigma`` = 5), so the limit hides exactly what the fit would not have called
-      a detection;
-    * ``lag_tau`` 2 s: the formation crosses the plume's 1/e radius (10-17 m) in 10-17 s at
-      1 m/s; a sensor chosen for such a mission must respond well within that (a fast
-      photo-ionisation or pulsed metal-oxide sensor, t90 = 2.3 tau = 4.6 s), and 2 s is two
-      sampling periods, so the lag is visible in consecutive samples;
-    * ``outlier_rate`` 1 % of size 50 noise stds: the issue's rate; 50 stds is impossible as
-      noise, yet inside the range of the plume's own readings along the path (0.5 to ~100), so
-      no threshold can tell an outlier from the plume;
-    * ``dropout_rate`` 5 %: the issue's rate;
-    * no saturation: the plume's readings stay within a sensor's range (no number in the problem
-      asks for one).
-    """
+    """A realistic sensor for Problem 1's plume at the study's ``noise_std``: detection limit 5
+    noise stds (reported as zero), lag 2 s, 1 % outliers of 50 stds, 5 % dropouts, no saturation;
+    each number argued from the problem in ``docs/experiments.md``, "The sensor section"."""
     s = float(noise_std)
     return {"noise_std": s, "detection_limit": 5.0 * s, "below_limit": "zero", "lag_tau": 2.0,
             "outlier_rate": 0.01, "outlier_size": 50.0 * s, "dropout_rate": 0.05}

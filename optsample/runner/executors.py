@@ -31,13 +31,8 @@ CONNECT_TIMEOUT_S = 30.0
 
 _DASK_HINT = "pip install 'optsample[dask]'"
 
-#: Dask settings for the workers of the local cluster (docs/runner.md has the measurements): no
-#: statistical profiler (it samples the running mission's stack every 10 ms in a thread of the
-#: worker, holding the GIL, and cost a mission about a third more CPU time), and glibc's own malloc
-#: tuning instead of dask's ``MALLOC_TRIM_THRESHOLD_=65536`` (which fixes the mmap threshold, so every
-#: large NumPy temporary is mapped and unmapped again; the variable also reaches the C compiler
-#: that the fits' JIT runs). One BLAS/OpenMP thread per worker stays (dask's default), as one
-#: mission per core wants. A remote cluster's workers are configured where they are started.
+#: Dask settings for the workers of the local cluster: no statistical profiler and glibc's own
+#: malloc tuning (both cost a mission CPU time: docs/runner.md, "A mission in a Dask worker").
 LOCAL_WORKER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
