@@ -288,7 +288,7 @@ def _median(values) -> float | None:
 
 
 def group_stats(records: list[dict]) -> dict:
-    """Shares and medians of one strategy at one noise level (module notes)."""
+    """Shares and medians of one strategy at one noise level (docs/experiments.md)."""
     n = len(records)
     if n == 0:
         return {"n_runs": 0}

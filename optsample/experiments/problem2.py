@@ -230,7 +230,7 @@ def _fitting(cfg: dict, key: str | None, model, walls, sensor) -> tuple:
                        global_every=int(f["global_every"]))
     wind = "measured" if mcfg["wind"] == "measured" else None
     # with the measured wind the mission refits through a copy of this estimator carrying
-    # the new wind (window_s is 0 there, checked by validate)
+    # the new wind (window_s is 0 there, checked by CHECKS)
     on_wall = "boundary" in model.options
     estimator = sensing.estimator_for(
         model, cfg, wind=None, noise_std=noise, sensor=sensor, method=f["method"],

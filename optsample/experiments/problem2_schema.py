@@ -1,6 +1,6 @@
 """The problem2 study's configuration: its schema, the cross-field checks, the --quick form and
-the strategies' names (module notes of :mod:`optsample.experiments.problem2`, which runs the
-study and re-exports these names).
+the strategies' names (``docs/experiments.md``, "Problem 2"); :mod:`optsample.experiments.problem2`
+runs the study and re-exports these names.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ __all__ = ["SCHEMA", "CHECKS", "quick", "BASELINES", "VARIANTS", "SWITCH_RULES",
 
 BASELINES = ("anemotaxis", "chemotaxis", "infotaxis", "ste")
 VARIANTS = ("estimation", "switching")
-#: ``switch.rule`` values (module notes, "The switch").
+#: ``switch.rule`` values (docs/experiments.md, "Problem 2").
 SWITCH_RULES = ("localised", "thesis-calibrated")
 
 

@@ -97,7 +97,7 @@ def model_lag(cfg: dict, sensor) -> bool:
 
 def sensor_settings(cfg: dict, realistic) -> dict | None:
     """The sensor settings of a resolved study (a mapping for
-    :func:`~optsample.world.sensors.sensor_from_config`), or None for today's Gaussian noise at
+    :func:`~optsample.world.sensors.sensor_from_config`), or None for the plain Gaussian noise at
     ``measurement.noise_std`` (the preset ``gaussian`` with no override, or overrides that change
     nothing). ``realistic(noise_std)`` gives the problem's realistic preset."""
     sec = cfg["sensor"]
@@ -126,8 +126,8 @@ def sensor_model(cfg: dict, realistic):
 
 
 def estimator_for(model, cfg: dict, *, wind, noise_std: float, sensor, **options):
-    """The fit of a study: today's :class:`~optsample.estimation.Estimator` for the linear loss
-    and the plain Gaussian sensor (bit-identical to before), else a
+    """The fit of a study: the plain :class:`~optsample.estimation.Estimator` for the linear
+    loss and the plain Gaussian sensor, else a
     :class:`~optsample.estimation.robust.RobustEstimator` with ``fit.loss``, ``fit.loss_scale``
     (noise stds) and ``fit.censored`` (so a plain and a robust fit of the same readings differ
     only in the loss). ``options``: the Estimator's (``method``, ``max_iter``)."""

@@ -164,7 +164,7 @@ def design_networks(cfg: dict, model) -> dict:
             # the release-time window of the global start (derived from the mission unless set)
             thetas[:, PARAMS.index("t0")] = rng.uniform(*common.t0_window(cfg), S)
         M = sensor_information(model, xy, times, thetas, noise_std=noise, wind=wind, scale=s)
-        # n sensors may not identify every parameter (module notes), nor may a short mission's
+        # n sensors may not identify every parameter (docs/experiments.md), nor may a short mission's
         # candidates: every candidate carries the ridge, the designs maximise log det(F + ridge I)
         M = M + _ridge(cfg) * np.eye(model.n_params)
         approx = approximate_design(M, st["criterion"])

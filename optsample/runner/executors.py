@@ -67,7 +67,7 @@ def check_executor(kind: str) -> None:
 @contextlib.contextmanager
 def open_executor(kind: str = "process", workers: int = 1, *, scheduler: str | None = None,
                   n_tasks: int | None = None) -> Iterator[Any]:
-    """Yield ``None`` (run here) or an executor with ``submit``; see the module notes.
+    """Yield ``None`` (run here) or an executor with ``submit``; see the module docstring.
 
     Parameters
     ----------
