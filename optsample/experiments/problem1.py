@@ -1,30 +1,12 @@
 """Problem 1 (Sections 6.1, 7.1): estimate the Table 7.1 plume with a formation of unicycles, and
 reproduce Table 7.2 from the starts (20, 20), (120, 20), (20, 120).
 
-The truth is :class:`~optsample.world.analytic.ImpulsePlumeField`, the same form (3.7) as the model
-the leader fits: this is the thesis's deliberate "inverse crime" (docs/design.md). The field is a second,
-independent numpy implementation, so model and truth agree by test, not by construction; but a
-perfect model means the estimates here say nothing about model mismatch (Problem 2 does).
-
-Strategies, all with the same samples per mission (``mission.steps`` per agent):
-
-* ``greedy``: the plume is unseen from the starts (85 m away the samples are noise,
-  docs/thesis-notes.md), so the centre first sweeps the region (lawnmower) until the fit is trusted
-  (:class:`~optsample.mission.FitPolicy`), then ascends log det FIM, (6.5)-(6.6), for good;
-* ``static``: the formation stays at its start (baseline);
-* ``lawnmower``: the sweep for the whole mission (baseline);
-* ``infotaxis`` and ``ste`` (off by default, ``baselines.infotaxis`` / ``baselines.ste``): the
-  field's baselines, infotaxis over the region and Bayesian source-term estimation on the
-  analytic plume (:func:`~optsample.experiments.baselines.problem1_ste`;
-  docs/sensors-and-baselines.md).
-
-Every fit is the same: warm start (6.1), plus a global start over ``(x0, y0, t0)`` while the fit is
-not trusted. ``results.json``: ``runs`` (one record per strategy, start and seed), ``table72``
-(the first seed's greedy estimates per start, beside the thesis's), ``monte_carlo`` (RMSE beside
-the mean Cramér–Rao std per parameter, success rate) and ``baselines`` (their errors beside the
-greedy ones on the same seeds).
-
-What the study measured, with its command: docs/results.md.
+Strategies ``greedy`` (lawnmower sweep until the fit is trusted, then the ascent (6.5)-(6.6)),
+``static``, ``lawnmower``, and the baselines ``infotaxis`` and ``ste``; every fit is (6.1) with a
+warm start. :func:`build` makes a run's objects, :func:`run_one` runs one mission, :func:`run` the
+study. The schema is :mod:`~optsample.experiments.problem1_schema`, the statistics
+:mod:`~optsample.experiments.problem1_report` (both re-exported). The truth, the strategies and
+``results.json``: ``docs/experiments.md``, "Problem 1"; what the study measured: docs/results.md.
 """
 
 from __future__ import annotations
@@ -41,9 +23,9 @@ from optsample.experiments.common import analytic_plume, controller, seek_metric
 from optsample.experiments.common import formation as _formation
 from optsample.experiments.common import region as _region
 from optsample.experiments.problem1_report import stats, summary
-from optsample.experiments.problem1_schema import CHECKS, PARAMS, SCHEMA, defaults, quick, validate
+from optsample.experiments.problem1_schema import CHECKS, PARAMS, SCHEMA, quick
 
-__all__ = ["SCHEMA", "CHECKS", "defaults", "validate", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
+__all__ = ["SCHEMA", "CHECKS", "quick", "run", "summary", "PARAMS", "THESIS_TABLE72",
            "build", "simulate", "run_one", "mission_figures"]
 
 #: Table 7.2 of the thesis: estimates per start.
@@ -226,11 +208,9 @@ def run_one(task: dict) -> dict:
     """One mission (top-level so that the process pool can pickle it).
 
     ``task``: cfg, strategy, start, seed, keep_log, and optionally ``figures_out``: a folder
-    where this mission's own figures are written (:func:`mission_figures`; the study asks for
-    them with the kept logs, so that the figures are drawn by the workers, beside the other
-    missions, instead of one after the other at the end). Returns the run record (plain values)
-    and, with keep_log, the MissionLog under ``"log"`` (and the figures' names under
-    ``"figure_files"``).
+    where this mission's own figures are written (:func:`mission_figures`; drawn by the workers,
+    beside the other missions). Returns the run record (plain values) and, with keep_log, the
+    MissionLog under ``"log"`` (and the figures' names under ``"figure_files"``).
 
     The strategy :data:`SHARED_SWEEP` is the lawnmower's and greedy's missions
     (:func:`simulate_shared_sweep`): their two records under ``"runs"``.
@@ -377,9 +357,7 @@ def run(cfg: dict, ctx) -> dict:
     strategies = ["greedy"] + [s for s in ("static", "lawnmower", "infotaxis", "ste")
                                if cfg["baselines"][s]]
     tasks = _tasks(cfg, ctx, strategies, seeds, base_seeds)
-    # The lawnmower's and greedy's missions on the same seed share their sweep until greedy's
-    # fit is trusted: one task runs both (simulate_shared_sweep, the same numbers as two full
-    # runs). Those tasks go first (the longest), the records come back in the tasks' order below.
+    # the SHARED_SWEEP tasks go first (the longest); records come back in the tasks' order
     pairs = "lawnmower" in strategies
     todo = [dict(t, strategy=SHARED_SWEEP) if pairs and t["strategy"] == "lawnmower" else t
             for t in tasks

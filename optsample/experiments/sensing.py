@@ -1,19 +1,12 @@
 """The ``sensor`` section and the robust-fit keys of the Problem 1 and Problem 2 schemas.
 
-A study chooses its sensor with ``sensor.preset`` and may override any of its settings
-(:data:`optsample.world.sensors.SENSOR_KEYS`), each ``null`` by default (the preset's value):
-
-* ``gaussian`` (default): today's additive Gaussian noise at ``measurement.noise_std``; with no
-  override the mission takes its plain Gaussian path (``mission(sensor=None)``), so results are
-  bit-identical to a study without the section;
-* ``realistic``: a detection limit, a first-order lag, 1 % gross outliers and 5 % dropouts, scaled
-  for each problem (:func:`realistic_problem1`; Problem 2 uses the rooms' sensor of
-  :func:`optsample.experiments.common.realistic_sensor`).
-
-``fit.loss`` / ``fit.loss_scale`` choose the fit's loss (:mod:`optsample.estimation.robust`) and
-``fit.censored`` what it does with censored readings; :func:`estimator_for` builds the estimator.
-``fit.sensor_lag`` (Problem 1) whether the fit models the sensor's lag (:func:`model_lag`).
-See docs/sensors-and-baselines.md.
+``sensor.preset`` is ``gaussian`` (default: the plain Gaussian path, ``mission(sensor=None)``) or
+``realistic`` (:func:`realistic_problem1`; Problem 2 uses
+:func:`optsample.experiments.common.realistic_sensor`); each setting of
+:data:`optsample.world.sensors.SENSOR_KEYS` may be overridden. ``fit.loss``, ``fit.loss_scale``,
+``fit.censored`` choose the estimator (:func:`estimator_for`), ``fit.sensor_lag`` whether it models
+the lag (:func:`model_lag`). See ``docs/experiments.md``, "The sensor section", and
+docs/sensors-and-baselines.md.
 """
 
 from __future__ import annotations
@@ -31,25 +24,9 @@ PRESETS = ("gaussian", "realistic")
 
 
 def realistic_problem1(noise_std: float) -> dict:
-    """A realistic sensor for Problem 1's plume, each number argued from the problem (not from
-    results):
-
-    * ``noise_std``: the study's ``measurement.noise_std`` (the noise the fits assume);
-    * ``detection_limit`` 5 noise stds, reported as zero: a limit of detection is conventionally
-      3 blank standard deviations; 5 matches the study's own detection threshold
-      (``fit.detect_sigma`` = 5), so the limit hides exactly what the fit would not have called
-      a detection;
-    * ``lag_tau`` 2 s: the formation crosses the plume's 1/e radius (10-17 m) in 10-17 s at
-      1 m/s; a sensor chosen for such a mission must respond well within that (a fast
-      photo-ionisation or pulsed metal-oxide sensor, t90 = 2.3 tau = 4.6 s), and 2 s is two
-      sampling periods, so the lag is visible in consecutive samples;
-    * ``outlier_rate`` 1 % of size 50 noise stds: the issue's rate; 50 stds is impossible as
-      noise, yet inside the range of the plume's own readings along the path (0.5 to ~100), so
-      no threshold can tell an outlier from the plume;
-    * ``dropout_rate`` 5 %: the issue's rate;
-    * no saturation: the plume's readings stay within a sensor's range (no number in the problem
-      asks for one).
-    """
+    """A realistic sensor for Problem 1's plume at the study's ``noise_std``: detection limit 5
+    noise stds (reported as zero), lag 2 s, 1 % outliers of 50 stds, 5 % dropouts, no saturation;
+    each number argued from the problem in ``docs/experiments.md``, "The sensor section"."""
     s = float(noise_std)
     return {"noise_std": s, "detection_limit": 5.0 * s, "below_limit": "zero", "lag_tau": 2.0,
             "outlier_rate": 0.01, "outlier_size": 50.0 * s, "dropout_rate": 0.05}
@@ -120,7 +97,7 @@ def model_lag(cfg: dict, sensor) -> bool:
 
 def sensor_settings(cfg: dict, realistic) -> dict | None:
     """The sensor settings of a resolved study (a mapping for
-    :func:`~optsample.world.sensors.sensor_from_config`), or None for today's Gaussian noise at
+    :func:`~optsample.world.sensors.sensor_from_config`), or None for the plain Gaussian noise at
     ``measurement.noise_std`` (the preset ``gaussian`` with no override, or overrides that change
     nothing). ``realistic(noise_std)`` gives the problem's realistic preset."""
     sec = cfg["sensor"]
@@ -149,8 +126,8 @@ def sensor_model(cfg: dict, realistic):
 
 
 def estimator_for(model, cfg: dict, *, wind, noise_std: float, sensor, **options):
-    """The fit of a study: today's :class:`~optsample.estimation.Estimator` for the linear loss
-    and the plain Gaussian sensor (bit-identical to before), else a
+    """The fit of a study: the plain :class:`~optsample.estimation.Estimator` for the linear
+    loss and the plain Gaussian sensor, else a
     :class:`~optsample.estimation.robust.RobustEstimator` with ``fit.loss``, ``fit.loss_scale``
     (noise stds) and ``fit.censored`` (so a plain and a robust fit of the same readings differ
     only in the loss). ``options``: the Estimator's (``method``, ``max_iter``)."""

@@ -1,21 +1,12 @@
 """Where a study's runs execute: this process, a process pool, or a ``dask.distributed`` cluster.
 
-:func:`open_executor` is a context manager that yields ``None`` (run the tasks here, one after the
-other: what tests and debuggers want) or an object with the ``concurrent.futures.Executor``
-``submit`` method, and shuts it down afterwards (without waiting for the runs left when the study
-is interrupted: the finished ones are already on disk).
-
-* ``process``: :class:`concurrent.futures.ProcessPoolExecutor` of ``workers`` processes
-  (``workers <= 1``: this process).
-* ``dask``: ``Client.get_executor(pure=False)`` on a ``LocalCluster`` of ``workers`` worker
-  processes with one thread each (configured by :data:`LOCAL_WORKER_CONFIG`), or on the existing
-  cluster whose scheduler address is given (``--scheduler tcp://HOST:8786`` or the environment
-  variable :data:`SCHEDULER_ENV`). Every
-  worker must be able to import the same version of optsample. dask is an optional dependency
-  (``pip install 'optsample[dask]'``); without it, asking for this executor is a ConfigError.
-
-The executor never decides a run's randomness: every run draws from its own seed, so the records
-do not depend on which worker ran what, or in which order.
+:func:`open_executor` yields ``None`` (run the tasks here, one after the other) or an object with
+the ``concurrent.futures.Executor`` ``submit`` method (``process``: a process pool of ``workers``;
+``dask``: ``Client.get_executor(pure=False)`` on a ``LocalCluster`` configured by
+:data:`LOCAL_WORKER_CONFIG`, or on the scheduler given by ``--scheduler`` or
+:data:`SCHEDULER_ENV`), and shuts it down afterwards. dask is optional; asking for it without it is
+a ConfigError. Runs draw from their own seeds, so records do not depend on the executor
+(``docs/runner.md``, "Executors").
 """
 
 from __future__ import annotations
@@ -40,13 +31,8 @@ CONNECT_TIMEOUT_S = 30.0
 
 _DASK_HINT = "pip install 'optsample[dask]'"
 
-#: Dask settings for the workers of the local cluster (docs/runner.md has the measurements): no
-#: statistical profiler (it samples the running mission's stack every 10 ms in a thread of the
-#: worker, holding the GIL, and cost a mission about a third more CPU time), and glibc's own malloc
-#: tuning instead of dask's ``MALLOC_TRIM_THRESHOLD_=65536`` (which fixes the mmap threshold, so every
-#: large NumPy temporary is mapped and unmapped again; the variable also reaches the C compiler
-#: that the fits' JIT runs). One BLAS/OpenMP thread per worker stays (dask's default), as one
-#: mission per core wants. A remote cluster's workers are configured where they are started.
+#: Dask settings for the workers of the local cluster: no statistical profiler and glibc's own
+#: malloc tuning (both cost a mission CPU time: docs/runner.md, "A mission in a Dask worker").
 LOCAL_WORKER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
@@ -81,7 +67,7 @@ def check_executor(kind: str) -> None:
 @contextlib.contextmanager
 def open_executor(kind: str = "process", workers: int = 1, *, scheduler: str | None = None,
                   n_tasks: int | None = None) -> Iterator[Any]:
-    """Yield ``None`` (run here) or an executor with ``submit``; see the module notes.
+    """Yield ``None`` (run here) or an executor with ``submit``; see the module docstring.
 
     Parameters
     ----------
