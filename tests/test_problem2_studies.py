@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from _geometry import segments_touch_cells
 from _quick_studies import quick_study
 
 from optsample.experiments import problem2
@@ -88,9 +89,8 @@ def test_no_agent_enters_a_wall_from_random_starts_in_the_rooms(room):
     """Oracle: property. In the computed rooms, from 5 random free starts each, for
     anemotaxis, chemotaxis and estimation-only seeking (toward random a-priori sources), the
     centre never lies in a no-fly cell and no sensor position, nor any straight sensor move
-    between two samples, touches a wall cell of the room's own (flow) grid."""
-    from optsample.planning.anemotaxis import free_segment
-
+    between two samples, touches a wall cell of the room's own (flow) grid (a geometry test of its own,
+    :func:`_geometry.segments_touch_cells`)."""
     study = load_study(f"problem2_room{room}", quick=True)
     cfg = study.config
     truth = problem2.room_truth(cfg["room"])
@@ -111,6 +111,6 @@ def test_no_agent_enters_a_wall_from_random_starts_in_the_rooms(room):
             assert no_fly.is_free(np.asarray(path["centre"])).all()
             s = np.asarray(path["sensors"])
             assert truth.walls.is_free(s.reshape(-1, 2)).all()
-            for i in range(s.shape[1]):
-                for a, b in zip(s[:-1, i], s[1:, i]):
-                    assert free_segment(truth.walls, a, b)
+            moved = ~np.all(s[:-1] == s[1:], axis=2).reshape(-1)  # moves of zero length touch nothing
+            a, b = s[:-1].reshape(-1, 2)[moved], s[1:].reshape(-1, 2)[moved]
+            assert not segments_touch_cells(a, b, truth.walls).any()

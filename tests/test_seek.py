@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from _geometry import segments_touch_cells
 
 from optsample.errors import ConfigError
 from optsample.mission import FitPolicy, PlanContext, mission
@@ -256,33 +257,14 @@ def _planner(kind: str, no_fly: OccupancyGrid, rng):
     return ChemotaxisPlanner(no_fly, speed=1.5, Ts=1.0, window_s=8.0, rng=rng)
 
 
-def _segments_touch_cells(a: np.ndarray, b: np.ndarray, grid: OccupancyGrid) -> np.ndarray:
-    """(k,) bool: the closed segment from ``a[k]`` to ``b[k]`` (m) touches a closed blocked cell
-    of ``grid``, by the separating-axis test of a segment against each square (vectorised over
-    segments and blocked cells; a geometry oracle independent of :func:`segment_cells`). The
-    segments' ends lie in free cells of the rectangular grid, so none leaves it."""
-    h = grid.spacing
-    lo = grid.origin[None, :] + h * np.argwhere(grid.blocked)[:, ::-1]  # (c, 2) corners (x, y)
-    seg_lo, seg_hi = np.minimum(a, b)[:, None, :], np.maximum(a, b)[:, None, :]
-    boxes = np.all((seg_hi >= lo[None]) & (seg_lo <= lo[None] + h), axis=2)  # (k, c)
-    d = (b - a)[:, None, :]
-    side = []
-    for cx, cy in ((0, 0), (h, 0), (0, h), (h, h)):  # each corner's side of the segment's line
-        rx, ry = lo[None, :, 0] + cx - a[:, None, 0], lo[None, :, 1] + cy - a[:, None, 1]
-        side.append(np.sign(d[..., 0] * ry - d[..., 1] * rx))
-    side = np.array(side)
-    line = ~(np.all(side > 0, axis=0) | np.all(side < 0, axis=0))
-    return np.any(boxes & line, axis=1)
-
-
 @pytest.mark.parametrize("kind", ["seek", "anemotaxis", "chemotaxis"])
 def test_no_agent_enters_a_wall_or_no_fly_cell(grids, kind):
     """Oracle: property. Over 6 random starts (and, for the seeker, random targets
     reached along A* paths without fits), the virtual centre never lies in a no-fly cell, no
     sensor ever lies in a wall cell, and no straight move of a sensor between two samples
-    touches a wall cell (:func:`_segments_touch_cells`, a geometry test of its own)."""
+    touches a wall cell (:func:`_geometry.segments_touch_cells`, a geometry test of its own)."""
     walls, no_fly = grids
-    assert _segments_touch_cells(np.array([[15.0, 10.0]]), np.array([[25.0, 10.0]]), walls).all()
+    assert segments_touch_cells(np.array([[15.0, 10.0]]), np.array([[25.0, 10.0]]), walls).all()
     rng = np.random.default_rng({"seek": 11, "anemotaxis": 12, "chemotaxis": 13}[kind])
     names = plume_model("diffusion-2d").param_names
     n_reached = 0
@@ -299,7 +281,7 @@ def test_no_agent_enters_a_wall_or_no_fly_cell(grids, kind):
         assert walls.is_free(sensors.reshape(-1, 2)).all()
         a = sensors[:-1].reshape(-1, 2)
         b = sensors[1:].reshape(-1, 2)
-        assert not _segments_touch_cells(a, b, walls).any()
+        assert not segments_touch_cells(a, b, walls).any()
         if kind == "seek":
             # the target is reached (the seeker holds within arrive_radius of it)
             tgt = FreeSpace(no_fly).project(goal, start)
