@@ -186,20 +186,20 @@ def logdet_spd(F) -> tuple[float, bool]:
     F = _as_square(F)
     if F.shape[0] == 0:
         return 0.0, True
-    if not np.isfinite(F).all():
-        return -np.inf, False
-    diag = np.diag(F)
-    if (diag <= 0).any():
-        return -np.inf, False
-    # every diagonal entry is > 0 here: the unit-diagonal scaling of _unit_diagonal, without its
-    # branches (the same numbers, fewer numpy calls: this runs at every step of a mission)
+    diag = F.diagonal()
+    # finite with a positive diagonal, tested in two reductions (NaN fails both comparisons; a
+    # finite matrix whose sum overflows is looked at entry by entry): a mission calls this at
+    # every step, where NumPy's per-call cost is most of the time
+    if not (np.isfinite(F.sum()) and diag.min() > 0):
+        if not np.isfinite(F).all() or (diag <= 0).any():
+            return -np.inf, False
     d = 1.0 / np.sqrt(diag)
     try:
         L = np.linalg.cholesky(d[:, None] * F * d[None, :])
     except np.linalg.LinAlgError:
         return -np.inf, False
-    piv = np.diag(L)
-    if not (np.isfinite(piv).all() and (piv > 0).all()):
+    piv = L.diagonal()
+    if not piv.min() > 0:  # NaN fails too; a unit-diagonal matrix has pivots <= 1
         return -np.inf, False
     return float(2.0 * np.log(piv).sum() + np.log(diag).sum()), True
 

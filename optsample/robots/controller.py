@@ -31,7 +31,7 @@ from optsample.robots.consensus import (
 from optsample.robots.formation import Formation
 from optsample.robots.graph import CommunicationGraph
 from optsample.robots.law import flat_step_law, pack_parameters, period_law
-from optsample.robots.unicycle import check_d, sensor_point
+from optsample.robots.unicycle import check_d, sensor_point, sensor_point_unchecked
 
 __all__ = ["FleetState", "StepInfo", "PeriodInfo", "FormationController", "Rollout"]
 
@@ -64,6 +64,18 @@ class FleetState:
         q.setflags(write=False)
         object.__setattr__(self, "vc_estimates", q)
         object.__setattr__(self, "t", float(self.t))
+
+    @classmethod
+    def _trusted(cls, poses: np.ndarray, vc_estimates: np.ndarray, t: float) -> FleetState:
+        """Construct without checks or copies, from (n, 3) float arrays the controller made and
+        hands over (a mission builds one per sampling step; the checks cost more than the law)."""
+        obj = object.__new__(cls)
+        poses.setflags(write=False)
+        vc_estimates.setflags(write=False)
+        object.__setattr__(obj, "poses", poses)
+        object.__setattr__(obj, "vc_estimates", vc_estimates)
+        object.__setattr__(obj, "t", float(t))
+        return obj
 
     @property
     def n_agents(self) -> int:
@@ -288,7 +300,9 @@ class FormationController:
 
     def sensor_positions(self, state: FleetState) -> np.ndarray:
         """(n, 2) sensor positions in m, (5.2)."""
-        return sensor_point(state.poses, self._d_vec)
+        if state.poses.shape != (self.n_agents, 3):
+            return sensor_point(state.poses, self._d_vec)  # its error message
+        return sensor_point_unchecked(state.poses, self._d_vec)
 
     def desired_positions(self, vc_estimates: np.ndarray) -> np.ndarray:
         """(n, 2) ``r_i^d`` of (4.8) from each agent's own estimate ``q_i``."""
@@ -374,13 +388,14 @@ class FormationController:
         dt = self._checked(state, dt)
         substeps = integer("substeps", substeps, 1)
         n = self.n_agents
-        y = _evaluate(self, state, dt, substeps, [*centre, *velocity, heading])
+        y = _evaluate(self, state, dt, substeps,
+                      (centre[0], centre[1], velocity[0], velocity[1], heading))
         t = state.t
         for _ in range(substeps):  # the same sum as the step-by-step clock
             t = t + dt
         v, omega, saturated, tracking_error = y[6 * n:].reshape(4, n)
         poses, vc = y[:6 * n].reshape(2, n, 3)
-        return FleetState(poses, vc, t), PeriodInfo(v, omega, saturated > 0.5, tracking_error)
+        return FleetState._trusted(poses, vc, t), PeriodInfo(v, omega, saturated > 0.5, tracking_error)
 
     def simulate(
         self,

@@ -21,6 +21,7 @@ __all__ = [
     "unicycle_step",
     "unicycle_step_rk4",
     "unicycle_step_numpy",
+    "sensor_point_unchecked",
     "sensor_point",
     "sensor_point_function",
     "feedback_linearise_function",
@@ -147,8 +148,16 @@ def sensor_point(poses: np.ndarray, d) -> np.ndarray:
     (n, 2) array of sensor positions [x, y] in m.
     """
     p = _check_poses(poses)
-    d_arr = check_d(d, p.shape[0])
-    return p[:, :2] + d_arr[:, None] * np.column_stack([np.cos(p[:, 2]), np.sin(p[:, 2])])
+    return sensor_point_unchecked(p, check_d(d, p.shape[0]))
+
+
+def sensor_point_unchecked(poses: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """:func:`sensor_point` for poses (n, 3) and offsets d (n,) already checked (the formation
+    controller's own state, at every step of a mission, where the checks cost more than (5.2))."""
+    head = np.empty((poses.shape[0], 2))
+    np.cos(poses[:, 2], out=head[:, 0])
+    np.sin(poses[:, 2], out=head[:, 1])
+    return poses[:, :2] + d[:, None] * head
 
 
 def sensor_velocity(poses: np.ndarray, controls: np.ndarray, d) -> np.ndarray:

@@ -61,22 +61,29 @@ class ImpulsePlumeField:
         """Concentration ``(n,)`` at points ``xy`` ``(n, 2)`` (m) and time(s) ``t`` (s)."""
         xy = np.atleast_2d(np.asarray(xy, dtype=float))
         n = xy.shape[0]
-        dt = np.broadcast_to(np.asarray(t, dtype=float), (n,)) - self.t0
+        dt = np.asarray(t, dtype=float) - self.t0
+        if dt.ndim == 0:  # one time for every point (a mission's step): no masks
+            if not dt > 1e-6:
+                return np.zeros(n)
+            return self._released(xy[:, 0], xy[:, 1], np.full(n, dt))
+        dt = np.broadcast_to(dt, (n,))
         live = dt > 1e-6
-        if not live.any():
-            return np.zeros(n)
-        d = dt[live]
+        out = np.zeros(n)
+        if live.any():
+            out[live] = self._released(xy[live, 0], xy[live, 1], dt[live])
+        return out
+
+    def _released(self, x: np.ndarray, y: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """The impulse solution at points (x, y) (m) a time d > 0 (s) after the release."""
         det = self.Dxx * self.Dyy - self.Dxy**2
-        rx = xy[live, 0] - self.x0 - self.velocity[0] * d
-        ry = xy[live, 1] - self.y0 - self.velocity[1] * d
+        rx = x - self.x0 - self.velocity[0] * d
+        ry = y - self.y0 - self.velocity[1] * d
         quad = (self.Dyy * rx**2 - 2 * self.Dxy * rx * ry + self.Dxx * ry**2) / det
         if self.normalisation == "thesis":
             norm = np.sqrt((4 * math.pi) ** 3 * d**3 * det)
         else:
             norm = 4 * math.pi * d * math.sqrt(det)
-        out = np.zeros(n)
-        out[live] = self.C0 / norm * np.exp(-quad / (4 * d))
-        return out
+        return self.C0 / norm * np.exp(-quad / (4 * d))
 
     def wind(self, xy: np.ndarray, t: float) -> np.ndarray:
         """Wind ``(n, 2)`` m/s at ``xy``: uniform."""
