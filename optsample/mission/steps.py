@@ -83,9 +83,12 @@ def move_centre(controller: FormationController, region: Any, chi: np.ndarray,
         return chi_new, False
     rot = controller.formation.rotated_offsets(heading)  # positions(c) = c + rot
     box = getattr(region, "_box", None) if type(region) is Region else None
-    if box is not None:
-        lo_x, hi_x, lo_y, hi_y = controller.formation.rotated_extent(heading)
-    for cand in (chi_new, np.array([chi_new[0], chi[1]]), np.array([chi[0], chi_new[1]])):
+    if box is not None:  # rotated_extent's numbers, from the offsets turned once
+        lo_x, hi_x = float(rot[:, 0].min()), float(rot[:, 0].max())
+        lo_y, hi_y = float(rot[:, 1].min()), float(rot[:, 1].max())
+    for k in range(3):  # the move, along x only, along y only
+        cand = chi_new if k == 0 else (np.array([chi_new[0], chi[1]]) if k == 1
+                                       else np.array([chi[0], chi_new[1]]))
         if box is not None:
             # Region.contains's box test on the extreme points, bit for bit (docs/mission.md)
             cx, cy = float(cand[0]), float(cand[1])
