@@ -16,7 +16,7 @@ ROOT = Path(optsample.__file__).parent
 
 #: Bottom to top. A top-level module or subpackage of ``optsample`` is named without the prefix.
 LAYERS: list[set[str]] = [
-    {"errors"},
+    {"errors", "studies"},  # studies: the bundled YAML files (an installed package maps them in)
     {"checks", "solver_status", "memo", "jitcache"},
     {"models", "world"},  # world (the truth) never imports models (the belief): no inverse crime
     {"estimation"},
