@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _kinematics import rk4_unicycle
 
 from optsample.errors import ConfigError
 from optsample.robots import (
@@ -322,20 +323,6 @@ def test_advance_estimates_decay_at_exactly_gamma_towards_a_still_reference():
                                    atol=1e-12)
 
 
-def _rk4(poses, v, omega, dt, n_sub):
-    """(n, 3) poses after ``n_sub`` classical RK4 steps of (5.1) with (v, omega) (n,) held."""
-    def rhs(x):
-        return np.column_stack([v * np.cos(x[:, 2]), v * np.sin(x[:, 2]), omega])
-    h, x = dt / n_sub, np.array(poses, dtype=float)
-    for _ in range(n_sub):
-        k1 = rhs(x)
-        k2 = rhs(x + h / 2 * k1)
-        k3 = rhs(x + h / 2 * k2)
-        k4 = rhs(x + h * k3)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
-
-
 def test_step_moves_each_unicycle_as_fine_rk4_with_the_applied_controls():
     """Oracle: second method. The pose after a step is (5.1) integrated with the logged
     (v, omega) held over dt: 2000 RK4 substeps (error ~1e-13 m, test_robots_unicycle).
@@ -351,7 +338,7 @@ def test_step_moves_each_unicycle_as_fine_rk4_with_the_applied_controls():
         n_sat += int(info.saturated.sum())
         assert np.all(np.abs(info.v) <= 0.5 * (1 + 1e-12))
         assert np.all(np.abs(info.omega) <= 0.8 * (1 + 1e-12))
-        np.testing.assert_allclose(nxt.poses, _rk4(state.poses, info.v, info.omega, 0.3, 2000),
+        np.testing.assert_allclose(nxt.poses, rk4_unicycle(state.poses, info.v, info.omega, 0.3, 2000),
                                    rtol=0, atol=1e-11)
         # the logged tracking error is |sensor - r^d(q_i)| of the new state (its definition)
         np.testing.assert_allclose(

@@ -6,6 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 from _bounds import central
+from _kinematics import rk4_unicycle
 from scipy.integrate import solve_ivp
 
 from optsample.errors import ConfigError
@@ -26,22 +27,8 @@ from optsample.robots import (
 
 
 def _fine_rk4(state, control, dt, n_sub=2000):
-    """Reference solution: n_sub RK4 substeps of (5.1), xdot = (v cos th, v sin th, omega), written
-    out here in NumPy (independent of the package's CasADi right-hand side)."""
-    v, omega = float(control[0]), float(control[1])
-
-    def f(x):
-        return np.array([v * np.cos(x[2]), v * np.sin(x[2]), omega])
-
-    x = np.asarray(state, dtype=float)
-    h = dt / n_sub
-    for _ in range(n_sub):
-        k1 = f(x)
-        k2 = f(x + h / 2 * k1)
-        k3 = f(x + h / 2 * k2)
-        k4 = f(x + h * k3)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
+    """Reference solution: n_sub RK4 substeps of (5.1) in NumPy (tests/_kinematics.py)."""
+    return rk4_unicycle([state], [control[0]], [control[1]], dt, n_sub)[0]
 
 
 @pytest.mark.parametrize("omega", [0.0, 1e-12, -1e-5, 3e-3, 0.7, -2.5])

@@ -16,6 +16,7 @@ from optsample.errors import ConfigError
 from optsample.estimation.belief import Sample
 from optsample.planning.protocol import PlanContext, PlanDecision, Planner
 from optsample.robots import CommunicationGraph, FleetState, FormationController
+from optsample.robots.formation import extent
 from optsample.world.field import Field, measure
 from optsample.world.region import Region
 from optsample.world.sensors import SensorBank
@@ -83,9 +84,8 @@ def move_centre(controller: FormationController, region: Any, chi: np.ndarray,
         return chi_new, False
     rot = controller.formation.rotated_offsets(heading)  # positions(c) = c + rot
     box = getattr(region, "_box", None) if type(region) is Region else None
-    if box is not None:  # rotated_extent's numbers, from the offsets turned once
-        lo_x, hi_x = float(rot[:, 0].min()), float(rot[:, 0].max())
-        lo_y, hi_y = float(rot[:, 1].min()), float(rot[:, 1].max())
+    if box is not None:
+        lo_x, hi_x, lo_y, hi_y = extent(rot)
     for k in range(3):  # the move, along x only, along y only
         cand = chi_new if k == 0 else (np.array([chi_new[0], chi[1]]) if k == 1
                                        else np.array([chi[0], chi_new[1]]))

@@ -14,7 +14,14 @@ import numpy as np
 from optsample.checks import positive as _positive
 from optsample.errors import ConfigError
 
-__all__ = ["Formation", "rotation"]
+__all__ = ["Formation", "extent", "rotation"]
+
+
+def extent(points: np.ndarray) -> tuple[float, float, float, float]:
+    """``(min x, max x, min y, max y)`` of points (n, 2), m: a formation's bounding box about its
+    centre, from :meth:`Formation.rotated_offsets`."""
+    return (float(points[:, 0].min()), float(points[:, 0].max()), float(points[:, 1].min()),
+            float(points[:, 1].max()))
 
 
 def rotation(heading: float) -> np.ndarray:
@@ -100,12 +107,6 @@ class Formation:
     def rotated_offsets(self, heading: float) -> np.ndarray:
         """The offsets (n, 2) m turned by ``heading`` rad, ``offsets @ R(heading)^T`` (4.8)."""
         return self.offsets @ rotation(float(heading)).T
-
-    def rotated_extent(self, heading: float) -> tuple[float, float, float, float]:
-        """``(min x, max x, min y, max y)`` of :meth:`rotated_offsets` (m)."""
-        rot = self.rotated_offsets(heading)
-        return (float(rot[:, 0].min()), float(rot[:, 0].max()), float(rot[:, 1].min()),
-                float(rot[:, 1].max()))
 
     def remove_agent(self, i: int) -> Formation:
         """The formation without agent ``i`` (the others keep their offsets)."""
